@@ -1,0 +1,353 @@
+"""The controllers of SPEC §3 and the joystick reference of eq. (1).
+
+``suboptimal-paper``
+    The paper's one-step law, eq. (24) with ``H`` at the horizon's last step
+    (eq. 19): ``u = -[f1' Q f1 + R]^-1 f1' Q (f0(x) - x_ref(k+1))``. Unbounded; the
+    actuators clip what they cannot deliver. The first row of ``f1`` is zero, so the
+    law sees only the velocity error and never corrects position (SPEC §3).
+``suboptimal``
+    exolog's variant. The velocity target carries a position correction,
+    ``omega_ref + lambda (theta_ref - theta_pred)``, and the weights are stated per
+    unit of ``ts/J`` (``Q = q (J/ts)^2``) and per unit of joint torque
+    (``R_i = r_i L_i^2`` for a muscle, ``r_3 k_m^2`` for the motor), so that one set
+    of weights behaves the same at 10 ms or 50 ms and with or without a load. The
+    bounded problem (``0 <= F_i <= F_max``, ``|tau3| <= tau_max``) is solved exactly,
+    not clipped afterwards: see :func:`solve_bounded_step`.
+``pdg``
+    The paper's baseline PD + G, ``tau = Kp e + Kd de - tau_g(theta)``, split over the
+    actuators by an allocation: ``paper`` (the same signal to every actuator, as the
+    paper did) or ``split`` (a share to the motor, the rest to the muscle the gate
+    allows, the motor taking what a muscle cannot).
+
+Everything the closed loop calls per sample is a scalar kernel compiled by numba
+(:mod:`exolog._jit`); the numpy functions :func:`suboptimal_paper_matrix` and
+:func:`model.f0`/:func:`model.f1` are the readable reference the tests check the
+kernels against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from ._jit import njit
+from .errors import UsageError
+from .model import ModelParams, f0, f1
+
+CONTROLLERS = ("suboptimal-paper", "suboptimal", "pdg")
+CONTROLLER_ID = {"recorded": 0, "suboptimal-paper": 1, "suboptimal": 2, "pdg": 3}
+
+
+@dataclass(frozen=True)
+class SuboptimalPaperParams:
+    """Weights of the paper's law (section V-A): ``R = I``, ``Q = H = diag(10, 15)``.
+
+    The weights act on SI units (N, N·m, rad, rad/s). They do not carry over
+    between sample times and loads: the law is near dead-beat only while
+    ``Q22 (ts/J)^2`` is large against ``R``. ``horizon_steps`` is ``N`` of eq. (14);
+    ``H`` replaces ``Q`` at the step before it (eq. 19). 0 means the session's length.
+    """
+
+    q_angle: float = 10.0
+    q_velocity: float = 15.0
+    h_angle: float = 10.0
+    h_velocity: float = 15.0
+    r_muscle1: float = 1.0
+    r_muscle2: float = 1.0
+    r_motor: float = 1.0
+    horizon_steps: int = 0
+
+
+@dataclass(frozen=True)
+class SuboptimalParams:
+    """Weights of exolog's position-correcting, bounded law (dimensionless).
+
+    ``q_velocity`` is the velocity weight per unit of ``(ts/J)^2``; ``r_*`` are
+    costs per (N·m)^2 of joint torque. With ``q_velocity = 15``, ``r_motor = 1``
+    the motor alone would cancel ``15/16`` of a velocity error in one step at any
+    ``ts`` and ``J``; ``r_muscle = 0.1`` makes a muscle ten times cheaper per
+    N·m than the motor, so the muscles carry the load and the motor trims.
+    ``position_gain_1_s`` is ``lambda``, the rate at which a position error is
+    turned into a velocity target.
+    """
+
+    q_angle: float = 10.0
+    q_velocity: float = 15.0
+    r_muscle1: float = 0.1
+    r_muscle2: float = 0.1
+    r_motor: float = 1.0
+    position_gain_1_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class PDGParams:
+    """PD + gravity compensation gains and the allocation over the actuators."""
+
+    kp_Nm_per_rad: float = 60.0
+    kd_Nms_per_rad: float = 8.0
+    allocation: str = "split"
+    motor_share: float = 0.2
+
+
+CONTROLLER_PARAMS: dict[str, type] = {
+    "suboptimal-paper": SuboptimalPaperParams,
+    "suboptimal": SuboptimalParams,
+    "pdg": PDGParams,
+}
+
+
+def controller_params(name: str, settings: Mapping[str, Any] | None = None) -> Any:
+    """The parameter object of controller ``name`` with ``settings`` applied.
+
+    Unknown controller names and unknown settings are a :class:`UsageError`.
+    """
+    if name not in CONTROLLER_PARAMS:
+        raise UsageError(
+            f"unknown controller '{name}'; choose one of: {', '.join(CONTROLLERS)}")
+    cls = CONTROLLER_PARAMS[name]
+    settings = dict(settings or {})
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(settings) - names)
+    if unknown:
+        raise UsageError(
+            f"controller '{name}' has no setting {', '.join(unknown)}; "
+            f"its settings are: {', '.join(sorted(names))}")
+    try:
+        obj = cls(**settings)
+    except TypeError as exc:
+        raise UsageError(f"controller '{name}': {exc}") from None
+    if name == "pdg" and obj.allocation not in ("paper", "split"):
+        raise UsageError("pdg allocation must be 'paper' or 'split'")
+    return obj
+
+
+def controller_vector(name: str, cp: Any, p: ModelParams) -> np.ndarray:
+    """Pack a controller's settings into the float vector the kernels take.
+
+    Layout: ``[q11, q12, q22, h11, h12, h22, r1, r2, r3, horizon, lambda, kp, kd,
+    allocation, motor_share]``. The ``suboptimal`` weights are turned into SI
+    weights here, once, from ``ts``, ``J`` and the lever arms.
+    """
+    v = np.zeros(15)
+    if name == "suboptimal-paper":
+        v[:10] = [cp.q_angle, 0.0, cp.q_velocity, cp.h_angle, 0.0, cp.h_velocity,
+                  cp.r_muscle1, cp.r_muscle2, cp.r_motor, cp.horizon_steps]
+    elif name == "suboptimal":
+        scale = (p.J_kgm2 / p.sample_time_s) ** 2
+        q = [cp.q_angle * scale, 0.0, cp.q_velocity * scale]
+        v[:9] = [*q, *q, cp.r_muscle1 * p.muscle1_arm_m**2,
+                 cp.r_muscle2 * p.muscle2_arm_m**2, cp.r_motor * max(p.motor_gain, 1e-9)**2]
+        v[10] = cp.position_gain_1_s
+    elif name == "pdg":
+        v[11:15] = [cp.kp_Nm_per_rad, cp.kd_Nms_per_rad,
+                    0.0 if cp.allocation == "paper" else 1.0, cp.motor_share]
+    return v
+
+
+# -- numpy reference of eq. (24) --------------------------------------------------------
+def suboptimal_paper_matrix(x: np.ndarray, x_ref_next: np.ndarray, p: ModelParams,
+                            Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Eq. (24) as written: ``-[f1' Q f1 + R]^-1 f1' Q (f0(x) - x_ref(k+1))``."""
+    F1 = f1(x, p)
+    d = f0(x, p) - np.asarray(x_ref_next, dtype=np.float64)
+    return -np.linalg.solve(F1.T @ Q @ F1 + R, F1.T @ Q @ d)
+
+
+# -- scalar kernels (compiled) ----------------------------------------------------------
+@njit
+def _g_of(lam: float, c: float, q22: float, a: np.ndarray, r: np.ndarray,
+          lo: np.ndarray, hi: np.ndarray) -> float:
+    """``g(lambda) = lambda - c - q22 * sum a_i clip(-a_i lambda / r_i)``."""
+    s = 0.0
+    for i in range(3):
+        ui = -a[i] * lam / r[i]
+        if ui < lo[i]:
+            ui = lo[i]
+        elif ui > hi[i]:
+            ui = hi[i]
+        s += a[i] * ui
+    return lam - c - q22 * s
+
+
+@njit
+def solve_bounded_step(c: float, q22: float, a: np.ndarray, r: np.ndarray,
+                       lo: np.ndarray, hi: np.ndarray, u_out: np.ndarray) -> None:
+    """Exact minimiser of ``q22/2 v^2 + c v + 1/2 sum r_i u_i^2``, ``v = a.u``, in a box.
+
+    This is the one-step cost of eq. (24) for any ``Q`` and a diagonal ``R``: with
+    ``f1 = [0; a']`` the cost is ``1/2 d'Qd + c v + q22/2 v^2 + 1/2 u'Ru`` with
+    ``c = Q[1,:] d``. KKT gives ``u_i = clip(-a_i lambda / r_i)`` with
+    ``lambda = c + q22 v``, and ``g(lambda) = lambda - c - q22 a.u(lambda)`` is
+    increasing and piecewise linear, with at most six kinks. The root is found on
+    the right piece and solved for exactly; with infinite bounds it is eq. (24).
+    """
+    bp = np.empty(6)
+    n = 0
+    for i in range(3):
+        if a[i] != 0.0:
+            if math.isfinite(lo[i]):
+                bp[n] = -lo[i] * r[i] / a[i]
+                n += 1
+            if math.isfinite(hi[i]):
+                bp[n] = -hi[i] * r[i] / a[i]
+                n += 1
+    pts = np.sort(bp[:n])
+    # Find the piece [left, right] on which g changes sign.
+    left = -math.inf
+    right = math.inf
+    for j in range(n):
+        if _g_of(pts[j], c, q22, a, r, lo, hi) >= 0.0:
+            right = pts[j]
+            break
+        left = pts[j]
+    # g is linear on (left, right): two points inside give it exactly.
+    if math.isinf(left) and math.isinf(right):
+        l1, l2 = -1.0, 1.0
+    elif math.isinf(left):
+        l1, l2 = right - 1.0, right
+    elif math.isinf(right):
+        l1, l2 = left, left + 1.0
+    else:
+        l1, l2 = left, right
+    g1 = _g_of(l1, c, q22, a, r, lo, hi)
+    g2 = _g_of(l2, c, q22, a, r, lo, hi)
+    slope = (g2 - g1) / (l2 - l1)
+    lam = l1 - g1 / slope
+    for i in range(3):
+        ui = -a[i] * lam / r[i]
+        if ui < lo[i]:
+            ui = lo[i]
+        elif ui > hi[i]:
+            ui = hi[i]
+        u_out[i] = ui
+
+
+@njit
+def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omega: float,
+                    th_ref: float, om_ref: float, th_ref_next: float, om_ref_next: float,
+                    terminal: bool, u_out: np.ndarray) -> None:
+    """One controller output ``u(k)`` from the measured state and the reference.
+
+    ``pv`` is :meth:`ModelParams.as_vector`, ``cv`` :func:`controller_vector`.
+    """
+    ts = pv[0]
+    J = pv[1]
+    b = pv[2]
+    fc = pv[3]
+    tg = pv[4]
+    L1 = pv[5]
+    L2 = pv[6]
+    th0 = pv[7]
+    fmax = pv[10] * pv[11]
+    km = pv[13]
+    tmax = pv[14]
+    s = math.sin(theta)
+    g1 = 1.0 if theta - th0 >= 0.0 else 0.0
+    g2 = 1.0 if th0 - theta >= 0.0 else 0.0
+    if cid == 1 or cid == 2:
+        sgn = 0.0
+        if omega > 0.0:
+            sgn = 1.0
+        elif omega < 0.0:
+            sgn = -1.0
+        th_pred = theta + ts * omega
+        om_pred = omega * (1.0 - ts * b / J) + ts * tg * s / J - ts * fc * sgn / J
+        om_target = om_ref_next
+        if cid == 2:
+            om_target = om_ref_next + cv[10] * (th_ref_next - th_pred)
+        d1 = th_pred - th_ref_next
+        d2 = om_pred - om_target
+        if terminal:
+            q21, q22 = cv[4], cv[5]
+        else:
+            q21, q22 = cv[1], cv[2]
+        c = q21 * d1 + q22 * d2
+        a = np.empty(3)
+        a[0] = ts * L1 * s * g1 / J
+        a[1] = -ts * L2 * s * g2 / J
+        a[2] = ts * km / J
+        r = np.empty(3)
+        r[0] = cv[6]
+        r[1] = cv[7]
+        r[2] = cv[8]
+        lo = np.empty(3)
+        hi = np.empty(3)
+        if cid == 1:
+            for i in range(3):
+                lo[i] = -math.inf
+                hi[i] = math.inf
+        else:
+            lo[0] = 0.0
+            lo[1] = 0.0
+            hi[0] = fmax
+            hi[1] = fmax
+            lo[2] = -tmax
+            hi[2] = tmax
+        solve_bounded_step(c, q22, a, r, lo, hi, u_out)
+    elif cid == 3:
+        tau = cv[11] * (th_ref - theta) + cv[12] * (om_ref - omega) - tg * s
+        if cv[13] == 0.0:
+            # The paper applied the same signal to every actuator.
+            u_out[0] = tau
+            u_out[1] = tau
+            u_out[2] = tau
+        else:
+            share = cv[14]
+            tau_mus = (1.0 - share) * tau
+            u1 = 0.0
+            u2 = 0.0
+            if tau_mus > 0.0 and g1 > 0.0 and L1 * s > 1e-6:
+                u1 = min(tau_mus / (L1 * s), fmax)
+                tau_mus -= u1 * L1 * s
+            elif tau_mus < 0.0 and g2 > 0.0 and L2 * s > 1e-6:
+                u2 = min(-tau_mus / (L2 * s), fmax)
+                tau_mus += u2 * L2 * s
+            u3 = (share * tau + tau_mus) / km if km > 0.0 else 0.0
+            u_out[0] = u1
+            u_out[1] = u2
+            u_out[2] = max(-tmax, min(tmax, u3))
+    else:
+        u_out[0] = 0.0
+        u_out[1] = 0.0
+        u_out[2] = 0.0
+
+
+# -- the joystick reference (eq. 1) ------------------------------------------------------
+@dataclass(frozen=True)
+class JoystickParams:
+    """Joystick to reference: ``tau_s = (theta_s - theta_s0) k_s`` (eq. 1), speed ∝ ``tau_s``."""
+
+    stiffness_Nm_per_rad: float = 20.0
+    rest_angle_rad: float = 0.0
+    speed_per_torque_rad_s_per_Nm: float = 0.1
+    angle_min_rad: float = math.radians(20.0)
+    angle_max_rad: float = math.radians(90.0)
+
+
+def joystick_torque_Nm(joystick_rad: np.ndarray, jp: JoystickParams) -> np.ndarray:
+    """Human torque on the joystick, eq. (1)."""
+    return (np.asarray(joystick_rad, dtype=np.float64) - jp.rest_angle_rad) * jp.stiffness_Nm_per_rad
+
+
+def joystick_reference(joystick_rad: np.ndarray, theta_start_rad: float, ts: float,
+                       jp: JoystickParams = JoystickParams()) -> tuple[np.ndarray, np.ndarray]:
+    """Reference angle and velocity from a joystick trace.
+
+    The speed is proportional to the torque of eq. (1) and integrated into
+    ``theta_ref``, which is clipped to the working range; the velocity reference is
+    the rate of the clipped angle, so it is zero at a limit.
+    """
+    speed = joystick_torque_Nm(joystick_rad, jp) * jp.speed_per_torque_rad_s_per_Nm
+    theta = np.empty(len(speed))
+    th = float(np.clip(theta_start_rad, jp.angle_min_rad, jp.angle_max_rad))
+    for k, w in enumerate(speed.tolist()):  # clipping makes this a recursion
+        theta[k] = th
+        th = min(max(th + ts * w, jp.angle_min_rad), jp.angle_max_rad)
+    omega = np.empty_like(theta)
+    omega[:-1] = np.diff(theta) / ts
+    omega[-1:] = 0.0
+    return theta, omega

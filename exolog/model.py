@@ -1,0 +1,307 @@
+"""The elbow joint model of SPEC §2 (Castillo et al. 2019, eq. 2–13).
+
+State ``x = [theta, omega]`` (rad, rad/s); input ``u = [u1, u2, u3]``: forces of
+muscles M1 and M2 (N) and motor torque (N·m). Everything here is plain numpy and
+works elementwise on arrays, so a batch of states or a whole time series goes
+through at once.
+
+Conventions (SPEC §2, where the paper is silent or inconsistent):
+
+* ``J = I_cm + m l^2 + Mp Lm^2``: the load counts as a point mass at ``Lm``.
+* ``tau_g = gravity_sign * (Mp Lm + m l) g sin(theta)`` with ``gravity_sign = -1``
+  by default (gravity opposes flexion); ``+1`` reproduces eq. (3) literally.
+* Muscles only pull, ``F_i = k_i p_i`` with the gauge pressure following its
+  command through a first-order lag ``tau_p``; the motor applies ``k_m u3``,
+  bounded by ``tau_max``.
+* Eq. (12) as printed lacks the factor ``ts``; :func:`f1` includes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+G_M_S2 = 9.80665
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Physical parameters of one elbow joint with its load.
+
+    Field names carry their units. Defaults are the paper's (section V-A) with the
+    hardware's 10 ms sample time, and SPEC §6's default device for the muscles and
+    the motor. ``inertia_kgm2`` and ``gravity_moment_Nm`` are ``None`` unless an
+    identification fixed them; then they override the values derived from masses
+    and lengths (only ``J`` is identifiable from motion, SPEC §2).
+    """
+
+    sample_time_s: float = 0.01
+    forearm_inertia_cm_kgm2: float = 0.0469
+    forearm_mass_kg: float = 0.2
+    forearm_com_m: float = 0.18
+    load_kg: float = 5.0
+    load_arm_m: float = 0.35
+    muscle1_arm_m: float = 0.0532
+    muscle2_arm_m: float = 0.0532
+    theta0_rad: float = math.radians(20.0)
+    viscous_friction_Nms: float = 0.010
+    coulomb_friction_Nm: float = 0.0
+    muscle1_gain_N_per_bar: float = 500.0
+    muscle2_gain_N_per_bar: float = 500.0
+    muscle_nominal_gain_N_per_bar: float = 500.0
+    supply_pressure_bar: float = 6.0
+    pressure_time_constant_s: float = 0.0
+    motor_gain: float = 1.0
+    motor_torque_max_Nm: float = 28.0
+    gravity_sign: int = -1
+    gravity_m_s2: float = G_M_S2
+    inertia_kgm2: float | None = None
+    gravity_moment_Nm: float | None = None
+
+    def __post_init__(self) -> None:
+        positive = (
+            "sample_time_s", "forearm_mass_kg", "forearm_com_m", "load_arm_m",
+            "muscle1_arm_m", "muscle2_arm_m", "muscle_nominal_gain_N_per_bar",
+            "supply_pressure_bar", "motor_torque_max_Nm", "gravity_m_s2",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a positive number, got {value!r}")
+        non_negative = (
+            "forearm_inertia_cm_kgm2", "load_kg", "viscous_friction_Nms",
+            "coulomb_friction_Nm", "muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar",
+            "pressure_time_constant_s", "motor_gain",
+        )
+        for name in non_negative:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
+        if self.gravity_sign not in (-1, 1):
+            raise ConfigError(f"gravity_sign must be -1 or +1, got {self.gravity_sign!r}")
+        if self.inertia_kgm2 is not None and not self.inertia_kgm2 > 0:
+            raise ConfigError(f"inertia_kgm2 must be positive, got {self.inertia_kgm2!r}")
+
+    # -- derived quantities -------------------------------------------------------
+    @property
+    def J_kgm2(self) -> float:
+        """Total inertia about the joint axis, ``I_cm + m l^2 + Mp Lm^2`` unless fixed."""
+        if self.inertia_kgm2 is not None:
+            return float(self.inertia_kgm2)
+        return (
+            self.forearm_inertia_cm_kgm2
+            + self.forearm_mass_kg * self.forearm_com_m**2
+            + self.load_kg * self.load_arm_m**2
+        )
+
+    @property
+    def gravity_torque_max_Nm(self) -> float:
+        """``(Mp Lm + m l) g``, the gravity moment at 90°, unless fixed."""
+        if self.gravity_moment_Nm is not None:
+            return float(self.gravity_moment_Nm)
+        return (
+            self.load_kg * self.load_arm_m + self.forearm_mass_kg * self.forearm_com_m
+        ) * self.gravity_m_s2
+
+    @property
+    def muscle_force_max_N(self) -> float:
+        """Largest force a muscle can be commanded: ``k_nom * p_supply``."""
+        return self.muscle_nominal_gain_N_per_bar * self.supply_pressure_bar
+
+    def replace(self, **changes: Any) -> "ModelParams":
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def paper(cls, **changes: Any) -> "ModelParams":
+        """The paper's simulation set-up (section V-A): ``ts = 0.05 s``, instant muscles."""
+        return cls(sample_time_s=0.05, theta0_rad=math.radians(20.0)).replace(**changes)
+
+    def as_vector(self) -> np.ndarray:
+        """Parameters packed for the compiled kernels (see :data:`PARAM_INDEX`)."""
+        return np.array([
+            self.sample_time_s, self.J_kgm2, self.viscous_friction_Nms,
+            self.coulomb_friction_Nm, self.gravity_sign * self.gravity_torque_max_Nm,
+            self.muscle1_arm_m, self.muscle2_arm_m, self.theta0_rad,
+            self.muscle1_gain_N_per_bar, self.muscle2_gain_N_per_bar,
+            self.muscle_nominal_gain_N_per_bar, self.supply_pressure_bar,
+            self.pressure_time_constant_s, self.motor_gain, self.motor_torque_max_Nm,
+        ], dtype=np.float64)
+
+
+#: Positions in :meth:`ModelParams.as_vector`; the kernels index by these names.
+PARAM_INDEX = {
+    name: i for i, name in enumerate([
+        "ts", "J", "b", "fc", "tau_g_max", "L1", "L2", "theta0", "k1", "k2",
+        "k_nom", "p_supply", "tau_p", "k_m", "tau_max",
+    ])
+}
+
+#: Field names a parameters file may set in its ``[model]`` table.
+MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))
+
+
+# -- the dynamics ---------------------------------------------------------------------
+def gate(z: np.ndarray | float) -> np.ndarray:
+    """The muscle selector ``s(z)`` of eq. (2): 1 where ``z >= 0``, else 0."""
+    return (np.asarray(z) >= 0).astype(np.float64)
+
+
+def gravity_torque_Nm(theta_rad: np.ndarray | float, p: ModelParams) -> np.ndarray:
+    """Gravity torque about the joint, ``gravity_sign (Mp Lm + m l) g sin(theta)``."""
+    return p.gravity_sign * p.gravity_torque_max_Nm * np.sin(theta_rad)
+
+
+def joint_torque_Nm(
+    theta_rad: np.ndarray | float,
+    F1_N: np.ndarray | float,
+    F2_N: np.ndarray | float,
+    tau3_Nm: np.ndarray | float,
+    p: ModelParams,
+) -> np.ndarray:
+    """Actuator torque at the joint (eq. 6 times ``J``): gated muscles plus motor."""
+    theta = np.asarray(theta_rad, dtype=np.float64)
+    s = np.sin(theta)
+    return (
+        np.asarray(F1_N) * gate(theta - p.theta0_rad) * p.muscle1_arm_m * s
+        - np.asarray(F2_N) * gate(p.theta0_rad - theta) * p.muscle2_arm_m * s
+        + np.asarray(tau3_Nm)
+    )
+
+
+def angular_acceleration(
+    theta_rad: np.ndarray | float,
+    omega_rad_s: np.ndarray | float,
+    F1_N: np.ndarray | float,
+    F2_N: np.ndarray | float,
+    tau3_Nm: np.ndarray | float,
+    p: ModelParams,
+) -> np.ndarray:
+    """``domega/dt`` of eq. (3) with the load in ``J`` and optional Coulomb friction.
+
+    ``F1``, ``F2`` are the muscle forces (N) and ``tau3`` the torque the motor
+    applies (N·m), already including the motor gain.
+    """
+    omega = np.asarray(omega_rad_s, dtype=np.float64)
+    torque = (
+        joint_torque_Nm(theta_rad, F1_N, F2_N, tau3_Nm, p)
+        + gravity_torque_Nm(theta_rad, p)
+        - p.viscous_friction_Nms * omega
+        - p.coulomb_friction_Nm * np.sign(omega)
+    )
+    return torque / p.J_kgm2
+
+
+def f0(x: np.ndarray, p: ModelParams) -> np.ndarray:
+    """Drift term of the discrete model (eq. 11), with exolog's gravity convention.
+
+    ``x`` has shape ``(2,)`` or ``(2, n)``; the result has the same shape.
+    """
+    theta, omega = np.asarray(x, dtype=np.float64)
+    ts, J = p.sample_time_s, p.J_kgm2
+    return np.array([
+        theta + ts * omega,
+        omega * (1.0 - ts * p.viscous_friction_Nms / J)
+        + ts * gravity_torque_Nm(theta, p) / J
+        - ts * p.coulomb_friction_Nm * np.sign(omega) / J,
+    ])
+
+
+def f1(x: np.ndarray, p: ModelParams) -> np.ndarray:
+    """Input matrix of the discrete model (eq. 12 with the factor ``ts`` of eq. 9).
+
+    The muscle gates are folded in (eq. 13), so ``x(k+1) = f0(x) + f1(x) u`` with
+    ``u`` the commanded forces and motor torque. Shape ``(2, 3)`` or ``(2, 3, n)``.
+    """
+    theta = np.asarray(x, dtype=np.float64)[0]
+    ts, J = p.sample_time_s, p.J_kgm2
+    s = np.sin(theta)
+    zero = np.zeros_like(theta)
+    row2 = [
+        ts * p.muscle1_arm_m * s * gate(theta - p.theta0_rad) / J,
+        -ts * p.muscle2_arm_m * s * gate(p.theta0_rad - theta) / J,
+        ts * p.motor_gain / J + zero,
+    ]
+    return np.array([[zero, zero, zero], row2])
+
+
+def step_discrete(x: np.ndarray, u: np.ndarray, p: ModelParams) -> np.ndarray:
+    """One step of the paper's discrete model, ``x(k+1) = f0(x) + f1(x) u``."""
+    return f0(x, p) + np.einsum("ij...,j...->i...", f1(x, p), np.asarray(u, dtype=np.float64))
+
+
+def pressure_command_bar(u_N: np.ndarray | float, gain_nominal_N_per_bar: float,
+                         supply_bar: float) -> np.ndarray:
+    """Valve pressure command for a force command: ``clip(u / k_nom, 0, p_supply)``."""
+    return np.clip(np.asarray(u_N, dtype=np.float64) / gain_nominal_N_per_bar, 0.0, supply_bar)
+
+
+# -- parameters files -----------------------------------------------------------------
+#: Tables a parameters file may hold. Only ``[model]`` belongs to this module; the
+#: others are read by later stages (identification writes ``[uncertainty]``).
+KNOWN_TABLES = ("model", "uncertainty", "identification")
+
+
+def load_params(path: str | Path, base: ModelParams | None = None) -> ModelParams:
+    """Read a parameters file (TOML, schema ``schemas/exolog.Params.json``).
+
+    Values in its ``[model]`` table replace those of ``base`` (default: the
+    defaults). An unknown table or key, or a value of the wrong type, is a
+    :class:`ConfigError` naming the file, the key and the fix.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("no such parameters file", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    for table in doc:
+        if table not in KNOWN_TABLES:
+            raise ConfigError(
+                f"unknown table [{table}]; a parameters file has [model] "
+                f"(and optionally {', '.join('[' + t + ']' for t in KNOWN_TABLES[1:])})", path)
+    model = doc.get("model")
+    if model is None:
+        raise ConfigError("missing table [model]; put the parameters under [model]", path)
+    if not isinstance(model, dict):
+        raise ConfigError("[model] must be a table of NAME = VALUE", path)
+    changes: dict[str, Any] = {}
+    for key, value in model.items():
+        if key not in MODEL_FIELDS:
+            raise ConfigError(
+                f"[model] has unknown key '{key}'; valid keys: {', '.join(MODEL_FIELDS)}", path)
+        if key == "gravity_sign":
+            if value not in (-1, 1) or isinstance(value, bool):
+                raise ConfigError("[model] gravity_sign must be -1 or 1", path)
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(
+                f"[model] {key} must be a number, got {type(value).__name__} {value!r}", path)
+        changes[key] = value if key == "gravity_sign" else float(value)
+    try:
+        return (base or ModelParams()).replace(**changes)
+    except ConfigError as exc:
+        raise ConfigError(f"[model] {exc.message}", path) from None
+
+
+def params_to_toml(p: ModelParams, header: str = "") -> str:
+    """The parameters as a ``[model]`` table that :func:`load_params` reads back."""
+    lines = [f"# {line}" for line in header.splitlines()] if header else []
+    lines.append("[model]")
+    for f in dataclasses.fields(p):
+        value = getattr(p, f.name)
+        if value is None:
+            continue
+        lines.append(f"{f.name} = {value!r}")
+    return "\n".join(lines) + "\n"
