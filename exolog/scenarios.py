@@ -59,10 +59,13 @@ class Scenario:
 
 
 # True plant of the simulated hardware: the paper's arm, muscles a little off their
-# nominal gain (wear), a 30 ms valve lag and a little Coulomb friction.
+# nominal gain (wear), a 30 ms valve lag, more joint friction than the paper's, and
+# theta0 below the 20° rest so that M1 works over the whole range (an arm resting
+# exactly at theta0 would switch its muscle on and off).
 HARDWARE_TRUTH = ModelParams(
     muscle1_gain_N_per_bar=470.0, muscle2_gain_N_per_bar=520.0,
     pressure_time_constant_s=0.03, viscous_friction_Nms=0.05, coulomb_friction_Nm=0.0,
+    theta0_rad=math.radians(15.0),
 )
 
 

@@ -36,12 +36,16 @@ P_ATM_BAR = 1.01325
 
 @njit
 def _deriv(pv: np.ndarray, th: float, om: float, p1: float, p2: float, pc1: float,
-           pc2: float, tau3: float, lag: bool, out: np.ndarray) -> None:
-    """Continuous dynamics ``d/dt [theta, omega, p1, p2]`` (eq. 3 with the valve lag)."""
+           pc2: float, tau3: float, lag: bool, th_gate: float, out: np.ndarray) -> None:
+    """Continuous dynamics ``d/dt [theta, omega, p1, p2]`` (eq. 3 with the valve lag).
+
+    The muscle gates switch on ``th_gate`` where it is a number, else on ``th``.
+    """
     J = pv[1]
     s = math.sin(th)
-    g1 = 1.0 if th - pv[7] >= 0.0 else 0.0
-    g2 = 1.0 if pv[7] - th >= 0.0 else 0.0
+    tg = th if math.isnan(th_gate) else th_gate
+    g1 = 1.0 if tg - pv[7] >= 0.0 else 0.0
+    g2 = 1.0 if pv[7] - tg >= 0.0 else 0.0
     F1 = pv[8] * p1
     F2 = pv[9] * p2
     torque = (F1 * g1 * pv[5] - F2 * g2 * pv[6]) * s + tau3 + pv[4] * s - pv[2] * om
@@ -58,13 +62,16 @@ def _deriv(pv: np.ndarray, th: float, om: float, p1: float, p2: float, pc1: floa
 
 @njit
 def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
-             substeps: int, pressure_given: bool, acc: np.ndarray) -> None:
+             substeps: int, pressure_given: bool, th_gate: float, acc: np.ndarray) -> None:
     """Advance ``x = [theta, omega, p1, p2]`` over one tick, in place.
 
     ``pc1, pc2`` are the pressure commands (or, with ``pressure_given``, the
     pressures themselves); ``tau3`` the applied motor torque. ``acc`` accumulates,
     per tick, the motor's mechanical work (J) and the positive increments of each
     muscle's absolute pressure (bar), for the energy truth of a simulation.
+    ``th_gate`` (NaN: none) is an angle to switch the muscle gates on instead of the
+    state's: a replay of a log switches them on the measured angle, because near
+    ``theta0`` a simulated angle a hair off the measured one would flip a muscle.
     """
     ts = pv[0]
     tau_p = pv[12]
@@ -95,8 +102,9 @@ def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
             sgn = 1.0
         elif om < 0.0:
             sgn = -1.0
-        g1 = 1.0 if th - pv[7] >= 0.0 else 0.0
-        g2 = 1.0 if pv[7] - th >= 0.0 else 0.0
+        tgate = th if math.isnan(th_gate) else th_gate
+        g1 = 1.0 if tgate - pv[7] >= 0.0 else 0.0
+        g2 = 1.0 if pv[7] - tgate >= 0.0 else 0.0
         torque = (pv[8] * x[2] * g1 * pv[5] - pv[9] * x[3] * g2 * pv[6]) * s + tau3 \
             + pv[4] * s - pv[2] * om - pv[3] * sgn
         acc[0] += tau3 * om * ts
@@ -120,13 +128,13 @@ def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
     k4 = np.empty(4)
     for _ in range(substeps):
         th, om, p1, p2 = x[0], x[1], x[2], x[3]
-        _deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, k1)
+        _deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate, k1)
         _deriv(pv, th + 0.5 * h * k1[0], om + 0.5 * h * k1[1], p1 + 0.5 * h * k1[2],
-               p2 + 0.5 * h * k1[3], pc1, pc2, tau3, lag, k2)
+               p2 + 0.5 * h * k1[3], pc1, pc2, tau3, lag, th_gate, k2)
         _deriv(pv, th + 0.5 * h * k2[0], om + 0.5 * h * k2[1], p1 + 0.5 * h * k2[2],
-               p2 + 0.5 * h * k2[3], pc1, pc2, tau3, lag, k3)
+               p2 + 0.5 * h * k2[3], pc1, pc2, tau3, lag, th_gate, k3)
         _deriv(pv, th + h * k3[0], om + h * k3[1], p1 + h * k3[2], p2 + h * k3[3],
-               pc1, pc2, tau3, lag, k4)
+               pc1, pc2, tau3, lag, th_gate, k4)
         dth = h * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]) / 6.0
         x[0] = th + dth
         x[1] = om + h * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]) / 6.0
@@ -178,7 +186,7 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
         elif k > 0:
             _advance(cpv, xp, min(max(u[0] / knom, 0.0), psup),
                      min(max(u[1] / knom, 0.0), psup), km * min(max(u[2], -tmax), tmax),
-                     0, False, acc)
+                     0, False, math.nan, acc)
             resid = thm - xp[0]
             th_hat = xp[0] + obs_alpha * resid
             om_hat = xp[1] + obs_beta * resid / ts
@@ -209,7 +217,7 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
         acc[0] = 0.0
         acc[1] = 0.0
         acc[2] = 0.0
-        _advance(pv, x, pc1, pc2, tau3, substeps, False, acc)
+        _advance(pv, x, pc1, pc2, tau3, substeps, False, math.nan, acc)
         acc_out[k, 0] = acc[0]
         acc_out[k, 1] = acc[1]
         acc_out[k, 2] = acc[2]
@@ -217,16 +225,21 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
 
 @njit
 def _open_loop_kernel(pv: np.ndarray, inputs: np.ndarray, pressure_given: bool,
-                      x0: np.ndarray, substeps: int, theta_out: np.ndarray,
+                      x_start: np.ndarray, every: int, substeps: int, gate_theta: np.ndarray,
+                      theta_out: np.ndarray,
                       omega_out: np.ndarray, p_out: np.ndarray, acc_out: np.ndarray) -> None:
+    # Restart from x_start[k] every ``every`` ticks (multiple shooting); 0: never.
     n = inputs.shape[0]
-    x = x0.copy()
+    x = x_start[0].copy()
     acc = np.zeros(3)
     knom = pv[10]
     psup = pv[11]
     km = pv[13]
     tmax = pv[14]
     for k in range(n):
+        if every > 0 and k % every == 0:
+            for i in range(4):
+                x[i] = x_start[k, i]
         theta_out[k] = x[0]
         omega_out[k] = x[1]
         p_out[k, 0] = x[2]
@@ -241,7 +254,7 @@ def _open_loop_kernel(pv: np.ndarray, inputs: np.ndarray, pressure_given: bool,
         acc[0] = 0.0
         acc[1] = 0.0
         acc[2] = 0.0
-        _advance(pv, x, pc1, pc2, tau3, substeps, pressure_given, acc)
+        _advance(pv, x, pc1, pc2, tau3, substeps, pressure_given, gate_theta[k], acc)
         acc_out[k, 0] = acc[0]
         acc_out[k, 1] = acc[1]
         acc_out[k, 2] = acc[2]
@@ -383,21 +396,46 @@ def open_loop(
     substeps: int = 0,
     p0_bar: tuple[float, float] = (0.0, 0.0),
 ) -> Trajectory:
-    """Drive the plant with recorded inputs, one row a tick.
+    """Drive the plant with recorded inputs, one row a tick, from ``x0`` to the end.
 
     ``inputs`` is ``[u1_N, u2_N, u3_Nm]`` (commands, through the valves and the
     lag) or, with ``pressure_given``, ``[p1_bar, p2_bar, u3_Nm]`` (measured
     pressures, held over the tick).
     """
+    start = np.zeros((len(inputs), 4))
+    start[0] = [x0[0], x0[1], p0_bar[0], p0_bar[1]]
+    return open_loop_segments(p, inputs, pressure_given, start, 0, substeps)
+
+
+def open_loop_segments(
+    p: ModelParams,
+    inputs: np.ndarray,
+    pressure_given: bool,
+    x_start: np.ndarray,
+    every: int,
+    substeps: int = 0,
+    gate_theta_rad: np.ndarray | None = None,
+) -> Trajectory:
+    """Open loop restarted from ``x_start[k] = [theta, omega, p1, p2]`` every ``every`` ticks.
+
+    This is the multiple-shooting view of a log: each segment predicts ``every``
+    ticks ahead from a measured state. ``every = 0`` runs from ``x_start[0]`` to
+    the end. ``gate_theta_rad`` (default: the simulated angle) is the angle the
+    muscle gates switch on, tick by tick; NaN entries fall back to the state.
+    """
     inp = np.ascontiguousarray(inputs, dtype=np.float64)
     n = inp.shape[0]
-    xs = np.array([x0[0], x0[1], p0_bar[0], p0_bar[1]], dtype=np.float64)
+    xs = np.ascontiguousarray(x_start, dtype=np.float64)
+    if xs.shape != (n, 4):
+        raise UsageError(f"x_start must have shape ({n}, 4), got {xs.shape}")
     th = np.empty(n)
     om = np.empty(n)
     p_out = np.empty((n, 2))
     acc = np.empty((n, 3))
-    _open_loop_kernel(p.as_vector(), inp, bool(pressure_given), xs, int(substeps), th, om,
-                      p_out, acc)
+    gates = np.full(n, np.nan) if gate_theta_rad is None else \
+        np.ascontiguousarray(gate_theta_rad, dtype=np.float64)
+    _open_loop_kernel(p.as_vector(), inp, bool(pressure_given), xs, int(every), int(substeps),
+                      gates, th, om, p_out, acc)
     u = inp if not pressure_given else np.column_stack(
         [inp[:, 0] * p.muscle_nominal_gain_N_per_bar, inp[:, 1] * p.muscle_nominal_gain_N_per_bar,
          inp[:, 2]])

@@ -1,0 +1,278 @@
+"""Re-simulate a recorded session through the paper's discrete model.
+
+Open loop
+    The recorded inputs drive the model: the measured muscle pressures (``F = k p``)
+    and the recorded motor command, or the recorded commands through the valves
+    when the log has no pressures. A model driven open loop leaves the data within
+    seconds even at the true parameters (SPEC §5), so the open-loop run restarts
+    from the measured state every ``segment_s`` (0.5 s by default) and scores how
+    well the model predicts over that horizon. The muscle gates switch on the
+    measured angle (SPEC §5: switched on the simulated one, an arm resting near
+    ``theta0`` flips a muscle on and off that the device really used).
+Closed loop
+    The recorded reference drives the chosen controller and the model, from the
+    first measured state to the end of the session, as if the device had run that
+    controller.
+
+Scores (SPEC §5): fit % ``100 (1 - ||y - y_sim|| / ||y - mean(y)||)``, RMSE and the
+largest error of the angle, over the samples where the angle was measured; and the
+paper's control effort ``ts Σ u' R u`` (``R = I``) of the recorded and simulated
+commands. A gap in an input is held at its last value, as an actuator holds its
+last command, and the ticks it covers are left out of the scores.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .control import CONTROLLERS, controller_params
+from .errors import LogContentError, UsageError
+from .ingest import SessionLog
+from .model import ModelParams, load_params
+from .simulate import Trajectory, closed_loop, open_loop_segments
+
+RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
+
+
+@dataclass
+class AngleScore:
+    """How well a simulated angle follows the measured one."""
+
+    samples: int
+    angle_fit_percent: float
+    angle_rmse_deg: float
+    angle_max_error_deg: float
+
+
+@dataclass
+class RunResult:
+    """One re-simulation: its score, its inputs and its trajectory."""
+
+    kind: str
+    source: str
+    score: AngleScore
+    control_effort: float | None
+    trajectory: Trajectory = field(repr=False)
+    segment_s: float | None = None
+
+
+@dataclass
+class ResimResult:
+    """Everything ``exolog resim`` reports."""
+
+    log: str
+    duration_s: float
+    controller: str
+    params: ModelParams
+    open_loop: RunResult | None
+    closed_loop: RunResult | None
+    control_effort_recorded: float | None
+    ruled_out: dict[str, str]
+    warnings: list[str]
+
+    def to_dict(self) -> dict:
+        def run(r: RunResult | None) -> dict | None:
+            if r is None:
+                return None
+            d = {"source": r.source, **asdict(r.score), "control_effort": r.control_effort}
+            if r.segment_s is not None:
+                d["segment_s"] = r.segment_s
+            return d
+
+        return {
+            "log": self.log,
+            "duration_s": self.duration_s,
+            "controller": self.controller,
+            "open_loop": run(self.open_loop),
+            "closed_loop": run(self.closed_loop),
+            "control_effort": {
+                "R": [1.0, 1.0, 1.0],
+                "recorded": self.control_effort_recorded,
+                "simulated": self.closed_loop.control_effort if self.closed_loop else None,
+            },
+            "inertia_kgm2": self.params.J_kgm2,
+            "ruled_out": self.ruled_out,
+            "warnings": self.warnings,
+        }
+
+
+def angle_score(measured: np.ndarray, simulated: np.ndarray, mask: np.ndarray) -> AngleScore:
+    """Fit %, RMSE and largest error of the angle over ``mask`` (SPEC §5)."""
+    y = measured[mask]
+    e = y - simulated[mask]
+    if len(y) == 0 or not np.all(np.isfinite(e)):
+        nan = float("nan")
+        return AngleScore(int(len(y)), nan, nan, nan)
+    spread = np.linalg.norm(y - y.mean())
+    fit = 100.0 * (1.0 - np.linalg.norm(e) / spread) if spread > 0 else float("nan")
+    return AngleScore(int(len(y)), float(fit), float(np.degrees(np.sqrt(np.mean(e**2)))),
+                      float(np.degrees(np.max(np.abs(e)))))
+
+
+def control_effort(u: np.ndarray, ts: float, mask: np.ndarray | None = None) -> float:
+    """The paper's measure ``ts Σ u' R u`` with ``R = I`` (Fig. 5)."""
+    uu = u if mask is None else u[mask]
+    return float(ts * np.sum(uu**2))
+
+
+def _held(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` with each NaN replaced by the last finite value before it, and where.
+
+    Before the first finite value, the first finite value is used.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x, bad
+    if bad.all():
+        return np.zeros_like(x), bad
+    idx = np.where(~bad, np.arange(len(x)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    first = int(np.argmax(~bad))
+    idx[:first] = first
+    return x[idx], bad
+
+
+def session_params(log: SessionLog, params_file: str | Path | None) -> ModelParams:
+    """Model parameters for a log: defaults, then the session's facts, then the file."""
+    base = ModelParams(sample_time_s=log.sample_time_s)
+    if log.info is not None:
+        base = log.info.model_params(base)
+    return load_params(params_file, base) if params_file else base
+
+
+def _velocity(log: SessionLog) -> np.ndarray:
+    """Measured speed if logged, else the central difference of the angle."""
+    if log.has("velocity_rad_s") and np.isfinite(log.signals["velocity_rad_s"]).any():
+        return log.signals["velocity_rad_s"]
+    return np.gradient(log.signals["angle_rad"], log.sample_time_s)
+
+
+def resimulate(log: SessionLog, controller: str = "recorded",
+               params_file: str | Path | None = None, segment_s: float = 0.5) -> ResimResult:
+    """Re-simulate ``log`` open loop and closed loop (see the module docstring)."""
+    if controller not in RESIM_CONTROLLERS:
+        raise UsageError(f"unknown controller '{controller}'; choose one of: "
+                         f"{', '.join(RESIM_CONTROLLERS)}")
+    if not segment_s > 0:
+        raise UsageError(f"--segment must be positive, got {segment_s}")
+    log.require("angle_rad", analysis="re-simulation")
+    p = session_params(log, params_file)
+    ts = p.sample_time_s
+    theta = log.signals["angle_rad"]
+    theta_ok = np.isfinite(theta)
+    if theta_ok.sum() < 3:
+        raise LogContentError("fewer than 3 valid /exo/joint samples: nothing to re-simulate",
+                              log.path)
+    warnings: list[str] = []
+    ruled_out: dict[str, str] = {}
+    omega = _velocity(log)
+    has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
+    has_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
+
+    effort_rec = None
+    if has_cmd:
+        u_rec = np.column_stack([log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm")])
+        ok = np.all(np.isfinite(u_rec), axis=1)
+        effort_rec = control_effort(u_rec, ts, ok)
+
+    # -- open loop ------------------------------------------------------------------
+    ol = None
+    if not has_cmd:
+        ruled_out["open-loop resim"] = "the log has no /exo/command (the motor's torque is unknown)"
+    else:
+        u3, u3_gap = _held(log.signals["u3_Nm"])
+        if has_p:
+            p1, g1 = _held(log.signals["p1_bar"])
+            p2, g2 = _held(log.signals["p2_bar"])
+            inputs = np.column_stack([p1, p2, u3])
+            source, filled = "pressures", g1 | g2 | u3_gap
+        else:
+            u1, g1 = _held(log.signals["u1_N"])
+            u2, g2 = _held(log.signals["u2_N"])
+            inputs = np.column_stack([u1, u2, u3])
+            source, filled = "commands", g1 | g2 | u3_gap
+            warnings.append(f"{log.path}: no /exo/muscles; open loop driven by the commands "
+                            "through the valve model")
+        th_start, _ = _held(theta)
+        om_start, _ = _held(omega)
+        p_start = inputs[:, :2] if has_p else np.zeros((len(theta), 2))
+        every = max(1, int(round(segment_s / ts)))
+        tr = open_loop_segments(p, inputs, source == "pressures",
+                                np.column_stack([th_start, om_start, p_start]), every,
+                                gate_theta_rad=theta)
+        ol = RunResult("open loop", source, angle_score(theta, tr.theta_rad, theta_ok & ~filled),
+                       None, tr, segment_s=every * ts)
+        if filled.any():
+            warnings.append(f"{log.path}: {int(filled.sum())} ticks with a missing input were "
+                            "held at the last value and left out of the open-loop score")
+
+    # -- closed loop ----------------------------------------------------------------
+    cl = None
+    name = controller
+    settings: dict = {}
+    if controller == "recorded":
+        name = log.info.controller if log.info is not None else ""
+        if log.info is None:
+            ruled_out["closed-loop resim"] = "the log has no /exo/session naming its controller"
+        elif name not in CONTROLLERS:
+            ruled_out["closed-loop resim"] = (
+                f"the session's controller '{name}' is not one exolog knows; pass "
+                f"--controller {'|'.join(CONTROLLERS)}")
+        else:
+            settings = dict(log.info.controller_params)
+    elif log.info is not None and log.info.controller == controller:
+        settings = dict(log.info.controller_params)
+    if not all(log.has(s) for s in ("ref_angle_rad", "ref_velocity_rad_s")):
+        ruled_out["closed-loop resim"] = "the log has no /exo/reference"
+    if "closed-loop resim" not in ruled_out:
+        try:
+            controller_params(name, settings)
+        except UsageError as exc:
+            raise UsageError(f"{log.path}: /exo/session controller_params: {exc}") from None
+        ref_th, gr = _held(log.signals["ref_angle_rad"])
+        ref_om, go = _held(log.signals["ref_velocity_rad_s"])
+        i0 = int(np.argmax(theta_ok))
+        x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
+        tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
+        n0 = len(theta) - i0
+        keep = theta_ok[i0:] & ~(gr | go)[i0:]
+        cl = RunResult("closed loop", f"reference → {name}",
+                       angle_score(theta[i0:], tr.theta_rad, keep),
+                       control_effort(tr.u, ts), tr)
+        if (gr | go).any():
+            warnings.append(f"{log.path}: {int((gr | go).sum())} ticks without a reference were "
+                            "held at the last value and left out of the closed-loop score")
+        assert n0 == len(tr.theta_rad)
+    return ResimResult(
+        log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
+        params=p, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,
+        ruled_out=ruled_out, warnings=warnings,
+    )
+
+
+def format_resim(r: ResimResult) -> str:
+    """The table ``exolog resim`` prints."""
+    lines = [f"{r.log}: {r.duration_s:.1f} s, J = {r.params.J_kgm2:.4f} kg·m², "
+             f"ts = {r.params.sample_time_s * 1e3:g} ms"]
+    head = f"{'run':<12} {'driven by':<28} {'fit %':>8} {'RMSE °':>8} {'max °':>8} {'effort':>12}"
+    lines += [head, "-" * len(head)]
+    for run in (r.open_loop, r.closed_loop):
+        if run is None:
+            continue
+        label = run.source + (f" ({run.segment_s:g} s segments)" if run.segment_s else "")
+        eff = "" if run.control_effort is None else f"{run.control_effort:12.4g}"
+        s = run.score
+        lines.append(f"{run.kind:<12} {label:<28} {s.angle_fit_percent:8.2f} "
+                     f"{s.angle_rmse_deg:8.3f} {s.angle_max_error_deg:8.3f} {eff:>12}")
+    if r.control_effort_recorded is not None:
+        lines.append(f"{'recorded':<12} {'the logged commands':<28} {'':>8} {'':>8} {'':>8} "
+                     f"{r.control_effort_recorded:12.4g}")
+    lines.append("effort: the paper's ts·Σ u'Ru with R = I (N², N²·m² summed, Fig. 5)")
+    for analysis, why in r.ruled_out.items():
+        lines.append(f"not done: {analysis}: {why}")
+    return "\n".join(lines)

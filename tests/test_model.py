@@ -1,0 +1,85 @@
+"""The model of SPEC §2 against closed forms and the continuous equations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from exolog.errors import ConfigError
+from exolog.model import (
+    ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, load_params,
+    params_to_toml, step_discrete,
+)
+
+
+def test_inertia_counts_the_load_as_a_point_mass():
+    p = ModelParams()
+    assert p.J_kgm2 == pytest.approx(0.0469 + 0.2 * 0.18**2 + 5.0 * 0.35**2)
+    assert p.replace(inertia_kgm2=0.5).J_kgm2 == 0.5
+
+
+@pytest.mark.parametrize("sign, theta, expected_sign", [(-1, 1.0, -1), (1, 1.0, 1), (-1, -0.5, 1)])
+def test_gravity_convention(sign, theta, expected_sign):
+    p = ModelParams(gravity_sign=sign)
+    tg = gravity_torque_Nm(theta, p)
+    assert np.sign(tg) == expected_sign
+    assert abs(tg) == pytest.approx((5.0 * 0.35 + 0.2 * 0.18) * p.gravity_m_s2 * abs(math.sin(theta)))
+
+
+def test_gate_switches_the_muscles_at_theta0():
+    assert gate(0.0) == 1.0 and gate(-1e-12) == 0.0 and gate(0.3) == 1.0
+
+
+@pytest.mark.parametrize("theta_deg", [10.0, 20.0, 45.0, 80.0])
+def test_discrete_step_is_euler_of_the_continuous_model(theta_deg):
+    # eq. (9): x(k+1) = x + ts * dx/dt, with the gate applied to the forces (eq. 13).
+    p = ModelParams(theta0_rad=math.radians(30.0), coulomb_friction_Nm=0.2)
+    x = np.array([math.radians(theta_deg), 0.7])
+    u = np.array([300.0, 200.0, 4.0])
+    acc = angular_acceleration(x[0], x[1], u[0], u[1], p.motor_gain * u[2], p)
+    expected = x + p.sample_time_s * np.array([x[1], acc])
+    np.testing.assert_allclose(step_discrete(x, u, p), expected, rtol=1e-12)
+
+
+def test_f1_has_the_factor_ts_and_a_zero_first_row():
+    p = ModelParams()
+    F = f1(np.array([1.0, 0.0]), p)
+    assert np.all(F[0] == 0.0)
+    assert F[1, 2] == pytest.approx(p.sample_time_s / p.J_kgm2)
+    assert F[1, 0] == pytest.approx(p.sample_time_s * p.muscle1_arm_m * math.sin(1.0) / p.J_kgm2)
+
+
+def test_f0_and_f1_broadcast_over_a_batch():
+    p = ModelParams()
+    X = np.array([[0.3, 1.0, 1.5], [0.0, -0.2, 0.4]])
+    assert f0(X, p).shape == (2, 3) and f1(X, p).shape == (2, 3, 3)
+    U = np.ones((3, 3))
+    batch = step_discrete(X, U, p)
+    for i in range(3):
+        np.testing.assert_allclose(batch[:, i], step_discrete(X[:, i], U[:, i], p))
+
+
+def test_params_file_round_trip(tmp_path):
+    p = ModelParams(load_kg=2.5, inertia_kgm2=0.31, gravity_sign=1)
+    path = tmp_path / "p.toml"
+    path.write_text(params_to_toml(p, header="test"))
+    assert load_params(path) == p
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[model]\nmass = 3\n", "unknown key 'mass'"),
+    ("[model]\nload_kg = 'five'\n", "load_kg must be a number"),
+    ("[model]\nload_kg = -1\n", "load_kg"),
+    ("[modle]\nload_kg = 1\n", "unknown table [modle]"),
+    ("load_kg = 1\n", "unknown table [load_kg]"),
+    ("[model\n", "not valid TOML"),
+    ("", "missing table [model]"),
+])
+def test_params_file_errors_name_the_file_and_key(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_params(path)
+    assert needle in str(exc.value) and str(path) in str(exc.value)
