@@ -220,6 +220,10 @@ def write_log(
                 seq[i] += 1
                 w.add_message(chan[i], t, rows[i][int(index[o])], t, sequence=seq[i])
             w.finish()
+        # mkstemp makes the file private; a log is an ordinary file (umask applies).
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         try:
