@@ -162,11 +162,22 @@ class Stream:
 
 
 def _encode_rows(fields: Mapping[str, np.ndarray], n: int) -> list[bytes]:
-    """JSON bytes of ``n`` messages; NaN becomes ``null`` (JSON has no NaN)."""
+    """JSON bytes of ``n`` messages of float fields; NaN becomes ``null``.
+
+    Built from ``repr`` (the shortest string that reads back to the same float)
+    rather than one ``orjson.dumps`` a row, whose result keeps a 4 KiB buffer per
+    message and made an hour's log take gigabytes while it was written.
+    """
     names = list(fields)
-    cols = [np.asarray(fields[k], dtype=np.float64).tolist() for k in names]
-    dumps = orjson.dumps
-    return [dumps(dict(zip(names, row))) for row in zip(*cols)] if n else []
+    template = "{" + ",".join(f'"{k}":%s' for k in names) + "}"
+    cols = []
+    for k in names:
+        col = np.asarray(fields[k], dtype=np.float64)
+        text = [repr(x) for x in col.tolist()]
+        for i in np.flatnonzero(~np.isfinite(col)).tolist():
+            text[i] = "null"
+        cols.append(text)
+    return [(template % row).encode() for row in zip(*cols)] if n else []
 
 
 def write_log(
