@@ -190,8 +190,12 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
     mass = air_mass_kg(tr.pressure_rise_bar, d)
     used = np.cumsum(mass.sum(axis=1))
     tank_V = d.tank_count * d.tank_volume_L * 1e-3
-    p_tank = d.tank_start_pressure_bar - used * d.r_air_J_per_kgK * d.air_temperature_K \
-        / tank_V / 1e5
+    drop_bar = used * d.r_air_J_per_kgK * d.air_temperature_K / tank_V / 1e5
+    # The operator swaps in full tanks when the supply nears the regulator's setting
+    # (supply + 0.5 bar), so a long session never runs the tanks below it.
+    usable_bar = d.tank_start_pressure_bar - (p.supply_pressure_bar + 0.5)
+    p_tank = d.tank_start_pressure_bar - np.mod(drop_bar, usable_bar)
+    swaps = int(drop_bar[-1] // usable_bar) if n else 0
     idx = np.arange(every - 1, n, every)
     i_avg = np.add.reduceat(i_motor, idx - (every - 1)) / every if len(idx) else np.zeros(0)
     stream = Stream("/exo/power", log_ns[idx], {
@@ -207,6 +211,7 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
         "valves_electrical_J": float((p_valves * ts).sum()),
         "electronics_electrical_J": float(d.board_power_W * n * ts),
         "battery_charge_Ah": float(charge[-1] / 3600.0) if n else 0.0,
+        "tank_swaps": swaps,
     }
     return stream, truth
 
