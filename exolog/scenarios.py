@@ -94,7 +94,8 @@ def _excitation_reference(p: ModelParams, rng: np.random.Generator,
         steps.append(hold(rng.uniform(0.05, 0.4)))
         t += dur + steps[-1].duration_s
     th, om, _ = profile(math.radians(50), steps, p.sample_time_s)
-    return th, om
+    n = int(round(total / p.sample_time_s)) + 1
+    return th[:n], om[:n]
 
 
 def _muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
