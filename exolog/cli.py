@@ -159,3 +159,160 @@ def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
     else:
         click.echo(f"wrote {output}: scenario {scenario}, seed {seed}, "
                    f"{sim.truth['duration_s']:.1f} s, controller {sim.truth['controller']}")
+
+
+def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in values:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise click.BadParameter(f"'{item}' is not NAME=VALUE", param_hint="--fixed")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise click.BadParameter(f"'{value}' in '{item}' is not a number",
+                                     param_hint="--fixed") from None
+    return out
+
+
+@main.command()
+@click.argument("logs", nargs=-1, required=True,
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--free", "free", default=None,
+              help="Comma-separated parameters to estimate (default: all the data allow).")
+@click.option("--fixed", "fixed", multiple=True, metavar="NAME=VALUE",
+              help="Hold a parameter at a value (repeatable).")
+@click.option("--method", type=click.Choice(["idim", "didim", "both"]), default="both",
+              show_default=True)
+@click.option("--validate", "validate", type=float, default=0.3, show_default=True,
+              help="Fraction at the end of each log held out for validation.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameters file with the known values to start from.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the identified parameters as a parameters file (TOML).")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@_handle_errors
+def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], method: str,
+             validate: float, params_file: Path | None, output: Path | None,
+             as_json: bool) -> None:
+    """Identify inertia, friction and muscle gains from one or more LOGS."""
+    from .identify import format_identification, identify_logs, write_params
+    from .ingest import read_log
+
+    sessions = [read_log(p, progress=_progress()) for p in logs]
+    for s in sessions:
+        _warn(s.warnings)
+    free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
+    result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
+                           method=method, validate=validate, params_file=params_file,
+                           progress=_progress())
+    _warn(result.warnings)
+    if output is not None:
+        write_params(result, output)
+    if as_json:
+        _emit_json(result.to_dict())
+    else:
+        click.echo(format_identification(result))
+
+
+DEVICE_OPT = click.option("--device", "device_file",
+                          type=click.Path(dir_okay=False, path_type=Path),
+                          help="Device file (TOML); `exolog device` prints the defaults.")
+PARAMS_OPT = click.option("--params", "params_file",
+                          type=click.Path(dir_okay=False, path_type=Path),
+                          help="Parameters file (TOML), for example from `exolog identify -o`.")
+
+
+@main.command()
+@_handle_errors
+def device() -> None:
+    """Print the default device file (TOML), a file to start from."""
+    from .device import default_device_toml
+
+    click.echo(default_device_toml(), nl=False)
+
+
+@main.command()
+@LOG_ARG
+@DEVICE_OPT
+@PARAMS_OPT
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@_handle_errors
+def energy(log: Path, device_file: Path | None, params_file: Path | None,
+           as_json: bool) -> None:
+    """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
+    from .energy import format_energy, session_energy
+    from .ingest import read_log
+
+    session = read_log(log, progress=_progress())
+    _warn(session.warnings)
+    report = session_energy(session, device_file=device_file, params_file=params_file)
+    _warn(report.warnings)
+    if as_json:
+        _emit_json(report.to_dict())
+    else:
+        click.echo(format_energy(report))
+
+
+@main.command()
+@LOG_ARG
+@DEVICE_OPT
+@click.option("--battery-Ah", "battery_Ah", type=float, help="Battery capacity, A·h.")
+@click.option("--tank-L", "tank_L", type=float, help="Volume of one tank, L.")
+@click.option("--tanks", "tanks", type=int, help="Number of tanks.")
+@click.option("--tank-bar", "tank_bar", type=float, help="Tank gauge pressure at start, bar.")
+@click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
+              help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@_handle_errors
+def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
+             tank_L: float | None, tanks: int | None, tank_bar: float | None,
+             min_supply_bar: str, as_json: bool) -> None:
+    """How long the battery and the air last at LOG's measured consumption."""
+    from .autonomy import format_autonomy, session_autonomy
+    from .ingest import read_log
+
+    if min_supply_bar != "auto":
+        try:
+            min_supply: float | None = float(min_supply_bar)
+        except ValueError:
+            raise click.BadParameter("a number of bar or 'auto'",
+                                     param_hint="--min-supply-bar") from None
+    else:
+        min_supply = None
+    session = read_log(log, progress=_progress())
+    _warn(session.warnings)
+    report = session_autonomy(session, device_file=device_file, battery_Ah=battery_Ah,
+                              tank_L=tank_L, tanks=tanks, tank_bar=tank_bar,
+                              min_supply_bar=min_supply)
+    _warn(report.warnings)
+    if as_json:
+        _emit_json(report.to_dict())
+    else:
+        click.echo(format_autonomy(report))
+
+
+@main.command()
+@click.argument("task", type=click.Path(dir_okay=False, path_type=Path))
+@PARAMS_OPT
+@DEVICE_OPT
+@click.option("--controller", default="suboptimal", show_default=True,
+              type=click.Choice(["suboptimal-paper", "suboptimal", "pdg", "all"]))
+@click.option("--samples", type=int, default=200, show_default=True,
+              help="Parameter samples for the interval (with identified uncertainties).")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@_handle_errors
+def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
+         samples: int, as_json: bool) -> None:
+    """Simulate a planned TASK (TOML) and project the operating time."""
+    from .plan import format_plan, run_plan
+
+    if samples < 1:
+        raise click.BadParameter("must be at least 1", param_hint="--samples")
+    report = run_plan(task, params_file=params_file, device_file=device_file,
+                      controller=controller, samples=samples, progress=_progress())
+    _warn(report.warnings)
+    if as_json:
+        _emit_json(report.to_dict())
+    else:
+        click.echo(format_plan(report))
