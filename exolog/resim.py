@@ -23,7 +23,6 @@ last command, and the ticks it covers are left out of the scores.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -239,7 +238,6 @@ def resimulate(log: SessionLog, controller: str = "recorded",
         i0 = int(np.argmax(theta_ok))
         x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
         tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
-        n0 = len(theta) - i0
         keep = theta_ok[i0:] & ~(gr | go)[i0:]
         cl = RunResult("closed loop", f"reference → {name}",
                        angle_score(theta[i0:], tr.theta_rad, keep),
@@ -247,7 +245,6 @@ def resimulate(log: SessionLog, controller: str = "recorded",
         if (gr | go).any():
             warnings.append(f"{log.path}: {int((gr | go).sum())} ticks without a reference were "
                             "held at the last value and left out of the closed-loop score")
-        assert n0 == len(tr.theta_rad)
     return ResimResult(
         log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
         params=p, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,

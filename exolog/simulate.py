@@ -30,8 +30,6 @@ from .control import CONTROLLER_ID, controller_params, controller_step, controll
 from .errors import UsageError
 from .model import ModelParams
 
-# Physical constants of the air model (SPEC §6).
-P_ATM_BAR = 1.01325
 
 
 @njit

@@ -86,7 +86,9 @@ def test_bounded_step_is_the_exact_box_qp_minimiser():
         A = np.vstack([math.sqrt(q22) * a, np.diag(np.sqrt(r))])
         b = np.concatenate([[-c / math.sqrt(q22)], np.zeros(3)])
         ref = lsq_linear(A, b, bounds=(lo, hi), tol=1e-14, method="bvls").x
-        cost = lambda v: 0.5 * q22 * (a @ v) ** 2 + c * (a @ v) + 0.5 * np.sum(r * v**2)
+        def cost(v, a=a, c=c, q22=q22, r=r):
+            return 0.5 * q22 * (a @ v) ** 2 + c * (a @ v) + 0.5 * np.sum(r * v**2)
+
         assert np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12)
         assert cost(u) <= cost(ref) + 1e-9
         np.testing.assert_allclose(u, ref, atol=1e-6)
