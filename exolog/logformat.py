@@ -21,7 +21,7 @@ import numpy as np
 import orjson
 
 from . import __version__
-from .errors import ConfigError, ExologError
+from .errors import ConfigError, ExologError, UsageError
 from .model import ModelParams
 
 FORMAT_VERSION = 1
@@ -197,9 +197,16 @@ def write_log(
     from mcap.writer import CompressionType, Writer
 
     path = Path(path)
+    streams = list(streams)
+    for s in streams:
+        if s.topic not in TOPICS or s.topic == "/exo/session":
+            raise UsageError(f"cannot write topic {s.topic!r}: log format v1 has "
+                             f"{', '.join(t for t in TOPICS if t != '/exo/session')}")
+        if set(s.fields) - set(TOPICS[s.topic].fields):
+            raise UsageError(f"{s.topic} has no field(s) "
+                             f"{', '.join(sorted(set(s.fields) - set(TOPICS[s.topic].fields)))}")
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
             "none": CompressionType.NONE}[compression]
-    streams = list(streams)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
     try:
         with os.fdopen(fd, "wb") as fh:

@@ -31,7 +31,6 @@ from .errors import UsageError
 from .model import ModelParams
 
 
-
 @njit
 def _deriv(pv: np.ndarray, th: float, om: float, p1: float, p2: float, pc1: float,
            pc2: float, tau3: float, lag: bool, th_gate: float, out: np.ndarray) -> None:
