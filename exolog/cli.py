@@ -316,3 +316,29 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         _emit_json(report.to_dict())
     else:
         click.echo(format_plan(report))
+
+
+@main.command()
+@click.argument("logs", nargs=-1, required=True,
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("report"), show_default=True, help="Directory to write into.")
+@click.option("--format", "formats", default="html,pdf,json", show_default=True,
+              help="Comma-separated: html, pdf, json.")
+@PARAMS_OPT
+@DEVICE_OPT
+@click.option("--task", "task_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="A planned task (TOML) to forecast too.")
+@_handle_errors
+def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Path | None,
+           device_file: Path | None, task_file: Path | None) -> None:
+    """The post-session report of LOGS: HTML, PDF and JSON in one directory."""
+    from .report import build_report
+
+    outcome = build_report(list(logs), out_dir,
+                           formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
+                           params_file=params_file, device_file=device_file,
+                           task_file=task_file, progress=_progress())
+    _warn(outcome.warnings)
+    for kind, path in outcome.files.items():
+        click.echo(f"wrote {path}")

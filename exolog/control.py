@@ -319,11 +319,15 @@ def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omeg
 # -- the joystick reference (eq. 1) ------------------------------------------------------
 @dataclass(frozen=True)
 class JoystickParams:
-    """Joystick to reference: ``tau_s = (theta_s - theta_s0) k_s`` (eq. 1), speed ∝ ``tau_s``."""
+    """Joystick to reference: ``tau_s = (theta_s - theta_s0) k_s`` (eq. 1), speed ∝ ``tau_s``.
 
-    stiffness_Nm_per_rad: float = 20.0
+    A push of 0.5 rad is 1.5 N·m of the user's and asks for 0.9 rad/s: the user
+    steers with a light touch while the actuators carry the load.
+    """
+
+    stiffness_Nm_per_rad: float = 3.0
     rest_angle_rad: float = 0.0
-    speed_per_torque_rad_s_per_Nm: float = 0.1
+    speed_per_torque_rad_s_per_Nm: float = 0.6
     angle_min_rad: float = math.radians(20.0)
     angle_max_rad: float = math.radians(90.0)
 
