@@ -383,7 +383,8 @@ def _across(reports: list[SessionReport]) -> tuple[dict[str, Any], list[Any]]:
     for r in reports:
         s = r.summary()
         row = {"file": s["file"], "duration_s": s["session"].get("duration_s"),
-               "load_kg": s["session"].get("load_kg")}
+               "load_kg": s["session"].get("load_kg"),
+               "angle_rmse_deg": s.get("tracking", {}).get("angle_rmse_deg")}
         ident = s.get("identification", {})
         for name, v in (ident.get("parameters") or {}).items():
             if not v.get("fixed") and v.get("identifiable", True):
@@ -397,7 +398,8 @@ def _across(reports: list[SessionReport]) -> tuple[dict[str, Any], list[Any]]:
             row["cycles"] = len(cycles)
         rows.append(row)
     figures = []
-    keys = [k for k in ("inertia_kgm2", "muscle1_gain_N_per_bar", "muscle1_air_NL")
+    keys = [k for k in ("angle_rmse_deg", "inertia_kgm2", "muscle1_gain_N_per_bar",
+                        "muscle1_air_NL")
             if sum(1 for r in rows if r.get(k) is not None) >= 2]
     if keys:
         fig, axes = _figure("Across sessions: drift from wear or a leak", rows=len(keys), height=2.2)
