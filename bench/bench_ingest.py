@@ -2,44 +2,55 @@
 
 Run by hand (not a test)::
 
-    python bench/bench_ingest.py [--minutes 60] [--baseline-minutes M] [--keep]
+    python bench/bench_ingest.py [--hours 1] [--repeat 1] [--baseline-minutes M]
+    python bench/bench_ingest.py --synthetic [--minutes 60] [--keep]
 
-Generates (if missing) ``bench/data/bench_<minutes>min.mcap`` with
-:func:`exolog.logformat.write_log` -- 100 Hz joint/muscles/command/reference with
-smooth signals plus noise and ±1 ms stamp jitter, 10 Hz power, chunked zstd -- then
-measures
+By default the log is the project's shared long log, ``bench/data/lift_<H>h.mcap`` of
+:func:`bench.make_logs.long_log` (generated if missing, never deleted): the ``lift``
+scenario of ``exolog simulate`` -- a realistic simulated lifting session, 100 Hz
+joint/muscles/command/reference, 10 Hz power, chunked zstd. ``--synthetic`` uses
+this script's own generator instead (``bench/data/bench_<minutes>min.mcap`` written
+with :func:`exolog.logformat.write_log`: smooth signals plus noise, ±1 ms stamp
+jitter; deleted afterwards unless ``--keep`` or it existed before). Measured:
 
 (a) baseline: ``mcap.reader.make_reader(f).iter_messages()`` + ``json.loads`` of
     every message (with ``--baseline-minutes M`` only the first M minutes are timed
     and the time is extrapolated by message count; the output says so);
 (b) exolog: :func:`exolog.ingest.read_log`, full ingest into aligned series, in a
-    fresh subprocess; its peak memory is that subprocess's peak resident set size,
-    ``VmHWM`` of ``/proc/self/status`` read by the subprocess at its end (includes the
-    interpreter, numpy and the mapped file pages it touched). Not
-    ``getrusage(RUSAGE_CHILDREN).ru_maxrss``: on Linux that carries over the pages of
-    this (large) parent process at fork and reported 539 MB for a 44 MB reader.
+    fresh subprocess. That subprocess first reads ``sample_logs/lift_5kg.mcap``
+    (untimed warm-up) so that numba's compile / cache load is not in the figure;
+    then it times ``--repeat`` reads of the log and the best is reported. Its peak
+    memory is ``VmHWM`` of ``/proc/self/status`` read by the subprocess at its end
+    (includes the interpreter, numpy, numba, the warm-up and the mapped file pages it
+    touched). Not ``getrusage(RUSAGE_CHILDREN).ru_maxrss``: on Linux that carries
+    over the pages of this (large) parent process at fork.
 
-The generated file is deleted afterwards unless ``--keep`` (a file that existed
-before the run is always kept).
+Figures measured on the dev box (2 vCPU VM, Python 3.11.7, mcap 1.6.0, numba 0.68.1,
+orjson 3.13.0, file in the page cache), ``lift_1h.mcap``: 1,475,185 messages
+(4 topics x 359,801 at 100 Hz, 35,980 power, 1 session), 37.4 MB zstd; one run of
+``python bench/bench_ingest.py``, before and after the compiled record scanner
+(same run, the "before" with ``exolog/ingest.py`` of commit 1bba727):
 
-Figures measured on the dev box (2 vCPU VM, Python 3.11.7, mcap 1.6.0, file in the
-page cache), 60 min log: 1,476,001 messages (4 topics x 360,000 at 100 Hz, 36,000
-power, 1 session), 83.2 MB zstd; two runs:
+    (a) mcap make_reader + json.loads : 14.74 s,   100,100 msg/s
+    (b) exolog read_log, before       :  1.35 s, 1,090,000 msg/s, peak 167 MB (VmHWM)
+    (b) exolog read_log, now          :  0.53 s, 2,762,000 msg/s, peak 293 MB (VmHWM)
+    => exolog is 10.9x faster before, 27.6x now
 
-    (a) mcap make_reader + json.loads : 16.2 / 17.2 s,  91,200 / 85,600 msg/s
-    (b) exolog read_log               :  1.50 / 1.49 s, 986,000 / 990,000 msg/s,
-                                         peak RSS 171 MB (VmHWM)
-    => exolog is 10.8x / 11.6x faster
+The peak grew by the fixed cost of numba in the process (importing it ~66 MB, loading
+the compiled kernels ~70 MB, both before any data); what the read itself adds is
+~140 MB in both.
 
-Where (b)'s time goes (in-process, per hour of log): scanning records 0.36 s,
-orjson 0.33 s, building field arrays 0.2 s, zstd 0.16 s, alignment and quality
-0.14 s.
+Where (b)'s time goes now (in-process, per hour of log): checking message layout and
+stripping keys (compiled) 0.10 s, orjson of the values 0.08 s, zstd 0.08 s, list →
+float arrays 0.07 s, CRC 0.03 s, scanning and grouping records 0.02 s, alignment and
+quality 0.15 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -49,9 +60,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT.parent))
+sys.path.insert(0, str(ROOT))
 
 from exolog.logformat import SessionInfo, Stream, write_log  # noqa: E402
 
+WARMUP_LOG = ROOT.parent / "sample_logs" / "lift_5kg.mcap"
 START_NS = 1_717_243_200_000_000_000  # 2024-06-01T12:00:00Z
 
 
@@ -93,14 +106,19 @@ def generate(path: Path, minutes: float, seed: int = 1) -> None:
 
 
 def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
-    """mcap default reader + json.loads; returns (seconds, messages decoded)."""
+    """mcap default reader + json.loads; returns (seconds, messages decoded).
+
+    With ``minutes``, stops at the first message more than ``minutes`` after the first.
+    """
     from mcap.reader import make_reader
 
-    stop = None if minutes is None else START_NS + int(minutes * 60e9)
+    stop = None
     n = 0
     t_start = time.perf_counter()
     with open(path, "rb") as f:
         for _schema, _channel, message in make_reader(f).iter_messages():
+            if stop is None and minutes is not None:
+                stop = message.log_time + int(minutes * 60e9)
             if stop is not None and message.log_time > stop:
                 break
             json.loads(message.data)
@@ -109,43 +127,67 @@ def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
 
 
 _CHILD = """
-import json, sys, time
+import json, resource, sys, time
 from exolog.ingest import read_log
-t = time.perf_counter()
-log = read_log(sys.argv[1])
-dt = time.perf_counter() - t
+read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
+times, log = [], None
+for _ in range(int(sys.argv[3])):
+    log = None  # not two results alive at once: peak memory is one read's
+    t = time.perf_counter()
+    log = read_log(sys.argv[1])
+    times.append(time.perf_counter() - t)
 try:  # peak RSS of this process image (ru_maxrss would include the parent's pages)
     with open("/proc/self/status") as fh:
         peak_kb = int(next(l for l in fh if l.startswith("VmHWM")).split()[1])
 except OSError:
-        peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"seconds": dt, "messages": sum(q.count for q in log.topics.values()),
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"seconds": min(times), "all_seconds": times,
+                  "messages": sum(q.count for q in log.topics.values()),
                   "samples": len(log.t_s), "warnings": log.warnings, "peak_kb": peak_kb}))
 """
 
 
+def measure_exolog(path: Path, repeat: int = 1) -> dict:
+    """Run (b) in a fresh subprocess (see the module docstring); its JSON result."""
+    proc = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(WARMUP_LOG),
+                           str(repeat)], check=True, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT.parent)})
+    return json.loads(proc.stdout)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--hours", type=float, default=1.0,
+                    help="length of the shared lift log (bench/make_logs.py)")
+    ap.add_argument("--synthetic", action="store_true",
+                    help="use this script's synthetic generator instead of the lift log")
+    ap.add_argument("--minutes", type=float, default=60.0,
+                    help="length of the synthetic log (with --synthetic)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="timed exolog reads after the warm-up; the best is reported")
     ap.add_argument("--baseline-minutes", type=float, default=None,
                     help="time the baseline on this prefix only and extrapolate")
-    ap.add_argument("--keep", action="store_true", help="keep the generated log")
+    ap.add_argument("--keep", action="store_true", help="keep the generated synthetic log")
     args = ap.parse_args()
 
-    path = ROOT / "data" / f"bench_{args.minutes:g}min.mcap"
-    existed = path.exists()
-    if not existed:
-        t = time.perf_counter()
-        generate(path, args.minutes)
-        print(f"generated {path} in {time.perf_counter() - t:.1f} s")
+    if args.synthetic:
+        path = ROOT / "data" / f"bench_{args.minutes:g}min.mcap"
+        existed = path.exists()
+        what = f"synthetic, {args.minutes:g} min"
+        if not existed:
+            t = time.perf_counter()
+            generate(path, args.minutes)
+            print(f"generated {path} in {time.perf_counter() - t:.1f} s")
+    else:
+        from make_logs import long_log
+
+        path = long_log(args.hours)
+        existed = True  # shared with the other benchmarks: never deleted here
+        what = f"lift scenario, {args.hours:g} h"
     try:
         size_mb = path.stat().st_size / 1e6
         # (b) first, in a fresh process so that its peak RSS is its own.
-        proc = subprocess.run([sys.executable, "-c", _CHILD, str(path)], check=True,
-                              capture_output=True, text=True,
-                              env={**__import__("os").environ,
-                                   "PYTHONPATH": str(ROOT.parent)})
-        res = json.loads(proc.stdout)
+        res = measure_exolog(path, args.repeat)
         peak_mb = res["peak_kb"] / 1024
         total = res["messages"]
         b_s = res["seconds"]
@@ -156,12 +198,15 @@ def main() -> None:
             note = (f" (timed on the first {args.baseline_minutes:g} min, {a_n} messages, "
                     "extrapolated by message count)")
             a_s = a_s * total / a_n
-        print(f"log: {args.minutes:g} min, {total} messages, {size_mb:.1f} MB, "
+        print(f"log: {path.name} ({what}), {total} messages, {size_mb:.1f} MB, "
               f"{res['samples']} grid samples")
         print(f"(a) mcap make_reader + json.loads: {a_s:7.2f} s, {total / a_s:10,.0f} msg/s"
               f"{note}")
+        reads = "" if len(res["all_seconds"]) == 1 else \
+            " (best of " + ", ".join(f"{x:.3f}" for x in res["all_seconds"]) + ")"
         print(f"(b) exolog read_log             : {b_s:7.2f} s, {total / b_s:10,.0f} msg/s, "
-              f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess)")
+              f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; numba warmed up on "
+              f"{WARMUP_LOG.name}, not timed){reads}")
         print(f"=> exolog is {a_s / b_s:.1f}x faster")
         if res["warnings"]:
             print("warnings:", *res["warnings"], sep="\n  ")

@@ -4,13 +4,20 @@ Reading
 -------
 The file is mapped once, read-only, and its top-level records are walked in file
 order (8-byte magic ``\\x89MCAP0\\r\\n``, then ``opcode:u8, length:u64 LE, body``). Each
-Chunk is decompressed (zstd, lz4 or none), checked against its CRC, and its inner
-records are scanned in one tight loop that only slices out each message's JSON.
-The JSON of one channel and chunk is then decoded in one ``orjson`` call and turned
-into one float array per field. The summary section, footer and indexes are not
-needed: files without them (a logger that died) read the same. About 11x faster
-than ``mcap``'s ``make_reader(f).iter_messages()`` + ``json.loads`` (an hour of
-log in 1.5 s, 171 MB peak); see ``bench/bench_ingest.py``.
+Chunk is decompressed (zstd, lz4 or none) and checked against its CRC; a compiled
+scanner (:func:`_scan_messages`, numba via :func:`exolog._jit.njit`) records channel,
+log_time and JSON offset/length of each message record into arrays, handing each
+other record (schema, channel, unknown) to Python and resuming after it. Messages
+are grouped per channel (:func:`_group`); a channel's messages of one chunk that are
+all flat ``{"k1":num,...}`` objects with one key order have their keys stripped by a
+compiled pass (:func:`_values`) and their values decoded by one ``orjson`` call into
+one ``n x keys`` float array; anything else (strings, booleans, nesting, NaN tokens,
+whitespace, differing keys) goes through the general path: one ``orjson`` call on
+the joined ``[m1,m2,...]`` (stdlib ``json`` for NaN/Infinity tokens), one float array
+per field. The summary section, footer and indexes are not needed: files without
+them (a logger that died) read the same. About 27x faster than ``mcap``'s
+``make_reader(f).iter_messages()`` + ``json.loads`` (an hour of log in 0.55 s once
+numba's code is loaded); see ``bench/bench_ingest.py``.
 
 Robustness
 ----------
@@ -62,6 +69,7 @@ from typing import Any, Callable
 import numpy as np
 import orjson
 
+from ._jit import njit
 from .errors import ConfigError, DataQualityError, LogContentError, LogError
 from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
@@ -125,6 +133,7 @@ _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, len(compression)
+_I64_MAX = 2**63 - 1
 
 
 @dataclass
@@ -240,6 +249,217 @@ def _num(x: float | None) -> float | None:
 
 # --------------------------------------------------------------------------- walking
 
+#: Statuses of :func:`_scan_messages`.
+_ST_END, _ST_STOP, _ST_OTHER = 0, 1, 2
+#: Bytes of a message record before its data: opcode, length, channel, sequence, log_time.
+_MSG_HEAD = 31
+
+
+@njit
+def _u64(a: np.ndarray, p: int) -> np.uint64:
+    """Little-endian u64 at ``a[p:p+8]``."""
+    v = np.uint64(0)
+    for i in range(7, -1, -1):
+        v = (v << np.uint64(8)) | np.uint64(a[p + i])
+    return v
+
+
+@njit
+def _scan_messages(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
+                   offs: np.ndarray, lens: np.ndarray) -> tuple[int, int, int]:
+    """Scan a decompressed chunk ``a`` (uint8) from ``pos`` while its records are messages.
+
+    Message ``n, n+1, ...`` goes to ``cids`` (channel id), ``lts`` (log_time, u64),
+    ``offs``/``lens`` (its JSON's offset in ``a`` and length); the arrays must hold
+    ``len(a) // 31 + 1`` entries. Returns ``(position, messages so far, status)``:
+    ``_ST_END`` (scanned to the end), ``_ST_STOP`` (the record at ``position`` runs past
+    the end, or is a message too short for its header) or ``_ST_OTHER`` (a whole record
+    that is not a message starts at ``position``: the caller handles it and resumes).
+    """
+    end = a.shape[0]
+    while pos < end:
+        if end - pos < 9:
+            return pos, n, _ST_STOP
+        ln = _u64(a, pos + 1)
+        if ln > np.uint64(end - pos - 9):
+            return pos, n, _ST_STOP
+        if a[pos] != 5:
+            return pos, n, _ST_OTHER
+        if ln < np.uint64(_MSG_HEAD - 9):
+            return pos, n, _ST_STOP
+        nxt = pos + 9 + np.int64(ln)
+        cids[n] = np.int64(a[pos + 9]) | (np.int64(a[pos + 10]) << 8)
+        lts[n] = _u64(a, pos + 15)
+        offs[n] = pos + _MSG_HEAD
+        lens[n] = nxt - pos - _MSG_HEAD
+        n += 1
+        pos = nxt
+    return pos, n, _ST_END
+
+
+@njit
+def _group(n: int, cids: np.ndarray, table: np.ndarray
+           ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """Group messages ``0..n-1`` by channel id.
+
+    ``table`` is an int64 scratch array of 65536 entries, all -1 (left so). Returns
+    ``(groups, channel id per group (in order of first message), group bounds in perm
+    (groups + 1), perm (message indices, grouped, in file order within a group))``.
+    """
+    ng = 0
+    uniq = np.empty(min(n, 65536), np.int64)
+    grp = np.empty(n, np.int64)
+    for i in range(n):
+        c = cids[i]
+        g = table[c]
+        if g < 0:
+            g = ng
+            table[c] = g
+            uniq[ng] = c
+            ng += 1
+        grp[i] = g
+    count = np.zeros(ng, np.int64)
+    for i in range(n):
+        count[grp[i]] += 1
+    pstart = np.empty(ng + 1, np.int64)
+    fill = np.empty(ng, np.int64)
+    k = 0
+    for g in range(ng):
+        pstart[g] = k
+        fill[g] = k
+        k += count[g]
+    pstart[ng] = k
+    perm = np.empty(n, np.int64)
+    for i in range(n):
+        g = grp[i]
+        perm[fill[g]] = i
+        fill[g] += 1
+    for g in range(ng):
+        table[uniq[g]] = -1
+    return ng, uniq[:ng], pstart, perm
+
+
+@njit
+def _join(src: np.ndarray, offs: np.ndarray, lens: np.ndarray) -> np.ndarray:
+    """The JSON array ``[m1,m2,...]`` of messages ``src[offs[i]:offs[i] + lens[i]]``."""
+    n = offs.shape[0]
+    total = 1 + n
+    for i in range(n):
+        total += lens[i]
+    buf = np.empty(total, np.uint8)
+    buf[0] = 91  # '['
+    w = 1
+    for i in range(n):
+        if i:
+            buf[w] = 44  # ','
+            w += 1
+        o = offs[i]
+        ln = lens[i]
+        buf[w:w + ln] = src[o:o + ln]
+        w += ln
+    buf[w] = 93  # ']'
+    return buf
+
+
+@njit
+def _values(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
+            ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """The values of flat, numeric messages as one JSON array ``[v11,v12,..,v21,..]``.
+
+    Succeeds only if every message is exactly ``{"k1":v1,"k2":v2,...}`` (no
+    whitespace, no escapes in keys) with the keys of the first message in the same
+    order, and every value is ``null`` or a token of ``-+.eE0-9`` starting with ``-``
+    or a digit (orjson then checks it is a JSON number). Returns ``(number of keys
+    (0: not that form), key offsets and lengths in src (of the first message),
+    JSON buffer)``.
+    """
+    n = offs.shape[0]
+    kpos = np.empty(lens[0] // 4 + 1, np.int64)
+    klen = np.empty(lens[0] // 4 + 1, np.int64)
+    fail = (0, kpos, klen, np.empty(0, np.uint8))
+    total = 1
+    for i in range(n):
+        total += lens[i]
+    out = np.empty(total, np.uint8)
+    out[0] = 91  # '['
+    w = 1
+    nk = 0
+    for i in range(n):
+        p = offs[i]
+        e = p + lens[i]
+        if e - p < 2 or src[p] != 123:  # '{'
+            return fail
+        p += 1
+        k = 0
+        while True:
+            # key
+            if p >= e or src[p] != 34:  # '"'
+                return fail
+            p += 1
+            if i == 0:
+                q = p
+                while q < e and src[q] != 34:
+                    if src[q] == 92:  # backslash
+                        return fail
+                    q += 1
+                if q + 1 >= e:
+                    return fail
+                kpos[k] = p
+                klen[k] = q - p
+                nk += 1
+                p = q + 1
+            else:
+                if k >= nk:
+                    return fail
+                kl = klen[k]
+                kp = kpos[k]
+                if p + kl + 1 >= e or src[p + kl] != 34:
+                    return fail
+                for j in range(kl):
+                    if src[p + j] != src[kp + j]:
+                        return fail
+                p += kl + 1
+            if src[p] != 58:  # ':'
+                return fail
+            p += 1
+            # value
+            c = src[p] if p < e else 0
+            if c == 110:  # 'n'
+                if p + 4 > e or src[p + 1] != 117 or src[p + 2] != 108 or src[p + 3] != 108:
+                    return fail
+                for j in range(4):
+                    out[w + j] = src[p + j]
+                w += 4
+                p += 4
+            elif c == 45 or 48 <= c <= 57:  # '-' or a digit
+                while p < e:
+                    c = src[p]
+                    if (48 <= c <= 57) or c == 45 or c == 43 or c == 46 or c == 101 \
+                            or c == 69:
+                        out[w] = c
+                        w += 1
+                        p += 1
+                    else:
+                        break
+            else:
+                return fail
+            out[w] = 44  # ','
+            w += 1
+            k += 1
+            if p >= e:
+                return fail
+            if src[p] == 44:
+                p += 1
+                continue
+            if src[p] == 125 and p + 1 == e:  # '}' ends the message
+                break
+            return fail
+        if k != nk:
+            return fail
+    if nk == 0:
+        return fail
+    out[w - 1] = 93  # ']' replaces the last ','
+    return nk, kpos[:nk], klen[:nk], out[:w]
 
 def _scan(buf: Any, pos: int, end: int, per: dict[int, tuple[list, list]],
           on_meta: Callable[[int, Any, int, int], None], limit: int) -> tuple[int, str]:
@@ -284,47 +504,6 @@ def _scan(buf: Any, pos: int, end: int, per: dict[int, tuple[list, list]],
     return pos, "end"
 
 
-def _scan_chunk(buf: bytes, per: dict[int, tuple[list, list]],
-                on_meta: Callable[[int, Any, int, int], None]) -> int:
-    """Scan a decompressed chunk's records (the hot loop: keep it lean).
-
-    Fills ``per`` (channel id → stamps, JSON slices) like :func:`_scan`. Returns
-    where scanning stopped: ``len(buf)`` if every record was whole, else the offset
-    of the first record that runs past the end or is too short.
-    """
-    full = _REC_MSG.unpack_from
-    adders: dict[int, tuple[Any, Any]] = {}  # bound appends: cheaper than list lookups
-    pos = 0
-    end = len(buf)
-    tail = end - 23  # from here on a record header may be cut: checked slowly below
-    while pos <= tail:
-        op, ln, cid, _seq, lt = full(buf, pos)
-        nxt = pos + 9 + ln
-        if op == 5 and 22 <= ln and nxt <= end:
-            try:
-                add_t, add_p = adders[cid]
-            except KeyError:
-                tl, pl = per[cid] = ([], [])
-                add_t, add_p = adders[cid] = (tl.append, pl.append)
-            add_t(lt)
-            add_p(buf[pos + 31:nxt])
-        elif nxt > end or op == 5:
-            return pos
-        elif op == 3 or op == 4:
-            on_meta(op, buf, pos + 9, nxt)
-        pos = nxt
-    while pos < end:  # the last few bytes: whole short records only
-        if end - pos < 9:
-            return pos
-        op, ln = _REC.unpack_from(buf, pos)
-        nxt = pos + 9 + ln
-        if nxt > end or op == 5:  # a message needs >= 31 bytes, more than are left
-            return pos
-        if op == 3 or op == 4:
-            on_meta(op, buf, pos + 9, nxt)
-        pos = nxt
-    return pos
-
 
 def _string(buf: Any, pos: int, end: int) -> tuple[str, int]:
     (n,) = _U32.unpack_from(buf, pos)
@@ -332,6 +511,32 @@ def _string(buf: Any, pos: int, end: int) -> tuple[str, int]:
     if stop > end:
         raise ValueError("string runs past its record")
     return bytes(buf[pos + 4:stop]).decode("utf-8"), stop
+
+
+class _Group:
+    """The messages of one channel from one chunk (or batch of top-level records).
+
+    Message ``i`` is ``src[offs[i]:offs[i] + lens[i]]`` (``src`` a uint8 array) with
+    log_time ``times[i]`` (u64).
+    """
+
+    __slots__ = ("_joined", "cid", "lens", "offs", "src", "times")
+
+    def __init__(self, cid: int, times: np.ndarray, src: np.ndarray, offs: np.ndarray,
+                 lens: np.ndarray, joined: Any = None) -> None:
+        self.cid, self.times, self.src, self.offs, self.lens = cid, times, src, offs, lens
+        self._joined = joined
+
+    @property
+    def joined(self) -> Any:
+        """Their JSON as one array ``[m1,m2,...]`` (bytes-like)."""
+        if self._joined is None:
+            self._joined = memoryview(_join(self.src, self.offs, self.lens))
+        return self._joined
+
+    def message(self, i: int) -> bytes:
+        o = int(self.offs[i])
+        return bytes(self.src[o:o + int(self.lens[i])])
 
 
 @dataclass
@@ -357,7 +562,8 @@ class _Reader:
         self.accs: dict[str, _Acc] = {}
         self.session_rows: list[tuple[int, Any]] = []
         self.unknown: dict[str, int] = {}
-        self.pending: list[tuple[tuple[int, int], int, list, list]] = []
+        self.pending: list[tuple[tuple[int, int], _Group]] = []
+        self.table = np.full(65536, -1, np.int64)  # scratch of _group
         self.orphans: dict[int, int] = {}
         self.size = 0
         self.truncated_at: int | None = None
@@ -415,61 +621,108 @@ class _Reader:
 
     # -- messages
     def _flush(self, per: dict[int, tuple[list, list]], key: tuple[int, int]) -> None:
+        """Hand on top-level messages collected by :func:`_scan` (as :class:`_Group`)."""
         for cid, (tl, pl) in per.items():
-            topic = self._resolve(cid)
-            if topic is False:
-                self.pending.append((key, cid, tl, pl))
-            elif topic is None:
-                name = self.channels[cid][0]
-                self.unknown[name] = self.unknown.get(name, 0) + len(tl)
-            else:
-                self._decode(topic, key, tl, pl)
+            joined = b"[" + b",".join(pl) + b"]"
+            lens = np.fromiter(map(len, pl), np.int64, len(pl))
+            offs = np.empty(len(pl), np.int64)
+            offs[0] = 1
+            np.cumsum(lens[:-1] + 1, out=offs[1:])
+            offs[1:] += 1
+            self._dispatch(key, _Group(cid, np.array(tl, dtype=np.uint64),
+                                       np.frombuffer(joined, np.uint8), offs, lens, joined))
         per.clear()
 
-    def _parse(self, topic: str, tl: list[int], pl: list[bytes]) -> list[Any]:
-        joined = b"[" + b",".join(pl) + b"]"
+    def _dispatch(self, key: tuple[int, int], grp: _Group) -> None:
+        topic = self._resolve(grp.cid)
+        if topic is False:
+            self.pending.append((key, grp))
+        elif topic is None:
+            name = self.channels[grp.cid][0]
+            self.unknown[name] = self.unknown.get(name, 0) + len(grp.times)
+        else:
+            self._decode(topic, key, grp)
+
+    def _parse(self, topic: str, grp: _Group) -> list[Any]:
         try:
-            return orjson.loads(joined)
+            return orjson.loads(grp.joined)
         except orjson.JSONDecodeError:
             pass
+        joined = bytes(grp.joined)
         try:
             return json.loads(joined)  # accepts NaN / Infinity tokens
         except (ValueError, UnicodeDecodeError):
             pass
-        for t, p in zip(tl, pl):
+        for i, t in enumerate(grp.times.tolist()):
             try:
-                json.loads(p)
+                json.loads(grp.message(i))
             except (ValueError, UnicodeDecodeError) as exc:
                 raise self._err(
                     f"{topic}: message at log_time {t} ns ({_iso(t)}) is not valid JSON "
                     f"({exc}); the file is corrupt, re-export it from the logger") from None
         raise self._err(f"{topic}: messages are not valid JSON; the file is corrupt")
 
-    def _decode(self, topic: str, key: tuple[int, int], tl: list[int], pl: list[bytes]) -> None:
-        rows = self._parse(topic, tl, pl)
+    def _decode(self, topic: str, key: tuple[int, int], grp: _Group) -> None:
         if topic == "/exo/session":
-            self.session_rows.extend(zip(tl, rows))
+            self.session_rows.extend(zip(grp.times.tolist(), self._parse(topic, grp)))
             return
+        if int(grp.times.max()) > _I64_MAX:
+            self._parse(topic, grp)  # invalid JSON is reported first, as before
+            raise self._err(f"{topic}: a log_time beyond year 2262 (corrupt stamp); "
+                            "the file is corrupt")
+        times = grp.times.astype(np.int64)
         acc = self.accs.get(topic)
         if acc is None:
             acc = self.accs[topic] = _Acc(topic)
-        try:
-            times = np.array(tl, dtype=np.int64)
-        except OverflowError:
-            raise self._err(f"{topic}: a log_time beyond year 2262 (corrupt stamp); "
-                            "the file is corrupt") from None
-        cols: dict[str, np.ndarray] = {}
+        cols = self._fast_columns(topic, grp)
+        if cols is not None:
+            acc.seen.update(f for f in cols if f not in acc.seen)
+            n = len(times)
+            for f in TOPICS[topic].fields:
+                if f not in cols:
+                    cols[f] = np.full(n, np.nan)
+            acc.pieces.append((key, times, {f: cols[f] for f in TOPICS[topic].fields}))
+            return
+        rows = self._parse(topic, grp)
+        cols = {}
         for f in TOPICS[topic].fields:
             try:
                 vals = [d.get(f) for d in rows]
             except AttributeError:
-                t = next(t for t, d in zip(tl, rows) if not isinstance(d, dict))
+                t = next(t for t, d in zip(times.tolist(), rows) if not isinstance(d, dict))
                 raise self._err(f"{topic}: message at log_time {t} ns ({_iso(t)}) is not a "
                                 "JSON object; the file is corrupt or not format v1") from None
             if f not in acc.seen and (f in rows[0] or any(f in d for d in rows)):
                 acc.seen.add(f)
             cols[f] = self._floats(acc, f, vals)
         acc.pieces.append((key, times, cols))
+
+    @staticmethod
+    def _fast_columns(topic: str, grp: _Group) -> dict[str, np.ndarray] | None:
+        """The v1 fields of a group of flat, numeric messages with one key order.
+
+        Decodes only the values (one ``orjson`` call on ``[v,v,...]``, see
+        :func:`_values`), so no dict per message; returns None for anything else,
+        which the general path (:meth:`_parse`) then reads.
+        """
+        nk, kpos, klen, vals = _values(grp.src, grp.offs, grp.lens)
+        if nk == 0:
+            return None
+        src = grp.src
+        try:
+            keys = [bytes(src[p:p + n]).decode("utf-8")
+                    for p, n in zip(kpos.tolist(), klen.tolist())]
+        except UnicodeDecodeError:
+            return None
+        if len(set(keys)) != nk:
+            return None
+        try:
+            arr = np.array(orjson.loads(memoryview(vals)), dtype=np.float64)
+        except (orjson.JSONDecodeError, OverflowError, TypeError, ValueError):
+            return None
+        arr = arr.reshape(len(grp.lens), nk)
+        wanted = TOPICS[topic].fields
+        return {k: arr[:, j] for j, k in enumerate(keys) if k in wanted}
 
     @staticmethod
     def _floats(acc: _Acc, f: str, vals: list[Any]) -> np.ndarray:
@@ -579,14 +832,31 @@ class _Reader:
         if inflated is None:
             return 0
         start_ns, out = inflated
-        per: dict[int, tuple[list, list]] = {}
-        stop = _scan_chunk(out, per, self._on_meta)
+        a = np.frombuffer(out, np.uint8)
+        cap = len(out) // _MSG_HEAD + 1
+        cids = np.empty(cap, np.int64)
+        lts = np.empty(cap, np.uint64)
+        offs = np.empty(cap, np.int64)
+        lens = np.empty(cap, np.int64)
+        stop = n = 0
+        while True:
+            stop, n, status = _scan_messages(a, stop, n, cids, lts, offs, lens)
+            if status != _ST_OTHER:
+                break
+            op, ln = _REC.unpack_from(out, stop)  # a whole record: checked by the scan
+            if op == _OP_SCHEMA or op == _OP_CHANNEL:
+                self._on_meta(op, out, stop + 9, stop + 9 + ln)
+            stop += 9 + ln
         if stop != len(out) and not partial:
             raise self._err(f"record at byte {stop} inside chunk at byte {pos} runs past the "
                             "chunk's end (corrupt file); the file is damaged")
-        found = sum(len(t) for t, _ in per.values())
-        self._flush(per, (start_ns, pos))
-        return found
+        if n:
+            ng, uniq, pstart, perm = _group(n, cids, self.table)
+            key = (start_ns, pos)
+            for g in range(ng):
+                sel = perm[int(pstart[g]):int(pstart[g + 1])]
+                self._dispatch(key, _Group(int(uniq[g]), lts[sel], a, offs[sel], lens[sel]))
+        return n
 
     # -- the walk
     def run(self) -> None:
@@ -661,15 +931,15 @@ class _Reader:
             pos = nxt
         if self.progress is not None:
             self.progress(size, size)
-        for key, cid, tl, pl in self.pending:
-            topic = self._resolve(cid)
+        for key, grp in self.pending:
+            topic = self._resolve(grp.cid)
             if topic is False:
-                self.orphans[cid] = self.orphans.get(cid, 0) + len(tl)
+                self.orphans[grp.cid] = self.orphans.get(grp.cid, 0) + len(grp.times)
             elif topic is None:
-                name = self.channels[cid][0]
-                self.unknown[name] = self.unknown.get(name, 0) + len(tl)
+                name = self.channels[grp.cid][0]
+                self.unknown[name] = self.unknown.get(name, 0) + len(grp.times)
             else:
-                self._decode(topic, key, tl, pl)
+                self._decode(topic, key, grp)
         self.pending.clear()
         for cid in self.channels:  # a v1 topic with a wrong schema is wrong even if empty
             self._resolve(cid)
