@@ -2,14 +2,31 @@
 
 The defaults are SPEC §6's default device; the ones the paper does not give are
 assumptions and are marked so in SPEC. The simulator uses these to produce the
-power topic of its logs; the energy and autonomy stages read the same settings.
+power topic of its logs; the energy, autonomy and plan stages read the same
+settings, from a device file (TOML, schema ``schemas/exolog.Device.json``) when
+one is given: :func:`load_device` reads it, :func:`default_device_toml` writes the
+defaults as a file to start from (``exolog device``).
+
+A device file is flat: one ``name = value`` line per setting, the unit in the
+name (``tank_volume_L``, ``valve_power_W``). A key with a unit exolog does not
+take (``tank_volume_mL``) is refused with the key to use instead, as is a value
+written with its unit in a string (``"4 L"``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+import math
+import re
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from .errors import ConfigError
 
 #: Normal conditions for normal litres (NL): 1.01325 bar, 20 °C.
 P_ATM_BAR = 1.01325
@@ -19,12 +36,20 @@ R_AIR_J_PER_KGK = 287.058
 
 @dataclass(frozen=True)
 class DeviceSettings:
-    """Energy-related settings of one device, units in the names."""
+    """Energy-related settings of one device, units in the names.
+
+    ``min_supply_bar`` is the lowest tank pressure (gauge) the task can still use;
+    ``None`` means "auto": the task's highest muscle pressure plus
+    ``valve_margin_bar`` (SPEC §6).
+    """
 
     muscle_volume_L: float = 0.25
     tube_dead_volume_L: float = 0.02
+    muscle_nominal_gain_N_per_bar: float = 500.0
+    supply_pressure_bar: float = 6.0
     motor_torque_constant_Nm_per_A: float = 2.9
     motor_winding_resistance_ohm: float = 0.07
+    motor_torque_max_Nm: float = 28.0
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
@@ -36,14 +61,218 @@ class DeviceSettings:
     tank_volume_L: float = 4.0
     tank_count: int = 2
     tank_start_pressure_bar: float = 10.0
+    min_supply_bar: float | None = None
+    valve_margin_bar: float = 0.5
     p_atm_bar: float = P_ATM_BAR
     air_temperature_K: float = T_AIR_K
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "motor_regeneration":
+                if not isinstance(v, bool):
+                    raise ConfigError(f"{f.name} must be true or false, got {v!r}")
+                continue
+            if f.name == "min_supply_bar" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"{f.name} must be a number, got {v!r}")
+            if f.name in _NON_NEGATIVE:
+                if v < 0:
+                    raise ConfigError(f"{f.name} must be >= 0, got {v!r}")
+            elif not v > 0:
+                raise ConfigError(f"{f.name} must be positive, got {v!r}")
+        if self.drive_efficiency > 1 or self.battery_usable_fraction > 1:
+            raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
+        if self.tank_count != int(self.tank_count):
+            raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
 
     @property
     def muscle_air_volume_m3(self) -> float:
         """Volume that fills with each muscle inflation: muscle plus tube, m^3."""
         return (self.muscle_volume_L + self.tube_dead_volume_L) * 1e-3
+
+    @property
+    def battery_usable_J(self) -> float:
+        """Usable battery energy: ``V_nom * capacity * usable fraction``, J."""
+        return (self.battery_voltage_V * self.battery_capacity_Ah * 3600.0
+                * self.battery_usable_fraction)
+
+    def usable_air_NL(self, min_supply_bar: float) -> float:
+        """``n V_tank (p_start - p_min) / p_atm`` in NL (gauge pressures, isothermal)."""
+        return (self.tank_count * self.tank_volume_L
+                * (self.tank_start_pressure_bar - min_supply_bar) / self.p_atm_bar)
+
+    @property
+    def exergy_J_per_kg(self) -> float:
+        """Exergy of air at the supply pressure: ``R T ln(p_supply,abs / p_atm)``, J/kg."""
+        return (self.r_air_J_per_kgK * self.air_temperature_K
+                * math.log((self.supply_pressure_bar + self.p_atm_bar) / self.p_atm_bar))
+
+    def model_changes(self) -> dict[str, float]:
+        """The settings the model shares (:class:`exolog.model.ModelParams` names)."""
+        return {"muscle_nominal_gain_N_per_bar": float(self.muscle_nominal_gain_N_per_bar),
+                "supply_pressure_bar": float(self.supply_pressure_bar),
+                "motor_torque_max_Nm": float(self.motor_torque_max_Nm)}
+
+    def replace(self, **changes: Any) -> "DeviceSettings":
+        """A copy with some settings changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+_NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
+                           "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
+                           "valve_margin_bar", "min_supply_bar"})
+
+#: Comment and unit of every setting, in file order, with a section title before
+#: the first setting of each group. ``*``: an assumption the paper does not give.
+_DOC: dict[str, tuple[str, str]] = {
+    "muscle_volume_L": ("muscles", "inner volume of each muscle, L *"),
+    "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
+    "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
+    "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
+    "motor_torque_constant_Nm_per_A": (
+        "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
+    "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
+    "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
+    "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
+    "motor_regeneration": ("", "true if braking power flows back to the battery"),
+    "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
+    "board_power_W": ("electronics", "controller board (myRIO-1900) constant draw, W *"),
+    "battery_voltage_V": ("battery", "nominal voltage, V"),
+    "battery_capacity_Ah": ("", "capacity, A·h *"),
+    "battery_usable_fraction": ("", "fraction of the capacity that may be used, 0..1 *"),
+    "battery_internal_resistance_ohm": ("", "internal resistance (bus sag in simulation), ohm *"),
+    "tank_volume_L": ("tanks", "volume of one tank, L"),
+    "tank_count": ("", "number of tanks"),
+    "tank_start_pressure_bar": ("", "tank pressure at start, gauge bar"),
+    "min_supply_bar": ("", 'lowest usable tank pressure, gauge bar, or "auto": the task\'s '
+                           "highest muscle pressure + valve_margin_bar"),
+    "valve_margin_bar": ("", "margin above the highest muscle pressure for 'auto', bar"),
+    "p_atm_bar": ("air", "atmospheric pressure, bar (absolute)"),
+    "air_temperature_K": ("", "air temperature (isothermal model), K"),
+    "r_air_J_per_kgK": ("", "specific gas constant of air, J/(kg·K)"),
+}
+
+FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings))
+assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
+
+# A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
+_UNIT_RE = re.compile(
+    r"_(L|mL|m3|cm3|l|N_per_bar|bar|kPa|Pa|MPa|psi|Nm_per_A|mNm_per_A|ohm|mohm|Nm|mNm|W|mW|kW|"
+    r"V|mV|Ah|mAh|Wh|K|C|degC|J_per_kgK|s|ms)$")
+
+
+def _stem(key: str) -> str:
+    return _UNIT_RE.sub("", key)
+
+
+def _unit(key: str) -> str:
+    m = _UNIT_RE.search(key)
+    return m.group(1) if m else ""
+
+
+def _check_key(key: str, path: Path) -> None:
+    if key in FIELDS:
+        return
+    stem = _stem(key)
+    same = [f for f in FIELDS if _stem(f) == stem and _unit(f)]
+    if same:
+        raise ConfigError(
+            f"key '{key}' has a unit exolog does not take; write {same[0]} "
+            f"(in {_unit(same[0])})", path)
+    close = difflib.get_close_matches(key, FIELDS, n=1, cutoff=0.75)
+    hint = f"did you mean {close[0]}? " if close else ""
+    raise ConfigError(f"unknown key '{key}'; {hint}`exolog device` prints every valid key",
+                      path)
+
+
+def load_device(path: str | Path | None) -> DeviceSettings:
+    """Read a device file (TOML); ``None`` gives the defaults.
+
+    Every key is optional; a missing one keeps its default. An unknown key, a key
+    with the wrong unit, a table, or a value of the wrong type is a
+    :class:`ConfigError` naming the file, the key and the fix.
+    """
+    if path is None:
+        return DeviceSettings()
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("no such device file", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    changes: dict[str, Any] = {}
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            raise ConfigError(f"[{key}]: a device file has no tables; write each setting "
+                              "as NAME = VALUE at the top level", path)
+        _check_key(key, path)
+        unit = _unit(key)
+        if key == "motor_regeneration":
+            if not isinstance(value, bool):
+                raise ConfigError(f"{key} must be true or false, got {value!r}", path)
+        elif key == "min_supply_bar" and value == "auto":
+            value = None
+        elif isinstance(value, str):
+            number = re.match(r"^\s*([-+0-9.eE]+)\s*(\S.*)?$", value)
+            fix = f"write {key} = {number.group(1)}" if number else f"write {key} = <number>"
+            extra = ' or "auto"' if key == "min_supply_bar" else ""
+            raise ConfigError(
+                f"{key} must be a number{' in ' + unit if unit else ''}{extra}, got the string "
+                f"{value!r}; the unit is in the key's name: {fix}", path)
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} must be a number, got {type(value).__name__} {value!r}",
+                              path)
+        elif key == "tank_count":
+            if value != int(value):
+                raise ConfigError(f"tank_count must be a whole number, got {value!r}", path)
+            value = int(value)
+        else:
+            value = float(value)
+        changes[key] = value
+    try:
+        d = DeviceSettings(**changes)
+    except ConfigError as exc:
+        raise ConfigError(exc.message, path) from None
+    ms = d.min_supply_bar
+    if ms is not None and ms >= d.tank_start_pressure_bar:
+        raise ConfigError(
+            f"tank_start_pressure_bar ({d.tank_start_pressure_bar:g} bar) is not above "
+            f"min_supply_bar ({ms:g} bar): no air would be usable; raise the tank pressure "
+            "or lower min_supply_bar", path)
+    return d
+
+
+def _toml_value(v: Any) -> str:
+    if v is None:
+        return '"auto"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v)
+
+
+def default_device_toml(d: DeviceSettings | None = None) -> str:
+    """The settings ``d`` (default: the defaults) as a device file :func:`load_device` reads."""
+    d = d or DeviceSettings()
+    lines = ["# exolog device file (schema: schemas/exolog.Device.json)",
+             "# Units are in the key names; pressures are gauge unless marked absolute.",
+             "# '*' marks an assumption the paper does not give (SPEC §6).", ""]
+    width = max(len(f"{k} = {_toml_value(getattr(d, k))}") for k in FIELDS)
+    for key in FIELDS:
+        section, comment = _DOC[key]
+        if section:
+            if lines[-1] != "":
+                lines.append("")
+            lines.append(f"# -- {section}")
+        entry = f"{key} = {_toml_value(getattr(d, key))}"
+        lines.append(f"{entry:<{width}}  # {comment}")
+    return "\n".join(lines) + "\n"
 
 
 def motor_electrical_power_W(torque_Nm: np.ndarray, omega_rad_s: np.ndarray,
@@ -51,11 +280,15 @@ def motor_electrical_power_W(torque_Nm: np.ndarray, omega_rad_s: np.ndarray,
     """Battery power the motor drive draws: ``(I^2 R_w + tau omega) / eta``, ``I = tau/K_T``.
 
     Without regeneration, braking power does not flow back: the draw is at least 0.
+    With it, the drive returns ``eta (I^2 R_w + tau omega)`` while that is negative
+    (the drive's losses act on the power flowing back too).
     """
     current = np.asarray(torque_Nm) / d.motor_torque_constant_Nm_per_A
-    power = (current**2 * d.motor_winding_resistance_ohm
-             + np.asarray(torque_Nm) * np.asarray(omega_rad_s)) / d.drive_efficiency
-    return power if d.motor_regeneration else np.maximum(power, 0.0)
+    shaft = current**2 * d.motor_winding_resistance_ohm \
+        + np.asarray(torque_Nm) * np.asarray(omega_rad_s)
+    if d.motor_regeneration:
+        return np.where(shaft > 0, shaft / d.drive_efficiency, shaft * d.drive_efficiency)
+    return np.maximum(shaft / d.drive_efficiency, 0.0)
 
 
 def air_mass_kg(pressure_rise_bar: np.ndarray, d: DeviceSettings) -> np.ndarray:

@@ -1,0 +1,236 @@
+"""How long the battery and the air last (SPEC §6): ``exolog autonomy``.
+
+Battery
+    Usable energy ``V_nom * capacity * usable fraction``; the draw is the
+    session's mean battery power (motor, measured where the log has it, valves and
+    board, from :func:`exolog.energy.session_energy`). ``battery_h = E / P / 3600``.
+Air
+    ``NL_usable = n V_tank (p_start - p_min) / p_atm`` (gauge pressures,
+    isothermal: a slow draw); ``p_min`` is the minimum supply pressure, by default
+    the task's highest muscle pressure plus the valve margin (0.5 bar). The draw is
+    the session's mean air rate of both muscles.
+Operating time
+    The smaller of the two; the report names the resource that runs out first.
+    The task cycles that fit come from the mean consumption of the session's
+    complete cycles (a session's lead-in and tail do not repeat with the task):
+    ``floor(min(E / E_cycle, NL_usable / NL_cycle))``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .device import DeviceSettings, load_device
+from .energy import EnergyReport, session_energy
+from .errors import ConfigError, LogContentError, UsageError
+from .ingest import SessionLog
+
+
+@dataclass
+class Autonomy:
+    """Operating time of a device at a given consumption."""
+
+    battery_usable_J: float
+    battery_W: float
+    battery_h: float
+    air_usable_NL: float
+    air_NL_per_h: float | None
+    air_h: float | None
+    min_supply_bar: float
+    min_supply_source: str
+    operating_h: float
+    limiting: str
+    cycles: int | None = None
+    cycle_s: float | None = None
+    cycle_battery_J: float | None = None
+    cycle_air_NL: float | None = None
+    cycles_battery: float | None = None
+    cycles_air: float | None = None
+
+    def to_dict(self) -> dict:
+        return {"battery_h": self.battery_h, "air_h": self.air_h,
+                "operating_h": self.operating_h, "limiting": self.limiting,
+                "cycles": self.cycles, **{k: v for k, v in self.__dict__.items()
+                                          if k not in ("battery_h", "air_h", "operating_h",
+                                                       "limiting", "cycles")}}
+
+
+def _hours(store: float, rate_per_s: float) -> float:
+    return math.inf if rate_per_s <= 0 else store / rate_per_s / 3600.0
+
+
+def resolve_min_supply(d: DeviceSettings, highest_pressure_bar: float | None,
+                       min_supply_bar: float | None) -> tuple[float, str]:
+    """The minimum supply pressure: set (option, then device file) or auto."""
+    if min_supply_bar is not None:
+        return float(min_supply_bar), "set"
+    if d.min_supply_bar is not None:
+        return float(d.min_supply_bar), "device file"
+    hp = max(highest_pressure_bar or 0.0, 0.0)
+    return hp + d.valve_margin_bar, (f"auto: highest muscle pressure {hp:.2f} bar + "
+                                     f"{d.valve_margin_bar:g} bar margin")
+
+
+def autonomy(d: DeviceSettings, battery_W: float, air_NL_per_s: float | None,
+             min_supply_bar: float, min_supply_source: str,
+             cycle: tuple[float, float, float] | None = None) -> Autonomy:
+    """Battery, air and operating time at a mean draw.
+
+    Parameters
+    ----------
+    d : the device (capacities).
+    battery_W : mean battery power, W.
+    air_NL_per_s : mean air draw of both muscles, NL/s (``None``: not known).
+    min_supply_bar : lowest usable tank pressure, gauge bar.
+    cycle : ``(duration_s, battery_J, air_NL)`` of one task cycle, for the cycles
+        that fit.
+    """
+    if min_supply_bar >= d.tank_start_pressure_bar:
+        raise ConfigError(
+            f"the tank pressure at start ({d.tank_start_pressure_bar:g} bar) is not above the "
+            f"minimum supply pressure ({min_supply_bar:g} bar, {min_supply_source}); "
+            "raise the tank pressure or lower the minimum supply pressure")
+    e_J = d.battery_usable_J
+    nl = d.usable_air_NL(min_supply_bar)
+    bat_h = _hours(e_J, battery_W)
+    air_h = None if air_NL_per_s is None else _hours(nl, air_NL_per_s)
+    candidates = {"battery": bat_h, **({"air": air_h} if air_h is not None else {})}
+    limiting = min(candidates, key=lambda k: candidates[k])
+    op_h = candidates[limiting]
+    if math.isinf(op_h):
+        limiting = "none"
+    out = Autonomy(battery_usable_J=e_J, battery_W=battery_W, battery_h=bat_h,
+                   air_usable_NL=nl,
+                   air_NL_per_h=None if air_NL_per_s is None else air_NL_per_s * 3600.0,
+                   air_h=air_h, min_supply_bar=min_supply_bar,
+                   min_supply_source=min_supply_source, operating_h=op_h, limiting=limiting)
+    if cycle is not None:
+        cyc_s, cyc_J, cyc_NL = cycle
+        out.cycle_s, out.cycle_battery_J, out.cycle_air_NL = cyc_s, cyc_J, cyc_NL
+        out.cycles_battery = e_J / cyc_J if cyc_J > 0 else math.inf
+        out.cycles_air = (nl / cyc_NL if cyc_NL > 0 else math.inf) \
+            if air_NL_per_s is not None else math.inf
+        fit = min(out.cycles_battery, out.cycles_air)
+        out.cycles = None if math.isinf(fit) else int(math.floor(fit))
+    return out
+
+
+@dataclass
+class AutonomyReport:
+    """Everything ``exolog autonomy`` reports."""
+
+    log: str
+    duration_s: float
+    result: Autonomy
+    device: DeviceSettings
+    motor_source: str
+    complete_cycles: int
+    tank_air_NL_per_h: float | None
+    warnings: list[str] = field(default_factory=list)
+    energy: EnergyReport | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        d = self.device
+        return {**self.result.to_dict(), "log": self.log, "duration_s": self.duration_s,
+                "motor_source": self.motor_source,
+                "complete_cycles_in_log": self.complete_cycles,
+                "tank_air_NL_per_h": self.tank_air_NL_per_h,
+                "device": {"battery_voltage_V": d.battery_voltage_V,
+                           "battery_capacity_Ah": d.battery_capacity_Ah,
+                           "battery_usable_fraction": d.battery_usable_fraction,
+                           "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
+                           "tank_start_pressure_bar": d.tank_start_pressure_bar},
+                "warnings": self.warnings}
+
+
+def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
+                     battery_Ah: float | None = None, tank_L: float | None = None,
+                     tanks: int | None = None, tank_bar: float | None = None,
+                     min_supply_bar: float | None = None,
+                     params_file: str | Path | None = None) -> AutonomyReport:
+    """Operating time at ``log``'s measured consumption (see the module docstring).
+
+    The options override the device file; ``min_supply_bar=None`` is "auto" unless
+    the device file sets it.
+    """
+    d = load_device(device_file)
+    changes: dict = {}
+    for name, value, key, positive in (
+            ("--battery-Ah", battery_Ah, "battery_capacity_Ah", True),
+            ("--tank-L", tank_L, "tank_volume_L", True),
+            ("--tanks", tanks, "tank_count", True),
+            ("--tank-bar", tank_bar, "tank_start_pressure_bar", True)):
+        if value is None:
+            continue
+        if not (math.isfinite(value) and value > 0):
+            raise UsageError(f"{name} must be a positive number, got {value:g}")
+        changes[key] = value
+    if min_supply_bar is not None and not (math.isfinite(min_supply_bar)
+                                           and min_supply_bar >= 0):
+        raise UsageError(f"--min-supply-bar must be a number >= 0 or 'auto', "
+                         f"got {min_supply_bar:g}")
+    d = d.replace(**changes)
+    rep = session_energy(log, params_file=params_file, device=d)
+    duration = rep.duration_s
+    if duration <= 0:
+        raise LogContentError("the session has no duration: nothing to project", log.path)
+    warnings = list(rep.warnings)
+    has_air = "air consumption" not in rep.ruled_out
+    if not has_air:
+        warnings.append(f"{log.path}: no /exo/muscles: the air time is not known; the "
+                        "operating time is the battery's")
+    ms, src = resolve_min_supply(d, rep.highest_pressure_bar, min_supply_bar)
+    if ms >= d.tank_start_pressure_bar:
+        what = "--tank-bar" if tank_bar is not None else "tank_start_pressure_bar"
+        raise UsageError(
+            f"{what} {d.tank_start_pressure_bar:g} bar is below the minimum supply pressure "
+            f"{ms:g} bar ({src}); raise it or lower --min-supply-bar")
+    complete = rep.complete_cycles()
+    cycle = None
+    if complete:
+        k = len(complete)
+        cycle = (sum(c.totals.duration_s for c in complete) / k,
+                 sum(c.totals.battery_J for c in complete) / k,
+                 sum(c.totals.air_total_NL for c in complete) / k)
+    res = autonomy(d, rep.totals.battery_J / duration,
+                   rep.totals.air_total_NL / duration if has_air else None, ms, src, cycle)
+    tank_rate = None
+    if rep.tank is not None:
+        tank_rate = rep.tank.tank_NL / duration * 3600.0
+    return AutonomyReport(log=str(log.path), duration_s=duration, result=res, device=d,
+                          motor_source=rep.motor.source, complete_cycles=len(complete),
+                          tank_air_NL_per_h=tank_rate, warnings=warnings, energy=rep)
+
+
+def _h(x: float | None) -> str:
+    if x is None:
+        return "unknown"
+    if math.isinf(x):
+        return "unlimited"
+    return f"{x:.2f} h" if x >= 0.1 else f"{x * 60:.1f} min"
+
+
+def format_autonomy(r: AutonomyReport) -> str:
+    """The report ``exolog autonomy`` prints."""
+    a, d = r.result, r.device
+    lines = [f"{r.log}: {r.duration_s:.1f} s measured (motor {r.motor_source})", ""]
+    lines.append(f"battery  {d.battery_voltage_V:g} V × {d.battery_capacity_Ah:g} A·h × "
+                 f"{d.battery_usable_fraction:g} = {a.battery_usable_J / 3600:.1f} Wh usable; "
+                 f"draw {a.battery_W:.2f} W → {_h(a.battery_h)}")
+    rate = "unknown" if a.air_NL_per_h is None else f"{a.air_NL_per_h:.1f} NL/h"
+    lines.append(f"air      {d.tank_count} × {d.tank_volume_L:g} L from "
+                 f"{d.tank_start_pressure_bar:g} to {a.min_supply_bar:.2f} bar "
+                 f"({a.min_supply_source}) = {a.air_usable_NL:.1f} NL usable; draw {rate} "
+                 f"→ {_h(a.air_h)}")
+    if r.tank_air_NL_per_h is not None:
+        lines.append(f"         (the logged tank pressure says {r.tank_air_NL_per_h:.1f} NL/h)")
+    lines.append(f"operating time {_h(a.operating_h)}, limited by {a.limiting}")
+    if a.cycles is not None:
+        lines.append(f"task cycles that fit: {a.cycles} (a cycle: {a.cycle_s:.1f} s, "
+                     f"{a.cycle_battery_J:.1f} J, {a.cycle_air_NL:.3f} NL; from "
+                     f"{r.complete_cycles} complete cycles in the log)")
+    else:
+        lines.append("task cycles that fit: no complete task cycle in the log")
+    return "\n".join(lines)

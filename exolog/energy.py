@@ -1,0 +1,864 @@
+"""Energy of each actuator over a session (SPEC §6): ``exolog energy``.
+
+Muscles (air)
+    Air drawn from the supply is the sum of the positive increments of each
+    muscle's air mass, ``dm = V d(p_abs) / (R T)`` (isothermal, muscle plus tube
+    volume). The pressure sensors are noisy (about 0.01 bar, 12 bit), and on the
+    device a muscle's pressure really does move by that much from tick to tick
+    (the valves trim the force at every encoder count): a low-pass filter that
+    removes the noise removes that real air too (a 2 Hz filter found a fifth of
+    the truth on a simulated lift), and the raw trace counts the noise as air
+    (3.4 times the truth). So exolog filters with the command:
+
+    *Command-model filter* (the log has ``/exo/command``). The valve makes the
+    pressure follow its command ``p_cmd = clip(u / k_nom, 0, p_supply)`` through a
+    first-order lag; the lag ``tau_p`` (and a dead time of 0–3 ticks) is fitted to
+    the measured pressure by least squares, and the model pressure, which has no
+    sensor noise, carries the fast part. The measurement carries the slow part:
+    the residual (measured minus model) is low-passed (2nd-order Butterworth,
+    0.2 Hz, zero phase) and added back, so an offset of the valve or sensor still
+    counts. Air is the sum of the positive increments of that estimate.
+
+    *Measurement-only filter* (no command). A zero-phase 2nd-order Butterworth at
+    5 Hz, then a play (backlash) operator of half-width 0.03 bar (three noise
+    standard deviations): a rise is counted only once it leaves the noise band.
+    Chatter smaller than the noise cannot be seen this way; the report says so.
+
+    Exergy: ``∫ R T ln(p_supply,abs / p_atm) dm`` at the regulated supply pressure.
+Motor (battery)
+    Measured ``∫ V I dt`` from ``/exo/power`` (each 10 Hz sample's current is the
+    mean over the period before it) and modelled from torque and speed,
+    ``I = tau / K_T``, ``P = (I^2 R_w + tau omega) / eta``, no regeneration unless
+    the device allows it, with their difference. The torque is the commanded one
+    (clipped to ``tau_max``, times ``k_m``), the speed the mean over each tick
+    from the encoder angle smoothed at 10 Hz (zero phase). The mechanical work is ``Σ tau Δtheta``; the losses split
+    into copper ``I^2 R_w``, the drive's ``(1 - eta)`` share and the braking
+    power a drive without regeneration burns; electrical = mechanical + losses.
+Valves, electronics (battery)
+    Each valve's coil power while its command is above zero; the board's constant
+    draw over the session.
+Phases and cycles
+    From the motion: the measured angle smoothed over 0.2 s; a run moving faster
+    than 0.05 rad/s by more than 2° is a lift (up) or a lower (down); a still run is
+    a rest near the session's lowest angle (within a fifth of the range, at least
+    5°) and a hold elsewhere. A task cycle starts at each lift that follows a rest.
+Tank check
+    Where ``/exo/power`` has the tank pressure, its drop (isothermal,
+    ``n V_tank Δp / p_atm``) is compared with the muscles' air; a sudden rise of
+    more than 0.5 bar is a tank swap, and the drop is summed over the stretches
+    between swaps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.signal import butter, lfilter, sosfiltfilt
+
+from ._jit import njit
+from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
+from .errors import LogContentError
+from .ingest import SessionLog
+from .model import ModelParams, load_params
+from .resim import control_effort
+
+#: Residual low-pass of the command-model filter, Hz.
+CORRECTION_CUTOFF_HZ = 0.2
+#: Measurement-only filter: low-pass cut-off (Hz) and play half-width (bar).
+FALLBACK_CUTOFF_HZ = 5.0
+FALLBACK_BAND_BAR = 0.03
+#: Angle smoothing for the motor's speed, Hz.
+SPEED_CUTOFF_HZ = 10.0
+#: Phase detection.
+PHASE_SMOOTH_S = 0.2
+PHASE_SPEED_RAD_S = 0.05
+PHASE_MIN_MOVE_RAD = math.radians(2.0)
+PHASE_MIN_S = 0.3
+#: A tank pressure rise larger than this (bar, within 1 s) is a tank swap.
+TANK_SWAP_BAR = 0.5
+PHASES = ("lift", "hold", "lower", "rest")
+
+
+# -- results -------------------------------------------------------------------------
+@dataclass
+class AirFilter:
+    """How one muscle's air was estimated."""
+
+    method: str
+    time_constant_s: float | None = None
+    dead_time_ticks: int | None = None
+    residual_rms_bar: float | None = None
+    raw_air_NL: float | None = None
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class MotorEnergy:
+    """The motor's battery energy, measured and modelled, and where it goes."""
+
+    electrical_J: float
+    source: str
+    mechanical_J: float
+    measured_J: float | None
+    modelled_J: float | None
+    copper_loss_J: float
+    drive_loss_J: float
+    braking_loss_J: float
+    measured_coverage: float | None = None
+
+    @property
+    def losses_J(self) -> float:
+        """Modelled electrical energy minus the mechanical work."""
+        return self.copper_loss_J + self.drive_loss_J + self.braking_loss_J
+
+    @property
+    def difference_J(self) -> float | None:
+        """Measured minus modelled."""
+        if self.measured_J is None or self.modelled_J is None:
+            return None
+        return self.measured_J - self.modelled_J
+
+    def to_dict(self) -> dict:
+        diff = self.difference_J
+        pct = None if diff is None or not self.modelled_J else 100.0 * diff / self.modelled_J
+        return {"electrical_J": self.electrical_J, "electrical_Wh": self.electrical_J / 3600.0,
+                "mechanical_J": self.mechanical_J, "source": self.source,
+                "measured_J": self.measured_J, "modelled_J": self.modelled_J,
+                "difference_J": diff, "difference_percent": pct,
+                "losses_J": self.losses_J, "copper_loss_J": self.copper_loss_J,
+                "drive_loss_J": self.drive_loss_J, "braking_loss_J": self.braking_loss_J,
+                "measured_coverage": self.measured_coverage}
+
+
+@dataclass
+class EnergyTotals:
+    """Energy of every actuator over one stretch of time (a session, phase, cycle)."""
+
+    duration_s: float
+    air_NL: tuple[float, float]
+    exergy_J: tuple[float, float]
+    motor_electrical_J: float
+    motor_mechanical_J: float
+    valves_electrical_J: float
+    electronics_electrical_J: float
+
+    @property
+    def battery_J(self) -> float:
+        """Everything the battery supplies: motor, valves, board."""
+        return self.motor_electrical_J + self.valves_electrical_J + self.electronics_electrical_J
+
+    @property
+    def air_total_NL(self) -> float:
+        return self.air_NL[0] + self.air_NL[1]
+
+    def to_dict(self) -> dict:
+        return {
+            "duration_s": self.duration_s,
+            "muscle1": {"air_NL": self.air_NL[0], "exergy_J": self.exergy_J[0]},
+            "muscle2": {"air_NL": self.air_NL[1], "exergy_J": self.exergy_J[1]},
+            "motor": {"electrical_J": self.motor_electrical_J,
+                      "mechanical_J": self.motor_mechanical_J},
+            "valves": {"electrical_J": self.valves_electrical_J},
+            "electronics": {"electrical_J": self.electronics_electrical_J},
+            "battery_J": self.battery_J, "battery_Wh": self.battery_J / 3600.0,
+            "air_NL": self.air_total_NL,
+        }
+
+
+@dataclass
+class PhaseEnergy:
+    """All stretches of one phase kind together."""
+
+    phase: str
+    count: int
+    totals: EnergyTotals
+
+    def to_dict(self) -> dict:
+        return {"phase": self.phase, "count": self.count, **self.totals.to_dict()}
+
+
+@dataclass
+class CycleEnergy:
+    """One task cycle: from a lift that follows a rest to the next one."""
+
+    index: int
+    start_s: float
+    end_s: float
+    complete: bool
+    totals: EnergyTotals
+
+    def to_dict(self) -> dict:
+        return {"index": self.index, "start_s": self.start_s, "end_s": self.end_s,
+                "complete": self.complete, **self.totals.to_dict()}
+
+
+@dataclass
+class TankCheck:
+    """The logged tank pressure against the muscles' air estimate."""
+
+    tank_NL: float
+    muscles_NL: float
+    swaps: int
+    start_bar: float
+    end_bar: float
+
+    @property
+    def difference_percent(self) -> float:
+        return 100.0 * (self.muscles_NL - self.tank_NL) / self.tank_NL if self.tank_NL else math.nan
+
+    def to_dict(self) -> dict:
+        return {"tank_NL": self.tank_NL, "muscles_NL": self.muscles_NL,
+                "difference_percent": self.difference_percent, "swaps": self.swaps,
+                "start_bar": self.start_bar, "end_bar": self.end_bar}
+
+
+@dataclass
+class TickEnergy:
+    """Energy per controller tick (J, NL), what phases and cycles sum over."""
+
+    air_NL: np.ndarray            # (n, 2)
+    motor_electrical_J: np.ndarray
+    motor_mechanical_J: np.ndarray
+    valves_J: np.ndarray
+    electronics_J: np.ndarray
+    exergy_J_per_NL: float
+
+    def totals(self, sl: slice = slice(None), ts: float = 0.01) -> EnergyTotals:
+        a = self.air_NL[sl]
+        n = len(a)
+        air = (float(a[:, 0].sum()), float(a[:, 1].sum()))
+        return EnergyTotals(
+            duration_s=n * ts, air_NL=air,
+            exergy_J=(air[0] * self.exergy_J_per_NL, air[1] * self.exergy_J_per_NL),
+            motor_electrical_J=float(self.motor_electrical_J[sl].sum()),
+            motor_mechanical_J=float(self.motor_mechanical_J[sl].sum()),
+            valves_electrical_J=float(self.valves_J[sl].sum()),
+            electronics_electrical_J=float(self.electronics_J[sl].sum()))
+
+
+@dataclass
+class Segment:
+    """A stretch of one phase kind, ticks ``[start, stop)``."""
+
+    phase: str
+    start: int
+    stop: int
+
+
+@dataclass
+class EnergyReport:
+    """Everything ``exolog energy`` reports."""
+
+    log: str
+    duration_s: float
+    sample_time_s: float
+    totals: EnergyTotals
+    motor: MotorEnergy
+    air_filters: list[AirFilter]
+    phases: list[PhaseEnergy]
+    cycles: list[CycleEnergy]
+    control_effort: float | None
+    tank: TankCheck | None
+    highest_pressure_bar: float | None
+    ruled_out: dict[str, str]
+    warnings: list[str]
+    device: DeviceSettings = field(repr=False, default_factory=DeviceSettings)
+    ticks: TickEnergy | None = field(repr=False, default=None)
+    segments: list[Segment] = field(repr=False, default_factory=list)
+
+    def complete_cycles(self) -> list[CycleEnergy]:
+        return [c for c in self.cycles if c.complete]
+
+    def to_dict(self) -> dict:
+        t = self.totals
+        return {
+            "log": self.log,
+            "duration_s": self.duration_s,
+            "actuators": {
+                "muscle1": {"air_NL": t.air_NL[0], "exergy_J": t.exergy_J[0],
+                            "filter": self.air_filters[0].to_dict()},
+                "muscle2": {"air_NL": t.air_NL[1], "exergy_J": t.exergy_J[1],
+                            "filter": self.air_filters[1].to_dict()},
+                "motor": self.motor.to_dict(),
+                "valves": {"electrical_J": t.valves_electrical_J,
+                           "electrical_Wh": t.valves_electrical_J / 3600.0},
+                "electronics": {"electrical_J": t.electronics_electrical_J,
+                                "electrical_Wh": t.electronics_electrical_J / 3600.0},
+            },
+            "battery_J": t.battery_J, "battery_Wh": t.battery_J / 3600.0,
+            "air_NL": t.air_total_NL,
+            "highest_pressure_bar": self.highest_pressure_bar,
+            "phases": [p.to_dict() for p in self.phases],
+            "cycles": [c.to_dict() for c in self.cycles],
+            "control_effort": self.control_effort,
+            "tank_check": self.tank.to_dict() if self.tank else None,
+            "ruled_out": self.ruled_out,
+            "warnings": self.warnings,
+        }
+
+
+# -- air -----------------------------------------------------------------------------
+def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> np.ndarray:
+    """Pressure of a first-order valve lag driven by ``pc`` held over each tick.
+
+    ``p[k+1] = p[k] + a (pc[k - delay] - p[k])``, ``a = 1 - exp(-ts/tau)``: the
+    sample at tick ``k`` is taken before that tick's command acts, as the device
+    logs it.
+    """
+    a = 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
+    u = np.empty_like(pc)
+    if delay:
+        u[:delay] = p0
+        u[delay:] = pc[:-delay]
+    else:
+        u[:] = pc
+    zi = np.array([(1.0 - a) * p0])
+    y, _ = lfilter([0.0, a], [1.0, -(1.0 - a)], u, zi=zi)
+    y[0] = p0
+    return y
+
+
+@njit
+def _play(x: np.ndarray, half_width: float) -> np.ndarray:
+    """Play (backlash) operator: the output moves only when ``x`` leaves ``±half_width``."""
+    y = np.empty_like(x)
+    cur = x[0]
+    for k in range(x.shape[0]):
+        v = x[k]
+        if v > cur + half_width:
+            cur = v - half_width
+        elif v < cur - half_width:
+            cur = v + half_width
+        y[k] = cur
+    return y
+
+
+def _fill(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` with NaN held at the last finite value (the first before it), and the mask."""
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x, bad
+    if bad.all():
+        return np.full_like(x, default), bad
+    idx = np.where(~bad, np.arange(len(x)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    first = int(np.argmax(~bad))
+    idx[:first] = first
+    return x[idx], bad
+
+
+def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelParams
+                      ) -> tuple[np.ndarray, AirFilter]:
+    """The filtered pressure of one muscle (see the module docstring).
+
+    Parameters
+    ----------
+    p_meas_bar : measured gauge pressure per tick (NaN at gaps).
+    u_N : the muscle's force command per tick, or ``None`` when the log has none.
+    p : model parameters (``k_nom``, ``p_supply``, ``ts``).
+    """
+    ts = p.sample_time_s
+    pm, gap = _fill(np.asarray(p_meas_bar, dtype=np.float64))
+    ok = ~gap
+    raw = float(np.maximum(np.diff(pm[ok]), 0.0).sum()) if ok.sum() > 1 else 0.0
+    if u_N is not None and np.isfinite(u_N).any():
+        uc, _ = _fill(np.asarray(u_N, dtype=np.float64))
+        pc = np.clip(uc / p.muscle_nominal_gain_N_per_bar, 0.0, p.supply_pressure_bar)
+        # the model starts from the first sample (a median would smear an initial fill)
+        p0 = float(pm[ok][0]) if ok.any() else 0.0
+
+        def rms(tau: float, delay: int) -> float:
+            r = (pm - _lag(pc, tau, ts, p0, delay))[ok]
+            return float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
+
+        best = (math.inf, 0.0, 0)
+        for delay in range(4):
+            # log-spaced search of tau in [0.1 ms, 0.5 s]; tau -> 0 is "no lag".
+            res = minimize_scalar(lambda z: rms(math.exp(z), delay),
+                                  bounds=(math.log(1e-4), math.log(0.5)), method="bounded",
+                                  options={"xatol": 1e-3})
+            cand = (float(res.fun), math.exp(float(res.x)), delay)
+            if cand[0] < best[0]:
+                best = cand
+        r0, tau, delay = best
+        model = _lag(pc, tau, ts, p0, delay)
+        resid = np.where(ok, pm - model, 0.0)
+        if len(resid) > 12:
+            sos = butter(2, CORRECTION_CUTOFF_HZ, fs=1.0 / ts, output="sos")
+            corr = sosfiltfilt(sos, resid)
+        else:
+            corr = np.full_like(resid, resid.mean() if len(resid) else 0.0)
+        est = model + corr
+        return est, AirFilter("command model", tau, delay, r0, None)
+    if len(pm) > 12:
+        sos = butter(2, min(FALLBACK_CUTOFF_HZ, 0.45 / ts), fs=1.0 / ts, output="sos")
+        lp = sosfiltfilt(sos, pm)
+    else:
+        lp = pm.copy()
+    est = _play(np.ascontiguousarray(lp), FALLBACK_BAND_BAR)
+    return est, AirFilter("measurement only", None, None, None, None)
+
+
+def air_per_tick_NL(p_est_bar: np.ndarray, d: DeviceSettings) -> np.ndarray:
+    """Normal litres drawn at each tick: positive increments of the estimated pressure.
+
+    The increment from tick ``k`` to ``k+1`` is booked at tick ``k`` (the command of
+    tick ``k`` drew it); the last tick draws nothing.
+    """
+    rise = np.zeros(len(p_est_bar))
+    if len(p_est_bar) > 1:
+        rise[:-1] = np.maximum(np.diff(p_est_bar), 0.0)
+    return np.asarray(normal_litres(air_mass_kg(rise, d), d))
+
+
+# -- motor ---------------------------------------------------------------------------
+@dataclass
+class MotorTicks:
+    """Per-tick modelled motor energy and its parts (J)."""
+
+    electrical_J: np.ndarray
+    mechanical_J: np.ndarray
+    copper_J: np.ndarray
+    drive_J: np.ndarray
+    braking_J: np.ndarray
+
+
+def motor_model_ticks(torque_Nm: np.ndarray, work_J: np.ndarray, ts: float,
+                      d: DeviceSettings) -> MotorTicks:
+    """Modelled motor energy per tick from the applied torque and the work it did.
+
+    ``work_J = tau * Δtheta`` over the tick, so ``tau omega = work / ts`` with
+    ``omega`` the tick's mean speed (what the simulator's power topic uses).
+    ``P_in = (I^2 R + tau omega) / eta`` while positive, else 0 (no regeneration) or
+    ``eta (I^2 R + tau omega)`` (regeneration): ``P_in ts = work + copper + drive +
+    braking`` exactly.
+    """
+    tau = np.asarray(torque_Nm, dtype=np.float64)
+    work = np.asarray(work_J, dtype=np.float64)
+    copper = (tau / d.motor_torque_constant_Nm_per_A) ** 2 * d.motor_winding_resistance_ohm * ts
+    shaft = copper + work
+    eta = d.drive_efficiency
+    if d.motor_regeneration:
+        elec = np.where(shaft > 0, shaft / eta, shaft * eta)
+        braking = np.zeros_like(shaft)
+    else:
+        elec = np.maximum(shaft / eta, 0.0)
+        braking = np.where(shaft > 0, 0.0, -shaft)
+    drive = elec - shaft - braking
+    return MotorTicks(elec, work, copper, drive, braking)
+
+
+def measured_motor_ticks(log: SessionLog, n: int) -> tuple[np.ndarray, float] | None:
+    """Measured ``V I`` energy per tick from the raw 10 Hz power samples, and coverage.
+
+    Each sample's current is the mean over the period before it, so its energy
+    ``V I Δt`` is spread evenly over the ticks of that period. Periods longer than
+    0.25 s (dropped samples) are not measured: NaN.
+    """
+    pr = log.power_raw
+    if pr is None or "bus_voltage_V" not in pr or "motor_current_A" not in pr:
+        return None
+    t = np.asarray(pr["t_s"], dtype=np.float64)
+    pw = np.asarray(pr["bus_voltage_V"], dtype=np.float64) * np.asarray(
+        pr["motor_current_A"], dtype=np.float64)
+    good = np.isfinite(pw) & np.isfinite(t)
+    t, pw = t[good], pw[good]
+    if len(t) < 2:
+        return None
+    period = float(np.median(np.diff(t)))
+    ts = log.sample_time_s
+    tick_t = np.arange(n) * ts
+    # sample j covers (t[j-1], t[j]]; the first one the nominal period before it.
+    j = np.searchsorted(t, tick_t + 0.5 * ts - 1e-9, side="left")
+    out = np.full(n, np.nan)
+    inside = j < len(t)
+    jj = j[inside]
+    prev = np.where(jj > 0, t[np.maximum(jj - 1, 0)], t[0] - period)
+    span = t[jj] - prev
+    ok = span <= 0.25 + 1e-9
+    vals = np.where(ok, pw[jj] * ts, np.nan)
+    # ticks before the first sample's period are not covered either
+    vals = np.where(tick_t[inside] + 0.5 * ts >= prev - 1e-9, vals, np.nan)
+    out[inside] = vals
+    return out, float(np.isfinite(out).mean())
+
+
+# -- phases --------------------------------------------------------------------------
+def find_phases(theta_rad: np.ndarray, ts: float) -> list[Segment]:
+    """Split a session into lift, hold, lower and rest stretches from the motion."""
+    th, _ = _fill(np.asarray(theta_rad, dtype=np.float64))
+    n = len(th)
+    if n == 0:
+        return []
+    w = max(1, int(round(PHASE_SMOOTH_S / ts)))
+    kernel = np.ones(w) / w
+    pad = np.concatenate([np.full(w, th[0]), th, np.full(w, th[-1])])
+    sm = np.convolve(pad, kernel, mode="same")[w:w + n]
+    speed = np.gradient(sm, ts) if n > 1 else np.zeros(n)
+    state = np.sign(speed) * (np.abs(speed) > PHASE_SPEED_RAD_S)
+    # runs of constant state
+    edges = np.flatnonzero(np.diff(state)) + 1
+    starts = np.concatenate([[0], edges])
+    stops = np.concatenate([edges, [n]])
+    runs = []
+    for a, b in zip(starts, stops):
+        s = int(state[a])
+        if s != 0 and abs(sm[b - 1] - sm[a]) < PHASE_MIN_MOVE_RAD:
+            s = 0
+        runs.append([s, int(a), int(b)])
+    # merge short runs into the run before them, then equal neighbours
+    min_len = int(round(PHASE_MIN_S / ts))
+    merged: list[list[int]] = []
+    for r in runs:
+        if merged and (r[0] == merged[-1][0] or r[2] - r[1] < min_len):
+            merged[-1][2] = r[2]
+        else:
+            merged.append(r)
+    lo, hi = float(np.percentile(th, 2)), float(np.percentile(th, 98))
+    rest_band = max(math.radians(5.0), 0.2 * (hi - lo))
+    segs = []
+    for s, a, b in merged:
+        if s > 0:
+            kind = "lift"
+        elif s < 0:
+            kind = "lower"
+        else:
+            kind = "rest" if float(np.mean(sm[a:b])) <= lo + rest_band else "hold"
+        if segs and segs[-1].phase == kind:
+            segs[-1].stop = b
+        else:
+            segs.append(Segment(kind, a, b))
+    return segs
+
+
+def find_cycles(segs: list[Segment], n: int) -> list[tuple[int, int, bool]]:
+    """Task cycles ``(start, stop, complete)``: from a lift that follows a rest to the next."""
+    starts = [s.start for i, s in enumerate(segs)
+              if s.phase == "lift" and (i == 0 or segs[i - 1].phase == "rest")]
+    out = []
+    for i, a in enumerate(starts):
+        b = starts[i + 1] if i + 1 < len(starts) else n
+        kinds = [s.phase for s in segs if s.start >= a and s.start < b]
+        complete = "lower" in kinds and (i + 1 < len(starts) or kinds[-1] == "rest")
+        out.append((a, b, complete))
+    return out
+
+
+# -- the tank ------------------------------------------------------------------------
+def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray) -> TankCheck | None:
+    """Air drawn from the tank by its logged pressure, tank swaps taken out.
+
+    ``air_NL`` is the muscles' air per tick; it is summed over the same stretch of
+    time the tank samples span (the tank's first sample already misses the air
+    drawn before it).
+    """
+    pr = log.power_raw
+    if pr is None or "tank_pressure_bar" not in pr:
+        return None
+    t = np.asarray(pr["t_s"], dtype=np.float64)
+    p = np.asarray(pr["tank_pressure_bar"], dtype=np.float64)
+    good = np.isfinite(p)
+    t, p = t[good], p[good]
+    if len(p) < 2:
+        return None
+    # a swap: the pressure 1 s later is higher by more than TANK_SWAP_BAR
+    lag = max(1, int(np.searchsorted(t, t[0] + 1.0)))
+    rise = np.zeros(len(p))
+    rise[:-1] = np.maximum(np.diff(p), 0.0)
+    jumps = np.flatnonzero(rise > TANK_SWAP_BAR / max(lag, 1))
+    # group consecutive rising samples into one swap
+    swaps: list[tuple[int, int]] = []
+    for j in jumps:
+        if swaps and j <= swaps[-1][1] + 1:
+            swaps[-1] = (swaps[-1][0], j)
+        else:
+            swaps.append((j, j))
+    swaps = [(a, b) for a, b in swaps if p[min(b + 1, len(p) - 1)] - p[a] > TANK_SWAP_BAR]
+    bounds = [0]
+    for a, b in swaps:
+        bounds += [a + 1, b + 1]
+    bounds.append(len(p))
+    drop = 0.0
+    muscles = 0.0
+    ts = log.sample_time_s
+    for a, b in zip(bounds[0::2], bounds[1::2]):
+        seg = p[a:b]
+        if len(seg) < 2:
+            continue
+        k = min(5, len(seg) // 2) or 1
+        drop += float(np.median(seg[:k]) - np.median(seg[-k:]))
+        # the medians stand for the middle of their k samples
+        t0, t1 = float(np.median(t[a:a + k])), float(np.median(t[b - k:b]))
+        i0, i1 = int(round(t0 / ts)), int(round(t1 / ts))
+        muscles += float(air_NL[max(i0, 0):max(i1, 0)].sum())
+    tank_NL = d.tank_count * d.tank_volume_L * drop / d.p_atm_bar
+    return TankCheck(tank_NL=tank_NL, muscles_NL=muscles, swaps=len(swaps),
+                     start_bar=float(p[0]), end_bar=float(p[-1]))
+
+
+# -- the session ---------------------------------------------------------------------
+def energy_params(log: SessionLog, d: DeviceSettings,
+                  params_file: str | Path | None) -> ModelParams:
+    """Model parameters for a log: defaults, the session's facts, the device, the file."""
+    p = ModelParams(sample_time_s=log.sample_time_s)
+    if log.info is not None:
+        p = log.info.model_params(p)
+    p = p.replace(**d.model_changes())
+    return load_params(params_file, p) if params_file else p
+
+
+def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarray:
+    """``tau_k (theta_{k+1} - theta_k)``: the motor's work over each tick (last: 0).
+
+    The angle is first smoothed (zero-phase 2nd-order Butterworth, 10 Hz): the
+    encoder's 0.8 mrad steps make the raw tick speed jump by 0.08 rad/s, and with
+    no regeneration the positive half of that noise would count as energy (+4 % on
+    a simulated lift; 0.02 % with the filter).
+    """
+    th, _ = _fill(theta)
+    if len(th) > 12 and SPEED_CUTOFF_HZ < 0.5 / ts:
+        th = sosfiltfilt(butter(2, SPEED_CUTOFF_HZ, fs=1.0 / ts, output="sos"), th)
+    dth = np.zeros(len(th))
+    if len(th) > 1:
+        dth[:-1] = np.diff(th)
+    return tau * dth
+
+
+def session_energy(log: SessionLog, device_file: str | Path | None = None,
+                   params_file: str | Path | None = None,
+                   device: DeviceSettings | None = None) -> EnergyReport:
+    """Energy of each actuator over ``log`` (SPEC §6; see the module docstring).
+
+    ``device`` (already loaded settings) takes the place of ``device_file``.
+
+    Raises
+    ------
+    ConfigError
+        A wrong device or parameters file.
+    LogContentError
+        The log has neither muscle pressures, commands nor power samples: nothing
+        to account for.
+    """
+    d = device if device is not None else load_device(device_file)
+    p = energy_params(log, d, params_file)
+    ts = log.sample_time_s
+    n = len(log.t_s)
+    sig = log.signals
+    warnings: list[str] = []
+    ruled_out: dict[str, str] = {}
+    where = str(log.path)
+    has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
+    has_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
+    has_power = log.power_raw is not None
+    if not (has_cmd or has_p or has_power):
+        raise LogContentError("no /exo/muscles, /exo/command or /exo/power: no energy to "
+                              "account for; record at least one of them", log.path)
+
+    # -- muscles
+    air = np.zeros((n, 2))
+    filters = [AirFilter("none"), AirFilter("none")]
+    highest = None
+    if has_p:
+        peaks = []
+        for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
+            est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
+            air[:, i] = air_per_tick_NL(est, d)
+            pm = sig[ps][np.isfinite(sig[ps])]
+            filt.raw_air_NL = float(normal_litres(air_mass_kg(
+                np.maximum(np.diff(pm), 0.0).sum() if len(pm) > 1 else 0.0, d), d))
+            filters[i] = filt
+            peaks.append(float(np.max(est)) if len(est) else 0.0)
+            if filt.residual_rms_bar is not None and filt.residual_rms_bar > 0.05:
+                warnings.append(f"{where}: muscle {i + 1}'s pressure follows its command "
+                                f"poorly (residual {filt.residual_rms_bar:.3f} bar RMS); "
+                                "its air estimate is uncertain")
+        highest = max(peaks)
+        if not has_cmd:
+            warnings.append(f"{where}: no /exo/command; air from the pressures alone "
+                            f"(low-pass {FALLBACK_CUTOFF_HZ:g} Hz, play ±{FALLBACK_BAND_BAR:g} "
+                            "bar): chatter below the sensor noise is not counted")
+    else:
+        ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
+    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
+        normal_litres(air_mass_kg(1.0, d), d))
+
+    # -- motor
+    mech = np.zeros(n)
+    modelled: MotorTicks | None = None
+    if has_cmd and log.has("angle_rad"):
+        u3, _ = _fill(sig["u3_Nm"])
+        tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+        modelled = motor_model_ticks(tau, _mean_speed_work(sig["angle_rad"], tau, ts), ts, d)
+        mech = modelled.mechanical_J
+    else:
+        ruled_out["modelled motor energy"] = "the log has no /exo/command (motor torque)"
+    meas = measured_motor_ticks(log, n)
+    if meas is None:
+        ruled_out["measured motor energy"] = ("the log has no /exo/power bus voltage and "
+                                              "motor current")
+    measured_J = coverage = None
+    if meas is not None:
+        m_ticks, coverage = meas
+        measured_J = float(np.nansum(m_ticks))
+        if (1.0 - coverage) * n * ts > 0.25:  # more than the edges' partial periods
+            warnings.append(f"{where}: /exo/power covers {100 * coverage:.1f} % of the "
+                            "session; the measured motor energy leaves the rest out")
+    if meas is not None and coverage > 0.5:
+        m_ticks = meas[0]
+        source = "measured"
+        if modelled is not None:
+            motor_ticks = np.where(np.isfinite(m_ticks), m_ticks, modelled.electrical_J)
+            if (1.0 - coverage) * n * ts > 0.25:
+                source = "measured, modelled in its gaps"
+        else:
+            motor_ticks = np.nan_to_num(m_ticks)
+    elif modelled is not None:
+        motor_ticks = modelled.electrical_J
+        source = "modelled"
+    else:
+        motor_ticks = np.zeros(n)
+        source = "none"
+    z = np.zeros(n)
+    mt = modelled or MotorTicks(z, z, z, z, z)
+    motor = MotorEnergy(
+        electrical_J=float(motor_ticks.sum()), source=source,
+        mechanical_J=float(mech.sum()), measured_J=measured_J,
+        modelled_J=float(mt.electrical_J.sum()) if modelled is not None else None,
+        copper_loss_J=float(mt.copper_J.sum()), drive_loss_J=float(mt.drive_J.sum()),
+        braking_loss_J=float(mt.braking_J.sum()), measured_coverage=coverage)
+
+    # -- valves and board
+    if has_cmd:
+        u12 = np.column_stack([_fill(sig["u1_N"])[0], _fill(sig["u2_N"])[0]])
+        valves = d.valve_power_W * ts * (u12 > 0.0).sum(axis=1)
+    elif has_p:
+        driven = np.column_stack([np.nan_to_num(sig[s]) > FALLBACK_BAND_BAR
+                                  for s in ("p1_bar", "p2_bar")])
+        valves = d.valve_power_W * ts * driven.sum(axis=1)
+        warnings.append(f"{where}: no /exo/command; a valve counts as driven while its "
+                        f"muscle's pressure is above {FALLBACK_BAND_BAR:g} bar")
+    else:
+        valves = np.zeros(n)
+        ruled_out["valve energy"] = "the log has neither /exo/command nor /exo/muscles"
+    board = np.full(n, d.board_power_W * ts)
+    ticks = TickEnergy(air, motor_ticks, mech, valves, board, exergy_per_NL)
+    totals = ticks.totals(slice(None), ts)
+
+    # -- phases and cycles
+    segs: list[Segment] = []
+    phases: list[PhaseEnergy] = []
+    cycles: list[CycleEnergy] = []
+    if log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any():
+        segs = find_phases(sig["angle_rad"], ts)
+        for kind in PHASES:
+            mask = np.zeros(n, dtype=bool)
+            count = 0
+            for s in segs:
+                if s.phase == kind:
+                    mask[s.start:s.stop] = True
+                    count += 1
+            phases.append(PhaseEnergy(kind, count, ticks.totals(mask, ts)))
+        for i, (a, b, complete) in enumerate(find_cycles(segs, n)):
+            cycles.append(CycleEnergy(i + 1, a * ts, b * ts, complete,
+                                      ticks.totals(slice(a, b), ts)))
+    else:
+        ruled_out["phases and cycles"] = "the log has no joint angle"
+
+    effort = None
+    if has_cmd:
+        u = np.column_stack([sig[s] for s in ("u1_N", "u2_N", "u3_Nm")])
+        ok = np.all(np.isfinite(u), axis=1)
+        effort = control_effort(u, ts, ok)
+
+    tank = None
+    if has_power:
+        tank = tank_check(log, d, air.sum(axis=1))
+        if tank is None:
+            ruled_out["tank check"] = "/exo/power has no tank pressure"
+        elif has_p and tank.tank_NL > 0.05 and abs(tank.difference_percent) > 15.0:
+            warnings.append(f"{where}: the muscles' air ({tank.muscles_NL:.2f} NL) and the "
+                            f"tank's drop ({tank.tank_NL:.2f} NL) differ by "
+                            f"{tank.difference_percent:+.0f} % (a leak, or wrong volumes in "
+                            "the device file?)")
+    else:
+        ruled_out["tank check"] = "the log has no /exo/power"
+    return EnergyReport(
+        log=where, duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
+        air_filters=filters, phases=phases, cycles=cycles, control_effort=effort, tank=tank,
+        highest_pressure_bar=highest, ruled_out=ruled_out, warnings=warnings, device=d,
+        ticks=ticks, segments=segs)
+
+
+# -- text ----------------------------------------------------------------------------
+def _f(x: float | None, spec: str = ".2f") -> str:
+    return "—" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def _totals_row(label: str, t: EnergyTotals) -> str:
+    return (f"{label:<16} {t.duration_s:8.1f} {t.air_NL[0]:8.3f} {t.air_NL[1]:8.3f} "
+            f"{t.motor_electrical_J:9.2f} {t.valves_electrical_J:9.2f} "
+            f"{t.electronics_electrical_J:9.2f} {t.battery_J:9.2f}")
+
+
+def format_energy(r: EnergyReport) -> str:
+    """The report ``exolog energy`` prints."""
+    t, m = r.totals, r.motor
+    lines = [f"{r.log}: {r.duration_s:.1f} s", "",
+             f"{'actuator':<12} {'air NL':>9} {'exergy J':>10} {'elec. J':>10} {'elec. Wh':>9}"]
+    lines.append("-" * len(lines[-1]))
+    for i in range(2):
+        lines.append(f"{'muscle ' + str(i + 1):<12} {t.air_NL[i]:9.3f} {t.exergy_J[i]:10.1f} "
+                     f"{'':>10} {'':>9}")
+    lines.append(f"{'motor':<12} {'':>9} {'':>10} {m.electrical_J:10.2f} "
+                 f"{m.electrical_J / 3600:9.4f}  ({m.source})")
+    lines.append(f"{'valves':<12} {'':>9} {'':>10} {t.valves_electrical_J:10.2f} "
+                 f"{t.valves_electrical_J / 3600:9.4f}")
+    lines.append(f"{'electronics':<12} {'':>9} {'':>10} {t.electronics_electrical_J:10.2f} "
+                 f"{t.electronics_electrical_J / 3600:9.4f}")
+    lines.append(f"{'battery':<12} {'':>9} {'':>10} {t.battery_J:10.2f} "
+                 f"{t.battery_J / 3600:9.4f}")
+    lines.append("")
+    diff = m.difference_J
+    lines.append(f"motor: measured {_f(m.measured_J)} J, modelled {_f(m.modelled_J)} J, "
+                 f"difference {_f(diff)} J; mechanical work {m.mechanical_J:.2f} J, losses "
+                 f"{m.losses_J:.2f} J (copper {m.copper_loss_J:.2f}, drive "
+                 f"{m.drive_loss_J:.2f}, braking {m.braking_loss_J:.2f})")
+    for i, f in enumerate(r.air_filters):
+        if f.method == "command model":
+            lines.append(f"muscle {i + 1} air: command-model filter, valve lag "
+                         f"{1e3 * f.time_constant_s:.1f} ms + {f.dead_time_ticks} ticks, "
+                         f"residual {f.residual_rms_bar:.4f} bar RMS (raw trace: "
+                         f"{_f(f.raw_air_NL, '.2f')} NL)")
+        elif f.method != "none":
+            lines.append(f"muscle {i + 1} air: {f.method} filter")
+    if r.tank is not None:
+        tk = r.tank
+        lines.append(f"tank check: tank drop {tk.tank_NL:.3f} NL ({tk.swaps} swaps), muscles "
+                     f"{tk.muscles_NL:.3f} NL, difference {_f(tk.difference_percent, '+.1f')} %")
+    if r.control_effort is not None:
+        lines.append(f"control effort (ts·Σ u'u, R = I): {r.control_effort:.4g}")
+    head = (f"{'':<16} {'time s':>8} {'M1 NL':>8} {'M2 NL':>8} {'motor J':>9} "
+            f"{'valves J':>9} {'board J':>9} {'batt. J':>9}")
+    if r.phases:
+        lines += ["", "by phase", head]
+        for ph in r.phases:
+            lines.append(_totals_row(f"{ph.phase} ({ph.count})", ph.totals))
+    if r.cycles:
+        lines += ["", f"by cycle ({len(r.complete_cycles())} complete)", head]
+        shown = r.cycles if len(r.cycles) <= 12 else r.cycles[:5] + r.cycles[-5:]
+        for c in shown:
+            if len(r.cycles) > 12 and c is r.cycles[-5]:
+                lines.append(f"... {len(r.cycles) - 10} more")
+            mark = "" if c.complete else " *"
+            lines.append(_totals_row(f"cycle {c.index}{mark}", c.totals))
+        if any(not c.complete for c in r.cycles):
+            lines.append("* incomplete cycle")
+    for analysis, why in r.ruled_out.items():
+        lines.append(f"not done: {analysis}: {why}")
+    return "\n".join(lines)

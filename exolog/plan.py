@@ -1,0 +1,642 @@
+"""Planned tasks and their operating time (SPEC §6): ``exolog plan``.
+
+A task file (TOML, schema ``schemas/exolog.Task.json``) names a load, a start
+angle, a cycle of steps and how often it repeats::
+
+    name = "5 kg lift"
+    load_kg = 5.0
+    start_deg = 20
+    repetitions = 10            # or "until empty"
+    cycle = ["lift to 70 deg in 1.5 s", "hold for 5 s",
+             "lower to 20 deg in 1.5 s", "rest for 3 s"]
+
+The step language follows PyBaMM's ``Experiment`` strings: one readable step a
+string, a verb, a target and a duration.
+
+========================================  =================================
+``lift to A deg in T s``                  min-jerk move up to ``A``
+``lower to A deg in T s``                 min-jerk move down to ``A``
+``move to A deg in T s``                  either way
+``hold for T s``                          keep the angle, under load
+``rest for T s``                          keep the angle, arm at rest
+========================================  =================================
+
+Angles in ``deg`` (or ``°``) or ``rad``, inside the working range 20°–90°;
+durations in ``s``, ``ms`` or ``min``, positive.
+
+Simulation
+    The cycle is simulated once, after a 1 s rest at the start angle that fills
+    the muscles from empty (reported apart as the start-up air), through the
+    closed loop: the plant is the model (defaults, the task's load, the device's
+    muscle gain, supply and motor limit, then ``--params``) integrated by RK4 at
+    1 ms (10 substeps); the controller runs on the nominal model (muscle gains
+    ``k_nom``, the default friction, no valve lag: what the device's controller
+    is configured with) and reads the device's encoder through its α-β observer,
+    as the simulator's device does. The cycle ends where it started, so one cycle
+    stands for every repetition: a 10-cycle task is one cycle times ten, plus the
+    start-up air.
+Energy
+    The same formulas as ``exolog energy`` (muscle air from the true pressure
+    rises, the motor from torque and speed, valves while driven, the board).
+Uncertainty
+    A params file's ``[uncertainty]`` table gives standard deviations by SPEC §5
+    names. Each sample draws the parameters independently (normal, cut at their
+    physical bounds; the file has no covariance), simulates the cycle, and the
+    report gives the 10th, 50th and 90th percentiles. The samples run in threads
+    (the closed-loop kernel is compiled and releases the GIL).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .autonomy import Autonomy, autonomy, resolve_min_supply
+from .control import CONTROLLERS, controller_params
+from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
+from .energy import EnergyTotals, motor_model_ticks
+from .errors import ConfigError, UsageError
+from .model import ModelParams, load_params
+from .reference import Step, profile
+from .simulate import SensorModel, Trajectory, closed_loop
+
+WORKING_RANGE_DEG = (20.0, 90.0)
+WARMUP_S = 1.0
+PLANT_SUBSTEPS = 10
+#: The device's sensors in the loop: encoder and observer; pressure noise does not
+#: reach the controller, so it is left out.
+PLAN_SENSORS = SensorModel(pressure_noise_bar=0.0, pressure_bits=0)
+#: Parameters an ``[uncertainty]`` table may name (SPEC §5), with their lower bound.
+UNCERTAIN = {
+    "inertia_kgm2": 1e-6, "viscous_friction_Nms": 0.0, "coulomb_friction_Nm": 0.0,
+    "muscle1_gain_N_per_bar": 0.0, "muscle2_gain_N_per_bar": 0.0, "motor_gain": 0.0,
+    "gravity_moment_Nm": 0.0, "pressure_time_constant_s": 0.0,
+}
+TASK_KEYS = ("name", "load_kg", "start_deg", "repetitions", "cycle", "min_supply_bar",
+             "tank_start_bar", "controller")
+PERCENTILES = (10, 50, 90)
+
+_NUM = r"([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+(?:[eE][-+]?\d+)?)"
+_DUR = _NUM + r"\s*(s|sec|secs|second|seconds|ms|min|mins|minute|minutes)"
+_ANG = _NUM + r"\s*(deg|degree|degrees|°|rad)"
+_MOVE_RE = re.compile(r"^(lift|lower|move)\s+to\s+" + _ANG + r"\s+(?:in|over)\s+" + _DUR + "$",
+                      re.I)
+_HOLD_RE = re.compile(r"^(hold|rest)\s+(?:for\s+)?" + _DUR + "$", re.I)
+STEP_FORMS = ("'lift to A deg in T s'", "'lower to A deg in T s'", "'move to A deg in T s'",
+              "'hold for T s'", "'rest for T s'")
+
+
+# -- the task file -------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskStep:
+    """One step of a task cycle, with the phase it belongs to."""
+
+    text: str
+    phase: str          # lift, lower, hold or rest
+    duration_s: float
+    angle_rad: float | None = None
+
+    def reference_step(self) -> Step:
+        if self.angle_rad is None:
+            return Step("hold", self.duration_s)
+        return Step("move", self.duration_s, self.angle_rad)
+
+
+@dataclass
+class Task:
+    """A planned task: load, start angle, one cycle of steps, repetitions."""
+
+    path: str
+    name: str
+    load_kg: float
+    start_rad: float
+    steps: list[TaskStep]
+    repetitions: int | None          # None: until empty
+    min_supply_bar: float | None = None
+    tank_start_bar: float | None = None
+    controller_settings: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def cycle_s(self) -> float:
+        return sum(s.duration_s for s in self.steps)
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "name": self.name, "load_kg": self.load_kg,
+                "start_deg": math.degrees(self.start_rad),
+                "cycle": [s.text for s in self.steps], "cycle_s": self.cycle_s,
+                "repetitions": self.repetitions if self.repetitions is not None
+                else "until empty"}
+
+
+def _seconds(value: float, unit: str) -> float:
+    u = unit.lower()
+    if u == "ms":
+        return value / 1e3
+    if u.startswith("min"):
+        return value * 60.0
+    return value
+
+
+def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskStep:
+    """One step string (see the module docstring) into a :class:`TaskStep`."""
+    if not isinstance(text, str):
+        raise ConfigError(f"{where} must be a string such as 'hold for 5 s', got {text!r}",
+                          path)
+    s = " ".join(text.strip().split())
+    m = _MOVE_RE.match(s)
+    if m:
+        verb, a, aunit, t, tunit = m.groups()
+        angle = float(a) if aunit.lower() == "rad" else math.radians(float(a))
+        duration = _seconds(float(t), tunit)
+        deg = math.degrees(angle)
+        lo, hi = WORKING_RANGE_DEG
+        if not (lo - 1e-9 <= deg <= hi + 1e-9):
+            raise ConfigError(f"{where} '{text}': {deg:g}° is outside the working range "
+                              f"{lo:g}°–{hi:g}°; pick a target inside it", path)
+        if not duration > 0:
+            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
+                              f"{duration:g} s", path)
+        verb = verb.lower()
+        if verb == "move":
+            verb = "lift" if angle > current_rad else "lower"
+        elif verb == "lift" and angle <= current_rad + 1e-12:
+            raise ConfigError(f"{where} '{text}': a lift must go up, but the arm is at "
+                              f"{math.degrees(current_rad):g}°; write 'lower to' or "
+                              "'move to'", path)
+        elif verb == "lower" and angle >= current_rad - 1e-12:
+            raise ConfigError(f"{where} '{text}': a lower must go down, but the arm is at "
+                              f"{math.degrees(current_rad):g}°; write 'lift to' or "
+                              "'move to'", path)
+        return TaskStep(s, verb, duration, angle)
+    m = _HOLD_RE.match(s)
+    if m:
+        verb, t, tunit = m.groups()
+        duration = _seconds(float(t), tunit)
+        if not duration > 0:
+            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
+                              f"{duration:g} s", path)
+        return TaskStep(s, verb.lower(), duration)
+    if re.search(r"(^|\s)-\d", s) and re.match(r"^(lift|lower|move|hold|rest)\b", s, re.I):
+        raise ConfigError(f"{where} '{text}': a duration or angle is negative; durations "
+                          "must be positive", path)
+    raise ConfigError(f"{where} '{text}': unknown step; a step is one of "
+                      f"{', '.join(STEP_FORMS)}", path)
+
+
+def _number(doc: dict, key: str, path: Path, default: float | None = None) -> float | None:
+    if key not in doc:
+        return default
+    v = doc[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        unit = key.rsplit("_", 1)[-1]
+        raise ConfigError(f"{key} must be a number (in {unit}), got {v!r}; the unit is in "
+                          "the key's name", path)
+    return float(v)
+
+
+def load_task(path: str | Path) -> Task:
+    """Read and check a task file; every problem is one :class:`ConfigError` line."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("no such task file", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    for key in doc:
+        if key not in TASK_KEYS:
+            raise ConfigError(f"unknown key '{key}'; a task file has: {', '.join(TASK_KEYS)}",
+                              path)
+    load = _number(doc, "load_kg", path)
+    if load is None:
+        raise ConfigError("missing load_kg; set the load the arm carries, in kg "
+                          "(load_kg = 0 for none)", path)
+    if load < 0:
+        raise ConfigError(f"load_kg must be >= 0, got {load:g}", path)
+    start_deg = _number(doc, "start_deg", path, 20.0)
+    lo, hi = WORKING_RANGE_DEG
+    if not (lo <= start_deg <= hi):
+        raise ConfigError(f"start_deg {start_deg:g}° is outside the working range "
+                          f"{lo:g}°–{hi:g}°", path)
+    cycle = doc.get("cycle")
+    if not isinstance(cycle, list) or not cycle:
+        raise ConfigError("cycle must be a list of steps such as "
+                          "[\"lift to 70 deg in 1.5 s\", \"hold for 5 s\"]", path)
+    current = math.radians(start_deg)
+    steps = []
+    for i, text in enumerate(cycle):
+        st = parse_step(text, current, f"cycle[{i}]", path)
+        if st.angle_rad is not None:
+            current = st.angle_rad
+        steps.append(st)
+    if abs(current - math.radians(start_deg)) > 1e-9:
+        raise ConfigError(f"the cycle ends at {math.degrees(current):g}° but starts at "
+                          f"{start_deg:g}°; end it where it starts so that it can repeat",
+                          path)
+    reps_raw = doc.get("repetitions", 1)
+    if isinstance(reps_raw, str):
+        if reps_raw.strip().lower().replace("_", " ") != "until empty":
+            raise ConfigError(f"repetitions must be a whole number or \"until empty\", got "
+                              f"{reps_raw!r}", path)
+        reps = None
+    elif isinstance(reps_raw, bool) or not isinstance(reps_raw, int) or reps_raw < 1:
+        raise ConfigError(f"repetitions must be a whole number >= 1 or \"until empty\", got "
+                          f"{reps_raw!r}", path)
+    else:
+        reps = int(reps_raw)
+    ms_raw = doc.get("min_supply_bar", "auto")
+    if ms_raw == "auto":
+        ms = None
+    else:
+        ms = _number(doc, "min_supply_bar", path)
+        if ms < 0:
+            raise ConfigError(f"min_supply_bar must be >= 0 or \"auto\", got {ms:g}", path)
+    tank = _number(doc, "tank_start_bar", path)
+    if tank is not None and ms is not None and tank <= ms:
+        raise ConfigError(f"tank_start_bar {tank:g} bar is below the minimum supply pressure "
+                          f"min_supply_bar {ms:g} bar: no air is usable; raise tank_start_bar",
+                          path)
+    settings: dict[str, dict] = {}
+    ctrl = doc.get("controller", {})
+    if not isinstance(ctrl, dict):
+        raise ConfigError("[controller] must hold one table per controller, e.g. "
+                          "[controller.suboptimal]", path)
+    for name, table in ctrl.items():
+        if name not in CONTROLLERS or not isinstance(table, dict):
+            raise ConfigError(f"[controller.{name}]: unknown controller; use one of "
+                              f"{', '.join(CONTROLLERS)}", path)
+        try:
+            controller_params(name, table)
+        except UsageError as exc:
+            raise ConfigError(f"[controller.{name}]: {exc.message}", path) from None
+        settings[name] = dict(table)
+    name = doc.get("name", path.stem)
+    return Task(path=str(path), name=str(name), load_kg=load, start_rad=math.radians(start_deg),
+                steps=steps, repetitions=reps, min_supply_bar=ms, tank_start_bar=tank,
+                controller_settings=settings)
+
+
+def load_uncertainty(params_file: str | Path | None) -> dict[str, float]:
+    """Standard deviations of the params file's ``[uncertainty]`` table (may be empty)."""
+    if params_file is None:
+        return {}
+    path = Path(params_file)
+    with path.open("rb") as fh:
+        doc = tomllib.load(fh)  # load_params has checked it already
+    table = doc.get("uncertainty", {})
+    if not isinstance(table, dict):
+        raise ConfigError("[uncertainty] must be a table of NAME = STD", path)
+    out = {}
+    for k, v in table.items():
+        if k not in UNCERTAIN:
+            raise ConfigError(f"[uncertainty] has unknown key '{k}'; it takes the standard "
+                              f"deviations of {', '.join(UNCERTAIN)}", path)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0):
+            raise ConfigError(f"[uncertainty] {k} must be a standard deviation >= 0 (same "
+                              f"unit as the parameter), got {v!r}", path)
+        if v > 0:
+            out[k] = float(v)
+    return out
+
+
+# -- simulation ----------------------------------------------------------------------
+@dataclass
+class CycleResult:
+    """One simulated cycle: energy by actuator and by phase, tracking, pressures."""
+
+    totals: EnergyTotals
+    phases: dict[str, EnergyTotals]
+    tracking_rms_deg: float
+    tracking_max_deg: float
+    highest_pressure_bar: float
+    startup_air_NL: float
+    motor_losses_J: float
+
+    def to_dict(self) -> dict:
+        return {**self.totals.to_dict(),
+                "phases": {k: v.to_dict() for k, v in self.phases.items()},
+                "tracking_rms_deg": self.tracking_rms_deg,
+                "tracking_max_deg": self.tracking_max_deg,
+                "highest_pressure_bar": self.highest_pressure_bar,
+                "startup_air_NL": self.startup_air_NL, "motor_losses_J": self.motor_losses_J}
+
+
+@dataclass
+class _Setup:
+    ref_th: np.ndarray
+    ref_om: np.ndarray
+    phase_of_tick: np.ndarray   # phase name index per tick; -1 warm-up
+    first: int                  # first tick of the cycle
+
+
+PHASE_NAMES = ("lift", "hold", "lower", "rest")
+
+
+def _setup(task: Task, ts: float) -> _Setup:
+    steps = [Step("hold", WARMUP_S)] + [s.reference_step() for s in task.steps]
+    th, om, idx = profile(task.start_rad, steps, ts)
+    # the profile ends with one sample at the end angle; drop it so the cycle is
+    # exactly its duration
+    th, om, idx = th[:-1], om[:-1], idx[:-1]
+    kinds = np.array([-1] + [PHASE_NAMES.index(s.phase) for s in task.steps])
+    phase = kinds[np.clip(idx, 0, None)]
+    first = int(np.argmax(idx >= 1))
+    return _Setup(np.ascontiguousarray(th), np.ascontiguousarray(om), phase, first)
+
+
+def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResult:
+    """Energy over the cycle part of a simulated run (the warm-up left out)."""
+    p = tr.params
+    ts = p.sample_time_s
+    a = setup.first
+    air = np.asarray(normal_litres(air_mass_kg(tr.pressure_rise_bar, d), d))
+    mt = motor_model_ticks(tr.motor_torque_Nm, tr.motor_work_J, ts, d)
+    valves = d.valve_power_W * ts * (tr.u[:, :2] > 0.0).sum(axis=1)
+    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
+        normal_litres(air_mass_kg(1.0, d), d))
+
+    def tot(mask: np.ndarray | slice) -> EnergyTotals:
+        aa = air[mask]
+        nl = (float(aa[:, 0].sum()), float(aa[:, 1].sum()))
+        k = len(aa)
+        return EnergyTotals(k * ts, nl, (nl[0] * exergy_per_NL, nl[1] * exergy_per_NL),
+                            float(mt.electrical_J[mask].sum()),
+                            float(mt.mechanical_J[mask].sum()),
+                            float(valves[mask].sum()), d.board_power_W * ts * k)
+
+    cyc = slice(a, None)
+    phases = {name: tot(setup.phase_of_tick == i) for i, name in enumerate(PHASE_NAMES)
+              if np.any(setup.phase_of_tick == i)}
+    err = np.degrees(tr.theta_rad[a:] - setup.ref_th[a:])
+    return CycleResult(
+        totals=tot(cyc), phases=phases,
+        tracking_rms_deg=float(np.sqrt(np.mean(err**2))),
+        tracking_max_deg=float(np.max(np.abs(err))),
+        highest_pressure_bar=float(np.max(tr.p_bar[a:])),
+        startup_air_NL=float(air[:a].sum()),
+        motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()))
+
+
+def _nominal_controller_model(p: ModelParams) -> ModelParams:
+    """What the device's controller believes: nominal gains, default friction, no lag."""
+    return p.replace(muscle1_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
+                     muscle2_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
+                     coulomb_friction_Nm=0.0,
+                     viscous_friction_Nms=ModelParams().viscous_friction_Nms,
+                     pressure_time_constant_s=0.0)
+
+
+def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
+                   settings: dict | None = None,
+                   controller_model: ModelParams | None = None) -> CycleResult:
+    """Simulate warm-up and one cycle of plant ``p`` under ``controller``."""
+    tr = closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
+                     substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
+                     controller_model=controller_model or _nominal_controller_model(p))
+    return cycle_energy(tr, setup, d)
+
+
+def sample_params(p: ModelParams, stds: dict[str, float], n: int,
+                  rng: np.random.Generator) -> list[ModelParams]:
+    """``n`` independent normal draws around ``p``, cut at the physical bounds."""
+    base = {"inertia_kgm2": p.J_kgm2, "gravity_moment_Nm": p.gravity_torque_max_Nm}
+    draws = {}
+    for name, std in stds.items():
+        mean = base.get(name, getattr(p, name, None))
+        draws[name] = np.maximum(rng.normal(float(mean), std, n), UNCERTAIN[name])
+    return [p.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
+
+
+# -- the report ----------------------------------------------------------------------
+@dataclass
+class ControllerPlan:
+    """The task under one controller."""
+
+    controller: str
+    cycle: CycleResult
+    autonomy: Autonomy
+    task_cycles: int | None
+    task_battery_J: float | None
+    task_air_NL: float | None
+    task_h: float | None
+    samples: int = 0
+    percentiles: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"controller": self.controller, "energy_per_cycle": self.cycle.to_dict(),
+                "autonomy": self.autonomy.to_dict(),
+                "task": {"cycles": self.task_cycles, "battery_J": self.task_battery_J,
+                         "air_NL": self.task_air_NL, "duration_h": self.task_h},
+                "samples": self.samples, "percentiles": self.percentiles}
+
+
+@dataclass
+class PlanReport:
+    """Everything ``exolog plan`` reports."""
+
+    task: Task
+    params: ModelParams
+    runs: list[ControllerPlan]
+    uncertainty: dict[str, float]
+    warnings: list[str]
+
+    def to_dict(self) -> dict:
+        first = self.runs[0]
+        return {"task": self.task.to_dict(),
+                "controller": first.controller,
+                "energy_per_cycle": first.cycle.to_dict(),
+                "operating_h": first.autonomy.operating_h,
+                "limiting": first.autonomy.limiting,
+                "cycles": first.autonomy.cycles,
+                "percentiles": first.percentiles,
+                "controllers": {r.controller: r.to_dict() for r in self.runs},
+                "uncertainty": self.uncertainty,
+                "inertia_kgm2": self.params.J_kgm2,
+                "warnings": self.warnings}
+
+
+def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
+    t = c.totals
+    return {"muscle1_air_NL": t.air_NL[0], "muscle2_air_NL": t.air_NL[1],
+            "motor_electrical_J": t.motor_electrical_J, "battery_J": t.battery_J,
+            "tracking_rms_deg": c.tracking_rms_deg,
+            "operating_h": a.operating_h,
+            "cycles": float(a.cycles) if a.cycles is not None else math.inf}
+
+
+def _project(d: DeviceSettings, task: Task, c: CycleResult,
+             min_supply: float, src: str) -> Autonomy:
+    cyc_s = c.totals.duration_s
+    a = autonomy(d, c.totals.battery_J / cyc_s, c.totals.air_total_NL / cyc_s,
+                 min_supply, src, (cyc_s, c.totals.battery_J, c.totals.air_total_NL))
+    # the start-up fill comes out of the tanks once, before the first cycle
+    if a.cycles_air is not None and math.isfinite(a.cycles_air) and c.totals.air_total_NL > 0:
+        a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / c.totals.air_total_NL
+        a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air)))
+    return a
+
+
+def run_plan(task_path: str | Path, params_file: str | Path | None = None,
+             device_file: str | Path | None = None, controller: str = "suboptimal",
+             samples: int = 200, progress: Callable[[int, int], None] | None = None,
+             seed: int = 0) -> PlanReport:
+    """Simulate a planned task and project its operating time (module docstring).
+
+    Parameters
+    ----------
+    task_path : the task file (TOML).
+    params_file : model parameters, with an optional ``[uncertainty]`` table.
+    device_file : device settings (default: SPEC §6's device).
+    controller : ``suboptimal``, ``suboptimal-paper``, ``pdg`` or ``all``.
+    samples : parameter samples for the percentiles (used with ``[uncertainty]``).
+    progress : called as ``progress(done, total)`` over the samples.
+    seed : random seed of the samples.
+    """
+    names = ["suboptimal", "suboptimal-paper", "pdg"] if controller == "all" else [controller]
+    for nm in names:
+        if nm not in CONTROLLERS:
+            raise UsageError(f"unknown controller '{nm}'; choose one of: "
+                             f"{', '.join(CONTROLLERS)}, all")
+    if samples < 1:
+        raise UsageError(f"--samples must be at least 1, got {samples}")
+    task = load_task(task_path)
+    d = load_device(device_file)
+    if task.tank_start_bar is not None:
+        d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
+    p = ModelParams(load_kg=task.load_kg).replace(**d.model_changes())
+    if params_file is not None:
+        p = load_params(params_file, p)
+    stds = load_uncertainty(params_file)
+    setup = _setup(task, p.sample_time_s)
+    warnings: list[str] = []
+    runs = []
+    n_s = samples if stds else 0
+    total = n_s * len(names)
+    done = 0
+    rng = np.random.default_rng(seed)
+    draws = sample_params(p, stds, n_s, rng) if n_s else []
+    for nm in names:
+        settings = task.controller_settings.get(nm)
+        c = simulate_cycle(p, nm, setup, d, settings)
+        ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
+        if ms >= d.tank_start_pressure_bar:
+            raise ConfigError(f"the tank pressure ({d.tank_start_pressure_bar:g} bar) is below "
+                              f"the minimum supply pressure ({ms:g} bar, {src}) that the task "
+                              f"needs under {nm}; raise the tank pressure", task.path)
+        a = _project(d, task, c, ms, src)
+        if c.tracking_max_deg > 5.0:
+            warnings.append(f"{task.path}: under {nm} the arm misses the task by up to "
+                            f"{c.tracking_max_deg:.1f}° (RMS {c.tracking_rms_deg:.1f}°); its "
+                            "energy is for a task it does not do")
+        fit = a.cycles
+        if task.repetitions is None:
+            reps = fit
+        else:
+            reps = task.repetitions
+            if fit is not None and reps > fit:
+                warnings.append(f"{task.path}: {reps} cycles asked under {nm}, but only {fit} "
+                                f"fit: the {a.limiting} runs out first")
+        plan = ControllerPlan(
+            controller=nm, cycle=c, autonomy=a, task_cycles=reps,
+            task_battery_J=None if reps is None else reps * c.totals.battery_J,
+            task_air_NL=None if reps is None else reps * c.totals.air_total_NL
+            + c.startup_air_NL,
+            task_h=None if reps is None else reps * c.totals.duration_s / 3600.0)
+        if n_s:
+            ctrl_model = _nominal_controller_model(p)
+
+            def one(q: ModelParams) -> dict[str, float]:
+                cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
+                ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
+                                                 task.min_supply_bar)
+                ms_q = min(ms_q, d.tank_start_pressure_bar - 1e-6)
+                return _metrics(cr, _project(d, task, cr, ms_q, src_q))
+
+            rows = []
+            workers = max(1, min(os.cpu_count() or 1, 8))
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for row in pool.map(one, draws, chunksize=16):
+                    rows.append(row)
+                    done += 1
+                    if progress is not None and (done % 50 == 0 or done == total):
+                        progress(done, total)
+            plan.samples = n_s
+            for key in rows[0]:
+                vals = np.array([r[key] for r in rows], dtype=np.float64)
+                pct = np.percentile(vals, PERCENTILES)
+                plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
+        runs.append(plan)
+    if p.pressure_time_constant_s == 0.0:
+        warnings.append("the model has no valve lag (pressure_time_constant_s = 0): every step "
+                        "of the force command is drawn as air, an upper bound (4× the air of "
+                        "a 30 ms lag on the lift task); pass --params with an identified lag")
+    if not stds and params_file is not None:
+        warnings.append(f"{params_file}: no [uncertainty] table; no interval (one run at the "
+                        "given parameters)")
+    return PlanReport(task=task, params=p, runs=runs, uncertainty=stds, warnings=warnings)
+
+
+# -- text ----------------------------------------------------------------------------
+def _h(x: float | None) -> str:
+    if x is None:
+        return "—"
+    if math.isinf(x):
+        return "unlimited"
+    return f"{x:.2f} h"
+
+
+def format_plan(r: PlanReport) -> str:
+    """The report ``exolog plan`` prints."""
+    t = r.task
+    reps = t.repetitions if t.repetitions is not None else "until empty"
+    lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}",
+             "  " + " → ".join(s.text for s in t.steps),
+             f"  model J = {r.params.J_kgm2:.4f} kg·m², ts = {r.params.sample_time_s * 1e3:g} ms"]
+    lines.append("")
+    head = (f"{'per cycle':<18} {'M1 NL':>8} {'M2 NL':>8} {'motor J':>9} {'valves J':>9} "
+            f"{'board J':>8} {'batt. J':>9} {'RMS °':>7} {'max °':>7}")
+    lines += [head, "-" * len(head)]
+    for run in r.runs:
+        c = run.cycle.totals
+        lines.append(f"{run.controller:<18} {c.air_NL[0]:8.3f} {c.air_NL[1]:8.3f} "
+                     f"{c.motor_electrical_J:9.2f} {c.valves_electrical_J:9.2f} "
+                     f"{c.electronics_electrical_J:8.2f} {c.battery_J:9.2f} "
+                     f"{run.cycle.tracking_rms_deg:7.2f} {run.cycle.tracking_max_deg:7.2f}")
+    lines.append("")
+    head = (f"{'autonomy':<18} {'battery':>10} {'air':>10} {'operating':>10} {'limit':>8} "
+            f"{'cycles':>8}")
+    lines += [head, "-" * len(head)]
+    for run in r.runs:
+        a = run.autonomy
+        lines.append(f"{run.controller:<18} {_h(a.battery_h):>10} {_h(a.air_h):>10} "
+                     f"{_h(a.operating_h):>10} {a.limiting:>8} "
+                     f"{a.cycles if a.cycles is not None else '—':>8}")
+    a0 = r.runs[0].autonomy
+    lines.append(f"min supply {a0.min_supply_bar:.2f} bar ({a0.min_supply_source}); "
+                 f"usable air {a0.air_usable_NL:.1f} NL, battery {a0.battery_usable_J / 3600:.1f} Wh")
+    for run in r.runs:
+        if run.task_cycles is not None:
+            lines.append(f"task under {run.controller}: {run.task_cycles} cycles, "
+                         f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
+                         f"{run.task_air_NL:.2f} NL (start-up fill "
+                         f"{run.cycle.startup_air_NL:.3f} NL included)")
+    for run in r.runs:
+        if not run.percentiles:
+            continue
+        lines += ["", f"{run.controller}: {run.samples} parameter samples "
+                      f"({', '.join(f'{k} ± {v:g}' for k, v in r.uncertainty.items())})",
+                  f"{'':<22} {'p10':>10} {'p50':>10} {'p90':>10}"]
+        for key, q in run.percentiles.items():
+            lines.append(f"{key:<22} {q['p10']:10.4g} {q['p50']:10.4g} {q['p90']:10.4g}")
+    return "\n".join(lines)

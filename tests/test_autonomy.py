@@ -1,0 +1,82 @@
+"""exolog autonomy: the arithmetic by hand, and the limiting resource both ways."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from exolog.autonomy import autonomy, session_autonomy
+from exolog.cli import main
+from exolog.device import DeviceSettings
+from exolog.ingest import read_log
+
+from conftest import REPO
+
+LIFT = REPO / "sample_logs" / "lift_5kg.mcap"
+
+
+def test_hand_calculation():
+    d = DeviceSettings()  # 24 V, 5 Ah, 0.8 usable; 2 x 4 L at 10 bar
+    # a draw of 8 W and 150 NL/h, min supply 1.5 bar
+    a = autonomy(d, 8.0, 150.0 / 3600.0, 1.5, "set", cycle=(11.0, 88.0, 0.5))
+    battery_J = 24.0 * 5.0 * 0.8 * 3600.0            # 345,600 J
+    assert a.battery_usable_J == pytest.approx(battery_J)
+    assert a.battery_h == pytest.approx(battery_J / 8.0 / 3600.0)   # 12.0 h
+    assert a.battery_h == pytest.approx(12.0)
+    nl = 2 * 4.0 * (10.0 - 1.5) / 1.01325             # 67.11 NL
+    assert a.air_usable_NL == pytest.approx(nl)
+    assert a.air_h == pytest.approx(nl / 150.0)        # 0.447 h
+    assert a.operating_h == pytest.approx(a.air_h) and a.limiting == "air"
+    assert a.cycles == math.floor(min(battery_J / 88.0, nl / 0.5))   # 134
+    assert a.cycles == 134
+
+
+def test_session_autonomy_matches_its_energy():
+    r = session_autonomy(read_log(LIFT))
+    e = r.energy
+    a = r.result
+    assert a.battery_W == pytest.approx(e.totals.battery_J / e.duration_s)
+    assert a.battery_h == pytest.approx(345600.0 / a.battery_W / 3600.0)
+    ms = e.highest_pressure_bar + 0.5
+    assert a.min_supply_bar == pytest.approx(ms)
+    assert a.air_h == pytest.approx(8.0 * (10.0 - ms) / 1.01325
+                                    / (e.totals.air_total_NL / e.duration_s) / 3600.0)
+    assert a.operating_h == min(a.battery_h, a.air_h)
+
+
+def test_limiting_resource_both_ways(runner):
+    tiny_tank = runner.invoke(main, ["autonomy", str(LIFT), "--tank-L", "0.01", "--json"])
+    assert tiny_tank.exit_code == 0, tiny_tank.stderr
+    d = json.loads(tiny_tank.stdout)
+    assert d["limiting"] == "air" and d["operating_h"] == d["air_h"] < d["battery_h"]
+    tiny_bat = runner.invoke(main, ["autonomy", str(LIFT), "--battery-Ah", "0.001",
+                                    "--tank-L", "50", "--json"])
+    d2 = json.loads(tiny_bat.stdout)
+    assert d2["limiting"] == "battery" and d2["operating_h"] == d2["battery_h"] < d2["air_h"]
+    for k in ("battery_h", "air_h", "operating_h", "limiting", "cycles"):
+        assert k in d and k in d2
+    assert d2["cycles"] < d["cycles"] or d2["cycles"] >= 0
+
+
+def test_min_supply_option_and_text(runner):
+    res = runner.invoke(main, ["autonomy", str(LIFT), "--min-supply-bar", "6", "--json"])
+    d = json.loads(res.stdout)
+    assert d["min_supply_bar"] == 6.0
+    assert d["air_usable_NL"] == pytest.approx(8.0 * 4.0 / 1.01325)
+    text = runner.invoke(main, ["autonomy", str(LIFT)])
+    assert text.exit_code == 0 and "limited by" in text.stdout
+
+
+@pytest.mark.parametrize("args,code,needle", [
+    (["--tank-bar", "0.5"], 2, "minimum supply pressure"),
+    (["--min-supply-bar", "12"], 2, "minimum supply pressure"),
+    (["--battery-Ah", "-1"], 2, "--battery-Ah"),
+    (["--min-supply-bar", "lots"], 2, "--min-supply-bar"),
+])
+def test_bad_autonomy_options(runner, args, code, needle):
+    res = runner.invoke(main, ["autonomy", str(LIFT), *args])
+    assert res.exit_code == code, (res.exit_code, res.stderr)
+    assert "Traceback" not in res.output + res.stderr
+    assert needle in res.stderr

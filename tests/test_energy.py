@@ -1,0 +1,233 @@
+"""exolog energy: air through the noise filter, motor measured and modelled, balance."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from exolog.cli import main
+from exolog.device import DeviceSettings, default_device_toml, load_device
+from exolog.energy import find_phases, motor_model_ticks, session_energy
+from exolog.errors import ConfigError
+from exolog.ingest import read_log
+from exolog.logformat import Stream, write_log
+from exolog.scenarios import START_NS, simulate_scenario
+
+from conftest import REPO
+
+SAMPLES = REPO / "sample_logs"
+TRUTH = json.loads((SAMPLES / "truth.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def lift45(tmp_path_factory):
+    """A 45 s simulated lift (sensor noise on) and its log."""
+    sim = simulate_scenario("lift", seed=5, duration_s=45.0)
+    path = tmp_path_factory.mktemp("energy") / "lift.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=START_NS)
+    return sim, read_log(path)
+
+
+@pytest.mark.parametrize("name", ["lift_5kg.mcap", "excitation.mcap", "joystick_2kg.mcap"])
+def test_air_within_5_percent_of_truth_on_sample_logs(name):
+    r = session_energy(read_log(SAMPLES / name))
+    truth = TRUTH[name]
+    for i in (1, 2):
+        true = truth[f"air_NL_muscle{i}"]
+        got = r.totals.air_NL[i - 1]
+        if true > 0.05:
+            assert got == pytest.approx(true, rel=0.05), (i, got, true)
+        else:
+            assert got < 0.01  # M2 never active: the noise is not counted
+        # the raw trace counts the noise as air: the filter matters
+        if true > 0.05:
+            assert r.air_filters[i - 1].raw_air_NL > 1.3 * true
+
+
+def test_air_within_5_percent_on_fresh_simulation(lift45):
+    sim, log = lift45
+    r = session_energy(log)
+    assert r.totals.air_NL[0] == pytest.approx(sim.truth["air_NL_muscle1"], rel=0.05)
+    assert r.air_filters[0].time_constant_s == pytest.approx(0.03, abs=0.003)
+
+
+def _constant_pressure_log(tmp_path, with_command: bool):
+    n = 3000
+    ts = 0.01
+    rng = np.random.default_rng(1)
+    t_ns = START_NS + 1_000_000 + (np.arange(n) * ts * 1e9).astype(np.int64)
+    p1 = np.round((3.0 + rng.normal(0, 0.01, n)) / (10 / 4096)) * (10 / 4096)
+    p2 = np.round((0.0 + rng.normal(0, 0.01, n)) / (10 / 4096)) * (10 / 4096)
+    sim = simulate_scenario("lift", seed=1, duration_s=12.0)
+    streams = [
+        Stream("/exo/joint", t_ns, {"angle_rad": np.full(n, math.radians(45.0))}),
+        Stream("/exo/muscles", t_ns, {"p1_bar": p1, "p2_bar": p2}),
+    ]
+    if with_command:
+        streams.append(Stream("/exo/command", t_ns, {"u1_N": np.full(n, 1500.0),
+                                                     "u2_N": np.zeros(n),
+                                                     "u3_Nm": np.zeros(n)}))
+    path = tmp_path / f"const_{with_command}.mcap"
+    write_log(path, sim.info, streams, start_ns=START_NS)
+    return read_log(path)
+
+
+@pytest.mark.parametrize("with_command", [True, False])
+def test_constant_pressure_draws_almost_nothing(tmp_path, with_command):
+    log = _constant_pressure_log(tmp_path, with_command)
+    r = session_energy(log)
+    raw = r.air_filters[0].raw_air_NL
+    assert raw > 3.0  # 30 s of 0.01 bar noise: several NL if summed raw
+    assert r.totals.air_NL[0] < 0.02
+    assert r.totals.air_NL[1] < 0.02
+    if not with_command:
+        assert any("no /exo/command" in w for w in r.warnings)
+
+
+def test_motor_measured_and_modelled_agree_with_truth(lift45):
+    sim, log = lift45
+    r = session_energy(log)
+    m = r.motor
+    assert m.source == "measured"
+    assert m.measured_J == pytest.approx(sim.truth["motor_electrical_J"], rel=0.01)
+    assert m.modelled_J == pytest.approx(sim.truth["motor_electrical_J"], rel=0.03)
+    assert m.difference_J == pytest.approx(m.measured_J - m.modelled_J)
+    assert r.totals.valves_electrical_J == pytest.approx(sim.truth["valves_electrical_J"])
+    assert r.totals.electronics_electrical_J == pytest.approx(
+        sim.truth["electronics_electrical_J"])
+
+
+def test_energy_balance_in_simulation(lift45):
+    """Electrical into the motor = mechanical work + losses, on the simulator's truth."""
+    sim, _ = lift45
+    tr = sim.trajectory
+    d = DeviceSettings()
+    mt = motor_model_ticks(tr.motor_torque_Nm, tr.motor_work_J, 0.01, d)
+    elec = mt.electrical_J.sum()
+    assert elec == pytest.approx(sim.truth["motor_electrical_J"], rel=1e-9)
+    assert mt.mechanical_J.sum() == pytest.approx(sim.truth["motor_mechanical_J"], rel=1e-12)
+    losses = mt.copper_J.sum() + mt.drive_J.sum() + mt.braking_J.sum()
+    assert elec == pytest.approx(mt.mechanical_J.sum() + losses, rel=1e-12, abs=1e-12)
+    assert min(mt.copper_J.min(), mt.drive_J.min(), mt.braking_J.min()) >= 0.0
+    # the drive's loss is (1 - eta) of what it draws while driving
+    driving = mt.electrical_J > 0
+    assert mt.drive_J[driving].sum() == pytest.approx(
+        (1 - d.drive_efficiency) * elec, rel=1e-9)
+
+
+def test_regeneration_returns_braking_energy():
+    d = DeviceSettings(motor_regeneration=True)
+    mt = motor_model_ticks(np.array([2.0, 2.0]), np.array([0.05, -0.05]), 0.01, d)
+    assert mt.electrical_J[1] < 0
+    assert mt.electrical_J.sum() == pytest.approx(
+        mt.mechanical_J.sum() + mt.copper_J.sum() + mt.drive_J.sum() + mt.braking_J.sum())
+
+
+def test_phases_and_cycles_of_the_lift(lift45):
+    _, log = lift45
+    r = session_energy(log)
+    kinds = [s.phase for s in r.segments]
+    assert kinds[:5] == ["rest", "lift", "hold", "lower", "rest"]
+    counts = {p.phase: p.count for p in r.phases}
+    assert counts["lift"] == counts["lower"] == 4
+    assert len(r.complete_cycles()) == 4
+    for c in r.complete_cycles():
+        assert c.totals.duration_s == pytest.approx(11.0, abs=0.3)
+    # phases partition the session
+    assert sum(p.totals.duration_s for p in r.phases) == pytest.approx(r.duration_s)
+    assert sum(p.totals.battery_J for p in r.phases) == pytest.approx(r.totals.battery_J)
+    lift = next(p for p in r.phases if p.phase == "lift")
+    assert lift.totals.motor_electrical_J > 0.5 * r.totals.motor_electrical_J
+
+
+def test_find_phases_on_a_clean_profile():
+    from exolog.reference import hold, move, profile
+    th, _, _ = profile(math.radians(20), [hold(1), move(80, 2), hold(3), move(20, 2), hold(2)],
+                       0.01)
+    assert [s.phase for s in find_phases(th, 0.01)] == ["rest", "lift", "hold", "lower", "rest"]
+
+
+def test_tank_pressure_checks_the_air(lift45):
+    _, log = lift45
+    r = session_energy(log)
+    assert r.tank is not None and r.tank.swaps == 0
+    assert r.tank.muscles_NL == pytest.approx(r.tank.tank_NL, rel=0.05)
+
+
+def test_tank_swaps_are_taken_out(tmp_path):
+    """A session that swaps tanks: the sudden rises are not counted as negative air."""
+    d = DeviceSettings(tank_volume_L=0.05, tank_count=1)
+    sim = simulate_scenario("lift", seed=2, duration_s=23.0, device=d)
+    assert sim.truth["tank_swaps"] >= 1
+    path = tmp_path / "swaps.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=START_NS)
+    dev = tmp_path / "dev.toml"
+    dev.write_text("tank_volume_L = 0.05\ntank_count = 1\n")
+    r = session_energy(read_log(path), device_file=dev)
+    assert r.tank.swaps == sim.truth["tank_swaps"]
+    assert r.tank.tank_NL == pytest.approx(r.tank.muscles_NL, rel=0.1)
+
+
+def test_missing_power_topic_models_the_motor(tmp_path, lift45):
+    sim, _ = lift45
+    path = tmp_path / "nopower.mcap"
+    write_log(path, sim.info, [s for s in sim.streams if s.topic != "/exo/power"],
+              start_ns=START_NS)
+    r = session_energy(read_log(path))
+    assert r.motor.source == "modelled" and r.motor.measured_J is None
+    assert "measured motor energy" in r.ruled_out and "tank check" in r.ruled_out
+    assert r.totals.air_NL[0] > 0
+
+
+def test_energy_json_shape(runner, lift45, tmp_path):
+    sim, _ = lift45
+    path = tmp_path / "l.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=START_NS)
+    res = runner.invoke(main, ["energy", str(path), "--json"])
+    assert res.exit_code == 0, res.stderr
+    d = json.loads(res.stdout)
+    for k in ("duration_s", "actuators", "phases", "cycles", "control_effort"):
+        assert k in d
+    a = d["actuators"]
+    assert set(a["muscle1"]) >= {"air_NL", "exergy_J"}
+    assert set(a["motor"]) >= {"electrical_J", "mechanical_J", "source"}
+    assert "electrical_J" in a["valves"] and "electrical_J" in a["electronics"]
+    # exergy at 6 bar supply: R T ln(7.01325/1.01325) per kg, ~196 J per NL
+    assert a["muscle1"]["exergy_J"] / a["muscle1"]["air_NL"] == pytest.approx(196.0, rel=0.01)
+    text = runner.invoke(main, ["energy", str(path)])
+    assert text.exit_code == 0 and "by phase" in text.stdout and "motor" in text.stdout
+
+
+def test_device_file_round_trip_and_cli(runner, tmp_path):
+    res = runner.invoke(main, ["device"])
+    assert res.exit_code == 0
+    f = tmp_path / "d.toml"
+    f.write_text(res.stdout)
+    assert load_device(f) == DeviceSettings()
+    assert res.stdout == default_device_toml()
+    for key in DeviceSettings.__dataclass_fields__:
+        assert f"\n{key} = " in res.stdout
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("tank_volume_mL = 4000\n", "tank_volume_L"),
+    ("battery_capacity_mAh = 5000\n", "battery_capacity_Ah"),
+    ('tank_volume_L = "4 L"\n', "write tank_volume_L = 4"),
+    ("bogus_key = 1\n", "unknown key 'bogus_key'"),
+    ("valve_power_W = -3\n", "valve_power_W"),
+    ("[motor]\nx = 1\n", "no tables"),
+    ("tank_start_pressure_bar = 5\nmin_supply_bar = 6\n", "min_supply_bar"),
+])
+def test_bad_device_file_is_one_line(runner, tmp_path, text, needle):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError):
+        load_device(f)
+    res = runner.invoke(main, ["energy", str(SAMPLES / "fig3.mcap"), "--device", str(f)])
+    assert res.exit_code == 6
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in res.output + res.stderr
+    assert needle in err and str(f) in err

@@ -1,0 +1,159 @@
+"""exolog plan: task files, agreement with `energy` on a simulated log, percentiles."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from exolog.cli import main
+from exolog.energy import session_energy
+from exolog.errors import ConfigError
+from exolog.ingest import read_log
+from exolog.logformat import write_log
+from exolog.model import params_to_toml
+from exolog.plan import load_task, run_plan
+from exolog.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
+
+from conftest import REPO
+
+LIFT_TASK = REPO / "examples" / "tasks" / "lift_5kg.toml"
+
+
+@pytest.fixture(scope="module")
+def truth_params(tmp_path_factory):
+    """The simulated device's true parameters as a params file (as if identified)."""
+    path = tmp_path_factory.mktemp("plan") / "truth.toml"
+    path.write_text(params_to_toml(HARDWARE_TRUTH))
+    return path
+
+
+def test_example_tasks_load():
+    for f in sorted((REPO / "examples" / "tasks").glob("*.toml")):
+        t = load_task(f)
+        assert t.steps and t.cycle_s > 0
+    t = load_task(LIFT_TASK)
+    assert [s.phase for s in t.steps] == ["lift", "hold", "lower", "rest"]
+    assert t.cycle_s == pytest.approx(11.0) and t.repetitions == 10
+
+
+def test_plan_agrees_with_energy_on_a_simulated_log(truth_params, tmp_path):
+    sim = simulate_scenario("lift", seed=7, duration_s=45.0)
+    path = tmp_path / "lift.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=START_NS)
+    e = session_energy(read_log(path))
+    cycles = e.complete_cycles()
+    assert len(cycles) == 4
+    k = len(cycles)
+    log_air = sum(c.totals.air_NL[0] for c in cycles) / k
+    log_motor = sum(c.totals.motor_electrical_J for c in cycles) / k
+    log_valves = sum(c.totals.valves_electrical_J for c in cycles) / k
+    log_batt = sum(c.totals.battery_J for c in cycles) / k
+    r = run_plan(LIFT_TASK, params_file=truth_params, samples=1)
+    c = r.runs[0].cycle.totals
+    assert c.duration_s == pytest.approx(11.0)
+    assert c.air_NL[0] == pytest.approx(log_air, rel=0.10)
+    assert c.motor_electrical_J == pytest.approx(log_motor, rel=0.10)
+    assert c.valves_electrical_J == pytest.approx(log_valves, rel=0.05)
+    assert c.battery_J == pytest.approx(log_batt, rel=0.03)
+    assert r.runs[0].cycle.tracking_max_deg < 2.0
+    # 10 cycles is ten times one cycle, plus the start-up fill
+    run = r.runs[0]
+    assert run.task_air_NL == pytest.approx(10 * c.air_total_NL + run.cycle.startup_air_NL)
+
+
+def test_uncertainty_gives_ordered_percentiles(truth_params, tmp_path):
+    p = tmp_path / "unc.toml"
+    p.write_text(truth_params.read_text() + "\n[uncertainty]\ninertia_kgm2 = 0.03\n"
+                 "muscle1_gain_N_per_bar = 20.0\npressure_time_constant_s = 0.004\n")
+    r = run_plan(LIFT_TASK, params_file=p, samples=24)
+    q = r.runs[0].percentiles
+    assert r.runs[0].samples == 24
+    for key in ("muscle1_air_NL", "motor_electrical_J", "operating_h", "cycles"):
+        assert q[key]["p10"] <= q[key]["p50"] <= q[key]["p90"]
+    assert q["muscle1_air_NL"]["p90"] > q["muscle1_air_NL"]["p10"]
+
+
+def test_compare_all_controllers(runner, truth_params):
+    res = runner.invoke(main, ["plan", str(LIFT_TASK), "--params", str(truth_params),
+                               "--controller", "all", "--json"])
+    assert res.exit_code == 0, res.stderr
+    d = json.loads(res.stdout)
+    assert set(d["controllers"]) == {"suboptimal", "suboptimal-paper", "pdg"}
+    for c in d["controllers"].values():
+        e = c["energy_per_cycle"]
+        assert {"muscle1", "muscle2", "motor", "valves", "electronics"} <= set(e)
+        assert "tracking_rms_deg" in e and "operating_h" in c["autonomy"]
+    # the paper's law does not hold 5 kg at 10 ms (DESIGN.md §1): said, not hidden
+    assert d["controllers"]["suboptimal-paper"]["energy_per_cycle"]["tracking_max_deg"] > 5
+    assert "suboptimal-paper" in res.stderr and "misses the task" in res.stderr
+    text = runner.invoke(main, ["plan", str(LIFT_TASK), "--params", str(truth_params),
+                                "--controller", "all"])
+    assert text.exit_code == 0 and "pdg" in text.stdout and "autonomy" in text.stdout
+
+
+def test_until_empty(tmp_path, truth_params):
+    t = tmp_path / "t.toml"
+    t.write_text('load_kg = 5\nrepetitions = "until empty"\ncycle = ["lift to 70 deg in '
+                 '1.5 s", "hold for 5 s", "lower to 20 deg in 1.5 s", "rest for 3 s"]\n')
+    r = run_plan(t, params_file=truth_params, samples=1)
+    run = r.runs[0]
+    assert run.task_cycles == run.autonomy.cycles > 0
+    a = run.autonomy
+    assert a.operating_h == min(a.battery_h, a.air_h)
+    # the cycles that fit, by hand
+    c = run.cycle.totals
+    assert a.cycles == math.floor(min(a.battery_usable_J / c.battery_J,
+                                      (a.air_usable_NL - run.cycle.startup_air_NL)
+                                      / c.air_total_NL))
+    assert run.task_air_NL <= a.air_usable_NL
+
+
+GOOD = ['"lift to 70 deg in 1.5 s"', '"hold for 5 s"', '"lower to 20 deg in 1.5 s"',
+        '"rest for 3 s"']
+
+
+def _task(tmp_path, cycle=None, extra=""):
+    f = tmp_path / "task.toml"
+    steps = ", ".join(cycle or GOOD)
+    f.write_text(f"load_kg = 5\n{extra}\ncycle = [{steps}]\n")
+    return f
+
+
+@pytest.mark.parametrize("cycle,extra,needle", [
+    (['"jump to 70 deg in 1 s"', '"rest for 2 s"'], "", "unknown step"),
+    (['"lift to 120 deg in 1.5 s"', '"lower to 20 deg in 1 s"'], "", "working range"),
+    (['"lift to 10 deg in 1.5 s"'], "", "working range"),
+    (['"lift to 70 deg in 1.5 s"', '"hold for -5 s"', '"lower to 20 deg in 1 s"'], "",
+     "positive"),
+    (['"lift to 70 deg in 0 s"', '"lower to 20 deg in 1 s"'], "", "positive"),
+    (None, "tank_start_bar = 3\nmin_supply_bar = 5", "below the minimum supply"),
+    (None, "weight_kg = 3", "unknown key 'weight_kg'"),
+    (None, "repetitions = -2", "repetitions"),
+    (['"lift to 70 deg in 1.5 s"'], "", "end it where it starts"),
+    (['"lower to 70 deg in 1.5 s"', '"lower to 20 deg in 1 s"'], "", "must go down"),
+])
+def test_bad_task_file_is_one_line(runner, tmp_path, cycle, extra, needle):
+    f = _task(tmp_path, cycle, extra)
+    with pytest.raises(ConfigError):
+        load_task(f)
+    res = runner.invoke(main, ["plan", str(f)])
+    assert res.exit_code == 6, (res.exit_code, res.stderr)
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in res.output + res.stderr
+    assert needle in err and str(f) in err
+
+
+def test_auto_min_supply_above_tank_is_refused(runner, tmp_path):
+    f = _task(tmp_path, None, "tank_start_bar = 0.2")
+    res = runner.invoke(main, ["plan", str(f)])
+    assert res.exit_code == 6 and "minimum supply pressure" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_bad_uncertainty_key(runner, tmp_path, truth_params):
+    p = tmp_path / "p.toml"
+    p.write_text(truth_params.read_text() + "\n[uncertainty]\nmass_kg = 1.0\n")
+    res = runner.invoke(main, ["plan", str(LIFT_TASK), "--params", str(p)])
+    assert res.exit_code == 6 and "mass_kg" in res.stderr
