@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -19,6 +18,7 @@ from typing import Any, Callable
 import click
 
 from .errors import ExologError
+from .fileio import json_safe
 
 
 def _progress() -> Callable[[int, int], None] | None:
@@ -36,19 +36,8 @@ def _progress() -> Callable[[int, int], None] | None:
     return show
 
 
-def _clean(obj: Any) -> Any:
-    """JSON has no NaN: turn non-finite floats into null, recursively."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
-
-
 def _emit_json(obj: Any) -> None:
-    click.echo(json.dumps(_clean(obj), indent=2, ensure_ascii=False))
+    click.echo(json.dumps(json_safe(obj), indent=2, ensure_ascii=False))
 
 
 def _warn(lines: list[str]) -> None:

@@ -19,7 +19,6 @@ import dataclasses
 import difflib
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .fileio import read_toml
 
 #: Normal conditions for normal litres (NL): 1.01325 bar, 20 °C.
 P_ATM_BAR = 1.01325
@@ -198,15 +198,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
     if path is None:
         return DeviceSettings()
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("no such device file", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    doc = read_toml(path, "device")
     changes: dict[str, Any] = {}
     for key, value in doc.items():
         if isinstance(value, dict):

@@ -366,7 +366,6 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
     ts = p.sample_time_s
     pm, gap = _fill(np.asarray(p_meas_bar, dtype=np.float64))
     ok = ~gap
-    raw = float(np.maximum(np.diff(pm[ok]), 0.0).sum()) if ok.sum() > 1 else 0.0
     if u_N is not None and np.isfinite(u_N).any():
         uc, _ = _fill(np.asarray(u_N, dtype=np.float64))
         pc = np.clip(uc / p.muscle_nominal_gain_N_per_bar, 0.0, p.supply_pressure_bar)

@@ -9,8 +9,6 @@ MCAP ``log_time`` (ns since the Unix epoch).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -22,6 +20,7 @@ import orjson
 
 from . import __version__
 from .errors import ConfigError, ExologError, UsageError
+from .fileio import atomic_write
 from .model import ModelParams
 
 FORMAT_VERSION = 1
@@ -207,46 +206,35 @@ def write_log(
                              f"{', '.join(sorted(set(s.fields) - set(TOPICS[s.topic].fields)))}")
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
             "none": CompressionType.NONE}[compression]
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            w = Writer(fh, chunk_size=chunk_size, compression=comp, use_chunking=use_chunking)
-            w.start(profile="", library=f"exolog {__version__}")
-            channel_of: dict[str, int] = {}
-            for topic in ["/exo/session", *[s.topic for s in streams]]:
-                if topic in channel_of:
-                    continue
-                schema_name = TOPICS[topic].schema
-                sid = w.register_schema(schema_name, "jsonschema", schema_bytes(schema_name))
-                channel_of[topic] = w.register_channel(topic, "json", sid)
-            w.add_message(channel_of["/exo/session"], start_ns,
-                          orjson.dumps(info.to_message()), start_ns, sequence=0)
-            # Merge all streams by time; a stable sort keeps a tick's topics in order.
-            times = [np.asarray(s.log_time_ns, dtype=np.int64) for s in streams]
-            rows = [_encode_rows(s.fields, len(t)) for s, t in zip(streams, times)]
-            all_t = np.concatenate(times) if times else np.zeros(0, np.int64)
-            which = np.concatenate([np.full(len(t), i) for i, t in enumerate(times)]) \
-                if times else np.zeros(0, np.int64)
-            index = np.concatenate([np.arange(len(t)) for t in times]) \
-                if times else np.zeros(0, np.int64)
-            order = np.argsort(all_t, kind="stable")
-            chan = [channel_of[s.topic] for s in streams]
-            seq = [0] * len(streams)
-            for o in order.tolist():
-                i = int(which[o])
-                t = int(all_t[o])
-                seq[i] += 1
-                w.add_message(chan[i], t, rows[i][int(index[o])], t, sequence=seq[i])
-            w.finish()
-        # mkstemp makes the file private; a log is an ordinary file (umask applies).
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+
+    def write(fh: Any) -> None:
+        w = Writer(fh, chunk_size=chunk_size, compression=comp, use_chunking=use_chunking)
+        w.start(profile="", library=f"exolog {__version__}")
+        channel_of: dict[str, int] = {}
+        for topic in ["/exo/session", *[s.topic for s in streams]]:
+            if topic in channel_of:
+                continue
+            schema_name = TOPICS[topic].schema
+            sid = w.register_schema(schema_name, "jsonschema", schema_bytes(schema_name))
+            channel_of[topic] = w.register_channel(topic, "json", sid)
+        w.add_message(channel_of["/exo/session"], start_ns,
+                      orjson.dumps(info.to_message()), start_ns, sequence=0)
+        # Merge all streams by time; a stable sort keeps a tick's topics in order.
+        times = [np.asarray(s.log_time_ns, dtype=np.int64) for s in streams]
+        rows = [_encode_rows(s.fields, len(t)) for s, t in zip(streams, times)]
+        all_t = np.concatenate(times) if times else np.zeros(0, np.int64)
+        which = np.concatenate([np.full(len(t), i) for i, t in enumerate(times)]) \
+            if times else np.zeros(0, np.int64)
+        index = np.concatenate([np.arange(len(t)) for t in times]) \
+            if times else np.zeros(0, np.int64)
+        order = np.argsort(all_t, kind="stable")
+        chan = [channel_of[s.topic] for s in streams]
+        seq = [0] * len(streams)
+        for o in order.tolist():
+            i = int(which[o])
+            t = int(all_t[o])
+            seq[i] += 1
+            w.add_message(chan[i], t, rows[i][int(index[o])], t, sequence=seq[i])
+        w.finish()
+
+    return atomic_write(path, write)

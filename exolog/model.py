@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .fileio import read_toml
 
 G_M_S2 = 9.80665
 
@@ -258,15 +258,7 @@ def load_params(path: str | Path, base: ModelParams | None = None) -> ModelParam
     :class:`ConfigError` naming the file, the key and the fix.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("no such parameters file", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    doc = read_toml(path, "parameters")
     for table in doc:
         if table not in KNOWN_TABLES:
             raise ConfigError(

@@ -51,11 +51,10 @@ from __future__ import annotations
 import math
 import os
 import re
-import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -64,6 +63,7 @@ from .control import CONTROLLERS, controller_params
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from .errors import ConfigError, UsageError
+from .fileio import read_toml
 from .model import ModelParams, load_params
 from .reference import Step, profile
 from .simulate import SensorModel, Trajectory, closed_loop
@@ -205,15 +205,7 @@ def _number(doc: dict, key: str, path: Path, default: float | None = None) -> fl
 def load_task(path: str | Path) -> Task:
     """Read and check a task file; every problem is one :class:`ConfigError` line."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("no such task file", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read ({exc.strerror})", path) from None
+    doc = read_toml(path, "task")
     for key in doc:
         if key not in TASK_KEYS:
             raise ConfigError(f"unknown key '{key}'; a task file has: {', '.join(TASK_KEYS)}",
@@ -292,8 +284,7 @@ def load_uncertainty(params_file: str | Path | None) -> dict[str, float]:
     if params_file is None:
         return {}
     path = Path(params_file)
-    with path.open("rb") as fh:
-        doc = tomllib.load(fh)  # load_params has checked it already
+    doc = read_toml(path, "parameters")
     table = doc.get("uncertainty", {})
     if not isinstance(table, dict):
         raise ConfigError("[uncertainty] must be a table of NAME = STD", path)

@@ -16,8 +16,6 @@ import html
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -33,6 +31,7 @@ from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 from . import __version__  # noqa: E402
 from .control import JoystickParams, joystick_torque_Nm  # noqa: E402
 from .errors import ExologError, UsageError  # noqa: E402
+from .fileio import atomic_write, json_safe  # noqa: E402
 from .ingest import SessionLog, read_log  # noqa: E402
 from .model import ModelParams, joint_torque_Nm  # noqa: E402
 from .resim import resimulate, session_params  # noqa: E402
@@ -121,18 +120,6 @@ def _fmt(x: Any, digits: int = 3) -> str:
             return "–"
         return f"{x:.{digits}g}" if abs(x) >= 1e4 or (x != 0 and abs(x) < 1e-3) else f"{x:.{digits}f}"
     return str(x)
-
-
-def _finite(x: Any) -> Any:
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return _finite(x.item())
-    return x
 
 
 def _figure(title: str, rows: int = 1, height: float = 3.0):
@@ -475,7 +462,7 @@ def _html(reports: list[SessionReport], across: dict[str, Any], across_figs: lis
     return "\n".join(out)
 
 
-def _pdf(path: Path, reports: list[SessionReport], across_figs: list[Any]) -> None:
+def _pdf(path: Any, reports: list[SessionReport], across_figs: list[Any]) -> None:
     with PdfPages(path) as pdf:
         for r in reports:
             page = plt.figure(figsize=(8.27, 11.69))
@@ -499,20 +486,6 @@ def _pdf(path: Path, reports: list[SessionReport], across_figs: list[Any]) -> No
             pdf.savefig(fig)
 
 
-def _write_whole(path: Path, write: Callable[[Path], None]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FORMATS,
                  params_file: Path | None = None, device_file: Path | None = None,
                  task_file: Path | None = None,
@@ -528,7 +501,7 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     reports = [analyse_session(Path(p), params_file, device_file, task_file, progress)
                for p in logs]
     across, across_figs = _across(reports)
-    summary = _finite({"exolog_version": __version__,
+    summary = json_safe({"exolog_version": __version__,
                        "sessions": [r.summary() for r in reports],
                        "across_sessions": across})
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -538,15 +511,15 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
         if "html" in formats:
             pngs = {id(f): _png(f) for f in figs}
             page = _html(reports, summary["across_sessions"], across_figs, pngs)
-            files["html"] = out_dir / "report.html"
-            _write_whole(files["html"], lambda p: p.write_text(page, encoding="utf-8"))
+            files["html"] = atomic_write(out_dir / "report.html",
+                                         lambda fh: fh.write(page.encode("utf-8")))
         if "pdf" in formats:
-            files["pdf"] = out_dir / "report.pdf"
-            _write_whole(files["pdf"], lambda p: _pdf(p, reports, across_figs))
+            files["pdf"] = atomic_write(out_dir / "report.pdf",
+                                        lambda fh: _pdf(fh, reports, across_figs))
         if "json" in formats:
-            files["json"] = out_dir / "report.json"
             text = json.dumps(summary, indent=2, ensure_ascii=False) + "\n"
-            _write_whole(files["json"], lambda p: p.write_text(text, encoding="utf-8"))
+            files["json"] = atomic_write(out_dir / "report.json",
+                                         lambda fh: fh.write(text.encode("utf-8")))
     finally:
         for f in figs:
             plt.close(f)
