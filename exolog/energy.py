@@ -64,7 +64,7 @@ from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from .errors import LogContentError
 from .ingest import SessionLog
 from .model import ModelParams, load_params
-from .resim import control_effort
+from .resim import control_effort, hold_gaps
 
 #: Residual low-pass of the command-model filter, Hz.
 CORRECTION_CUTOFF_HZ = 0.2
@@ -339,20 +339,6 @@ def _play(x: np.ndarray, half_width: float) -> np.ndarray:
     return y
 
 
-def _fill(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """``x`` with NaN held at the last finite value (the first before it), and the mask."""
-    bad = ~np.isfinite(x)
-    if not bad.any():
-        return x, bad
-    if bad.all():
-        return np.full_like(x, default), bad
-    idx = np.where(~bad, np.arange(len(x)), 0)
-    np.maximum.accumulate(idx, out=idx)
-    first = int(np.argmax(~bad))
-    idx[:first] = first
-    return x[idx], bad
-
-
 def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelParams
                       ) -> tuple[np.ndarray, AirFilter]:
     """The filtered pressure of one muscle (see the module docstring).
@@ -364,10 +350,10 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
     p : model parameters (``k_nom``, ``p_supply``, ``ts``).
     """
     ts = p.sample_time_s
-    pm, gap = _fill(np.asarray(p_meas_bar, dtype=np.float64))
+    pm, gap = hold_gaps(np.asarray(p_meas_bar, dtype=np.float64))
     ok = ~gap
     if u_N is not None and np.isfinite(u_N).any():
-        uc, _ = _fill(np.asarray(u_N, dtype=np.float64))
+        uc, _ = hold_gaps(np.asarray(u_N, dtype=np.float64))
         pc = np.clip(uc / p.muscle_nominal_gain_N_per_bar, 0.0, p.supply_pressure_bar)
         # the model starts from the first sample (a median would smear an initial fill)
         p0 = float(pm[ok][0]) if ok.any() else 0.0
@@ -491,7 +477,7 @@ def measured_motor_ticks(log: SessionLog, n: int) -> tuple[np.ndarray, float] | 
 # -- phases --------------------------------------------------------------------------
 def find_phases(theta_rad: np.ndarray, ts: float) -> list[Segment]:
     """Split a session into lift, hold, lower and rest stretches from the motion."""
-    th, _ = _fill(np.asarray(theta_rad, dtype=np.float64))
+    th, _ = hold_gaps(np.asarray(theta_rad, dtype=np.float64))
     n = len(th)
     if n == 0:
         return []
@@ -620,7 +606,7 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     no regeneration the positive half of that noise would count as energy (+4 % on
     a simulated lift; 0.02 % with the filter).
     """
-    th, _ = _fill(theta)
+    th, _ = hold_gaps(theta)
     if len(th) > 12 and SPEED_CUTOFF_HZ < 0.5 / ts:
         th = sosfiltfilt(butter(2, SPEED_CUTOFF_HZ, fs=1.0 / ts, output="sos"), th)
     dth = np.zeros(len(th))
@@ -691,7 +677,7 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
     mech = np.zeros(n)
     modelled: MotorTicks | None = None
     if has_cmd and log.has("angle_rad"):
-        u3, _ = _fill(sig["u3_Nm"])
+        u3, _ = hold_gaps(sig["u3_Nm"])
         tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
         modelled = motor_model_ticks(tau, _mean_speed_work(sig["angle_rad"], tau, ts), ts, d)
         mech = modelled.mechanical_J
@@ -734,7 +720,7 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
 
     # -- valves and board
     if has_cmd:
-        u12 = np.column_stack([_fill(sig["u1_N"])[0], _fill(sig["u2_N"])[0]])
+        u12 = np.column_stack([hold_gaps(sig["u1_N"])[0], hold_gaps(sig["u2_N"])[0]])
         valves = d.valve_power_W * ts * (u12 > 0.0).sum(axis=1)
     elif has_p:
         driven = np.column_stack([np.nan_to_num(sig[s]) > FALLBACK_BAND_BAR

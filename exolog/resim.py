@@ -118,17 +118,19 @@ def control_effort(u: np.ndarray, ts: float, mask: np.ndarray | None = None) -> 
     return float(ts * np.sum(uu**2))
 
 
-def _held(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``x`` with each NaN replaced by the last finite value before it, and where.
+def hold_gaps(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` with each NaN held at the last finite value before it, and where.
 
-    Before the first finite value, the first finite value is used.
+    Before the first finite value, the first finite value is used; an all-NaN
+    series becomes ``default``. This is what an actuator does with no new command;
+    callers leave the held ticks out of their scores.
     """
     x = np.asarray(x, dtype=np.float64)
     bad = ~np.isfinite(x)
     if not bad.any():
         return x, bad
     if bad.all():
-        return np.zeros_like(x), bad
+        return np.full_like(x, default), bad
     idx = np.where(~bad, np.arange(len(x)), 0)
     np.maximum.accumulate(idx, out=idx)
     first = int(np.argmax(~bad))
@@ -184,21 +186,21 @@ def resimulate(log: SessionLog, controller: str = "recorded",
     if not has_cmd:
         ruled_out["open-loop resim"] = "the log has no /exo/command (the motor's torque is unknown)"
     else:
-        u3, u3_gap = _held(log.signals["u3_Nm"])
+        u3, u3_gap = hold_gaps(log.signals["u3_Nm"])
         if has_p:
-            p1, g1 = _held(log.signals["p1_bar"])
-            p2, g2 = _held(log.signals["p2_bar"])
+            p1, g1 = hold_gaps(log.signals["p1_bar"])
+            p2, g2 = hold_gaps(log.signals["p2_bar"])
             inputs = np.column_stack([p1, p2, u3])
             source, filled = "pressures", g1 | g2 | u3_gap
         else:
-            u1, g1 = _held(log.signals["u1_N"])
-            u2, g2 = _held(log.signals["u2_N"])
+            u1, g1 = hold_gaps(log.signals["u1_N"])
+            u2, g2 = hold_gaps(log.signals["u2_N"])
             inputs = np.column_stack([u1, u2, u3])
             source, filled = "commands", g1 | g2 | u3_gap
             warnings.append(f"{log.path}: no /exo/muscles; open loop driven by the commands "
                             "through the valve model")
-        th_start, _ = _held(theta)
-        om_start, _ = _held(omega)
+        th_start, _ = hold_gaps(theta)
+        om_start, _ = hold_gaps(omega)
         p_start = inputs[:, :2] if has_p else np.zeros((len(theta), 2))
         every = max(1, int(round(segment_s / ts)))
         tr = open_loop_segments(p, inputs, source == "pressures",
@@ -233,8 +235,8 @@ def resimulate(log: SessionLog, controller: str = "recorded",
             controller_params(name, settings)
         except UsageError as exc:
             raise UsageError(f"{log.path}: /exo/session controller_params: {exc}") from None
-        ref_th, gr = _held(log.signals["ref_angle_rad"])
-        ref_om, go = _held(log.signals["ref_velocity_rad_s"])
+        ref_th, gr = hold_gaps(log.signals["ref_angle_rad"])
+        ref_om, go = hold_gaps(log.signals["ref_velocity_rad_s"])
         i0 = int(np.argmax(theta_ok))
         x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
         tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
