@@ -1405,7 +1405,7 @@ def write_params(result: IdentificationResult, path: str | Path) -> None:
         changes["gravity_moment_Nm"] = gp.value
     model = b.replace(**changes)
     header = ("written by exolog identify; [uncertainty] holds standard deviations "
-              "(sandwich/HAC), [identification] how they were obtained")
+              "(block jackknife over 0.8 s blocks), [identification] how they were obtained")
     text = params_to_toml(model, header)
     text += "\n[uncertainty]\n"
     for n, p in r.parameters.items():
