@@ -75,16 +75,40 @@ def main() -> None:
 LOG_ARG = click.argument("log", type=click.Path(dir_okay=False, path_type=Path))
 
 
+def MAPPING_OPTS(func: Callable[..., Any]) -> Callable[..., Any]:  # noqa: N802 - a decorator
+    """``--mapping FILE`` and ``--fact NAME=VALUE``: logs from other loggers."""
+    func = click.option("--fact", "facts", multiple=True, metavar="NAME=VALUE",
+                        help="A session fact the log lacks, e.g. load_kg=2, theta0_deg=15, "
+                             "geometry.L1_m=0.05 (repeatable; overrides the mapping).")(func)
+    return click.option("--mapping", "mapping", type=click.Path(dir_okay=False, path_type=Path),
+                        help="Channel mapping (TOML) for a log that is not format v1: ROS 2 "
+                             "bag, TDMS, CSV, LVM (see examples/mappings/).")(func)
+
+
+def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool = False) -> Any:
+    """Read LOG through its mapping (v1 without one), warnings on stderr."""
+    from .mapping import parse_facts
+    from .sources import open_log
+
+    session = open_log(log, mapping=mapping, facts=parse_facts(facts), strict=strict,
+                       progress=_progress())
+    _warn(session.warnings)
+    return session
+
+
 @main.command()
 @LOG_ARG
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--strict", is_flag=True, help="Treat data-quality problems as errors (exit 5).")
+@MAPPING_OPTS
 @_handle_errors
-def info(log: Path, as_json: bool, strict: bool) -> None:
+def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
+         facts: tuple[str, ...]) -> None:
     """Topics, rates, gaps, bad samples and session facts of LOG."""
     from .ingest import describe_log, format_info
+    from .mapping import parse_facts
 
-    d = describe_log(log, strict=strict)
+    d = describe_log(log, strict=strict, mapping=mapping, facts=parse_facts(facts))
     _warn(d.get("warnings", []))
     if as_json:
         _emit_json(d)
@@ -103,18 +127,30 @@ def info(log: Path, as_json: bool, strict: bool) -> None:
               help="Open-loop horizon in seconds: restart from the measured state this often.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--strict", is_flag=True, help="Treat data-quality problems as errors (exit 5).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write a copy of the session with the re-simulation as extra "
+                   "channels (MCAP, for Foxglove's Plot panel).")
+@MAPPING_OPTS
 @_handle_errors
 def resim(log: Path, controller: str, params_file: Path | None, segment_s: float,
-          as_json: bool, strict: bool) -> None:
+          as_json: bool, strict: bool, output: Path | None, mapping: Path | None,
+          facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
-    from .ingest import read_log
     from .resim import format_resim, resimulate
 
-    session = read_log(log, strict=strict, progress=_progress())
-    _warn(session.warnings)
+    session = _open(log, mapping, facts, strict=strict)
     result = resimulate(session, controller=controller, params_file=params_file,
                         segment_s=segment_s)
     _warn(result.warnings)
+    if output is not None:
+        from .convert import write_resim_mcap
+        from .mapping import parse_facts
+
+        written = write_resim_mcap(output, session, result, mapping=mapping,
+                                   facts=parse_facts(facts))
+        click.echo(f"wrote {written.output}: {written.copied_messages} messages of the "
+                   f"session and {', '.join(f'{t} ({n})' for t, n in written.extra_messages.items()) or 'no re-simulation'}",
+                   err=as_json)
     if as_json:
         _emit_json(result.to_dict())
     else:
@@ -180,17 +216,15 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the identified parameters as a parameters file (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@MAPPING_OPTS
 @_handle_errors
 def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], method: str,
              validate: float, params_file: Path | None, output: Path | None,
-             as_json: bool) -> None:
+             as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Identify inertia, friction and muscle gains from one or more LOGS."""
     from .identify import format_identification, identify_logs, write_params
-    from .ingest import read_log
 
-    sessions = [read_log(p, progress=_progress()) for p in logs]
-    for s in sessions:
-        _warn(s.warnings)
+    sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
                            method=method, validate=validate, params_file=params_file,
@@ -226,15 +260,14 @@ def device() -> None:
 @DEVICE_OPT
 @PARAMS_OPT
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@MAPPING_OPTS
 @_handle_errors
 def energy(log: Path, device_file: Path | None, params_file: Path | None,
-           as_json: bool) -> None:
+           as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
     from .energy import format_energy, session_energy
-    from .ingest import read_log
 
-    session = read_log(log, progress=_progress())
-    _warn(session.warnings)
+    session = _open(log, mapping, facts)
     report = session_energy(session, device_file=device_file, params_file=params_file)
     _warn(report.warnings)
     if as_json:
@@ -253,13 +286,14 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
               help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@MAPPING_OPTS
 @_handle_errors
 def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
              tank_L: float | None, tanks: int | None, tank_bar: float | None,
-             min_supply_bar: str, as_json: bool) -> None:
+             min_supply_bar: str, as_json: bool, mapping: Path | None,
+             facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
     from .autonomy import format_autonomy, session_autonomy
-    from .ingest import read_log
 
     if min_supply_bar != "auto":
         try:
@@ -269,8 +303,7 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
                                      param_hint="--min-supply-bar") from None
     else:
         min_supply = None
-    session = read_log(log, progress=_progress())
-    _warn(session.warnings)
+    session = _open(log, mapping, facts)
     report = session_autonomy(session, device_file=device_file, battery_Ah=battery_Ah,
                               tank_L=tank_L, tanks=tanks, tank_bar=tank_bar,
                               min_supply_bar=min_supply)
@@ -318,16 +351,59 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
 @DEVICE_OPT
 @click.option("--task", "task_file", type=click.Path(dir_okay=False, path_type=Path),
               help="A planned task (TOML) to forecast too.")
+@MAPPING_OPTS
 @_handle_errors
 def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Path | None,
-           device_file: Path | None, task_file: Path | None) -> None:
+           device_file: Path | None, task_file: Path | None, mapping: Path | None,
+           facts: tuple[str, ...]) -> None:
     """The post-session report of LOGS: HTML, PDF and JSON in one directory."""
+    from .mapping import parse_facts
     from .report import build_report
 
     outcome = build_report(list(logs), out_dir,
                            formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
                            params_file=params_file, device_file=device_file,
-                           task_file=task_file, progress=_progress())
+                           task_file=task_file, progress=_progress(), mapping=mapping,
+                           facts=parse_facts(facts))
     _warn(outcome.warnings)
     for kind, path in outcome.files.items():
         click.echo(f"wrote {path}")
+
+
+@main.command()
+@click.argument("source", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              required=True, help="The v1 log to write (MCAP).")
+@click.option("--compression", type=click.Choice(["zstd", "lz4", "none"]), default="zstd",
+              show_default=True)
+@MAPPING_OPTS
+@_handle_errors
+def convert(source: Path, output: Path, compression: str, mapping: Path | None,
+            facts: tuple[str, ...]) -> None:
+    """Convert SOURCE (ROS 2 bag, TDMS, CSV, LVM, v1) to a v1 log."""
+    from .convert import convert_log
+    from .mapping import parse_facts
+
+    res = convert_log(source, output, mapping=mapping, facts=parse_facts(facts),
+                      compression=compression, progress=_progress())
+    _warn(res.warnings)
+    click.echo(f"wrote {res.output}: "
+               + ", ".join(f"{t} ({n})" for t, n in res.messages.items()))
+
+
+@main.command()
+@LOG_ARG
+@click.option("--to", "to", type=click.Choice(["csv", "parquet"]), required=True,
+              help="Output format.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="File to write (default: LOG with the format's suffix).")
+@MAPPING_OPTS
+@_handle_errors
+def export(log: Path, to: str, output: Path | None, mapping: Path | None,
+           facts: tuple[str, ...]) -> None:
+    """Write LOG's aligned series (10 ms grid, NaN at gaps) as CSV or Parquet."""
+    from .convert import export_log
+
+    session = _open(log, mapping, facts)
+    res = export_log(session, output or log.with_suffix(f".{to}"), to=to)
+    click.echo(f"wrote {res.output}: {res.rows} rows, {len(res.columns)} columns")

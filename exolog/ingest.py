@@ -75,7 +75,7 @@ from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
 __all__ = [
     "LIMITS", "POWER_MAX_INTERP_S", "ANALYSIS_NEEDS", "TopicQuality", "SessionLog",
-    "read_log", "describe_log", "format_info",
+    "read_log", "session_from_topics", "describe_log", "describe_session", "format_info",
 ]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -205,6 +205,9 @@ class SessionLog:
     bytes_lost: int = 0
     size_bytes: int = 0
     unknown_topics: list[str] = field(default_factory=list)
+    #: The ``/exo/joint`` stamp (ns) kept in each grid slot, -1 where the slot is a gap;
+    #: writers of derived channels use it so their samples share the original times.
+    joint_stamp_ns: np.ndarray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -1137,13 +1140,13 @@ def read_log(path: str | Path, *, strict: bool = False,
         probs.add("orphans", f"messages on channel ids without a channel record ignored: "
                              f"{listed} (corrupt or incomplete file)")
 
-    joint = rd.accs.get("/exo/joint")
-    if joint is None:
+    if "/exo/joint" not in rd.accs:
         present = sorted({*rd.accs, *rd.unknown, *(["/exo/session"] if rd.session_rows
                                                   else [])})
         raise LogContentError("no /exo/joint topic: nothing to analyse; topics present: "
                               f"{', '.join(present) or 'none'}; log the joint state "
-                              "(SPEC §4)", path)
+                              "(SPEC §4), or give --mapping FILE for another logger's "
+                              "file (a ROS 2 bag: examples/mappings/)", path)
 
     # -- session
     info: SessionInfo | None = None
@@ -1160,6 +1163,98 @@ def read_log(path: str | Path, *, strict: bool = False,
         if len(rows) > 1:
             probs.add("session", f"/exo/session: {len(rows)} session messages, used the "
                                  "first")
+    truncation = None
+    if truncated:
+        note = (f" (including {rd.salvaged} messages from the partly written last chunk)"
+                if rd.salvaged else "")
+        truncation = (f"truncated at byte {rd.truncated_at} of {rd.size} (power cut "
+                      "while logging?); recovered {end_s} s" + note + ", the rest "
+                      "is lost")
+    return _align(path, rd.accs, info, probs, strict=strict, session_count=len(rd.session_rows),
+                  truncation=truncation, bytes_lost=bytes_lost, size_bytes=rd.size,
+                  unknown_topics=sorted(rd.unknown))
+
+
+def session_from_topics(
+    path: str | Path,
+    info: SessionInfo | None,
+    topics: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]],
+    *,
+    strict: bool = False,
+    problems: list[tuple[str, str]] | tuple[tuple[str, str], ...] = (),
+    truncation: str | None = None,
+    bytes_lost: int = 0,
+    size_bytes: int = 0,
+    unknown_topics: list[str] | tuple[str, ...] = (),
+) -> SessionLog:
+    """Build a :class:`SessionLog` from already-decoded per-topic arrays.
+
+    The readers of other loggers' files (ROS 2 bags, TDMS, CSV; see
+    :mod:`exolog.sources`) call this so that their data go through exactly the
+    alignment and quality checks of :func:`read_log`.
+
+    Parameters
+    ----------
+    path
+        The source file (named in warnings and errors).
+    info
+        The session facts; None behaves as a log without ``/exo/session`` (sample
+        time from the joint stamps, defaults apply).
+    topics
+        Per v1 topic (keys of :data:`~exolog.logformat.TOPICS`, not ``/exo/session``):
+        ``(log_time_ns, {v1 field: values})``, stamps int64 in file order (they are
+        sorted here and the reversals counted), values float (NaN = no value).
+    strict
+        As in :func:`read_log`.
+    problems
+        File-level problems found while decoding, ``(kind, message)``; kinds
+        ``"truncated"`` (which ``strict`` makes an error) or any other (warning only).
+    truncation
+        A truncation message, or None; ``{end_s}`` in it is replaced by the recovered
+        duration in s.
+    bytes_lost, size_bytes, unknown_topics
+        Copied into the result.
+
+    Returns
+    -------
+    SessionLog
+    """
+    path = Path(path)
+    probs = _Problems(path)
+    for kind, message in problems:
+        probs.add(kind, message)
+    accs: dict[str, _Acc] = {}
+    for topic, (times, cols) in topics.items():
+        if topic not in TOPICS or topic == "/exo/session":
+            raise ValueError(f"{topic!r} is not a data topic of log format v1")
+        bad = set(cols) - set(TOPICS[topic].fields)
+        if bad:
+            raise ValueError(f"{topic} has no field(s) {', '.join(sorted(bad))}")
+        t = np.asarray(times, dtype=np.int64)
+        if not len(t):
+            continue
+        n = len(t)
+        full = {f: (np.array(cols[f], dtype=np.float64) if f in cols else np.full(n, np.nan))
+                for f in TOPICS[topic].fields}
+        accs[topic] = _Acc(topic, pieces=[((0, 0), t, full)], seen=set(cols))
+    if "/exo/joint" not in accs:
+        raise LogContentError("no joint angle samples (/exo/joint): nothing to analyse; "
+                              "map angle_rad to the elbow's angle", path)
+    if info is not None and not (info.sample_time_s > 0 and math.isfinite(info.sample_time_s)):
+        raise ConfigError(f"sample_time_s = {info.sample_time_s} is not a positive time; "
+                          "fix the session facts", path)
+    return _align(path, accs, info, probs, strict=strict,
+                  session_count=0 if info is None else 1, truncation=truncation,
+                  bytes_lost=bytes_lost, size_bytes=size_bytes,
+                  unknown_topics=list(unknown_topics))
+
+
+def _align(path: Path, accs: dict[str, "_Acc"], info: SessionInfo | None, probs: _Problems,
+           *, strict: bool, session_count: int, truncation: str | None, bytes_lost: int,
+           size_bytes: int, unknown_topics: list[str]) -> SessionLog:
+    """The grid, alignment and quality checks shared by every reader (module docstring)."""
+    joint = accs["/exo/joint"]
+    truncated = truncation is not None
 
     # -- the grid from /exo/joint
     jt, jcols, j_ooo, j_back = _assemble(joint)
@@ -1189,23 +1284,19 @@ def read_log(path: str | Path, *, strict: bool = False,
                           f"sample_time_s is {ts * 1e3:.2f} ms; check the session record")
     t_s = np.arange(n, dtype=np.float64) * ts
     end_s = float(t_s[-1])
-    if truncated:
-        note = (f" (including {rd.salvaged} messages from the partly written last chunk)"
-                if rd.salvaged else "")
-        probs.items.insert(0, ("truncated",
-                               f"truncated at byte {rd.truncated_at} of {rd.size} (power cut "
-                               f"while logging?); recovered {end_s:.1f} s{note}, the rest "
-                               "is lost"))
+    if truncation is not None:
+        probs.items.insert(0, ("truncated", truncation.replace("{end_s}", f"{end_s:.1f}")))
 
     signals: dict[str, np.ndarray] = {}
     valid: dict[str, np.ndarray] = {}
     topics: dict[str, TopicQuality] = {}
     power_raw: dict[str, np.ndarray] | None = None
-    if rd.session_rows:
-        topics["/exo/session"] = TopicQuality("/exo/session", count=len(rd.session_rows))
+    joint_stamp_ns: np.ndarray | None = None
+    if session_count:
+        topics["/exo/session"] = TopicQuality("/exo/session", count=session_count)
 
     for topic in TOPICS:
-        acc = rd.accs.get(topic)
+        acc = accs.get(topic)
         if acc is None:
             continue
         if acc is joint:
@@ -1272,6 +1363,9 @@ def read_log(path: str | Path, *, strict: bool = False,
         on_grid = (slot >= 0) & (slot < n)
         q.outside_grid = int(len(slot) - on_grid.sum())
         slot, kept = slot[on_grid], kept[on_grid]
+        if acc is joint:
+            joint_stamp_ns = np.full(n, -1, np.int64)
+            joint_stamp_ns[slot] = times[kept]
         for f, v in cols.items():
             out = np.full(n, np.nan)
             out[slot] = v[kept]
@@ -1302,22 +1396,40 @@ def read_log(path: str | Path, *, strict: bool = False,
         path=path, info=info, start_ns=t0, sample_time_s=ts, t_s=t_s, signals=signals,
         valid=valid, power_raw=power_raw, topics=topics, missing_topics=missing,
         ruled_out=ruled_out, warnings=probs.lines(), truncated=truncated,
-        bytes_lost=bytes_lost, size_bytes=rd.size, unknown_topics=sorted(rd.unknown),
+        bytes_lost=bytes_lost, size_bytes=size_bytes, unknown_topics=unknown_topics,
+        joint_stamp_ns=joint_stamp_ns,
     )
 
 
 # --------------------------------------------------------------------------- describe
 
 
-def describe_log(path: str | Path, strict: bool = False) -> dict[str, Any]:
+#: Suffixes of files that are never v1 logs: they need a channel mapping.
+_FOREIGN_SUFFIXES = (".tdms", ".csv", ".tsv", ".lvm", ".txt")
+
+
+def describe_log(path: str | Path, strict: bool = False, mapping: str | Path | None = None,
+                 facts: dict[str, Any] | None = None) -> dict[str, Any]:
     """What ``exolog info LOG [--json]`` shows, as a JSON-serialisable dict.
 
     Keys: ``file``, ``size_bytes``, ``start_time_utc``, ``start_ns``, ``duration_s``,
     ``sample_time_s``, ``samples``, ``session`` (all fields, or None), ``topics``
     (per topic: :meth:`TopicQuality.to_dict`), ``truncated``, ``bytes_lost``,
     ``missing_topics``, ``ruled_out``, ``unknown_topics``, ``warnings``.
+    With ``mapping`` (a channel mapping file, :mod:`exolog.mapping`) or ``facts``
+    the log is read through :func:`exolog.sources.open_log`.
     """
-    log = read_log(path, strict=strict)
+    if mapping is None and not facts and Path(path).suffix.lower() not in _FOREIGN_SUFFIXES:
+        log = read_log(path, strict=strict)
+    else:
+        from .sources import open_log  # sources builds on this module
+
+        log = open_log(path, mapping=mapping, facts=facts, strict=strict)
+    return describe_session(log)
+
+
+def describe_session(log: SessionLog) -> dict[str, Any]:
+    """The :func:`describe_log` dict of a session already read."""
     session = None
     if log.info is not None:
         session = log.info.to_message()

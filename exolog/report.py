@@ -323,9 +323,19 @@ def _limits_warnings(log: SessionLog, p: ModelParams) -> list[str]:
 
 def analyse_session(path: Path, params_file: Path | None = None,
                     device_file: Path | None = None, task_file: Path | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> SessionReport:
-    """Run every analysis on one log and gather the sections."""
-    log = read_log(path, progress=progress)
+                    progress: Callable[[int, int], None] | None = None,
+                    mapping: Path | None = None,
+                    facts: dict[str, Any] | None = None) -> SessionReport:
+    """Run every analysis on one log and gather the sections.
+
+    ``mapping``/``facts`` read a log of another logger (:func:`exolog.sources.open_log`).
+    """
+    if mapping is None and not facts:
+        log = read_log(path, progress=progress)
+    else:
+        from .sources import open_log
+
+        log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     warnings = list(log.warnings)
     p = session_params(log, params_file)
     sections = [_session_section(log)]
@@ -489,7 +499,9 @@ def _pdf(path: Any, reports: list[SessionReport], across_figs: list[Any]) -> Non
 def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FORMATS,
                  params_file: Path | None = None, device_file: Path | None = None,
                  task_file: Path | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> ReportOutcome:
+                 progress: Callable[[int, int], None] | None = None,
+                 mapping: Path | None = None,
+                 facts: dict[str, Any] | None = None) -> ReportOutcome:
     """Analyse ``logs`` and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``."""
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
@@ -498,8 +510,8 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir} is a file; give a directory")
-    reports = [analyse_session(Path(p), params_file, device_file, task_file, progress)
-               for p in logs]
+    reports = [analyse_session(Path(p), params_file, device_file, task_file, progress,
+                               mapping=mapping, facts=facts) for p in logs]
     across, across_figs = _across(reports)
     summary = json_safe({"exolog_version": __version__,
                        "sessions": [r.summary() for r in reports],
