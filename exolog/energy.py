@@ -57,11 +57,12 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.signal import butter, lfilter, sosfiltfilt
+from scipy.signal import lfilter, sosfiltfilt
 
 from ._jit import njit
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from .errors import LogContentError
+from .filters import lowpass_sos
 from .ingest import SessionLog
 from .model import ModelParams, load_params
 from .resim import control_effort, hold_gaps
@@ -375,14 +376,14 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         model = _lag(pc, tau, ts, p0, delay)
         resid = np.where(ok, pm - model, 0.0)
         if len(resid) > 12:
-            sos = butter(2, CORRECTION_CUTOFF_HZ, fs=1.0 / ts, output="sos")
+            sos = lowpass_sos(2, CORRECTION_CUTOFF_HZ, ts)
             corr = sosfiltfilt(sos, resid)
         else:
             corr = np.full_like(resid, resid.mean() if len(resid) else 0.0)
         est = model + corr
         return est, AirFilter("command model", tau, delay, r0, None)
     if len(pm) > 12:
-        sos = butter(2, min(FALLBACK_CUTOFF_HZ, 0.45 / ts), fs=1.0 / ts, output="sos")
+        sos = lowpass_sos(2, FALLBACK_CUTOFF_HZ, ts)
         lp = sosfiltfilt(sos, pm)
     else:
         lp = pm.copy()
@@ -608,7 +609,7 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     """
     th, _ = hold_gaps(theta)
     if len(th) > 12 and SPEED_CUTOFF_HZ < 0.5 / ts:
-        th = sosfiltfilt(butter(2, SPEED_CUTOFF_HZ, fs=1.0 / ts, output="sos"), th)
+        th = sosfiltfilt(lowpass_sos(2, SPEED_CUTOFF_HZ, ts), th)
     dth = np.zeros(len(th))
     if len(th) > 1:
         dth[:-1] = np.diff(th)

@@ -6,7 +6,8 @@ IDIM-LS (inverse dynamic model, least squares)
     The model of SPEC §2 is linear in its parameters,
     ``J acc + b omega + f_c sgn(omega) = k1 X1 - k2 X2 + k_m u3 + tau_g``,
     so one linear least-squares solve fits them. Signals: the measured angle through a
-    zero-phase 4th-order Butterworth low-pass at :data:`IDIM_CUTOFF_HZ` (``sosfiltfilt``,
+    zero-phase 4th-order Butterworth low-pass at :data:`IDIM_CUTOFF_HZ` (0.4 of the
+    sampling rate if that is lower; ``sosfiltfilt``,
     so 8th order in effect and no phase lag), differentiated by central differences
     (``omega``) and the second difference (``acc``). *Every* column is built from the
     raw samples first and then passed through the same filter ("parallel filtering"):
@@ -86,6 +87,7 @@ from scipy import interpolate, optimize, signal, stats
 
 from ._jit import njit
 from .errors import ConfigError, LogContentError, UsageError
+from .filters import cutoff_Hz, lowpass_sos
 from .ingest import SessionLog
 from .model import ModelParams, params_to_toml
 
@@ -109,6 +111,7 @@ DIDIM_ONLY = ("pressure_time_constant_s",)
 METHODS = ("idim", "didim", "both")
 
 IDIM_CUTOFF_HZ = 10.0
+
 GATE_CUTOFF_HZ = 20.0
 SEGMENT_S = 0.4
 #: Ticks dropped at each end of a run of valid samples (filter transients, and a
@@ -349,8 +352,8 @@ def _prepare(log: SessionLog, base: ModelParams, ref: ModelParams | None,
             f"all muscle pressures are zero (below {MIN_PRESSURE_BAR} bar): the muscle gains "
             "cannot be identified; check the pressure sensors or record a session that uses "
             "the muscles", path)
-    sos = signal.butter(4, IDIM_CUTOFF_HZ, fs=1.0 / ts, output="sos")
-    sos_g = signal.butter(2, GATE_CUTOFF_HZ, fs=1.0 / ts, output="sos")
+    sos = lowpass_sos(4, IDIM_CUTOFF_HZ, ts)
+    sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
     usable = np.zeros(n, dtype=bool)
     nanv = np.full(n, np.nan)
     theta_f, omega_f, acc_f, theta_gate = nanv.copy(), nanv.copy(), nanv.copy(), nanv.copy()
@@ -1272,7 +1275,8 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         condition_number=final.condition_number, correlations=correlations,
         warnings=warnings, logs=infos, estimates=estimates, whiteness=whiteness,
         base_params=bases[0], validate=float(validate),
-        filter=(f"zero-phase Butterworth low-pass, order 4 at {IDIM_CUTOFF_HZ:g} Hz (sosfiltfilt), "
+        filter=(f"zero-phase Butterworth low-pass, order 4 at "
+                f"{cutoff_Hz(IDIM_CUTOFF_HZ, bases[0].sample_time_s):g} Hz (sosfiltfilt), "
                 "applied to every IDIM column; central differences"),
     )
 

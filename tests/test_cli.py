@@ -203,3 +203,13 @@ def test_sample_logs_regenerate_bit_for_bit():
     res = subprocess.run([sys.executable, str(SAMPLES / "make_samples.py"), "--check"],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("log", sorted(p.name for p in SAMPLES.glob("*.mcap")))
+@pytest.mark.parametrize("command", ["info", "resim", "identify", "energy", "autonomy"])
+def test_every_command_runs_on_every_sample_log(runner, command, log):
+    # The sample logs differ in sample time (fig3 is 50 ms), load and topics' use;
+    # each command must give a result, not a traceback, on each of them.
+    res = runner.invoke(main, [command, str(SAMPLES / log), "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    assert isinstance(json.loads(res.stdout), dict)
