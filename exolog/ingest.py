@@ -560,6 +560,7 @@ class _Reader:
         self.path = path
         self.progress = progress
         self.schemas: dict[int, tuple[str, str]] = {}
+        self.schema_data: dict[int, bytes] = {}
         self.channels: dict[int, tuple[str, str, int]] = {}
         self.checked: dict[int, str | None] = {}
         self.accs: dict[str, _Acc] = {}
@@ -588,7 +589,11 @@ class _Reader:
                 (sid,) = _U16.unpack_from(buf, pos)
                 name, p = _string(buf, pos + 2, end)
                 enc, p = _string(buf, p, end)
+                (n,) = _U32.unpack_from(buf, p)
                 self.schemas.setdefault(sid, (name, enc))
+                # The schema text itself: a v1 log does not need it, a ROS 2 bag's
+                # decoder does (exolog.sources reads bags with this walker).
+                self.schema_data.setdefault(sid, bytes(buf[p + 4:min(p + 4 + n, end)]))
             else:
                 cid, sid = struct.unpack_from("<HH", buf, pos)
                 topic, p = _string(buf, pos + 4, end)

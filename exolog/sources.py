@@ -45,8 +45,8 @@ import numpy as np
 import orjson
 
 from .errors import ConfigError, LogContentError, LogError, UsageError
-from .ingest import (_FOREIGN_SUFFIXES, _OP_SCHEMA, _U16, _U32, SessionLog, _assemble, _Group,
-                     _Reader, _string, read_log, session_from_topics)
+from .ingest import (_FOREIGN_SUFFIXES, SessionLog, _assemble, _Group,
+                     _Reader, read_log, session_from_topics)
 from .logformat import TOPICS, SessionInfo
 from .mapping import V1, ChannelMapping, load_mapping, session_info
 
@@ -319,22 +319,8 @@ class _BagReader(_Reader):
                  progress: Callable[[int, int], None] | None) -> None:
         super().__init__(path, progress)
         self.wanted = wanted
-        self.schema_data: dict[int, bytes] = {}
         self.groups: dict[int, list[tuple[tuple[int, int], _Group]]] = {}
         self.counts: dict[str, int] = {}
-
-    def _on_meta(self, op: int, buf: Any, pos: int, end: int) -> None:
-        super()._on_meta(op, buf, pos, end)
-        if op == _OP_SCHEMA:
-            try:
-                (sid,) = _U16.unpack_from(buf, pos)
-                _name, p = _string(buf, pos + 2, end)
-                _enc, p = _string(buf, p, end)
-                (n,) = _U32.unpack_from(buf, p)
-                self.schema_data.setdefault(sid, bytes(buf[p + 4:min(p + 4 + n, end)]))
-            except (struct.error, ValueError, UnicodeDecodeError):
-                raise self._err(f"schema record at byte {pos - 9} is unreadable; the file is "
-                                "corrupt") from None
 
     def _resolve(self, cid: int) -> str | None | bool:
         if cid in self.checked:
