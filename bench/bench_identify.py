@@ -17,21 +17,22 @@ scaled linearly to the hour (its cost is linear in samples; running it on the wh
 hour would take tens of minutes).
 
 Measured here (2 cores, 2026-12-14, warm numba cache; wall time of the whole
-``exolog identify`` including 1.4 s of import and the reading of the log)::
+``exolog identify`` including about 1 s of import and the reading of the log), two runs::
 
-    log       ticks     wall s   peak MB
-    1 min       5,800     1.19      213
-    10 min     60,000     3.48      264
-    1 h       360,000     5.66      477   (identify_logs alone about 3.5 s)
-    8 h     2,880,000    24.33    2,184   (second run, --hours8)
+    log       ticks     wall s        peak MB
+    1 min       5,800     1.22 / 1.33      213
+    10 min     60,000     2.26 / 3.37      262
+    1 h       360,000     4.28 / 4.65      478
+    8 h     2,880,000       –  / 23.66   2,214   (--hours8)
     baseline: plain least_squares over a per-sample Python simulation, 30 s prefix:
-              0.6 s (4 parameters), scaled to the hour 72 s: 13x exolog's 5.66 s.
+              0.6 s (4 parameters), scaled to the hour 73-77 s: 16-18x exolog.
 
 DIDIM fits at most 3000 segments (20 min) spread over a longer log, so past 20 min only
-reading and IDIM grow. Goal "1 h in under 5 s": met by the identification (3.5 s), not
-end to end (5.7 s, of which 1.4 s import and 0.8 s reading). The baseline's 4-parameter
-fit converged in few evaluations from a close start; a fit of all of exolog's 6
-parameters would cost it proportionally more.
+reading and IDIM grow (linearly). Goal "1 h in under 5 s": met end to end. DIDIM's
+kernel takes one RK4 step a tick; two (the first version: 5.7 s for the hour) gave the
+same estimates to four digits. The baseline's 4-parameter fit converged in few
+evaluations from a close start; a fit of all of exolog's 6 parameters would cost it
+proportionally more.
 """
 
 from __future__ import annotations

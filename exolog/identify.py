@@ -26,7 +26,8 @@ DIDIM / output error by multiple shooting
     valves follow the recorded commands through the first-order lag ``tau_p`` (solved
     exactly within each tick, simulated over the whole log), so the fit uses the
     recorded motion *and* the measured pressures: ``tau_p`` is fitted from commanded
-    against measured pressure. The motion is integrated with RK4 (two steps a tick);
+    against measured pressure. The motion is integrated with RK4 (one step a tick:
+    two gave the same estimates to four digits at twice the cost);
     the gates switch where the measured angle crossed ``theta0``, the step split there
     (continuous in the parameters: a gradient solver does not stall). Each segment's
     start angle and speed are nuisance parameters, projected out in closed form
@@ -129,7 +130,7 @@ JACK_BLOCK_S = 0.8
 #: DIDIM fits at most this many segments (20 min of 0.4 s), spread evenly over the logs.
 MAX_DIDIM_SEGMENTS = 3000
 IDIM_BLOCK_TICKS = 10
-RK4_STEPS_PER_TICK = 2
+RK4_STEPS_PER_TICK = 1
 THREADS = max(1, min(4, os.cpu_count() or 1))
 
 # Coulomb friction is left unbounded below: with a true value of 0 a bound at 0 would

@@ -419,7 +419,7 @@ CSS = """
 body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;color:#222}
 h1{font-size:1.5rem}h2{font-size:1.2rem;border-bottom:1px solid #ccc;margin-top:2rem}
 table{border-collapse:collapse;margin:.5rem 0}td,th{padding:.2rem .8rem;border-bottom:1px solid #eee;
-text-align:left}img{max-width:100%}.na{color:#a00}.warn{color:#a60}
+text-align:left}img{max-width:100%}.values{font-size:.8em;color:#666}.na{color:#a00}.warn{color:#a60}
 @media print{h2{page-break-after:avoid}img{page-break-inside:avoid}}
 """
 
@@ -448,7 +448,7 @@ def _html(reports: list[SessionReport], across: dict[str, Any], across_figs: lis
             heads = {k: v for k, v in s.data.items() if isinstance(v, (int, float))
                      and not isinstance(v, bool)}
             if heads:
-                out.append("<p>" + " · ".join(
+                out.append('<p class="values">' + " · ".join(
                     f"{html.escape(k)} = {_headline(f'{i}.{s.key}.{k}', v)}"
                     for k, v in heads.items()) + "</p>")
             for fig in s.figures:
