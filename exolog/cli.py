@@ -36,6 +36,18 @@ def _progress() -> Callable[[int, int], None] | None:
     return show
 
 
+def _stage() -> Callable[[str], None] | None:
+    """A line on stderr naming the stage of a long job, when stderr is a terminal."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(message: str) -> None:
+        sys.stderr.write(f"\r\033[K{message} ...")
+        sys.stderr.flush()
+
+    return show
+
+
 def _emit_json(obj: Any) -> None:
     click.echo(json.dumps(json_safe(obj), indent=2, ensure_ascii=False))
 
@@ -364,7 +376,9 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
                            formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
                            params_file=params_file, device_file=device_file,
                            task_file=task_file, progress=_progress(), mapping=mapping,
-                           facts=parse_facts(facts))
+                           facts=parse_facts(facts), stage=_stage())
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\033[K")
     _warn(outcome.warnings)
     for kind, path in outcome.files.items():
         click.echo(f"wrote {path}")

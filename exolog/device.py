@@ -47,9 +47,13 @@ class DeviceSettings:
     tube_dead_volume_L: float = 0.02
     muscle_nominal_gain_N_per_bar: float = 500.0
     supply_pressure_bar: float = 6.0
+    muscle_max_pressure_bar: float = 6.0
+    muscle_rest_length_m: float = 0.25
+    muscle_max_contraction: float = 0.25
     motor_torque_constant_Nm_per_A: float = 2.9
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
+    motor_continuous_torque_Nm: float = 9.0
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
@@ -87,6 +91,20 @@ class DeviceSettings:
             raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
+
+    def muscle_contraction(self, theta_rad: np.ndarray, lever_arm_m: float,
+                           muscle: int) -> np.ndarray:
+        """Contraction of muscle 1 or 2, as a fraction of its rest length.
+
+        A muscle pulling on a lever arm ``L`` with moment arm ``L sin(theta)``
+        (eq. 3) shortens by ``dl = L sin(theta) dtheta``. M1 is at rest with the
+        elbow straight (``theta = 0``) and shortens as it flexes,
+        ``L (1 - cos theta)``; M2 is at rest at the device's full flexion (90°)
+        and shortens as the elbow extends, ``L cos theta``.
+        """
+        th = np.asarray(theta_rad, dtype=np.float64)
+        dl = lever_arm_m * ((1.0 - np.cos(th)) if muscle == 1 else np.cos(th))
+        return dl / self.muscle_rest_length_m
 
     @property
     def muscle_air_volume_m3(self) -> float:
@@ -132,10 +150,14 @@ _DOC: dict[str, tuple[str, str]] = {
     "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
     "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
     "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
+    "muscle_max_pressure_bar": ("", "rated pressure of a muscle (datasheet limit), gauge bar *"),
+    "muscle_rest_length_m": ("", "length of a muscle at rest, uncontracted, m *"),
+    "muscle_max_contraction": ("", "largest rated contraction, fraction of the rest length *"),
     "motor_torque_constant_Nm_per_A": (
         "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
     "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
     "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
+    "motor_continuous_torque_Nm": ("", "rated continuous (RMS) output torque, N·m *"),
     "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
     "motor_regeneration": ("", "true if braking power flows back to the battery"),
     "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
@@ -161,7 +183,7 @@ assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
 _UNIT_RE = re.compile(
     r"_(L|mL|m3|cm3|l|N_per_bar|bar|kPa|Pa|MPa|psi|Nm_per_A|mNm_per_A|ohm|mohm|Nm|mNm|W|mW|kW|"
-    r"V|mV|Ah|mAh|Wh|K|C|degC|J_per_kgK|s|ms)$")
+    r"V|mV|Ah|mAh|Wh|K|C|degC|J_per_kgK|s|ms|m|mm|cm)$")
 
 
 def _stem(key: str) -> str:

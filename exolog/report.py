@@ -30,6 +30,7 @@ from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from . import __version__  # noqa: E402
 from .control import JoystickParams, joystick_torque_Nm  # noqa: E402
+from .device import DeviceSettings, load_device  # noqa: E402
 from .errors import ExologError, UsageError  # noqa: E402
 from .fileio import atomic_write, json_safe  # noqa: E402
 from .ingest import SessionLog, read_log  # noqa: E402
@@ -38,12 +39,6 @@ from .resim import resimulate, session_params  # noqa: E402
 
 MAX_POINTS = 2000
 FORMATS = ("html", "pdf", "json")
-
-#: Datasheet limits the report checks (FHA-14C-100 class drive; muscles rated to the
-#: regulated supply). A device file may hold other values in later versions.
-MOTOR_CONTINUOUS_TORQUE_NM = 9.0
-MUSCLE_MAX_PRESSURE_BAR = 6.0
-
 
 @dataclass
 class Section:
@@ -300,24 +295,35 @@ def _autonomy_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
             ("battery_h", "air_h", "operating_h", "limiting", "cycles") if k in d]
 
 
-def _limits_warnings(log: SessionLog, p: ModelParams) -> list[str]:
+def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
+    """Where the session passed a datasheet limit of the device file (SPEC §6 settings)."""
     out = []
+    ts = log.sample_time_s
     if log.has("u3_Nm"):
         tau = np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
         rms = float(np.sqrt(np.nanmean(tau**2))) if np.isfinite(tau).any() else 0.0
-        if rms > MOTOR_CONTINUOUS_TORQUE_NM:
+        if rms > d.motor_continuous_torque_Nm:
             out.append(f"{log.path}: motor RMS torque {rms:.1f} N·m exceeds the continuous "
-                       f"rating {MOTOR_CONTINUOUS_TORQUE_NM:g} N·m (the drive will overheat)")
+                       f"rating {d.motor_continuous_torque_Nm:g} N·m (the drive will overheat)")
         sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
         if sat:
             out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
-                       f"for {sat * log.sample_time_s:.2f} s")
-    for name in ("p1_bar", "p2_bar"):
+                       f"for {sat * ts:.2f} s")
+    for i, name in ((1, "p1_bar"), (2, "p2_bar")):
         if log.has(name):
-            over = int(np.count_nonzero(log.signals[name] > MUSCLE_MAX_PRESSURE_BAR))
+            over = int(np.count_nonzero(log.signals[name] > d.muscle_max_pressure_bar))
             if over:
-                out.append(f"{log.path}: {name} above the muscle's {MUSCLE_MAX_PRESSURE_BAR:g} bar "
-                           f"rating for {over * log.sample_time_s:.2f} s")
+                out.append(f"{log.path}: {name} above the muscle's {d.muscle_max_pressure_bar:g} "
+                           f"bar rating for {over * ts:.2f} s")
+    if log.has("angle_rad"):
+        for i, arm in ((1, p.muscle1_arm_m), (2, p.muscle2_arm_m)):
+            c = d.muscle_contraction(log.signals["angle_rad"], arm, i)
+            over = int(np.count_nonzero(c > d.muscle_max_contraction))
+            if over:
+                out.append(f"{log.path}: muscle {i} contracted beyond "
+                           f"{100 * d.muscle_max_contraction:g} % of its "
+                           f"{d.muscle_rest_length_m:g} m rest length (up to "
+                           f"{100 * float(np.nanmax(c)):.0f} %) for {over * ts:.2f} s")
     return out
 
 
@@ -325,11 +331,15 @@ def analyse_session(path: Path, params_file: Path | None = None,
                     device_file: Path | None = None, task_file: Path | None = None,
                     progress: Callable[[int, int], None] | None = None,
                     mapping: Path | None = None,
-                    facts: dict[str, Any] | None = None) -> SessionReport:
+                    facts: dict[str, Any] | None = None,
+                    stage: Callable[[str], None] | None = None) -> SessionReport:
     """Run every analysis on one log and gather the sections.
 
     ``mapping``/``facts`` read a log of another logger (:func:`exolog.sources.open_log`).
+    ``stage`` is told the name of each analysis as it starts (progress for a person).
     """
+    say = stage or (lambda _msg: None)
+    say(f"{Path(path).name}: reading")
     if mapping is None and not facts:
         log = read_log(path, progress=progress)
     else:
@@ -339,8 +349,10 @@ def analyse_session(path: Path, params_file: Path | None = None,
     warnings = list(log.warnings)
     p = session_params(log, params_file)
     sections = [_session_section(log)]
+    say(f"{Path(path).name}: re-simulating")
     sections += list(_tracking_sections(log, params_file))
     sections.append(_human_section(log, p))
+    say(f"{Path(path).name}: identifying")
 
     def ident() -> dict[str, Any]:
         from .identify import identify_logs
@@ -358,6 +370,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
 
     sections.append(_optional("identification", "Identified parameters", ident,
                               _identification_rows))
+    say(f"{Path(path).name}: energy and autonomy")
     sections.append(_optional("energy", "Energy per actuator", energy, _energy_rows))
     sections.append(_optional("autonomy", "Autonomy", autonomy, _autonomy_rows))
     if task_file is not None:
@@ -367,10 +380,11 @@ def analyse_session(path: Path, params_file: Path | None = None,
                             controller="suboptimal", samples=100, progress=None).to_dict()
         sections.append(_optional("plan", f"Planned task {Path(task_file).name}", planned,
                                   _autonomy_rows))
-    warnings += _limits_warnings(log, p)
+    warnings += _limits_warnings(log, p, load_device(device_file))
     for s in sections:
         for w in s.data.get("warnings", []) if isinstance(s.data.get("warnings"), list) else []:
-            warnings.append(w)
+            # Several logs go into one report: say which one a warning is about.
+            warnings.append(w if w.startswith(str(path)) else f"{path}: {s.key}: {w}")
     return SessionReport(Path(path), sections, warnings)
 
 
@@ -501,7 +515,8 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
                  task_file: Path | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  mapping: Path | None = None,
-                 facts: dict[str, Any] | None = None) -> ReportOutcome:
+                 facts: dict[str, Any] | None = None,
+                 stage: Callable[[str], None] | None = None) -> ReportOutcome:
     """Analyse ``logs`` and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``."""
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
@@ -511,7 +526,9 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir} is a file; give a directory")
     reports = [analyse_session(Path(p), params_file, device_file, task_file, progress,
-                               mapping=mapping, facts=facts) for p in logs]
+                               mapping=mapping, facts=facts, stage=stage) for p in logs]
+    if stage is not None:
+        stage("drawing and writing")
     across, across_figs = _across(reports)
     summary = json_safe({"exolog_version": __version__,
                        "sessions": [r.summary() for r in reports],

@@ -118,3 +118,27 @@ def test_a_log_with_missing_topics_still_gives_a_report(runner, tmp_path):
 def test_bad_format_is_a_usage_error(runner, tmp_path):
     res = runner.invoke(main, ["report", "sample_logs/fig3.mcap", "-o", str(tmp_path), "--format", "docx"])
     assert res.exit_code == 2 and "docx" in res.stderr
+
+
+def test_datasheet_limits_from_the_device_file_are_checked(runner, tmp_path):
+    sim = simulate_scenario("lift", seed=5, duration_s=12.0)
+    log = write_log(tmp_path / "lift.mcap", sim.info, sim.streams, start_ns=START_NS)
+    theta_max = float(np.nanmax(sim.streams[0].fields["angle_rad"]))
+    # Muscle 1 at rest with the elbow straight: (1 - cos theta) L1 / rest length.
+    c1 = 0.0532 * (1 - np.cos(theta_max)) / 0.25
+    device = tmp_path / "tight.toml"
+    device.write_text(f"muscle_max_contraction = {c1 * 0.9}\nmuscle_max_pressure_bar = 0.3\n"
+                      "motor_continuous_torque_Nm = 0.5\n")
+    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out"), "--format", "json",
+                               "--device", str(device)])
+    assert res.exit_code == 0, res.stderr
+    warnings = json.loads((tmp_path / "out" / "report.json").read_text())["sessions"][0]["warnings"]
+    text = "\n".join(warnings)
+    assert f"muscle 1 contracted beyond {100 * c1 * 0.9:g} %" in text
+    assert f"up to {100 * c1:.0f} %" in text
+    assert "p1_bar above the muscle's 0.3 bar rating" in text
+    assert "exceeds the continuous rating 0.5 N·m" in text
+    # The defaults are not passed by this session.
+    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out2"), "--format", "json"])
+    text = "\n".join(json.loads((tmp_path / "out2" / "report.json").read_text())["sessions"][0]["warnings"])
+    assert "contracted" not in text and "rating" not in text
