@@ -256,7 +256,8 @@ def _human_section(log: SessionLog, p: ModelParams) -> Section:
 
 
 def _optional(key: str, title: str, run: Callable[[], dict[str, Any]],
-              rows_of: Callable[[dict[str, Any]], list[tuple[str, str]]]) -> Section:
+              rows_of: Callable[[dict[str, Any]], list[tuple[str, str]]],
+              figures_of: Callable[[dict[str, Any]], list[Any]] | None = None) -> Section:
     """A section from a later stage's ``to_dict()``; its errors become the reason."""
     try:
         d = run()
@@ -264,21 +265,88 @@ def _optional(key: str, title: str, run: Callable[[], dict[str, Any]],
         return Section(key, title, False, reason=exc.message)
     except ImportError as exc:  # a stage this version does not have
         return Section(key, title, False, reason=f"not available in this version ({exc.name})")
-    return Section(key, title, True, data=d, rows=rows_of(d))
+    return Section(key, title, True, data=d, rows=rows_of(d),
+                   figures=figures_of(d) if figures_of else [])
 
 
-def _identification_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
-    rows = []
-    for name, v in d.get("parameters", {}).items():
-        if v.get("fixed"):
-            rows.append((name, f"{_fmt(v.get('value'))} (fixed)"))
-        elif not v.get("identifiable", True):
-            rows.append((name, f"not identifiable: {v.get('reason', '')}"))
-        else:
-            rows.append((name, f"{_fmt(v.get('value'), 4)} ± {_fmt(v.get('std'), 2)}"))
-    for k, v in (d.get("fit_percent") or {}).items():
-        rows.append((f"fit % ({k})", _fmt(v)))
-    return rows
+#: The parameters' nominal values, as :class:`ModelParams` resolves them.
+def _nominal(p: ModelParams) -> dict[str, float]:
+    return {"inertia_kgm2": p.J_kgm2, "viscous_friction_Nms": p.viscous_friction_Nms,
+            "coulomb_friction_Nm": p.coulomb_friction_Nm,
+            "muscle1_gain_N_per_bar": p.muscle1_gain_N_per_bar,
+            "muscle2_gain_N_per_bar": p.muscle2_gain_N_per_bar, "motor_gain": p.motor_gain,
+            "gravity_moment_Nm": p.gravity_torque_max_Nm,
+            "pressure_time_constant_s": p.pressure_time_constant_s}
+
+
+def _identification_rows_for(p: ModelParams) -> Callable[[dict[str, Any]], list[tuple[str, str]]]:
+    """Rows of identified values with their 3-std interval against the nominal ones."""
+    nominal = _nominal(p)
+
+    def rows_of(d: dict[str, Any]) -> list[tuple[str, str]]:
+        rows = []
+        for name, v in d.get("parameters", {}).items():
+            nom = f"nominal {_fmt(nominal.get(name), 4)}"
+            if v.get("fixed"):
+                rows.append((name, f"{_fmt(v.get('value'))} (fixed)"))
+            elif not v.get("identifiable", True):
+                rows.append((name, f"not identifiable: {v.get('reason', '')}"))
+            else:
+                val, sd = v.get("value"), v.get("std")
+                interval = (f" [{_fmt(val - 3 * sd, 4)}, {_fmt(val + 3 * sd, 4)}]"
+                            if isinstance(val, float) and isinstance(sd, float) else "")
+                rows.append((name, f"{_fmt(val, 4)} ± {_fmt(sd, 2)}{interval}; {nom}"))
+        for k, v in (d.get("fit_percent") or {}).items():
+            rows.append((f"fit % ({k})", _fmt(v)))
+        return rows
+
+    return rows_of
+
+
+def _energy_figures(d: dict[str, Any]) -> list[Any]:
+    """Battery energy per consumer and air per muscle, over the session and by phase."""
+    act = d.get("actuators", {})
+    phases = d.get("phases") or []
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.0))
+    fig.suptitle("Energy per actuator and per phase", fontsize=11)
+    consumers = [("motor", "motor"), ("valves", "valves"), ("electronics", "board")]
+    if phases:
+        names = [f"{ph['phase']} ({ph.get('count', '')})" for ph in phases]
+        bottom = np.zeros(len(phases))
+        for key, label in consumers:
+            vals = np.array([ph.get(key, {}).get("electrical_J", 0.0) or 0.0 for ph in phases])
+            axes[0].bar(names, vals, bottom=bottom, label=label)
+            bottom += vals
+        air = np.array([ph.get("air_NL", 0.0) or 0.0 for ph in phases])
+        axes[1].bar(names, air, color="C4")
+    else:
+        vals = [act.get(k, {}).get("electrical_J", 0.0) or 0.0 for k, _ in consumers]
+        axes[0].bar([lab for _, lab in consumers], vals)
+        axes[1].bar(["muscle 1", "muscle 2"],
+                    [act.get(m, {}).get("air_NL", 0.0) or 0.0 for m in ("muscle1", "muscle2")],
+                    color="C4")
+    axes[0].set_ylabel("battery energy [J]")
+    axes[1].set_ylabel("air drawn [NL]")
+    if phases:
+        axes[0].legend(fontsize=8)
+    for ax in axes:
+        ax.tick_params(axis="x", labelsize=8)
+    return [fig]
+
+
+def _autonomy_figures(d: dict[str, Any]) -> list[Any]:
+    """Battery and air time side by side; the one that runs out first in red."""
+    b, a = d.get("battery_h"), d.get("air_h")
+    if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (b, a)):
+        return []
+    fig, ax = plt.subplots(figsize=(9.0, 1.8))
+    limiting = d.get("limiting")
+    colors = ["C3" if limiting == "battery" else "C0", "C3" if limiting == "air" else "C0"]
+    ax.barh(["battery", "air"], [b, a], color=colors)
+    ax.set_xlabel("operating time [h]")
+    ax.set_title(f"Autonomy: {_fmt(d.get('operating_h'))} h, limited by {limiting}; "
+                 f"{_fmt(d.get('cycles'))} task cycles", fontsize=10)
+    return [fig]
 
 
 def _energy_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
@@ -369,10 +437,12 @@ def analyse_session(path: Path, params_file: Path | None = None,
                                 tanks=None, tank_bar=None, min_supply_bar=None).to_dict()
 
     sections.append(_optional("identification", "Identified parameters", ident,
-                              _identification_rows))
+                              _identification_rows_for(p)))
     say(f"{Path(path).name}: energy and autonomy")
-    sections.append(_optional("energy", "Energy per actuator", energy, _energy_rows))
-    sections.append(_optional("autonomy", "Autonomy", autonomy, _autonomy_rows))
+    sections.append(_optional("energy", "Energy per actuator", energy, _energy_rows,
+                              _energy_figures))
+    sections.append(_optional("autonomy", "Autonomy", autonomy, _autonomy_rows,
+                              _autonomy_figures))
     if task_file is not None:
         def planned() -> dict[str, Any]:
             from .plan import run_plan

@@ -57,7 +57,7 @@ def test_headline_numbers_in_the_page_equal_the_json(reported):
 def test_the_page_is_self_contained(reported):
     page = (reported / "report.html").read_text()
     assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page
-    assert page.count('src="data:image/png;base64,') >= 6
+    assert page.count('src="data:image/png;base64,') == 2 * 5 + 1
 
 
 @pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
@@ -92,8 +92,9 @@ def test_the_pdf_has_a_page_of_text_and_the_figures_of_each_log(reported):
     pdf = (reported / "report.pdf").read_bytes()
     assert pdf.startswith(b"%PDF")
     pages = len(re.findall(rb"/Type\s*/Page[^s]", pdf))
-    # Per log: a summary page, tracking, control, human torque; plus the across-sessions page.
-    assert pages == 2 * 4 + 1
+    # Per log: a summary page, tracking, control, human torque, energy, autonomy; plus the
+    # across-sessions page.
+    assert pages == 2 * 6 + 1
     if shutil.which("pdftoppm"):
         with tempfile.TemporaryDirectory() as d:
             subprocess.run(["pdftoppm", "-png", "-r", "30", str(reported / "report.pdf"),
@@ -142,3 +143,15 @@ def test_datasheet_limits_from_the_device_file_are_checked(runner, tmp_path):
     res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out2"), "--format", "json"])
     text = "\n".join(json.loads((tmp_path / "out2" / "report.json").read_text())["sessions"][0]["warnings"])
     assert "contracted" not in text and "rating" not in text
+
+
+def test_identified_parameters_are_shown_with_interval_and_nominal(reported):
+    page = (reported / "report.html").read_text()
+    row = re.search(r"<th>muscle1_gain_N_per_bar</th><td>([^<]+)</td>", page)
+    assert row, "no muscle 1 gain row"
+    value, lo, hi, nominal = re.match(
+        r"([\d.]+) ± [\d.e-]+ \[([\d.]+), ([\d.]+)\]; nominal ([\d.]+)", row.group(1)).groups()
+    assert float(lo) < float(value) < float(hi)
+    assert float(nominal) == 500.0
+    # The simulated muscle has worn to 470 N/bar: the interval says so, not the nominal.
+    assert float(lo) < 470.0 < float(hi) and not float(lo) < 500.0 < float(hi)
