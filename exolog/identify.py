@@ -6,8 +6,8 @@ IDIM-LS (inverse dynamic model, least squares)
     The model of SPEC §2 is linear in its parameters,
     ``J acc + b omega + f_c sgn(omega) = k1 X1 - k2 X2 + k_m u3 + tau_g``,
     so one linear least-squares solve fits them. Signals: the measured angle through a
-    zero-phase 4th-order Butterworth low-pass at :data:`IDIM_CUTOFF_HZ` (0.4 of the
-    sampling rate if that is lower; ``sosfiltfilt``,
+    zero-phase 4th-order Butterworth low-pass (``sosfiltfilt``) whose cut-off follows
+    the motion (:func:`idim_cutoff_Hz`: 3–10 Hz, at most 0.4 of the sampling rate),
     so 8th order in effect and no phase lag), differentiated by central differences
     (``omega``) and the second difference (``acc``). *Every* column is built from the
     raw samples first and then passed through the same filter ("parallel filtering"):
@@ -112,6 +112,10 @@ DIDIM_ONLY = ("pressure_time_constant_s",)
 METHODS = ("idim", "didim", "both")
 
 IDIM_CUTOFF_HZ = 10.0
+#: The IDIM cut-off follows the motion: IDIM_BANDWIDTH_FACTOR times the frequency
+#: below which 90 % of the speed's power lies, within [IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ].
+IDIM_CUTOFF_MIN_HZ = 3.0
+IDIM_BANDWIDTH_FACTOR = 5.0
 
 GATE_CUTOFF_HZ = 20.0
 SEGMENT_S = 0.4
@@ -285,6 +289,7 @@ class _Log:
     dJ: float               # J of this log minus J of the first log (known masses)
     dG: float
     G_session: float
+    idim_cutoff_Hz: float   # the IDIM filter's cut-off for this log (idim_cutoff_Hz)
 
 
 def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
@@ -353,7 +358,8 @@ def _prepare(log: SessionLog, base: ModelParams, ref: ModelParams | None,
             f"all muscle pressures are zero (below {MIN_PRESSURE_BAR} bar): the muscle gains "
             "cannot be identified; check the pressure sensors or record a session that uses "
             "the muscles", path)
-    sos = lowpass_sos(4, IDIM_CUTOFF_HZ, ts)
+    cutoff = idim_cutoff_Hz(theta, runs, ts)
+    sos = lowpass_sos(4, cutoff, ts)
     sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
     usable = np.zeros(n, dtype=bool)
     nanv = np.full(n, np.nan)
@@ -405,7 +411,34 @@ def _prepare(log: SessionLog, base: ModelParams, ref: ModelParams | None,
                    + ref.forearm_mass_kg * ref.forearm_com_m) * ref.gravity_m_s2
     return _Log(path, p, n, n_train, theta, p1, p2, u1, u2, u3, usable, theta_f, omega_f,
                 acc_f, theta_gate, cols, gate_start, cross_frac, dJ, dG,
-                p.gravity_torque_max_Nm)
+                p.gravity_torque_max_Nm, cutoff_Hz(cutoff, ts))
+
+
+def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) -> float:
+    """IDIM's low-pass cut-off for this log's motion.
+
+    The acceleration is a regressor measured with noise (the encoder's quantisation,
+    differentiated twice), and least squares shrinks the inertia in proportion to
+    the noise it lets through (errors in variables): with a fixed 10 Hz cut-off the
+    slow 5 kg lifts came out 4 % light. The cut-off is set to five times the
+    frequency below which 90 % of the speed's power lies (0.6 Hz on a lift, about
+    3 Hz on an excitation run), kept within 3–10 Hz.
+    """
+    power = None
+    for a, b in runs:
+        if b - a < 16:
+            continue
+        v = np.diff(theta[a:b])
+        spec = np.abs(np.fft.rfft(v - v.mean())) ** 2
+        f = np.fft.rfftfreq(len(v), ts)
+        # Runs differ in length: add their power on one frequency grid.
+        grid = np.linspace(0.0, 0.5 / ts, 512)
+        part = np.interp(grid, f, np.cumsum(spec))
+        power = part if power is None else power + part
+    if power is None or power[-1] <= 0:
+        return IDIM_CUTOFF_HZ
+    f90 = float(grid[np.searchsorted(power / power[-1], 0.9)])
+    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ))
 
 
 # -- identifiability from the data ----------------------------------------------------
@@ -595,7 +628,10 @@ def _idim_score(logs: list[_Log], vals: dict[str, float], part: str
         ys.append(y)
         ps.append(pr)
         per.append(_fit_percent(y, pr))
-        res.append((y - pr)[::IDIM_BLOCK_TICKS])
+        # One residual per filter period: the low-pass correlates neighbours, and the
+        # whiteness check must not mistake the filter's memory for a model error.
+        step = max(IDIM_BLOCK_TICKS, int(round(1.0 / (L.idim_cutoff_Hz * L.p.sample_time_s))))
+        res.append((y - pr)[::step])
     y = np.concatenate(ys)
     pr = np.concatenate(ps)
     return _fit_percent(y, pr), per, np.concatenate(res) if res else np.zeros(0)
@@ -1159,7 +1195,8 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         v_all, per, r_val = _idim_score(logs, idim_res.values, "validation")
         idim_res.fit_percent_validation = v_all
         idim_res.per_log_fit_percent = per
-        idim_res.whiteness = _whiteness("idim torque residual every 0.1 s", r_val)
+        idim_res.whiteness = _whiteness("idim torque residual, one per filter period (at least 0.1 s)",
+                                        r_val)
         if method in ("idim", "both"):
             estimates["idim"] = idim_res
             fit["idim_torque_train"] = idim_res.fit_percent_train
@@ -1277,7 +1314,8 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         warnings=warnings, logs=infos, estimates=estimates, whiteness=whiteness,
         base_params=bases[0], validate=float(validate),
         filter=(f"zero-phase Butterworth low-pass, order 4 at "
-                f"{cutoff_Hz(IDIM_CUTOFF_HZ, bases[0].sample_time_s):g} Hz (sosfiltfilt), "
+                f"{', '.join(f'{L.idim_cutoff_Hz:.2g}' for L in logs)} Hz (sosfiltfilt; "
+                "five times the motion's 90 % bandwidth, within 3-10 Hz), "
                 "applied to every IDIM column; central differences"),
     )
 
