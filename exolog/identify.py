@@ -432,7 +432,7 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
         spec = np.abs(np.fft.rfft(v - v.mean())) ** 2
         f = np.fft.rfftfreq(len(v), ts)
         # Runs differ in length: add their power on one frequency grid.
-        grid = np.linspace(0.0, 0.5 / ts, 512)
+        grid = np.linspace(0.0, 0.5 / ts, 4096)
         part = np.interp(grid, f, np.cumsum(spec))
         power = part if power is None else power + part
     if power is None or power[-1] <= 0:

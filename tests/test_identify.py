@@ -108,6 +108,27 @@ def test_lift_accuracy_and_m2_not_identifiable(lift_result):
     assert set(d["parameters"]["inertia_kgm2"]) >= {"value", "std", "identifiable", "fixed"}
 
 
+def test_idim_alone_is_unbiased_on_a_slow_lift(lift_result):
+    # The inertia from IDIM on its own: with a fixed 10 Hz filter the encoder's noise
+    # in the acceleration shrank it by about 4 % on slow lifts, and the methods
+    # disagreed; the cut-off that follows the motion removes it.
+    idim = lift_result.estimates["idim"]
+    assert _rel(idim.values["inertia_kgm2"], 0.66588) < 0.01
+    assert not any("disagree on inertia_kgm2" in w for w in lift_result.warnings)
+
+
+@pytest.mark.parametrize("period_s, expected_Hz", [(11.0, 3.0), (0.4, 10.0)])
+def test_idim_cutoff_follows_the_motion(period_s, expected_Hz):
+    from exolog.identify import idim_cutoff_Hz
+    ts = 0.01
+    t = np.arange(6000) * ts
+    theta = 0.8 + 0.4 * np.sin(2 * np.pi * t / period_s)
+    cutoff = idim_cutoff_Hz(theta, [(0, len(t))], ts)
+    assert cutoff == pytest.approx(expected_Hz, abs=0.5)
+    # In between, five times the 90 % bandwidth: a 1 Hz sine gives 5 Hz.
+    assert idim_cutoff_Hz(np.sin(2 * np.pi * t), [(0, len(t))], ts) == pytest.approx(5.0, abs=0.3)
+
+
 def test_wrong_fixed_gravity_shows(logs, lift_result):
     # 3 kg instead of the 5 kg carried.
     wrong = (3.0 * 0.35 + 0.2 * 0.18) * 9.80665
