@@ -19,7 +19,7 @@ from typing import Any, BinaryIO, Callable
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, UsageError
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
@@ -48,8 +48,16 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     ``mkstemp`` file would be private).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                               dir=path.parent if str(path.parent) else ".")
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise UsageError(f"cannot write {path}: it is a directory; give a file name")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except FileNotFoundError:
+        raise UsageError(f"cannot write {path}: the folder {folder} does not exist; "
+                         "create it or write elsewhere") from None
+    except PermissionError:
+        raise UsageError(f"cannot write {path}: no permission to write in {folder}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)

@@ -83,3 +83,10 @@ def test_an_existing_output_is_replaced_whole(tmp_path):
     small_log(path)
     assert path.read_bytes()[:8] == b"\x89MCAP0\r\n"
     assert [p.name for p in tmp_path.iterdir()] == ["x.mcap"]
+
+
+def test_writing_into_a_missing_folder_is_a_clear_error(tmp_path):
+    target = tmp_path / "no" / "such" / "x.mcap"
+    with pytest.raises(UsageError, match="folder .* does not exist"):
+        small_log(target)
+    assert not (tmp_path / "no").exists()
