@@ -1267,7 +1267,10 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         v = final.values[n]
         tol = 1e-6 * max(abs(v), _TYPICAL[n])
         if (math.isfinite(lo) and v <= lo + tol) or (math.isfinite(hi) and v >= hi - tol):
-            warnings.append(f"{n} = {v:.4g} is at its bound [{lo:g}, {hi:g}]")
+            where = ("at its bound" if lo - tol <= v <= hi + tol
+                     else "outside its physical bounds (IDIM's least squares is unbounded)")
+            warnings.append(f"{n} = {v:.4g} is {where} [{lo:g}, {hi:g}]: the data do not "
+                            "pin it down")
     for n in final.free:
         sd = final.stds[n]
         v = final.values[n]
