@@ -157,11 +157,11 @@ def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
     """
     d = load_device(device_file)
     changes: dict = {}
-    for name, value, key, positive in (
-            ("--battery-Ah", battery_Ah, "battery_capacity_Ah", True),
-            ("--tank-L", tank_L, "tank_volume_L", True),
-            ("--tanks", tanks, "tank_count", True),
-            ("--tank-bar", tank_bar, "tank_start_pressure_bar", True)):
+    for name, value, key in (
+            ("--battery-Ah", battery_Ah, "battery_capacity_Ah"),
+            ("--tank-L", tank_L, "tank_volume_L"),
+            ("--tanks", tanks, "tank_count"),
+            ("--tank-bar", tank_bar, "tank_start_pressure_bar")):
         if value is None:
             continue
         if not (math.isfinite(value) and value > 0):

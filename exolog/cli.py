@@ -380,7 +380,7 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     if sys.stderr.isatty():
         sys.stderr.write("\r\033[K")
     _warn(outcome.warnings)
-    for kind, path in outcome.files.items():
+    for path in outcome.files.values():
         click.echo(f"wrote {path}")
 
 

@@ -377,7 +377,7 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
         if sat:
             out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
                        f"for {sat * ts:.2f} s")
-    for i, name in ((1, "p1_bar"), (2, "p2_bar")):
+    for name in ("p1_bar", "p2_bar"):
         if log.has(name):
             over = int(np.count_nonzero(log.signals[name] > d.muscle_max_pressure_bar))
             if over:

@@ -281,7 +281,7 @@ def test_chunks_in_any_order(tmp_path: Path) -> None:
     recs = records(data)
     chunks = [(s, e) for op, s, e in recs if op == 0x06]
     assert len(chunks) > 3
-    first, last = chunks[0][0], chunks[-1][1]
+    first = chunks[0][0]
     # Chunks reversed; message indexes and the summary (now wrong) dropped.
     body = b"".join(data[s:e] for s, e in reversed(chunks))
     data_end = next(data[s:e] for op, s, e in recs if op == 0x0F)
