@@ -4,13 +4,13 @@ Run by hand (not a test)::
 
     python bench/bench_energy.py [--samples 1000] [--hours 1] [--repeat 3]
 
-(a) plan: :func:`exolog.plan.run_plan` on ``examples/tasks/lift_5kg.toml`` (a
+(a) plan: :func:`exolog.analysis.plan.run_plan` on ``examples/tasks/lift_5kg.toml`` (a
     10-cycle 5 kg lift, 11 s a cycle) with a params file of the simulated device's
     true parameters plus an ``[uncertainty]`` table (J, k1, b, tau_p), ``samples``
     draws. One cycle is simulated per sample (RK4 at 1 ms, 1,200 ticks with the
     1 s warm-up) and scaled to ten: simulating ten would be ten times the work for
     the same numbers, since every cycle ends where it starts. Goal: < 5 s.
-(b) energy: :func:`exolog.energy.session_energy` on ``bench/data/lift_1h.mcap``
+(b) energy: :func:`exolog.analysis.energy.session_energy` on ``bench/data/lift_1h.mcap``
     (:func:`bench.make_logs.long_log`, generated if missing), after its ingest,
     which is timed apart. Goal: < 3 s beyond ingest.
 
@@ -45,11 +45,11 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT.parent))
 sys.path.insert(0, str(ROOT))
 
-from exolog.energy import session_energy  # noqa: E402
-from exolog.ingest import read_log  # noqa: E402
-from exolog.model import params_to_toml  # noqa: E402
-from exolog.plan import run_plan  # noqa: E402
-from exolog.scenarios import HARDWARE_TRUTH  # noqa: E402
+from exolog.analysis.energy import session_energy  # noqa: E402
+from exolog.io.ingest import read_log  # noqa: E402
+from exolog.dynamics.model import params_to_toml  # noqa: E402
+from exolog.analysis.plan import run_plan  # noqa: E402
+from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402
 from make_logs import long_log  # noqa: E402
 
 TASK = ROOT.parent / "examples" / "tasks" / "lift_5kg.toml"

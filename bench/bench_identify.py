@@ -65,8 +65,8 @@ BASELINE = r"""
 import sys, time, math
 import numpy as np
 from scipy.optimize import least_squares
-from exolog.ingest import read_log
-from exolog.resim import session_params
+from exolog.io.ingest import read_log
+from exolog.analysis.resim import session_params
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)
 p = session_params(log, None)

@@ -6,7 +6,7 @@
 Times, in one run on the same log: ``build_report`` with JSON only (every analysis,
 no figure written) and with HTML + PDF + JSON; the difference is what rendering
 costs. Figures are drawn from min/max envelopes of at most 2,000 points a series
-(``exolog.report.MAX_POINTS``), never from the 360,000 samples of the hour.
+(``exolog.report.render.MAX_POINTS``), never from the 360,000 samples of the hour.
 
 Measured here (2 cores, 2026-12-14, lift_1h.mcap): analyses only (JSON) 6.2 s, full
 report 6.5 s, so drawing and writing the figures take 0.3 s; ``exolog report`` end to
@@ -32,7 +32,7 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     args = ap.parse_args()
     path = long_log(args.hours)
-    from exolog.report import build_report
+    from exolog.report.render import build_report
 
     sample = HERE.parent / "sample_logs" / "fig3.mcap"
     with tempfile.TemporaryDirectory() as d:

@@ -32,9 +32,9 @@ from make_logs import long_log  # noqa: E402
 BASELINE = r"""
 import sys, time
 import numpy as np
-from exolog.ingest import read_log
-from exolog.resim import session_params
-from exolog.simulate import closed_loop
+from exolog.io.ingest import read_log
+from exolog.analysis.resim import session_params
+from exolog.dynamics.simulate import closed_loop
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)
 p = session_params(log, None)
@@ -53,9 +53,9 @@ def main() -> None:
     args = ap.parse_args()
     path = long_log(args.hours)
 
-    from exolog.ingest import read_log
-    from exolog.resim import resimulate, session_params
-    from exolog.simulate import closed_loop
+    from exolog.io.ingest import read_log
+    from exolog.analysis.resim import resimulate, session_params
+    from exolog.dynamics.simulate import closed_loop
 
     sample = HERE.parent / "sample_logs" / "lift_5kg.mcap"
     resimulate(read_log(sample))  # compile (or load the numba cache) once

@@ -14,7 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
-from exolog.scenarios import write_scenario
+from exolog.dynamics.scenarios import write_scenario
 
 DATA = Path(__file__).resolve().parent / "data"
 

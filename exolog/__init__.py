@@ -1,8 +1,8 @@
 """exolog: session logs of a hybrid elbow exoskeleton.
 
-Stages, in the order data flows: :mod:`exolog.ingest` (MCAP log → aligned series),
-:mod:`exolog.model` (the paper's plant), :mod:`exolog.control` (controllers),
-:mod:`exolog.simulate` (closed and open loop), then the analyses built on them.
+Stages, in the order data flows: :mod:`exolog.io.ingest` (MCAP log → aligned series),
+:mod:`exolog.dynamics.model` (the paper's plant), :mod:`exolog.dynamics.control` (controllers),
+:mod:`exolog.dynamics.simulate` (closed and open loop), then the analyses built on them.
 """
 
 __version__ = "0.1.0"

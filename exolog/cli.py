@@ -99,8 +99,8 @@ def MAPPING_OPTS(func: Callable[..., Any]) -> Callable[..., Any]:  # noqa: N802 
 
 def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool = False) -> Any:
     """Read LOG through its mapping (v1 without one), warnings on stderr."""
-    from .mapping import parse_facts
-    from .sources import open_log
+    from .io.mapping import parse_facts
+    from .io.sources import open_log
 
     session = open_log(log, mapping=mapping, facts=parse_facts(facts), strict=strict,
                        progress=_progress())
@@ -117,8 +117,8 @@ def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool 
 def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Topics, rates, gaps, bad samples and session facts of LOG."""
-    from .ingest import describe_log, format_info
-    from .mapping import parse_facts
+    from .io.ingest import describe_log, format_info
+    from .io.mapping import parse_facts
 
     d = describe_log(log, strict=strict, mapping=mapping, facts=parse_facts(facts))
     _warn(d.get("warnings", []))
@@ -148,15 +148,15 @@ def resim(log: Path, controller: str, params_file: Path | None, segment_s: float
           as_json: bool, strict: bool, output: Path | None, mapping: Path | None,
           facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
-    from .resim import format_resim, resimulate
+    from .analysis.resim import format_resim, resimulate
 
     session = _open(log, mapping, facts, strict=strict)
     result = resimulate(session, controller=controller, params_file=params_file,
                         segment_s=segment_s)
     _warn(result.warnings)
     if output is not None:
-        from .convert import write_resim_mcap
-        from .mapping import parse_facts
+        from .io.convert import write_resim_mcap
+        from .io.mapping import parse_facts
 
         written = write_resim_mcap(output, session, result, mapping=mapping,
                                    facts=parse_facts(facts))
@@ -185,7 +185,7 @@ def resim(log: Path, controller: str, params_file: Path | None, segment_s: float
 def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
              controller: str | None, compression: str, as_json: bool) -> None:
     """Simulate SCENARIO on a device with realistic sensors and write a v1 log."""
-    from .scenarios import write_scenario
+    from .dynamics.scenarios import write_scenario
 
     if duration_s is not None and not duration_s > 0:
         raise click.BadParameter("must be positive", param_hint="--duration")
@@ -234,7 +234,7 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
              validate: float, params_file: Path | None, output: Path | None,
              as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Identify inertia, friction and muscle gains from one or more LOGS."""
-    from .identify import format_identification, identify_logs, write_params
+    from .analysis.identify import format_identification, identify_logs, write_params
 
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
@@ -262,7 +262,7 @@ PARAMS_OPT = click.option("--params", "params_file",
 @_handle_errors
 def device() -> None:
     """Print the default device file (TOML), a file to start from."""
-    from .device import default_device_toml
+    from .analysis.device import default_device_toml
 
     click.echo(default_device_toml(), nl=False)
 
@@ -277,7 +277,7 @@ def device() -> None:
 def energy(log: Path, device_file: Path | None, params_file: Path | None,
            as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
-    from .energy import format_energy, session_energy
+    from .analysis.energy import format_energy, session_energy
 
     session = _open(log, mapping, facts)
     report = session_energy(session, device_file=device_file, params_file=params_file)
@@ -305,7 +305,7 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
              min_supply_bar: str, as_json: bool, mapping: Path | None,
              facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
-    from .autonomy import format_autonomy, session_autonomy
+    from .analysis.autonomy import format_autonomy, session_autonomy
 
     if min_supply_bar != "auto":
         try:
@@ -339,7 +339,7 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
          samples: int, as_json: bool) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
-    from .plan import format_plan, run_plan
+    from .analysis.plan import format_plan, run_plan
 
     if samples < 1:
         raise click.BadParameter("must be at least 1", param_hint="--samples")
@@ -369,8 +369,8 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
            device_file: Path | None, task_file: Path | None, mapping: Path | None,
            facts: tuple[str, ...]) -> None:
     """The post-session report of LOGS: HTML, PDF and JSON in one directory."""
-    from .mapping import parse_facts
-    from .report import build_report
+    from .io.mapping import parse_facts
+    from .report.render import build_report
 
     outcome = build_report(list(logs), out_dir,
                            formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
@@ -395,8 +395,8 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
 def convert(source: Path, output: Path, compression: str, mapping: Path | None,
             facts: tuple[str, ...]) -> None:
     """Convert SOURCE (ROS 2 bag, TDMS, CSV, LVM, v1) to a v1 log."""
-    from .convert import convert_log
-    from .mapping import parse_facts
+    from .io.convert import convert_log
+    from .io.mapping import parse_facts
 
     res = convert_log(source, output, mapping=mapping, facts=parse_facts(facts),
                       compression=compression, progress=_progress())
@@ -416,7 +416,7 @@ def convert(source: Path, output: Path, compression: str, mapping: Path | None,
 def export(log: Path, to: str, output: Path | None, mapping: Path | None,
            facts: tuple[str, ...]) -> None:
     """Write LOG's aligned series (10 ms grid, NaN at gaps) as CSV or Parquet."""
-    from .convert import export_log
+    from .io.convert import export_log
 
     session = _open(log, mapping, facts)
     res = export_log(session, output or log.with_suffix(f".{to}"), to=to)

@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from exolog.scenarios import write_scenario
+from exolog.dynamics.scenarios import write_scenario
 
 HERE = Path(__file__).resolve().parent
 

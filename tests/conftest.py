@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from exolog.scenarios import write_scenario
+from exolog.dynamics.scenarios import write_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -7,10 +7,10 @@ import math
 
 import pytest
 
-from exolog.autonomy import autonomy, session_autonomy
+from exolog.analysis.autonomy import autonomy, session_autonomy
 from exolog.cli import main
-from exolog.device import DeviceSettings
-from exolog.ingest import read_log
+from exolog.analysis.device import DeviceSettings
+from exolog.io.ingest import read_log
 
 from conftest import REPO
 

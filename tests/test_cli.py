@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.logformat import write_log
-from exolog.scenarios import START_NS, simulate_scenario
+from exolog.io.logformat import write_log
+from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 from conftest import REPO
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.device import DeviceSettings, default_device_toml, load_device
-from exolog.energy import find_phases, motor_model_ticks, session_energy
+from exolog.analysis.device import DeviceSettings, default_device_toml, load_device
+from exolog.analysis.energy import find_phases, motor_model_ticks, session_energy
 from exolog.errors import ConfigError
-from exolog.ingest import read_log
-from exolog.logformat import Stream, write_log
-from exolog.scenarios import START_NS, simulate_scenario
+from exolog.io.ingest import read_log
+from exolog.io.logformat import Stream, write_log
+from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 from conftest import REPO
 
@@ -144,7 +144,7 @@ def test_phases_and_cycles_of_the_lift(lift45):
 
 
 def test_find_phases_on_a_clean_profile():
-    from exolog.reference import hold, move, profile
+    from exolog.dynamics.reference import hold, move, profile
     th, _, _ = profile(math.radians(20), [hold(1), move(80, 2), hold(3), move(20, 2), hold(2)],
                        0.01)
     assert [s.phase for s in find_phases(th, 0.01)] == ["rest", "lift", "hold", "lower", "rest"]

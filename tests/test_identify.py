@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.identify import PARAM_NAMES, identify_logs, write_params
-from exolog.ingest import read_log
-from exolog.logformat import Stream, write_log
-from exolog.model import load_params
-from exolog.scenarios import START_NS, simulate_scenario
+from exolog.analysis.identify import PARAM_NAMES, identify_logs, write_params
+from exolog.io.ingest import read_log
+from exolog.io.logformat import Stream, write_log
+from exolog.dynamics.model import load_params
+from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 EXC_TRUTH = {"inertia_kgm2": 0.07788, "viscous_friction_Nms": 0.05,
              "coulomb_friction_Nm": 0.0, "muscle1_gain_N_per_bar": 470.0,
@@ -119,7 +119,7 @@ def test_idim_alone_is_unbiased_on_a_slow_lift(lift_result):
 
 @pytest.mark.parametrize("period_s, expected_Hz", [(11.0, 3.0), (0.4, 10.0)])
 def test_idim_cutoff_follows_the_motion(period_s, expected_Hz):
-    from exolog.identify import idim_cutoff_Hz
+    from exolog.analysis.identify import idim_cutoff_Hz
     ts = 0.01
     t = np.arange(6000) * ts
     theta = 0.8 + 0.4 * np.sin(2 * np.pi * t / period_s)

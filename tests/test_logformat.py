@@ -10,8 +10,8 @@ import pytest
 from mcap.reader import make_reader
 
 from exolog.errors import UsageError
-from exolog.logformat import TOPICS, SessionInfo, Stream, schema_bytes, write_log
-from exolog.scenarios import START_NS
+from exolog.io.logformat import TOPICS, SessionInfo, Stream, schema_bytes, write_log
+from exolog.dynamics.scenarios import START_NS
 
 from conftest import REPO
 

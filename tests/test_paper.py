@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from exolog.model import ModelParams
-from exolog.reference import hold, move, profile
-from exolog.resim import control_effort
-from exolog.simulate import closed_loop
+from exolog.dynamics.model import ModelParams
+from exolog.dynamics.reference import hold, move, profile
+from exolog.analysis.resim import control_effort
+from exolog.dynamics.simulate import closed_loop
 
 STEPS = [hold(1.0), move(70, 2.0), hold(5.0), move(20, 2.0), hold(2.0)]
 

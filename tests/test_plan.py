@@ -8,13 +8,13 @@ import math
 import pytest
 
 from exolog.cli import main
-from exolog.energy import session_energy
+from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
-from exolog.ingest import read_log
-from exolog.logformat import write_log
-from exolog.model import params_to_toml
-from exolog.plan import load_task, run_plan
-from exolog.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
+from exolog.io.ingest import read_log
+from exolog.io.logformat import write_log
+from exolog.dynamics.model import params_to_toml
+from exolog.analysis.plan import load_task, run_plan
+from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
 
 from conftest import REPO
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.logformat import write_log
-from exolog.report import envelope
-from exolog.scenarios import START_NS, simulate_scenario
+from exolog.io.logformat import write_log
+from exolog.report.render import envelope
+from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 pytestmark = pytest.mark.e2e
 

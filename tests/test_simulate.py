@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from exolog.control import suboptimal_paper_matrix
-from exolog.model import ModelParams, step_discrete
-from exolog.reference import hold, move, profile
-from exolog.simulate import closed_loop, open_loop, open_loop_segments
+from exolog.dynamics.control import suboptimal_paper_matrix
+from exolog.dynamics.model import ModelParams, step_discrete
+from exolog.dynamics.reference import hold, move, profile
+from exolog.dynamics.simulate import closed_loop, open_loop, open_loop_segments
 
 
 def test_paper_law_closed_loop_equals_a_plain_numpy_loop():
@@ -85,9 +85,9 @@ def test_open_loop_segments_restart_from_the_given_states():
 def test_compiled_and_plain_python_kernels_agree(tmp_path):
     code = """
 import json, math, numpy as np
-from exolog.model import ModelParams
-from exolog.reference import hold, move, profile
-from exolog.simulate import SensorModel, closed_loop
+from exolog.dynamics.model import ModelParams
+from exolog.dynamics.reference import hold, move, profile
+from exolog.dynamics.simulate import SensorModel, closed_loop
 p = ModelParams(pressure_time_constant_s=0.03)
 th, om, _ = profile(math.radians(20), [move(70, 1.0), hold(0.5)], p.sample_time_s)
 tr = closed_loop(p, 'suboptimal', th, om, substeps=4, sensors=SensorModel(), seed=5)

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from exolog.errors import ConfigError, LogContentError, LogError
-from exolog.ingest import read_log
-from exolog.logformat import write_log
-from exolog.mapping import load_mapping
-from exolog.scenarios import START_NS, simulate_scenario
-from exolog.sources import decode_log, open_log
+from exolog.io.ingest import read_log
+from exolog.io.logformat import write_log
+from exolog.io.mapping import load_mapping
+from exolog.dynamics.scenarios import START_NS, simulate_scenario
+from exolog.io.sources import decode_log, open_log
 
 REPO = Path(__file__).resolve().parent.parent
 MAPPINGS = REPO / "examples" / "mappings"
@@ -255,15 +255,15 @@ def test_same_session_same_series(logs: dict, kind: str) -> None:
 
 @pytest.mark.parametrize("kind", ["bag", "tdms", "csv"])
 def test_same_identification_and_energy(logs: dict, kind: str) -> None:
-    energy = pytest.importorskip("exolog.energy")
+    energy = pytest.importorskip("exolog.analysis.energy")
     if not hasattr(energy, "session_energy"):
-        pytest.skip("exolog.energy.session_energy not there yet")
+        pytest.skip("exolog.analysis.energy.session_energy not there yet")
     a = energy.session_energy(logs["v1"]).to_dict()
     b = energy.session_energy(logs[kind]).to_dict()
     _close(a, b, ignore={"log", "file", "path", "warnings"})
-    identify = pytest.importorskip("exolog.identify")
+    identify = pytest.importorskip("exolog.analysis.identify")
     if not hasattr(identify, "identify_logs"):
-        pytest.skip("exolog.identify.identify_logs not there yet")
+        pytest.skip("exolog.analysis.identify.identify_logs not there yet")
     kw = dict(free=None, fixed={}, method="idim", validate=0.3, params_file=None,
               progress=None)
     ia = identify.identify_logs([logs["v1"]], **kw).to_dict()
@@ -299,7 +299,7 @@ def test_header_stamp_differs_from_log_time(session: dict, logs: dict) -> None:
 
 def test_bag_with_two_layouts_reads_the_same(session: dict, logs: dict,
                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    import exolog.sources as sources
+    import exolog.io.sources as sources
 
     calls = []
     slow = sources._CdrTopic.slow
@@ -406,7 +406,7 @@ def test_mapping_file_errors(tmp_path: Path) -> None:
 
 
 def test_units_counts_and_current_loop() -> None:
-    from exolog.mapping import SignalSource
+    from exolog.io.mapping import SignalSource
 
     assert SignalSource("p1_bar", unit="psi").convert(np.array([14.5037738]))[0] == \
         pytest.approx(1.0)
@@ -473,7 +473,7 @@ def test_lvm_text_file(tmp_path: Path) -> None:
 
 
 def test_convert_then_read_is_the_same(session: dict, logs: dict, tmp_path: Path) -> None:
-    from exolog.convert import convert_log
+    from exolog.io.convert import convert_log
 
     out = tmp_path / "from_bag.mcap"
     res = convert_log(session["bag"], out, session["m_bag"])
@@ -484,7 +484,7 @@ def test_convert_then_read_is_the_same(session: dict, logs: dict, tmp_path: Path
 def test_export_csv_and_parquet(logs: dict, tmp_path: Path) -> None:
     import pandas as pd
 
-    from exolog.convert import export_log
+    from exolog.io.convert import export_log
 
     log = logs["tdms"]
     export_log(log, tmp_path / "a.csv", "csv")
@@ -501,8 +501,8 @@ def test_resim_output_has_extra_channels(session: dict, logs: dict, tmp_path: Pa
     import orjson
     from mcap.reader import make_reader
 
-    from exolog.convert import RESIM_TOPICS, write_resim_mcap
-    from exolog.resim import resimulate
+    from exolog.io.convert import RESIM_TOPICS, write_resim_mcap
+    from exolog.analysis.resim import resimulate
 
     log = logs["v1"]
     result = resimulate(log)

@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .control import CONTROLLERS, controller_params
-from .errors import LogContentError, UsageError
-from .ingest import SessionLog
-from .model import ModelParams, load_params
-from .simulate import Trajectory, closed_loop, open_loop_segments
+from ..dynamics.control import CONTROLLERS, controller_params
+from ..errors import LogContentError, UsageError
+from ..io.ingest import SessionLog
+from ..dynamics.model import ModelParams, load_params
+from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
 

@@ -59,12 +59,12 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import lfilter, sosfiltfilt
 
-from ._jit import njit
+from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
-from .errors import LogContentError
-from .filters import lowpass_sos
-from .ingest import SessionLog
-from .model import ModelParams, load_params
+from ..errors import LogContentError
+from ..filters import lowpass_sos
+from ..io.ingest import SessionLog
+from ..dynamics.model import ModelParams, load_params
 from .resim import control_effort, hold_gaps
 
 #: Residual low-pass of the command-model filter, Hz.

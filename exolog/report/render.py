@@ -28,14 +28,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
-from . import __version__  # noqa: E402
-from .control import JoystickParams, joystick_torque_Nm  # noqa: E402
-from .device import DeviceSettings, load_device  # noqa: E402
-from .errors import ExologError, UsageError  # noqa: E402
-from .fileio import atomic_write, json_safe  # noqa: E402
-from .ingest import SessionLog, read_log  # noqa: E402
-from .model import ModelParams, joint_torque_Nm  # noqa: E402
-from .resim import resimulate, session_params  # noqa: E402
+from .. import __version__  # noqa: E402
+from ..dynamics.control import JoystickParams, joystick_torque_Nm  # noqa: E402
+from ..analysis.device import DeviceSettings, load_device  # noqa: E402
+from ..errors import ExologError, UsageError  # noqa: E402
+from ..fileio import atomic_write, json_safe  # noqa: E402
+from ..io.ingest import SessionLog, read_log  # noqa: E402
+from ..dynamics.model import ModelParams, joint_torque_Nm  # noqa: E402
+from ..analysis.resim import resimulate, session_params  # noqa: E402
 
 MAX_POINTS = 2000
 FORMATS = ("html", "pdf", "json")
@@ -403,7 +403,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
                     stage: Callable[[str], None] | None = None) -> SessionReport:
     """Run every analysis on one log and gather the sections.
 
-    ``mapping``/``facts`` read a log of another logger (:func:`exolog.sources.open_log`).
+    ``mapping``/``facts`` read a log of another logger (:func:`exolog.io.sources.open_log`).
     ``stage`` is told the name of each analysis as it starts (progress for a person).
     """
     say = stage or (lambda _msg: None)
@@ -411,7 +411,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
     if mapping is None and not facts:
         log = read_log(path, progress=progress)
     else:
-        from .sources import open_log
+        from ..io.sources import open_log
 
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     warnings = list(log.warnings)
@@ -423,16 +423,16 @@ def analyse_session(path: Path, params_file: Path | None = None,
     say(f"{Path(path).name}: identifying")
 
     def ident() -> dict[str, Any]:
-        from .identify import identify_logs
+        from ..analysis.identify import identify_logs
         return identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
                              params_file=params_file, progress=None).to_dict()
 
     def energy() -> dict[str, Any]:
-        from .energy import session_energy
+        from ..analysis.energy import session_energy
         return session_energy(log, device_file=device_file, params_file=params_file).to_dict()
 
     def autonomy() -> dict[str, Any]:
-        from .autonomy import session_autonomy
+        from ..analysis.autonomy import session_autonomy
         return session_autonomy(log, device_file=device_file, battery_Ah=None, tank_L=None,
                                 tanks=None, tank_bar=None, min_supply_bar=None).to_dict()
 
@@ -445,7 +445,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
                               _autonomy_figures))
     if task_file is not None:
         def planned() -> dict[str, Any]:
-            from .plan import run_plan
+            from ..analysis.plan import run_plan
             return run_plan(task_file, params_file=params_file, device_file=device_file,
                             controller="suboptimal", samples=100, progress=None).to_dict()
         sections.append(_optional("plan", f"Planned task {Path(task_file).name}", planned,

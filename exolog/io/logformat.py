@@ -18,10 +18,10 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import orjson
 
-from . import __version__
-from .errors import ConfigError, ExologError, UsageError
-from .fileio import atomic_write
-from .model import ModelParams
+from .. import __version__
+from ..errors import ConfigError, ExologError, UsageError
+from ..fileio import atomic_write
+from ..dynamics.model import ModelParams
 
 FORMAT_VERSION = 1
 
@@ -75,7 +75,7 @@ def _schema_dir() -> Path:
     packaged = Path(str(resources.files("exolog"))) / "schemas"
     if packaged.is_dir():
         return packaged
-    return Path(__file__).resolve().parent.parent / "schemas"
+    return Path(__file__).resolve().parents[2] / "schemas"
 
 
 @lru_cache(maxsize=None)

@@ -69,8 +69,8 @@ from typing import Any, Callable
 import numpy as np
 import orjson
 
-from ._jit import njit
-from .errors import ConfigError, DataQualityError, LogContentError, LogError
+from .._jit import njit
+from ..errors import ConfigError, DataQualityError, LogContentError, LogError
 from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
 __all__ = [
@@ -184,7 +184,7 @@ class SessionLog:
     """A session log on the controller's grid (see the module docstring).
 
     ``signals`` holds one float64 array per aligned signal name of
-    :data:`exolog.logformat.SIGNAL_NAMES` that the log has; ``valid`` the matching
+    :data:`exolog.io.logformat.SIGNAL_NAMES` that the log has; ``valid`` the matching
     masks (``False`` at gaps and NaN). ``power_raw`` holds ``t_s`` (s from ``t0``) and
     the three power fields on the 10 Hz base, or is ``None`` without ``/exo/power``.
     """
@@ -592,7 +592,7 @@ class _Reader:
                 (n,) = _U32.unpack_from(buf, p)
                 self.schemas.setdefault(sid, (name, enc))
                 # The schema text itself: a v1 log does not need it, a ROS 2 bag's
-                # decoder does (exolog.sources reads bags with this walker).
+                # decoder does (exolog.io.sources reads bags with this walker).
                 self.schema_data.setdefault(sid, bytes(buf[p + 4:min(p + 4 + n, end)]))
             else:
                 cid, sid = struct.unpack_from("<HH", buf, pos)
@@ -1195,7 +1195,7 @@ def session_from_topics(
     """Build a :class:`SessionLog` from already-decoded per-topic arrays.
 
     The readers of other loggers' files (ROS 2 bags, TDMS, CSV; see
-    :mod:`exolog.sources`) call this so that their data go through exactly the
+    :mod:`exolog.io.sources`) call this so that their data go through exactly the
     alignment and quality checks of :func:`read_log`.
 
     Parameters
@@ -1206,7 +1206,7 @@ def session_from_topics(
         The session facts; None behaves as a log without ``/exo/session`` (sample
         time from the joint stamps, defaults apply).
     topics
-        Per v1 topic (keys of :data:`~exolog.logformat.TOPICS`, not ``/exo/session``):
+        Per v1 topic (keys of :data:`~exolog.io.logformat.TOPICS`, not ``/exo/session``):
         ``(log_time_ns, {v1 field: values})``, stamps int64 in file order (they are
         sorted here and the reversals counted), values float (NaN = no value).
     strict
@@ -1421,8 +1421,8 @@ def describe_log(path: str | Path, strict: bool = False, mapping: str | Path | N
     ``sample_time_s``, ``samples``, ``session`` (all fields, or None), ``topics``
     (per topic: :meth:`TopicQuality.to_dict`), ``truncated``, ``bytes_lost``,
     ``missing_topics``, ``ruled_out``, ``unknown_topics``, ``warnings``.
-    With ``mapping`` (a channel mapping file, :mod:`exolog.mapping`) or ``facts``
-    the log is read through :func:`exolog.sources.open_log`.
+    With ``mapping`` (a channel mapping file, :mod:`exolog.io.mapping`) or ``facts``
+    the log is read through :func:`exolog.io.sources.open_log`.
     """
     if mapping is None and not facts and Path(path).suffix.lower() not in _FOREIGN_SUFFIXES:
         log = read_log(path, strict=strict)

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
-from .fileio import read_toml
+from ..errors import ConfigError
+from ..fileio import read_toml
 
 G_M_S2 = 9.80665
 

@@ -3,7 +3,7 @@
 Battery
     Usable energy ``V_nom * capacity * usable fraction``; the draw is the
     session's mean battery power (motor, measured where the log has it, valves and
-    board, from :func:`exolog.energy.session_energy`). ``battery_h = E / P / 3600``.
+    board, from :func:`exolog.analysis.energy.session_energy`). ``battery_h = E / P / 3600``.
 Air
     ``NL_usable = n V_tank (p_start - p_min) / p_atm`` (gauge pressures,
     isothermal: a slow draw); ``p_min`` is the minimum supply pressure, by default
@@ -24,8 +24,8 @@ from pathlib import Path
 
 from .device import DeviceSettings, load_device
 from .energy import EnergyReport, session_energy
-from .errors import ConfigError, LogContentError, UsageError
-from .ingest import SessionLog
+from ..errors import ConfigError, LogContentError, UsageError
+from ..io.ingest import SessionLog
 
 
 @dataclass

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._jit import njit
+from .._jit import njit
 from .control import CONTROLLER_ID, controller_params, controller_step, controller_vector
-from .errors import UsageError
+from ..errors import UsageError
 from .model import ModelParams
 
 

@@ -1,12 +1,12 @@
 """Readers of other loggers' files: ROS 2 MCAP bags, LabVIEW TDMS, CSV and LVM.
 
-Each reader turns a file and a channel mapping (:mod:`exolog.mapping`) into the
+Each reader turns a file and a channel mapping (:mod:`exolog.io.mapping`) into the
 per-topic arrays of log format v1 — raw stamps and values in exolog's units — and
-:func:`exolog.ingest.session_from_topics` aligns them with the very code that reads
+:func:`exolog.io.ingest.session_from_topics` aligns them with the very code that reads
 v1 logs, so gaps, duplicates, NaN and truncation are reported the same way.
 
 ROS 2 bags (CDR)
-    Messages are found by exolog's own record walker (:class:`exolog.ingest._Reader`:
+    Messages are found by exolog's own record walker (:class:`exolog.io.ingest._Reader`:
     truncated files, CRCs, chunks in file order) and decoded with
     mcap-ros2-support's decoder. Decoding every message with it runs at about 20k
     messages/s, too slow for an hour of 100 Hz topics, so it decodes *one*
@@ -44,7 +44,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import orjson
 
-from .errors import ConfigError, LogContentError, LogError, UsageError
+from ..errors import ConfigError, LogContentError, LogError, UsageError
 from .ingest import (_FOREIGN_SUFFIXES, SessionLog, _assemble, _Group,
                      _Reader, read_log, session_from_topics)
 from .logformat import TOPICS, SessionInfo
@@ -80,7 +80,7 @@ class DecodedLog:
         return [f"{self.path}: {m}" for _, m in self.problems]
 
     def session(self, strict: bool = False) -> SessionLog:
-        """Aligned series and quality report (:func:`exolog.ingest.session_from_topics`)."""
+        """Aligned series and quality report (:func:`exolog.io.ingest.session_from_topics`)."""
         return session_from_topics(self.path, self.info, self.topics, strict=strict,
                                    problems=self.problems, truncation=self.truncation,
                                    bytes_lost=self.bytes_lost, size_bytes=self.size_bytes,
@@ -141,11 +141,11 @@ def decode_log(path: str | Path, mapping: ChannelMapping | str | Path | None = N
 def open_log(path: str | Path, mapping: ChannelMapping | str | Path | None = None,
              facts: dict[str, Any] | None = None, strict: bool = False,
              progress: Callable[[int, int], None] | None = None) -> SessionLog:
-    """Read any supported log into a :class:`~exolog.ingest.SessionLog`.
+    """Read any supported log into a :class:`~exolog.io.ingest.SessionLog`.
 
-    Without a mapping or facts a v1 log is read by :func:`exolog.ingest.read_log`
+    Without a mapping or facts a v1 log is read by :func:`exolog.io.ingest.read_log`
     (the fast path); otherwise :func:`decode_log` then
-    :func:`~exolog.ingest.session_from_topics`.
+    :func:`~exolog.io.ingest.session_from_topics`.
     """
     path = Path(path)
     if mapping is None and not facts:

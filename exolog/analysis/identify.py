@@ -86,11 +86,11 @@ from typing import Any, Callable
 import numpy as np
 from scipy import interpolate, optimize, signal, stats
 
-from ._jit import njit
-from .errors import ConfigError, LogContentError, UsageError
-from .filters import cutoff_Hz, lowpass_sos
-from .ingest import SessionLog
-from .model import ModelParams, params_to_toml
+from .._jit import njit
+from ..errors import ConfigError, LogContentError, UsageError
+from ..filters import cutoff_Hz, lowpass_sos
+from ..io.ingest import SessionLog
+from ..dynamics.model import ModelParams, params_to_toml
 
 #: Parameters by SPEC §5's names, in the order of the internal vectors.
 PARAM_NAMES: tuple[str, ...] = (
@@ -1101,7 +1101,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
 
     Parameters
     ----------
-    sessions : logs read by :func:`exolog.ingest.read_log`; they share the physical
+    sessions : logs read by :func:`exolog.io.ingest.read_log`; they share the physical
         parameters, each with its own load (see the module docstring).
     free : names to estimate; ``None``: every parameter the data excite, except the
         scale parameters ``motor_gain`` and ``gravity_moment_Nm``.
@@ -1421,7 +1421,7 @@ def write_params(result: IdentificationResult, path: str | Path) -> None:
     """Write a parameters file: ``[model]``, ``[uncertainty]``, ``[identification]``.
 
     ``[model]`` holds the identified values with the first log's session facts, so
-    :func:`exolog.model.load_params` and ``exolog resim --params`` read it back. The
+    :func:`exolog.dynamics.model.load_params` and ``exolog resim --params`` read it back. The
     inertia goes in as ``forearm_inertia_cm_kgm2`` (``I_cm = J - m l^2 - Mp Lm^2``,
     SPEC §2), so that the file holds for any load; only if that comes out negative
     (an inconsistent geometry) is ``inertia_kgm2`` written instead. The gravity moment

@@ -20,7 +20,7 @@ A mapping is a TOML file (schema ``schemas/exolog.Mapping.json``; examples in
     field = "data"
     unit = "kPa"
 
-Each signal is one of the aligned names of :data:`exolog.logformat.SIGNAL_NAMES`
+Each signal is one of the aligned names of :data:`exolog.io.logformat.SIGNAL_NAMES`
 (``angle_rad``, ``p1_bar``, ``u3_Nm``, ``ref_angle_rad``, ``tank_pressure_bar``,
 ...). A value is converted as ``to_unit(raw * scale + offset)``; ``unit`` is one of
 :data:`UNITS` for the signal's dimension, ``"counts"`` (``scale`` then carries the
@@ -38,8 +38,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import ConfigError, UsageError
-from .fileio import read_toml
+from ..errors import ConfigError, UsageError
+from ..fileio import read_toml
 from .logformat import SIGNAL_NAMES, TOPICS, Geometry, SessionInfo
 
 __all__ = ["FORMATS", "UNITS", "SIGNALS", "SignalSource", "ChannelMapping", "V1",

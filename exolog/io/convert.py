@@ -1,7 +1,7 @@
 """Outputs for other tools: any log to v1, aligned series to CSV/Parquet, resim as MCAP.
 
 * :func:`convert_log` — any supported input (ROS 2 bag, TDMS, CSV, LVM, v1) to a v1
-  log with :func:`exolog.logformat.write_log`, so the rest of exolog and Foxglove
+  log with :func:`exolog.io.logformat.write_log`, so the rest of exolog and Foxglove
   read it. The raw stamps are kept (no alignment: the v1 reader aligns).
 * :func:`export_log` — the aligned series (``t_s`` and every signal on the 10 ms
   grid, NaN at gaps) as CSV or Parquet, for pandas and spreadsheets.
@@ -21,8 +21,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import LogError, UsageError
-from .fileio import atomic_write
+from ..errors import LogError, UsageError
+from ..fileio import atomic_write
 from .ingest import SessionLog
 from .logformat import SIGNAL_NAMES, TOPICS, Stream, schema_bytes, write_log
 from .mapping import ChannelMapping
@@ -174,11 +174,11 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     An MCAP input (v1 or a ROS 2 bag) is copied message for message (schemas,
     channels, times and bytes unchanged, up to a truncation); any other input is
     written as its v1 conversion. ``result`` is a
-    :class:`~exolog.resim.ResimResult` of ``log``.
+    :class:`~exolog.analysis.resim.ResimResult` of ``log``.
     """
     from mcap.writer import CompressionType, Writer
 
-    from . import __version__
+    from .. import __version__
 
     output = Path(output)
     src = Path(log.path)

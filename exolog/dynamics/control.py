@@ -34,8 +34,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._jit import njit
-from .errors import UsageError
+from .._jit import njit
+from ..errors import UsageError
 from .model import ModelParams, f0, f1
 
 CONTROLLERS = ("suboptimal-paper", "suboptimal", "pdg")
