@@ -47,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 
 from exolog.analysis.energy import session_energy  # noqa: E402
 from exolog.io.ingest import read_log  # noqa: E402
-from exolog.dynamics.model import params_to_toml  # noqa: E402
+from exolog.dynamics.params import params_to_toml  # noqa: E402
 from exolog.analysis.plan import run_plan  # noqa: E402
 from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402
 from make_logs import long_log  # noqa: E402

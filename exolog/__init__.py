@@ -1,7 +1,7 @@
 """exolog: session logs of a hybrid elbow exoskeleton.
 
 Stages, in the order data flows: :mod:`exolog.io.ingest` (MCAP log → aligned series),
-:mod:`exolog.dynamics.model` (the paper's plant), :mod:`exolog.dynamics.control` (controllers),
+:mod:`exolog.dynamics.params` (the paper's plant), :mod:`exolog.dynamics.controllers` (controllers),
 :mod:`exolog.dynamics.simulate` (closed and open loop), then the analyses built on them.
 """
 

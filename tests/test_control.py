@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from exolog.dynamics.control import (
+from exolog.dynamics.controllers import (
     JoystickParams, controller_params, controller_step, controller_vector,
     joystick_reference, solve_bounded_step, suboptimal_paper_matrix,
 )
 from exolog.errors import UsageError
-from exolog.dynamics.model import ModelParams, f0
+from exolog.dynamics.params import ModelParams, f0
 
 
 def eq26_closed_form(theta, omega, ref_omega, p, q22, r):

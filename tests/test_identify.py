@@ -18,7 +18,7 @@ from exolog.cli import main
 from exolog.analysis.identify import PARAM_NAMES, identify_logs, write_params
 from exolog.io.ingest import read_log
 from exolog.io.logformat import Stream, write_log
-from exolog.dynamics.model import load_params
+from exolog.dynamics.params import load_params
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 EXC_TRUTH = {"inertia_kgm2": 0.07788, "viscous_friction_Nms": 0.05,

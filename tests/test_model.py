@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from exolog.errors import ConfigError
-from exolog.dynamics.model import (
+from exolog.dynamics.params import (
     ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, load_params,
     params_to_toml, step_discrete,
 )

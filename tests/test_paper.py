@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from exolog.dynamics.model import ModelParams
+from exolog.dynamics.params import ModelParams
 from exolog.dynamics.reference import hold, move, profile
 from exolog.analysis.resim import control_effort
 from exolog.dynamics.simulate import closed_loop

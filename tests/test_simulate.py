@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from exolog.dynamics.control import suboptimal_paper_matrix
-from exolog.dynamics.model import ModelParams, step_discrete
+from exolog.dynamics.controllers import suboptimal_paper_matrix
+from exolog.dynamics.params import ModelParams, step_discrete
 from exolog.dynamics.reference import hold, move, profile
 from exolog.dynamics.simulate import closed_loop, open_loop, open_loop_segments
 
@@ -85,7 +85,7 @@ def test_open_loop_segments_restart_from_the_given_states():
 def test_compiled_and_plain_python_kernels_agree(tmp_path):
     code = """
 import json, math, numpy as np
-from exolog.dynamics.model import ModelParams
+from exolog.dynamics.params import ModelParams
 from exolog.dynamics.reference import hold, move, profile
 from exolog.dynamics.simulate import SensorModel, closed_loop
 p = ModelParams(pressure_time_constant_s=0.03)

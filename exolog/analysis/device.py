@@ -129,7 +129,7 @@ class DeviceSettings:
                 * math.log((self.supply_pressure_bar + self.p_atm_bar) / self.p_atm_bar))
 
     def model_changes(self) -> dict[str, float]:
-        """The settings the model shares (:class:`exolog.dynamics.model.ModelParams` names)."""
+        """The settings the model shares (:class:`exolog.dynamics.params.ModelParams` names)."""
         return {"muscle_nominal_gain_N_per_bar": float(self.muscle_nominal_gain_N_per_bar),
                 "supply_pressure_bar": float(self.supply_pressure_bar),
                 "motor_torque_max_Nm": float(self.motor_torque_max_Nm)}

@@ -64,7 +64,7 @@ from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from ..errors import LogContentError
 from ..filters import lowpass_sos
 from ..io.ingest import SessionLog
-from ..dynamics.model import ModelParams, load_params
+from ..dynamics.params import ModelParams, load_params
 from .resim import control_effort, hold_gaps
 
 #: Residual low-pass of the command-model filter, Hz.

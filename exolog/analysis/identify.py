@@ -90,7 +90,7 @@ from .._jit import njit
 from ..errors import ConfigError, LogContentError, UsageError
 from ..filters import cutoff_Hz, lowpass_sos
 from ..io.ingest import SessionLog
-from ..dynamics.model import ModelParams, params_to_toml
+from ..dynamics.params import ModelParams, params_to_toml
 
 #: Parameters by SPEC §5's names, in the order of the internal vectors.
 PARAM_NAMES: tuple[str, ...] = (
@@ -1421,7 +1421,7 @@ def write_params(result: IdentificationResult, path: str | Path) -> None:
     """Write a parameters file: ``[model]``, ``[uncertainty]``, ``[identification]``.
 
     ``[model]`` holds the identified values with the first log's session facts, so
-    :func:`exolog.dynamics.model.load_params` and ``exolog resim --params`` read it back. The
+    :func:`exolog.dynamics.params.load_params` and ``exolog resim --params`` read it back. The
     inertia goes in as ``forearm_inertia_cm_kgm2`` (``I_cm = J - m l^2 - Mp Lm^2``,
     SPEC §2), so that the file holds for any load; only if that comes out negative
     (an inconsistent geometry) is ``inertia_kgm2`` written instead. The gravity moment

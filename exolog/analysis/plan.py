@@ -59,12 +59,12 @@ from typing import Callable
 import numpy as np
 
 from .autonomy import Autonomy, autonomy, resolve_min_supply
-from ..dynamics.control import CONTROLLERS, controller_params
+from ..dynamics.controllers import CONTROLLERS, controller_params
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from ..errors import ConfigError, UsageError
 from ..fileio import read_toml
-from ..dynamics.model import ModelParams, load_params
+from ..dynamics.params import ModelParams, load_params
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
 

@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dynamics.control import CONTROLLERS, controller_params
+from ..dynamics.controllers import CONTROLLERS, controller_params
 from ..errors import LogContentError, UsageError
 from ..io.ingest import SessionLog
-from ..dynamics.model import ModelParams, load_params
+from ..dynamics.params import ModelParams, load_params
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)

@@ -29,11 +29,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .control import JoystickParams, joystick_reference
+from .controllers import JoystickParams, joystick_reference
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, SessionInfo, Stream, write_log
-from .model import ModelParams
+from .params import ModelParams
 from .reference import hold, move, profile
 from .simulate import SensorModel, Trajectory, closed_loop
 

@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit
-from .control import CONTROLLER_ID, controller_params, controller_step, controller_vector
+from .controllers import CONTROLLER_ID, controller_params, controller_step, controller_vector
 from ..errors import UsageError
-from .model import ModelParams
+from . import params as P
+from .params import ModelParams
 
 
 @njit
@@ -38,20 +39,20 @@ def _deriv(pv: np.ndarray, th: float, om: float, p1: float, p2: float, pc1: floa
 
     The muscle gates switch on ``th_gate`` where it is a number, else on ``th``.
     """
-    J = pv[1]
+    J = pv[P.J]
     s = math.sin(th)
     tg = th if math.isnan(th_gate) else th_gate
-    g1 = 1.0 if tg - pv[7] >= 0.0 else 0.0
-    g2 = 1.0 if pv[7] - tg >= 0.0 else 0.0
-    F1 = pv[8] * p1
-    F2 = pv[9] * p2
-    torque = (F1 * g1 * pv[5] - F2 * g2 * pv[6]) * s + tau3 + pv[4] * s - pv[2] * om
-    torque -= pv[3] * math.tanh(om / 0.005)
+    g1 = 1.0 if tg - pv[P.THETA0] >= 0.0 else 0.0
+    g2 = 1.0 if pv[P.THETA0] - tg >= 0.0 else 0.0
+    F1 = pv[P.K1] * p1
+    F2 = pv[P.K2] * p2
+    torque = (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * s + tau3 + pv[P.TAUG] * s - pv[P.B] * om
+    torque -= pv[P.FC] * math.tanh(om / 0.005)
     out[0] = om
     out[1] = torque / J
     if lag:
-        out[2] = (pc1 - p1) / pv[12]
-        out[3] = (pc2 - p2) / pv[12]
+        out[2] = (pc1 - p1) / pv[P.TAUP]
+        out[3] = (pc2 - p2) / pv[P.TAUP]
     else:
         out[2] = 0.0
         out[3] = 0.0
@@ -70,8 +71,8 @@ def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
     state's: a replay of a log switches them on the measured angle, because near
     ``theta0`` a simulated angle a hair off the measured one would flip a muscle.
     """
-    ts = pv[0]
-    tau_p = pv[12]
+    ts = pv[P.TS]
+    tau_p = pv[P.TAUP]
     if pressure_given:
         x[2] = pc1
         x[3] = pc2
@@ -100,13 +101,13 @@ def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
         elif om < 0.0:
             sgn = -1.0
         tgate = th if math.isnan(th_gate) else th_gate
-        g1 = 1.0 if tgate - pv[7] >= 0.0 else 0.0
-        g2 = 1.0 if pv[7] - tgate >= 0.0 else 0.0
-        torque = (pv[8] * x[2] * g1 * pv[5] - pv[9] * x[3] * g2 * pv[6]) * s + tau3 \
-            + pv[4] * s - pv[2] * om - pv[3] * sgn
+        g1 = 1.0 if tgate - pv[P.THETA0] >= 0.0 else 0.0
+        g2 = 1.0 if pv[P.THETA0] - tgate >= 0.0 else 0.0
+        torque = (pv[P.K1] * x[2] * g1 * pv[P.L1] - pv[P.K2] * x[3] * g2 * pv[P.L2]) * s + tau3 \
+            + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * sgn
         acc[0] += tau3 * om * ts
         x[0] = th + ts * om
-        x[1] = om + ts * torque / pv[1]
+        x[1] = om + ts * torque / pv[P.J]
         if lag:
             alpha = 1.0 - math.exp(-ts / tau_p)
             n1 = x[2] + alpha * (pc1 - x[2])
@@ -165,11 +166,11 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
     u = np.zeros(3)
     acc = np.zeros(3)
     xp = np.zeros(4)
-    knom = pv[10]
-    psup = pv[11]
-    km = pv[13]
-    tmax = pv[14]
-    ts = pv[0]
+    knom = pv[P.KNOM]
+    psup = pv[P.PSUP]
+    km = pv[P.KM]
+    tmax = pv[P.TAUMAX]
+    ts = pv[P.TS]
     # The device's state estimate: an alpha-beta observer whose prediction is the
     # controller's own discrete model driven by the last command (no lag).
     th_hat = _quantize(x[0], enc_step)
@@ -229,10 +230,10 @@ def _open_loop_kernel(pv: np.ndarray, inputs: np.ndarray, pressure_given: bool,
     n = inputs.shape[0]
     x = x_start[0].copy()
     acc = np.zeros(3)
-    knom = pv[10]
-    psup = pv[11]
-    km = pv[13]
-    tmax = pv[14]
+    knom = pv[P.KNOM]
+    psup = pv[P.PSUP]
+    km = pv[P.KM]
+    tmax = pv[P.TAUMAX]
     for k in range(n):
         if every > 0 and k % every == 0:
             for i in range(4):

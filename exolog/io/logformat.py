@@ -21,7 +21,7 @@ import orjson
 from .. import __version__
 from ..errors import ConfigError, ExologError, UsageError
 from ..fileio import atomic_write
-from ..dynamics.model import ModelParams
+from ..dynamics.params import ModelParams
 
 FORMAT_VERSION = 1
 

@@ -29,12 +29,12 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from .. import __version__  # noqa: E402
-from ..dynamics.control import JoystickParams, joystick_torque_Nm  # noqa: E402
+from ..dynamics.controllers import JoystickParams, joystick_torque_Nm  # noqa: E402
 from ..analysis.device import DeviceSettings, load_device  # noqa: E402
 from ..errors import ExologError, UsageError  # noqa: E402
 from ..fileio import atomic_write, json_safe  # noqa: E402
 from ..io.ingest import SessionLog, read_log  # noqa: E402
-from ..dynamics.model import ModelParams, joint_torque_Nm  # noqa: E402
+from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
 from ..analysis.resim import resimulate, session_params  # noqa: E402
 
 MAX_POINTS = 2000

@@ -36,7 +36,8 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import UsageError
-from .model import ModelParams, f0, f1
+from . import params as P
+from .params import ModelParams, f0, f1
 
 CONTROLLERS = ("suboptimal-paper", "suboptimal", "pdg")
 CONTROLLER_ID = {"recorded": 0, "suboptimal-paper": 1, "suboptimal": 2, "pdg": 3}
@@ -234,17 +235,17 @@ def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omeg
 
     ``pv`` is :meth:`ModelParams.as_vector`, ``cv`` :func:`controller_vector`.
     """
-    ts = pv[0]
-    J = pv[1]
-    b = pv[2]
-    fc = pv[3]
-    tg = pv[4]
-    L1 = pv[5]
-    L2 = pv[6]
-    th0 = pv[7]
-    fmax = pv[10] * pv[11]
-    km = pv[13]
-    tmax = pv[14]
+    ts = pv[P.TS]
+    J = pv[P.J]
+    b = pv[P.B]
+    fc = pv[P.FC]
+    tg = pv[P.TAUG]
+    L1 = pv[P.L1]
+    L2 = pv[P.L2]
+    th0 = pv[P.THETA0]
+    fmax = pv[P.KNOM] * pv[P.PSUP]
+    km = pv[P.KM]
+    tmax = pv[P.TAUMAX]
     s = math.sin(theta)
     g1 = 1.0 if theta - th0 >= 0.0 else 0.0
     g2 = 1.0 if th0 - theta >= 0.0 else 0.0

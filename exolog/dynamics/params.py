@@ -65,6 +65,17 @@ class ModelParams:
     gravity_m_s2: float = G_M_S2
     inertia_kgm2: float | None = None
     gravity_moment_Nm: float | None = None
+    # A constant torque the actuators supply on top of the load, on the side of
+    # friction (a current-sensor offset, cable preload): J dω = … − τ0.
+    torque_offset_Nm: float = 0.0
+    # Muscle force: "linear" is the paper's F = k p; "mckibben" is
+    # F = k p ((1 − ε)² − β)/(1 − β), ε = ε0 + c·(travel that shortens the muscle).
+    muscle_model: str = "linear"
+    muscle_beta: float = 0.0
+    muscle_contraction_per_rad: float = 0.0
+    muscle_precontraction: float = 0.0
+    # Valve dead time before the pressure starts to follow its command (whole ticks).
+    valve_dead_time_s: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -85,6 +96,19 @@ class ModelParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
+        if not (isinstance(self.torque_offset_Nm, (int, float))
+                and math.isfinite(self.torque_offset_Nm)):
+            raise ConfigError(f"torque_offset_Nm must be a finite number, got {self.torque_offset_Nm!r}")
+        if self.muscle_model not in MUSCLE_MODELS:
+            raise ConfigError(
+                f"muscle_model must be one of {', '.join(MUSCLE_MODELS)}, got {self.muscle_model!r}")
+        for name in ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontraction",
+                     "valve_dead_time_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
+        if not self.muscle_beta < 1.0:
+            raise ConfigError(f"muscle_beta must be below 1, got {self.muscle_beta!r}")
         if self.gravity_sign not in (-1, 1):
             raise ConfigError(f"gravity_sign must be -1 or +1, got {self.gravity_sign!r}")
         if self.inertia_kgm2 is not None and not self.inertia_kgm2 > 0:
@@ -126,24 +150,41 @@ class ModelParams:
         return cls(sample_time_s=0.05, theta0_rad=math.radians(20.0)).replace(**changes)
 
     def as_vector(self) -> np.ndarray:
-        """Parameters packed for the compiled kernels (see :data:`PARAM_INDEX`)."""
-        return np.array([
-            self.sample_time_s, self.J_kgm2, self.viscous_friction_Nms,
-            self.coulomb_friction_Nm, self.gravity_sign * self.gravity_torque_max_Nm,
-            self.muscle1_arm_m, self.muscle2_arm_m, self.theta0_rad,
-            self.muscle1_gain_N_per_bar, self.muscle2_gain_N_per_bar,
-            self.muscle_nominal_gain_N_per_bar, self.supply_pressure_bar,
-            self.pressure_time_constant_s, self.motor_gain, self.motor_torque_max_Nm,
-        ], dtype=np.float64)
+        """Parameters packed for the compiled kernels, in the layout named below."""
+        v = np.zeros(N_PARAMS, dtype=np.float64)
+        v[TS] = self.sample_time_s
+        v[J] = self.J_kgm2
+        v[B] = self.viscous_friction_Nms
+        v[FC] = self.coulomb_friction_Nm
+        v[TAU0] = self.torque_offset_Nm
+        v[TAUG] = self.gravity_sign * self.gravity_torque_max_Nm
+        v[L1] = self.muscle1_arm_m
+        v[L2] = self.muscle2_arm_m
+        v[THETA0] = self.theta0_rad
+        v[K1] = self.muscle1_gain_N_per_bar
+        v[K2] = self.muscle2_gain_N_per_bar
+        v[KNOM] = self.muscle_nominal_gain_N_per_bar
+        v[PSUP] = self.supply_pressure_bar
+        v[TAUP] = self.pressure_time_constant_s
+        v[DEAD] = self.valve_dead_time_s
+        v[KM] = self.motor_gain
+        v[TAUMAX] = self.motor_torque_max_Nm
+        v[MUSCLE_MODEL] = MUSCLE_MODELS.index(self.muscle_model)
+        v[BETA] = self.muscle_beta
+        v[CPR] = self.muscle_contraction_per_rad
+        v[EPS0] = self.muscle_precontraction
+        return v
 
 
-#: Positions in :meth:`ModelParams.as_vector`; the kernels index by these names.
-PARAM_INDEX = {
-    name: i for i, name in enumerate([
-        "ts", "J", "b", "fc", "tau_g_max", "L1", "L2", "theta0", "k1", "k2",
-        "k_nom", "p_supply", "tau_p", "k_m", "tau_max",
-    ])
-}
+#: Muscle force models, in the order of their code in the kernel vector.
+MUSCLE_MODELS = ("linear", "mckibben")
+
+# -- the kernel parameter layout ---------------------------------------------------------
+# One vector, named positions: every compiled kernel indexes the parameters by these
+# module constants (numba freezes them as compile-time integers), never by bare numbers.
+(TS, J, B, FC, TAU0, TAUG, L1, L2, THETA0, K1, K2, KNOM, PSUP, TAUP, DEAD, KM, TAUMAX,
+ MUSCLE_MODEL, BETA, CPR, EPS0) = range(21)
+N_PARAMS = 21
 
 #: Field names a parameters file may set in its ``[model]`` table.
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))
@@ -277,10 +318,14 @@ def load_params(path: str | Path, base: ModelParams | None = None) -> ModelParam
         if key == "gravity_sign":
             if value not in (-1, 1) or isinstance(value, bool):
                 raise ConfigError("[model] gravity_sign must be -1 or 1", path)
+        elif key == "muscle_model":
+            if value not in MUSCLE_MODELS:
+                raise ConfigError(
+                    f"[model] muscle_model must be one of {', '.join(MUSCLE_MODELS)}", path)
         elif isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(
                 f"[model] {key} must be a number, got {type(value).__name__} {value!r}", path)
-        changes[key] = value if key == "gravity_sign" else float(value)
+        changes[key] = value if key in ("gravity_sign", "muscle_model") else float(value)
     try:
         return (base or ModelParams()).replace(**changes)
     except ConfigError as exc:
