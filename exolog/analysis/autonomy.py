@@ -149,11 +149,14 @@ def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
                      battery_Ah: float | None = None, tank_L: float | None = None,
                      tanks: int | None = None, tank_bar: float | None = None,
                      min_supply_bar: float | None = None,
-                     params_file: str | Path | None = None) -> AutonomyReport:
+                     params_file: str | Path | None = None,
+                     energy: EnergyReport | None = None) -> AutonomyReport:
     """Operating time at ``log``'s measured consumption (see the module docstring).
 
     The options override the device file; ``min_supply_bar=None`` is "auto" unless
-    the device file sets it.
+    the device file sets it. ``energy``, the :func:`session_energy` of ``log``
+    already computed (as the report has it), is used when it was computed with
+    the same device settings, instead of running the energy analysis again.
     """
     d = load_device(device_file)
     changes: dict = {}
@@ -172,7 +175,10 @@ def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
         raise UsageError(f"--min-supply-bar must be a number >= 0 or 'auto', "
                          f"got {min_supply_bar:g}")
     d = d.replace(**changes)
-    rep = session_energy(log, params_file=params_file, device=d)
+    if energy is not None and energy.device == d:
+        rep = energy
+    else:
+        rep = session_energy(log, params_file=params_file, device=d)
     duration = rep.duration_s
     if duration <= 0:
         raise LogContentError("the session has no duration: nothing to project", log.path)

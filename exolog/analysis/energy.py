@@ -56,8 +56,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.signal import lfilter, sosfiltfilt
 
 from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
@@ -305,6 +303,60 @@ class EnergyReport:
 
 
 # -- air -----------------------------------------------------------------------------
+def _sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt``, imported when first used (scipy.signal takes 0.5 s)."""
+    from scipy.signal import sosfiltfilt
+
+    return sosfiltfilt(sos, x)
+
+
+def _lag_gain(tau_s: float, ts: float) -> float:
+    """``a = 1 - exp(-ts/tau)`` of the valve lag over one tick (1: no lag)."""
+    return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
+
+
+#: Below this a lag's pressure is zero (bar); far under any sensor's resolution.
+_TINY_BAR = 1e-30
+
+
+@njit
+def _lag_kernel(pc: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
+    """``p[0] = p0``, ``p[k+1] = p[k] + a (pc[k - delay] - p[k])``, ``pc[<0] = p0``."""
+    n = pc.shape[0]
+    y = np.empty(n)
+    cur = p0
+    for k in range(n):
+        y[k] = cur
+        u = p0 if k < delay else pc[k - delay]
+        cur = cur + a * (u - cur)
+        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
+            cur = 0.0
+    return y
+
+
+@njit
+def _lag_sse(pc: np.ndarray, pm: np.ndarray, ok: np.ndarray, a: float, p0: float,
+             delay: int) -> float:
+    """Mean square of ``pm - lag`` over the ``ok`` ticks, in one pass (no lag array).
+
+    The same recursion as :func:`_lag_kernel`: the fit evaluates it about 90 times
+    a muscle, so it must not allocate or pass over the log more than once.
+    """
+    cur = p0
+    s = 0.0
+    m = 0
+    for k in range(pc.shape[0]):
+        if ok[k]:
+            r = pm[k] - cur
+            s += r * r
+            m += 1
+        u = p0 if k < delay else pc[k - delay]
+        cur = cur + a * (u - cur)
+        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
+            cur = 0.0
+    return s / m if m else 0.0
+
+
 def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> np.ndarray:
     """Pressure of a first-order valve lag driven by ``pc`` held over each tick.
 
@@ -312,17 +364,8 @@ def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> 
     sample at tick ``k`` is taken before that tick's command acts, as the device
     logs it.
     """
-    a = 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
-    u = np.empty_like(pc)
-    if delay:
-        u[:delay] = p0
-        u[delay:] = pc[:-delay]
-    else:
-        u[:] = pc
-    zi = np.array([(1.0 - a) * p0])
-    y, _ = lfilter([0.0, a], [1.0, -(1.0 - a)], u, zi=zi)
-    y[0] = p0
-    return y
+    return _lag_kernel(np.ascontiguousarray(pc, dtype=np.float64), _lag_gain(tau_s, ts),
+                       float(p0), int(delay))
 
 
 @njit
@@ -359,9 +402,12 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         # the model starts from the first sample (a median would smear an initial fill)
         p0 = float(pm[ok][0]) if ok.any() else 0.0
 
+        pmc, okc = np.ascontiguousarray(pm), np.ascontiguousarray(ok)
+
         def rms(tau: float, delay: int) -> float:
-            r = (pm - _lag(pc, tau, ts, p0, delay))[ok]
-            return float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
+            return math.sqrt(_lag_sse(pc, pmc, okc, _lag_gain(tau, ts), p0, delay))
+
+        from scipy.optimize import minimize_scalar  # 0.3 s to import: only when fitting
 
         best = (math.inf, 0.0, 0)
         for delay in range(4):
@@ -377,14 +423,14 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         resid = np.where(ok, pm - model, 0.0)
         if len(resid) > 12:
             sos = lowpass_sos(2, CORRECTION_CUTOFF_HZ, ts)
-            corr = sosfiltfilt(sos, resid)
+            corr = _sosfiltfilt(sos, resid)
         else:
             corr = np.full_like(resid, resid.mean() if len(resid) else 0.0)
         est = model + corr
         return est, AirFilter("command model", tau, delay, r0, None)
     if len(pm) > 12:
         sos = lowpass_sos(2, FALLBACK_CUTOFF_HZ, ts)
-        lp = sosfiltfilt(sos, pm)
+        lp = _sosfiltfilt(sos, pm)
     else:
         lp = pm.copy()
     est = _play(np.ascontiguousarray(lp), FALLBACK_BAND_BAR)
@@ -528,9 +574,15 @@ def find_cycles(segs: list[Segment], n: int) -> list[tuple[int, int, bool]]:
     starts = [s.start for i, s in enumerate(segs)
               if s.phase == "lift" and (i == 0 or segs[i - 1].phase == "rest")]
     out = []
+    j = 0  # segments are in time order: walk them once, not once per cycle
     for i, a in enumerate(starts):
         b = starts[i + 1] if i + 1 < len(starts) else n
-        kinds = [s.phase for s in segs if s.start >= a and s.start < b]
+        while j < len(segs) and segs[j].start < a:
+            j += 1
+        kinds = []
+        while j < len(segs) and segs[j].start < b:
+            kinds.append(segs[j].phase)
+            j += 1
         complete = "lower" in kinds and (i + 1 < len(starts) or kinds[-1] == "rest")
         out.append((a, b, complete))
     return out
@@ -609,7 +661,7 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     """
     th, _ = hold_gaps(theta)
     if len(th) > 12 and SPEED_CUTOFF_HZ < 0.5 / ts:
-        th = sosfiltfilt(lowpass_sos(2, SPEED_CUTOFF_HZ, ts), th)
+        th = _sosfiltfilt(lowpass_sos(2, SPEED_CUTOFF_HZ, ts), th)
     dth = np.zeros(len(th))
     if len(th) > 1:
         dth[:-1] = np.diff(th)

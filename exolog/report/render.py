@@ -427,14 +427,20 @@ def analyse_session(path: Path, params_file: Path | None = None,
         return identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
                              params_file=params_file, progress=None).to_dict()
 
+    energy_report: list[Any] = []  # autonomy reuses it: the energy analysis runs once
+
     def energy() -> dict[str, Any]:
         from ..analysis.energy import session_energy
-        return session_energy(log, device_file=device_file, params_file=params_file).to_dict()
+        energy_report.append(session_energy(log, device_file=device_file,
+                                            params_file=params_file))
+        return energy_report[0].to_dict()
 
     def autonomy() -> dict[str, Any]:
         from ..analysis.autonomy import session_autonomy
         return session_autonomy(log, device_file=device_file, battery_Ah=None, tank_L=None,
-                                tanks=None, tank_bar=None, min_supply_bar=None).to_dict()
+                                tanks=None, tank_bar=None, min_supply_bar=None,
+                                params_file=params_file,
+                                energy=energy_report.pop() if energy_report else None).to_dict()
 
     sections.append(_optional("identification", "Identified parameters", ident,
                               _identification_rows_for(p)))
