@@ -6,7 +6,9 @@ and a planned task if one is given — and each fills one section. A section an
 analysis cannot fill (a topic missing, too little motion) says why instead. The
 figures are drawn from series decimated for display (a min/max envelope of at
 most :data:`MAX_POINTS` points, so peaks survive); every number is computed on the
-full data. This is the only module that imports matplotlib.
+full data. This is the only module that imports matplotlib, and only when a figure is
+drawn: a section holds functions that draw its figures, called for HTML and PDF only,
+so ``--format json`` neither loads matplotlib nor draws.
 """
 
 from __future__ import annotations
@@ -21,21 +23,16 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # no screen: draw to files only
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
-
-from .. import __version__  # noqa: E402
-from ..dynamics.controllers import JoystickParams, joystick_torque_Nm  # noqa: E402
-from ..analysis.device import DeviceSettings, load_device  # noqa: E402
-from ..errors import ExologError, UsageError  # noqa: E402
-from ..fileio import atomic_write, json_safe  # noqa: E402
-from ..io.ingest import SessionLog, read_log  # noqa: E402
-from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
-from ..analysis.resim import resimulate, session_params  # noqa: E402
+from .. import __version__
+from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
+from ..analysis.device import DeviceSettings, load_device
+from ..errors import ExologError, UsageError
+from ..fileio import atomic_write, json_safe
+from ..io.ingest import SessionLog, read_log
+from ..dynamics.params import ModelParams, joint_torque_Nm
+from ..analysis.resim import resimulate, session_params
 
 MAX_POINTS = 2000
 FORMATS = ("html", "pdf", "json")
@@ -50,6 +47,9 @@ class Section:
     reason: str = ""
     data: dict[str, Any] = field(default_factory=dict)
     rows: list[tuple[str, str]] = field(default_factory=list)
+    #: Functions that draw the section's figures, each a list (called for HTML and PDF only).
+    drawers: list[Callable[[], list[Any]]] = field(default_factory=list)
+    #: The drawn figures, filled by :func:`build_report` from :attr:`drawers`.
     figures: list[Any] = field(default_factory=list)
 
 
@@ -117,8 +117,18 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
+def _pyplot() -> Any:
+    """``matplotlib.pyplot`` on the file-only Agg backend, imported on first use (1 s)."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no screen: draw to files only
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _figure(title: str, rows: int = 1, height: float = 3.0):
-    fig, axes = plt.subplots(rows, 1, figsize=(9.0, height * rows), sharex=True, squeeze=False)
+    fig, axes = _pyplot().subplots(rows, 1, figsize=(9.0, height * rows), sharex=True, squeeze=False)
     fig.suptitle(title, fontsize=11)
     return fig, axes[:, 0]
 
@@ -161,17 +171,25 @@ def _tracking_sections(log: SessionLog, params_file: Path | None) -> tuple[Secti
         why = exc.message
         return (Section("tracking", "Tracking", False, reason=why),
                 Section("control", "Control signals and pressures", False, reason=why))
-    theta = np.degrees(log.signals["angle_rad"])
-    fig, (ax,) = _figure("Tracking (Fig. 6): reference, measured, re-simulated")
-    if log.has("ref_angle_rad"):
-        ax.plot(*envelope(t, np.degrees(log.signals["ref_angle_rad"])), lw=1.0, label="reference")
-    ax.plot(*envelope(t, theta), lw=1.0, label="measured")
+
+    def draw_tracking() -> list[Any]:
+        fig, (ax,) = _figure("Tracking (Fig. 6): reference, measured, re-simulated")
+        if log.has("ref_angle_rad"):
+            ax.plot(*envelope(t, np.degrees(log.signals["ref_angle_rad"])), lw=1.0,
+                    label="reference")
+        ax.plot(*envelope(t, np.degrees(log.signals["angle_rad"])), lw=1.0, label="measured")
+        if r.closed_loop is not None:
+            i0 = len(t) - len(r.closed_loop.trajectory.theta_rad)
+            ax.plot(*envelope(t[i0:], np.degrees(r.closed_loop.trajectory.theta_rad)), lw=1.0,
+                    ls="--", label=f"re-simulated ({r.controller})")
+        ax.set_ylabel("angle [°]")
+        ax.set_xlabel("time [s]")
+        ax.legend(loc="best", fontsize=8)
+        return [fig]
+
     data: dict[str, Any] = {}
     rows = []
     if r.closed_loop is not None:
-        i0 = len(t) - len(r.closed_loop.trajectory.theta_rad)
-        ax.plot(*envelope(t[i0:], np.degrees(r.closed_loop.trajectory.theta_rad)), lw=1.0,
-                ls="--", label=f"re-simulated ({r.controller})")
         s = r.closed_loop.score
         data.update(controller=r.controller, angle_fit_percent=s.angle_fit_percent,
                     angle_rmse_deg=s.angle_rmse_deg, angle_max_error_deg=s.angle_max_error_deg,
@@ -190,10 +208,8 @@ def _tracking_sections(log: SessionLog, params_file: Path | None) -> tuple[Secti
         rows.append((f"open-loop fit ({r.open_loop.segment_s:g} s segments)",
                      f"{r.open_loop.score.angle_fit_percent:.2f} %"))
     data["control_effort_recorded"] = r.control_effort_recorded
-    ax.set_ylabel("angle [°]")
-    ax.set_xlabel("time [s]")
-    ax.legend(loc="best", fontsize=8)
-    tracking = Section("tracking", "Tracking", True, data=data, rows=rows, figures=[fig])
+    tracking = Section("tracking", "Tracking", True, data=data, rows=rows,
+                       drawers=[draw_tracking])
     for why in r.ruled_out.values():
         tracking.rows.append(("not done", why))
 
@@ -202,27 +218,34 @@ def _tracking_sections(log: SessionLog, params_file: Path | None) -> tuple[Secti
     if not (have_u or have_p):
         return tracking, Section("control", "Control signals and pressures", False,
                                  reason="the log has neither /exo/command nor /exo/muscles")
-    fig, axes = _figure("Control signals and muscle pressures (Fig. 7)", rows=3, height=2.2)
+
+    def draw_control() -> list[Any]:
+        fig, axes = _figure("Control signals and muscle pressures (Fig. 7)", rows=3, height=2.2)
+        if have_u:
+            for name, lab in (("u1_N", "u1 (M1)"), ("u2_N", "u2 (M2)")):
+                axes[0].plot(*envelope(t, log.signals[name]), lw=0.8, label=lab)
+            axes[1].plot(*envelope(t, log.signals["u3_Nm"]), lw=0.8, color="C2",
+                         label="u3 (motor)")
+        if have_p:
+            for name, lab in (("p1_bar", "p1"), ("p2_bar", "p2")):
+                axes[2].plot(*envelope(t, log.signals[name]), lw=0.8, label=lab)
+        for ax, lab in zip(axes, ("force [N]", "torque [N·m]", "pressure [bar]")):
+            ax.set_ylabel(lab)
+            ax.legend(loc="upper right", fontsize=8)
+        axes[-1].set_xlabel("time [s]")
+        return [fig]
+
     cdata: dict[str, Any] = {}
     if have_u:
-        for name, lab in (("u1_N", "u1 (M1)"), ("u2_N", "u2 (M2)")):
-            axes[0].plot(*envelope(t, log.signals[name]), lw=0.8, label=lab)
-        axes[1].plot(*envelope(t, log.signals["u3_Nm"]), lw=0.8, color="C2", label="u3 (motor)")
         u3 = log.signals["u3_Nm"]
         cdata["motor_torque_rms_Nm"] = float(np.sqrt(np.nanmean(u3**2)))
         cdata["motor_torque_max_Nm"] = float(np.nanmax(np.abs(u3)))
     if have_p:
-        for name, lab in (("p1_bar", "p1"), ("p2_bar", "p2")):
-            axes[2].plot(*envelope(t, log.signals[name]), lw=0.8, label=lab)
         cdata["muscle_pressure_max_bar"] = float(np.nanmax([np.nanmax(log.signals["p1_bar"]),
                                                             np.nanmax(log.signals["p2_bar"])]))
-    for ax, lab in zip(axes, ("force [N]", "torque [N·m]", "pressure [bar]")):
-        ax.set_ylabel(lab)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("time [s]")
     rows = [(k.replace("_", " "), _fmt(v)) for k, v in cdata.items()]
     return tracking, Section("control", "Control signals and pressures", True, data=cdata,
-                             rows=rows, figures=[fig])
+                             rows=rows, drawers=[draw_control])
 
 
 def _human_section(log: SessionLog, p: ModelParams) -> Section:
@@ -241,18 +264,22 @@ def _human_section(log: SessionLog, p: ModelParams) -> Section:
     h_max = float(np.nanmax(np.abs(human))) if np.isfinite(human).any() else float("nan")
     j_max = float(np.nanmax(np.abs(joint))) if np.isfinite(joint).any() else float("nan")
     amp = j_max / h_max if h_max > 0 else float("nan")
-    fig, (ax,) = _figure("Human torque on the joystick (eq. 1) and joint torque")
-    ax.plot(*envelope(log.t_s, human), lw=0.8, label="human (joystick)")
-    ax.plot(*envelope(log.t_s, joint), lw=0.8, label="joint (actuators)")
-    ax.set_ylabel("torque [N·m]")
-    ax.set_xlabel("time [s]")
-    ax.legend(loc="best", fontsize=8)
+
+    def draw() -> list[Any]:
+        fig, (ax,) = _figure("Human torque on the joystick (eq. 1) and joint torque")
+        ax.plot(*envelope(log.t_s, human), lw=0.8, label="human (joystick)")
+        ax.plot(*envelope(log.t_s, joint), lw=0.8, label="joint (actuators)")
+        ax.set_ylabel("torque [N·m]")
+        ax.set_xlabel("time [s]")
+        ax.legend(loc="best", fontsize=8)
+        return [fig]
+
     data = {"human_torque_max_Nm": h_max, "joint_torque_max_Nm": j_max, "amplification": amp}
     rows = [("largest human torque", f"{_fmt(h_max)} N·m"),
             ("largest joint torque", f"{_fmt(j_max)} N·m"),
             ("amplification", _fmt(amp, 1) + "×")]
     return Section("human", "Human torque and joint torque (Fig. 10)", True, data=data,
-                   rows=rows, figures=[fig])
+                   rows=rows, drawers=[draw])
 
 
 def _optional(key: str, title: str, run: Callable[[], dict[str, Any]],
@@ -266,7 +293,7 @@ def _optional(key: str, title: str, run: Callable[[], dict[str, Any]],
     except ImportError as exc:  # a stage this version does not have
         return Section(key, title, False, reason=f"not available in this version ({exc.name})")
     return Section(key, title, True, data=d, rows=rows_of(d),
-                   figures=figures_of(d) if figures_of else [])
+                   drawers=[lambda: figures_of(d)] if figures_of else [])
 
 
 #: The parameters' nominal values, as :class:`ModelParams` resolves them.
@@ -307,7 +334,7 @@ def _energy_figures(d: dict[str, Any]) -> list[Any]:
     """Battery energy per consumer and air per muscle, over the session and by phase."""
     act = d.get("actuators", {})
     phases = d.get("phases") or []
-    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.0))
+    fig, axes = _pyplot().subplots(1, 2, figsize=(9.0, 3.0))
     fig.suptitle("Energy per actuator and per phase", fontsize=11)
     consumers = [("motor", "motor"), ("valves", "valves"), ("electronics", "board")]
     if phases:
@@ -339,7 +366,7 @@ def _autonomy_figures(d: dict[str, Any]) -> list[Any]:
     b, a = d.get("battery_h"), d.get("air_h")
     if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (b, a)):
         return []
-    fig, ax = plt.subplots(figsize=(9.0, 1.8))
+    fig, ax = _pyplot().subplots(figsize=(9.0, 1.8))
     limiting = d.get("limiting")
     colors = ["C3" if limiting == "battery" else "C0", "C3" if limiting == "air" else "C0"]
     ax.barh(["battery", "air"], [b, a], color=colors)
@@ -465,7 +492,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
 
 
 # -- across sessions --------------------------------------------------------------------
-def _across(reports: list[SessionReport]) -> tuple[dict[str, Any], list[Any]]:
+def _across(reports: list[SessionReport]) -> tuple[dict[str, Any], list[Callable[[], list[Any]]]]:
     rows = []
     for r in reports:
         s = r.summary()
@@ -484,18 +511,19 @@ def _across(reports: list[SessionReport]) -> tuple[dict[str, Any], list[Any]]:
         if cycles:
             row["cycles"] = len(cycles)
         rows.append(row)
-    figures = []
     keys = [k for k in ("angle_rmse_deg", "inertia_kgm2", "muscle1_gain_N_per_bar",
                         "muscle1_air_NL")
             if sum(1 for r in rows if r.get(k) is not None) >= 2]
-    if keys:
+
+    def draw() -> list[Any]:
         fig, axes = _figure("Across sessions: drift from wear or a leak", rows=len(keys), height=2.2)
         for ax, k in zip(axes, keys):
             ax.plot(range(1, len(rows) + 1), [r.get(k, np.nan) for r in rows], "o-")
             ax.set_ylabel(k)
         axes[-1].set_xlabel("session")
-        figures.append(fig)
-    return {"sessions": rows}, figures
+        return [fig]
+
+    return {"sessions": rows}, [draw] if keys else []
 
 
 # -- output ------------------------------------------------------------------------------
@@ -563,6 +591,9 @@ def _html(reports: list[SessionReport], across: dict[str, Any], across_figs: lis
 
 
 def _pdf(path: Any, reports: list[SessionReport], across_figs: list[Any]) -> None:
+    plt = _pyplot()
+    from matplotlib.backends.backend_pdf import PdfPages
+
     with PdfPages(path) as pdf:
         for r in reports:
             page = plt.figure(figsize=(8.27, 11.69))
@@ -605,12 +636,18 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
                                mapping=mapping, facts=facts, stage=stage) for p in logs]
     if stage is not None:
         stage("drawing and writing")
-    across, across_figs = _across(reports)
+    across, across_drawers = _across(reports)
     summary = json_safe({"exolog_version": __version__,
                        "sessions": [r.summary() for r in reports],
                        "across_sessions": across})
     out_dir.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
+    across_figs: list[Any] = []
+    if "html" in formats or "pdf" in formats:  # JSON alone draws nothing
+        for r in reports:
+            for s in r.sections:
+                s.figures = [f for draw in s.drawers for f in draw()]
+        across_figs = [f for draw in across_drawers for f in draw()]
     figs = [f for r in reports for s in r.sections for f in s.figures] + across_figs
     try:
         if "html" in formats:
@@ -626,6 +663,8 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
             files["json"] = atomic_write(out_dir / "report.json",
                                          lambda fh: fh.write(text.encode("utf-8")))
     finally:
-        for f in figs:
-            plt.close(f)
+        if figs:
+            plt = _pyplot()
+            for f in figs:
+                plt.close(f)
     return ReportOutcome(files, summary, [w for r in reports for w in r.warnings])
