@@ -1,24 +1,37 @@
 """The ``exolog`` command line: parse, call one library function, print.
 
-Exit codes (also in the README): 0 success; 2 a wrong option or argument;
-3 a log that cannot be read (not MCAP, corrupt); 4 a log that lacks what the
-command needs; 5 a data-quality problem under ``--strict``; 6 a wrong parameters
-or device file. Errors are one line on stderr; warnings are lines starting with
-``warning:`` on stderr; ``--json`` output goes to stdout.
+Exit codes (also in the README): 0 success; 1 an internal error (a bug: one line,
+``EXOLOG_DEBUG=1`` shows the traceback); 2 a wrong option or argument, or an output
+that cannot go where it was asked (an input's name, a missing or read-only folder);
+3 a log that cannot be read (not MCAP, corrupt); 4 a log that lacks what the command
+needs; 5 a data-quality problem under ``--strict``, or session facts no device can
+have; 6 a wrong parameters, device, task or mapping file; 7 an output that could not
+be stored (disk full). Errors are one line on stderr; warnings are lines starting
+with ``warning:`` on stderr; ``--json`` output goes to stdout.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import logging
+import math
+import os
 import sys
+import traceback
+import warnings
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import click
 
-from .errors import ExologError
-from .fileio import json_safe
+from .errors import ExologError, OutputError
+from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
+
+#: Keyword arguments of the commands that name files the command reads.
+INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
+              "mapping")
 
 
 def _progress() -> Callable[[int, int], None] | None:
@@ -57,31 +70,168 @@ def _warn(lines: list[str]) -> None:
         click.echo(f"warning: {line}", err=True)
 
 
+def _inputs(kwargs: dict[str, Any]) -> list[Path]:
+    """The files a command's arguments name as inputs."""
+    out: list[Path] = []
+    for key in INPUT_ARGS:
+        v = kwargs.get(key)
+        if isinstance(v, (list, tuple)):
+            out.extend(Path(x) for x in v)
+        elif v is not None:
+            out.append(Path(v))
+    return out
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+@contextlib.contextmanager
+def _quiet_libraries() -> Iterator[None]:
+    """No Python warnings nor library log lines on a user's stderr (EXOLOG_DEBUG shows them).
+
+    exolog reports what matters as its own ``warning:`` lines; a numpy
+    ``RuntimeWarning`` or an nptdms ``WARNING`` is noise there, and ends up
+    interleaved with the one-line messages scripts read.
+    """
+    if os.environ.get("EXOLOG_DEBUG"):
+        yield
+        return
+    nptdms = logging.getLogger("nptdms")
+    level = nptdms.level
+    nptdms.setLevel(logging.CRITICAL)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        nptdms.setLevel(level)
+
+
+def _internal_error(exc: BaseException, inputs: list[Path]) -> None:
+    """The last resort: one line naming what was being processed, then exit 1."""
+    if os.environ.get("EXOLOG_DEBUG"):
+        traceback.print_exc(file=sys.stderr)
+    where = f" while processing {', '.join(map(str, inputs))}" if inputs else ""
+    click.echo(f"exolog: internal error{where}: {type(exc).__name__}: {_one_line(exc)}; "
+               "this is a bug in exolog, please report it with the command line "
+               "(EXOLOG_DEBUG=1 shows the traceback)", err=True)
+    sys.exit(1)
+
+
 def _handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn exolog's errors into one line on stderr and their exit code."""
+    """Turn exolog's errors into one line on stderr and their exit code.
+
+    The command's input files are protected for its duration: no output it writes
+    may replace one of them (:func:`exolog.fileio.protect_inputs`). Anything that is
+    not an exolog error is a bug; it becomes the one-line "internal error".
+    """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        inputs = _inputs(kwargs)
         try:
-            return func(*args, **kwargs)
+            with _quiet_libraries(), protect_inputs(inputs):
+                return func(*args, **kwargs)
         except ExologError as exc:
-            click.echo(f"exolog: error: {exc}", err=True)
+            click.echo(f"exolog: error: {_one_line(exc, 1000)}", err=True)
             sys.exit(exc.exit_code)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.Abort):
+            raise
         except MemoryError:
-            click.echo("exolog: error: out of memory", err=True)
+            where = f" processing {', '.join(map(str, inputs))}" if inputs else ""
+            click.echo(f"exolog: error: out of memory{where}", err=True)
             sys.exit(3)
         except OSError as exc:
+            if exc.errno in (28, 122):  # ENOSPC, EDQUOT
+                click.echo(f"exolog: error: {OutputError(str(exc.strerror))}", err=True)
+                sys.exit(OutputError.exit_code)
             where = f"{exc.filename}: " if exc.filename else ""
-            click.echo(f"exolog: error: {where}{exc.strerror or exc}", err=True)
+            click.echo(f"exolog: error: {where}cannot read ({exc.strerror or exc})", err=True)
             sys.exit(3)
+        except (Exception, RecursionError) as exc:  # noqa: BLE001 - the last resort
+            _internal_error(exc, inputs)
 
     return wrapper
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class Bounded(click.ParamType):
+    """A finite number within ``[lo, hi]``; the message says the range and the unit."""
+
+    name = "number"
+
+    def __init__(self, lo: float, hi: float, unit: str = "", integer: bool = False,
+                 lo_open: bool = False) -> None:
+        self.lo, self.hi, self.unit, self.integer, self.lo_open = lo, hi, unit, integer, lo_open
+        if integer:
+            self.name = "integer"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float | int:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            x = value
+        else:
+            try:
+                x = int(value) if self.integer else float(value)
+            except (TypeError, ValueError):
+                self.fail(f"{value!r} is not {'a whole number' if self.integer else 'a number'}",
+                          param, ctx)
+        low_ok = x > self.lo if self.lo_open else x >= self.lo
+        if not (math.isfinite(x) and low_ok and x <= self.hi):
+            unit = f" {self.unit}" if self.unit else ""
+            bracket = "(" if self.lo_open else "["
+            self.fail(f"{value} is outside {bracket}{self.lo:g}, {self.hi:g}]{unit}", param, ctx)
+        return x
+
+
+class ExologGroup(click.Group):
+    """The command group; a usage error is one line (``exolog: error: ...``), exit 2."""
+
+    def main(self, args: Any = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True,
+             **extra: Any) -> Any:
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.exceptions.UsageError as exc:
+            cmd = exc.ctx.command_path if exc.ctx is not None else "exolog"
+            click.echo(f"exolog: error: {_one_line(exc.format_message()).rstrip('.')}; see "
+                       f"'{cmd} --help'", err=True)
+            sys.exit(exc.exit_code)
+        except click.ClickException as exc:
+            click.echo(f"exolog: error: {_one_line(exc.format_message())}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("exolog: aborted", err=True)
+            sys.exit(1)
+        if standalone_mode:
+            sys.exit(rv if isinstance(rv, int) else 0)
+        return rv
+
+
+@click.group(cls=ExologGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="exolog")
 def main() -> None:
     """Session logs of a hybrid elbow exoskeleton: inspect, re-simulate, simulate."""
+
+
+#: Most parameter samples ``plan`` draws (1,000 take about 2 s).
+MAX_SAMPLES = 10_000
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _outputs(*paths: Path | None, option: str = "-o") -> None:
+    """Refuse (exit 2) before any work an output that is one of the command's inputs."""
+    given = [p for p in paths if p is not None]
+    refuse_inputs(given, option=option)
+    for p in given:
+        check_output_folder(p)
 
 
 LOG_ARG = click.argument("log", type=click.Path(dir_okay=False, path_type=Path))
@@ -135,7 +285,8 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
               help="Controller of the closed-loop run; 'recorded' is the session's own.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameters file (TOML, [model] table) overriding the defaults.")
-@click.option("--segment", "segment_s", default=0.5, show_default=True, type=float,
+@click.option("--segment", "segment_s", default=0.5, show_default=True,
+              type=Bounded(0.0, 86400.0, "s", lo_open=True),
               help="Open-loop horizon in seconds: restart from the measured state this often.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--strict", is_flag=True, help="Treat data-quality problems as errors (exit 5).")
@@ -150,6 +301,7 @@ def resim(log: Path, controller: str, params_file: Path | None, segment_s: float
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
     from .analysis.resim import format_resim, resimulate
 
+    _outputs(output)
     session = _open(log, mapping, facts, strict=strict)
     result = resimulate(session, controller=controller, params_file=params_file,
                         segment_s=segment_s)
@@ -173,8 +325,10 @@ def resim(log: Path, controller: str, params_file: Path | None, segment_s: float
 @click.argument("scenario", type=click.Choice(["fig3", "lift", "excitation", "joystick"]))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               required=True, help="The log to write (MCAP).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Random seed.")
-@click.option("--duration", "duration_s", type=float, default=None,
+@click.option("--seed", default=0, show_default=True, type=Bounded(0, 2**32 - 1, integer=True),
+              help="Random seed.")
+@click.option("--duration", "duration_s", type=Bounded(0.0, 86400.0, "s", lo_open=True),
+              default=None,
               help="Length in seconds (scenarios with a repeating pattern).")
 @click.option("--controller", type=click.Choice(["suboptimal-paper", "suboptimal", "pdg"]),
               default=None, help="Controller of the simulated device (default: the scenario's).")
@@ -187,8 +341,6 @@ def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
     """Simulate SCENARIO on a device with realistic sensors and write a v1 log."""
     from .dynamics.scenarios import write_scenario
 
-    if duration_s is not None and not duration_s > 0:
-        raise click.BadParameter("must be positive", param_hint="--duration")
     sim = write_scenario(output, scenario, seed=seed, duration_s=duration_s,
                          controller=controller, compression=compression)
     if as_json:
@@ -205,10 +357,14 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
         if not sep:
             raise click.BadParameter(f"'{item}' is not NAME=VALUE", param_hint="--fixed")
         try:
-            out[name.strip()] = float(value)
+            x = float(value)
         except ValueError:
             raise click.BadParameter(f"'{value}' in '{item}' is not a number",
                                      param_hint="--fixed") from None
+        if not math.isfinite(x):
+            raise click.BadParameter(f"'{value}' in '{item}' is not a finite number",
+                                     param_hint="--fixed")
+        out[name.strip()] = x
     return out
 
 
@@ -221,7 +377,8 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
               help="Hold a parameter at a value (repeatable).")
 @click.option("--method", type=click.Choice(["idim", "didim", "both"]), default="both",
               show_default=True)
-@click.option("--validate", "validate", type=float, default=0.3, show_default=True,
+@click.option("--validate", "validate", type=Bounded(0.0, 0.9, lo_open=True), default=0.3,
+              show_default=True,
               help="Fraction at the end of each log held out for validation.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameters file with the known values to start from.")
@@ -236,6 +393,7 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     """Identify inertia, friction and muscle gains from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
 
+    _outputs(output)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
@@ -291,10 +449,10 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @main.command()
 @LOG_ARG
 @DEVICE_OPT
-@click.option("--battery-Ah", "battery_Ah", type=float, help="Battery capacity, A·h.")
-@click.option("--tank-L", "tank_L", type=float, help="Volume of one tank, L.")
-@click.option("--tanks", "tanks", type=int, help="Number of tanks.")
-@click.option("--tank-bar", "tank_bar", type=float, help="Tank gauge pressure at start, bar.")
+@click.option("--battery-Ah", "battery_Ah", type=Bounded(0.0, 1000.0, "A·h", lo_open=True), help="Battery capacity, A·h.")
+@click.option("--tank-L", "tank_L", type=Bounded(0.0, 1000.0, "L", lo_open=True), help="Volume of one tank, L.")
+@click.option("--tanks", "tanks", type=Bounded(1, 100, integer=True), help="Number of tanks.")
+@click.option("--tank-bar", "tank_bar", type=Bounded(0.0, 300.0, "bar", lo_open=True), help="Tank gauge pressure at start, bar.")
 @click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
               help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -308,11 +466,11 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
     from .analysis.autonomy import format_autonomy, session_autonomy
 
     if min_supply_bar != "auto":
-        try:
-            min_supply: float | None = float(min_supply_bar)
-        except ValueError:
-            raise click.BadParameter("a number of bar or 'auto'",
-                                     param_hint="--min-supply-bar") from None
+        min_supply: float | None = Bounded(0.0, 300.0, "bar").convert(
+            min_supply_bar, None, None) if _is_number(min_supply_bar) else None
+        if min_supply is None:
+            raise click.BadParameter(f"{min_supply_bar!r} is not a number of bar nor 'auto'",
+                                     param_hint="--min-supply-bar")
     else:
         min_supply = None
     session = _open(log, mapping, facts)
@@ -332,7 +490,8 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
 @DEVICE_OPT
 @click.option("--controller", default="suboptimal", show_default=True,
               type=click.Choice(["suboptimal-paper", "suboptimal", "pdg", "all"]))
-@click.option("--samples", type=int, default=200, show_default=True,
+@click.option("--samples", type=Bounded(1, MAX_SAMPLES, integer=True), default=200,
+              show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @_handle_errors
@@ -341,8 +500,6 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import format_plan, run_plan
 
-    if samples < 1:
-        raise click.BadParameter("must be at least 1", param_hint="--samples")
     report = run_plan(task, params_file=params_file, device_file=device_file,
                       controller=controller, samples=samples, progress=_progress())
     _warn(report.warnings)
@@ -372,8 +529,11 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     from .io.mapping import parse_facts
     from .report.render import build_report
 
+    fmts = tuple(f.strip() for f in formats.split(",") if f.strip())
+    refuse_inputs([out_dir / f"report.{f}" for f in fmts])
+    _check_side_files(params_file, device_file, task_file)
     outcome = build_report(list(logs), out_dir,
-                           formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
+                           formats=fmts,
                            params_file=params_file, device_file=device_file,
                            task_file=task_file, progress=_progress(), mapping=mapping,
                            facts=parse_facts(facts), stage=_stage())
@@ -398,6 +558,7 @@ def convert(source: Path, output: Path, compression: str, mapping: Path | None,
     from .io.convert import convert_log
     from .io.mapping import parse_facts
 
+    _outputs(output)
     res = convert_log(source, output, mapping=mapping, facts=parse_facts(facts),
                       compression=compression, progress=_progress())
     _warn(res.warnings)
@@ -418,6 +579,34 @@ def export(log: Path, to: str, output: Path | None, mapping: Path | None,
     """Write LOG's aligned series (10 ms grid, NaN at gaps) as CSV or Parquet."""
     from .io.convert import export_log
 
+    if output is None:
+        output = _export_name(log, to)
+    _outputs(output)
     session = _open(log, mapping, facts)
-    res = export_log(session, output or log.with_suffix(f".{to}"), to=to)
+    res = export_log(session, output, to=to)
     click.echo(f"wrote {res.output}: {res.rows} rows, {len(res.columns)} columns")
+
+
+def _export_name(log: Path, to: str) -> Path:
+    """``LOG`` with the format's suffix, or ``LOG.exolog.<to>`` if that is an input."""
+    plain = log.with_suffix(f".{to}")
+    if plain != log and input_behind(plain) is None:
+        return plain
+    return log.with_name(f"{log.stem}.exolog.{to}")
+
+
+def _check_side_files(params_file: Path | None, device_file: Path | None,
+                      task_file: Path | None) -> None:
+    """Read the side files first: a wrong one is exit 6 before any analysis."""
+    if params_file is not None:
+        from .dynamics.params import load_params
+
+        load_params(params_file)
+    if device_file is not None:
+        from .analysis.device import load_device
+
+        load_device(device_file)
+    if task_file is not None:
+        from .analysis.plan import load_task
+
+        load_task(task_file)

@@ -54,3 +54,9 @@ class UsageError(ExologError):
     """An option value that is not allowed (for example an unknown controller name)."""
 
     exit_code = 2
+
+
+class OutputError(ExologError):
+    """An output cannot be stored: the disk is full, a write fails. Nothing partial is left."""
+
+    exit_code = 7

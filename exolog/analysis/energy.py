@@ -366,7 +366,7 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         best = (math.inf, 0.0, 0)
         for delay in range(4):
             # log-spaced search of tau in [0.1 ms, 0.5 s]; tau -> 0 is "no lag".
-            res = minimize_scalar(lambda z: rms(math.exp(z), delay),
+            res = minimize_scalar(lambda z, d=delay: rms(math.exp(z), d),
                                   bounds=(math.log(1e-4), math.log(0.5)), method="bounded",
                                   options={"xatol": 1e-3})
             cand = (float(res.fun), math.exp(float(res.x)), delay)

@@ -54,7 +54,7 @@ import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -547,7 +547,8 @@ def run_plan(task_path: str | Path, params_file: str | Path | None = None,
         if n_s:
             ctrl_model = _nominal_controller_model(p)
 
-            def one(q: ModelParams) -> dict[str, float]:
+            def one(q: ModelParams, nm: str = nm, settings: Any = settings,
+                    ctrl_model: Any = ctrl_model) -> dict[str, float]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
                 ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
                                                  task.min_supply_bar)

@@ -32,7 +32,7 @@ from .. import __version__  # noqa: E402
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm  # noqa: E402
 from ..analysis.device import DeviceSettings, load_device  # noqa: E402
 from ..errors import ExologError, UsageError  # noqa: E402
-from ..fileio import atomic_write, json_safe  # noqa: E402
+from ..fileio import atomic_write, json_safe, output_folder  # noqa: E402
 from ..io.ingest import SessionLog, read_log  # noqa: E402
 from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
 from ..analysis.resim import resimulate, session_params  # noqa: E402
@@ -603,23 +603,28 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     summary = json_safe({"exolog_version": __version__,
                        "sessions": [r.summary() for r in reports],
                        "across_sessions": across})
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files: dict[str, Path] = {}
     figs = [f for r in reports for s in r.sections for f in s.figures] + across_figs
+    # Every document is rendered before the first is written, so a failure while
+    # drawing leaves none; a failed write leaves no folder it made.
+    blobs: dict[str, bytes] = {}
     try:
         if "html" in formats:
             pngs = {id(f): _png(f) for f in figs}
-            page = _html(reports, summary["across_sessions"], across_figs, pngs)
-            files["html"] = atomic_write(out_dir / "report.html",
-                                         lambda fh: fh.write(page.encode("utf-8")))
+            blobs["html"] = _html(reports, summary["across_sessions"], across_figs,
+                                  pngs).encode("utf-8")
         if "pdf" in formats:
-            files["pdf"] = atomic_write(out_dir / "report.pdf",
-                                        lambda fh: _pdf(fh, reports, across_figs))
+            buf = io.BytesIO()
+            _pdf(buf, reports, across_figs)
+            blobs["pdf"] = buf.getvalue()
         if "json" in formats:
-            text = json.dumps(summary, indent=2, ensure_ascii=False) + "\n"
-            files["json"] = atomic_write(out_dir / "report.json",
-                                         lambda fh: fh.write(text.encode("utf-8")))
+            blobs["json"] = (json.dumps(summary, indent=2, ensure_ascii=False)
+                             + "\n").encode("utf-8")
     finally:
         for f in figs:
             plt.close(f)
+    files: dict[str, Path] = {}
+    with output_folder(out_dir):
+        for fmt, blob in blobs.items():
+            files[fmt] = atomic_write(out_dir / f"report.{fmt}",
+                                      lambda fh, b=blob: fh.write(b))
     return ReportOutcome(files, summary, [w for r in reports for w in r.warnings])

@@ -1,0 +1,5 @@
+"""``python -m exolog``: the command line."""
+
+from .cli import main
+
+main(prog_name="exolog")
