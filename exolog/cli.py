@@ -466,11 +466,15 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
     from .analysis.autonomy import format_autonomy, session_autonomy
 
     if min_supply_bar != "auto":
-        min_supply: float | None = Bounded(0.0, 300.0, "bar").convert(
-            min_supply_bar, None, None) if _is_number(min_supply_bar) else None
-        if min_supply is None:
+        if not _is_number(min_supply_bar):
             raise click.BadParameter(f"{min_supply_bar!r} is not a number of bar nor 'auto'",
                                      param_hint="--min-supply-bar")
+        try:
+            min_supply: float | None = Bounded(0.0, 300.0, "bar").convert(
+                min_supply_bar, None, None)
+        except click.BadParameter as exc:
+            exc.param_hint = "--min-supply-bar"
+            raise
     else:
         min_supply = None
     session = _open(log, mapping, facts)

@@ -1,0 +1,305 @@
+"""Hostile inputs and outputs (issue 13): an input is never written, side files are
+bounded, every failure is one documented line, a full disk leaves nothing behind.
+
+Exit codes are checked in a subprocess where the process's own behaviour matters
+(tracebacks, rlimits, signals); elsewhere through CliRunner, always with a check of
+``result.exception`` (CliRunner catches exceptions, so their absence from the
+output proves nothing).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from exolog import fileio
+from exolog.cli import main
+from exolog.errors import ConfigError
+
+from conftest import REPO
+
+SAMPLES = REPO / "sample_logs"
+TASK = REPO / "examples" / "tasks" / "hold_3kg.toml"
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def run_exolog(*args: str, cwd: Path | None = None, env: dict | None = None,
+               fsize: int | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``python -m exolog ARGS`` with this tree first on the path."""
+    def limits() -> None:
+        if fsize is not None:  # a file-size limit makes writes fail as a full disk does
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
+    full_env = {**os.environ, "PYTHONPATH": str(REPO), **(env or {})}
+    return subprocess.run([sys.executable, "-m", "exolog", *map(str, args)], cwd=cwd,
+                          env=full_env, capture_output=True, text=True, timeout=timeout,
+                          preexec_fn=limits)
+
+
+def assert_one_line(res, code: int, *needles: str) -> str:
+    """Exit ``code`` and exactly one non-warning line on stderr holding ``needles``."""
+    stderr = res.stderr
+    exit_code = res.returncode if hasattr(res, "returncode") else res.exit_code
+    assert exit_code == code, (exit_code, stderr)
+    if hasattr(res, "exception"):  # CliRunner: only sys.exit may end the command
+        assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    lines = [ln for ln in stderr.splitlines() if not ln.startswith("warning:")]
+    assert len(lines) == 1, stderr
+    assert "internal error" not in lines[0] and "Traceback" not in stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def work(tmp_path: Path) -> Path:
+    """A folder with a copy of a small sample log, ``in.mcap``."""
+    shutil.copy(SAMPLES / "fig3.mcap", tmp_path / "in.mcap")
+    return tmp_path
+
+
+def csv_log(folder: Path) -> tuple[Path, Path]:
+    """A small CSV log and its mapping."""
+    rows = ["t,angle"] + [f"{i * 0.01:.2f},{0.3 + 0.2 * math.sin(i * 0.02):.5f}"
+                          for i in range(300)]
+    (folder / "run.csv").write_text("\n".join(rows) + "\n")
+    (folder / "map.toml").write_text(
+        'format = "csv"\ntime = "t"\ntime_unit = "s"\nstart_time = "2024-05-01T10:00:00Z"\n'
+        '[session]\nload_kg = 2.0\ntheta0_deg = 15.0\nsample_time_s = 0.01\n'
+        '[signals.angle_rad]\ncolumn = "angle"\n')
+    return folder / "run.csv", folder / "map.toml"
+
+
+# -- 1. an input is never written ---------------------------------------------------------
+@pytest.mark.parametrize("args", [
+    ["identify", "in.mcap", "-o", "in.mcap"],
+    ["export", "in.mcap", "--to", "csv", "-o", "./in.mcap"],
+    ["resim", "in.mcap", "-o", "hard.mcap"],
+    ["resim", "in.mcap", "-o", "link.mcap"],
+    ["convert", "in.mcap", "-o", "in.mcap"],
+    ["identify", "in.mcap", "--params", "p.toml", "-o", "p.toml"],
+])
+def test_an_output_that_is_an_input_is_refused(runner, work, args, monkeypatch):
+    os.link(work / "in.mcap", work / "hard.mcap")
+    os.symlink(work / "in.mcap", work / "link.mcap")
+    (work / "p.toml").write_text("[model]\nviscous_friction_Nms = 0.01\n")
+    before = {p.name: sha(p) for p in work.iterdir()}
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, args)
+    assert_one_line(res, 2, "input")
+    assert {p.name: sha(p) for p in work.iterdir()} == before
+
+
+def test_report_into_the_folder_of_its_input_json_is_refused(runner, work, monkeypatch):
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["report", "in.mcap", "--format", "json", "-o", "."])
+    assert res.exit_code == 0, res.stderr
+    before = sha(work / "report.json")
+    res = runner.invoke(main, ["report", "report.json", "-o", "."])
+    assert_one_line(res, 2, "report.json", "input")
+    assert sha(work / "report.json") == before
+
+
+def test_export_without_o_never_takes_the_inputs_name(runner, tmp_path, monkeypatch):
+    csv, mapping = csv_log(tmp_path)
+    before = sha(csv)
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(main, ["export", "run.csv", "--mapping", "map.toml", "--to", "csv"])
+    assert res.exit_code == 0, res.stderr
+    assert sha(csv) == before
+    out = tmp_path / "run.exolog.csv"
+    assert out.exists() and out.read_text().startswith("t_s,log_time_ns,angle_rad")
+
+
+def test_atomic_write_refuses_a_protected_input_even_without_the_cli(tmp_path):
+    src = tmp_path / "a.mcap"
+    src.write_bytes(b"log")
+    os.link(src, tmp_path / "b.mcap")
+    with fileio.protect_inputs([src]):
+        with pytest.raises(Exception, match="input"):
+            fileio.atomic_write(tmp_path / "b.mcap", lambda fh: fh.write(b"x"))
+    assert src.read_bytes() == b"log"
+    fileio.atomic_write(tmp_path / "b.mcap", lambda fh: fh.write(b"x"))  # not protected now
+
+
+@pytest.mark.parametrize("target,needle", [
+    ("task.toml/out.mcap", "task.toml is a file"),
+    ("nofolder/out.mcap", "the folder nofolder does not exist"),
+])
+def test_output_folder_problems_name_the_folder_and_are_exit_2(runner, work, target, needle,
+                                                               monkeypatch):
+    (work / "task.toml").write_text("x")
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["resim", "in.mcap", "-o", target])
+    err = assert_one_line(res, 2, needle)
+    assert ".tmp" not in err
+
+
+def test_a_folder_without_write_permission_is_named(runner, work, monkeypatch):
+    # As root, permission bits do not stop writes; a refused mkstemp is the same event.
+    def refuse(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(fileio.os, "access", lambda *a, **k: True)
+    monkeypatch.setattr(fileio.tempfile, "mkstemp", refuse)
+    res = runner.invoke(main, ["export", "in.mcap", "--to", "csv", "-o", "out.csv"])
+    err = assert_one_line(res, 2, "no permission to write in the folder .")
+    assert ".tmp" not in err
+
+
+@pytest.mark.parametrize("args", [
+    ["export", "in.mcap", "--to", "csv", "-o", "out/x.csv"],
+    ["convert", "in.mcap", "-o", "out/c.mcap"],
+    ["report", "in.mcap", "--format", "json", "-o", "out/new/deeper"],
+])
+def test_a_full_disk_is_one_line_exit_7_and_leaves_nothing(work, args):
+    (work / "out").mkdir()
+    before = sha(work / "in.mcap")
+    res = run_exolog(*args, cwd=work, fsize=4096)
+    assert_one_line(res, 7, "no space left", "nothing was written")
+    assert sha(work / "in.mcap") == before
+    assert list((work / "out").iterdir()) == []  # no temporary file, no folder it made
+
+
+def test_a_real_full_tmpfs(work):
+    tiny = work / "tiny"
+    tiny.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16k", "tmpfs",
+                                            str(tiny)], capture_output=True).returncode:
+        pytest.skip("mounting a tmpfs needs root")
+    try:
+        res = run_exolog("export", "in.mcap", "--to", "csv", "-o", "tiny/x.csv", cwd=work)
+        assert_one_line(res, 7, "no space left")
+        assert list(tiny.iterdir()) == []
+    finally:
+        subprocess.run(["umount", str(tiny)], check=True)
+
+
+def test_a_failed_report_leaves_no_folder_it_made(runner, work, monkeypatch):
+    (work / "bad.mcap").write_bytes(b"not an mcap file at all")
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["report", "bad.mcap", "-o", "new/report"])
+    assert_one_line(res, 3, "bad.mcap")
+    assert not (work / "new").exists()
+
+
+# -- 2. bounded side files ------------------------------------------------------------------
+def test_a_huge_side_file_is_refused_before_parsing(tmp_path):
+    big = tmp_path / "p.toml"
+    big.write_text("[model]\n" + "# padding\n" * 5_000_000)  # 50 MB
+    t = time.perf_counter()
+    with pytest.raises(ConfigError, match="too large"):
+        fileio.read_toml(big, "parameters")
+    assert time.perf_counter() - t < 1.0
+
+
+@pytest.mark.parametrize("text", [
+    "a = " + "[" * 3000 + "]" * 3000 + "\n",            # deep arrays: RecursionError in tomllib
+    "a = " + "{b = " * 3000 + "1" + "}" * 3000 + "\n",  # deep inline tables
+    "[" + ".".join(["t"] * 40) + "]\nx = 1\n",          # deep dotted tables: no recursion
+])
+def test_deeply_nested_toml_is_a_config_error(tmp_path, text):
+    f = tmp_path / "d.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match="nested"):
+        fileio.read_toml(f, "device")
+
+
+@pytest.mark.parametrize("option,path", [("--params", "/dev/zero"),
+                                         ("--device", "/dev/urandom"),
+                                         ("--params", "fifo")])
+def test_non_regular_side_files_are_refused(tmp_path, option, path):
+    os.mkfifo(tmp_path / "fifo")
+    res = run_exolog("plan", TASK, option, path, cwd=tmp_path, timeout=60)
+    assert_one_line(res, 6, path, "not a regular file")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["plan", str(TASK), "--samples", "9223372036854775807"], "--samples"),
+    (["plan", str(TASK), "--samples", "10000000"], "--samples"),
+    (["resim", "in.mcap", "--segment", "inf"], "--segment"),
+    (["resim", "in.mcap", "--segment", "1e300"], "--segment"),
+    (["resim", "in.mcap", "--segment", "nan"], "--segment"),
+    (["simulate", "lift", "-o", "x.mcap", "--duration", "1e300"], "--duration"),
+    (["simulate", "lift", "-o", "x.mcap", "--seed", "-1"], "--seed"),
+    (["autonomy", "in.mcap", "--tanks", "0"], "--tanks"),
+    (["autonomy", "in.mcap", "--min-supply-bar", "inf"], "--min-supply-bar"),
+    (["identify", "in.mcap", "--fixed", "motor_gain=nan"], "--fixed"),
+    (["identify", "in.mcap", "--validate", "1"], "--validate"),
+])
+def test_numeric_options_are_range_checked(runner, work, args, needle, monkeypatch):
+    monkeypatch.chdir(work)
+    t = time.perf_counter()
+    assert_one_line(runner.invoke(main, args), 2, needle)
+    assert time.perf_counter() - t < 5.0
+
+
+def test_report_with_a_missing_task_file_is_an_error(runner, work, monkeypatch):
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["report", "in.mcap", "--task", "nope.toml", "-o", "r"])
+    assert_one_line(res, 6, "nope.toml")
+    assert not (work / "r").exists()
+
+
+# -- 3. the CLI's last resort -------------------------------------------------------------
+def test_click_usage_errors_are_one_line(runner):
+    for args in (["info"], ["info", "--bogus", "x.mcap"], ["nosuchcommand"],
+                 ["resim", "x.mcap", "--controller", "nope"]):
+        res = runner.invoke(main, args)
+        assert_one_line(res, 2, "exolog")
+
+
+BUG = ("import sys, exolog.io.ingest as m\n"
+       "def boom(*a, **k):\n    raise ZeroDivisionError('float division by zero')\n"
+       "m.describe_log = boom\nfrom exolog.cli import main\nmain(prog_name='exolog')\n")
+
+
+def test_an_unexpected_exception_is_one_line_exit_1(work):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    res = subprocess.run([sys.executable, "-c", BUG, "info", "in.mcap"], cwd=work, env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 1, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "internal error" in lines[0] and "in.mcap" in lines[0]
+    assert "ZeroDivisionError" in lines[0] and "EXOLOG_DEBUG=1" in lines[0]
+    debug = subprocess.run([sys.executable, "-c", BUG, "info", "in.mcap"], cwd=work,
+                           env={**env, "EXOLOG_DEBUG": "1"}, capture_output=True, text=True,
+                           timeout=60)
+    assert debug.returncode == 1 and "Traceback (most recent call last)" in debug.stderr
+
+
+def test_python_warnings_do_not_reach_the_user(runner, work, monkeypatch):
+    import warnings
+
+    import numpy as np
+
+    import exolog.io.ingest as ingest
+
+    real = ingest.describe_log
+
+    def noisy(*a, **k):
+        np.log(np.zeros(1))  # RuntimeWarning: divide by zero
+        warnings.warn("something deprecated", DeprecationWarning, stacklevel=1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(ingest, "describe_log", noisy)
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["info", "in.mcap"])
+    assert res.exit_code == 0 and res.exception is None
+    assert "Warning" not in res.stderr, res.stderr
