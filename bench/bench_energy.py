@@ -47,8 +47,8 @@ sys.path.insert(0, str(ROOT))
 
 from exolog.analysis.energy import session_energy  # noqa: E402
 from exolog.io.ingest import read_log  # noqa: E402
-from exolog.dynamics.params import params_to_toml  # noqa: E402
-from exolog.analysis.plan import run_plan  # noqa: E402
+from exolog.dynamics.physics import DeviceParams, load_device_params  # noqa: E402
+from exolog.analysis.plan import load_task, run_plan  # noqa: E402
 from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402
 from make_logs import long_log  # noqa: E402
 
@@ -76,9 +76,9 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         params = Path(tmp) / "params.toml"
-        params.write_text(params_to_toml(HARDWARE_TRUTH) + UNCERTAINTY)
-        run_plan(TASK, params_file=params, samples=8)  # warm-up
-        t_plan, rep = best(lambda: run_plan(TASK, params_file=params, samples=args.samples),
+        params.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml() + UNCERTAINTY)
+        run_plan(load_task(TASK), params=load_device_params(params), samples=8)  # warm-up
+        t_plan, rep = best(lambda: run_plan(load_task(TASK), params=load_device_params(params), samples=args.samples),
                            args.repeat)
     run = rep.runs[0]
     q = run.percentiles

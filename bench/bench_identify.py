@@ -66,10 +66,10 @@ import sys, time, math
 import numpy as np
 from scipy.optimize import least_squares
 from exolog.io.ingest import read_log
-from exolog.analysis.resim import session_params
+from exolog.analysis.resim import session_model
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)
-p = session_params(log, None)
+p = session_model(log).model
 S = log.signals
 th_m = S["angle_rad"][:n]; u1 = S["u1_N"][:n]; u3 = S["u3_Nm"][:n]; p1m = S["p1_bar"][:n]
 ts = p.sample_time_s; L = 40

@@ -33,11 +33,11 @@ BASELINE = r"""
 import sys, time
 import numpy as np
 from exolog.io.ingest import read_log
-from exolog.analysis.resim import session_params
+from exolog.analysis.resim import session_model
 from exolog.dynamics.simulate import closed_loop
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)
-p = session_params(log, None)
+p = session_model(log).model
 th = log.signals["ref_angle_rad"][:n]
 om = log.signals["ref_velocity_rad_s"][:n]
 t = time.perf_counter()
@@ -54,7 +54,7 @@ def main() -> None:
     path = long_log(args.hours)
 
     from exolog.io.ingest import read_log
-    from exolog.analysis.resim import resimulate, session_params
+    from exolog.analysis.resim import resimulate, session_model
     from exolog.dynamics.simulate import closed_loop
 
     sample = HERE.parent / "sample_logs" / "lift_5kg.mcap"
@@ -66,7 +66,7 @@ def main() -> None:
     t = time.perf_counter()
     result = resimulate(log)
     t_resim = time.perf_counter() - t
-    p = session_params(log, None)
+    p = session_model(log).model
     t = time.perf_counter()
     closed_loop(p, log.info.controller, log.signals["ref_angle_rad"],
                 log.signals["ref_velocity_rad_s"], x0=(log.signals["angle_rad"][0], 0.0))

@@ -108,6 +108,24 @@ def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool 
     return session
 
 
+def _load_params(path: Path | None) -> Any:
+    """The device physics of a parameters file, or None."""
+    if path is None:
+        return None
+    from .dynamics.physics import load_device_params
+
+    return load_device_params(path)
+
+
+def _load_device(path: Path | None) -> Any:
+    """The settings of a device file, or None."""
+    if path is None:
+        return None
+    from .analysis.device import load_device
+
+    return load_device(path)
+
+
 @main.command()
 @LOG_ARG
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -134,7 +152,9 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
               type=click.Choice(["recorded", "suboptimal-paper", "suboptimal", "pdg"]),
               help="Controller of the closed-loop run; 'recorded' is the session's own.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Parameters file (TOML, [model] table) overriding the defaults.")
+              help="Parameters file (TOML), for example from `exolog identify -o`.")
+@click.option("--device", "device_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Device file (TOML): its motor limit, supply pressure and nominal gain.")
 @click.option("--segment", "segment_s", default=0.5, show_default=True, type=float,
               help="Open-loop horizon in seconds: restart from the measured state this often.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -144,14 +164,15 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
                    "channels (MCAP, for Foxglove's Plot panel).")
 @MAPPING_OPTS
 @_handle_errors
-def resim(log: Path, controller: str, params_file: Path | None, segment_s: float,
-          as_json: bool, strict: bool, output: Path | None, mapping: Path | None,
-          facts: tuple[str, ...]) -> None:
+def resim(log: Path, controller: str, params_file: Path | None, device_file: Path | None,
+          segment_s: float, as_json: bool, strict: bool, output: Path | None,
+          mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
     from .analysis.resim import format_resim, resimulate
 
+    params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts, strict=strict)
-    result = resimulate(session, controller=controller, params_file=params_file,
+    result = resimulate(session, params=params, device=device, controller=controller,
                         segment_s=segment_s)
     _warn(result.warnings)
     if output is not None:
@@ -236,10 +257,11 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     """Identify inertia, friction and muscle gains from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
 
+    params = _load_params(params_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
-                           method=method, validate=validate, params_file=params_file,
+                           method=method, validate=validate, params=params,
                            progress=_progress())
     _warn(result.warnings)
     if output is not None:
@@ -279,8 +301,9 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
     from .analysis.energy import format_energy, session_energy
 
+    params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts)
-    report = session_energy(session, device_file=device_file, params_file=params_file)
+    report = session_energy(session, params=params, device=device)
     _warn(report.warnings)
     if as_json:
         _emit_json(report.to_dict())
@@ -291,6 +314,7 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @main.command()
 @LOG_ARG
 @DEVICE_OPT
+@PARAMS_OPT
 @click.option("--battery-Ah", "battery_Ah", type=float, help="Battery capacity, A·h.")
 @click.option("--tank-L", "tank_L", type=float, help="Volume of one tank, L.")
 @click.option("--tanks", "tanks", type=int, help="Number of tanks.")
@@ -300,12 +324,14 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @MAPPING_OPTS
 @_handle_errors
-def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
+def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
+             battery_Ah: float | None,
              tank_L: float | None, tanks: int | None, tank_bar: float | None,
              min_supply_bar: str, as_json: bool, mapping: Path | None,
              facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
-    from .analysis.autonomy import format_autonomy, session_autonomy
+    from .analysis.autonomy import device_with, format_autonomy, session_autonomy
+    from .analysis.device import DeviceSettings
 
     if min_supply_bar != "auto":
         try:
@@ -315,9 +341,11 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
                                      param_hint="--min-supply-bar") from None
     else:
         min_supply = None
+    params = _load_params(params_file)
+    device = device_with(_load_device(device_file) or DeviceSettings(), battery_Ah=battery_Ah,
+                         tank_L=tank_L, tanks=tanks, tank_bar=tank_bar)
     session = _open(log, mapping, facts)
-    report = session_autonomy(session, device_file=device_file, battery_Ah=battery_Ah,
-                              tank_L=tank_L, tanks=tanks, tank_bar=tank_bar,
+    report = session_autonomy(session, params=params, device=device,
                               min_supply_bar=min_supply)
     _warn(report.warnings)
     if as_json:
@@ -339,11 +367,12 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
          samples: int, as_json: bool) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
-    from .analysis.plan import format_plan, run_plan
+    from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
-    if samples < 1:
-        raise click.BadParameter("must be at least 1", param_hint="--samples")
-    report = run_plan(task, params_file=params_file, device_file=device_file,
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
+    params, device = _load_params(params_file), _load_device(device_file)
+    report = run_plan(load_task(task), params=params, device=device,
                       controller=controller, samples=samples, progress=_progress())
     _warn(report.warnings)
     if as_json:
@@ -372,10 +401,16 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     from .io.mapping import parse_facts
     from .report.render import build_report
 
+    params, device = _load_params(params_file), _load_device(device_file)
+    task = None
+    if task_file is not None:
+        from .analysis.plan import load_task
+
+        task = load_task(task_file)
     outcome = build_report(list(logs), out_dir,
                            formats=tuple(f.strip() for f in formats.split(",") if f.strip()),
-                           params_file=params_file, device_file=device_file,
-                           task_file=task_file, progress=_progress(), mapping=mapping,
+                           params=params, device=device,
+                           task=task, progress=_progress(), mapping=mapping,
                            facts=parse_facts(facts), stage=_stage())
     if sys.stderr.isatty():
         sys.stderr.write("\r\033[K")

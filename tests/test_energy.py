@@ -166,7 +166,7 @@ def test_tank_swaps_are_taken_out(tmp_path):
     write_log(path, sim.info, sim.streams, start_ns=START_NS)
     dev = tmp_path / "dev.toml"
     dev.write_text("tank_volume_L = 0.05\ntank_count = 1\n")
-    r = session_energy(read_log(path), device_file=dev)
+    r = session_energy(read_log(path), device=load_device(dev))
     assert r.tank.swaps == sim.truth["tank_swaps"]
     assert r.tank.tank_NL == pytest.approx(r.tank.muscles_NL, rel=0.1)
 

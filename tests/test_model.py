@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from exolog.errors import ConfigError
+from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.dynamics.params import (
-    ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, load_params,
-    params_to_toml, step_discrete,
+    ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, step_discrete,
 )
 
 
@@ -62,16 +62,23 @@ def test_f0_and_f1_broadcast_over_a_batch():
 
 
 def test_params_file_round_trip(tmp_path):
-    p = ModelParams(load_kg=2.5, inertia_kgm2=0.31, gravity_sign=1)
+    dp = DeviceParams.from_model(ModelParams(load_kg=2.5, inertia_kgm2=0.31, gravity_sign=1,
+                                             muscle_model="mckibben", muscle_beta=0.3),
+                                 std={"inertia_kgm2": 0.01}, provenance={"logs": ["a.mcap"]})
     path = tmp_path / "p.toml"
-    path.write_text(params_to_toml(p, header="test"))
-    assert load_params(path) == p
+    path.write_text(dp.to_toml(header="test"))
+    back = load_device_params(path)
+    assert back.values == dp.values and back.std == dp.std
+    assert back.provenance["logs"] == ["a.mcap"] and not back.stated_facts
+    # the forearm's own inertia: a 2 kg session of that device has J = 0.31 - 0.5 * Lm^2 ...
+    p2 = back.apply(ModelParams(load_kg=2.0))
+    assert p2.J_kgm2 == pytest.approx(0.31 - 0.5 * 0.35**2)
 
 
 @pytest.mark.parametrize("text, needle", [
     ("[model]\nmass = 3\n", "unknown key 'mass'"),
-    ("[model]\nload_kg = 'five'\n", "load_kg must be a number"),
-    ("[model]\nload_kg = -1\n", "load_kg"),
+    ("[model]\nviscous_friction_Nms = 'five'\n", "viscous_friction_Nms must be a number"),
+    ("[model]\nviscous_friction_Nms = -1\n", "viscous_friction_Nms"),
     ("[modle]\nload_kg = 1\n", "unknown table [modle]"),
     ("load_kg = 1\n", "unknown table [load_kg]"),
     ("[model\n", "not valid TOML"),
@@ -81,5 +88,5 @@ def test_params_file_errors_name_the_file_and_key(tmp_path, text, needle):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(ConfigError) as exc:
-        load_params(path)
+        load_device_params(path)
     assert needle in str(exc.value) and str(path) in str(exc.value)

@@ -12,7 +12,7 @@ from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
 from exolog.io.ingest import read_log
 from exolog.io.logformat import write_log
-from exolog.dynamics.params import params_to_toml
+from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.analysis.plan import load_task, run_plan
 from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
 
@@ -25,7 +25,7 @@ LIFT_TASK = REPO / "examples" / "tasks" / "lift_5kg.toml"
 def truth_params(tmp_path_factory):
     """The simulated device's true parameters as a params file (as if identified)."""
     path = tmp_path_factory.mktemp("plan") / "truth.toml"
-    path.write_text(params_to_toml(HARDWARE_TRUTH))
+    path.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml())
     return path
 
 
@@ -50,7 +50,7 @@ def test_plan_agrees_with_energy_on_a_simulated_log(truth_params, tmp_path):
     log_motor = sum(c.totals.motor_electrical_J for c in cycles) / k
     log_valves = sum(c.totals.valves_electrical_J for c in cycles) / k
     log_batt = sum(c.totals.battery_J for c in cycles) / k
-    r = run_plan(LIFT_TASK, params_file=truth_params, samples=1)
+    r = run_plan(load_task(LIFT_TASK), params=load_device_params(truth_params), samples=1)
     c = r.runs[0].cycle.totals
     assert c.duration_s == pytest.approx(11.0)
     assert c.air_NL[0] == pytest.approx(log_air, rel=0.10)
@@ -67,7 +67,7 @@ def test_uncertainty_gives_ordered_percentiles(truth_params, tmp_path):
     p = tmp_path / "unc.toml"
     p.write_text(truth_params.read_text() + "\n[uncertainty]\ninertia_kgm2 = 0.03\n"
                  "muscle1_gain_N_per_bar = 20.0\npressure_time_constant_s = 0.004\n")
-    r = run_plan(LIFT_TASK, params_file=p, samples=24)
+    r = run_plan(load_task(LIFT_TASK), params=load_device_params(p), samples=24)
     q = r.runs[0].percentiles
     assert r.runs[0].samples == 24
     for key in ("muscle1_air_NL", "motor_electrical_J", "operating_h", "cycles"):
@@ -97,7 +97,7 @@ def test_until_empty(tmp_path, truth_params):
     t = tmp_path / "t.toml"
     t.write_text('load_kg = 5\nrepetitions = "until empty"\ncycle = ["lift to 70 deg in '
                  '1.5 s", "hold for 5 s", "lower to 20 deg in 1.5 s", "rest for 3 s"]\n')
-    r = run_plan(t, params_file=truth_params, samples=1)
+    r = run_plan(load_task(t), params=load_device_params(truth_params), samples=1)
     run = r.runs[0]
     assert run.task_cycles == run.autonomy.cycles > 0
     a = run.autonomy

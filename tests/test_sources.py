@@ -264,7 +264,7 @@ def test_same_identification_and_energy(logs: dict, kind: str) -> None:
     identify = pytest.importorskip("exolog.analysis.identify")
     if not hasattr(identify, "identify_logs"):
         pytest.skip("exolog.analysis.identify.identify_logs not there yet")
-    kw = dict(free=None, fixed={}, method="idim", validate=0.3, params_file=None,
+    kw = dict(free=None, fixed={}, method="idim", validate=0.3, params=None,
               progress=None)
     ia = identify.identify_logs([logs["v1"]], **kw).to_dict()
     ib = identify.identify_logs([logs[kind]], **kw).to_dict()

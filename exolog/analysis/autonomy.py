@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
-from .device import DeviceSettings, load_device
+from ..dynamics.physics import DeviceParams
+from .device import DeviceSettings
 from .energy import EnergyReport, session_energy
 from ..errors import ConfigError, LogContentError, UsageError
 from ..io.ingest import SessionLog
@@ -137,25 +137,37 @@ class AutonomyReport:
                 "motor_source": self.motor_source,
                 "complete_cycles_in_log": self.complete_cycles,
                 "tank_air_NL_per_h": self.tank_air_NL_per_h,
-                "device": {"battery_voltage_V": d.battery_voltage_V,
-                           "battery_capacity_Ah": d.battery_capacity_Ah,
-                           "battery_usable_fraction": d.battery_usable_fraction,
-                           "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
-                           "tank_start_pressure_bar": d.tank_start_pressure_bar},
-                "warnings": self.warnings}
+                "warnings": self.warnings,
+                **(self.energy.resolved.to_dict() if self.energy and self.energy.resolved
+                   else {}),
+                "device": d.to_dict()}
 
 
-def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
-                     battery_Ah: float | None = None, tank_L: float | None = None,
-                     tanks: int | None = None, tank_bar: float | None = None,
-                     min_supply_bar: float | None = None,
-                     params_file: str | Path | None = None) -> AutonomyReport:
-    """Operating time at ``log``'s measured consumption (see the module docstring).
+def _supply_error(d: DeviceSettings, ms: float, src: str, highest_bar: float | None,
+                  where: str) -> None:
+    """Raise the error for a tank that starts below the minimum supply pressure.
 
-    The options override the device file; ``min_supply_bar=None`` is "auto" unless
-    the device file sets it.
+    Who is wrong depends on where the minimum came from. A minimum from the
+    session's own muscle pressures that lies above what the supply can deliver
+    is the log's fault (a corrupt sample); otherwise the tank setting is too low.
     """
-    d = load_device(device_file)
+    msg = (f"the tank's {d.tank_start_pressure_bar:g} bar is not above the minimum supply "
+           f"pressure {ms:g} bar ({src})")
+    if src == "device file":
+        raise ConfigError(f"{msg}; lower min_supply_bar or raise tank_start_pressure_bar in "
+                          "the device file")
+    if src != "set" and highest_bar is not None and highest_bar > d.supply_pressure_bar + 1.0:
+        raise LogContentError(f"{msg}: a muscle pressure of {highest_bar:g} bar is above the "
+                              f"{d.supply_pressure_bar:g} bar supply; check the pressure "
+                              "samples, or set --min-supply-bar", where)
+    raise UsageError(f"{msg}; raise --tank-bar (or tank_start_pressure_bar in the device "
+                     "file) or lower --min-supply-bar")
+
+
+def device_with(d: DeviceSettings, battery_Ah: float | None = None,
+                tank_L: float | None = None, tanks: int | None = None,
+                tank_bar: float | None = None) -> DeviceSettings:
+    """``d`` with the command line's battery and tank overrides (each checked)."""
     changes: dict = {}
     for name, value, key in (
             ("--battery-Ah", battery_Ah, "battery_capacity_Ah"),
@@ -164,15 +176,33 @@ def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
             ("--tank-bar", tank_bar, "tank_start_pressure_bar")):
         if value is None:
             continue
-        if not (math.isfinite(value) and value > 0):
-            raise UsageError(f"{name} must be a positive number, got {value:g}")
+        if not (math.isfinite(value) and 0 < value < 1e6):
+            raise UsageError(f"{name} must be a positive number below 10^6, got {value:g}")
         changes[key] = value
+    return d.replace(**changes)
+
+
+def session_autonomy(log: SessionLog, params: DeviceParams | None = None,
+                     device: DeviceSettings | None = None,
+                     min_supply_bar: float | None = None,
+                     energy: EnergyReport | None = None) -> AutonomyReport:
+    """Operating time at ``log``'s measured consumption (see the module docstring).
+
+    Parameters
+    ----------
+    log : the session.
+    params : the device's physics (for the modelled parts of the energy).
+    device : battery and tank settings (default: the default device).
+    min_supply_bar : the lowest usable tank pressure; ``None``: the device file's, or
+        "auto" (the session's highest muscle pressure plus the valve margin).
+    energy : the session's energy, when already computed (it is not computed twice).
+    """
+    d = device if device is not None else DeviceSettings()
     if min_supply_bar is not None and not (math.isfinite(min_supply_bar)
                                            and min_supply_bar >= 0):
         raise UsageError(f"--min-supply-bar must be a number >= 0 or 'auto', "
                          f"got {min_supply_bar:g}")
-    d = d.replace(**changes)
-    rep = session_energy(log, params_file=params_file, device=d)
+    rep = energy if energy is not None else session_energy(log, params=params, device=d)
     duration = rep.duration_s
     if duration <= 0:
         raise LogContentError("the session has no duration: nothing to project", log.path)
@@ -183,10 +213,7 @@ def session_autonomy(log: SessionLog, device_file: str | Path | None = None,
                         "operating time is the battery's")
     ms, src = resolve_min_supply(d, rep.highest_pressure_bar, min_supply_bar)
     if ms >= d.tank_start_pressure_bar:
-        what = "--tank-bar" if tank_bar is not None else "tank_start_pressure_bar"
-        raise UsageError(
-            f"{what} {d.tank_start_pressure_bar:g} bar is below the minimum supply pressure "
-            f"{ms:g} bar ({src}); raise it or lower --min-supply-bar")
+        _supply_error(d, ms, src, rep.highest_pressure_bar, where=str(log.path))
     complete = rep.complete_cycles()
     cycle = None
     if complete:

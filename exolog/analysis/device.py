@@ -134,6 +134,10 @@ class DeviceSettings:
                 "supply_pressure_bar": float(self.supply_pressure_bar),
                 "motor_torque_max_Nm": float(self.motor_torque_max_Nm)}
 
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting by name (units in the names), as JSON results carry it."""
+        return dataclasses.asdict(self)
+
     def replace(self, **changes: Any) -> "DeviceSettings":
         """A copy with some settings changed (validated)."""
         return dataclasses.replace(self, **changes)

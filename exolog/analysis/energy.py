@@ -53,19 +53,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.signal import lfilter, sosfiltfilt
 
 from .._jit import njit
-from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
+from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
 from ..filters import lowpass_sos
 from ..io.ingest import SessionLog
-from ..dynamics.params import ModelParams, load_params
-from .resim import control_effort, hold_gaps
+from ..dynamics.params import ModelParams
+from ..dynamics.physics import DeviceParams
+from .resim import control_effort, hold_gaps, session_model
+from .resolve import Resolved
 
 #: Residual low-pass of the command-model filter, Hz.
 CORRECTION_CUTOFF_HZ = 0.2
@@ -269,6 +270,7 @@ class EnergyReport:
     highest_pressure_bar: float | None
     ruled_out: dict[str, str]
     warnings: list[str]
+    resolved: Resolved | None = field(repr=False, default=None)
     device: DeviceSettings = field(repr=False, default_factory=DeviceSettings)
     ticks: TickEnergy | None = field(repr=False, default=None)
     segments: list[Segment] = field(repr=False, default_factory=list)
@@ -301,6 +303,7 @@ class EnergyReport:
             "tank_check": self.tank.to_dict() if self.tank else None,
             "ruled_out": self.ruled_out,
             "warnings": self.warnings,
+            **(self.resolved.to_dict() if self.resolved else {"device": self.device.to_dict()}),
         }
 
 
@@ -589,16 +592,6 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray) -> TankCh
 
 
 # -- the session ---------------------------------------------------------------------
-def energy_params(log: SessionLog, d: DeviceSettings,
-                  params_file: str | Path | None) -> ModelParams:
-    """Model parameters for a log: defaults, the session's facts, the device, the file."""
-    p = ModelParams(sample_time_s=log.sample_time_s)
-    if log.info is not None:
-        p = log.info.model_params(p)
-    p = p.replace(**d.model_changes())
-    return load_params(params_file, p) if params_file else p
-
-
 def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarray:
     """``tau_k (theta_{k+1} - theta_k)``: the motor's work over each tick (last: 0).
 
@@ -616,12 +609,15 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     return tau * dth
 
 
-def session_energy(log: SessionLog, device_file: str | Path | None = None,
-                   params_file: str | Path | None = None,
+def session_energy(log: SessionLog, params: DeviceParams | None = None,
                    device: DeviceSettings | None = None) -> EnergyReport:
-    """Energy of each actuator over ``log`` (SPEC §6; see the module docstring).
+    """Energy of each actuator over ``log`` (see the module docstring).
 
-    ``device`` (already loaded settings) takes the place of ``device_file``.
+    Parameters
+    ----------
+    log : the session, from :func:`exolog.open_log`.
+    params : the device's physics (default: nominal).
+    device : the device's energy settings (default: the default device).
 
     Raises
     ------
@@ -631,12 +627,13 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
         The log has neither muscle pressures, commands nor power samples: nothing
         to account for.
     """
-    d = device if device is not None else load_device(device_file)
-    p = energy_params(log, d, params_file)
+    d = device if device is not None else DeviceSettings()
+    resolved = session_model(log, params, d)
+    p = resolved.model
     ts = log.sample_time_s
     n = len(log.t_s)
     sig = log.signals
-    warnings: list[str] = []
+    warnings: list[str] = list(resolved.warnings)
     ruled_out: dict[str, str] = {}
     where = str(log.path)
     has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
@@ -677,7 +674,7 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
     # -- motor
     mech = np.zeros(n)
     modelled: MotorTicks | None = None
-    if has_cmd and log.has("angle_rad"):
+    if log.has("u3_Nm") and log.has("angle_rad"):
         u3, _ = hold_gaps(sig["u3_Nm"])
         tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
         modelled = motor_model_ticks(tau, _mean_speed_work(sig["angle_rad"], tau, ts), ts, d)
@@ -720,7 +717,7 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
         braking_loss_J=float(mt.braking_J.sum()), measured_coverage=coverage)
 
     # -- valves and board
-    if has_cmd:
+    if log.has("u1_N") and log.has("u2_N"):
         u12 = np.column_stack([hold_gaps(sig["u1_N"])[0], hold_gaps(sig["u2_N"])[0]])
         valves = d.valve_power_W * ts * (u12 > 0.0).sum(axis=1)
     elif has_p:
@@ -778,7 +775,7 @@ def session_energy(log: SessionLog, device_file: str | Path | None = None,
         log=where, duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
         air_filters=filters, phases=phases, cycles=cycles, control_effort=effort, tank=tank,
         highest_pressure_bar=highest, ruled_out=ruled_out, warnings=warnings, device=d,
-        ticks=ticks, segments=segs)
+        ticks=ticks, segments=segs, resolved=resolved)
 
 
 # -- text ----------------------------------------------------------------------------

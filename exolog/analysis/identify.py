@@ -77,7 +77,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,10 +86,13 @@ import numpy as np
 from scipy import interpolate, optimize, signal, stats
 
 from .._jit import njit
-from ..errors import ConfigError, LogContentError, UsageError
+from ..errors import LogContentError, UsageError
 from ..filters import cutoff_Hz, lowpass_sos
 from ..io.ingest import SessionLog
-from ..dynamics.params import ModelParams, params_to_toml
+from ..dynamics.params import ModelParams
+from ..dynamics.physics import DeviceParams
+from ..fileio import atomic_write
+from .resim import session_model
 
 #: Parameters by SPEC §5's names, in the order of the internal vectors.
 PARAM_NAMES: tuple[str, ...] = (
@@ -252,6 +254,42 @@ class IdentificationResult:
             "filter": self.filter,
         }
 
+    @property
+    def params(self) -> DeviceParams:
+        """The identified device physics, for any session: pass it on to the analyses.
+
+        The inertia and gravity moment become the forearm's own (the first log's
+        totals less its load), so that each session adds its own load again. The
+        device file's settings (nominal gain, supply pressure, motor limit) and the
+        session facts are not part of it.
+        """
+        m = self.model_params()
+        b = self.base_params
+        values = {n: getattr(m, n) for n in IDENTIFIED_PHYSICS}
+        values["forearm_inertia_kgm2"] = m.J_kgm2 - b.load_kg * b.load_arm_m**2
+        gp = self.parameters["gravity_moment_Nm"]
+        g_default = b.gravity_torque_max_Nm
+        if not gp.fixed or abs(gp.value - g_default) > 1e-9 * max(1.0, g_default):
+            values["forearm_gravity_moment_Nm"] = (gp.value
+                                                   - b.load_kg * b.load_arm_m * b.gravity_m_s2)
+        std = {n: p.std for n, p in self.parameters.items()
+               if p.std is not None and math.isfinite(p.std)}
+        prov: dict[str, Any] = {
+            "method": self.method, "validate_fraction": self.validate,
+            "logs": [li.path for li in self.logs], "loads_kg": [li.load_kg for li in self.logs],
+            "inertia_kgm2": [li.inertia_kgm2 for li in self.logs],
+            "free": [n for n, p in self.parameters.items() if not p.fixed and p.identifiable],
+            "not_identifiable": [n for n, p in self.parameters.items() if not p.identifiable],
+            "fixed": [n for n, p in self.parameters.items() if p.fixed],
+        }
+        for k, val in self.fit_percent.items():
+            if math.isfinite(val):
+                prov[f"fit_percent_{k}"] = val
+        if math.isfinite(self.condition_number):
+            prov["condition_number"] = self.condition_number
+        prov["warnings"] = len(self.warnings)
+        return DeviceParams(values=values, std=std, provenance=prov)
+
     def model_params(self) -> ModelParams:
         """The first log's model with the identified values (``inertia_kgm2`` fixed)."""
         v = {n: p.value for n, p in self.parameters.items()}
@@ -263,6 +301,11 @@ class IdentificationResult:
             motor_gain=max(v["motor_gain"], 0.0),
             pressure_time_constant_s=max(v["pressure_time_constant_s"], 0.0),
             inertia_kgm2=v["inertia_kgm2"], gravity_moment_Nm=v["gravity_moment_Nm"])
+
+
+#: The physics an identification estimates (the inertia and gravity moment aside).
+IDENTIFIED_PHYSICS = ("viscous_friction_Nms", "coulomb_friction_Nm", "muscle1_gain_N_per_bar",
+                      "muscle2_gain_N_per_bar", "motor_gain", "pressure_time_constant_s")
 
 
 # -- one log, prepared ---------------------------------------------------------------
@@ -1095,7 +1138,7 @@ def _prior(p: ModelParams) -> dict[str, float]:
 
 def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
                   fixed: dict[str, float] | None = None, method: str = "both",
-                  validate: float = 0.3, params_file: Path | None = None,
+                  validate: float = 0.3, params: DeviceParams | None = None,
                   progress: Callable[[int, int], None] | None = None) -> IdentificationResult:
     """Identify the physical parameters of SPEC §5 from one or more session logs.
 
@@ -1109,7 +1152,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         ``inertia_kgm2`` and ``gravity_moment_Nm``).
     method : ``idim``, ``didim`` or ``both`` (IDIM, then DIDIM started from it).
     validate : fraction at the end of each log held out for validation, in (0, 1).
-    params_file : parameters file with the known values (and the starting point).
+    params : device physics with the known values (and the starting point).
     progress : called with ``(done, total)`` now and then.
 
     Returns
@@ -1136,12 +1179,10 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
                              + (" (> 0 for inertia)" if n == "inertia_kgm2" else ""))
     warnings: list[str] = []
     bases = []
-    from .resim import session_params
     for s in sessions:
-        try:
-            bases.append(session_params(s, params_file))
-        except ConfigError:
-            raise
+        resolved = session_model(s, params)
+        bases.append(resolved.model)
+        warnings.extend(resolved.warnings)
         if s.info is None:
             warnings.append(f"{s.path}: no /exo/session; load and geometry are the defaults "
                             f"({bases[-1].load_kg:g} kg)")
@@ -1418,72 +1459,18 @@ def format_identification(result: IdentificationResult) -> str:
 
 
 def write_params(result: IdentificationResult, path: str | Path) -> None:
-    """Write a parameters file: ``[model]``, ``[uncertainty]``, ``[identification]``.
+    """Write the identified device physics as a parameters file.
 
-    ``[model]`` holds the identified values with the first log's session facts, so
-    :func:`exolog.dynamics.params.load_params` and ``exolog resim --params`` read it back. The
-    inertia goes in as ``forearm_inertia_cm_kgm2`` (``I_cm = J - m l^2 - Mp Lm^2``,
-    SPEC §2), so that the file holds for any load; only if that comes out negative
-    (an inconsistent geometry) is ``inertia_kgm2`` written instead. The gravity moment
-    is written only when it was estimated or given (it is the first log's load's).
-    Written whole or not at all (a temporary file in the same directory, then
-    ``os.replace``).
+    ``[model]`` holds the device's physics only (no load, geometry or sample time:
+    those are each session's), ``[uncertainty]`` the standard deviations and
+    ``[identification]`` the provenance: which logs and loads, which method.
+    Written whole or not at all.
     """
-    path = Path(path)
-    r = result
-    b = r.base_params
-    v = {n: p.value for n, p in r.parameters.items()}
-    I_cm = v["inertia_kgm2"] - b.forearm_mass_kg * b.forearm_com_m**2 - b.load_kg * b.load_arm_m**2
-    changes: dict[str, Any] = dict(
-        viscous_friction_Nms=max(v["viscous_friction_Nms"], 0.0),
-        coulomb_friction_Nm=max(v["coulomb_friction_Nm"], 0.0),
-        muscle1_gain_N_per_bar=max(v["muscle1_gain_N_per_bar"], 0.0),
-        muscle2_gain_N_per_bar=max(v["muscle2_gain_N_per_bar"], 0.0),
-        motor_gain=max(v["motor_gain"], 0.0),
-        pressure_time_constant_s=max(v["pressure_time_constant_s"], 0.0))
-    if I_cm >= 0:
-        changes["forearm_inertia_cm_kgm2"] = I_cm
-    else:
-        changes["inertia_kgm2"] = v["inertia_kgm2"]
-    g_default = (b.load_kg * b.load_arm_m + b.forearm_mass_kg * b.forearm_com_m) * b.gravity_m_s2
-    gp = r.parameters["gravity_moment_Nm"]
-    if not gp.fixed or abs(gp.value - g_default) > 1e-9 * max(1.0, g_default):
-        changes["gravity_moment_Nm"] = gp.value
-    model = b.replace(**changes)
-    header = ("written by exolog identify; [uncertainty] holds standard deviations "
-              "(block jackknife over 0.8 s blocks), [identification] how they were obtained")
-    text = params_to_toml(model, header)
-    text += "\n[uncertainty]\n"
-    for n, p in r.parameters.items():
-        if p.std is not None and math.isfinite(p.std):
-            text += f"{n} = {p.std!r}\n"
-    text += "\n[identification]\n"
-    text += f"method = {_toml_str(r.method)}\n"
-    text += f"validate_fraction = {r.validate!r}\n"
-    text += f"logs = [{', '.join(_toml_str(li.path) for li in r.logs)}]\n"
-    text += f"loads_kg = [{', '.join(repr(li.load_kg) for li in r.logs)}]\n"
-    text += f"inertia_kgm2 = [{', '.join(repr(li.inertia_kgm2) for li in r.logs)}]\n"
-    text += f"free = [{', '.join(_toml_str(n) for n, p in r.parameters.items() if not p.fixed and p.identifiable)}]\n"
-    text += f"not_identifiable = [{', '.join(_toml_str(n) for n, p in r.parameters.items() if not p.identifiable)}]\n"
-    text += f"fixed = [{', '.join(_toml_str(n) for n, p in r.parameters.items() if p.fixed)}]\n"
-    for k, val in r.fit_percent.items():
-        if math.isfinite(val):
-            text += f"fit_percent_{k} = {val!r}\n"
-    if math.isfinite(r.condition_number):
-        text += f"condition_number = {r.condition_number!r}\n"
-    text += f"warnings = {len(r.warnings)}\n"
-    d = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=d)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    header = ("written by exolog identify: the device's physics, for any session; "
+              "[uncertainty] holds standard deviations (block jackknife over 0.8 s blocks), "
+              "[identification] where they came from")
+    text = result.params.to_toml(header)
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
 def _toml_str(s: str) -> str:

@@ -60,15 +60,21 @@ import numpy as np
 
 from .autonomy import Autonomy, autonomy, resolve_min_supply
 from ..dynamics.controllers import CONTROLLERS, controller_params
-from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
+from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from ..errors import ConfigError, UsageError
 from ..fileio import read_toml
-from ..dynamics.params import ModelParams, load_params
+from ..dynamics.params import ModelParams
+from ..dynamics.physics import DeviceParams
+from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
 
 WORKING_RANGE_DEG = (20.0, 90.0)
+#: The heaviest load a task may state (the device's rating is far below).
+MAX_LOAD_KG = 50.0
+#: The most parameter samples a plan draws (each simulates a whole cycle).
+MAX_SAMPLES = 100_000
 WARMUP_S = 1.0
 PLANT_SUBSTEPS = 10
 #: The device's sensors in the loop: encoder and observer; pressure noise does not
@@ -80,8 +86,8 @@ UNCERTAIN = {
     "muscle1_gain_N_per_bar": 0.0, "muscle2_gain_N_per_bar": 0.0, "motor_gain": 0.0,
     "gravity_moment_Nm": 0.0, "pressure_time_constant_s": 0.0,
 }
-TASK_KEYS = ("name", "load_kg", "start_deg", "repetitions", "cycle", "min_supply_bar",
-             "tank_start_bar", "controller")
+TASK_KEYS = ("name", "load_kg", "start_deg", "theta0_deg", "repetitions", "cycle",
+             "min_supply_bar", "tank_start_bar", "controller")
 PERCENTILES = (10, 50, 90)
 
 _NUM = r"([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+(?:[eE][-+]?\d+)?)"
@@ -123,6 +129,12 @@ class Task:
     min_supply_bar: float | None = None
     tank_start_bar: float | None = None
     controller_settings: dict[str, dict] = field(default_factory=dict)
+    #: Where the muscles switch (eq. 2): a fact of the device's set-up for this task.
+    theta0_rad: float = ModelParams().theta0_rad
+
+    def session_facts(self) -> ModelParams:
+        """The planned session's facts on default physics: its load and ``theta0``."""
+        return ModelParams(load_kg=self.load_kg, theta0_rad=self.theta0_rad)
 
     @property
     def cycle_s(self) -> float:
@@ -131,6 +143,7 @@ class Task:
     def to_dict(self) -> dict:
         return {"path": self.path, "name": self.name, "load_kg": self.load_kg,
                 "start_deg": math.degrees(self.start_rad),
+                "theta0_deg": math.degrees(self.theta0_rad),
                 "cycle": [s.text for s in self.steps], "cycle_s": self.cycle_s,
                 "repetitions": self.repetitions if self.repetitions is not None
                 else "until empty"}
@@ -214,8 +227,12 @@ def load_task(path: str | Path) -> Task:
     if load is None:
         raise ConfigError("missing load_kg; set the load the arm carries, in kg "
                           "(load_kg = 0 for none)", path)
-    if load < 0:
-        raise ConfigError(f"load_kg must be >= 0, got {load:g}", path)
+    if not (0 <= load <= MAX_LOAD_KG):
+        raise ConfigError(f"load_kg must be from 0 to {MAX_LOAD_KG:g} kg, got {load:g}", path)
+    theta0_deg = _number(doc, "theta0_deg", path, math.degrees(ModelParams().theta0_rad))
+    if not (-90.0 <= theta0_deg <= 180.0):
+        raise ConfigError(f"theta0_deg must be an angle from -90° to 180°, got {theta0_deg:g}",
+                          path)
     start_deg = _number(doc, "start_deg", path, 20.0)
     lo, hi = WORKING_RANGE_DEG
     if not (lo <= start_deg <= hi):
@@ -275,27 +292,23 @@ def load_task(path: str | Path) -> Task:
         settings[name] = dict(table)
     name = doc.get("name", path.stem)
     return Task(path=str(path), name=str(name), load_kg=load, start_rad=math.radians(start_deg),
+                theta0_rad=math.radians(theta0_deg),
                 steps=steps, repetitions=reps, min_supply_bar=ms, tank_start_bar=tank,
                 controller_settings=settings)
 
 
-def load_uncertainty(params_file: str | Path | None) -> dict[str, float]:
-    """Standard deviations of the params file's ``[uncertainty]`` table (may be empty)."""
-    if params_file is None:
+def plan_uncertainty(params: DeviceParams | None) -> dict[str, float]:
+    """Standard deviations of ``params`` that a plan samples (may be empty)."""
+    if params is None:
         return {}
-    path = Path(params_file)
-    doc = read_toml(path, "parameters")
-    table = doc.get("uncertainty", {})
-    if not isinstance(table, dict):
-        raise ConfigError("[uncertainty] must be a table of NAME = STD", path)
     out = {}
-    for k, v in table.items():
+    for k, v in params.std.items():
         if k not in UNCERTAIN:
             raise ConfigError(f"[uncertainty] has unknown key '{k}'; it takes the standard "
-                              f"deviations of {', '.join(UNCERTAIN)}", path)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0):
-            raise ConfigError(f"[uncertainty] {k} must be a standard deviation >= 0 (same "
-                              f"unit as the parameter), got {v!r}", path)
+                              f"deviations of {', '.join(UNCERTAIN)}", params.source)
+        if not (math.isfinite(v) and v >= 0):
+            raise ConfigError(f"[uncertainty] {k} must be a finite standard deviation >= 0, "
+                              f"got {v!r}", params.source)
         if v > 0:
             out[k] = float(v)
     return out
@@ -437,10 +450,15 @@ class PlanReport:
     """Everything ``exolog plan`` reports."""
 
     task: Task
-    params: ModelParams
+    resolved: Resolved
     runs: list[ControllerPlan]
     uncertainty: dict[str, float]
     warnings: list[str]
+
+    @property
+    def params(self) -> ModelParams:
+        """The model the task was simulated with (the task's load, the device's physics)."""
+        return self.resolved.model
 
     def to_dict(self) -> dict:
         first = self.runs[0]
@@ -454,7 +472,8 @@ class PlanReport:
                 "controllers": {r.controller: r.to_dict() for r in self.runs},
                 "uncertainty": self.uncertainty,
                 "inertia_kgm2": self.params.J_kgm2,
-                "warnings": self.warnings}
+                "warnings": self.warnings,
+                **self.resolved.to_dict()}
 
 
 def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
@@ -478,17 +497,17 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
     return a
 
 
-def run_plan(task_path: str | Path, params_file: str | Path | None = None,
-             device_file: str | Path | None = None, controller: str = "suboptimal",
+def run_plan(task: Task, params: DeviceParams | None = None,
+             device: DeviceSettings | None = None, controller: str = "suboptimal",
              samples: int = 200, progress: Callable[[int, int], None] | None = None,
              seed: int = 0) -> PlanReport:
     """Simulate a planned task and project its operating time (module docstring).
 
     Parameters
     ----------
-    task_path : the task file (TOML).
-    params_file : model parameters, with an optional ``[uncertainty]`` table.
-    device_file : device settings (default: SPEC §6's device).
+    task : the task, from :func:`load_task`; its load is the session fact.
+    params : the device's physics, with standard deviations for the interval.
+    device : device settings (default: the default device).
     controller : ``suboptimal``, ``suboptimal-paper``, ``pdg`` or ``all``.
     samples : parameter samples for the percentiles (used with ``[uncertainty]``).
     progress : called as ``progress(done, total)`` over the samples.
@@ -499,18 +518,17 @@ def run_plan(task_path: str | Path, params_file: str | Path | None = None,
         if nm not in CONTROLLERS:
             raise UsageError(f"unknown controller '{nm}'; choose one of: "
                              f"{', '.join(CONTROLLERS)}, all")
-    if samples < 1:
-        raise UsageError(f"--samples must be at least 1, got {samples}")
-    task = load_task(task_path)
-    d = load_device(device_file)
+    if not (1 <= samples <= MAX_SAMPLES):
+        raise UsageError(f"--samples must be a whole number from 1 to {MAX_SAMPLES}, "
+                         f"got {samples}")
+    d = device if device is not None else DeviceSettings()
     if task.tank_start_bar is not None:
         d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
-    p = ModelParams(load_kg=task.load_kg).replace(**d.model_changes())
-    if params_file is not None:
-        p = load_params(params_file, p)
-    stds = load_uncertainty(params_file)
+    resolved = resolve_model(task.session_facts(), params, d, where=task.path)
+    p = resolved.model
+    stds = plan_uncertainty(params)
     setup = _setup(task, p.sample_time_s)
-    warnings: list[str] = []
+    warnings: list[str] = list(resolved.warnings)
     runs = []
     n_s = samples if stds else 0
     total = n_s * len(names)
@@ -572,10 +590,11 @@ def run_plan(task_path: str | Path, params_file: str | Path | None = None,
         warnings.append("the model has no valve lag (pressure_time_constant_s = 0): every step "
                         "of the force command is drawn as air, an upper bound (4× the air of "
                         "a 30 ms lag on the lift task); pass --params with an identified lag")
-    if not stds and params_file is not None:
-        warnings.append(f"{params_file}: no [uncertainty] table; no interval (one run at the "
-                        "given parameters)")
-    return PlanReport(task=task, params=p, runs=runs, uncertainty=stds, warnings=warnings)
+    if not stds and params is not None:
+        warnings.append(f"{params.source or 'the parameters'}: no [uncertainty] table; no "
+                        "interval (one run at the given parameters)")
+    return PlanReport(task=task, resolved=resolved, runs=runs, uncertainty=stds,
+                      warnings=warnings)
 
 
 # -- text ----------------------------------------------------------------------------

@@ -23,16 +23,20 @@ last command, and the ticks it covers are left out of the scores.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ..dynamics.controllers import CONTROLLERS, controller_params
+from ..dynamics.controllers import CONTROLLERS
+from ..dynamics.params import ModelParams
+from ..dynamics.physics import DeviceParams
+from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 from ..errors import LogContentError, UsageError
 from ..io.ingest import SessionLog
-from ..dynamics.params import ModelParams, load_params
-from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
+from .device import DeviceSettings
+from .resolve import Resolved, recorded_controller, resolve_model
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
 
@@ -66,12 +70,19 @@ class ResimResult:
     log: str
     duration_s: float
     controller: str
-    params: ModelParams
+    resolved: Resolved
     open_loop: RunResult | None
     closed_loop: RunResult | None
     control_effort_recorded: float | None
     ruled_out: dict[str, str]
     warnings: list[str]
+    controller_settings: dict[str, Any] = field(default_factory=dict)
+    controller_recorded: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def params(self) -> ModelParams:
+        """The model the session was re-simulated with."""
+        return self.resolved.model
 
     def to_dict(self) -> dict:
         def run(r: RunResult | None) -> dict | None:
@@ -94,8 +105,11 @@ class ResimResult:
                 "simulated": self.closed_loop.control_effort if self.closed_loop else None,
             },
             "inertia_kgm2": self.params.J_kgm2,
+            "controller_settings": self.controller_settings,
+            "controller_params_recorded": self.controller_recorded,
             "ruled_out": self.ruled_out,
             "warnings": self.warnings,
+            **self.resolved.to_dict(),
         }
 
 
@@ -138,12 +152,16 @@ def hold_gaps(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarr
     return x[idx], bad
 
 
-def session_params(log: SessionLog, params_file: str | Path | None) -> ModelParams:
-    """Model parameters for a log: defaults, then the session's facts, then the file."""
+def session_facts(log: SessionLog) -> ModelParams:
+    """The session's facts (load, geometry, ``theta0``, sample time) on default physics."""
     base = ModelParams(sample_time_s=log.sample_time_s)
-    if log.info is not None:
-        base = log.info.model_params(base)
-    return load_params(params_file, base) if params_file else base
+    return log.info.model_params(base) if log.info is not None else base
+
+
+def session_model(log: SessionLog, params: DeviceParams | None = None,
+                  device: DeviceSettings | None = None) -> Resolved:
+    """The model of ``log``: its facts, then the device's physics (see :mod:`.resolve`)."""
+    return resolve_model(session_facts(log), params, device, where=str(log.path))
 
 
 def _velocity(log: SessionLog) -> np.ndarray:
@@ -153,104 +171,159 @@ def _velocity(log: SessionLog) -> np.ndarray:
     return np.gradient(log.signals["angle_rad"], log.sample_time_s)
 
 
-def resimulate(log: SessionLog, controller: str = "recorded",
-               params_file: str | Path | None = None, segment_s: float = 0.5) -> ResimResult:
-    """Re-simulate ``log`` open loop and closed loop (see the module docstring)."""
+def _open_loop_inputs(log: SessionLog, warnings: list[str]
+                      ) -> tuple[np.ndarray, str, np.ndarray] | None:
+    """The recorded inputs that exist: ``(inputs, source, held ticks)``, or None.
+
+    The motor's torque is the logged command, or none where the session logged no
+    motor command; the muscles are driven by their measured pressures, else by
+    their commands through the valve model, else not at all.
+    """
+    n = len(log.t_s)
+    held = np.zeros(n, dtype=bool)
+    if log.has("u3_Nm"):
+        u3, g3 = hold_gaps(log.signals["u3_Nm"])
+        held |= g3
+    else:
+        u3 = np.zeros(n)
+    if log.has("p1_bar") and log.has("p2_bar"):
+        p1, g1 = hold_gaps(log.signals["p1_bar"])
+        p2, g2 = hold_gaps(log.signals["p2_bar"])
+        return np.column_stack([p1, p2, u3]), "pressures", held | g1 | g2
+    if log.has("u1_N") and log.has("u2_N"):
+        u1, g1 = hold_gaps(log.signals["u1_N"])
+        u2, g2 = hold_gaps(log.signals["u2_N"])
+        warnings.append(f"{log.path}: no /exo/muscles; open loop driven by the muscle "
+                        "commands through the valve model")
+        return np.column_stack([u1, u2, u3]), "commands", held | g1 | g2
+    if log.has("u3_Nm"):
+        return np.column_stack([np.zeros(n), np.zeros(n), u3]), "motor command", held
+    return None
+
+
+def _run_open_loop(log: SessionLog, p: ModelParams, omega: np.ndarray, segment_s: float,
+                   warnings: list[str], ruled_out: dict[str, str]) -> RunResult | None:
+    got = _open_loop_inputs(log, warnings)
+    if got is None:
+        ruled_out["open-loop resim"] = ("the log has no actuator input: no /exo/muscles "
+                                        "pressures and no /exo/command")
+        return None
+    inputs, source, filled = got
+    theta = log.signals["angle_rad"]
+    th_start, _ = hold_gaps(theta)
+    om_start, _ = hold_gaps(omega)
+    p_start = inputs[:, :2] if source == "pressures" else np.zeros((len(theta), 2))
+    every = max(1, int(round(segment_s / p.sample_time_s)))
+    tr = open_loop_segments(p, inputs, source == "pressures",
+                            np.column_stack([th_start, om_start, p_start]), every,
+                            gate_theta_rad=theta)
+    if filled.any():
+        warnings.append(f"{log.path}: {int(filled.sum())} ticks with a missing input were "
+                        "held at the last value and left out of the open-loop score")
+    ok = np.isfinite(theta) & ~filled
+    return RunResult("open loop", source, angle_score(theta, tr.theta_rad, ok), None, tr,
+                     segment_s=every * p.sample_time_s)
+
+
+def _closed_loop_controller(log: SessionLog, controller: str, warnings: list[str],
+                            ruled_out: dict[str, str]) -> tuple[str, dict, dict]:
+    """The controller to run, its settings, and what the session recorded."""
+    recorded_name = log.info.controller if log.info is not None else ""
+    raw = dict(log.info.controller_params) if log.info is not None else {}
+    name = recorded_name if controller == "recorded" else controller
+    if controller == "recorded":
+        if log.info is None:
+            ruled_out["closed-loop resim"] = "the log has no /exo/session naming its controller"
+            return name, {}, raw
+        if name not in CONTROLLERS:
+            ruled_out["closed-loop resim"] = (
+                f"the session's controller '{name}' is not one exolog knows; pass "
+                f"--controller {'|'.join(CONTROLLERS)}")
+            return name, {}, raw
+    if name != recorded_name:
+        return name, {}, raw  # another law than the device ran: its own defaults
+    rc = recorded_controller(name, raw, where=str(log.path))
+    warnings.extend(rc.warnings)
+    return name, rc.settings, raw
+
+
+def _reference(log: SessionLog, warnings: list[str]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Reference angle and speed (the speed differentiated when not logged), held gaps."""
+    if not log.has("ref_angle_rad"):
+        return None
+    ref_th, gr = hold_gaps(log.signals["ref_angle_rad"])
+    if log.has("ref_velocity_rad_s"):
+        ref_om, go = hold_gaps(log.signals["ref_velocity_rad_s"])
+    else:
+        ref_om, go = np.gradient(ref_th, log.sample_time_s), np.zeros_like(gr)
+        warnings.append(f"{log.path}: no reference speed logged; the reference angle is "
+                        "differentiated")
+    return ref_th, ref_om, gr | go
+
+
+def resimulate(log: SessionLog, params: DeviceParams | None = None,
+               device: DeviceSettings | None = None, controller: str | None = None,
+               segment_s: float = 0.5) -> ResimResult:
+    """Re-simulate a session open loop and closed loop (see the module docstring).
+
+    Parameters
+    ----------
+    log : the session, from :func:`exolog.open_log`.
+    params : the device's physics (e.g. ``exolog.identify(...).params``); default: nominal.
+    device : the device file's settings (its motor limit, supply pressure, nominal gain).
+    controller : ``recorded`` (default: the law the session ran, with its recorded
+        settings) or a law's name (with its default settings).
+    segment_s : open-loop restart interval, s.
+    """
+    controller = controller or "recorded"
     if controller not in RESIM_CONTROLLERS:
         raise UsageError(f"unknown controller '{controller}'; choose one of: "
                          f"{', '.join(RESIM_CONTROLLERS)}")
-    if not segment_s > 0:
-        raise UsageError(f"--segment must be positive, got {segment_s}")
+    if not (math.isfinite(segment_s) and 0 < segment_s <= 3600.0):
+        raise UsageError(f"--segment must be a time in (0, 3600] s, got {segment_s}")
     log.require("angle_rad", analysis="re-simulation")
-    p = session_params(log, params_file)
+    resolved = session_model(log, params, device)
+    p = resolved.model
     ts = p.sample_time_s
     theta = log.signals["angle_rad"]
     theta_ok = np.isfinite(theta)
     if theta_ok.sum() < 3:
         raise LogContentError("fewer than 3 valid /exo/joint samples: nothing to re-simulate",
                               log.path)
-    warnings: list[str] = []
+    warnings: list[str] = list(resolved.warnings)
     ruled_out: dict[str, str] = {}
     omega = _velocity(log)
     has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
-    has_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
-
     effort_rec = None
     if has_cmd:
         u_rec = np.column_stack([log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm")])
         ok = np.all(np.isfinite(u_rec), axis=1)
         effort_rec = control_effort(u_rec, ts, ok)
+    ol = _run_open_loop(log, p, omega, segment_s, warnings, ruled_out)
 
-    # -- open loop ------------------------------------------------------------------
-    ol = None
-    if not has_cmd:
-        ruled_out["open-loop resim"] = "the log has no /exo/command (the motor's torque is unknown)"
-    else:
-        u3, u3_gap = hold_gaps(log.signals["u3_Nm"])
-        if has_p:
-            p1, g1 = hold_gaps(log.signals["p1_bar"])
-            p2, g2 = hold_gaps(log.signals["p2_bar"])
-            inputs = np.column_stack([p1, p2, u3])
-            source, filled = "pressures", g1 | g2 | u3_gap
-        else:
-            u1, g1 = hold_gaps(log.signals["u1_N"])
-            u2, g2 = hold_gaps(log.signals["u2_N"])
-            inputs = np.column_stack([u1, u2, u3])
-            source, filled = "commands", g1 | g2 | u3_gap
-            warnings.append(f"{log.path}: no /exo/muscles; open loop driven by the commands "
-                            "through the valve model")
-        th_start, _ = hold_gaps(theta)
-        om_start, _ = hold_gaps(omega)
-        p_start = inputs[:, :2] if has_p else np.zeros((len(theta), 2))
-        every = max(1, int(round(segment_s / ts)))
-        tr = open_loop_segments(p, inputs, source == "pressures",
-                                np.column_stack([th_start, om_start, p_start]), every,
-                                gate_theta_rad=theta)
-        ol = RunResult("open loop", source, angle_score(theta, tr.theta_rad, theta_ok & ~filled),
-                       None, tr, segment_s=every * ts)
-        if filled.any():
-            warnings.append(f"{log.path}: {int(filled.sum())} ticks with a missing input were "
-                            "held at the last value and left out of the open-loop score")
-
-    # -- closed loop ----------------------------------------------------------------
+    name, settings, raw = _closed_loop_controller(log, controller, warnings, ruled_out)
+    ref = _reference(log, warnings)
+    if ref is None:
+        ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
     cl = None
-    name = controller
-    settings: dict = {}
-    if controller == "recorded":
-        name = log.info.controller if log.info is not None else ""
-        if log.info is None:
-            ruled_out["closed-loop resim"] = "the log has no /exo/session naming its controller"
-        elif name not in CONTROLLERS:
-            ruled_out["closed-loop resim"] = (
-                f"the session's controller '{name}' is not one exolog knows; pass "
-                f"--controller {'|'.join(CONTROLLERS)}")
-        else:
-            settings = dict(log.info.controller_params)
-    elif log.info is not None and log.info.controller == controller:
-        settings = dict(log.info.controller_params)
-    if not all(log.has(s) for s in ("ref_angle_rad", "ref_velocity_rad_s")):
-        ruled_out["closed-loop resim"] = "the log has no /exo/reference"
     if "closed-loop resim" not in ruled_out:
-        try:
-            controller_params(name, settings)
-        except UsageError as exc:
-            raise UsageError(f"{log.path}: /exo/session controller_params: {exc}") from None
-        ref_th, gr = hold_gaps(log.signals["ref_angle_rad"])
-        ref_om, go = hold_gaps(log.signals["ref_velocity_rad_s"])
+        ref_th, ref_om, gaps = ref
         i0 = int(np.argmax(theta_ok))
         x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
         tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
-        keep = theta_ok[i0:] & ~(gr | go)[i0:]
+        keep = theta_ok[i0:] & ~gaps[i0:]
         cl = RunResult("closed loop", f"reference → {name}",
                        angle_score(theta[i0:], tr.theta_rad, keep),
                        control_effort(tr.u, ts), tr)
-        if (gr | go).any():
-            warnings.append(f"{log.path}: {int((gr | go).sum())} ticks without a reference were "
+        if gaps.any():
+            warnings.append(f"{log.path}: {int(gaps.sum())} ticks without a reference were "
                             "held at the last value and left out of the closed-loop score")
     return ResimResult(
         log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
-        params=p, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,
-        ruled_out=ruled_out, warnings=warnings,
+        resolved=resolved, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,
+        ruled_out=ruled_out, warnings=warnings, controller_settings=settings,
+        controller_recorded=raw,
     )
 
 

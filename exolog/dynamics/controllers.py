@@ -101,6 +101,25 @@ CONTROLLER_PARAMS: dict[str, type] = {
 }
 
 
+def _setting_value(controller: str, key: str, value: Any, default: Any) -> Any:
+    """``value`` checked against the type of the setting's default."""
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise UsageError(f"controller '{controller}' setting {key} must be text, "
+                             f"got {value!r}")
+        return value
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or not math.isfinite(value) or value < 0):
+        raise UsageError(f"controller '{controller}' setting {key} must be a finite number "
+                         f">= 0, got {value!r}")
+    if isinstance(default, int):
+        if value != int(value) or value > 10**7:
+            raise UsageError(f"controller '{controller}' setting {key} must be a whole "
+                             f"number up to 10^7, got {value!r}")
+        return int(value)
+    return float(value)
+
+
 def controller_params(name: str, settings: Mapping[str, Any] | None = None) -> Any:
     """The parameter object of controller ``name`` with ``settings`` applied.
 
@@ -117,10 +136,10 @@ def controller_params(name: str, settings: Mapping[str, Any] | None = None) -> A
         raise UsageError(
             f"controller '{name}' has no setting {', '.join(unknown)}; "
             f"its settings are: {', '.join(sorted(names))}")
-    try:
-        obj = cls(**settings)
-    except TypeError as exc:
-        raise UsageError(f"controller '{name}': {exc}") from None
+    for f in dataclasses.fields(cls):
+        if f.name in settings:
+            settings[f.name] = _setting_value(name, f.name, settings[f.name], f.default)
+    obj = cls(**settings)
     if name == "pdg" and obj.allocation not in ("paper", "split"):
         raise UsageError("pdg allocation must be 'paper' or 'split'")
     return obj

@@ -21,13 +21,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..fileio import read_toml
 
 G_M_S2 = 9.80665
 
@@ -65,6 +63,10 @@ class ModelParams:
     gravity_m_s2: float = G_M_S2
     inertia_kgm2: float | None = None
     gravity_moment_Nm: float | None = None
+    # Device physics for any load: the forearm's own inertia about the joint
+    # (I_cm + m l^2) and its own gravity moment (m l g), when identified.
+    forearm_inertia_kgm2: float | None = None
+    forearm_gravity_moment_Nm: float | None = None
     # A constant torque the actuators supply on top of the load, on the side of
     # friction (a current-sensor offset, cable preload): J dω = … − τ0.
     torque_offset_Nm: float = 0.0
@@ -111,8 +113,16 @@ class ModelParams:
             raise ConfigError(f"muscle_beta must be below 1, got {self.muscle_beta!r}")
         if self.gravity_sign not in (-1, 1):
             raise ConfigError(f"gravity_sign must be -1 or +1, got {self.gravity_sign!r}")
-        if self.inertia_kgm2 is not None and not self.inertia_kgm2 > 0:
-            raise ConfigError(f"inertia_kgm2 must be positive, got {self.inertia_kgm2!r}")
+        for name in ("inertia_kgm2", "forearm_inertia_kgm2"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float))
+                                          and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be positive, got {value!r}")
+        for name in ("gravity_moment_Nm", "forearm_gravity_moment_Nm"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float))
+                                          and math.isfinite(value)):
+                raise ConfigError(f"{name} must be a finite number, got {value!r}")
 
     # -- derived quantities -------------------------------------------------------
     @property
@@ -120,20 +130,23 @@ class ModelParams:
         """Total inertia about the joint axis, ``I_cm + m l^2 + Mp Lm^2`` unless fixed."""
         if self.inertia_kgm2 is not None:
             return float(self.inertia_kgm2)
-        return (
-            self.forearm_inertia_cm_kgm2
-            + self.forearm_mass_kg * self.forearm_com_m**2
-            + self.load_kg * self.load_arm_m**2
-        )
+        return self.forearm_own_inertia_kgm2 + self.load_kg * self.load_arm_m**2
+
+    @property
+    def forearm_own_inertia_kgm2(self) -> float:
+        """The forearm's inertia about the joint, without the load."""
+        if self.forearm_inertia_kgm2 is not None:
+            return float(self.forearm_inertia_kgm2)
+        return self.forearm_inertia_cm_kgm2 + self.forearm_mass_kg * self.forearm_com_m**2
 
     @property
     def gravity_torque_max_Nm(self) -> float:
         """``(Mp Lm + m l) g``, the gravity moment at 90°, unless fixed."""
         if self.gravity_moment_Nm is not None:
             return float(self.gravity_moment_Nm)
-        return (
-            self.load_kg * self.load_arm_m + self.forearm_mass_kg * self.forearm_com_m
-        ) * self.gravity_m_s2
+        own = (self.forearm_gravity_moment_Nm if self.forearm_gravity_moment_Nm is not None
+               else self.forearm_mass_kg * self.forearm_com_m * self.gravity_m_s2)
+        return own + self.load_kg * self.load_arm_m * self.gravity_m_s2
 
     @property
     def muscle_force_max_N(self) -> float:
@@ -283,62 +296,3 @@ def pressure_command_bar(u_N: np.ndarray | float, gain_nominal_N_per_bar: float,
                          supply_bar: float) -> np.ndarray:
     """Valve pressure command for a force command: ``clip(u / k_nom, 0, p_supply)``."""
     return np.clip(np.asarray(u_N, dtype=np.float64) / gain_nominal_N_per_bar, 0.0, supply_bar)
-
-
-# -- parameters files -----------------------------------------------------------------
-#: Tables a parameters file may hold. Only ``[model]`` belongs to this module; the
-#: others are read by later stages (identification writes ``[uncertainty]``).
-KNOWN_TABLES = ("model", "uncertainty", "identification")
-
-
-def load_params(path: str | Path, base: ModelParams | None = None) -> ModelParams:
-    """Read a parameters file (TOML, schema ``schemas/exolog.Params.json``).
-
-    Values in its ``[model]`` table replace those of ``base`` (default: the
-    defaults). An unknown table or key, or a value of the wrong type, is a
-    :class:`ConfigError` naming the file, the key and the fix.
-    """
-    path = Path(path)
-    doc = read_toml(path, "parameters")
-    for table in doc:
-        if table not in KNOWN_TABLES:
-            raise ConfigError(
-                f"unknown table [{table}]; a parameters file has [model] "
-                f"(and optionally {', '.join('[' + t + ']' for t in KNOWN_TABLES[1:])})", path)
-    model = doc.get("model")
-    if model is None:
-        raise ConfigError("missing table [model]; put the parameters under [model]", path)
-    if not isinstance(model, dict):
-        raise ConfigError("[model] must be a table of NAME = VALUE", path)
-    changes: dict[str, Any] = {}
-    for key, value in model.items():
-        if key not in MODEL_FIELDS:
-            raise ConfigError(
-                f"[model] has unknown key '{key}'; valid keys: {', '.join(MODEL_FIELDS)}", path)
-        if key == "gravity_sign":
-            if value not in (-1, 1) or isinstance(value, bool):
-                raise ConfigError("[model] gravity_sign must be -1 or 1", path)
-        elif key == "muscle_model":
-            if value not in MUSCLE_MODELS:
-                raise ConfigError(
-                    f"[model] muscle_model must be one of {', '.join(MUSCLE_MODELS)}", path)
-        elif isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(
-                f"[model] {key} must be a number, got {type(value).__name__} {value!r}", path)
-        changes[key] = value if key in ("gravity_sign", "muscle_model") else float(value)
-    try:
-        return (base or ModelParams()).replace(**changes)
-    except ConfigError as exc:
-        raise ConfigError(f"[model] {exc.message}", path) from None
-
-
-def params_to_toml(p: ModelParams, header: str = "") -> str:
-    """The parameters as a ``[model]`` table that :func:`load_params` reads back."""
-    lines = [f"# {line}" for line in header.splitlines()] if header else []
-    lines.append("[model]")
-    for f in dataclasses.fields(p):
-        value = getattr(p, f.name)
-        if value is None:
-            continue
-        lines.append(f"{f.name} = {value!r}")
-    return "\n".join(lines) + "\n"

@@ -30,12 +30,12 @@ from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from .. import __version__  # noqa: E402
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm  # noqa: E402
-from ..analysis.device import DeviceSettings, load_device  # noqa: E402
+from ..analysis.device import DeviceSettings  # noqa: E402
 from ..errors import ExologError, UsageError  # noqa: E402
 from ..fileio import atomic_write, json_safe  # noqa: E402
 from ..io.ingest import SessionLog, read_log  # noqa: E402
 from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
-from ..analysis.resim import resimulate, session_params  # noqa: E402
+from ..analysis.resim import resimulate, session_model  # noqa: E402
 
 MAX_POINTS = 2000
 FORMATS = ("html", "pdf", "json")
@@ -60,13 +60,15 @@ class SessionReport:
     path: Path
     sections: list[Section]
     warnings: list[str]
+    resolved: Any = None
 
     def summary(self) -> dict[str, Any]:
         return {"file": str(self.path),
                 **{s.key: ({"available": True, **s.data} if s.available
                            else {"available": False, "reason": s.reason})
                    for s in self.sections},
-                "warnings": self.warnings}
+                "warnings": self.warnings,
+                **(self.resolved.to_dict() if self.resolved is not None else {})}
 
 
 @dataclass
@@ -153,10 +155,10 @@ def _session_section(log: SessionLog) -> Section:
     return Section("session", "Session and data quality", True, data=data, rows=rows)
 
 
-def _tracking_sections(log: SessionLog, params_file: Path | None) -> tuple[Section, Section]:
+def _tracking_sections(log: SessionLog, params: Any, device: Any) -> tuple[Section, Section]:
     t = log.t_s
     try:
-        r = resimulate(log, params_file=params_file)
+        r = resimulate(log, params=params, device=device)
     except ExologError as exc:
         why = exc.message
         return (Section("tracking", "Tracking", False, reason=why),
@@ -395,8 +397,7 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
     return out
 
 
-def analyse_session(path: Path, params_file: Path | None = None,
-                    device_file: Path | None = None, task_file: Path | None = None,
+def analyse_session(path: Path, params: Any = None, device: Any = None, task: Any = None,
                     progress: Callable[[int, int], None] | None = None,
                     mapping: Path | None = None,
                     facts: dict[str, Any] | None = None,
@@ -415,26 +416,30 @@ def analyse_session(path: Path, params_file: Path | None = None,
 
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     warnings = list(log.warnings)
-    p = session_params(log, params_file)
+    resolved = session_model(log, params, device)
+    p = resolved.model
     sections = [_session_section(log)]
     say(f"{Path(path).name}: re-simulating")
-    sections += list(_tracking_sections(log, params_file))
+    sections += list(_tracking_sections(log, params, device))
     sections.append(_human_section(log, p))
     say(f"{Path(path).name}: identifying")
 
     def ident() -> dict[str, Any]:
         from ..analysis.identify import identify_logs
         return identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
-                             params_file=params_file, progress=None).to_dict()
+                             params=params, progress=None).to_dict()
+
+    energy_result: list[Any] = []
 
     def energy() -> dict[str, Any]:
         from ..analysis.energy import session_energy
-        return session_energy(log, device_file=device_file, params_file=params_file).to_dict()
+        energy_result.append(session_energy(log, params=params, device=device))
+        return energy_result[-1].to_dict()
 
     def autonomy() -> dict[str, Any]:
         from ..analysis.autonomy import session_autonomy
-        return session_autonomy(log, device_file=device_file, battery_Ah=None, tank_L=None,
-                                tanks=None, tank_bar=None, min_supply_bar=None).to_dict()
+        return session_autonomy(log, params=params, device=device,
+                                energy=energy_result[-1] if energy_result else None).to_dict()
 
     sections.append(_optional("identification", "Identified parameters", ident,
                               _identification_rows_for(p)))
@@ -443,19 +448,20 @@ def analyse_session(path: Path, params_file: Path | None = None,
                               _energy_figures))
     sections.append(_optional("autonomy", "Autonomy", autonomy, _autonomy_rows,
                               _autonomy_figures))
-    if task_file is not None:
+    if task is not None:
         def planned() -> dict[str, Any]:
             from ..analysis.plan import run_plan
-            return run_plan(task_file, params_file=params_file, device_file=device_file,
+            return run_plan(task, params=params, device=device,
                             controller="suboptimal", samples=100, progress=None).to_dict()
-        sections.append(_optional("plan", f"Planned task {Path(task_file).name}", planned,
+        sections.append(_optional("plan", f"Planned task {Path(task.path).name}", planned,
                                   _autonomy_rows))
-    warnings += _limits_warnings(log, p, load_device(device_file))
+    warnings += list(resolved.warnings)
+    warnings += _limits_warnings(log, p, device if device is not None else DeviceSettings())
     for s in sections:
         for w in s.data.get("warnings", []) if isinstance(s.data.get("warnings"), list) else []:
             # Several logs go into one report: say which one a warning is about.
             warnings.append(w if w.startswith(str(path)) else f"{path}: {s.key}: {w}")
-    return SessionReport(Path(path), sections, warnings)
+    return SessionReport(Path(path), sections, warnings, resolved)
 
 
 # -- across sessions --------------------------------------------------------------------
@@ -581,8 +587,7 @@ def _pdf(path: Any, reports: list[SessionReport], across_figs: list[Any]) -> Non
 
 
 def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FORMATS,
-                 params_file: Path | None = None, device_file: Path | None = None,
-                 task_file: Path | None = None,
+                 params: Any = None, device: Any = None, task: Any = None,
                  progress: Callable[[int, int], None] | None = None,
                  mapping: Path | None = None,
                  facts: dict[str, Any] | None = None,
@@ -595,12 +600,13 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir} is a file; give a directory")
-    reports = [analyse_session(Path(p), params_file, device_file, task_file, progress,
+    reports = [analyse_session(Path(p), params, device, task, progress,
                                mapping=mapping, facts=facts, stage=stage) for p in logs]
     if stage is not None:
         stage("drawing and writing")
     across, across_figs = _across(reports)
     summary = json_safe({"exolog_version": __version__,
+                       **(reports[0].resolved.to_dict() if reports[0].resolved else {}),
                        "sessions": [r.summary() for r in reports],
                        "across_sessions": across})
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,177 @@
+"""One resolution of (session, parameters, device) into the model an analysis runs.
+
+Every command and every report section asks :func:`resolve_model` for its model,
+so a parameters file from one session gives the right numbers on another:
+
+1. the defaults of :class:`~exolog.dynamics.params.ModelParams`;
+2. the device physics of a :class:`~exolog.dynamics.physics.DeviceParams`;
+3. the device file's settings that the model shares (nominal muscle gain, supply
+   pressure, motor torque limit); where the parameters say otherwise, the device
+   file wins and a warning names both values;
+4. the session's own facts (load, ``theta0``, sample time, geometry), from its log
+   or, for a planned task, from the task. A parameters file never overrides them.
+
+:func:`recorded_controller` reads the controller settings a device's firmware
+recorded, in whatever words it used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from ..dynamics.controllers import CONTROLLER_PARAMS, CONTROLLERS, controller_params
+from ..dynamics.params import ModelParams
+from ..dynamics.physics import DeviceParams
+from ..errors import UsageError
+from .device import DeviceSettings
+
+__all__ = ["Resolved", "resolve_model", "model_dict", "recorded_controller",
+           "RecordedController"]
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """The model an analysis runs with, the device it assumed, and what was overridden."""
+
+    model: ModelParams
+    device: DeviceSettings | None
+    warnings: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"model": ..., "device": ...}`` as every JSON result carries them."""
+        out: dict[str, Any] = {"model": model_dict(self.model)}
+        if self.device is not None:
+            out["device"] = self.device.to_dict()
+        return out
+
+
+def model_dict(p: ModelParams) -> dict[str, Any]:
+    """Every field of ``p`` with the session's totals filled in (JSON-ready)."""
+    d = dataclasses.asdict(p)
+    d["inertia_kgm2"] = p.J_kgm2
+    d["gravity_moment_Nm"] = p.gravity_torque_max_Nm
+    d["forearm_inertia_kgm2"] = p.forearm_own_inertia_kgm2
+    return d
+
+
+def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
+                  device: DeviceSettings | None = None, where: str = "the session",
+                  device_source: str | None = None) -> Resolved:
+    """The model of one session (or task) with the device's physics.
+
+    Parameters
+    ----------
+    facts : the session's facts on default physics, e.g. from
+        :meth:`exolog.io.logformat.SessionInfo.model_params` or a task's load.
+    params : the device's identified or stated physics.
+    device : the device file's settings.
+    where : names the session in warnings (its log path, or the task file).
+    device_source : names the device file in warnings.
+    """
+    warnings: list[str] = []
+    p = facts
+    if params is not None:
+        p = params.apply(p)
+        warnings += params.fact_warnings(facts, where)
+    if device is not None:
+        shared = device.model_changes()
+        if params is not None:
+            for name, value in shared.items():
+                stated = params.values.get(name)
+                if stated is not None and not math.isclose(stated, value, rel_tol=1e-9):
+                    warnings.append(
+                        f"{params.source}: {name} = {stated:g}, but the device file "
+                        f"{device_source or ''} says {value:g}; the device file's value is used"
+                        .replace("file  says", "file says"))
+        p = p.replace(**shared)
+    return Resolved(model=p, device=device, warnings=tuple(warnings))
+
+
+# -- recorded controller settings ---------------------------------------------------------
+@dataclass(frozen=True)
+class RecordedController:
+    """A session's controller as exolog will run it, and what it made of the record."""
+
+    name: str
+    settings: dict[str, Any]
+    recorded: dict[str, Any]
+    warnings: tuple[str, ...] = ()
+
+
+def _diag(value: Any, n: int) -> list[float] | None:
+    """The diagonal of a list (or a square list of lists) of ``n`` numbers, or None."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [float(value)] * n
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        return None
+    if all(isinstance(v, (list, tuple)) and len(v) == n for v in value):
+        value = [value[i][i] for i in range(n)]
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return None
+        out.append(float(v))
+    return out
+
+
+def _paper_words(raw: Mapping[str, Any]) -> tuple[dict[str, float], list[str]]:
+    """The paper's diagonal ``Q``, ``R`` and ``H`` lists as exolog's setting names."""
+    out: dict[str, float] = {}
+    used = []
+    for key, names in (("Q", ("q_angle", "q_velocity")), ("H", ("h_angle", "h_velocity")),
+                       ("R", ("r_muscle1", "r_muscle2", "r_motor"))):
+        if key in raw:
+            d = _diag(raw[key], len(names))
+            if d is not None and all(v >= 0 for v in d):
+                out.update(zip(names, d))
+                used.append(key)
+    if "Q" in used and "H" not in used:
+        out.update(h_angle=out["q_angle"], h_velocity=out["q_velocity"])  # H = Q (eq. 19)
+    return out, used
+
+
+def recorded_controller(name: str, raw: Mapping[str, Any] | None,
+                        where: str = "the log") -> RecordedController:
+    """The settings exolog runs for the controller ``name`` a session recorded.
+
+    Settings in exolog's own names are used as recorded. For the paper's law the
+    paper's diagonal ``Q``, ``R`` (and ``H``) lists are read too. Anything else is
+    kept as recorded (in :attr:`RecordedController.recorded`) and exolog's defaults
+    stand in, with one warning. This never fails on a log's content.
+    """
+    raw = dict(raw or {})
+    if name not in CONTROLLERS:
+        raise UsageError(f"unknown controller '{name}'; choose one of: {', '.join(CONTROLLERS)}")
+    own = {f.name for f in dataclasses.fields(CONTROLLER_PARAMS[name])}
+    settings = {k: v for k, v in raw.items() if k in own}
+    foreign = [k for k in raw if k not in own]
+    used: list[str] = []
+    if name == "suboptimal-paper" and foreign:
+        words, used = _paper_words(raw)
+        settings.update({k: v for k, v in words.items() if k not in settings})
+    rejected = []
+    for k in list(settings):
+        try:
+            controller_params(name, {k: settings[k]})
+        except UsageError:
+            rejected.append(k)
+            del settings[k]
+    if settings:  # the combination too (a setting may constrain another)
+        try:
+            controller_params(name, settings)
+        except UsageError:
+            rejected += list(settings)
+            settings = {}
+    warnings = []
+    left = [k for k in foreign if k not in used] + rejected
+    if left:
+        what = ("the paper's Q, R, H were read; " if used else "")
+        warnings.append(
+            f"{where}: /exo/session controller_params {', '.join(sorted(left))} "
+            f"{'is' if len(left) == 1 else 'are'} not settings exolog can use for '{name}'; "
+            f"{what}kept as recorded, exolog's defaults used instead")
+    return RecordedController(name=name, settings=settings, recorded=raw,
+                              warnings=tuple(warnings))
