@@ -214,10 +214,6 @@ def main() -> None:
     """Session logs of a hybrid elbow exoskeleton: inspect, re-simulate, simulate."""
 
 
-#: Most parameter samples ``plan`` draws (1,000 take about 2 s).
-MAX_SAMPLES = 10_000
-
-
 def _is_number(text: str) -> bool:
     try:
         float(text)
@@ -258,6 +254,24 @@ def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool 
     return session
 
 
+def _load_params(path: Path | None) -> Any:
+    """The device physics of a parameters file, or None."""
+    if path is None:
+        return None
+    from .dynamics.physics import load_device_params
+
+    return load_device_params(path)
+
+
+def _load_device(path: Path | None) -> Any:
+    """The settings of a device file, or None."""
+    if path is None:
+        return None
+    from .analysis.device import load_device
+
+    return load_device(path)
+
+
 @main.command()
 @LOG_ARG
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -284,7 +298,9 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
               type=click.Choice(["recorded", "suboptimal-paper", "suboptimal", "pdg"]),
               help="Controller of the closed-loop run; 'recorded' is the session's own.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Parameters file (TOML, [model] table) overriding the defaults.")
+              help="Parameters file (TOML), for example from `exolog identify -o`.")
+@click.option("--device", "device_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Device file (TOML): its motor limit, supply pressure and nominal gain.")
 @click.option("--segment", "segment_s", default=0.5, show_default=True,
               type=Bounded(0.0, 86400.0, "s", lo_open=True),
               help="Open-loop horizon in seconds: restart from the measured state this often.")
@@ -295,15 +311,16 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
                    "channels (MCAP, for Foxglove's Plot panel).")
 @MAPPING_OPTS
 @_handle_errors
-def resim(log: Path, controller: str, params_file: Path | None, segment_s: float,
-          as_json: bool, strict: bool, output: Path | None, mapping: Path | None,
-          facts: tuple[str, ...]) -> None:
+def resim(log: Path, controller: str, params_file: Path | None, device_file: Path | None,
+          segment_s: float, as_json: bool, strict: bool, output: Path | None,
+          mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
     from .analysis.resim import format_resim, resimulate
 
     _outputs(output)
+    params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts, strict=strict)
-    result = resimulate(session, controller=controller, params_file=params_file,
+    result = resimulate(session, params=params, device=device, controller=controller,
                         segment_s=segment_s)
     _warn(result.warnings)
     if output is not None:
@@ -394,10 +411,11 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     from .analysis.identify import format_identification, identify_logs, write_params
 
     _outputs(output)
+    params = _load_params(params_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
-                           method=method, validate=validate, params_file=params_file,
+                           method=method, validate=validate, params=params,
                            progress=_progress())
     _warn(result.warnings)
     if output is not None:
@@ -437,8 +455,9 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
     from .analysis.energy import format_energy, session_energy
 
+    params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts)
-    report = session_energy(session, device_file=device_file, params_file=params_file)
+    report = session_energy(session, params=params, device=device)
     _warn(report.warnings)
     if as_json:
         _emit_json(report.to_dict())
@@ -449,21 +468,27 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @main.command()
 @LOG_ARG
 @DEVICE_OPT
-@click.option("--battery-Ah", "battery_Ah", type=Bounded(0.0, 1000.0, "A·h", lo_open=True), help="Battery capacity, A·h.")
-@click.option("--tank-L", "tank_L", type=Bounded(0.0, 1000.0, "L", lo_open=True), help="Volume of one tank, L.")
+@PARAMS_OPT
+@click.option("--battery-Ah", "battery_Ah", type=Bounded(0.0, 1000.0, "A·h", lo_open=True),
+              help="Battery capacity, A·h.")
+@click.option("--tank-L", "tank_L", type=Bounded(0.0, 1000.0, "L", lo_open=True),
+              help="Volume of one tank, L.")
 @click.option("--tanks", "tanks", type=Bounded(1, 100, integer=True), help="Number of tanks.")
-@click.option("--tank-bar", "tank_bar", type=Bounded(0.0, 300.0, "bar", lo_open=True), help="Tank gauge pressure at start, bar.")
+@click.option("--tank-bar", "tank_bar", type=Bounded(0.0, 300.0, "bar", lo_open=True),
+              help="Tank gauge pressure at start, bar.")
 @click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
               help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @MAPPING_OPTS
 @_handle_errors
-def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
+def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
+             battery_Ah: float | None,
              tank_L: float | None, tanks: int | None, tank_bar: float | None,
              min_supply_bar: str, as_json: bool, mapping: Path | None,
              facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
-    from .analysis.autonomy import format_autonomy, session_autonomy
+    from .analysis.autonomy import device_with, format_autonomy, session_autonomy
+    from .analysis.device import DeviceSettings
 
     if min_supply_bar != "auto":
         if not _is_number(min_supply_bar):
@@ -477,9 +502,11 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
             raise
     else:
         min_supply = None
+    params = _load_params(params_file)
+    device = device_with(_load_device(device_file) or DeviceSettings(), battery_Ah=battery_Ah,
+                         tank_L=tank_L, tanks=tanks, tank_bar=tank_bar)
     session = _open(log, mapping, facts)
-    report = session_autonomy(session, device_file=device_file, battery_Ah=battery_Ah,
-                              tank_L=tank_L, tanks=tanks, tank_bar=tank_bar,
+    report = session_autonomy(session, params=params, device=device,
                               min_supply_bar=min_supply)
     _warn(report.warnings)
     if as_json:
@@ -494,7 +521,7 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
 @DEVICE_OPT
 @click.option("--controller", default="suboptimal", show_default=True,
               type=click.Choice(["suboptimal-paper", "suboptimal", "pdg", "all"]))
-@click.option("--samples", type=Bounded(1, MAX_SAMPLES, integer=True), default=200,
+@click.option("--samples", type=int, default=200,
               show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -502,9 +529,12 @@ def autonomy(log: Path, device_file: Path | None, battery_Ah: float | None,
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
          samples: int, as_json: bool) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
-    from .analysis.plan import format_plan, run_plan
+    from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
-    report = run_plan(task, params_file=params_file, device_file=device_file,
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
+    params, device = _load_params(params_file), _load_device(device_file)
+    report = run_plan(load_task(task), params=params, device=device,
                       controller=controller, samples=samples, progress=_progress())
     _warn(report.warnings)
     if as_json:
@@ -535,11 +565,15 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
 
     fmts = tuple(f.strip() for f in formats.split(",") if f.strip())
     refuse_inputs([out_dir / f"report.{f}" for f in fmts])
-    _check_side_files(params_file, device_file, task_file)
-    outcome = build_report(list(logs), out_dir,
-                           formats=fmts,
-                           params_file=params_file, device_file=device_file,
-                           task_file=task_file, progress=_progress(), mapping=mapping,
+    params, device = _load_params(params_file), _load_device(device_file)
+    task = None
+    if task_file is not None:
+        from .analysis.plan import load_task
+
+        task = load_task(task_file)
+    outcome = build_report(list(logs), out_dir, formats=fmts,
+                           params=params, device=device,
+                           task=task, progress=_progress(), mapping=mapping,
                            facts=parse_facts(facts), stage=_stage())
     if sys.stderr.isatty():
         sys.stderr.write("\r\033[K")
@@ -598,19 +632,3 @@ def _export_name(log: Path, to: str) -> Path:
         return plain
     return log.with_name(f"{log.stem}.exolog.{to}")
 
-
-def _check_side_files(params_file: Path | None, device_file: Path | None,
-                      task_file: Path | None) -> None:
-    """Read the side files first: a wrong one is exit 6 before any analysis."""
-    if params_file is not None:
-        from .dynamics.params import load_params
-
-        load_params(params_file)
-    if device_file is not None:
-        from .analysis.device import load_device
-
-        load_device(device_file)
-    if task_file is not None:
-        from .analysis.plan import load_task
-
-        load_task(task_file)
