@@ -999,11 +999,14 @@ def _assemble(acc: _Acc) -> tuple[np.ndarray, dict[str, np.ndarray], int, int]:
     """Concatenate pieces (chunks in start-time order) and sort by time.
 
     Returns sorted times, sorted fields, the out-of-order count and the first stamp
-    that went backwards (in file order).
+    that went backwards (in file order). The pieces are released: a topic is held
+    once, joined, not twice (at 8 h a topic's pieces are 70-90 MB).
     """
     pieces = sorted(acc.pieces, key=lambda p: p[0])
+    acc.pieces = []
     times = np.concatenate([p[1] for p in pieces])
     cols = {f: np.concatenate([p[2][f] for p in pieces]) for f in acc.seen}
+    del pieces
     back = np.flatnonzero(np.diff(times) < 0)
     ooo = len(back)
     first_back = int(times[back[0] + 1]) if ooo else 0
@@ -1306,7 +1309,9 @@ def _align(path: Path, accs: dict[str, "_Acc"], info: SessionInfo | None, probs:
             continue
         if acc is joint:
             times, cols, ooo, back = jt, jcols, j_ooo, j_back
+            del jt, jcols  # one reference, released with this topic's columns
         else:
+            times = cols = None  # the last topic's columns go before this one's are joined
             times, cols, ooo, back = _assemble(acc)
         q = topics[topic] = TopicQuality(topic, count=len(times), fields=sorted(
             acc.seen, key=TOPICS[topic].fields.index))
