@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT.parent))
 sys.path.insert(0, str(ROOT))
 
 from exolog.analysis.energy import session_energy  # noqa: E402
-from exolog.io.ingest import read_log  # noqa: E402
+from exolog.io import read_log  # noqa: E402
 from exolog.dynamics.params import params_to_toml  # noqa: E402
 from exolog.analysis.plan import run_plan  # noqa: E402
 from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402

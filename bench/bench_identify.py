@@ -65,7 +65,7 @@ BASELINE = r"""
 import sys, time, math
 import numpy as np
 from scipy.optimize import least_squares
-from exolog.io.ingest import read_log
+from exolog.io import read_log
 from exolog.analysis.resim import session_params
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)

@@ -10,13 +10,13 @@ By default the log is the project's shared long log, ``bench/data/lift_<H>h.mcap
 scenario of ``exolog simulate`` -- a realistic simulated lifting session, 100 Hz
 joint/muscles/command/reference, 10 Hz power, chunked zstd. ``--synthetic`` uses
 this script's own generator instead (``bench/data/bench_<minutes>min.mcap`` written
-with :func:`exolog.io.logformat.write_log`: smooth signals plus noise, ±1 ms stamp
+with :func:`exolog.io.writer.write_log`: smooth signals plus noise, ±1 ms stamp
 jitter; deleted afterwards unless ``--keep`` or it existed before). Measured:
 
 (a) baseline: ``mcap.reader.make_reader(f).iter_messages()`` + ``json.loads`` of
     every message (with ``--baseline-minutes M`` only the first M minutes are timed
     and the time is extrapolated by message count; the output says so);
-(b) exolog: :func:`exolog.io.ingest.read_log`, full ingest into aligned series, in a
+(b) exolog: :func:`exolog.io.read_log`, full ingest into aligned series, in a
     fresh subprocess. That subprocess first reads ``sample_logs/lift_5kg.mcap``
     (untimed warm-up) so that numba's compile / cache load is not in the figure;
     then it times ``--repeat`` reads of the log and the best is reported. Its peak
@@ -62,7 +62,8 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT.parent))
 sys.path.insert(0, str(ROOT))
 
-from exolog.io.logformat import SessionInfo, Stream, write_log  # noqa: E402
+from exolog.io.logformat import SessionInfo
+from exolog.io.writer import Stream, write_log  # noqa: E402
 
 WARMUP_LOG = ROOT.parent / "sample_logs" / "lift_5kg.mcap"
 START_NS = 1_717_243_200_000_000_000  # 2024-06-01T12:00:00Z
@@ -128,7 +129,7 @@ def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
 
 _CHILD = """
 import json, resource, sys, time
-from exolog.io.ingest import read_log
+from exolog.io import read_log
 read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
 times, log = [], None
 for _ in range(int(sys.argv[3])):

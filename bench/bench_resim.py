@@ -32,7 +32,7 @@ from make_logs import long_log  # noqa: E402
 BASELINE = r"""
 import sys, time
 import numpy as np
-from exolog.io.ingest import read_log
+from exolog.io import read_log
 from exolog.analysis.resim import session_params
 from exolog.dynamics.simulate import closed_loop
 log = read_log(sys.argv[1])
@@ -53,7 +53,7 @@ def main() -> None:
     args = ap.parse_args()
     path = long_log(args.hours)
 
-    from exolog.io.ingest import read_log
+    from exolog.io import read_log
     from exolog.analysis.resim import resimulate, session_params
     from exolog.dynamics.simulate import closed_loop
 

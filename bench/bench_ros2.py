@@ -14,10 +14,10 @@ elbow, wrist; position, velocity, effort), a header stamp 1.7 ms before
     .iter_decoded_messages()``, picking the elbow's position, velocity and header
     stamp out of each decoded message into lists (with ``--baseline-minutes M``
     only the first M minutes are timed and the rate extrapolated; the output says so);
-(b) exolog: :func:`exolog.io.sources.decode_log` with the elbow's angle and speed
+(b) exolog: :func:`exolog.io.decode_log` with the elbow's angle and speed
     mapped (time from the header stamp): stamps and values as arrays, through
     mcap-ros2-support's decoder (layout read once per layout, see
-    :mod:`exolog.io.sources`), then (c) the full :func:`exolog.io.sources.open_log`
+    :mod:`exolog.io.ros2`), then (c) the full :func:`exolog.io.open_log`
     (alignment onto the 10 ms grid and the quality report) — best of ``--repeat``.
 
 Figures measured on the dev box (2 vCPU VM, Python 3.11, mcap 1.6.0,
@@ -135,7 +135,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from exolog.io.mapping import load_mapping
-    from exolog.io.sources import decode_log, open_log
+    from exolog.io import decode_log, open_log
 
     data = HERE / "data"
     data.mkdir(exist_ok=True)

@@ -100,7 +100,7 @@ def MAPPING_OPTS(func: Callable[..., Any]) -> Callable[..., Any]:  # noqa: N802 
 def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool = False) -> Any:
     """Read LOG through its mapping (v1 without one), warnings on stderr."""
     from .io.mapping import parse_facts
-    from .io.sources import open_log
+    from .io import open_log
 
     session = open_log(log, mapping=mapping, facts=parse_facts(facts), strict=strict,
                        progress=_progress())
@@ -117,7 +117,7 @@ def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool 
 def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Topics, rates, gaps, bad samples and session facts of LOG."""
-    from .io.ingest import describe_log, format_info
+    from .io import describe_log, format_info
     from .io.mapping import parse_facts
 
     d = describe_log(log, strict=strict, mapping=mapping, facts=parse_facts(facts))

@@ -12,8 +12,8 @@ from exolog.cli import main
 from exolog.analysis.device import DeviceSettings, default_device_toml, load_device
 from exolog.analysis.energy import find_phases, motor_model_ticks, session_energy
 from exolog.errors import ConfigError
-from exolog.io.ingest import read_log
-from exolog.io.logformat import Stream, write_log
+from exolog.io import read_log
+from exolog.io.writer import Stream, write_log
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 from conftest import REPO

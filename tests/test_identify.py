@@ -16,8 +16,8 @@ import pytest
 
 from exolog.cli import main
 from exolog.analysis.identify import PARAM_NAMES, identify_logs, write_params
-from exolog.io.ingest import read_log
-from exolog.io.logformat import Stream, write_log
+from exolog.io import read_log
+from exolog.io.writer import Stream, write_log
 from exolog.dynamics.params import load_params
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 

@@ -1,4 +1,4 @@
-"""Tests of exolog.io.ingest: reading v1 logs, alignment, data quality and bad input.
+"""Tests of exolog.io (v1 logs): reading v1 logs, alignment, data quality and bad input.
 
 Every fixture writes its own synthetic log in ``tmp_path``; the truth is what was
 written in (values, stamps), never the reader's own output.
@@ -19,8 +19,9 @@ import pytest
 from mcap.writer import CompressionType, Writer
 
 from exolog.errors import DataQualityError, LogContentError, LogError
-from exolog.io.ingest import describe_log, format_info, read_log
-from exolog.io.logformat import TOPICS, SessionInfo, Stream, schema_bytes, write_log
+from exolog.io import describe_log, format_info, read_log
+from exolog.io.logformat import TOPICS, SessionInfo, schema_bytes
+from exolog.io.writer import Stream, write_log
 
 START = 1_717_243_200_000_000_000
 TS_NS = 10_000_000

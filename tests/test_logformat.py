@@ -10,7 +10,8 @@ import pytest
 from mcap.reader import make_reader
 
 from exolog.errors import UsageError
-from exolog.io.logformat import TOPICS, SessionInfo, Stream, schema_bytes, write_log
+from exolog.io.logformat import TOPICS, SessionInfo, schema_bytes
+from exolog.io.writer import Stream, write_log
 from exolog.dynamics.scenarios import START_NS
 
 from conftest import REPO

@@ -10,8 +10,8 @@ import pytest
 from exolog.cli import main
 from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
-from exolog.io.ingest import read_log
-from exolog.io.logformat import write_log
+from exolog.io import read_log
+from exolog.io.writer import write_log
 from exolog.dynamics.params import params_to_toml
 from exolog.analysis.plan import load_task, run_plan
 from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.io.logformat import write_log
+from exolog.io.writer import write_log
 from exolog.report.render import envelope
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from exolog.errors import ConfigError, LogContentError, LogError
-from exolog.io.ingest import read_log
-from exolog.io.logformat import write_log
+from exolog.io import read_log
+from exolog.io.writer import write_log
 from exolog.io.mapping import load_mapping
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
-from exolog.io.sources import decode_log, open_log
+from exolog.io import decode_log, open_log
 
 REPO = Path(__file__).resolve().parent.parent
 MAPPINGS = REPO / "examples" / "mappings"
@@ -299,11 +299,11 @@ def test_header_stamp_differs_from_log_time(session: dict, logs: dict) -> None:
 
 def test_bag_with_two_layouts_reads_the_same(session: dict, logs: dict,
                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    import exolog.io.sources as sources
+    from exolog.io.ros2 import CdrDecoder
 
     calls = []
-    slow = sources._CdrTopic.slow
-    monkeypatch.setattr(sources._CdrTopic, "slow",
+    slow = CdrDecoder.slow
+    monkeypatch.setattr(CdrDecoder, "slow",
                         lambda self, data: calls.append(1) or slow(self, data))
     odd = write_ros2_bag(session["dir"] / "odd.mcap", session["sim"], odd_every=7)
     _same_series(logs["v1"], open_log(odd, session["m_bag"]))

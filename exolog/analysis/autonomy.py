@@ -25,7 +25,7 @@ from pathlib import Path
 from .device import DeviceSettings, load_device
 from .energy import EnergyReport, session_energy
 from ..errors import ConfigError, LogContentError, UsageError
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 
 
 @dataclass

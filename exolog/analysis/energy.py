@@ -63,7 +63,7 @@ from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, load_device, normal_litres
 from ..errors import LogContentError
 from ..filters import lowpass_sos
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 from ..dynamics.params import ModelParams, load_params
 from .resim import control_effort, hold_gaps
 

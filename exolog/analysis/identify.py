@@ -89,7 +89,7 @@ from scipy import interpolate, optimize, signal, stats
 from .._jit import njit
 from ..errors import ConfigError, LogContentError, UsageError
 from ..filters import cutoff_Hz, lowpass_sos
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 from ..dynamics.params import ModelParams, params_to_toml
 
 #: Parameters by SPEC §5's names, in the order of the internal vectors.
@@ -1101,7 +1101,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
 
     Parameters
     ----------
-    sessions : logs read by :func:`exolog.io.ingest.read_log`; they share the physical
+    sessions : logs read by :func:`exolog.io.read_log`; they share the physical
         parameters, each with its own load (see the module docstring).
     free : names to estimate; ``None``: every parameter the data excite, except the
         scale parameters ``motor_gain`` and ``gravity_moment_Nm``.

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..dynamics.controllers import CONTROLLERS, controller_params
 from ..errors import LogContentError, UsageError
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 from ..dynamics.params import ModelParams, load_params
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 

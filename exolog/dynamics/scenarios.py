@@ -32,7 +32,8 @@ import numpy as np
 from .controllers import JoystickParams, joystick_reference
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
-from ..io.logformat import Geometry, SessionInfo, Stream, write_log
+from ..io.logformat import Geometry, SessionInfo
+from ..io.writer import Stream, write_log
 from .params import ModelParams
 from .reference import hold, move, profile
 from .simulate import SensorModel, Trajectory, closed_loop

@@ -1,7 +1,7 @@
 """Outputs for other tools: any log to v1, aligned series to CSV/Parquet, resim as MCAP.
 
 * :func:`convert_log` — any supported input (ROS 2 bag, TDMS, CSV, LVM, v1) to a v1
-  log with :func:`exolog.io.logformat.write_log`, so the rest of exolog and Foxglove
+  log with :func:`exolog.io.writer.write_log`, so the rest of exolog and Foxglove
   read it. The raw stamps are kept (no alignment: the v1 reader aligns).
 * :func:`export_log` — the aligned series (``t_s`` and every signal on the 10 ms
   grid, NaN at gaps) as CSV or Parquet, for pandas and spreadsheets.
@@ -23,10 +23,12 @@ import numpy as np
 
 from ..errors import LogError, UsageError
 from ..fileio import atomic_write
-from .ingest import SessionLog
-from .logformat import SIGNAL_NAMES, TOPICS, Stream, schema_bytes, write_log
+from .align import SessionLog
+from .logformat import SIGNAL_NAMES, TOPICS, schema_bytes
+from .logs import decode_log
 from .mapping import ChannelMapping
-from .sources import decode_log
+from .opcode import MAGIC
+from .writer import Stream, check_stamps, encode_rows, write_log
 
 __all__ = ["ConvertResult", "ExportResult", "ResimWriteResult", "convert_log", "export_log",
            "export_frame", "write_resim_mcap", "RESIM_TOPICS", "RESIM_SCHEMA"]
@@ -91,7 +93,7 @@ def convert_log(source: str | Path, output: str | Path,
         from dataclasses import replace
 
         info = replace(info, notes=f"converted by exolog from {source.name}")
-    write_log(output, info, streams, start_ns=start, compression=compression)
+    write_log(output, info, streams, start_ns=start, compression=compression, source=source)
     return ConvertResult(source, output, {s.topic: len(s.log_time_ns) for s in streams},
                          dec.warnings)
 
@@ -195,7 +197,7 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     is_mcap = False
     try:
         with open(src, "rb") as fh:
-            is_mcap = fh.read(8) == b"\x89MCAP0\r\n"
+            is_mcap = fh.read(8) == MAGIC
     except OSError as exc:
         raise LogError(f"cannot read the log ({exc.strerror})", src) from None
     copied = 0
@@ -229,8 +231,6 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
             dec = decode_log(src, mapping, facts)
             import orjson
 
-            from .logformat import _encode_rows
-
             ch: dict[str, int] = {}
             for topic in ["/exo/session", *dec.topics]:
                 name = TOPICS[topic].schema
@@ -238,7 +238,8 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
                     topic, "json", w.register_schema(name, "jsonschema", schema_bytes(name)))
             msgs: list[tuple[int, int, bytes]] = []
             for topic, (times, cols) in dec.topics.items():
-                for t, r in zip(times.tolist(), _encode_rows(cols, len(times))):
+                times = check_stamps(topic, times, src)
+                for t, r in zip(times.tolist(), encode_rows(cols, len(times))):
                     msgs.append((int(t), ch[topic], r))
             msgs.sort(key=lambda x: x[0])
             if dec.info is not None and msgs:
@@ -261,6 +262,8 @@ def _copy_records(src: Path, w: Any) -> Any:
     Registers the source's schemas and channels in ``w`` as they appear; stops
     quietly at a truncation (what was readable is copied).
     """
+    import struct
+
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -292,5 +295,5 @@ def _copy_records(src: Path, w: Any) -> Any:
                     if rec.channel_id in channels:
                         yield (rec.log_time, channels[rec.channel_id], rec.data,
                                rec.publish_time, rec.sequence)
-        except (McapError, EOFError, ValueError, OSError):
+        except (McapError, EOFError, ValueError, OSError, struct.error):
             return  # truncated or damaged tail: the readable part is copied

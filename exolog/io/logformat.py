@@ -1,4 +1,4 @@
-"""Log format v1 (SPEC §4): topics, schemas, session facts, and the writer.
+"""Log format v1: topics, schemas and session facts (the writer is :mod:`exolog.io.writer`).
 
 A session is one MCAP file, message encoding ``json``, schema encoding
 ``jsonschema``; each schema is the file of the same name under ``schemas/`` and its
@@ -10,17 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
-import numpy as np
-import orjson
-
-from .. import __version__
-from ..errors import ConfigError, ExologError, UsageError
-from ..fileio import atomic_write
+from ..errors import ConfigError, ExologError
 from ..dynamics.params import ModelParams
 
 FORMAT_VERSION = 1
@@ -151,90 +147,7 @@ class SessionInfo:
         )
 
 
-@dataclass
-class Stream:
-    """Messages of one topic to write: stamps and one array per field."""
-
-    topic: str
-    log_time_ns: np.ndarray
-    fields: dict[str, np.ndarray]
-
-
-def _encode_rows(fields: Mapping[str, np.ndarray], n: int) -> list[bytes]:
-    """JSON bytes of ``n`` messages of float fields; NaN becomes ``null``.
-
-    Built from ``repr`` (the shortest string that reads back to the same float)
-    rather than one ``orjson.dumps`` a row, whose result keeps a 4 KiB buffer per
-    message and made an hour's log take gigabytes while it was written.
-    """
-    names = list(fields)
-    template = "{" + ",".join(f'"{k}":%s' for k in names) + "}"
-    cols = []
-    for k in names:
-        col = np.asarray(fields[k], dtype=np.float64)
-        text = [repr(x) for x in col.tolist()]
-        for i in np.flatnonzero(~np.isfinite(col)).tolist():
-            text[i] = "null"
-        cols.append(text)
-    return [(template % row).encode() for row in zip(*cols)] if n else []
-
-
-def write_log(
-    path: str | Path,
-    info: SessionInfo,
-    streams: Iterable[Stream],
-    start_ns: int,
-    compression: str = "zstd",
-    chunk_size: int = 1024 * 1024,
-    use_chunking: bool = True,
-) -> Path:
-    """Write a v1 session log, whole or not at all (temporary file, then rename).
-
-    Messages of all streams are interleaved in ``log_time`` order; the session
-    message comes first, at ``start_ns``.
-    """
-    from mcap.writer import CompressionType, Writer
-
-    path = Path(path)
-    streams = list(streams)
-    for s in streams:
-        if s.topic not in TOPICS or s.topic == "/exo/session":
-            raise UsageError(f"cannot write topic {s.topic!r}: log format v1 has "
-                             f"{', '.join(t for t in TOPICS if t != '/exo/session')}")
-        if set(s.fields) - set(TOPICS[s.topic].fields):
-            raise UsageError(f"{s.topic} has no field(s) "
-                             f"{', '.join(sorted(set(s.fields) - set(TOPICS[s.topic].fields)))}")
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-            "none": CompressionType.NONE}[compression]
-
-    def write(fh: Any) -> None:
-        w = Writer(fh, chunk_size=chunk_size, compression=comp, use_chunking=use_chunking)
-        w.start(profile="", library=f"exolog {__version__}")
-        channel_of: dict[str, int] = {}
-        for topic in ["/exo/session", *[s.topic for s in streams]]:
-            if topic in channel_of:
-                continue
-            schema_name = TOPICS[topic].schema
-            sid = w.register_schema(schema_name, "jsonschema", schema_bytes(schema_name))
-            channel_of[topic] = w.register_channel(topic, "json", sid)
-        w.add_message(channel_of["/exo/session"], start_ns,
-                      orjson.dumps(info.to_message()), start_ns, sequence=0)
-        # Merge all streams by time; a stable sort keeps a tick's topics in order.
-        times = [np.asarray(s.log_time_ns, dtype=np.int64) for s in streams]
-        rows = [_encode_rows(s.fields, len(t)) for s, t in zip(streams, times)]
-        all_t = np.concatenate(times) if times else np.zeros(0, np.int64)
-        which = np.concatenate([np.full(len(t), i) for i, t in enumerate(times)]) \
-            if times else np.zeros(0, np.int64)
-        index = np.concatenate([np.arange(len(t)) for t in times]) \
-            if times else np.zeros(0, np.int64)
-        order = np.argsort(all_t, kind="stable")
-        chan = [channel_of[s.topic] for s in streams]
-        seq = [0] * len(streams)
-        for o in order.tolist():
-            i = int(which[o])
-            t = int(all_t[o])
-            seq[i] += 1
-            w.add_message(chan[i], t, rows[i][int(index[o])], t, sequence=seq[i])
-        w.finish()
-
-    return atomic_write(path, write)
+def iso_utc(t_ns: int) -> str:
+    """ns since the Unix epoch as ISO 8601 UTC with milliseconds (``...T10:00:00.000Z``)."""
+    return datetime.fromtimestamp(t_ns / 1e9, tz=timezone.utc).isoformat(
+        timespec="milliseconds").replace("+00:00", "Z")

@@ -38,12 +38,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ConfigError, UsageError
+from ..errors import ConfigError, LogContentError, UsageError
 from ..fileio import read_toml
-from .logformat import SIGNAL_NAMES, TOPICS, Geometry, SessionInfo
+from .logformat import SIGNAL_NAMES, Geometry, SessionInfo
 
-__all__ = ["FORMATS", "UNITS", "SIGNALS", "SignalSource", "ChannelMapping", "V1",
-           "load_mapping", "parse_facts", "session_info"]
+__all__ = ["FORMATS", "UNITS", "SIGNALS", "MAX_MAPPING_BYTES", "MAX_ARRAY_ITEMS",
+           "SignalSource", "ChannelMapping", "V1", "load_mapping", "parse_facts",
+           "session_info", "times_ns"]
 
 #: Input formats a mapping can describe.
 FORMATS = ("mcap", "tdms", "csv", "lvm")
@@ -74,6 +75,12 @@ _ALIASES = {"°": "deg", "degree": "deg", "degrees": "deg", "radian": "rad", "ra
             "psig": "psi", "barg": "bar", "count": "counts", "cnt": "counts", "-": "counts"}
 
 _TIME_UNITS = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
+#: A mapping file larger than this is refused before it is parsed (real ones are ~1 kB).
+MAX_MAPPING_BYTES = 1024 * 1024
+#: Longest array a mapping may hold (``range`` has 2, controller settings a few).
+MAX_ARRAY_ITEMS = 256
+#: Latest time a log may carry: int64 nanoseconds since 1970 end in 2262.
+_MAX_NS = 2**63 - 1
 
 
 def dimension(signal: str) -> str:
@@ -210,6 +217,98 @@ def _unknown(where: str, keys: Any, allowed: set[str], path: Path) -> None:
                           path)
 
 
+def _check_size(path: Path) -> None:
+    """Refuse what is not a small regular file before parsing it."""
+    import os
+    import stat
+
+    try:
+        st = os.stat(path)
+    except OSError:
+        return  # read_toml names the problem
+    if not stat.S_ISREG(st.st_mode) and not stat.S_ISDIR(st.st_mode):
+        raise ConfigError("is not a regular file (a device or FIFO); give a mapping file",
+                          path)
+    if st.st_size > MAX_MAPPING_BYTES:
+        raise ConfigError(f"{st.st_size} bytes, larger than a mapping file can be "
+                          f"({MAX_MAPPING_BYTES // 1024} kB); give the mapping, not data",
+                          path)
+
+
+def _check_arrays(doc: Any, path: Path) -> None:
+    """Refuse arrays longer than :data:`MAX_ARRAY_ITEMS` (iteratively, no recursion)."""
+    stack: list[tuple[str, Any]] = [("", doc)]
+    while stack:
+        where, obj = stack.pop()
+        if isinstance(obj, dict):
+            stack.extend((f"{where}.{k}" if where else str(k), v) for k, v in obj.items())
+        elif isinstance(obj, list):
+            if len(obj) > MAX_ARRAY_ITEMS:
+                raise ConfigError(f"{where}: an array of {len(obj)} items, more than a "
+                                  f"mapping holds ({MAX_ARRAY_ITEMS}); give the mapping, "
+                                  "not data", path)
+            stack.extend((f"{where}[{i}]", v) for i, v in enumerate(obj))
+
+
+def times_ns(tv: np.ndarray, m: "ChannelMapping", problems: list[tuple[str, str]],
+             name: str, path: Path | None = None,
+             start_default_ns: int | None = None) -> np.ndarray:
+    """A time channel or column in ``m``'s time unit → int64 ns since the Unix epoch.
+
+    Relative times start at the mapping's ``start_time``, else ``start_default_ns``
+    (a file's own timestamp), each with a note. A time outside 1970..2262 is a
+    :class:`~exolog.errors.LogContentError` naming ``name`` and the first bad row.
+    """
+    if np.issubdtype(tv.dtype, np.datetime64):
+        return _in_range(tv.astype("datetime64[ns]").astype(np.int64), name, path)
+    if m.time_unit == "datetime" or tv.dtype == object:
+        import pandas as pd
+
+        try:
+            ts = pd.to_datetime(pd.Series(tv), utc=True)
+        except (ValueError, TypeError, OverflowError) as exc:
+            raise LogContentError(f"time {name!r}: not times ({exc})", path) from None
+        return _in_range(ts.astype("int64").to_numpy(), name, path)
+    rel = np.asarray(tv, dtype=np.float64) * _TIME_UNITS[m.time_unit]
+    start = m.start_time_ns
+    if start is None:
+        if start_default_ns is not None:
+            start = start_default_ns
+            problems.append(("time", f"time {name!r} is relative and the mapping gives no "
+                                     f"start_time; it starts at the file's own time "
+                                     f"({_iso(start)}); set start_time to fix it"))
+        else:
+            start = 0
+            problems.append(("time", f"time {name!r} is relative and no start_time is given; "
+                                     "times count from the Unix epoch"))
+    with np.errstate(invalid="ignore", over="ignore"):
+        absolute = start + rel
+    ok = ~np.isfinite(absolute) | ((absolute >= 0) & (absolute <= _MAX_NS - 1024))
+    if not ok.all():
+        i = int(np.argmin(ok))
+        raise LogContentError(f"time {name!r}, row {i + 1}: {tv[i]!r} {m.time_unit} is "
+                              "outside 1970..2262 (garbage in the time column, or the wrong "
+                              "time_unit/start_time in the mapping)", path)
+    out = np.full(len(rel), np.iinfo(np.int64).min, np.int64)
+    fin = np.isfinite(rel)
+    out[fin] = start + np.rint(rel[fin]).astype(np.int64)
+    return out
+
+
+def _in_range(ns: np.ndarray, name: str, path: Path | None) -> np.ndarray:
+    bad = ns < 0
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise LogContentError(f"time {name!r}, row {i + 1}: before 1970 (a relative time "
+                              "read as absolute?); set start_time in the mapping", path)
+    return ns
+
+
+def _iso(t_ns: int) -> str:
+    return datetime.fromtimestamp(t_ns / 1e9, tz=timezone.utc).isoformat(
+        timespec="seconds").replace("+00:00", "Z")
+
+
 def parse_time(text: str, where: str, path: Path | None) -> int:
     """ISO 8601 time (UTC unless it says otherwise) → ns since the Unix epoch."""
     try:
@@ -232,7 +331,9 @@ def load_mapping(path: str | Path) -> ChannelMapping:
         wrong type, or a signal without a place to read it from.
     """
     path = Path(path)
+    _check_size(path)
     doc = read_toml(path, "mapping")
+    _check_arrays(doc, path)
     _unknown("mapping", doc, _TOP_KEYS, path)
     fmt = doc.get("format")
     if fmt not in FORMATS:
@@ -413,8 +514,3 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
         raise ConfigError(f"{where}: sample_time_s = {info.sample_time_s} is not a positive "
                           "time", path)
     return info, warnings
-
-
-def v1_topic_order() -> list[str]:
-    """The v1 data topics, in SPEC order."""
-    return [t for t in TOPICS if t != "/exo/session"]

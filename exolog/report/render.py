@@ -33,7 +33,7 @@ from ..dynamics.controllers import JoystickParams, joystick_torque_Nm  # noqa: E
 from ..analysis.device import DeviceSettings, load_device  # noqa: E402
 from ..errors import ExologError, UsageError  # noqa: E402
 from ..fileio import atomic_write, json_safe  # noqa: E402
-from ..io.ingest import SessionLog, read_log  # noqa: E402
+from ..io import SessionLog, read_log  # noqa: E402
 from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
 from ..analysis.resim import resimulate, session_params  # noqa: E402
 
@@ -403,7 +403,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
                     stage: Callable[[str], None] | None = None) -> SessionReport:
     """Run every analysis on one log and gather the sections.
 
-    ``mapping``/``facts`` read a log of another logger (:func:`exolog.io.sources.open_log`).
+    ``mapping``/``facts`` read a log of another logger (:func:`exolog.io.open_log`).
     ``stage`` is told the name of each analysis as it starts (progress for a person).
     """
     say = stage or (lambda _msg: None)
@@ -411,7 +411,7 @@ def analyse_session(path: Path, params_file: Path | None = None,
     if mapping is None and not facts:
         log = read_log(path, progress=progress)
     else:
-        from ..io.sources import open_log
+        from ..io import open_log
 
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     warnings = list(log.warnings)

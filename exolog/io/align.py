@@ -1,0 +1,719 @@
+"""Alignment: every reader's samples onto the controller's grid, with a quality report.
+
+The grid is ``t_k = t0 + k*ts``, ``k = 0 .. n-1``: ``ts`` is the session's
+``sample_time_s`` when the session states it, otherwise the log's own median
+``/exo/joint`` interval (rounded to 0.1 ms); ``t0`` is the first ``/exo/joint``
+``log_time`` and the grid ends at the last ``/exo/joint`` stamp.
+
+* Stamps are sorted first (``out_of_order`` counts how often ``log_time``
+  decreases in file order, chunks taken in order of their start time).
+* A topic whose logger stamps on the grid — every sample within half a period of
+  its own slot, one per slot (a myRIO's exact 10 ms) — is read slot by slot: each
+  sample goes to the nearest slot ``round((t - t0)/ts)``; a repeated stamp is a
+  duplicate (the first is kept); a slot without a sample stays NaN and is a gap.
+* Any other topic (a ROS logger's jitter, another rate) is resampled from its own
+  stamps: state signals (angle, speed, pressures) are interpolated linearly,
+  commands and references held (zero-order). A gap is a real silence: grid slots
+  inside an interval longer than :data:`GAP_PERIODS` periods stay NaN. A duplicate
+  is a repeated stamp. Jitter statistics go into :class:`TopicQuality`.
+* ``/exo/power`` (10 Hz) is kept on its own time base in
+  :attr:`SessionLog.power_raw`, and put on the grid by linear interpolation
+  between consecutive power samples at most :data:`POWER_MAX_INTERP_S` (2.5 power
+  periods) apart; farther apart, or outside the power samples, the slot is NaN.
+* Out-of-range values (table :data:`LIMITS`) and non-finite values become NaN;
+  saturated values are kept. Every NaN is ``False`` in :attr:`SessionLog.valid`.
+
+Each data-quality problem gives one warning line (file, topic/field, count, first
+time in s from ``t0``); with ``strict=True`` the first of NaN, out of range,
+out-of-order, duplicates or truncation raises :class:`~exolog.errors.DataQualityError`
+instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, DataQualityError, LogContentError, LogError
+from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
+
+__all__ = ["LIMITS", "POWER_MAX_INTERP_S", "GAP_PERIODS", "ANALYSIS_NEEDS", "HELD_TOPICS",
+           "TopicQuality", "SessionLog", "TopicSamples", "Problems", "align_topics",
+           "session_from_topics", "truncation_message"]
+
+#: Power samples farther apart than this (2.5 periods at 10 Hz) are not interpolated.
+POWER_MAX_INTERP_S = 0.25
+#: A resampled topic's interval longer than this many grid periods is a gap.
+GAP_PERIODS = 2.5
+#: Topics whose values are set-points, held until the next one (zero-order hold).
+HELD_TOPICS = frozenset({"/exo/command", "/exo/reference"})
+#: A topic that starts later / ends earlier than the grid by more than this is reported.
+_COVERAGE_TOL_S = 0.25
+
+_VACUUM_BAR = -1.01325  # gauge pressure of a perfect vacuum
+#: Value limits per aligned signal: ``(lowest possible, highest possible, saturation)``.
+#: Outside [lowest, highest] a value is impossible → NaN and counted as out of range;
+#: at or beyond ``saturation`` (sensor full scale) it is kept and counted as saturated.
+#: Non-finite values (±Infinity) are out of range for every signal.
+LIMITS: dict[str, tuple[float, float, float | None]] = {
+    "angle_rad": (-math.pi, math.pi, None),
+    "ref_angle_rad": (-math.pi, math.pi, None),
+    "joystick_rad": (-math.pi, math.pi, None),
+    "p1_bar": (_VACUUM_BAR, math.inf, 10.0),  # 10 bar full scale = tank pressure
+    "p2_bar": (_VACUUM_BAR, math.inf, 10.0),
+    "tank_pressure_bar": (_VACUUM_BAR, 12.0, None),
+    "bus_voltage_V": (0.0, 60.0, None),
+}
+
+#: The topics each analysis needs: a tuple of alternatives, each a tuple of topics
+#: that must all be present.
+ANALYSIS_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "closed-loop resim": (("/exo/reference", "/exo/session"),),
+    "open-loop resim": (("/exo/command",), ("/exo/muscles",)),
+    "identification": (("/exo/muscles", "/exo/command"),),
+    "measured motor energy": (("/exo/power",),),
+    "air consumption": (("/exo/muscles",),),
+    "tank check": (("/exo/power",),),
+}
+
+_TOPIC_OF_SIGNAL = {sig: topic for topic, m in SIGNAL_NAMES.items() for sig in m.values()}
+# Problems that --strict turns into DataQualityError (gaps and saturation are reported only).
+_STRICT_KINDS = frozenset({"nan", "out_of_range", "out_of_order", "duplicates", "truncated"})
+
+
+@dataclass
+class TopicQuality:
+    """Data quality of one topic.
+
+    Times are in s from ``t0`` (the first ``/exo/joint`` stamp). Gaps count grid
+    slots with no sample between the topic's first and last sample (for
+    ``/exo/power``: slots that could not be interpolated); ``longest_gap_s`` is the
+    longest run of missing slots times ``ts``. ``resampled`` says the topic was
+    interpolated or held from its own stamps (not one sample per slot);
+    ``interval_s`` holds the spread of its stamp intervals (min, median, max, std);
+    ``max_jitter_s`` is the largest distance of a stamp from its slot (read slot by
+    slot) or of an interval from the period (resampled).
+    """
+
+    topic: str
+    count: int = 0
+    rate_hz: float | None = None
+    first_s: float | None = None
+    last_s: float | None = None
+    duration_s: float = 0.0
+    gap_slots: int = 0
+    gap_runs: int = 0
+    longest_gap_s: float = 0.0
+    duplicates: int = 0
+    out_of_order: int = 0
+    outside_grid: int = 0
+    max_jitter_s: float | None = None
+    resampled: bool = False
+    interval_s: dict[str, float] = field(default_factory=dict)
+    fields: list[str] = field(default_factory=list)
+    nan: dict[str, int] = field(default_factory=dict)
+    out_of_range: dict[str, int] = field(default_factory=dict)
+    saturated: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (no NaN) copy."""
+        return {
+            "count": self.count, "rate_hz": _num(self.rate_hz), "first_s": _num(self.first_s),
+            "last_s": _num(self.last_s), "duration_s": _num(self.duration_s),
+            "gaps": {"slots": self.gap_slots, "runs": self.gap_runs,
+                     "longest_s": _num(self.longest_gap_s)},
+            "duplicates": self.duplicates, "out_of_order": self.out_of_order,
+            "outside_grid": self.outside_grid,
+            "max_jitter_ms": None if self.max_jitter_s is None else _num(self.max_jitter_s * 1e3),
+            "resampled": self.resampled,
+            "interval_ms": {k: _num(v * 1e3) for k, v in self.interval_s.items()},
+            "fields": list(self.fields), "nan": dict(self.nan),
+            "out_of_range": dict(self.out_of_range), "saturated": dict(self.saturated),
+        }
+
+
+@dataclass
+class SessionLog:
+    """A session log on the controller's grid (see the module docstring).
+
+    ``signals`` holds one float64 array per aligned signal name of
+    :data:`exolog.io.logformat.SIGNAL_NAMES` that the log has; ``valid`` the matching
+    masks (``False`` at gaps and NaN). ``power_raw`` holds ``t_s`` (s from ``t0``) and
+    the three power fields on the 10 Hz base, or is ``None`` without ``/exo/power``.
+    """
+
+    path: Path
+    info: SessionInfo | None
+    start_ns: int
+    sample_time_s: float
+    t_s: np.ndarray
+    signals: dict[str, np.ndarray]
+    valid: dict[str, np.ndarray]
+    power_raw: dict[str, np.ndarray] | None
+    topics: dict[str, TopicQuality]
+    missing_topics: list[str]
+    ruled_out: dict[str, str]
+    warnings: list[str]
+    truncated: bool = False
+    bytes_lost: int = 0
+    size_bytes: int = 0
+    unknown_topics: list[str] = field(default_factory=list)
+    #: The ``/exo/joint`` stamp (ns) kept in each grid slot, -1 where no sample is in
+    #: the slot (a gap, or a resampled joint);
+    #: writers of derived channels use it so their samples share the original times.
+    joint_stamp_ns: np.ndarray | None = None
+
+    @property
+    def duration_s(self) -> float:
+        """Grid span: last minus first ``/exo/joint`` slot, in s."""
+        return float(self.t_s[-1]) if len(self.t_s) else 0.0
+
+    def has(self, signal_name: str) -> bool:
+        """Whether the log has aligned signal ``signal_name``."""
+        return signal_name in self.signals
+
+    def require(self, *signal_names: str, analysis: str) -> None:
+        """Raise :class:`LogContentError` unless every signal is present.
+
+        The message names the missing topic (or field) and ``analysis``.
+        """
+        for name in signal_names:
+            if name in self.signals:
+                continue
+            topic = _TOPIC_OF_SIGNAL.get(name)
+            if topic is None:
+                raise ValueError(f"unknown signal name {name!r}")
+            if topic in self.missing_topics:
+                what = f"no {topic} topic"
+            else:
+                what = f"{topic} has no field {_field_of(topic, name)!r}"
+            raise LogContentError(
+                f"{what}, which {analysis} needs ({name}); record that topic, "
+                "or run an analysis this log allows (see `exolog info`)", self.path)
+
+
+def _field_of(topic: str, signal: str) -> str:
+    return next(f for f, s in SIGNAL_NAMES[topic].items() if s == signal)
+
+
+def _num(x: float | None) -> float | None:
+    """A float for JSON: NaN/inf become None."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+
+# ----- 
+def _runs(missing: np.ndarray) -> tuple[int, int, int, int]:
+    """(missing count, number of runs, longest run, index where the first starts)."""
+    if not missing.any():
+        return 0, 0, 0, -1
+    d = np.diff(np.concatenate(([0], missing.view(np.int8), [0])))
+    starts = np.flatnonzero(d == 1)
+    lengths = np.flatnonzero(d == -1) - starts
+    return int(missing.sum()), len(starts), int(lengths.max()), int(starts[0])
+
+
+class Problems:
+    """Warning lines with their kind, in the order found."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.items: list[tuple[str, str]] = []
+
+    def add(self, kind: str, message: str) -> None:
+        self.items.append((kind, message))
+
+    def lines(self) -> list[str]:
+        return [f"{self.path}: {m}" for _, m in self.items]
+
+    def raise_strict(self) -> None:
+        for kind, m in self.items:
+            if kind in _STRICT_KINDS:
+                raise DataQualityError(m, self.path)
+
+
+@dataclass
+class TopicSamples:
+    """One topic's samples as decoded, before sorting and alignment.
+
+    ``pieces`` are ``(key, stamps, {field: values})``; ``key`` orders them (chunk start
+    time, byte offset), ``seen`` names the fields some message carried and
+    ``non_numeric`` counts values that were not numbers (with an example).
+    """
+
+    topic: str
+    pieces: list[tuple[tuple[int, int], np.ndarray, dict[str, np.ndarray]]] = \
+        field(default_factory=list)
+    seen: set[str] = field(default_factory=set)
+    non_numeric: dict[str, tuple[int, Any]] = field(default_factory=dict)
+
+    def add(self, key: tuple[int, int], times: np.ndarray, cols: dict[str, np.ndarray],
+            present: set[str], non_numeric: dict[str, tuple[int, Any]] | None = None
+            ) -> None:
+        """One piece: every field of the topic in ``cols`` (NaN where absent)."""
+        self.pieces.append((key, times, cols))
+        self.seen.update(present)
+        for f, (n, example) in (non_numeric or {}).items():
+            m, ex = self.non_numeric.get(f, (0, example))
+            self.non_numeric[f] = (m + n, ex)
+
+    def assemble(self) -> tuple[np.ndarray, dict[str, np.ndarray], int, int]:
+        """Concatenate pieces (in key order) and sort by time.
+
+        Returns sorted times, sorted fields (those seen), the out-of-order count and
+        the first stamp that went backwards (in file order).
+        """
+        pieces = sorted(self.pieces, key=lambda p: p[0])
+        times = np.concatenate([p[1] for p in pieces])
+        cols = {f: np.concatenate([p[2][f] for p in pieces]) for f in self.seen}
+        back = np.flatnonzero(np.diff(times) < 0)
+        ooo = len(back)
+        first_back = int(times[back[0] + 1]) if ooo else 0
+        if ooo:
+            order = np.argsort(times, kind="stable")
+            times = times[order]
+            cols = {f: v[order] for f, v in cols.items()}
+        return times, cols, ooo, first_back
+
+
+def _check_values(topic: str, fields: dict[str, np.ndarray], rel_s: np.ndarray,
+                  q: TopicQuality, probs: Problems, acc: TopicSamples) -> None:
+    """Count NaN, out of range and saturation per field; out-of-range → NaN in place."""
+    for f in TOPICS[topic].fields:
+        if f not in fields:
+            continue
+        v = fields[f]
+        sig = SIGNAL_NAMES[topic][f]
+        nan = np.isnan(v)
+        q.nan[f] = int(nan.sum())
+        if q.nan[f]:
+            first = rel_s[np.argmax(nan)]
+            extra = ""
+            if f in acc.non_numeric and acc.non_numeric[f][0]:
+                n_bad, ex = acc.non_numeric[f]
+                extra = f" ({n_bad} of them non-numeric, e.g. {ex!r})"
+            probs.add("nan", f"{topic} {f}: {q.nan[f]} NaN samples{extra}, first at "
+                             f"{first:.2f} s; marked as gaps")
+        lo, hi, sat = LIMITS.get(sig, (-math.inf, math.inf, None))
+        with np.errstate(invalid="ignore"):
+            bad = ~nan & ((v < lo) | (v > hi) | np.isinf(v))
+        q.out_of_range[f] = int(bad.sum())
+        if q.out_of_range[f]:
+            first = rel_s[np.argmax(bad)]
+            rng = f"[{lo:.5g}, {hi:.5g}]" if math.isfinite(lo) or math.isfinite(hi) \
+                else "(finite values)"
+            probs.add("out_of_range",
+                      f"{topic} {f}: {q.out_of_range[f]} samples out of range {rng} "
+                      f"(e.g. {v[np.argmax(bad)]:.6g}), first at {first:.2f} s; set to NaN")
+            v[bad] = np.nan
+        if sat is not None:
+            with np.errstate(invalid="ignore"):
+                s = v >= sat
+            q.saturated[f] = int(s.sum())
+            if q.saturated[f]:
+                probs.add("saturated",
+                          f"{topic} {f}: {q.saturated[f]} samples at sensor full scale "
+                          f"(>= {sat:g}), first at {rel_s[np.argmax(s)]:.2f} s; kept, "
+                          "the true value may be higher")
+
+
+def _gap_report(topic: str, missing: np.ndarray, offset: int, ts: float,
+                q: TopicQuality, probs: Problems) -> None:
+    n, runs, longest, at = _runs(missing)
+    q.gap_slots, q.gap_runs, q.longest_gap_s = n, runs, longest * ts
+    if n:
+        probs.add("gaps", f"{topic}: {n} missing samples in {runs} gap(s), first at "
+                          f"{(offset + at) * ts:.2f} s, longest {longest * ts:.2f} s; "
+                          "left as gaps (NaN), not filled")
+
+
+def _coverage(topic: str, first_s: float, last_s: float, end_s: float,
+              probs: Problems) -> None:
+    if first_s > _COVERAGE_TOL_S or last_s < end_s - _COVERAGE_TOL_S:
+        probs.add("coverage", f"{topic}: covers only {first_s:.2f}..{last_s:.2f} s of the "
+                              f"0..{end_s:.2f} s session; NaN outside")
+
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The controller's grid: ``t0`` (ns), period ``ts`` (s), ``n`` slots, times ``t_s``."""
+
+    t0: int
+    ts: float
+    t_s: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def ts_ns(self) -> float:
+        return self.ts * 1e9
+
+    @property
+    def end_s(self) -> float:
+        return float(self.t_s[-1])
+
+
+def _grid(path: Path, jt: np.ndarray, info: SessionInfo | None, probs: Problems) -> _Grid:
+    """The grid from the sorted ``/exo/joint`` stamps and the session's sample time."""
+    t0 = int(jt[0])
+    jd = np.diff(jt)
+    jd = jd[jd > 0]
+    med_dt = float(np.median(jd)) / 1e9 if len(jd) else math.nan
+    if info is not None:
+        ts = info.sample_time_s
+    else:
+        if not math.isfinite(med_dt):
+            raise LogContentError("no /exo/session and a single /exo/joint stamp: the "
+                                  "sample time is unknown; log more than one sample", path)
+        ts = round(med_dt, 4)
+        if ts <= 0:
+            raise LogContentError(f"no /exo/session and /exo/joint stamps only "
+                                  f"{med_dt * 1e3:.3f} ms apart: sample time unknown", path)
+        probs.add("session", f"no /exo/session: session facts unknown (defaults apply); "
+                             f"sample time {ts:g} s taken from the /exo/joint stamps")
+    n = int(round((int(jt[-1]) - t0) / (ts * 1e9))) + 1
+    if n > 20 * len(jt) + 10000:
+        raise LogError(f"/exo/joint stamps span {(int(jt[-1]) - t0) / 1e9:.6g} s for only "
+                       f"{len(jt)} samples (a bogus log_time?); the file is corrupt", path)
+    if math.isfinite(med_dt) and abs(med_dt - ts) > 0.25 * ts:
+        probs.add("rate", f"/exo/joint stamps are {med_dt * 1e3:.2f} ms apart (median) but "
+                          f"sample_time_s is {ts * 1e3:.2f} ms; check the session record")
+    return _Grid(t0, ts, np.arange(n, dtype=np.float64) * ts)
+
+
+def _timing(times: np.ndarray, q: TopicQuality) -> None:
+    """Rate and interval statistics of a topic's sorted stamps."""
+    d = np.diff(times)
+    d = d[d > 0]
+    if len(d):
+        q.rate_hz = 1e9 / float(np.median(d))
+        ds = d / 1e9
+        q.interval_s = {"min": float(ds.min()), "median": float(np.median(ds)),
+                        "max": float(ds.max()), "std": float(ds.std())}
+
+
+def _on_slots(times: np.ndarray, grid: _Grid) -> np.ndarray | None:
+    """Nearest slot of each sorted stamp if the logger stamps on the grid, else None.
+
+    On the grid means: two stamps share a slot only if they are equal (a repeated
+    sample), and no slot is skipped between two stamps less than 1.5 periods apart.
+    """
+    idx = np.rint((times - grid.t0) / grid.ts_ns).astype(np.int64)
+    if len(idx) < 2:
+        return idx
+    di = np.diff(idx)
+    dt = np.diff(times)
+    if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
+        return None
+    return idx
+
+
+def _slot_stats(topic: str, times: np.ndarray, idx: np.ndarray, base_ns: int,
+                period_ns: float, q: TopicQuality, probs: Problems, t0: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Samples by slot ``idx`` on the grid ``base + k*period``; duplicates dropped.
+
+    Returns (slot of kept samples, index of kept samples into ``times``); fills
+    jitter and duplicate counts.
+    """
+    jitter = np.abs((times - base_ns) - idx * period_ns)
+    q.max_jitter_s = float(jitter.max()) / 1e9 if len(jitter) else None
+    keep = np.ones(len(idx), dtype=bool)
+    keep[1:] = idx[1:] != idx[:-1]
+    q.duplicates = int(len(idx) - keep.sum())
+    if q.duplicates:
+        first = (times[np.argmin(keep)] - t0) / 1e9
+        probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (two in one "
+                                f"{period_ns / 1e6:g} ms slot), first at {first:.2f} s; "
+                                "kept the first of each")
+    kept = np.flatnonzero(keep)
+    return idx[kept], kept
+
+
+def _put_on_slots(topic: str, times: np.ndarray, cols: dict[str, np.ndarray],
+                  idx: np.ndarray, grid: _Grid, q: TopicQuality, probs: Problems,
+                  out: dict[str, np.ndarray]) -> np.ndarray:
+    """Slot-by-slot alignment (a logger on the grid); returns the stamp kept per slot."""
+    n = grid.n
+    slot, kept = _slot_stats(topic, times, idx, grid.t0, grid.ts_ns, q, probs, grid.t0)
+    on_grid = (slot >= 0) & (slot < n)
+    q.outside_grid = int(len(slot) - on_grid.sum())
+    slot, kept = slot[on_grid], kept[on_grid]
+    stamps = np.full(n, -1, np.int64)
+    stamps[slot] = times[kept]
+    for f, v in cols.items():
+        a = np.full(n, np.nan)
+        a[slot] = v[kept]
+        out[f] = a
+    if len(slot):
+        present = np.zeros(int(slot[-1]) - int(slot[0]) + 1, dtype=bool)
+        present[slot - slot[0]] = True
+        _gap_report(topic, ~present, int(slot[0]), grid.ts, q, probs)
+        _coverage(topic, float(slot[0]) * grid.ts, float(slot[-1]) * grid.ts, grid.end_s,
+                  probs)
+    return stamps
+
+
+def _resample(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], grid: _Grid,
+              q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]) -> None:
+    """Interpolate (state) or hold (commands) a topic onto the grid from its own stamps."""
+    q.resampled = True
+    keep = np.ones(len(times), bool)
+    keep[1:] = times[1:] != times[:-1]
+    q.duplicates = int(len(times) - keep.sum())
+    if q.duplicates:
+        first = (times[np.argmin(keep)] - grid.t0) / 1e9
+        probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (a repeated "
+                                f"stamp), first at {first:.2f} s; kept the first of each")
+    t = (times[keep] - grid.t0) / 1e9
+    cols = {f: v[keep] for f, v in cols.items()}
+    ts, g = grid.ts, grid.t_s
+    d = np.diff(t)
+    q.max_jitter_s = float(np.abs(d - ts).max()) if len(d) else None
+    q.outside_grid = int(np.count_nonzero((t < -ts / 2) | (t > grid.end_s + ts / 2)))
+    j = np.searchsorted(t, g, side="right") - 1  # the sample at or before each slot
+    hold = topic in HELD_TOPICS
+    last = len(t) - 1
+    inside = (j >= 0) & ((g <= t[-1]) if not hold else (g < t[-1] + ts))
+    jj = np.clip(j, 0, max(last - 1, 0))
+    if last >= 1:
+        span = t[jj + 1] - t[jj]
+        silent = inside & (j < last) & (span > GAP_PERIODS * ts) & (g != t[jj])
+    else:
+        span = np.ones_like(g)
+        silent = np.zeros(len(g), bool)
+    ok = inside & ~silent
+    at_end = ok & (j == last)
+    for f, v in cols.items():
+        a = np.full(grid.n, np.nan)
+        if hold or last < 1:
+            a[ok] = v[np.clip(j[ok], 0, last)]
+        else:
+            w = (g - t[jj]) / np.where(span > 0, span, 1.0)
+            va, vb = v[jj], v[jj + 1]
+            a[ok] = (va + w * (vb - va))[ok]
+            a[at_end] = v[last]
+        out[f] = a
+    first_slot = int(np.searchsorted(g, t[0] - 1e-9))
+    last_slot = int(np.flatnonzero(inside)[-1]) if inside.any() else first_slot - 1
+    if last_slot >= first_slot:
+        _gap_report(topic, silent[first_slot:last_slot + 1], first_slot, ts, q, probs)
+    _coverage(topic, float(t[0]), float(t[-1]), grid.end_s, probs)
+
+
+def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: np.ndarray,
+               grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]
+               ) -> dict[str, np.ndarray]:
+    """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base."""
+    period_ns = 1e9 / TOPICS[topic].rate_hz
+    base = int(times[0])
+    idx = np.rint((times - base) / period_ns).astype(np.int64)
+    _slot, kept = _slot_stats(topic, times, idx, base, period_ns, q, probs, grid.t0)
+    tp = rel_s[kept]
+    t_s, n, ts = grid.t_s, grid.n, grid.ts
+    # Interpolate between consecutive samples at most POWER_MAX_INTERP_S apart.
+    j = np.searchsorted(tp, t_s, side="right") - 1
+    inside = (j >= 0) & (t_s <= tp[-1])
+    jj = np.clip(j, 0, max(len(tp) - 2, 0))
+    if len(tp) > 1:
+        ta, tb = tp[jj], tp[jj + 1]
+        dt = tb - ta
+        ok = inside & (dt <= POWER_MAX_INTERP_S + 1e-9)
+        w = np.where(ok, (t_s - ta) / np.where(dt > 0, dt, 1.0), 0.0)
+        at_last = inside & (j == len(tp) - 1)  # exactly on the last sample
+        ok |= at_last
+    else:
+        at_last = inside & (j == 0)
+        ok = at_last
+    for f, v in cols.items():
+        vk = v[kept]
+        a = np.full(n, np.nan)
+        if len(tp) > 1:
+            va, vb = vk[jj], vk[jj + 1]
+            a[ok] = (va + w * (vb - va))[ok]
+        a[at_last] = vk[-1]
+        out[f] = a
+    first_slot = int(np.searchsorted(t_s, tp[0] - 1e-9))
+    last_slot = int(np.searchsorted(t_s, tp[-1] + 1e-9)) - 1
+    if last_slot >= first_slot:
+        _gap_report(topic, ~ok[first_slot:last_slot + 1], first_slot, ts, q, probs)
+    q.outside_grid = int(np.count_nonzero((tp < -ts / 2) | (tp > grid.end_s + ts / 2)))
+    _coverage(topic, float(tp[0]), float(tp[-1]), grid.end_s, probs)
+    return {"t_s": tp, **{f: cols[f][kept] for f in cols}}
+
+
+def _ruled_out(topics: dict[str, TopicQuality], probs: Problems) -> tuple[list[str],
+                                                                           dict[str, str]]:
+    """Missing topics and the analyses they rule out (one warning)."""
+    missing = [t for t in TOPICS if t not in topics]
+    ruled_out: dict[str, str] = {}
+    for analysis, alternatives in ANALYSIS_NEEDS.items():
+        if any(all(t in topics for t in alt) for alt in alternatives):
+            continue
+        lacks = sorted({t for alt in alternatives for t in alt if t not in topics})
+        ruled_out[analysis] = f"no {' and no '.join(lacks)}"
+    if missing:
+        detail = "; ".join(f"{a} ({r})" for a, r in ruled_out.items())
+        probs.add("missing", f"topics missing: {', '.join(missing)}"
+                             + (f"; ruled out: {detail}" if detail else ""))
+    return missing, ruled_out
+
+
+def truncation_message(res: Any, salvaged: int = 0) -> str | None:
+    """The warning of a walk (:class:`~exolog.io.reader.WalkResult`) that stopped short."""
+    if res.truncated_at is None:
+        return None
+    note = (f" (including {salvaged} messages from the partly written last chunk)"
+            if salvaged else "")
+    return (f"truncated at byte {res.truncated_at} of {res.size} (power cut while "
+            "logging?); recovered {end_s} s" + note + ", the rest is lost")
+
+
+def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo | None,
+                 probs: Problems, *, strict: bool, session_count: int,
+                 truncation: str | None, bytes_lost: int, size_bytes: int,
+                 unknown_topics: list[str]) -> SessionLog:
+    """The grid, alignment and quality checks shared by every reader (module docstring)."""
+    joint = samples["/exo/joint"]
+    assembled = {"/exo/joint": joint.assemble()}
+    grid = _grid(path, assembled["/exo/joint"][0], info, probs)
+    if truncation is not None:
+        probs.items.insert(0, ("truncated", truncation.replace("{end_s}",
+                                                               f"{grid.end_s:.1f}")))
+    signals: dict[str, np.ndarray] = {}
+    topics: dict[str, TopicQuality] = {}
+    power_raw: dict[str, np.ndarray] | None = None
+    joint_stamp_ns: np.ndarray | None = None
+    if session_count:
+        topics["/exo/session"] = TopicQuality("/exo/session", count=session_count)
+    for topic in TOPICS:
+        acc = samples.get(topic)
+        if acc is None:
+            continue
+        times, cols, ooo, back = assembled.get(topic) or acc.assemble()
+        q = topics[topic] = TopicQuality(topic, count=len(times), fields=sorted(
+            acc.seen, key=TOPICS[topic].fields.index))
+        q.out_of_order = ooo
+        if ooo:
+            probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
+                                      f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
+        _timing(times, q)
+        rel_s = (times - grid.t0) / 1e9
+        q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
+        q.duration_s = q.last_s - q.first_s
+        for f in TOPICS[topic].required_fields:
+            if f not in acc.seen:
+                probs.add("field", f"{topic}: field {f} is absent from every message; "
+                                   f"{SIGNAL_NAMES[topic][f]} is not available")
+        _check_values(topic, cols, rel_s, q, probs, acc)
+        out: dict[str, np.ndarray] = {}
+        if topic == "/exo/power":
+            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
+        else:
+            idx = _on_slots(times, grid)
+            if idx is not None:
+                stamps = _put_on_slots(topic, times, cols, idx, grid, q, probs, out)
+            else:
+                _resample(topic, times, cols, grid, q, probs, out)
+                stamps = np.full(grid.n, -1, np.int64)
+            if topic == "/exo/joint":
+                joint_stamp_ns = stamps
+        for f, v in out.items():
+            signals[SIGNAL_NAMES[topic][f]] = v
+    missing, ruled_out = _ruled_out(topics, probs)
+    if strict:
+        probs.raise_strict()
+    return SessionLog(
+        path=path, info=info, start_ns=grid.t0, sample_time_s=grid.ts, t_s=grid.t_s,
+        signals=signals, valid={k: np.isfinite(v) for k, v in signals.items()},
+        power_raw=power_raw, topics=topics, missing_topics=missing, ruled_out=ruled_out,
+        warnings=probs.lines(), truncated=truncation is not None, bytes_lost=bytes_lost,
+        size_bytes=size_bytes, unknown_topics=unknown_topics, joint_stamp_ns=joint_stamp_ns,
+    )
+
+
+def session_from_topics(
+    path: str | Path,
+    info: SessionInfo | None,
+    topics: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]],
+    *,
+    strict: bool = False,
+    problems: list[tuple[str, str]] | tuple[tuple[str, str], ...] = (),
+    truncation: str | None = None,
+    bytes_lost: int = 0,
+    size_bytes: int = 0,
+    unknown_topics: list[str] | tuple[str, ...] = (),
+) -> SessionLog:
+    """Build a :class:`SessionLog` from already-decoded per-topic arrays.
+
+    The readers of other loggers' files (ROS 2 bags, TDMS, CSV; see
+    :mod:`exolog.io.ros2`, :mod:`exolog.io.tdms`, :mod:`exolog.io.text`) call this so
+    that their data go through exactly the alignment and quality checks of v1 logs.
+
+    Parameters
+    ----------
+    path
+        The source file (named in warnings and errors).
+    info
+        The session facts; None behaves as a log without ``/exo/session`` (sample
+        time from the joint stamps, defaults apply).
+    topics
+        Per v1 topic (keys of :data:`~exolog.io.logformat.TOPICS`, not ``/exo/session``):
+        ``(log_time_ns, {v1 field: values})``, stamps int64 in file order (they are
+        sorted here and the reversals counted), values float (NaN = no value).
+    strict
+        As in :func:`exolog.io.v1.read_log`.
+    problems
+        File-level problems found while decoding, ``(kind, message)``; kinds
+        ``"truncated"`` (which ``strict`` makes an error) or any other (warning only).
+    truncation
+        A truncation message, or None; ``{end_s}`` in it is replaced by the recovered
+        duration in s.
+    bytes_lost, size_bytes, unknown_topics
+        Copied into the result.
+
+    Returns
+    -------
+    SessionLog
+    """
+    path = Path(path)
+    probs = Problems(path)
+    for kind, message in problems:
+        probs.add(kind, message)
+    accs: dict[str, TopicSamples] = {}
+    for topic, (times, cols) in topics.items():
+        if topic not in TOPICS or topic == "/exo/session":
+            raise ValueError(f"{topic!r} is not a data topic of log format v1")
+        bad = set(cols) - set(TOPICS[topic].fields)
+        if bad:
+            raise ValueError(f"{topic} has no field(s) {', '.join(sorted(bad))}")
+        t = np.asarray(times, dtype=np.int64)
+        if not len(t):
+            continue
+        n = len(t)
+        full = {f: (np.array(cols[f], dtype=np.float64) if f in cols else np.full(n, np.nan))
+                for f in TOPICS[topic].fields}
+        accs[topic] = TopicSamples(topic)
+        accs[topic].add((0, 0), t, full, present=set(cols))
+    if "/exo/joint" not in accs:
+        raise LogContentError("no joint angle samples (/exo/joint): nothing to analyse; "
+                              "map angle_rad to the elbow's angle", path)
+    if info is not None and not (info.sample_time_s > 0 and math.isfinite(info.sample_time_s)):
+        raise ConfigError(f"sample_time_s = {info.sample_time_s} is not a positive time; "
+                          "fix the session facts", path)
+    return align_topics(path, accs, info, probs, strict=strict,
+                  session_count=0 if info is None else 1, truncation=truncation,
+                  bytes_lost=bytes_lost, size_bytes=size_bytes,
+                  unknown_topics=list(unknown_topics))
+
+
