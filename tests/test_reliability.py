@@ -264,7 +264,7 @@ def test_click_usage_errors_are_one_line(runner):
         assert_one_line(res, 2, "exolog")
 
 
-BUG = ("import sys, exolog.io.ingest as m\n"
+BUG = ("import sys, exolog.io as m\n"
        "def boom(*a, **k):\n    raise ZeroDivisionError('float division by zero')\n"
        "m.describe_log = boom\nfrom exolog.cli import main\nmain(prog_name='exolog')\n")
 
@@ -289,7 +289,7 @@ def test_python_warnings_do_not_reach_the_user(runner, work, monkeypatch):
 
     import numpy as np
 
-    import exolog.io.ingest as ingest
+    import exolog.io as ingest
 
     real = ingest.describe_log
 

@@ -34,7 +34,7 @@ from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 from ..errors import LogContentError, UsageError
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 from .device import DeviceSettings
 from .resolve import Resolved, recorded_controller, resolve_model
 
