@@ -246,23 +246,26 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
               help="Fraction at the end of each log held out for validation.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameters file with the known values to start from.")
+@click.option("--device", "device_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Device file (TOML): its motor limit, supply pressure and nominal gain.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the identified parameters as a parameters file (TOML).")
+              help="Write the identified device physics as a parameters file (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @MAPPING_OPTS
 @_handle_errors
 def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], method: str,
-             validate: float, params_file: Path | None, output: Path | None,
-             as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
+             validate: float, params_file: Path | None, device_file: Path | None,
+             output: Path | None, as_json: bool, mapping: Path | None,
+             facts: tuple[str, ...]) -> None:
     """Identify inertia, friction and muscle gains from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
 
-    params = _load_params(params_file)
+    params, device = _load_params(params_file), _load_device(device_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
                            method=method, validate=validate, params=params,
-                           progress=_progress())
+                           device=device, progress=_progress())
     _warn(result.warnings)
     if output is not None:
         write_params(result, output)

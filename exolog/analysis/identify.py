@@ -92,7 +92,9 @@ from ..io.ingest import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..fileio import atomic_write
+from .device import DeviceSettings
 from .resim import session_model
+from .resolve import model_dict
 
 #: Parameters by SPEC §5's names, in the order of the internal vectors.
 PARAM_NAMES: tuple[str, ...] = (
@@ -231,6 +233,7 @@ class IdentificationResult:
     base_params: ModelParams
     validate: float
     filter: str
+    device: DeviceSettings | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document (shape fixed by issue 3)."""
@@ -252,6 +255,9 @@ class IdentificationResult:
             "logs": [vars(li) for li in self.logs],
             "validate_fraction": self.validate,
             "filter": self.filter,
+            "model": model_dict(self.model_params()),
+            **({"device": self.device.to_dict()} if self.device is not None else {}),
+            "device_params": self.params.to_dict(),
         }
 
     @property
@@ -1139,6 +1145,7 @@ def _prior(p: ModelParams) -> dict[str, float]:
 def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
                   fixed: dict[str, float] | None = None, method: str = "both",
                   validate: float = 0.3, params: DeviceParams | None = None,
+                  device: DeviceSettings | None = None,
                   progress: Callable[[int, int], None] | None = None) -> IdentificationResult:
     """Identify the physical parameters of SPEC §5 from one or more session logs.
 
@@ -1153,6 +1160,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     method : ``idim``, ``didim`` or ``both`` (IDIM, then DIDIM started from it).
     validate : fraction at the end of each log held out for validation, in (0, 1).
     params : device physics with the known values (and the starting point).
+    device : the device file's settings (its motor limit, supply pressure, nominal gain).
     progress : called with ``(done, total)`` now and then.
 
     Returns
@@ -1180,7 +1188,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     warnings: list[str] = []
     bases = []
     for s in sessions:
-        resolved = session_model(s, params)
+        resolved = session_model(s, params, device)
         bases.append(resolved.model)
         warnings.extend(resolved.warnings)
         if s.info is None:
@@ -1356,7 +1364,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         method=method, chosen=chosen, parameters=params, fit_percent=fit,
         condition_number=final.condition_number, correlations=correlations,
         warnings=warnings, logs=infos, estimates=estimates, whiteness=whiteness,
-        base_params=bases[0], validate=float(validate),
+        base_params=bases[0], validate=float(validate), device=device,
         filter=(f"zero-phase Butterworth low-pass, order 4 at "
                 f"{', '.join(f'{L.idim_cutoff_Hz:.2g}' for L in logs)} Hz (sosfiltfilt; "
                 "five times the motion's 90 % bandwidth, within 3-10 Hz), "

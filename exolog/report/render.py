@@ -408,13 +408,16 @@ def analyse_session(path: Path, params: Any = None, device: Any = None, task: An
     ``stage`` is told the name of each analysis as it starts (progress for a person).
     """
     say = stage or (lambda _msg: None)
-    say(f"{Path(path).name}: reading")
-    if mapping is None and not facts:
-        log = read_log(path, progress=progress)
+    if isinstance(path, SessionLog):  # a session already read (the library's flow)
+        log, path = path, Path(path.path)
     else:
-        from ..io.sources import open_log
+        say(f"{Path(path).name}: reading")
+        if mapping is None and not facts:
+            log = read_log(path, progress=progress)
+        else:
+            from ..io.sources import open_log
 
-        log = open_log(path, mapping=mapping, facts=facts, progress=progress)
+            log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     warnings = list(log.warnings)
     resolved = session_model(log, params, device)
     p = resolved.model
@@ -427,7 +430,7 @@ def analyse_session(path: Path, params: Any = None, device: Any = None, task: An
     def ident() -> dict[str, Any]:
         from ..analysis.identify import identify_logs
         return identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
-                             params=params, progress=None).to_dict()
+                             params=params, device=device, progress=None).to_dict()
 
     energy_result: list[Any] = []
 
@@ -600,7 +603,8 @@ def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FOR
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir} is a file; give a directory")
-    reports = [analyse_session(Path(p), params, device, task, progress,
+    reports = [analyse_session(p if isinstance(p, SessionLog) else Path(p), params, device,
+                               task, progress,
                                mapping=mapping, facts=facts, stage=stage) for p in logs]
     if stage is not None:
         stage("drawing and writing")
