@@ -1,5 +1,5 @@
-"""``python -m exolog``: the command line, as the ``exolog`` script."""
+"""``python -m exolog``: the command line."""
 
 from .cli import main
 
-main()
+main(prog_name="exolog")
