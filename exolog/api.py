@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # the analyses import numpy/scipy; only the callers pay for t
     from .analysis.plan import PlanReport, Task
     from .analysis.resim import ResimResult
     from .dynamics.physics import DeviceParams
-    from .io.ingest import SessionLog
+    from .io import SessionLog
 
 __all__ = ["open_log", "load_params", "load_device", "load_task", "identify", "resimulate",
            "energy", "autonomy", "plan", "report"]
@@ -46,7 +46,7 @@ def open_log(path: str | Path, mapping: str | Path | None = None,
     facts : session facts the log lacks, e.g. ``{"load_kg": 2.0}``.
     strict : raise :class:`~exolog.errors.DataQualityError` on data-quality problems.
     """
-    from .io.sources import open_log as _open
+    from .io import open_log as _open
 
     return _open(Path(path), mapping=None if mapping is None else Path(mapping),
                  facts=dict(facts or {}), strict=strict)

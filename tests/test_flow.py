@@ -18,7 +18,7 @@ import exolog
 from exolog.cli import main
 from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
-from exolog.io.logformat import write_log
+from exolog.io.writer import write_log
 
 from conftest import REPO
 
