@@ -4,12 +4,26 @@ A cut-off chosen for 100 Hz logs (10 Hz, 20 Hz) sits at or above the Nyquist
 frequency of a 20 Hz log (the paper's 50 ms simulation), where scipy refuses to
 place a digital filter. :func:`lowpass_sos` caps the cut-off at 0.4 of the
 sampling rate instead.
+
+Why not ``scipy.signal``: importing it takes 0.5-1 s (it imports scipy.stats,
+interpolate and optimize with it), more than filtering an hour of log, and every
+analysis command would pay that. The two things exolog uses from it are small and
+exactly specified: the Butterworth design (analog prototype, pre-warped bilinear
+transform, conjugate pole pairs as second-order sections) and ``sosfiltfilt``
+(odd extension of ``3 (2 sections + 1)`` samples at each end, the steady-state
+initial conditions of ``sosfilt_zi``, the transposed direct form II). They are
+written here with scipy's order of operations, so they give its numbers (bit for
+bit on this project's machines); ``tests/test_filters.py`` holds them to
+``scipy.signal``.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.signal import butter
+
+from ._jit import njit
 
 #: Highest cut-off used, as a fraction of the sampling rate (Nyquist is 0.5).
 MAX_CUTOFF_FRACTION = 0.4
@@ -20,6 +34,102 @@ def cutoff_Hz(wanted_Hz: float, ts: float) -> float:
     return min(float(wanted_Hz), MAX_CUTOFF_FRACTION / ts)
 
 
+def butter_lowpass_sos(order: int, cutoff_Hz_: float, fs_Hz: float) -> np.ndarray:
+    """``scipy.signal.butter(order, cutoff, fs=fs, output="sos")`` for an even ``order``.
+
+    Poles of the analog prototype ``-exp(i pi m / 2N)``, ``m = -N+1, -N+3, ..., N-1``,
+    scaled to the pre-warped cut-off ``4 tan(pi Wn / 2)`` (``Wn`` the cut-off over
+    Nyquist), mapped by the bilinear transform ``z = (4 + s) / (4 - s)``; the ``N``
+    zeros go to ``z = -1``. Each conjugate pair is one section ``[1, 2, 1, 1, a1, a2]``,
+    the pairs farthest from the unit circle first and the gain in the first, as
+    ``zpk2sos`` orders them.
+    """
+    if order < 2 or order % 2:
+        raise ValueError(f"order must be even and at least 2, got {order}")
+    wn = 2.0 * cutoff_Hz_ / fs_Hz
+    if not 0.0 < wn < 1.0:
+        raise ValueError(f"cut-off {cutoff_Hz_:g} Hz must lie between 0 and Nyquist "
+                         f"({fs_Hz / 2:g} Hz)")
+    m = np.arange(-order + 1, order, 2)
+    warped = 4.0 * float(np.tan(math.pi * wn / 2.0))
+    p = -np.exp(1j * math.pi * m / (2 * order)) * warped
+    k = warped**order
+    pz = (4.0 + p) / (4.0 - p)
+    k = k * float(np.real(1.0 / np.prod(4.0 - p)))
+    upper = pz[np.imag(pz) > 0]
+    upper = upper[np.argsort(-np.abs(1.0 - np.abs(upper)))]  # farthest from |z| = 1 first
+    sos = np.empty((len(upper), 6))
+    for i, q in enumerate(upper):
+        sos[i] = (1.0, 2.0, 1.0, 1.0, -2.0 * q.real, q.real * q.real + q.imag * q.imag)
+    sos[0, :3] *= k
+    return sos
+
+
 def lowpass_sos(order: int, wanted_Hz: float, ts: float) -> np.ndarray:
-    """Butterworth low-pass in second-order sections for ``sosfiltfilt``."""
-    return butter(order, cutoff_Hz(wanted_Hz, ts), fs=1.0 / ts, output="sos")
+    """Butterworth low-pass in second-order sections for :func:`sosfiltfilt`."""
+    return butter_lowpass_sos(order, cutoff_Hz(wanted_Hz, ts), 1.0 / ts)
+
+
+def sosfilt_zi(sos: np.ndarray) -> np.ndarray:
+    """Initial states for a step response's steady state (``scipy.signal.sosfilt_zi``)."""
+    zi = np.empty((len(sos), 2))
+    scale = 1.0
+    for s, row in enumerate(np.asarray(sos, dtype=np.float64)):
+        b, a = row[:3] / row[3], row[3:] / row[3]
+        # zi = A zi + B, A the companion matrix's transpose (lfilter_zi's own solve:
+        # at a low cut-off 1 + a1 + a2 is tiny and the order of operations shows)
+        i_minus_a = np.array([[1.0 + a[1], -1.0], [a[2], 1.0]])
+        zi[s] = scale * np.linalg.solve(i_minus_a, b[1:] - a[1:] * b[0])
+        scale *= b.sum() / a.sum()
+    return zi
+
+
+@njit
+def _sosfilt_inplace(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
+    """Transposed direct form II, section by section, sample by sample; ``x`` overwritten."""
+    ns = sos.shape[0]
+    for n in range(x.shape[0]):
+        xc = x[n]
+        for s in range(ns):
+            xn = sos[s, 0] * xc + zi[s, 0]
+            zi[s, 0] = sos[s, 1] * xc - sos[s, 4] * xn + zi[s, 1]
+            zi[s, 1] = sos[s, 2] * xc - sos[s, 5] * xn
+            xc = xn
+        x[n] = xc
+
+
+def _filtfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray, edge: int) -> np.ndarray:
+    n = len(x)
+    ext = np.empty(n + 2 * edge)
+    ext[edge:edge + n] = x
+    ext[:edge] = 2.0 * x[0] - x[edge:0:-1]
+    ext[edge + n:] = 2.0 * x[-1] - x[-2:-edge - 2:-1]
+    _sosfilt_inplace(sos, ext, zi * ext[0])
+    rev = ext[::-1].copy()
+    _sosfilt_inplace(sos, rev, zi * rev[0])
+    return rev[::-1][edge:edge + n].copy()
+
+
+def sosfiltfilt(sos: np.ndarray, x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Zero-phase filtering, forward then backward (``scipy.signal.sosfiltfilt`` defaults).
+
+    Raises
+    ------
+    ValueError
+        ``x`` is not longer than the padding, ``3 (2 sections + 1)`` samples.
+    """
+    sos = np.ascontiguousarray(sos, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    ntaps = 2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    edge = 3 * ntaps
+    if x.shape[axis] <= edge:
+        raise ValueError(f"the input must be longer than the padding ({edge} samples), "
+                         f"got {x.shape[axis]}")
+    zi = sosfilt_zi(sos)
+    if x.ndim == 1:
+        return _filtfilt_1d(sos, x, zi, edge)
+    moved = np.moveaxis(x, axis, -1)
+    out = np.empty(moved.shape)
+    for idx in np.ndindex(moved.shape[:-1]):
+        out[idx] = _filtfilt_1d(sos, np.ascontiguousarray(moved[idx]), zi, edge)
+    return np.moveaxis(out, -1, axis)

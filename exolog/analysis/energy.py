@@ -59,7 +59,7 @@ import numpy as np
 from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
-from ..filters import lowpass_sos
+from ..filters import lowpass_sos, sosfiltfilt
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -306,13 +306,6 @@ class EnergyReport:
 
 
 # -- air -----------------------------------------------------------------------------
-def _sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``scipy.signal.sosfiltfilt``, imported when first used (scipy.signal takes 0.5 s)."""
-    from scipy.signal import sosfiltfilt
-
-    return sosfiltfilt(sos, x)
-
-
 def _lag_gain(tau_s: float, ts: float) -> float:
     """``a = 1 - exp(-ts/tau)`` of the valve lag over one tick (1: no lag)."""
     return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
@@ -426,14 +419,14 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         resid = np.where(ok, pm - model, 0.0)
         if len(resid) > 12:
             sos = lowpass_sos(2, CORRECTION_CUTOFF_HZ, ts)
-            corr = _sosfiltfilt(sos, resid)
+            corr = sosfiltfilt(sos, resid)
         else:
             corr = np.full_like(resid, resid.mean() if len(resid) else 0.0)
         est = model + corr
         return est, AirFilter("command model", tau, delay, r0, None)
     if len(pm) > 12:
         sos = lowpass_sos(2, FALLBACK_CUTOFF_HZ, ts)
-        lp = _sosfiltfilt(sos, pm)
+        lp = sosfiltfilt(sos, pm)
     else:
         lp = pm.copy()
     est = _play(np.ascontiguousarray(lp), FALLBACK_BAND_BAR)
@@ -654,7 +647,7 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     """
     th, _ = hold_gaps(theta)
     if len(th) > 12 and SPEED_CUTOFF_HZ < 0.5 / ts:
-        th = _sosfiltfilt(lowpass_sos(2, SPEED_CUTOFF_HZ, ts), th)
+        th = sosfiltfilt(lowpass_sos(2, SPEED_CUTOFF_HZ, ts), th)
     dth = np.zeros(len(th))
     if len(th) > 1:
         dth[:-1] = np.diff(th)
