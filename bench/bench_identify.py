@@ -1,149 +1,44 @@
 #!/usr/bin/env python3
-"""`exolog identify --method both` on 1 min, 10 min and 1 h logs (8 h with --hours8).
+"""``exolog identify --method both`` on the hour and on eight hours, against the baseline decode.
 
-    python bench/bench_identify.py [--hours8] [--baseline-s 30]
+    python bench/bench_identify.py [--hours 1] [--long-hours 8]
 
-Each size runs in a fresh subprocess (``exolog identify`` as a user runs it: import,
-read, IDIM, DIDIM, report), after one warm-up on the 1 min log so that numba's on-disk
-cache is filled; wall time and peak memory (``VmHWM`` from ``/proc/self/status``) are
-measured inside the subprocess around ``main()``. The logs are the ``lift`` scenario of
-``bench/make_logs.py`` (5 kg, generated if missing).
+Runs ``exolog identify LOG --method both --json`` in a fresh process on the
+``--hours`` log and the ``--long-hours`` log (``0``: skip it) of
+``bench/make_logs.py`` (the 5 kg ``lift`` scenario, generated if missing), and
+times the baseline decode of the short one in the same run (see ``bench/common.py``).
+Prints wall and CPU seconds and peak memory of each, the ratio to the baseline
+(goal: at least 10x for the hour), long / short (goal: 8 h at most 8.5 times 1 h)
+and the memory per hour of log (goal: the 8 h log under 1 GB).
 
-Baseline, in the same run: one plain ``scipy.optimize.least_squares`` output-error fit
-(default 2-point Jacobian, parameters J, b, k1, tau_p) over a per-sample Python
-simulation of the same model (valve lag, RK4 two steps a tick, 0.4 s segments from
-the measured state), timed on the first ``--baseline-s`` seconds of the hour and
-scaled linearly to the hour (its cost is linear in samples; running it on the whole
-hour would take tens of minutes).
-
-Measured here (2 cores, 2026-12-14, warm numba cache; wall time of the whole
-``exolog identify`` including about 1 s of import and the reading of the log), two runs::
-
-    log       ticks     wall s        peak MB
-    1 min       5,800     1.22 / 1.33      213
-    10 min     60,000     2.26 / 3.37      262
-    1 h       360,000     4.28 / 4.65      478
-    8 h     2,880,000       –  / 23.66   2,214   (--hours8)
-    baseline: plain least_squares over a per-sample Python simulation, 30 s prefix:
-              0.6 s (4 parameters), scaled to the hour 73-77 s: 16-18x exolog.
-
-DIDIM fits at most 3000 segments (20 min) spread over a longer log, so past 20 min only
-reading and IDIM grow (linearly). Goal "1 h in under 5 s": met end to end. DIDIM's
-kernel takes one RK4 step a tick; two (the first version: 5.7 s for the hour) gave the
-same estimates to four digits. The baseline's 4-parameter fit converged in few
-evaluations from a close start; a fit of all of exolog's 6 parameters would cost it
-proportionally more.
+DIDIM fits at most 3000 segments (20 min) spread over a longer log, so past 20 min
+only reading, filtering and IDIM grow with the log.
 """
 
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
-import time
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from make_logs import long_log  # noqa: E402
-
-RUN = r"""
-import sys, time
-t = time.perf_counter()
-from exolog.cli import main
-try:
-    main(["identify", sys.argv[1], "--method", "both", "--json"], standalone_mode=False)
-except SystemExit:
-    pass
-wall = time.perf_counter() - t
-hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
-sys.stderr.write(f"BENCH {wall:.3f} {int(hwm) / 1024:.1f}\n")
-"""
-
-BASELINE = r"""
-import sys, time, math
-import numpy as np
-from scipy.optimize import least_squares
-from exolog.io import read_log
-from exolog.analysis.resim import session_model
-log = read_log(sys.argv[1])
-n = int(float(sys.argv[2]) / log.sample_time_s)
-p = session_model(log).model
-S = log.signals
-th_m = S["angle_rad"][:n]; u1 = S["u1_N"][:n]; u3 = S["u3_Nm"][:n]; p1m = S["p1_bar"][:n]
-ts = p.sample_time_s; L = 40
-om_m = np.gradient(th_m, ts)
-G = p.gravity_sign * p.gravity_torque_max_Nm
-
-def simulate(x):
-    J, b, k1, tau = x
-    out = []
-    for s0 in range(0, n - L - 1, L):
-        th, om, pp = th_m[s0], om_m[s0], p1m[s0]
-        for k in range(s0, s0 + L):
-            pc = min(max(u1[k] / p.muscle_nominal_gain_N_per_bar, 0.0), p.supply_pressure_bar)
-            h = ts / 2
-            for _ in range(2):
-                def f(t_, o_, q_):
-                    return (k1 * q_ * p.muscle1_arm_m * math.sin(t_) + u3[k] + G * math.sin(t_)
-                            - b * o_) / J
-                e = math.exp(-h / tau)
-                q0, q1 = pp, pc + (pp - pc) * e
-                qm = pc + (pp - pc) * math.exp(-h / 2 / tau)
-                a1 = f(th, om, q0); a2 = f(th + h / 2 * om, om + h / 2 * a1, qm)
-                a3 = f(th + h / 2 * (om + h / 2 * a1), om + h / 2 * a2, qm)
-                a4 = f(th + h * (om + h / 2 * a2), om + h * a3, q1)
-                th, om = (th + h * (om + 2 * (om + h / 2 * a1) + 2 * (om + h / 2 * a2)
-                                    + (om + h * a3)) / 6, om + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6)
-                pp = q1
-            out.append(th - th_m[k + 1])
-            out.append(10.0 * (pp - p1m[k + 1]))
-    return np.array(out)
-
-t = time.perf_counter()
-sol = least_squares(simulate, [0.6, 0.02, 450.0, 0.02], x_scale="jac")
-sys.stderr.write(f"BASELINE {time.perf_counter() - t:.3f} {n} {sol.nfev}+{sol.njev}jac {sol.x}\n")
-"""
-
-
-def run(path: Path) -> tuple[float, float]:
-    r = subprocess.run([sys.executable, "-c", RUN, str(path)], capture_output=True, text=True)
-    line = [ln for ln in r.stderr.splitlines() if ln.startswith("BENCH")]
-    if not line:
-        raise SystemExit(r.stderr)
-    _, wall, mb = line[0].split()
-    return float(wall), float(mb)
+from common import SAMPLE, decode_baseline, long_log, run_command, scaling
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hours8", action="store_true", help="Also the 8 h log.")
-    ap.add_argument("--baseline-s", type=float, default=30.0)
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
+    ap.add_argument("--no-warm-up", action="store_true",
+                    help="Skip the untimed run on the sample log (numba's cache already full).")
     args = ap.parse_args()
-    sizes = [1 / 60, 1 / 6, 1.0] + ([8.0] if args.hours8 else [])
-    paths = {h: long_log(h) for h in sizes}
-    run(paths[sizes[0]])  # warm-up: numba's cache
-    print(f"{'log':>8} {'wall s':>8} {'peak MB':>8}")
-    results = {}
-    for h in sizes:
-        wall, mb = run(paths[h])
-        results[h] = wall
-        label = f"{h * 60:g} min" if h < 1 else f"{h:g} h"
-        print(f"{label:>8} {wall:8.2f} {mb:8.0f}")
-    t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", BASELINE, str(paths[1.0]), str(args.baseline_s)],
-                       capture_output=True, text=True)
-    line = [ln for ln in r.stderr.splitlines() if ln.startswith("BASELINE")]
-    if not line:
-        raise SystemExit(r.stderr)
-    parts = line[0].split()
-    base_s = float(parts[1])
-    scaled = base_s * 3600.0 / args.baseline_s
-    print(f"baseline: plain least_squares over per-sample Python, {args.baseline_s:g} s prefix: "
-          f"{base_s:.1f} s ({parts[3]} evaluations), scaled to 1 h: {scaled:.0f} s "
-          f"(wall {time.perf_counter() - t:.1f} s)")
-    print(f"ratio baseline / exolog on 1 h: {scaled / results[1.0]:.0f}x")
+    argv = ["identify", "", "--method", "both", "--json"]
+    if not args.no_warm_up:
+        run_command([argv[0], str(SAMPLE), *argv[2:]])  # fills numba's cache
+    short = (args.hours, run_command([argv[0], str(long_log(args.hours)), *argv[2:]]))
+    long = None
+    if args.long_hours > 0:
+        long = (args.long_hours,
+                run_command([argv[0], str(long_log(args.long_hours)), *argv[2:]]))
+    base_s, _ = decode_baseline(long_log(args.hours))
+    print("\n".join(scaling("identify --method both", short, long, base_s, 10.0)))
 
 
 if __name__ == "__main__":

@@ -172,7 +172,9 @@ def main() -> None:
     args = ap.parse_args()
 
     if args.synthetic:
-        path = ROOT / "data" / f"bench_{args.minutes:g}min.mcap"
+        from make_logs import DATA
+
+        path = DATA / f"bench_{args.minutes:g}min.mcap"
         existed = path.exists()
         what = f"synthetic, {args.minutes:g} min"
         if not existed:

@@ -1,54 +1,53 @@
 #!/usr/bin/env python3
-"""A full report of the one-hour log: total time, and how much of it is drawing.
+"""``exolog report --format json`` on the hour and on eight hours, against the baseline decode.
 
-    python bench/bench_report.py [--hours 1]
+    python bench/bench_report.py [--hours 1] [--long-hours 8]
 
-Times, in one run on the same log: ``build_report`` with JSON only (every analysis,
-no figure written) and with HTML + PDF + JSON; the difference is what rendering
-costs. Figures are drawn from min/max envelopes of at most 2,000 points a series
-(``exolog.report.render.MAX_POINTS``), never from the 360,000 samples of the hour.
-
-Measured here (2 cores, 2026-12-14, lift_1h.mcap): analyses only (JSON) 6.2 s, full
-report 6.5 s, so drawing and writing the figures take 0.3 s; ``exolog report`` end to
-end (imports, a cold numba cache) 10.3 s. Goal: under 15 s.
+Runs ``exolog report LOG --format json`` (every analysis: re-simulation,
+identification, energy, autonomy; no figure drawn, matplotlib not imported) in a
+fresh process on the ``--hours`` and ``--long-hours`` (``0``: skip) logs of
+``bench/make_logs.py``, then the full report (HTML, PDF and JSON) of the short one,
+whose difference is what drawing and writing the figures cost. The baseline decode
+of the short log is timed in the same run (``bench/common.py``). Goals: the hour
+at least 5x faster than the baseline, 8 h at most 8.5 times 1 h, the 8 h log
+under 1 GB. Figures are drawn from min/max envelopes of at most 2,000 points a
+series (``exolog.report.render.MAX_POINTS``), never from the samples of the hour.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
-import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from make_logs import long_log  # noqa: E402
+from common import SAMPLE, Run, decode_baseline, long_log, run_command, scaling
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
+    ap.add_argument("--no-warm-up", action="store_true",
+                    help="Skip the untimed run on the sample log (numba's cache already full).")
     args = ap.parse_args()
-    path = long_log(args.hours)
-    from exolog.report.render import build_report
-
-    sample = HERE.parent / "sample_logs" / "fig3.mcap"
     with tempfile.TemporaryDirectory() as d:
-        build_report([sample], Path(d) / "warm", formats=("json",))  # compile / load caches
-        t = time.perf_counter()
-        build_report([path], Path(d) / "json", formats=("json",))
-        t_json = time.perf_counter() - t
-        t = time.perf_counter()
-        out = build_report([path], Path(d) / "full")
-        t_full = time.perf_counter() - t
-        sizes = {k: p.stat().st_size / 1e3 for k, p in out.files.items()}
-    print(f"log: {path.name}")
-    print(f"analyses only (json)        {t_json:7.2f} s")
-    print(f"full report (html,pdf,json) {t_full:7.2f} s")
-    print(f"drawing and writing         {t_full - t_json:7.2f} s")
-    print("sizes: " + ", ".join(f"{k} {v:.0f} kB" for k, v in sizes.items()))
+        def report(path: Path, formats: str = "json") -> Run:
+            return run_command(["report", str(path), "-o", str(Path(d) / path.stem),
+                                "--format", formats])
+
+        if not args.no_warm_up:
+            report(SAMPLE, "html,pdf,json")  # fills numba's cache
+        short_path = long_log(args.hours)
+        short = (args.hours, report(short_path))
+        long = (args.long_hours, report(long_log(args.long_hours))) \
+            if args.long_hours > 0 else None
+        full = report(short_path, "html,pdf,json")
+        base_s, _ = decode_baseline(short_path)
+    print("\n".join(scaling("report --format json", short, long, base_s, 5.0)))
+    print(f"full report (html, pdf, json) of the short log: {full.wall_s:.2f} s, so drawing "
+          f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s")
+    if short[1].modules and "matplotlib" in short[1].modules:
+        print("note: --format json imported matplotlib")
 
 
 if __name__ == "__main__":

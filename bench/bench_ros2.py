@@ -137,8 +137,9 @@ def main() -> None:
     from exolog.io.mapping import load_mapping
     from exolog.io import decode_log, open_log
 
-    data = HERE / "data"
-    data.mkdir(exist_ok=True)
+    from make_logs import DATA as data
+
+    data.mkdir(parents=True, exist_ok=True)
     bag = data / f"ros2_jointstate_{args.minutes:g}min.mcap"
     if not bag.exists():
         t = time.perf_counter()

@@ -4,19 +4,21 @@
     python bench/make_logs.py [--hours 1] [--out bench/data]
 
 Writes ``lift_<H>h.mcap``: the ``lift`` scenario of ``exolog simulate`` for H hours
-(360,000 ticks an hour on every 100 Hz topic, ~1.8 M messages, ~55 MB zstd).
-An existing file is kept.
+(360,000 ticks an hour on every 100 Hz topic, ~1.5 M messages, ~37 MB zstd).
+An existing file is kept. The folder is ``bench/data`` (gitignored), or
+``$EXOLOG_BENCH_DATA`` if set (``tests/test_bench.py`` uses a temporary one).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 from exolog.dynamics.scenarios import write_scenario
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(os.environ.get("EXOLOG_BENCH_DATA") or Path(__file__).resolve().parent / "data")
 
 
 def long_log(hours: float, out: Path = DATA) -> Path:
