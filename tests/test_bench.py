@@ -1,7 +1,9 @@
 """Every benchmark script runs, on logs of seconds, so none rots between hand runs.
 
 The figures they print on such logs mean nothing; what is checked is that each
-script finishes and prints the lines its README figures come from.
+script finishes and prints the lines its README figures come from. The three that
+run exolog commands in fresh processes (20-30 s each here) are ``slow``: run them
+with ``pytest -m slow tests/test_bench.py`` after changing a benchmark.
 """
 
 from __future__ import annotations
@@ -24,12 +26,15 @@ LONG_H = 0.01
 #: script, arguments, text its output must hold
 SCRIPTS = [
     ("make_logs.py", ["--hours", str(SHORT_H)], "lift_0.005h.mcap"),
-    ("bench_identify.py", ["--hours", str(SHORT_H), "--long-hours", str(LONG_H),
-                           "--no-warm-up"], "MB per hour of log"),
-    ("bench_report.py", ["--hours", str(SHORT_H), "--long-hours", str(LONG_H),
-                         "--no-warm-up"], "faster than the baseline"),
-    ("bench_resim.py", ["--hours", str(SHORT_H), "--baseline-minutes", "0.05",
-                        "--no-warm-up"], "faster than the baseline"),
+    pytest.param("bench_identify.py", ["--hours", str(SHORT_H), "--long-hours", str(LONG_H),
+                                       "--no-warm-up"], "MB per hour of log",
+                 marks=pytest.mark.slow),
+    pytest.param("bench_report.py", ["--hours", str(SHORT_H), "--long-hours", str(LONG_H),
+                                     "--no-warm-up"], "faster than the baseline",
+                 marks=pytest.mark.slow),
+    pytest.param("bench_resim.py", ["--hours", str(SHORT_H), "--baseline-minutes", "0.05",
+                                    "--no-warm-up"], "faster than the baseline",
+                 marks=pytest.mark.slow),
     ("bench_ingest.py", ["--hours", str(SHORT_H)], "faster"),
     ("bench_energy.py", ["--hours", str(SHORT_H), "--samples", "4", "--repeat", "1"],
      "energy"),
@@ -45,10 +50,14 @@ def bench_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_every_script_is_listed() -> None:
     scripts = {p.name for p in BENCH.glob("*.py")} - {"common.py"}
-    assert scripts == {s for s, _, _ in SCRIPTS}
+    assert scripts == {_script(s) for s in SCRIPTS}
 
 
-@pytest.mark.parametrize("script,args,expect", SCRIPTS, ids=[s for s, _, _ in SCRIPTS])
+def _script(case: object) -> str:
+    return case.values[0] if hasattr(case, "values") else case[0]
+
+
+@pytest.mark.parametrize("script,args,expect", SCRIPTS, ids=[_script(s) for s in SCRIPTS])
 def test_script_runs_on_a_short_log(script: str, args: list[str], expect: str,
                                     bench_data: Path) -> None:
     env = {**os.environ, "EXOLOG_BENCH_DATA": str(bench_data),
