@@ -1,0 +1,571 @@
+"""The identification pipeline: options, free set, valve, both force models, DIDIM, report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ...errors import LogContentError, UsageError
+from ...io.ingest import SessionLog
+from ...dynamics.params import MUSCLE_MODELS, ModelParams
+from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
+                     widen_std)
+from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
+from .didim import (fit_didim, didim_score, make_segments, pressure_commands,
+                    segment_length)
+from .idim import IdimData, fit_idim, idim_score
+from .names import (DIDIM_ONLY, IDX, LIMIT_NAMES, LINEAR_NAMES, LOWER, METHODS,
+                    MIN_PRESSURE_BAR, MUSCLE_MODEL_CHOICES, MUSCLE_PARAMS, PARAM_NAMES,
+                    SCALE_PARAMS, SHAPE_FREE_DEFAULT, SHAPE_NAMES, TYPICAL, UPPER)
+from .results import (IdentificationResult, LogInfo, MethodResult, ParameterEstimate)
+from .valve import ValveEstimate, estimate_valve
+
+#: ``auto`` prefers McKibben when its information criterion is lower by this much
+#: (Kass and Raftery's "very strong" evidence) and its held-out fit is not worse.
+IC_MARGIN = 10.0
+
+
+@dataclass
+class Options:
+    """Checked options of one identification."""
+
+    free: list[str] | None
+    fixed: dict[str, float]
+    limits: dict[str, float]
+    method: str
+    validate: float
+    muscle_model: str
+
+
+@dataclass
+class ModelFit:
+    """IDIM of one force model, for the comparison."""
+
+    model: str
+    result: MethodResult
+    validation_fit_percent: float
+    whiteness_p: float | None
+
+    def to_dict(self) -> dict[str, object]:
+        r = self.result
+        return {"parameters": {n: {"value": r.values[n], "std": r.stds[n]} for n in r.free},
+                "idim_torque_validation_fit_percent": self.validation_fit_percent,
+                "ljung_box_p": self.whiteness_p,
+                "white": None if self.whiteness_p is None else self.whiteness_p > 0.01,
+                "bic": r.information_criterion}
+
+
+@dataclass
+class _State:
+    """What the stages hand each other."""
+
+    opts: Options
+    logs: list[PreparedLog]
+    bases: list[ModelParams]
+    values: dict[str, float]
+    reasons: dict[str, str]
+    warnings: list[str] = field(default_factory=list)
+    valve: ValveEstimate | None = None
+    dead_ticks: int = 0
+
+
+# -- options ----------------------------------------------------------------------------
+def check_options(free: list[str] | None, fixed: dict[str, float] | None, method: str,
+                  validate: float, muscle_model: str) -> Options:
+    """Validate the command-line options (:class:`UsageError`, exit 2)."""
+    fixed = dict(fixed or {})
+    if method not in METHODS:
+        raise UsageError(f"unknown method '{method}'; choose one of: {', '.join(METHODS)}")
+    if muscle_model not in MUSCLE_MODEL_CHOICES:
+        raise UsageError(f"unknown muscle model '{muscle_model}'; choose one of: "
+                         f"{', '.join(MUSCLE_MODEL_CHOICES)}")
+    if not (isinstance(validate, (int, float)) and 0.0 < validate < 1.0):
+        raise UsageError(f"--validate must be a fraction in (0, 1), got {validate}")
+    limits = {n: fixed.pop(n) for n in list(fixed) if n in LIMIT_NAMES}
+    _check_names(list(fixed), "--fixed")
+    if free is not None:
+        _check_names(free, "--free")
+        both = sorted(set(free) & set(fixed))
+        if both:
+            raise UsageError(f"{', '.join(both)} is both fixed and free; drop it from "
+                             "--free or from --fixed")
+    for n, v in fixed.items():
+        lo = LOWER.get(n, 0.0)
+        if not math.isfinite(v) or (math.isfinite(lo) and v < max(lo, 0.0) and n != "inertia_kgm2") \
+                or (n == "inertia_kgm2" and v <= 0) or v > UPPER.get(n, math.inf):
+            rng = "> 0" if n == "inertia_kgm2" else (
+                "a finite number" if not math.isfinite(lo) else
+                f"within [{max(lo, 0.0):g}, {UPPER.get(n, math.inf):g}]")
+            raise UsageError(f"--fixed {n}={v}: must be {rng}")
+    for n, v in limits.items():
+        if not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--fixed {n}={v}: a device limit must be a positive number")
+    return Options(free, fixed, limits, method, float(validate), muscle_model)
+
+
+def _check_names(names: list[str], what: str) -> None:
+    for n in names:
+        if n not in IDX:
+            raise UsageError(f"{what}: unknown parameter '{n}'; valid names: "
+                             f"{', '.join(PARAM_NAMES + LIMIT_NAMES)}")
+
+
+def prior(p: ModelParams) -> dict[str, float]:
+    """Every parameter's value in ``p`` (the starting point and the held values)."""
+    return {
+        "inertia_kgm2": p.J_kgm2, "viscous_friction_Nms": p.viscous_friction_Nms,
+        "coulomb_friction_Nm": p.coulomb_friction_Nm,
+        "muscle1_gain_N_per_bar": p.muscle1_gain_N_per_bar,
+        "muscle2_gain_N_per_bar": p.muscle2_gain_N_per_bar, "motor_gain": p.motor_gain,
+        "gravity_moment_Nm": p.gravity_torque_max_Nm, "torque_offset_Nm": p.torque_offset_Nm,
+        "pressure_time_constant_s": p.pressure_time_constant_s,
+        "muscle_beta": p.muscle_beta, "muscle_contraction_per_rad": p.muscle_contraction_per_rad,
+        "muscle_precontraction": p.muscle_precontraction,
+        "valve_dead_time_s": p.valve_dead_time_s,
+    }
+
+
+# -- stages ---------------------------------------------------------------------------
+def _session_bases(sessions: list[SessionLog], params_file: Path | None,
+                   device_file: Path | None, limits: dict[str, float],
+                   warnings: list[str]) -> list[ModelParams]:
+    """Each session's model: its facts, the params file, the device file, ``--fixed`` limits."""
+    from ..resim import session_params
+    from ..device import load_device
+    device = load_device(device_file).model_changes() if device_file else {}
+    bases = []
+    for s in sessions:
+        b = session_params(s, params_file)
+        if device or limits:
+            b = b.replace(**device, **limits)
+        bases.append(b)
+        if s.info is None:
+            warnings.append(f"{s.path}: no /exo/session; load and geometry are the defaults "
+                            f"({b.load_kg:g} kg)")
+    return bases
+
+
+def _zero_pressure_warnings(sessions: list[SessionLog], logs: list[PreparedLog]) -> list[str]:
+    """A muscle commanded to work whose pressure never moved: a sensor to check."""
+    out = []
+    for s, L in zip(sessions, logs):
+        for i in (1, 2):
+            if f"muscle{i}" not in L.actuators.absent or not s.has(f"u{i}_N") \
+                    or not s.has(f"p{i}_bar"):
+                continue
+            u = np.asarray(s.signals[f"u{i}_N"], dtype=np.float64)
+            pc = np.nan_to_num(u) / L.p.muscle_nominal_gain_N_per_bar
+            if float(np.max(pc, initial=0.0)) > 4 * MIN_PRESSURE_BAR:
+                out.append(f"{L.path}: muscle {i} is commanded up to {float(pc.max()):.2g} bar "
+                           f"but its pressure stays below {MIN_PRESSURE_BAR} bar; identified "
+                           "without it: check its pressure sensor and valve")
+    return out
+
+
+def _estimate_valve(st: _State) -> None:
+    """Dead time (whole ticks) and a start for ``tau_p`` from the valves' data."""
+    ts = st.logs[0].ts
+    fixed = st.opts.fixed
+    if "valve_dead_time_s" in fixed:
+        st.dead_ticks = int(round(fixed["valve_dead_time_s"] / ts))
+    else:
+        st.dead_ticks = int(round(st.values["valve_dead_time_s"] / ts))
+    if "pressure_time_constant_s" in st.reasons:
+        return
+    series = []
+    for L in st.logs:
+        if not L.actuators.muscle_commands:
+            continue
+        pcs = pressure_commands(L)
+        m = L.usable
+        for i, (pm, on) in enumerate(((L.p1, L.actuators.muscle1), (L.p2, L.actuators.muscle2))):
+            if on:
+                series.append((np.where(m, pm, np.nan), pcs[i]))
+    st.valve = estimate_valve(series, ts) if series else None
+    if st.valve is not None and "valve_dead_time_s" not in fixed:
+        st.dead_ticks = st.valve.dead_time_ticks
+        st.values["valve_dead_time_s"] = st.dead_ticks * ts
+
+
+def _free_names(st: _State) -> tuple[list[str], list[str]]:
+    """Free parameters requested and free parameters left (the data excite them)."""
+    opts, reasons, values = st.opts, st.reasons, st.values
+    fixed = opts.fixed
+    if opts.free is None:
+        req = [n for n in LINEAR_NAMES + DIDIM_ONLY + SHAPE_FREE_DEFAULT
+               if n not in fixed and n not in SCALE_PARAMS]
+        if opts.method == "idim":
+            req = [n for n in req if n not in DIDIM_ONLY]
+        free_names = [n for n in req if n not in reasons]
+    else:
+        req = list(dict.fromkeys(opts.free))
+        free_names = [n for n in req if n not in reasons]
+        for n in req:
+            if n in reasons:
+                st.warnings.append(f"{n} is not identifiable from these logs ({reasons[n]}); "
+                                   f"held at {values[n]:g}")
+        if "valve_dead_time_s" in free_names:
+            free_names.remove("valve_dead_time_s")  # estimated from the valves, in ticks
+        if opts.method == "idim" and any(n in DIDIM_ONLY for n in free_names):
+            st.warnings.append("pressure_time_constant_s is fitted by DIDIM only; IDIM uses the "
+                               "measured pressures")
+            free_names = [n for n in free_names if n not in DIDIM_ONLY]
+    shape = [n for n in free_names if n in SHAPE_NAMES]
+    if len(shape) == 3 and any(n in free_names for n in ("muscle1_gain_N_per_bar",
+                                                        "muscle2_gain_N_per_bar")):
+        raise UsageError("muscle_beta, muscle_contraction_per_rad and muscle_precontraction "
+                         "are all free: with the muscle gains free the McKibben force fixes "
+                         "only three of the four (it is quadratic in the travel); fix one, "
+                         "e.g. --fixed muscle_precontraction=0.02")
+    if not any(n in free_names for n in ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")):
+        free_names = [n for n in free_names if n not in SHAPE_NAMES]
+    lin = [n for n in free_names if n in LINEAR_NAMES]
+    if all(n in lin or n in reasons for n in LINEAR_NAMES):
+        raise UsageError("all of inertia, friction, muscle and motor gains and gravity moment "
+                         "are free: the data fix them only up to a common scale; "
+                         "fix one, e.g. --fixed motor_gain=1")
+    if not free_names:
+        raise UsageError("no free parameter left to identify (all fixed or not identifiable)")
+    return req, free_names
+
+
+def _models(st: _State, free_names: list[str]) -> list[str]:
+    """Force models to fit: both for ``auto`` when the muscles work, else the one asked."""
+    if not any(n in free_names for n in ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")):
+        choice = st.opts.muscle_model
+        return [st.bases[0].muscle_model if choice == "auto" else choice]
+    if st.opts.muscle_model == "auto":
+        return list(MUSCLE_MODELS)
+    return [st.opts.muscle_model]
+
+
+def _fit_models(st: _State, data: IdimData, motion: list[str], models: list[str]
+                ) -> dict[str, ModelFit]:
+    fits = {}
+    for model in models:
+        free = [n for n in motion if model == "mckibben" or n not in SHAPE_NAMES]
+        r = fit_idim(data, free, st.values, model)
+        v_all, per, r_val = idim_score(st.logs, r.values, "validation", model)
+        r.fit_percent_validation = v_all
+        r.per_log_fit_percent = per
+        r.whiteness = whiteness_test(
+            "idim torque residual, one per filter period (at least 0.1 s)", r_val)
+        r.residual_rho = lag1_autocorrelation(r_val)
+        fits[model] = ModelFit(model, r, v_all, r.whiteness.ljung_box_p if r.whiteness else None)
+    return fits
+
+
+def choose_model(fits: dict[str, ModelFit], requested: str) -> tuple[str, str]:
+    """The force model reported, and why.
+
+    ``auto`` takes ``mckibben`` when its information criterion is lower than the
+    linear model's by :data:`IC_MARGIN` and its held-out fit is not worse; otherwise
+    the linear model (fewer parameters, the paper's).
+    """
+    if len(fits) == 1:
+        model = next(iter(fits))
+        why = ("--muscle-model " + model) if requested != "auto" else \
+            "the muscles are not identified in this session; the force model is not fitted"
+        return model, why
+    lin, mck = fits["linear"], fits["mckibben"]
+    d_ic = lin.result.information_criterion - mck.result.information_criterion
+    d_fit = mck.validation_fit_percent - lin.validation_fit_percent
+    if d_ic > IC_MARGIN and not d_fit < 0:
+        return "mckibben", (f"McKibben: its information criterion is lower by {d_ic:.1f} "
+                            f"(> {IC_MARGIN:g}) and its held-out torque fit is "
+                            f"{d_fit:+.2f} points better")
+    return "linear", (f"linear: McKibben's information criterion is lower by only {d_ic:.1f} "
+                      f"(needs > {IC_MARGIN:g}) or its held-out fit is not better "
+                      f"({d_fit:+.2f} points); the simpler model is kept")
+
+
+def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodResult | None,
+               prior_tau: float, progress) -> MethodResult:
+    start = dict(st.values)
+    start["pressure_time_constant_s"] = (st.values["pressure_time_constant_s"]
+                                         if "pressure_time_constant_s" not in free_names
+                                         else prior_tau)
+    if idim_res is not None:
+        for n in idim_res.free:
+            v = idim_res.values[n]
+            if math.isfinite(v):
+                lo_n = LOWER.get(n, 0.0)
+                start[n] = max(v, lo_n * 1.01 + 1e-9) if math.isfinite(lo_n) else v
+    free = [n for n in free_names if model == "mckibben" or n not in SHAPE_NAMES]
+    res, prob, _ = fit_didim(st.logs, free, st.values, start, model, st.dead_ticks, progress)
+    seg_len = prob.seg_len
+    vsegs = [make_segments(L, seg_len, "validation", st.dead_ticks) for L in st.logs]
+    v_all, per, ends = didim_score(vsegs, res.values, seg_len, model)
+    res.fit_percent_validation = v_all
+    res.per_log_fit_percent = per
+    res.whiteness = whiteness_test("didim segment end error", ends)
+    res.residual_rho = lag1_autocorrelation(ends)
+    return res
+
+
+def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
+                  fixed: dict[str, float] | None = None, method: str = "both",
+                  validate: float = 0.3, params_file: Path | None = None,
+                  progress: Callable[[int, int], None] | None = None,
+                  muscle_model: str = "auto", device_file: Path | None = None
+                  ) -> IdentificationResult:
+    """Identify the physical parameters from one or more session logs.
+
+    Parameters
+    ----------
+    sessions : logs read by :func:`exolog.io.ingest.read_log`; they share the physical
+        parameters, each with its own load (see :mod:`exolog.analysis.identify`).
+    free : names to estimate; ``None``: every parameter the data excite, except the
+        scale parameters ``motor_gain`` and ``gravity_moment_Nm``.
+    fixed : ``{name: value}`` held fixed (the value of the first log's load for
+        ``inertia_kgm2`` and ``gravity_moment_Nm``); the device limits
+        ``motor_torque_max_Nm`` and ``supply_pressure_bar`` may be set here too.
+    method : ``idim``, ``didim`` or ``both`` (IDIM, then DIDIM started from it).
+    validate : fraction at the end of each log held out for validation, in (0, 1).
+    params_file : parameters file with the known values (and the starting point).
+    progress : called with ``(done, total)`` now and then.
+    muscle_model : ``auto`` (fit both force models, report both, pick one),
+        ``linear`` or ``mckibben``.
+    device_file : device file whose limits (motor torque, supply) apply.
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    if not sessions:
+        raise UsageError("no log given")
+    opts = check_options(free, fixed, method, validate, muscle_model)
+    warnings: list[str] = []
+    bases = _session_bases(sessions, params_file, device_file, opts.limits, warnings)
+    need_cmd = method in ("didim", "both")
+    logs = [prepare_log(s, b, bases[0] if i else None, opts.validate, need_cmd)
+            for i, (s, b) in enumerate(zip(sessions, bases))]
+    warnings += _zero_pressure_warnings(sessions, logs)
+    warnings += command_limits_warnings(logs)
+    if progress is not None:
+        progress(1, 10)
+    values = prior(bases[0])
+    values.update(opts.fixed)
+    st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings)
+    _estimate_valve(st)
+    req, free_names = _free_names(st)
+    if need_cmd and any(L.actuators.muscles and not L.actuators.muscle_commands for L in logs):
+        raise LogContentError(
+            "the muscles worked but the log has no muscle commands (u1_N, u2_N), which DIDIM "
+            "needs to re-simulate the valves; use --method idim, or record /exo/command",
+            next(L.path for L in logs if L.actuators.muscles and not L.actuators.muscle_commands))
+    prior_tau = values["pressure_time_constant_s"]
+    if prior_tau <= 0:
+        prior_tau = st.valve.time_constant_s if st.valve and st.valve.time_constant_s > 0 \
+            else 0.02  # a start for the fit, not a prior value
+    motion = [n for n in free_names if n not in DIDIM_ONLY]
+    data = IdimData(logs)
+    models = _models(st, free_names)
+    fits = _fit_models(st, data, motion, models) if motion else {}
+    model, why_model = choose_model(fits, opts.muscle_model) if fits else (models[0], "")
+    idim_res = fits[model].result if model in fits else None
+    if progress is not None:
+        progress(3, 10)
+    didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
+        if need_cmd else None
+    if progress is not None:
+        progress(9, 10)
+    return _report(st, sessions, req, free_names, fits, model, why_model, idim_res,
+                   didim_res, data)
+
+
+# -- the report ---------------------------------------------------------------------------
+def _report(st: _State, sessions, req, free_names, fits, model, why_model,
+            idim_res: MethodResult | None, didim_res: MethodResult | None,
+            data: IdimData) -> IdentificationResult:
+    opts, values, reasons, logs = st.opts, st.values, st.reasons, st.logs
+    method = opts.method
+    estimates: dict[str, MethodResult] = {}
+    fit: dict[str, float] = {}
+    whiteness = {}
+    if idim_res is not None and method in ("idim", "both"):
+        estimates["idim"] = idim_res
+        fit["idim_torque_train"] = idim_res.fit_percent_train
+        fit["idim_torque_validation"] = idim_res.fit_percent_validation
+        if idim_res.whiteness:
+            whiteness["idim"] = idim_res.whiteness
+    if didim_res is not None:
+        estimates["didim"] = didim_res
+        fit["didim_angle_train"] = didim_res.fit_percent_train
+        fit["didim_angle_validation"] = didim_res.fit_percent_validation
+        if didim_res.whiteness:
+            whiteness["didim"] = didim_res.whiteness
+    final = didim_res if didim_res is not None else idim_res
+    if final is None:
+        raise UsageError("nothing was fitted: --method idim needs a free motion parameter")
+    chosen = final.method
+    if method == "both" and idim_res is not None and didim_res is not None:
+        final, chosen = pick_method(idim_res, didim_res)
+    final = replace(final, stds=dict(final.stds))  # widened below; the methods' own stay
+    widening = _widen(final, idim_res, didim_res)
+    params = _parameters(st, final, model, widening)
+    warnings = st.warnings
+    warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
+    warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
+                            values, opts.fixed, model)
+    corr = correlation(final.covariance) if len(final.free) else np.zeros((0, 0))
+    correlations = {"names": list(final.free), "matrix": corr.round(4).tolist()}
+    for i, a in enumerate(final.free):
+        for j in range(i + 1, len(final.free)):
+            if abs(corr[i, j]) > 0.95:
+                warnings.append(f"{a} and {final.free[j]} are strongly correlated "
+                                f"(r = {corr[i, j]:+.3f}): the data hardly tell them apart")
+    ts = logs[0].ts
+    seg_len = segment_length(ts)
+    infos = []
+    for i, L in enumerate(logs):
+        fp = {}
+        if "idim" in estimates:
+            fp["idim_torque_validation"] = idim_res.per_log_fit_percent[i]
+        if didim_res is not None:
+            fp["didim_angle_validation"] = didim_res.per_log_fit_percent[i]
+        infos.append(LogInfo(
+            L.path, float(L.n * ts), L.p.load_kg, float(L.usable.sum() * ts),
+            int(L.usable[:L.n_train].sum()), int(L.usable[L.n_train:].sum()),
+            len(make_segments(L, seg_len, "train").starts) if didim_res is not None else 0,
+            len(make_segments(L, seg_len, "validation").starts) if didim_res is not None else 0,
+            float(final.values["inertia_kgm2"] + L.dJ),
+            float(final.values["gravity_moment_Nm"] + L.dG), fp))
+    return IdentificationResult(
+        method=method, chosen=chosen, parameters=params, fit_percent=fit,
+        condition_number=final.condition_number, correlations=correlations,
+        warnings=warnings, logs=infos, estimates=estimates, whiteness=whiteness,
+        base_params=st.bases[0], validate=opts.validate,
+        filter=(f"zero-phase Butterworth low-pass, order 4 at "
+                f"{', '.join(f'{L.idim_cutoff_Hz:.2g}' for L in logs)} Hz (sosfiltfilt; "
+                "five times the motion's 90 % bandwidth, within 3-10 Hz), "
+                "applied to every IDIM column; central differences"),
+        muscle_model=model, muscle_model_reason=why_model,
+        model_comparison={m: f.to_dict() for m, f in fits.items()},
+        valve=st.valve, std_widening=widening,
+        actuators=[L.actuators.to_dict() for L in logs],
+    )
+
+
+def _widen(final: MethodResult, idim: MethodResult | None, didim: MethodResult | None
+           ) -> dict[str, dict[str, object]]:
+    """Apply :func:`checks.widen_std` to the reported stds (in place); what changed."""
+    out: dict[str, dict[str, object]] = {}
+    white = final.whiteness
+    rho = final.residual_rho if white is not None and not white.white else None
+    other_res = didim if final.method.startswith("idim") else idim
+    for n in final.free:
+        other = None
+        if idim is not None and didim is not None and n in idim.free and n in didim.free:
+            other = (final.values[n], other_res.values[n], other_res.stds[n])
+        sd, why = widen_std(final.stds[n], rho, other)
+        if why:
+            out[n] = {"from": final.stds[n], "to": sd, "why": why}
+            final.stds[n] = sd
+    return out
+
+
+def _parameters(st: _State, final: MethodResult, model: str,
+                widening: dict[str, dict[str, object]]) -> dict[str, ParameterEstimate]:
+    opts, values, reasons = st.opts, st.values, st.reasons
+    fixed = opts.fixed
+    params: dict[str, ParameterEstimate] = {}
+    for n in PARAM_NAMES:
+        if n in final.free:
+            params[n] = ParameterEstimate(n, final.values[n], final.stds[n], True, False,
+                                          reason=("std widened: " + "; ".join(widening[n]["why"]))
+                                          if n in widening else None)
+        elif n == "valve_dead_time_s" and n not in fixed and n not in reasons:
+            est = st.valve is not None
+            params[n] = ParameterEstimate(
+                n, st.dead_ticks * st.logs[0].ts, None, est, False,
+                reason=("whole ticks, from commanded against measured pressure" if est else
+                        "no muscle commands to estimate it from; held"))
+        elif n in reasons and n not in fixed:
+            params[n] = ParameterEstimate(n, values[n], None, False, False,
+                                          reason=reasons[n] + f"; held at {values[n]:g}")
+        elif n in SHAPE_NAMES and model == "linear" and n not in fixed:
+            params[n] = ParameterEstimate(n, values[n], None, True, True,
+                                          reason="not in the linear force model")
+        elif n in DIDIM_ONLY and opts.method == "idim" and n not in fixed:
+            params[n] = ParameterEstimate(n, values[n], None, False, False,
+                                          reason="fitted by DIDIM only (--method didim|both)")
+        else:
+            why = "given with --fixed" if n in fixed else (
+                "fixed to set the scale" if n in SCALE_PARAMS and opts.free is None
+                else "fixed: not identifiable together with the muscle gains, beta and c "
+                     "(the force is quadratic in the travel); from the parameters file"
+                if n == "muscle_precontraction" else "not in --free")
+            params[n] = ParameterEstimate(n, values[n], None, True, True, reason=why)
+    return params
+
+
+def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
+                      didim_res: MethodResult | None, whiteness, widening) -> list[str]:
+    warnings = []
+    if final.condition_number > 1e4:
+        warnings.append(f"condition number {final.condition_number:.3g} is high: the excitation "
+                        "is poor for the free parameters")
+    for n in final.free:
+        lo, hi = LOWER.get(n, 0.0), UPPER.get(n, math.inf)
+        v = final.values[n]
+        tol = 1e-6 * max(abs(v), TYPICAL[n])
+        if (math.isfinite(lo) and v <= lo + tol) or (math.isfinite(hi) and v >= hi - tol):
+            where = ("at its bound" if lo - tol <= v <= hi + tol
+                     else "outside its physical bounds (IDIM's least squares is unbounded)")
+            warnings.append(f"{n} = {v:.4g} is {where} [{lo:g}, {hi:g}]: the data do not "
+                            "pin it down")
+    for n in final.free:
+        sd = final.stds[n]
+        v = final.values[n]
+        if sd is not None and abs(v) > 0 and sd > 0.5 * abs(v) and \
+                n not in ("coulomb_friction_Nm", "torque_offset_Nm"):
+            warnings.append(f"{n} is poorly determined: {v:.4g} ± {sd:.2g}")
+    if idim_res is not None and didim_res is not None:
+        for n in idim_res.free:
+            if n not in didim_res.free:
+                continue
+            a, b = idim_res.values[n], didim_res.values[n]
+            s = math.hypot(idim_res.stds[n], didim_res.stds[n])
+            if abs(a - b) > 3 * s and abs(a - b) > 1e-9:
+                warnings.append(f"IDIM and DIDIM disagree on {n}: {a:.5g} ± {idim_res.stds[n]:.2g}"
+                                f" against {b:.5g} ± {didim_res.stds[n]:.2g}")
+    for key, w in whiteness.items():
+        if not w.white:
+            warnings.append(f"{key.upper()} validation residuals are not white (Ljung-Box p = "
+                            f"{w.ljung_box_p:.2g}, largest autocorrelation {w.max_abs_autocorrelation:.2f}"
+                            "): the model misses something (a wrong fixed value, unmodelled "
+                            "dynamics)")
+    if widening:
+        warnings.append("standard deviations widened for model error (" + ", ".join(
+            f"{n} {w['from']:.2g} -> {w['to']:.2g}" for n, w in widening.items())
+            + "): see 'std_widening' in the JSON")
+    return warnings
+
+
+def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
+                fixed: dict[str, float], model: str) -> list[str]:
+    """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it."""
+    out = []
+    for n in SCALE_PARAMS:
+        if n in motion or n in MUSCLE_PARAMS:
+            continue
+        others = [m for m in SCALE_PARAMS if m != n]
+        if any(o in motion for o in others):
+            continue  # the other scale parameter is free: freeing this one loses the scale
+        if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
+            continue
+        try:
+            r = fit_idim(data, motion + [n], values, model)
+        except (LogContentError, np.linalg.LinAlgError):
+            continue
+        est, sd, val = r.values[n], r.stds[n], values[n]
+        if abs(est - val) > max(4.0 * sd, 0.03 * abs(val)):
+            src = "given with --fixed" if n in fixed else "from the session's load and geometry"
+            out.append(f"the data contradict the fixed {n} = {val:.5g} ({src}): freed, it "
+                       f"comes out {est:.5g} ± {sd:.2g}; check the load or the value")
+    return out

@@ -1,0 +1,433 @@
+"""Data preparation: one log turned into filtered signals, regressors and gate timing.
+
+Everything the two methods need from a log is computed here once: the runs of
+valid samples, IDIM's filtered angle and its derivatives, the filtered regressor
+columns (parallel filtering, see :mod:`exolog.analysis.identify`), the McKibben
+force's travel terms, and the M1 gate schedule DIDIM switches on. Which actuators
+the session has is decided here too: a muscle without pressures, or whose pressure
+never leaves zero, and a motor without a command are "not in this session".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import interpolate, signal
+
+from ...errors import LogContentError
+from ...filters import cutoff_Hz, lowpass_sos
+from ...io.ingest import SessionLog
+from ...dynamics.params import ModelParams
+from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
+                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
+                    MIN_SPEED_RAD_S, MIN_VALID_S, N_LINEAR, SIGN_SMOOTH_RAD_S, edge_ticks)
+
+#: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
+#: column times its travel and times the travel squared (the McKibben force's terms).
+(COL_J, COL_B, COL_FC, COL_K1, COL_K2, COL_KM, COL_G, COL_TAU0,
+ COL_M1_X, COL_M1_XX, COL_M2_X, COL_M2_XX) = range(12)
+N_COLUMNS = 12
+
+
+@dataclass
+class Actuators:
+    """Which actuators a session has, and why one is absent."""
+
+    muscle1: bool
+    muscle2: bool
+    motor: bool
+    muscle_commands: bool
+    absent: dict[str, str]
+
+    @property
+    def muscles(self) -> bool:
+        return self.muscle1 or self.muscle2
+
+    def to_dict(self) -> dict[str, object]:
+        return {"muscle1": self.muscle1, "muscle2": self.muscle2, "motor": self.motor,
+                "absent": dict(self.absent)}
+
+
+@dataclass
+class PreparedLog:
+    """One log, ready for IDIM and DIDIM."""
+
+    path: str
+    p: ModelParams
+    n: int
+    n_train: int
+    edge: int
+    theta: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+    u3: np.ndarray
+    actuators: Actuators
+    usable: np.ndarray      # inside a valid run, ``edge`` ticks from its ends
+    theta_f: np.ndarray     # IDIM-filtered angle and its derivatives (NaN off runs)
+    omega_f: np.ndarray
+    acc_f: np.ndarray
+    theta_gate: np.ndarray  # lightly filtered angle the gates switch on
+    columns: np.ndarray     # (n, 12) IDIM regressors, filtered (see N_COLUMNS)
+    gate_start: np.ndarray  # DIDIM's M1 gate schedule (see gate_schedule)
+    cross_frac: np.ndarray
+    dJ: float               # J of this log minus J of the first log (known masses)
+    dG: float
+    G_session: float
+    idim_cutoff_Hz: float   # the IDIM filter's cut-off for this log (idim_cutoff_Hz)
+
+    @property
+    def ts(self) -> float:
+        return self.p.sample_time_s
+
+    @property
+    def idim_block_ticks(self) -> int:
+        return max(1, int(round(IDIM_BLOCK_S / self.ts)))
+
+
+def runs(ok: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of each run of True in ``ok``."""
+    d = np.diff(np.r_[0, ok.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def gate_weights(gate_start: np.ndarray, cross_frac: np.ndarray) -> np.ndarray:
+    """M1 gate as IDIM sees it: its mean over each sample's triangular window.
+
+    The second difference of the angle at ``t_k`` weighs the torque over
+    ``[t_k - ts, t_k + ts]`` with a triangle; a gate that flips at ``tc`` inside that
+    window (timed by :func:`gate_schedule`) counts with the triangle's share past it.
+    """
+    g = gate_start.astype(np.float64).copy()
+    n = len(g)
+    for kk in np.flatnonzero(cross_frac >= 0):
+        tc = kk + cross_frac[kk]
+        old = gate_start[kk]
+        for k in (kk, kk + 1):
+            if k >= n:
+                continue
+            x = tc - k  # in (-1, 1)
+            beyond = (1.0 - x) ** 2 / 2.0 if x >= 0 else 1.0 - (1.0 + x) ** 2 / 2.0
+            g[k] = old * (1.0 - beyond) + (1.0 - old) * beyond
+    return g
+
+
+def gate_schedule(theta: np.ndarray, theta_gate: np.ndarray, theta0: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """M1 gate at each tick's start and the fraction of the tick where it flips.
+
+    A crossing of ``theta0`` is found on the lightly filtered angle, then timed on
+    the raw samples around it (eight) by the root of a cubic spline through them:
+    on simulated data it times a crossing to 0.2 ms rms, against 0.7 ms for a
+    straight line between two samples (a light arm's speed moves by 0.01 rad/s for
+    each 0.1 ms a 12 N·m gate jump is mistimed).
+    """
+    n = len(theta)
+    tg = np.where(np.isfinite(theta_gate), theta_gate, theta0 + 1.0)
+    above = tg >= theta0
+    gate_start = above.astype(np.float64)
+    frac = np.full(n, -1.0)
+    ks = np.flatnonzero(above[1:] != above[:-1])
+    for k in ks:
+        lo, hi = k - 3, k + 5
+        tc = k + 0.5
+        if lo >= 0 and hi <= n and np.all(np.isfinite(theta[lo:hi])):
+            y = theta[lo:hi] - theta0
+            roots = [float(r) for r in interpolate.CubicSpline(np.arange(-3, 5), y).roots()
+                     if -1.0 <= r < 2.0]
+            if roots:
+                tc = k + min(roots, key=lambda r: abs(r - 0.5))
+        kk = int(math.floor(tc))
+        old = gate_start[k]
+        for j in range(max(k - 1, 0), min(k + 3, n)):
+            gate_start[j] = old if j <= tc else 1.0 - old
+        if 0 <= kk < n:
+            frac[kk] = tc - kk
+    return gate_start, frac
+
+
+def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) -> float:
+    """IDIM's low-pass cut-off for this log's motion.
+
+    The acceleration is a regressor measured with noise (the encoder's quantisation,
+    differentiated twice), and least squares shrinks the inertia in proportion to
+    the noise it lets through (errors in variables): with a fixed 10 Hz cut-off the
+    slow 5 kg lifts came out 4 % light. The cut-off is set to five times the
+    frequency below which 90 % of the speed's power lies (0.6 Hz on a lift, about
+    3 Hz on an excitation run), kept within 3–10 Hz.
+    """
+    power = None
+    grid = np.linspace(0.0, 0.5 / ts, 4096)
+    for a, b in runs:
+        if b - a < 16:
+            continue
+        v = np.diff(theta[a:b])
+        spec = np.abs(np.fft.rfft(v - v.mean())) ** 2
+        f = np.fft.rfftfreq(len(v), ts)
+        # Runs differ in length: add their power on one frequency grid.
+        part = np.interp(grid, f, np.cumsum(spec))
+        power = part if power is None else power + part
+    if power is None or power[-1] <= 0:
+        return IDIM_CUTOFF_HZ
+    f90 = float(grid[np.searchsorted(power / power[-1], 0.9)])
+    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ))
+
+
+def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
+    if not log.has(name):
+        return None
+    return np.asarray(log.signals[name], dtype=np.float64)
+
+
+def session_actuators(log: SessionLog, need_commands: bool) -> Actuators:
+    """The actuators ``log`` recorded (see the module docstring).
+
+    Raises :class:`LogContentError` when the log has none, or when the command topic
+    that IDIM needs for the motor torque is missing altogether (a session without
+    ``/exo/command`` could still have had a motor).
+    """
+    path = str(log.path)
+    absent: dict[str, str] = {}
+    if "/exo/command" in log.missing_topics:
+        log.require("u3_Nm", analysis=("DIDIM identification (the commands drive the "
+                                       "re-simulation)" if need_commands
+                                       else "IDIM identification (the motor torque)"))
+    motor = log.has("u3_Nm")
+    if not motor:
+        absent["motor"] = "no motor command (u3_Nm) in this session"
+    muscles = []
+    for i in (1, 2):
+        pn = f"p{i}_bar"
+        if not log.has(pn):
+            why = ("no /exo/muscles topic" if "/exo/muscles" in log.missing_topics
+                   else f"no {pn} field")
+            absent[f"muscle{i}"] = f"{why}: muscle {i} is not in this session"
+            muscles.append(False)
+            continue
+        pr = np.asarray(log.signals[pn], dtype=np.float64)
+        fin = pr[np.isfinite(pr)]
+        if fin.size == 0 or float(np.max(np.abs(fin))) < MIN_PRESSURE_BAR:
+            absent[f"muscle{i}"] = (f"its pressure stays below {MIN_PRESSURE_BAR} bar: "
+                                    f"muscle {i} is not in this session (vented or absent)")
+            muscles.append(False)
+        else:
+            muscles.append(True)
+    cmds = log.has("u1_N") and log.has("u2_N")
+    if not (motor or any(muscles)):
+        raise LogContentError(
+            "no actuator in this session: no motor command and no muscle pressure above "
+            f"{MIN_PRESSURE_BAR} bar; identification needs the motor or the muscles to move "
+            "the joint (check the pressure sensors or the mapping)", path)
+    return Actuators(muscles[0], muscles[1], motor, cmds, absent)
+
+
+def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
+                validate: float, need_commands: bool) -> PreparedLog:
+    """Filter, differentiate and build the regressors of one log.
+
+    ``ref`` is the first log's model (``None`` for the first log itself): inertia and
+    gravity moment of log ``i`` are the first log's plus the known difference of the
+    loads (:attr:`PreparedLog.dJ`, :attr:`PreparedLog.dG`).
+    """
+    path = str(log.path)
+    log.require("angle_rad", analysis="identification")
+    act = session_actuators(log, need_commands)
+    p = base
+    ts = p.sample_time_s
+    edge = edge_ticks(ts)
+    theta = np.asarray(log.signals["angle_rad"], dtype=np.float64)
+    n = len(theta)
+    zero = np.zeros(n)
+    # An absent actuator contributes nothing: zeros, not NaN, so its samples count.
+    p1 = _signal(log, "p1_bar", n) if act.muscle1 else zero
+    p2 = _signal(log, "p2_bar", n) if act.muscle2 else zero
+    u1 = _signal(log, "u1_N", n) if act.muscle1 and act.muscle_commands else zero
+    u2 = _signal(log, "u2_N", n) if act.muscle2 and act.muscle_commands else zero
+    u3 = _signal(log, "u3_Nm", n) if act.motor else zero
+    ok = np.isfinite(theta) & np.isfinite(p1) & np.isfinite(p2) & np.isfinite(u1) \
+        & np.isfinite(u2) & np.isfinite(u3)
+    min_run = 2 * edge + int(1.0 / ts)
+    valid_runs = [(a, b) for a, b in runs(ok) if b - a >= min_run]
+    valid_s = sum(b - a - 2 * edge for a, b in valid_runs) * ts
+    if valid_s < MIN_VALID_S:
+        raise LogContentError(
+            f"only {max(valid_s, 0.0):.1f} s of usable samples (angle, pressures and commands "
+            f"all present, in runs of at least 1 s); identification needs at least "
+            f"{MIN_VALID_S:g} s: record a longer session", path)
+    span = float(np.nanmax(theta[ok]) - np.nanmin(theta[ok]))
+    if span < MIN_MOTION_RAD:
+        raise LogContentError(
+            f"no motion: the angle spans {math.degrees(span):.2f}°; identification needs the "
+            "joint to move (an excitation run: `exolog simulate excitation` shows one)", path)
+    cutoff = idim_cutoff_Hz(theta, valid_runs, ts)
+    sos = lowpass_sos(4, cutoff, ts)
+    sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
+    usable = np.zeros(n, dtype=bool)
+    nanv = np.full(n, np.nan)
+    theta_f, omega_f, acc_f = nanv.copy(), nanv.copy(), nanv.copy()
+    cols = np.full((n, N_COLUMNS), np.nan)
+    theta_gate = np.full(n, np.nan)
+    for a, b in valid_runs:
+        theta_gate[a:b] = signal.sosfiltfilt(sos_g, theta[a:b])
+    gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    for a, b in valid_runs:
+        f, tf, om, ac = _run_columns(p, sos, theta[a:b], theta_gate[a:b],
+                                         gate_weights(gate_start[a:b], cross_frac[a:b]),
+                                         p1[a:b], p2[a:b], u3[a:b])
+        cols[a:b] = f
+        theta_f[a:b], omega_f[a:b], acc_f[a:b] = tf, om, ac
+        usable[a + edge:b - edge] = True
+    n_train = int(round(n * (1.0 - validate)))
+    dJ, dG = _load_differences(p, ref)
+    return PreparedLog(path, p, n, n_train, edge, theta, p1, p2, u1, u2, u3, act, usable,
+                       theta_f, omega_f, acc_f, theta_gate, cols, gate_start,
+                       cross_frac, dJ, dG, p.gravity_torque_max_Nm, cutoff_Hz(cutoff, ts))
+
+
+def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
+                 g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray):
+    """IDIM columns of one run of valid samples, all through the same filter.
+
+    The motor command is used as recorded (no clipping to a limit the data may not
+    share; :func:`command_limits_warnings` reports commands beyond the limits).
+    """
+    ts = p.sample_time_s
+    tf = signal.sosfiltfilt(sos, th)
+    om = np.empty_like(tf)
+    om[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
+    om[0], om[-1] = om[1], om[-2]
+    ac = np.empty_like(tf)
+    ac[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
+    ac[0], ac[-1] = ac[1], ac[-2]
+    om_g = np.gradient(tg, ts)
+    s = np.sin(tg)
+    u3h = 0.5 * (u3 + np.r_[u3[0], u3[:-1]])  # ZOH: the two ticks around t_k
+    m1 = p.muscle1_arm_m * s * g1 * p1
+    m2 = -p.muscle2_arm_m * s * (1.0 - g1) * p2
+    # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
+    # above theta0, M2 as it extends below it.
+    x1 = np.maximum(tg - p.theta0_rad, 0.0)
+    x2 = np.maximum(p.theta0_rad - tg, 0.0)
+    raw = np.column_stack([
+        np.zeros_like(tf), np.zeros_like(tf),
+        -np.tanh(om_g / SIGN_SMOOTH_RAD_S),
+        m1, m2, u3h, p.gravity_sign * np.sin(th), -np.ones_like(tf),
+        m1 * x1, m1 * x1**2, m2 * x2, m2 * x2**2,
+    ])
+    f = signal.sosfiltfilt(sos, raw, axis=0)
+    f[:, 0] = -ac
+    f[:, 1] = -om
+    return f, tf, om, ac
+
+
+def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:
+    """Known inertia and gravity moment of this log's load minus the first log's."""
+    if ref is None:
+        return 0.0, 0.0
+    J0 = p.forearm_mass_kg * p.forearm_com_m**2 + p.load_kg * p.load_arm_m**2
+    G0 = (p.load_kg * p.load_arm_m + p.forearm_mass_kg * p.forearm_com_m) * p.gravity_m_s2
+    dJ = J0 - (ref.forearm_mass_kg * ref.forearm_com_m**2 + ref.load_kg * ref.load_arm_m**2)
+    dG = G0 - (ref.load_kg * ref.load_arm_m
+               + ref.forearm_mass_kg * ref.forearm_com_m) * ref.gravity_m_s2
+    return dJ, dG
+
+
+def train_mask(L: PreparedLog, part: str) -> np.ndarray:
+    """Usable samples of the training part (``"train"``) or the held-out part."""
+    m = L.usable.copy()
+    if part == "train":
+        m[L.n_train:] = False
+    else:
+        m[:L.n_train + L.edge] = False
+    return m
+
+
+def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
+    """Parameters the training data do not excite, with the reason.
+
+    A muscle or the motor that is not in every session is "not in this session"; a
+    muscle that is, but never worked with its gate open, is not identifiable.
+    """
+    ts = logs[0].ts
+    need = MIN_ACTIVE_S / ts
+    gate1 = gate2 = act1 = act2 = up = down = 0
+    th0s = set()
+    out: dict[str, str] = {}
+    for name, key in (("muscle1_gain_N_per_bar", "muscle1"),
+                      ("muscle2_gain_N_per_bar", "muscle2"), ("motor_gain", "motor")):
+        missing = [L for L in logs if key in L.actuators.absent]
+        if len(missing) == len(logs):
+            out[name] = logs[0].actuators.absent[key]
+    if all(not L.actuators.muscles for L in logs):
+        why = "the muscles are not in this session"
+        out["pressure_time_constant_s"] = why
+        out["valve_dead_time_s"] = why
+        for n in ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontraction"):
+            out[n] = why
+    for L in logs:
+        m = train_mask(L, "train")
+        tg = L.theta_gate[m]
+        th0 = L.p.theta0_rad
+        th0s.add(round(math.degrees(th0), 2))
+        g1 = tg >= th0
+        gate1 += int(g1.sum())
+        gate2 += int((~g1).sum())
+        act1 += int((g1 & (L.p1[m] > MIN_PRESSURE_BAR)).sum())
+        act2 += int((~g1 & (L.p2[m] > MIN_PRESSURE_BAR)).sum())
+        om = L.omega_f[m]
+        up += int((om > MIN_SPEED_RAD_S).sum())
+        down += int((om < -MIN_SPEED_RAD_S).sum())
+    th0txt = "/".join(f"{t:g}°" for t in sorted(th0s))
+    for k, name, gate, act, side in ((1, "muscle1_gain_N_per_bar", gate1, act1, "below"),
+                                     (2, "muscle2_gain_N_per_bar", gate2, act2, "above")):
+        if name in out:
+            continue
+        if gate < need:
+            out[name] = (f"M{k} never active: theta stayed {side} theta0 ({th0txt}) "
+                         "in the data used for the fit")
+        elif act < need:
+            out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar "
+                         f"while its gate was open (theta {'above' if k == 1 else 'below'} "
+                         f"theta0)")
+    if up < need or down < need:
+        out["coulomb_friction_Nm"] = (
+            f"no steady motion in both directions (|omega| > {MIN_SPEED_RAD_S} rad/s for "
+            f"{up * ts:.1f} s flexing, {down * ts:.1f} s extending; need {MIN_ACTIVE_S:g} s each)")
+    return out
+
+
+def command_limits_warnings(logs: list[PreparedLog]) -> list[str]:
+    """Data-quality warnings for recorded commands beyond the device's limits.
+
+    Identification drives the model with the commands as recorded; a command the
+    device could not have applied (a motor command above ``motor_torque_max_Nm``, a
+    muscle command above the supply pressure's worth) means either the limit given is
+    not this device's, or the drive saturated and the model sees a torque that was not
+    there. Either way the user is told, with the share of samples.
+    """
+    out = []
+    for L in logs:
+        p = L.p
+        m = L.usable
+        if not m.any():
+            continue
+        checks = []
+        if L.actuators.motor:
+            checks.append(("motor command u3_Nm", np.abs(L.u3[m]), p.motor_torque_max_Nm,
+                           "N·m", "motor_torque_max_Nm"))
+        if L.actuators.muscles and L.actuators.muscle_commands:
+            fmax = p.muscle_nominal_gain_N_per_bar * p.supply_pressure_bar
+            checks.append(("muscle commands u1_N/u2_N",
+                           np.maximum(L.u1[m], L.u2[m]), fmax, "N", "supply_pressure_bar"))
+        for what, vals, limit, unit, key in checks:
+            share = float(np.mean(vals > limit * (1 + 1e-9)))
+            if share > 0:
+                out.append(
+                    f"{L.path}: the {what} exceeds the device limit {limit:.4g} {unit} on "
+                    f"{100 * share:.3g} % of the samples (largest {float(vals.max()):.4g} {unit}); "
+                    f"identification uses the commands as recorded: if that limit is not this "
+                    f"device's, set {key} in the parameters or device file, or with --fixed")
+    return out

@@ -1,0 +1,509 @@
+"""DIDIM: output error by multiple shooting through the compiled plant step.
+
+The session is re-simulated in segments of :data:`SEGMENT_S` (0.4 s), each started
+from the measured state, all segments in one compiled pass (cost linear in the
+number of segments). The valves follow the recorded commands (delayed by the valve
+dead time, in whole ticks) through the first-order lag ``tau_p``, solved exactly
+within each tick; the motion is integrated with RK4, the M1 gate switching where the
+measured angle crossed ``theta0`` (the step split there). Each segment's start angle
+and speed are nuisance parameters, projected out in closed form (variable
+projection on their simulated sensitivities). Solved by
+``scipy.optimize.least_squares`` (trust-region reflective, bounds) with a
+forward-difference Jacobian whose columns run in threads.
+
+Determinism: every residual evaluation allocates its own start states and outputs
+(nothing shared is written), and the columns are gathered in order, so the result is
+the same bit for bit whatever the number of threads.
+
+Speed: a segment's start pressures come from the valve model run over a warm-up
+window before it (:func:`start_pressures`), not over the whole log, so an evaluation
+costs in proportion to the segments fitted, whatever the log's length.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy import optimize
+
+from ..._jit import njit
+from ...dynamics import params as P
+from ...errors import LogContentError
+from .checks import fit_percent, jackknife_cov
+from .data import PreparedLog, runs
+from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
+                    SIGN_SMOOTH_RAD_S, THREADS, TYPICAL, UPPER)
+from .results import MethodResult
+
+#: Warm-up of the valve model before a segment, in time constants: the start
+#: pressure's error is then below exp(-25) of the measured one's noise.
+WARMUP_TIME_CONSTANTS = 25.0
+
+
+# -- the compiled step -------------------------------------------------------------------
+@njit
+def _force_factor(pv: np.ndarray, travel: float) -> float:
+    """Muscle force per unit ``k p``: 1 (linear) or the McKibben shape at ``travel``."""
+    if pv[P.MUSCLE_MODEL] < 0.5:
+        return 1.0
+    x = travel if travel > 0.0 else 0.0
+    eps = pv[P.EPS0] + pv[P.CPR] * x
+    beta = pv[P.BETA]
+    return ((1.0 - eps) * (1.0 - eps) - beta) / (1.0 - beta)
+
+
+@njit
+def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
+           pv: np.ndarray) -> float:
+    s = math.sin(th)
+    th0 = pv[P.THETA0]
+    F1 = pv[P.K1] * p1 * _force_factor(pv, th - th0)
+    F2 = pv[P.K2] * p2 * _force_factor(pv, th0 - th)
+    torque = (F1 * g1 * pv[P.L1] - F2 * (1.0 - g1) * pv[P.L2]) * s + tau3 \
+        + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * math.tanh(om / SIGN_SMOOTH_RAD_S) \
+        - pv[P.TAU0]
+    return torque / pv[P.J]
+
+
+@njit
+def _rk4(th: float, om: float, ea: float, em: float, eb: float, h: float, a1: float,
+         d1: float, a2: float, d2: float, tau3: float, g1: float,
+         pv: np.ndarray) -> tuple[float, float]:
+    """One RK4 step of the motion, the gate held at ``g1``.
+
+    The pressures are the exact lag response within the tick, ``a + d exp(-t/tau_p)``;
+    ``ea, em, eb`` are that exponential at the step's start, middle and end.
+    """
+    k1t = om
+    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, pv)
+    k2t = om + 0.5 * h * k1o
+    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv)
+    k3t = om + 0.5 * h * k2o
+    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv)
+    k4t = om + h * k3o
+    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, pv)
+    return (th + h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0,
+            om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
+
+
+@njit
+def _lag(t: float, tau_p: float) -> float:
+    return math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
+
+
+@njit
+def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
+                     x0: np.ndarray, gate_start: np.ndarray, cross_frac: np.ndarray,
+                     pc1: np.ndarray, pc2: np.ndarray, u3: np.ndarray, nsub: int,
+                     th_out: np.ndarray, p_out: np.ndarray) -> None:
+    """Simulate every segment from its start state; write angle and pressures per tick.
+
+    ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``. The pressure follows its
+    command exactly within a tick (``p = pc + (p_k - pc) exp(-t/tau_p)``); the motion
+    is RK4 with ``nsub`` steps a tick. The motor command is applied as recorded,
+    times ``k_m``. The M1 gate is ``gate_start[k]`` at the start of tick ``k`` and
+    flips at the fraction ``cross_frac[k]`` of the tick (negative: no crossing),
+    where the *measured* angle crossed ``theta0``; the step is split there. Switched
+    on the simulated angle instead, the gate would repel the simulation from the data
+    (M1 pushes the arm up above ``theta0``, M2 down below it); switched at grid
+    points, a 5 ms timing error of a 12 N·m jump moves a light arm's speed by tenths
+    of a rad/s.
+    """
+    ts = pv[P.TS]
+    tau_p = pv[P.TAUP]
+    km = pv[P.KM]
+    h = ts / nsub
+    # The lag's exponential at every half step of a tick: the same for all ticks.
+    E = np.empty(2 * nsub + 1)
+    for m in range(2 * nsub + 1):
+        E[m] = _lag(m * 0.5 * h, tau_p)
+    e_tick = E[2 * nsub]
+    for s in range(starts.shape[0]):
+        k0 = starts[s]
+        th = x0[s, 0]
+        om = x0[s, 1]
+        p1 = x0[s, 2]
+        p2 = x0[s, 3]
+        th_out[s, 0] = th
+        p_out[s, 0, 0] = p1
+        p_out[s, 0, 1] = p2
+        for j in range(seg_len):
+            k = k0 + j
+            a1 = pc1[k]
+            a2 = pc2[k]
+            tau3 = km * u3[k]
+            d1 = p1 - a1
+            d2 = p2 - a2
+            g1 = gate_start[k]
+            fc = cross_frac[k]
+            for i in range(nsub):
+                t0 = i * h
+                f0 = i / nsub
+                f1 = (i + 1.0) / nsub
+                if fc >= f0 and fc < f1:
+                    hs = (fc - f0) * ts
+                    tc = t0 + hs
+                    th, om = _rk4(th, om, E[2 * i], _lag(t0 + 0.5 * hs, tau_p),
+                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, pv)
+                    g1 = 1.0 - g1
+                    th, om = _rk4(th, om, _lag(tc, tau_p), _lag(0.5 * (tc + t0 + h), tau_p),
+                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, pv)
+                else:
+                    th, om = _rk4(th, om, E[2 * i], E[2 * i + 1], E[2 * i + 2], h, a1, d1,
+                                  a2, d2, tau3, g1, pv)
+            p1 = a1 + d1 * e_tick
+            p2 = a2 + d2 * e_tick
+            th_out[s, j + 1] = th
+            p_out[s, j + 1, 0] = p1
+            p_out[s, j + 1, 1] = p2
+
+
+@njit
+def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
+                           warm: int, out: np.ndarray) -> None:
+    # Valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` run from ``warm`` ticks before
+    # each start (from the measured pressure there), or on from the previous start
+    # when that is nearer: ``starts`` is non-decreasing.
+    k = -1
+    p = 0.0
+    for s in range(starts.shape[0]):
+        t = starts[s]
+        if k < 0 or t - warm > k:
+            k = t - warm if t - warm > 0 else 0
+            p = pm[k] if math.isfinite(pm[k]) else pc[k]
+        while k < t:
+            p = pc[k] + (p - pc[k]) * e
+            k += 1
+        out[s] = p
+
+
+def start_pressures(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray, tau_p_s: float,
+                    ts: float) -> np.ndarray:
+    """Each segment's start pressure from the valve model driven by its command.
+
+    The pressure is a stable first-order lag of its command, so it is simulated
+    rather than restarted from a measured sample, whose 0.01 bar of noise would give
+    a light arm a speed error of 0.1 rad/s at each segment's start. The simulation
+    starts :data:`WARMUP_TIME_CONSTANTS` time constants before the segment (from the
+    measured pressure there): the start's memory is then gone, and the cost does not
+    grow with the log's length.
+    """
+    e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
+    warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
+    out = np.empty(len(starts))
+    _start_pressure_kernel(pc, pm, e, starts, warm, out)
+    return out
+
+
+# -- segments ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Segments:
+    """Segments of one log, ready for the kernel (read-only while fitting)."""
+
+    log: PreparedLog
+    starts: np.ndarray
+    x0: np.ndarray          # (nseg, 2) measured start angle and speed
+    theta_meas: np.ndarray  # (nseg, L+1)
+    p_meas: np.ndarray      # (nseg, L+1, 2)
+    pc1: np.ndarray         # pressure commands, delayed by the dead time
+    pc2: np.ndarray
+    u3: np.ndarray
+
+
+def delayed(x: np.ndarray, ticks: int) -> np.ndarray:
+    """``x`` delayed by whole ``ticks`` (the first value held before it starts)."""
+    if ticks <= 0:
+        return x
+    out = np.empty_like(x)
+    out[:ticks] = x[0]
+    out[ticks:] = x[:-ticks]
+    return out
+
+
+def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
+    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle)."""
+    p = L.p
+    return tuple(np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
+                         p.supply_pressure_bar) for u in (L.u1, L.u2))
+
+
+def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
+    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+    u = L.usable
+    lo, hi = (0, L.n_train) if part == "train" else (L.n_train, L.n)
+    starts: list[int] = []
+    for a, b in runs(u[lo:hi]):
+        starts.extend(range(a + lo, b + lo - seg_len, seg_len))
+    st = np.asarray(starts, dtype=np.int64)
+    idx = st[:, None] + np.arange(seg_len + 1)[None, :]
+    x0 = np.column_stack([L.theta_f[st], L.omega_f[st]]) if len(st) else np.zeros((0, 2))
+    pc1, pc2 = pressure_commands(L)
+    return Segments(L, st, np.ascontiguousarray(x0), L.theta[idx],
+                    np.stack([L.p1[idx], L.p2[idx]], axis=-1),
+                    np.ascontiguousarray(delayed(pc1, dead_ticks)),
+                    np.ascontiguousarray(delayed(pc2, dead_ticks)), np.nan_to_num(L.u3))
+
+
+def subset(sg: Segments, stride: int) -> Segments:
+    """Every ``stride``-th segment of ``sg``."""
+    return Segments(sg.log, np.ascontiguousarray(sg.starts[::stride]),
+                    np.ascontiguousarray(sg.x0[::stride]), sg.theta_meas[::stride],
+                    sg.p_meas[::stride], sg.pc1, sg.pc2, sg.u3)
+
+
+def kernel_vector(vals: dict[str, float], L: PreparedLog, model: str) -> np.ndarray:
+    """The plant's parameter vector (named layout of :mod:`exolog.dynamics.params`)."""
+    pv = L.p.as_vector()
+    pv[P.J] = vals["inertia_kgm2"] + L.dJ
+    pv[P.B] = vals["viscous_friction_Nms"]
+    pv[P.FC] = vals["coulomb_friction_Nm"]
+    pv[P.K1] = vals["muscle1_gain_N_per_bar"]
+    pv[P.K2] = vals["muscle2_gain_N_per_bar"]
+    pv[P.KM] = vals["motor_gain"]
+    pv[P.TAUG] = L.p.gravity_sign * (vals["gravity_moment_Nm"] + L.dG)
+    pv[P.TAU0] = vals["torque_offset_Nm"]
+    pv[P.TAUP] = vals["pressure_time_constant_s"]
+    pv[P.MUSCLE_MODEL] = P.MUSCLE_MODELS.index(model)
+    pv[P.BETA] = vals["muscle_beta"]
+    pv[P.CPR] = vals["muscle_contraction_per_rad"]
+    pv[P.EPS0] = vals["muscle_precontraction"]
+    return pv
+
+
+def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Angle ``(nseg, L+1)`` and pressures ``(nseg, L+1, 2)`` of every segment.
+
+    ``x0`` (default: the measured start angle and speed) may be perturbed by the
+    caller; the start pressures always come from the valve model.
+    """
+    ns = len(sg.starts)
+    L = sg.log
+    xs = np.empty((ns, 4))
+    xs[:, :2] = sg.x0 if x0 is None else x0
+    tau_p = float(pv[P.TAUP])
+    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
+    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    th = np.empty((ns, seg_len + 1))
+    pp = np.empty((ns, seg_len + 1, 2))
+    _segments_kernel(pv, sg.starts, seg_len, xs, L.gate_start, L.cross_frac,
+                     sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK, th, pp)
+    return th, pp
+
+
+def _projector(seg_len: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ticks of a segment that enter the residual, and the projector off ``[1, t]``."""
+    j = np.arange(step, seg_len + 1, step)
+    A = np.column_stack([np.ones(len(j)), j / seg_len])
+    Pm = np.eye(len(j)) - A @ np.linalg.solve(A.T @ A, A.T)
+    return j, Pm
+
+
+class DidimProblem:
+    """Residuals of the multiple-shooting output error, for ``least_squares``."""
+
+    def __init__(self, segs: list[Segments], free: list[str], values: dict[str, float],
+                 seg_len: int, model: str, step: int = 2) -> None:
+        self.segs = segs
+        self.free = free
+        self.values = dict(values)
+        self.seg_len = seg_len
+        self.model = model
+        self.j, self.P = _projector(seg_len, max(step, int(round(step * 0.01 / segs[0].log.ts))))
+        self.w_theta = 1.0
+        self.w_p = 1.0
+        self.basis: list[np.ndarray | None] = [None] * len(segs)
+
+    def set_basis(self, x: np.ndarray) -> None:
+        """Per segment, an orthonormal basis of the angle's response to its start state.
+
+        Variable projection: each segment's start angle and speed are nuisance
+        parameters; the residual is projected off their sensitivities (found by
+        perturbing the start state at ``x``), which a gravity-loaded arm bends well
+        away from ``[1, t]`` within 0.4 s.
+        """
+        v = self.vals(x)
+        for i, sg in enumerate(self.segs):
+            if len(sg.starts) == 0:
+                continue
+            pv = kernel_vector(v, sg.log, self.model)
+            base, _ = simulate(sg, pv, self.seg_len)
+            cols = []
+            for c, d in ((0, 1e-4), (1, 1e-3)):
+                x0 = sg.x0.copy()
+                x0[:, c] += d
+                th, _ = simulate(sg, pv, self.seg_len, x0)
+                cols.append((th[:, self.j] - base[:, self.j]) / d)
+            self.basis[i] = np.linalg.qr(np.stack(cols, axis=-1))[0]
+
+    def vals(self, x: np.ndarray) -> dict[str, float]:
+        v = dict(self.values)
+        for n, xi in zip(self.free, x):
+            v[n] = float(xi)
+        return v
+
+    def parts(self, x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per log: projected angle residuals ``(nseg, m)`` and pressure ``(nseg, m, 2)``."""
+        v = self.vals(x)
+        out = []
+        for sg, Q in zip(self.segs, self.basis):
+            th, pp = simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
+            ra = th[:, self.j] - sg.theta_meas[:, self.j]
+            if Q is None:
+                ra = ra @ self.P
+            else:
+                ra = ra - np.einsum("smi,si->sm", Q, np.einsum("smi,sm->si", Q, ra))
+            rp = pp[:, self.j] - sg.p_meas[:, self.j]
+            out.append((ra, rp))
+        return out
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
+                               for ra, rp in self.parts(x)])
+
+    def steps(self, x: np.ndarray) -> np.ndarray:
+        return np.maximum(np.abs(x), np.array([TYPICAL[n] for n in self.free])) * 1e-6
+
+    def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None) -> np.ndarray:
+        """Forward differences; columns in threads, each with its own buffers."""
+        if r0 is None:
+            r0 = self.residual(x)
+        h = self.steps(x)
+
+        def col(i: int) -> np.ndarray:
+            xp = x.copy()
+            xp[i] += h[i]
+            return (self.residual(xp) - r0) / h[i]
+
+        with ThreadPoolExecutor(THREADS) as ex:
+            cols = list(ex.map(col, range(len(x))))
+        return np.column_stack(cols)
+
+
+def segment_length(ts: float) -> int:
+    return max(4, int(round(SEGMENT_S / ts)))
+
+
+def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float],
+              start: dict[str, float], model: str = "linear", dead_ticks: int = 0,
+              progress: Callable[[int, int], None] | None = None
+              ) -> tuple[MethodResult, DidimProblem, list[Segments]]:
+    """Fit ``free`` by multiple-shooting output error from ``start``."""
+    ts = logs[0].ts
+    seg_len = segment_length(ts)
+    segs = [make_segments(L, seg_len, "train", dead_ticks) for L in logs]
+    total = sum(len(s.starts) for s in segs)
+    if total > MAX_DIDIM_SEGMENTS:
+        # Past MAX_DIDIM_SEGMENTS the estimate is far more precise than the model is
+        # right: fit a subset spread evenly over the logs.
+        stride = int(math.ceil(total / MAX_DIDIM_SEGMENTS))
+        segs = [subset(s, stride) for s in segs]
+    if sum(len(s.starts) for s in segs) < 4:
+        raise LogContentError("too few usable 0.4 s segments for DIDIM; record a longer session",
+                              logs[0].path)
+    prob = DidimProblem(segs, free, values, seg_len, model)
+    lo = np.array([LOWER.get(n, 0.0) for n in free])
+    hi = np.array([UPPER.get(n, np.inf) for n in free])
+    x0 = np.array([start[n] for n in free], dtype=np.float64)
+    inside_lo = np.where(np.isfinite(lo), lo + 1e-12 + 1e-9 * np.abs(np.nan_to_num(lo)), -np.inf)
+    x0 = np.clip(x0, inside_lo, np.where(np.isfinite(hi), hi * 0.999, np.inf))
+    prob.set_basis(x0)
+    # Weights: inverse RMS of each kind of residual at the start (only relative
+    # weights matter; the jackknife covariance does not rely on them).
+    parts = prob.parts(x0)
+    ra = np.concatenate([a.ravel() for a, _ in parts])
+    rp = np.concatenate([b.ravel() for _, b in parts])
+    prob.w_theta = 1.0 / max(float(np.sqrt(np.mean(ra**2))), 1e-5)
+    prob.w_p = 1.0 / max(float(np.sqrt(np.mean(rp**2))), 1e-3)
+    cache: dict[bytes, np.ndarray] = {}
+    evals = [0]
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        r = prob.residual(x)
+        cache.clear()
+        cache[x.tobytes()] = r
+        evals[0] += 1
+        return r
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        if progress is not None:
+            progress(evals[0], evals[0] + len(x) + 1)
+        evals[0] += len(x)
+        return prob.jacobian(x, cache.get(x.tobytes()))
+
+    sol = optimize.least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
+                                 x_scale="jac", xtol=1e-8, ftol=1e-8, gtol=1e-8,
+                                 max_nfev=30)
+    res = _didim_result(prob, segs, sol, free, seg_len, ts)
+    return res, prob, segs
+
+
+def _didim_result(prob: DidimProblem, segs: list[Segments], sol, free: list[str],
+                  seg_len: int, ts: float) -> MethodResult:
+    """Estimate, jackknife covariance over blocks of consecutive segments, fit."""
+    x = sol.x
+    Jm = np.asarray(sol.jac)   # the Jacobian at the solution
+    r = np.asarray(sol.fun)
+    k = len(x)
+    H = Jm.T @ Jm
+    pos = 0
+    m = len(prob.j)
+    per_blk = max(1, int(round(JACK_BLOCK_S / (seg_len * ts))))
+    Hb, gb = [], []
+    for sg in segs:
+        ns = len(sg.starts)
+        na = ns * m
+        npr = ns * m * 2
+        Ja = Jm[pos:pos + na].reshape(ns, m, k)
+        Jp = Jm[pos + na:pos + na + npr].reshape(ns, 2 * m, k)
+        ra = r[pos:pos + na].reshape(ns, m)
+        rp = r[pos + na:pos + na + npr].reshape(ns, 2 * m)
+        pos += na + npr
+        Js = np.concatenate([Ja, Jp], axis=1)
+        rs = np.concatenate([ra, rp], axis=1)
+        Hs = np.einsum("sik,sil->skl", Js, Js)
+        gs = np.einsum("sik,si->sk", Js, rs)
+        ids = np.arange(ns) // per_blk
+        nb = int(ids.max()) + 1 if ns else 0
+        Hl = np.zeros((nb, k, k))
+        G = np.zeros((nb, k))
+        np.add.at(Hl, ids, Hs)
+        np.add.at(G, ids, gs)
+        Hb.append(Hl)
+        gb.append(G)
+    cov = jackknife_cov(np.concatenate(Hb), np.concatenate(gb))
+    naive = float(r @ r) / max(len(r) - k, 1) * np.linalg.pinv(H)
+    sc = np.sqrt(np.clip(np.diag(H), 1e-300, None))
+    sv = np.linalg.svd(Jm / sc, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    vals = prob.vals(x)
+    res = MethodResult("didim", vals, {n: float(math.sqrt(max(cov[i, i], 0.0)))
+                                       for i, n in enumerate(free)}, cov, list(free), cond,
+                       {n: float(math.sqrt(max(naive[i, i], 0.0))) for i, n in enumerate(free)},
+                       iterations=int(sol.nfev), muscle_model=prob.model)
+    res.fit_percent_train = didim_score(segs, vals, seg_len, prob.model)[0]
+    return res
+
+
+def didim_score(segs: list[Segments], vals: dict[str, float], seg_len: int, model: str
+                ) -> tuple[float, list[float], np.ndarray]:
+    """Angle fit % of the segments (unprojected, as resim scores), and end errors."""
+    ys, ps, per, ends = [], [], [], []
+    for sg in segs:
+        if len(sg.starts) == 0:
+            per.append(float("nan"))
+            continue
+        th, _ = simulate(sg, kernel_vector(vals, sg.log, model), seg_len)
+        y = sg.theta_meas[:, 1:].ravel()
+        yh = th[:, 1:].ravel()
+        ys.append(y)
+        ps.append(yh)
+        per.append(fit_percent(y, yh))
+        ends.append(th[:, -1] - sg.theta_meas[:, -1])
+    if not ys:
+        return float("nan"), per, np.zeros(0)
+    return fit_percent(np.concatenate(ys), np.concatenate(ps)), per, np.concatenate(ends)

@@ -1,0 +1,96 @@
+"""Names, units, bounds and tuning constants shared by the identification stages."""
+
+from __future__ import annotations
+
+import math
+import os
+
+#: Parameters by the names exolog prints and writes, in the order of the internal vectors.
+#: The first eight enter the inverse model linearly (one IDIM column each).
+PARAM_NAMES: tuple[str, ...] = (
+    "inertia_kgm2", "viscous_friction_Nms", "coulomb_friction_Nm",
+    "muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "motor_gain",
+    "gravity_moment_Nm", "torque_offset_Nm", "pressure_time_constant_s",
+    "muscle_beta", "muscle_contraction_per_rad", "muscle_precontraction",
+    "valve_dead_time_s",
+)
+LINEAR_NAMES: tuple[str, ...] = PARAM_NAMES[:8]
+N_LINEAR = len(LINEAR_NAMES)
+IDX = {n: i for i, n in enumerate(PARAM_NAMES)}
+UNITS = {
+    "inertia_kgm2": "kg·m²", "viscous_friction_Nms": "N·m·s/rad",
+    "coulomb_friction_Nm": "N·m", "muscle1_gain_N_per_bar": "N/bar",
+    "muscle2_gain_N_per_bar": "N/bar", "motor_gain": "1", "gravity_moment_Nm": "N·m",
+    "torque_offset_Nm": "N·m", "pressure_time_constant_s": "s", "muscle_beta": "1",
+    "muscle_contraction_per_rad": "1/rad", "muscle_precontraction": "1",
+    "valve_dead_time_s": "s",
+}
+#: Parameters whose default is fixed, to set the scale.
+SCALE_PARAMS = ("motor_gain", "gravity_moment_Nm")
+#: Parameters fitted by DIDIM only (IDIM uses the measured pressures).
+DIDIM_ONLY = ("pressure_time_constant_s",)
+#: Shape of the McKibben force (nonlinear in the model; free in the ``mckibben`` model).
+SHAPE_NAMES = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontraction")
+#: Shape parameters freed by default. The precontraction is not among them: the force
+#: ``k p ((1 - eps0 - c x)^2 - beta)/(1 - beta)`` is a quadratic in the travel ``x``,
+#: whose three coefficients fix three of ``k, beta, c, eps0`` and not the fourth
+#: (any ``eps0`` is matched by another ``c, beta, k``). So ``eps0`` comes from the
+#: device (its geometry and the muscle's rest length) and ``k`` is the gain at that
+#: ``eps0``'s zero contraction.
+SHAPE_FREE_DEFAULT = ("muscle_beta", "muscle_contraction_per_rad")
+#: Parameters that need the muscles, and the one that needs the motor.
+MUSCLE_PARAMS = ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar",
+                 "pressure_time_constant_s", "valve_dead_time_s") + SHAPE_NAMES
+MOTOR_PARAMS = ("motor_gain",)
+#: Device limits ``--fixed`` may set besides the parameters (never fitted).
+LIMIT_NAMES = ("motor_torque_max_Nm", "supply_pressure_bar")
+METHODS = ("idim", "didim", "both")
+MUSCLE_MODEL_CHOICES = ("auto", "linear", "mckibben")
+
+IDIM_CUTOFF_HZ = 10.0
+#: The IDIM cut-off follows the motion: IDIM_BANDWIDTH_FACTOR times the frequency
+#: below which 90 % of the speed's power lies, within [IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ].
+IDIM_CUTOFF_MIN_HZ = 3.0
+IDIM_BANDWIDTH_FACTOR = 5.0
+GATE_CUTOFF_HZ = 20.0
+SEGMENT_S = 0.4
+#: Dropped at each end of a run of valid samples (filter transients, a gap's
+#: neighbourhood), in seconds, and at least this many ticks.
+EDGE_S = 0.3
+EDGE_TICKS_MIN = 30
+MIN_VALID_S = 5.0
+MIN_MOTION_RAD = math.radians(2.0)
+MIN_PRESSURE_BAR = 0.05
+#: A muscle or a direction of motion must be seen this long to identify its parameter.
+MIN_ACTIVE_S = 1.0
+MIN_SPEED_RAD_S = 0.1
+SIGN_SMOOTH_RAD_S = 0.01
+#: Block length of the jackknife (IDIM rows, DIDIM segments).
+JACK_BLOCK_S = 0.8
+#: DIDIM fits at most this many segments (20 min of 0.4 s), spread evenly over the logs.
+MAX_DIDIM_SEGMENTS = 3000
+IDIM_BLOCK_S = 0.1
+RK4_STEPS_PER_TICK = 1
+#: Longest valve dead time searched, in ticks.
+MAX_DEAD_TICKS = 8
+THREADS = max(1, min(4, os.cpu_count() or 1))
+
+# Coulomb friction and the offset are left unbounded below: with a true value of 0 a
+# bound at 0 would bias them upwards, and b and J with them; a negative estimate is
+# reported as it is.
+LOWER = {"inertia_kgm2": 1e-5, "pressure_time_constant_s": 1e-4,
+         "coulomb_friction_Nm": -math.inf, "torque_offset_Nm": -math.inf,
+         "muscle_beta": 0.0, "muscle_contraction_per_rad": 0.0, "muscle_precontraction": 0.0}
+UPPER = {"pressure_time_constant_s": 1.0, "muscle_beta": 0.9,
+         "muscle_contraction_per_rad": 1.0, "muscle_precontraction": 0.5}
+TYPICAL = {"inertia_kgm2": 0.01, "viscous_friction_Nms": 0.01, "coulomb_friction_Nm": 0.01,
+           "muscle1_gain_N_per_bar": 10.0, "muscle2_gain_N_per_bar": 10.0, "motor_gain": 0.01,
+           "gravity_moment_Nm": 0.1, "torque_offset_Nm": 0.01,
+           "pressure_time_constant_s": 0.001, "muscle_beta": 0.01,
+           "muscle_contraction_per_rad": 0.01, "muscle_precontraction": 0.01,
+           "valve_dead_time_s": 0.001}
+
+
+def edge_ticks(ts: float) -> int:
+    """Ticks dropped at each end of a run: :data:`EDGE_S`, at least :data:`EDGE_TICKS_MIN`."""
+    return max(EDGE_TICKS_MIN, int(round(EDGE_S / ts)))

@@ -1,0 +1,170 @@
+"""Typed results of an identification: estimates, checks, per-log figures."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ...dynamics.params import ModelParams
+
+# -- results ---------------------------------------------------------------------------
+@dataclass
+class ParameterEstimate:
+    """One parameter as reported: value, standard deviation and status."""
+
+    name: str
+    value: float
+    std: float | None
+    identifiable: bool
+    fixed: bool
+    reason: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"value": self.value, "std": self.std,
+                             "identifiable": self.identifiable, "fixed": self.fixed}
+        if self.reason:
+            d["reason"] = self.reason
+        return d
+
+
+@dataclass
+class Whiteness:
+    """Ljung-Box test of residual autocorrelation at lags ``1..lags``."""
+
+    residual: str
+    samples: int
+    lags: int
+    max_abs_autocorrelation: float
+    bound_99: float
+    ljung_box_p: float
+    white: bool
+
+
+@dataclass
+class MethodResult:
+    """Estimate of one method."""
+
+    method: str
+    values: dict[str, float]
+    stds: dict[str, float]
+    covariance: np.ndarray = field(repr=False)
+    free: list[str] = field(default_factory=list)
+    condition_number: float = float("nan")
+    naive_stds: dict[str, float] = field(default_factory=dict)
+    fit_percent_train: float = float("nan")
+    fit_percent_validation: float = float("nan")
+    per_log_fit_percent: list[float] = field(default_factory=list)
+    whiteness: Whiteness | None = None
+    iterations: int = 0
+    muscle_model: str = "linear"
+    #: Lag-1 autocorrelation of the validation residuals (for :func:`checks.widen_std`).
+    residual_rho: float = 0.0
+    #: Bayesian information criterion on the training residuals (IDIM).
+    information_criterion: float = float("nan")
+
+
+@dataclass
+class LogInfo:
+    """What one log contributed."""
+
+    path: str
+    duration_s: float
+    load_kg: float
+    used_s: float
+    train_rows: int
+    validation_rows: int
+    segments_train: int
+    segments_validation: int
+    inertia_kgm2: float
+    gravity_moment_Nm: float
+    fit_percent: dict[str, float]
+
+
+@dataclass
+class IdentificationResult:
+    """Everything ``exolog identify`` reports."""
+
+    method: str
+    chosen: str
+    parameters: dict[str, ParameterEstimate]
+    fit_percent: dict[str, float]
+    condition_number: float
+    correlations: dict[str, Any]
+    warnings: list[str]
+    logs: list[LogInfo]
+    estimates: dict[str, MethodResult]
+    whiteness: dict[str, Whiteness]
+    base_params: ModelParams
+    validate: float
+    filter: str
+    muscle_model: str = "linear"
+    muscle_model_reason: str = ""
+    #: IDIM of each force model fitted: parameters, held-out fit, whiteness, BIC.
+    model_comparison: dict[str, Any] = field(default_factory=dict)
+    valve: Any = None
+    #: Parameters whose std was widened for model error: from, to, why.
+    std_widening: dict[str, Any] = field(default_factory=dict)
+    actuators: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``--json`` document."""
+        est = {}
+        for m, r in self.estimates.items():
+            est[m] = {n: {"value": r.values[n], "std": r.stds.get(n),
+                          "naive_std": r.naive_stds.get(n)} for n in r.free}
+            est[m]["_fit_percent_validation"] = r.fit_percent_validation
+        return {
+            "parameters": {n: p.to_dict() for n, p in self.parameters.items()},
+            "fit_percent": self.fit_percent,
+            "method": self.method,
+            "reported_from": self.chosen,
+            "muscle_model": self.muscle_model,
+            "muscle_model_reason": self.muscle_model_reason,
+            "model_comparison": self.model_comparison,
+            "condition_number": self.condition_number,
+            "correlations": self.correlations,
+            "warnings": self.warnings,
+            "estimates": est,
+            "whiteness": {k: vars(w) for k, w in self.whiteness.items()},
+            "std_widening": self.std_widening,
+            "valve": self.valve.to_dict() if self.valve is not None else None,
+            "actuators": self.actuators,
+            "logs": [vars(li) for li in self.logs],
+            "validate_fraction": self.validate,
+            "filter": self.filter,
+            "model": dataclasses.asdict(self.model_params()),
+        }
+
+    def device_changes(self) -> dict[str, Any]:
+        """The identified device physics as :class:`ModelParams` field changes.
+
+        Friction, gains and lag are clipped at 0 (a slightly negative estimate of a
+        parameter whose truth is 0 is noise); the inertia and the gravity moment are
+        the first log's (``inertia_kgm2``, ``gravity_moment_Nm``).
+        """
+        v = {n: p.value for n, p in self.parameters.items()}
+        return dict(
+            viscous_friction_Nms=max(v["viscous_friction_Nms"], 0.0),
+            coulomb_friction_Nm=max(v["coulomb_friction_Nm"], 0.0),
+            muscle1_gain_N_per_bar=max(v["muscle1_gain_N_per_bar"], 0.0),
+            muscle2_gain_N_per_bar=max(v["muscle2_gain_N_per_bar"], 0.0),
+            motor_gain=max(v["motor_gain"], 0.0),
+            pressure_time_constant_s=max(v["pressure_time_constant_s"], 0.0),
+            torque_offset_Nm=v["torque_offset_Nm"],
+            muscle_model=self.muscle_model,
+            muscle_beta=min(max(v["muscle_beta"], 0.0), 0.99),
+            muscle_contraction_per_rad=max(v["muscle_contraction_per_rad"], 0.0),
+            muscle_precontraction=max(v["muscle_precontraction"], 0.0),
+            valve_dead_time_s=max(v["valve_dead_time_s"], 0.0),
+            motor_torque_max_Nm=self.base_params.motor_torque_max_Nm,
+            supply_pressure_bar=self.base_params.supply_pressure_bar)
+
+    def model_params(self) -> ModelParams:
+        """The first log's model with the identified values (``inertia_kgm2`` fixed)."""
+        v = {n: p.value for n, p in self.parameters.items()}
+        return self.base_params.replace(**self.device_changes(),
+                                        inertia_kgm2=max(v["inertia_kgm2"], 1e-6),
+                                        gravity_moment_Nm=v["gravity_moment_Nm"])

@@ -1,0 +1,133 @@
+"""The valve: lag time constant and dead time from commanded against measured pressure.
+
+The valve model (SPEC §2, with the dead time of issue 15): the pressure follows its
+command ``pc = clip(u / k_nom, 0, p_supply)``, held over each tick and delayed by
+``d`` whole ticks, through a first-order lag,
+
+    p(k+1) = pc(k - d) + (p(k) - pc(k - d)) e,    e = exp(-ts / tau_p),
+
+where ``p(k)`` is the sample at tick ``k``, taken before that tick's command acts.
+:func:`estimate_valve` is the one estimate of ``d`` and ``tau_p`` every stage uses
+(identification fixes ``d`` from it before DIDIM refines ``tau_p``; energy's
+pressure model can take both).
+
+Method: for each candidate ``d`` the equation above is linear in ``e``, so one
+closed-form least squares per ``d`` over every sample gives ``e`` and its residual;
+the ``d`` with the least residual wins (a wrong ``d`` leaves a residual of
+``(1 - e)`` times each command step, far above the sensor noise). ``tau_p`` is then
+refined by output error at that ``d`` (the pressure simulated from the commands
+alone), on at most :data:`REFINE_S` seconds of data, which removes the bias that the
+measured pressure's noise gives the equation error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, signal
+
+from .names import MAX_DEAD_TICKS
+
+#: Seconds of data (the start of each series) the output-error refinement uses.
+REFINE_S = 120.0
+
+
+@dataclass(frozen=True)
+class ValveEstimate:
+    """Valve lag and dead time estimated from commanded against measured pressure."""
+
+    time_constant_s: float
+    dead_time_ticks: int
+    dead_time_s: float
+    rms_bar: float
+    samples: int
+    #: Residual RMS of the equation error for each dead time tried (0, 1, ... ticks).
+    rms_by_dead_time_bar: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, object]:
+        return {"time_constant_s": self.time_constant_s,
+                "dead_time_ticks": self.dead_time_ticks, "dead_time_s": self.dead_time_s,
+                "rms_bar": self.rms_bar, "samples": self.samples,
+                "rms_by_dead_time_bar": list(self.rms_by_dead_time_bar)}
+
+
+def valve_response(pc: np.ndarray, tau_s: float, ts: float, p0: float, dead_ticks: int = 0
+                   ) -> np.ndarray:
+    """Pressure of the valve model driven by ``pc`` from ``p0`` (see the module docstring)."""
+    e = math.exp(-ts / tau_s) if tau_s > 0 else 0.0
+    u = np.empty_like(pc)
+    if dead_ticks:
+        u[:dead_ticks] = p0
+        u[dead_ticks:] = pc[:-dead_ticks]
+    else:
+        u[:] = pc
+    y, _ = signal.lfilter([0.0, 1.0 - e], [1.0, -e], u, zi=np.array([e * p0]))
+    y[0] = p0
+    return y
+
+
+def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
+                   max_dead_ticks: int = MAX_DEAD_TICKS) -> ValveEstimate | None:
+    """Estimate ``tau_p`` and the dead time from ``[(p_measured, p_command), ...]``.
+
+    Each pair is one muscle of one log, per tick, NaN at gaps. Returns ``None`` when
+    no pair has a command that moves (nothing to estimate from).
+    """
+    sums = np.zeros((max_dead_ticks + 1, 3))   # per d: sum z y, sum z z, sum y y
+    counts = np.zeros(max_dead_ticks + 1)
+    used = []
+    for pm, pc in series:
+        pm = np.asarray(pm, dtype=np.float64)
+        pc = np.asarray(pc, dtype=np.float64)
+        if len(pm) < max_dead_ticks + 3 or not np.isfinite(pc).any() \
+                or float(np.nanmax(pc) - np.nanmin(pc)) <= 0:
+            continue
+        used.append((pm, pc))
+        for d in range(max_dead_ticks + 1):
+            k = np.arange(d, len(pm) - 1)
+            c = pc[k - d]
+            y = pm[k + 1] - c
+            z = pm[k] - c
+            ok = np.isfinite(y) & np.isfinite(z)
+            y, z = y[ok], z[ok]
+            sums[d] += (float(z @ y), float(z @ z), float(y @ y))
+            counts[d] += len(y)
+    if not used or counts.min() <= 0:
+        return None
+    zy, zz, yy = sums.T
+    e = np.clip(np.where(zz > 0, zy / np.where(zz > 0, zz, 1.0), 0.0), 0.0, 1.0 - 1e-12)
+    rss = yy - 2 * e * zy + e * e * zz
+    rms = np.sqrt(np.maximum(rss, 0.0) / counts)
+    d = int(np.argmin(rms))
+    tau0 = -ts / math.log(e[d]) if e[d] > 0 else 0.0
+    tau = _refine_tau(used, ts, d, tau0)
+    return ValveEstimate(tau, d, d * ts, float(rms[d]), int(counts[d]),
+                         tuple(float(r) for r in rms))
+
+
+def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
+                tau0: float) -> float:
+    """Output-error ``tau_p`` at dead time ``d`` (bounded, log-spaced search)."""
+    n_max = int(REFINE_S / ts)
+    parts = []
+    for pm, pc in series:
+        pm, pc = pm[:n_max], np.nan_to_num(pc[:n_max])
+        ok = np.isfinite(pm)
+        if ok.sum() < 10:
+            continue
+        parts.append((pm, pc, ok, float(pm[ok][0])))
+    if not parts:
+        return tau0
+
+    def cost(z: float) -> float:
+        tau = math.exp(z)
+        return sum(float(np.sum((pm - valve_response(pc, tau, ts, p0, d))[ok] ** 2))
+                   for pm, pc, ok, p0 in parts)
+
+    lo, hi = math.log(1e-4), math.log(1.0)
+    guess = math.log(min(max(tau0, 2e-4), 0.9)) if tau0 > 0 else math.log(ts)
+    res = optimize.minimize_scalar(cost, bounds=(max(lo, guess - 2.0), min(hi, guess + 2.0)),
+                                   method="bounded", options={"xatol": 1e-4})
+    return float(math.exp(float(res.x)))
