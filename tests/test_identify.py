@@ -18,7 +18,7 @@ from exolog.cli import main
 from exolog.analysis.identify import PARAM_NAMES, identify_logs, write_params
 from exolog.io.ingest import read_log
 from exolog.io.logformat import Stream, write_log
-from exolog.dynamics.params import load_params
+from exolog.dynamics.physics import load_device_params
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
 EXC_TRUTH = {"inertia_kgm2": 0.07788, "viscous_friction_Nms": 0.05,
@@ -135,8 +135,10 @@ def test_wrong_fixed_gravity_shows(logs, lift_result):
     r = identify_logs([read_log(logs["lift"])], fixed={"gravity_moment_Nm": wrong},
                       method="both")
     assert r.parameters["gravity_moment_Nm"].fixed
+    # The free torque offset takes up part of the error (a constant against sin(theta)
+    # over 20-70°), so the fit drops less than it did without it, but it drops.
     assert r.fit_percent["didim_angle_validation"] < lift_result.fit_percent[
-        "didim_angle_validation"] - 1.0
+        "didim_angle_validation"] - 0.1
     assert any("gravity_moment_Nm" in w and "contradict" in w for w in r.warnings), r.warnings
     assert not any("contradict" in w for w in lift_result.warnings)
 
@@ -174,7 +176,7 @@ def test_output_round_trip(logs, exc_result, runner, tmp_path):
     doc = json.loads(res.stdout)
     assert set(doc["parameters"]) == set(PARAM_NAMES)
     log = read_log(logs["excitation"])
-    p = load_params(out, log.info.model_params())
+    p = load_device_params(out).apply(log.info.model_params())
     v = doc["parameters"]
     assert math.isclose(p.J_kgm2, v["inertia_kgm2"]["value"], rel_tol=1e-9)
     assert math.isclose(p.muscle1_gain_N_per_bar, v["muscle1_gain_N_per_bar"]["value"])
@@ -208,10 +210,25 @@ def _one_line_error(res, code: int, *needles: str) -> None:
 @pytest.mark.parametrize("key,needles", [
     ("short", ("short.mcap", "at least")),
     ("still", ("still.mcap", "no motion")),
-    ("nopressure", ("nop.mcap", "pressures are zero")),
 ])
 def test_bad_logs(logs, runner, key, needles):
     _one_line_error(runner.invoke(main, ["identify", str(logs[key])]), 4, *needles)
+
+
+def test_zero_pressures_are_muscles_not_in_the_session(logs):
+    # All-zero pressures (vented muscles, or dummies mapped to zero): the muscles are
+    # "not in this session", identification runs on the motor alone and says so; as
+    # the muscles were commanded here, it also names the pressure sensor to check.
+    r = identify_logs([read_log(logs["nopressure"])], method="idim")
+    for n in ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "muscle_beta"):
+        p = r.parameters[n]
+        assert not p.identifiable and p.std is None and "not in this session" in p.reason, n
+    assert r.parameters["inertia_kgm2"].identifiable
+    assert any("pressure sensor" in w for w in r.warnings), r.warnings
+    # and --fixed muscle1_gain_N_per_bar=0 is accepted
+    r0 = identify_logs([read_log(logs["nopressure"])], method="idim",
+                       fixed={"muscle1_gain_N_per_bar": 0.0})
+    assert r0.parameters["muscle1_gain_N_per_bar"].fixed
 
 
 def test_no_command_for_didim(logs, runner):

@@ -92,11 +92,10 @@ reported std is widened by :func:`.checks.widen_std` and the result says so.
 from .core import choose_model, identify_logs
 from .data import idim_cutoff_Hz
 from .names import PARAM_NAMES, UNITS
-from .output import format_identification, params_text, write_params
+from .output import format_identification, write_params
 from .results import IdentificationResult, MethodResult, ParameterEstimate
 from .valve import ValveEstimate, estimate_valve
 
 __all__ = ["PARAM_NAMES", "UNITS", "IdentificationResult", "MethodResult",
            "ParameterEstimate", "ValveEstimate", "choose_model", "estimate_valve",
-           "format_identification", "identify_logs", "idim_cutoff_Hz", "params_text",
-           "write_params"]
+           "format_identification", "identify_logs", "idim_cutoff_Hz", "write_params"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -12,6 +11,9 @@ import numpy as np
 from ...errors import LogContentError, UsageError
 from ...io.ingest import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
+from ...dynamics.physics import DeviceParams
+from ..device import DeviceSettings
+from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
@@ -130,19 +132,16 @@ def prior(p: ModelParams) -> dict[str, float]:
 
 
 # -- stages ---------------------------------------------------------------------------
-def _session_bases(sessions: list[SessionLog], params_file: Path | None,
-                   device_file: Path | None, limits: dict[str, float],
+def _session_bases(sessions: list[SessionLog], params: DeviceParams | None,
+                   device: DeviceSettings | None, limits: dict[str, float],
                    warnings: list[str]) -> list[ModelParams]:
-    """Each session's model: its facts, the params file, the device file, ``--fixed`` limits."""
-    from ..resim import session_params
-    from ..device import load_device
-    device = load_device(device_file).model_changes() if device_file else {}
+    """Each session's model: its facts, the device physics and file, ``--fixed`` limits."""
     bases = []
     for s in sessions:
-        b = session_params(s, params_file)
-        if device or limits:
-            b = b.replace(**device, **limits)
+        resolved = session_model(s, params, device)
+        b = resolved.model.replace(**limits) if limits else resolved.model
         bases.append(b)
+        warnings.extend(resolved.warnings)
         if s.info is None:
             warnings.append(f"{s.path}: no /exo/session; load and geometry are the defaults "
                             f"({b.load_kg:g} kg)")
@@ -309,9 +308,9 @@ def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodRe
 
 def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
                   fixed: dict[str, float] | None = None, method: str = "both",
-                  validate: float = 0.3, params_file: Path | None = None,
+                  validate: float = 0.3, params: DeviceParams | None = None,
                   progress: Callable[[int, int], None] | None = None,
-                  muscle_model: str = "auto", device_file: Path | None = None
+                  muscle_model: str = "auto", device: DeviceSettings | None = None
                   ) -> IdentificationResult:
     """Identify the physical parameters from one or more session logs.
 
@@ -326,11 +325,11 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         ``motor_torque_max_Nm`` and ``supply_pressure_bar`` may be set here too.
     method : ``idim``, ``didim`` or ``both`` (IDIM, then DIDIM started from it).
     validate : fraction at the end of each log held out for validation, in (0, 1).
-    params_file : parameters file with the known values (and the starting point).
+    params : device physics with the known values (and the starting point).
     progress : called with ``(done, total)`` now and then.
     muscle_model : ``auto`` (fit both force models, report both, pick one),
         ``linear`` or ``mckibben``.
-    device_file : device file whose limits (motor torque, supply) apply.
+    device : device settings whose limits (motor torque, supply) apply.
 
     Returns
     -------
@@ -340,7 +339,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         raise UsageError("no log given")
     opts = check_options(free, fixed, method, validate, muscle_model)
     warnings: list[str] = []
-    bases = _session_bases(sessions, params_file, device_file, opts.limits, warnings)
+    bases = _session_bases(sessions, params, device, opts.limits, warnings)
     need_cmd = method in ("didim", "both")
     logs = [prepare_log(s, b, bases[0] if i else None, opts.validate, need_cmd)
             for i, (s, b) in enumerate(zip(sessions, bases))]
@@ -382,7 +381,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
 def _report(st: _State, sessions, req, free_names, fits, model, why_model,
             idim_res: MethodResult | None, didim_res: MethodResult | None,
             data: IdimData) -> IdentificationResult:
-    opts, values, reasons, logs = st.opts, st.values, st.reasons, st.logs
+    opts, values, logs = st.opts, st.values, st.logs
     method = opts.method
     estimates: dict[str, MethodResult] = {}
     fit: dict[str, float] = {}
@@ -447,7 +446,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         muscle_model=model, muscle_model_reason=why_model,
         model_comparison={m: f.to_dict() for m, f in fits.items()},
         valve=st.valve, std_widening=widening,
-        actuators=[L.actuators.to_dict() for L in logs],
+        actuators=[L.actuators.to_dict() for L in logs], limits=dict(opts.limits),
     )
 
 
@@ -559,13 +558,17 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
             continue  # the other scale parameter is free: freeing this one loses the scale
         if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
             continue
+        # The offset is held at its value: on a lift (sin(theta) from 0.3 to 0.9) a free
+        # offset and a free gravity moment trade off, and the check would see nothing.
+        test = [m for m in motion if m != "torque_offset_Nm"] + [n]
         try:
-            r = fit_idim(data, motion + [n], values, model)
+            r = fit_idim(data, test, values, model)
         except (LogContentError, np.linalg.LinAlgError):
             continue
         est, sd, val = r.values[n], r.stds[n], values[n]
         if abs(est - val) > max(4.0 * sd, 0.03 * abs(val)):
-            src = "given with --fixed" if n in fixed else "from the session's load and geometry"
+            src = "given with --fixed" if n in fixed else (
+                "the default" if n == "motor_gain" else "from the session's load and geometry")
             out.append(f"the data contradict the fixed {n} = {val:.5g} ({src}): freed, it "
                        f"comes out {est:.5g} ± {sd:.2g}; check the load or the value")
     return out

@@ -22,7 +22,7 @@ from ...io.ingest import SessionLog
 from ...dynamics.params import ModelParams
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, MIN_VALID_S, N_LINEAR, SIGN_SMOOTH_RAD_S, edge_ticks)
+                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
 #: column times its travel and times the travel squared (the McKibben force's terms).
@@ -356,11 +356,15 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
     gate1 = gate2 = act1 = act2 = up = down = 0
     th0s = set()
     out: dict[str, str] = {}
+    vented: dict[str, str] = {}
     for name, key in (("muscle1_gain_N_per_bar", "muscle1"),
                       ("muscle2_gain_N_per_bar", "muscle2"), ("motor_gain", "motor")):
         missing = [L for L in logs if key in L.actuators.absent]
         if len(missing) == len(logs):
-            out[name] = logs[0].actuators.absent[key]
+            why = logs[0].actuators.absent[key]
+            # Logged but never above zero: said after the gate check below, which
+            # explains more (a muscle whose gate never opened has nothing to do).
+            (vented if "stays below" in why else out)[name] = why
     if all(not L.actuators.muscles for L in logs):
         why = "the muscles are not in this session"
         out["pressure_time_constant_s"] = why
@@ -388,6 +392,8 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
         if gate < need:
             out[name] = (f"M{k} never active: theta stayed {side} theta0 ({th0txt}) "
                          "in the data used for the fit")
+        elif name in vented:
+            out[name] = vented[name]
         elif act < need:
             out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar "
                          f"while its gate was open (theta {'above' if k == 1 else 'below'} "

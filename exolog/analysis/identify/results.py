@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ...dynamics.params import ModelParams
+from ...dynamics.physics import DeviceParams
+from ..resolve import model_dict
 
 # -- results ---------------------------------------------------------------------------
 @dataclass
@@ -108,6 +110,8 @@ class IdentificationResult:
     #: Parameters whose std was widened for model error: from, to, why.
     std_widening: dict[str, Any] = field(default_factory=dict)
     actuators: list[dict[str, Any]] = field(default_factory=list)
+    #: Device limits set with ``--fixed`` (they go into the parameters file).
+    limits: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
@@ -135,32 +139,69 @@ class IdentificationResult:
             "logs": [vars(li) for li in self.logs],
             "validate_fraction": self.validate,
             "filter": self.filter,
-            "model": dataclasses.asdict(self.model_params()),
+            "model": model_dict(self.model_params()),
         }
 
     def device_changes(self) -> dict[str, Any]:
         """The identified device physics as :class:`ModelParams` field changes.
 
         Friction, gains and lag are clipped at 0 (a slightly negative estimate of a
-        parameter whose truth is 0 is noise); the inertia and the gravity moment are
-        the first log's (``inertia_kgm2``, ``gravity_moment_Nm``).
+        parameter whose truth is 0 is noise); the offset keeps its sign.
         """
         v = {n: p.value for n, p in self.parameters.items()}
-        return dict(
-            viscous_friction_Nms=max(v["viscous_friction_Nms"], 0.0),
-            coulomb_friction_Nm=max(v["coulomb_friction_Nm"], 0.0),
-            muscle1_gain_N_per_bar=max(v["muscle1_gain_N_per_bar"], 0.0),
-            muscle2_gain_N_per_bar=max(v["muscle2_gain_N_per_bar"], 0.0),
-            motor_gain=max(v["motor_gain"], 0.0),
-            pressure_time_constant_s=max(v["pressure_time_constant_s"], 0.0),
-            torque_offset_Nm=v["torque_offset_Nm"],
-            muscle_model=self.muscle_model,
-            muscle_beta=min(max(v["muscle_beta"], 0.0), 0.99),
-            muscle_contraction_per_rad=max(v["muscle_contraction_per_rad"], 0.0),
-            muscle_precontraction=max(v["muscle_precontraction"], 0.0),
-            valve_dead_time_s=max(v["valve_dead_time_s"], 0.0),
-            motor_torque_max_Nm=self.base_params.motor_torque_max_Nm,
-            supply_pressure_bar=self.base_params.supply_pressure_bar)
+        return {
+            "viscous_friction_Nms": max(v["viscous_friction_Nms"], 0.0),
+            "coulomb_friction_Nm": max(v["coulomb_friction_Nm"], 0.0),
+            "muscle1_gain_N_per_bar": max(v["muscle1_gain_N_per_bar"], 0.0),
+            "muscle2_gain_N_per_bar": max(v["muscle2_gain_N_per_bar"], 0.0),
+            "motor_gain": max(v["motor_gain"], 0.0),
+            "pressure_time_constant_s": max(v["pressure_time_constant_s"], 0.0),
+            "torque_offset_Nm": v["torque_offset_Nm"],
+            "muscle_model": self.muscle_model,
+            "muscle_beta": min(max(v["muscle_beta"], 0.0), 0.99),
+            "muscle_contraction_per_rad": max(v["muscle_contraction_per_rad"], 0.0),
+            "muscle_precontraction": max(v["muscle_precontraction"], 0.0),
+            "valve_dead_time_s": max(v["valve_dead_time_s"], 0.0),
+            **self.limits,
+        }
+
+    @property
+    def params(self) -> DeviceParams:
+        """The identified device physics, for any session: pass it on to the analyses.
+
+        The inertia and gravity moment become the forearm's own (the first log's
+        totals less its load), so that each session adds its own load again. The
+        device file's settings (nominal gain, supply pressure, motor limit) and the
+        session facts are not part of it, unless a limit was set with ``--fixed``.
+        """
+        m = self.model_params()
+        b = self.base_params
+        values = {n: getattr(m, n) for n in self.device_changes()}
+        values["forearm_inertia_kgm2"] = m.J_kgm2 - b.load_kg * b.load_arm_m**2
+        gp = self.parameters["gravity_moment_Nm"]
+        g_default = b.gravity_torque_max_Nm
+        if not gp.fixed or abs(gp.value - g_default) > 1e-9 * max(1.0, g_default):
+            values["forearm_gravity_moment_Nm"] = (gp.value
+                                                   - b.load_kg * b.load_arm_m * b.gravity_m_s2)
+        std = {n: p.std for n, p in self.parameters.items()
+               if p.std is not None and math.isfinite(p.std)}
+        prov: dict[str, Any] = {
+            "method": self.method, "validate_fraction": self.validate,
+            "muscle_model": self.muscle_model, "muscle_model_reason": self.muscle_model_reason,
+            "logs": [li.path for li in self.logs], "loads_kg": [li.load_kg for li in self.logs],
+            "inertia_kgm2": [li.inertia_kgm2 for li in self.logs],
+            "free": [n for n, p in self.parameters.items() if not p.fixed and p.identifiable],
+            "not_identifiable": [n for n, p in self.parameters.items() if not p.identifiable],
+            "fixed": [n for n, p in self.parameters.items() if p.fixed],
+            "std_widened": list(self.std_widening),
+        }
+        for k, val in self.fit_percent.items():
+            if math.isfinite(val):
+                prov[f"fit_percent_{k}"] = val
+        if math.isfinite(self.condition_number):
+            prov["condition_number"] = self.condition_number
+        prov["warnings"] = len(self.warnings)
+        return DeviceParams(values=values, std=std, provenance=prov)
 
     def model_params(self) -> ModelParams:
         """The first log's model with the identified values (``inertia_kgm2`` fixed)."""
