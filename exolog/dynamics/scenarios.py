@@ -18,6 +18,9 @@ Scenarios
                 random moves across it and random force steps added to both
                 muscles' commands, so that both muscles work.
 ``joystick``    Tracking a joystick (eq. 1) pushed by a simulated user, 2 kg.
+``axis``        A motor-only axis at 1 kHz, horizontal (no gravity): a torque offset,
+                Coulomb and viscous friction, no muscles (no ``/exo/muscles``); random
+                moves under PD control with random torque steps added to the motor.
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ class Scenario:
     settings: dict = field(default_factory=dict)
     default_duration_s: float | None = None
     excitation: Callable[[ModelParams, np.random.Generator, int], np.ndarray] | None = None
+    #: Whether the session has muscles (False: no /exo/muscles topic, zero commands).
+    muscles: bool = True
 
 
 # True plant of the simulated hardware: the paper's arm, muscles a little off their
@@ -115,6 +120,25 @@ def _muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.n
     return u
 
 
+def _motor_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random torque steps on the motor (±1.5 N·m, held 0.05–0.3 s), none on the muscles."""
+    u = np.zeros((n, 3))
+    k = 0
+    while k < n:
+        length = max(1, int(rng.uniform(0.05, 0.3) / p.sample_time_s))
+        u[k:k + length, 2] = rng.uniform(-1.5, 1.5)
+        k += length
+    return u
+
+
+# A horizontal motor-driven axis at 1 kHz: no muscles, no gravity, an offset of 15 %
+# of the Coulomb friction (issue 10's real axis).
+AXIS_TRUTH = HARDWARE_TRUTH.replace(
+    sample_time_s=0.001, load_kg=0.5, gravity_moment_Nm=0.0, muscle1_gain_N_per_bar=0.0,
+    muscle2_gain_N_per_bar=0.0, pressure_time_constant_s=0.0, viscous_friction_Nms=0.05,
+    coulomb_friction_Nm=0.2, torque_offset_Nm=0.03)
+
+
 def _joystick_reference(p: ModelParams, rng: np.random.Generator, duration_s: float | None):
     n = int(round((duration_s or 40.0) / p.sample_time_s)) + 1
     jp = JoystickParams()
@@ -146,6 +170,10 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("joystick", "tracking a joystick pushed by a user (eq. 1), 2 kg",
                  HARDWARE_TRUTH.replace(load_kg=2.0), "suboptimal", _joystick_reference,
                  default_duration_s=40.0),
+        Scenario("axis", "motor-only horizontal axis at 1 kHz: offset, Coulomb and viscous "
+                 "friction, no muscles", AXIS_TRUTH, "pdg", _excitation_reference,
+                 settings={"motor_share": 1.0}, default_duration_s=30.0,
+                 excitation=_motor_excitation, muscles=False),
     )
 }
 
@@ -245,7 +273,9 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                      sensors=sensors, seed=int(rng.integers(2**31)), controller_model=nominal,
                      input_excitation=excitation)
     ts = p.sample_time_s
-    jitter = np.clip(rng.normal(0.0, JITTER_STD_S, n), -JITTER_MAX_S, JITTER_MAX_S)
+    # Stamp jitter scales down with a faster logger (a 1 kHz axis keeps its slots).
+    jstd, jmax = min(JITTER_STD_S, 0.03 * ts), min(JITTER_MAX_S, 0.2 * ts)
+    jitter = np.clip(rng.normal(0.0, jstd, n), -jmax, jmax)
     log_ns = START_NS + np.round((np.arange(n) * ts + jitter) * 1e9).astype(np.int64)
     log_ns[0] = START_NS + 1_000_000  # the session message comes first, at START_NS
     info = SessionInfo(
@@ -261,8 +291,9 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
     streams = [
         Stream("/exo/joint", log_ns, {"angle_rad": tr.theta_meas_rad,
                                       "velocity_rad_s": np.round(tr.omega_meas_rad_s, 6)}),
-        Stream("/exo/muscles", log_ns, {"p1_bar": np.round(tr.p_meas_bar[:, 0], 6),
-                                        "p2_bar": np.round(tr.p_meas_bar[:, 1], 6)}),
+        *([Stream("/exo/muscles", log_ns, {"p1_bar": np.round(tr.p_meas_bar[:, 0], 6),
+                                           "p2_bar": np.round(tr.p_meas_bar[:, 1], 6)})]
+          if sc.muscles else []),
         Stream("/exo/command", log_ns, {"u1_N": np.round(tr.u[:, 0], 4),
                                         "u2_N": np.round(tr.u[:, 1], 4),
                                         "u3_Nm": np.round(tr.u[:, 2], 5)}),

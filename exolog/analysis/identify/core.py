@@ -223,7 +223,9 @@ def _free_names(st: _State) -> tuple[list[str], list[str]]:
     if not any(n in free_names for n in ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")):
         free_names = [n for n in free_names if n not in SHAPE_NAMES]
     lin = [n for n in free_names if n in LINEAR_NAMES]
-    if all(n in lin or n in reasons for n in LINEAR_NAMES):
+    # The scale needs one known nonzero term: a fixed zero (a horizontal axis's gravity
+    # moment, a friction held at 0) sets none.
+    if all(n in lin or n in reasons or values[n] == 0 for n in LINEAR_NAMES):
         raise UsageError("all of inertia, friction, muscle and motor gains and gravity moment "
                          "are free: the data fix them only up to a common scale; "
                          "fix one, e.g. --fixed motor_gain=1")
@@ -554,8 +556,8 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
         if n in motion or n in MUSCLE_PARAMS:
             continue
         others = [m for m in SCALE_PARAMS if m != n]
-        if any(o in motion for o in others):
-            continue  # the other scale parameter is free: freeing this one loses the scale
+        if any(o in motion or values[o] == 0 for o in others):
+            continue  # the other scale parameter is free or zero: freeing this one loses the scale
         if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
             continue
         # The offset is held at its value: on a lift (sin(theta) from 0.3 to 0.9) a free

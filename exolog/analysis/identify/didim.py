@@ -58,13 +58,13 @@ def _force_factor(pv: np.ndarray, travel: float) -> float:
 
 @njit
 def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
-           pv: np.ndarray) -> float:
+           pv: np.ndarray, smooth: float) -> float:
     s = math.sin(th)
     th0 = pv[P.THETA0]
     F1 = pv[P.K1] * p1 * _force_factor(pv, th - th0)
     F2 = pv[P.K2] * p2 * _force_factor(pv, th0 - th)
     torque = (F1 * g1 * pv[P.L1] - F2 * (1.0 - g1) * pv[P.L2]) * s + tau3 \
-        + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * math.tanh(om / SIGN_SMOOTH_RAD_S) \
+        + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * math.tanh(om / smooth) \
         - pv[P.TAU0]
     return torque / pv[P.J]
 
@@ -72,20 +72,20 @@ def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
 @njit
 def _rk4(th: float, om: float, ea: float, em: float, eb: float, h: float, a1: float,
          d1: float, a2: float, d2: float, tau3: float, g1: float,
-         pv: np.ndarray) -> tuple[float, float]:
+         pv: np.ndarray, smooth: float) -> tuple[float, float]:
     """One RK4 step of the motion, the gate held at ``g1``.
 
     The pressures are the exact lag response within the tick, ``a + d exp(-t/tau_p)``;
     ``ea, em, eb`` are that exponential at the step's start, middle and end.
     """
     k1t = om
-    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, pv)
+    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, pv, smooth)
     k2t = om + 0.5 * h * k1o
-    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv)
+    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, smooth)
     k3t = om + 0.5 * h * k2o
-    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv)
+    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, smooth)
     k4t = om + h * k3o
-    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, pv)
+    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, pv, smooth)
     return (th + h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0,
             om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
 
@@ -99,7 +99,7 @@ def _lag(t: float, tau_p: float) -> float:
 def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                      x0: np.ndarray, gate_start: np.ndarray, cross_frac: np.ndarray,
                      pc1: np.ndarray, pc2: np.ndarray, u3: np.ndarray, nsub: int,
-                     th_out: np.ndarray, p_out: np.ndarray) -> None:
+                     smooth: float, th_out: np.ndarray, p_out: np.ndarray) -> None:
     """Simulate every segment from its start state; write angle and pressures per tick.
 
     ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``. The pressure follows its
@@ -148,13 +148,13 @@ def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                     hs = (fc - f0) * ts
                     tc = t0 + hs
                     th, om = _rk4(th, om, E[2 * i], _lag(t0 + 0.5 * hs, tau_p),
-                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, pv)
+                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, pv, smooth)
                     g1 = 1.0 - g1
                     th, om = _rk4(th, om, _lag(tc, tau_p), _lag(0.5 * (tc + t0 + h), tau_p),
-                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, pv)
+                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, pv, smooth)
                 else:
                     th, om = _rk4(th, om, E[2 * i], E[2 * i + 1], E[2 * i + 2], h, a1, d1,
-                                  a2, d2, tau3, g1, pv)
+                                  a2, d2, tau3, g1, pv, smooth)
             p1 = a1 + d1 * e_tick
             p2 = a2 + d2 * e_tick
             th_out[s, j + 1] = th
@@ -179,6 +179,17 @@ def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.
             p = pc[k] + (p - pc[k]) * e
             k += 1
         out[s] = p
+
+
+def coulomb_smoothing(ts: float) -> float:
+    """Width (rad/s) of the Coulomb friction's ``tanh``: ``5 ts`` within 5–10 mrad/s.
+
+    Fast logs get the simulated plant's 5 mrad/s (at 1 kHz the speed is resolved well
+    enough for the width to matter: 10 mrad/s took 7 % off the viscous friction);
+    10 ms logs keep 10 mrad/s, which one RK4 step a tick integrates stably for a
+    light arm with real Coulomb friction.
+    """
+    return min(max(5.0 * ts, 0.005), SIGN_SMOOTH_RAD_S)
 
 
 def start_pressures(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray, tau_p_s: float,
@@ -291,7 +302,8 @@ def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None =
     th = np.empty((ns, seg_len + 1))
     pp = np.empty((ns, seg_len + 1, 2))
     _segments_kernel(pv, sg.starts, seg_len, xs, L.gate_start, L.cross_frac,
-                     sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK, th, pp)
+                     sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK, coulomb_smoothing(L.ts),
+                     th, pp)
     return th, pp
 
 
