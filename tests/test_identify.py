@@ -143,6 +143,7 @@ def test_wrong_fixed_gravity_shows(logs, lift_result):
     assert not any("contradict" in w for w in lift_result.warnings)
 
 
+@pytest.mark.slow
 def test_coverage_of_reported_std(tmp_path):
     """24 seeds: each true value within 3 reported std in >= 95 % of the logs."""
     inside = {n: 0 for n in EXC_TRUTH}
