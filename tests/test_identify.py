@@ -87,6 +87,16 @@ def test_excitation_accuracy(exc_result, name, tol):
     assert _rel(p.value, EXC_TRUTH[name]) < tol, (name, p.value, p.std)
 
 
+def test_paper_model_sessions_keep_the_linear_model(exc_result, lift_result):
+    # The simulated hardware's muscles are F = k p: auto compares both force models
+    # and keeps the paper's, saying why.
+    for r in (exc_result, lift_result):
+        assert r.muscle_model == "linear", r.muscle_model_reason
+        assert set(r.model_comparison) == {"linear", "mckibben"}
+        assert "linear" in r.muscle_model_reason
+        assert r.parameters["muscle_beta"].fixed and r.params.values["muscle_model"] == "linear"
+
+
 def test_excitation_tau_p_and_fit(exc_result):
     p = exc_result.parameters["pressure_time_constant_s"]
     assert _rel(p.value, 0.03) < 0.05
