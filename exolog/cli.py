@@ -246,7 +246,7 @@ def MAPPING_OPTS(func: Callable[..., Any]) -> Callable[..., Any]:  # noqa: N802 
 def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool = False) -> Any:
     """Read LOG through its mapping (v1 without one), warnings on stderr."""
     from .io.mapping import parse_facts
-    from .io.sources import open_log
+    from .io import open_log
 
     session = open_log(log, mapping=mapping, facts=parse_facts(facts), strict=strict,
                        progress=_progress())
@@ -281,7 +281,7 @@ def _load_device(path: Path | None) -> Any:
 def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Topics, rates, gaps, bad samples and session facts of LOG."""
-    from .io.ingest import describe_log, format_info
+    from .io import describe_log, format_info
     from .io.mapping import parse_facts
 
     d = describe_log(log, strict=strict, mapping=mapping, facts=parse_facts(facts))
@@ -406,7 +406,7 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
               show_default=True,
               help="Muscle force model; auto fits both and keeps the one the data support.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the identified parameters as a parameters file (TOML).")
+              help="Write the identified device physics as a parameters file (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @MAPPING_OPTS
 @_handle_errors

@@ -23,7 +23,7 @@ from exolog.analysis.identify.checks import widen_std
 from exolog.analysis.identify.valve import valve_response
 from exolog.cli import main
 from exolog.dynamics.scenarios import SCENARIOS, write_scenario
-from exolog.io.ingest import read_log
+from exolog.io import read_log
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -19,7 +19,7 @@ import pytest
 from exolog.analysis.identify import identify_logs
 from exolog.dynamics import scenarios as S
 from exolog.dynamics.reference import hold, move, profile
-from exolog.io.ingest import read_log
+from exolog.io import read_log
 
 pytest.importorskip("exolog.dynamics.plant", reason="needs the one plant with the McKibben "
                     "force and the valve dead time (exolog.dynamics.plant)")

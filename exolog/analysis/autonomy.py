@@ -25,7 +25,7 @@ from ..dynamics.physics import DeviceParams
 from .device import DeviceSettings
 from .energy import EnergyReport, session_energy
 from ..errors import ConfigError, LogContentError, UsageError
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 
 
 @dataclass

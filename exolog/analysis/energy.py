@@ -62,7 +62,7 @@ from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
 from ..filters import lowpass_sos
-from ..io.ingest import SessionLog
+from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from .resim import control_effort, hold_gaps, session_model

@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from ...errors import LogContentError, UsageError
-from ...io.ingest import SessionLog
+from ...io import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
 from ..device import DeviceSettings
@@ -73,6 +73,7 @@ class _State:
     warnings: list[str] = field(default_factory=list)
     valve: ValveEstimate | None = None
     dead_ticks: int = 0
+    device: DeviceSettings | None = None
 
 
 # -- options ----------------------------------------------------------------------------
@@ -318,7 +319,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
 
     Parameters
     ----------
-    sessions : logs read by :func:`exolog.io.ingest.read_log`; they share the physical
+    sessions : logs read by :func:`exolog.io.read_log`; they share the physical
         parameters, each with its own load (see :mod:`exolog.analysis.identify`).
     free : names to estimate; ``None``: every parameter the data excite, except the
         scale parameters ``motor_gain`` and ``gravity_moment_Nm``.
@@ -351,7 +352,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         progress(1, 10)
     values = prior(bases[0])
     values.update(opts.fixed)
-    st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings)
+    st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings, device=device)
     _estimate_valve(st)
     req, free_names = _free_names(st)
     if need_cmd and any(L.actuators.muscles and not L.actuators.muscle_commands for L in logs):
@@ -449,6 +450,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         model_comparison={m: f.to_dict() for m, f in fits.items()},
         valve=st.valve, std_widening=widening,
         actuators=[L.actuators.to_dict() for L in logs], limits=dict(opts.limits),
+        device=st.device,
     )
 
 

@@ -18,7 +18,7 @@ from scipy import interpolate, signal
 
 from ...errors import LogContentError
 from ...filters import cutoff_Hz, lowpass_sos
-from ...io.ingest import SessionLog
+from ...io import SessionLog
 from ...dynamics.params import ModelParams
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,

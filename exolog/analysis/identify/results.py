@@ -10,6 +10,7 @@ import numpy as np
 
 from ...dynamics.params import ModelParams
 from ...dynamics.physics import DeviceParams
+from ..device import DeviceSettings
 from ..resolve import model_dict
 
 # -- results ---------------------------------------------------------------------------
@@ -112,6 +113,7 @@ class IdentificationResult:
     actuators: list[dict[str, Any]] = field(default_factory=list)
     #: Device limits set with ``--fixed`` (they go into the parameters file).
     limits: dict[str, float] = field(default_factory=dict)
+    device: DeviceSettings | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
@@ -140,6 +142,8 @@ class IdentificationResult:
             "validate_fraction": self.validate,
             "filter": self.filter,
             "model": model_dict(self.model_params()),
+            **({"device": self.device.to_dict()} if self.device is not None else {}),
+            "device_params": self.params.to_dict(),
         }
 
     def device_changes(self) -> dict[str, Any]:
