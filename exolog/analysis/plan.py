@@ -85,7 +85,10 @@ UNCERTAIN = {
     "inertia_kgm2": 1e-6, "viscous_friction_Nms": 0.0, "coulomb_friction_Nm": 0.0,
     "muscle1_gain_N_per_bar": 0.0, "muscle2_gain_N_per_bar": 0.0, "motor_gain": 0.0,
     "gravity_moment_Nm": 0.0, "pressure_time_constant_s": 0.0,
+    "torque_offset_Nm": -math.inf, "muscle_beta": 0.0, "muscle_contraction_per_rad": 0.0,
 }
+#: Upper bounds of the draws where the model has one (beta < 1).
+UNCERTAIN_MAX = {"muscle_beta": 0.95}
 TASK_KEYS = ("name", "load_kg", "start_deg", "theta0_deg", "repetitions", "cycle",
              "min_supply_bar", "tank_start_bar", "controller")
 PERCENTILES = (10, 50, 90)
@@ -418,7 +421,8 @@ def sample_params(p: ModelParams, stds: dict[str, float], n: int,
     draws = {}
     for name, std in stds.items():
         mean = base.get(name, getattr(p, name, None))
-        draws[name] = np.maximum(rng.normal(float(mean), std, n), UNCERTAIN[name])
+        draws[name] = np.clip(rng.normal(float(mean), std, n), UNCERTAIN[name],
+                              UNCERTAIN_MAX.get(name, math.inf))
     return [p.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
 
 

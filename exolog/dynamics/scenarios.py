@@ -277,8 +277,12 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
     # Stamp jitter scales down with a faster logger (a 1 kHz axis keeps its slots).
     jstd, jmax = min(JITTER_STD_S, 0.03 * ts), min(JITTER_MAX_S, 0.2 * ts)
     jitter = np.clip(rng.normal(0.0, jstd, n), -jmax, jmax)
-    log_ns = START_NS + np.round((np.arange(n) * ts + jitter) * 1e9).astype(np.int64)
-    log_ns[0] = START_NS + 1_000_000  # the session message comes first, at START_NS
+    # The session message comes first, at START_NS; the first sample 1 ms later. A
+    # logger faster than 10 ms starts its whole grid there, so that the first two
+    # samples do not share a slot.
+    shift = 0 if ts >= 0.01 else 1_000_000
+    log_ns = START_NS + shift + np.round((np.arange(n) * ts + jitter) * 1e9).astype(np.int64)
+    log_ns[0] = START_NS + 1_000_000
     info = SessionInfo(
         device_id="exo-sim-1", controller=ctrl,
         controller_params=dict(settings), load_kg=p.load_kg, theta0_rad=p.theta0_rad,
