@@ -246,11 +246,13 @@ def format_autonomy(r: AutonomyReport) -> str:
     lines.append(f"battery  {d.battery_voltage_V:g} V × {d.battery_capacity_Ah:g} A·h × "
                  f"{d.battery_usable_fraction:g} = {a.battery_usable_J / 3600:.1f} Wh usable; "
                  f"draw {a.battery_W:.2f} W → {_h(a.battery_h)}")
-    rate = "unknown" if a.air_NL_per_h is None else f"{a.air_NL_per_h:.1f} NL/h"
-    lines.append(f"air      {d.tank_count} × {d.tank_volume_L:g} L from "
-                 f"{d.tank_start_pressure_bar:g} to {a.min_supply_bar:.2f} bar "
-                 f"({a.min_supply_source}) = {a.air_usable_NL:.1f} NL usable; draw {rate} "
-                 f"→ {_h(a.air_h)}")
+    if a.air_NL_per_h is None:
+        lines.append("air      not counted: the session logged no muscle pressures")
+    else:
+        lines.append(f"air      {d.tank_count} × {d.tank_volume_L:g} L from "
+                     f"{d.tank_start_pressure_bar:g} to {a.min_supply_bar:.2f} bar "
+                     f"({a.min_supply_source}) = {a.air_usable_NL:.1f} NL usable; draw "
+                     f"{a.air_NL_per_h:.1f} NL/h → {_h(a.air_h)}")
     if r.tank_air_NL_per_h is not None:
         lines.append(f"         (the logged tank pressure says {r.tank_air_NL_per_h:.1f} NL/h)")
     lines.append(f"operating time {_h(a.operating_h)}, limited by {a.limiting}")

@@ -728,7 +728,8 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
                         f"muscle's pressure is above {FALLBACK_BAND_BAR:g} bar")
     else:
         valves = np.zeros(n)
-        ruled_out["valve energy"] = "the log has neither /exo/command nor /exo/muscles"
+        ruled_out["valve energy"] = ("the log has no muscle commands (u1_N, u2_N) and no "
+                                     "/exo/muscles: no valves to count")
     board = np.full(n, d.board_power_W * ts)
     ticks = TickEnergy(air, motor_ticks, mech, valves, board, exergy_per_NL)
     totals = ticks.totals(slice(None), ts)
