@@ -133,3 +133,68 @@ def sosfiltfilt(sos: np.ndarray, x: np.ndarray, axis: int = -1) -> np.ndarray:
     for idx in np.ndindex(moved.shape[:-1]):
         out[idx] = _filtfilt_1d(sos, np.ascontiguousarray(moved[idx]), zi, edge)
     return np.moveaxis(out, -1, axis)
+
+
+# -- the valve's first-order lag ----------------------------------------------------------
+#: Below this a lag's output is zero; far under any sensor's resolution. A muscle at rest
+#: decays into subnormal numbers otherwise, and those make the loop 100 times slower.
+_TINY = 1e-30
+
+
+def lag_gain(tau_s: float, ts: float) -> float:
+    """``a = 1 - exp(-ts/tau)`` of a first-order lag over one tick (1: no lag)."""
+    return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
+
+
+@njit
+def _lag_kernel(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
+    n = u.shape[0]
+    y = np.empty(n)
+    cur = p0
+    for k in range(n):
+        y[k] = cur
+        v = p0 if k < delay else u[k - delay]
+        cur = cur + a * (v - cur)
+        if abs(cur) < _TINY:
+            cur = 0.0
+    return y
+
+
+@njit
+def _lag_mse_kernel(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0: float,
+                    delay: int) -> float:
+    cur = p0
+    s = 0.0
+    m = 0
+    for k in range(u.shape[0]):
+        if ok[k]:
+            r = y_meas[k] - cur
+            s += r * r
+            m += 1
+        v = p0 if k < delay else u[k - delay]
+        cur = cur + a * (v - cur)
+        if abs(cur) < _TINY:
+            cur = 0.0
+    return s / m if m else 0.0
+
+
+def first_order_lag(u: np.ndarray, a: float, p0: float, delay: int = 0) -> np.ndarray:
+    """``y[0] = p0``, ``y[k+1] = y[k] + a (u[k - delay] - y[k])``, ``u`` before 0 = ``p0``.
+
+    A valve's pressure following its command held over each tick, sampled before
+    that tick's command acts (as the device logs it), ``delay`` ticks late.
+    """
+    return _lag_kernel(np.ascontiguousarray(u, dtype=np.float64), float(a), float(p0),
+                       int(delay))
+
+
+def first_order_lag_mse(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float,
+                        p0: float, delay: int = 0) -> float:
+    """Mean of ``(y_meas - first_order_lag(u, a, p0, delay))**2`` over the ``ok`` ticks.
+
+    One pass, no array: a fit evaluates it about a hundred times over the whole log.
+    """
+    return _lag_mse_kernel(np.ascontiguousarray(u, dtype=np.float64),
+                           np.ascontiguousarray(y_meas, dtype=np.float64),
+                           np.ascontiguousarray(ok, dtype=np.bool_), float(a), float(p0),
+                           int(delay))

@@ -59,7 +59,8 @@ import numpy as np
 from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
-from ..filters import lowpass_sos, sosfiltfilt
+from ..filters import (first_order_lag, first_order_lag_mse, lag_gain, lowpass_sos,
+                       sosfiltfilt)
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -306,53 +307,6 @@ class EnergyReport:
 
 
 # -- air -----------------------------------------------------------------------------
-def _lag_gain(tau_s: float, ts: float) -> float:
-    """``a = 1 - exp(-ts/tau)`` of the valve lag over one tick (1: no lag)."""
-    return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
-
-
-#: Below this a lag's pressure is zero (bar); far under any sensor's resolution.
-_TINY_BAR = 1e-30
-
-
-@njit
-def _lag_kernel(pc: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
-    """``p[0] = p0``, ``p[k+1] = p[k] + a (pc[k - delay] - p[k])``, ``pc[<0] = p0``."""
-    n = pc.shape[0]
-    y = np.empty(n)
-    cur = p0
-    for k in range(n):
-        y[k] = cur
-        u = p0 if k < delay else pc[k - delay]
-        cur = cur + a * (u - cur)
-        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
-            cur = 0.0
-    return y
-
-
-@njit
-def _lag_sse(pc: np.ndarray, pm: np.ndarray, ok: np.ndarray, a: float, p0: float,
-             delay: int) -> float:
-    """Mean square of ``pm - lag`` over the ``ok`` ticks, in one pass (no lag array).
-
-    The same recursion as :func:`_lag_kernel`: the fit evaluates it about 90 times
-    a muscle, so it must not allocate or pass over the log more than once.
-    """
-    cur = p0
-    s = 0.0
-    m = 0
-    for k in range(pc.shape[0]):
-        if ok[k]:
-            r = pm[k] - cur
-            s += r * r
-            m += 1
-        u = p0 if k < delay else pc[k - delay]
-        cur = cur + a * (u - cur)
-        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
-            cur = 0.0
-    return s / m if m else 0.0
-
-
 def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> np.ndarray:
     """Pressure of a first-order valve lag driven by ``pc`` held over each tick.
 
@@ -360,8 +314,7 @@ def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> 
     sample at tick ``k`` is taken before that tick's command acts, as the device
     logs it.
     """
-    return _lag_kernel(np.ascontiguousarray(pc, dtype=np.float64), _lag_gain(tau_s, ts),
-                       float(p0), int(delay))
+    return first_order_lag(pc, lag_gain(tau_s, ts), p0, delay)
 
 
 @njit
@@ -398,10 +351,8 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         # the model starts from the first sample (a median would smear an initial fill)
         p0 = float(pm[ok][0]) if ok.any() else 0.0
 
-        pmc, okc = np.ascontiguousarray(pm), np.ascontiguousarray(ok)
-
         def rms(tau: float, delay: int) -> float:
-            return math.sqrt(_lag_sse(pc, pmc, okc, _lag_gain(tau, ts), p0, delay))
+            return math.sqrt(first_order_lag_mse(pc, pm, ok, lag_gain(tau, ts), p0, delay))
 
         from scipy.optimize import minimize_scalar  # 0.3 s to import: only when fitting
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from .names import TYPICAL
 from .results import MethodResult, Whiteness
@@ -56,7 +55,9 @@ def whiteness_test(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | 
         return None
     rho = np.array([float(r[:-l] @ r[l:]) / c0 for l in range(1, m + 1)])
     Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, m + 1))))
-    pval = float(stats.chi2.sf(Q, m))
+    from scipy.special import chdtrc  # chi2.sf itself; scipy.stats takes 0.4 s to import
+
+    pval = float(chdtrc(m, Q))
     return Whiteness(name, n, m, float(np.max(np.abs(rho))), 2.576 / math.sqrt(n), pval,
                      pval > 0.01)
 

@@ -14,10 +14,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import interpolate, signal
 
 from ...errors import LogContentError
-from ...filters import cutoff_Hz, lowpass_sos
+from ...filters import cutoff_Hz, lowpass_sos, sosfiltfilt
 from ...io import SessionLog
 from ...dynamics.params import ModelParams
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
@@ -125,6 +124,8 @@ def gate_schedule(theta: np.ndarray, theta_gate: np.ndarray, theta0: float
     straight line between two samples (a light arm's speed moves by 0.01 rad/s for
     each 0.1 ms a 12 N·m gate jump is mistimed).
     """
+    from scipy import interpolate  # 0.05 s once scipy.optimize is in; only here
+
     n = len(theta)
     tg = np.where(np.isfinite(theta_gate), theta_gate, theta0 + 1.0)
     above = tg >= theta0
@@ -271,7 +272,7 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
     for a, b in valid_runs:
-        theta_gate[a:b] = signal.sosfiltfilt(sos_g, theta[a:b])
+        theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
     for a, b in valid_runs:
         f, tf, om, ac = _run_columns(p, sos, theta[a:b], theta_gate[a:b],
@@ -295,7 +296,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     share; :func:`command_limits_warnings` reports commands beyond the limits).
     """
     ts = p.sample_time_s
-    tf = signal.sosfiltfilt(sos, th)
+    tf = sosfiltfilt(sos, th)
     om = np.empty_like(tf)
     om[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
     om[0], om[-1] = om[1], om[-2]
@@ -317,7 +318,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         m1, m2, u3h, p.gravity_sign * np.sin(th), -np.ones_like(tf),
         m1 * x1, m1 * x1**2, m2 * x2, m2 * x2**2,
     ])
-    f = signal.sosfiltfilt(sos, raw, axis=0)
+    f = sosfiltfilt(sos, raw, axis=0)
     f[:, 0] = -ac
     f[:, 1] = -om
     return f, tf, om, ac

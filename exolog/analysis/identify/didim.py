@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy import optimize
 
 from ..._jit import njit
 from ...dynamics import params as P
@@ -446,6 +445,8 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
             progress(evals[0], evals[0] + len(x) + 1)
         evals[0] += len(x)
         return prob.jacobian(x, cache.get(x.tobytes()))
+
+    from scipy import optimize  # 0.5 s to import: only where a fit runs
 
     sol = optimize.least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
                                  x_scale="jac", xtol=1e-8, ftol=1e-8, gtol=1e-8,

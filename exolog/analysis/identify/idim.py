@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize
 
 from ...errors import LogContentError
 from .checks import fit_percent, information_criterion, jackknife_cov
@@ -169,6 +168,8 @@ def _fit_shape(data: IdimData, vals: dict[str, float], lin: list[str], shape: li
     cands = mesh.reshape(-1, len(shape))
     costs = [cost(c) for c in cands]
     x0 = cands[int(np.argmin(costs))]
+    from scipy import optimize  # 0.5 s to import: only where a fit runs
+
     sol = optimize.minimize(cost, x0, method="L-BFGS-B", bounds=list(zip(lo, hi)),
                             options={"ftol": 1e-13, "gtol": 1e-10, "maxiter": 200})
     out = dict(vals)

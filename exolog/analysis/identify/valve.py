@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, signal
 
+from ...filters import first_order_lag, lag_gain
 from .names import MAX_DEAD_TICKS
 
 #: Seconds of data (the start of each series) the output-error refinement uses.
@@ -56,16 +56,7 @@ class ValveEstimate:
 def valve_response(pc: np.ndarray, tau_s: float, ts: float, p0: float, dead_ticks: int = 0
                    ) -> np.ndarray:
     """Pressure of the valve model driven by ``pc`` from ``p0`` (see the module docstring)."""
-    e = math.exp(-ts / tau_s) if tau_s > 0 else 0.0
-    u = np.empty_like(pc)
-    if dead_ticks:
-        u[:dead_ticks] = p0
-        u[dead_ticks:] = pc[:-dead_ticks]
-    else:
-        u[:] = pc
-    y, _ = signal.lfilter([0.0, 1.0 - e], [1.0, -e], u, zi=np.array([e * p0]))
-    y[0] = p0
-    return y
+    return first_order_lag(pc, lag_gain(tau_s, ts), p0, dead_ticks)
 
 
 def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
@@ -128,6 +119,8 @@ def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
 
     lo, hi = math.log(1e-4), math.log(1.0)
     guess = math.log(min(max(tau0, 2e-4), 0.9)) if tau0 > 0 else math.log(ts)
+    from scipy import optimize  # imported by the fit that needs it (0.5 s)
+
     res = optimize.minimize_scalar(cost, bounds=(max(lo, guess - 2.0), min(hi, guess + 2.0)),
                                    method="bounded", options={"xatol": 1e-4})
     return float(math.exp(float(res.x)))
