@@ -1,0 +1,73 @@
+"""Each command imports only what it uses: what a fresh process has loaded after it.
+
+scipy's signal and stats packages take 0.5-1 s to import and matplotlib 1 s; a
+command that does not need them must not pay that. numba, when installed, imports
+``scipy`` and ``scipy.linalg`` itself (for its BLAS bindings) as soon as a compiled
+kernel loads, so "no scipy at all" is checked with the kernels in Python
+(``EXOLOG_NO_JIT=1``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+
+pytestmark = pytest.mark.e2e
+
+LOG = str(REPO / "sample_logs" / "lift_5kg.mcap")
+HEAVY = ["scipy.signal", "scipy.stats", "matplotlib"]
+
+_CHILD = r"""
+import json, sys
+from exolog.cli import main
+try:
+    main(json.loads(sys.argv[1]), standalone_mode=False)
+    code = 0
+except SystemExit as exc:
+    code = exc.code or 0
+print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+"""
+
+
+def _loaded(argv: list[str], **env: str) -> set[str]:
+    r = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(argv)], capture_output=True,
+                       text=True, cwd=REPO, timeout=600,
+                       env={**os.environ, **env, "PYTHONPATH": os.pathsep.join(
+                           [str(REPO), os.environ.get("PYTHONPATH", "")])})
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["code"] == 0, r.stderr[-3000:]  # a command that failed early proves nothing
+    return set(out["modules"])
+
+
+def _present(loaded: set[str], names: list[str]) -> list[str]:
+    return [n for n in names if n in loaded]
+
+
+def test_info_loads_no_scipy_and_no_matplotlib() -> None:
+    loaded = _loaded(["info", LOG], EXOLOG_NO_JIT="1")
+    assert _present(loaded, ["scipy", "matplotlib", "pandas"]) == []
+
+
+def test_resim_loads_neither_scipys_analyses_nor_matplotlib() -> None:
+    loaded = _loaded(["resim", LOG, "--json"])
+    assert _present(loaded, HEAVY + ["scipy.optimize", "scipy.interpolate"]) == []
+
+
+def test_identify_loads_no_signal_stats_or_matplotlib() -> None:
+    loaded = _loaded(["identify", LOG, "--json"])
+    assert "scipy.optimize" in loaded  # it fits: the check below is not vacuous
+    assert _present(loaded, HEAVY) == []
+
+
+def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
+    loaded = _loaded(["report", LOG, "-o", str(tmp_path), "--format", "json"])
+    assert (tmp_path / "report.json").is_file()
+    assert _present(loaded, HEAVY) == []
