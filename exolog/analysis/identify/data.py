@@ -267,19 +267,16 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     sos = lowpass_sos(4, cutoff, ts)
     sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
     usable = np.zeros(n, dtype=bool)
-    nanv = np.full(n, np.nan)
-    theta_f, omega_f, acc_f = nanv.copy(), nanv.copy(), nanv.copy()
+    theta_f, omega_f, acc_f = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
     for a, b in valid_runs:
         theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
     for a, b in valid_runs:
-        f, tf, om, ac = _run_columns(p, sos, theta[a:b], theta_gate[a:b],
-                                         gate_weights(gate_start[a:b], cross_frac[a:b]),
-                                         p1[a:b], p2[a:b], u3[a:b])
-        cols[a:b] = f
-        theta_f[a:b], omega_f[a:b], acc_f[a:b] = tf, om, ac
+        _run_columns(p, sos, theta[a:b], theta_gate[a:b],
+                     gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
+                     cols[a:b], theta_f[a:b], omega_f[a:b], acc_f[a:b])
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
@@ -289,39 +286,52 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
 
 
 def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
-                 g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray):
-    """IDIM columns of one run of valid samples, all through the same filter.
+                 g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
+                 out: np.ndarray, tf: np.ndarray, om: np.ndarray, ac: np.ndarray) -> None:
+    """IDIM columns of one run of valid samples into ``out``, all through the same filter.
 
-    The motor command is used as recorded (no clipping to a limit the data may not
-    share; :func:`command_limits_warnings` reports commands beyond the limits).
+    ``tf``, ``om``, ``ac`` receive the filtered angle and its derivatives. Each column
+    is made, filtered and stored before the next is made: an 8 h run holds one raw
+    column at a time, not twelve (and their filtered copies), which is what keeps
+    identification of a long log under 1 GB. The motor command is used as recorded
+    (no clipping to a limit the data may not share; :func:`command_limits_warnings`
+    reports commands beyond the limits).
     """
     ts = p.sample_time_s
-    tf = sosfiltfilt(sos, th)
-    om = np.empty_like(tf)
+    tf[:] = sosfiltfilt(sos, th)
     om[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
     om[0], om[-1] = om[1], om[-2]
-    ac = np.empty_like(tf)
     ac[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
     ac[0], ac[-1] = ac[1], ac[-2]
-    om_g = np.gradient(tg, ts)
     s = np.sin(tg)
-    u3h = 0.5 * (u3 + np.r_[u3[0], u3[:-1]])  # ZOH: the two ticks around t_k
-    m1 = p.muscle1_arm_m * s * g1 * p1
-    m2 = -p.muscle2_arm_m * s * (1.0 - g1) * p2
+
+    def m1() -> np.ndarray:
+        return p.muscle1_arm_m * s * g1 * p1
+
+    def m2() -> np.ndarray:
+        return -p.muscle2_arm_m * s * (1.0 - g1) * p2
+
     # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
     # above theta0, M2 as it extends below it.
-    x1 = np.maximum(tg - p.theta0_rad, 0.0)
-    x2 = np.maximum(p.theta0_rad - tg, 0.0)
-    raw = np.column_stack([
-        np.zeros_like(tf), np.zeros_like(tf),
-        -np.tanh(om_g / SIGN_SMOOTH_RAD_S),
-        m1, m2, u3h, p.gravity_sign * np.sin(th), -np.ones_like(tf),
-        m1 * x1, m1 * x1**2, m2 * x2, m2 * x2**2,
-    ])
-    f = sosfiltfilt(sos, raw, axis=0)
-    f[:, 0] = -ac
-    f[:, 1] = -om
-    return f, tf, om, ac
+    def x1() -> np.ndarray:
+        return np.maximum(tg - p.theta0_rad, 0.0)
+
+    def x2() -> np.ndarray:
+        return np.maximum(p.theta0_rad - tg, 0.0)
+
+    raw = [  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
+        lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        m1, m2,
+        lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
+        lambda: p.gravity_sign * np.sin(th),
+        lambda: -np.ones_like(tf),
+        lambda: m1() * x1(), lambda: m1() * x1()**2,
+        lambda: m2() * x2(), lambda: m2() * x2()**2,
+    ]
+    out[:, 0] = -ac
+    out[:, 1] = -om
+    for j, column in enumerate(raw, start=2):
+        out[:, j] = sosfiltfilt(sos, column())
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:
