@@ -221,11 +221,19 @@ def fit_idim(data: IdimData, free: list[str], values: dict[str, float],
 
 def idim_residuals(L: PreparedLog, vals: dict[str, float], part: str, model: str
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Inertial torque ``J acc`` and its model prediction over ``part`` of one log."""
-    C = L.columns[train_mask(L, part)]
+    """Inertial torque ``J acc`` and its model prediction over ``part`` of one log.
+
+    In chunks of rows: a copy of the twelve columns of the whole part would be
+    200 MB for an 8 h log.
+    """
+    idx = np.flatnonzero(train_mask(L, part))
     w = coefficients(vals, model, L.dJ, L.dG)
-    inertial = -C[:, COL_J] * w[COL_J]
-    pred = C @ w + inertial
+    inertial = np.empty(len(idx))
+    pred = np.empty(len(idx))
+    for a in range(0, len(idx), _CHUNK):
+        C = L.columns[idx[a:a + _CHUNK]]
+        inertial[a:a + len(C)] = -C[:, COL_J] * w[COL_J]
+        pred[a:a + len(C)] = C @ w + inertial[a:a + len(C)]
     return inertial, pred
 
 
