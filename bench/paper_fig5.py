@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from exolog.dynamics.params import ModelParams, joint_torque_Nm
+from exolog.dynamics.params import ModelParams
+from exolog.dynamics.plant import joint_torque_Nm
 from exolog.dynamics.reference import hold, move, profile
 from exolog.analysis.resim import control_effort
 from exolog.dynamics.simulate import closed_loop

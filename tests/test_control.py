@@ -13,7 +13,8 @@ from exolog.dynamics.controllers import (
     joystick_reference, solve_bounded_step, suboptimal_paper_matrix,
 )
 from exolog.errors import UsageError
-from exolog.dynamics.params import ModelParams, f0
+from exolog.dynamics.params import ModelParams
+from exolog.dynamics.plant import f0
 
 
 def eq26_closed_form(theta, omega, ref_omega, p, q22, r):

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from exolog.errors import ConfigError
-from exolog.dynamics.params import (
-    ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, load_params,
-    params_to_toml, step_discrete,
+from exolog.dynamics.params import ModelParams, load_params, params_to_toml
+from exolog.dynamics.plant import (
+    angular_acceleration, f0, f1, gate, gravity_torque_Nm, step_discrete,
 )
 
 

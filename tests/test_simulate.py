@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from exolog.dynamics.controllers import suboptimal_paper_matrix
-from exolog.dynamics.params import ModelParams, step_discrete
+from exolog.dynamics.params import ModelParams
+from exolog.dynamics.plant import step_discrete
 from exolog.dynamics.reference import hold, move, profile
 from exolog.dynamics.simulate import closed_loop, open_loop, open_loop_segments
 

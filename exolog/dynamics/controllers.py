@@ -37,7 +37,9 @@ import numpy as np
 from .._jit import njit
 from ..errors import UsageError
 from . import params as P
-from .params import ModelParams, f0, f1
+from . import plant
+from .params import ModelParams
+from .plant import f0, f1
 
 CONTROLLERS = ("suboptimal-paper", "suboptimal", "pdg")
 CONTROLLER_ID = {"recorded": 0, "suboptimal-paper": 1, "suboptimal": 2, "pdg": 3}
@@ -159,9 +161,9 @@ def suboptimal_paper_matrix(x: np.ndarray, x_ref_next: np.ndarray, p: ModelParam
 
 
 # -- scalar kernels (compiled) ----------------------------------------------------------
-@njit
-def _g_of(lam: float, c: float, q22: float, a: np.ndarray, r: np.ndarray,
-          lo: np.ndarray, hi: np.ndarray) -> float:
+@njit("float64(float64, float64, float64, float64[::1], float64[::1], float64[::1], "
+      "float64[::1])")
+def _g_of(lam, c, q22, a, r, lo, hi):
     """``g(lambda) = lambda - c - q22 * sum a_i clip(-a_i lambda / r_i)``."""
     s = 0.0
     for i in range(3):
@@ -174,9 +176,9 @@ def _g_of(lam: float, c: float, q22: float, a: np.ndarray, r: np.ndarray,
     return lam - c - q22 * s
 
 
-@njit
-def solve_bounded_step(c: float, q22: float, a: np.ndarray, r: np.ndarray,
-                       lo: np.ndarray, hi: np.ndarray, u_out: np.ndarray) -> None:
+@njit("void(float64, float64, float64[::1], float64[::1], float64[::1], float64[::1], "
+      "float64[::1])")
+def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
     """Exact minimiser of ``q22/2 v^2 + c v + 1/2 sum r_i u_i^2``, ``v = a.u``, in a box.
 
     This is the one-step cost of eq. (24) for any ``Q`` and a diagonal ``R``: with
@@ -186,17 +188,21 @@ def solve_bounded_step(c: float, q22: float, a: np.ndarray, r: np.ndarray,
     increasing and piecewise linear, with at most six kinks. The root is found on
     the right piece and solved for exactly; with infinite bounds it is eq. (24).
     """
-    bp = np.empty(6)
+    # The kinks, sorted by insertion as they come (six at most: a general sort
+    # would cost more to compile than this whole kernel).
+    pts = np.empty(6)
     n = 0
     for i in range(3):
         if a[i] != 0.0:
-            if math.isfinite(lo[i]):
-                bp[n] = -lo[i] * r[i] / a[i]
-                n += 1
-            if math.isfinite(hi[i]):
-                bp[n] = -hi[i] * r[i] / a[i]
-                n += 1
-    pts = np.sort(bp[:n])
+            for bound in (lo[i], hi[i]):
+                if math.isfinite(bound):
+                    v = -bound * r[i] / a[i]
+                    j = n
+                    while j > 0 and pts[j - 1] > v:
+                        pts[j] = pts[j - 1]
+                        j -= 1
+                    pts[j] = v
+                    n += 1
     # Find the piece [left, right] on which g changes sign.
     left = -math.inf
     right = math.inf
@@ -227,36 +233,26 @@ def solve_bounded_step(c: float, q22: float, a: np.ndarray, r: np.ndarray,
         u_out[i] = ui
 
 
-@njit
-def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omega: float,
-                    th_ref: float, om_ref: float, th_ref_next: float, om_ref_next: float,
-                    terminal: bool, u_out: np.ndarray) -> None:
+@njit("void(int64, float64[::1], float64[::1], float64, float64, float64, float64, float64, "
+      "float64, boolean, float64[::1])")
+def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_ref_next,
+                    terminal, u_out):
     """One controller output ``u(k)`` from the measured state and the reference.
 
-    ``pv`` is :meth:`ModelParams.as_vector`, ``cv`` :func:`controller_vector`.
+    ``pv`` is :meth:`ModelParams.as_vector` of the model the controller believes,
+    ``cv`` :func:`controller_vector`. The prediction is the plant's own discrete
+    model (:func:`plant.discrete_model`), in units of the commands: a force
+    command ``u_i`` acts as the pressure ``u_i / k_nom``, the motor command as
+    ``k_m u3``.
     """
-    ts = pv[P.TS]
-    J = pv[P.J]
-    b = pv[P.B]
-    fc = pv[P.FC]
-    tg = pv[P.TAUG]
-    L1 = pv[P.L1]
-    L2 = pv[P.L2]
-    th0 = pv[P.THETA0]
     fmax = pv[P.KNOM] * pv[P.PSUP]
-    km = pv[P.KM]
     tmax = pv[P.TAUMAX]
-    s = math.sin(theta)
-    g1 = 1.0 if theta - th0 >= 0.0 else 0.0
-    g2 = 1.0 if th0 - theta >= 0.0 else 0.0
+    th_pred, om_pred, a1, a2, a3 = plant.discrete_model(pv, theta, omega)
+    a = np.empty(3)
+    a[0] = a1
+    a[1] = a2
+    a[2] = a3
     if cid == 1 or cid == 2:
-        sgn = 0.0
-        if omega > 0.0:
-            sgn = 1.0
-        elif omega < 0.0:
-            sgn = -1.0
-        th_pred = theta + ts * omega
-        om_pred = omega * (1.0 - ts * b / J) + ts * tg * s / J - ts * fc * sgn / J
         om_target = om_ref_next
         if cid == 2:
             om_target = om_ref_next + cv[10] * (th_ref_next - th_pred)
@@ -267,10 +263,6 @@ def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omeg
         else:
             q21, q22 = cv[1], cv[2]
         c = q21 * d1 + q22 * d2
-        a = np.empty(3)
-        a[0] = ts * L1 * s * g1 / J
-        a[1] = -ts * L2 * s * g2 / J
-        a[2] = ts * km / J
         r = np.empty(3)
         r[0] = cv[6]
         r[1] = cv[7]
@@ -290,7 +282,14 @@ def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omeg
             hi[2] = tmax
         solve_bounded_step(c, q22, a, r, lo, hi, u_out)
     elif cid == 3:
-        tau = cv[11] * (th_ref - theta) + cv[12] * (om_ref - omega) - tg * s
+        # Joint torque per newton of each muscle's command, from the same model.
+        s = math.sin(theta)
+        w1, w2 = plant.command_gains(pv, theta)
+        arm1 = pv[P.L1] * s * w1
+        arm2 = pv[P.L2] * s * w2
+        km = pv[P.KM]
+        tau = cv[11] * (th_ref - theta) + cv[12] * (om_ref - omega) \
+            - plant.gravity_torque(pv, theta)
         if cv[13] == 0.0:
             # The paper applied the same signal to every actuator.
             u_out[0] = tau
@@ -301,12 +300,12 @@ def controller_step(cid: int, cv: np.ndarray, pv: np.ndarray, theta: float, omeg
             tau_mus = (1.0 - share) * tau
             u1 = 0.0
             u2 = 0.0
-            if tau_mus > 0.0 and g1 > 0.0 and L1 * s > 1e-6:
-                u1 = min(tau_mus / (L1 * s), fmax)
-                tau_mus -= u1 * L1 * s
-            elif tau_mus < 0.0 and g2 > 0.0 and L2 * s > 1e-6:
-                u2 = min(-tau_mus / (L2 * s), fmax)
-                tau_mus += u2 * L2 * s
+            if tau_mus > 0.0 and theta >= pv[P.THETA0] and arm1 > 1e-6:
+                u1 = min(tau_mus / arm1, fmax)
+                tau_mus -= u1 * arm1
+            elif tau_mus < 0.0 and theta <= pv[P.THETA0] and arm2 > 1e-6:
+                u2 = min(-tau_mus / arm2, fmax)
+                tau_mus += u2 * arm2
             u3 = (share * tau + tau_mus) / km if km > 0.0 else 0.0
             u_out[0] = u1
             u_out[1] = u2

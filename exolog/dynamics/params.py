@@ -1,19 +1,18 @@
-"""The elbow joint model of SPEC §2 (Castillo et al. 2019, eq. 2–13).
+"""Parameters of the elbow joint model (SPEC §2) and their one kernel layout.
 
-State ``x = [theta, omega]`` (rad, rad/s); input ``u = [u1, u2, u3]``: forces of
-muscles M1 and M2 (N) and motor torque (N·m). Everything here is plain numpy and
-works elementwise on arrays, so a batch of states or a whole time series goes
-through at once.
+:class:`ModelParams` holds the physics of a joint with its load (units in every
+field name); :meth:`ModelParams.as_vector` packs it for the compiled kernels at the
+named positions below (``pv[J]``, never a bare number). The equations themselves
+are in :mod:`exolog.dynamics.plant`.
 
 Conventions (SPEC §2, where the paper is silent or inconsistent):
 
 * ``J = I_cm + m l^2 + Mp Lm^2``: the load counts as a point mass at ``Lm``.
 * ``tau_g = gravity_sign * (Mp Lm + m l) g sin(theta)`` with ``gravity_sign = -1``
   by default (gravity opposes flexion); ``+1`` reproduces eq. (3) literally.
-* Muscles only pull, ``F_i = k_i p_i`` with the gauge pressure following its
-  command through a first-order lag ``tau_p``; the motor applies ``k_m u3``,
-  bounded by ``tau_max``.
-* Eq. (12) as printed lacks the factor ``ts``; :func:`f1` includes it.
+* Muscles only pull, ``F_i = k_i p_i`` (or the McKibben model), with the gauge
+  pressure following its command through a dead time and a first-order lag
+  ``tau_p``; the motor applies ``k_m u3``, bounded by ``tau_max``.
 """
 
 from __future__ import annotations
@@ -188,101 +187,6 @@ N_PARAMS = 21
 
 #: Field names a parameters file may set in its ``[model]`` table.
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))
-
-
-# -- the dynamics ---------------------------------------------------------------------
-def gate(z: np.ndarray | float) -> np.ndarray:
-    """The muscle selector ``s(z)`` of eq. (2): 1 where ``z >= 0``, else 0."""
-    return (np.asarray(z) >= 0).astype(np.float64)
-
-
-def gravity_torque_Nm(theta_rad: np.ndarray | float, p: ModelParams) -> np.ndarray:
-    """Gravity torque about the joint, ``gravity_sign (Mp Lm + m l) g sin(theta)``."""
-    return p.gravity_sign * p.gravity_torque_max_Nm * np.sin(theta_rad)
-
-
-def joint_torque_Nm(
-    theta_rad: np.ndarray | float,
-    F1_N: np.ndarray | float,
-    F2_N: np.ndarray | float,
-    tau3_Nm: np.ndarray | float,
-    p: ModelParams,
-) -> np.ndarray:
-    """Actuator torque at the joint (eq. 6 times ``J``): gated muscles plus motor."""
-    theta = np.asarray(theta_rad, dtype=np.float64)
-    s = np.sin(theta)
-    return (
-        np.asarray(F1_N) * gate(theta - p.theta0_rad) * p.muscle1_arm_m * s
-        - np.asarray(F2_N) * gate(p.theta0_rad - theta) * p.muscle2_arm_m * s
-        + np.asarray(tau3_Nm)
-    )
-
-
-def angular_acceleration(
-    theta_rad: np.ndarray | float,
-    omega_rad_s: np.ndarray | float,
-    F1_N: np.ndarray | float,
-    F2_N: np.ndarray | float,
-    tau3_Nm: np.ndarray | float,
-    p: ModelParams,
-) -> np.ndarray:
-    """``domega/dt`` of eq. (3) with the load in ``J`` and optional Coulomb friction.
-
-    ``F1``, ``F2`` are the muscle forces (N) and ``tau3`` the torque the motor
-    applies (N·m), already including the motor gain.
-    """
-    omega = np.asarray(omega_rad_s, dtype=np.float64)
-    torque = (
-        joint_torque_Nm(theta_rad, F1_N, F2_N, tau3_Nm, p)
-        + gravity_torque_Nm(theta_rad, p)
-        - p.viscous_friction_Nms * omega
-        - p.coulomb_friction_Nm * np.sign(omega)
-    )
-    return torque / p.J_kgm2
-
-
-def f0(x: np.ndarray, p: ModelParams) -> np.ndarray:
-    """Drift term of the discrete model (eq. 11), with exolog's gravity convention.
-
-    ``x`` has shape ``(2,)`` or ``(2, n)``; the result has the same shape.
-    """
-    theta, omega = np.asarray(x, dtype=np.float64)
-    ts, J = p.sample_time_s, p.J_kgm2
-    return np.array([
-        theta + ts * omega,
-        omega * (1.0 - ts * p.viscous_friction_Nms / J)
-        + ts * gravity_torque_Nm(theta, p) / J
-        - ts * p.coulomb_friction_Nm * np.sign(omega) / J,
-    ])
-
-
-def f1(x: np.ndarray, p: ModelParams) -> np.ndarray:
-    """Input matrix of the discrete model (eq. 12 with the factor ``ts`` of eq. 9).
-
-    The muscle gates are folded in (eq. 13), so ``x(k+1) = f0(x) + f1(x) u`` with
-    ``u`` the commanded forces and motor torque. Shape ``(2, 3)`` or ``(2, 3, n)``.
-    """
-    theta = np.asarray(x, dtype=np.float64)[0]
-    ts, J = p.sample_time_s, p.J_kgm2
-    s = np.sin(theta)
-    zero = np.zeros_like(theta)
-    row2 = [
-        ts * p.muscle1_arm_m * s * gate(theta - p.theta0_rad) / J,
-        -ts * p.muscle2_arm_m * s * gate(p.theta0_rad - theta) / J,
-        ts * p.motor_gain / J + zero,
-    ]
-    return np.array([[zero, zero, zero], row2])
-
-
-def step_discrete(x: np.ndarray, u: np.ndarray, p: ModelParams) -> np.ndarray:
-    """One step of the paper's discrete model, ``x(k+1) = f0(x) + f1(x) u``."""
-    return f0(x, p) + np.einsum("ij...,j...->i...", f1(x, p), np.asarray(u, dtype=np.float64))
-
-
-def pressure_command_bar(u_N: np.ndarray | float, gain_nominal_N_per_bar: float,
-                         supply_bar: float) -> np.ndarray:
-    """Valve pressure command for a force command: ``clip(u / k_nom, 0, p_supply)``."""
-    return np.clip(np.asarray(u_N, dtype=np.float64) / gain_nominal_N_per_bar, 0.0, supply_bar)
 
 
 # -- parameters files -----------------------------------------------------------------

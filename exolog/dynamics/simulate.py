@@ -29,150 +29,37 @@ from .._jit import njit
 from .controllers import CONTROLLER_ID, controller_params, controller_step, controller_vector
 from ..errors import UsageError
 from . import params as P
+from . import plant
 from .params import ModelParams
 
 
-@njit
-def _deriv(pv: np.ndarray, th: float, om: float, p1: float, p2: float, pc1: float,
-           pc2: float, tau3: float, lag: bool, th_gate: float, out: np.ndarray) -> None:
-    """Continuous dynamics ``d/dt [theta, omega, p1, p2]`` (eq. 3 with the valve lag).
-
-    The muscle gates switch on ``th_gate`` where it is a number, else on ``th``.
-    """
-    J = pv[P.J]
-    s = math.sin(th)
-    tg = th if math.isnan(th_gate) else th_gate
-    g1 = 1.0 if tg - pv[P.THETA0] >= 0.0 else 0.0
-    g2 = 1.0 if pv[P.THETA0] - tg >= 0.0 else 0.0
-    F1 = pv[P.K1] * p1
-    F2 = pv[P.K2] * p2
-    torque = (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * s + tau3 + pv[P.TAUG] * s - pv[P.B] * om
-    torque -= pv[P.FC] * math.tanh(om / 0.005)
-    out[0] = om
-    out[1] = torque / J
-    if lag:
-        out[2] = (pc1 - p1) / pv[P.TAUP]
-        out[3] = (pc2 - p2) / pv[P.TAUP]
-    else:
-        out[2] = 0.0
-        out[3] = 0.0
-
-
-@njit
-def _advance(pv: np.ndarray, x: np.ndarray, pc1: float, pc2: float, tau3: float,
-             substeps: int, pressure_given: bool, th_gate: float, acc: np.ndarray) -> None:
-    """Advance ``x = [theta, omega, p1, p2]`` over one tick, in place.
-
-    ``pc1, pc2`` are the pressure commands (or, with ``pressure_given``, the
-    pressures themselves); ``tau3`` the applied motor torque. ``acc`` accumulates,
-    per tick, the motor's mechanical work (J) and the positive increments of each
-    muscle's absolute pressure (bar), for the energy truth of a simulation.
-    ``th_gate`` (NaN: none) is an angle to switch the muscle gates on instead of the
-    state's: a replay of a log switches them on the measured angle, because near
-    ``theta0`` a simulated angle a hair off the measured one would flip a muscle.
-    """
-    ts = pv[P.TS]
-    tau_p = pv[P.TAUP]
-    if pressure_given:
-        x[2] = pc1
-        x[3] = pc2
-        lag = False
-    elif tau_p <= 0.0:
-        # No lag: the pressure is at its command at once.
-        lag = False
-        dp1 = pc1 - x[2]
-        dp2 = pc2 - x[3]
-        if dp1 > 0.0:
-            acc[1] += dp1
-        if dp2 > 0.0:
-            acc[2] += dp2
-        x[2] = pc1
-        x[3] = pc2
-    else:
-        lag = True
-    if substeps <= 0:
-        # The paper's discrete model: explicit Euler at ts.
-        th = x[0]
-        om = x[1]
-        s = math.sin(th)
-        sgn = 0.0
-        if om > 0.0:
-            sgn = 1.0
-        elif om < 0.0:
-            sgn = -1.0
-        tgate = th if math.isnan(th_gate) else th_gate
-        g1 = 1.0 if tgate - pv[P.THETA0] >= 0.0 else 0.0
-        g2 = 1.0 if pv[P.THETA0] - tgate >= 0.0 else 0.0
-        torque = (pv[P.K1] * x[2] * g1 * pv[P.L1] - pv[P.K2] * x[3] * g2 * pv[P.L2]) * s + tau3 \
-            + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * sgn
-        acc[0] += tau3 * om * ts
-        x[0] = th + ts * om
-        x[1] = om + ts * torque / pv[P.J]
-        if lag:
-            alpha = 1.0 - math.exp(-ts / tau_p)
-            n1 = x[2] + alpha * (pc1 - x[2])
-            n2 = x[3] + alpha * (pc2 - x[3])
-            if n1 > x[2]:
-                acc[1] += n1 - x[2]
-            if n2 > x[3]:
-                acc[2] += n2 - x[3]
-            x[2] = n1
-            x[3] = n2
-        return
-    h = ts / substeps
-    k1 = np.empty(4)
-    k2 = np.empty(4)
-    k3 = np.empty(4)
-    k4 = np.empty(4)
-    for _ in range(substeps):
-        th, om, p1, p2 = x[0], x[1], x[2], x[3]
-        _deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate, k1)
-        _deriv(pv, th + 0.5 * h * k1[0], om + 0.5 * h * k1[1], p1 + 0.5 * h * k1[2],
-               p2 + 0.5 * h * k1[3], pc1, pc2, tau3, lag, th_gate, k2)
-        _deriv(pv, th + 0.5 * h * k2[0], om + 0.5 * h * k2[1], p1 + 0.5 * h * k2[2],
-               p2 + 0.5 * h * k2[3], pc1, pc2, tau3, lag, th_gate, k3)
-        _deriv(pv, th + h * k3[0], om + h * k3[1], p1 + h * k3[2], p2 + h * k3[3],
-               pc1, pc2, tau3, lag, th_gate, k4)
-        dth = h * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]) / 6.0
-        x[0] = th + dth
-        x[1] = om + h * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]) / 6.0
-        x[2] = p1 + h * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]) / 6.0
-        x[3] = p2 + h * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]) / 6.0
-        acc[0] += tau3 * dth
-        if x[2] > p1:
-            acc[1] += x[2] - p1
-        if x[3] > p2:
-            acc[2] += x[3] - p2
-
-
-@njit
+@njit("float64(float64, float64)")
 def _quantize(v: float, step: float) -> float:
     if step <= 0.0:
         return v
     return step * math.floor(v / step + 0.5)
 
 
-@njit
-def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarray,
-                        ref_th: np.ndarray, ref_om: np.ndarray, u_add: np.ndarray,
-                        x0: np.ndarray, substeps: int, horizon: int, enc_step: float, p_noise: np.ndarray,
-                        p_step: float, obs_alpha: float, obs_beta: float,
-                        theta_out: np.ndarray,
-                        omega_out: np.ndarray, theta_meas: np.ndarray,
-                        omega_meas: np.ndarray, p_out: np.ndarray, p_meas: np.ndarray,
-                        u_out: np.ndarray, acc_out: np.ndarray) -> None:
+@njit("void(float64[::1], float64[::1], int64, float64[::1], float64[::1], float64[::1], "
+      "float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1], int64, int64, float64, "
+      "float64[:, ::1], float64, float64, float64, float64[::1], float64[::1], float64[::1], "
+      "float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])")
+def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, u_add, x, line, line_c, substeps,
+                        horizon, enc_step, p_noise, p_step, obs_alpha, obs_beta, theta_out,
+                        omega_out, theta_meas, omega_meas, p_out, p_meas, u_out, acc_out):
+    """Reference → sensors → controller → plant, tick by tick (``x``: the start state).
+
+    ``pv`` is the plant, ``cpv`` the model the controller and its observer believe;
+    ``line`` and ``line_c`` are their valves' delay lines (:func:`plant.delay_line`).
+    """
     n = ref_th.shape[0]
-    x = x0.copy()
     u = np.zeros(3)
     acc = np.zeros(3)
-    xp = np.zeros(4)
-    knom = pv[P.KNOM]
-    psup = pv[P.PSUP]
-    km = pv[P.KM]
-    tmax = pv[P.TAUMAX]
+    scratch = np.zeros(3)
+    xp = x.copy()
     ts = pv[P.TS]
     # The device's state estimate: an alpha-beta observer whose prediction is the
-    # controller's own discrete model driven by the last command (no lag).
+    # controller's own discrete model driven by the last command.
     th_hat = _quantize(x[0], enc_step)
     om_hat = x[1]
     ideal = enc_step <= 0.0 and obs_alpha >= 1.0
@@ -182,9 +69,7 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
             th_hat = thm
             om_hat = x[1]
         elif k > 0:
-            _advance(cpv, xp, min(max(u[0] / knom, 0.0), psup),
-                     min(max(u[1] / knom, 0.0), psup), km * min(max(u[2], -tmax), tmax),
-                     0, False, math.nan, acc)
+            plant.tick(cpv, xp, line_c, k - 1, u[0], u[1], u[2], 0, math.nan, scratch)
             resid = thm - xp[0]
             th_hat = xp[0] + obs_alpha * resid
             om_hat = xp[1] + obs_beta * resid / ts
@@ -194,68 +79,60 @@ def _closed_loop_kernel(pv: np.ndarray, cpv: np.ndarray, cid: int, cv: np.ndarra
         omega_out[k] = x[1]
         theta_meas[k] = thm
         omega_meas[k] = om_hat
-        omm = om_hat
         p_out[k, 0] = x[2]
         p_out[k, 1] = x[3]
         p_meas[k, 0] = _quantize(x[2] + p_noise[k, 0], p_step)
         p_meas[k, 1] = _quantize(x[3] + p_noise[k, 1], p_step)
         kn = k + 1 if k + 1 < n else k
         terminal = horizon > 0 and (k % horizon) == horizon - 1
-        controller_step(cid, cv, cpv, thm, omm, ref_th[k], ref_om[k], ref_th[kn],
+        controller_step(cid, cv, cpv, thm, om_hat, ref_th[k], ref_om[k], ref_th[kn],
                         ref_om[kn], terminal, u)
-        u[0] += u_add[k, 0]
-        u[1] += u_add[k, 1]
-        u[2] += u_add[k, 2]
-        u_out[k, 0] = u[0]
-        u_out[k, 1] = u[1]
-        u_out[k, 2] = u[2]
-        pc1 = min(max(u[0] / knom, 0.0), psup)
-        pc2 = min(max(u[1] / knom, 0.0), psup)
-        tau3 = km * min(max(u[2], -tmax), tmax)
-        acc[0] = 0.0
-        acc[1] = 0.0
-        acc[2] = 0.0
-        _advance(pv, x, pc1, pc2, tau3, substeps, False, math.nan, acc)
-        acc_out[k, 0] = acc[0]
-        acc_out[k, 1] = acc[1]
-        acc_out[k, 2] = acc[2]
+        for i in range(3):
+            u[i] += u_add[k, i]
+            u_out[k, i] = u[i]
+            acc[i] = 0.0
+        plant.tick(pv, x, line, k, u[0], u[1], u[2], substeps, math.nan, acc)
+        for i in range(3):
+            acc_out[k, i] = acc[i]
 
 
-@njit
-def _open_loop_kernel(pv: np.ndarray, inputs: np.ndarray, pressure_given: bool,
-                      x_start: np.ndarray, every: int, substeps: int, gate_theta: np.ndarray,
-                      theta_out: np.ndarray,
-                      omega_out: np.ndarray, p_out: np.ndarray, acc_out: np.ndarray) -> None:
-    # Restart from x_start[k] every ``every`` ticks (multiple shooting); 0: never.
+@njit("void(float64[::1], float64[:, ::1], boolean, float64[:, ::1], int64, int64, "
+      "float64[::1], float64[::1], float64[:, ::1], float64[::1], float64[::1], "
+      "float64[:, ::1], float64[:, ::1])")
+def _open_loop_kernel(pv, inputs, pressure_given, x_start, every, substeps, gate_theta, x,
+                      line, theta_out, omega_out, p_out, acc_out):
+    """Recorded inputs → plant; restart from ``x_start[k]`` every ``every`` ticks (0: never)."""
     n = inputs.shape[0]
-    x = x_start[0].copy()
+    nd = line.shape[0]
     acc = np.zeros(3)
-    knom = pv[P.KNOM]
-    psup = pv[P.PSUP]
-    km = pv[P.KM]
-    tmax = pv[P.TAUMAX]
     for k in range(n):
-        if every > 0 and k % every == 0:
+        if k == 0 or (every > 0 and k % every == 0):
             for i in range(4):
                 x[i] = x_start[k, i]
+            # The commands already in the valves' delay line: the log's own, and before
+            # the log began, ones that held the start pressures.
+            for j in range(k - nd, k):
+                r = (j + nd) % nd
+                if j >= 0:
+                    line[r, 0] = plant.valve_command(pv, inputs[j, 0])
+                    line[r, 1] = plant.valve_command(pv, inputs[j, 1])
+                else:
+                    line[r, 0] = x[2]
+                    line[r, 1] = x[3]
         theta_out[k] = x[0]
         omega_out[k] = x[1]
         p_out[k, 0] = x[2]
         p_out[k, 1] = x[3]
+        for i in range(3):
+            acc[i] = 0.0
         if pressure_given:
-            pc1 = max(inputs[k, 0], 0.0)
-            pc2 = max(inputs[k, 1], 0.0)
+            plant.step(pv, x, max(inputs[k, 0], 0.0), max(inputs[k, 1], 0.0),
+                       plant.motor_torque(pv, inputs[k, 2]), substeps, True, gate_theta[k], acc)
         else:
-            pc1 = min(max(inputs[k, 0] / knom, 0.0), psup)
-            pc2 = min(max(inputs[k, 1] / knom, 0.0), psup)
-        tau3 = km * min(max(inputs[k, 2], -tmax), tmax)
-        acc[0] = 0.0
-        acc[1] = 0.0
-        acc[2] = 0.0
-        _advance(pv, x, pc1, pc2, tau3, substeps, pressure_given, gate_theta[k], acc)
-        acc_out[k, 0] = acc[0]
-        acc_out[k, 1] = acc[1]
-        acc_out[k, 2] = acc[2]
+            plant.tick(pv, x, line, k, inputs[k, 0], inputs[k, 1], inputs[k, 2], substeps,
+                       gate_theta[k], acc)
+        for i in range(3):
+            acc_out[k, i] = acc[i]
 
 
 @dataclass(frozen=True)
@@ -374,9 +251,10 @@ def closed_loop(
     if u_add.shape != (n, 3):
         raise UsageError(f"input_excitation must have shape ({n}, 3), got {u_add.shape}")
     _closed_loop_kernel(p.as_vector(), cmodel.as_vector(), cid, cv, ref_th, ref_om, u_add, xs,
-                        int(substeps), int(horizon_steps), sensors.encoder_step_rad, p_noise,
-                        sensors.pressure_step_bar, sensors.observer_alpha,
-                        sensors.observer_beta, out["th"],
+                        plant.delay_line(p, p0_bar), plant.delay_line(cmodel, p0_bar),
+                        int(substeps), int(horizon_steps), float(sensors.encoder_step_rad),
+                        p_noise, float(sensors.pressure_step_bar),
+                        float(sensors.observer_alpha), float(sensors.observer_beta), out["th"],
                         out["om"], out["thm"], out["omm"], p_out, p_meas, u, acc)
     return Trajectory(
         t_s=np.arange(n) * p.sample_time_s, theta_rad=out["th"], omega_rad_s=out["om"],
@@ -433,7 +311,7 @@ def open_loop_segments(
     gates = np.full(n, np.nan) if gate_theta_rad is None else \
         np.ascontiguousarray(gate_theta_rad, dtype=np.float64)
     _open_loop_kernel(p.as_vector(), inp, bool(pressure_given), xs, int(every), int(substeps),
-                      gates, th, om, p_out, acc)
+                      gates, np.empty(4), plant.delay_line(p, xs[0, 2:]), th, om, p_out, acc)
     u = inp if not pressure_given else np.column_stack(
         [inp[:, 0] * p.muscle_nominal_gain_N_per_bar, inp[:, 1] * p.muscle_nominal_gain_N_per_bar,
          inp[:, 2]])

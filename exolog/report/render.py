@@ -34,7 +34,8 @@ from ..analysis.device import DeviceSettings, load_device  # noqa: E402
 from ..errors import ExologError, UsageError  # noqa: E402
 from ..fileio import atomic_write, json_safe  # noqa: E402
 from ..io.ingest import SessionLog, read_log  # noqa: E402
-from ..dynamics.params import ModelParams, joint_torque_Nm  # noqa: E402
+from ..dynamics.params import ModelParams  # noqa: E402
+from ..dynamics.plant import joint_torque_Nm, muscle_forces_N  # noqa: E402
 from ..analysis.resim import resimulate, session_params  # noqa: E402
 
 MAX_POINTS = 2000
@@ -234,8 +235,8 @@ def _human_section(log: SessionLog, p: ModelParams) -> Section:
     jp = JoystickParams()
     human = joystick_torque_Nm(log.signals["joystick_rad"], jp)
     theta = log.signals["angle_rad"]
-    joint = joint_torque_Nm(theta, p.muscle1_gain_N_per_bar * log.signals["p1_bar"],
-                            p.muscle2_gain_N_per_bar * log.signals["p2_bar"],
+    F1, F2 = muscle_forces_N(theta, log.signals["p1_bar"], log.signals["p2_bar"], p)
+    joint = joint_torque_Nm(theta, F1, F2,
                             p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                                    p.motor_torque_max_Nm), p)
     h_max = float(np.nanmax(np.abs(human))) if np.isfinite(human).any() else float("nan")
