@@ -89,7 +89,10 @@ from .._jit import njit
 from ..errors import LogContentError, UsageError
 from ..filters import cutoff_Hz, lowpass_sos
 from ..io import SessionLog
+from ..dynamics import params as P
+from ..dynamics import plant
 from ..dynamics.params import ModelParams
+from ..dynamics.plant import delayed_commands
 from ..dynamics.physics import DeviceParams
 from ..fileio import atomic_write
 from .device import DeviceSettings
@@ -689,31 +692,30 @@ def _idim_score(logs: list[_Log], vals: dict[str, float], part: str
 # -- DIDIM: the compiled multiple-shooting simulator ---------------------------------
 @njit
 def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
-           q: np.ndarray, c: np.ndarray) -> float:
-    # q = [J, b, fc, k1, k2, km, Gs, tau_p]; c = [L1, L2, theta0, tmax, ts, eps]
-    s = math.sin(th)
-    torque = (q[3] * p1 * g1 * c[0] - q[4] * p2 * (1.0 - g1) * c[1]) * s + tau3 \
-        + q[6] * s - q[1] * om - q[2] * math.tanh(om / c[5])
-    return torque / q[0]
+           pv: np.ndarray, eps: float) -> float:
+    # The plant's own torque balance, M1's gate g1 and M2's its complement; the
+    # Coulomb friction smoothed over eps.
+    F1, F2 = plant.muscle_forces(pv, th, p1, p2)
+    return plant.joint_torque(pv, th, om, F1, F2, tau3, g1, 1.0 - g1, eps) / pv[P.J]
 
 
 @njit
 def _rk4(th: float, om: float, ea: float, em: float, eb: float, h: float, a1: float,
-         d1: float, a2: float, d2: float, tau3: float, g1: float, q: np.ndarray,
-         c: np.ndarray) -> tuple[float, float]:
+         d1: float, a2: float, d2: float, tau3: float, g1: float, pv: np.ndarray,
+         eps: float) -> tuple[float, float]:
     """One RK4 step of the motion, the gate held at ``g1``.
 
     The pressures are the exact lag response within the tick, ``a + d exp(-t/tau_p)``;
     ``ea, em, eb`` are that exponential at the step's start, middle and end.
     """
     k1t = om
-    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, q, c)
+    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, pv, eps)
     k2t = om + 0.5 * h * k1o
-    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, q, c)
+    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, eps)
     k3t = om + 0.5 * h * k2o
-    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, q, c)
+    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, eps)
     k4t = om + h * k3o
-    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, q, c)
+    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, pv, eps)
     return (th + h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0,
             om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
 
@@ -724,7 +726,7 @@ def _lag(t: float, tau_p: float) -> float:
 
 
 @njit
-def _segments_kernel(q: np.ndarray, c: np.ndarray, starts: np.ndarray, seg_len: int,
+def _segments_kernel(pv: np.ndarray, eps: float, starts: np.ndarray, seg_len: int,
                      x0: np.ndarray, gate_start: np.ndarray, cross_frac: np.ndarray,
                      pc1: np.ndarray, pc2: np.ndarray, u3: np.ndarray, nsub: int,
                      th_out: np.ndarray, p_out: np.ndarray) -> None:
@@ -740,9 +742,8 @@ def _segments_kernel(q: np.ndarray, c: np.ndarray, starts: np.ndarray, seg_len: 
     above ``theta0``, M2 down below it); switched at grid points, a 5 ms timing error
     of a 12 N·m jump moves a light arm's speed by tenths of a rad/s.
     """
-    ts = c[4]
-    tmax = c[3]
-    tau_p = q[7]
+    ts = pv[P.TS]
+    tau_p = pv[P.TAUP]
     h = ts / nsub
     # The lag's exponential at every half step of a tick: the same for all ticks.
     E = np.empty(2 * nsub + 1)
@@ -762,7 +763,7 @@ def _segments_kernel(q: np.ndarray, c: np.ndarray, starts: np.ndarray, seg_len: 
             k = k0 + j
             a1 = pc1[k]
             a2 = pc2[k]
-            tau3 = q[5] * min(max(u3[k], -tmax), tmax)
+            tau3 = plant.motor_torque(pv, u3[k])
             d1 = p1 - a1
             d2 = p2 - a2
             g1 = gate_start[k]
@@ -775,13 +776,13 @@ def _segments_kernel(q: np.ndarray, c: np.ndarray, starts: np.ndarray, seg_len: 
                     hs = (fc - f0) * ts
                     tc = t0 + hs
                     th, om = _rk4(th, om, E[2 * i], _lag(t0 + 0.5 * hs, tau_p),
-                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, q, c)
+                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, pv, eps)
                     g1 = 1.0 - g1
                     th, om = _rk4(th, om, _lag(tc, tau_p), _lag(0.5 * (tc + t0 + h), tau_p),
-                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, q, c)
+                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, pv, eps)
                 else:
                     th, om = _rk4(th, om, E[2 * i], E[2 * i + 1], E[2 * i + 2], h, a1, d1,
-                                  a2, d2, tau3, g1, q, c)
+                                  a2, d2, tau3, g1, pv, eps)
             p1 = a1 + d1 * e_tick
             p2 = a2 + d2 * e_tick
             th_out[s, j + 1] = th
@@ -837,7 +838,6 @@ class _Segs:
     u3: np.ndarray
     gate_start: np.ndarray
     cross_frac: np.ndarray
-    consts: np.ndarray
 
 
 def _segments(L: _Log, seg_len: int, part: str) -> _Segs:
@@ -858,19 +858,20 @@ def _segments(L: _Log, seg_len: int, part: str) -> _Segs:
                   p.supply_pressure_bar)
     pc2 = np.clip(np.nan_to_num(L.u2) / p.muscle_nominal_gain_N_per_bar, 0.0,
                   p.supply_pressure_bar)
-    consts = np.array([p.muscle1_arm_m, p.muscle2_arm_m, p.theta0_rad, p.motor_torque_max_Nm,
-                       p.sample_time_s, SIGN_SMOOTH_RAD_S])
+    # The commands as they reach the valves, after the dead time (before the log
+    # began, ones that held the first pressure).
+    pc1 = delayed_commands(p, pc1, L.p1[0] if math.isfinite(L.p1[0]) else pc1[0])
+    pc2 = delayed_commands(p, pc2, L.p2[0] if math.isfinite(L.p2[0]) else pc2[0])
     return _Segs(L, st, np.ascontiguousarray(x0), L.theta[idx],
                  np.stack([L.p1[idx], L.p2[idx]], axis=-1), pc1, pc2,
-                 np.nan_to_num(L.u3), L.gate_start, L.cross_frac, consts)
+                 np.nan_to_num(L.u3), L.gate_start, L.cross_frac)
 
 
 def _subset(sg: _Segs, stride: int) -> _Segs:
     """Every ``stride``-th segment of ``sg``."""
     return _Segs(sg.log, np.ascontiguousarray(sg.starts[::stride]),
                  np.ascontiguousarray(sg.x0[::stride]), sg.theta_meas[::stride],
-                 sg.p_meas[::stride], sg.pc1, sg.pc2, sg.u3, sg.gate_start, sg.cross_frac,
-                 sg.consts)
+                 sg.p_meas[::stride], sg.pc1, sg.pc2, sg.u3, sg.gate_start, sg.cross_frac)
 
 
 def _start_pressures(sg: _Segs, tau_p_s: float) -> None:
@@ -892,18 +893,24 @@ def _start_pressures(sg: _Segs, tau_p_s: float) -> None:
 
 
 def _log_q(vals: dict[str, float], L: _Log) -> np.ndarray:
-    return np.array([vals["inertia_kgm2"] + L.dJ, vals["viscous_friction_Nms"],
-                     vals["coulomb_friction_Nm"], vals["muscle1_gain_N_per_bar"],
-                     vals["muscle2_gain_N_per_bar"], vals["motor_gain"],
-                     L.p.gravity_sign * (vals["gravity_moment_Nm"] + L.dG),
-                     vals["pressure_time_constant_s"]])
+    """The plant's parameter vector of log ``L`` at the parameter values ``vals``."""
+    pv = L.p.as_vector()
+    pv[P.J] = vals["inertia_kgm2"] + L.dJ
+    pv[P.B] = vals["viscous_friction_Nms"]
+    pv[P.FC] = vals["coulomb_friction_Nm"]
+    pv[P.K1] = vals["muscle1_gain_N_per_bar"]
+    pv[P.K2] = vals["muscle2_gain_N_per_bar"]
+    pv[P.KM] = vals["motor_gain"]
+    pv[P.TAUG] = L.p.gravity_sign * (vals["gravity_moment_Nm"] + L.dG)
+    pv[P.TAUP] = vals["pressure_time_constant_s"]
+    return pv
 
 
 def _simulate(sg: _Segs, q: np.ndarray, seg_len: int) -> tuple[np.ndarray, np.ndarray]:
     ns = len(sg.starts)
     th = np.empty((ns, seg_len + 1))
     pp = np.empty((ns, seg_len + 1, 2))
-    _segments_kernel(q, sg.consts, sg.starts, seg_len, sg.x0, sg.gate_start, sg.cross_frac,
+    _segments_kernel(q, SIGN_SMOOTH_RAD_S, sg.starts, seg_len, sg.x0, sg.gate_start, sg.cross_frac,
                      sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK, th, pp)
     return th, pp
 

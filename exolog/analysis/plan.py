@@ -59,7 +59,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .autonomy import Autonomy, autonomy, resolve_min_supply
-from ..dynamics.controllers import CONTROLLERS, controller_params
+from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from ..errors import ConfigError, UsageError
@@ -392,22 +392,13 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
         motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()))
 
 
-def _nominal_controller_model(p: ModelParams) -> ModelParams:
-    """What the device's controller believes: nominal gains, default friction, no lag."""
-    return p.replace(muscle1_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                     muscle2_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                     coulomb_friction_Nm=0.0,
-                     viscous_friction_Nms=ModelParams().viscous_friction_Nms,
-                     pressure_time_constant_s=0.0)
-
-
 def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
                    settings: dict | None = None,
                    controller_model: ModelParams | None = None) -> CycleResult:
     """Simulate warm-up and one cycle of plant ``p`` under ``controller``."""
     tr = closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
                      substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
-                     controller_model=controller_model or _nominal_controller_model(p))
+                     controller_model=controller_model or nominal_model(p))
     return cycle_energy(tr, setup, d)
 
 
@@ -563,7 +554,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             + c.startup_air_NL,
             task_h=None if reps is None else reps * c.totals.duration_s / 3600.0)
         if n_s:
-            ctrl_model = _nominal_controller_model(p)
+            ctrl_model = nominal_model(p)
 
             def one(q: ModelParams, nm: str = nm, settings: Any = settings,
                     ctrl_model: Any = ctrl_model) -> dict[str, float]:

@@ -147,6 +147,21 @@ def controller_params(name: str, settings: Mapping[str, Any] | None = None) -> A
     return obj
 
 
+def nominal_model(p: ModelParams) -> ModelParams:
+    """What a device's controller believes about plant ``p``: the paper's model.
+
+    Nominal muscle gains and linear muscles, the default viscous friction, no
+    Coulomb friction, valve lag, dead time or torque offset: the firmware does not
+    know the muscles' wear or the valves' timing.
+    """
+    return p.replace(muscle1_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
+                     muscle2_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
+                     coulomb_friction_Nm=0.0,
+                     viscous_friction_Nms=ModelParams().viscous_friction_Nms,
+                     pressure_time_constant_s=0.0, valve_dead_time_s=0.0,
+                     torque_offset_Nm=0.0, muscle_model="linear")
+
+
 def controller_vector(name: str, cp: Any, p: ModelParams) -> np.ndarray:
     """Pack a controller's settings into the float vector the kernels take.
 

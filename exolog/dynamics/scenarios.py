@@ -29,7 +29,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import JoystickParams, joystick_reference
+from .controllers import JoystickParams, joystick_reference, nominal_model
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, SessionInfo
@@ -221,12 +221,18 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       controller: str | None = None,
                       device: DeviceSettings = DeviceSettings(),
-                      sensors: SensorModel = SensorModel()) -> SimulatedSession:
-    """Simulate scenario ``name`` and build the streams of its log."""
+                      sensors: SensorModel = SensorModel(),
+                      truth: ModelParams | None = None) -> SimulatedSession:
+    """Simulate scenario ``name`` and build the streams of its log.
+
+    ``truth`` replaces the scenario's plant (e.g. McKibben muscles, a valve dead
+    time or a torque offset); its session facts (load, theta0, sample time) are
+    then the session's.
+    """
     if name not in SCENARIOS:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
     sc = SCENARIOS[name]
-    p = sc.truth
+    p = sc.truth if truth is None else truth
     rng = np.random.default_rng(seed)
     ref = sc.reference(p, rng, duration_s if duration_s is not None else sc.default_duration_s)
     th_ref, om_ref = ref[0], ref[1]
@@ -236,10 +242,7 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
     # The controller runs on the nominal model: it does not know the muscles' wear.
-    nominal = p.replace(muscle1_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                        muscle2_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                        coulomb_friction_Nm=0.0, viscous_friction_Nms=0.010,
-                        pressure_time_constant_s=0.0)
+    nominal = nominal_model(p)
     n = len(th_ref)
     excitation = sc.excitation(p, rng, n) if sc.excitation else None
     tr = closed_loop(p, ctrl, th_ref, om_ref, settings=settings, substeps=PLANT_SUBSTEPS,
@@ -281,8 +284,10 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
 
 def write_scenario(path: str | Path, name: str, seed: int = 0,
                    duration_s: float | None = None, controller: str | None = None,
-                   compression: str = "zstd") -> SimulatedSession:
+                   compression: str = "zstd", truth: ModelParams | None = None
+                   ) -> SimulatedSession:
     """Simulate ``name`` and write it as a v1 log at ``path`` (whole, or not at all)."""
-    sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller)
+    sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller,
+                            truth=truth)
     write_log(path, sim.info, sim.streams, start_ns=START_NS, compression=compression)
     return sim
