@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis import identify
+from exolog.analysis.identify.didim import _segments_kernel
 from exolog.analysis.plan import (
     PLAN_SENSORS, PLANT_SUBSTEPS, _Setup, cycle_energy, simulate_cycle,
 )
@@ -17,7 +17,9 @@ from exolog.dynamics import plant
 from exolog.dynamics.controllers import nominal_model
 from exolog.dynamics.params import ModelParams
 from exolog.dynamics.physics import DeviceParams
-from exolog.dynamics.plant import delayed_commands, muscle_forces_N, step_discrete
+from exolog.dynamics.plant import (
+    COULOMB_SMOOTH_RAD_S, delayed_commands, muscle_forces_N, step_discrete,
+)
 from exolog.dynamics.reference import hold, move, profile
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 from exolog.dynamics.simulate import closed_loop, open_loop, open_loop_segments
@@ -180,18 +182,18 @@ def test_five_consumers_give_one_trajectory(tmp_path):
     np.testing.assert_allclose(res.open_loop.trajectory.theta_rad, sim.theta_rad, rtol=1e-12,
                                atol=1e-12)
 
-    # 4. DIDIM's per-segment RK4 (one step a tick, Coulomb friction smoothed its own
-    #    way, so held here at none), against the simulator's RK4 with one substep
-    q = p.replace(coulomb_friction_Nm=0.0)
+    # 4. DIDIM's per-segment RK4 (one step a tick, the pressure's lag solved exactly,
+    #    so held here at none), against the simulator's RK4 with one substep
+    q = p
     rk = _run(q, substeps=1)
     assert np.all(rk.theta_rad > q.theta0_rad)  # M1's gate stays open: no crossing
     pc = [delayed_commands(q, np.clip(rk.u[:, i] / q.muscle_nominal_gain_N_per_bar, 0,
                                       q.supply_pressure_bar), 0.0) for i in (0, 1)]
     th_out = np.empty((1, n))
     p_out = np.empty((1, n, 2))
-    identify._segments_kernel(q.as_vector(), identify.SIGN_SMOOTH_RAD_S, np.array([0]), n - 1,
-                              np.array([[*x0, 0.0, 0.0]]), np.ones(n), np.full(n, -1.0),
-                              pc[0], pc[1], rk.u[:, 2].copy(), 1, th_out, p_out)
+    _segments_kernel(q.as_vector(), np.array([0]), n - 1, np.array([[*x0, 0.0, 0.0]]),
+                     np.ones(n), np.full(n, -1.0), pc[0], pc[1], rk.u[:, 2].copy(), 1,
+                     COULOMB_SMOOTH_RAD_S, th_out, p_out)
     np.testing.assert_allclose(th_out[0], rk.theta_rad, rtol=1e-12, atol=1e-12)
 
     # 5. plan: its cycle is the simulator's closed loop of the same plant
