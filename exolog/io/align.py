@@ -268,11 +268,14 @@ class TopicSamples:
         """Concatenate pieces (in key order) and sort by time.
 
         Returns sorted times, sorted fields (those seen), the out-of-order count and
-        the first stamp that went backwards (in file order).
+        the first stamp that went backwards (in file order). The pieces are released:
+        a topic is held once, joined, not twice (at 8 h a topic's pieces are 70-90 MB).
         """
         pieces = sorted(self.pieces, key=lambda p: p[0])
+        self.pieces = []
         times = np.concatenate([p[1] for p in pieces])
         cols = {f: np.concatenate([p[2][f] for p in pieces]) for f in self.seen}
+        del pieces
         back = np.flatnonzero(np.diff(times) < 0)
         ooo = len(back)
         first_back = int(times[back[0] + 1]) if ooo else 0
@@ -600,7 +603,8 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         acc = samples.get(topic)
         if acc is None:
             continue
-        times, cols, ooo, back = assembled.get(topic) or acc.assemble()
+        times = cols = None  # the last topic's columns go before this one's are joined
+        times, cols, ooo, back = assembled.pop(topic, None) or acc.assemble()
         q = topics[topic] = TopicQuality(topic, count=len(times), fields=sorted(
             acc.seen, key=TOPICS[topic].fields.index))
         q.out_of_order = ooo
