@@ -47,16 +47,6 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-JOINT_STATE = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-"""
 START_NS = 1_767_603_600_000_000_000
 MAPPING = """format = "mcap"
 time = "header"
@@ -76,30 +66,20 @@ field = "velocity"
 
 
 def make_bag(path: Path, minutes: float) -> int:
-    """Write the bag with mcap-ros2-support's writer; returns the message count."""
-    from mcap_ros2.writer import Writer
-
+    """Write the bag (:func:`exolog.io.ros2bag.write_jointstate_bag`); returns the count."""
     n = int(round(minutes * 60 * 100))
     rng = np.random.default_rng(0)
     t = np.arange(n) * 0.01
     angle = np.radians(45 + 25 * np.sin(2 * math.pi * t / 4.0)) + rng.normal(0, 1e-4, n)
     speed = np.gradient(angle, 0.01)
     stamp = START_NS + np.rint((t + rng.uniform(-5e-4, 5e-4, n)) * 1e9).astype(np.int64)
-    tmp = path.with_suffix(".part")
-    with open(tmp, "wb") as fh:
-        w = Writer(fh)
-        schema = w.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
-        for i in range(n):
-            s = int(stamp[i])
-            w.write_message("/joint_states", schema, {
-                "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9},
-                           "frame_id": "exo_base"},
-                "name": ["shoulder", "elbow", "wrist"],
-                "position": [0.1, float(angle[i]), -0.3],
-                "velocity": [0.0, float(speed[i]), 0.0],
-                "effort": [0.0, 0.5, 0.0]}, log_time=s + 1_700_000)
-        w.finish()
-    tmp.replace(path)
+    from exolog.io.ros2bag import write_jointstate_bag
+
+    zeros = np.zeros(n)
+    write_jointstate_bag(path, stamp, ["shoulder", "elbow", "wrist"],
+                         np.column_stack([zeros + 0.1, angle, zeros - 0.3]),
+                         np.column_stack([zeros, speed, zeros]),
+                         np.column_stack([zeros, zeros + 0.5, zeros]), log_delay_ns=1_700_000)
     return n
 
 

@@ -18,6 +18,7 @@ from exolog.errors import ConfigError, LogContentError, LogError
 from exolog.io import read_log
 from exolog.io.writer import write_log
 from exolog.io.mapping import load_mapping
+from exolog.io.ros2bag import JOINT_STATE, header, write_joint_state
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 from exolog.io import decode_log, open_log
 
@@ -25,16 +26,6 @@ REPO = Path(__file__).resolve().parent.parent
 MAPPINGS = REPO / "examples" / "mappings"
 HEADER_DELAY_NS = 1_700_000  # the bag's log_time lags the header stamp (recording latency)
 
-JOINT_STATE = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-"""
 PRESSURES = """std_msgs/Header header
 float64 p1_kpa
 float64 p2_kpa
@@ -68,11 +59,6 @@ FLOAT64 = "float64 data\n"
 PSI_BAR = 0.0689475729
 
 
-def _stamp(t: int) -> dict:
-    return {"stamp": {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000},
-            "frame_id": "exo_base"}
-
-
 def write_ros2_bag(path: Path, sim, odd_every: int = 0) -> Path:
     """The session as a ROS 2 bag (see examples/mappings/ros2_jointstate.toml)."""
     from mcap_ros2.writer import Writer
@@ -94,12 +80,9 @@ def write_ros2_bag(path: Path, sim, odd_every: int = 0) -> Path:
             vel = [0.0, float(j.fields["velocity_rad_s"][i]), 0.0]
             if odd_every and i % odd_every == 0:  # another layout: joints reordered
                 names, pos, vel = names[::-1], pos[::-1], vel[::-1]
-            w.write_message("/joint_states", s_js,
-                            {"header": _stamp(t), "name": names, "position": pos,
-                             "velocity": vel, "effort": []},
-                            log_time=t + HEADER_DELAY_NS)
+            write_joint_state(w, s_js, t, names, pos, vel, log_delay_ns=HEADER_DELAY_NS)
             w.write_message("/exo/pressures", s_p,
-                            {"header": _stamp(t), "p1_kpa": float(mu.fields["p1_bar"][i]) * 100,
+                            {"header": header(t), "p1_kpa": float(mu.fields["p1_bar"][i]) * 100,
                              "p2_kpa": float(mu.fields["p2_bar"][i]) * 100},
                             log_time=t + HEADER_DELAY_NS)
             w.write_message("/exo/command", s_m,
@@ -115,7 +98,7 @@ def write_ros2_bag(path: Path, sim, odd_every: int = 0) -> Path:
                                 log_time=t)
         for i, t in enumerate(pw.log_time_ns.tolist()):
             w.write_message("/exo/power", s_pw, {
-                "header": _stamp(t), "bus_voltage": float(pw.fields["bus_voltage_V"][i]),
+                "header": header(t), "bus_voltage": float(pw.fields["bus_voltage_V"][i]),
                 "motor_current_ma": float(pw.fields["motor_current_A"][i]) * 1000,
                 "tank_psi": float(pw.fields["tank_pressure_bar"][i]) / PSI_BAR},
                 log_time=t + HEADER_DELAY_NS)
@@ -325,7 +308,7 @@ def test_json_ros_style_messages(session: dict, logs: dict, tmp_path: Path) -> N
         sid = w.register_schema("sensor_msgs/msg/JointState", "jsonschema", b"{}")
         cid = w.register_channel("/joint_states", "json", sid)
         for i, t in enumerate(j.log_time_ns.tolist()):
-            msg = {"header": _stamp(t), "name": ["shoulder", "elbow"],
+            msg = {"header": header(t), "name": ["shoulder", "elbow"],
                    "position": [0.0, float(j.fields["angle_rad"][i])],
                    "velocity": [0.0, float(j.fields["velocity_rad_s"][i])], "effort": []}
             w.add_message(cid, t + HEADER_DELAY_NS, orjson.dumps(msg), t + HEADER_DELAY_NS)
@@ -557,3 +540,262 @@ def test_cli_mapping_convert_export_resim(session: dict, runner, tmp_path: Path)
     r = runner.invoke(main, ["info", str(session["bag"]), "--mapping", str(bad)])
     assert r.exit_code == 4 and "/nope is not in the log" in r.stderr
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+# --------------------------------------------------------------------------- real loggers
+
+
+JITTER_MAPPING = """format = "mcap"
+time = "header"
+[session]
+load_kg = 2.0
+theta0_deg = 15.0
+[signals.angle_rad]
+topic = "/joint_states"
+joint = "elbow"
+field = "position"
+unit = "rad"
+[signals.velocity_rad_s]
+topic = "/joint_states"
+joint = "elbow"
+field = "velocity"
+"""
+
+
+def _jittered_bag(path: Path, seconds: float = 120.0, **kw) -> tuple[Path, np.ndarray]:
+    """A 48 Hz JointState bag whose stamps wander ±30 ms; the elbow follows a known sine."""
+    from exolog.io.ros2bag import logger_stamps, write_jointstate_bag
+
+    t = logger_stamps(48.25, seconds, START_NS, jitter_s=0.030, seed=4)
+    ts = (t - START_NS) / 1e9
+    angle = 0.6 + 0.4 * np.sin(2 * math.pi * 0.2 * ts)
+    speed = 0.4 * 2 * math.pi * 0.2 * np.cos(2 * math.pi * 0.2 * ts)
+    zeros = np.zeros(len(t))
+    write_jointstate_bag(path, t, ["shoulder", "elbow"], np.column_stack([zeros, angle]),
+                         np.column_stack([zeros, speed]), **kw)
+    return path, t
+
+
+def test_jittered_48hz_bag_has_no_gaps_or_duplicates(tmp_path: Path) -> None:
+    bag, t = _jittered_bag(tmp_path / "arm.mcap")
+    d = np.diff(t) / 1e6
+    assert d.min() < 15 and d.max() > 28  # really jittered: 48 Hz is 20.7 ms
+    assert np.abs((t - START_NS) / 1e9 - np.arange(len(t)) / 48.25).max() > 0.02
+    mp = tmp_path / "arm.toml"
+    mp.write_text(JITTER_MAPPING)
+    log = open_log(bag, mp)
+    q = log.topics["/exo/joint"]
+    assert q.gap_slots == 0 and q.gap_runs == 0 and q.duplicates == 0 and q.resampled
+    assert q.rate_hz == pytest.approx(48.25, rel=0.01)
+    assert q.interval_s["max"] > 0.028 and q.max_jitter_s > 0.005  # jitter stays in info
+    assert not any("missing samples" in w or "duplicate" in w for w in log.warnings)
+    # The grid is the log's own median period; every slot inside the stamps is valid and
+    # interpolated from the neighbouring stamps (a 0.2 Hz sine: error well under 1 mrad).
+    assert log.sample_time_s == pytest.approx(1 / 48.25, abs=1e-4)
+    ok = log.valid["angle_rad"]
+    assert ok.mean() >= 0.995
+    tt = (log.start_ns - START_NS) / 1e9 + log.t_s
+    truth = 0.6 + 0.4 * np.sin(2 * math.pi * 0.2 * tt)
+    assert np.abs(log.signals["angle_rad"][ok] - truth[ok]).max() < 1e-3
+
+
+def test_jittered_bag_real_silence_is_one_gap(tmp_path: Path) -> None:
+    from exolog.io.ros2bag import logger_stamps, write_jointstate_bag
+
+    t = logger_stamps(48.25, 30.0, START_NS, seed=1)
+    keep = np.ones(len(t), bool)
+    keep[700:710] = False  # the node stalls for about 0.2 s
+    t = t[keep]
+    write_jointstate_bag(tmp_path / "stall.mcap", t, ["elbow"],
+                         np.full((len(t), 1), 0.5))
+    mp = tmp_path / "m.toml"
+    mp.write_text(JITTER_MAPPING.split("[signals.velocity_rad_s]")[0])
+    log = open_log(tmp_path / "stall.mcap", mp)
+    q = log.topics["/exo/joint"]
+    assert q.gap_runs == 1 and 8 <= q.gap_slots <= 12 and q.duplicates == 0
+    assert q.longest_gap_s == pytest.approx(0.2, abs=0.05)
+
+
+def test_commands_are_held_state_interpolated(tmp_path: Path) -> None:
+    """Off-grid stamps: angle interpolated, command held from the previous sample."""
+    from exolog.io import session_from_topics
+    from exolog.io.logformat import SessionInfo
+
+    n = 400
+    tj = START_NS + np.arange(n) * 10_000_000
+    tc = START_NS + 3_000_000 + np.arange(n // 2) * 20_000_000 + \
+        np.tile([0, 4_000_000], n // 4)  # a 50 Hz command node with its own clock
+    log = session_from_topics(
+        "x.mcap", SessionInfo(), {
+            "/exo/joint": (tj, {"angle_rad": 0.001 * np.arange(n)}),
+            "/exo/command": (tc, {"u3_Nm": np.arange(n // 2, dtype=float)}),
+        })
+    assert log.topics["/exo/command"].resampled and not log.topics["/exo/joint"].resampled
+    u = log.signals["u3_Nm"]
+    g = log.start_ns + np.rint(log.t_s * 1e9).astype(np.int64)
+    j = np.searchsorted(tc, g, side="right") - 1
+    inside = (j >= 0) & (g < tc[-1] + 10_000_000)
+    np.testing.assert_array_equal(u[inside], j[inside].astype(float))  # zero-order hold
+    assert np.isnan(u[~inside]).all() and log.topics["/exo/command"].gap_slots == 0
+
+
+def test_a_string_field_is_a_mapping_error_naming_entry_and_type(tmp_path: Path) -> None:
+    from mcap_ros2.writer import Writer
+
+    from exolog.cli import main
+
+    path = tmp_path / "s.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        sid = w.register_msgdef("std_msgs/msg/String", "string data\n")
+        for i in range(20):
+            w.write_message("/angle", sid, {"data": "0.5"}, log_time=START_NS + i * 10**7)
+        w.finish()
+    mp = tmp_path / "m.toml"
+    mp.write_text('format = "mcap"\n[session]\nsample_time_s = 0.01\n'
+                  '[signals.angle_rad]\ntopic = "/angle"\nfield = "data"\n')
+    with pytest.raises(ConfigError) as e:
+        open_log(path, mp)
+    msg = str(e.value)
+    assert msg.startswith(f"{mp}: signals.angle_rad:") and "text (a string)" in msg
+    assert msg.count(str(mp)) == 1
+    from click.testing import CliRunner
+
+    res = CliRunner().invoke(main, ["info", str(path), "--mapping", str(mp)])
+    assert res.exit_code == 6 and res.exception is not None
+    assert isinstance(res.exception, SystemExit)
+
+
+def test_an_empty_velocity_array_is_not_logged(tmp_path: Path) -> None:
+    from exolog.io.ros2bag import write_jointstate_bag
+
+    t = START_NS + np.arange(300) * 10_000_000
+    write_jointstate_bag(tmp_path / "e.mcap", t, ["elbow"], np.full((300, 1), 0.4))
+    mp = tmp_path / "m.toml"
+    mp.write_text(JITTER_MAPPING)
+    log = open_log(tmp_path / "e.mcap", mp)
+    assert "velocity_rad_s" not in log.signals and log.valid["angle_rad"].all()
+    assert any("velocity" in w and "not logged" in w for w in log.warnings)
+    assert not any("NaN samples" in w for w in log.warnings)
+
+
+def test_convert_of_a_bag_without_mapping_says_give_a_mapping(session: dict,
+                                                              tmp_path: Path) -> None:
+    from exolog.io.convert import convert_log
+
+    with pytest.raises((LogError, LogContentError)) as e:  # a v1 topic name, CDR inside
+        convert_log(session["bag"], tmp_path / "out.mcap")
+    assert "not a v1 log" in str(e.value) and "--mapping" in str(e.value)
+    assert "sample_time_s" not in str(e.value) and not (tmp_path / "out.mcap").exists()
+    bag, _t = _jittered_bag(tmp_path / "arm.mcap", seconds=5.0)  # no v1 topic names at all
+    with pytest.raises(LogContentError) as e:
+        convert_log(bag, tmp_path / "out.mcap")
+    assert "not a v1 log" in str(e.value) and "/joint_states" in str(e.value)
+    assert e.value.exit_code == 4 and "sample_time_s" not in str(e.value)
+
+
+def _relative_tdms(path: Path, start: object) -> np.ndarray:
+    from nptdms import ChannelObject, TdmsWriter
+
+    angle = np.radians(20 + 10 * np.sin(np.arange(300) * 0.01))
+    props = {"wf_increment": 0.01, "unit_string": "deg"}
+    if start is not None:
+        props["wf_start_time"] = start
+    with TdmsWriter(str(path)) as w:
+        w.write_segment([ChannelObject("Arm", "Angle", np.degrees(angle), properties=props)])
+    return angle
+
+
+@pytest.mark.parametrize("start", ["relative", "absent"])
+def test_tdms_relative_waveform_time_gets_a_real_start(tmp_path: Path, start: str) -> None:
+    from exolog.io.convert import convert_log
+
+    rel = np.datetime64("1904-01-01T00:00:02", "ns")  # LabVIEW's zero time + 2 s
+    path = tmp_path / "wf.tdms"
+    angle = _relative_tdms(path, rel if start == "relative" else None)
+    base = 'format = "tdms"\ntime = "waveform"\n[session]\nsample_time_s = 0.01\n' \
+           '[signals.angle_rad]\nchannel = "Angle"\n'
+    mp = tmp_path / "wf.toml"
+    mp.write_text(base)
+    log = open_log(path, mp)  # no start_time: the file's own time
+    assert abs(log.start_ns - (path.stat().st_mtime_ns + (2 * 10**9 if start == "relative"
+                                                         else 0))) < 10**6
+    assert any("file's own time" in w for w in log.warnings)
+    mp.write_text('start_time = "2025-03-01T10:00:00Z"\n' + base)
+    log = open_log(path, mp)
+    want = 1_740_823_200 * 10**9 + (2 * 10**9 if start == "relative" else 0)
+    assert log.start_ns == want
+    np.testing.assert_allclose(log.signals["angle_rad"], angle, rtol=1e-12)
+    out = convert_log(path, tmp_path / "wf.mcap", mapping=mp).output
+    assert read_log(out).start_ns == want
+
+
+def test_tdms_unit_and_group_errors_name_file_and_entry_once(tmp_path: Path) -> None:
+    from nptdms import ChannelObject, TdmsWriter
+
+    path = tmp_path / "v.tdms"
+    with TdmsWriter(str(path)) as w:
+        w.write_segment([ChannelObject("A", "Angle", np.ones(10), properties={
+            "wf_increment": 0.01, "wf_start_time": np.datetime64(START_NS, "ns"),
+            "unit_string": "Volts"}), ChannelObject("B", "X", np.ones(10))])
+    mp = tmp_path / "m.toml"
+    mp.write_text('format = "tdms"\n[session]\nsample_time_s = 0.01\n'
+                  '[signals.angle_rad]\ngroup = "A"\nchannel = "Angle"\n')
+    with pytest.raises(ConfigError) as e:
+        open_log(path, mp)
+    msg = str(e.value)
+    assert "'Volts'" in msg and "unit_string" in msg and str(path) in msg
+    assert msg.startswith(f"{mp}: signals.angle_rad:") and msg.count(str(mp)) == 1
+    mp.write_text('format = "tdms"\n[session]\nsample_time_s = 0.01\n'
+                  '[signals.angle_rad]\nchannel = "Angle"\nunit = "rad"\n')
+    with pytest.raises(ConfigError) as e:
+        open_log(path, mp)
+    msg = str(e.value)
+    assert "give group" in msg and msg.count(str(mp)) == 1 and str(path) in msg
+
+
+def test_csv_long_line_and_garbage_times_fail_fast(tmp_path: Path) -> None:
+    import time
+
+    mp = tmp_path / "m.toml"
+    mp.write_text('format = "csv"\ntime = "t"\n[session]\nsample_time_s = 0.01\n'
+                  '[signals.angle_rad]\ncolumn = "a"\n')
+    long = tmp_path / "long.csv"
+    long.write_text("t,a\n0,0.1\n" + ",".join(["1"] * 200_000) + "\n0.02,0.1\n")
+    t0 = time.perf_counter()
+    with pytest.raises(LogError, match="line 3 is longer"):
+        open_log(long, mp)
+    garbage = tmp_path / "garbage.csv"
+    rows = ["t,a"] + [f"{i * 0.01},0.1" for i in range(50)] + \
+        ["t,a"] * 30 + [f"x{i},0.1" for i in range(100)]
+    garbage.write_text("\n".join(rows) + "\n")
+    with pytest.raises(LogContentError) as e:
+        open_log(garbage, mp)
+    assert "line 52" in str(e.value) and "'t'" in str(e.value) and e.value.exit_code == 4
+    huge = tmp_path / "huge.csv"
+    huge.write_text("t,a\n0,0.1\n1e300,0.2\n")
+    with pytest.raises(LogContentError, match="outside 1970..2262"):
+        open_log(huge, mp)
+    assert time.perf_counter() - t0 < 10
+
+
+def test_csv_text_column_is_a_mapping_error(tmp_path: Path) -> None:
+    mp = tmp_path / "m.toml"
+    mp.write_text('format = "csv"\ntime = "t"\n[session]\nsample_time_s = 0.01\n'
+                  '[signals.angle_rad]\ncolumn = "a"\n')
+    p = tmp_path / "t.csv"
+    p.write_text("t,a\n" + "".join(f"{i * 0.01},open\n" for i in range(20)))
+    with pytest.raises(ConfigError, match="signals.angle_rad: column 'a'.*holds text"):
+        open_log(p, mp)
+
+
+def test_mapping_size_and_array_limits(tmp_path: Path) -> None:
+    big = tmp_path / "big.toml"
+    big.write_text('format = "csv"\ntime = "t"\n[session]\ncontroller_params = {Q = ['
+                   + ",".join(["1"] * 5000) + ']}\n[signals.angle_rad]\ncolumn = "a"\n')
+    with pytest.raises(ConfigError, match="session.controller_params.Q: an array of 5000"):
+        load_mapping(big)
+    huge = tmp_path / "huge.toml"
+    huge.write_text("# " + "x" * (2 * 1024 * 1024) + "\n")
+    with pytest.raises(ConfigError, match="larger than a mapping file"):
+        load_mapping(huge)

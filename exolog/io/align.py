@@ -405,14 +405,18 @@ def _timing(times: np.ndarray, q: TopicQuality) -> None:
 def _on_slots(times: np.ndarray, grid: _Grid) -> np.ndarray | None:
     """Nearest slot of each sorted stamp if the logger stamps on the grid, else None.
 
-    On the grid means: two stamps share a slot only if they are equal (a repeated
-    sample), and no slot is skipped between two stamps less than 1.5 periods apart.
+    On the grid means: the median interval is the grid's period (within 25 %), two
+    stamps share a slot only if they are equal (a repeated sample), and no slot is
+    skipped between two stamps less than 1.5 periods apart.
     """
     idx = np.rint((times - grid.t0) / grid.ts_ns).astype(np.int64)
     if len(idx) < 2:
         return idx
-    di = np.diff(idx)
     dt = np.diff(times)
+    pos = dt[dt > 0]
+    if len(pos) and abs(float(np.median(pos)) - grid.ts_ns) > 0.25 * grid.ts_ns:
+        return None  # another rate than the grid's
+    di = np.diff(idx)
     if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
         return None
     return idx

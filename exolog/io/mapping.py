@@ -269,7 +269,8 @@ def times_ns(tv: np.ndarray, m: "ChannelMapping", problems: list[tuple[str, str]
         except (ValueError, TypeError, OverflowError) as exc:
             raise LogContentError(f"time {name!r}: not times ({exc})", path) from None
         return _in_range(ts.astype("int64").to_numpy(), name, path)
-    rel = np.asarray(tv, dtype=np.float64) * _TIME_UNITS[m.time_unit]
+    with np.errstate(over="ignore", invalid="ignore"):
+        rel = np.asarray(tv, dtype=np.float64) * _TIME_UNITS[m.time_unit]
     start = m.start_time_ns
     if start is None:
         if start_default_ns is not None:
@@ -281,9 +282,11 @@ def times_ns(tv: np.ndarray, m: "ChannelMapping", problems: list[tuple[str, str]
             start = 0
             problems.append(("time", f"time {name!r} is relative and no start_time is given; "
                                      "times count from the Unix epoch"))
+    given = np.isfinite(np.asarray(tv, dtype=np.float64))  # NaN: a row without a time
     with np.errstate(invalid="ignore", over="ignore"):
+        rel = np.where(given, rel, np.nan)
         absolute = start + rel
-    ok = ~np.isfinite(absolute) | ((absolute >= 0) & (absolute <= _MAX_NS - 1024))
+        ok = ~given | ((absolute >= 0) & (absolute <= _MAX_NS - 1024))
     if not ok.all():
         i = int(np.argmin(ok))
         raise LogContentError(f"time {name!r}, row {i + 1}: {tv[i]!r} {m.time_unit} is "

@@ -318,8 +318,9 @@ class V1Topics:
             raise LogError(
                 f"channel {topic} has schema {name!r} (schema encoding {senc!r}, message "
                 f"encoding {channel.message_encoding!r}) but log format v1 wants {want!r} "
-                "(jsonschema, json); this log was not written by a v1 logger; convert it "
-                "to format v1 (`exolog convert LOG --mapping FILE`)", self.path)
+                "(jsonschema, json): this is not a v1 log; give --mapping FILE saying where "
+                "each signal is (a ROS 2 bag: examples/mappings/ros2_jointstate.toml)",
+                self.path)
         fields = [(f, None) for f in TOPICS[topic].fields]
         self._decoders[channel.id] = decoder_for(self.factories, channel, schema, fields)
         return True
