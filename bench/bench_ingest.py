@@ -17,7 +17,11 @@ jitter; deleted afterwards unless ``--keep`` or it existed before). Measured:
     every message (with ``--baseline-minutes M`` only the first M minutes are timed
     and the time is extrapolated by message count; the output says so);
 (b) exolog: :func:`exolog.io.read_log`, full ingest into aligned series, in a
-    fresh subprocess. That subprocess first reads ``sample_logs/lift_5kg.mcap``
+    fresh subprocess; (c) the same on a copy of the log whose JSON is written with
+    ``json.dumps``' default spacing (``bench/data/<name>_spaced.mcap``, made once),
+    as other loggers write it; for both, the floor: decompress, scan, key-strip and
+    parse with exolog's own kernels (:class:`exolog.io.reader.RecordWalker` and
+    :class:`exolog.io.v1.V1JsonDecoder`), no sorting or alignment. That subprocess first reads ``sample_logs/lift_5kg.mcap``
     (untimed warm-up) so that numba's compile / cache load is not in the figure;
     then it times ``--repeat`` reads of the log and the best is reported. Its peak
     memory is ``VmHWM`` of ``/proc/self/status`` read by the subprocess at its end
@@ -129,30 +133,87 @@ def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
 
 _CHILD = """
 import json, resource, sys, time
+from pathlib import Path
 from exolog.io import read_log
-read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
-times, log = [], None
-for _ in range(int(sys.argv[3])):
-    log = None  # not two results alive at once: peak memory is one read's
+from exolog.io.reader import RecordWalker
+from exolog.io.v1 import V1Topics
+
+
+class Floor(V1Topics):
+    # decompress, scan, key-strip and parse with exolog's kernels; no sort, no alignment
+    def take(self, key, channel, group):
+        if channel.topic != "/exo/session":
+            self._decoders[channel.id].decode(group)
+
+
+def floor(path):
     t = time.perf_counter()
-    log = read_log(sys.argv[1])
-    times.append(time.perf_counter() - t)
+    RecordWalker(Path(path), Floor(Path(path))).run()
+    return time.perf_counter() - t
+
+
+read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
+floor(sys.argv[2])
+out = {}
+for name, path in (("compact", sys.argv[1]), ("spaced", sys.argv[4])):
+    times, floors, log = [], [], None
+    for _ in range(int(sys.argv[3])):
+        log = None  # not two results alive at once: peak memory is one read's
+        t = time.perf_counter()
+        log = read_log(path)
+        times.append(time.perf_counter() - t)
+        floors.append(floor(path))
+    out[name] = {"seconds": min(times), "all_seconds": times, "floor_s": min(floors),
+                 "messages": sum(q.count for q in log.topics.values()),
+                 "samples": len(log.t_s), "warnings": log.warnings}
 try:  # peak RSS of this process image (ru_maxrss would include the parent's pages)
     with open("/proc/self/status") as fh:
         peak_kb = int(next(l for l in fh if l.startswith("VmHWM")).split()[1])
 except OSError:
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"seconds": min(times), "all_seconds": times,
-                  "messages": sum(q.count for q in log.topics.values()),
-                  "samples": len(log.t_s), "warnings": log.warnings, "peak_kb": peak_kb}))
+out["peak_kb"] = peak_kb
+print(json.dumps(out))
 """
 
 
-def measure_exolog(path: Path, repeat: int = 1) -> dict:
-    """Run (b) in a fresh subprocess (see the module docstring); its JSON result."""
+def spaced_copy(path: Path) -> Path:
+    """``path`` rewritten with ``json.dumps``' default spacing (``{"k": v, ...}``), once.
+
+    Message for message (schemas, channels, times unchanged), zstd chunks of the size
+    exolog's writer uses; kept beside the log as ``<name>_spaced.mcap``.
+    """
+    out = path.with_name(path.stem + "_spaced.mcap")
+    if out.exists() and out.stat().st_mtime >= path.stat().st_mtime:
+        return out
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    tmp = out.with_suffix(".part")
+    with open(path, "rb") as f, open(tmp, "wb") as g:
+        w = Writer(g, chunk_size=1024 * 1024, compression=CompressionType.ZSTD)
+        w.start(profile="", library="bench_ingest spaced copy")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, m in make_reader(f).iter_messages():
+            if channel.id not in channels:
+                if schema.id not in schemas:
+                    schemas[schema.id] = w.register_schema(schema.name, schema.encoding,
+                                                           schema.data)
+                channels[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id])
+            w.add_message(channels[channel.id], m.log_time,
+                          json.dumps(json.loads(m.data)).encode(), m.publish_time,
+                          sequence=m.sequence)
+        w.finish()
+    tmp.replace(out)
+    return out
+
+
+def measure_exolog(path: Path, spaced: Path, repeat: int = 1) -> dict:
+    """Run (b), (c) and the floors in a fresh subprocess; its JSON result."""
     proc = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(WARMUP_LOG),
-                           str(repeat)], check=True, capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(ROOT.parent)})
+                           str(repeat), str(spaced)], check=True, capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT.parent)})
     return json.loads(proc.stdout)
 
 
@@ -187,11 +248,13 @@ def main() -> None:
         what = f"lift scenario, {args.hours:g} h"
     try:
         size_mb = path.stat().st_size / 1e6
-        # (b) first, in a fresh process so that its peak RSS is its own.
-        res = measure_exolog(path, args.repeat)
+        spaced = spaced_copy(path)
+        # (b), (c) first, in a fresh process so that its peak RSS is its own.
+        res = measure_exolog(path, spaced, args.repeat)
         peak_mb = res["peak_kb"] / 1024
-        total = res["messages"]
-        b_s = res["seconds"]
+        comp, spc = res["compact"], res["spaced"]
+        total = comp["messages"]
+        b_s, c_s = comp["seconds"], spc["seconds"]
 
         a_s, a_n = baseline(path, args.baseline_minutes)
         note = ""
@@ -199,18 +262,23 @@ def main() -> None:
             note = (f" (timed on the first {args.baseline_minutes:g} min, {a_n} messages, "
                     "extrapolated by message count)")
             a_s = a_s * total / a_n
-        print(f"log: {path.name} ({what}), {total} messages, {size_mb:.1f} MB, "
-              f"{res['samples']} grid samples")
-        print(f"(a) mcap make_reader + json.loads: {a_s:7.2f} s, {total / a_s:10,.0f} msg/s"
+        print(f"log: {path.name} ({what}), {total} messages, {size_mb:.1f} MB compact, "
+              f"{spaced.stat().st_size / 1e6:.1f} MB spaced, {comp['samples']} grid samples")
+        print(f"(a) mcap make_reader + json.loads : {a_s:7.2f} s, {total / a_s:10,.0f} msg/s"
               f"{note}")
-        reads = "" if len(res["all_seconds"]) == 1 else \
-            " (best of " + ", ".join(f"{x:.3f}" for x in res["all_seconds"]) + ")"
-        print(f"(b) exolog read_log             : {b_s:7.2f} s, {total / b_s:10,.0f} msg/s, "
-              f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; numba warmed up on "
-              f"{WARMUP_LOG.name}, not timed){reads}")
-        print(f"=> exolog is {a_s / b_s:.1f}x faster")
-        if res["warnings"]:
-            print("warnings:", *res["warnings"], sep="\n  ")
+        for tag, name, r in (("b", "compact JSON", comp), ("c", "spaced JSON ", spc)):
+            reads = "" if len(r["all_seconds"]) == 1 else \
+                " (best of " + ", ".join(f"{x:.3f}" for x in r["all_seconds"]) + ")"
+            print(f"({tag}) exolog read_log, {name}: {r['seconds']:7.2f} s, "
+                  f"{total / r['seconds']:10,.0f} msg/s; floor {r['floor_s']:.2f} s, "
+                  f"exolog/floor {r['seconds'] / r['floor_s']:.2f}{reads}")
+        print(f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; numba warmed up on "
+              f"{WARMUP_LOG.name}, not timed)")
+        print(f"=> exolog is {a_s / b_s:.1f}x faster than (a); spaced/compact "
+              f"{c_s / b_s:.2f} (goal <= 1.10); exolog/floor {b_s / comp['floor_s']:.2f} "
+              "(goal <= 1.5)")
+        if comp["warnings"]:
+            print("warnings:", *comp["warnings"], sep="\n  ")
     finally:
         if not existed and not args.keep:
             path.unlink(missing_ok=True)

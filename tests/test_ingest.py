@@ -616,3 +616,161 @@ def test_describe_handles_all_nan_fields(tmp_path: Path) -> None:
     json.dumps(d, allow_nan=False)
     assert d["topics"]["/exo/joint"]["nan"]["velocity_rad_s"] == N
     assert math.isfinite(d["topics"]["/exo/joint"]["rate_hz"])
+
+
+# ----------------------------------------------------------------------------- sample logs
+
+REPO = Path(__file__).resolve().parent.parent
+#: sha256 over every aligned array of each bundled sample log, as read before the
+#: timing of real loggers was added (exolog 0.1's nearest-slot alignment): the myRIO's
+#: exact 10 ms logs must read bit for bit the same.
+SAMPLE_DIGESTS = {
+    "excitation.mcap": "16be92ed03b2bbe20f0e4679662ddcfd170bad3ac08568883599dd8927269a27",
+    "fig3.mcap": "2d09bd8842e2444b7ac7727dcd13b0c25a66190e0abc2a27b2cb25fdcede8c24",
+    "joystick_2kg.mcap": "0cbcf86f68bd9c2ca803ee70b9909f569a578d34db9fd4c5beedb150d6d3e38c",
+    "lift_5kg.mcap": "9928fd1f54e8f4cd303cb1f966ec702ff4bd728392f1258870d688636a3b58d0",
+}
+
+
+def aligned_digest(log) -> str:
+    h = hashlib.sha256()
+    h.update(np.asarray(log.t_s).tobytes())
+    for k in sorted(log.signals):
+        h.update(k.encode())
+        h.update(log.signals[k].tobytes())
+        h.update(log.valid[k].tobytes())
+    h.update(log.joint_stamp_ns.tobytes())
+    for k in sorted(log.power_raw or {}):
+        h.update(k.encode())
+        h.update(np.asarray(log.power_raw[k]).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLE_DIGESTS))
+def test_sample_logs_read_bit_for_bit(name: str) -> None:
+    log = read_log(REPO / "sample_logs" / name)
+    assert aligned_digest(log) == SAMPLE_DIGESTS[name]
+    assert log.warnings == [] and not any(q.resampled for q in log.topics.values())
+
+
+# ----------------------------------------------------------------------------- JSON spacing
+
+
+def test_spaced_json_takes_the_fast_path(tmp_path: Path, monkeypatch) -> None:
+    """``json.dumps``' default spacing reads like compact JSON, without the general path."""
+    from exolog.io.v1 import V1JsonDecoder
+
+    tr = truth()
+    msgs = [session_msg()]
+    for k in range(N):
+        msgs.append(("/exo/joint", START + k * TS_NS, json.dumps(
+            {"angle_rad": float(tr["/exo/joint"]["angle_rad"][k]),
+             "velocity_rad_s": float(tr["/exo/joint"]["velocity_rad_s"][k])}).encode()))
+        msgs.append(("/exo/muscles", START + k * TS_NS, json.dumps(
+            {"p1_bar": float(tr["/exo/muscles"]["p1_bar"][k]),
+             "p2_bar": float(tr["/exo/muscles"]["p2_bar"][k])}, indent=1).encode()))
+    path = raw_log(tmp_path / "spaced.mcap", msgs)
+    calls = []
+    real = V1JsonDecoder.parse
+    monkeypatch.setattr(V1JsonDecoder, "parse",
+                        lambda self, g: calls.append(self.topic) or real(self, g))
+    log = read_log(path)
+    assert set(calls) <= {"/exo/session"}  # data topics never went the general way
+    for f in ("angle_rad", "velocity_rad_s"):
+        np.testing.assert_array_equal(log.signals[f], tr["/exo/joint"][f])
+    np.testing.assert_array_equal(log.signals["p2_bar"], tr["/exo/muscles"]["p2_bar"])
+
+
+def test_deeply_nested_payload_is_a_bad_sample(tmp_path: Path) -> None:
+    deep = b'{"angle_rad": ' + b"[" * 5000 + b"]" * 5000 + b"}"
+    medium = b'{"angle_rad": ' + b"[" * 30 + b"]" * 30 + b"}"  # read: a non-number
+    msgs = [session_msg(), *joint_msgs(50)]
+    msgs[11] = ("/exo/joint", msgs[11][1], deep)
+    msgs[21] = ("/exo/joint", msgs[21][1], medium)
+    log = read_log(raw_log(tmp_path / "deep.mcap", msgs))
+    a = log.signals["angle_rad"]
+    assert np.isnan(a[10]) and np.isnan(a[20]) and np.isfinite(a).sum() == 48
+    assert any("1 messages nested deeper" in w for w in log.warnings)
+    assert any("1 of them non-numeric" in w for w in log.warnings)
+
+
+# ----------------------------------------------------------------------------- non-files
+
+
+def test_devices_and_fifos_are_refused(tmp_path: Path) -> None:
+    import os
+    import threading
+
+    with pytest.raises(LogError, match="not a regular file") as ei:
+        read_log("/dev/zero")
+    assert str(ei.value).startswith("/dev/zero: ")
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    done = threading.Event()
+    out = []
+
+    def run() -> None:
+        try:
+            read_log(fifo)
+        except LogError as exc:
+            out.append(str(exc))
+        done.set()
+
+    threading.Thread(target=run, daemon=True).start()
+    assert done.wait(10), "reading a FIFO hung"
+    assert out and "not a regular file" in out[0] and str(fifo) in out[0]
+    with pytest.raises(LogError, match="not a regular file"):
+        from exolog.io import open_log
+        open_log(fifo, facts={"load_kg": 2.0})
+
+
+# ----------------------------------------------------------------------------- truncation
+
+
+def test_cut_inside_a_single_block_zstd_chunk_keeps_whole_chunks(tmp_path: Path) -> None:
+    full = write(tmp_path / "full.mcap", streams(n=3000), chunk_size=8192)
+    data = full.read_bytes()
+    chunks = [(s, e) for op, s, e in records(data) if op == 0x06]
+    assert len(chunks) > 5
+    s, e = chunks[-2]
+    p = tmp_path / "cut.mcap"
+    p.write_bytes(data[:(s + e) // 2])
+    log = read_log(p)
+    assert log.truncated and log.topics["/exo/joint"].count >= _linear_joint_count(
+        data[:s]) > 0
+
+
+def test_sample_log_cut_inside_its_only_block_says_why(tmp_path: Path) -> None:
+    data = (REPO / "sample_logs" / "fig3.mcap").read_bytes()
+    (s, e), = [(s, e) for op, s, e in records(data) if op == 0x06]
+    p = tmp_path / "fig3cut.mcap"
+    p.write_bytes(data[:(s + e) // 2])
+    msg = bad(p, LogError, "truncated", "zstd block", "nothing to recover")
+    assert msg.count(str(p)) == 1
+
+
+# ----------------------------------------------------------------------------- writers
+
+
+def test_writer_refuses_stamps_mcap_cannot_hold(tmp_path: Path) -> None:
+    for t in (np.array([-5, 10]), np.array([0.0, math.inf]), np.array([0, 2**63], np.uint64)):
+        with pytest.raises(LogError, match="outside 1970..2262"):
+            write_log(tmp_path / "o.mcap", SessionInfo(),
+                      [Stream("/exo/joint", t, {"angle_rad": np.zeros(2)})], START,
+                      source=tmp_path / "in.tdms")
+    assert not list(tmp_path.iterdir())
+
+
+def test_resim_copy_of_a_truncated_unchunked_log(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from exolog.io.convert import write_resim_mcap
+
+    data = write(tmp_path / "u.mcap", compression="none", use_chunking=False).read_bytes()
+    for cut in range(len(data) // 2, len(data) // 2 + 31):  # every place inside a record
+        p = tmp_path / "cut.mcap"
+        p.write_bytes(data[:cut])
+        log = read_log(p)
+        res = write_resim_mcap(tmp_path / "out.mcap", log,
+                               SimpleNamespace(open_loop=None, closed_loop=None))
+        assert res.copied_messages > 0
