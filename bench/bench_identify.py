@@ -37,8 +37,8 @@ def main() -> None:
     if args.long_hours > 0:
         long = (args.long_hours,
                 run_command([argv[0], str(long_log(args.long_hours)), *argv[2:]]))
-    base_s, _ = decode_baseline(long_log(args.hours))
-    print("\n".join(scaling("identify --method both", short, long, base_s, 10.0)))
+    base = decode_baseline(long_log(args.hours))
+    print("\n".join(scaling("identify --method both", short, long, base, 10.0)))
 
 
 if __name__ == "__main__":

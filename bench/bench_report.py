@@ -42,8 +42,8 @@ def main() -> None:
         long = (args.long_hours, report(long_log(args.long_hours))) \
             if args.long_hours > 0 else None
         full = report(short_path, "html,pdf,json")
-        base_s, _ = decode_baseline(short_path)
-    print("\n".join(scaling("report --format json", short, long, base_s, 5.0)))
+        base = decode_baseline(short_path)
+    print("\n".join(scaling("report --format json", short, long, base, 5.0)))
     print(f"full report (html, pdf, json) of the short log: {full.wall_s:.2f} s, so drawing "
           f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s")
     if short[1].modules and "matplotlib" in short[1].modules:

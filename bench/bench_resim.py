@@ -54,7 +54,7 @@ def main() -> None:
     if not args.no_warm_up:
         run_command(["resim", str(SAMPLE), "--json"])  # fills numba's cache
     cli = run_command(["resim", str(path), "--json"])
-    base_s, _ = decode_baseline(path)
+    base = decode_baseline(path)
 
     from exolog.io import read_log
     from exolog.analysis.resim import resimulate, session_model
@@ -84,8 +84,9 @@ def main() -> None:
     print(f"log: {path.name}, {log.duration_s:.0f} s, {len(log.t_s)} ticks")
     print(f"exolog resim, end to end                {cli.wall_s:8.2f} s "
           f"(cpu {cli.cpu_s:.2f} s, peak {cli.peak_MB:.0f} MB)")
-    print(f"baseline, mcap iter_messages + json.loads {base_s:6.2f} s")
-    print(f"resim: {base_s / cli.wall_s:.1f}x faster than the baseline (goal >= 15x)")
+    print(f"baseline, mcap iter_messages + json.loads {base.wall_s:6.2f} s (cpu {base.cpu_s:.2f} s)")
+    print(f"resim: {base.wall_s / cli.wall_s:.1f}x faster than the baseline (goal >= 15x); "
+          f"in CPU time {base.cpu_s / cli.cpu_s:.1f}x")
     print(f"ingest                                  {t_ingest:8.2f} s")
     print(f"resimulate (open + closed loop)         {t_resim:8.2f} s")
     print(f"  closed loop alone (compiled)          {t_closed:8.2f} s")

@@ -19,6 +19,7 @@ compiles the kernels, is not in these figures.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -77,17 +78,15 @@ def run_command(argv: list[str]) -> Run:
     return Run(d["wall_s"], d["cpu_s"], d["peak_MB"], d["modules"])
 
 
-def decode_baseline(path: Path) -> tuple[float, int]:
-    """Seconds and messages of mcap's ``iter_messages`` + ``json.loads`` over ``path``."""
+def decode_baseline(path: Path) -> Run:
+    """mcap's ``iter_messages`` + ``json.loads`` over ``path``, wall and CPU seconds."""
     from mcap.reader import make_reader
 
-    n = 0
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     with open(path, "rb") as f:
         for _schema, _channel, message in make_reader(f).iter_messages():
             json.loads(message.data)
-            n += 1
-    return time.perf_counter() - t, n
+    return Run(time.perf_counter() - t, time.process_time() - c, math.nan, [])
 
 
 def hours_label(h: float) -> str:
@@ -96,7 +95,7 @@ def hours_label(h: float) -> str:
 
 
 def scaling(name: str, short: tuple[float, Run], long: tuple[float, Run] | None,
-            baseline_s: float, goal_ratio: float) -> list[str]:
+            base: Run, goal_ratio: float) -> list[str]:
     """The lines every command benchmark prints: runs, ratio, linearity, memory."""
     rows = [short] + ([long] if long else [])
     out = [f"{'log':>8} {'wall s':>8} {'cpu s':>8} {'peak MB':>8}"]
@@ -104,9 +103,10 @@ def scaling(name: str, short: tuple[float, Run], long: tuple[float, Run] | None,
         out.append(f"{hours_label(h):>8} {r.wall_s:8.2f} {r.cpu_s:8.2f} {r.peak_MB:8.0f}")
     h1, r1 = short
     out.append(f"baseline, mcap iter_messages + json.loads of the {hours_label(h1)} log: "
-               f"{baseline_s:.2f} s")
-    out.append(f"{name}, {hours_label(h1)}: {baseline_s / r1.wall_s:.1f}x faster than the "
-               f"baseline (goal >= {goal_ratio:g}x)")
+               f"{base.wall_s:.2f} s (cpu {base.cpu_s:.2f} s)")
+    out.append(f"{name}, {hours_label(h1)}: {base.wall_s / r1.wall_s:.1f}x faster than the "
+               f"baseline (goal >= {goal_ratio:g}x); in CPU time "
+               f"{base.cpu_s / r1.cpu_s:.1f}x")
     if long:
         h8, r8 = long
         k = h8 / h1
