@@ -28,9 +28,11 @@ Figures on the dev box (2 vCPU VM shared with other jobs, Python 3.11.7, numba
                                              1,309 phases)
         air M1 168.1 NL, motor 896 J (measured), tank check +0.1 % over 6 swaps
 
-Where (b)'s time goes (cProfile): the command-model air filter's fit of the valve
-lag (a bounded scalar search, 4 dead times x ~11 IIR passes over each muscle,
-0.6 s) about 80 %; the zero-phase filters, phases and per-cycle sums the rest.
+Where (b)'s time went (cProfile, figures above): the command-model air filter's fit
+of the valve lag (a bounded scalar search, 4 dead times x ~11 IIR passes over each
+muscle, 0.6 s) about 80 %. Each pass is now one compiled loop that allocates
+nothing (:func:`exolog.filters.first_order_lag_mse`), and a muscle at rest no
+longer decays into subnormal numbers (which had made muscle 2's passes 5x slower).
 """
 
 from __future__ import annotations
