@@ -48,6 +48,23 @@ def _stage() -> Callable[[str], None] | None:
     return show
 
 
+def _bar(label: str) -> Callable[[int, int], None] | None:
+    """A progress bar on stderr when it is a terminal; nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // total if total else width
+        sys.stderr.write(f"\r\033[K{label} [{'#' * filled}{' ' * (width - filled)}] "
+                         f"{done}/{total}")
+        if done >= total:
+            sys.stderr.write("\r\033[K")
+        sys.stderr.flush()
+
+    return show
+
+
 def _emit_json(obj: Any) -> None:
     click.echo(json.dumps(json_safe(obj), indent=2, ensure_ascii=False))
 
@@ -421,3 +438,38 @@ def export(log: Path, to: str, output: Path | None, mapping: Path | None,
     session = _open(log, mapping, facts)
     res = export_log(session, output or log.with_suffix(f".{to}"), to=to)
     click.echo(f"wrote {res.output}: {res.rows} rows, {len(res.columns)} columns")
+
+
+@main.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              required=True, help="Folder for sessions.parquet, fleet.json and fleet.html.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: the machine's cores; 1 runs in "
+                   "this process).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="An existing Dask scheduler, e.g. tcp://10.0.0.5:8786.")
+@PARAMS_OPT
+@DEVICE_OPT
+@click.option("--force", is_flag=True, help="Analyse every session again, ignoring the "
+                                            "existing table.")
+@click.option("--level", type=float, default=0.05, show_default=True,
+              help="Significance level of the trends (Holm-corrected per device).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
+@_handle_errors
+def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler: str | None,
+          params_file: Path | None, device_file: Path | None, force: bool, level: float,
+          as_json: bool) -> None:
+    """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
+    from .report.fleet import build_fleet
+
+    outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
+                          params_file=params_file, device_file=device_file, force=force,
+                          level=level, progress=_bar("analysing"))
+    _warn(outcome.warnings)
+    if as_json:
+        _emit_json(outcome.to_dict())
+    else:
+        for path in outcome.files.values():
+            click.echo(f"wrote {path}")
+        click.echo(outcome.summary_line())

@@ -161,8 +161,13 @@ class SimulatedSession:
 
 
 def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
-                 valve_driven: np.ndarray) -> tuple[Stream, dict[str, float]]:
-    """10 Hz power samples: bus voltage with sag, drive current, tank pressure."""
+                 valve_driven: np.ndarray, leak_NL_per_min: float = 0.0
+                 ) -> tuple[Stream, dict[str, float]]:
+    """10 Hz power samples: bus voltage with sag, drive current, tank pressure.
+
+    ``leak_NL_per_min`` is a leak upstream of the muscles (a fitting, the regulator):
+    it empties the tank and shows in nothing but the tank pressure.
+    """
     p = tr.params
     ts = p.sample_time_s
     every = max(1, int(round(0.1 / ts)))
@@ -189,7 +194,8 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
         charge[k] = q
     i_motor = p_motor / v_bus
     mass = air_mass_kg(tr.pressure_rise_bar, d)
-    used = np.cumsum(mass.sum(axis=1))
+    leak_kg = leak_NL_per_min / 60.0 * ts / normal_litres(1.0, d)
+    used = np.cumsum(mass.sum(axis=1) + leak_kg)
     tank_V = d.tank_count * d.tank_volume_L * 1e-3
     drop_bar = used * d.r_air_J_per_kgK * d.air_temperature_K / tank_V / 1e5
     # The operator swaps in full tanks when the supply nears the regulator's setting
@@ -213,6 +219,7 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
         "electronics_electrical_J": float(d.board_power_W * n * ts),
         "battery_charge_Ah": float(charge[-1] / 3600.0) if n else 0.0,
         "tank_swaps": swaps,
+        "leak_NL_per_min": float(leak_NL_per_min),
     }
     return stream, truth
 
@@ -220,12 +227,23 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       controller: str | None = None,
                       device: DeviceSettings = DeviceSettings(),
-                      sensors: SensorModel = SensorModel()) -> SimulatedSession:
-    """Simulate scenario ``name`` and build the streams of its log."""
+                      sensors: SensorModel = SensorModel(), *,
+                      plant: dict[str, Any] | None = None, leak_NL_per_min: float = 0.0,
+                      device_id: str = "exo-sim-1",
+                      start_ns: int = START_NS) -> SimulatedSession:
+    """Simulate scenario ``name`` and build the streams of its log.
+
+    ``plant`` changes fields of the scenario's true plant (a worn muscle's gain, for
+    instance); the controller still runs on the nominal model. ``leak_NL_per_min``
+    adds a leak upstream of the muscles, seen only in the tank pressure.
+    ``device_id`` and ``start_ns`` (the session's UTC start, ns) go into the log.
+    """
     if name not in SCENARIOS:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
+    if not (math.isfinite(leak_NL_per_min) and leak_NL_per_min >= 0):
+        raise UsageError(f"leak_NL_per_min must be a number >= 0, got {leak_NL_per_min!r}")
     sc = SCENARIOS[name]
-    p = sc.truth
+    p = sc.truth.replace(**plant) if plant else sc.truth
     rng = np.random.default_rng(seed)
     ref = sc.reference(p, rng, duration_s if duration_s is not None else sc.default_duration_s)
     th_ref, om_ref = ref[0], ref[1]
@@ -246,10 +264,10 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                      input_excitation=excitation)
     ts = p.sample_time_s
     jitter = np.clip(rng.normal(0.0, JITTER_STD_S, n), -JITTER_MAX_S, JITTER_MAX_S)
-    log_ns = START_NS + np.round((np.arange(n) * ts + jitter) * 1e9).astype(np.int64)
-    log_ns[0] = START_NS + 1_000_000  # the session message comes first, at START_NS
+    log_ns = start_ns + np.round((np.arange(n) * ts + jitter) * 1e9).astype(np.int64)
+    log_ns[0] = start_ns + 1_000_000  # the session message comes first, at start_ns
     info = SessionInfo(
-        device_id="exo-sim-1", controller=ctrl,
+        device_id=device_id, controller=ctrl,
         controller_params=dict(settings), load_kg=p.load_kg, theta0_rad=p.theta0_rad,
         sample_time_s=ts,
         geometry=Geometry(L1_m=p.muscle1_arm_m, L2_m=p.muscle2_arm_m, Lm_m=p.load_arm_m,
@@ -257,7 +275,7 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         notes=f"simulated by exolog: scenario {name}, seed {seed}",
     )
     valve_driven = tr.u[:, :2] > 0.0
-    power, energy_truth = _power_topic(tr, device, log_ns, valve_driven)
+    power, energy_truth = _power_topic(tr, device, log_ns, valve_driven, leak_NL_per_min)
     streams = [
         Stream("/exo/joint", log_ns, {"angle_rad": tr.theta_meas_rad,
                                       "velocity_rad_s": np.round(tr.omega_meas_rad_s, 6)}),
@@ -271,7 +289,8 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                                           "joystick_rad": np.round(joystick, 7)}),
         power,
     ]
-    truth = {"scenario": name, "seed": seed, "controller": ctrl,
+    truth = {"scenario": name, "seed": seed, "controller": ctrl, "device_id": device_id,
+             "start_ns": int(start_ns),
              "duration_s": round(n * ts, 6), "params": asdict(p),
              "inertia_kgm2": p.J_kgm2, "gravity_moment_Nm": p.gravity_torque_max_Nm,
              **energy_truth}
@@ -280,8 +299,86 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
 
 def write_scenario(path: str | Path, name: str, seed: int = 0,
                    duration_s: float | None = None, controller: str | None = None,
-                   compression: str = "zstd") -> SimulatedSession:
-    """Simulate ``name`` and write it as a v1 log at ``path`` (whole, or not at all)."""
-    sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller)
-    write_log(path, sim.info, sim.streams, start_ns=START_NS, compression=compression)
+                   compression: str = "zstd", **changes: Any) -> SimulatedSession:
+    """Simulate ``name`` and write it as a v1 log at ``path`` (whole, or not at all).
+
+    ``changes`` go to :func:`simulate_scenario` (``plant``, ``leak_NL_per_min``,
+    ``device_id``, ``start_ns``).
+    """
+    sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller,
+                            **changes)
+    write_log(path, sim.info, sim.streams, start_ns=sim.truth["start_ns"],
+              compression=compression)
     return sim
+
+
+# -- fleets: many devices over many days, with wear and leaks ------------------------------
+DAY_NS = 86_400_000_000_000
+
+
+@dataclass(frozen=True)
+class FleetDevice:
+    """A simulated device of a fleet: how its muscle 1 wears and its leak grows.
+
+    ``muscle1_gain_loss_per_day`` is the fraction of the first day's gain lost each
+    day (0.012: 12 % over 10 days); the leak is ``leak_NL_per_min`` on the first
+    day and grows by ``leak_growth_NL_per_min_per_day``.
+    """
+
+    device_id: str
+    muscle1_gain_loss_per_day: float = 0.0
+    leak_NL_per_min: float = 0.0
+    leak_growth_NL_per_min_per_day: float = 0.0
+
+    def truth_on(self, day: float, base: ModelParams) -> tuple[dict[str, float], float]:
+        """``(plant changes, leak NL/min)`` of this device ``day`` days after the first."""
+        gain = base.muscle1_gain_N_per_bar * (1.0 - self.muscle1_gain_loss_per_day * day)
+        if gain <= 0:
+            raise UsageError(f"{self.device_id}: muscle 1 has no gain left on day {day:g}")
+        leak = self.leak_NL_per_min + self.leak_growth_NL_per_min_per_day * day
+        return {"muscle1_gain_N_per_bar": gain}, max(leak, 0.0)
+
+
+def write_fleet(out_dir: str | Path, devices: list[FleetDevice], sessions_per_device: int,
+                days: float, scenario: str = "lift", duration_s: float | None = 60.0,
+                seed: int = 0, start_ns: int = START_NS,
+                compression: str = "zstd") -> list[dict[str, Any]]:
+    """Write ``sessions_per_device`` sessions of each device, spread over ``days`` days.
+
+    Session ``i`` of a device starts on day ``floor(i * days / (M - 1))`` after
+    ``start_ns``'s date, at a time of day between 08:00 and 17:00 UTC (reproducible
+    from ``seed``); the wear and the leak follow the time since that first midnight,
+    in days (``day``). It is written to
+    ``out_dir/DEVICE/DEVICE_YYYY-MM-DDTHHMM.mcap``. Returns each session's truth
+    (``file``, ``day``, ``device_id``, ``muscle1_gain_N_per_bar``, ``leak_NL_per_min``).
+    """
+    import datetime as dt
+
+    if sessions_per_device < 1 or not days >= 0:
+        raise UsageError("a fleet needs at least one session a device and days >= 0")
+    out = Path(out_dir)
+    base = SCENARIOS[scenario].truth if scenario in SCENARIOS else None
+    if base is None:
+        raise UsageError(f"unknown scenario '{scenario}'; choose one of: {', '.join(SCENARIOS)}")
+    rng = np.random.default_rng(seed)
+    truths = []
+    for d_i, dev in enumerate(devices):
+        folder = out / dev.device_id
+        folder.mkdir(parents=True, exist_ok=True)
+        for i in range(sessions_per_device):
+            day = i * days / (sessions_per_device - 1) if sessions_per_device > 1 else 0.0
+            # the calendar day of session i, at a working hour (fractional days are
+            # kept for the truth: the wear is a function of time, not of the date)
+            hour_s = float(rng.uniform(8.0, 17.0)) * 3600.0
+            midnight = start_ns - start_ns % DAY_NS
+            t_ns = midnight + int(round(math.floor(day) * DAY_NS + hour_s * 1e9))
+            day_exact = (t_ns - midnight) / DAY_NS
+            plant, leak = dev.truth_on(day_exact, base)
+            stamp = dt.datetime.fromtimestamp(t_ns / 1e9, tz=dt.timezone.utc)
+            path = folder / f"{dev.device_id}_{stamp:%Y-%m-%dT%H%M}.mcap"
+            write_scenario(path, scenario, seed=seed + 1000 * d_i + i, duration_s=duration_s,
+                           compression=compression, plant=plant, leak_NL_per_min=leak,
+                           device_id=dev.device_id, start_ns=t_ns)
+            truths.append({"file": str(path), "device_id": dev.device_id, "day": day_exact,
+                           "start_ns": t_ns, **plant, "leak_NL_per_min": leak})
+    return truths

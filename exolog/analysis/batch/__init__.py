@@ -1,0 +1,11 @@
+"""Many sessions of many devices: one row each, on Dask, and the fleet's trends.
+
+* :mod:`.row`: one session's analyses (quality, identify, energy, autonomy) as one row;
+* :mod:`.cluster`: running those as Dask tasks (in process, local cluster, or a
+  scheduler's);
+* :mod:`.table`: the ``sessions.parquet`` table;
+* :mod:`.runner`: finding the logs, the incremental run, the fleet summary;
+* :mod:`.trends`: weighted least-squares trends with Holm's correction.
+
+:func:`exolog.report.fleet.build_fleet` writes the outputs of ``exolog batch``.
+"""

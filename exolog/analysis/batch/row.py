@@ -1,0 +1,335 @@
+"""One session, one row: every analysis of ``report`` on a log, flattened.
+
+:func:`session_row` is the unit of work of ``exolog batch``: it reads one log, runs
+data quality, identification, energy and autonomy on it and returns one plain dict
+(numbers, strings, booleans, a list of warnings), which is what a Dask task sends
+back. It never raises: a log that cannot be read gives a row with ``error`` (the
+one-line message) and ``error_class`` (the :class:`~exolog.errors.ExologError`
+subclass, or ``"internal"`` for anything else); a stage that fails on a log that
+reads leaves its own columns empty and names itself in ``error``.
+
+Columns (besides the facts of the session)
+    Quality counts summed over the topics; each identified parameter with
+    ``_std`` and ``_identifiable`` (SPEC §5 names; ``NaN`` where the data do not
+    identify it) and the load-independent ``forearm_inertia_kgm2`` (the session's
+    ``J`` minus ``load Lm²``); fit % of both methods; air per cycle (mean over the
+    complete cycles, with the std of that mean) and per minute; battery energy per
+    cycle; operating time and its limiting resource; the leak indicator.
+
+Leak indicator
+    ``leak_NL_per_min``: the tank's drop minus the muscles' air, per minute. The
+    air drawn from the tank up to each tank sample, ``n V_tank (p_0 - p) / p_atm``,
+    minus the muscles' cumulative air estimate at that time, is a straight line in
+    time whose slope is the leak (one intercept for each stretch between tank
+    swaps, so a swap does not count). Its std is a delete-one-block jackknife over
+    :data:`LEAK_BLOCKS` contiguous blocks, because the residuals (the air model's
+    error accumulates) are correlated in time; in quadrature with it,
+    :data:`AIR_ESTIMATE_REL_STD` of the muscles' air rate, because the leak is what
+    is left of the tank's drop after the air estimate, whose error (a bias of a
+    percent or so within one session) the jackknife cannot see.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import math
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import ExologError
+from ...io.ingest import SessionLog
+
+#: Identified parameters that depend on the session's load, not only on the device:
+#: the trend uses ``forearm_inertia_kgm2`` instead; the gravity moment is fixed by the
+#: load and geometry (it sets the scale, SPEC §5).
+LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
+#: Jackknife blocks of the leak's std.
+LEAK_BLOCKS = 10
+#: Relative error of one session's muscle-air estimate (exolog.analysis.energy): its
+#: scatter against the simulator's truth over seeds is 1.3 % on 45 s lifts and 0.5 %
+#: on joystick sessions (tests/test_batch.py checks the leak's coverage with it).
+AIR_ESTIMATE_REL_STD = 0.015
+#: A tank pressure rise larger than this between two samples starts a new stretch.
+TANK_STEP_BAR = 0.05
+HASH_CHUNK = 1 << 20
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(HASH_CHUNK), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def hash_files(paths: list[str]) -> list[tuple[str, str | None, str | None]]:
+    """``(path, sha256, error)`` of each file (``sha256`` None where it cannot be read)."""
+    out = []
+    for p in paths:
+        try:
+            out.append((p, file_sha256(p), None))
+        except OSError as exc:
+            out.append((p, None, f"{p}: cannot read ({exc.strerror or exc})"))
+    return out
+
+
+def error_fields(exc: BaseException, stage: str | None = None) -> dict[str, str]:
+    """``error`` and ``error_class`` of an exception: its class if exolog's, else internal."""
+    if isinstance(exc, ExologError):
+        cls = type(exc).__name__
+        msg = str(exc)
+    else:
+        cls = "internal"
+        where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+        at = f" at {Path(where.filename).name}:{where.lineno}" if where else ""
+        msg = f"{type(exc).__name__}: {exc}{at} (a bug in exolog; please report it)"
+    msg = " ".join(msg.split())  # one line
+    return {"error": f"{stage}: {msg}" if stage else msg, "error_class": cls}
+
+
+def _utc(ns: int) -> dt.datetime:
+    return dt.datetime.fromtimestamp(ns / 1e9, tz=dt.timezone.utc)
+
+
+def _quality(log: SessionLog) -> dict[str, Any]:
+    q = list(log.topics.values())
+    return {
+        "truncated": bool(log.truncated), "bytes_lost": int(log.bytes_lost),
+        "quality_gap_slots": sum(t.gap_slots for t in q),
+        "quality_gap_runs": sum(t.gap_runs for t in q),
+        "quality_longest_gap_s": max((t.longest_gap_s for t in q), default=0.0),
+        "quality_duplicates": sum(t.duplicates for t in q),
+        "quality_out_of_order": sum(t.out_of_order for t in q),
+        "quality_outside_grid": sum(t.outside_grid for t in q),
+        "quality_nan": sum(sum(t.nan.values()) for t in q),
+        "quality_out_of_range": sum(sum(t.out_of_range.values()) for t in q),
+        "quality_saturated": sum(sum(t.saturated.values()) for t in q),
+        "missing_topics": ",".join(log.missing_topics),
+    }
+
+
+def _nan(x: float | None) -> float:
+    return math.nan if x is None or not math.isfinite(x) else float(x)
+
+
+def identification_columns(result: Any) -> dict[str, Any]:
+    """The row's columns of an :class:`~exolog.analysis.identify.IdentificationResult`.
+
+    A parameter the data did not identify (held, or fixed to set the scale) has NaN
+    as value and std, so a trend or a plot never takes a prior for an estimate.
+    """
+    row: dict[str, Any] = {}
+    params = result.parameters
+    for name, est in params.items():
+        estimated = est.identifiable and not est.fixed and est.std is not None
+        row[name] = float(est.value) if estimated else math.nan
+        row[f"{name}_std"] = _nan(est.std) if estimated else math.nan
+        row[f"{name}_identifiable"] = bool(est.identifiable)
+    base = result.base_params
+    j = params.get("inertia_kgm2")
+    if j is not None and math.isfinite(row.get("inertia_kgm2", math.nan)):
+        # The forearm's own inertia: the session's J less the load's point mass.
+        row["forearm_inertia_kgm2"] = row["inertia_kgm2"] - base.load_kg * base.load_arm_m ** 2
+        row["forearm_inertia_kgm2_std"] = row["inertia_kgm2_std"]
+    else:
+        row["forearm_inertia_kgm2"] = math.nan
+        row["forearm_inertia_kgm2_std"] = math.nan
+    for key, value in result.fit_percent.items():
+        row[f"fit_percent_{key}"] = _nan(value)
+    row["identify_reported_from"] = result.chosen
+    row["condition_number"] = _nan(result.condition_number)
+    return row
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and the std of the mean (NaN with fewer than two values)."""
+    if not values:
+        return math.nan, math.nan
+    a = np.asarray(values, dtype=np.float64)
+    if len(a) < 2:
+        return float(a.mean()), math.nan
+    return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
+
+
+def leak_rate(log: SessionLog, air_NL_per_tick: np.ndarray, tank_count: int,
+              tank_volume_L: float, p_atm_bar: float) -> tuple[float, float] | None:
+    """Leak upstream of the muscles, NL/min, and its std (see the module docstring).
+
+    ``air_NL_per_tick`` is the muscles' air each tick (both muscles). ``None`` when
+    the log has no tank pressure (or too few samples of it).
+    """
+    pr = log.power_raw
+    if pr is None or "tank_pressure_bar" not in pr:
+        return None
+    t = np.asarray(pr["t_s"], dtype=np.float64)
+    p = np.asarray(pr["tank_pressure_bar"], dtype=np.float64)
+    ok = np.isfinite(p) & np.isfinite(t)
+    t, p = t[ok], p[ok]
+    if len(p) < 2 * LEAK_BLOCKS:
+        return None
+    ts = log.sample_time_s
+    cum = np.concatenate([[0.0], np.cumsum(np.nan_to_num(air_NL_per_tick))])
+    idx = np.clip(np.round(t / ts).astype(np.int64), 0, len(cum) - 1)
+    drawn = tank_count * tank_volume_L * (p[0] - p) / p_atm_bar
+    y = drawn - cum[idx]
+    stretch = np.concatenate([[0], np.cumsum(np.diff(p) > TANK_STEP_BAR)])
+    X = np.column_stack([t / 60.0] + [(stretch == s).astype(np.float64)
+                                      for s in np.unique(stretch)])
+
+    def slope(rows: np.ndarray) -> float:
+        coef, *_ = np.linalg.lstsq(X[rows], y[rows], rcond=None)
+        return float(coef[0])
+
+    every = np.ones(len(y), dtype=bool)
+    leak = slope(every)
+    blocks = np.array_split(np.arange(len(y)), LEAK_BLOCKS)
+    jack = []
+    for b in blocks:
+        keep = every.copy()
+        keep[b] = False
+        jack.append(slope(keep))
+    jk = np.asarray(jack)
+    k = len(jk)
+    jack_var = (k - 1) / k * float(((jk - jk.mean()) ** 2).sum())
+    air_rate = float(cum[idx[-1]] - cum[idx[0]]) / max((t[-1] - t[0]) / 60.0, 1e-9)
+    std = math.sqrt(jack_var + (AIR_ESTIMATE_REL_STD * air_rate) ** 2)
+    return leak, std
+
+
+def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[str, Any]:
+    """The row's columns of an energy report and (if it ran) an autonomy report."""
+    row: dict[str, Any] = {}
+    t = energy.totals
+    minutes = energy.duration_s / 60.0
+    has_air = "air consumption" not in energy.ruled_out
+    row["air_NL"] = float(t.air_total_NL) if has_air else math.nan
+    row["air_NL_per_min"] = float(t.air_total_NL / minutes) if has_air and minutes > 0 else math.nan
+    cycles = energy.complete_cycles()
+    row["cycles_complete"] = len(cycles)
+    air_c = _mean_std([c.totals.air_total_NL for c in cycles]) if has_air else (math.nan,) * 2
+    row["air_NL_per_cycle"], row["air_NL_per_cycle_std"] = air_c
+    row["battery_J_per_cycle"], row["battery_J_per_cycle_std"] = _mean_std(
+        [c.totals.battery_J for c in cycles])
+    row["battery_J"] = float(t.battery_J)
+    row["battery_W"] = float(t.battery_J / energy.duration_s) if energy.duration_s > 0 else math.nan
+    row["motor_energy_source"] = energy.motor.source
+    tank = energy.tank
+    row["tank_NL"] = float(tank.tank_NL) if tank is not None else math.nan
+    leak = None
+    if has_air and energy.ticks is not None:
+        d = energy.device
+        leak = leak_rate(log, energy.ticks.air_NL.sum(axis=1), d.tank_count, d.tank_volume_L,
+                         d.p_atm_bar)
+    row["leak_NL_per_min"], row["leak_NL_per_min_std"] = leak if leak else (math.nan, math.nan)
+    if autonomy is not None:
+        a = autonomy.result
+        row["battery_h"] = _nan(a.battery_h)
+        row["air_h"] = _nan(a.air_h)
+        row["operating_h"] = _nan(a.operating_h)
+        row["limiting_resource"] = a.limiting
+        row["cycles_that_fit"] = a.cycles if a.cycles is not None else -1
+    return row
+
+
+def session_row(path: str, sha256: str | None = None, params_file: str | None = None,
+                device_file: str | None = None) -> dict[str, Any]:
+    """Analyse one session log into one row (a plain dict); never raises.
+
+    Parameters
+    ----------
+    path : the log (format v1 MCAP).
+    sha256 : its hash if already known (else it is computed here).
+    params_file, device_file : the parameters and device files every session uses.
+
+    Returns
+    -------
+    dict
+        ``file``, ``sha256``, the session's facts, quality counts, identified
+        parameters, energy and autonomy columns, ``warnings`` (a list of lines),
+        ``error`` and ``error_class`` (``None`` when every stage ran).
+    """
+    row: dict[str, Any] = {"file": str(path), "sha256": sha256}
+    warnings: list[str] = []
+    try:
+        if sha256 is None:
+            row["sha256"] = file_sha256(path)
+        row.update(_analyse(Path(path), params_file, device_file, warnings))
+    except BaseException as exc:  # a batch must survive anything one log does
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        row.update(error_fields(exc))
+    row.setdefault("error", None)
+    row.setdefault("error_class", None)
+    row["warnings"] = warnings
+    return row
+
+
+def _analyse(path: Path, params_file: str | None, device_file: str | None,
+             warnings: list[str]) -> dict[str, Any]:
+    from ...io.sources import open_log
+    from ..resim import session_params
+
+    log = open_log(path)
+    warnings.extend(log.warnings)
+    p = session_params(log, params_file)
+    info = log.info
+    row: dict[str, Any] = {
+        "device_id": info.device_id if info is not None else "",
+        "start_time_utc": _utc(log.start_ns),
+        "duration_s": float(log.duration_s),
+        "load_kg": float(p.load_kg),
+        "controller": info.controller if info is not None else "",
+        "muscle_model": p.muscle_model,
+        "size_bytes": int(log.size_bytes),
+    }
+    if info is None:
+        warnings.append(f"{path}: no /exo/session: no device id, and the load and geometry "
+                        "are the defaults")
+    row.update(_quality(log))
+    errors: list[dict[str, str]] = []
+    row.update(_stage(log, "identify", errors, warnings, _identify, params_file))
+    row.update(_stage(log, "energy", errors, warnings, _energy, params_file, device_file))
+    if errors:
+        row["error"] = "; ".join(e["error"] for e in errors)
+        row["error_class"] = errors[0]["error_class"]
+    return row
+
+
+def _stage(log: SessionLog, name: str, errors: list[dict[str, str]], warnings: list[str],
+           run: Any, *args: Any) -> dict[str, Any]:
+    try:
+        cols, more = run(log, *args)
+    except Exception as exc:  # noqa: BLE001 - the stage's columns stay empty, the row says why
+        errors.append(error_fields(exc, name))
+        return {}
+    warnings.extend(w if w.startswith(str(log.path)) else f"{log.path}: {name}: {w}"
+                    for w in more)
+    return cols
+
+
+def _identify(log: SessionLog, params_file: str | None) -> tuple[dict[str, Any], list[str]]:
+    from ..identify import identify_logs
+
+    result = identify_logs([log], method="both", params_file=params_file)
+    return identification_columns(result), result.warnings
+
+
+def _energy(log: SessionLog, params_file: str | None,
+            device_file: str | None) -> tuple[dict[str, Any], list[str]]:
+    from ..autonomy import session_autonomy
+    from ..energy import session_energy
+
+    try:
+        aut = session_autonomy(log, device_file=device_file, params_file=params_file)
+    except ExologError as exc:
+        # autonomy needs more than energy (a tank above the minimum supply): keep the energy
+        en = session_energy(log, device_file=device_file, params_file=params_file)
+        cols = energy_columns(en, None, log)
+        return cols, en.warnings + [f"autonomy: {exc}"]
+    assert aut.energy is not None
+    return energy_columns(aut.energy, aut, log), aut.warnings

@@ -1,0 +1,257 @@
+"""``exolog batch``'s work: find the logs, analyse the new ones on Dask, fit the trends.
+
+:func:`find_logs` expands files, folders (every ``*.mcap`` below) and globs;
+:func:`analyse` hashes every log (as Dask tasks too: reading 100,000 files is work),
+keeps the rows of the existing table whose ``sha256`` and settings are unchanged,
+and runs :func:`~exolog.analysis.batch.row.session_row` for the rest;
+:func:`fleet_summary` fits each device's trends
+(:mod:`exolog.analysis.batch.trends`). :func:`exolog.report.fleet.build_fleet`
+ties them together and writes the outputs.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from ... import __version__
+from ...errors import UsageError
+from .cluster import TaskFailed, run_tasks
+from .row import LOAD_DEPENDENT, file_sha256, hash_files, session_row
+from .trends import DEFAULT_LEVEL, device_trends
+
+LOG_SUFFIXES = (".mcap",)
+#: Files a hashing task reads (fewer, larger tasks: a hash is quick).
+HASH_BATCH = 64
+#: Quantities besides the identified parameters that get a trend.
+EXTRA_TRENDS = ("forearm_inertia_kgm2", "air_NL_per_cycle", "leak_NL_per_min")
+
+
+def find_logs(inputs: list[str]) -> list[Path]:
+    """Every log named by ``inputs`` (files, folders searched for ``*.mcap``, globs).
+
+    Paths are absolute and sorted; a path given twice counts once. A name that is
+    neither an existing path nor a glob matching something is a :class:`UsageError`.
+    """
+    found: dict[Path, None] = {}
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            hits = sorted(q for q in p.rglob("*") if q.suffix.lower() in LOG_SUFFIXES
+                          and q.is_file())
+        elif p.exists():
+            hits = [p]
+        elif glob.has_magic(item):
+            hits = sorted(Path(q) for q in glob.glob(item, recursive=True) if Path(q).is_file())
+            if not hits:
+                raise UsageError(f"{item}: the pattern matches no file; check it (quote it "
+                                 "so that exolog, not the shell, expands it)")
+        else:
+            raise UsageError(f"{item}: no such file or folder")
+        for q in hits:
+            found[q.resolve()] = None
+    if not found:
+        raise UsageError(f"no session log (*.mcap) in {', '.join(inputs)}")
+    return sorted(found)
+
+
+def _file_digest(path: Path | None) -> str | None:
+    return None if path is None else file_sha256(path)
+
+
+@dataclass
+class Settings:
+    """What every session is analysed with; rows of other settings are recomputed."""
+
+    params_file: Path | None = None
+    device_file: Path | None = None
+    muscle_model: str = "linear"
+    digest: str = ""
+
+    def to_model(self) -> dict[str, Any]:
+        return {"params_file": str(self.params_file) if self.params_file else None,
+                "params_sha256": _file_digest(self.params_file),
+                "muscle_model": self.muscle_model}
+
+    def to_device(self) -> dict[str, Any]:
+        return {"device_file": str(self.device_file) if self.device_file else None,
+                "device_sha256": _file_digest(self.device_file)}
+
+
+def load_settings(params_file: Path | None, device_file: Path | None) -> Settings:
+    """Check the parameters and device files once, before any task starts.
+
+    A wrong file is one :class:`~exolog.errors.ConfigError` now, not one error row a
+    session. The digest covers exolog's version and both files' bytes.
+    """
+    from ...analysis.device import load_device
+    from ...dynamics.params import ModelParams, load_params
+
+    pf = Path(params_file).resolve() if params_file else None
+    df = Path(device_file).resolve() if device_file else None
+    model = load_params(pf) if pf else ModelParams()
+    load_device(df)
+    h = hashlib.sha256(json.dumps({"exolog": __version__, "params": _file_digest(pf),
+                                   "device": _file_digest(df)}).encode())
+    return Settings(pf, df, model.muscle_model, h.hexdigest())
+
+
+@dataclass
+class Analysed:
+    """What :func:`analyse` did: the table's rows and the counts of the summary line."""
+
+    rows: list[dict[str, Any]]
+    analysed: int = 0
+    skipped: int = 0
+    failed: int = 0
+    duplicates: list[tuple[str, str]] = field(default_factory=list)
+
+
+def _hashes(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None]]:
+    batches = [([str(p) for p in paths[i:i + HASH_BATCH]],)
+               for i in range(0, len(paths), HASH_BATCH)]
+    out: list[tuple[str, str | None, str | None]] = []
+    for (batch,), result in run_tasks(client, hash_files, batches):
+        if isinstance(result, TaskFailed):
+            out += [(p, None, f"{p}: {result}") for p in batch]
+        else:
+            out += result
+    return sorted(out)
+
+
+def _reusable(row: dict[str, Any], settings: Settings) -> bool:
+    """Whether an old row stands: same settings, and not a failure of exolog itself."""
+    return row.get("settings_sha256") == settings.digest and row.get("error_class") != "internal"
+
+
+def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
+            settings: Settings, force: bool = False,
+            progress: Callable[[int, int], None] | None = None) -> Analysed:
+    """Rows for every log in ``paths``, old rows kept where they still stand.
+
+    Rows of the old table whose sha256 is not among ``paths`` stay in the table
+    (the fleet's history outlives a folder's contents). A file with the same bytes
+    as another is one session: the first path keeps the row.
+    """
+    old = {r["sha256"]: r for r in old_rows if r.get("sha256")}
+    keep: dict[str, dict[str, Any]] = {} if force else dict(old)
+    todo: list[tuple] = []
+    res = Analysed([])
+    seen: dict[str, str] = {}
+    unreadable: list[dict[str, Any]] = []
+    for path, sha, err in _hashes(client, paths):
+        if sha is None:
+            unreadable.append({"file": path, "sha256": None, "settings_sha256": settings.digest,
+                               "error": err, "error_class": "LogError", "warnings": []})
+            continue
+        if sha in seen:
+            res.duplicates.append((path, seen[sha]))
+            continue
+        seen[sha] = path
+        prev = keep.get(sha)
+        if prev is not None and _reusable(prev, settings):
+            prev = dict(prev)
+            prev["file"] = path  # the same bytes may have moved
+            keep[sha] = prev
+            res.skipped += 1
+            continue
+        keep.pop(sha, None)
+        pf = str(settings.params_file) if settings.params_file else None
+        dfile = str(settings.device_file) if settings.device_file else None
+        todo.append((path, sha, pf, dfile))
+    new_rows = []
+    for (path, sha, *_), row in run_tasks(client, session_row, todo, progress):
+        if isinstance(row, TaskFailed):
+            row = {"file": path, "sha256": sha, "error": f"{path}: {row}",
+                   "error_class": "internal", "warnings": []}
+        row["settings_sha256"] = settings.digest
+        new_rows.append(row)
+        if row.get("error"):
+            res.failed += 1
+        else:
+            res.analysed += 1
+    res.failed += len(unreadable)
+    res.rows = list(keep.values()) + new_rows + unreadable
+    return res
+
+
+def trend_quantities(columns: list[str]) -> list[str]:
+    """The quantities with a trend: identified load-independent parameters, and the rest.
+
+    Every column ``X`` with ``X_std`` and ``X_identifiable`` is an identified parameter;
+    those in :data:`~exolog.analysis.batch.row.LOAD_DEPENDENT` are left out
+    (``forearm_inertia_kgm2`` stands for the inertia).
+    """
+    cols = set(columns)
+    params = [c for c in columns if f"{c}_std" in cols and f"{c}_identifiable" in cols
+              and c not in LOAD_DEPENDENT]
+    return params + [c for c in EXTRA_TRENDS if c in cols and c not in params]
+
+
+def _finite(x: Any) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v if math.isfinite(v) else math.nan
+
+
+def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
+                  level: float = DEFAULT_LEVEL) -> dict[str, Any]:
+    """``fleet.json``: per device its sessions and the trend of every quantity."""
+    columns: list[str] = []
+    for r in rows:
+        columns += [c for c in r if c not in columns]
+    quantities = trend_quantities(columns)
+    by_device: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        dev = r.get("device_id")
+        if isinstance(dev, str) and dev:
+            by_device.setdefault(dev, []).append(r)
+    devices: dict[str, Any] = {}
+    for dev in sorted(by_device):
+        rs = [r for r in by_device[dev] if r.get("start_time_utc") is not None]
+        rs.sort(key=lambda r: r["start_time_utc"])
+        times = [r["start_time_utc"] for r in rs]
+        cols = {q: ([_finite(r.get(q)) for r in rs], [_finite(r.get(f"{q}_std")) for r in rs])
+                for q in quantities}
+        failed = sum(1 for r in by_device[dev] if r.get("error"))
+        models = sorted({r.get("muscle_model") for r in rs if isinstance(r.get("muscle_model"), str)})
+        devices[dev] = {
+            "sessions": len(by_device[dev]), "analysed": len(by_device[dev]) - failed,
+            "failed": failed, "muscle_models": models,
+            "first_session_utc": times[0].isoformat() if times else None,
+            "last_session_utc": times[-1].isoformat() if times else None,
+            "trends": device_trends(times, cols, level),
+        }
+    unattributed = [r for r in rows if not isinstance(r.get("device_id"), str) or not r.get("device_id")]
+    return {
+        "model": settings.to_model(),
+        "device": settings.to_device(),
+        "exolog_version": __version__,
+        "significance": {
+            "level": level, "correction": "holm",
+            "family": "the quantities tested for one device",
+            "fit": ("weighted least squares over calendar time, weights 1/std²; the slope's "
+                    "std scaled by the Birge ratio when the sessions scatter more than "
+                    "their stds; two-sided Student t with n - 2 degrees of freedom"),
+        },
+        "quantities": quantities,
+        "sessions": {"total": len(rows), "failed": sum(1 for r in rows if r.get("error")),
+                     "without_device": len(unattributed)},
+        "devices": devices,
+    }
+
+
+def default_workers() -> int:
+    """The machine's cores (the CPU count this process may use)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)

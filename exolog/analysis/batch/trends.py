@@ -1,0 +1,157 @@
+"""Per-device trends over calendar time: wear, leaks, drift.
+
+For each device and each quantity (the load-independent device parameters, air per
+cycle, the leak indicator) :func:`trend` fits ``y = a + b t`` over the sessions'
+start times ``t`` (days since the device's first session) by weighted least squares,
+each estimate weighted by ``1 / std²``.
+
+* The slope's std is the weighted least-squares one scaled by the Birge ratio
+  ``sqrt(chi² / (n - 2))`` when that exceeds 1: when the sessions scatter more than
+  their stds say (the identification's stds cover noise, not a session's model error),
+  the scatter sets the uncertainty. Without a std for every estimate the fit is
+  unweighted and the scatter alone sets it.
+* The p-value is two-sided, from Student's t with ``n - 2`` degrees of freedom.
+* ``significant``: the p-value adjusted by Holm's step-down method over the
+  quantities tested for that device (family-wise error at most ``level``) is below
+  ``level`` (default 0.05).
+* ``since``: where the change started, from a one-break fit ``y = a + b max(0, t - t_c)``
+  with ``t_c`` at one of the session times (the first: a change over the whole span).
+
+Fewer than :data:`MIN_SESSIONS` estimates give a slope with no std and no test.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+#: Sessions a trend needs for a test (a line through 2 points has no scatter to judge).
+MIN_SESSIONS = 3
+DAY_S = 86400.0
+DEFAULT_LEVEL = 0.05
+
+
+def _wls(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Coefficients ``[a, b]``, their covariance (weights as 1/variance) and chi²."""
+    X = np.column_stack([np.ones_like(t), t])
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
+    cov = np.linalg.pinv((X * w[:, None]).T @ X)
+    chi2 = float((w * (y - X @ coef) ** 2).sum())
+    return coef, cov, chi2
+
+
+def _since(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> int:
+    """Index of the session where a one-break (hinge) fit puts the start of the change."""
+    best, best_i = math.inf, 0
+    for i in range(0, max(1, len(t) - 2)):
+        x = np.maximum(0.0, t - t[i])
+        X = np.column_stack([np.ones_like(t), x])
+        sw = np.sqrt(w)
+        coef, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
+        sse = float((w * (y - X @ coef) ** 2).sum())
+        if sse < best - 1e-12 * max(best, 1.0):
+            best, best_i = sse, i
+    return best_i
+
+
+def _iso(t: dt.datetime) -> str:
+    return t.astimezone(dt.timezone.utc).isoformat().replace("+00:00", "Z")
+
+
+def trend(times: list[dt.datetime], values: list[float], stds: list[float]) -> dict[str, Any] | None:
+    """The weighted least-squares trend of one quantity of one device.
+
+    Parameters
+    ----------
+    times : the sessions' UTC start times.
+    values, stds : each session's estimate and its std (NaN: none).
+
+    Returns
+    -------
+    dict or None
+        ``slope_per_day``, ``std``, ``p_value``, ``n``, ``first`` and ``last``
+        (``{"time_utc", "value", "std"}``), ``since`` (UTC time), ``weighted``;
+        ``None`` without two finite estimates. ``significant`` is added by
+        :func:`device_trends`.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    s = np.asarray(stds, dtype=np.float64)
+    ok = np.isfinite(v)
+    idx = np.flatnonzero(ok)
+    if len(idx) < 2:
+        return None
+    order = sorted(idx, key=lambda i: times[i])
+    tt = [times[i] for i in order]
+    t0 = tt[0]
+    t = np.array([(x - t0).total_seconds() / DAY_S for x in tt])
+    y = v[order]
+    sd = s[order]
+    weighted = bool(np.all(np.isfinite(sd) & (sd > 0)))
+    w = 1.0 / sd ** 2 if weighted else np.ones_like(y)
+    n = len(y)
+    out: dict[str, Any] = {
+        "n": n, "weighted": weighted,
+        "first": {"time_utc": _iso(tt[0]), "value": float(y[0]),
+                  "std": float(sd[0]) if math.isfinite(sd[0]) else None},
+        "last": {"time_utc": _iso(tt[-1]), "value": float(y[-1]),
+                 "std": float(sd[-1]) if math.isfinite(sd[-1]) else None},
+    }
+    if np.ptp(t) <= 0:
+        out.update(slope_per_day=None, std=None, p_value=None, since=None)
+        return out
+    coef, cov, chi2 = _wls(t, y, w)
+    out["slope_per_day"] = float(coef[1])
+    out["intercept"] = float(coef[0])
+    if n < MIN_SESSIONS:
+        out.update(std=None, p_value=None, since=None)
+        return out
+    dof = n - 2
+    # Weighted: the stds are the scale, inflated by the scatter when it is larger;
+    # unweighted: the scatter alone is the scale.
+    scale = max(1.0, chi2 / dof) if weighted else chi2 / dof
+    sb = math.sqrt(max(cov[1, 1] * scale, 0.0))
+    out["std"] = sb
+    out["birge_ratio"] = math.sqrt(chi2 / dof)
+    if sb > 0:
+        out["p_value"] = float(2.0 * stats.t.sf(abs(coef[1]) / sb, dof))
+    else:
+        out["p_value"] = 0.0 if coef[1] != 0 else 1.0
+    out["since"] = _iso(tt[_since(t, y, w)])
+    return out
+
+
+def holm(p_values: dict[str, float]) -> dict[str, float]:
+    """Holm's step-down adjusted p-values (family-wise error control)."""
+    names = sorted(p_values, key=lambda k: p_values[k])
+    m = len(names)
+    out: dict[str, float] = {}
+    running = 0.0
+    for i, k in enumerate(names):
+        running = max(running, min(1.0, (m - i) * p_values[k]))
+        out[k] = running
+    return out
+
+
+def device_trends(times: list[dt.datetime], columns: dict[str, tuple[list[float], list[float]]],
+                  level: float = DEFAULT_LEVEL) -> dict[str, dict[str, Any]]:
+    """Trends of every quantity of one device, with Holm's correction over them.
+
+    ``columns`` maps a quantity to its ``(values, stds)`` over the device's sessions
+    (in the order of ``times``). Quantities with fewer than two estimates are left out.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for name, (values, stds) in columns.items():
+        tr = trend(times, values, stds)
+        if tr is not None:
+            out[name] = tr
+    tested = {k: v["p_value"] for k, v in out.items() if v.get("p_value") is not None}
+    adjusted = holm(tested)
+    for k, v in out.items():
+        v["p_value_adjusted"] = adjusted.get(k)
+        v["significant"] = bool(k in adjusted and adjusted[k] < level)
+    return out

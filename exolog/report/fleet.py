@@ -1,0 +1,306 @@
+"""``exolog batch``: the fleet's table, trends and page, written whole.
+
+:func:`build_fleet` finds the logs, analyses the new ones on Dask
+(:mod:`exolog.analysis.batch`), and writes into the output folder
+
+* ``sessions.parquet``: one row per session (:mod:`exolog.analysis.batch.row`);
+* ``fleet.json``: per device its sessions and trends
+  (:func:`exolog.analysis.batch.runner.fleet_summary`);
+* ``fleet.html``: one self-contained page: the fleet table of what changed (since
+  when, how fast), then per device its trends as a table and as figures (each
+  session's estimate with its std as an error bar over the dates, the fitted line),
+  and the sessions that failed with their error. Figures are inline SVG drawn on
+  matplotlib ``Figure`` objects (no pyplot state, safe in any thread).
+
+Each output goes to a temporary file beside it, then is renamed over the old one.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import html
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .. import __version__
+from ..errors import ExologError, UsageError
+from ..fileio import atomic_write, json_safe
+
+TITLE = "exolog fleet"
+UNITS = {
+    "forearm_inertia_kgm2": "kg·m²", "viscous_friction_Nms": "N·m·s/rad",
+    "coulomb_friction_Nm": "N·m", "muscle1_gain_N_per_bar": "N/bar",
+    "muscle2_gain_N_per_bar": "N/bar", "motor_gain": "1",
+    "pressure_time_constant_s": "s", "valve_dead_time_s": "s", "muscle_beta": "1",
+    "muscle_contraction_per_rad": "1/rad", "air_NL_per_cycle": "NL",
+    "leak_NL_per_min": "NL/min",
+}
+CSS = """body{font-family:system-ui,sans-serif;margin:2em;max-width:70em;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em}th,td{border:1px solid #ccc;
+padding:0.25em 0.6em;text-align:left;font-variant-numeric:tabular-nums}
+th{background:#f3f3f3}.sig{background:#fff1d6}.err{color:#a00}.na{color:#777}
+svg{max-width:100%;height:auto}"""
+
+
+@dataclass
+class FleetOutcome:
+    """What ``exolog batch`` did: the counts of its summary line and the files written."""
+
+    analysed: int
+    skipped: int
+    failed: int
+    sessions: int
+    files: dict[str, Path]
+    summary: dict[str, Any] = field(repr=False, default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def summary_line(self) -> str:
+        return (f"{self.analysed} analysed, {self.skipped} skipped (unchanged), "
+                f"{self.failed} failed; {self.sessions} sessions in the table")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"analysed": self.analysed, "skipped": self.skipped, "failed": self.failed,
+                "sessions": self.sessions, "files": {k: str(v) for k, v in self.files.items()},
+                "model": self.summary.get("model"), "device": self.summary.get("device"),
+                "warnings": self.warnings}
+
+
+def _check_not_inputs(outputs: list[Path], logs: list[Path]) -> None:
+    """An input is never an output (same resolved path, or the same inode)."""
+    ids = {}
+    for p in logs:
+        try:
+            st = p.stat()
+            ids[(st.st_dev, st.st_ino)] = p
+        except OSError:
+            continue
+    names = set(logs)
+    for out in outputs:
+        hit = out.resolve() in names
+        if out.exists():
+            st = out.stat()
+            hit = hit or (st.st_dev, st.st_ino) in ids
+        if hit:
+            raise UsageError(f"{out} is one of the input logs; write the batch elsewhere (-o)")
+
+
+def _fail_all(rows: list[dict[str, Any]]) -> ExologError:
+    """The error to exit with when no session at all could be analysed."""
+    from .. import errors
+
+    failed = [r for r in rows if r.get("error")]
+    first = failed[0] if failed else {}
+    cls = getattr(errors, str(first.get("error_class")), None)
+    if not (isinstance(cls, type) and issubclass(cls, ExologError)):
+        cls = errors.LogError
+    return cls(f"no session could be analysed ({len(failed)} failed; each row of "
+               f"sessions.parquet says why); the first: {first.get('error')}")
+
+
+def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
+                scheduler: str | None = None, params_file: Path | None = None,
+                device_file: Path | None = None, force: bool = False, level: float = 0.05,
+                progress: Callable[[int, int], None] | None = None) -> FleetOutcome:
+    """Analyse the logs of ``inputs`` and write the fleet's table, trends and page.
+
+    Parameters
+    ----------
+    inputs : files, folders (every ``*.mcap`` below) and globs.
+    out_dir : the output folder (created if missing).
+    workers : local worker processes (default: the machine's cores); 1 runs in this
+        process.
+    scheduler : address of an existing Dask scheduler (``tcp://host:port``).
+    params_file, device_file : what every session is analysed with.
+    force : analyse every session again, ignoring the existing table.
+    level : significance level of the trends (Holm-corrected per device).
+    progress : called with ``(done, total)`` as sessions finish.
+
+    Raises
+    ------
+    UsageError
+        No log found, bad options, an unreachable scheduler.
+    ConfigError
+        A wrong parameters or device file.
+    ExologError
+        Every session failed (the table is still written): the class of the first
+        failure, so that the exit code says what kind of failure it was.
+    """
+    from ..analysis.batch.cluster import dask_client
+    from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
+                                         load_settings)
+    from ..analysis.batch.table import TABLE_NAME, frame, read_table, records, write_table
+
+    if not 0.0 < level < 1.0:
+        raise UsageError(f"--level must be in (0, 1), got {level:g}")
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {workers}")
+    settings = load_settings(params_file, device_file)
+    logs = find_logs(inputs)
+    out_dir = Path(out_dir)
+    table_path = out_dir / TABLE_NAME
+    outputs = [table_path, out_dir / "fleet.json", out_dir / "fleet.html"]
+    _check_not_inputs(outputs, logs)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"-o {out_dir}: a file, not a folder; give a folder to write into")
+    old = [] if force else records(read_table(table_path)) if table_path.exists() else []
+    n = workers or default_workers()
+    with dask_client(min(n, len(logs)) if scheduler is None else n, scheduler) as client:
+        done = analyse(logs, old, client, settings, force=force, progress=progress)
+    warnings = [f"{a}: the same bytes as {b}; one row for both" for a, b in done.duplicates]
+    df = frame(done.rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_table(table_path, df)
+    rows = records(df)
+    summary = fleet_summary(rows, settings, level)
+    atomic_write(outputs[1], lambda fh: fh.write(
+        json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
+    atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+    if not any(not r.get("error") for r in rows):
+        raise _fail_all(rows)
+    return FleetOutcome(done.analysed, done.skipped, done.failed, len(rows),
+                        {"table": outputs[0], "trends": outputs[1], "page": outputs[2]},
+                        summary, warnings)
+
+
+# -- the page ----------------------------------------------------------------------------
+def _fmt(x: Any, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _date(iso: str | None) -> str:
+    return "–" if not iso else iso[:10]
+
+
+def _per_30_days(tr: dict[str, Any]) -> str:
+    """The slope as a percentage of the first fitted value per 30 days."""
+    b, a = tr.get("slope_per_day"), tr.get("intercept")
+    if b is None or a is None or a == 0:
+        return "–"
+    return f"{100 * 30 * b / abs(a):+.1f} %"
+
+
+def _changes_table(summary: dict[str, Any]) -> list[str]:
+    out = ["<h2>What changed</h2>"]
+    rows = [(dev, q, tr) for dev, d in summary["devices"].items()
+            for q, tr in d["trends"].items() if tr.get("significant")]
+    if not rows:
+        out.append(f'<p class="na">No trend is significant at level '
+                   f'{summary["significance"]["level"]:g} (Holm-corrected per device).</p>')
+        return out
+    out.append("<table><tr><th>device</th><th>quantity</th><th>since</th><th>slope a day</th>"
+               "<th>per 30 days</th><th>first</th><th>last</th><th>p (Holm)</th><th>n</th></tr>")
+    for dev, q, tr in rows:
+        unit = UNITS.get(q, "")
+        out.append(
+            f"<tr><td>{html.escape(dev)}</td><td>{html.escape(q)}</td>"
+            f"<td>{_date(tr.get('since'))}</td>"
+            f"<td>{_fmt(tr['slope_per_day'])} ± {_fmt(tr['std'], 2)} {html.escape(unit)}</td>"
+            f"<td>{_per_30_days(tr)}</td>"
+            f"<td>{_fmt(tr['first']['value'])} ({_date(tr['first']['time_utc'])})</td>"
+            f"<td>{_fmt(tr['last']['value'])} ({_date(tr['last']['time_utc'])})</td>"
+            f"<td>{_fmt(tr.get('p_value_adjusted'), 2)}</td><td>{tr['n']}</td></tr>")
+    out.append("</table>")
+    return out
+
+
+def _device_table(d: dict[str, Any]) -> list[str]:
+    out = ["<table><tr><th>quantity</th><th>n</th><th>slope a day</th><th>per 30 days</th>"
+           "<th>p</th><th>p (Holm)</th><th>significant</th><th>since</th></tr>"]
+    for q, tr in d["trends"].items():
+        cls = ' class="sig"' if tr.get("significant") else ""
+        out.append(
+            f"<tr{cls}><td>{html.escape(q)}</td><td>{tr['n']}</td>"
+            f"<td>{_fmt(tr.get('slope_per_day'))} ± {_fmt(tr.get('std'), 2)}</td>"
+            f"<td>{_per_30_days(tr)}</td><td>{_fmt(tr.get('p_value'), 2)}</td>"
+            f"<td>{_fmt(tr.get('p_value_adjusted'), 2)}</td>"
+            f"<td>{'yes' if tr.get('significant') else 'no'}</td>"
+            f"<td>{_date(tr.get('since')) if tr.get('significant') else '–'}</td></tr>")
+    out.append("</table>")
+    return out
+
+
+def _svg(fig: Any) -> str:
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg", bbox_inches="tight")
+    text = buf.getvalue()
+    return text[text.index("<svg"):]
+
+
+def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
+    """Each quantity's estimates with error bars over the dates, and the fitted line."""
+    from matplotlib.figure import Figure
+
+    qs = [q for q, tr in d["trends"].items() if tr["n"] >= 2]
+    if not qs:
+        return None
+    mine = sorted((r for r in rows if r.get("device_id") == dev
+                   and r.get("start_time_utc") is not None), key=lambda r: r["start_time_utc"])
+    fig = Figure(figsize=(8.0, 1.9 * len(qs) + 0.6))
+    axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, q in zip(axes, qs):
+        pts = [(r["start_time_utc"], float(r[q]), r.get(f"{q}_std")) for r in mine
+               if isinstance(r.get(q), (int, float)) and math.isfinite(r[q])]
+        t = [p[0].to_pydatetime() if hasattr(p[0], "to_pydatetime") else p[0] for p in pts]
+        y = [p[1] for p in pts]
+        e = [float(p[2]) if isinstance(p[2], (int, float)) and math.isfinite(p[2]) else 0.0
+             for p in pts]
+        ax.errorbar(t, y, yerr=e, fmt="o", ms=3, capsize=2, color="#1f4e8c")
+        tr = d["trends"][q]
+        if tr.get("slope_per_day") is not None and t:
+            t0 = dt.datetime.fromisoformat(tr["first"]["time_utc"].replace("Z", "+00:00"))
+            days = [(x - t0).total_seconds() / 86400.0 for x in (t[0], t[-1])]
+            ax.plot([t[0], t[-1]], [tr["intercept"] + tr["slope_per_day"] * x for x in days],
+                    "-", color="#c0392b" if tr.get("significant") else "#999999", lw=1.2)
+        unit = UNITS.get(q, "")
+        ax.set_ylabel(f"{q}\n[{unit}]" if unit else q, fontsize=7)
+        ax.tick_params(labelsize=7)
+        mark = "significant" if tr.get("significant") else "not significant"
+        ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8)
+    fig.autofmt_xdate()
+    fig.suptitle(f"{dev}: trends over calendar time", fontsize=10)
+    return _svg(fig)
+
+
+def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    """The fleet page: what changed, then per device its trends and failed sessions."""
+    model, device = summary["model"], summary["device"]
+    now = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    out = ["<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
+           f"<title>{TITLE}</title><style>{CSS}</style></head><body>",
+           f"<h1>{TITLE}</h1>",
+           f"<p>exolog {__version__}, {now}. {summary['sessions']['total']} sessions of "
+           f"{len(summary['devices'])} devices, {summary['sessions']['failed']} failed. "
+           f"Model: {html.escape(str(model.get('params_file') or 'defaults'))} "
+           f"({html.escape(str(model.get('muscle_model')))} muscles); device: "
+           f"{html.escape(str(device.get('device_file') or 'defaults'))}.</p>",
+           f"<p>{html.escape(summary['significance']['fit'])}; significant at level "
+           f"{summary['significance']['level']:g} after Holm's correction over the "
+           f"quantities of each device.</p>"]
+    out += _changes_table(summary)
+    for dev, d in summary["devices"].items():
+        out.append(f"<h2>{html.escape(dev)}</h2><p>{d['sessions']} sessions "
+                   f"({d['failed']} failed), {_date(d['first_session_utc'])} to "
+                   f"{_date(d['last_session_utc'])}.</p>")
+        out += _device_table(d)
+        svg = _trend_figure(dev, d, rows)
+        if svg:
+            out.append(svg)
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        out.append("<h2>Sessions that failed</h2><table><tr><th>file</th><th>class</th>"
+                   "<th>error</th></tr>")
+        for r in failed:
+            out.append(f"<tr><td>{html.escape(str(r.get('file')))}</td>"
+                       f"<td>{html.escape(str(r.get('error_class')))}</td>"
+                       f'<td class="err">{html.escape(str(r.get("error")))}</td></tr>')
+        out.append("</table>")
+    out.append("</body></html>")
+    return "\n".join(out)
