@@ -27,8 +27,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .. import __version__
+from ..analysis.device import DeviceSettings
+from ..dynamics.physics import DeviceParams
 from ..errors import ExologError, UsageError
-from ..fileio import atomic_write, json_safe
+from ..fileio import atomic_write, json_safe, protect_inputs, refuse_inputs
 
 TITLE = "exolog fleet"
 UNITS = {
@@ -69,25 +71,6 @@ class FleetOutcome:
                 "warnings": self.warnings}
 
 
-def _check_not_inputs(outputs: list[Path], logs: list[Path]) -> None:
-    """An input is never an output (same resolved path, or the same inode)."""
-    ids = {}
-    for p in logs:
-        try:
-            st = p.stat()
-            ids[(st.st_dev, st.st_ino)] = p
-        except OSError:
-            continue
-    names = set(logs)
-    for out in outputs:
-        hit = out.resolve() in names
-        if out.exists():
-            st = out.stat()
-            hit = hit or (st.st_dev, st.st_ino) in ids
-        if hit:
-            raise UsageError(f"{out} is one of the input logs; write the batch elsewhere (-o)")
-
-
 def _fail_all(rows: list[dict[str, Any]]) -> ExologError:
     """The error to exit with when no session at all could be analysed."""
     from .. import errors
@@ -102,8 +85,9 @@ def _fail_all(rows: list[dict[str, Any]]) -> ExologError:
 
 
 def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
-                scheduler: str | None = None, params_file: Path | None = None,
-                device_file: Path | None = None, force: bool = False, level: float = 0.05,
+                scheduler: str | None = None, params: DeviceParams | None = None,
+                device: DeviceSettings | None = None, device_source: str | None = None,
+                force: bool = False, level: float = 0.05,
                 progress: Callable[[int, int], None] | None = None) -> FleetOutcome:
     """Analyse the logs of ``inputs`` and write the fleet's table, trends and page.
 
@@ -114,7 +98,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     workers : local worker processes (default: the machine's cores); 1 runs in this
         process.
     scheduler : address of an existing Dask scheduler (``tcp://host:port``).
-    params_file, device_file : what every session is analysed with.
+    params : the device physics every session is analysed with (a parameters file's).
+    device, device_source : the device file's settings, and its name for the outputs.
     force : analyse every session again, ignoring the existing table.
     level : significance level of the trends (Holm-corrected per device).
     progress : called with ``(done, total)`` as sessions finish.
@@ -123,44 +108,43 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     ------
     UsageError
         No log found, bad options, an unreachable scheduler.
-    ConfigError
-        A wrong parameters or device file.
     ExologError
         Every session failed (the table is still written): the class of the first
         failure, so that the exit code says what kind of failure it was.
     """
     from ..analysis.batch.cluster import dask_client
     from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
-                                         load_settings)
+                                         make_settings)
     from ..analysis.batch.table import TABLE_NAME, frame, read_table, records, write_table
 
     if not 0.0 < level < 1.0:
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
-    settings = load_settings(params_file, device_file)
+    settings = make_settings(params, device, device_source)
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
     table_path = out_dir / TABLE_NAME
     outputs = [table_path, out_dir / "fleet.json", out_dir / "fleet.html"]
-    _check_not_inputs(outputs, logs)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: a file, not a folder; give a folder to write into")
-    old = [] if force else records(read_table(table_path)) if table_path.exists() else []
-    n = workers or default_workers()
-    with dask_client(min(n, len(logs)) if scheduler is None else n, scheduler) as client:
-        done = analyse(logs, old, client, settings, force=force, progress=progress)
-    warnings = [f"{a}: the same bytes as {b}; one row for both" for a, b in done.duplicates]
-    df = frame(done.rows)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_table(table_path, df)
-    rows = records(df)
-    summary = fleet_summary(rows, settings, level)
-    atomic_write(outputs[1], lambda fh: fh.write(
-        json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
-    atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+    with protect_inputs(logs):
+        refuse_inputs(outputs, option="-o")
+        old = [] if force or not table_path.exists() else records(read_table(table_path))
+        n = workers or default_workers()
+        with dask_client(min(n, len(logs)) if scheduler is None else n, scheduler) as client:
+            done = analyse(logs, old, client, settings, force=force, progress=progress)
+        df = frame(done.rows)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_table(table_path, df)
+        rows = records(df)
+        summary = fleet_summary(rows, settings, level)
+        atomic_write(outputs[1], lambda fh: fh.write(
+            json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
+        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
     if not any(not r.get("error") for r in rows):
         raise _fail_all(rows)
+    warnings = [f"{a}: the same bytes as {b}; one row for both" for a, b in done.duplicates]
     return FleetOutcome(done.analysed, done.skipped, done.failed, len(rows),
                         {"table": outputs[0], "trends": outputs[1], "page": outputs[2]},
                         summary, warnings)
@@ -229,7 +213,8 @@ def _device_table(d: dict[str, Any]) -> list[str]:
 
 def _svg(fig: Any) -> str:
     buf = io.StringIO()
-    fig.savefig(buf, format="svg", bbox_inches="tight")
+    # no date in the picture: the same fleet gives the same page
+    fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
     text = buf.getvalue()
     return text[text.index("<svg"):]
 

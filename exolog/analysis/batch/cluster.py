@@ -54,7 +54,7 @@ def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
         return
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     client = Client(cluster, set_as_default=False)
     try:
         yield client
@@ -105,7 +105,7 @@ def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
         return fut
 
     first = [f for f in (submit_next() for _ in range(window(client))) if f is not None]
-    queue = as_completed(first)
+    queue = as_completed(first, loop=client.loop)
     for fut in queue:
         a = pending.pop(fut)
         try:

@@ -40,8 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io.ingest import SessionLog
+from ..device import DeviceSettings
 
 #: Identified parameters that depend on the session's load, not only on the device:
 #: the trend uses ``forearm_inertia_kgm2`` instead; the gravity moment is fixed by the
@@ -236,15 +238,16 @@ def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[s
     return row
 
 
-def session_row(path: str, sha256: str | None = None, params_file: str | None = None,
-                device_file: str | None = None) -> dict[str, Any]:
+def session_row(path: str, sha256: str | None = None, params: DeviceParams | None = None,
+                device: DeviceSettings | None = None) -> dict[str, Any]:
     """Analyse one session log into one row (a plain dict); never raises.
 
     Parameters
     ----------
     path : the log (format v1 MCAP).
     sha256 : its hash if already known (else it is computed here).
-    params_file, device_file : the parameters and device files every session uses.
+    params : the device physics every session is analysed with (default: the paper's).
+    device : the device file's settings (default: the default device).
 
     Returns
     -------
@@ -258,10 +261,10 @@ def session_row(path: str, sha256: str | None = None, params_file: str | None = 
     try:
         if sha256 is None:
             row["sha256"] = file_sha256(path)
-        row.update(_analyse(Path(path), params_file, device_file, warnings))
-    except BaseException as exc:  # a batch must survive anything one log does
-        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
-            raise
+        row.update(_analyse(Path(path), params, device, warnings))
+    except Exception as exc:  # noqa: BLE001 - a batch must survive anything one log does
+        row.update(error_fields(exc))
+    except RecursionError as exc:  # pragma: no cover - a pathological log
         row.update(error_fields(exc))
     row.setdefault("error", None)
     row.setdefault("error_class", None)
@@ -269,14 +272,15 @@ def session_row(path: str, sha256: str | None = None, params_file: str | None = 
     return row
 
 
-def _analyse(path: Path, params_file: str | None, device_file: str | None,
+def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
     from ...io.sources import open_log
-    from ..resim import session_params
+    from ..resim import session_model
 
     log = open_log(path)
     warnings.extend(log.warnings)
-    p = session_params(log, params_file)
+    resolved = session_model(log, params, device)
+    p = resolved.model
     info = log.info
     row: dict[str, Any] = {
         "device_id": info.device_id if info is not None else "",
@@ -292,8 +296,8 @@ def _analyse(path: Path, params_file: str | None, device_file: str | None,
                         "are the defaults")
     row.update(_quality(log))
     errors: list[dict[str, str]] = []
-    row.update(_stage(log, "identify", errors, warnings, _identify, params_file))
-    row.update(_stage(log, "energy", errors, warnings, _energy, params_file, device_file))
+    row.update(_stage(log, "identify", errors, warnings, _identify, params))
+    row.update(_stage(log, "energy", errors, warnings, _energy, params, device))
     if errors:
         row["error"] = "; ".join(e["error"] for e in errors)
         row["error_class"] = errors[0]["error_class"]
@@ -312,24 +316,22 @@ def _stage(log: SessionLog, name: str, errors: list[dict[str, str]], warnings: l
     return cols
 
 
-def _identify(log: SessionLog, params_file: str | None) -> tuple[dict[str, Any], list[str]]:
+def _identify(log: SessionLog, params: DeviceParams | None) -> tuple[dict[str, Any], list[str]]:
     from ..identify import identify_logs
 
-    result = identify_logs([log], method="both", params_file=params_file)
+    result = identify_logs([log], method="both", params=params)
     return identification_columns(result), result.warnings
 
 
-def _energy(log: SessionLog, params_file: str | None,
-            device_file: str | None) -> tuple[dict[str, Any], list[str]]:
+def _energy(log: SessionLog, params: DeviceParams | None,
+            device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
     from ..autonomy import session_autonomy
     from ..energy import session_energy
 
+    en = session_energy(log, params=params, device=device)
     try:
-        aut = session_autonomy(log, device_file=device_file, params_file=params_file)
+        aut = session_autonomy(log, params=params, device=device, energy=en)
     except ExologError as exc:
         # autonomy needs more than energy (a tank above the minimum supply): keep the energy
-        en = session_energy(log, device_file=device_file, params_file=params_file)
-        cols = energy_columns(en, None, log)
-        return cols, en.warnings + [f"autonomy: {exc}"]
-    assert aut.energy is not None
-    return energy_columns(aut.energy, aut, log), aut.warnings
+        return energy_columns(en, None, log), en.warnings + [f"autonomy: {exc}"]
+    return energy_columns(en, aut, log), aut.warnings

@@ -23,7 +23,9 @@ from typing import Any, Callable
 from ... import __version__
 from ...errors import UsageError
 from .cluster import TaskFailed, run_tasks
-from .row import LOAD_DEPENDENT, file_sha256, hash_files, session_row
+from ...dynamics.physics import DeviceParams
+from ..device import DeviceSettings
+from .row import LOAD_DEPENDENT, hash_files, session_row
 from .trends import DEFAULT_LEVEL, device_trends
 
 LOG_SUFFIXES = (".mcap",)
@@ -61,45 +63,44 @@ def find_logs(inputs: list[str]) -> list[Path]:
     return sorted(found)
 
 
-def _file_digest(path: Path | None) -> str | None:
-    return None if path is None else file_sha256(path)
-
-
 @dataclass
 class Settings:
-    """What every session is analysed with; rows of other settings are recomputed."""
+    """What every session is analysed with; rows of other settings are recomputed.
 
-    params_file: Path | None = None
-    device_file: Path | None = None
-    muscle_model: str = "linear"
+    The physics and the device settings travel to the workers as objects, so a
+    cluster's workers need to see the logs but not the parameters or device files.
+    """
+
+    params: DeviceParams | None = None
+    device: DeviceSettings | None = None
     digest: str = ""
 
     def to_model(self) -> dict[str, Any]:
-        return {"params_file": str(self.params_file) if self.params_file else None,
-                "params_sha256": _file_digest(self.params_file),
-                "muscle_model": self.muscle_model}
+        """The model every session ran with: the parameters file's physics, or defaults."""
+        p = self.params
+        return {"params_file": p.source if p is not None else None,
+                "physics": dict(p.values) if p is not None else {},
+                "muscle_model": (p.values.get("muscle_model", "linear")
+                                 if p is not None else "linear"),
+                "settings_sha256": self.digest}
 
     def to_device(self) -> dict[str, Any]:
-        return {"device_file": str(self.device_file) if self.device_file else None,
-                "device_sha256": _file_digest(self.device_file)}
+        d = self.device if self.device is not None else DeviceSettings()
+        return {"device_file": self.device_source, **d.to_dict()}
+
+    device_source: str | None = None
 
 
-def load_settings(params_file: Path | None, device_file: Path | None) -> Settings:
-    """Check the parameters and device files once, before any task starts.
-
-    A wrong file is one :class:`~exolog.errors.ConfigError` now, not one error row a
-    session. The digest covers exolog's version and both files' bytes.
-    """
-    from ...analysis.device import load_device
-    from ...dynamics.params import ModelParams, load_params
-
-    pf = Path(params_file).resolve() if params_file else None
-    df = Path(device_file).resolve() if device_file else None
-    model = load_params(pf) if pf else ModelParams()
-    load_device(df)
-    h = hashlib.sha256(json.dumps({"exolog": __version__, "params": _file_digest(pf),
-                                   "device": _file_digest(df)}).encode())
-    return Settings(pf, df, model.muscle_model, h.hexdigest())
+def make_settings(params: DeviceParams | None, device: DeviceSettings | None,
+                  device_source: str | None = None) -> Settings:
+    """The settings of a batch; the digest covers exolog's version and both objects."""
+    doc = {"exolog": __version__,
+           "params": None if params is None else {k: repr(v) for k, v in
+                                                  sorted(params.values.items())},
+           "device": None if device is None else {k: repr(v) for k, v in
+                                                  sorted(device.to_dict().items())}}
+    digest = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+    return Settings(params, device, digest, device_source)
 
 
 @dataclass
@@ -162,9 +163,7 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
             res.skipped += 1
             continue
         keep.pop(sha, None)
-        pf = str(settings.params_file) if settings.params_file else None
-        dfile = str(settings.device_file) if settings.device_file else None
-        todo.append((path, sha, pf, dfile))
+        todo.append((path, sha, settings.params, settings.device))
     new_rows = []
     for (path, sha, *_), row in run_tasks(client, session_row, todo, progress):
         if isinstance(row, TaskFailed):

@@ -48,13 +48,14 @@ def _wls(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.nd
 def _since(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> int:
     """Index of the session where a one-break (hinge) fit puts the start of the change."""
     best, best_i = math.inf, 0
-    for i in range(0, max(1, len(t) - 2)):
+    for i in range(max(1, len(t) - 2)):
         x = np.maximum(0.0, t - t[i])
         X = np.column_stack([np.ones_like(t), x])
         sw = np.sqrt(w)
         coef, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
         sse = float((w * (y - X @ coef) ** 2).sum())
-        if sse < best - 1e-12 * max(best, 1.0):
+        # a later break must fit clearly better: ties go to the earlier date
+        if i == 0 or sse < best - 1e-9 * max(best, 1e-300):
             best, best_i = sse, i
     return best_i
 
