@@ -163,12 +163,19 @@ def _date(iso: str | None) -> str:
     return "–" if not iso else iso[:10]
 
 
-def _per_30_days(tr: dict[str, Any]) -> str:
-    """The slope as a percentage of the first fitted value per 30 days."""
+#: Quantities near zero by nature: their change is given as an amount, never a percentage.
+NO_PERCENT = ("leak_NL_per_min", "coulomb_friction_Nm")
+
+
+def _per_30_days(q: str, tr: dict[str, Any]) -> str:
+    """The change over 30 days, and as a percentage of the first fitted value."""
     b, a = tr.get("slope_per_day"), tr.get("intercept")
-    if b is None or a is None or a == 0:
+    if b is None:
         return "–"
-    return f"{100 * 30 * b / abs(a):+.1f} %"
+    text = f"{30 * b:+.4g} {UNITS.get(q, '')}".rstrip()
+    if a is not None and a > 0 and q not in NO_PERCENT:
+        text += f" ({100 * 30 * b / a:+.1f} %)"
+    return html.escape(text)
 
 
 def _changes_table(summary: dict[str, Any]) -> list[str]:
@@ -187,7 +194,7 @@ def _changes_table(summary: dict[str, Any]) -> list[str]:
             f"<tr><td>{html.escape(dev)}</td><td>{html.escape(q)}</td>"
             f"<td>{_date(tr.get('since'))}</td>"
             f"<td>{_fmt(tr['slope_per_day'])} ± {_fmt(tr['std'], 2)} {html.escape(unit)}</td>"
-            f"<td>{_per_30_days(tr)}</td>"
+            f"<td>{_per_30_days(q, tr)}</td>"
             f"<td>{_fmt(tr['first']['value'])} ({_date(tr['first']['time_utc'])})</td>"
             f"<td>{_fmt(tr['last']['value'])} ({_date(tr['last']['time_utc'])})</td>"
             f"<td>{_fmt(tr.get('p_value_adjusted'), 2)}</td><td>{tr['n']}</td></tr>")
@@ -203,7 +210,7 @@ def _device_table(d: dict[str, Any]) -> list[str]:
         out.append(
             f"<tr{cls}><td>{html.escape(q)}</td><td>{tr['n']}</td>"
             f"<td>{_fmt(tr.get('slope_per_day'))} ± {_fmt(tr.get('std'), 2)}</td>"
-            f"<td>{_per_30_days(tr)}</td><td>{_fmt(tr.get('p_value'), 2)}</td>"
+            f"<td>{_per_30_days(q, tr)}</td><td>{_fmt(tr.get('p_value'), 2)}</td>"
             f"<td>{_fmt(tr.get('p_value_adjusted'), 2)}</td>"
             f"<td>{'yes' if tr.get('significant') else 'no'}</td>"
             f"<td>{_date(tr.get('since')) if tr.get('significant') else '–'}</td></tr>")
@@ -228,7 +235,7 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         return None
     mine = sorted((r for r in rows if r.get("device_id") == dev
                    and r.get("start_time_utc") is not None), key=lambda r: r["start_time_utc"])
-    fig = Figure(figsize=(8.0, 1.9 * len(qs) + 0.6))
+    fig = Figure(figsize=(8.0, 1.7 * len(qs) + 0.6), layout="constrained")
     axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
     for ax, q in zip(axes, qs):
         pts = [(r["start_time_utc"], float(r[q]), r.get(f"{q}_std")) for r in mine
@@ -249,7 +256,9 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         ax.tick_params(labelsize=7)
         mark = "significant" if tr.get("significant") else "not significant"
         ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8)
-    fig.autofmt_xdate()
+    for label in axes[-1].get_xticklabels():
+        label.set_rotation(30)
+        label.set_horizontalalignment("right")
     fig.suptitle(f"{dev}: trends over calendar time", fontsize=10)
     return _svg(fig)
 
