@@ -42,7 +42,7 @@ import numpy as np
 
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
-from ...io.ingest import SessionLog
+from ...io import SessionLog
 from ..device import DeviceSettings
 
 #: Identified parameters that depend on the session's load, not only on the device:
@@ -274,10 +274,10 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
 
 def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
-    from ...io.sources import open_log
+    from ... import api
     from ..resim import session_model
 
-    log = open_log(path)
+    log = api.open_log(path)
     warnings.extend(log.warnings)
     resolved = session_model(log, params, device)
     p = resolved.model
@@ -296,7 +296,7 @@ def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | N
                         "are the defaults")
     row.update(_quality(log))
     errors: list[dict[str, str]] = []
-    row.update(_stage(log, "identify", errors, warnings, _identify, params))
+    row.update(_stage(log, "identify", errors, warnings, _identify, params, device))
     row.update(_stage(log, "energy", errors, warnings, _energy, params, device))
     if errors:
         row["error"] = "; ".join(e["error"] for e in errors)
@@ -316,21 +316,21 @@ def _stage(log: SessionLog, name: str, errors: list[dict[str, str]], warnings: l
     return cols
 
 
-def _identify(log: SessionLog, params: DeviceParams | None) -> tuple[dict[str, Any], list[str]]:
-    from ..identify import identify_logs
+def _identify(log: SessionLog, params: DeviceParams | None,
+              device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
+    from ... import api
 
-    result = identify_logs([log], method="both", params=params)
+    result = api.identify([log], method="both", params=params, device=device)
     return identification_columns(result), result.warnings
 
 
 def _energy(log: SessionLog, params: DeviceParams | None,
             device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
-    from ..autonomy import session_autonomy
-    from ..energy import session_energy
+    from ... import api
 
-    en = session_energy(log, params=params, device=device)
+    en = api.energy(log, params=params, device=device)
     try:
-        aut = session_autonomy(log, params=params, device=device, energy=en)
+        aut = api.autonomy(log, params=params, device=device, energy=en)
     except ExologError as exc:
         # autonomy needs more than energy (a tank above the minimum supply): keep the energy
         return energy_columns(en, None, log), en.warnings + [f"autonomy: {exc}"]
