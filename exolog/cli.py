@@ -666,7 +666,7 @@ def _export_name(log: Path, to: str) -> Path:
 @DEVICE_OPT
 @click.option("--force", is_flag=True, help="Analyse every session again, ignoring the "
                                             "existing table.")
-@click.option("--level", type=float, default=0.05, show_default=True,
+@click.option("--level", type=Bounded(0.0, 1.0, lo_open=True), default=0.05, show_default=True,
               help="Significance level of the trends (Holm-corrected per device).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @_handle_errors

@@ -219,6 +219,7 @@ def test_broken_sessions_are_rows(fleet: tuple[Path, list[dict]], tmp_path: Path
     assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
     assert res.exit_code == 0, res.stderr
     assert "2 analysed, 0 skipped (unchanged), 2 failed" in res.stdout
+    assert "analysing [" not in res.stderr  # no progress bar off a terminal
     df = _table(tmp_path / "out").set_index("file")
     junk = df.loc[str(paths["junk"].resolve())]
     assert junk["error_class"] == "LogError" and "MCAP" in junk["error"]

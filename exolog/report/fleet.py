@@ -145,6 +145,11 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     if not any(not r.get("error") for r in rows):
         raise _fail_all(rows)
     warnings = [f"{a}: the same bytes as {b}; one row for both" for a, b in done.duplicates]
+    if done.other_settings:
+        warnings.append(f"{table_path}: {done.other_settings} rows were analysed with other "
+                        "parameters, device or exolog version and their logs are not among "
+                        "the inputs; the trends mix them in (give those logs again, or "
+                        "--force with all of them, to redo them)")
     return FleetOutcome(done.analysed, done.skipped, done.failed, len(rows),
                         {"table": outputs[0], "trends": outputs[1], "page": outputs[2]},
                         summary, warnings)

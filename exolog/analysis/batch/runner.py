@@ -112,18 +112,21 @@ class Analysed:
     skipped: int = 0
     failed: int = 0
     duplicates: list[tuple[str, str]] = field(default_factory=list)
+    #: Rows kept from earlier runs with other settings (their logs were not among the inputs).
+    other_settings: int = 0
 
 
-def _hashes(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None]]:
+def _hashes(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None, str]]:
+    """``(path, sha256, error, error_class)`` of every path, hashed as tasks."""
     batches = [([str(p) for p in paths[i:i + HASH_BATCH]],)
                for i in range(0, len(paths), HASH_BATCH)]
-    out: list[tuple[str, str | None, str | None]] = []
+    out: list[tuple[str, str | None, str | None, str]] = []
     for (batch,), result in run_tasks(client, hash_files, batches):
         if isinstance(result, TaskFailed):
-            out += [(p, None, f"{p}: {result}") for p in batch]
+            out += [(p, None, f"{p}: {result}", "internal") for p in batch]
         else:
-            out += result
-    return sorted(out)
+            out += [(p, sha, err, "LogError") for p, sha, err in result]
+    return sorted(out, key=lambda x: x[0])
 
 
 def _reusable(row: dict[str, Any], settings: Settings) -> bool:
@@ -146,10 +149,10 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
     res = Analysed([])
     seen: dict[str, str] = {}
     unreadable: list[dict[str, Any]] = []
-    for path, sha, err in _hashes(client, paths):
+    for path, sha, err, cls in _hashes(client, paths):
         if sha is None:
             unreadable.append({"file": path, "sha256": None, "settings_sha256": settings.digest,
-                               "error": err, "error_class": "LogError", "warnings": []})
+                               "error": err, "error_class": cls, "warnings": []})
             continue
         if sha in seen:
             res.duplicates.append((path, seen[sha]))
@@ -177,6 +180,7 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
             res.analysed += 1
     res.failed += len(unreadable)
     res.rows = list(keep.values()) + new_rows + unreadable
+    res.other_settings = sum(1 for r in res.rows if r.get("settings_sha256") != settings.digest)
     return res
 
 
