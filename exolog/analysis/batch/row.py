@@ -133,8 +133,7 @@ def identification_columns(result: Any) -> dict[str, Any]:
         row[f"{name}_std"] = _nan(est.std) if estimated else math.nan
         row[f"{name}_identifiable"] = bool(est.identifiable)
     base = result.base_params
-    j = params.get("inertia_kgm2")
-    if j is not None and math.isfinite(row.get("inertia_kgm2", math.nan)):
+    if math.isfinite(row.get("inertia_kgm2", math.nan)):
         # The forearm's own inertia: the session's J less the load's point mass.
         row["forearm_inertia_kgm2"] = row["inertia_kgm2"] - base.load_kg * base.load_arm_m ** 2
         row["forearm_inertia_kgm2_std"] = row["inertia_kgm2_std"]
