@@ -325,16 +325,10 @@ def test_local_cluster_gives_the_same_table(fleet: tuple[Path, list[dict]],
     _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
 
 
-def _distributed_selected(config: pytest.Config) -> bool:
-    return "distributed" in (config.getoption("markexpr") or "")
-
-
-@pytest.mark.distributed
+@pytest.mark.slow
 def test_scheduler_and_worker_processes_give_the_same_table(
-        fleet: tuple[Path, list[dict]], tmp_path: Path, request: pytest.FixtureRequest) -> None:
+        fleet: tuple[Path, list[dict]], tmp_path: Path) -> None:
     """`dask scheduler` and `dask worker` as processes on 127.0.0.1, then `--scheduler`."""
-    if not _distributed_selected(request.config):
-        pytest.skip("starts dask processes: run with -m distributed")
     dask_cli = Path(sys.executable).parent / "dask"
     if not dask_cli.exists():
         pytest.skip("no dask command beside this Python")

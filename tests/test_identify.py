@@ -87,6 +87,16 @@ def test_excitation_accuracy(exc_result, name, tol):
     assert _rel(p.value, EXC_TRUTH[name]) < tol, (name, p.value, p.std)
 
 
+def test_paper_model_sessions_keep_the_linear_model(exc_result, lift_result):
+    # The simulated hardware's muscles are F = k p: auto compares both force models
+    # and keeps the paper's, saying why.
+    for r in (exc_result, lift_result):
+        assert r.muscle_model == "linear", r.muscle_model_reason
+        assert set(r.model_comparison) == {"linear", "mckibben"}
+        assert "linear" in r.muscle_model_reason
+        assert r.parameters["muscle_beta"].fixed and r.params.values["muscle_model"] == "linear"
+
+
 def test_excitation_tau_p_and_fit(exc_result):
     p = exc_result.parameters["pressure_time_constant_s"]
     assert _rel(p.value, 0.03) < 0.05
@@ -135,12 +145,15 @@ def test_wrong_fixed_gravity_shows(logs, lift_result):
     r = identify_logs([read_log(logs["lift"])], fixed={"gravity_moment_Nm": wrong},
                       method="both")
     assert r.parameters["gravity_moment_Nm"].fixed
+    # The free torque offset takes up part of the error (a constant against sin(theta)
+    # over 20-70°), so the fit drops less than it did without it, but it drops.
     assert r.fit_percent["didim_angle_validation"] < lift_result.fit_percent[
-        "didim_angle_validation"] - 1.0
+        "didim_angle_validation"] - 0.1
     assert any("gravity_moment_Nm" in w and "contradict" in w for w in r.warnings), r.warnings
     assert not any("contradict" in w for w in lift_result.warnings)
 
 
+@pytest.mark.slow
 def test_coverage_of_reported_std(tmp_path):
     """24 seeds: each true value within 3 reported std in >= 95 % of the logs."""
     inside = {n: 0 for n in EXC_TRUTH}
@@ -208,10 +221,25 @@ def _one_line_error(res, code: int, *needles: str) -> None:
 @pytest.mark.parametrize("key,needles", [
     ("short", ("short.mcap", "at least")),
     ("still", ("still.mcap", "no motion")),
-    ("nopressure", ("nop.mcap", "pressures are zero")),
 ])
 def test_bad_logs(logs, runner, key, needles):
     _one_line_error(runner.invoke(main, ["identify", str(logs[key])]), 4, *needles)
+
+
+def test_zero_pressures_are_muscles_not_in_the_session(logs):
+    # All-zero pressures (vented muscles, or dummies mapped to zero): the muscles are
+    # "not in this session", identification runs on the motor alone and says so; as
+    # the muscles were commanded here, it also names the pressure sensor to check.
+    r = identify_logs([read_log(logs["nopressure"])], method="idim")
+    for n in ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "muscle_beta"):
+        p = r.parameters[n]
+        assert not p.identifiable and p.std is None and "not in this session" in p.reason, n
+    assert r.parameters["inertia_kgm2"].identifiable
+    assert any("pressure sensor" in w for w in r.warnings), r.warnings
+    # and --fixed muscle1_gain_N_per_bar=0 is accepted
+    r0 = identify_logs([read_log(logs["nopressure"])], method="idim",
+                       fixed={"muscle1_gain_N_per_bar": 0.0})
+    assert r0.parameters["muscle1_gain_N_per_bar"].fixed
 
 
 def test_no_command_for_didim(logs, runner):
