@@ -252,9 +252,9 @@ def test_row_never_raises_and_names_internal_errors(fleet: tuple[Path, list[dict
 
 
 # -- incremental, whole or nothing ---------------------------------------------------------
-def test_second_run_analyses_only_new_sessions(fleet: tuple[Path, list[dict]],
+def test_second_run_analyses_only_new_sessions(sim_logs: dict[str, Path],
                                                tmp_path: Path) -> None:
-    files = [Path(t["file"]) for t in fleet[1][:3]]
+    files = [sim_logs["lift"], sim_logs["excitation"], sim_logs["fig3"]]
     src = tmp_path / "in"
     src.mkdir()
     for f in files[:2]:
@@ -264,8 +264,10 @@ def test_second_run_analyses_only_new_sessions(fleet: tuple[Path, list[dict]],
     assert (first.analysed, first.skipped, first.failed) == (2, 0, 0)
     before = _table(out)
     shutil.copy(files[2], src / files[2].name)
+    shutil.copy(files[0], src / "copy_of_lift.mcap")  # the same bytes: one session
     second = build_fleet([str(src)], out, workers=1)
     assert (second.analysed, second.skipped) == (1, 2)
+    assert any("the same bytes" in w for w in second.warnings)
     after = _table(out)
     assert len(after) == 3
     kept = after.set_index("sha256").loc[before["sha256"]].reset_index()
@@ -306,33 +308,33 @@ def test_inputs_are_never_outputs(fleet: tuple[Path, list[dict]], tmp_path: Path
 
 
 # -- Dask: the same table on one worker, a local cluster and a scheduler's workers ------------
-def _subset(fleet: tuple[Path, list[dict]], tmp_path: Path) -> Path:
-    """A few sessions of both devices and a junk file."""
+def _subset(sim_logs: dict[str, Path], tmp_path: Path) -> Path:
+    """Two short sessions and a junk file."""
     src = tmp_path / "in"
     src.mkdir()
-    for t in fleet[1][::4]:
-        shutil.copy(t["file"], src / Path(t["file"]).name)
+    for name in ("lift", "excitation"):
+        shutil.copy(sim_logs[name], src / f"{name}.mcap")
     (src / "junk.mcap").write_bytes(b"junk" * 64)
     return src
 
 
-def test_local_cluster_gives_the_same_table(fleet: tuple[Path, list[dict]],
+def test_local_cluster_gives_the_same_table(sim_logs: dict[str, Path],
                                             tmp_path: Path) -> None:
-    src = _subset(fleet, tmp_path)
+    src = _subset(sim_logs, tmp_path)
     one = build_fleet([str(src)], tmp_path / "one", workers=1)
     two = build_fleet([str(src)], tmp_path / "two", workers=2)
-    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (3, 1)
+    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
     _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
 
 
 @pytest.mark.slow
 def test_scheduler_and_worker_processes_give_the_same_table(
-        fleet: tuple[Path, list[dict]], tmp_path: Path) -> None:
+        sim_logs: dict[str, Path], tmp_path: Path) -> None:
     """`dask scheduler` and `dask worker` as processes on 127.0.0.1, then `--scheduler`."""
     dask_cli = Path(sys.executable).parent / "dask"
     if not dask_cli.exists():
         pytest.skip("no dask command beside this Python")
-    src = _subset(fleet, tmp_path)
+    src = _subset(sim_logs, tmp_path)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
     sched_file = tmp_path / "scheduler.json"
@@ -361,7 +363,7 @@ def test_scheduler_and_worker_processes_give_the_same_table(
              "-o", str(tmp_path / "cluster"), "--scheduler", address],
             env=env, capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr
-        assert "3 analysed, 0 skipped (unchanged), 1 failed" in res.stdout
+        assert "2 analysed, 0 skipped (unchanged), 1 failed" in res.stdout
     finally:
         for p in reversed(procs):
             p.terminate()

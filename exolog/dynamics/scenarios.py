@@ -187,6 +187,8 @@ class SimulatedSession:
     streams: list[Stream]
     trajectory: Trajectory
     truth: dict[str, Any]
+    #: UTC start of the session (ns): where its log's session message is stamped.
+    start_ns: int = START_NS
 
 
 def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
@@ -248,8 +250,9 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
         "electronics_electrical_J": float(d.board_power_W * n * ts),
         "battery_charge_Ah": float(charge[-1] / 3600.0) if n else 0.0,
         "tank_swaps": swaps,
-        "leak_NL_per_min": float(leak_NL_per_min),
     }
+    if leak_NL_per_min > 0:
+        truth["leak_NL_per_min"] = float(leak_NL_per_min)
     return stream, truth
 
 
@@ -325,12 +328,11 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                                           "joystick_rad": np.round(joystick, 7)}),
         power,
     ]
-    truth = {"scenario": name, "seed": seed, "controller": ctrl, "device_id": device_id,
-             "start_ns": int(start_ns),
+    truth = {"scenario": name, "seed": seed, "controller": ctrl,
              "duration_s": round(n * ts, 6), "params": asdict(p),
              "inertia_kgm2": p.J_kgm2, "gravity_moment_Nm": p.gravity_torque_max_Nm,
              **energy_truth}
-    return SimulatedSession(info, streams, tr, truth)
+    return SimulatedSession(info, streams, tr, truth, start_ns=int(start_ns))
 
 
 def write_scenario(path: str | Path, name: str, seed: int = 0,
@@ -343,7 +345,7 @@ def write_scenario(path: str | Path, name: str, seed: int = 0,
     """
     sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller,
                             **changes)
-    write_log(path, sim.info, sim.streams, start_ns=sim.truth["start_ns"],
+    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns,
               compression=compression)
     return sim
 

@@ -147,18 +147,19 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
     keep: dict[str, dict[str, Any]] = {} if force else dict(old)
     todo: list[tuple] = []
     res = Analysed([])
-    seen: dict[str, str] = {}
     unreadable: list[dict[str, Any]] = []
+    by_sha: dict[str, list[str]] = {}
     for path, sha, err, cls in _hashes(client, paths):
         if sha is None:
             unreadable.append({"file": path, "sha256": None, "settings_sha256": settings.digest,
                                "error": err, "error_class": cls, "warnings": []})
-            continue
-        if sha in seen:
-            res.duplicates.append((path, seen[sha]))
-            continue
-        seen[sha] = path
+        else:
+            by_sha.setdefault(sha, []).append(path)
+    for sha, same in sorted(by_sha.items(), key=lambda kv: kv[1][0]):
         prev = keep.get(sha)
+        # copies of one log are one session: the path of its existing row, else the first
+        path = prev["file"] if prev is not None and prev.get("file") in same else same[0]
+        res.duplicates += [(p, path) for p in same if p != path]
         if prev is not None and _reusable(prev, settings):
             prev = dict(prev)
             prev["file"] = path  # the same bytes may have moved
