@@ -55,13 +55,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.signal import lfilter, sosfiltfilt
 
 from .._jit import njit
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
-from ..filters import lowpass_sos
+from ..filters import lowpass_sos, sosfiltfilt
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -308,6 +306,53 @@ class EnergyReport:
 
 
 # -- air -----------------------------------------------------------------------------
+def _lag_gain(tau_s: float, ts: float) -> float:
+    """``a = 1 - exp(-ts/tau)`` of the valve lag over one tick (1: no lag)."""
+    return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
+
+
+#: Below this a lag's pressure is zero (bar); far under any sensor's resolution.
+_TINY_BAR = 1e-30
+
+
+@njit
+def _lag_kernel(pc: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
+    """``p[0] = p0``, ``p[k+1] = p[k] + a (pc[k - delay] - p[k])``, ``pc[<0] = p0``."""
+    n = pc.shape[0]
+    y = np.empty(n)
+    cur = p0
+    for k in range(n):
+        y[k] = cur
+        u = p0 if k < delay else pc[k - delay]
+        cur = cur + a * (u - cur)
+        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
+            cur = 0.0
+    return y
+
+
+@njit
+def _lag_sse(pc: np.ndarray, pm: np.ndarray, ok: np.ndarray, a: float, p0: float,
+             delay: int) -> float:
+    """Mean square of ``pm - lag`` over the ``ok`` ticks, in one pass (no lag array).
+
+    The same recursion as :func:`_lag_kernel`: the fit evaluates it about 90 times
+    a muscle, so it must not allocate or pass over the log more than once.
+    """
+    cur = p0
+    s = 0.0
+    m = 0
+    for k in range(pc.shape[0]):
+        if ok[k]:
+            r = pm[k] - cur
+            s += r * r
+            m += 1
+        u = p0 if k < delay else pc[k - delay]
+        cur = cur + a * (u - cur)
+        if abs(cur) < _TINY_BAR:  # a muscle at rest decays into subnormals: 100x slower
+            cur = 0.0
+    return s / m if m else 0.0
+
+
 def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> np.ndarray:
     """Pressure of a first-order valve lag driven by ``pc`` held over each tick.
 
@@ -315,17 +360,8 @@ def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> 
     sample at tick ``k`` is taken before that tick's command acts, as the device
     logs it.
     """
-    a = 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
-    u = np.empty_like(pc)
-    if delay:
-        u[:delay] = p0
-        u[delay:] = pc[:-delay]
-    else:
-        u[:] = pc
-    zi = np.array([(1.0 - a) * p0])
-    y, _ = lfilter([0.0, a], [1.0, -(1.0 - a)], u, zi=zi)
-    y[0] = p0
-    return y
+    return _lag_kernel(np.ascontiguousarray(pc, dtype=np.float64), _lag_gain(tau_s, ts),
+                       float(p0), int(delay))
 
 
 @njit
@@ -362,9 +398,12 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         # the model starts from the first sample (a median would smear an initial fill)
         p0 = float(pm[ok][0]) if ok.any() else 0.0
 
+        pmc, okc = np.ascontiguousarray(pm), np.ascontiguousarray(ok)
+
         def rms(tau: float, delay: int) -> float:
-            r = (pm - _lag(pc, tau, ts, p0, delay))[ok]
-            return float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
+            return math.sqrt(_lag_sse(pc, pmc, okc, _lag_gain(tau, ts), p0, delay))
+
+        from scipy.optimize import minimize_scalar  # 0.3 s to import: only when fitting
 
         best = (math.inf, 0.0, 0)
         for delay in range(4):
@@ -531,9 +570,15 @@ def find_cycles(segs: list[Segment], n: int) -> list[tuple[int, int, bool]]:
     starts = [s.start for i, s in enumerate(segs)
               if s.phase == "lift" and (i == 0 or segs[i - 1].phase == "rest")]
     out = []
+    j = 0  # segments are in time order: walk them once, not once per cycle
     for i, a in enumerate(starts):
         b = starts[i + 1] if i + 1 < len(starts) else n
-        kinds = [s.phase for s in segs if s.start >= a and s.start < b]
+        while j < len(segs) and segs[j].start < a:
+            j += 1
+        kinds = []
+        while j < len(segs) and segs[j].start < b:
+            kinds.append(segs[j].phase)
+            j += 1
         complete = "lower" in kinds and (i + 1 < len(starts) or kinds[-1] == "rest")
         out.append((a, b, complete))
     return out
