@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """`exolog batch` on 200 one-minute sessions: 1 worker against 2 (issue 12).
 
-    python bench/bench_batch.py [--sessions 200] [--workers 2]
+    python bench/bench_batch.py [--sessions 200] [--workers 2] [--devices 4] [--duration 60]
 
 The fleet comes from ``bench/make_fleet.py`` (4 devices × 50 one-minute lifts,
 generated once). Each run analyses every session again (``force``) into a fresh
@@ -52,9 +52,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sessions", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--devices", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds a session")
     a = ap.parse_args()
-    devices = 4
-    folder = fleet(devices=devices, sessions=a.sessions // devices, days=60.0, duration_s=60.0)
+    folder = fleet(devices=a.devices, sessions=max(1, a.sessions // a.devices), days=60.0,
+                   duration_s=a.duration)
     # warm the caches (numba's compiled kernels, the files) outside the timing
     from exolog.analysis.batch.row import session_row
     session_row(str(next(folder.rglob("*.mcap"))))

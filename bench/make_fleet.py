@@ -9,18 +9,20 @@ the muscles grows by 0.02 NL/min a day; the others are stable. Each session is t
 ``lift`` scenario (5 kg, repeated lifts) of ``--duration`` seconds, at a working
 hour of its day, written to ``OUT/DEVICE/DEVICE_YYYY-MM-DDTHHMM.mcap``; the truth of
 every session goes to ``OUT/truth.json``. An existing fleet of the same shape is kept.
+The default folder is ``bench/data/fleet`` (gitignored), or ``$EXOLOG_BENCH_DATA/fleet``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
 from exolog.dynamics.scenarios import FleetDevice, write_fleet
 
-DATA = Path(__file__).resolve().parent / "data" / "fleet"
+DATA = Path(os.environ.get("EXOLOG_BENCH_DATA") or Path(__file__).resolve().parent / "data") / "fleet"
 
 
 def fleet(devices: int = 4, sessions: int = 50, days: float = 60.0, duration_s: float = 60.0,

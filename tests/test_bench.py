@@ -40,6 +40,9 @@ SCRIPTS = [
      "energy"),
     ("bench_ros2.py", ["--minutes", "0.2", "--repeat", "1"], "faster"),
     ("paper_fig5.py", [], "Fig. 5"),
+    ("make_fleet.py", ["--devices", "2", "--sessions", "1", "--duration", "12"], "fleet"),
+    pytest.param("bench_batch.py", ["--sessions", "4", "--devices", "2", "--duration", "12"],
+                 "speed-up", marks=pytest.mark.slow),
 ]
 
 
