@@ -32,7 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import JoystickParams, joystick_reference
+from .controllers import JoystickParams, joystick_reference, nominal_model
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, SessionInfo
@@ -259,23 +259,29 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       controller: str | None = None,
                       device: DeviceSettings = DeviceSettings(),
-                      sensors: SensorModel = SensorModel(), *,
+                      sensors: SensorModel = SensorModel(),
+                      truth: ModelParams | None = None, *,
                       plant: dict[str, Any] | None = None, leak_NL_per_min: float = 0.0,
                       device_id: str = "exo-sim-1",
                       start_ns: int = START_NS) -> SimulatedSession:
     """Simulate scenario ``name`` and build the streams of its log.
 
-    ``plant`` changes fields of the scenario's true plant (a worn muscle's gain, for
-    instance); the controller still runs on the nominal model. ``leak_NL_per_min``
-    adds a leak upstream of the muscles, seen only in the tank pressure.
-    ``device_id`` and ``start_ns`` (the session's UTC start, ns) go into the log.
+    ``truth`` replaces the scenario's plant (e.g. McKibben muscles, a valve dead
+    time or a torque offset); its session facts (load, theta0, sample time) are
+    then the session's. ``plant`` changes fields of that plant (a worn muscle's
+    gain, for instance); the controller still runs on the nominal model.
+    ``leak_NL_per_min`` adds a leak upstream of the muscles, seen only in the tank
+    pressure. ``device_id`` and ``start_ns`` (the session's UTC start, ns) go into
+    the log.
     """
     if name not in SCENARIOS:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
     if not (math.isfinite(leak_NL_per_min) and leak_NL_per_min >= 0):
         raise UsageError(f"leak_NL_per_min must be a number >= 0, got {leak_NL_per_min!r}")
     sc = SCENARIOS[name]
-    p = sc.truth.replace(**plant) if plant else sc.truth
+    p = sc.truth if truth is None else truth
+    if plant:
+        p = p.replace(**plant)
     rng = np.random.default_rng(seed)
     ref = sc.reference(p, rng, duration_s if duration_s is not None else sc.default_duration_s)
     th_ref, om_ref = ref[0], ref[1]
@@ -285,10 +291,7 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
     # The controller runs on the nominal model: it does not know the muscles' wear.
-    nominal = p.replace(muscle1_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                        muscle2_gain_N_per_bar=p.muscle_nominal_gain_N_per_bar,
-                        coulomb_friction_Nm=0.0, viscous_friction_Nms=0.010,
-                        pressure_time_constant_s=0.0)
+    nominal = nominal_model(p)
     n = len(th_ref)
     excitation = sc.excitation(p, rng, n) if sc.excitation else None
     tr = closed_loop(p, ctrl, th_ref, om_ref, settings=settings, substeps=PLANT_SUBSTEPS,
@@ -337,16 +340,16 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
 
 def write_scenario(path: str | Path, name: str, seed: int = 0,
                    duration_s: float | None = None, controller: str | None = None,
-                   compression: str = "zstd", **changes: Any) -> SimulatedSession:
+                   compression: str = "zstd", truth: ModelParams | None = None,
+                   **changes: Any) -> SimulatedSession:
     """Simulate ``name`` and write it as a v1 log at ``path`` (whole, or not at all).
 
     ``changes`` go to :func:`simulate_scenario` (``plant``, ``leak_NL_per_min``,
     ``device_id``, ``start_ns``).
     """
     sim = simulate_scenario(name, seed=seed, duration_s=duration_s, controller=controller,
-                            **changes)
-    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns,
-              compression=compression)
+                            truth=truth, **changes)
+    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns, compression=compression)
     return sim
 
 
