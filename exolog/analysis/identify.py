@@ -175,6 +175,7 @@ class Whiteness:
     bound_99: float
     ljung_box_p: float
     white: bool
+    autocorrelation: list[float] = field(default_factory=list)  # lags 1..lags, for plots
 
 
 @dataclass
@@ -523,7 +524,7 @@ def _whiteness(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | None
     Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, m + 1))))
     pval = float(stats.chi2.sf(Q, m))
     return Whiteness(name, n, m, float(np.max(np.abs(rho))), 2.576 / math.sqrt(n), pval,
-                     pval > 0.01)
+                     pval >= 0.05, [float(x) for x in rho])
 
 
 def _fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:

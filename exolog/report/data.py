@@ -1,0 +1,1164 @@
+"""The report's content: every analysis of one or more sessions gathered into typed results.
+
+:func:`analyse_session` runs each analysis on one log — data quality,
+re-simulation at nominal and at identified parameters, the human's torque, the
+identification, energy, autonomy, command chatter and a planned task — and keeps
+each result as a typed section. :func:`across_sessions` puts several sessions in
+time order and fits a trend to each quantity that shows wear or a leak.
+:class:`Report` holds all of it; ``Report.to_dict()`` is ``report.json``.
+
+A section an analysis cannot fill is an :class:`Unavailable` that says why. The
+series kept for the figures (``repr=False`` fields) are not in the JSON; every
+number is computed on the full data, the figures only are decimated.
+Nothing here imports matplotlib.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tempfile
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .. import __version__
+from ..analysis.device import DeviceSettings, load_device, motor_electrical_power_W
+from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
+from ..dynamics.params import (ModelParams, joint_torque_Nm, params_to_toml,
+                               pressure_command_bar)
+from ..errors import ExologError
+from ..io.ingest import SessionLog, read_log
+
+PHASES = ("lift", "hold", "lower", "rest")
+
+#: Names a person reads, for the parameters and the quantities across sessions.
+LABELS = {
+    "inertia_kgm2": "inertia J", "forearm_inertia_kgm2": "forearm inertia",
+    "viscous_friction_Nms": "viscous friction b", "coulomb_friction_Nm": "Coulomb friction",
+    "muscle1_gain_N_per_bar": "muscle 1 gain k1", "muscle2_gain_N_per_bar": "muscle 2 gain k2",
+    "motor_gain": "motor gain", "gravity_moment_Nm": "gravity moment",
+    "pressure_time_constant_s": "valve lag τp",
+    "air_NL_per_cycle": "air per cycle", "air_NL_per_min": "air per minute",
+    "leak_NL_per_min": "leak (tank − muscles)",
+}
+#: A reference slower than this is "still" (rad/s): about 0.3°/s.
+STILL_RAD_S = 0.005
+#: Command chatter: a tick-to-tick RMS change of the command above this share of the
+#: actuator's full scale while the reference is still. The bundled lift's rest (u1
+#: 150–210 N, 0.7 %; u3 1.1 %) is over it, its hold (0.2 %) and a joystick session's
+#: rest (0.3–0.4 %) under it.
+CHATTER_SHARE = 0.005
+#: Shortest still stretch looked at for chatter, s.
+CHATTER_MIN_S = 0.5
+#: A planned task is done when the arm stays within this of the reference, degrees.
+TASK_TOLERANCE_DEG = 5.0
+
+
+def clean_reason(text: str) -> str:
+    """A message without developer references (the contract's section numbers)."""
+    text = re.sub(r"\s*\(SPEC §\d+(\.\d+)?\)", "", text)
+    return re.sub(r"SPEC §\d+(\.\d+)?('s)?\s*", "", text)
+
+
+# -- sections ------------------------------------------------------------------------
+@dataclass
+class Unavailable:
+    """A section its analysis could not fill, and why."""
+
+    reason: str
+    available: bool = field(default=False, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": False, "reason": self.reason}
+
+
+@dataclass
+class SessionFacts:
+    """Who, when, what, and the data-quality verdict."""
+
+    name: str
+    path: str
+    device_id: str | None
+    controller: str | None
+    load_kg: float | None
+    duration_s: float
+    start_time_utc: str
+    data_quality: dict[str, Any]
+    verdict: str
+    clean: bool
+    available: bool = field(default=True, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, **{k: v for k, v in asdict(self).items()
+                                      if k != "available"}}
+
+
+@dataclass
+class Phase:
+    """One stretch of a phase kind, in seconds from the log's start."""
+
+    phase: str
+    start_s: float
+    stop_s: float
+
+
+@dataclass
+class TrackingSeries:
+    """Angles for the tracking figures, degrees, on the log's grid."""
+
+    t_s: np.ndarray
+    reference_deg: np.ndarray | None
+    measured_deg: np.ndarray
+    closed_loop_deg: np.ndarray | None
+    open_nominal_deg: np.ndarray | None
+    open_identified_deg: np.ndarray | None
+
+
+@dataclass
+class Tracking:
+    """Measured against reference, and the model's re-simulations."""
+
+    controller: str
+    tracking_rmse_deg: float | None
+    tracking_max_error_deg: float | None
+    closed_loop: dict[str, float] | None
+    open_loop_nominal: dict[str, float] | None
+    open_loop_identified: dict[str, float] | None
+    segment_s: float | None
+    control_effort_recorded: float | None
+    control_effort_simulated: float | None
+    not_done: dict[str, str]
+    series: TrackingSeries = field(repr=False)
+    available: bool = field(default=True, init=False)
+
+    @property
+    def angle_fit_percent(self) -> float | None:
+        return None if self.closed_loop is None else self.closed_loop["angle_fit_percent"]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "controller": self.controller,
+                "tracking_rmse_deg": self.tracking_rmse_deg,
+                "tracking_max_error_deg": self.tracking_max_error_deg,
+                "closed_loop": self.closed_loop,
+                "angle_fit_percent": self.angle_fit_percent,
+                "open_loop": {"segment_s": self.segment_s,
+                              "nominal": self.open_loop_nominal,
+                              "identified": self.open_loop_identified},
+                "control_effort": {"recorded": self.control_effort_recorded,
+                                   "simulated": self.control_effort_simulated},
+                "not_done": self.not_done}
+
+
+@dataclass
+class Control:
+    """Commands and pressures (the paper's Fig. 7)."""
+
+    motor_torque_rms_Nm: float | None
+    motor_torque_max_Nm: float | None
+    highest_pressure_bar: float | None
+    pressure_error_rms_bar: list[float | None]
+    t_s: np.ndarray = field(repr=False)
+    u: dict[str, np.ndarray] = field(repr=False)
+    p_measured: dict[str, np.ndarray] = field(repr=False)
+    p_commanded: dict[str, np.ndarray] = field(repr=False)
+    available: bool = field(default=True, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "motor_torque_rms_Nm": self.motor_torque_rms_Nm,
+                "motor_torque_max_Nm": self.motor_torque_max_Nm,
+                "highest_pressure_bar": self.highest_pressure_bar,
+                "pressure_error_rms_bar": {"muscle1": self.pressure_error_rms_bar[0],
+                                           "muscle2": self.pressure_error_rms_bar[1]}}
+
+
+@dataclass
+class Human:
+    """The user's torque on the joystick against the actuators' torque on the joint."""
+
+    human_torque_max_Nm: float
+    joint_torque_max_Nm: float
+    amplification: float
+    t_s: np.ndarray = field(repr=False)
+    human_Nm: np.ndarray = field(repr=False)
+    joint_Nm: np.ndarray = field(repr=False)
+    available: bool = field(default=True, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "human_torque_max_Nm": self.human_torque_max_Nm,
+                "joint_torque_max_Nm": self.joint_torque_max_Nm,
+                "amplification": self.amplification}
+
+
+@dataclass
+class ParameterRow:
+    """One identified parameter beside its nominal value."""
+
+    name: str
+    unit: str
+    value: float
+    std: float | None
+    nominal: float | None
+    status: str          # estimated | fixed | not identifiable | not fitted by this method
+    reason: str = ""
+
+    @property
+    def change_percent(self) -> float | None:
+        if self.nominal in (None, 0) or self.status != "estimated":
+            return None
+        return 100.0 * (self.value - self.nominal) / self.nominal
+
+    def change_text(self) -> str:
+        """The change from nominal as a person reads it: a percentage, or both values."""
+        ch = self.change_percent
+        if ch is not None:
+            return f"{ch:+.0f} %"
+        return f"{self.value:.3g} {self.unit} against a nominal {self.nominal:g}"
+
+    @property
+    def beyond_3sigma(self) -> bool:
+        """The nominal value lies outside the estimate's 3-std interval."""
+        return (self.status == "estimated" and self.std is not None and self.nominal is not None
+                and abs(self.value - self.nominal) > 3.0 * self.std)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "std": self.std, "unit": self.unit,
+                "nominal": self.nominal, "status": self.status, "reason": self.reason,
+                "change_percent": self.change_percent, "beyond_3sigma": self.beyond_3sigma}
+
+
+@dataclass
+class Identification:
+    """Identified parameters, their correlations and the residuals' whiteness."""
+
+    method: str
+    reported_from: str
+    parameters: list[ParameterRow]
+    correlation_names: list[str]
+    correlation: list[list[float]]
+    whiteness: list[dict[str, Any]]
+    fit_percent: dict[str, float]
+    condition_number: float
+    result: Any = field(repr=False, default=None)
+    available: bool = field(default=True, init=False)
+
+    def moved(self) -> list[ParameterRow]:
+        return [r for r in self.parameters if r.beyond_3sigma]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "method": self.method, "reported_from": self.reported_from,
+                "parameters": {r.name: r.to_dict() for r in self.parameters},
+                "moved_beyond_3sigma": [r.name for r in self.moved()],
+                "correlations": {"names": self.correlation_names, "matrix": self.correlation},
+                "whiteness": self.whiteness, "fit_percent": self.fit_percent,
+                "condition_number": self.condition_number}
+
+
+@dataclass
+class PhaseRate:
+    """Energy and air of one phase kind, in total and per second of it."""
+
+    phase: str
+    count: int
+    duration_s: float
+    battery_J: dict[str, float]       # motor, valves, electronics
+    air_NL: dict[str, float]          # muscle1, muscle2
+
+    def per_s(self, x: float) -> float:
+        return x / self.duration_s if self.duration_s > 0 else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"phase": self.phase, "count": self.count, "duration_s": self.duration_s,
+                "battery_J": self.battery_J, "air_NL": self.air_NL,
+                "battery_W": {k: self.per_s(v) for k, v in self.battery_J.items()},
+                "air_NL_per_min": {k: 60.0 * self.per_s(v) for k, v in self.air_NL.items()}}
+
+
+@dataclass
+class Energy:
+    """Energy by actuator, by phase (per second) and per task cycle; the tank check."""
+
+    battery_J: float
+    battery_W: float
+    air_NL: float
+    air_NL_per_min: float
+    actuators: dict[str, Any]
+    phases: list[PhaseRate]
+    cycles: list[dict[str, Any]]
+    tank_check: dict[str, Any] | None
+    highest_pressure_bar: float | None
+    phase_spans: list[Phase] = field(repr=False, default_factory=list)
+    report: Any = field(repr=False, default=None)
+    available: bool = field(default=True, init=False)
+
+    def complete_cycles(self) -> list[dict[str, Any]]:
+        return [c for c in self.cycles if c["complete"]]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "battery_J": self.battery_J, "battery_W": self.battery_W,
+                "air_NL": self.air_NL, "air_NL_per_min": self.air_NL_per_min,
+                "actuators": self.actuators, "phases": [p.to_dict() for p in self.phases],
+                "cycles": self.cycles, "tank_check": self.tank_check,
+                "highest_pressure_bar": self.highest_pressure_bar,
+                "phase_spans": [asdict(p) for p in self.phase_spans]}
+
+
+@dataclass
+class Autonomy:
+    """Operating time on battery and air, with what it assumes."""
+
+    operating_h: float
+    battery_h: float
+    air_h: float | None
+    limiting: str
+    cycles: int | None
+    battery_W: float
+    air_NL_per_min: float | None
+    assumptions: dict[str, Any]
+    available: bool = field(default=True, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "operating_h": self.operating_h,
+                "operating_min": 60.0 * self.operating_h, "battery_h": self.battery_h,
+                "air_h": self.air_h, "limiting": self.limiting, "cycles": self.cycles,
+                "battery_W": self.battery_W, "air_NL_per_min": self.air_NL_per_min,
+                "assumptions": self.assumptions}
+
+
+@dataclass
+class ChatterRow:
+    """Command oscillation of one actuator in one phase kind while the reference is still."""
+
+    phase: str
+    actuator: str
+    signal: str
+    unit: str
+    still_s: float
+    range_low: float
+    range_high: float
+    tick_rms: float
+    share_of_range: float
+    chatter: bool
+
+
+@dataclass
+class ChatterCost:
+    """Air and motor energy drawn while the reference is still, in one phase kind."""
+
+    phase: str
+    still_s: float
+    air_NL: float
+    air_NL_per_min: float
+    air_share_percent: float
+    motor_extra_J: float
+    motor_extra_W: float
+
+
+@dataclass
+class Chatter:
+    """Command chatter at hold and rest, and what it costs."""
+
+    rows: list[ChatterRow]
+    costs: list[ChatterCost]
+    available: bool = field(default=True, init=False)
+
+    @property
+    def detected(self) -> bool:
+        return any(r.chatter for r in self.rows)
+
+    def flagged_phases(self) -> list[str]:
+        return list(dict.fromkeys(r.phase for r in self.rows if r.chatter))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "detected": self.detected,
+                "phases": self.flagged_phases(),
+                "actuators": [asdict(r) for r in self.rows],
+                "cost": {c.phase: asdict(c) for c in self.costs},
+                "threshold": {"still_rad_s": STILL_RAD_S, "share_of_range": CHATTER_SHARE}}
+
+
+@dataclass
+class PlanRow:
+    """The planned task under one controller."""
+
+    controller: str
+    tracking_rms_deg: float
+    tracking_max_deg: float
+    passes: bool
+    battery_J_per_cycle: float
+    air_NL_per_cycle: float
+    operating_h: float
+    limiting: str
+    cycles: int | None
+    percentiles: dict[str, dict[str, float]]
+    rank: int | None = None
+
+
+@dataclass
+class Plan:
+    """A planned task: energy per cycle, operating time with percentiles, controllers."""
+
+    task: str
+    tolerance_deg: float
+    samples: int
+    rows: list[PlanRow]
+    uncertainty_source: str
+    available: bool = field(default=True, init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"available": True, "task": self.task, "tolerance_deg": self.tolerance_deg,
+                "samples": self.samples, "uncertainty_source": self.uncertainty_source,
+                "controllers": [asdict(r) for r in self.rows]}
+
+
+Section = Any  # one of the dataclasses above, or Unavailable
+
+
+@dataclass
+class SummaryLine:
+    """One line of the summary: what, the sentence, where to read more, how urgent."""
+
+    key: str
+    text: str
+    href: str
+    level: str = "info"     # info | warn | bad
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class SessionReport:
+    """Every section of one log, and the lines of its summary."""
+
+    path: Path
+    facts: SessionFacts
+    sections: dict[str, Section]
+    warnings: list[str]
+    model: ModelParams
+    device: DeviceSettings
+    summary: list[SummaryLine] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"file": str(self.path), "session": self.facts.to_dict(),
+                **{k: s.to_dict() for k, s in self.sections.items()},
+                "summary": [s.to_dict() for s in self.summary],
+                "warnings": self.warnings,
+                "model": model_dict(self.model), "device": asdict(self.device)}
+
+
+def model_dict(p: ModelParams) -> dict[str, Any]:
+    """Every ModelParams field, with the inertia and gravity moment the session used."""
+    d = asdict(p)
+    d["inertia_kgm2"] = p.J_kgm2
+    d["gravity_moment_Nm"] = p.gravity_torque_max_Nm
+    return d
+
+
+# -- helpers --------------------------------------------------------------------------
+def _finite_max(x: np.ndarray) -> float | None:
+    x = np.asarray(x, dtype=np.float64)
+    ok = np.isfinite(x)
+    return float(np.max(x[ok])) if ok.any() else None
+
+
+def _rms(x: np.ndarray) -> float | None:
+    x = np.asarray(x, dtype=np.float64)
+    ok = np.isfinite(x)
+    return float(np.sqrt(np.mean(x[ok] ** 2))) if ok.any() else None
+
+
+def _score_dict(run: Any) -> dict[str, float] | None:
+    return None if run is None else {k: float(v) for k, v in asdict(run.score).items()}
+
+
+def _session_facts(log: SessionLog) -> SessionFacts:
+    info = log.info
+    q = {
+        "gap_slots": int(sum(t.gap_slots for t in log.topics.values())),
+        "nan_samples": int(sum(sum(t.nan.values()) for t in log.topics.values())),
+        "saturated_samples": int(sum(sum(t.saturated.values()) for t in log.topics.values())),
+        "out_of_range_samples": int(sum(sum(t.out_of_range.values())
+                                        for t in log.topics.values())),
+        "truncated": bool(log.truncated),
+        "missing_topics": list(log.missing_topics),
+    }
+    problems = [f"{q['gap_slots']} gap slots" if q["gap_slots"] else "",
+                f"{q['nan_samples']} NaN samples" if q["nan_samples"] else "",
+                f"{q['saturated_samples']} saturated samples" if q["saturated_samples"] else "",
+                f"{q['out_of_range_samples']} out-of-range samples"
+                if q["out_of_range_samples"] else "",
+                "truncated" if q["truncated"] else "",
+                f"missing {', '.join(q['missing_topics'])}" if q["missing_topics"] else ""]
+    problems = [p for p in problems if p]
+    verdict = "clean: no gaps, NaN, saturation or missing topics" if not problems \
+        else "; ".join(problems)
+    start = datetime.fromtimestamp(log.start_ns / 1e9, timezone.utc).isoformat(timespec="seconds")
+    return SessionFacts(
+        name=Path(log.path).stem, path=str(log.path),
+        device_id=info.device_id if info else None, controller=info.controller if info else None,
+        load_kg=info.load_kg if info else None, duration_s=float(log.duration_s),
+        start_time_utc=start, data_quality=q, verdict=verdict, clean=not problems)
+
+
+def _resim(log: SessionLog, p: ModelParams) -> Any:
+    """Re-simulate ``log`` at the parameters ``p``."""
+    from ..analysis.resim import resimulate
+
+    # resimulate reads its parameters from a file: hand it ``p`` through one.
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "identified.toml"
+        f.write_text(params_to_toml(p), encoding="utf-8")
+        return resimulate(log, params_file=f)
+
+
+def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
+    t = log.t_s
+    meas = np.degrees(log.signals["angle_rad"])
+    ref = np.degrees(log.signals["ref_angle_rad"]) if log.has("ref_angle_rad") else None
+    err = meas - ref if ref is not None else None
+    cl = nominal.closed_loop
+    cl_deg = None
+    if cl is not None:
+        cl_deg = np.full(len(t), np.nan)
+        th = np.degrees(cl.trajectory.theta_rad)
+        cl_deg[len(t) - len(th):] = th
+    ol, oli = nominal.open_loop, identified.open_loop if identified is not None else None
+    not_done = {k: clean_reason(v) for k, v in nominal.ruled_out.items()}
+    return Tracking(
+        controller=nominal.controller,
+        tracking_rmse_deg=_rms(err) if err is not None else None,
+        tracking_max_error_deg=_finite_max(np.abs(err)) if err is not None else None,
+        closed_loop=_score_dict(cl),
+        open_loop_nominal=_score_dict(ol),
+        open_loop_identified=_score_dict(oli),
+        segment_s=ol.segment_s if ol is not None else None,
+        control_effort_recorded=nominal.control_effort_recorded,
+        control_effort_simulated=cl.control_effort if cl is not None else None,
+        not_done=not_done,
+        series=TrackingSeries(
+            t, ref, meas, cl_deg,
+            np.degrees(ol.trajectory.theta_rad) if ol is not None else None,
+            np.degrees(oli.trajectory.theta_rad) if oli is not None else None))
+
+
+def _control(log: SessionLog, p: ModelParams, highest_bar: float | None) -> Section:
+    have_u = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
+    have_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
+    if not (have_u or have_p):
+        return Unavailable("the log has neither /exo/command nor /exo/muscles")
+    u = {s: log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm") if have_u}
+    pm = {s: log.signals[s] for s in ("p1_bar", "p2_bar") if have_p}
+    pc = {}
+    if have_u:
+        for i, s in ((1, "u1_N"), (2, "u2_N")):
+            pc[f"p{i}_bar"] = pressure_command_bar(log.signals[s], p.muscle_nominal_gain_N_per_bar,
+                                                   p.supply_pressure_bar)
+    err = [(_rms(pm[k] - pc[k]) if (k in pm and k in pc) else None)
+           for k in ("p1_bar", "p2_bar")]
+    if highest_bar is None and have_p:
+        highest_bar = _finite_max(np.fmax(pm["p1_bar"], pm["p2_bar"]))
+    return Control(
+        motor_torque_rms_Nm=_rms(u["u3_Nm"]) if have_u else None,
+        motor_torque_max_Nm=_finite_max(np.abs(u["u3_Nm"])) if have_u else None,
+        highest_pressure_bar=highest_bar, pressure_error_rms_bar=err,
+        t_s=log.t_s, u=u, p_measured=pm, p_commanded=pc)
+
+
+def _human(log: SessionLog, p: ModelParams) -> Section:
+    need = ("joystick_rad", "angle_rad", "p1_bar", "p2_bar", "u3_Nm")
+    missing = [s for s in need if not log.has(s)]
+    if missing:
+        return Unavailable(f"the log lacks {', '.join(missing)}")
+    human = joystick_torque_Nm(log.signals["joystick_rad"], JoystickParams())
+    theta = log.signals["angle_rad"]
+    joint = joint_torque_Nm(theta, p.muscle1_gain_N_per_bar * log.signals["p1_bar"],
+                            p.muscle2_gain_N_per_bar * log.signals["p2_bar"],
+                            p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
+                                                   p.motor_torque_max_Nm), p)
+    h = _finite_max(np.abs(human))
+    j = _finite_max(np.abs(joint))
+    if h is None or j is None:
+        return Unavailable("no valid joystick or joint samples")
+    return Human(h, j, j / h if h > 0 else math.nan, log.t_s, np.asarray(human),
+                 np.asarray(joint))
+
+
+def _nominal_values(p: ModelParams) -> dict[str, float]:
+    return {"inertia_kgm2": p.J_kgm2, "viscous_friction_Nms": p.viscous_friction_Nms,
+            "coulomb_friction_Nm": p.coulomb_friction_Nm,
+            "muscle1_gain_N_per_bar": p.muscle1_gain_N_per_bar,
+            "muscle2_gain_N_per_bar": p.muscle2_gain_N_per_bar, "motor_gain": p.motor_gain,
+            "gravity_moment_Nm": p.gravity_torque_max_Nm,
+            "pressure_time_constant_s": p.pressure_time_constant_s}
+
+
+def _identification(res: Any, p: ModelParams) -> Identification:
+    from ..analysis.identify import DIDIM_ONLY, UNITS
+
+    nominal = _nominal_values(p)
+    rows = []
+    for name, est in res.parameters.items():
+        if est.fixed:
+            status = "fixed"
+        elif not est.identifiable and name in DIDIM_ONLY and res.method == "idim":
+            status = "not fitted by this method"
+        elif not est.identifiable:
+            status = "not identifiable"
+        else:
+            status = "estimated"
+        rows.append(ParameterRow(name, UNITS.get(name, ""), float(est.value),
+                                 None if est.std is None else float(est.std),
+                                 nominal.get(name), status, clean_reason(est.reason or "")))
+    white = []
+    for key, w in res.whiteness.items():
+        d = {k: v for k, v in vars(w).items() if k != "white"}
+        d["key"] = key
+        # White only when the test cannot reject it at the 5 % level.
+        d["white"] = bool(w.ljung_box_p >= 0.05)
+        white.append(d)
+    corr = res.correlations
+    return Identification(
+        method=res.method, reported_from=res.chosen, parameters=rows,
+        correlation_names=list(corr.get("names", [])), correlation=corr.get("matrix", []),
+        whiteness=white, fit_percent=dict(res.fit_percent),
+        condition_number=float(res.condition_number), result=res)
+
+
+def _energy(rep: Any) -> Energy:
+    ts = rep.sample_time_s
+    phases = []
+    for ph in rep.phases:
+        t = ph.totals
+        phases.append(PhaseRate(
+            ph.phase, ph.count, t.duration_s,
+            {"motor": t.motor_electrical_J, "valves": t.valves_electrical_J,
+             "electronics": t.electronics_electrical_J},
+            {"muscle1": t.air_NL[0], "muscle2": t.air_NL[1]}))
+    phases.sort(key=lambda r: PHASES.index(r.phase) if r.phase in PHASES else 99)
+    d = rep.to_dict()
+    dur = rep.duration_s
+    return Energy(
+        battery_J=rep.totals.battery_J, battery_W=rep.totals.battery_J / dur if dur else math.nan,
+        air_NL=rep.totals.air_total_NL,
+        air_NL_per_min=60.0 * rep.totals.air_total_NL / dur if dur else math.nan,
+        actuators=d["actuators"], phases=phases, cycles=d["cycles"],
+        tank_check=d["tank_check"], highest_pressure_bar=rep.highest_pressure_bar,
+        phase_spans=[Phase(s.phase, s.start * ts, s.stop * ts) for s in rep.segments],
+        report=rep)
+
+
+def _autonomy(ar: Any) -> Autonomy:
+    r, d = ar.result, ar.device
+    return Autonomy(
+        operating_h=r.operating_h, battery_h=r.battery_h, air_h=r.air_h, limiting=r.limiting,
+        cycles=r.cycles, battery_W=r.battery_W,
+        air_NL_per_min=None if r.air_NL_per_h is None else r.air_NL_per_h / 60.0,
+        assumptions={
+            "battery_capacity_Ah": d.battery_capacity_Ah, "battery_voltage_V": d.battery_voltage_V,
+            "battery_usable_fraction": d.battery_usable_fraction,
+            "battery_usable_J": r.battery_usable_J,
+            "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
+            "tank_start_pressure_bar": d.tank_start_pressure_bar,
+            "min_supply_bar": r.min_supply_bar,
+            "min_supply_source": clean_reason(r.min_supply_source),
+            "air_usable_NL": r.air_usable_NL, "motor_source": ar.motor_source,
+            "consumption": "the session's mean draw, held constant",
+            "cycle_s": r.cycle_s, "cycle_battery_J": r.cycle_battery_J,
+            "cycle_air_NL": r.cycle_air_NL,
+            "tank_air_NL_per_min": None if ar.tank_air_NL_per_h is None
+            else ar.tank_air_NL_per_h / 60.0})
+
+
+def still_mask(log: SessionLog, min_s: float = CHATTER_MIN_S) -> np.ndarray:
+    """Ticks where the reference is still, in stretches of at least ``min_s``."""
+    ts = log.sample_time_s
+    if log.has("ref_velocity_rad_s"):
+        v = log.signals["ref_velocity_rad_s"]
+    else:
+        v = np.gradient(log.signals["ref_angle_rad"], ts)
+    still = np.abs(v) < STILL_RAD_S
+    out = np.zeros_like(still)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], still.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if (b - a) * ts >= min_s:
+            out[a:b] = True
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _phase_kinds(n: int, ts: float, energy: Energy | None) -> np.ndarray:
+    """The phase kind of each tick (``still`` where the phases are not known)."""
+    kind = np.full(n, "still", dtype=object)
+    if energy is not None:
+        for p in energy.phase_spans:
+            kind[int(round(p.start_s / ts)):int(round(p.stop_s / ts))] = p.phase
+    return kind
+
+
+def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts: float,
+                  d: DeviceSettings, energy: Energy | None) -> ChatterCost:
+    """What the ticks ``m`` drew: air (a steady command draws none) and the motor's power
+    beyond its mean torque held steady, stretch by stretch."""
+    still_s = float(m.sum() * ts)
+    air = total = math.nan
+    if energy is not None and energy.report.ticks is not None:
+        a = energy.report.ticks.air_NL.sum(axis=1)
+        k = min(len(a), len(m))
+        air = float(a[:k][m[:k]].sum())
+        total = float(a.sum())
+    extra = 0.0
+    for a0, b0 in _runs(m):
+        seg = u3[a0:b0]
+        extra += float((motor_electrical_power_W(seg, om[a0:b0], d).sum()
+                        - motor_electrical_power_W(np.full_like(seg, seg.mean()),
+                                                   np.zeros_like(seg), d).sum()) * ts)
+    return ChatterCost(phase, still_s, air, 60.0 * air / still_s if still_s else math.nan,
+                       100.0 * air / total if total else math.nan, extra,
+                       extra / still_s if still_s else math.nan)
+
+
+def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy | None
+             ) -> Section:
+    if any(not log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")) or not (
+            log.has("ref_velocity_rad_s") or log.has("ref_angle_rad")):
+        return Unavailable("needs /exo/command and /exo/reference")
+    ts = log.sample_time_s
+    still = still_mask(log)
+    if still.sum() < 10:
+        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
+    kind = _phase_kinds(len(still), ts, energy)
+    full = {"u1_N": ("muscle1", "N", p.muscle_force_max_N),
+            "u2_N": ("muscle2", "N", p.muscle_force_max_N),
+            "u3_Nm": ("motor", "N·m", p.motor_torque_max_Nm)}
+    u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
+                               p.motor_torque_max_Nm) * p.motor_gain)
+    om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
+    rows, costs = [], []
+    for ph in ("hold", "rest", "still"):
+        m = still & (kind == ph)
+        pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
+        if pair.sum() < 10:
+            continue
+        for sig, (act, unit, span) in full.items():
+            u = log.signals[sig]
+            du = np.diff(u)[pair]
+            du = du[np.isfinite(du)]
+            us = u[m][np.isfinite(u[m])]
+            if len(du) == 0 or len(us) == 0:
+                continue
+            rms = float(np.sqrt(np.mean(du**2)))
+            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts),
+                                   float(np.percentile(us, 1)), float(np.percentile(us, 99)),
+                                   rms, rms / span, rms / span > CHATTER_SHARE))
+        costs.append(_chatter_cost(ph, m, u3, om, ts, d, energy))
+    if not rows:
+        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
+    return Chatter(rows, costs)
+
+
+def _plan(task_file: Path, params_file: Path | None, device_file: Path | None,
+          ident: Identification | None, samples: int) -> Plan:
+    from ..analysis.identify import write_params
+    from ..analysis.plan import load_task, load_uncertainty, run_plan
+
+    task = load_task(task_file)
+    tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
+    src = "none (no uncertainty given)"
+    with tempfile.TemporaryDirectory() as tmp:
+        pf = params_file
+        if params_file is not None and load_uncertainty(params_file):
+            src = f"{Path(params_file).name}'s [uncertainty]"
+        elif ident is not None and ident.result is not None:
+            # The session's own identification gives the spread of the parameters.
+            pf = Path(tmp) / "identified.toml"
+            write_params(ident.result, pf)
+            src = "this session's identification (3σ intervals above)"
+        rep = run_plan(task_file, params_file=pf, device_file=device_file, controller="all",
+                       samples=samples, progress=None)
+    rows = []
+    for run in rep.runs:
+        c, a = run.cycle, run.autonomy
+        rows.append(PlanRow(run.controller, c.tracking_rms_deg, c.tracking_max_deg,
+                            bool(c.tracking_max_deg <= tol), c.totals.battery_J,
+                            c.totals.air_total_NL, a.operating_h, a.limiting, a.cycles,
+                            run.percentiles))
+    # Rank only the controllers that do the task: the longest operating time first.
+    ok = sorted((r for r in rows if r.passes), key=lambda r: -r.operating_h)
+    for i, r in enumerate(ok, start=1):
+        r.rank = i
+    return Plan(task.name, tol, max((r.samples for r in rep.runs), default=0), rows, src)
+
+
+def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
+    """Where the session passed a datasheet limit of the device file."""
+    out = []
+    ts = log.sample_time_s
+    if log.has("u3_Nm"):
+        tau = np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+        rms = float(np.sqrt(np.nanmean(tau**2))) if np.isfinite(tau).any() else 0.0
+        if rms > d.motor_continuous_torque_Nm:
+            out.append(f"{log.path}: motor RMS torque {rms:.1f} N·m exceeds the continuous "
+                       f"rating {d.motor_continuous_torque_Nm:g} N·m (the drive will overheat)")
+        sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
+        if sat:
+            out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
+                       f"for {sat * ts:.2f} s")
+    for name in ("p1_bar", "p2_bar"):
+        if log.has(name):
+            over = int(np.count_nonzero(log.signals[name] > d.muscle_max_pressure_bar))
+            if over:
+                out.append(f"{log.path}: {name} above the muscle's {d.muscle_max_pressure_bar:g} "
+                           f"bar rating for {over * ts:.2f} s")
+    if log.has("angle_rad"):
+        for i, arm in ((1, p.muscle1_arm_m), (2, p.muscle2_arm_m)):
+            c = d.muscle_contraction(log.signals["angle_rad"], arm, i)
+            over = int(np.count_nonzero(c > d.muscle_max_contraction))
+            if over:
+                out.append(f"{log.path}: muscle {i} contracted beyond "
+                           f"{100 * d.muscle_max_contraction:g} % of its "
+                           f"{d.muscle_rest_length_m:g} m rest length (up to "
+                           f"{100 * float(np.nanmax(c)):.0f} %) for {over * ts:.2f} s")
+    return out
+
+
+def _guard(fn: Callable[[], Section]) -> Section:
+    """Run one analysis; its error becomes the section's reason."""
+    try:
+        return fn()
+    except ExologError as exc:
+        return Unavailable(clean_reason(exc.message))
+
+
+def analyse_session(path: Path, params_file: Path | None = None,
+                    device_file: Path | None = None, task_file: Path | None = None,
+                    progress: Callable[[int, int], None] | None = None,
+                    mapping: Path | None = None, facts: dict[str, Any] | None = None,
+                    stage: Callable[[str], None] | None = None,
+                    plan_samples: int = 100) -> SessionReport:
+    """Run every analysis on one log and gather the sections (module docstring)."""
+    from ..analysis.autonomy import session_autonomy
+    from ..analysis.identify import identify_logs
+    from ..analysis.resim import session_params
+
+    say = stage or (lambda _msg: None)
+    name = Path(path).name
+    say(f"{name}: reading")
+    if mapping is None and not facts:
+        log = read_log(path, progress=progress)
+    else:
+        from ..io.sources import open_log
+
+        log = open_log(path, mapping=mapping, facts=facts, progress=progress)
+    warnings = list(log.warnings)
+    device = load_device(device_file)
+    p = session_params(log, params_file)
+    facts_ = _session_facts(log)
+    sections: dict[str, Section] = {}
+
+    say(f"{name}: identifying")
+    ident = _guard(lambda: _identification(
+        identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
+                      params_file=params_file, progress=None), p))
+    say(f"{name}: re-simulating")
+    identified_p = ident.result.model_params() if ident.available else None
+
+    def tracking() -> Section:
+        from ..analysis.resim import resimulate
+
+        nominal = resimulate(log, params_file=params_file)
+        warnings.extend(nominal.warnings)
+        again = _guard_value(lambda: _resim(log, identified_p)) if identified_p else None
+        return _tracking(log, nominal, again)
+
+    sections["tracking"] = _guard(tracking)
+    say(f"{name}: energy and autonomy")
+    auton = None
+    try:
+        auton = session_autonomy(log, device_file=device_file, params_file=params_file)
+        energy: Section = _energy(auton.energy)
+        sections["energy"] = energy
+        sections["autonomy"] = _autonomy(auton)
+        warnings.extend(auton.warnings)
+    except ExologError as exc:
+        sections["energy"] = Unavailable(clean_reason(exc.message))
+        sections["autonomy"] = Unavailable(clean_reason(exc.message))
+    en = sections["energy"] if sections["energy"].available else None
+    sections["control"] = _control(log, p, en.highest_pressure_bar if en else None)
+    sections["human"] = _human(log, p)
+    sections["identification"] = ident
+    sections["chatter"] = _chatter(log, p, device, en)
+    if task_file is not None:
+        say(f"{name}: planned task")
+        sections["plan"] = _guard(lambda: _plan(task_file, params_file, device_file,
+                                                ident if ident.available else None,
+                                                plan_samples))
+    warnings += _limits_warnings(log, p, device)
+    if ident.available:
+        warnings += [f"{path}: identification: {clean_reason(w)}"
+                     for w in ident.result.warnings]
+    warnings = list(dict.fromkeys(warnings))
+    rep = SessionReport(Path(path), facts_, sections, warnings, p, device)
+    rep.summary = summarise(rep)
+    return rep
+
+
+def _guard_value(fn: Callable[[], Any]) -> Any:
+    try:
+        return fn()
+    except ExologError:
+        return None
+
+
+# -- the summary ----------------------------------------------------------------------
+def duration_text(hours: float | None) -> str:
+    """``0.393`` → ``24 min``; ``11.64`` → ``11 h 38 min``; what a person reads."""
+    if hours is None or not math.isfinite(hours):
+        return "unlimited" if hours is not None else "–"
+    minutes = hours * 60.0
+    if minutes < 1.0:
+        return f"{minutes * 60:.0f} s"
+    if minutes < 60.0:
+        return f"{minutes:.0f} min"
+    h, m = divmod(int(round(minutes)), 60)
+    return f"{h} h {m:02d} min"
+
+
+def summarise(r: SessionReport) -> list[SummaryLine]:
+    """The summary's lines, most important first."""
+    s = r.sections
+    out = []
+    a = s.get("autonomy")
+    if a is not None and a.available:
+        other = "air" if a.limiting == "battery" else "battery"
+        other_h = a.air_h if other == "air" else a.battery_h
+        out.append(SummaryLine(
+            "operating_time",
+            f"Operating time {duration_text(a.operating_h)} ({a.operating_h:.2f} h): the "
+            f"{a.limiting} runs out first ({other} would last {duration_text(other_h)})",
+            "#autonomy", "warn" if a.operating_h < 1.0 else "info"))
+        if a.cycles is not None:
+            out.append(SummaryLine("cycles_left", f"{a.cycles} task cycles fit on a full "
+                                   f"{a.limiting}", "#autonomy"))
+    f = r.facts
+    out.append(SummaryLine("data_quality", f"Data quality: {f.verdict}", "#session",
+                           "info" if f.clean else "warn"))
+    t = s.get("tracking")
+    if t is not None and t.available:
+        parts = []
+        if t.tracking_rmse_deg is not None:
+            parts.append(f"RMS error against the reference {t.tracking_rmse_deg:.2f}° "
+                         f"(largest {t.tracking_max_error_deg:.2f}°)")
+        if t.closed_loop is not None:
+            parts.append(f"closed-loop re-simulation fit {t.closed_loop['angle_fit_percent']:.1f} %")
+        if t.open_loop_nominal is not None:
+            ol = f"open-loop fit {t.open_loop_nominal['angle_fit_percent']:.1f} % nominal"
+            if t.open_loop_identified is not None:
+                ol += f", {t.open_loop_identified['angle_fit_percent']:.1f} % identified"
+            parts.append(ol)
+        out.append(SummaryLine("tracking", "Tracking: " + "; ".join(parts), "#tracking"))
+    i = s.get("identification")
+    if i is not None and i.available:
+        moved = i.moved()
+        if moved:
+            txt = "; ".join(f"{LABELS.get(m.name, m.name)} {m.change_text()}" for m in moved)
+            out.append(SummaryLine("moved", f"Moved from nominal beyond 3σ: {txt}",
+                                   "#identification", "warn"))
+        else:
+            out.append(SummaryLine("moved", "No parameter moved from nominal beyond 3σ",
+                                   "#identification"))
+    c = s.get("chatter")
+    if c is not None and c.available and c.detected:
+        for ph in c.flagged_phases():
+            acts = ", ".join(f"{row.signal} {row.range_low:.3g}–{row.range_high:.3g} {row.unit}"
+                             for row in c.rows if row.chatter and row.phase == ph)
+            cost = next(k for k in c.costs if k.phase == ph)
+            out.append(SummaryLine(
+                "chatter", f"Command chatter at {ph} ({acts}): {cost.air_NL_per_min:.2g} NL/min "
+                f"of air ({cost.air_share_percent:.0f} % of the session's) and "
+                f"{cost.motor_extra_W:.2g} W of motor power", "#chatter", "warn"))
+    pl = s.get("plan")
+    if pl is not None and pl.available:
+        best = next((row for row in pl.rows if row.rank == 1), None)
+        failing = [row.controller for row in pl.rows if not row.passes]
+        txt = (f"Planned task: best {best.controller}, {duration_text(best.operating_h)}"
+               if best else "Planned task: no controller does it within "
+               f"{pl.tolerance_deg:g}°")
+        if failing:
+            txt += f"; failing the {pl.tolerance_deg:g}° tolerance: {', '.join(failing)}"
+        out.append(SummaryLine("plan", txt, "#plan", "warn" if failing else "info"))
+    if r.warnings:
+        out.append(SummaryLine("warnings", f"{len(r.warnings)} warning"
+                               f"{'s' if len(r.warnings) != 1 else ''}: {r.warnings[0]}"
+                               + (" …" if len(r.warnings) > 1 else ""), "#warnings", "warn"))
+    return out
+
+
+# -- across sessions ------------------------------------------------------------------
+#: Parameters that do not depend on the load: what wear changes.
+DEVICE_PARAMS = ("forearm_inertia_kgm2", "viscous_friction_Nms", "coulomb_friction_Nm",
+                 "muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "pressure_time_constant_s")
+
+
+@dataclass
+class Trend:
+    """A straight line through one quantity over the days."""
+
+    quantity: str
+    unit: str
+    slope_per_day: float
+    slope_std_per_day: float
+    p_value: float
+    significant: bool
+    sessions: int
+
+
+@dataclass
+class AcrossSessions:
+    """Sessions in time order, with what shows wear or a leak."""
+
+    sessions: list[dict[str, Any]]
+    trends: list[Trend]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"sessions": self.sessions, "trends": [asdict(t) for t in self.trends]}
+
+
+def _session_row(r: SessionReport) -> dict[str, Any]:
+    f = r.facts
+    row: dict[str, Any] = {"name": f.name, "file": f.path, "start_time_utc": f.start_time_utc,
+                           "load_kg": f.load_kg, "duration_s": f.duration_s}
+    s = r.sections
+    t = s.get("tracking")
+    row["tracking_rmse_deg"] = t.tracking_rmse_deg if t is not None and t.available else None
+    params: dict[str, dict[str, float | None]] = {}
+    i = s.get("identification")
+    if i is not None and i.available:
+        by = {p.name: p for p in i.parameters}
+        for n in DEVICE_PARAMS:
+            src = "inertia_kgm2" if n == "forearm_inertia_kgm2" else n
+            pr = by.get(src)
+            if pr is None or pr.status != "estimated":
+                continue
+            v = pr.value
+            if n == "forearm_inertia_kgm2":
+                v -= (f.load_kg or 0.0) * r.model.load_arm_m ** 2
+            params[n] = {"value": v, "std": pr.std}
+    row["parameters"] = params
+    e = s.get("energy")
+    if e is not None and e.available:
+        cyc = e.complete_cycles()
+        row["cycles"] = len(cyc)
+        row["air_NL_per_cycle"] = (sum(c["air_NL"] for c in cyc) / len(cyc)) if cyc else None
+        row["air_NL_per_min"] = e.air_NL_per_min
+        tc = e.tank_check
+        row["leak_NL_per_min"] = (60.0 * (tc["tank_NL"] - tc["muscles_NL"]) / f.duration_s
+                                  if tc and f.duration_s else None)
+    return row
+
+
+def fit_trend(days: np.ndarray, y: np.ndarray, std: np.ndarray | None = None
+              ) -> tuple[float, float, float] | None:
+    """Slope, its std and the two-sided p of slope = 0, of a line through ``(days, y)``.
+
+    With stds the fit is weighted by them, and its covariance scaled up by the
+    scatter when the points spread more than their stds say (never down).
+    """
+    from scipy import stats
+
+    ok = np.isfinite(days) & np.isfinite(y)
+    if std is not None:
+        ok &= np.isfinite(std) & (std > 0)
+    x, yy = days[ok], y[ok]
+    n = len(x)
+    if n < 3 or np.ptp(x) <= 0:
+        return None
+    w = 1.0 / std[ok] ** 2 if std is not None else np.ones(n)
+    A = np.column_stack([x - x.mean(), np.ones(n)])
+    cov = np.linalg.inv(A.T @ (A * w[:, None]))
+    beta = cov @ (A.T @ (w * yy))
+    res = yy - A @ beta
+    chi2 = float(np.sum(w * res**2)) / (n - 2)
+    scale = max(chi2, 1.0) if std is not None else chi2
+    sd = float(math.sqrt(cov[0, 0] * scale))
+    if sd == 0:
+        return float(beta[0]), 0.0, 0.0 if beta[0] != 0 else 1.0
+    tval = float(beta[0]) / sd
+    p = float(2.0 * stats.t.sf(abs(tval), n - 2))
+    return float(beta[0]), sd, p
+
+
+def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[SessionReport]]:
+    """The sessions in time order, and a trend for each quantity of :data:`DEVICE_PARAMS`
+    and the air per cycle, per minute and the leak."""
+    from ..analysis.identify import UNITS
+
+    ordered = sorted(reports, key=lambda r: (r.facts.start_time_utc, r.facts.name))
+    rows = [_session_row(r) for r in ordered]
+    t0 = datetime.fromisoformat(rows[0]["start_time_utc"]) if rows else None
+    for row in rows:
+        row["days"] = (datetime.fromisoformat(row["start_time_utc"]) - t0).total_seconds() / 86400
+    days = np.array([row["days"] for row in rows], dtype=float)
+    trends = []
+    units = {**UNITS, "forearm_inertia_kgm2": "kg·m²"}
+    for n in DEVICE_PARAMS:
+        y = np.array([row["parameters"].get(n, {}).get("value", np.nan) for row in rows],
+                     dtype=float)
+        sd = np.array([row["parameters"].get(n, {}).get("std") or np.nan for row in rows],
+                      dtype=float)
+        fit = fit_trend(days, y, sd)
+        if fit is not None:
+            trends.append(Trend(n, units.get(n, ""), *fit, fit[2] < 0.05,
+                                int(np.isfinite(y).sum())))
+    for k, unit in (("air_NL_per_cycle", "NL"), ("air_NL_per_min", "NL/min"),
+                    ("leak_NL_per_min", "NL/min")):
+        y = np.array([row.get(k) if row.get(k) is not None else np.nan for row in rows],
+                     dtype=float)
+        fit = fit_trend(days, y)
+        if fit is not None:
+            trends.append(Trend(k, unit, *fit, fit[2] < 0.05, int(np.isfinite(y).sum())))
+    return AcrossSessions(rows, trends), ordered
+
+
+@dataclass
+class Report:
+    """Everything the report shows: ``to_dict()`` is ``report.json``."""
+
+    sessions: list[SessionReport]
+    across: AcrossSessions | None
+    created_utc: str = field(default_factory=lambda: datetime.now(timezone.utc)
+                             .isoformat(timespec="seconds"))
+    files: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def warnings(self) -> list[str]:
+        return [w for r in self.sessions for w in r.warnings]
+
+    def to_dict(self) -> dict[str, Any]:
+        first = self.sessions[0] if self.sessions else None
+        return {"exolog_version": __version__, "created_utc": self.created_utc,
+                "model": model_dict(first.model) if first else None,
+                "device": asdict(first.device) if first else None,
+                "sessions": [r.to_dict() for r in self.sessions],
+                "across_sessions": self.across.to_dict() if self.across else None,
+                "files": self.files}
+
+
+def build(logs: list[Path], params_file: Path | None = None, device_file: Path | None = None,
+          task_file: Path | None = None, progress: Callable[[int, int], None] | None = None,
+          mapping: Path | None = None, facts: dict[str, Any] | None = None,
+          stage: Callable[[str], None] | None = None) -> Report:
+    """Analyse every log; several logs are ordered by start time and compared."""
+    reports = [analyse_session(Path(p), params_file, device_file, task_file, progress,
+                               mapping=mapping, facts=facts, stage=stage) for p in logs]
+    if len(reports) > 1:
+        across, ordered = across_sessions(reports)
+        return Report(ordered, across)
+    return Report(reports, None)

@@ -1,0 +1,508 @@
+"""The report's figures, drawn as inline SVG in the one style of :mod:`.style`.
+
+Every function takes a section of :mod:`.data` and returns one ``<svg>`` element
+as text. Figures are :class:`matplotlib.figure.Figure` objects, never pyplot's:
+drawing leaves matplotlib's global backend and figure list alone (a notebook
+that imports exolog keeps its own), and matplotlib is imported only here, when a
+figure is drawn. Long series are drawn from a min/max envelope of at most
+:data:`MAX_POINTS` points, so a one-sample peak still shows.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import math
+import re
+from typing import Any, Callable
+
+import numpy as np
+
+from .data import LABELS
+from .tables import sig
+from .style import COLOURS, COLUMN_IN, PAGE_IN, PHASE_FILL, RC
+
+MAX_POINTS = 2000
+#: A session longer than this shows a window of :data:`WINDOW_S` in the time plots.
+WHOLE_MAX_S = 120.0
+WINDOW_S = 60.0
+
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """A min/max envelope of ``y`` in at most ``max_points`` points, for display only.
+
+    Each bucket keeps its smallest and largest value (in time order), so a peak
+    one sample long still shows; NaN buckets stay NaN, so gaps show as gaps.
+    """
+    n = len(y)
+    if n <= max_points:
+        return t, y
+    buckets = max_points // 2
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    tt = np.empty(2 * buckets)
+    yy = np.empty(2 * buckets)
+    for i in range(buckets):
+        seg = y[edges[i]:edges[i + 1]]
+        ts = t[edges[i]:edges[i + 1]]
+        if not np.isfinite(seg).any():
+            tt[2 * i:2 * i + 2] = ts[0], ts[-1]
+            yy[2 * i:2 * i + 2] = np.nan
+            continue
+        lo, hi = int(np.nanargmin(seg)), int(np.nanargmax(seg))
+        a, b = sorted((lo, hi))
+        tt[2 * i], tt[2 * i + 1] = ts[a], ts[b]
+        yy[2 * i], yy[2 * i + 1] = seg[a], seg[b]
+    return tt, yy
+
+
+def _svg(fig: Any, label: str) -> str:
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+    text = buf.getvalue()
+    text = text[text.index("<svg"):]
+    # Screen: scale down to the column; print: the size it was drawn at.
+    return text.replace("<svg ", f'<svg role="img" aria-label="{label}" class="fig" ', 1)
+
+
+def figure(label: str) -> Callable[[Callable[..., Any]], Callable[..., str]]:
+    """Draw the decorated function's Figure in the report's style; return its SVG."""
+    def wrap(draw: Callable[..., Any]) -> Callable[..., str]:
+        @functools.wraps(draw)
+        def run(*args: Any, **kw: Any) -> str:
+            import matplotlib
+
+            with matplotlib.rc_context(RC):
+                fig = draw(*args, **kw)
+                return _svg(fig, label)
+        return run
+    return wrap
+
+
+def _new(width: float, height: float, rows: int = 1, cols: int = 1, **kw: Any) -> tuple[Any, Any]:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, **kw)
+    return fig, axes
+
+
+def window(t: np.ndarray, phases: list[Any]) -> tuple[int, int]:
+    """Ticks ``[a, b)`` the time plots show: all of a short session, else one minute
+    from the first lift."""
+    n = len(t)
+    if n == 0 or t[-1] - t[0] <= WHOLE_MAX_S:
+        return 0, n
+    start = next((p.start_s for p in phases if p.phase == "lift"), float(t[0]))
+    start = max(float(t[0]), start - 1.0)
+    a = int(np.searchsorted(t, start))
+    b = int(np.searchsorted(t, start + WINDOW_S))
+    return a, max(b, a + 2)
+
+
+def window_note(t: np.ndarray, a: int, b: int) -> str:
+    if a == 0 and b >= len(t):
+        return ""
+    return (f"{t[a]:.0f}–{t[b - 1]:.0f} s of {t[-1]:.0f} s shown; numbers are over "
+            "the whole session")
+
+
+def _shade(ax: Any, phases: list[Any], t0: float, t1: float) -> None:
+    for p in phases:
+        if p.stop_s < t0 or p.start_s > t1 or p.phase == "rest":
+            continue
+        ax.axvspan(max(p.start_s, t0), min(p.stop_s, t1), color=PHASE_FILL.get(p.phase, "#EEE"),
+                   lw=0, zorder=0)
+
+
+def _phase_legend(fig: Any, phases: list[Any]) -> None:
+    from matplotlib.patches import Patch
+
+    kinds = [k for k in ("lift", "hold", "lower") if any(p.phase == k for p in phases)]
+    if not kinds:
+        return
+    handles = [Patch(facecolor=PHASE_FILL[k], edgecolor="#BBBBBB", lw=0.4, label=k)
+               for k in kinds] + [Patch(facecolor="white", edgecolor="#BBBBBB", lw=0.4,
+                                        label="rest")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
+               title=None, handlelength=1.2, columnspacing=1.0)
+
+
+def _above(ax: Any, ncols: int) -> None:
+    """The legend in a row above the axes, clear of the curves."""
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=ncols, borderaxespad=0.15,
+              columnspacing=1.2)
+
+
+def _plot(ax: Any, t: np.ndarray, y: np.ndarray, **kw: Any) -> None:
+    ax.plot(*envelope(t, y), **kw)
+
+
+@figure("Tracking: reference, measured and re-simulated angle, with the error below")
+def tracking(tr: Any, phases: list[Any]) -> Any:
+    s = tr.series
+    a, b = window(s.t_s, phases)
+    t = s.t_s[a:b]
+    fig, ax = _new(PAGE_IN, 3.4, 2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1.2]})
+    top, err = ax[0, 0], ax[1, 0]
+    for x in (top, err):
+        _shade(x, phases, t[0], t[-1])
+    if s.reference_deg is not None:
+        _plot(top, t, s.reference_deg[a:b], color=COLOURS["reference"], lw=2.6,
+              label="reference", solid_capstyle="butt")
+    _plot(top, t, s.measured_deg[a:b], color=COLOURS["measured"], lw=0.9, label="measured")
+    if s.closed_loop_deg is not None:
+        _plot(top, t, s.closed_loop_deg[a:b], color=COLOURS["simulated"], lw=0.9,
+              ls=(0, (4, 2)), label=f"re-simulated ({tr.controller})")
+    top.set_ylabel("angle [°]")
+    _above(top, 3)
+    if s.reference_deg is not None:
+        _plot(err, t, (s.measured_deg - s.reference_deg)[a:b], color=COLOURS["measured"],
+              lw=0.8, label="measured − reference")
+    if s.closed_loop_deg is not None:
+        _plot(err, t, (s.closed_loop_deg - s.measured_deg)[a:b], color=COLOURS["simulated"],
+              lw=0.8, label="re-simulated − measured")
+    err.axhline(0.0, color="#999999", lw=0.5)
+    err.set_ylabel("error [°]")
+    err.set_xlabel("time [s]")
+    _above(err, 2)
+    top.set_xlim(t[0], t[-1])
+    _phase_legend(fig, phases)
+    return fig
+
+
+@figure("Open-loop re-simulation at nominal and at identified parameters")
+def open_loop(tr: Any, phases: list[Any]) -> Any:
+    s = tr.series
+    a, b = window(s.t_s, phases)
+    # One cycle is enough to see the model's drift: at most 12 s.
+    b = min(b, a + int(round(12.0 / max(s.t_s[1] - s.t_s[0], 1e-9))) if len(s.t_s) > 1 else b)
+    t = s.t_s[a:b]
+    fig, ax = _new(PAGE_IN, 2.3, 1, 2, sharey=True)
+    for x, sim, fit, title, colour in (
+            (ax[0, 0], s.open_nominal_deg, tr.open_loop_nominal, "nominal parameters",
+             COLOURS["simulated"]),
+            (ax[0, 1], s.open_identified_deg, tr.open_loop_identified, "identified parameters",
+             COLOURS["identified"])):
+        _shade(x, phases, t[0], t[-1])
+        _plot(x, t, s.measured_deg[a:b], color=COLOURS["measured"], lw=0.9, label="measured")
+        if sim is not None:
+            _plot(x, t, sim[a:b], color=colour, lw=0.9, ls=(0, (4, 2)),
+                  label=f"open loop, {tr.segment_s:g} s segments")
+            x.set_title(f"{title}: fit {fit['angle_fit_percent']:.1f} %")
+        else:
+            x.set_title(f"{title}: not available")
+        x.set_xlabel("time [s]")
+        x.set_xlim(t[0], t[-1])
+        _above(x, 2)
+    ax[0, 0].set_ylabel("angle [°]")
+    return fig
+
+
+@figure("Commands and muscle pressures, commanded against measured")
+def control(c: Any, phases: list[Any]) -> Any:
+    a, b = window(c.t_s, phases)
+    t = c.t_s[a:b]
+    rows = [k for k in ("force", "torque", "pressure")
+            if (k != "pressure" or c.p_measured) and (k == "pressure" or c.u)]
+    fig, ax = _new(PAGE_IN, 1.35 * len(rows) + 0.5, len(rows), 1, sharex=True)
+    axes = dict(zip(rows, ax[:, 0]))
+    for x in axes.values():
+        _shade(x, phases, t[0], t[-1])
+    if "force" in axes:
+        for name, act, lab in (("u1_N", "muscle1", "u1 (muscle 1)"),
+                              ("u2_N", "muscle2", "u2 (muscle 2)")):
+            _plot(axes["force"], t, c.u[name][a:b], color=COLOURS[act], lw=0.8, label=lab)
+        axes["force"].set_ylabel("force [N]")
+        _above(axes["force"], 2)
+        _plot(axes["torque"], t, c.u["u3_Nm"][a:b], color=COLOURS["motor"], lw=0.8,
+              label="u3 (motor)")
+        axes["torque"].set_ylabel("torque [N·m]")
+        _above(axes["torque"], 1)
+    if "pressure" in axes:
+        x = axes["pressure"]
+        for i, act in ((1, "muscle1"), (2, "muscle2")):
+            k = f"p{i}_bar"
+            if k in c.p_commanded:
+                _plot(x, t, c.p_commanded[k][a:b], color=COLOURS[act], lw=0.8, ls=(0, (3, 1.5)),
+                      label=f"p{i} commanded")
+            _plot(x, t, c.p_measured[k][a:b], color=COLOURS[act], lw=0.9, label=f"p{i} measured")
+        x.set_ylabel("pressure [bar]")
+        _above(x, 4)
+    ax[-1, 0].set_xlabel("time [s]")
+    ax[0, 0].set_xlim(t[0], t[-1])
+    _phase_legend(fig, phases)
+    return fig
+
+
+@figure("The user's torque on the joystick against the actuators' torque on the joint")
+def human(h: Any, phases: list[Any]) -> Any:
+    a, b = window(h.t_s, phases)
+    t = h.t_s[a:b]
+    fig, ax = _new(PAGE_IN, 2.0)
+    x = ax[0, 0]
+    _shade(x, phases, t[0], t[-1])
+    _plot(x, t, h.human_Nm[a:b], color=COLOURS["measured"], lw=0.9, label="user (joystick)")
+    _plot(x, t, h.joint_Nm[a:b], color=COLOURS["identified"], lw=0.9,
+          label="joint (muscles + motor)")
+    x.set_ylabel("torque [N·m]")
+    x.set_xlabel("time [s]")
+    x.set_xlim(t[0], t[-1])
+    _above(x, 2)
+    return fig
+
+
+@figure("Battery power and air flow of each phase, per second of the phase")
+def energy_phases(e: Any) -> Any:
+    fig, ax = _new(PAGE_IN, 2.2, 1, 2)
+    names = [f"{p.phase}\n({p.duration_s:.0f} s)" for p in e.phases]
+    x = np.arange(len(names))
+    bottom = np.zeros(len(names))
+    for key, lab in (("motor", "motor"), ("valves", "valves"), ("electronics", "board")):
+        v = np.array([p.per_s(p.battery_J[key]) for p in e.phases])
+        ax[0, 0].bar(x, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.6)
+        bottom += v
+    ax[0, 0].set_ylabel("battery power [W]")
+    ax[0, 0].legend(loc="upper left", ncols=3, bbox_to_anchor=(0, 1.16))
+    bottom = np.zeros(len(names))
+    for key, lab in (("muscle1", "muscle 1"), ("muscle2", "muscle 2")):
+        v = np.array([60.0 * p.per_s(p.air_NL[key]) for p in e.phases])
+        ax[0, 1].bar(x, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.6)
+        bottom += v
+    ax[0, 1].set_ylabel("air flow [NL/min]")
+    ax[0, 1].legend(loc="upper left", ncols=2, bbox_to_anchor=(0, 1.16))
+    for a in ax[0]:
+        a.set_xticks(x, names)
+        a.grid(axis="x", visible=False)
+    return fig
+
+
+@figure("Battery energy and air of each task cycle")
+def energy_cycles(e: Any) -> Any:
+    cyc = e.cycles
+    fig, ax = _new(PAGE_IN, 2.0, 1, 2, sharex=True)
+    idx = np.array([c["index"] for c in cyc])
+    complete = np.array([c["complete"] for c in cyc])
+    bottom = np.zeros(len(cyc))
+    for key, lab in (("motor", "motor"), ("valves", "valves"), ("electronics", "board")):
+        v = np.array([c[key]["electrical_J"] for c in cyc])
+        ax[0, 0].bar(idx, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.7)
+        bottom += v
+    bottom = np.zeros(len(cyc))
+    for key, lab in (("muscle1", "muscle 1"), ("muscle2", "muscle 2")):
+        v = np.array([c[key]["air_NL"] for c in cyc])
+        ax[0, 1].bar(idx, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.7)
+        bottom += v
+    for x in ax[0]:
+        for i in idx[~complete]:
+            x.axvspan(i - 0.45, i + 0.45, color="#F2F2F2", lw=0, zorder=0)
+        x.set_xlabel("cycle")
+        x.grid(axis="x", visible=False)
+        if len(idx) <= 12:
+            x.set_xticks(idx)
+    ax[0, 0].set_ylabel("battery energy [J]")
+    ax[0, 1].set_ylabel("air [NL]")
+    ax[0, 0].legend(loc="upper left", ncols=3, bbox_to_anchor=(0, 1.16))
+    ax[0, 1].legend(loc="upper left", ncols=2, bbox_to_anchor=(0, 1.16))
+    return fig
+
+
+@figure("Battery and air left over time, at the session's mean draw, to the predicted end")
+def depletion(au: Any, session_s: float) -> Any:
+    fig, ax = _new(COLUMN_IN, 2.4)
+    x = ax[0, 0]
+    end_h = au.operating_h if math.isfinite(au.operating_h) else au.battery_h
+    horizon = min(max(end_h, 1e-6) * 1.25, 1e6)
+    minutes = horizon < 2.0
+    scale = 60.0 if minutes else 1.0
+    tt = np.linspace(0.0, horizon, 200)
+    for key, life in (("battery", au.battery_h), ("air", au.air_h)):
+        if life is None or not math.isfinite(life):
+            continue
+        left = np.clip(100.0 * (1.0 - tt / life), 0.0, 100.0)
+        x.plot(tt * scale, left, color=COLOURS[key],
+               label=f"{key}: empty at {_dur(life)}", lw=1.2)
+    x.axvline(end_h * scale, color="#444444", lw=0.7, ls=(0, (3, 2)))
+    x.text(end_h * scale, 103, f" end {_dur(end_h)}", ha="left", va="bottom", fontsize=8)
+    x.axvspan(0, session_s / 3600.0 * scale, color="#E8E8E8", lw=0, zorder=0)
+    x.set_ylim(0, 115)
+    x.set_yticks([0, 25, 50, 75, 100])
+    x.set_xlim(0, horizon * scale)
+    x.set_xlabel(f"operating time [{'min' if minutes else 'h'}]")
+    x.set_ylabel("left [%]")
+    x.legend(loc="lower left")
+    return fig
+
+
+def _dur(h: float) -> str:
+    from .data import duration_text
+
+    return duration_text(h)
+
+
+@figure("Identified parameters against nominal, with 3σ intervals")
+def estimates(ident: Any) -> Any:
+    rows = [r for r in ident.parameters if r.status == "estimated" and r.std is not None]
+    fig, ax = _new(COLUMN_IN, 0.52 * len(rows) + 0.45, len(rows), 1)
+    for x, r in zip(ax[:, 0], rows):
+        colour = COLOURS["trend"] if r.beyond_3sigma else COLOURS["muscle1"]
+        x.errorbar(r.value, 0, xerr=3.0 * r.std, fmt="o", ms=3.5, color=colour, capsize=2.5,
+                   lw=1.0)
+        if r.nominal is not None:
+            x.axvline(r.nominal, color="#444444", lw=0.8, ls=(0, (3, 2)))
+        lo = min(r.value - 3.5 * r.std, r.nominal if r.nominal is not None else r.value)
+        hi = max(r.value + 3.5 * r.std, r.nominal if r.nominal is not None else r.value)
+        pad = 0.08 * (hi - lo or abs(r.value) or 1.0)
+        x.set_xlim(lo - pad, hi + pad)
+        x.set_yticks([])
+        x.set_ylim(-1, 1)
+        x.spines["left"].set_visible(False)
+        x.grid(axis="y", visible=False)
+        x.xaxis.set_major_locator(_locator())
+        x.set_title(f"{LABELS.get(r.name, r.name)} [{r.unit}]", loc="left", pad=2)
+    return fig
+
+
+def _locator() -> Any:
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(4)
+
+
+@figure("Correlations of the identified parameters")
+def correlations(ident: Any) -> Any:
+    names = [LABELS.get(n, n) for n in ident.correlation_names]
+    m = np.array(ident.correlation, dtype=float)
+    k = len(names)
+    fig, ax = _new(COLUMN_IN, 0.36 * k + 0.75)
+    x = ax[0, 0]
+    # aspect auto: a fixed aspect defeats the constrained layout, which then clips labels.
+    im = x.imshow(m, cmap="RdBu_r", vmin=-1, vmax=1, aspect="auto")
+    for i in range(k):
+        for j in range(k):
+            x.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                   color="white" if abs(m[i, j]) > 0.6 else "black")
+    x.set_xticks(range(k), [str(i + 1) for i in range(k)])
+    x.set_yticks(range(k), [f"{n} ({i + 1})" for i, n in enumerate(names)])
+    x.grid(False)
+    del im
+    return fig
+
+
+@figure("Autocorrelation of the identification residuals")
+def whiteness(ident: Any) -> Any:
+    ws = ident.whiteness
+    fig, ax = _new(COLUMN_IN, 2.1)
+    x = ax[0, 0]
+    colours = [COLOURS["muscle1"], COLOURS["muscle2"], COLOURS["motor"]]
+    for i, w in enumerate(ws):
+        rho = w.get("autocorrelation")
+        off = (i - (len(ws) - 1) / 2) * 0.18
+        verdict = "white" if w["white"] else "not white"
+        lab = f"{w['key']}: p = {sig(w['ljung_box_p'], 2)}, {verdict}"
+        if rho:
+            lags = np.arange(1, len(rho) + 1) + off
+            x.vlines(lags, 0, rho, color=colours[i % 3], lw=1.2)
+            x.plot(lags, rho, "o", ms=2.5, color=colours[i % 3], label=lab)
+        else:
+            x.plot([1 + off], [w["max_abs_autocorrelation"]], "o", color=colours[i % 3], label=lab)
+    if ws:
+        b = max(w["bound_99"] for w in ws)
+        x.axhspan(-b, b, color="#EEEEEE", lw=0, zorder=0)
+    x.axhline(0, color="#444444", lw=0.5)
+    x.set_xlabel("lag [samples]")
+    x.set_ylabel("autocorrelation [–]")
+    x.legend(loc="upper right")
+    return fig
+
+
+@figure("Planned task: operating time under each controller, P10–P90")
+def plan(pl: Any) -> Any:
+    fig, ax = _new(COLUMN_IN, 0.45 * len(pl.rows) + 0.8)
+    x = ax[0, 0]
+    y = np.arange(len(pl.rows))[::-1]
+    for yi, r in zip(y, pl.rows):
+        colour = COLOURS["motor"] if r.passes else "#BBBBBB"
+        pc = r.percentiles.get("operating_h")
+        x.barh(yi, r.operating_h, color=colour, height=0.55)
+        if pc:
+            x.errorbar(r.operating_h, yi, xerr=[[r.operating_h - pc["p10"]],
+                                                [pc["p90"] - r.operating_h]],
+                       fmt="none", color="#222222", capsize=2.5, lw=0.9)
+        if not r.passes:
+            x.text(0, yi, "  fails the task", va="center", fontsize=8)
+    x.set_yticks(y, [r.controller for r in pl.rows])
+    x.set_xlabel("operating time [h]")
+    x.grid(axis="y", visible=False)
+    return fig
+
+
+def _date_ticks(ax: Any, rows: list[dict[str, Any]]) -> None:
+    days = [r["days"] for r in rows]
+    ax.set_xticks(days, [f"{r['name']}\n{r['start_time_utc'][:10]}" for r in rows])
+    span = (max(days) - min(days)) or 1.0
+    ax.set_xlim(min(days) - 0.08 * span, max(days) + 0.08 * span)
+
+
+@figure("Across sessions: device parameters and air use, in time order, with trends")
+def across(ac: Any) -> Any:
+    rows = ac.sessions
+    keys = [t.quantity for t in ac.trends]
+    if not keys:
+        keys = [k for k in ("air_NL_per_cycle", "air_NL_per_min")
+                if any(r.get(k) is not None for r in rows)]
+    trend = {t.quantity: t for t in ac.trends}
+    ncol = 2
+    nrow = max(1, math.ceil(len(keys) / ncol))
+    fig, ax = _new(PAGE_IN, 1.75 * nrow + 0.2, nrow, ncol, sharex=True)
+    days = np.array([r["days"] for r in rows])
+    for i, k in enumerate(keys):
+        x = ax[i // ncol, i % ncol]
+        if k in ("air_NL_per_cycle", "air_NL_per_min", "leak_NL_per_min"):
+            y = np.array([r.get(k) if r.get(k) is not None else np.nan for r in rows], float)
+            sd = None
+        else:
+            y = np.array([r["parameters"].get(k, {}).get("value", np.nan) for r in rows], float)
+            sd = np.array([r["parameters"].get(k, {}).get("std") or np.nan for r in rows], float)
+        colour = COLOURS["air"] if "NL" in k else COLOURS["measured"]
+        if sd is not None:
+            x.errorbar(days, y, yerr=sd, fmt="o", ms=3.5, color=colour, capsize=2.5, lw=1.0)
+        else:
+            x.plot(days, y, "o", ms=3.5, color=colour)
+        tr = trend.get(k)
+        unit = tr.unit if tr else ("NL" if k.endswith("cycle") else "NL/min")
+        if tr is not None:
+            ok = np.isfinite(y)
+            xm = days[ok].mean()
+            ym = np.average(y[ok], weights=None if sd is None else 1 / sd[ok] ** 2)
+            xx = np.array([days.min(), days.max()])
+            x.plot(xx, ym + tr.slope_per_day * (xx - xm), color=COLOURS["trend"], lw=0.9,
+                   ls="-" if tr.significant else (0, (3, 2)))
+            x.set_title(f"{LABELS.get(k, k)}: {_num(tr.slope_per_day, tr.slope_std_per_day)} "
+                        f"{unit}/day, p = {tr.p_value:.2g}"
+                        + (" *" if tr.significant else ""), loc="left")
+        else:
+            x.set_title(LABELS.get(k, k), loc="left")
+        x.set_ylabel(f"[{unit}]")
+    for j in range(len(keys), nrow * ncol):
+        ax[j // ncol, j % ncol].set_visible(False)
+    for j in range(ncol):
+        col = [ax[r, j] for r in range(nrow) if ax[r, j].get_visible()]
+        if col:
+            _date_ticks(col[-1], rows)
+            col[-1].tick_params(axis="x", labelbottom=True)
+    return fig
+
+
+def _num(v: float, sd: float) -> str:
+    from .tables import value_std
+
+    a, b = value_std(v, sd, signed=True)
+    return f"{a} ± {b}"
+
+
+def strip_ids(svg: str, prefix: str) -> str:
+    """Give the ids of one SVG a prefix, so several inline SVGs never share one."""
+    return re.sub(r'(id="|url\(#|href="#)([^")]+)', lambda m: f"{m.group(1)}{prefix}{m.group(2)}",
+                  svg)
