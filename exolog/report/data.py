@@ -17,19 +17,21 @@ from __future__ import annotations
 
 import math
 import re
-import tempfile
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from .. import __version__
-from ..analysis.device import DeviceSettings, load_device, motor_electrical_power_W
+from ..analysis.device import DeviceSettings, motor_electrical_power_W
+from ..analysis.plan import Task
+from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
-from ..dynamics.params import (ModelParams, joint_torque_Nm, params_to_toml,
-                               pressure_command_bar)
+from ..dynamics.params import ModelParams, joint_torque_Nm, pressure_command_bar
+from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
 from ..io.ingest import SessionLog, read_log
 
@@ -438,24 +440,18 @@ class SessionReport:
     facts: SessionFacts
     sections: dict[str, Section]
     warnings: list[str]
-    model: ModelParams
-    device: DeviceSettings
+    resolved: Resolved
     summary: list[SummaryLine] = field(default_factory=list)
+
+    @property
+    def model(self) -> ModelParams:
+        return self.resolved.model
 
     def to_dict(self) -> dict[str, Any]:
         return {"file": str(self.path), "session": self.facts.to_dict(),
                 **{k: s.to_dict() for k, s in self.sections.items()},
                 "summary": [s.to_dict() for s in self.summary],
-                "warnings": self.warnings,
-                "model": model_dict(self.model), "device": asdict(self.device)}
-
-
-def model_dict(p: ModelParams) -> dict[str, Any]:
-    """Every ModelParams field, with the inertia and gravity moment the session used."""
-    d = asdict(p)
-    d["inertia_kgm2"] = p.J_kgm2
-    d["gravity_moment_Nm"] = p.gravity_torque_max_Nm
-    return d
+                "warnings": self.warnings, **self.resolved.to_dict()}
 
 
 # -- helpers --------------------------------------------------------------------------
@@ -502,17 +498,6 @@ def _session_facts(log: SessionLog) -> SessionFacts:
         device_id=info.device_id if info else None, controller=info.controller if info else None,
         load_kg=info.load_kg if info else None, duration_s=float(log.duration_s),
         start_time_utc=start, data_quality=q, verdict=verdict, clean=not problems)
-
-
-def _resim(log: SessionLog, p: ModelParams) -> Any:
-    """Re-simulate ``log`` at the parameters ``p``."""
-    from ..analysis.resim import resimulate
-
-    # resimulate reads its parameters from a file: hand it ``p`` through one.
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / "identified.toml"
-        f.write_text(params_to_toml(p), encoding="utf-8")
-        return resimulate(log, params_file=f)
 
 
 def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
@@ -764,25 +749,21 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     return Chatter(rows, costs)
 
 
-def _plan(task_file: Path, params_file: Path | None, device_file: Path | None,
+def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None,
           ident: Identification | None, samples: int) -> Plan:
-    from ..analysis.identify import write_params
-    from ..analysis.plan import load_task, load_uncertainty, run_plan
+    from ..analysis.plan import plan_uncertainty, run_plan
 
-    task = load_task(task_file)
     tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
     src = "none (no uncertainty given)"
-    with tempfile.TemporaryDirectory() as tmp:
-        pf = params_file
-        if params_file is not None and load_uncertainty(params_file):
-            src = f"{Path(params_file).name}'s [uncertainty]"
-        elif ident is not None and ident.result is not None:
-            # The session's own identification gives the spread of the parameters.
-            pf = Path(tmp) / "identified.toml"
-            write_params(ident.result, pf)
-            src = "this session's identification (3σ intervals above)"
-        rep = run_plan(task_file, params_file=pf, device_file=device_file, controller="all",
-                       samples=samples, progress=None)
+    use = params
+    if params is not None and plan_uncertainty(params):
+        src = f"{Path(params.source).name if params.source else 'the parameters'}' std"
+    elif ident is not None and ident.result is not None:
+        # The session's own identification gives the parameters and their spread.
+        use = ident.result.params()
+        src = "this session's identification"
+    rep = run_plan(task, params=use, device=device, controller="all", samples=samples,
+                   progress=None)
     rows = []
     for run in rep.runs:
         c, a = run.cycle, run.autonomy
@@ -837,54 +818,59 @@ def _guard(fn: Callable[[], Section]) -> Section:
         return Unavailable(clean_reason(exc.message))
 
 
-def analyse_session(path: Path, params_file: Path | None = None,
-                    device_file: Path | None = None, task_file: Path | None = None,
+def _read(path: Path, progress: Callable[[int, int], None] | None, mapping: Path | None,
+          facts: dict[str, Any] | None) -> SessionLog:
+    if mapping is None and not facts:
+        return read_log(path, progress=progress)
+    from ..io.sources import open_log
+
+    return open_log(path, mapping=mapping, facts=facts, progress=progress)
+
+
+def analyse_session(path: Path, params: DeviceParams | None = None,
+                    device: DeviceSettings | None = None, task: Task | None = None,
                     progress: Callable[[int, int], None] | None = None,
                     mapping: Path | None = None, facts: dict[str, Any] | None = None,
                     stage: Callable[[str], None] | None = None,
                     plan_samples: int = 100) -> SessionReport:
     """Run every analysis on one log and gather the sections (module docstring)."""
     from ..analysis.autonomy import session_autonomy
+    from ..analysis.energy import session_energy
     from ..analysis.identify import identify_logs
-    from ..analysis.resim import session_params
+    from ..analysis.resim import resimulate, session_model
 
     say = stage or (lambda _msg: None)
     name = Path(path).name
     say(f"{name}: reading")
-    if mapping is None and not facts:
-        log = read_log(path, progress=progress)
-    else:
-        from ..io.sources import open_log
-
-        log = open_log(path, mapping=mapping, facts=facts, progress=progress)
+    log = _read(Path(path), progress, mapping, facts)
     warnings = list(log.warnings)
-    device = load_device(device_file)
-    p = session_params(log, params_file)
-    facts_ = _session_facts(log)
+    resolved = session_model(log, params, device)
+    warnings += list(resolved.warnings)
+    p = resolved.model
+    d = device if device is not None else DeviceSettings()
     sections: dict[str, Section] = {}
 
     say(f"{name}: identifying")
     ident = _guard(lambda: _identification(
         identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
-                      params_file=params_file, progress=None), p))
+                      params=params, progress=None), p))
     say(f"{name}: re-simulating")
-    identified_p = ident.result.model_params() if ident.available else None
 
     def tracking() -> Section:
-        from ..analysis.resim import resimulate
-
-        nominal = resimulate(log, params_file=params_file)
+        nominal = resimulate(log, params=params, device=device)
         warnings.extend(nominal.warnings)
-        again = _guard_value(lambda: _resim(log, identified_p)) if identified_p else None
+        again = None
+        if ident.available:
+            again = _guard_value(lambda: resimulate(log, params=ident.result.params(),
+                                                    device=device))
         return _tracking(log, nominal, again)
 
     sections["tracking"] = _guard(tracking)
     say(f"{name}: energy and autonomy")
-    auton = None
     try:
-        auton = session_autonomy(log, device_file=device_file, params_file=params_file)
-        energy: Section = _energy(auton.energy)
-        sections["energy"] = energy
+        en_rep = session_energy(log, params=params, device=device)
+        auton = session_autonomy(log, params=params, device=device, energy=en_rep)
+        sections["energy"] = _energy(en_rep)
         sections["autonomy"] = _autonomy(auton)
         warnings.extend(auton.warnings)
     except ExologError as exc:
@@ -894,18 +880,18 @@ def analyse_session(path: Path, params_file: Path | None = None,
     sections["control"] = _control(log, p, en.highest_pressure_bar if en else None)
     sections["human"] = _human(log, p)
     sections["identification"] = ident
-    sections["chatter"] = _chatter(log, p, device, en)
-    if task_file is not None:
+    sections["chatter"] = _chatter(log, p, d, en)
+    if task is not None:
         say(f"{name}: planned task")
-        sections["plan"] = _guard(lambda: _plan(task_file, params_file, device_file,
+        sections["plan"] = _guard(lambda: _plan(task, params, device,
                                                 ident if ident.available else None,
                                                 plan_samples))
-    warnings += _limits_warnings(log, p, device)
+    warnings += _limits_warnings(log, p, d)
     if ident.available:
         warnings += [f"{path}: identification: {clean_reason(w)}"
                      for w in ident.result.warnings]
     warnings = list(dict.fromkeys(warnings))
-    rep = SessionReport(Path(path), facts_, sections, warnings, p, device)
+    rep = SessionReport(Path(path), _session_facts(log), sections, warnings, resolved)
     rep.summary = summarise(rep)
     return rep
 
@@ -1144,20 +1130,20 @@ class Report:
     def to_dict(self) -> dict[str, Any]:
         first = self.sessions[0] if self.sessions else None
         return {"exolog_version": __version__, "created_utc": self.created_utc,
-                "model": model_dict(first.model) if first else None,
-                "device": asdict(first.device) if first else None,
+                **(first.resolved.to_dict() if first else {}),
                 "sessions": [r.to_dict() for r in self.sessions],
                 "across_sessions": self.across.to_dict() if self.across else None,
                 "files": self.files}
 
 
-def build(logs: list[Path], params_file: Path | None = None, device_file: Path | None = None,
-          task_file: Path | None = None, progress: Callable[[int, int], None] | None = None,
-          mapping: Path | None = None, facts: dict[str, Any] | None = None,
-          stage: Callable[[str], None] | None = None) -> Report:
+def build(logs: list[Path], params: DeviceParams | None = None,
+          device: DeviceSettings | None = None, task: Task | None = None,
+          progress: Callable[[int, int], None] | None = None, mapping: Path | None = None,
+          facts: dict[str, Any] | None = None, stage: Callable[[str], None] | None = None
+          ) -> Report:
     """Analyse every log; several logs are ordered by start time and compared."""
-    reports = [analyse_session(Path(p), params_file, device_file, task_file, progress,
-                               mapping=mapping, facts=facts, stage=stage) for p in logs]
+    reports = [analyse_session(Path(p), params, device, task, progress, mapping=mapping,
+                               facts=facts, stage=stage) for p in logs]
     if len(reports) > 1:
         across, ordered = across_sessions(reports)
         return Report(ordered, across)

@@ -583,7 +583,7 @@ def render_html(rep: Report) -> str:
         out.append(pages[0].summary_items())
     out.append("</section>")
     for p in pages:
-        out.append(f'<section class="session">'
+        out.append('<section class="session">'
                    + (f"<h1>{esc(p.r.facts.name)}</h1>" if many else "")
                    + p.sections() + "</section>")
     if many and rep.across is not None:

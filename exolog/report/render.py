@@ -12,10 +12,14 @@ import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
+from ..analysis.device import DeviceSettings
+from ..analysis.plan import Task
+from ..dynamics.physics import DeviceParams
 from ..errors import UsageError
-from ..fileio import atomic_write, json_safe
+from ..fileio import atomic_write, json_safe, output_folder
 from .data import Report, build
 from .figures import MAX_POINTS, envelope
 from .page import render_html
@@ -49,42 +53,47 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     """Write ``rep`` into ``out_dir`` in ``formats``; a missing browser skips the PDF only."""
     out_dir = Path(out_dir)
     _check(out_dir, formats)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files: dict[str, Path] = {}
+    # Every document is made before the first is written: a failure while drawing or
+    # printing leaves none, and a failed write leaves no folder it made.
     notes: list[str] = []
+    blobs: dict[str, bytes] = {}
     page = render_html(rep) if ("html" in formats or "pdf" in formats) else ""
     if "html" in formats:
-        files["html"] = atomic_write(out_dir / "report.html",
-                                     lambda fh: fh.write(page.encode("utf-8")))
+        blobs["html"] = page.encode("utf-8")
     if "pdf" in formats:
         try:
             with tempfile.TemporaryDirectory(prefix="exolog-page-") as d:
                 src = Path(d) / "report.html"
                 src.write_text(page, encoding="utf-8")
-                pdf = print_pdf(src)
-            files["pdf"] = atomic_write(out_dir / "report.pdf", lambda fh: fh.write(pdf))
+                blobs["pdf"] = print_pdf(src)
         except PdfUnavailable as exc:
             notes.append(exc.message)
-    rep.files = {k: p.name for k, p in files.items()}
+    rep.files = {k: f"report.{k}" for k in (*blobs, *(("json",) if "json" in formats else ()))}
     summary = json_safe(rep.to_dict())
     if "json" in formats:
-        text = json.dumps(summary, indent=2, ensure_ascii=False) + "\n"
-        files["json"] = atomic_write(out_dir / "report.json",
-                                     lambda fh: fh.write(text.encode("utf-8")))
+        blobs["json"] = (json.dumps(summary, indent=2, ensure_ascii=False) + "\n").encode("utf-8")
+    files: dict[str, Path] = {}
+    with output_folder(out_dir):
+        for fmt, blob in blobs.items():
+            files[fmt] = atomic_write(out_dir / f"report.{fmt}", lambda fh, b=blob: fh.write(b))
     return ReportOutcome(files, summary, rep.warnings + notes, rep)
 
 
 def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FORMATS,
-                 params_file: Path | None = None, device_file: Path | None = None,
-                 task_file: Path | None = None,
+                 params: DeviceParams | None = None, device: DeviceSettings | None = None,
+                 task: Task | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  mapping: Path | None = None, facts: dict[str, Any] | None = None,
                  stage: Callable[[str], None] | None = None) -> ReportOutcome:
-    """Analyse ``logs`` and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``."""
+    """Analyse ``logs`` and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``.
+
+    ``params`` (the device's physics, e.g. ``exolog.identify(...).params``), ``device``
+    (the device file's settings) and ``task`` (a planned task) apply to every log.
+    """
     out_dir = Path(out_dir)
     _check(out_dir, formats)
-    rep = build(list(logs), params_file, device_file, task_file, progress, mapping=mapping,
-                facts=facts, stage=stage)
+    rep = build(list(logs), params, device, task, progress, mapping=mapping, facts=facts,
+                stage=stage)
     if stage is not None:
         stage("drawing and writing")
     return write_report(rep, out_dir, formats)
