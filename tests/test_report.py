@@ -1,12 +1,20 @@
-"""The report as a user sees it: HTML in headless Chromium, the PDF's pages, the JSON."""
+"""The report as a person sees it: the page in headless Chromium, the PDF's pages, the JSON.
+
+Two reports are rendered once per test session and shared: the bundled 45 s lift
+with a planned task, and three short simulated sessions written days apart in an
+order their file names do not follow.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -14,28 +22,75 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.io.logformat import write_log
-from exolog.report.render import envelope
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
+from exolog.io.logformat import write_log
+from exolog.report.data import fit_trend
+from exolog.report.figures import envelope
+from exolog.report.tables import value_std
 
 pytestmark = pytest.mark.e2e
 
+REPO = Path(__file__).resolve().parent.parent
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+POPPLER = shutil.which("pdftoppm") and shutil.which("pdftotext") and shutil.which("pdfinfo")
+need_chromium = pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
+                                   reason="chromium is not installed (CI installs it)")
+need_poppler = pytest.mark.skipif(not POPPLER and not os.environ.get("CI"),
+                                  reason="poppler-utils is not installed (CI installs it)")
+DAY_NS = 86_400 * 10**9
 
 
-@pytest.fixture(scope="module")
-def reported(tmp_path_factory):
-    d = tmp_path_factory.mktemp("report")
+def _run_report(args: list[str]) -> subprocess.CompletedProcess:
+    """``exolog report`` in a fresh process, every Python warning shown."""
+    env = {**os.environ, "PYTHONWARNINGS": "default", "PYTHONPATH": str(REPO)}
+    return subprocess.run([sys.executable, "-m", "exolog", "report", *args],
+                          capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+
+
+@pytest.fixture(scope="session")
+def lift_report(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("lift") / "out"
+    res = _run_report(["sample_logs/lift_5kg.mcap", "-o", str(out),
+                       "--task", "examples/tasks/lift_5kg.toml"])
+    assert res.returncode == 0, res.stderr
+    return out, res
+
+
+@pytest.fixture(scope="session")
+def three_logs(tmp_path_factory) -> list[Path]:
+    d = tmp_path_factory.mktemp("three")
     logs = []
-    for name, seed in (("lift", 1), ("lift", 2)):
-        sim = simulate_scenario(name, seed=seed, duration_s=12.0)
-        logs.append(write_log(d / f"{name}{seed}.mcap", sim.info, sim.streams, start_ns=START_NS))
-    from click.testing import CliRunner
-    res = CliRunner().invoke(main, ["report", *map(str, logs), "-o", str(d / "out")])
-    assert res.exit_code == 0, res.stderr
-    return d / "out"
+    # File names in the reverse of time order: the report must sort by start time.
+    for name, seed, day in (("c_first", 1, 0), ("b_second", 2, 3), ("a_third", 3, 7)):
+        sim = simulate_scenario("lift", seed=seed, duration_s=12.0)
+        shift = day * DAY_NS
+        streams = [dataclasses.replace(s, log_time_ns=s.log_time_ns + shift)
+                   for s in sim.streams]
+        logs.append(write_log(d / f"{name}.mcap", sim.info, streams,
+                              start_ns=START_NS + shift))
+    return logs
 
 
+@pytest.fixture(scope="session")
+def three_report(tmp_path_factory, three_logs) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("three_out") / "out"
+    res = _run_report([*map(str, three_logs), "-o", str(out)])
+    assert res.returncode == 0, res.stderr
+    return out, res
+
+
+def _json(out: Path) -> dict:
+    return json.loads((out / "report.json").read_text())
+
+
+def _at(doc: dict, key: str) -> float:
+    x: object = doc
+    for part in key.split("."):
+        x = x[int(part)] if isinstance(x, list) else x[part]  # type: ignore[index]
+    return float(x)  # type: ignore[arg-type]
+
+
+# -- numbers -------------------------------------------------------------------------
 def test_envelope_keeps_a_one_sample_peak():
     t = np.arange(100_000) * 0.01
     y = np.sin(t)
@@ -44,80 +99,290 @@ def test_envelope_keeps_a_one_sample_peak():
     assert len(yy) <= 2000 and yy.max() == 9.0 and tt[np.argmax(yy)] == t[54_321]
 
 
-def test_headline_numbers_in_the_page_equal_the_json(reported):
-    page = (reported / "report.html").read_text()
-    summary = json.loads((reported / "report.json").read_text())
-    heads = re.findall(r'data-key="(\d+)\.(\w+)\.(\w+)">([^<]+)<', page)
-    assert len(heads) >= 10
-    for i, section, key, shown in heads:
-        value = summary["sessions"][int(i)][section][key]
-        assert float(shown) == pytest.approx(value, rel=2e-3, abs=1e-3), (section, key)
+@pytest.mark.parametrize("value, std, shown", [
+    (0.04056502, 0.0044874, ("0.0406", "0.0045")),
+    (469.99160, 0.0182250, ("469.992", "0.018")),
+    (0.6660096, 0.000917, ("0.66601", "0.00092")),
+    (17.5, 2.34, ("17.5", "2.3")),
+    (1234.5, 56.0, ("1234", "56")),
+])
+def test_a_std_keeps_two_significant_digits_and_the_value_matches(value, std, shown):
+    assert value_std(value, std) == shown
 
 
-def test_the_page_is_self_contained(reported):
-    page = (reported / "report.html").read_text()
-    assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page
-    assert page.count('src="data:image/png;base64,') == 2 * 5 + 1
+def test_the_trend_fit_finds_a_known_slope_and_its_uncertainty():
+    rng = np.random.default_rng(0)
+    days = np.array([0.0, 2.0, 5.0, 7.0, 11.0, 14.0])
+    sd = np.full(len(days), 0.05)
+    slopes = []
+    for _ in range(300):
+        y = 1.0 + 0.02 * days + rng.normal(0.0, 0.05, len(days))
+        slopes.append(fit_trend(days, y, sd)[0])
+    # Weighted least squares with known stds: slope std = sd / sqrt(sum((x - mean)^2)).
+    expect = 0.05 / math.sqrt(np.sum((days - days.mean()) ** 2))
+    assert np.mean(slopes) == pytest.approx(0.02, abs=3 * expect / math.sqrt(300))
+    slope, slope_sd, p = fit_trend(days, 1.0 + 0.02 * days + rng.normal(0, 0.05, 6), sd)
+    assert slope_sd == pytest.approx(expect, rel=0.5) and slope_sd >= expect * 0.999
+    flat, _, p_flat = fit_trend(days, np.array([1.0, 1.02, 0.98, 1.01, 0.99, 1.0]), sd)
+    assert p_flat > 0.05 and p < 0.05
+    assert fit_trend(days[:2], days[:2], None) is None  # two points: no trend
 
 
-@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
-                    reason="chromium is not installed (CI installs it)")
-def test_chromium_loads_the_page_without_errors_or_broken_images(reported):
-    assert CHROMIUM, "CI must install chromium"
-    probe = reported / "probe.html"
-    page = (reported / "report.html").read_text()
-    # A probe script reports broken images after load (naturalWidth 0 = not decoded).
-    probe.write_text(page.replace("</body>", """<script>
+def test_headline_numbers_on_the_page_equal_the_json(lift_report, three_report):
+    for out, _ in (lift_report, three_report):
+        page = (out / "report.html").read_text()
+        doc = _json(out)
+        heads = re.findall(r'<span class="num" data-key="([^"]+)"(?: data-scale="([^"]+)")?>'
+                           r'([^<]+)</span>', page)
+        assert len(heads) >= 15
+        for key, scale, shown in heads:
+            s = float(scale or 1.0)
+            decimals = len(shown.split(".")[1]) if "." in shown else 0
+            # What is shown is the JSON's value rounded to the shown digits.
+            assert abs(float(shown) - s * _at(doc, key)) <= 0.5 * 10**-decimals + 1e-9, key
+
+
+def test_the_summary_comes_first_and_says_what_matters(lift_report):
+    out, _ = lift_report
+    page = (out / "report.html").read_text()
+    doc = _json(out)["sessions"][0]
+    assert page.count('id="summary"') == 1
+    assert page.index('id="summary"') < page.index('id="session"')
+    summary = page[page.index('id="summary"'):page.index("</section>")]
+    minutes = doc["autonomy"]["operating_min"]
+    assert f">{minutes:.0f}</span> min" in summary and doc["autonomy"]["limiting"] in summary
+    assert f"{doc['autonomy']['cycles']} task cycles" in summary
+    assert "Data quality" in summary and "Tracking" in summary
+    moved = doc["identification"]["moved_beyond_3sigma"]
+    assert "viscous_friction_Nms" in moved and "viscous friction" in summary
+    # The bundled lift's command chatters at rest (u1 about 150-210 N).
+    assert doc["chatter"]["detected"] and doc["chatter"]["phases"] == ["rest"]
+    assert "Command chatter at rest" in summary
+    for href in re.findall(r'href="#([^"]+)"', summary):
+        assert f'id="{href}"' in page, href
+
+
+def test_statistical_wording_follows_the_numbers(lift_report):
+    out, _ = lift_report
+    doc = _json(out)["sessions"][0]["identification"]
+    for w in doc["whiteness"]:
+        assert w["white"] == (w["ljung_box_p"] >= 0.05)
+    page = (out / "report.html").read_text()
+    for key, p, verdict in re.findall(r"<tr><td>(idim|didim)</td><td>([\d.e-]+)</td><td>"
+                                      r"(?:<span[^>]*>)?(white|not white)", page):
+        assert (verdict == "white") == (float(p) >= 0.05), key
+
+
+def test_identified_parameters_are_shown_with_interval_and_nominal(three_report):
+    out, _ = three_report
+    page = (out / "report.html").read_text()
+    row = re.search(r"<tr><td>muscle 1 gain k1</td><td>N/bar</td><td><span[^>]*>([\d.]+)</span>"
+                    r"</td><td>([\d.]+)</td><td>\[([\d.]+), ([\d.]+)\]</td><td>([\d.]+)</td>",
+                    page)
+    assert row, "no muscle 1 gain row"
+    value, std, lo, hi, nominal = map(float, row.groups())
+    assert lo < value < hi and hi - lo == pytest.approx(6 * std, rel=0.05)
+    assert nominal == 500.0
+    # The simulated muscle has worn to 470 N/bar: the interval says so, not the nominal.
+    assert lo < 470.0 < hi and not lo < 500.0 < hi
+
+
+def test_the_open_loop_fit_is_shown_at_nominal_and_identified_parameters(lift_report):
+    out, _ = lift_report
+    ol = _json(out)["sessions"][0]["tracking"]["open_loop"]
+    nominal, ident = ol["nominal"]["angle_fit_percent"], ol["identified"]["angle_fit_percent"]
+    # The bundled lift's friction is 4x nominal: the identified model predicts better.
+    assert ident > nominal + 5.0
+    page = (out / "report.html").read_text()
+    assert "nominal parameters: fit" in page and "identified parameters: fit" in page
+
+
+def test_a_controller_that_misses_the_task_fails_and_is_not_ranked(lift_report):
+    out, _ = lift_report
+    plan = _json(out)["sessions"][0]["plan"]
+    rows = plan["controllers"]
+    assert {r["controller"] for r in rows} == {"suboptimal", "suboptimal-paper", "pdg"}
+    for r in rows:
+        assert r["passes"] == (r["tracking_max_deg"] <= plan["tolerance_deg"])
+        assert (r["rank"] is None) == (not r["passes"])
+    assert any(not r["passes"] for r in rows)
+    ranked = sorted((r for r in rows if r["passes"]), key=lambda r: r["rank"])
+    assert [r["operating_h"] for r in ranked] == sorted((r["operating_h"] for r in ranked),
+                                                       reverse=True)
+    for r in ranked:
+        pc = r["percentiles"]["operating_h"]
+        assert pc["p10"] <= pc["p50"] <= pc["p90"]
+    assert "fails the task" in (out / "report.html").read_text()
+
+
+def test_across_sessions_is_in_time_order_with_trends(three_report, three_logs):
+    out, _ = three_report
+    doc = _json(out)
+    rows = doc["across_sessions"]["sessions"]
+    assert [r["name"] for r in rows] == ["c_first", "b_second", "a_third"]
+    times = [r["start_time_utc"] for r in rows]
+    assert times == sorted(times) and len(set(times)) == 3
+    assert [s["session"]["name"] for s in doc["sessions"]] == [r["name"] for r in rows]
+    assert [r["days"] for r in rows] == pytest.approx([0.0, 3.0, 7.0])
+    for r in rows:
+        assert r["air_NL_per_min"] > 0 and "muscle1_gain_N_per_bar" in r["parameters"]
+        # The forearm's own inertia: the session's less the load's.
+        assert r["parameters"]["forearm_inertia_kgm2"]["value"] < 0.1
+    trends = {t["quantity"]: t for t in doc["across_sessions"]["trends"]}
+    assert {"muscle1_gain_N_per_bar", "air_NL_per_min"} <= set(trends)
+    for t in trends.values():
+        assert t["significant"] == (t["p_value"] < 0.05) and t["slope_std_per_day"] >= 0
+    page = (out / "report.html").read_text()
+    across = page[page.index('id="across"'):]
+    for r in rows:
+        assert f"{r['name']}" in across and r["start_time_utc"][:10] in across
+    assert "model" in doc and "device" in doc and "model" in doc["sessions"][0]
+
+
+# -- the page in a browser -----------------------------------------------------------
+def _chromium_dump(page: Path) -> tuple[str, str]:
+    probe = page.with_name("probe.html")
+    probe.write_text(page.read_text().replace("</body>", """<script>
 window.addEventListener('load', () => {
   const bad = [...document.images].filter(i => !i.complete || i.naturalWidth === 0).length;
-  document.body.setAttribute('data-images', document.images.length + ':' + bad);
+  const svgs = [...document.querySelectorAll('svg')];
+  const empty = svgs.filter(s => { const r = s.getBoundingClientRect();
+                                   return r.width < 50 || r.height < 30; }).length;
+  const first = document.querySelector('body section');
+  const wide = document.documentElement.scrollWidth > window.innerWidth + 1;
+  document.body.setAttribute('data-probe', [document.images.length, bad, svgs.length, empty,
+    first ? first.id : '', wide].join(':'));
 });</script></body>"""))
     with tempfile.TemporaryDirectory() as profile:
         res = subprocess.run(
-            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-             "--no-first-run", "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
-             "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()],
-            capture_output=True, text=True, timeout=120)
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
+             "--window-size=1200,900", "--virtual-time-budget=5000", "--dump-dom",
+             probe.as_uri()], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
-    m = re.search(r'data-images="(\d+):(\d+)"', res.stdout)
-    assert m, res.stdout[:500]
-    assert int(m.group(1)) >= 6 and int(m.group(2)) == 0
-    errors = [ln for ln in res.stderr.splitlines()
-              if "CONSOLE" in ln or "Uncaught" in ln or "Failed to load" in ln]
-    assert not errors, errors
+    return res.stdout, res.stderr
 
 
-def test_the_pdf_has_a_page_of_text_and_the_figures_of_each_log(reported):
-    pdf = (reported / "report.pdf").read_bytes()
-    assert pdf.startswith(b"%PDF")
-    pages = len(re.findall(rb"/Type\s*/Page[^s]", pdf))
-    # Per log: a summary page, tracking, control, human torque, energy, autonomy; plus the
-    # across-sessions page.
-    assert pages == 2 * 6 + 1
-    if shutil.which("pdftoppm"):
+@need_chromium
+def test_chromium_shows_the_page_without_errors_or_broken_figures(lift_report, three_report):
+    assert CHROMIUM, "CI must install chromium"
+    for out, _ in (lift_report, three_report):
+        page = out / "report.html"
+        dom, log = _chromium_dump(page)
+        m = re.search(r'data-probe="(\d+):(\d+):(\d+):(\d+):([^:]*):(\w+)"', dom)
+        assert m, dom[:500]
+        images, broken, svgs, empty, first, wide = m.groups()
+        assert int(broken) == 0 and int(empty) == 0
+        assert int(svgs) == page.read_text().count("<svg ") >= 8
+        assert first == "summary" and wide == "false"
+        errors = [ln for ln in log.splitlines()
+                  if "CONSOLE" in ln or "Uncaught" in ln or "Failed to load" in ln]
+        assert not errors, errors
+
+
+def test_the_page_is_self_contained_and_its_ids_unique(lift_report):
+    out, _ = lift_report
+    page = (out / "report.html").read_text()
+    assert "https://" not in page and not re.search(r"http://(?!www\.w3\.org)", page)
+    assert "<img" not in page  # figures are inline SVG
+    ids = re.findall(r'\sid="([^"]+)"', page)
+    assert len(ids) == len(set(ids))
+
+
+# -- the PDF -------------------------------------------------------------------------
+def _pdf_pages(pdf: Path) -> list[tuple[float, float]]:
+    info = subprocess.run(["pdfinfo", "-f", "1", "-l", "999", str(pdf)], capture_output=True,
+                          text=True, check=True).stdout
+    return [(float(w), float(h)) for w, h in
+            re.findall(r"Page\s+\d+ size:\s+([\d.]+) x ([\d.]+) pts", info)]
+
+
+@need_poppler
+@need_chromium
+def test_the_pdf_is_a4_throughout_with_nothing_outside_the_page(lift_report, three_report):
+    for out, _ in (lift_report, three_report):
+        pdf = out / "report.pdf"
+        sizes = _pdf_pages(pdf)
+        assert len(sizes) >= 3
+        assert all(w == pytest.approx(595.0, abs=1.5) and h == pytest.approx(842.0, abs=1.5)
+                   for w, h in sizes), set(sizes)
+        box = subprocess.run(["pdftotext", "-bbox", str(pdf), "-"], capture_output=True,
+                             text=True, check=True).stdout
+        words = re.findall(r'<word xMin="([\d.-]+)" yMin="([\d.-]+)" xMax="([\d.-]+)" '
+                           r'yMax="([\d.-]+)">([^<]*)</word>', box)
+        assert len(words) > 200
+        for x0, y0, x1, y1, word in words:
+            # Inside the page, and inside the side margins (15 mm = 42.5 pt): a word
+            # past them is a table or figure running off the text block.
+            assert 35.0 <= float(x0) and float(x1) <= 595.0 - 35.0, word
+            assert 0.0 <= float(y0) and float(y1) <= 842.0, word
+        text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], capture_output=True,
+                              text=True, check=True).stdout
+        pages = text.split("\f")[:len(sizes)]
+        doc = _json(out)
+        first = doc["sessions"][0]["session"]["name"]
+        for k, ptext in enumerate(pages, start=1):
+            assert f"page {k} of {len(sizes)}" in ptext and first in ptext
         with tempfile.TemporaryDirectory() as d:
-            subprocess.run(["pdftoppm", "-png", "-r", "30", str(reported / "report.pdf"),
-                            f"{d}/p"], check=True)
-            assert len(list(Path(d).glob("p*.png"))) == pages
+            subprocess.run(["pdftoppm", "-png", "-r", "20", str(pdf), f"{d}/p"], check=True)
+            assert len(list(Path(d).glob("p*.png"))) == len(sizes)
 
 
+def test_no_python_warning_reaches_stderr(lift_report, three_report):
+    for _, res in (lift_report, three_report):
+        assert not re.search(r"\w+Warning\b", res.stderr), res.stderr
+
+
+def test_importing_the_report_leaves_matplotlib_alone():
+    code = ("import sys, matplotlib; matplotlib.use('svg'); "
+            "import exolog, exolog.report.render, exolog.report.figures as F; "
+            "assert 'matplotlib.pyplot' not in sys.modules; "
+            "from exolog.report.data import Unavailable; "
+            "svg = F.depletion.__wrapped__; "
+            "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend(); "
+            "print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+    code = ("import sys, exolog.report.render; "
+            "print('matplotlib' in sys.modules)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    assert res.stdout.strip() == "False", res.stderr
+
+
+def test_without_chromium_the_html_and_json_are_still_written(runner, tmp_path, three_logs,
+                                                               monkeypatch):
+    monkeypatch.setenv("EXOLOG_CHROMIUM", str(tmp_path / "no-such-browser"))
+    res = runner.invoke(main, ["report", str(three_logs[0]), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0 and res.exception is None, res.stderr
+    assert (tmp_path / "out" / "report.html").is_file()
+    assert (tmp_path / "out" / "report.json").is_file()
+    assert not (tmp_path / "out" / "report.pdf").exists()
+    notes = [ln for ln in res.stderr.splitlines() if "Chromium" in ln]
+    assert len(notes) == 1 and "not installed" in notes[0]
+
+
+# -- what the analyses cannot fill ---------------------------------------------------
 def test_a_log_with_missing_topics_still_gives_a_report(runner, tmp_path):
     sim = simulate_scenario("lift", seed=3, duration_s=12.0)
     streams = [s for s in sim.streams if s.topic in ("/exo/joint", "/exo/reference")]
     log = write_log(tmp_path / "thin.mcap", sim.info, streams, start_ns=START_NS)
-    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out"), "--format", "json,html"])
-    assert res.exit_code == 0, res.stderr
+    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out"),
+                               "--format", "json,html"])
+    assert res.exit_code == 0 and res.exception is None, res.stderr
     s = json.loads((tmp_path / "out" / "report.json").read_text())["sessions"][0]
     assert s["tracking"]["available"]
-    for key in ("control", "human"):
+    for key in ("control", "human", "chatter"):
         assert not s[key]["available"] and s[key]["reason"]
     assert not (tmp_path / "out" / "report.pdf").exists()
     assert "Not available" in (tmp_path / "out" / "report.html").read_text()
 
 
 def test_bad_format_is_a_usage_error(runner, tmp_path):
-    res = runner.invoke(main, ["report", "sample_logs/fig3.mcap", "-o", str(tmp_path), "--format", "docx"])
+    res = runner.invoke(main, ["report", "sample_logs/fig3.mcap", "-o", str(tmp_path),
+                               "--format", "docx"])
     assert res.exit_code == 2 and "docx" in res.stderr
 
 
@@ -130,8 +395,8 @@ def test_datasheet_limits_from_the_device_file_are_checked(runner, tmp_path):
     device = tmp_path / "tight.toml"
     device.write_text(f"muscle_max_contraction = {c1 * 0.9}\nmuscle_max_pressure_bar = 0.3\n"
                       "motor_continuous_torque_Nm = 0.5\n")
-    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out"), "--format", "json",
-                               "--device", str(device)])
+    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out"), "--format",
+                               "json", "--device", str(device)])
     assert res.exit_code == 0, res.stderr
     warnings = json.loads((tmp_path / "out" / "report.json").read_text())["sessions"][0]["warnings"]
     text = "\n".join(warnings)
@@ -139,19 +404,8 @@ def test_datasheet_limits_from_the_device_file_are_checked(runner, tmp_path):
     assert f"up to {100 * c1:.0f} %" in text
     assert "p1_bar above the muscle's 0.3 bar rating" in text
     assert "exceeds the continuous rating 0.5 N·m" in text
-    # The defaults are not passed by this session.
-    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out2"), "--format", "json"])
-    text = "\n".join(json.loads((tmp_path / "out2" / "report.json").read_text())["sessions"][0]["warnings"])
+    res = runner.invoke(main, ["report", str(log), "-o", str(tmp_path / "out2"), "--format",
+                               "json"])
+    text = "\n".join(json.loads((tmp_path / "out2" / "report.json").read_text())
+                     ["sessions"][0]["warnings"])
     assert "contracted" not in text and "rating" not in text
-
-
-def test_identified_parameters_are_shown_with_interval_and_nominal(reported):
-    page = (reported / "report.html").read_text()
-    row = re.search(r"<th>muscle1_gain_N_per_bar</th><td>([^<]+)</td>", page)
-    assert row, "no muscle 1 gain row"
-    value, lo, hi, nominal = re.match(
-        r"([\d.]+) ± [\d.e-]+ \[([\d.]+), ([\d.]+)\]; nominal ([\d.]+)", row.group(1)).groups()
-    assert float(lo) < float(value) < float(hi)
-    assert float(nominal) == 500.0
-    # The simulated muscle has worn to 470 N/bar: the interval says so, not the nominal.
-    assert float(lo) < 470.0 < float(hi) and not float(lo) < 500.0 < float(hi)

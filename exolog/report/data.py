@@ -451,7 +451,15 @@ class SessionReport:
         return {"file": str(self.path), "session": self.facts.to_dict(),
                 **{k: s.to_dict() for k, s in self.sections.items()},
                 "summary": [s.to_dict() for s in self.summary],
-                "warnings": self.warnings, **self.resolved.to_dict()}
+                "warnings": self.warnings, **resolved_dict(self.resolved)}
+
+
+def resolved_dict(r: Resolved) -> dict[str, Any]:
+    """The model and the device a session ran with (the default device where none was
+    given: energy and autonomy use it)."""
+    out = r.to_dict()
+    out.setdefault("device", DeviceSettings().to_dict())
+    return out
 
 
 # -- helpers --------------------------------------------------------------------------
@@ -760,7 +768,7 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
         src = f"{Path(params.source).name if params.source else 'the parameters'}' std"
     elif ident is not None and ident.result is not None:
         # The session's own identification gives the parameters and their spread.
-        use = ident.result.params()
+        use = ident.result.params
         src = "this session's identification"
     rep = run_plan(task, params=use, device=device, controller="all", samples=samples,
                    progress=None)
@@ -861,7 +869,7 @@ def analyse_session(path: Path, params: DeviceParams | None = None,
         warnings.extend(nominal.warnings)
         again = None
         if ident.available:
-            again = _guard_value(lambda: resimulate(log, params=ident.result.params(),
+            again = _guard_value(lambda: resimulate(log, params=ident.result.params,
                                                     device=device))
         return _tracking(log, nominal, again)
 
@@ -1130,7 +1138,7 @@ class Report:
     def to_dict(self) -> dict[str, Any]:
         first = self.sessions[0] if self.sessions else None
         return {"exolog_version": __version__, "created_utc": self.created_utc,
-                **(first.resolved.to_dict() if first else {}),
+                **(resolved_dict(first.resolved) if first else {}),
                 "sessions": [r.to_dict() for r in self.sessions],
                 "across_sessions": self.across.to_dict() if self.across else None,
                 "files": self.files}

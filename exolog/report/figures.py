@@ -62,6 +62,8 @@ def _svg(fig: Any, label: str) -> str:
     fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     text = buf.getvalue()
     text = text[text.index("<svg"):]
+    # The RDF metadata block names outside namespaces and says nothing to a reader.
+    text = re.sub(r"\s*<metadata>.*?</metadata>", "", text, count=1, flags=re.S)
     # Screen: scale down to the column; print: the size it was drawn at.
     return text.replace("<svg ", f'<svg role="img" aria-label="{label}" class="fig" ', 1)
 
@@ -455,7 +457,7 @@ def across(ac: Any) -> Any:
     trend = {t.quantity: t for t in ac.trends}
     ncol = 2
     nrow = max(1, math.ceil(len(keys) / ncol))
-    fig, ax = _new(PAGE_IN, 1.75 * nrow + 0.2, nrow, ncol, sharex=True)
+    fig, ax = _new(PAGE_IN, 1.95 * nrow + 0.2, nrow, ncol, sharex=True)
     days = np.array([r["days"] for r in rows])
     for i, k in enumerate(keys):
         x = ax[i // ncol, i % ncol]
@@ -479,9 +481,9 @@ def across(ac: Any) -> Any:
             xx = np.array([days.min(), days.max()])
             x.plot(xx, ym + tr.slope_per_day * (xx - xm), color=COLOURS["trend"], lw=0.9,
                    ls="-" if tr.significant else (0, (3, 2)))
-            x.set_title(f"{LABELS.get(k, k)}: {_num(tr.slope_per_day, tr.slope_std_per_day)} "
-                        f"{unit}/day, p = {tr.p_value:.2g}"
-                        + (" *" if tr.significant else ""), loc="left")
+            x.set_title(f"{LABELS.get(k, k)}\n{_num(tr.slope_per_day, tr.slope_std_per_day)} "
+                        f"{unit}/day, p = {sig(tr.p_value, 2)}"
+                        + (" (significant)" if tr.significant else ""), loc="left")
         else:
             x.set_title(LABELS.get(k, k), loc="left")
         x.set_ylabel(f"[{unit}]")

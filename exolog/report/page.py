@@ -61,7 +61,7 @@ table { break-inside: avoid; }
 .flag { color: #A04000; font-weight: 600; }
 .fail { color: #A00000; font-weight: 600; }
 .note { font-size: 8.5pt; color: #444; }
-.session + .session { break-before: page; }
+.session + .session, .many .session { break-before: page; }
 ul.warnings li { margin: .15rem 0; }
 """
 
@@ -552,7 +552,8 @@ def render_html(rep: Report) -> str:
     css = CSS.replace("FOOTER", footer_text(rep))
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
            '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>exolog report: {esc(title)}</title><style>{css}</style></head><body>",
+           f"<title>exolog report: {esc(title)}</title><style>{css}</style></head>",
+           '<body class="many">' if many else "<body>",
            f"<header><h1>Session report: {esc(title)}</h1>"]
     if not many:
         f = rep.sessions[0].facts

@@ -63,4 +63,5 @@ RC = {
     "svg.fonttype": "none",       # text stays text: selectable, searchable, crisp
     "svg.hashsalt": "exolog",     # the same figure gives the same SVG
     "axes.formatter.use_mathtext": False,
+    "axes.formatter.useoffset": False,   # 470 N/bar reads as 470, not 0.07 + 4.699e2
 }
