@@ -33,28 +33,29 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
              ) -> tuple[np.ndarray, np.ndarray]:
     """A min/max envelope of ``y`` in at most ``max_points`` points, for display only.
 
-    Each bucket keeps its smallest and largest value (in time order), so a peak
-    one sample long still shows; NaN buckets stay NaN, so gaps show as gaps.
+    Each bucket of equal length keeps its smallest and largest value (in time order),
+    so a peak one sample long still shows; NaN buckets stay NaN, so gaps show as gaps.
     """
     n = len(y)
     if n <= max_points:
         return t, y
     buckets = max_points // 2
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    tt = np.empty(2 * buckets)
-    yy = np.empty(2 * buckets)
-    for i in range(buckets):
-        seg = y[edges[i]:edges[i + 1]]
-        ts = t[edges[i]:edges[i + 1]]
-        if not np.isfinite(seg).any():
-            tt[2 * i:2 * i + 2] = ts[0], ts[-1]
-            yy[2 * i:2 * i + 2] = np.nan
-            continue
-        lo, hi = int(np.nanargmin(seg)), int(np.nanargmax(seg))
-        a, b = sorted((lo, hi))
-        tt[2 * i], tt[2 * i + 1] = ts[a], ts[b]
-        yy[2 * i], yy[2 * i + 1] = seg[a], seg[b]
-    return tt, yy
+    k = -(-n // buckets)                 # samples a bucket, the last one padded
+    buckets = -(-n // k)
+    pad = buckets * k - n
+    yy = np.concatenate([np.asarray(y, dtype=np.float64), np.full(pad, np.nan)]).reshape(-1, k)
+    tt = np.concatenate([t, np.full(pad, t[-1])]).reshape(-1, k)
+    bad = np.isnan(yy)
+    empty = bad.all(axis=1)
+    lo = np.argmin(np.where(bad, np.inf, yy), axis=1)
+    hi = np.argmax(np.where(bad, -np.inf, yy), axis=1)
+    a, b = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(buckets)
+    out_t = np.column_stack([tt[rows, a], tt[rows, b]])
+    out_y = np.column_stack([yy[rows, a], yy[rows, b]])
+    out_t[empty] = np.column_stack([tt[empty, 0], tt[empty, -1]])
+    out_y[empty] = np.nan
+    return out_t.ravel(), out_y.ravel()
 
 
 def _svg(fig: Any, label: str) -> str:
@@ -280,22 +281,32 @@ def energy_phases(e: Any) -> Any:
     return fig
 
 
+#: Up to this many cycles are drawn as bars; more as stacked areas (one artist each).
+BAR_CYCLES = 40
+
+
+def _stack(ax: Any, idx: np.ndarray, parts: list[tuple[str, str, np.ndarray]]) -> None:
+    bottom = np.zeros(len(idx))
+    for key, lab, v in parts:
+        if len(idx) <= BAR_CYCLES:
+            ax.bar(idx, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.7)
+        else:
+            ax.fill_between(idx, bottom, bottom + v, step="mid", color=COLOURS[key], label=lab,
+                            lw=0)
+        bottom = bottom + v
+
+
 @figure("Battery energy and air of each task cycle")
 def energy_cycles(e: Any) -> Any:
     cyc = e.cycles
     fig, ax = _new(PAGE_IN, 2.0, 1, 2, sharex=True)
     idx = np.array([c["index"] for c in cyc])
     complete = np.array([c["complete"] for c in cyc])
-    bottom = np.zeros(len(cyc))
-    for key, lab in (("motor", "motor"), ("valves", "valves"), ("electronics", "board")):
-        v = np.array([c[key]["electrical_J"] for c in cyc])
-        ax[0, 0].bar(idx, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.7)
-        bottom += v
-    bottom = np.zeros(len(cyc))
-    for key, lab in (("muscle1", "muscle 1"), ("muscle2", "muscle 2")):
-        v = np.array([c[key]["air_NL"] for c in cyc])
-        ax[0, 1].bar(idx, v, bottom=bottom, color=COLOURS[key], label=lab, width=0.7)
-        bottom += v
+    _stack(ax[0, 0], idx, [(k, lab, np.array([c[k]["electrical_J"] for c in cyc]))
+                           for k, lab in (("motor", "motor"), ("valves", "valves"),
+                                          ("electronics", "board"))])
+    _stack(ax[0, 1], idx, [(k, lab, np.array([c[k]["air_NL"] for c in cyc]))
+                           for k, lab in (("muscle1", "muscle 1"), ("muscle2", "muscle 2"))])
     for x in ax[0]:
         for i in idx[~complete]:
             x.axvspan(i - 0.45, i + 0.45, color="#F2F2F2", lw=0, zorder=0)
