@@ -436,15 +436,15 @@ def plan(pl: Any) -> Any:
     x = ax[0, 0]
     y = np.arange(len(pl.rows))[::-1]
     for yi, r in zip(y, pl.rows):
-        colour = COLOURS["motor"] if r.passes else "#BBBBBB"
+        if not r.passes:  # its operating time is for a task it does not do: no bar
+            x.text(0, yi, " fails the task", va="center", fontsize=8, color="#A00000")
+            continue
         pc = r.percentiles.get("operating_h")
-        x.barh(yi, r.operating_h, color=colour, height=0.55)
+        x.barh(yi, r.operating_h, color=COLOURS["motor"], height=0.55)
         if pc:
             x.errorbar(r.operating_h, yi, xerr=[[r.operating_h - pc["p10"]],
                                                 [pc["p90"] - r.operating_h]],
                        fmt="none", color="#222222", capsize=2.5, lw=0.9)
-        if not r.passes:
-            x.text(0, yi, "  fails the task", va="center", fontsize=8)
     x.set_yticks(y, [r.controller for r in pl.rows])
     x.set_xlabel("operating time [h]")
     x.grid(axis="y", visible=False)

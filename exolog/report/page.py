@@ -36,7 +36,8 @@ p { margin: .3rem 0; }
 #summary h2 { border: 0; margin-top: .3rem; }
 #summary ul { margin: 0; padding-left: 1.1rem; }
 #summary li { margin: .15rem 0; }
-#summary a { color: inherit; }
+#summary a { color: inherit; text-decoration: none; }
+#summary a:hover { text-decoration: underline; }
 li.warn::marker, li.bad::marker { color: #C05000; }
 li.warn strong, li.bad strong { color: #A04000; }
 figure { margin: .5rem 0 .8rem; break-inside: avoid; }
@@ -413,18 +414,19 @@ class SessionPage:
         rows = []
         for r in pl.rows:
             pc = r.percentiles.get("operating_h")
-            pct = (f"{duration_text(pc['p10'])} / {duration_text(pc['p50'])} / "
-                   f"{duration_text(pc['p90'])}" if pc else "–")
+            spread = (f"{duration_text(pc['p10'])} – {duration_text(pc['p90'])}"
+                      if pc else "–")
+            mid = duration_text(pc["p50"]) if pc else "–"
             status = (f"rank {r.rank}" if r.passes
-                      else f'<span class="fail">fails the task (largest error '
-                           f'{r.tracking_max_deg:.1f}° &gt; {pl.tolerance_deg:g}°)</span>')
+                      else f'<span class="fail">fails (&gt; {pl.tolerance_deg:g}°)</span>')
+            ok = r.passes
             rows.append([esc(r.controller), f"{r.tracking_rms_deg:.2f}", f"{r.tracking_max_deg:.2f}",
                          sig(r.battery_J_per_cycle, 3), sig(r.air_NL_per_cycle, 3),
-                         duration_text(r.operating_h) if r.passes else "–", pct if r.passes
-                         else "–", esc(r.limiting) if r.passes else "–",
-                         str(r.cycles) if r.passes and r.cycles is not None else "–", status])
-        out.append(table(["controller", "RMS error [°]", "largest [°]", "battery per cycle [J]",
-                          "air per cycle [NL]", "operating time", "P10 / P50 / P90",
+                         duration_text(r.operating_h) if ok else "–", mid if ok else "–",
+                         spread if ok else "–", esc(r.limiting) if ok else "–",
+                         str(r.cycles) if ok and r.cycles is not None else "–", status])
+        out.append(table(["controller", "RMS error [°]", "largest [°]", "battery a cycle [J]",
+                          "air a cycle [NL]", "operating time", "P50", "P10 – P90",
                           "runs out", "cycles", ""], rows, raw=True,
                          caption=f"{pl.task}: each controller on the task; percentiles over "
                          f"{pl.samples} parameter draws from {pl.uncertainty_source}. A "
@@ -438,7 +440,7 @@ class SessionPage:
         w = self.r.warnings
         out = [f'<h2 id="{self.anchor("warnings")}">Warnings</h2>']
         if not w:
-            return out[0] + "<p>None.</p>"
+            return ""
         out.append('<ul class="warnings">' + "".join(f"<li>{esc(x)}</li>" for x in w) + "</ul>")
         return "".join(out)
 
