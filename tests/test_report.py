@@ -23,7 +23,7 @@ import pytest
 
 from exolog.cli import main
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
-from exolog.io.logformat import write_log
+from exolog.io.writer import write_log
 from exolog.report.data import fit_trend
 from exolog.report.figures import envelope
 from exolog.report.tables import value_std

@@ -33,7 +33,7 @@ from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
 from ..dynamics.params import ModelParams, joint_torque_Nm, pressure_command_bar
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
-from ..io.ingest import SessionLog, read_log
+from ..io import SessionLog, read_log
 
 PHASES = ("lift", "hold", "lower", "rest")
 
@@ -826,16 +826,18 @@ def _guard(fn: Callable[[], Section]) -> Section:
         return Unavailable(clean_reason(exc.message))
 
 
-def _read(path: Path, progress: Callable[[int, int], None] | None, mapping: Path | None,
-          facts: dict[str, Any] | None) -> SessionLog:
+def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
+          mapping: Path | None, facts: dict[str, Any] | None) -> SessionLog:
+    if isinstance(path, SessionLog):  # a session already read (the library's flow)
+        return path
     if mapping is None and not facts:
         return read_log(path, progress=progress)
-    from ..io.sources import open_log
+    from ..io import open_log
 
     return open_log(path, mapping=mapping, facts=facts, progress=progress)
 
 
-def analyse_session(path: Path, params: DeviceParams | None = None,
+def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
                     device: DeviceSettings | None = None, task: Task | None = None,
                     progress: Callable[[int, int], None] | None = None,
                     mapping: Path | None = None, facts: dict[str, Any] | None = None,
@@ -848,9 +850,10 @@ def analyse_session(path: Path, params: DeviceParams | None = None,
     from ..analysis.resim import resimulate, session_model
 
     say = stage or (lambda _msg: None)
-    name = Path(path).name
+    name = Path(path.path if isinstance(path, SessionLog) else path).name
     say(f"{name}: reading")
-    log = _read(Path(path), progress, mapping, facts)
+    log = _read(path, progress, mapping, facts)
+    path = Path(log.path)
     warnings = list(log.warnings)
     resolved = session_model(log, params, device)
     warnings += list(resolved.warnings)
@@ -1144,14 +1147,15 @@ class Report:
                 "files": self.files}
 
 
-def build(logs: list[Path], params: DeviceParams | None = None,
+def build(logs: list[Path | SessionLog], params: DeviceParams | None = None,
           device: DeviceSettings | None = None, task: Task | None = None,
           progress: Callable[[int, int], None] | None = None, mapping: Path | None = None,
           facts: dict[str, Any] | None = None, stage: Callable[[str], None] | None = None
           ) -> Report:
     """Analyse every log; several logs are ordered by start time and compared."""
-    reports = [analyse_session(Path(p), params, device, task, progress, mapping=mapping,
-                               facts=facts, stage=stage) for p in logs]
+    reports = [analyse_session(p if isinstance(p, SessionLog) else Path(p), params, device,
+                               task, progress, mapping=mapping, facts=facts, stage=stage)
+               for p in logs]
     if len(reports) > 1:
         across, ordered = across_sessions(reports)
         return Report(ordered, across)

@@ -19,6 +19,7 @@ from ..analysis.device import DeviceSettings
 from ..analysis.plan import Task
 from ..dynamics.physics import DeviceParams
 from ..errors import UsageError
+from ..io import SessionLog
 from ..fileio import atomic_write, json_safe, output_folder
 from .data import Report, build
 from .figures import MAX_POINTS, envelope
@@ -79,13 +80,13 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     return ReportOutcome(files, summary, rep.warnings + notes, rep)
 
 
-def build_report(logs: list[Path], out_dir: Path, formats: tuple[str, ...] = FORMATS,
+def build_report(logs: list[Path | SessionLog], out_dir: Path, formats: tuple[str, ...] = FORMATS,
                  params: DeviceParams | None = None, device: DeviceSettings | None = None,
                  task: Task | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  mapping: Path | None = None, facts: dict[str, Any] | None = None,
                  stage: Callable[[str], None] | None = None) -> ReportOutcome:
-    """Analyse ``logs`` and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``.
+    """Analyse ``logs`` (paths, or sessions already read) and write ``report.html``, ``report.pdf``, ``report.json`` in ``out_dir``.
 
     ``params`` (the device's physics, e.g. ``exolog.identify(...).params``), ``device``
     (the device file's settings) and ``task`` (a planned task) apply to every log.
