@@ -400,7 +400,11 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameters file with the known values to start from.")
 @click.option("--device", "device_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Device file (TOML): its motor limit, supply pressure and nominal gain.")
+              help="Device file (TOML) whose limits apply (motor torque, supply pressure).")
+@click.option("--muscle-model", "muscle_model",
+              type=click.Choice(["auto", "linear", "mckibben"]), default="auto",
+              show_default=True,
+              help="Muscle force model; auto fits both and keeps the one the data support.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the identified device physics as a parameters file (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
@@ -408,9 +412,9 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
 @_handle_errors
 def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], method: str,
              validate: float, params_file: Path | None, device_file: Path | None,
-             output: Path | None, as_json: bool, mapping: Path | None,
-             facts: tuple[str, ...]) -> None:
-    """Identify inertia, friction and muscle gains from one or more LOGS."""
+             muscle_model: str, output: Path | None,
+             as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
+    """Identify inertia, friction, offset, muscle gains and force model from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
 
     _outputs(output)
@@ -419,7 +423,7 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
                            method=method, validate=validate, params=params,
-                           device=device, progress=_progress())
+                           progress=_progress(), muscle_model=muscle_model, device=device)
     _warn(result.warnings)
     if output is not None:
         write_params(result, output)

@@ -590,7 +590,7 @@ def _nominal_values(p: ModelParams) -> dict[str, float]:
 
 
 def _identification(res: Any, p: ModelParams) -> Identification:
-    from ..analysis.identify import DIDIM_ONLY, UNITS
+    from ..analysis.identify.names import DIDIM_ONLY, UNITS
 
     nominal = _nominal_values(p)
     rows = []
