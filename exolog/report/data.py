@@ -864,7 +864,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     say(f"{name}: identifying")
     ident = _guard(lambda: _identification(
         identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
-                      params=params, progress=None), p))
+                      params=params, progress=None, device=device), p))
     say(f"{name}: re-simulating")
 
     def tracking() -> Section:
