@@ -1,76 +1,89 @@
 #!/usr/bin/env python3
-"""A full report of the one-hour log: total time, and what the analyses, the drawing
-and the printing each cost.
+"""``exolog report --format json`` on the hour and on eight hours, against the baseline decode.
 
-    python bench/make_logs.py            # once: the hour log (bench/data/lift_1h.mcap)
-    python bench/bench_report.py [--hours 1]
+    python bench/bench_report.py [--hours 1] [--long-hours 8]
 
-In one run on the same log: the analyses (:func:`exolog.report.data.build`), the page
-with its inline SVG figures (:func:`exolog.report.page.render_html`), the PDF printed
-by headless Chromium, and ``exolog report`` end to end in a fresh process (imports,
-numba cache, Chromium start-up). Figures are drawn from min/max envelopes of at most
-2,000 points a series and a one-minute window of the time plots, never from the
-360,000 samples of the hour. Prints the share of each stage and the peak memory.
+Runs ``exolog report LOG --format json`` (every analysis: re-simulation,
+identification, energy, autonomy; no figure drawn, matplotlib not imported) in a
+fresh process on the ``--hours`` and ``--long-hours`` (``0``: skip) logs of
+``bench/make_logs.py``, then the full report (HTML, PDF and JSON) of the short one,
+whose difference is what drawing and writing the figures cost. The baseline decode
+of the short log is timed in the same run (``bench/common.py``). Goals: the hour
+at least 5x faster than the baseline, 8 h at most 8.5 times 1 h, the 8 h log
+under 1 GB, the full report of the hour under 15 s. Figures are drawn from min/max
+envelopes of at most 2,000 points a series (``exolog.report.figures.MAX_POINTS``) and
+a one-minute window of the time plots, never from the samples of the hour.
 
-Goal: ``exolog report`` of the hour under 15 s.
+Then, in this process on the short log, what each stage of the full report costs:
+the analyses (:func:`exolog.report.data.build`), the page with its inline SVG
+figures (:func:`exolog.report.page.render_html`) and the PDF printed by headless
+Chromium (:func:`exolog.report.pdf.print_pdf`).
 """
 
 from __future__ import annotations
 
 import argparse
-import resource
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from make_logs import long_log  # noqa: E402
+from common import SAMPLE, Run, decode_baseline, long_log, run_command, scaling
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
+    ap.add_argument("--no-warm-up", action="store_true",
+                    help="Skip the untimed run on the sample log (numba's cache already full).")
     args = ap.parse_args()
-    path = long_log(args.hours)
+    with tempfile.TemporaryDirectory() as d:
+        def report(path: Path, formats: str = "json") -> Run:
+            return run_command(["report", str(path), "-o", str(Path(d) / path.stem),
+                                "--format", formats])
+
+        if not args.no_warm_up:
+            report(SAMPLE, "html,pdf,json")  # fills numba's cache
+        short_path = long_log(args.hours)
+        short = (args.hours, report(short_path))
+        long = (args.long_hours, report(long_log(args.long_hours))) \
+            if args.long_hours > 0 else None
+        full = report(short_path, "html,pdf,json")
+        base_s, _ = decode_baseline(short_path)
+    print("\n".join(scaling("report --format json", short, long, base_s, 5.0)))
+    print(f"full report (html, pdf, json) of the short log: {full.wall_s:.2f} s, so drawing "
+          f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s")
+    print(f"goal for the full report of the hour: under 15 s ({full.wall_s:.2f} s here on "
+          f"{args.hours:g} h)")
+    if short[1].modules and "matplotlib" in short[1].modules:
+        print("note: --format json imported matplotlib")
+    stages(short_path)
+
+
+def stages(path: Path) -> None:
+    """Analyses, page and PDF of ``path`` timed apart, in this process."""
     from exolog.report.data import build
     from exolog.report.page import render_html
     from exolog.report.pdf import find_browser, print_pdf
 
-    sample = HERE.parent / "sample_logs" / "fig3.mcap"
-    build([sample])  # compile / load the numba caches
     t = time.perf_counter()
     rep = build([path])
     t_an = time.perf_counter() - t
     t = time.perf_counter()
     page = render_html(rep)
-    t_draw = time.perf_counter() - t
-    t_pdf = float("nan")
-    with tempfile.TemporaryDirectory() as d:
-        html = Path(d) / "report.html"
-        html.write_text(page, encoding="utf-8")
-        if find_browser():
+    t_page = time.perf_counter() - t
+    line = (f"stages: analyses {t_an:.2f} s, page and SVG figures {t_page:.2f} s "
+            f"({len(page) / 1e3:.0f} kB)")
+    if find_browser():
+        with tempfile.TemporaryDirectory() as d:
+            html = Path(d) / "report.html"
+            html.write_text(page, encoding="utf-8")
             t = time.perf_counter()
             pdf = print_pdf(html)
-            t_pdf = time.perf_counter() - t
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "exolog", "report", str(path), "-o",
-                        str(Path(d) / "out")], check=True, capture_output=True)
-        t_cli = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"log: {path.name}")
-    print(f"analyses                     {t_an:7.2f} s")
-    print(f"page and SVG figures         {t_draw:7.2f} s  ({len(page) / 1e3:.0f} kB)")
-    if t_pdf == t_pdf:
-        print(f"PDF by Chromium              {t_pdf:7.2f} s  ({len(pdf) / 1e3:.0f} kB)")
+            line += f", PDF by Chromium {time.perf_counter() - t:.2f} s ({len(pdf) / 1e3:.0f} kB)"
     else:
-        print("PDF by Chromium              (no browser found)")
-    print(f"rendering / analyses         {(t_draw + (t_pdf if t_pdf == t_pdf else 0)) / t_an:7.2f}")
-    print(f"exolog report, end to end    {t_cli:7.2f} s  (goal: under 15 s)")
-    print(f"peak memory (this process)   {rss:7.0f} MB")
+        line += ", no browser for the PDF"
+    print(line)
 
 
 if __name__ == "__main__":
