@@ -30,7 +30,8 @@ from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.plan import Task
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
-from ..dynamics.params import ModelParams, joint_torque_Nm, pressure_command_bar
+from ..dynamics.params import ModelParams, pressure_command_bar
+from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
 from ..io import SessionLog, read_log
@@ -568,8 +569,9 @@ def _human(log: SessionLog, p: ModelParams) -> Section:
         return Unavailable(f"the log lacks {', '.join(missing)}")
     human = joystick_torque_Nm(log.signals["joystick_rad"], JoystickParams())
     theta = log.signals["angle_rad"]
-    joint = joint_torque_Nm(theta, p.muscle1_gain_N_per_bar * log.signals["p1_bar"],
-                            p.muscle2_gain_N_per_bar * log.signals["p2_bar"],
+    # The muscles' force through the model's force law (linear or McKibben).
+    f1, f2 = muscle_forces_N(theta, log.signals["p1_bar"], log.signals["p2_bar"], p)
+    joint = joint_torque_Nm(theta, f1, f2,
                             p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                                    p.motor_torque_max_Nm), p)
     h = _finite_max(np.abs(human))
