@@ -30,7 +30,7 @@ from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.plan import Task
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
-from ..dynamics.params import ModelParams, pressure_command_bar
+from ..dynamics.params import ModelParams
 from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
@@ -549,8 +549,9 @@ def _control(log: SessionLog, p: ModelParams, highest_bar: float | None) -> Sect
     pc = {}
     if have_u:
         for i, s in ((1, "u1_N"), (2, "u2_N")):
-            pc[f"p{i}_bar"] = pressure_command_bar(log.signals[s], p.muscle_nominal_gain_N_per_bar,
-                                                   p.supply_pressure_bar)
+            # The valve's pressure command: the force command over the nominal gain.
+            pc[f"p{i}_bar"] = np.clip(log.signals[s] / p.muscle_nominal_gain_N_per_bar, 0.0,
+                                      p.supply_pressure_bar)
     err = [(_rms(pm[k] - pc[k]) if (k in pm and k in pc) else None)
            for k in ("p1_bar", "p2_bar")]
     if highest_bar is None and have_p:
