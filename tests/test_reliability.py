@@ -303,3 +303,86 @@ def test_python_warnings_do_not_reach_the_user(runner, work, monkeypatch):
     res = runner.invoke(main, ["info", "in.mcap"])
     assert res.exit_code == 0 and res.exception is None
     assert "Warning" not in res.stderr, res.stderr
+
+
+# -- physical ranges --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def short_sim():
+    from exolog.dynamics.scenarios import simulate_scenario
+
+    return simulate_scenario("lift", seed=1, duration_s=3.0)
+
+
+def write_with_info(path: Path, sim, **changes) -> Path:
+    from dataclasses import replace
+
+    from exolog.dynamics.scenarios import START_NS
+    from exolog.io.logformat import write_log
+
+    return write_log(path, replace(sim.info, **changes), sim.streams, start_ns=START_NS)
+
+
+@pytest.mark.parametrize("changes,key", [
+    ({"load_kg": -5.0}, "load_kg"),
+    ({"load_kg": 1000.0}, "load_kg"),
+    ({"load_kg": math.inf}, "load_kg"),
+    ({"sample_time_s": 1e-9}, "sample_time_s"),
+    ({"geometry": "zeros"}, "geometry.L1_m"),
+])
+@pytest.mark.parametrize("command", ["info", "resim", "energy"])
+def test_impossible_session_facts_in_a_log_are_exit_5(runner, tmp_path, short_sim, changes,
+                                                       key, command):
+    from exolog.io.logformat import Geometry
+
+    if changes.get("geometry") == "zeros":
+        changes = {"geometry": Geometry(0.0, 0.0, 0.0, 0.0, 0.0)}
+    log = write_with_info(tmp_path / "bad.mcap", short_sim, **changes)
+    res = runner.invoke(main, [command, str(log)])
+    assert_one_line(res, 5, "bad.mcap", key, "physical range")
+
+
+def test_an_impossible_fact_on_the_command_line_is_exit_2(runner, work, monkeypatch):
+    monkeypatch.chdir(work)
+    res = runner.invoke(main, ["info", "in.mcap", "--fact", "sample_time_s=1e-9"])
+    assert_one_line(res, 2, "--fact", "sample_time_s", "[0.0001, 1] s")
+
+
+def test_an_impossible_fact_in_a_mapping_is_exit_6(runner, tmp_path):
+    csv, mapping = csv_log(tmp_path)
+    mapping.write_text(mapping.read_text().replace("load_kg = 2.0", "load_kg = nan"))
+    res = runner.invoke(main, ["info", str(csv), "--mapping", str(mapping)])
+    assert_one_line(res, 6, "map.toml", "load_kg")
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[model]\nmuscle1_arm_m = 1e300\n", "muscle1_arm_m"),
+    ("[model]\nforearm_inertia_kgm2 = 1e-9\n", "forearm_inertia_kgm2"),
+    ("[model]\nmotor_torque_max_Nm = 0\n", "motor_torque_max_Nm"),
+    ("[model]\nviscous_friction_Nms = 0.01\n[uncertainty]\ninertia_kgm2 = 1e300\n",
+     "[uncertainty] inertia_kgm2"),
+])
+def test_impossible_parameters_are_exit_6_naming_file_and_key(runner, tmp_path, text, needle):
+    params = tmp_path / "p.toml"
+    params.write_text(text)
+    res = runner.invoke(main, ["plan", str(TASK), "--params", str(params), "--samples", "5"])
+    assert_one_line(res, 6, "p.toml", needle)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("tank_start_pressure_bar = 1e300\n", "tank_start_pressure_bar"),
+    ("tank_start_pressure_bar = 6.2\nmin_supply_bar = 7\n", "tank_start_pressure_bar"),
+    ("battery_capacity_Ah = 1e9\n", "battery_capacity_Ah"),
+])
+def test_a_bad_device_file_is_blamed_on_the_device_file(runner, tmp_path, text, needle):
+    device = tmp_path / "dev.toml"
+    device.write_text(text)
+    res = runner.invoke(main, ["plan", str(TASK), "--device", str(device)])
+    err = assert_one_line(res, 6, "dev.toml", needle)
+    assert TASK.name not in err
+
+
+def test_a_wide_uncertainty_draws_only_simulatable_devices(runner, tmp_path):
+    params = tmp_path / "p.toml"
+    params.write_text("[model]\nviscous_friction_Nms = 0.01\n[uncertainty]\ninertia_kgm2 = 900\n")
+    res = runner.invoke(main, ["plan", str(TASK), "--params", str(params), "--samples", "20"])
+    assert res.exit_code == 0 and res.exception is None, res.stderr

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..ranges import DEVICE as DEVICE_RANGES, first_outside
 from ..fileio import read_toml
 
 #: Normal conditions for normal litres (NL): 1.01325 bar, 20 °C.
@@ -91,6 +92,10 @@ class DeviceSettings:
             raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
+        msg = first_outside({f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
+                            DEVICE_RANGES)
+        if msg:
+            raise ConfigError(msg)
 
     def muscle_contraction(self, theta_rad: np.ndarray, lever_arm_m: float,
                            muscle: int) -> np.ndarray:

@@ -63,6 +63,7 @@ from ..dynamics.controllers import CONTROLLERS, controller_params
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from ..errors import ConfigError, UsageError
+from ..ranges import MODEL as MODEL_RANGES
 from ..fileio import read_toml
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -418,7 +419,15 @@ def sample_params(p: ModelParams, stds: dict[str, float], n: int,
     draws = {}
     for name, std in stds.items():
         mean = base.get(name, getattr(p, name, None))
-        draws[name] = np.maximum(rng.normal(float(mean), std, n), UNCERTAIN[name])
+        # Cut at the physical range too: a wide std must not draw an impossible device,
+        # and an inertia under a tenth of the nominal one makes a stiff arm the
+        # simulation cannot follow (it diverges; a std that wide says "unidentified").
+        low, top = UNCERTAIN[name], np.inf
+        if name in MODEL_RANGES:
+            low, top = max(low, MODEL_RANGES[name].lo), MODEL_RANGES[name].hi
+        if name == "inertia_kgm2":
+            low = max(low, 0.1 * float(mean))
+        draws[name] = np.clip(rng.normal(float(mean), std, n), low, top)
     return [p.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
 
 

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..ranges import MODEL as MODEL_RANGES, first_outside
 
 G_M_S2 = 9.80665
 
@@ -123,6 +124,11 @@ class ModelParams:
             if value is not None and not (isinstance(value, (int, float))
                                           and math.isfinite(value)):
                 raise ConfigError(f"{name} must be a finite number, got {value!r}")
+        # Beyond the signs, the physical ranges: 1e300 m arms overflow every kernel.
+        msg = first_outside({name: getattr(self, name) for name in MODEL_RANGES},
+                            MODEL_RANGES)
+        if msg:
+            raise ConfigError(msg)
 
     # -- derived quantities -------------------------------------------------------
     @property

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError
+from ..ranges import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
 from .params import MODEL_FIELDS, MUSCLE_MODELS, ModelParams
 
@@ -193,6 +194,10 @@ def _uncertainty_table(doc: dict[str, Any], path: Path) -> dict[str, float]:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0):
             raise ConfigError(f"[uncertainty] {k} must be a standard deviation >= 0 (same "
                               f"unit as the parameter), got {v!r}", path)
+        rng = MODEL_RANGES.get(k)
+        if rng is not None and not v <= rng.hi - rng.lo:
+            raise ConfigError(f"[uncertainty] {k} = {v!r} is wider than the parameter's whole "
+                              f"physical range {rng}", path)
         out[k] = float(v)
     return out
 
@@ -233,13 +238,17 @@ def load_device_params(path: str | Path) -> DeviceParams:
     doc = read_toml(path, "parameters")
     model = _model_table(doc, path)
     facts = {k: model.pop(k) for k in SESSION_FACTS if k in model}
+    msg = first_outside(facts, MODEL_RANGES, prefix="[model] ")
+    if msg:
+        raise ConfigError(msg, path)
     notes = _split_old_totals(model, facts, path)
     prov = doc.get("identification", {})
     if not isinstance(prov, dict):
         raise ConfigError("[identification] must be a table", path)
     prov = {**prov, "_conversion_notes": notes}
+    std = _uncertainty_table(doc, path)
     try:
-        return DeviceParams(values=model, std=_uncertainty_table(doc, path),
+        return DeviceParams(values=model, std=std,
                             provenance=prov, stated_facts=facts, source=str(path))
     except ConfigError as exc:
         raise ConfigError(f"[model] {exc.message}", path) from None

@@ -64,13 +64,13 @@ import zlib
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import orjson
 
 from .._jit import njit
-from ..errors import ConfigError, DataQualityError, LogContentError, LogError
+from ..errors import ConfigError, DataQualityError, LogContentError, LogError, UsageError
 from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
 __all__ = [
@@ -1162,9 +1162,7 @@ def read_log(path: str | Path, *, strict: bool = False,
         except ConfigError as exc:
             raise LogError(f"{exc.message}; the session message is unreadable, fix the "
                            "logger's session record", path) from None
-        if not (info.sample_time_s > 0 and math.isfinite(info.sample_time_s)):
-            raise LogError(f"/exo/session: sample_time_s = {info.sample_time_s} is not a "
-                           "positive time; fix the logger's session record", path)
+        check_session_facts(info, path)
         if len(rows) > 1:
             probs.add("session", f"/exo/session: {len(rows)} session messages, used the "
                                  "first")
@@ -1252,6 +1250,35 @@ def session_from_topics(
                   session_count=0 if info is None else 1, truncation=truncation,
                   bytes_lost=bytes_lost, size_bytes=size_bytes,
                   unknown_topics=list(unknown_topics))
+
+
+def check_session_facts(info: SessionInfo, path: Path, facts: Mapping[str, Any] | None = None,
+                        mapping_session: Mapping[str, Any] | None = None,
+                        mapping_path: Path | None = None) -> None:
+    """Refuse session facts no device can have, blaming where each came from.
+
+    A fact given with ``--fact`` is a command-line error (exit 2), one from a
+    mapping's ``[session]`` a mapping-file error (exit 6), one recorded in the log a
+    log-content error (exit 5). See :mod:`exolog.ranges`.
+    """
+    bad = info.out_of_range()
+    if bad is None:
+        return
+    key, msg = bad
+
+    def names(src: Mapping[str, Any] | None) -> bool:
+        if not src:
+            return False
+        if key.startswith("geometry."):
+            return key.split(".", 1)[1] in (src.get("geometry") or {})
+        return key in src or (key == "theta0_rad" and "theta0_deg" in src)
+
+    if names(facts):
+        raise UsageError(f"--fact {msg}")
+    if names(mapping_session):
+        raise ConfigError(f"[session] {msg}", mapping_path)
+    raise DataQualityError(f"/exo/session: {msg}; no device has that: fix the logger's "
+                           "session record, or override it with --fact", path)
 
 
 def _align(path: Path, accs: dict[str, "_Acc"], info: SessionInfo | None, probs: _Problems,

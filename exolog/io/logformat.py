@@ -99,6 +99,11 @@ class Geometry:
     m_kg: float = 0.2
 
 
+def _fact(value: Any) -> float:
+    """A numeric session fact; JSON's null (how NaN is written) is NaN."""
+    return math.nan if value is None else float(value)
+
+
 @dataclass(frozen=True)
 class SessionInfo:
     """The ``/exo/session`` message: facts about the session, written once, first."""
@@ -124,15 +129,17 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message is not a JSON object")
         try:
             geo = msg.get("geometry") or {}
-            geometry = Geometry(**{k: float(geo[k]) for k in Geometry.__dataclass_fields__
+            geometry = Geometry(**{k: _fact(geo[k]) for k in Geometry.__dataclass_fields__
                                    if k in geo})
             return cls(
                 device_id=str(msg.get("device_id", "")),
                 controller=str(msg.get("controller", "")),
                 controller_params=dict(msg.get("controller_params") or {}),
-                load_kg=float(msg["load_kg"]),
-                theta0_rad=float(msg["theta0_rad"]),
-                sample_time_s=float(msg["sample_time_s"]),
+                # JSON writes NaN and infinities as null: read back as NaN, refused
+                # later as outside the fact's physical range (not as an unreadable log).
+                load_kg=_fact(msg["load_kg"]),
+                theta0_rad=_fact(msg["theta0_rad"]),
+                sample_time_s=_fact(msg["sample_time_s"]),
                 geometry=geometry,
                 notes=str(msg.get("notes", "")),
             )
@@ -140,6 +147,23 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message lacks field {exc}") from None
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{where}: the session message has a wrong value ({exc})") from None
+
+    def out_of_range(self) -> tuple[str, str] | None:
+        """``(key, message)`` of the first fact outside its physical range, or None.
+
+        The key is a top-level field or ``geometry.NAME``; see :mod:`exolog.ranges`.
+        """
+        from ..ranges import GEOMETRY, SESSION, outside
+
+        for key, rng in SESSION.items():
+            msg = outside(key, getattr(self, key), rng)
+            if msg:
+                return key, msg
+        for key, rng in GEOMETRY.items():
+            msg = outside(f"geometry.{key}", getattr(self.geometry, key), rng)
+            if msg:
+                return f"geometry.{key}", msg
+        return None
 
     def model_params(self, base: ModelParams | None = None) -> ModelParams:
         """Model parameters with this session's load, geometry, ``theta0`` and ``ts``."""

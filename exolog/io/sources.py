@@ -45,7 +45,7 @@ import numpy as np
 import orjson
 
 from ..errors import ConfigError, LogContentError, LogError, UsageError
-from .ingest import (_FOREIGN_SUFFIXES, SessionLog, _assemble, _Group,
+from .ingest import (_FOREIGN_SUFFIXES, SessionLog, check_session_facts, _assemble, _Group,
                      _Reader, read_log, session_from_topics)
 from .logformat import TOPICS, SessionInfo
 from .mapping import V1, ChannelMapping, load_mapping, session_info
@@ -135,6 +135,8 @@ def decode_log(path: str | Path, mapping: ChannelMapping | str | Path | None = N
                                    where=m.name, path=m.path)
         dec.info = info
         dec.problems.extend(("session", n) for n in notes)
+    if dec.info is not None:
+        check_session_facts(dec.info, path, facts, m.session, m.path)
     return dec
 
 
