@@ -29,6 +29,8 @@ import click
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
 
+#: What ``report --format`` writes.
+REPORT_FORMATS = ("html", "pdf", "json")
 #: Keyword arguments of the commands that name files the command reads.
 INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
               "mapping")
@@ -563,7 +565,10 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     from .io.mapping import parse_facts
     from .report.render import build_report
 
-    fmts = tuple(f.strip() for f in formats.split(",") if f.strip())
+    fmts = tuple(dict.fromkeys(f.strip() for f in formats.split(",") if f.strip()))
+    if not fmts or any(f not in REPORT_FORMATS for f in fmts):
+        raise click.BadParameter(f"{formats!r}: give a comma-separated list of "
+                                 f"{', '.join(REPORT_FORMATS)}", param_hint="--format")
     refuse_inputs([out_dir / f"report.{f}" for f in fmts])
     params, device = _load_params(params_file), _load_device(device_file)
     task = None
