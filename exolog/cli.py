@@ -413,6 +413,9 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     from .analysis.identify import format_identification, identify_logs, write_params
 
     _outputs(output)
+    if free is not None and not free.replace(",", "").strip():
+        raise click.BadParameter(f"{free!r} names no parameter; give NAME,NAME,... or leave "
+                                 "--free out to estimate all the data allow", param_hint="--free")
     params = _load_params(params_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
@@ -570,6 +573,7 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
         raise click.BadParameter(f"{formats!r}: give a comma-separated list of "
                                  f"{', '.join(REPORT_FORMATS)}", param_hint="--format")
     refuse_inputs([out_dir / f"report.{f}" for f in fmts])
+    check_output_folder(out_dir / "report.json", missing_ok=True)
     params, device = _load_params(params_file), _load_device(device_file)
     task = None
     if task_file is not None:

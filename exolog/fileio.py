@@ -141,8 +141,12 @@ def input_behind(output: str | Path) -> Path | None:
     return None
 
 
-def check_output_folder(path: str | Path) -> None:
-    """A :class:`UsageError` now, not after the work, if ``path``'s folder cannot hold it."""
+def check_output_folder(path: str | Path, missing_ok: bool = False) -> None:
+    """A :class:`UsageError` now, not after the work, if ``path``'s folder cannot hold it.
+
+    With ``missing_ok`` a folder that does not exist yet is fine (it will be made),
+    as long as the path to it does not run through a file.
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
@@ -157,8 +161,9 @@ def check_output_folder(path: str | Path) -> None:
         p = p.parent
     if p.exists() and not p.is_dir():
         raise UsageError(f"cannot write {path}: {p} is a file, not a folder")
-    raise UsageError(f"cannot write {path}: the folder {folder} does not exist; create it "
-                     "or write elsewhere")
+    if not missing_ok:
+        raise UsageError(f"cannot write {path}: the folder {folder} does not exist; create "
+                         "it or write elsewhere")
 
 
 def refuse_inputs(outputs: Iterable[str | Path], option: str = "-o") -> None:

@@ -329,7 +329,7 @@ def side_case(rng: random.Random, corpus: Corpus, case: Case) -> None:
 
 # -- family 4: odd command lines ---------------------------------------------------------------
 ODD_NUMBERS = ["inf", "-inf", "nan", "1e300", "-1e300", "0", "-1", "9223372036854775807",
-               "10000000", "1e-300", "x", "", "0x10", "1_000", " 5 "]
+               "10000000", "1e-300", "x", "", "0x10", "1_0", " 5 "]
 
 
 def cli_case(rng: random.Random, corpus: Corpus, case: Case) -> None:
@@ -366,7 +366,7 @@ def cli_case(rng: random.Random, corpus: Corpus, case: Case) -> None:
         ["convert", "run.csv", "--mapping", "map.toml", "-o", out],
         ["export", "run.csv", "--mapping", "map.toml", "--to", "csv"],
         ["report", "log.mcap", "--format", "json", "-o", out],
-        ["report", "log.mcap", "--format", rng.choice(["", "nope", "json,json", "html"]),
+        ["report", "log.mcap", "--format", rng.choice(["", "nope", "json,json", "json,"]),
          "-o", "rep"],
         ["report", "log.mcap", "--format", "json", "--task", rng.choice(["nope.toml", "."])],
         ["info", rng.choice(["", ".", "nope.mcap", "-", "log.mcap/x", "/dev/null"])],

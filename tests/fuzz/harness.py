@@ -110,6 +110,8 @@ def _names_something(line: str, argv: list[str]) -> bool:
     """Whether an error line names one of the run's files or options (or the argument)."""
     for tok in argv:
         t = tok.strip()
+        if not t and "error: .:" in line or "write .:" in line:  # '' is the folder "."
+            return True
         for cand in (t, t.removeprefix("./"), os.path.basename(t.rstrip("/"))):
             if len(cand) >= 2 and (cand.startswith("-") or "." in cand or "/" in cand) \
                     and cand in line:
@@ -132,7 +134,9 @@ def judge(argv: list[str], rc: int, stderr: str, before: dict[str, str],
         return "memory", stderr.strip()
     if rc < 0:
         return "crash", f"signal {-rc}"
-    named = {os.path.normpath(t) for t in argv}
+    # The files the command reads: named in argv, except as the value of -o.
+    named = {os.path.normpath(t) for i, t in enumerate(argv)
+             if t and not (i and argv[i - 1] in ("-o", "--output"))}
     for name in inputs:
         if name in named and before.get(name) != after.get(name):
             return "input_modified", name
