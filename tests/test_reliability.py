@@ -317,7 +317,7 @@ def write_with_info(path: Path, sim, **changes) -> Path:
     from dataclasses import replace
 
     from exolog.dynamics.scenarios import START_NS
-    from exolog.io.logformat import write_log
+    from exolog.io.writer import write_log
 
     return write_log(path, replace(sim.info, **changes), sim.streams, start_ns=START_NS)
 

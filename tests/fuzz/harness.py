@@ -126,6 +126,12 @@ def judge(argv: list[str], rc: int, stderr: str, before: dict[str, str],
     """The first failure of one run, and a detail line, or ``(None, "")``."""
     if timed_out:
         return "hang", "killed at the time limit"
+    # The files the command reads: named in argv, except as the value of -o.
+    named = {os.path.normpath(t) for i, t in enumerate(argv)
+             if t and not (i and argv[i - 1] in ("-o", "--output"))}
+    for name in inputs:  # the worst failure first
+        if name in named and before.get(name) != after.get(name):
+            return "input_modified", name
     if "Traceback (most recent call last)" in stderr or rc == 71:
         return "traceback", stderr.strip().splitlines()[-1] if stderr.strip() else ""
     if "internal error" in stderr:
@@ -134,12 +140,6 @@ def judge(argv: list[str], rc: int, stderr: str, before: dict[str, str],
         return "memory", stderr.strip()
     if rc < 0:
         return "crash", f"signal {-rc}"
-    # The files the command reads: named in argv, except as the value of -o.
-    named = {os.path.normpath(t) for i, t in enumerate(argv)
-             if t and not (i and argv[i - 1] in ("-o", "--output"))}
-    for name in inputs:
-        if name in named and before.get(name) != after.get(name):
-            return "input_modified", name
     temps = [p for p in after if p.endswith(".tmp") or "/.tmp" in p]
     if temps:
         return "partial_output", f"temporary files left: {temps[:3]}"
