@@ -86,7 +86,10 @@ UNCERTAIN = {
     "inertia_kgm2": 1e-6, "viscous_friction_Nms": 0.0, "coulomb_friction_Nm": 0.0,
     "muscle1_gain_N_per_bar": 0.0, "muscle2_gain_N_per_bar": 0.0, "motor_gain": 0.0,
     "gravity_moment_Nm": 0.0, "pressure_time_constant_s": 0.0,
+    "torque_offset_Nm": -math.inf, "muscle_beta": 0.0, "muscle_contraction_per_rad": 0.0,
 }
+#: Upper bounds of the draws where the model has one (beta < 1).
+UNCERTAIN_MAX = {"muscle_beta": 0.95}
 TASK_KEYS = ("name", "load_kg", "start_deg", "theta0_deg", "repetitions", "cycle",
              "min_supply_bar", "tank_start_bar", "controller")
 PERCENTILES = (10, 50, 90)
@@ -422,9 +425,9 @@ def sample_params(p: ModelParams, stds: dict[str, float], n: int,
         # Cut at the physical range too: a wide std must not draw an impossible device,
         # and an inertia under a tenth of the nominal one makes a stiff arm the
         # simulation cannot follow (it diverges; a std that wide says "unidentified").
-        low, top = UNCERTAIN[name], np.inf
+        low, top = UNCERTAIN[name], UNCERTAIN_MAX.get(name, math.inf)
         if name in MODEL_RANGES:
-            low, top = max(low, MODEL_RANGES[name].lo), MODEL_RANGES[name].hi
+            low, top = max(low, MODEL_RANGES[name].lo), min(top, MODEL_RANGES[name].hi)
         if name == "inertia_kgm2":
             low = max(low, 0.1 * float(mean))
         draws[name] = np.clip(rng.normal(float(mean), std, n), low, top)
