@@ -19,7 +19,7 @@ from exolog.dynamics.scenarios import write_scenario
 
 from conftest import REPO
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
