@@ -280,7 +280,7 @@ def default_device_toml(d: DeviceSettings | None = None) -> str:
     d = d or DeviceSettings()
     lines = ["# exolog device file (schema: schemas/exolog.Device.json)",
              "# Units are in the key names; pressures are gauge unless marked absolute.",
-             "# '*' marks an assumption the paper does not give (SPEC §6).", ""]
+             "# '*' marks an assumption the paper does not give.", ""]
     width = max(len(f"{k} = {_toml_value(getattr(d, k))}") for k in FIELDS)
     for key in FIELDS:
         section, comment = _DOC[key]
