@@ -44,6 +44,7 @@ class Whiteness:
     bound_99: float
     ljung_box_p: float
     white: bool
+    autocorrelation: list[float] = field(default_factory=list)  # lags 1..lags, for plots
 
 
 @dataclass
