@@ -107,6 +107,25 @@ sys.stderr.write(f"BASELINE {time.perf_counter() - t:.3f} {n} {sol.nfev}+{sol.nj
 """
 
 
+STAGES = r"""
+import sys, json
+from exolog.io import read_log
+from exolog.analysis.identify import identify_logs
+r = identify_logs([read_log(sys.argv[1])], method="both")
+sys.stderr.write("STAGES " + json.dumps(r.timings_s) + "\n")
+"""
+
+
+def stages(path: Path) -> dict[str, float]:
+    """Wall time of each identification stage (prepare, valve, idim, didim, report)."""
+    r = subprocess.run([sys.executable, "-c", STAGES, str(path)], capture_output=True, text=True)
+    line = [ln for ln in r.stderr.splitlines() if ln.startswith("STAGES")]
+    if not line:
+        raise SystemExit(r.stderr)
+    import json
+    return json.loads(line[0].split(" ", 1)[1])
+
+
 def run(path: Path) -> tuple[float, float]:
     r = subprocess.run([sys.executable, "-c", RUN, str(path)], capture_output=True, text=True)
     line = [ln for ln in r.stderr.splitlines() if ln.startswith("BENCH")]
@@ -131,6 +150,16 @@ def main() -> None:
         results[h] = wall
         label = f"{h * 60:g} min" if h < 1 else f"{h:g} h"
         print(f"{label:>8} {wall:8.2f} {mb:8.0f}")
+    # Stage by stage: each should grow linearly with the log (DIDIM stops growing
+    # past 20 min, where it fits an even subset of 3000 segments).
+    st = {h: stages(paths[h]) for h in sizes[1:]}
+    names = list(next(iter(st.values())))
+    print(f"{'stage s':>8} " + " ".join(f"{(f'{h * 60:g} min' if h < 1 else f'{h:g} h'):>8}"
+                                         for h in st) + "   ratio to 10 min (x log length)")
+    for n in names:
+        ratios = " ".join(f"{st[h][n] / max(st[sizes[1]][n], 1e-9):5.1f} (x{h / sizes[1]:g})"
+                          for h in list(st)[1:])
+        print(f"{n:>8} " + " ".join(f"{st[h][n]:8.2f}" for h in st) + "   " + ratios)
     t = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", BASELINE, str(paths[1.0]), str(args.baseline_s)],
                        capture_output=True, text=True)

@@ -165,3 +165,13 @@ def test_same_output_in_three_processes(sim_logs, tmp_path):
         assert res.returncode == 0, res.stderr
         outs.append((res.stdout, out.read_text()))
     assert outs[0] == outs[1] == outs[2]
+
+
+def test_muscle_model_option(sim_logs, runner):
+    res = runner.invoke(main, ["identify", str(sim_logs["lift"]), "--muscle-model", "linear",
+                               "--method", "idim", "--json"])
+    assert res.exception is None and res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["muscle_model"] == "linear" and list(doc["model_comparison"]) == ["linear"]
+    bad = runner.invoke(main, ["identify", str(sim_logs["lift"]), "--muscle-model", "cubic"])
+    assert bad.exit_code == 2

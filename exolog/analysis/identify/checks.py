@@ -62,10 +62,17 @@ def whiteness_test(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | 
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
-    spread = float(np.linalg.norm(y - y.mean())) if len(y) else 0.0
+    """``100 (1 - ||y - yhat|| / ||y - mean(y)||)``."""
+    spread = _norm(y - y.mean()) if len(y) else 0.0
     if spread <= 0:
         return float("nan")
-    return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / spread)
+    return 100.0 * (1.0 - _norm(y - yhat) / spread)
+
+
+def _norm(d: np.ndarray) -> float:
+    # A plain sum of squares: BLAS's dot spins its own threads, which on a loaded
+    # machine (and beside DIDIM's threads) cost milliseconds per call.
+    return math.sqrt(float(np.sum(d * d)))
 
 
 

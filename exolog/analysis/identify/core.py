@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -341,6 +342,14 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     if not sessions:
         raise UsageError("no log given")
     opts = check_options(free, fixed, method, validate, muscle_model)
+    clock = [time.perf_counter()]
+    timings: dict[str, float] = {}
+
+    def lap(stage: str) -> None:
+        now = time.perf_counter()
+        timings[stage] = now - clock[0]
+        clock[0] = now
+
     warnings: list[str] = []
     bases = _session_bases(sessions, params, device, opts.limits, warnings)
     need_cmd = method in ("didim", "both")
@@ -348,18 +357,24 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
             for i, (s, b) in enumerate(zip(sessions, bases))]
     warnings += _zero_pressure_warnings(sessions, logs)
     warnings += command_limits_warnings(logs)
+    lap("prepare")
     if progress is not None:
         progress(1, 10)
     values = prior(bases[0])
     values.update(opts.fixed)
     st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings, device=device)
     _estimate_valve(st)
+    lap("valve")
     req, free_names = _free_names(st)
-    if need_cmd and any(L.actuators.muscles and not L.actuators.muscle_commands for L in logs):
-        raise LogContentError(
-            "the muscles worked but the log has no muscle commands (u1_N, u2_N), which DIDIM "
-            "needs to re-simulate the valves; use --method idim, or record /exo/command",
-            next(L.path for L in logs if L.actuators.muscles and not L.actuators.muscle_commands))
+    no_cmd = [L.path for L in logs if L.actuators.muscles and not L.actuators.muscle_commands]
+    if need_cmd and no_cmd:
+        why = ("the muscles worked but the log has no muscle commands (u1_N, u2_N), which "
+               "DIDIM needs to re-simulate the valves")
+        if method == "didim":
+            raise LogContentError(why + "; use --method idim, or record /exo/command", no_cmd[0])
+        st.warnings.append(f"{no_cmd[0]}: {why}; IDIM only")
+        need_cmd = False
+        free_names = [n for n in free_names if n not in DIDIM_ONLY]
     prior_tau = values["pressure_time_constant_s"]
     if prior_tau <= 0:
         prior_tau = st.valve.time_constant_s if st.valve and st.valve.time_constant_s > 0 \
@@ -370,14 +385,19 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     fits = _fit_models(st, data, motion, models) if motion else {}
     model, why_model = choose_model(fits, opts.muscle_model) if fits else (models[0], "")
     idim_res = fits[model].result if model in fits else None
+    lap("idim")
     if progress is not None:
         progress(3, 10)
     didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
         if need_cmd else None
+    lap("didim")
     if progress is not None:
         progress(9, 10)
-    return _report(st, sessions, req, free_names, fits, model, why_model, idim_res,
-                   didim_res, data)
+    result = _report(st, sessions, req, free_names, fits, model, why_model, idim_res,
+                     didim_res, data)
+    lap("report")
+    result.timings_s = timings
+    return result
 
 
 # -- the report ---------------------------------------------------------------------------

@@ -114,6 +114,9 @@ class IdentificationResult:
     #: Device limits set with ``--fixed`` (they go into the parameters file).
     limits: dict[str, float] = field(default_factory=dict)
     device: DeviceSettings | None = None
+    #: Wall time of each stage, s (for benchmarks; not in the JSON, which must not
+    #: change from run to run).
+    timings_s: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
@@ -181,7 +184,9 @@ class IdentificationResult:
         m = self.model_params()
         b = self.base_params
         values = {n: getattr(m, n) for n in self.device_changes()}
-        values["forearm_inertia_kgm2"] = m.J_kgm2 - b.load_kg * b.load_arm_m**2
+        own = m.J_kgm2 - b.load_kg * b.load_arm_m**2
+        if own > 0:  # else the estimate is below the load's own inertia: not physics
+            values["forearm_inertia_kgm2"] = own
         gp = self.parameters["gravity_moment_Nm"]
         g_default = b.gravity_torque_max_Nm
         if not gp.fixed or abs(gp.value - g_default) > 1e-9 * max(1.0, g_default):

@@ -92,7 +92,8 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
             z = pm[k] - c
             ok = np.isfinite(y) & np.isfinite(z)
             y, z = y[ok], z[ok]
-            sums[d] += (float(z @ y), float(z @ z), float(y @ y))
+            # Sums of products, not BLAS dots (whose threads spin on a loaded machine).
+            sums[d] += (float(np.sum(z * y)), float(np.sum(z * z)), float(np.sum(y * y)))
             counts[d] += len(y)
     if not used or counts.min() <= 0:
         return None
