@@ -77,7 +77,8 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
              fixed: Mapping[str, float] | None = None, method: str = "both",
              params: "DeviceParams | None" = None, device: "DeviceSettings | None" = None,
              validate: float = 0.3,
-             progress: Callable[[int, int], None] | None = None) -> "IdentificationResult":
+             progress: Callable[[int, int], None] | None = None,
+             muscle_model: str = "auto") -> "IdentificationResult":
     """Identify the device's physics from one or more sessions.
 
     Parameters
@@ -89,6 +90,8 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
     params : known physics to start from.
     device : the device file's settings (motor limit, supply pressure, nominal gain).
     validate : fraction at the end of each session held out for the fit %.
+    muscle_model : ``auto`` (fit both force models, keep the one the data support),
+        ``linear`` or ``mckibben``.
 
     Returns
     -------
@@ -101,7 +104,8 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
         sessions = [sessions]
     return identify_logs(list(sessions), free=None if free is None else list(free),
                          fixed=dict(fixed or {}), method=method, validate=validate,
-                         params=params, device=device, progress=progress)
+                         params=params, device=device, progress=progress,
+                         muscle_model=muscle_model)
 
 
 def resimulate(session: "SessionLog", params: "DeviceParams | None" = None,
