@@ -586,7 +586,7 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
         # offset and a free gravity moment trade off, and the check would see nothing.
         test = [m for m in motion if m != "torque_offset_Nm"] + [n]
         try:
-            r = fit_idim(data, test, values, model)
+            r = fit_idim(data, test, values, model, score=False)
         except (LogContentError, np.linalg.LinAlgError):
             continue
         est, sd, val = r.values[n], r.stds[n], values[n]

@@ -317,9 +317,16 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         m1, m2, u3h, p.gravity_sign * np.sin(th), -np.ones_like(tf),
         m1 * x1, m1 * x1**2, m2 * x2, m2 * x2**2,
     ])
-    f = signal.sosfiltfilt(sos, raw, axis=0)
-    f[:, 0] = -ac
-    f[:, 1] = -om
+    # Filter only the columns that carry something: the first two are replaced by the
+    # derivatives below, the offset's constant passes the filter unchanged, and an
+    # absent actuator's columns are zeros (half the work on a motor-only axis).
+    f = raw.copy()
+    live = [j for j in range(raw.shape[1])
+            if j not in (COL_J, COL_B, COL_TAU0) and np.any(raw[:, j] != 0.0)]
+    if live:
+        f[:, live] = signal.sosfiltfilt(sos, raw[:, live], axis=0)
+    f[:, COL_J] = -ac
+    f[:, COL_B] = -om
     return f, tf, om, ac
 
 

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from scipy import optimize
 
+from ..._jit import njit
 from ...errors import LogContentError
 from .checks import fit_percent, information_criterion, jackknife_cov
 from .data import (COL_FC, COL_G, COL_J, COL_K1, COL_K2, COL_KM, COL_M1_X, COL_M1_XX,
@@ -32,8 +33,6 @@ from .results import MethodResult
 _LINEAR_COL = {"inertia_kgm2": COL_J, "viscous_friction_Nms": COL_B,
                "coulomb_friction_Nm": COL_FC, "motor_gain": COL_KM,
                "gravity_moment_Nm": COL_G, "torque_offset_Nm": COL_TAU0}
-#: Rows of the Gram matrices are summed in chunks of this many samples (memory).
-_CHUNK = 16384
 
 
 def coefficients(vals: dict[str, float], model: str, dJ: float = 0.0, dG: float = 0.0
@@ -77,6 +76,7 @@ class IdimData:
     def __init__(self, logs: list[PreparedLog]) -> None:
         self.logs = logs
         self.blocks: list[np.ndarray] = []   # per log: (nb, 12, 12)
+        self.grams: list[np.ndarray] = []    # per log: their sum
         self.rows = 0
         self.n_eff = 0
         for L in logs:
@@ -84,6 +84,7 @@ class IdimData:
             idx = np.flatnonzero(m)
             blk_len = max(1, int(round(JACK_BLOCK_S / L.ts)))
             self.blocks.append(_block_grams(L.columns, idx, idx // blk_len))
+            self.grams.append(self.blocks[-1].sum(axis=0))
             self.rows += len(idx)
             self.n_eff += len(idx) // residual_step(L)
         if self.rows == 0:
@@ -93,9 +94,9 @@ class IdimData:
     def rss(self, vals: dict[str, float], model: str) -> float:
         """Sum of squared equation residuals over the training rows."""
         total = 0.0
-        for L, Gb in zip(self.logs, self.blocks):
+        for L, G in zip(self.logs, self.grams):
             w = coefficients(vals, model, L.dJ, L.dG)
-            total += float(w @ Gb.sum(axis=0) @ w)
+            total += float(w @ G @ w)
         return total
 
 
@@ -110,21 +111,25 @@ def _block_grams(C: np.ndarray, idx: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """``sum Z_k Z_k'`` over the rows ``idx`` of each block ``ids`` (non-decreasing)."""
     if len(idx) == 0:
         return np.zeros((0, N_COLUMNS, N_COLUMNS))
-    uniq, first = np.unique(ids, return_index=True)
+    uniq, block = np.unique(ids, return_inverse=True)
     out = np.zeros((len(uniq), N_COLUMNS, N_COLUMNS))
-    bounds = np.r_[first, len(idx)]
-    # Blocks are whole: sum whole blocks per chunk so every block is added once.
-    b = 0
-    while b < len(uniq):
-        e = b
-        while e < len(uniq) and bounds[e + 1] - bounds[b] <= _CHUNK:
-            e += 1
-        e = max(e, b + 1)
-        rows = C[idx[bounds[b]:bounds[e]]]
-        outer = rows[:, :, None] * rows[:, None, :]
-        out[b:e] = np.add.reduceat(outer, bounds[b:e] - bounds[b], axis=0)
-        b = e
+    _gram_kernel(np.ascontiguousarray(C), idx.astype(np.int64), block.astype(np.int64), out)
     return out
+
+
+@njit
+def _gram_kernel(C: np.ndarray, idx: np.ndarray, block: np.ndarray, out: np.ndarray) -> None:
+    # One pass over the rows, in order (the sums are the same run after run).
+    m = C.shape[1]
+    for r in range(idx.shape[0]):
+        k = idx[r]
+        b = block[r]
+        for i in range(m):
+            ci = C[k, i]
+            if ci == 0.0:
+                continue
+            for j in range(m):
+                out[b, i, j] += ci * C[k, j]
 
 
 def _solve_linear(data: IdimData, vals: dict[str, float], lin: list[str], model: str
@@ -136,8 +141,7 @@ def _solve_linear(data: IdimData, vals: dict[str, float], lin: list[str], model:
     D = _jacobian(v, lin, model)
     A = np.zeros((len(lin), len(lin)))
     rhs = np.zeros(len(lin))
-    for L, Gb in zip(data.logs, data.blocks):
-        G = Gb.sum(axis=0)
+    for L, G in zip(data.logs, data.grams):
         w0 = coefficients(v, model, L.dJ, L.dG)
         A += D.T @ G @ D
         rhs -= D.T @ G @ w0
@@ -178,7 +182,7 @@ def _fit_shape(data: IdimData, vals: dict[str, float], lin: list[str], shape: li
 
 
 def fit_idim(data: IdimData, free: list[str], values: dict[str, float],
-             model: str = "linear") -> MethodResult:
+             model: str = "linear", score: bool = True) -> MethodResult:
     """Least squares on the filtered inverse model; block-jackknife covariance.
 
     ``free`` may hold linear parameters and, with ``model = "mckibben"``, shape
@@ -214,7 +218,8 @@ def fit_idim(data: IdimData, free: list[str], values: dict[str, float],
                        muscle_model=model)
     res.information_criterion = information_criterion(
         rss * data.n_eff / max(data.rows, 1), data.n_eff, k)
-    res.fit_percent_train = idim_score(data.logs, vals, "train", model)[0]
+    if score:  # a pass over the rows; the checks that only need the estimate skip it
+        res.fit_percent_train = idim_score(data.logs, vals, "train", model)[0]
     return res
 
 
