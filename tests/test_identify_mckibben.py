@@ -141,25 +141,33 @@ COVERED = ("inertia_kgm2", "viscous_friction_Nms", "muscle1_gain_N_per_bar", "mu
            "muscle_contraction_per_rad", "pressure_time_constant_s")
 
 
+def _inside(sim, r) -> list[bool]:
+    """Per covered parameter: the truth within 3 reported std."""
+    truth = {**{n: getattr(TRUTH, n) for n in COVERED if n != "inertia_kgm2"},
+             "inertia_kgm2": sim.truth["inertia_kgm2"]}
+    out = []
+    for n in COVERED:
+        p = r.parameters[n]
+        assert p.std is not None and np.isfinite(p.std) and p.std > 0, n
+        out.append(abs(p.value - truth[n]) <= 3.0 * p.std)
+    return out
+
+
 def _coverage(tmp_path: Path, seeds: range, duration_s: float) -> tuple[int, int]:
     inside = total = 0
     for seed in seeds:
         path = tmp_path / f"c{seed}.mcap"
         sim = _write(path, "wide", seed=100 + seed, duration_s=duration_s)
-        r = identify_logs([read_log(path)], fixed=EPS0)
-        truth = {**{n: getattr(TRUTH, n) for n in COVERED if n != "inertia_kgm2"},
-                 "inertia_kgm2": sim.truth["inertia_kgm2"]}
-        for n in COVERED:
-            p = r.parameters[n]
-            assert p.std is not None and np.isfinite(p.std), n
-            total += 1
-            inside += abs(p.value - truth[n]) <= 3.0 * p.std
+        ok = _inside(sim, identify_logs([read_log(path)], fixed=EPS0))
+        inside += sum(ok)
+        total += len(ok)
     return inside, total
 
 
-def test_coverage_small(tmp_path):
-    inside, total = _coverage(tmp_path, range(2), 15.0)
-    assert inside >= total - 1, (inside, total)
+def test_coverage_small(wide):
+    """The default run's share of the coverage check: one session, every parameter."""
+    sim, r, _ = wide
+    assert all(_inside(sim, r))
 
 
 @pytest.mark.slow
