@@ -268,11 +268,14 @@ class TopicSamples:
         """Concatenate pieces (in key order) and sort by time.
 
         Returns sorted times, sorted fields (those seen), the out-of-order count and
-        the first stamp that went backwards (in file order).
+        the first stamp that went backwards (in file order). The pieces are released:
+        a topic is held once, joined, not twice (at 8 h a topic's pieces are 70-90 MB).
         """
         pieces = sorted(self.pieces, key=lambda p: p[0])
+        self.pieces = []
         times = np.concatenate([p[1] for p in pieces])
         cols = {f: np.concatenate([p[2][f] for p in pieces]) for f in self.seen}
+        del pieces
         back = np.flatnonzero(np.diff(times) < 0)
         ooo = len(back)
         first_back = int(times[back[0] + 1]) if ooo else 0
@@ -405,14 +408,18 @@ def _timing(times: np.ndarray, q: TopicQuality) -> None:
 def _on_slots(times: np.ndarray, grid: _Grid) -> np.ndarray | None:
     """Nearest slot of each sorted stamp if the logger stamps on the grid, else None.
 
-    On the grid means: two stamps share a slot only if they are equal (a repeated
-    sample), and no slot is skipped between two stamps less than 1.5 periods apart.
+    On the grid means: the median interval is the grid's period (within 25 %), two
+    stamps share a slot only if they are equal (a repeated sample), and no slot is
+    skipped between two stamps less than 1.5 periods apart.
     """
     idx = np.rint((times - grid.t0) / grid.ts_ns).astype(np.int64)
     if len(idx) < 2:
         return idx
-    di = np.diff(idx)
     dt = np.diff(times)
+    pos = dt[dt > 0]
+    if len(pos) and abs(float(np.median(pos)) - grid.ts_ns) > 0.25 * grid.ts_ns:
+        return None  # another rate than the grid's
+    di = np.diff(idx)
     if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
         return None
     return idx
@@ -600,7 +607,8 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         acc = samples.get(topic)
         if acc is None:
             continue
-        times, cols, ooo, back = assembled.get(topic) or acc.assemble()
+        times = cols = None  # the last topic's columns go before this one's are joined
+        times, cols, ooo, back = assembled.pop(topic, None) or acc.assemble()
         q = topics[topic] = TopicQuality(topic, count=len(times), fields=sorted(
             acc.seen, key=TOPICS[topic].fields.index))
         q.out_of_order = ooo
