@@ -31,7 +31,8 @@ from ..analysis.device import DeviceSettings
 from ..errors import ExologError, UsageError
 from ..fileio import atomic_write, json_safe, output_folder
 from ..io import SessionLog, read_log
-from ..dynamics.params import ModelParams, joint_torque_Nm
+from ..dynamics.params import ModelParams
+from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..analysis.resim import resimulate, session_model
 
 MAX_POINTS = 2000
@@ -259,8 +260,8 @@ def _human_section(log: SessionLog, p: ModelParams) -> Section:
     jp = JoystickParams()
     human = joystick_torque_Nm(log.signals["joystick_rad"], jp)
     theta = log.signals["angle_rad"]
-    joint = joint_torque_Nm(theta, p.muscle1_gain_N_per_bar * log.signals["p1_bar"],
-                            p.muscle2_gain_N_per_bar * log.signals["p2_bar"],
+    F1, F2 = muscle_forces_N(theta, log.signals["p1_bar"], log.signals["p2_bar"], p)
+    joint = joint_torque_Nm(theta, F1, F2,
                             p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                                    p.motor_torque_max_Nm), p)
     h_max = float(np.nanmax(np.abs(human))) if np.isfinite(human).any() else float("nan")

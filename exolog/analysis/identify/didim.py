@@ -32,6 +32,7 @@ from scipy import optimize
 
 from ..._jit import njit
 from ...dynamics import params as P
+from ...dynamics import plant
 from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
 from .data import PreparedLog, runs
@@ -46,27 +47,12 @@ WARMUP_TIME_CONSTANTS = 25.0
 
 # -- the compiled step -------------------------------------------------------------------
 @njit
-def _force_factor(pv: np.ndarray, travel: float) -> float:
-    """Muscle force per unit ``k p``: 1 (linear) or the McKibben shape at ``travel``."""
-    if pv[P.MUSCLE_MODEL] < 0.5:
-        return 1.0
-    x = travel if travel > 0.0 else 0.0
-    eps = pv[P.EPS0] + pv[P.CPR] * x
-    beta = pv[P.BETA]
-    return ((1.0 - eps) * (1.0 - eps) - beta) / (1.0 - beta)
-
-
-@njit
 def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
            pv: np.ndarray, smooth: float) -> float:
-    s = math.sin(th)
-    th0 = pv[P.THETA0]
-    F1 = pv[P.K1] * p1 * _force_factor(pv, th - th0)
-    F2 = pv[P.K2] * p2 * _force_factor(pv, th0 - th)
-    torque = (F1 * g1 * pv[P.L1] - F2 * (1.0 - g1) * pv[P.L2]) * s + tau3 \
-        + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * math.tanh(om / smooth) \
-        - pv[P.TAU0]
-    return torque / pv[P.J]
+    # The plant's own torque balance (exolog.dynamics.plant): M1's gate is g1, M2's its
+    # complement, the Coulomb friction smoothed over ``smooth``.
+    F1, F2 = plant.muscle_forces(pv, th, p1, p2)
+    return plant.joint_torque(pv, th, om, F1, F2, tau3, g1, 1.0 - g1, smooth) / pv[P.J]
 
 
 @njit
