@@ -60,8 +60,9 @@ def whiteness_test(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | 
     rho = np.array([float(r[:-l] @ r[l:]) / c0 for l in range(1, m + 1)])
     Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, m + 1))))
     pval = float(stats.chi2.sf(Q, m))
+    # White only when the test cannot reject it at the 5 % level.
     return Whiteness(name, n, m, float(np.max(np.abs(rho))), 2.576 / math.sqrt(n), pval,
-                     pval > 0.01)
+                     pval >= 0.05, [float(x) for x in rho])
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
