@@ -29,6 +29,8 @@ import click
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
 
+#: What ``report --format`` writes.
+REPORT_FORMATS = ("html", "pdf", "json")
 #: Keyword arguments of the commands that name files the command reads.
 INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
               "mapping")
@@ -418,6 +420,9 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     from .analysis.identify import format_identification, identify_logs, write_params
 
     _outputs(output)
+    if free is not None and not free.replace(",", "").strip():
+        raise click.BadParameter(f"{free!r} names no parameter; give NAME,NAME,... or leave "
+                                 "--free out to estimate all the data allow", param_hint="--free")
     params, device = _load_params(params_file), _load_device(device_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
@@ -570,8 +575,12 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     from .io.mapping import parse_facts
     from .report.render import build_report
 
-    fmts = tuple(f.strip() for f in formats.split(",") if f.strip())
+    fmts = tuple(dict.fromkeys(f.strip() for f in formats.split(",") if f.strip()))
+    if not fmts or any(f not in REPORT_FORMATS for f in fmts):
+        raise click.BadParameter(f"{formats!r}: give a comma-separated list of "
+                                 f"{', '.join(REPORT_FORMATS)}", param_hint="--format")
     refuse_inputs([out_dir / f"report.{f}" for f in fmts])
+    check_output_folder(out_dir / "report.json", missing_ok=True)
     params, device = _load_params(params_file), _load_device(device_file)
     task = None
     if task_file is not None:
