@@ -29,6 +29,8 @@ import click
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
 
+#: What ``report --format`` writes.
+REPORT_FORMATS = ("html", "pdf", "json")
 #: Keyword arguments of the commands that name files the command reads.
 INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
               "mapping")
@@ -56,6 +58,23 @@ def _stage() -> Callable[[str], None] | None:
 
     def show(message: str) -> None:
         sys.stderr.write(f"\r\033[K{message} ...")
+        sys.stderr.flush()
+
+    return show
+
+
+def _bar(label: str) -> Callable[[int, int], None] | None:
+    """A progress bar on stderr when it is a terminal; nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // total if total else width
+        sys.stderr.write(f"\r\033[K{label} [{'#' * filled}{' ' * (width - filled)}] "
+                         f"{done}/{total}")
+        if done >= total:
+            sys.stderr.write("\r\033[K")
         sys.stderr.flush()
 
     return show
@@ -418,6 +437,9 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
     from .analysis.identify import format_identification, identify_logs, write_params
 
     _outputs(output)
+    if free is not None and not free.replace(",", "").strip():
+        raise click.BadParameter(f"{free!r} names no parameter; give NAME,NAME,... or leave "
+                                 "--free out to estimate all the data allow", param_hint="--free")
     params, device = _load_params(params_file), _load_device(device_file)
     sessions = [_open(p, mapping, facts) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
@@ -570,8 +592,12 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     from .io.mapping import parse_facts
     from .report.render import build_report
 
-    fmts = tuple(f.strip() for f in formats.split(",") if f.strip())
+    fmts = tuple(dict.fromkeys(f.strip() for f in formats.split(",") if f.strip()))
+    if not fmts or any(f not in REPORT_FORMATS for f in fmts):
+        raise click.BadParameter(f"{formats!r}: give a comma-separated list of "
+                                 f"{', '.join(REPORT_FORMATS)}", param_hint="--format")
     refuse_inputs([out_dir / f"report.{f}" for f in fmts])
+    check_output_folder(out_dir / "report.json", missing_ok=True)
     params, device = _load_params(params_file), _load_device(device_file)
     task = None
     if task_file is not None:
@@ -639,3 +665,38 @@ def _export_name(log: Path, to: str) -> Path:
         return plain
     return log.with_name(f"{log.stem}.exolog.{to}")
 
+
+@main.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              required=True, help="Folder for sessions.parquet, fleet.json and fleet.html.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: the machine's cores; 1 runs in "
+                   "this process).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="An existing Dask scheduler, e.g. tcp://10.0.0.5:8786.")
+@PARAMS_OPT
+@DEVICE_OPT
+@click.option("--force", is_flag=True, help="Analyse every session again, ignoring the "
+                                            "existing table.")
+@click.option("--level", type=Bounded(0.0, 1.0, lo_open=True), default=0.05, show_default=True,
+              help="Significance level of the trends (Holm-corrected per device).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
+@_handle_errors
+def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler: str | None,
+          params_file: Path | None, device_file: Path | None, force: bool, level: float,
+          as_json: bool) -> None:
+    """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
+    from .report.fleet import build_fleet
+
+    outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
+                          params=_load_params(params_file), device=_load_device(device_file),
+                          device_source=str(device_file) if device_file else None,
+                          force=force, level=level, progress=_bar("analysing"))
+    _warn(outcome.warnings)
+    if as_json:
+        _emit_json(outcome.to_dict())
+    else:
+        for path in outcome.files.values():
+            click.echo(f"wrote {path}")
+        click.echo(outcome.summary_line())

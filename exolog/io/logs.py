@@ -18,7 +18,7 @@ import orjson
 from ..errors import LogContentError, UsageError
 from .align import SessionLog, truncation_message
 from .decoded import DecodedLog
-from .logformat import iso_utc
+from .logformat import check_session_facts, iso_utc
 from .mapping import V1, ChannelMapping, load_mapping, session_info
 from .reader import open_regular
 from .ros2 import read_bag
@@ -103,6 +103,8 @@ def decode_log(path: str | Path, mapping: ChannelMapping | str | Path | None = N
                                    where="session facts", path=m.path)
         dec.info = info
         dec.problems.extend(("session", n) for n in notes)
+    if dec.info is not None:
+        check_session_facts(dec.info, path, facts, m.session, m.path)
     return dec
 
 

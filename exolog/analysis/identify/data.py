@@ -328,10 +328,14 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         lambda: m1() * x1(), lambda: m1() * x1()**2,
         lambda: m2() * x2(), lambda: m2() * x2()**2,
     ]
-    out[:, 0] = -ac
-    out[:, 1] = -om
+    out[:, COL_J] = -ac
+    out[:, COL_B] = -om
+    # Filter only the columns that carry something: the offset's constant passes the
+    # filter unchanged, and an absent actuator's columns are zeros (half the work on a
+    # motor-only axis).
     for j, column in enumerate(raw, start=2):
-        out[:, j] = sosfiltfilt(sos, column())
+        x = column()
+        out[:, j] = sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:
