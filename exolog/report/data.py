@@ -44,7 +44,10 @@ LABELS = {
     "viscous_friction_Nms": "viscous friction b", "coulomb_friction_Nm": "Coulomb friction",
     "muscle1_gain_N_per_bar": "muscle 1 gain k1", "muscle2_gain_N_per_bar": "muscle 2 gain k2",
     "motor_gain": "motor gain", "gravity_moment_Nm": "gravity moment",
-    "pressure_time_constant_s": "valve lag τp",
+    "pressure_time_constant_s": "valve lag τp", "valve_dead_time_s": "valve dead time",
+    "torque_offset_Nm": "torque offset", "muscle_beta": "muscle β (McKibben)",
+    "muscle_contraction_per_rad": "contraction per rad", "muscle_precontraction":
+    "precontraction",
     "air_NL_per_cycle": "air per cycle", "air_NL_per_min": "air per minute",
     "leak_NL_per_min": "leak (tank − muscles)",
 }
@@ -218,7 +221,7 @@ class ParameterRow:
         """The change from nominal as a person reads it: a percentage, or both values."""
         ch = self.change_percent
         if ch is not None:
-            return f"{ch:+.0f} %"
+            return "0 %" if abs(ch) < 0.5 else f"{ch:+.0f} %"
         return f"{self.value:.3g} {self.unit} against a nominal {self.nominal:g}"
 
     @property
@@ -606,9 +609,11 @@ def _identification(res: Any, p: ModelParams) -> Identification:
             status = "not identifiable"
         else:
             status = "estimated"
+        nom = nominal.get(name, getattr(p, name, None))
         rows.append(ParameterRow(name, UNITS.get(name, ""), float(est.value),
                                  None if est.std is None else float(est.std),
-                                 nominal.get(name), status, clean_reason(est.reason or "")))
+                                 float(nom) if isinstance(nom, (int, float)) else None, status,
+                                 clean_reason(est.reason or "")))
     white = []
     for key, w in res.whiteness.items():
         d = {k: v for k, v in vars(w).items() if k != "white"}

@@ -192,13 +192,12 @@ def open_loop(tr: Any, phases: list[Any]) -> Any:
         _plot(x, t, s.measured_deg[a:b], color=COLOURS["measured"], lw=0.9, label="measured")
         if sim is not None:
             _plot(x, t, sim[a:b], color=colour, lw=0.9, ls=(0, (4, 2)),
-                  label=f"open loop, {tr.segment_s:g} s segments")
-            x.set_title(f"{title}: fit {fit['angle_fit_percent']:.1f} %")
+                  label=f"{title}: fit {fit['angle_fit_percent']:.1f} %")
         else:
-            x.set_title(f"{title}: not available")
+            x.text(0.5, 0.5, f"{title}: not available", transform=x.transAxes, ha="center")
         x.set_xlabel("time [s]")
         x.set_xlim(t[0], t[-1])
-        _above(x, 2)
+        _above(x, 1)
     ax[0, 0].set_ylabel("angle [°]")
     return fig
 

@@ -217,15 +217,15 @@ class SessionPage:
             nominal = sig(p.nominal, 4) if p.nominal is not None else "–"
             if p.status == "estimated":
                 v, s = value_std(p.value, p.std)
-                lo, _ = value_std(p.value - 3 * p.std, p.std) if p.std else ("–", "")
-                hi, _ = value_std(p.value + 3 * p.std, p.std) if p.std else ("–", "")
+                lo, _ = value_std(p.value - 3 * p.std, p.std) if p.std else ("", "")
+                hi, _ = value_std(p.value + 3 * p.std, p.std) if p.std else ("", "")
 
                 chtxt = "–" if p.nominal is None else p.change_text()
                 if p.beyond_3sigma:
                     chtxt = f'<span class="flag">{chtxt}</span>'
                 vtxt = num(self.key("identification", "parameters", p.name, "value"), v)
-                rows.append([esc(name), esc(p.unit), vtxt, esc(s), f"[{lo}, {hi}]", nominal,
-                             chtxt])
+                rows.append([esc(name), esc(p.unit), vtxt, esc(s),
+                             f"[{lo}, {hi}]" if lo else "", nominal, chtxt])
             else:
                 notes.append(f"{name}: {p.status}" + (f" ({p.reason})" if p.reason else ""))
                 rows.append([esc(name), esc(p.unit), sig(p.value, 4), "", "", nominal,
