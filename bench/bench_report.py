@@ -11,7 +11,7 @@ whose difference is what drawing and writing the figures cost. The baseline deco
 of the short log is timed in the same run (``bench/common.py``). Goals: the hour
 at least 5x faster than the baseline, 8 h at most 8.5 times 1 h, the 8 h log
 under 1 GB, the full report of the hour under 15 s. Figures are drawn from min/max
-envelopes of at most 2,000 points a series (``exolog.report.figures.MAX_POINTS``) and
+envelopes of at most 1,200 points a series (``exolog.report.figures.MAX_POINTS``) and
 a one-minute window of the time plots, never from the samples of the hour.
 
 Then, in this process on the short log, what each stage of the full report costs:

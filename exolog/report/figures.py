@@ -22,7 +22,7 @@ from .data import LABELS
 from .tables import sig
 from .style import COLOURS, COLUMN_IN, PAGE_IN, PHASE_FILL, RC
 
-MAX_POINTS = 2000
+MAX_POINTS = 1200  # 600 min/max pairs: more than one a point across a 7 in figure
 #: A session longer than this shows a window of :data:`WINDOW_S` in the time plots.
 WHOLE_MAX_S = 120.0
 WINDOW_S = 60.0
