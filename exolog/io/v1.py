@@ -21,7 +21,6 @@ see ``bench/bench_ingest.py``.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -33,7 +32,7 @@ from ..errors import ConfigError, LogContentError, LogError
 from .align import (Problems, SessionLog, TopicSamples, align_topics,
                     truncation_message)
 from .decoder import DecodedGroup, FieldSpec, decoder_for
-from .logformat import TOPICS, SessionInfo, iso_utc
+from .logformat import TOPICS, SessionInfo, check_session_facts, iso_utc
 from .reader import Channel, MessageGroup, RecordWalker, Schema, WalkResult
 
 __all__ = ["MAX_JSON_DEPTH", "V1JsonDecoder", "V1JsonDecoders", "V1Topics", "read_log",
@@ -357,9 +356,6 @@ class V1Topics:
         except ConfigError as exc:
             raise LogError(f"{exc.message}; the session message is unreadable, fix the "
                            "logger's session record", self.path) from None
-        if not (info.sample_time_s > 0 and math.isfinite(info.sample_time_s)):
-            raise LogError(f"/exo/session: sample_time_s = {info.sample_time_s} is not a "
-                           "positive time; fix the logger's session record", self.path)
         return info, len(rows)
 
 
@@ -432,6 +428,8 @@ def read_log(path: str | Path, *, strict: bool = False,
                               "(docs/LOGFORMAT.md), or give --mapping FILE for another "
                               "logger's file (a ROS 2 bag: examples/mappings/)", path)
     info, count = sink.session()
+    if info is not None:  # facts no device has (a log read with --fact is checked later)
+        check_session_facts(info, path)
     if count > 1:
         probs.add("session", f"/exo/session: {count} session messages, used the first")
     return align_topics(path, sink.samples, info, probs, strict=strict, session_count=count,
