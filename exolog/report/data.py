@@ -1148,7 +1148,8 @@ class Report:
 
     def to_dict(self) -> dict[str, Any]:
         first = self.sessions[0] if self.sessions else None
-        return {"exolog_version": __version__, "created_utc": self.created_utc,
+        # No creation time: the same logs give the same report.json, byte for byte.
+        return {"exolog_version": __version__,
                 **(resolved_dict(first.resolved) if first else {}),
                 "sessions": [r.to_dict() for r in self.sessions],
                 "across_sessions": self.across.to_dict() if self.across else None,
