@@ -222,38 +222,42 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
                 w.add_message(cid, t, data, t, sequence=qi)
                 qi += 1
 
-        if is_mcap:
-            for t, cid, data, pub, seq in _copy_records(src, w):
-                flush(t)
-                w.add_message(cid, t, data, pub, sequence=seq)
-                copied += 1
-        else:
-            dec = decode_log(src, mapping, facts)
-            import orjson
-
-            ch: dict[str, int] = {}
-            for topic in ["/exo/session", *dec.topics]:
-                name = TOPICS[topic].schema
-                ch[topic] = w.register_channel(
-                    topic, "json", w.register_schema(name, "jsonschema", schema_bytes(name)))
-            msgs: list[tuple[int, int, bytes]] = []
-            for topic, (times, cols) in dec.topics.items():
-                times = check_stamps(topic, times, src)
-                for t, r in zip(times.tolist(), encode_rows(cols, len(times))):
-                    msgs.append((int(t), ch[topic], r))
-            msgs.sort(key=lambda x: x[0])
-            if dec.info is not None and msgs:
-                w.add_message(ch["/exo/session"], msgs[0][0],
-                              orjson.dumps(dec.info.to_message()), msgs[0][0])
-            for t, cid, data in msgs:
-                flush(t)
-                w.add_message(cid, t, data, t)
-                copied += 1
+        records = _copy_records(src, w) if is_mcap else _converted_records(src, w, mapping,
+                                                                          facts)
+        for t, cid, data, pub, seq in records:
+            flush(t)
+            w.add_message(cid, t, data, pub, sequence=seq)
+            copied += 1
         flush(None)
         w.finish()
 
     atomic_write(output, write)
     return ResimWriteResult(output, copied, {t: len(r) for t, _s, r in extras})
+
+
+def _converted_records(src: Path, w: Any, mapping: ChannelMapping | str | Path | None,
+                       facts: dict[str, Any] | None) -> Any:
+    """Yield ``(log_time, channel id, data, publish_time, sequence)`` of ``src``'s v1
+    conversion, registering its channels in ``w`` (the session message is written first)."""
+    import orjson
+
+    dec = decode_log(src, mapping, facts)
+    ch: dict[str, int] = {}
+    for topic in ["/exo/session", *dec.topics]:
+        name = TOPICS[topic].schema
+        ch[topic] = w.register_channel(
+            topic, "json", w.register_schema(name, "jsonschema", schema_bytes(name)))
+    msgs: list[tuple[int, int, bytes]] = []
+    for topic, (times, cols) in dec.topics.items():
+        times = check_stamps(topic, times, src)
+        for t, r in zip(times.tolist(), encode_rows(cols, len(times))):
+            msgs.append((int(t), ch[topic], r))
+    msgs.sort(key=lambda x: x[0])
+    if dec.info is not None and msgs:
+        w.add_message(ch["/exo/session"], msgs[0][0], orjson.dumps(dec.info.to_message()),
+                      msgs[0][0])
+    for t, cid, data in msgs:
+        yield t, cid, data, t, 0
 
 
 def _copy_records(src: Path, w: Any) -> Any:

@@ -324,6 +324,61 @@ def parse_time(text: str, where: str, path: Path | None) -> int:
     return int(round(dt.timestamp() * 1e6)) * 1000
 
 
+def _signal_source(name: str, spec: Any, fmt: str, path: Path) -> SignalSource:
+    """One ``[signals.NAME]`` table, checked."""
+    if name not in SIGNALS:
+        raise ConfigError(f"signals.{name}: not an exolog signal; signals are "
+                          f"{', '.join(SIGNALS)}", path)
+    if not isinstance(spec, dict):
+        raise ConfigError(f"signals.{name}: a table (topic/field, group/channel or column)",
+                          path)
+    _unknown(f"signals.{name}", spec, _SIGNAL_KEYS, path)
+    kw: dict[str, Any] = {}
+    for k in ("topic", "field", "joint", "group", "channel", "column", "unit", "time"):
+        if k in spec:
+            if not isinstance(spec[k], str):
+                raise ConfigError(f"signals.{name}.{k}: a string, not {spec[k]!r}", path)
+            kw[k] = spec[k]
+    for k in ("scale", "offset"):
+        if k in spec:
+            if isinstance(spec[k], bool) or not isinstance(spec[k], (int, float)):
+                raise ConfigError(f"signals.{name}.{k}: a number, not {spec[k]!r}", path)
+            kw[k] = float(spec[k])
+    if "range" in spec:
+        r = spec["range"]
+        if not (isinstance(r, list) and len(r) == 2
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in r)):
+            raise ConfigError(f"signals.{name}.range: [value at 4 mA, value at 20 mA]",
+                              path)
+        kw["range"] = (float(r[0]), float(r[1]))
+    if "absolute" in spec:
+        if not isinstance(spec["absolute"], bool) or dimension(name) != "pressure":
+            raise ConfigError(f"signals.{name}.absolute: true or false, pressures only",
+                              path)
+        kw["absolute"] = spec["absolute"]
+    src = SignalSource(name, **kw)
+    need = {"mcap": ("topic",), "tdms": ("channel",), "csv": ("column",),
+            "lvm": ("column",)}[fmt]
+    if any(getattr(src, k) is None for k in need):
+        raise ConfigError(f"signals.{name}: a {fmt} mapping needs {' and '.join(need)}",
+                          path)
+    if fmt == "mcap" and src.field is None and src.joint is not None:
+        raise ConfigError(f"signals.{name}: with joint = ..., give field = \"position\", "
+                          "\"velocity\" or \"effort\"", path)
+    if src.unit is not None:
+        u = normalise_unit(src.unit)
+        dim = dimension(name)
+        if u not in UNITS[dim] and u != "counts":
+            raise ConfigError(f"signals.{name}.unit = {src.unit!r}: not a unit of "
+                              f"{dim.replace('_', ' ')}; use one of "
+                              f"{', '.join(UNITS[dim])} or counts (with scale)", path)
+        if u == "mA" and dim != "current" and src.range is None:
+            raise ConfigError(f"signals.{name}: unit mA on a {dim} signal is a current-loop "
+                              "sensor; give range = [value at 4 mA, value at 20 mA]", path)
+        src = replace(src, unit=u)
+    return src
+
+
 def load_mapping(path: str | Path) -> ChannelMapping:
     """Read and check a mapping file.
 
@@ -366,57 +421,7 @@ def load_mapping(path: str | Path) -> ChannelMapping:
         raise ConfigError("no [signals.NAME] tables: map at least angle_rad", path)
     signals: dict[str, SignalSource] = {}
     for name, spec in sigs_doc.items():
-        if name not in SIGNALS:
-            raise ConfigError(f"signals.{name}: not an exolog signal; signals are "
-                              f"{', '.join(SIGNALS)}", path)
-        if not isinstance(spec, dict):
-            raise ConfigError(f"signals.{name}: a table (topic/field, group/channel or column)",
-                              path)
-        _unknown(f"signals.{name}", spec, _SIGNAL_KEYS, path)
-        kw: dict[str, Any] = {}
-        for k in ("topic", "field", "joint", "group", "channel", "column", "unit", "time"):
-            if k in spec:
-                if not isinstance(spec[k], str):
-                    raise ConfigError(f"signals.{name}.{k}: a string, not {spec[k]!r}", path)
-                kw[k] = spec[k]
-        for k in ("scale", "offset"):
-            if k in spec:
-                if isinstance(spec[k], bool) or not isinstance(spec[k], (int, float)):
-                    raise ConfigError(f"signals.{name}.{k}: a number, not {spec[k]!r}", path)
-                kw[k] = float(spec[k])
-        if "range" in spec:
-            r = spec["range"]
-            if not (isinstance(r, list) and len(r) == 2
-                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in r)):
-                raise ConfigError(f"signals.{name}.range: [value at 4 mA, value at 20 mA]",
-                                  path)
-            kw["range"] = (float(r[0]), float(r[1]))
-        if "absolute" in spec:
-            if not isinstance(spec["absolute"], bool) or dimension(name) != "pressure":
-                raise ConfigError(f"signals.{name}.absolute: true or false, pressures only",
-                                  path)
-            kw["absolute"] = spec["absolute"]
-        src = SignalSource(name, **kw)
-        need = {"mcap": ("topic",), "tdms": ("channel",), "csv": ("column",),
-                "lvm": ("column",)}[fmt]
-        if any(getattr(src, k) is None for k in need):
-            raise ConfigError(f"signals.{name}: a {fmt} mapping needs {' and '.join(need)}",
-                              path)
-        if fmt == "mcap" and src.field is None and src.joint is not None:
-            raise ConfigError(f"signals.{name}: with joint = ..., give field = \"position\", "
-                              "\"velocity\" or \"effort\"", path)
-        if src.unit is not None:
-            u = normalise_unit(src.unit)
-            dim = dimension(name)
-            if u not in UNITS[dim] and u != "counts":
-                raise ConfigError(f"signals.{name}.unit = {src.unit!r}: not a unit of "
-                                  f"{dim.replace('_', ' ')}; use one of "
-                                  f"{', '.join(UNITS[dim])} or counts (with scale)", path)
-            if u == "mA" and dim != "current" and src.range is None:
-                raise ConfigError(f"signals.{name}: unit mA on a {dim} signal is a current-loop "
-                                  "sensor; give range = [value at 4 mA, value at 20 mA]", path)
-            src = replace(src, unit=u)
-        signals[name] = src
+        signals[name] = _signal_source(name, spec, fmt, path)
     if "angle_rad" not in signals:
         raise ConfigError("signals: angle_rad is not mapped; every analysis needs the "
                           "elbow's angle", path)
