@@ -147,23 +147,25 @@ class Floor(V1Topics):
 
 
 def floor(path):
-    t = time.perf_counter()
+    t = time.process_time()
     RecordWalker(Path(path), Floor(Path(path))).run()
-    return time.perf_counter() - t
+    return time.process_time() - t
 
 
 read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
 floor(sys.argv[2])
 out = {}
 for name, path in (("compact", sys.argv[1]), ("spaced", sys.argv[4])):
-    times, floors, log = [], [], None
+    times, cpu, floors, log = [], [], [], None
     for _ in range(int(sys.argv[3])):
         log = None  # not two results alive at once: peak memory is one read's
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         log = read_log(path)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         floors.append(floor(path))
-    out[name] = {"seconds": min(times), "all_seconds": times, "floor_s": min(floors),
+    out[name] = {"seconds": min(times), "all_seconds": times, "cpu_s": min(cpu),
+                 "floor_s": min(floors),
                  "messages": sum(q.count for q in log.topics.values()),
                  "samples": len(log.t_s), "warnings": log.warnings}
 try:  # peak RSS of this process image (ru_maxrss would include the parent's pages)
@@ -272,18 +274,22 @@ def main() -> None:
             reads = "" if len(r["all_seconds"]) == 1 else \
                 " (best of " + ", ".join(f"{x:.3f}" for x in r["all_seconds"]) + ")"
             print(f"({tag}) exolog read_log, {name}: {r['seconds']:7.2f} s, "
-                  f"{total / r['seconds']:10,.0f} msg/s; floor {r['floor_s']:.2f} s, "
-                  f"exolog/floor {r['seconds'] / r['floor_s']:.2f}{reads}")
+                  f"{total / r['seconds']:10,.0f} msg/s; CPU {r['cpu_s']:.2f} s, floor "
+                  f"{r['floor_s']:.2f} s CPU, exolog/floor {r['cpu_s'] / r['floor_s']:.2f}"
+                  f"{reads}")
         print(f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; numba warmed up on "
               f"{WARMUP_LOG.name}, not timed)")
+        # The exolog ratios compare CPU seconds (process time): on a shared machine
+        # wall time mostly measures the other processes.
         print(f"=> exolog is {a_s / b_s:.1f}x faster than (a); spaced/compact "
-              f"{c_s / b_s:.2f} (goal <= 1.10); exolog/floor {b_s / comp['floor_s']:.2f} "
-              "(goal <= 1.5)")
+              f"{spc['cpu_s'] / comp['cpu_s']:.2f} CPU, {c_s / b_s:.2f} wall (goal <= 1.10); "
+              f"exolog/floor {comp['cpu_s'] / comp['floor_s']:.2f} CPU (goal <= 1.5)")
         if comp["warnings"]:
             print("warnings:", *comp["warnings"], sep="\n  ")
     finally:
         if not existed and not args.keep:
             path.unlink(missing_ok=True)
+            path.with_name(path.stem + "_spaced.mcap").unlink(missing_ok=True)
 
 
 if __name__ == "__main__":

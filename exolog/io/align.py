@@ -399,26 +399,25 @@ def _timing(times: np.ndarray, q: TopicQuality) -> None:
     d = np.diff(times)
     d = d[d > 0]
     if len(d):
-        q.rate_hz = 1e9 / float(np.median(d))
-        ds = d / 1e9
-        q.interval_s = {"min": float(ds.min()), "median": float(np.median(ds)),
-                        "max": float(ds.max()), "std": float(ds.std())}
+        med = float(np.median(d))
+        q.rate_hz = 1e9 / med
+        q.interval_s = {"min": float(d.min()) / 1e9, "median": med / 1e9,
+                        "max": float(d.max()) / 1e9, "std": float(d.std()) / 1e9}
 
 
-def _on_slots(times: np.ndarray, grid: _Grid) -> np.ndarray | None:
+def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> np.ndarray | None:
     """Nearest slot of each sorted stamp if the logger stamps on the grid, else None.
 
-    On the grid means: the median interval is the grid's period (within 25 %), two
-    stamps share a slot only if they are equal (a repeated sample), and no slot is
-    skipped between two stamps less than 1.5 periods apart.
+    On the grid means: the median interval ``median_s`` is the grid's period (within
+    25 %), two stamps share a slot only if they are equal (a repeated sample), and
+    no slot is skipped between two stamps less than 1.5 periods apart.
     """
     idx = np.rint((times - grid.t0) / grid.ts_ns).astype(np.int64)
     if len(idx) < 2:
         return idx
-    dt = np.diff(times)
-    pos = dt[dt > 0]
-    if len(pos) and abs(float(np.median(pos)) - grid.ts_ns) > 0.25 * grid.ts_ns:
+    if median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
         return None  # another rate than the grid's
+    dt = np.diff(times)
     di = np.diff(idx)
     if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
         return None
@@ -456,6 +455,10 @@ def _put_on_slots(topic: str, times: np.ndarray, cols: dict[str, np.ndarray],
     on_grid = (slot >= 0) & (slot < n)
     q.outside_grid = int(len(slot) - on_grid.sum())
     slot, kept = slot[on_grid], kept[on_grid]
+    if len(kept) == len(times) == n and slot[0] == 0 and slot[-1] == n - 1:
+        # One sample in every slot (slots increase): the columns are the series.
+        out.update(cols)
+        return times.copy()
     stamps = np.full(n, -1, np.int64)
     stamps[slot] = times[kept]
     for f, v in cols.items():
@@ -628,7 +631,7 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         if topic == "/exo/power":
             power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
         else:
-            idx = _on_slots(times, grid)
+            idx = _on_slots(times, grid, q.interval_s.get("median"))
             if idx is not None:
                 stamps = _put_on_slots(topic, times, cols, idx, grid, q, probs, out)
             else:

@@ -239,7 +239,7 @@ def group_by_channel(cids: np.ndarray) -> list[tuple[int, np.ndarray]]:
     """``(channel id, indices of its messages in file order)`` in order of first message."""
     if not len(cids):
         return []
-    order = np.argsort(cids, kind="stable")
+    order = np.argsort(cids.astype(np.uint16), kind="stable")  # ids are u16: radix sort
     sc = cids[order]
     cut = np.flatnonzero(np.diff(sc)) + 1
     bounds = np.concatenate(([0], cut, [len(sc)]))
