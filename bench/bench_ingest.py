@@ -29,25 +29,24 @@ jitter; deleted afterwards unless ``--keep`` or it existed before). Measured:
     touched). Not ``getrusage(RUSAGE_CHILDREN).ru_maxrss``: on Linux that carries
     over the pages of this (large) parent process at fork.
 
-Figures measured on the dev box (2 vCPU VM, Python 3.11.7, mcap 1.6.0, numba 0.68.1,
-orjson 3.13.0, file in the page cache), ``lift_1h.mcap``: 1,475,185 messages
-(4 topics x 359,801 at 100 Hz, 35,980 power, 1 session), 37.4 MB zstd; one run of
-``python bench/bench_ingest.py``, before and after the compiled record scanner
-(same run, the "before" with ``exolog/ingest.py`` of commit 1bba727):
+Every exolog ratio compares CPU seconds (``time.process_time``), compact and spaced
+reads interleaved: on this shared 2-core machine (load average ~11 while measured)
+wall time mostly measures the other processes.
 
-    (a) mcap make_reader + json.loads : 14.74 s,   100,100 msg/s
-    (b) exolog read_log, before       :  1.35 s, 1,090,000 msg/s, peak 167 MB (VmHWM)
-    (b) exolog read_log, now          :  0.53 s, 2,762,000 msg/s, peak 293 MB (VmHWM)
-    => exolog is 10.9x faster before, 27.6x now
+Figures, ``lift_1h.mcap``: 1,475,185 messages (4 topics x 359,801 at 100 Hz, 35,980
+power, 1 session), 37.5 MB zstd; three runs of ``python bench/bench_ingest.py
+--repeat 3..7`` (Python 3.11, mcap 1.6.0, numba 0.68.1, orjson 3.13.0)::
 
-The peak grew by the fixed cost of numba in the process (importing it ~66 MB, loading
-the compiled kernels ~70 MB, both before any data); what the read itself adds is
-~140 MB in both.
+    (a) mcap make_reader + json.loads : 27-30 s CPU
+    (b) exolog read_log, compact JSON : 0.84-1.03 s CPU; floor 0.54-0.81 s CPU
+    (c) exolog read_log, spaced JSON  : 0.80-1.00 s CPU
+    => 32-33x faster than (a); spaced/compact 0.88-1.19 (run to run noise: the
+       spaced fast path costs ~3 % more bytes to scan); exolog/floor 1.27-1.69
 
-Where (b)'s time goes now (in-process, per hour of log): checking message layout and
-stripping keys (compiled) 0.10 s, orjson of the values 0.08 s, zstd 0.08 s, list →
-float arrays 0.07 s, CRC 0.03 s, scanning and grouping records 0.02 s, alignment and
-quality 0.15 s.
+The peak (~300 MB VmHWM) includes the fixed cost of numba in the process (importing
+it ~66 MB, loading the compiled kernels ~70 MB, both before any data); what the read
+itself adds is ~140 MB. The floor is the walk and the decode to float arrays; the
+rest of (b) is sorting, alignment and the quality report.
 """
 
 from __future__ import annotations
@@ -110,8 +109,8 @@ def generate(path: Path, minutes: float, seed: int = 1) -> None:
     write_log(path, SessionInfo(notes="bench"), streams, START_NS, compression="zstd")
 
 
-def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
-    """mcap default reader + json.loads; returns (seconds, messages decoded).
+def baseline(path: Path, minutes: float | None) -> tuple[float, float, int]:
+    """mcap default reader + json.loads; returns (seconds, CPU seconds, messages decoded).
 
     With ``minutes``, stops at the first message more than ``minutes`` after the first.
     """
@@ -119,7 +118,7 @@ def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
 
     stop = None
     n = 0
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     with open(path, "rb") as f:
         for _schema, _channel, message in make_reader(f).iter_messages():
             if stop is None and minutes is not None:
@@ -128,7 +127,7 @@ def baseline(path: Path, minutes: float | None) -> tuple[float, int]:
                 break
             json.loads(message.data)
             n += 1
-    return time.perf_counter() - t_start, n
+    return time.perf_counter() - t_start, time.process_time() - c_start, n
 
 
 _CHILD = """
@@ -154,20 +153,24 @@ def floor(path):
 
 read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
 floor(sys.argv[2])
-out = {}
-for name, path in (("compact", sys.argv[1]), ("spaced", sys.argv[4])):
-    times, cpu, floors, log = [], [], [], None
-    for _ in range(int(sys.argv[3])):
+paths = {"compact": sys.argv[1], "spaced": sys.argv[4]}
+runs = {name: {"wall": [], "cpu": [], "floor": []} for name in paths}
+log = None
+for _ in range(int(sys.argv[3])):  # interleaved: both see the same machine load
+    for name, path in paths.items():
         log = None  # not two results alive at once: peak memory is one read's
         t, c = time.perf_counter(), time.process_time()
         log = read_log(path)
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-        floors.append(floor(path))
-    out[name] = {"seconds": min(times), "all_seconds": times, "cpu_s": min(cpu),
-                 "floor_s": min(floors),
-                 "messages": sum(q.count for q in log.topics.values()),
-                 "samples": len(log.t_s), "warnings": log.warnings}
+        runs[name]["wall"].append(time.perf_counter() - t)
+        runs[name]["cpu"].append(time.process_time() - c)
+        runs[name]["floor"].append(floor(path))
+        runs[name]["messages"] = sum(q.count for q in log.topics.values())
+        runs[name]["samples"] = len(log.t_s)
+        runs[name]["warnings"] = log.warnings
+out = {name: {"seconds": min(r["wall"]), "all_seconds": r["wall"], "cpu_s": min(r["cpu"]),
+              "floor_s": min(r["floor"]), "messages": r["messages"],
+              "samples": r["samples"], "warnings": r["warnings"]}
+       for name, r in runs.items()}
 try:  # peak RSS of this process image (ru_maxrss would include the parent's pages)
     with open("/proc/self/status") as fh:
         peak_kb = int(next(l for l in fh if l.startswith("VmHWM")).split()[1])
@@ -260,16 +263,16 @@ def main() -> None:
         total = comp["messages"]
         b_s, c_s = comp["seconds"], spc["seconds"]
 
-        a_s, a_n = baseline(path, args.baseline_minutes)
+        a_s, a_cpu, a_n = baseline(path, args.baseline_minutes)
         note = ""
         if a_n < total:
             note = (f" (timed on the first {args.baseline_minutes:g} min, {a_n} messages, "
                     "extrapolated by message count)")
-            a_s = a_s * total / a_n
+            a_s, a_cpu = a_s * total / a_n, a_cpu * total / a_n
         print(f"log: {path.name} ({what}), {total} messages, {size_mb:.1f} MB compact, "
               f"{spaced.stat().st_size / 1e6:.1f} MB spaced, {comp['samples']} grid samples")
-        print(f"(a) mcap make_reader + json.loads : {a_s:7.2f} s, {total / a_s:10,.0f} msg/s"
-              f"{note}")
+        print(f"(a) mcap make_reader + json.loads : {a_s:7.2f} s, {total / a_s:10,.0f} msg/s; "
+              f"CPU {a_cpu:.2f} s{note}")
         for tag, name, r in (("b", "compact JSON", comp), ("c", "spaced JSON ", spc)):
             reads = "" if len(r["all_seconds"]) == 1 else \
                 " (best of " + ", ".join(f"{x:.3f}" for x in r["all_seconds"]) + ")"
@@ -281,7 +284,8 @@ def main() -> None:
               f"{WARMUP_LOG.name}, not timed)")
         # The exolog ratios compare CPU seconds (process time): on a shared machine
         # wall time mostly measures the other processes.
-        print(f"=> exolog is {a_s / b_s:.1f}x faster than (a); spaced/compact "
+        print(f"=> exolog is {a_cpu / comp['cpu_s']:.1f}x faster than (a) in CPU seconds "
+              f"({a_s / b_s:.1f}x wall); spaced/compact "
               f"{spc['cpu_s'] / comp['cpu_s']:.2f} CPU, {c_s / b_s:.2f} wall (goal <= 1.10); "
               f"exolog/floor {comp['cpu_s'] / comp['floor_s']:.2f} CPU (goal <= 1.5)")
         if comp["warnings"]:
