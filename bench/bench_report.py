@@ -10,14 +10,21 @@ fresh process on the ``--hours`` and ``--long-hours`` (``0``: skip) logs of
 whose difference is what drawing and writing the figures cost. The baseline decode
 of the short log is timed in the same run (``bench/common.py``). Goals: the hour
 at least 5x faster than the baseline, 8 h at most 8.5 times 1 h, the 8 h log
-under 1 GB. Figures are drawn from min/max envelopes of at most 2,000 points a
-series (``exolog.report.render.MAX_POINTS``), never from the samples of the hour.
+under 1 GB, the full report of the hour under 15 s. Figures are drawn from min/max
+envelopes of at most 2,000 points a series (``exolog.report.figures.MAX_POINTS``) and
+a one-minute window of the time plots, never from the samples of the hour.
+
+Then, in this process on the short log, what each stage of the full report costs:
+the analyses (:func:`exolog.report.data.build`), the page with its inline SVG
+figures (:func:`exolog.report.page.render_html`) and the PDF printed by headless
+Chromium (:func:`exolog.report.pdf.print_pdf`).
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 from common import SAMPLE, Run, decode_baseline, long_log, run_command, scaling
@@ -46,8 +53,37 @@ def main() -> None:
     print("\n".join(scaling("report --format json", short, long, base_s, 5.0)))
     print(f"full report (html, pdf, json) of the short log: {full.wall_s:.2f} s, so drawing "
           f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s")
+    print(f"goal for the full report of the hour: under 15 s ({full.wall_s:.2f} s here on "
+          f"{args.hours:g} h)")
     if short[1].modules and "matplotlib" in short[1].modules:
         print("note: --format json imported matplotlib")
+    stages(short_path)
+
+
+def stages(path: Path) -> None:
+    """Analyses, page and PDF of ``path`` timed apart, in this process."""
+    from exolog.report.data import build
+    from exolog.report.page import render_html
+    from exolog.report.pdf import find_browser, print_pdf
+
+    t = time.perf_counter()
+    rep = build([path])
+    t_an = time.perf_counter() - t
+    t = time.perf_counter()
+    page = render_html(rep)
+    t_page = time.perf_counter() - t
+    line = (f"stages: analyses {t_an:.2f} s, page and SVG figures {t_page:.2f} s "
+            f"({len(page) / 1e3:.0f} kB)")
+    if find_browser():
+        with tempfile.TemporaryDirectory() as d:
+            html = Path(d) / "report.html"
+            html.write_text(page, encoding="utf-8")
+            t = time.perf_counter()
+            pdf = print_pdf(html)
+            line += f", PDF by Chromium {time.perf_counter() - t:.2f} s ({len(pdf) / 1e3:.0f} kB)"
+    else:
+        line += ", no browser for the PDF"
+    print(line)
 
 
 if __name__ == "__main__":

@@ -9,8 +9,9 @@ import pytest
 
 from exolog.errors import ConfigError
 from exolog.dynamics.physics import DeviceParams, load_device_params
-from exolog.dynamics.params import (
-    ModelParams, angular_acceleration, f0, f1, gate, gravity_torque_Nm, step_discrete,
+from exolog.dynamics.params import ModelParams
+from exolog.dynamics.plant import (
+    angular_acceleration, f0, f1, gate, gravity_torque_Nm, step_discrete,
 )
 
 

@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import ConfigError, ExologError
+from ..errors import ConfigError, DataQualityError, ExologError, UsageError
 from ..dynamics.params import ModelParams
 
 FORMAT_VERSION = 1
@@ -95,6 +95,11 @@ class Geometry:
     m_kg: float = 0.2
 
 
+def _fact(value: Any) -> float:
+    """A numeric session fact; JSON's null (how NaN is written) is NaN."""
+    return math.nan if value is None else float(value)
+
+
 @dataclass(frozen=True)
 class SessionInfo:
     """The ``/exo/session`` message: facts about the session, written once, first."""
@@ -120,15 +125,17 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message is not a JSON object")
         try:
             geo = msg.get("geometry") or {}
-            geometry = Geometry(**{k: float(geo[k]) for k in Geometry.__dataclass_fields__
+            geometry = Geometry(**{k: _fact(geo[k]) for k in Geometry.__dataclass_fields__
                                    if k in geo})
             return cls(
                 device_id=str(msg.get("device_id", "")),
                 controller=str(msg.get("controller", "")),
                 controller_params=dict(msg.get("controller_params") or {}),
-                load_kg=float(msg["load_kg"]),
-                theta0_rad=float(msg["theta0_rad"]),
-                sample_time_s=float(msg["sample_time_s"]),
+                # JSON writes NaN and infinities as null: read back as NaN, refused
+                # later as outside the fact's physical range (not as an unreadable log).
+                load_kg=_fact(msg["load_kg"]),
+                theta0_rad=_fact(msg["theta0_rad"]),
+                sample_time_s=_fact(msg["sample_time_s"]),
                 geometry=geometry,
                 notes=str(msg.get("notes", "")),
             )
@@ -136,6 +143,23 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message lacks field {exc}") from None
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{where}: the session message has a wrong value ({exc})") from None
+
+    def out_of_range(self) -> tuple[str, str] | None:
+        """``(key, message)`` of the first fact outside its physical range, or None.
+
+        The key is a top-level field or ``geometry.NAME``; see :mod:`exolog.ranges`.
+        """
+        from ..ranges import GEOMETRY, SESSION, outside
+
+        for key, rng in SESSION.items():
+            msg = outside(key, getattr(self, key), rng)
+            if msg:
+                return key, msg
+        for key, rng in GEOMETRY.items():
+            msg = outside(f"geometry.{key}", getattr(self.geometry, key), rng)
+            if msg:
+                return f"geometry.{key}", msg
+        return None
 
     def model_params(self, base: ModelParams | None = None) -> ModelParams:
         """Model parameters with this session's load, geometry, ``theta0`` and ``ts``."""
@@ -145,6 +169,36 @@ class SessionInfo:
             muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
             forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
         )
+
+
+def check_session_facts(info: SessionInfo, path: Path | str,
+                        facts: Mapping[str, Any] | None = None,
+                        mapping_session: Mapping[str, Any] | None = None,
+                        mapping_path: Path | None = None) -> None:
+    """Refuse session facts no device can have, blaming where each came from.
+
+    A fact given with ``--fact`` is a command-line error (exit 2), one from a
+    mapping's ``[session]`` a mapping-file error (exit 6), one recorded in the log a
+    log-content error (exit 5). See :mod:`exolog.ranges`.
+    """
+    bad = info.out_of_range()
+    if bad is None:
+        return
+    key, msg = bad
+
+    def names(src: Mapping[str, Any] | None) -> bool:
+        if not src:
+            return False
+        if key.startswith("geometry."):
+            return key.split(".", 1)[1] in (src.get("geometry") or {})
+        return key in src or (key == "theta0_rad" and "theta0_deg" in src)
+
+    if names(facts):
+        raise UsageError(f"--fact {msg}")
+    if names(mapping_session):
+        raise ConfigError(f"[session] {msg}", mapping_path)
+    raise DataQualityError(f"/exo/session: {msg}; no device has that: fix the logger's "
+                           "session record, or override it with --fact", path)
 
 
 def iso_utc(t_ns: int) -> str:
