@@ -387,3 +387,40 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path, fleet: tuple[Path, li
                                "--scheduler", "tcp://127.0.0.1:9"])
     assert res.exit_code == 2, (res.exception, res.stderr)
     assert "no Dask scheduler answered" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_trends_do_not_mix_muscle_force_models() -> None:
+    """A linear gain (an average over angles) never enters a McKibben gain's trend."""
+    from exolog.analysis.batch.runner import fleet_summary, make_settings
+
+    times = _times([0, 2, 4, 6, 8])
+    rows = [{"device_id": "d", "start_time_utc": t, "muscle_model": "mckibben",
+             "muscle1_gain_N_per_bar": 430.0 + 0.01 * i, "muscle1_gain_N_per_bar_std": 0.5,
+             "muscle1_gain_N_per_bar_identifiable": True, "error": None}
+            for i, t in enumerate(times)]
+    rows[-1].update(muscle_model="linear", muscle1_gain_N_per_bar=250.0)  # one odd session
+    doc = fleet_summary(rows, make_settings(None, None))
+    d = doc["devices"]["d"]
+    assert d["muscle_model_of_trends"] == "mckibben"
+    tr = d["trends"]["muscle1_gain_N_per_bar"]
+    assert tr["n"] == 4 and not tr["significant"]
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from exolog import cli
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    assert cli._bar("analysing") is None
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    bar = cli._bar("analysing")
+    bar(1, 4)
+    assert "analysing [#######" in tty.getvalue() and "1/4" in tty.getvalue()
+    bar(4, 4)
+    assert tty.getvalue().endswith("\r\033[K")

@@ -143,6 +143,11 @@ def identification_columns(result: Any) -> dict[str, Any]:
     for key, value in result.fit_percent.items():
         row[f"fit_percent_{key}"] = _nan(value)
     row["identify_reported_from"] = result.chosen
+    chosen = getattr(result, "muscle_model", None)
+    if chosen:
+        # the force model the gains belong to (at zero contraction for McKibben)
+        row["muscle_model"] = chosen
+        row["muscle_model_reason"] = getattr(result, "muscle_model_reason", "")
     row["condition_number"] = _nan(result.condition_number)
     return row
 
@@ -319,7 +324,11 @@ def _identify(log: SessionLog, params: DeviceParams | None,
               device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
     from ... import api
 
-    result = api.identify([log], method="both", params=params, device=device)
+    # a force model the parameters state holds for every session (gains comparable
+    # across sessions); without one, identify picks per session and the row says which
+    stated = params.values.get("muscle_model") if params is not None else None
+    result = api.identify([log], method="both", params=params, device=device,
+                          muscle_model=stated or "auto")
     return identification_columns(result), result.warnings
 
 

@@ -206,6 +206,25 @@ def _finite(x: Any) -> float:
     return v if math.isfinite(v) else math.nan
 
 
+def _dominant_model(rows: list[dict[str, Any]]) -> str | None:
+    """The muscle force model most of a device's sessions were identified with."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        m = r.get("muscle_model")
+        if isinstance(m, str) and m:
+            counts[m] = counts.get(m, 0) + 1
+    return max(sorted(counts), key=lambda m: counts[m]) if counts else None
+
+
+def _comparable(quantity: str, row: dict[str, Any], model: str | None) -> bool:
+    """Muscle parameters enter a trend only from sessions of the device's force model.
+
+    A linear gain is an average over the angles a session visited, a McKibben gain
+    the gain at zero contraction: mixed, their difference would read as wear.
+    """
+    return not quantity.startswith("muscle") or model is None or row.get("muscle_model") == model
+
+
 def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
                   level: float = DEFAULT_LEVEL) -> dict[str, Any]:
     """``fleet.json``: per device its sessions and the trend of every quantity."""
@@ -223,13 +242,15 @@ def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
         rs = [r for r in by_device[dev] if r.get("start_time_utc") is not None]
         rs.sort(key=lambda r: r["start_time_utc"])
         times = [r["start_time_utc"] for r in rs]
-        cols = {q: ([_finite(r.get(q)) for r in rs], [_finite(r.get(f"{q}_std")) for r in rs])
+        model = _dominant_model(rs)
+        cols = {q: ([_finite(r.get(q)) if _comparable(q, r, model) else math.nan for r in rs],
+                    [_finite(r.get(f"{q}_std")) for r in rs])
                 for q in quantities}
         failed = sum(1 for r in by_device[dev] if r.get("error"))
         models = sorted({r.get("muscle_model") for r in rs if isinstance(r.get("muscle_model"), str)})
         devices[dev] = {
             "sessions": len(by_device[dev]), "analysed": len(by_device[dev]) - failed,
-            "failed": failed, "muscle_models": models,
+            "failed": failed, "muscle_models": models, "muscle_model_of_trends": model,
             "first_session_utc": times[0].isoformat() if times else None,
             "last_session_utc": times[-1].isoformat() if times else None,
             "trends": device_trends(times, cols, level),
