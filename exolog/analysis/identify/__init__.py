@@ -3,7 +3,7 @@
 Two methods, after Gautier and Janot:
 
 IDIM-LS (inverse dynamic model, least squares)
-    The model of SPEC §2 is linear in its parameters,
+    The joint model (``docs/model.md``) is linear in its parameters,
     ``J acc + b omega + f_c sgn(omega) = k1 X1 - k2 X2 + k_m u3 + tau_g``,
     so one linear least-squares solve fits them. Signals: the measured angle through a
     zero-phase 4th-order Butterworth low-pass (``sosfiltfilt``) whose cut-off follows
@@ -47,10 +47,10 @@ Several logs share the physical parameters (``b, f_c, k1, k2, k_m, tau_p``). Ine
 and gravity moment depend on the load: the estimated ``inertia_kgm2`` and
 ``gravity_moment_Nm`` are those of the *first* log, and log ``i`` uses
 ``J_i = J + (Mp_i Lm_i^2 + m_i l_i^2) - (Mp_1 Lm_1^2 + m_1 l_1^2)`` (and the same for
-``(Mp Lm + m l) g``): the forearm's ``I_cm`` is what is shared, so this is SPEC §2's
+``(Mp Lm + m l) g``): the forearm's ``I_cm`` is what is shared, so this is the model's
 ``J = I_cm + m l^2 + Mp Lm^2`` with ``I_cm`` common. Per-log values are reported.
 
-Scale (SPEC §5): the equation fixes the parameters only up to a common factor, so one
+Scale: the equation fixes the parameters only up to a common factor, so one
 must be known; by default ``motor_gain = 1`` and the gravity moment from the session's
 load and geometry. Each fixed value is then tested against the data (IDIM with it
 freed): a fixed value the data contradict is a warning.
@@ -68,7 +68,7 @@ check, which then fails).
 relative standard deviations (:func:`_pick`; ``tau_p`` always from DIDIM), and both
 methods' estimates under ``estimates``.
 
-Fit % (SPEC §5) is measured on the last ``validate`` fraction of each log, not used for
+Fit % is measured on the last ``validate`` fraction of each log, not used for
 the fit; the residual whiteness check is a Ljung-Box test on the validation residuals
 (IDIM: the equation residual every 0.1 s; DIDIM: each segment's end error).
 

@@ -429,7 +429,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         final, chosen = pick_method(idim_res, didim_res)
     final = replace(final, stds=dict(final.stds))  # widened below; the methods' own stay
     widening = _widen(final, idim_res, didim_res)
-    params = _parameters(st, final, model, widening)
+    params = _parameters(st, final, model, widening, didim_res is not None)
     warnings = st.warnings
     warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
@@ -493,7 +493,8 @@ def _widen(final: MethodResult, idim: MethodResult | None, didim: MethodResult |
 
 
 def _parameters(st: _State, final: MethodResult, model: str,
-                widening: dict[str, dict[str, object]]) -> dict[str, ParameterEstimate]:
+                widening: dict[str, dict[str, object]], didim_ran: bool
+                ) -> dict[str, ParameterEstimate]:
     opts, values, reasons = st.opts, st.values, st.reasons
     fixed = opts.fixed
     params: dict[str, ParameterEstimate] = {}
@@ -514,7 +515,7 @@ def _parameters(st: _State, final: MethodResult, model: str,
         elif n in SHAPE_NAMES and model == "linear" and n not in fixed:
             params[n] = ParameterEstimate(n, values[n], None, True, True,
                                           reason="not in the linear force model")
-        elif n in DIDIM_ONLY and opts.method == "idim" and n not in fixed:
+        elif n in DIDIM_ONLY and not didim_ran and n not in fixed:
             params[n] = ParameterEstimate(n, values[n], None, False, False,
                                           reason="fitted by DIDIM only (--method didim|both)")
         else:

@@ -1,6 +1,6 @@
 """The valve: lag time constant and dead time from commanded against measured pressure.
 
-The valve model (SPEC §2, with the dead time of issue 15): the pressure follows its
+The valve model (``docs/model.md``, with a dead time): the pressure follows its
 command ``pc = clip(u / k_nom, 0, p_supply)``, held over each tick and delayed by
 ``d`` whole ticks, through a first-order lag,
 
