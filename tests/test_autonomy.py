@@ -78,5 +78,5 @@ def test_min_supply_option_and_text(runner):
 def test_bad_autonomy_options(runner, args, code, needle):
     res = runner.invoke(main, ["autonomy", str(LIFT), *args])
     assert res.exit_code == code, (res.exit_code, res.stderr)
-    assert "Traceback" not in res.output + res.stderr
+    assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     assert needle in res.stderr

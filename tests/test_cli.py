@@ -41,7 +41,8 @@ def one_line_error(result, code: int, *needles: str) -> str:
     assert result.exit_code == code, (result.exit_code, result.output, result.stderr)
     err = result.stderr.strip()
     assert len(err.splitlines()) == 1, err
-    assert "Traceback" not in result.output + result.stderr
+    # CliRunner catches exceptions: only sys.exit may have ended the command.
+    assert isinstance(result.exception, (SystemExit, type(None))), result.exception
     for n in needles:
         assert n in err, err
     return err
@@ -154,7 +155,8 @@ def test_log_without_joint_topic(runner, lift_session, tmp_path):
 
 def test_unknown_controller_is_a_usage_error(runner):
     res = runner.invoke(main, ["resim", str(SAMPLES / "fig3.mcap"), "--controller", "lqr"])
-    assert res.exit_code == 2 and "lqr" in res.stderr and "Traceback" not in res.stderr
+    assert res.exit_code == 2 and "lqr" in res.stderr
+    assert isinstance(res.exception, (SystemExit, type(None))), res.exception
 
 
 @pytest.mark.parametrize("text, needle", [

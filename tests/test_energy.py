@@ -229,5 +229,6 @@ def test_bad_device_file_is_one_line(runner, tmp_path, text, needle):
     res = runner.invoke(main, ["energy", str(SAMPLES / "fig3.mcap"), "--device", str(f)])
     assert res.exit_code == 6
     err = res.stderr.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in res.output + res.stderr
+    assert len(err.splitlines()) == 1
+    assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     assert needle in err and str(f) in err

@@ -212,8 +212,8 @@ def _one_line_error(res, code: int, *needles: str) -> None:
     assert res.exit_code == code, (res.exit_code, res.stdout, res.stderr)
     err = [ln for ln in res.stderr.splitlines() if not ln.startswith("warning:")]
     assert len(err) == 1, res.stderr
-    assert "Traceback" not in res.stderr and res.exception is None or \
-        isinstance(res.exception, SystemExit)
+    # CliRunner catches exceptions: only sys.exit may have ended the command.
+    assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     for n in needles:
         assert n in err[0], err[0]
 

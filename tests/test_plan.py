@@ -141,7 +141,8 @@ def test_bad_task_file_is_one_line(runner, tmp_path, cycle, extra, needle):
     res = runner.invoke(main, ["plan", str(f)])
     assert res.exit_code == 6, (res.exit_code, res.stderr)
     err = res.stderr.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in res.output + res.stderr
+    assert len(err.splitlines()) == 1
+    assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     assert needle in err and str(f) in err
 
 

@@ -539,7 +539,8 @@ def test_cli_mapping_convert_export_resim(session: dict, runner, tmp_path: Path)
     bad.write_text('format = "mcap"\n[signals.angle_rad]\ntopic = "/nope"\nfield = "x"\n')
     r = runner.invoke(main, ["info", str(session["bag"]), "--mapping", str(bad)])
     assert r.exit_code == 4 and "/nope is not in the log" in r.stderr
-    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert isinstance(r.exception, (SystemExit, type(None))), r.exception
 
 
 # --------------------------------------------------------------------------- real loggers
