@@ -13,6 +13,7 @@ with ``warning:`` on stderr; ``--json`` output goes to stdout.
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import logging
@@ -146,8 +147,10 @@ def _handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             click.echo(f"exolog: error: out of memory{where}", err=True)
             sys.exit(3)
         except OSError as exc:
-            if exc.errno in (28, 122):  # ENOSPC, EDQUOT
-                click.echo(f"exolog: error: {OutputError(str(exc.strerror))}", err=True)
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                where = f"cannot write {exc.filename}: " if exc.filename else ""
+                click.echo(f"exolog: error: {where}{exc.strerror}; nothing was written",
+                           err=True)
                 sys.exit(OutputError.exit_code)
             where = f"{exc.filename}: " if exc.filename else ""
             click.echo(f"exolog: error: {where}cannot read ({exc.strerror or exc})", err=True)
