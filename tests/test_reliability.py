@@ -386,3 +386,25 @@ def test_a_wide_uncertainty_draws_only_simulatable_devices(runner, tmp_path):
     params.write_text("[model]\nviscous_friction_Nms = 0.01\n[uncertainty]\ninertia_kgm2 = 900\n")
     res = runner.invoke(main, ["plan", str(TASK), "--params", str(params), "--samples", "20"])
     assert res.exit_code == 0 and res.exception is None, res.stderr
+
+
+def test_one_impossible_pressure_sample_is_a_bad_sample_not_a_tank_problem(runner, tmp_path,
+                                                                           short_sim):
+    from dataclasses import replace
+
+    from exolog.dynamics.scenarios import START_NS
+    from exolog.io.writer import write_log
+
+    streams = []
+    for s in short_sim.streams:
+        if s.topic == "/exo/muscles":
+            p2 = s.fields["p2_bar"].copy()
+            p2[100] = 1e15
+            s = replace(s, fields={**s.fields, "p2_bar": p2})
+        streams.append(s)
+    log = write_log(tmp_path / "p2.mcap", short_sim.info, streams, start_ns=START_NS)
+    res = runner.invoke(main, ["autonomy", str(log)])
+    assert res.exit_code == 0 and res.exception is None, res.stderr
+    assert "p2_bar: 1 samples out of range" in res.stderr
+    res = runner.invoke(main, ["info", str(log), "--strict"])
+    assert_one_line(res, 5, "p2.mcap", "p2_bar")

@@ -63,10 +63,19 @@ LIMITS: dict[str, tuple[float, float, float | None]] = {
     "angle_rad": (-math.pi, math.pi, None),
     "ref_angle_rad": (-math.pi, math.pi, None),
     "joystick_rad": (-math.pi, math.pi, None),
-    "p1_bar": (_VACUUM_BAR, math.inf, 10.0),  # 10 bar full scale = tank pressure
-    "p2_bar": (_VACUUM_BAR, math.inf, 10.0),
+    # 10 bar full scale = tank pressure; no pneumatic muscle holds 50 bar (one corrupt
+    # 1e15 bar sample would otherwise become tonnes of air and a supply no tank has).
+    "p1_bar": (_VACUUM_BAR, 50.0, 10.0),
+    "p2_bar": (_VACUUM_BAR, 50.0, 10.0),
     "tank_pressure_bar": (_VACUUM_BAR, 12.0, None),
     "bus_voltage_V": (0.0, 60.0, None),
+    # No elbow turns at 200 rad/s; no muscle pulls 1e6 N, no motor gives 1e5 N·m or 1e4 A.
+    "velocity_rad_s": (-200.0, 200.0, None),
+    "ref_velocity_rad_s": (-200.0, 200.0, None),
+    "u1_N": (-1e6, 1e6, None),
+    "u2_N": (-1e6, 1e6, None),
+    "u3_Nm": (-1e5, 1e5, None),
+    "motor_current_A": (-1e4, 1e4, None),
 }
 
 #: The topics each analysis needs: a tuple of alternatives, each a tuple of topics
