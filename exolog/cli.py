@@ -403,6 +403,12 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
         if not math.isfinite(x):
             raise click.BadParameter(f"'{value}' in '{item}' is not a finite number",
                                      param_hint="--fixed")
+        from .ranges import MODEL
+
+        rng = MODEL.get(name.strip())
+        if rng is not None and not rng.holds(x):
+            raise click.BadParameter(f"{item}: outside the physical range {rng}",
+                                     param_hint="--fixed")
         out[name.strip()] = x
     return out
 

@@ -408,3 +408,14 @@ def test_one_impossible_pressure_sample_is_a_bad_sample_not_a_tank_problem(runne
     assert "p2_bar: 1 samples out of range" in res.stderr
     res = runner.invoke(main, ["info", str(log), "--strict"])
     assert_one_line(res, 5, "p2.mcap", "p2_bar")
+
+
+@pytest.mark.parametrize("args,needle", [
+    # found by `python -m tests.fuzz --cases 2000 --seed 1` (cases 387, 835, 1723)
+    (["info", "in.mcap", "--fact", "sample_time_s=-1"], "--fact sample_time_s"),
+    (["info", "in.mcap", "--fact", "geometry.x=5"], "--fact geometry.x"),
+    (["identify", "in.mcap", "--fixed", "motor_gain=1e300"], "--fixed"),
+])
+def test_fuzz_found_command_lines_name_their_option(runner, work, args, needle, monkeypatch):
+    monkeypatch.chdir(work)
+    assert_one_line(runner.invoke(main, args), 2, needle)

@@ -459,6 +459,9 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
             except ValueError:
                 raise UsageError(f"--fact {name}={value}: not a number") from None
         if len(key) == 2:
+            if key[1] not in Geometry.__dataclass_fields__:
+                raise UsageError(f"--fact {name}: geometry has no {key[1]!r}; its keys are "
+                                 f"{', '.join(Geometry.__dataclass_fields__)}")
             out.setdefault("geometry", {})[key[1]] = val
         else:
             out[key[0]] = val
@@ -512,8 +515,6 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
             kw["sample_time_s"] = ts_from_stamps_s
             warnings.append(f"sample time {ts_from_stamps_s:g} s taken from the joint "
                             "stamps (give session.sample_time_s to fix it)")
-    info = replace(info, **kw)
-    if not (info.sample_time_s > 0 and math.isfinite(info.sample_time_s)):
-        raise ConfigError(f"{where}: sample_time_s = {info.sample_time_s} is not a positive "
-                          "time", path)
-    return info, warnings
+    # Facts outside their physical range are refused by the caller, which knows where
+    # each came from (logformat.check_session_facts: --fact, mapping or log).
+    return replace(info, **kw), warnings
