@@ -1,10 +1,10 @@
-"""Compile the per-sample kernels with numba when it is there.
+"""Compile the per-sample kernels with numba when it pays.
 
 The kernels are plain Python over floats and numpy arrays. Numba compiles them
 (cached on disk after the first run); with ``EXOLOG_NO_JIT=1`` or without numba
 they run as ordinary Python, which the tests use to check both give one answer.
 
-Two decorators:
+Three decorators:
 
 ``njit`` / ``njit(signature)``
     A compiled kernel. With an explicit signature numba compiles exactly one
@@ -12,8 +12,15 @@ Two decorators:
     first run), instead of one per combination of argument types met at run time.
 ``jitable``
     A helper that stays an ordinary Python function, so numpy code can call it on
-    whole arrays, and that compiled kernels call on scalars. The plant's equations
-    are written once this way (:mod:`exolog.dynamics.plant`).
+    whole arrays, and that compiled kernels call (and inline) on scalars. The
+    plant's equations are written once this way (:mod:`exolog.dynamics.plant`).
+``kernel(signature)``
+    A top-level loop that runs as Python for small jobs and compiled for large
+    ones (:meth:`Kernel.for_work`). Compiling the simulator's loops costs seconds
+    of CPU once per install, while a session of a few thousand ticks runs in
+    Python in a few tenths of a second: the bundled sessions and the test suite
+    never wait for the compiler, and an hour-long log pays it once (cached).
+    ``EXOLOG_JIT=1`` compiles every job (benchmarks, the equivalence test).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import os
 from typing import Any, Callable
 
 _DISABLED = os.environ.get("EXOLOG_NO_JIT", "") not in ("", "0")
+_ALWAYS = os.environ.get("EXOLOG_JIT", "") not in ("", "0")
 
 try:  # pragma: no cover - depends on the environment
     if _DISABLED:
@@ -36,6 +44,11 @@ except ImportError:  # pragma: no cover
 #: gives inf or NaN as in numpy instead of raising, which spares each kernel the
 #: code that builds the exception (compile time) and never happens on valid input.
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+#: Work (ticks times integration steps a tick) from which a :class:`Kernel` compiles.
+#: Measured on the closed loop: about 80 µs a tick-step as Python, against a compile
+#: of several seconds of CPU (once; then the disk cache loads it in a few tenths).
+COMPILE_FROM_WORK = 20_000
 
 
 def njit(*args: Any) -> Any:
@@ -60,3 +73,42 @@ def jitable(func: Callable[..., Any]) -> Callable[..., Any]:
     if _register_jitable is None:
         return func
     return _register_jitable(func)
+
+
+class Kernel:
+    """A loop run as Python for small jobs, compiled by numba (once, cached) for large ones."""
+
+    def __init__(self, func: Callable[..., Any], signature: str) -> None:
+        self.py_func = func
+        self.signature = signature
+        self._compiled: Callable[..., Any] | None = None
+        self.__doc__ = func.__doc__
+        self.__name__ = func.__name__
+
+    @property
+    def compiled(self) -> Callable[..., Any]:
+        """The numba-compiled loop (compiled, or loaded from the cache, on first use)."""
+        if _numba is None:
+            return self.py_func
+        if self._compiled is None:
+            self._compiled = _numba.njit(self.signature, **_OPTIONS)(self.py_func)
+        return self._compiled
+
+    @staticmethod
+    def compiles_for(work: int) -> bool:
+        """Whether a job of ``work`` tick-steps runs compiled."""
+        return _numba is not None and (_ALWAYS or work >= COMPILE_FROM_WORK)
+
+    def for_work(self, work: int) -> Callable[..., Any]:
+        """The loop to run for a job of ``work`` tick-steps."""
+        return self.compiled if self.compiles_for(work) else self.py_func
+
+    def __call__(self, *args: Any) -> Any:
+        return self.py_func(*args)
+
+
+def kernel(signature: str) -> Callable[[Callable[..., Any]], Kernel]:
+    """Decorate a top-level loop as a :class:`Kernel` with an explicit numba signature."""
+    def decorate(func: Callable[..., Any]) -> Kernel:
+        return Kernel(func, signature)
+    return decorate

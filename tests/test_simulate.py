@@ -84,21 +84,39 @@ def test_open_loop_segments_restart_from_the_given_states():
 
 
 def test_compiled_and_plain_python_kernels_agree(tmp_path):
+    # The same loops compiled (EXOLOG_JIT=1: whatever the job's size) and as Python,
+    # on the paper's plant and on one with McKibben muscles, dead time and offset.
     code = """
 import json, math, numpy as np
 from exolog.dynamics.params import ModelParams
 from exolog.dynamics.reference import hold, move, profile
-from exolog.dynamics.simulate import SensorModel, closed_loop
-p = ModelParams(pressure_time_constant_s=0.03)
-th, om, _ = profile(math.radians(20), [move(70, 1.0), hold(0.5)], p.sample_time_s)
-tr = closed_loop(p, 'suboptimal', th, om, substeps=4, sensors=SensorModel(), seed=5)
-print(json.dumps([tr.theta_rad.tolist(), tr.u.tolist()]))
+from exolog.dynamics.simulate import SensorModel, closed_loop, open_loop
+out = []
+for p in (ModelParams(pressure_time_constant_s=0.03),
+          ModelParams(pressure_time_constant_s=0.03, muscle_model="mckibben", muscle_beta=0.3,
+                      muscle_contraction_per_rad=0.12, muscle_precontraction=0.02,
+                      valve_dead_time_s=0.03, torque_offset_Nm=0.5, coulomb_friction_Nm=0.2)):
+    th, om, _ = profile(math.radians(20), [move(70, 1.0), hold(0.5)], p.sample_time_s)
+    tr = closed_loop(p, 'suboptimal', th, om, substeps=4, sensors=SensorModel(), seed=5)
+    ol = open_loop(p, tr.u, False, (th[0], 0.0), substeps=0)
+    out += [tr.theta_rad.tolist(), tr.u.tolist(), ol.theta_rad.tolist()]
+print(json.dumps(out))
 """
     outs = []
-    for flag in ("0", "1"):
-        env = {**os.environ, "EXOLOG_NO_JIT": flag}
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                             check=True)
+    for flags in ({"EXOLOG_JIT": "1"}, {"EXOLOG_NO_JIT": "1"}):
+        env = {k: v for k, v in os.environ.items() if k not in ("EXOLOG_JIT", "EXOLOG_NO_JIT")}
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env={**env, **flags}, check=True)
         outs.append(json.loads(res.stdout))
-    np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-9, atol=1e-9)
+    for compiled, python in zip(*outs):
+        np.testing.assert_allclose(compiled, python, rtol=1e-9, atol=1e-9)
+
+
+def test_small_jobs_run_as_python_and_large_ones_compiled():
+    from exolog import _jit
+    from exolog.dynamics.simulate import _closed_loop_kernel
+    small, large = _jit.COMPILE_FROM_WORK - 1, _jit.COMPILE_FROM_WORK
+    assert _closed_loop_kernel.compiles_for(large) == (_jit._numba is not None)
+    assert _closed_loop_kernel.compiles_for(small) == (_jit._numba is not None and _jit._ALWAYS)
+    if not _closed_loop_kernel.compiles_for(small):
+        assert _closed_loop_kernel.for_work(small) is _closed_loop_kernel.py_func

@@ -34,7 +34,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import jitable
 from ..errors import UsageError
 from . import params as P
 from . import plant
@@ -194,9 +194,8 @@ def suboptimal_paper_matrix(x: np.ndarray, x_ref_next: np.ndarray, p: ModelParam
     return -np.linalg.solve(F1.T @ Q @ F1 + R, F1.T @ Q @ d)
 
 
-# -- scalar kernels (compiled) ----------------------------------------------------------
-@njit("float64(float64, float64, float64, float64[::1], float64[::1], float64[::1], "
-      "float64[::1])")
+# -- scalar kernels (run by the simulator's loops, as Python or compiled) ----------------------------------------------------------
+@jitable
 def _g_of(lam, c, q22, a, r, lo, hi):
     """``g(lambda) = lambda - c - q22 * sum a_i clip(-a_i lambda / r_i)``."""
     s = 0.0
@@ -210,8 +209,7 @@ def _g_of(lam, c, q22, a, r, lo, hi):
     return lam - c - q22 * s
 
 
-@njit("void(float64, float64, float64[::1], float64[::1], float64[::1], float64[::1], "
-      "float64[::1])")
+@jitable
 def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
     """Exact minimiser of ``q22/2 v^2 + c v + 1/2 sum r_i u_i^2``, ``v = a.u``, in a box.
 
@@ -267,8 +265,7 @@ def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
         u_out[i] = ui
 
 
-@njit("void(int64, float64[::1], float64[::1], float64, float64, float64, float64, float64, "
-      "float64, boolean, float64[::1])")
+@jitable
 def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_ref_next,
                     terminal, u_out):
     """One controller output ``u(k)`` from the measured state and the reference.

@@ -30,10 +30,10 @@ Two levels of code:
   on scalars, so the equations exist once. :func:`discrete_model` is the Euler step
   arranged as the paper's ``f0 + f1 u`` (eq. 11–12), the form the controllers
   optimise over; a test holds the two equal to round-off.
-* compiled kernels with explicit signatures, one specialisation each:
-  :func:`deriv` (the continuous derivative), :func:`step` (one tick of the plant:
-  the paper's explicit Euler model, or RK4 substeps) and :func:`tick` (valve, dead
-  time and motor limit in front of :func:`step`).
+* the tick of the plant, on scalars: :func:`deriv` (the continuous derivative),
+  :func:`step` (one tick: the paper's explicit Euler model, or RK4 substeps) and
+  :func:`tick` (valve, dead time and motor limit in front of :func:`step`), which
+  the simulator's loops (:mod:`.simulate`) run as Python or compiled.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ import math
 
 import numpy as np
 
-from .._jit import jitable, njit
+from .._jit import jitable
 from . import params as P
 from .params import ModelParams
 
@@ -170,9 +170,8 @@ def motor_torque(pv, u3):
     return pv[P.KM] * np.minimum(np.maximum(u3, -pv[P.TAUMAX]), pv[P.TAUMAX])
 
 
-# -- compiled kernels ---------------------------------------------------------------------
-@njit("UniTuple(float64, 4)(float64[::1], float64, float64, float64, float64, float64, "
-      "float64, float64, boolean, float64)")
+# -- one tick of the plant (scalars only) ---------------------------------------------------------------------
+@jitable
 def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     """Continuous dynamics ``d/dt [theta, omega, p1, p2]``.
 
@@ -190,8 +189,7 @@ def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     return om, torque / pv[P.J], 0.0, 0.0
 
 
-@njit("void(float64[::1], float64[::1], float64, float64, float64, int64, boolean, float64, "
-      "float64[::1])")
+@jitable
 def step(pv, x, pc1, pc2, tau3, substeps, pressure_given, th_gate, acc):
     """Advance ``x = [theta, omega, p1, p2]`` over one tick, in place.
 
@@ -263,8 +261,7 @@ def step(pv, x, pc1, pc2, tau3, substeps, pressure_given, th_gate, acc):
             acc[2] += x[3] - p2
 
 
-@njit("void(float64[::1], float64[::1], float64[:, ::1], int64, float64, float64, float64, "
-      "int64, float64, float64[::1])")
+@jitable
 def tick(pv, x, line, k, u1, u2, u3, substeps, th_gate, acc):
     """Tick ``k`` of the plant driven by commands ``u = [u1_N, u2_N, u3_Nm]``.
 

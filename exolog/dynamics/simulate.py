@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import jitable, kernel
 from .controllers import CONTROLLER_ID, controller_params, controller_step, controller_vector
 from ..errors import UsageError
 from . import params as P
@@ -33,14 +33,14 @@ from . import plant
 from .params import ModelParams
 
 
-@njit("float64(float64, float64)")
+@jitable
 def _quantize(v: float, step: float) -> float:
     if step <= 0.0:
         return v
     return step * math.floor(v / step + 0.5)
 
 
-@njit("void(float64[::1], float64[::1], int64, float64[::1], float64[::1], float64[::1], "
+@kernel("void(float64[::1], float64[::1], int64, float64[::1], float64[::1], float64[::1], "
       "float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1], int64, int64, float64, "
       "float64[:, ::1], float64, float64, float64, float64[::1], float64[::1], float64[::1], "
       "float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])")
@@ -96,7 +96,7 @@ def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, u_add, x, line, line_c
             acc_out[k, i] = acc[i]
 
 
-@njit("void(float64[::1], float64[:, ::1], boolean, float64[:, ::1], int64, int64, "
+@kernel("void(float64[::1], float64[:, ::1], boolean, float64[:, ::1], int64, int64, "
       "float64[::1], float64[::1], float64[:, ::1], float64[::1], float64[::1], "
       "float64[:, ::1], float64[:, ::1])")
 def _open_loop_kernel(pv, inputs, pressure_given, x_start, every, substeps, gate_theta, x,
@@ -250,12 +250,13 @@ def closed_loop(
         np.ascontiguousarray(input_excitation, dtype=np.float64)
     if u_add.shape != (n, 3):
         raise UsageError(f"input_excitation must have shape ({n}, 3), got {u_add.shape}")
-    _closed_loop_kernel(p.as_vector(), cmodel.as_vector(), cid, cv, ref_th, ref_om, u_add, xs,
-                        plant.delay_line(p, p0_bar), plant.delay_line(cmodel, p0_bar),
-                        int(substeps), int(horizon_steps), float(sensors.encoder_step_rad),
-                        p_noise, float(sensors.pressure_step_bar),
-                        float(sensors.observer_alpha), float(sensors.observer_beta), out["th"],
-                        out["om"], out["thm"], out["omm"], p_out, p_meas, u, acc)
+    run = _closed_loop_kernel.for_work(n * max(int(substeps), 1))
+    run(p.as_vector(), cmodel.as_vector(), cid, cv, ref_th, ref_om, u_add, xs,
+        plant.delay_line(p, p0_bar), plant.delay_line(cmodel, p0_bar), int(substeps),
+        int(horizon_steps), float(sensors.encoder_step_rad), p_noise,
+        float(sensors.pressure_step_bar), float(sensors.observer_alpha),
+        float(sensors.observer_beta), out["th"], out["om"], out["thm"], out["omm"], p_out,
+        p_meas, u, acc)
     return Trajectory(
         t_s=np.arange(n) * p.sample_time_s, theta_rad=out["th"], omega_rad_s=out["om"],
         p_bar=p_out, u=u, motor_work_J=acc[:, 0], pressure_rise_bar=acc[:, 1:],
@@ -310,8 +311,9 @@ def open_loop_segments(
     acc = np.empty((n, 3))
     gates = np.full(n, np.nan) if gate_theta_rad is None else \
         np.ascontiguousarray(gate_theta_rad, dtype=np.float64)
-    _open_loop_kernel(p.as_vector(), inp, bool(pressure_given), xs, int(every), int(substeps),
-                      gates, np.empty(4), plant.delay_line(p, xs[0, 2:]), th, om, p_out, acc)
+    run = _open_loop_kernel.for_work(n * max(int(substeps), 1))
+    run(p.as_vector(), inp, bool(pressure_given), xs, int(every), int(substeps),
+        gates, np.empty(4), plant.delay_line(p, xs[0, 2:]), th, om, p_out, acc)
     u = inp if not pressure_given else np.column_stack(
         [inp[:, 0] * p.muscle_nominal_gain_N_per_bar, inp[:, 1] * p.muscle_nominal_gain_N_per_bar,
          inp[:, 2]])
