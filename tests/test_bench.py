@@ -1,7 +1,7 @@
 """Every benchmark script runs, on logs of seconds, so none rots between hand runs.
 
 The figures they print on such logs mean nothing; what is checked is that each
-script finishes and prints the lines its README figures come from. The three that
+script finishes and prints the lines its README figures come from. The four that
 run exolog commands in fresh processes (20-30 s each here) are ``slow``: run them
 with ``pytest -m slow tests/test_bench.py`` after changing a benchmark.
 """
@@ -40,6 +40,7 @@ SCRIPTS = [
      "energy"),
     ("bench_ros2.py", ["--minutes", "0.2", "--repeat", "1"], "faster"),
     ("paper_fig5.py", [], "Fig. 5"),
+    pytest.param("bench_coldstart.py", [], "largest extra CPU", marks=pytest.mark.slow),
 ]
 
 
