@@ -12,14 +12,46 @@ Prints wall and CPU seconds and peak memory of each, the ratio to the baseline
 and the memory per hour of log (goal: the 8 h log under 1 GB).
 
 DIDIM fits at most 3000 segments (20 min) spread over a longer log, so past 20 min
-only reading, filtering and IDIM grow with the log.
+only reading, filtering and IDIM grow with the log. ``--stages`` also prints the
+wall time of each identification stage (prepare, valve, idim, didim, report) on the
+two logs, each in a fresh process, with their ratio.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 
 from common import SAMPLE, decode_baseline, long_log, run_command, scaling
+
+
+STAGES = r"""
+import sys, json
+from exolog.io import read_log
+from exolog.analysis.identify import identify_logs
+r = identify_logs([read_log(sys.argv[1])], method="both")
+sys.stderr.write("STAGES " + json.dumps(r.timings_s) + "\n")
+"""
+
+
+def stages(path) -> dict[str, float]:
+    """Wall time of each stage of one identification, in a fresh process."""
+    r = subprocess.run([sys.executable, "-c", STAGES, str(path)], capture_output=True, text=True)
+    line = [ln for ln in r.stderr.splitlines() if ln.startswith("STAGES")]
+    if not line:
+        raise SystemExit(r.stderr)
+    return json.loads(line[0].split(" ", 1)[1])
+
+
+def print_stages(hours: list[float]) -> None:
+    st = {h: stages(long_log(h)) for h in hours}
+    print(f"{'stage':>8} " + " ".join(f"{h:>7g} h" for h in hours) + "   ratio (log ratio "
+          f"{hours[-1] / hours[0]:g})")
+    for n in st[hours[0]]:
+        ratio = st[hours[-1]][n] / max(st[hours[0]][n], 1e-9)
+        print(f"{n:>8} " + " ".join(f"{st[h][n]:9.2f}" for h in hours) + f"   {ratio:5.1f}")
 
 
 def main() -> None:
@@ -28,6 +60,7 @@ def main() -> None:
     ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
     ap.add_argument("--no-warm-up", action="store_true",
                     help="Skip the untimed run on the sample log (numba's cache already full).")
+    ap.add_argument("--stages", action="store_true", help="Also time each stage.")
     args = ap.parse_args()
     argv = ["identify", "", "--method", "both", "--json"]
     if not args.no_warm_up:
@@ -39,6 +72,8 @@ def main() -> None:
                 run_command([argv[0], str(long_log(args.long_hours)), *argv[2:]]))
     base_s, _ = decode_baseline(long_log(args.hours))
     print("\n".join(scaling("identify --method both", short, long, base_s, 10.0)))
+    if args.stages:
+        print_stages([args.hours] + ([args.long_hours] if args.long_hours > 0 else []))
 
 
 if __name__ == "__main__":

@@ -29,12 +29,15 @@ def jackknife_cov(Hb: np.ndarray, gb: np.ndarray) -> np.ndarray:
     """
     H = Hb.sum(axis=0)
     B = len(gb)
-    d = np.empty_like(gb)
-    for b in range(B):
-        try:
-            d[b] = np.linalg.solve(H - Hb[b], gb[b])
-        except np.linalg.LinAlgError:
-            d[b] = np.linalg.lstsq(H - Hb[b], gb[b], rcond=None)[0]
+    try:  # all blocks in one batched solve
+        d = np.linalg.solve(H[None, :, :] - Hb, gb[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        d = np.empty_like(gb)
+        for b in range(B):
+            try:
+                d[b] = np.linalg.solve(H - Hb[b], gb[b])
+            except np.linalg.LinAlgError:
+                d[b] = np.linalg.lstsq(H - Hb[b], gb[b], rcond=None)[0]
     d -= d.mean(axis=0)
     return (B - 1) / B * (d.T @ d)
 
@@ -57,15 +60,23 @@ def whiteness_test(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | 
     rho = np.array([float(r[:-l] @ r[l:]) / c0 for l in range(1, m + 1)])
     Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, m + 1))))
     pval = float(stats.chi2.sf(Q, m))
+    # White only when the test cannot reject it at the 5 % level.
     return Whiteness(name, n, m, float(np.max(np.abs(rho))), 2.576 / math.sqrt(n), pval,
-                     pval > 0.01)
+                     pval >= 0.05, [float(x) for x in rho])
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
-    spread = float(np.linalg.norm(y - y.mean())) if len(y) else 0.0
+    """``100 (1 - ||y - yhat|| / ||y - mean(y)||)``."""
+    spread = _norm(y - y.mean()) if len(y) else 0.0
     if spread <= 0:
         return float("nan")
-    return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / spread)
+    return 100.0 * (1.0 - _norm(y - yhat) / spread)
+
+
+def _norm(d: np.ndarray) -> float:
+    # A plain sum of squares: BLAS's dot spins its own threads, which on a loaded
+    # machine (and beside DIDIM's threads) cost milliseconds per call.
+    return math.sqrt(float(np.sum(d * d)))
 
 
 
