@@ -15,8 +15,8 @@ Three decorators:
     whole arrays, and that compiled kernels call (and inline) on scalars. The
     plant's equations are written once this way (:mod:`exolog.dynamics.plant`).
 ``kernel(signature)``
-    A top-level loop that runs as Python for small jobs and compiled for large
-    ones (:meth:`Kernel.for_work`). Compiling the simulator's loops costs seconds
+    A top-level loop that runs compiled once numba's cache holds it, and until then
+    as Python while the process has asked little of it (:meth:`Kernel.for_work`). Compiling the simulator's loops costs seconds
     of CPU once per install, while a session of a few thousand ticks runs in
     Python in a few tenths of a second: the bundled sessions and the test suite
     never wait for the compiler, and an hour-long log pays it once (cached).
@@ -25,7 +25,10 @@ Three decorators:
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import os
+from pathlib import Path
 from typing import Any, Callable
 
 _DISABLED = os.environ.get("EXOLOG_NO_JIT", "") not in ("", "0")
@@ -82,6 +85,8 @@ class Kernel:
         self.py_func = func
         self.signature = signature
         self._compiled: Callable[..., Any] | None = None
+        self._work = 0
+        self._cached: bool | None = None
         self.__doc__ = func.__doc__
         self.__name__ = func.__name__
 
@@ -92,16 +97,53 @@ class Kernel:
             return self.py_func
         if self._compiled is None:
             self._compiled = _numba.njit(self.signature, **_OPTIONS)(self.py_func)
+            marker = self._marker()
+            if marker is not None:
+                try:
+                    marker.parent.mkdir(parents=True, exist_ok=True)
+                    marker.touch()
+                except OSError:  # a read-only install: numba cannot cache there either
+                    pass
         return self._compiled
 
-    @staticmethod
-    def compiles_for(work: int) -> bool:
-        """Whether a job of ``work`` tick-steps runs compiled."""
-        return _numba is not None and (_ALWAYS or work >= COMPILE_FROM_WORK)
+    def _marker(self) -> Path | None:
+        """A file saying numba's cache holds this loop for the current sources.
+
+        Numba keys its cache on the loop's own file; the marker's name also carries
+        the size and time of every module beside it (the helpers the loop inlines),
+        so an edited helper sends the loop back to the Python tier until recompiled.
+        """
+        src = Path(inspect.getsourcefile(self.py_func) or "")
+        if not src.is_file():
+            return None
+        stamps = [(f.name, f.stat().st_mtime_ns, f.stat().st_size)
+                  for f in sorted(src.parent.glob("*.py"))]
+        digest = hashlib.sha1(repr((_numba.__version__, stamps)).encode()).hexdigest()[:16]
+        root = Path(_numba.config.CACHE_DIR) if _numba.config.CACHE_DIR else \
+            src.parent / "__pycache__"
+        return root / f"exolog-{src.stem}.{self.__name__}-{digest}.compiled"
+
+    def compiles_for(self, work: int) -> bool:
+        """Whether a job of ``work`` tick-steps runs compiled.
+
+        It does once the work this process asked of the loop, this job included,
+        reaches :data:`COMPILE_FROM_WORK`: one long session, or many short ones (a
+        plan's Monte Carlo cycles) alike.
+        """
+        if _numba is None:
+            return False
+        if _ALWAYS or self._compiled is not None or self._work + work >= COMPILE_FROM_WORK:
+            return True
+        if self._cached is None:  # once a process: is the compiled loop on disk already?
+            marker = self._marker()
+            self._cached = marker is not None and marker.exists()
+        return self._cached
 
     def for_work(self, work: int) -> Callable[..., Any]:
-        """The loop to run for a job of ``work`` tick-steps."""
-        return self.compiled if self.compiles_for(work) else self.py_func
+        """The loop to run for a job of ``work`` tick-steps (counted, see above)."""
+        run = self.compiled if self.compiles_for(work) else self.py_func
+        self._work += work
+        return run
 
     def __call__(self, *args: Any) -> Any:
         return self.py_func(*args)

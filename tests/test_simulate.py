@@ -114,9 +114,18 @@ print(json.dumps(out))
 
 def test_small_jobs_run_as_python_and_large_ones_compiled():
     from exolog import _jit
-    from exolog.dynamics.simulate import _closed_loop_kernel
-    small, large = _jit.COMPILE_FROM_WORK - 1, _jit.COMPILE_FROM_WORK
-    assert _closed_loop_kernel.compiles_for(large) == (_jit._numba is not None)
-    assert _closed_loop_kernel.compiles_for(small) == (_jit._numba is not None and _jit._ALWAYS)
-    if not _closed_loop_kernel.compiles_for(small):
-        assert _closed_loop_kernel.for_work(small) is _closed_loop_kernel.py_func
+
+    def loop(x):
+        return x
+
+    k = _jit.Kernel(loop, "float64(float64)")
+    small = _jit.COMPILE_FROM_WORK // 3
+    if _jit._numba is None or _jit._ALWAYS:
+        pytest.skip("the tiers need numba, and EXOLOG_JIT unset")
+    assert k.for_work(small) is loop and k.for_work(small) is loop
+    # Many short jobs add up: the third reaches the threshold and runs compiled.
+    assert k.compiles_for(small + 2)
+    run = k.for_work(small + 2)
+    assert run is not loop and run(2.5) == 2.5
+    assert k.for_work(1) is run
+    assert _jit.Kernel(loop, "float64(float64)").compiles_for(_jit.COMPILE_FROM_WORK)
