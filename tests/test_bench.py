@@ -1,8 +1,8 @@
 """Every benchmark script runs, on logs of seconds, so none rots between hand runs.
 
 The figures they print on such logs mean nothing; what is checked is that each
-script finishes and prints the lines its README figures come from. The four that
-run exolog commands in fresh processes (20-30 s each here) are ``slow``: run them
+script finishes and prints the lines its README figures come from. Those that run
+exolog commands in fresh processes (20-30 s each here, or more) are ``slow``: run them
 with ``pytest -m slow tests/test_bench.py`` after changing a benchmark.
 """
 
