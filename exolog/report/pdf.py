@@ -51,7 +51,7 @@ def print_pdf(html_path: Path, timeout_s: float = 120.0) -> bytes:
     browser = find_browser()
     if browser is None:
         raise PdfUnavailable("report.pdf not written: Chromium is not installed "
-                             "(apt-get install chromium); HTML and JSON written")
+                             "(apt-get install chromium)")
     with tempfile.TemporaryDirectory(prefix="exolog-pdf-") as d:
         out = Path(d) / "report.pdf"
         cmd = browser_args(browser, str(Path(d) / "profile")) + [
@@ -62,9 +62,9 @@ def print_pdf(html_path: Path, timeout_s: float = 120.0) -> bytes:
                                  stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
             raise PdfUnavailable(f"report.pdf not written: {Path(browser).name} took over "
-                                 f"{timeout_s:.0f} s; HTML and JSON written") from None
+                                 f"{timeout_s:.0f} s") from None
         if res.returncode != 0 or not out.is_file() or out.stat().st_size == 0:
             last = (res.stderr.strip().splitlines() or ["no output"])[-1][:200]
             raise PdfUnavailable(f"report.pdf not written: {Path(browser).name} failed "
-                                 f"(exit {res.returncode}: {last}); HTML and JSON written")
+                                 f"(exit {res.returncode}: {last})")
         return out.read_bytes()

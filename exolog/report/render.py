@@ -68,7 +68,8 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
                 src.write_text(page, encoding="utf-8")
                 blobs["pdf"] = print_pdf(src)
         except PdfUnavailable as exc:
-            notes.append(exc.message)
+            rest = [f"report.{f}" for f in formats if f != "pdf"]
+            notes.append(exc.message + (f"; {' and '.join(rest)} written" if rest else ""))
     rep.files = {k: f"report.{k}" for k in (*blobs, *(("json",) if "json" in formats else ()))}
     summary = json_safe(rep.to_dict())
     if "json" in formats:
