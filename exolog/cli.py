@@ -13,6 +13,7 @@ with ``warning:`` on stderr; ``--json`` output goes to stdout.
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import logging
@@ -163,8 +164,10 @@ def _handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             click.echo(f"exolog: error: out of memory{where}", err=True)
             sys.exit(3)
         except OSError as exc:
-            if exc.errno in (28, 122):  # ENOSPC, EDQUOT
-                click.echo(f"exolog: error: {OutputError(str(exc.strerror))}", err=True)
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                where = f"cannot write {exc.filename}: " if exc.filename else ""
+                click.echo(f"exolog: error: {where}{exc.strerror}; nothing was written",
+                           err=True)
                 sys.exit(OutputError.exit_code)
             where = f"{exc.filename}: " if exc.filename else ""
             click.echo(f"exolog: error: {where}cannot read ({exc.strerror or exc})", err=True)
@@ -399,6 +402,12 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
                                      param_hint="--fixed") from None
         if not math.isfinite(x):
             raise click.BadParameter(f"'{value}' in '{item}' is not a finite number",
+                                     param_hint="--fixed")
+        from .ranges import MODEL
+
+        rng = MODEL.get(name.strip())
+        if rng is not None and not rng.holds(x):
+            raise click.BadParameter(f"{item}: outside the physical range {rng}",
                                      param_hint="--fixed")
         out[name.strip()] = x
     return out
