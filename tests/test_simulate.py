@@ -122,10 +122,12 @@ def test_small_jobs_run_as_python_and_large_ones_compiled():
     small = _jit.COMPILE_FROM_WORK // 3
     if _jit._numba is None or _jit._ALWAYS:
         pytest.skip("the tiers need numba, and EXOLOG_JIT unset")
+    k._cached = False  # as on a fresh install: no compiled copy on disk yet
     assert k.for_work(small) is loop and k.for_work(small) is loop
     # Many short jobs add up: the third reaches the threshold and runs compiled.
     assert k.compiles_for(small + 2)
     run = k.for_work(small + 2)
     assert run is not loop and run(2.5) == 2.5
     assert k.for_work(1) is run
-    assert _jit.Kernel(loop, "float64(float64)").compiles_for(_jit.COMPILE_FROM_WORK)
+    # Compiled once, it is on disk: the next process compiles (loads) at once.
+    assert _jit.Kernel(loop, "float64(float64)").compiles_for(1)
