@@ -1,4 +1,4 @@
-"""How long the battery and the air last (SPEC §6): ``exolog autonomy``.
+"""How long the battery and the air last: ``exolog autonomy``.
 
 Battery
     Usable energy ``V_nom * capacity * usable fraction``; the draw is the

@@ -1,7 +1,7 @@
-"""The device's energy side (SPEC §6): motor drive, valves, board, battery, tanks, air.
+"""The device's energy side: motor drive, valves, board, battery, tanks, air.
 
-The defaults are SPEC §6's default device; the ones the paper does not give are
-assumptions and are marked so in SPEC. The simulator uses these to produce the
+The defaults are the default device's; the ones the paper does not give are
+assumptions and are marked so. The simulator uses these to produce the
 power topic of its logs; the energy, autonomy and plan stages read the same
 settings, from a device file (TOML, schema ``schemas/exolog.Device.json``) when
 one is given: :func:`load_device` reads it, :func:`default_device_toml` writes the
@@ -41,7 +41,7 @@ class DeviceSettings:
 
     ``min_supply_bar`` is the lowest tank pressure (gauge) the task can still use;
     ``None`` means "auto": the task's highest muscle pressure plus
-    ``valve_margin_bar`` (SPEC §6).
+    ``valve_margin_bar``.
     """
 
     muscle_volume_L: float = 0.25

@@ -1,4 +1,4 @@
-"""Energy of each actuator over a session (SPEC §6): ``exolog energy``.
+"""Energy of each actuator over a session: ``exolog energy``.
 
 Muscles (air)
     Air drawn from the supply is the sum of the positive increments of each
@@ -351,21 +351,13 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
         # the model starts from the first sample (a median would smear an initial fill)
         p0 = float(pm[ok][0]) if ok.any() else 0.0
 
-        def rms(tau: float, delay: int) -> float:
-            return math.sqrt(first_order_lag_mse(pc, pm, ok, lag_gain(tau, ts), p0, delay))
+        # The same valve estimate as identification's (one estimate, used everywhere):
+        # the dead time in whole ticks by equation error, then the lag by output error.
+        from .identify.valve import estimate_valve
 
-        from scipy.optimize import minimize_scalar  # 0.3 s to import: only when fitting
-
-        best = (math.inf, 0.0, 0)
-        for delay in range(4):
-            # log-spaced search of tau in [0.1 ms, 0.5 s]; tau -> 0 is "no lag".
-            res = minimize_scalar(lambda z, d=delay: rms(math.exp(z), d),
-                                  bounds=(math.log(1e-4), math.log(0.5)), method="bounded",
-                                  options={"xatol": 1e-3})
-            cand = (float(res.fun), math.exp(float(res.x)), delay)
-            if cand[0] < best[0]:
-                best = cand
-        r0, tau, delay = best
+        v = estimate_valve([(np.where(ok, pm, np.nan), pc)], ts)
+        tau, delay = (v.time_constant_s, v.dead_time_ticks) if v is not None else (0.0, 0)
+        r0 = math.sqrt(first_order_lag_mse(pc, pm, ok, lag_gain(tau, ts), p0, delay))
         model = _lag(pc, tau, ts, p0, delay)
         resid = np.where(ok, pm - model, 0.0)
         if len(resid) > 12:

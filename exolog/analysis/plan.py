@@ -1,4 +1,4 @@
-"""Planned tasks and their operating time (SPEC §6): ``exolog plan``.
+"""Planned tasks and their operating time: ``exolog plan``.
 
 A task file (TOML, schema ``schemas/exolog.Task.json``) names a load, a start
 angle, a cycle of steps and how often it repeats::
@@ -39,7 +39,7 @@ Energy
     The same formulas as ``exolog energy`` (muscle air from the true pressure
     rises, the motor from torque and speed, valves while driven, the board).
 Uncertainty
-    A params file's ``[uncertainty]`` table gives standard deviations by SPEC §5
+    A params file's ``[uncertainty]`` table gives standard deviations by identification
     names. Each sample draws the parameters independently (normal, cut at their
     physical bounds; the file has no covariance), simulates the cycle, and the
     report gives the 10th, 50th and 90th percentiles. The samples run in threads
@@ -81,7 +81,7 @@ PLANT_SUBSTEPS = 10
 #: The device's sensors in the loop: encoder and observer; pressure noise does not
 #: reach the controller, so it is left out.
 PLAN_SENSORS = SensorModel(pressure_noise_bar=0.0, pressure_bits=0)
-#: Parameters an ``[uncertainty]`` table may name (SPEC §5), with their lower bound.
+#: Parameters an ``[uncertainty]`` table may name (identification names), with their lower bound.
 UNCERTAIN = {
     "inertia_kgm2": 1e-6, "viscous_friction_Nms": 0.0, "coulomb_friction_Nm": 0.0,
     "muscle1_gain_N_per_bar": 0.0, "muscle2_gain_N_per_bar": 0.0, "motor_gain": 0.0,

@@ -4,17 +4,17 @@ Open loop
     The recorded inputs drive the model: the measured muscle pressures (``F = k p``)
     and the recorded motor command, or the recorded commands through the valves
     when the log has no pressures. A model driven open loop leaves the data within
-    seconds even at the true parameters (SPEC §5), so the open-loop run restarts
+    seconds even at the true parameters, so the open-loop run restarts
     from the measured state every ``segment_s`` (0.5 s by default) and scores how
     well the model predicts over that horizon. The muscle gates switch on the
-    measured angle (SPEC §5: switched on the simulated one, an arm resting near
+    measured angle (switched on the simulated one, an arm resting near
     ``theta0`` flips a muscle on and off that the device really used).
 Closed loop
     The recorded reference drives the chosen controller and the model, from the
     first measured state to the end of the session, as if the device had run that
     controller.
 
-Scores (SPEC §5): fit % ``100 (1 - ||y - y_sim|| / ||y - mean(y)||)``, RMSE and the
+Scores: fit % ``100 (1 - ||y - y_sim|| / ||y - mean(y)||)``, RMSE and the
 largest error of the angle, over the samples where the angle was measured; and the
 paper's control effort ``ts Σ u' R u`` (``R = I``) of the recorded and simulated
 commands. A gap in an input is held at its last value, as an actuator holds its
@@ -114,7 +114,7 @@ class ResimResult:
 
 
 def angle_score(measured: np.ndarray, simulated: np.ndarray, mask: np.ndarray) -> AngleScore:
-    """Fit %, RMSE and largest error of the angle over ``mask`` (SPEC §5)."""
+    """Fit %, RMSE and largest error of the angle over ``mask``."""
     y = measured[mask]
     e = y - simulated[mask]
     if len(y) == 0 or not np.all(np.isfinite(e)):

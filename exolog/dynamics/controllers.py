@@ -1,10 +1,10 @@
-"""The controllers of SPEC §3 and the joystick reference of eq. (1).
+"""The controllers (the paper's laws and exolog's, docs/DESIGN.md §1) and the joystick reference of eq. (1).
 
 ``suboptimal-paper``
     The paper's one-step law, eq. (24) with ``H`` at the horizon's last step
     (eq. 19): ``u = -[f1' Q f1 + R]^-1 f1' Q (f0(x) - x_ref(k+1))``. Unbounded; the
     actuators clip what they cannot deliver. The first row of ``f1`` is zero, so the
-    law sees only the velocity error and never corrects position (SPEC §3).
+    law sees only the velocity error and never corrects position (docs/DESIGN.md §1).
 ``suboptimal``
     exolog's variant. The velocity target carries a position correction,
     ``omega_ref + lambda (theta_ref - theta_pred)``, and the weights are stated per

@@ -1,11 +1,11 @@
-"""Parameters of the elbow joint model (SPEC §2) and their one kernel layout.
+"""Parameters of the elbow joint model (docs/model.md) and their one kernel layout.
 
 :class:`ModelParams` holds the physics of a joint with its load (units in every
 field name); :meth:`ModelParams.as_vector` packs it for the compiled kernels at the
 named positions below (``pv[J]``, never a bare number). The equations themselves
 are in :mod:`exolog.dynamics.plant`.
 
-Conventions (SPEC §2, where the paper is silent or inconsistent):
+Conventions (docs/model.md, where the paper is silent or inconsistent):
 
 * ``J = I_cm + m l^2 + Mp Lm^2``: the load counts as a point mass at ``Lm``.
 * ``tau_g = gravity_sign * (Mp Lm + m l) g sin(theta)`` with ``gravity_sign = -1``
@@ -35,10 +35,10 @@ class ModelParams:
     """Physical parameters of one elbow joint with its load.
 
     Field names carry their units. Defaults are the paper's (section V-A) with the
-    hardware's 10 ms sample time, and SPEC §6's default device for the muscles and
+    hardware's 10 ms sample time, and the default device for the muscles and
     the motor. ``inertia_kgm2`` and ``gravity_moment_Nm`` are ``None`` unless an
     identification fixed them; then they override the values derived from masses
-    and lengths (only ``J`` is identifiable from motion, SPEC §2).
+    and lengths (only ``J`` is identifiable from motion, docs/model.md).
     """
 
     sample_time_s: float = 0.01

@@ -1,4 +1,4 @@
-"""The elbow joint's dynamics, written once (SPEC §2, with the muscles and valve of
+"""The elbow joint's dynamics, written once (docs/model.md, with the muscles and valve of
 issue 15 and the torque offset of issue 10).
 
 Every consumer calls these functions: the simulator (:mod:`.simulate`), the

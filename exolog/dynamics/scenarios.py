@@ -1,6 +1,6 @@
 """Named simulation scenarios that write v1 session logs with realistic sensors.
 
-The simulated device is the paper's arm with SPEC §6's default device; its plant
+The simulated device is the paper's arm with the default device (`exolog device`); its plant
 runs continuously (RK4 at 1 ms, ten steps a tick) while the controller samples at
 ``ts``, so an identification on these logs meets the same kind of model mismatch
 as on a real device. Sensors: a 2000-pulse encoder decoded x4, pressure noise of

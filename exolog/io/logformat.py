@@ -33,7 +33,7 @@ class Topic:
     required_fields: tuple[str, ...]
 
 
-#: The topics of log format v1, in the order of SPEC §4's table.
+#: The topics of log format v1, in the order of the README's table.
 TOPICS: dict[str, Topic] = {
     t.name: t
     for t in (
@@ -86,7 +86,7 @@ def schema_bytes(name: str) -> bytes:
 
 @dataclass(frozen=True)
 class Geometry:
-    """Lengths and masses of the arm (SPEC §4 ``geometry``)."""
+    """Lengths and masses of the arm (the session's ``geometry``)."""
 
     L1_m: float = 0.0532
     L2_m: float = 0.0532

@@ -16,7 +16,6 @@ Nothing here imports matplotlib.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -62,12 +61,6 @@ CHATTER_SHARE = 0.005
 CHATTER_MIN_S = 0.5
 #: A planned task is done when the arm stays within this of the reference, degrees.
 TASK_TOLERANCE_DEG = 5.0
-
-
-def clean_reason(text: str) -> str:
-    """A message without developer references (the contract's section numbers)."""
-    text = re.sub(r"\s*\(SPEC §\d+(\.\d+)?\)", "", text)
-    return re.sub(r"SPEC §\d+(\.\d+)?('s)?\s*", "", text)
 
 
 # -- sections ------------------------------------------------------------------------
@@ -524,7 +517,7 @@ def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
         th = np.degrees(cl.trajectory.theta_rad)
         cl_deg[len(t) - len(th):] = th
     ol, oli = nominal.open_loop, identified.open_loop if identified is not None else None
-    not_done = {k: clean_reason(v) for k, v in nominal.ruled_out.items()}
+    not_done = {k: v for k, v in nominal.ruled_out.items()}
     return Tracking(
         controller=nominal.controller,
         tracking_rmse_deg=_rms(err) if err is not None else None,
@@ -613,7 +606,7 @@ def _identification(res: Any, p: ModelParams) -> Identification:
         rows.append(ParameterRow(name, UNITS.get(name, ""), float(est.value),
                                  None if est.std is None else float(est.std),
                                  float(nom) if isinstance(nom, (int, float)) else None, status,
-                                 clean_reason(est.reason or "")))
+                                 est.reason or ""))
     white = []
     for key, w in res.whiteness.items():
         d = {k: v for k, v in vars(w).items() if k != "white"}
@@ -665,7 +658,7 @@ def _autonomy(ar: Any) -> Autonomy:
             "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
             "tank_start_pressure_bar": d.tank_start_pressure_bar,
             "min_supply_bar": r.min_supply_bar,
-            "min_supply_source": clean_reason(r.min_supply_source),
+            "min_supply_source": r.min_supply_source,
             "air_usable_NL": r.air_usable_NL, "motor_source": ar.motor_source,
             "consumption": "the session's mean draw, held constant",
             "cycle_s": r.cycle_s, "cycle_battery_J": r.cycle_battery_J,
@@ -831,7 +824,7 @@ def _guard(fn: Callable[[], Section]) -> Section:
     try:
         return fn()
     except ExologError as exc:
-        return Unavailable(clean_reason(exc.message))
+        return Unavailable(exc.message)
 
 
 def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
@@ -893,8 +886,8 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         sections["autonomy"] = _autonomy(auton)
         warnings.extend(auton.warnings)
     except ExologError as exc:
-        sections["energy"] = Unavailable(clean_reason(exc.message))
-        sections["autonomy"] = Unavailable(clean_reason(exc.message))
+        sections["energy"] = Unavailable(exc.message)
+        sections["autonomy"] = Unavailable(exc.message)
     en = sections["energy"] if sections["energy"].available else None
     sections["control"] = _control(log, p, en.highest_pressure_bar if en else None)
     sections["human"] = _human(log, p)
@@ -907,7 +900,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
                                                 plan_samples))
     warnings += _limits_warnings(log, p, d)
     if ident.available:
-        warnings += [f"{path}: identification: {clean_reason(w)}"
+        warnings += [f"{path}: identification: {w}"
                      for w in ident.result.warnings]
     warnings = list(dict.fromkeys(warnings))
     rep = SessionReport(Path(path), _session_facts(log), sections, warnings, resolved)

@@ -10,7 +10,7 @@ reads leaves its own columns empty and names itself in ``error``.
 
 Columns (besides the facts of the session)
     Quality counts summed over the topics; each identified parameter with
-    ``_std`` and ``_identifiable`` (SPEC §5 names; ``NaN`` where the data do not
+    ``_std`` and ``_identifiable`` (identification names; ``NaN`` where the data do not
     identify it) and the load-independent ``forearm_inertia_kgm2`` (the session's
     ``J`` minus ``load Lm²``); fit % of both methods; air per cycle (mean over the
     complete cycles, with the std of that mean) and per minute; battery energy per
@@ -47,7 +47,7 @@ from ..device import DeviceSettings
 
 #: Identified parameters that depend on the session's load, not only on the device:
 #: the trend uses ``forearm_inertia_kgm2`` instead; the gravity moment is fixed by the
-#: load and geometry (it sets the scale, SPEC §5).
+#: load and geometry (it sets the scale, docs/model.md).
 LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
 #: Jackknife blocks of the leak's std.
 LEAK_BLOCKS = 10
