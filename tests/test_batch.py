@@ -76,6 +76,7 @@ def test_simulated_leak_shows_only_in_the_tank(tmp_path: Path) -> None:
     assert extra_NL == pytest.approx(1.5 * t_min, rel=0.03)
 
 
+@pytest.mark.slow
 def test_fleet_truth_wears_on_schedule(fleet: tuple[Path, list[dict]]) -> None:
     _, truths = fleet
     k0 = SCENARIOS["lift"].truth.muscle1_gain_N_per_bar
@@ -149,6 +150,7 @@ def test_since_finds_where_a_change_starts() -> None:
 
 
 # -- the fleet: wear and leak found, the stable device quiet -----------------------------------
+@pytest.mark.slow
 def test_fleet_trends_find_wear_and_leak(fleet_out: Path) -> None:
     doc = json.loads((fleet_out / "fleet.json").read_text())
     assert doc["model"]["muscle_model"] == "linear" and "device" in doc
@@ -169,6 +171,7 @@ def test_fleet_trends_find_wear_and_leak(fleet_out: Path) -> None:
     assert not [q for q, t in ok.items() if t["significant"]]
 
 
+@pytest.mark.slow
 def test_leak_std_covers_the_truth(fleet: tuple[Path, list[dict]], fleet_out: Path) -> None:
     df = _table(fleet_out).set_index("file")
     z = [(df.loc[t["file"], "leak_NL_per_min"] - t["leak_NL_per_min"])
@@ -176,6 +179,7 @@ def test_leak_std_covers_the_truth(fleet: tuple[Path, list[dict]], fleet_out: Pa
     assert sum(abs(x) < 3 for x in z) >= 0.9 * len(z)
 
 
+@pytest.mark.slow
 def test_table_columns_and_page(fleet_out: Path) -> None:
     df = _table(fleet_out)
     for col in ("file", "sha256", "device_id", "start_time_utc", "duration_s", "load_kg",
@@ -207,6 +211,7 @@ def _broken(folder: Path, good: Path) -> dict[str, Path]:
     return paths
 
 
+@pytest.mark.slow
 def test_broken_sessions_are_rows(fleet: tuple[Path, list[dict]], tmp_path: Path,
                                   runner) -> None:
     from exolog.cli import main
@@ -252,6 +257,7 @@ def test_row_never_raises_and_names_internal_errors(fleet: tuple[Path, list[dict
 
 
 # -- incremental, whole or nothing ---------------------------------------------------------
+@pytest.mark.slow
 def test_second_run_analyses_only_new_sessions(sim_logs: dict[str, Path],
                                                tmp_path: Path) -> None:
     files = [sim_logs["lift"], sim_logs["excitation"], sim_logs["fig3"]]
@@ -318,6 +324,7 @@ def _subset(sim_logs: dict[str, Path], tmp_path: Path) -> Path:
     return src
 
 
+@pytest.mark.slow
 def test_local_cluster_gives_the_same_table(sim_logs: dict[str, Path],
                                             tmp_path: Path) -> None:
     src = _subset(sim_logs, tmp_path)
@@ -377,6 +384,7 @@ def test_scheduler_and_worker_processes_give_the_same_table(
     _same_table(_table(tmp_path / "one"), _table(tmp_path / "cluster"))
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_one_line(tmp_path: Path, fleet: tuple[Path, list[dict]],
                                            runner, monkeypatch: pytest.MonkeyPatch) -> None:
     import exolog.analysis.batch.cluster as cluster

@@ -61,6 +61,7 @@ def _script(case: object) -> str:
     return case.values[0] if hasattr(case, "values") else case[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script,args,expect", SCRIPTS, ids=[_script(s) for s in SCRIPTS])
 def test_script_runs_on_a_short_log(script: str, args: list[str], expect: str,
                                     bench_data: Path) -> None:

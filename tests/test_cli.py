@@ -201,6 +201,7 @@ def test_truncated_log_is_recovered_with_a_warning(runner, tmp_path):
     assert sha(cut) == before
 
 
+@pytest.mark.slow
 def test_sample_logs_regenerate_bit_for_bit():
     res = subprocess.run([sys.executable, str(SAMPLES / "make_samples.py"), "--check"],
                          capture_output=True, text=True)

@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 import pytest
+from click.testing import CliRunner
 
 import exolog
 from exolog.cli import main
@@ -34,12 +35,17 @@ def ident5():
     return exolog.identify([exolog.open_log(LIFT)])
 
 
+def _cli(*args: str):
+    """Run the command line in-process; an exception or a failure is the test's failure."""
+    res = CliRunner().invoke(main, list(args))
+    assert res.exit_code == 0 and res.exception is None, (res.stderr, res.exception)
+    return res
+
+
 @pytest.fixture(scope="module")
 def params_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("flow") / "p.toml"
-    res = subprocess.run([sys.executable, "-m", "exolog", "identify", str(LIFT), "-o",
-                          str(path)], capture_output=True, text=True, cwd=REPO)
-    assert res.returncode == 0, res.stderr
+    _cli("identify", str(LIFT), "-o", str(path))
     return path
 
 
@@ -79,9 +85,7 @@ def test_cli_params_file_carries_over(params_file):
     text = params_file.read_text()
     assert "load_kg" not in text.split("[uncertainty]")[0]
     assert "loads_kg = [5.0]" in text
-    res = subprocess.run([sys.executable, "-m", "exolog", "resim", str(JOY), "--params",
-                          str(params_file), "--json"], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    res = _cli("resim", str(JOY), "--params", str(params_file), "--json")
     d = json.loads(res.stdout)
     assert d["model"]["load_kg"] == 2.0
     assert d["model"]["inertia_kgm2"] == pytest.approx(TRUE_J_2KG, rel=0.02)
@@ -95,9 +99,7 @@ def test_old_params_file_session_facts_warn(tmp_path):
                    "viscous_friction_Nms = 0.05\n")
     p = load_device_params(old)
     assert p.stated_facts["load_kg"] == 5.0
-    res = subprocess.run([sys.executable, "-m", "exolog", "resim", str(JOY), "--params",
-                          str(old), "--json"], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    res = _cli("resim", str(JOY), "--params", str(old), "--json")
     d = json.loads(res.stdout)
     assert d["model"]["inertia_kgm2"] == pytest.approx(TRUE_J_2KG, rel=1e-9)
     warn = [ln for ln in res.stderr.splitlines() if "load_kg" in ln]
@@ -108,9 +110,7 @@ def test_identify_with_old_params_does_not_write_the_old_inertia_back(tmp_path):
     old = tmp_path / "old.toml"
     old.write_text("[model]\nload_kg = 5.0\ninertia_kgm2 = 9.0\n")
     new = tmp_path / "new.toml"
-    res = subprocess.run([sys.executable, "-m", "exolog", "identify", str(LIFT), "--params",
-                          str(old), "-o", str(new)], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    _cli("identify", str(LIFT), "--params", str(old), "-o", str(new))
     back = load_device_params(new)
     assert "inertia_kgm2" not in back.stated_facts
     assert back.values["forearm_inertia_kgm2"] == pytest.approx(
@@ -196,6 +196,7 @@ def test_foreign_controller_params_full_report(tmp_path, foreign_log):
     assert s["tracking"]["available"] and s["control"]["available"]
 
 
+@pytest.mark.slow
 def test_notebook_example_runs():
     res = subprocess.run([sys.executable, str(REPO / "examples" / "notebook.py")],
                          capture_output=True, text=True, cwd=REPO)

@@ -19,7 +19,8 @@ import pytest
 
 from conftest import REPO
 
-pytestmark = pytest.mark.e2e
+# Fresh processes (about 1-2 s each): run with the long checks (`pytest -m slow`).
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 LOG = str(REPO / "sample_logs" / "lift_5kg.mcap")
 HEAVY = ["scipy.signal", "scipy.stats", "matplotlib"]

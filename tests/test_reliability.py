@@ -162,6 +162,7 @@ def test_a_folder_without_write_permission_is_named(runner, work, monkeypatch):
     assert ".tmp" not in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args", [
     ["export", "in.mcap", "--to", "csv", "-o", "out/x.csv"],
     ["convert", "in.mcap", "-o", "out/c.mcap"],
@@ -176,6 +177,7 @@ def test_a_full_disk_is_one_line_exit_7_and_leaves_nothing(work, args):
     assert list((work / "out").iterdir()) == []  # no temporary file, no folder it made
 
 
+@pytest.mark.slow
 def test_a_real_full_tmpfs(work):
     tiny = work / "tiny"
     tiny.mkdir()

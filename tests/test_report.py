@@ -128,6 +128,7 @@ def test_the_trend_fit_finds_a_known_slope_and_its_uncertainty():
     assert fit_trend(days[:2], days[:2], None) is None  # two points: no trend
 
 
+@pytest.mark.slow
 def test_headline_numbers_on_the_page_equal_the_json(lift_report, three_report):
     for out, _ in (lift_report, three_report):
         page = (out / "report.html").read_text()
@@ -142,6 +143,7 @@ def test_headline_numbers_on_the_page_equal_the_json(lift_report, three_report):
             assert abs(float(shown) - s * _at(doc, key)) <= 0.5 * 10**-decimals + 1e-9, key
 
 
+@pytest.mark.slow
 def test_the_summary_comes_first_and_says_what_matters(lift_report):
     out, _ = lift_report
     page = (out / "report.html").read_text()
@@ -162,6 +164,7 @@ def test_the_summary_comes_first_and_says_what_matters(lift_report):
         assert f'id="{href}"' in page, href
 
 
+@pytest.mark.slow
 def test_statistical_wording_follows_the_numbers(lift_report):
     out, _ = lift_report
     doc = _json(out)["sessions"][0]["identification"]
@@ -173,6 +176,7 @@ def test_statistical_wording_follows_the_numbers(lift_report):
         assert (verdict == "white") == (float(p) >= 0.05), key
 
 
+@pytest.mark.slow
 def test_identified_parameters_are_shown_with_interval_and_nominal(three_report):
     out, _ = three_report
     page = (out / "report.html").read_text()
@@ -187,6 +191,7 @@ def test_identified_parameters_are_shown_with_interval_and_nominal(three_report)
     assert lo < 470.0 < hi and not lo < 500.0 < hi
 
 
+@pytest.mark.slow
 def test_the_open_loop_fit_is_shown_at_nominal_and_identified_parameters(lift_report):
     out, _ = lift_report
     ol = _json(out)["sessions"][0]["tracking"]["open_loop"]
@@ -197,6 +202,7 @@ def test_the_open_loop_fit_is_shown_at_nominal_and_identified_parameters(lift_re
     assert "nominal parameters: fit" in page and "identified parameters: fit" in page
 
 
+@pytest.mark.slow
 def test_a_controller_that_misses_the_task_fails_and_is_not_ranked(lift_report):
     out, _ = lift_report
     plan = _json(out)["sessions"][0]["plan"]
@@ -215,6 +221,7 @@ def test_a_controller_that_misses_the_task_fails_and_is_not_ranked(lift_report):
     assert "fails the task" in (out / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_across_sessions_is_in_time_order_with_trends(three_report, three_logs):
     out, _ = three_report
     doc = _json(out)
@@ -264,6 +271,7 @@ window.addEventListener('load', () => {
     return res.stdout, res.stderr
 
 
+@pytest.mark.slow
 @need_chromium
 def test_chromium_shows_the_page_without_errors_or_broken_figures(lift_report, three_report):
     assert CHROMIUM, "CI must install chromium"
@@ -281,6 +289,7 @@ def test_chromium_shows_the_page_without_errors_or_broken_figures(lift_report, t
         assert not errors, errors
 
 
+@pytest.mark.slow
 def test_the_page_is_self_contained_and_its_ids_unique(lift_report):
     out, _ = lift_report
     page = (out / "report.html").read_text()
@@ -298,6 +307,7 @@ def _pdf_pages(pdf: Path) -> list[tuple[float, float]]:
             re.findall(r"Page\s+\d+ size:\s+([\d.]+) x ([\d.]+) pts", info)]
 
 
+@pytest.mark.slow
 @need_poppler
 @need_chromium
 def test_the_pdf_is_a4_throughout_with_nothing_outside_the_page(lift_report, three_report):
@@ -329,6 +339,7 @@ def test_the_pdf_is_a4_throughout_with_nothing_outside_the_page(lift_report, thr
             assert len(list(Path(d).glob("p*.png"))) == len(sizes)
 
 
+@pytest.mark.slow
 def test_no_python_warning_reaches_stderr(lift_report, three_report):
     for _, res in (lift_report, three_report):
         assert not re.search(r"\w+Warning\b", res.stderr), res.stderr
@@ -352,6 +363,7 @@ def test_importing_the_report_leaves_matplotlib_alone():
     assert res.stdout.strip() == "False", res.stderr
 
 
+@pytest.mark.slow
 def test_without_chromium_the_html_and_json_are_still_written(runner, tmp_path, three_logs,
                                                                monkeypatch):
     monkeypatch.setenv("EXOLOG_CHROMIUM", str(tmp_path / "no-such-browser"))
