@@ -299,8 +299,9 @@ def test_missing_topics_rule_out_analyses(tmp_path: Path) -> None:
     ss = streams(topics=("/exo/joint", "/exo/command"))
     log = read_log(write(tmp_path / "part.mcap", ss))
     assert log.missing_topics == ["/exo/muscles", "/exo/reference", "/exo/power"]
-    assert set(log.ruled_out) == {"closed-loop resim", "identification",
-                                  "measured motor energy", "air consumption", "tank check"}
+    # a motor-only session still identifies its motor and link
+    assert set(log.ruled_out) == {"closed-loop resim", "measured motor energy",
+                                  "air consumption", "tank check"}
     assert "/exo/reference" in log.ruled_out["closed-loop resim"]
     assert log.power_raw is None and not log.has("p1_bar") and log.has("u3_Nm")
     log.require("angle_rad", "u1_N", analysis="open-loop resim")

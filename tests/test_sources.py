@@ -800,3 +800,45 @@ def test_mapping_size_and_array_limits(tmp_path: Path) -> None:
     huge.write_text("# " + "x" * (2 * 1024 * 1024) + "\n")
     with pytest.raises(ConfigError, match="larger than a mapping file"):
         load_mapping(huge)
+
+
+JITTER_AXIS_MAPPING = JITTER_MAPPING.replace("load_kg = 2.0", "load_kg = 0.0") + """
+[signals.u3_Nm]
+topic = "/joint_states"
+joint = "elbow"
+field = "effort"
+"""
+
+
+def test_identify_uses_nearly_all_of_a_jittered_48hz_bag(tmp_path: Path) -> None:
+    """A motor-driven axis logged by a jittered 48 Hz logger: identify keeps >= 95 %."""
+    from exolog import identify
+    from exolog.io.ros2bag import logger_stamps, write_jointstate_bag
+
+    t = logger_stamps(48.25, 60.0, START_NS, jitter_s=0.030, seed=5)
+    rng = np.random.default_rng(5)
+    # The torque the logger saw, held from one stamp to the next; the axis (horizontal:
+    # no gravity) integrated finely under it. A soft centring spring (not in the model)
+    # keeps it in range: this test is about how much of the log identify uses.
+    tau = np.repeat(rng.uniform(-1.5, 1.5, len(t) // 10 + 1), 10)[:len(t)]
+    J, b, fc, dt = 0.05, 0.05, 0.05, 1e-4
+    th, om = [0.8], [0.0]
+    for i in range(1, len(t)):
+        x, w = th[-1], om[-1]
+        for _ in range(int(round((t[i] - t[i - 1]) / 1e9 / dt))):
+            acc = (tau[i - 1] - b * w - fc * math.tanh(w / 0.01) - 2.0 * (x - 0.8)) / J
+            w += dt * acc
+            x += dt * w
+        th.append(x)
+        om.append(w)
+    zeros = np.zeros(len(t))
+    bag = tmp_path / "axis.mcap"
+    write_jointstate_bag(bag, t, ["shoulder", "elbow"], np.column_stack([zeros, th]),
+                         np.column_stack([zeros, om]), np.column_stack([zeros, tau]))
+    mp = tmp_path / "axis.toml"
+    mp.write_text(JITTER_AXIS_MAPPING)
+    log = open_log(bag, mp)
+    assert log.topics["/exo/joint"].gap_slots == 0
+    r = identify([log], method="idim", fixed={"gravity_moment_Nm": 0.0})
+    used = r.logs[0].used_s / r.logs[0].duration_s
+    assert used >= 0.95, (r.logs[0].used_s, r.logs[0].duration_s)

@@ -83,7 +83,8 @@ LIMITS: dict[str, tuple[float, float, float | None]] = {
 ANALYSIS_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
     "closed-loop resim": (("/exo/reference", "/exo/session"),),
     "open-loop resim": (("/exo/command",), ("/exo/muscles",)),
-    "identification": (("/exo/muscles", "/exo/command"),),
+    # a motor-only session identifies the motor and link; muscles add their gains
+    "identification": (("/exo/command",),),
     "measured motor energy": (("/exo/power",),),
     "air consumption": (("/exo/muscles",),),
     "tank check": (("/exo/power",),),
