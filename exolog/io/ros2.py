@@ -30,7 +30,7 @@ import math
 import re
 import struct
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 import orjson
@@ -260,15 +260,8 @@ class CdrDecoder:
         n = len(group)
         got = DecodedGroup({s: np.full(n, np.nan) for s in self.specs})
         done = self._by_template(group, got) if self.fast else np.zeros(n, bool)
-        for i in np.flatnonzero(~done).tolist():
-            try:
-                vals, odd = self.slow(group.message(i))
-            except MissingField as miss:
-                got.missing.append((i, miss))
-                continue
-            for spec, v in vals.items():
-                got.values[spec][i] = v
-            _count_odd(got, odd)
+        _decode_rows(got, np.flatnonzero(~done).tolist(),
+                     lambda i: self.slow(group.message(i)))
         got.present = {s for s in self.specs if got.empty.get(s, 0) < n}
         return got
 
@@ -333,6 +326,21 @@ def _leaves(msg: Any, specs: Sequence[FieldSpec]
             vals[s] = math.nan
             odd[s] = exc.kind
     return vals, odd
+
+
+def _decode_rows(got: DecodedGroup, indices: Iterable[int],
+                 decode: Callable[[int], tuple[dict[FieldSpec, float], dict[FieldSpec, str]]]
+                 ) -> None:
+    """Fill ``got`` message by message: values, missing fields, empty and odd ones."""
+    for i in indices:
+        try:
+            vals, odd = decode(i)
+        except MissingField as miss:
+            got.missing.append((i, miss))
+            continue
+        for spec, v in vals.items():
+            got.values[spec][i] = v
+        _count_odd(got, odd)
 
 
 def _count_odd(got: DecodedGroup, odd: dict[FieldSpec, str]) -> None:
@@ -410,15 +418,7 @@ class RosJsonDecoder:
                 from None
         n = len(rows)
         got = DecodedGroup({s: np.full(n, np.nan) for s in self.specs})
-        for i, d in enumerate(rows):
-            try:
-                vals, odd = self._row(d)
-            except MissingField as miss:
-                got.missing.append((i, miss))
-                continue
-            for s, v in vals.items():
-                got.values[s][i] = v
-            _count_odd(got, odd)
+        _decode_rows(got, range(n), lambda i: self._row(rows[i]))
         got.present = {s for s in self.specs if got.empty.get(s, 0) < n}
         return got
 
