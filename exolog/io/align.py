@@ -34,16 +34,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
+from .._malloc import trim
 from ..errors import ConfigError, DataQualityError, LogContentError, LogError
 from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
 __all__ = ["LIMITS", "POWER_MAX_INTERP_S", "GAP_PERIODS", "ANALYSIS_NEEDS", "HELD_TOPICS",
-           "TopicQuality", "SessionLog", "TopicSamples", "Problems", "align_topics",
-           "session_from_topics", "truncation_message"]
+           "TopicQuality", "SessionLog", "ValidMasks", "TopicSamples", "Problems",
+           "align_topics", "session_from_topics", "truncation_message"]
 
 #: Power samples farther apart than this (2.5 periods at 10 Hz) are not interpolated.
 POWER_MAX_INTERP_S = 0.25
@@ -146,6 +147,23 @@ class TopicQuality:
         }
 
 
+class ValidMasks(Mapping[str, np.ndarray]):
+    """``np.isfinite`` of each signal, computed when asked for (not held: 13 masks
+    are 37 MB for an 8 h log, and no analysis needs them all at once)."""
+
+    def __init__(self, signals: Mapping[str, np.ndarray]) -> None:
+        self._signals = signals
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return np.isfinite(self._signals[name])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._signals)
+
+    def __len__(self) -> int:
+        return len(self._signals)
+
+
 @dataclass
 class SessionLog:
     """A session log on the controller's grid (see the module docstring).
@@ -162,7 +180,7 @@ class SessionLog:
     sample_time_s: float
     t_s: np.ndarray
     signals: dict[str, np.ndarray]
-    valid: dict[str, np.ndarray]
+    valid: Mapping[str, np.ndarray]
     power_raw: dict[str, np.ndarray] | None
     topics: dict[str, TopicQuality]
     missing_topics: list[str]
@@ -259,8 +277,7 @@ class TopicSamples:
     """
 
     topic: str
-    pieces: list[tuple[tuple[int, int], np.ndarray, dict[str, np.ndarray]]] = \
-        field(default_factory=list)
+    pieces: list[list[Any]] = field(default_factory=list)
     seen: set[str] = field(default_factory=set)
     non_numeric: dict[str, tuple[int, Any]] = field(default_factory=dict)
 
@@ -268,7 +285,7 @@ class TopicSamples:
             present: set[str], non_numeric: dict[str, tuple[int, Any]] | None = None
             ) -> None:
         """One piece: every field of the topic in ``cols`` (NaN where absent)."""
-        self.pieces.append((key, times, cols))
+        self.pieces.append([key, times, dict(cols)])
         self.seen.update(present)
         for f, (n, example) in (non_numeric or {}).items():
             m, ex = self.non_numeric.get(f, (0, example))
@@ -278,13 +295,19 @@ class TopicSamples:
         """Concatenate pieces (in key order) and sort by time.
 
         Returns sorted times, sorted fields (those seen), the out-of-order count and
-        the first stamp that went backwards (in file order). The pieces are released:
-        a topic is held once, joined, not twice (at 8 h a topic's pieces are 70-90 MB).
+        the first stamp that went backwards (in file order). The pieces are released
+        field by field as they are joined: a topic is held once, plus one field twice
+        for a moment (at 8 h a topic's pieces are 70-90 MB, a field 23 MB).
         """
         pieces = sorted(self.pieces, key=lambda p: p[0])
         self.pieces = []
-        times = np.concatenate([p[1] for p in pieces])
-        cols = {f: np.concatenate([p[2][f] for p in pieces]) for f in self.seen}
+        times = _join([p[1] for p in pieces])
+        for p in pieces:
+            p[1] = None
+        cols = {}
+        for f in [f for f in TOPICS[self.topic].fields if f in self.seen]:
+            # field by field, each piece's part dropped once it is joined
+            cols[f] = _join([p[2].pop(f) for p in pieces])
         del pieces
         back = np.flatnonzero(np.diff(times) < 0)
         ooo = len(back)
@@ -296,7 +319,12 @@ class TopicSamples:
         return times, cols, ooo, first_back
 
 
-def _check_values(topic: str, fields: dict[str, np.ndarray], rel_s: np.ndarray,
+def _join(parts: list[np.ndarray]) -> np.ndarray:
+    """``np.concatenate`` that does not copy a single part."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def _check_values(topic: str, fields: dict[str, np.ndarray], rel_s: _RelTimes,
                   q: TopicQuality, probs: Problems, acc: TopicSamples) -> None:
     """Count NaN, out of range and saturation per field; out-of-range → NaN in place."""
     for f in TOPICS[topic].fields:
@@ -379,9 +407,9 @@ class _Grid:
 def _grid(path: Path, jt: np.ndarray, info: SessionInfo | None, probs: Problems) -> _Grid:
     """The grid from the sorted ``/exo/joint`` stamps and the session's sample time."""
     t0 = int(jt[0])
-    jd = np.diff(jt)
-    jd = jd[jd > 0]
-    med_dt = float(np.median(jd)) / 1e9 if len(jd) else math.nan
+    jd = _positive_steps(jt)
+    med_dt = float(np.median(jd, overwrite_input=True)) / 1e9 if len(jd) else math.nan
+    del jd
     if info is not None:
         ts = info.sample_time_s
     else:
@@ -404,15 +432,50 @@ def _grid(path: Path, jt: np.ndarray, info: SessionInfo | None, probs: Problems)
     return _Grid(t0, ts, np.arange(n, dtype=np.float64) * ts)
 
 
+#: Grid slots handled at a time where a step needs several grid-long temporaries (an
+#: 8 h log has 2.9 M slots, 23 MB per float array): 2 MB per temporary instead.
+_BLOCK = 1 << 18
+
+
+def _blocks(n: int) -> list[slice]:
+    """``[0, n)`` in slices of :data:`_BLOCK`."""
+    return [slice(a, min(a + _BLOCK, n)) for a in range(0, n, _BLOCK)]
+
+
+class _RelTimes:
+    """A topic's stamps in s from ``t0``, computed where read (not a second array)."""
+
+    def __init__(self, times: np.ndarray, t0: int) -> None:
+        self.times, self.t0 = times, t0
+
+    def __getitem__(self, i: Any) -> Any:
+        return (self.times[i] - self.t0) / 1e9
+
+
+def _positive_steps(times: np.ndarray) -> np.ndarray:
+    """The intervals of sorted stamps that are not zero (a new array)."""
+    d = np.diff(times)
+    return d if len(d) and d.min() > 0 else d[d > 0]
+
+
 def _timing(times: np.ndarray, q: TopicQuality) -> None:
     """Rate and interval statistics of a topic's sorted stamps."""
-    d = np.diff(times)
-    d = d[d > 0]
+    d = _positive_steps(times)
     if len(d):
-        med = float(np.median(d))
+        stats = {"min": float(d.min()) / 1e9, "max": float(d.max()) / 1e9,
+                 "std": float(d.std()) / 1e9}
+        med = float(np.median(d, overwrite_input=True))  # d is ours: no copy to partition
         q.rate_hz = 1e9 / med
-        q.interval_s = {"min": float(d.min()) / 1e9, "median": med / 1e9,
-                        "max": float(d.max()) / 1e9, "std": float(d.std()) / 1e9}
+        q.interval_s = {"min": stats["min"], "median": med / 1e9, "max": stats["max"],
+                        "std": stats["std"]}
+
+
+def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float) -> np.ndarray:
+    """``round((times - base) / period)`` as int64, a block at a time (no float copy)."""
+    idx = np.empty(len(times), np.int64)
+    for b in _blocks(len(times)):
+        idx[b] = np.rint((times[b] - base_ns) / period_ns)
+    return idx
 
 
 def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> np.ndarray | None:
@@ -422,58 +485,72 @@ def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> np.ndar
     25 %), two stamps share a slot only if they are equal (a repeated sample), and
     no slot is skipped between two stamps less than 1.5 periods apart.
     """
-    idx = np.rint((times - grid.t0) / grid.ts_ns).astype(np.int64)
+    idx = _nearest_slots(times, grid.t0, grid.ts_ns)
     if len(idx) < 2:
         return idx
     if median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
         return None  # another rate than the grid's
-    dt = np.diff(times)
-    di = np.diff(idx)
-    if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
-        return None
+    for b in _blocks(len(idx) - 1):
+        nxt = slice(b.start + 1, b.stop + 1)
+        dt = times[nxt] - times[b]
+        di = idx[nxt] - idx[b]
+        if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
+            return None
     return idx
 
 
 def _slot_stats(topic: str, times: np.ndarray, idx: np.ndarray, base_ns: int,
                 period_ns: float, q: TopicQuality, probs: Problems, t0: int
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Samples by slot ``idx`` on the grid ``base + k*period``; duplicates dropped.
+                ) -> np.ndarray | None:
+    """Which samples to keep of those at slots ``idx`` of the grid ``base + k*period``.
 
-    Returns (slot of kept samples, index of kept samples into ``times``); fills
-    jitter and duplicate counts.
+    Returns the indices (into ``times``) of the first sample in each slot, or None
+    when that is every sample (no duplicates); fills jitter and duplicate counts.
     """
-    jitter = np.abs((times - base_ns) - idx * period_ns)
-    q.max_jitter_s = float(jitter.max()) / 1e9 if len(jitter) else None
+    jitter = 0.0
+    for b in _blocks(len(idx)):
+        jitter = max(jitter, float(np.abs((times[b] - base_ns) - idx[b] * period_ns).max()))
+    q.max_jitter_s = jitter / 1e9 if len(idx) else None
     keep = np.ones(len(idx), dtype=bool)
     keep[1:] = idx[1:] != idx[:-1]
-    q.duplicates = int(len(idx) - keep.sum())
-    if q.duplicates:
-        first = (times[np.argmin(keep)] - t0) / 1e9
-        probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (two in one "
-                                f"{period_ns / 1e6:g} ms slot), first at {first:.2f} s; "
-                                "kept the first of each")
-    kept = np.flatnonzero(keep)
-    return idx[kept], kept
+    q.duplicates = int(len(idx) - np.count_nonzero(keep))
+    if not q.duplicates:
+        return None
+    first = (times[np.argmin(keep)] - t0) / 1e9
+    probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (two in one "
+                            f"{period_ns / 1e6:g} ms slot), first at {first:.2f} s; "
+                            "kept the first of each")
+    return np.flatnonzero(keep)
 
 
 def _put_on_slots(topic: str, times: np.ndarray, cols: dict[str, np.ndarray],
                   idx: np.ndarray, grid: _Grid, q: TopicQuality, probs: Problems,
-                  out: dict[str, np.ndarray]) -> np.ndarray:
-    """Slot-by-slot alignment (a logger on the grid); returns the stamp kept per slot."""
+                  out: dict[str, np.ndarray], stamps_wanted: bool) -> np.ndarray | None:
+    """Slot-by-slot alignment (a logger on the grid).
+
+    Returns the stamp kept per slot (-1: none) if ``stamps_wanted``, else None.
+    """
     n = grid.n
-    slot, kept = _slot_stats(topic, times, idx, grid.t0, grid.ts_ns, q, probs, grid.t0)
+    kept = _slot_stats(topic, times, idx, grid.t0, grid.ts_ns, q, probs, grid.t0)
+    slot = idx if kept is None else idx[kept]
     on_grid = (slot >= 0) & (slot < n)
-    q.outside_grid = int(len(slot) - on_grid.sum())
-    slot, kept = slot[on_grid], kept[on_grid]
-    if len(kept) == len(times) == n and slot[0] == 0 and slot[-1] == n - 1:
+    q.outside_grid = int(len(slot) - np.count_nonzero(on_grid))
+    if q.outside_grid:
+        inside = np.flatnonzero(on_grid)
+        kept = inside if kept is None else kept[inside]
+        slot = slot[inside]
+    del on_grid
+    if kept is None and len(times) == n and slot[0] == 0 and slot[-1] == n - 1:
         # One sample in every slot (slots increase): the columns are the series.
         out.update(cols)
-        return times.copy()
-    stamps = np.full(n, -1, np.int64)
-    stamps[slot] = times[kept]
+        return times if stamps_wanted else None
+    stamps = None
+    if stamps_wanted:
+        stamps = np.full(n, -1, np.int64)
+        stamps[slot] = times if kept is None else times[kept]
     for f, v in cols.items():
         a = np.full(n, np.nan)
-        a[slot] = v[kept]
+        a[slot] = v if kept is None else v[kept]
         out[f] = a
     if len(slot):
         present = np.zeros(int(slot[-1]) - int(slot[0]) + 1, dtype=bool)
@@ -486,7 +563,11 @@ def _put_on_slots(topic: str, times: np.ndarray, cols: dict[str, np.ndarray],
 
 def _resample(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], grid: _Grid,
               q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]) -> None:
-    """Interpolate (state) or hold (commands) a topic onto the grid from its own stamps."""
+    """Interpolate (state) or hold (commands) a topic onto the grid from its own stamps.
+
+    The grid is filled block by block (:data:`_BLOCK` slots): each slot's value is
+    the same expression of its two neighbouring samples as in one pass.
+    """
     q.resampled = True
     keep = np.ones(len(times), bool)
     keep[1:] = times[1:] != times[:-1]
@@ -495,81 +576,101 @@ def _resample(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], grid: 
         first = (times[np.argmin(keep)] - grid.t0) / 1e9
         probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (a repeated "
                                 f"stamp), first at {first:.2f} s; kept the first of each")
-    t = (times[keep] - grid.t0) / 1e9
-    cols = {f: v[keep] for f, v in cols.items()}
-    ts, g = grid.ts, grid.t_s
+        cols = {f: v[keep] for f, v in cols.items()}
+        t = (times[keep] - grid.t0) / 1e9
+    else:
+        t = (times - grid.t0) / 1e9
+    del keep
+    ts = grid.ts
     d = np.diff(t)
     q.max_jitter_s = float(np.abs(d - ts).max()) if len(d) else None
+    del d
     q.outside_grid = int(np.count_nonzero((t < -ts / 2) | (t > grid.end_s + ts / 2)))
-    j = np.searchsorted(t, g, side="right") - 1  # the sample at or before each slot
     hold = topic in HELD_TOPICS
     last = len(t) - 1
-    inside = (j >= 0) & ((g <= t[-1]) if not hold else (g < t[-1] + ts))
-    jj = np.clip(j, 0, max(last - 1, 0))
-    if last >= 1:
-        span = t[jj + 1] - t[jj]
-        silent = inside & (j < last) & (span > GAP_PERIODS * ts) & (g != t[jj])
-    else:
-        span = np.ones_like(g)
-        silent = np.zeros(len(g), bool)
-    ok = inside & ~silent
-    at_end = ok & (j == last)
-    for f, v in cols.items():
-        a = np.full(grid.n, np.nan)
-        if hold or last < 1:
-            a[ok] = v[np.clip(j[ok], 0, last)]
+    inside = np.zeros(grid.n, bool)
+    silent = np.zeros(grid.n, bool)
+    for f in cols:
+        out[f] = np.full(grid.n, np.nan)
+    for b in _blocks(grid.n):
+        g = grid.t_s[b]
+        j = np.searchsorted(t, g, side="right") - 1  # the sample at or before each slot
+        ins = (j >= 0) & ((g <= t[-1]) if not hold else (g < t[-1] + ts))
+        jj = np.clip(j, 0, max(last - 1, 0))
+        if last >= 1:
+            span = t[jj + 1] - t[jj]
+            sil = ins & (j < last) & (span > GAP_PERIODS * ts) & (g != t[jj])
         else:
-            w = (g - t[jj]) / np.where(span > 0, span, 1.0)
-            va, vb = v[jj], v[jj + 1]
-            a[ok] = (va + w * (vb - va))[ok]
-            a[at_end] = v[last]
-        out[f] = a
-    first_slot = int(np.searchsorted(g, t[0] - 1e-9))
+            span = np.ones_like(g)
+            sil = np.zeros(len(g), bool)
+        inside[b], silent[b] = ins, sil
+        ok = ins & ~sil
+        at_end = ok & (j == last)
+        for f, v in cols.items():
+            a = out[f][b]
+            if hold or last < 1:
+                a[ok] = v[np.clip(j[ok], 0, last)]
+            else:
+                w = (g - t[jj]) / np.where(span > 0, span, 1.0)
+                va, vb = v[jj], v[jj + 1]
+                a[ok] = (va + w * (vb - va))[ok]
+                a[at_end] = v[last]
+    first_slot = int(np.searchsorted(grid.t_s, t[0] - 1e-9))
     last_slot = int(np.flatnonzero(inside)[-1]) if inside.any() else first_slot - 1
     if last_slot >= first_slot:
         _gap_report(topic, silent[first_slot:last_slot + 1], first_slot, ts, q, probs)
     _coverage(topic, float(t[0]), float(t[-1]), grid.end_s, probs)
 
 
-def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: np.ndarray,
+def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: _RelTimes,
                grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]
                ) -> dict[str, np.ndarray]:
-    """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base."""
+    """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base.
+
+    Filled block by block as :func:`_resample` is.
+    """
     period_ns = 1e9 / TOPICS[topic].rate_hz
     base = int(times[0])
-    idx = np.rint((times - base) / period_ns).astype(np.int64)
-    _slot, kept = _slot_stats(topic, times, idx, base, period_ns, q, probs, grid.t0)
+    idx = _nearest_slots(times, base, period_ns)
+    kept = _slot_stats(topic, times, idx, base, period_ns, q, probs, grid.t0)
+    if kept is None:
+        kept = np.arange(len(times))
     tp = rel_s[kept]
-    t_s, n, ts = grid.t_s, grid.n, grid.ts
+    vks = {f: v[kept] for f, v in cols.items()}
+    n, ts = grid.n, grid.ts
+    ok_all = np.zeros(n, bool)
+    for f in cols:
+        out[f] = np.full(n, np.nan)
     # Interpolate between consecutive samples at most POWER_MAX_INTERP_S apart.
-    j = np.searchsorted(tp, t_s, side="right") - 1
-    inside = (j >= 0) & (t_s <= tp[-1])
-    jj = np.clip(j, 0, max(len(tp) - 2, 0))
-    if len(tp) > 1:
-        ta, tb = tp[jj], tp[jj + 1]
-        dt = tb - ta
-        ok = inside & (dt <= POWER_MAX_INTERP_S + 1e-9)
-        w = np.where(ok, (t_s - ta) / np.where(dt > 0, dt, 1.0), 0.0)
-        at_last = inside & (j == len(tp) - 1)  # exactly on the last sample
-        ok |= at_last
-    else:
-        at_last = inside & (j == 0)
-        ok = at_last
-    for f, v in cols.items():
-        vk = v[kept]
-        a = np.full(n, np.nan)
+    for b in _blocks(n):
+        t_s = grid.t_s[b]
+        j = np.searchsorted(tp, t_s, side="right") - 1
+        inside = (j >= 0) & (t_s <= tp[-1])
+        jj = np.clip(j, 0, max(len(tp) - 2, 0))
         if len(tp) > 1:
-            va, vb = vk[jj], vk[jj + 1]
-            a[ok] = (va + w * (vb - va))[ok]
-        a[at_last] = vk[-1]
-        out[f] = a
-    first_slot = int(np.searchsorted(t_s, tp[0] - 1e-9))
-    last_slot = int(np.searchsorted(t_s, tp[-1] + 1e-9)) - 1
+            ta, tb = tp[jj], tp[jj + 1]
+            dt = tb - ta
+            ok = inside & (dt <= POWER_MAX_INTERP_S + 1e-9)
+            w = np.where(ok, (t_s - ta) / np.where(dt > 0, dt, 1.0), 0.0)
+            at_last = inside & (j == len(tp) - 1)  # exactly on the last sample
+            ok |= at_last
+        else:
+            at_last = inside & (j == 0)
+            ok = at_last
+        ok_all[b] = ok
+        for f, vk in vks.items():
+            a = out[f][b]
+            if len(tp) > 1:
+                va, vb = vk[jj], vk[jj + 1]
+                a[ok] = (va + w * (vb - va))[ok]
+            a[at_last] = vk[-1]
+    first_slot = int(np.searchsorted(grid.t_s, tp[0] - 1e-9))
+    last_slot = int(np.searchsorted(grid.t_s, tp[-1] + 1e-9)) - 1
     if last_slot >= first_slot:
-        _gap_report(topic, ~ok[first_slot:last_slot + 1], first_slot, ts, q, probs)
+        _gap_report(topic, ~ok_all[first_slot:last_slot + 1], first_slot, ts, q, probs)
     q.outside_grid = int(np.count_nonzero((tp < -ts / 2) | (tp > grid.end_s + ts / 2)))
     _coverage(topic, float(tp[0]), float(tp[-1]), grid.end_s, probs)
-    return {"t_s": tp, **{f: cols[f][kept] for f in cols}}
+    return {"t_s": tp, **vks}
 
 
 def _ruled_out(topics: dict[str, TopicQuality], probs: Problems) -> tuple[list[str],
@@ -629,7 +730,7 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
             probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
                                       f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
         _timing(times, q)
-        rel_s = (times - grid.t0) / 1e9
+        rel_s = _RelTimes(times, grid.t0)
         q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
         q.duration_s = q.last_s - q.first_s
         for f in TOPICS[topic].required_fields:
@@ -642,21 +743,25 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
             power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
         else:
             idx = _on_slots(times, grid, q.interval_s.get("median"))
+            is_joint = topic == "/exo/joint"
             if idx is not None:
-                stamps = _put_on_slots(topic, times, cols, idx, grid, q, probs, out)
+                stamps = _put_on_slots(topic, times, cols, idx, grid, q, probs, out, is_joint)
             else:
                 _resample(topic, times, cols, grid, q, probs, out)
-                stamps = np.full(grid.n, -1, np.int64)
-            if topic == "/exo/joint":
+                stamps = np.full(grid.n, -1, np.int64) if is_joint else None
+            del idx
+            if is_joint:
                 joint_stamp_ns = stamps
         for f, v in out.items():
             signals[SIGNAL_NAMES[topic][f]] = v
+        times = cols = out = rel_s = None
+        trim()  # the topic's decoded pieces are freed: give their pages back
     missing, ruled_out = _ruled_out(topics, probs)
     if strict:
         probs.raise_strict()
     return SessionLog(
         path=path, info=info, start_ns=grid.t0, sample_time_s=grid.ts, t_s=grid.t_s,
-        signals=signals, valid={k: np.isfinite(v) for k, v in signals.items()},
+        signals=signals, valid=ValidMasks(signals),
         power_raw=power_raw, topics=topics, missing_topics=missing, ruled_out=ruled_out,
         warnings=probs.lines(), truncated=truncation is not None, bytes_lost=bytes_lost,
         size_bytes=size_bytes, unknown_topics=unknown_topics, joint_stamp_ns=joint_stamp_ns,

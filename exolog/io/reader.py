@@ -468,6 +468,23 @@ class _Chunks:
 
 # --------------------------------------------------------------------------- the walk
 
+#: The mapped file's pages behind the walk are given back every this many bytes.
+_RELEASE_BYTES = 16 * 1024 * 1024
+
+
+def _release(mm: mmap.mmap, done: int, pos: int) -> int:
+    """Drop the mapping's pages in ``[done, pos)`` (whole pages) once that is worth it.
+
+    Every record is copied out of the map before it is decoded, so nothing refers to
+    those pages again; without this they would count in the process's memory until
+    the walk ends (the whole file: 300 MB for an 8 h log). Returns the new ``done``.
+    """
+    upto = pos - pos % mmap.PAGESIZE
+    if upto - done < _RELEASE_BYTES or not hasattr(mmap, "MADV_DONTNEED"):
+        return done
+    mm.madvise(mmap.MADV_DONTNEED, done, upto - done)
+    return upto
+
 
 class RecordWalker:
     """One pass over one MCAP file, handing message groups to a :class:`ChannelSink`."""
@@ -616,6 +633,7 @@ class RecordWalker:
     def _walk(self, mm: mmap.mmap, size: int) -> None:
         res = self.result
         pos = 8
+        released = 0
         per: dict[int, tuple[list, list]] = {}
         while True:
             if self.progress is not None:
@@ -643,6 +661,7 @@ class RecordWalker:
             if not self._other_record(mm, pos):
                 break
             pos += 9 + _REC.unpack_from(mm, pos)[1]
+            released = _release(mm, released, pos)
         if self.progress is not None:
             self.progress(size, size)
 

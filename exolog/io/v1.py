@@ -214,7 +214,9 @@ class V1JsonDecoder:
             return None
         arr = arr.reshape(len(group), nk)
         wanted = {s[0] for s in self.fields}
-        return {k: arr[:, j] for j, k in enumerate(keys) if k in wanted}
+        # Each field its own array (not a view of ``arr``): alignment releases a
+        # topic's pieces field by field, which frees memory only if they share nothing.
+        return {k: arr[:, j].copy() for j, k in enumerate(keys) if k in wanted}
 
     def parse(self, group: MessageGroup) -> tuple[list[Any], int]:
         """Every message as a Python object (None for one nested too deeply), and how
