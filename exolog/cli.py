@@ -473,12 +473,18 @@ PARAMS_OPT = click.option("--params", "params_file",
 
 
 @main.command()
+@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the settings as JSON on stdout.")
 @_handle_errors
-def device() -> None:
-    """Print the default device file (TOML), a file to start from."""
-    from .analysis.device import default_device_toml
+def device(file: Path | None, as_json: bool) -> None:
+    """Print the default device file (TOML), a file to start from; or FILE's settings, checked."""
+    from .analysis.device import default_device_toml, load_device
 
-    click.echo(default_device_toml(), nl=False)
+    d = load_device(file)
+    if as_json:
+        _emit_json({"device": d.to_dict(), "source": d.source})
+    else:
+        click.echo(default_device_toml(d), nl=False)
 
 
 @main.command()

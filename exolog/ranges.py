@@ -117,6 +117,12 @@ DEVICE: dict[str, Range] = {
     "muscle_max_pressure_bar": Range(0.0, 50.0, "bar", lo_open=True),
     "muscle_rest_length_m": LENGTH_M,
     "muscle_max_contraction": Range(0.0, 1.0, lo_open=True),
+    # The McKibben force curve, when the device fixes it. A muscle that does not
+    # shorten (c = 0) is no McKibben muscle; one that shortens by its whole length
+    # per radian is none either.
+    "muscle_beta": MODEL["muscle_beta"],
+    "muscle_contraction_per_rad": Range(0.0, 1.0, "1/rad", lo_open=True),
+    "muscle_precontraction": MODEL["muscle_precontraction"],
     "motor_torque_constant_Nm_per_A": Range(0.0, 1e3, "N·m/A", lo_open=True),
     "motor_winding_resistance_ohm": Range(0.0, 1e3, "Ω"),
     "motor_torque_max_Nm": MODEL["motor_torque_max_Nm"],

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.analysis.device import DeviceSettings, default_device_toml, load_device
+from exolog.analysis.device import FIELDS, DeviceSettings, default_device_toml, load_device
 from exolog.analysis.energy import find_phases, motor_model_ticks, session_energy
 from exolog.errors import ConfigError
 from exolog.io import read_log
@@ -208,7 +208,7 @@ def test_device_file_round_trip_and_cli(runner, tmp_path):
     f.write_text(res.stdout)
     assert load_device(f) == DeviceSettings()
     assert res.stdout == default_device_toml()
-    for key in DeviceSettings.__dataclass_fields__:
+    for key in FIELDS:  # every setting (the file's path is not one)
         assert f"\n{key} = " in res.stdout
 
 

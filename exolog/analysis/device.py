@@ -11,6 +11,13 @@ A device file is flat: one ``name = value`` line per setting, the unit in the
 name (``tank_volume_L``, ``valve_power_W``). A key with a unit exolog does not
 take (``tank_volume_mL``) is refused with the key to use instead, as is a value
 written with its unit in a string (``"4 L"``).
+
+A device file can also fix the shape of the McKibben muscles' force curve
+(``muscle_beta``, ``muscle_contraction_per_rad``, ``muscle_precontraction``);
+``muscle_contraction_per_rad = "geometry"`` derives ``c`` from the muscle's rest
+length and each session's lever arms (:func:`contraction_from_geometry`). Fixed
+values enter every model through :mod:`exolog.analysis.resolve` and are held, not
+fitted, by ``exolog identify``.
 """
 
 from __future__ import annotations
@@ -19,20 +26,47 @@ import dataclasses
 import difflib
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..ranges import DEVICE as DEVICE_RANGES, first_outside
+from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
 #: Normal conditions for normal litres (NL): 1.01325 bar, 20 °C.
 P_ATM_BAR = 1.01325
 T_AIR_K = 293.15
 R_AIR_J_PER_KGK = 287.058
+
+#: The McKibben force curve's shape, which a device file may fix (else ``"identify"``:
+#: the parameters file's value, or what ``exolog identify`` fits).
+SHAPE_KEYS = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontraction")
+#: ``muscle_contraction_per_rad = "geometry"``: lever arm / rest length.
+GEOMETRY = "geometry"
+#: How a device file says "not fixed here" for a shape key.
+IDENTIFY = "identify"
+#: Relative difference of the two muscles' lever arms beyond which the one ``c`` of
+#: the plant (the mean arm's) is said to be an approximation.
+ARM_MISMATCH = 0.01
+#: A stated ``c`` beyond ``arm / rest length`` by more than this is impossible with
+#: the stated rest length (see :func:`contraction_from_geometry`).
+GEOMETRY_TOLERANCE = 0.02
+
+
+def contraction_from_geometry(arm_m: float, rest_length_m: float) -> float:
+    """A muscle's contraction per radian of joint travel: ``c = arm / rest length``.
+
+    The muscle pulls on a lever arm ``L`` with moment arm ``L sin(theta)`` (the
+    plant's torque ``F L sin(theta)``), so it shortens by ``L sin(theta) dtheta``
+    and its contraction (a fraction of the rest length ``l0``) grows at
+    ``L sin(theta) / l0`` per radian. The plant takes the contraction linear in the
+    travel; this is its slope where the moment arm is largest (90°), and an upper
+    bound of the slope anywhere else.
+    """
+    return arm_m / rest_length_m
 
 
 @dataclass(frozen=True)
@@ -51,6 +85,9 @@ class DeviceSettings:
     muscle_max_pressure_bar: float = 6.0
     muscle_rest_length_m: float = 0.25
     muscle_max_contraction: float = 0.25
+    muscle_beta: float | None = None
+    muscle_contraction_per_rad: float | str | None = None
+    muscle_precontraction: float | None = None
     motor_torque_constant_Nm_per_A: float = 2.9
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
@@ -71,19 +108,27 @@ class DeviceSettings:
     p_atm_bar: float = P_ATM_BAR
     air_temperature_K: float = T_AIR_K
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
+    #: The file the settings came from (named in errors and warnings); not a setting.
+    source: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "source":
+                continue
             if f.name == "motor_regeneration":
                 if not isinstance(v, bool):
                     raise ConfigError(f"{f.name} must be true or false, got {v!r}")
                 continue
-            if f.name == "min_supply_bar" and v is None:
+            if (f.name == "min_supply_bar" or f.name in SHAPE_KEYS) and v is None:
+                continue
+            if f.name == "muscle_contraction_per_rad" and v == GEOMETRY:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"{f.name} must be a number, got {v!r}")
-            if f.name in _NON_NEGATIVE:
+            if f.name in SHAPE_KEYS:
+                pass  # their ranges below
+            elif f.name in _NON_NEGATIVE:
                 if v < 0:
                     raise ConfigError(f"{f.name} must be >= 0, got {v!r}")
             elif not v > 0:
@@ -92,8 +137,8 @@ class DeviceSettings:
             raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
-        msg = first_outside({f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
-                            DEVICE_RANGES)
+        msg = first_outside({n: getattr(self, n) for n in FIELDS
+                             if not isinstance(getattr(self, n), str)}, DEVICE_RANGES)
         if msg:
             raise ConfigError(msg)
 
@@ -139,9 +184,56 @@ class DeviceSettings:
                 "supply_pressure_bar": float(self.supply_pressure_bar),
                 "motor_torque_max_Nm": float(self.motor_torque_max_Nm)}
 
+    @property
+    def fixed_shape(self) -> tuple[str, ...]:
+        """The McKibben shape parameters this device fixes (a number, or ``"geometry"``)."""
+        return tuple(n for n in SHAPE_KEYS if getattr(self, n) is not None)
+
+    def muscle_shape(self, arm1_m: float, arm2_m: float) -> tuple[dict[str, float], list[str]]:
+        """The shape values this device fixes for a session with these lever arms.
+
+        ``"geometry"`` gives ``c`` from the muscles' rest length and the mean of the
+        two arms (the plant has one ``c`` for both muscles). Returns the values by
+        :class:`~exolog.dynamics.params.ModelParams` names and warnings: the arms
+        differ, or a stated ``c`` is beyond what the rest length allows. A derived
+        ``c`` outside its physical range is a :class:`ConfigError` naming the file.
+        """
+        out: dict[str, float] = {n: float(getattr(self, n)) for n in self.fixed_shape
+                                 if getattr(self, n) != GEOMETRY}
+        notes: list[str] = []
+        where = self.source or "the device file"
+        l0 = self.muscle_rest_length_m
+        arm = 0.5 * (arm1_m + arm2_m)
+        mismatch = abs(arm1_m - arm2_m) > ARM_MISMATCH * max(arm1_m, arm2_m)
+        if self.muscle_contraction_per_rad == GEOMETRY:
+            c = contraction_from_geometry(arm, l0)
+            msg = outside("muscle_contraction_per_rad", c, DEVICE_RANGES[
+                "muscle_contraction_per_rad"])
+            if msg:
+                raise ConfigError(
+                    f"muscle_contraction_per_rad = \"geometry\" gives arm {arm:g} m / "
+                    f"muscle_rest_length_m {l0:g} m = {c:.3g} 1/rad, which is outside its "
+                    f"physical range {DEVICE_RANGES['muscle_contraction_per_rad']}; state the "
+                    "muscle's real rest length, or c as a number", self.source)
+            out["muscle_contraction_per_rad"] = c
+            if mismatch:
+                notes.append(f"{where}: the muscles' lever arms differ ({arm1_m:g} and "
+                             f"{arm2_m:g} m) but the model has one contraction per radian: "
+                             f"c = {c:.4g} 1/rad from their mean")
+        elif "muscle_contraction_per_rad" in out:
+            c = out["muscle_contraction_per_rad"]
+            bound = contraction_from_geometry(max(arm1_m, arm2_m), l0)
+            if c > bound * (1.0 + GEOMETRY_TOLERANCE):
+                notes.append(
+                    f"{where}: muscle_contraction_per_rad = {c:g} 1/rad is more than a muscle "
+                    f"of muscle_rest_length_m = {l0:g} m on a {max(arm1_m, arm2_m):g} m arm "
+                    f"can contract ({bound:.4g} 1/rad at most); the stated c is used: check "
+                    "it or the rest length")
+        return out, notes
+
     def to_dict(self) -> dict[str, Any]:
         """Every setting by name (units in the names), as JSON results carry it."""
-        return dataclasses.asdict(self)
+        return {n: getattr(self, n) for n in FIELDS}
 
     def replace(self, **changes: Any) -> "DeviceSettings":
         """A copy with some settings changed (validated)."""
@@ -162,6 +254,11 @@ _DOC: dict[str, tuple[str, str]] = {
     "muscle_max_pressure_bar": ("", "rated pressure of a muscle (datasheet limit), gauge bar *"),
     "muscle_rest_length_m": ("", "length of a muscle at rest, uncontracted, m *"),
     "muscle_max_contraction": ("", "largest rated contraction, fraction of the rest length *"),
+    "muscle_beta": ("", 'McKibben beta, in [0, 1), or "identify" (params file or fit)'),
+    "muscle_contraction_per_rad": (
+        "", 'McKibben c, 1/rad of travel, "geometry" (arm / rest length) or "identify"'),
+    "muscle_precontraction": ("", 'McKibben contraction at theta0, in [0, 1), or "identify" '
+                                  "(params file's)"),
     "motor_torque_constant_Nm_per_A": (
         "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
     "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
@@ -186,7 +283,8 @@ _DOC: dict[str, tuple[str, str]] = {
     "r_air_J_per_kgK": ("", "specific gas constant of air, J/(kg·K)"),
 }
 
-FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings))
+FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
+                                if f.name != "source")
 assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
@@ -242,10 +340,16 @@ def load_device(path: str | Path | None) -> DeviceSettings:
                 raise ConfigError(f"{key} must be true or false, got {value!r}", path)
         elif key == "min_supply_bar" and value == "auto":
             value = None
+        elif key in SHAPE_KEYS and value == IDENTIFY:
+            value = None
+        elif key == "muscle_contraction_per_rad" and value == GEOMETRY:
+            pass
         elif isinstance(value, str):
             number = re.match(r"^\s*([-+0-9.eE]+)\s*(\S.*)?$", value)
             fix = f"write {key} = {number.group(1)}" if number else f"write {key} = <number>"
-            extra = ' or "auto"' if key == "min_supply_bar" else ""
+            extra = ' or "auto"' if key == "min_supply_bar" else (
+                ', "geometry" or "identify"' if key == "muscle_contraction_per_rad" else
+                ' or "identify"' if key in SHAPE_KEYS else "")
             raise ConfigError(
                 f"{key} must be a number{' in ' + unit if unit else ''}{extra}, got the string "
                 f"{value!r}; the unit is in the key's name: {fix}", path)
@@ -260,7 +364,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
             value = float(value)
         changes[key] = value
     try:
-        d = DeviceSettings(**changes)
+        d = DeviceSettings(**changes, source=str(path))
     except ConfigError as exc:
         raise ConfigError(exc.message, path) from None
     ms = d.min_supply_bar
@@ -272,9 +376,11 @@ def load_device(path: str | Path | None) -> DeviceSettings:
     return d
 
 
-def _toml_value(v: Any) -> str:
+def _toml_value(v: Any, key: str = "") -> str:
     if v is None:
-        return '"auto"'
+        return f'"{IDENTIFY}"' if key in SHAPE_KEYS else '"auto"'
+    if isinstance(v, str):
+        return f'"{v}"'
     if isinstance(v, bool):
         return "true" if v else "false"
     return repr(v)
@@ -286,14 +392,14 @@ def default_device_toml(d: DeviceSettings | None = None) -> str:
     lines = ["# exolog device file (schema: schemas/exolog.Device.json)",
              "# Units are in the key names; pressures are gauge unless marked absolute.",
              "# '*' marks an assumption the paper does not give.", ""]
-    width = max(len(f"{k} = {_toml_value(getattr(d, k))}") for k in FIELDS)
+    width = max(len(f"{k} = {_toml_value(getattr(d, k), k)}") for k in FIELDS)
     for key in FIELDS:
         section, comment = _DOC[key]
         if section:
             if lines[-1] != "":
                 lines.append("")
             lines.append(f"# -- {section}")
-        entry = f"{key} = {_toml_value(getattr(d, key))}"
+        entry = f"{key} = {_toml_value(getattr(d, key), key)}"
         lines.append(f"{entry:<{width}}  # {comment}")
     return "\n".join(lines) + "\n"
 

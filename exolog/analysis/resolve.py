@@ -6,8 +6,9 @@ so a parameters file from one session gives the right numbers on another:
 1. the defaults of :class:`~exolog.dynamics.params.ModelParams`;
 2. the device physics of a :class:`~exolog.dynamics.physics.DeviceParams`;
 3. the device file's settings that the model shares (nominal muscle gain, supply
-   pressure, motor torque limit); where the parameters say otherwise, the device
-   file wins and a warning names both values;
+   pressure, motor torque limit, and the McKibben shape where the file fixes it,
+   ``c`` derived from the session's lever arms for ``"geometry"``); where the
+   parameters say otherwise, the device file wins and a warning names both values;
 4. the session's own facts (load, ``theta0``, sample time, geometry), from its log
    or, for a planned task, from the task. A parameters file never overrides them.
 
@@ -25,7 +26,7 @@ from typing import Any, Mapping
 from ..dynamics.controllers import CONTROLLER_PARAMS, CONTROLLERS, controller_params
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
-from ..errors import UsageError
+from ..errors import ConfigError, UsageError
 from .device import DeviceSettings
 
 __all__ = ["Resolved", "resolve_model", "model_dict", "recorded_controller",
@@ -77,16 +78,24 @@ def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
         p = params.apply(p)
         warnings += params.fact_warnings(facts, where)
     if device is not None:
-        shared = device.model_changes()
+        shape, notes = device.muscle_shape(p.muscle1_arm_m, p.muscle2_arm_m)
+        shared = {**device.model_changes(), **shape}
+        warnings += notes
+        source = device_source or device.source or ""
         if params is not None:
             for name, value in shared.items():
                 stated = params.values.get(name)
+                if name in shape and p.muscle_model == "linear":
+                    continue  # the linear force has no shape: nothing to disagree on
                 if stated is not None and not math.isclose(stated, value, rel_tol=1e-9):
                     warnings.append(
                         f"{params.source}: {name} = {stated:g}, but the device file "
-                        f"{device_source or ''} says {value:g}; the device file's value is used"
+                        f"{source} says {value:g}; the device file's value is used"
                         .replace("file  says", "file says"))
-        p = p.replace(**shared)
+        try:
+            p = p.replace(**shared)
+        except ConfigError as exc:
+            raise ConfigError(exc.message, source or None) from None
     return Resolved(model=p, device=device, warnings=tuple(warnings))
 
 

@@ -13,7 +13,7 @@ from ...errors import LogContentError, UsageError
 from ...io import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
-from ..device import DeviceSettings
+from ..device import GEOMETRY, DeviceSettings
 from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
@@ -75,6 +75,8 @@ class _State:
     valve: ValveEstimate | None = None
     dead_ticks: int = 0
     device: DeviceSettings | None = None
+    #: Shape parameters the device file fixes: name -> why (held, never fitted).
+    device_fixed: dict[str, str] = field(default_factory=dict)
 
 
 # -- options ----------------------------------------------------------------------------
@@ -131,6 +133,41 @@ def prior(p: ModelParams) -> dict[str, float]:
         "muscle_precontraction": p.muscle_precontraction,
         "valve_dead_time_s": p.valve_dead_time_s,
     }
+
+
+def hold_device_shape(opts: Options, device: DeviceSettings | None,
+                      bases: list[ModelParams], warnings: list[str]) -> dict[str, str]:
+    """Hold the McKibben shape values the device file fixes: into ``opts.fixed``.
+
+    The values are the resolved models' (``"geometry"`` derived from the first log's
+    lever arms). ``--fixed`` wins over the device file, with a warning where they
+    differ; ``--free`` naming a value the device fixes is a :class:`UsageError`.
+    Returns ``{name: why}`` for the values held because of the device file.
+    """
+    if device is None or not device.fixed_shape:
+        return {}
+    where = device.source or "the device file"
+    out = {}
+    for n in device.fixed_shape:
+        value = getattr(bases[0], n)
+        if opts.free is not None and n in opts.free:
+            raise UsageError(f"--free names {n}, which the device file {where} fixes at "
+                             f"{value:g}; drop it from --free, or write {n} = \"identify\" in "
+                             "the device file")
+        if n in opts.fixed:
+            if not math.isclose(opts.fixed[n], value, rel_tol=1e-9):
+                warnings.append(f"--fixed {n}={opts.fixed[n]:g} overrides the device file "
+                                f"{where}, which fixes it at {value:g}")
+            continue
+        derived = n == "muscle_contraction_per_rad" and \
+            device.muscle_contraction_per_rad == GEOMETRY
+        out[n] = f"fixed by the device file {where}" + (
+            f" (lever arm / rest length {device.muscle_rest_length_m:g} m)" if derived else "")
+        opts.fixed[n] = value
+        if any(not math.isclose(getattr(b, n), value, rel_tol=1e-9) for b in bases[1:]):
+            warnings.append(f"{where}: {n} differs between the logs (their lever arms differ); "
+                            f"the first log's {value:.4g} is held for all")
+    return out
 
 
 # -- stages ---------------------------------------------------------------------------
@@ -192,12 +229,28 @@ def _estimate_valve(st: _State) -> None:
         st.values["valve_dead_time_s"] = st.dead_ticks * ts
 
 
+def default_shape_free(fixed: dict[str, float]) -> tuple[str, ...]:
+    """The McKibben shape parameters free by default, given the fixed ones.
+
+    ``beta`` and ``c`` (:data:`SHAPE_FREE_DEFAULT`) unless fixed. With both fixed
+    (by the device file or ``--fixed``) the force's quadratic in the travel leaves
+    the gain and ``eps0`` to fit, and both are identifiable, so ``eps0`` is freed
+    unless it is fixed too. With one of them fixed, ``eps0`` stays held: freeing it
+    with ``c`` (or ``beta``) is identifiable on paper, but on the simulated McKibben
+    plant the gain, ``c`` and ``eps0`` then correlate at 1.000.
+    """
+    shape = tuple(n for n in SHAPE_FREE_DEFAULT if n not in fixed)
+    if not shape and "muscle_precontraction" not in fixed:
+        shape = ("muscle_precontraction",)
+    return shape
+
+
 def _free_names(st: _State) -> tuple[list[str], list[str]]:
     """Free parameters requested and free parameters left (the data excite them)."""
     opts, reasons, values = st.opts, st.reasons, st.values
     fixed = opts.fixed
     if opts.free is None:
-        req = [n for n in LINEAR_NAMES + DIDIM_ONLY + SHAPE_FREE_DEFAULT
+        req = [n for n in LINEAR_NAMES + DIDIM_ONLY + default_shape_free(fixed)
                if n not in fixed and n not in SCALE_PARAMS]
         if opts.method == "idim":
             req = [n for n in req if n not in DIDIM_ONLY]
@@ -352,6 +405,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
 
     warnings: list[str] = []
     bases = _session_bases(sessions, params, device, opts.limits, warnings)
+    device_fixed = hold_device_shape(opts, device, bases, warnings)
     need_cmd = method in ("didim", "both")
     logs = [prepare_log(s, b, bases[0] if i else None, opts.validate, need_cmd)
             for i, (s, b) in enumerate(zip(sessions, bases))]
@@ -362,7 +416,8 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         progress(1, 10)
     values = prior(bases[0])
     values.update(opts.fixed)
-    st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings, device=device)
+    st = _State(opts, logs, bases, values, excitation_reasons(logs), warnings, device=device,
+                device_fixed=device_fixed)
     _estimate_valve(st)
     lap("valve")
     req, free_names = _free_names(st)
@@ -470,7 +525,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         model_comparison={m: f.to_dict() for m, f in fits.items()},
         valve=st.valve, std_widening=widening,
         actuators=[L.actuators.to_dict() for L in logs], limits=dict(opts.limits),
-        device=st.device,
+        device=st.device, device_fixed=dict(st.device_fixed),
     )
 
 
@@ -518,6 +573,9 @@ def _parameters(st: _State, final: MethodResult, model: str,
         elif n in DIDIM_ONLY and not didim_ran and n not in fixed:
             params[n] = ParameterEstimate(n, values[n], None, False, False,
                                           reason="fitted by DIDIM only (--method didim|both)")
+        elif n in st.device_fixed:
+            params[n] = ParameterEstimate(n, values[n], None, True, True,
+                                          reason=st.device_fixed[n])
         else:
             why = "given with --fixed" if n in fixed else (
                 "fixed to set the scale" if n in SCALE_PARAMS and opts.free is None

@@ -115,6 +115,8 @@ class IdentificationResult:
     #: Device limits set with ``--fixed`` (they go into the parameters file).
     limits: dict[str, float] = field(default_factory=dict)
     device: DeviceSettings | None = None
+    #: Parameters the device file fixes (held, not fitted): name -> why.
+    device_fixed: dict[str, str] = field(default_factory=dict)
     #: Wall time of each stage, s (for benchmarks; not in the JSON, which must not
     #: change from run to run).
     timings_s: dict[str, float] = field(default_factory=dict)
@@ -147,6 +149,7 @@ class IdentificationResult:
             "filter": self.filter,
             "model": model_dict(self.model_params()),
             **({"device": self.device.to_dict()} if self.device is not None else {}),
+            "fixed_by_device": list(self.device_fixed),
             "device_params": self.params.to_dict(),
         }
 
@@ -205,6 +208,10 @@ class IdentificationResult:
             "fixed": [n for n, p in self.parameters.items() if p.fixed],
             "std_widened": list(self.std_widening),
         }
+        if self.device_fixed:
+            prov["fixed_by_device"] = list(self.device_fixed)
+            if self.device is not None and self.device.source:
+                prov["device_file"] = self.device.source
         for k, val in self.fit_percent.items():
             if math.isfinite(val):
                 prov[f"fit_percent_{k}"] = val
