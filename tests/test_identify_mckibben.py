@@ -175,3 +175,90 @@ def test_coverage_20_seeds(tmp_path):
     """The truth within 3 reported std for >= 90 % of the (parameter, seed) pairs."""
     inside, total = _coverage(tmp_path, range(20), 20.0)
     assert inside / total >= 0.90, (inside, total)
+
+
+# -- the device file fixes the force curve (beta, c, eps0) -----------------------------------
+def _device(tmp_path: Path, text: str) -> Path:
+    f = tmp_path / "device.toml"
+    f.write_text(text)
+    return f
+
+
+def test_device_fixed_beta_is_held_and_recorded(wide, tmp_path, runner):
+    """beta held at the device's value, exactly; the rest still within the issue's tolerances."""
+    import json
+
+    from exolog.cli import main
+    from exolog.dynamics.physics import load_device_params
+
+    sim, _, path = wide
+    dev = _device(tmp_path, "muscle_beta = 0.3\nmuscle_precontraction = 0.02\n")
+    out = tmp_path / "p.toml"
+    res = runner.invoke(main, ["identify", str(path), "--device", str(dev), "-o", str(out),
+                               "--json"])
+    assert res.exit_code == 0 and res.exception is None, (res.stderr, res.exception)
+    d = json.loads(res.stdout)
+    P = d["parameters"]
+    assert P["muscle_beta"]["value"] == 0.3
+    assert P["muscle_beta"]["fixed"] and P["muscle_beta"]["std"] is None
+    assert str(dev) in P["muscle_beta"]["reason"]
+    assert P["muscle_precontraction"]["fixed"]
+    assert d["fixed_by_device"] == ["muscle_beta", "muscle_precontraction"]
+    assert "muscle_beta" not in d["estimates"]["didim"]  # never fitted
+    assert d["muscle_model"] == "mckibben"
+    assert _rel(P["muscle1_gain_N_per_bar"]["value"], 430.0) < 0.02
+    assert _rel(P["muscle_contraction_per_rad"]["value"], 0.12) < 0.10
+    assert _rel(P["inertia_kgm2"]["value"], sim.truth["inertia_kgm2"]) < 0.01
+    assert _rel(P["viscous_friction_Nms"]["value"], 0.05) < 0.10
+    assert d["model"]["muscle_beta"] == 0.3 and d["device"]["muscle_beta"] == 0.3
+    # The parameters file records the held value and where it came from.
+    back = load_device_params(out)
+    assert back.values["muscle_beta"] == 0.3 and "muscle_beta" not in back.std
+    assert back.provenance["fixed_by_device"] == ["muscle_beta", "muscle_precontraction"]
+    assert back.provenance["device_file"] == str(dev)
+    assert "muscle_beta" in back.provenance["fixed"]
+
+
+def test_device_fixing_beta_and_c_frees_eps0(wide):
+    """With beta and c both held, the gain and eps0 are what the quadratic leaves: both fitted."""
+    from exolog.analysis.device import DeviceSettings
+
+    sim, _, path = wide
+    r = identify_logs([read_log(path)], device=DeviceSettings(
+        muscle_beta=0.3, muscle_contraction_per_rad=0.12))
+    P = r.parameters
+    assert P["muscle_beta"].fixed and P["muscle_contraction_per_rad"].fixed
+    eps0 = P["muscle_precontraction"]
+    assert not eps0.fixed and eps0.std > 0
+    assert abs(eps0.value - 0.02) <= 3 * eps0.std
+    assert _rel(P["muscle1_gain_N_per_bar"].value, 430.0) < 0.02
+
+
+def test_device_fixing_a_wrong_c_fits_worse(wide):
+    """c held at twice the truth: the held-out fit drops and the model check fails."""
+    from exolog.analysis.device import DeviceSettings
+
+    _, _, path = wide
+    log = read_log(path)
+    fits = {}
+    for c in (0.12, 0.24):
+        r = identify_logs([log], method="idim", device=DeviceSettings(
+            muscle_contraction_per_rad=c, muscle_precontraction=0.02, muscle_rest_length_m=0.4))
+        fits[c] = r
+    right, wrong = fits[0.12], fits[0.24]
+    assert wrong.parameters["muscle_contraction_per_rad"].value == 0.24
+    drop = right.fit_percent["idim_torque_validation"] - wrong.fit_percent["idim_torque_validation"]
+    assert drop > 5.0, drop
+    assert not any("not white" in w for w in right.warnings)
+    assert any("not white" in w for w in wrong.warnings)
+
+
+def test_free_and_device_fixed_is_a_usage_error(wide, tmp_path, runner):
+    from exolog.cli import main
+
+    _, _, path = wide
+    dev = _device(tmp_path, "muscle_beta = 0.3\n")
+    res = runner.invoke(main, ["identify", str(path), "--device", str(dev), "--method", "idim",
+                               "--free", "inertia_kgm2,muscle1_gain_N_per_bar,muscle_beta"])
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.exception
+    assert "muscle_beta" in res.stderr and str(dev) in res.stderr
