@@ -74,11 +74,7 @@ def test_three_reports_give_identical_json(inputs):
     assert reports[0] == reports[1] == reports[2]
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param("identify", marks=pytest.mark.xfail(
-        reason="DIDIM's Jacobian threads share state under load (the identification "
-               "helper's fix); remove this mark when it lands", strict=False)),
-    "plan"])
+@pytest.mark.parametrize("name", ["identify", "plan"])
 def test_eight_parallel_processes_match_one_at_a_time(inputs, name):
     args = commands(inputs)[name]
     alone = exolog_bytes(args, inputs["dir"])
