@@ -88,7 +88,8 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
     fixed : parameters held at a value.
     method : ``idim``, ``didim`` or ``both``.
     params : known physics to start from.
-    device : the device file's settings (motor limit, supply pressure, nominal gain).
+    device : the device file's settings (motor limit, supply pressure, nominal gain,
+        and the muscles' force curve where it fixes it: held, not fitted).
     validate : fraction at the end of each session held out for the fit %.
     muscle_model : ``auto`` (fit both force models, keep the one the data support),
         ``linear`` or ``mckibben``.

@@ -386,7 +386,8 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     progress : called with ``(done, total)`` now and then.
     muscle_model : ``auto`` (fit both force models, report both, pick one),
         ``linear`` or ``mckibben``.
-    device : device settings whose limits (motor torque, supply) apply.
+    device : device settings whose limits (motor torque, supply) apply, and whose
+        fixed McKibben shape (beta, c, eps0) is held (:func:`hold_device_shape`).
 
     Returns
     -------

@@ -34,9 +34,10 @@ SHAPE_NAMES = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontracti
 #: Shape parameters freed by default. The precontraction is not among them: the force
 #: ``k p ((1 - eps0 - c x)^2 - beta)/(1 - beta)`` is a quadratic in the travel ``x``,
 #: whose three coefficients fix three of ``k, beta, c, eps0`` and not the fourth
-#: (any ``eps0`` is matched by another ``c, beta, k``). So ``eps0`` comes from the
-#: device (its geometry and the muscle's rest length) and ``k`` is the gain at that
-#: ``eps0``'s zero contraction.
+#: (any ``eps0`` is matched by another ``c, beta, k``). So ``eps0`` is held at the
+#: device file's (or the parameters file's) value and ``k`` is the gain at that
+#: ``eps0``'s zero contraction; with ``beta`` and ``c`` both fixed it is freed
+#: instead (:func:`exolog.analysis.identify.core.default_shape_free`).
 SHAPE_FREE_DEFAULT = ("muscle_beta", "muscle_contraction_per_rad")
 #: Parameters that need the muscles, and the one that needs the motor.
 MUSCLE_PARAMS = ("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar",
