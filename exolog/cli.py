@@ -444,13 +444,15 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
              as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Identify inertia, friction, offset, muscle gains and force model from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
+    from .analysis.identify.data import SIGNALS_READ
 
     _outputs(output)
     if free is not None and not free.replace(",", "").strip():
         raise click.BadParameter(f"{free!r} names no parameter; give NAME,NAME,... or leave "
                                  "--free out to estimate all the data allow", param_hint="--free")
     params, device = _load_params(params_file), _load_device(device_file)
-    sessions = [_open(p, mapping, facts) for p in logs]
+    # Each log keeps only what identification reads: 8 h of the rest is 200 MB a log.
+    sessions = [_open(p, mapping, facts).keeping(SIGNALS_READ) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
                            method=method, validate=validate, params=params,

@@ -32,9 +32,9 @@ instead.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
@@ -199,6 +199,16 @@ class SessionLog:
     def duration_s(self) -> float:
         """Grid span: last minus first ``/exo/joint`` slot, in s."""
         return float(self.t_s[-1]) if len(self.t_s) else 0.0
+
+    def keeping(self, signal_names: Iterable[str]) -> SessionLog:
+        """This log with only the named signals (those it has); the rest is shared.
+
+        An analysis that reads a few signals of a long log lets the others go
+        (an 8 h log's signal is 23 MB); what the log lacks, its quality report and
+        warnings stay as they were. The writers' ``joint_stamp_ns`` goes too.
+        """
+        keep = {k: v for k, v in self.signals.items() if k in set(signal_names)}
+        return replace(self, signals=keep, valid=ValidMasks(keep), joint_stamp_ns=None)
 
     def has(self, signal_name: str) -> bool:
         """Whether the log has aligned signal ``signal_name``."""

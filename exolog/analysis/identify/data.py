@@ -11,7 +11,7 @@ never leaves zero, and a motor without a command are "not in this session".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CU
 (COL_J, COL_B, COL_FC, COL_K1, COL_K2, COL_KM, COL_G, COL_TAU0,
  COL_M1_X, COL_M1_XX, COL_M2_X, COL_M2_XX) = range(12)
 N_COLUMNS = 12
+#: The aligned signals identification reads (a caller holding nothing else of a long
+#: log may drop the rest: :meth:`exolog.io.SessionLog.keeping`).
+SIGNALS_READ = ("angle_rad", "p1_bar", "p2_bar", "u1_N", "u2_N", "u3_Nm")
 
 
 @dataclass
@@ -66,9 +69,7 @@ class PreparedLog:
     u3: np.ndarray
     actuators: Actuators
     usable: np.ndarray      # inside a valid run, ``edge`` ticks from its ends
-    theta_f: np.ndarray     # IDIM-filtered angle and its derivatives (NaN off runs)
-    omega_f: np.ndarray
-    acc_f: np.ndarray
+    theta_f: np.ndarray     # IDIM-filtered angle (NaN off runs)
     theta_gate: np.ndarray  # lightly filtered angle the gates switch on
     columns: np.ndarray     # (n, 12) IDIM regressors, filtered (see N_COLUMNS)
     gate_start: np.ndarray  # DIDIM's M1 gate schedule (see gate_schedule)
@@ -77,10 +78,24 @@ class PreparedLog:
     dG: float
     G_session: float
     idim_cutoff_Hz: float   # the IDIM filter's cut-off for this log (idim_cutoff_Hz)
+    #: Per-tick arrays derived once and shared by every user (DIDIM's valve drive).
+    derived: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def ts(self) -> float:
         return self.p.sample_time_s
+
+    # The filtered angle's derivatives are the first two regressor columns (negated,
+    # exactly): made from them when asked for, not held twice (46 MB for 8 h).
+    @property
+    def omega_f(self) -> np.ndarray:
+        """IDIM-filtered angular speed (NaN off runs)."""
+        return -self.columns[:, COL_B]
+
+    @property
+    def acc_f(self) -> np.ndarray:
+        """IDIM-filtered angular acceleration (NaN off runs)."""
+        return -self.columns[:, COL_J]
 
     @property
     def idim_block_ticks(self) -> int:
@@ -267,7 +282,7 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     sos = lowpass_sos(4, cutoff, ts)
     sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
     usable = np.zeros(n, dtype=bool)
-    theta_f, omega_f, acc_f = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    theta_f = np.full(n, np.nan)
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
     for a, b in valid_runs:
@@ -276,12 +291,12 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
-                     cols[a:b], theta_f[a:b], omega_f[a:b], acc_f[a:b])
+                     cols[a:b], theta_f[a:b], np.empty(b - a), np.empty(b - a))
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
     return PreparedLog(path, p, n, n_train, edge, theta, p1, p2, u1, u2, u3, act, usable,
-                       theta_f, omega_f, acc_f, theta_gate, cols, gate_start,
+                       theta_f, theta_gate, cols, gate_start,
                        cross_frac, dJ, dG, p.gravity_torque_max_Nm, cutoff_Hz(cutoff, ts))
 
 

@@ -34,7 +34,7 @@ from ...dynamics import params as P
 from ...dynamics import plant
 from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
-from .data import PreparedLog, runs
+from .data import COL_B, PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
                     SIGN_SMOOTH_RAD_S, THREADS, TYPICAL, UPPER)
 from .results import MethodResult
@@ -227,21 +227,40 @@ def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
                          p.supply_pressure_bar) for u in (L.u1, L.u2))
 
 
-def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
-    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
+    """First tick of each segment of ``seg_len`` ticks inside the usable runs of ``part``."""
     u = L.usable
     lo, hi = (0, L.n_train) if part == "train" else (L.n_train, L.n)
     starts: list[int] = []
     for a, b in runs(u[lo:hi]):
         starts.extend(range(a + lo, b + lo - seg_len, seg_len))
-    st = np.asarray(starts, dtype=np.int64)
+    return np.asarray(starts, dtype=np.int64)
+
+
+def _drive(L: PreparedLog, dead_ticks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Delayed pressure commands and the motor command of ``L``, made once per dead time.
+
+    The training and validation segments share them (three log-long arrays, 69 MB
+    for 8 h, instead of three per set of segments).
+    """
+    key = ("drive", dead_ticks)
+    if key not in L.derived:
+        pc1, pc2 = pressure_commands(L)
+        L.derived[key] = (np.ascontiguousarray(delayed(pc1, dead_ticks)),
+                          np.ascontiguousarray(delayed(pc2, dead_ticks)),
+                          np.nan_to_num(L.u3))
+    return L.derived[key]
+
+
+def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
+    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+    st = segment_starts(L, seg_len, part)
     idx = st[:, None] + np.arange(seg_len + 1)[None, :]
-    x0 = np.column_stack([L.theta_f[st], L.omega_f[st]]) if len(st) else np.zeros((0, 2))
-    pc1, pc2 = pressure_commands(L)
+    x0 = (np.column_stack([L.theta_f[st], -L.columns[st, COL_B]]) if len(st)
+          else np.zeros((0, 2)))  # the filtered speed at the starts (PreparedLog.omega_f)
+    pc1, pc2, u3 = _drive(L, dead_ticks)
     return Segments(L, st, np.ascontiguousarray(x0), L.theta[idx],
-                    np.stack([L.p1[idx], L.p2[idx]], axis=-1),
-                    np.ascontiguousarray(delayed(pc1, dead_ticks)),
-                    np.ascontiguousarray(delayed(pc2, dead_ticks)), np.nan_to_num(L.u3))
+                    np.stack([L.p1[idx], L.p2[idx]], axis=-1), pc1, pc2, u3)
 
 
 def subset(sg: Segments, stride: int) -> Segments:
