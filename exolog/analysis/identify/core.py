@@ -9,6 +9,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..._malloc import trim
 from ...errors import LogContentError, UsageError
 from ...io import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
@@ -403,6 +404,7 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
         now = time.perf_counter()
         timings[stage] = now - clock[0]
         clock[0] = now
+        trim()  # a stage's temporaries are freed: give the heap's pages back (_malloc)
 
     warnings: list[str] = []
     bases = _session_bases(sessions, params, device, opts.limits, warnings)

@@ -248,26 +248,21 @@ def _drive(L: PreparedLog, dead_ticks: int) -> tuple[np.ndarray, np.ndarray, np.
         pc1, pc2 = pressure_commands(L)
         L.derived[key] = (np.ascontiguousarray(delayed(pc1, dead_ticks)),
                           np.ascontiguousarray(delayed(pc2, dead_ticks)),
-                          np.nan_to_num(L.u3))
+                          L.u3 if np.isfinite(L.u3).all() else np.nan_to_num(L.u3))
     return L.derived[key]
 
 
-def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
-    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
-    st = segment_starts(L, seg_len, part)
+def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0,
+                  stride: int = 1) -> Segments:
+    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``
+    (every ``stride``-th of them, the others not built)."""
+    st = np.ascontiguousarray(segment_starts(L, seg_len, part)[::stride])
     idx = st[:, None] + np.arange(seg_len + 1)[None, :]
     x0 = (np.column_stack([L.theta_f[st], -L.columns[st, COL_B]]) if len(st)
           else np.zeros((0, 2)))  # the filtered speed at the starts (PreparedLog.omega_f)
     pc1, pc2, u3 = _drive(L, dead_ticks)
     return Segments(L, st, np.ascontiguousarray(x0), L.theta[idx],
                     np.stack([L.p1[idx], L.p2[idx]], axis=-1), pc1, pc2, u3)
-
-
-def subset(sg: Segments, stride: int) -> Segments:
-    """Every ``stride``-th segment of ``sg``."""
-    return Segments(sg.log, np.ascontiguousarray(sg.starts[::stride]),
-                    np.ascontiguousarray(sg.x0[::stride]), sg.theta_meas[::stride],
-                    sg.p_meas[::stride], sg.pc1, sg.pc2, sg.u3)
 
 
 def kernel_vector(vals: dict[str, float], L: PreparedLog, model: str) -> np.ndarray:
@@ -411,13 +406,14 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
     """Fit ``free`` by multiple-shooting output error from ``start``."""
     ts = logs[0].ts
     seg_len = segment_length(ts)
-    segs = [make_segments(L, seg_len, "train", dead_ticks) for L in logs]
-    total = sum(len(s.starts) for s in segs)
+    total = sum(len(segment_starts(L, seg_len, "train")) for L in logs)
+    stride = 1
     if total > MAX_DIDIM_SEGMENTS:
         # Past MAX_DIDIM_SEGMENTS the estimate is far more precise than the model is
-        # right: fit a subset spread evenly over the logs.
+        # right: fit a subset spread evenly over the logs (only it is built: the
+        # segments of 8 h would be 100 MB).
         stride = int(math.ceil(total / MAX_DIDIM_SEGMENTS))
-        segs = [subset(s, stride) for s in segs]
+    segs = [make_segments(L, seg_len, "train", dead_ticks, stride) for L in logs]
     if sum(len(s.starts) for s in segs) < 4:
         raise LogContentError("too few usable 0.4 s segments for DIDIM; record a longer session",
                               logs[0].path)
