@@ -19,12 +19,14 @@ import math
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from types import SimpleNamespace
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from .. import __version__
+from .._malloc import trim
 from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.plan import Task
 from ..analysis.resolve import Resolved
@@ -505,6 +507,25 @@ def _session_facts(log: SessionLog) -> SessionFacts:
         start_time_utc=start, data_quality=q, verdict=verdict, clean=not problems)
 
 
+def _angles_only(run: Any) -> Any:
+    """What :func:`_tracking` reads of a re-simulation (scores, settings and the
+    simulated angles), without the rest of its per-tick arrays; None stays None."""
+    if run is None:
+        return None
+
+    def part(r: Any, *keep: str) -> Any:
+        if r is None:
+            return None
+        return SimpleNamespace(trajectory=SimpleNamespace(theta_rad=r.trajectory.theta_rad),
+                               **{k: getattr(r, k) for k in keep})
+
+    return SimpleNamespace(
+        controller=run.controller, ruled_out=run.ruled_out,
+        control_effort_recorded=run.control_effort_recorded,
+        closed_loop=part(run.closed_loop, "score", "control_effort"),
+        open_loop=part(run.open_loop, "score", "segment_s"))
+
+
 def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
     t = log.t_s
     meas = np.degrees(log.signals["angle_rad"])
@@ -869,15 +890,19 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     say(f"{name}: re-simulating")
 
     def tracking() -> Section:
+        # Each re-simulation is cut down to what the section takes before the next
+        # runs: two whole 8 h runs at once were 1.2 GB.
         nominal = resimulate(log, params=params, device=device)
         warnings.extend(nominal.warnings)
+        nominal = _angles_only(nominal)
         again = None
         if ident.available:
-            again = _guard_value(lambda: resimulate(log, params=ident.result.params,
-                                                    device=device))
+            again = _angles_only(_guard_value(lambda: resimulate(
+                log, params=ident.result.params, device=device)))
         return _tracking(log, nominal, again)
 
     sections["tracking"] = _guard(tracking)
+    trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
     say(f"{name}: energy and autonomy")
     try:
         en_rep = session_energy(log, params=params, device=device)
@@ -885,6 +910,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         sections["energy"] = _energy(en_rep)
         sections["autonomy"] = _autonomy(auton)
         warnings.extend(auton.warnings)
+        del en_rep, auton  # their per-tick arrays are in the sections they needed
     except ExologError as exc:
         sections["energy"] = Unavailable(exc.message)
         sections["autonomy"] = Unavailable(exc.message)
