@@ -264,7 +264,7 @@ def _reference(log: SessionLog, warnings: list[str]
 
 def resimulate(log: SessionLog, params: DeviceParams | None = None,
                device: DeviceSettings | None = None, controller: str | None = None,
-               segment_s: float = 0.5) -> ResimResult:
+               segment_s: float = 0.5, closed: bool = True) -> ResimResult:
     """Re-simulate a session open loop and closed loop (see the module docstring).
 
     Parameters
@@ -275,6 +275,8 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     controller : ``recorded`` (default: the law the session ran, with its recorded
         settings) or a law's name (with its default settings).
     segment_s : open-loop restart interval, s.
+    closed : also run the closed loop (the report's run with identified parameters
+        scores the open loop only).
     """
     controller = controller or "recorded"
     if controller not in RESIM_CONTROLLERS:
@@ -307,7 +309,7 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     if ref is None:
         ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
     cl = None
-    if "closed-loop resim" not in ruled_out:
+    if closed and "closed-loop resim" not in ruled_out:
         ref_th, ref_om, gaps = ref
         i0 = int(np.argmax(theta_ok))
         x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)

@@ -874,7 +874,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         again = None
         if ident.available:
             again = _guard_value(lambda: resimulate(log, params=ident.result.params,
-                                                    device=device))
+                                                    device=device, closed=False))
         return _tracking(log, nominal, again)
 
     sections["tracking"] = _guard(tracking)

@@ -13,6 +13,7 @@ from ...errors import LogContentError, UsageError
 from ...io import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
+from ..blas import one_blas_thread
 from ..device import DeviceSettings
 from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
@@ -342,6 +343,15 @@ def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
     if not sessions:
         raise UsageError("no log given")
     opts = check_options(free, fixed, method, validate, muscle_model)
+    with one_blas_thread():
+        return _identify(sessions, opts, params, progress, device)
+
+
+def _identify(sessions: list[SessionLog], opts: Options, params: DeviceParams | None,
+              progress: Callable[[int, int], None] | None, device: DeviceSettings | None
+              ) -> IdentificationResult:
+    """:func:`identify_logs` once its options are checked."""
+    method = opts.method
     clock = [time.perf_counter()]
     timings: dict[str, float] = {}
 

@@ -314,6 +314,31 @@ class DidimProblem:
         self.w_theta = 1.0
         self.w_p = 1.0
         self.basis: list[np.ndarray | None] = [None] * len(segs)
+        # The last simulations kept by the main thread, by ``x``: the start is simulated
+        # for the basis, the weights and the first residual, the solution for the
+        # residual and the score; each is one pass over every segment.
+        self._kept: dict[bytes, list[tuple[np.ndarray, np.ndarray]]] = {}
+
+    def simulations(self, x: np.ndarray, keep: bool = False
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per log, angle and pressures of every segment at ``x`` (:func:`simulate`).
+
+        ``keep``: remember them (the two latest), for the next call at the same ``x``;
+        only the main thread keeps, the Jacobian's threads read.
+        """
+        key = x.tobytes()
+        hit = self._kept.get(key)
+        if hit is not None:
+            return hit
+        v = self.vals(x)
+        sims = [simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
+                if len(sg.starts) else (np.zeros((0, self.seg_len + 1)),
+                                        np.zeros((0, self.seg_len + 1, 2)))
+                for sg in self.segs]
+        if keep:
+            self._kept = {k: s for k, s in list(self._kept.items())[-1:]}
+            self._kept[key] = sims
+        return sims
 
     def set_basis(self, x: np.ndarray) -> None:
         """Per segment, an orthonormal basis of the angle's response to its start state.
@@ -324,11 +349,12 @@ class DidimProblem:
         away from ``[1, t]`` within 0.4 s.
         """
         v = self.vals(x)
+        sims = self.simulations(x, keep=True)
         for i, sg in enumerate(self.segs):
             if len(sg.starts) == 0:
                 continue
             pv = kernel_vector(v, sg.log, self.model)
-            base, _ = simulate(sg, pv, self.seg_len)
+            base = sims[i][0]
             cols = []
             for c, d in ((0, 1e-4), (1, 1e-3)):
                 x0 = sg.x0.copy()
@@ -343,12 +369,10 @@ class DidimProblem:
             v[n] = float(xi)
         return v
 
-    def parts(self, x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def parts(self, x: np.ndarray, keep: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per log: projected angle residuals ``(nseg, m)`` and pressure ``(nseg, m, 2)``."""
-        v = self.vals(x)
         out = []
-        for sg, Q in zip(self.segs, self.basis):
-            th, pp = simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
+        for sg, Q, (th, pp) in zip(self.segs, self.basis, self.simulations(x, keep)):
             ra = th[:, self.j] - sg.theta_meas[:, self.j]
             if Q is None:
                 ra = ra @ self.P
@@ -358,9 +382,9 @@ class DidimProblem:
             out.append((ra, rp))
         return out
 
-    def residual(self, x: np.ndarray) -> np.ndarray:
+    def residual(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
         return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
-                               for ra, rp in self.parts(x)])
+                               for ra, rp in self.parts(x, keep)])
 
     def steps(self, x: np.ndarray) -> np.ndarray:
         return np.maximum(np.abs(x), np.array([TYPICAL[n] for n in self.free])) * 1e-6
@@ -420,7 +444,7 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
     evals = [0]
 
     def fun(x: np.ndarray) -> np.ndarray:
-        r = prob.residual(x)
+        r = prob.residual(x, keep=True)
         cache.clear()
         cache[x.tobytes()] = r
         evals[0] += 1
@@ -484,19 +508,25 @@ def _didim_result(prob: DidimProblem, segs: list[Segments], sol, free: list[str]
                                        for i, n in enumerate(free)}, cov, list(free), cond,
                        {n: float(math.sqrt(max(naive[i, i], 0.0))) for i, n in enumerate(free)},
                        iterations=int(sol.nfev), muscle_model=prob.model)
-    res.fit_percent_train = didim_score(segs, vals, seg_len, prob.model)[0]
+    res.fit_percent_train = didim_score(segs, vals, seg_len, prob.model,
+                                        [th for th, _ in prob.simulations(x)])[0]
     return res
 
 
-def didim_score(segs: list[Segments], vals: dict[str, float], seg_len: int, model: str
+def didim_score(segs: list[Segments], vals: dict[str, float], seg_len: int, model: str,
+                angles: list[np.ndarray] | None = None
                 ) -> tuple[float, list[float], np.ndarray]:
-    """Angle fit % of the segments (unprojected, as resim scores), and end errors."""
+    """Angle fit % of the segments (unprojected, as resim scores), and end errors.
+
+    ``angles``: the segments' simulated angles at ``vals`` when already at hand.
+    """
     ys, ps, per, ends = [], [], [], []
-    for sg in segs:
+    for i, sg in enumerate(segs):
         if len(sg.starts) == 0:
             per.append(float("nan"))
             continue
-        th, _ = simulate(sg, kernel_vector(vals, sg.log, model), seg_len)
+        th = angles[i] if angles is not None else \
+            simulate(sg, kernel_vector(vals, sg.log, model), seg_len)[0]
         y = sg.theta_meas[:, 1:].ravel()
         yh = th[:, 1:].ravel()
         ys.append(y)
