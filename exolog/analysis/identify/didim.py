@@ -8,12 +8,14 @@ within each tick; the motion is integrated with RK4, the M1 gate switching where
 measured angle crossed ``theta0`` (the step split there). Each segment's start angle
 and speed are nuisance parameters, projected out in closed form (variable
 projection on their simulated sensitivities). Solved by
-``scipy.optimize.least_squares`` (trust-region reflective, bounds) with a
-forward-difference Jacobian whose columns run in threads.
+``scipy.optimize.least_squares`` (trust-region reflective, bounds) with the
+Jacobian of forward sensitivities (:mod:`.sensitivity`: the simulation
+differentiated, every column in one pass, about the cost of two simulations where
+forward differences cost one a column), its segments split among threads.
 
-Determinism: every residual evaluation allocates its own start states and outputs
-(nothing shared is written), and the columns are gathered in order, so the result is
-the same bit for bit whatever the number of threads.
+Determinism: every evaluation allocates its own start states and outputs, and each
+thread writes its own segments' rows, so the result is the same bit for bit
+whatever the number of threads.
 
 Speed: a segment's start pressures come from the valve model run over a warm-up
 window before it (:func:`start_pressures`), not over the whole log, so an evaluation
@@ -36,8 +38,9 @@ from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
 from .data import PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
-                    SIGN_SMOOTH_RAD_S, THREADS, TYPICAL, UPPER)
+                    SIGN_SMOOTH_RAD_S, THREADS, UPPER)
 from .results import MethodResult
+from .sensitivity import PV_INDEX, segments_tangent_kernel, start_pressure_tangent_kernel
 
 #: Warm-up of the valve model before a segment, in time constants: the start
 #: pressure's error is then below exp(-25) of the measured one's noise.
@@ -386,23 +389,77 @@ class DidimProblem:
         return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
                                for ra, rp in self.parts(x, keep)])
 
-    def steps(self, x: np.ndarray) -> np.ndarray:
-        return np.maximum(np.abs(x), np.array([TYPICAL[n] for n in self.free])) * 1e-6
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """The residual's Jacobian by forward sensitivities (:mod:`.sensitivity`).
 
-    def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None) -> np.ndarray:
-        """Forward differences; columns in threads, each with its own buffers."""
-        if r0 is None:
-            r0 = self.residual(x)
-        h = self.steps(x)
+        The segments are split among threads (the kernel releases the GIL), each
+        writing its own rows: the same numbers whatever the number of threads.
+        """
+        v = self.vals(x)
+        codes = np.array([PV_INDEX[n] for n in self.free], dtype=np.int64)
+        blocks = []
+        for sg, Q in zip(self.segs, self.basis):
+            if len(sg.starts) == 0:
+                continue
+            dth, dp = sensitivities(sg, kernel_vector(v, sg.log, self.model), self.seg_len,
+                                    codes, np.array([sg.log.p.gravity_sign
+                                                     if n == "gravity_moment_Nm" else 1.0
+                                                     for n in self.free]))
+            da = dth[:, self.j]
+            if Q is None:
+                da = np.einsum("smd,mn->snd", da, self.P)
+            else:
+                da = da - np.einsum("smi,sid->smd", Q, np.einsum("smi,smd->sid", Q, da))
+            ns, nd = len(sg.starts), len(codes)
+            blocks += [self.w_theta * da.reshape(-1, nd),
+                       self.w_p * dp[:, self.j].reshape(ns * len(self.j) * 2, nd)]
+        return np.concatenate(blocks)
 
-        def col(i: int) -> np.ndarray:
-            xp = x.copy()
-            xp[i] += h[i]
-            return (self.residual(xp) - r0) / h[i]
 
-        with ThreadPoolExecutor(THREADS) as ex:
-            cols = list(ex.map(col, range(len(x))))
-        return np.column_stack(cols)
+def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
+                  scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d(angle) ``(nseg, L+1, ndir)`` and d(pressures) ``(nseg, L+1, 2, ndir)`` of every
+    segment along the kernel-vector entries ``codes`` (times ``scales``)."""
+    ns, nd = len(sg.starts), len(codes)
+    L = sg.log
+    tau_p = float(pv[P.TAUP])
+    xs = np.empty((ns, 4))
+    xs[:, :2] = sg.x0
+    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
+    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    dx0 = np.zeros((ns, 4, nd))
+    for d in np.flatnonzero(codes == P.TAUP):
+        dx0[:, 2, d] = start_pressures_tangent(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
+        dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    dth = np.empty((ns, seg_len + 1, nd))
+    dp = np.empty((ns, seg_len + 1, 2, nd))
+    smooth = coulomb_smoothing(L.ts)
+    chunks = THREADS if ns >= 2 * THREADS else 1
+    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
+
+    def run(c: int) -> None:
+        a, b = cuts[c], cuts[c + 1]
+        segments_tangent_kernel(pv, sg.starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
+                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
+                                smooth, codes, scales, dth[a:b], dp[a:b])
+
+    if chunks > 1:
+        with ThreadPoolExecutor(chunks) as ex:
+            list(ex.map(run, range(chunks)))
+    else:
+        run(0)
+    return dth, dp
+
+
+def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
+                            tau_p_s: float, ts: float) -> np.ndarray:
+    """d(start pressure)/d(tau_p) of each segment (:func:`start_pressures` differentiated)."""
+    e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
+    de = e * ts / tau_p_s**2 if tau_p_s > 0 else 0.0
+    warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
+    out = np.empty(len(starts))
+    start_pressure_tangent_kernel(pc, pm, e, de, starts, warm, out)
+    return out
 
 
 def segment_length(ts: float) -> int:
@@ -440,21 +497,17 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
     rp = np.concatenate([b.ravel() for _, b in parts])
     prob.w_theta = 1.0 / max(float(np.sqrt(np.mean(ra**2))), 1e-5)
     prob.w_p = 1.0 / max(float(np.sqrt(np.mean(rp**2))), 1e-3)
-    cache: dict[bytes, np.ndarray] = {}
     evals = [0]
 
     def fun(x: np.ndarray) -> np.ndarray:
-        r = prob.residual(x, keep=True)
-        cache.clear()
-        cache[x.tobytes()] = r
         evals[0] += 1
-        return r
+        return prob.residual(x, keep=True)
 
     def jac(x: np.ndarray) -> np.ndarray:
         if progress is not None:
             progress(evals[0], evals[0] + len(x) + 1)
         evals[0] += len(x)
-        return prob.jacobian(x, cache.get(x.tobytes()))
+        return prob.jacobian(x)
 
     from scipy import optimize  # 0.5 s to import: only where a fit runs
 

@@ -1,0 +1,281 @@
+"""DIDIM's Jacobian by forward sensitivities: the simulation differentiated, in one pass.
+
+The segments kernel (:func:`exolog.analysis.identify.didim._segments_kernel`) is a
+discrete map: each tick, the exact valve lag and RK4 steps of the torque balance.
+Its derivative with respect to the kernel's parameters is the same map's tangent:
+alongside the state ``[theta, omega, p1, p2]`` each step carries its derivative
+along every free parameter, through the same RK4 stages (the chain rule of each
+stage; the gate's switching times are the measured angle's, so they do not move).
+One pass gives every column of the Jacobian for about twice the cost of one
+simulation, where forward differences cost one simulation a column, and its
+columns carry no truncation error (forward differences: about 1e-6 relative).
+The start pressures' derivative (through ``tau_p``) comes from the valve model's
+warm-up, differentiated the same way.
+
+``codes`` name, for each free parameter, the entry of the kernel vector it moves
+(:mod:`exolog.dynamics.params`); ``scales`` are d(entry)/d(parameter) (the gravity
+moment enters with the axis's gravity sign).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..._jit import njit
+from ...dynamics import params as P
+from ...dynamics.plant import MCKIBBEN
+
+#: The kernel vector's entry each identified parameter moves.
+PV_INDEX = {
+    "inertia_kgm2": P.J, "viscous_friction_Nms": P.B, "coulomb_friction_Nm": P.FC,
+    "muscle1_gain_N_per_bar": P.K1, "muscle2_gain_N_per_bar": P.K2, "motor_gain": P.KM,
+    "gravity_moment_Nm": P.TAUG, "torque_offset_Nm": P.TAU0,
+    "pressure_time_constant_s": P.TAUP, "muscle_beta": P.BETA,
+    "muscle_contraction_per_rad": P.CPR, "muscle_precontraction": P.EPS0,
+}
+
+
+@njit
+def _factor(pv: np.ndarray, travel: float) -> tuple[float, float, float]:
+    """McKibben factor ``m``, dm/d(eps) and dm/d(beta) (1, 0, 0 for the linear model)."""
+    if pv[P.MUSCLE_MODEL] != MCKIBBEN:
+        return 1.0, 0.0, 0.0
+    beta = pv[P.BETA]
+    r = 1.0 - (pv[P.EPS0] + pv[P.CPR] * travel)
+    m = (r * r - beta) / (1.0 - beta)
+    if m <= 0.0:
+        return 0.0, 0.0, 0.0
+    return m, -2.0 * r / (1.0 - beta), (r * r - 1.0) / ((1.0 - beta) * (1.0 - beta))
+
+
+@njit
+def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: float,
+                   g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
+                   dth: np.ndarray, dom: np.ndarray, dp1: np.ndarray, dp2: np.ndarray,
+                   out: np.ndarray) -> float:
+    """The acceleration (as ``didim._accel``) and, in ``out``, its derivative per direction.
+
+    ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
+    """
+    g2 = 1.0 - g1
+    s = math.sin(th)
+    c = math.cos(th)
+    tr1 = th - pv[P.THETA0]
+    tr2 = pv[P.THETA0] - th
+    m1, e1, b1 = _factor(pv, tr1)
+    m2, e2, b2 = _factor(pv, tr2)
+    J = pv[P.J]
+    k1l = pv[P.K1] * g1 * pv[P.L1]
+    k2l = pv[P.K2] * g2 * pv[P.L2]
+    F1 = pv[P.K1] * p1 * m1
+    F2 = pv[P.K2] * p2 * m2
+    A = F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]
+    tnh = math.tanh(om / smooth)
+    T = A * s + tau3 + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * tnh - pv[P.TAU0]
+    f = T / J
+    cpr = pv[P.CPR]
+    # d travel1 / d theta = 1, d travel2 / d theta = -1
+    f_th = ((k1l * p1 * e1 * cpr + k2l * p2 * e2 * cpr) * s + (A + pv[P.TAUG]) * c) / J
+    f_om = (-pv[P.B] - pv[P.FC] * (1.0 - tnh * tnh) / smooth) / J
+    f_p1 = k1l * m1 * s / J
+    f_p2 = -k2l * m2 * s / J
+    for d in range(codes.shape[0]):
+        q = codes[d]
+        if q == P.J:
+            fq = -f / J
+        elif q == P.B:
+            fq = -om / J
+        elif q == P.FC:
+            fq = -tnh / J
+        elif q == P.K1:
+            fq = p1 * m1 * g1 * pv[P.L1] * s / J
+        elif q == P.K2:
+            fq = -p2 * m2 * g2 * pv[P.L2] * s / J
+        elif q == P.KM:
+            fq = u3 / J
+        elif q == P.TAUG:
+            fq = s / J
+        elif q == P.TAU0:
+            fq = -1.0 / J
+        elif q == P.BETA:
+            fq = (k1l * p1 * b1 - k2l * p2 * b2) * s / J
+        elif q == P.CPR:
+            fq = (k1l * p1 * e1 * tr1 - k2l * p2 * e2 * tr2) * s / J
+        elif q == P.EPS0:
+            fq = (k1l * p1 * e1 - k2l * p2 * e2) * s / J
+        else:
+            fq = 0.0
+        out[d] = f_th * dth[d] + f_om * dom[d] + f_p1 * dp1[d] + f_p2 * dp2[d] + fq
+    return f
+
+
+@njit
+def _stage_pressures(t: float, tau_p: float, a1: float, d1: float, a2: float, d2: float,
+                     dd1: np.ndarray, dd2: np.ndarray, codes: np.ndarray,
+                     dp1: np.ndarray, dp2: np.ndarray) -> tuple[float, float]:
+    """Pressures ``a + d exp(-t/tau_p)`` at ``t`` into the tick, and their derivatives."""
+    e = math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
+    de = e * t / (tau_p * tau_p) if tau_p > 0.0 else 0.0
+    for d in range(codes.shape[0]):
+        dp1[d] = dd1[d] * e
+        dp2[d] = dd2[d] * e
+        if codes[d] == P.TAUP:
+            dp1[d] += d1 * de
+            dp2[d] += d2 * de
+    return a1 + d1 * e, a2 + d2 * e
+
+
+@njit
+def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, h: float,
+                 a1: float, d1: float, a2: float, d2: float, tau3: float, u3: float,
+                 g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
+                 dth: np.ndarray, dom: np.ndarray, dd1: np.ndarray, dd2: np.ndarray,
+                 w: np.ndarray) -> tuple[float, float]:
+    """One RK4 step as ``didim._rk4`` (stage times ``ta, tm, tb`` into the tick),
+    ``dth, dom`` advanced in place. ``w``: work rows (10, ndir)."""
+    tau_p = pv[P.TAUP]
+    dp1, dp2, st, so = w[0], w[1], w[2], w[3]
+    k1o_d, k2o_d, k3o_d, k4o_d = w[4], w[5], w[6], w[7]
+    nd = codes.shape[0]
+    # stage 1
+    q1, q2 = _stage_pressures(ta, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    k1t = om
+    k1o = _accel_tangent(th, om, q1, q2, tau3, u3, g1, pv, smooth, codes, dth, dom, dp1, dp2,
+                         k1o_d)
+    # stage 2
+    q1, q2 = _stage_pressures(tm, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    k2t = om + 0.5 * h * k1o
+    for d in range(nd):
+        st[d] = dth[d] + 0.5 * h * dom[d]
+        so[d] = dom[d] + 0.5 * h * k1o_d[d]
+    k2o = _accel_tangent(th + 0.5 * h * k1t, k2t, q1, q2, tau3, u3, g1, pv, smooth, codes,
+                         st, so, dp1, dp2, k2o_d)
+    # stage 3 (k2t's tangent is so)
+    k3t = om + 0.5 * h * k2o
+    for d in range(nd):
+        st[d] = dth[d] + 0.5 * h * so[d]
+    k2t_d = w[8]
+    for d in range(nd):
+        k2t_d[d] = so[d]
+        so[d] = dom[d] + 0.5 * h * k2o_d[d]
+    k3o = _accel_tangent(th + 0.5 * h * k2t, k3t, q1, q2, tau3, u3, g1, pv, smooth, codes,
+                         st, so, dp1, dp2, k3o_d)
+    # stage 4 (k3t's tangent is so)
+    q1, q2 = _stage_pressures(tb, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    k4t = om + h * k3o
+    k3t_d = w[9]
+    for d in range(nd):
+        st[d] = dth[d] + h * so[d]
+        k3t_d[d] = so[d]
+        so[d] = dom[d] + h * k3o_d[d]
+    k4o = _accel_tangent(th + h * k3t, k4t, q1, q2, tau3, u3, g1, pv, smooth, codes,
+                         st, so, dp1, dp2, k4o_d)
+    for d in range(nd):
+        # k1t's tangent is dom, k4t's is so
+        dth_new = dth[d] + h * (dom[d] + 2.0 * k2t_d[d] + 2.0 * k3t_d[d] + so[d]) / 6.0
+        dom[d] = dom[d] + h * (k1o_d[d] + 2.0 * k2o_d[d] + 2.0 * k3o_d[d] + k4o_d[d]) / 6.0
+        dth[d] = dth_new
+    return (th + h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0,
+            om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
+
+
+@njit
+def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
+                            x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
+                            cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray,
+                            u3: np.ndarray, nsub: int, smooth: float, codes: np.ndarray,
+                            scales: np.ndarray, dth_out: np.ndarray,
+                            dp_out: np.ndarray) -> None:
+    """Derivatives of every segment's angle ``(nseg, L+1, ndir)`` and pressures
+    ``(nseg, L+1, 2, ndir)`` along each free parameter (``codes``, ``scales``).
+
+    The same steps as ``didim._segments_kernel``; ``dx0[s, 2:]`` are the start
+    pressures' derivatives ``(2, ndir)`` (the start angle and speed are measured).
+    """
+    ts = pv[P.TS]
+    tau_p = pv[P.TAUP]
+    km = pv[P.KM]
+    h = ts / nsub
+    nd = codes.shape[0]
+    e_tick = math.exp(-ts / tau_p) if tau_p > 0.0 else 0.0
+    de_tick = e_tick * ts / (tau_p * tau_p) if tau_p > 0.0 else 0.0
+    dth = np.empty(nd)
+    dom = np.empty(nd)
+    dd1 = np.empty(nd)
+    dd2 = np.empty(nd)
+    w = np.empty((10, nd))
+    for s in range(starts.shape[0]):
+        k0 = starts[s]
+        th = x0[s, 0]
+        om = x0[s, 1]
+        p1 = x0[s, 2]
+        p2 = x0[s, 3]
+        for d in range(nd):
+            dth[d] = 0.0
+            dom[d] = 0.0
+            dd1[d] = dx0[s, 2, d]
+            dd2[d] = dx0[s, 3, d]
+            dth_out[s, 0, d] = 0.0
+            dp_out[s, 0, 0, d] = dd1[d] * scales[d]
+            dp_out[s, 0, 1, d] = dd2[d] * scales[d]
+        for j in range(seg_len):
+            k = k0 + j
+            a1 = pc1[k]
+            a2 = pc2[k]
+            tau3 = km * u3[k]
+            d1 = p1 - a1
+            d2 = p2 - a2
+            g1 = gate_start[k]
+            fc = cross_frac[k]
+            # here dd1, dd2 hold the derivatives of p1, p2 (= of d1, d2: the commands
+            # do not depend on the parameters)
+            for i in range(nsub):
+                t0 = i * h
+                f0 = i / nsub
+                f1 = (i + 1.0) / nsub
+                if fc >= f0 and fc < f1:
+                    hs = (fc - f0) * ts
+                    tc = t0 + hs
+                    th, om = _rk4_tangent(th, om, t0, t0 + 0.5 * hs, tc, hs, a1, d1, a2, d2,
+                                          tau3, u3[k], g1, pv, smooth, codes, dth, dom, dd1,
+                                          dd2, w)
+                    g1 = 1.0 - g1
+                    th, om = _rk4_tangent(th, om, tc, 0.5 * (tc + t0 + h), t0 + h, h - hs,
+                                          a1, d1, a2, d2, tau3, u3[k], g1, pv, smooth, codes,
+                                          dth, dom, dd1, dd2, w)
+                else:
+                    th, om = _rk4_tangent(th, om, t0, t0 + 0.5 * h, t0 + h, h, a1, d1, a2,
+                                          d2, tau3, u3[k], g1, pv, smooth, codes, dth, dom,
+                                          dd1, dd2, w)
+            p1 = a1 + d1 * e_tick
+            p2 = a2 + d2 * e_tick
+            for d in range(nd):
+                g = de_tick if codes[d] == P.TAUP else 0.0
+                dd1[d] = dd1[d] * e_tick + d1 * g
+                dd2[d] = dd2[d] * e_tick + d2 * g
+                dth_out[s, j + 1, d] = dth[d] * scales[d]
+                dp_out[s, j + 1, 0, d] = dd1[d] * scales[d]
+                dp_out[s, j + 1, 1, d] = dd2[d] * scales[d]
+
+
+@njit
+def start_pressure_tangent_kernel(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                                  starts: np.ndarray, warm: int, dout: np.ndarray) -> None:
+    """d(start pressure)/d(tau_p) of each segment: ``didim._start_pressure_kernel``'s
+    recursion ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` differentiated (``de = de/dtau_p``)."""
+    k = -1
+    p = 0.0
+    dp = 0.0
+    for s in range(starts.shape[0]):
+        t = starts[s]
+        if k < 0 or t - warm > k:
+            k = t - warm if t - warm > 0 else 0
+            p = pm[k] if math.isfinite(pm[k]) else pc[k]
+            dp = 0.0
+        while k < t:
+            dp = dp * e + (p - pc[k]) * de
+            p = pc[k] + (p - pc[k]) * e
+            k += 1
+        dout[s] = dp
