@@ -65,7 +65,8 @@ def test_resim_loads_neither_scipys_analyses_nor_matplotlib() -> None:
 def test_identify_loads_no_signal_stats_or_matplotlib() -> None:
     loaded = _loaded(["identify", LOG, "--json"])
     assert "scipy.optimize" in loaded  # it fits: the check below is not vacuous
-    assert _present(loaded, HEAVY) == []
+    # scipy.interpolate (0.1-0.6 s): the gate's crossings are timed by exolog's own spline
+    assert _present(loaded, HEAVY + ["scipy.interpolate"]) == []
 
 
 def test_report_as_json_draws_nothing(tmp_path: Path) -> None:

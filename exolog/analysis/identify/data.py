@@ -114,33 +114,91 @@ def gate_weights(gate_start: np.ndarray, cross_frac: np.ndarray) -> np.ndarray:
     return g
 
 
+def _spline_pieces() -> np.ndarray:
+    """``(3, 4, 8)``: the cubic coefficients (``t^0..t^3``) of the not-a-knot spline
+    through eight samples at ``-3..4`` on its pieces ``[-1, 0]``, ``[0, 1]``, ``[1, 2]``,
+    as linear maps of the samples (the grid is fixed, so the spline is linear in them).
+
+    Second derivatives ``M``: ``M[i-1] + 4 M[i] + M[i+1] = 6 (y[i-1] - 2 y[i] + y[i+1])``
+    inside, ``M[0] - 2 M[1] + M[2] = 0`` and the same at the other end (not-a-knot:
+    one cubic over the first two and the last two intervals), as
+    ``scipy.interpolate.CubicSpline``'s default.
+    """
+    A = np.zeros((8, 8))
+    D = np.zeros((8, 8))
+    A[0, :3] = A[7, 5:] = (1.0, -2.0, 1.0)
+    for i in range(1, 7):
+        A[i, i - 1:i + 2] = (1.0, 4.0, 1.0)
+        D[i, i - 1:i + 2] = (6.0, -12.0, 6.0)
+    K = np.linalg.solve(A, D)  # M = K y
+    E = np.eye(8)
+    out = np.empty((3, 4, 8))
+    for n, i in enumerate((2, 3, 4)):
+        out[n] = (E[i], E[i + 1] - E[i] - (2.0 * K[i] + K[i + 1]) / 6.0, K[i] / 2.0,
+                  (K[i + 1] - K[i]) / 6.0)
+    return out
+
+
+def crossing_times(y: np.ndarray) -> np.ndarray:
+    """Where a cubic spline through each row of ``y`` (samples at ticks ``-3..4``) is
+    zero: the root in ``[-1, 2)`` nearest ``0.5``, in ticks (NaN: none).
+
+    The not-a-knot spline of :func:`_spline_pieces`, each piece's real roots in
+    ``[0, 1]`` found as the eigenvalues of its companion matrix, all crossings at once.
+    """
+    c = np.einsum("pkj,nj->npk", _spline_pieces(), y)  # (n, 3 pieces, 4 coefficients)
+    n = len(y)
+    best = np.full(n, np.nan)
+    for piece, lo in enumerate((-1.0, 0.0, 1.0)):
+        cp = c[:, piece]
+        cubic = np.abs(cp[:, 3]) > 1e-12 * np.abs(cp).max(axis=1)
+        roots = np.full((n, 3), np.nan + 0j)
+        if cubic.any():
+            m = cp[cubic, :3] / cp[cubic, 3:4]
+            comp = np.zeros((len(m), 3, 3))
+            comp[:, 1, 0] = comp[:, 2, 1] = 1.0
+            comp[:, :, 2] = -m
+            roots[cubic] = np.linalg.eigvals(comp)
+        for i in np.flatnonzero(~cubic):  # a piece of lower degree: rare
+            r = np.roots(cp[i, ::-1]) if np.any(cp[i, 1:]) else np.zeros(0)
+            roots[i, :len(r)] = r
+        real = np.abs(roots.imag) <= 1e-9 * np.maximum(1.0, np.abs(roots.real))
+        t = np.where(real, roots.real, np.nan)
+        t = np.where((t >= -1e-12) & (t <= 1.0 + 1e-12), np.clip(t, 0.0, 1.0) + lo, np.nan)
+        t[t >= 2.0] = np.nan
+        for col in range(3):
+            better = np.isfinite(t[:, col]) & ~(np.abs(best - 0.5) <= np.abs(t[:, col] - 0.5))
+            best[better] = t[better, col]
+    return best
+
+
 def gate_schedule(theta: np.ndarray, theta_gate: np.ndarray, theta0: float
                   ) -> tuple[np.ndarray, np.ndarray]:
     """M1 gate at each tick's start and the fraction of the tick where it flips.
 
     A crossing of ``theta0`` is found on the lightly filtered angle, then timed on
-    the raw samples around it (eight) by the root of a cubic spline through them:
-    on simulated data it times a crossing to 0.2 ms rms, against 0.7 ms for a
-    straight line between two samples (a light arm's speed moves by 0.01 rad/s for
-    each 0.1 ms a 12 N·m gate jump is mistimed).
+    the raw samples around it (eight) by the root of a cubic spline through them
+    (:func:`crossing_times`): on simulated data it times a crossing to 0.2 ms rms,
+    against 0.7 ms for a straight line between two samples (a light arm's speed moves
+    by 0.01 rad/s for each 0.1 ms a 12 N·m gate jump is mistimed).
     """
-    from scipy import interpolate  # 0.05 s once scipy.optimize is in; only here
-
     n = len(theta)
     tg = np.where(np.isfinite(theta_gate), theta_gate, theta0 + 1.0)
     above = tg >= theta0
     gate_start = above.astype(np.float64)
     frac = np.full(n, -1.0)
     ks = np.flatnonzero(above[1:] != above[:-1])
-    for k in ks:
-        lo, hi = k - 3, k + 5
-        tc = k + 0.5
-        if lo >= 0 and hi <= n and np.all(np.isfinite(theta[lo:hi])):
-            y = theta[lo:hi] - theta0
-            roots = [float(r) for r in interpolate.CubicSpline(np.arange(-3, 5), y).roots()
-                     if -1.0 <= r < 2.0]
-            if roots:
-                tc = k + min(roots, key=lambda r: abs(r - 0.5))
+    tcs = ks + 0.5
+    inner = (ks >= 3) & (ks + 5 <= n)
+    if inner.any():
+        win = theta[ks[inner, None] + np.arange(-3, 5)] - theta0
+        ok = np.all(np.isfinite(win), axis=1)
+        t = np.full(len(win), np.nan)
+        if ok.any():
+            t[ok] = crossing_times(win[ok])
+        idx = np.flatnonzero(inner)[np.isfinite(t)]
+        tcs[idx] = ks[idx] + t[np.isfinite(t)]
+    for k, tc in zip(ks, tcs):
         kk = int(math.floor(tc))
         old = gate_start[k]
         for j in range(max(k - 1, 0), min(k + 3, n)):
