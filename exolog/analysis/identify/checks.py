@@ -31,12 +31,9 @@ def jackknife_cov(Hb: np.ndarray, gb: np.ndarray) -> np.ndarray:
     try:  # all blocks in one batched solve
         d = np.linalg.solve(H[None, :, :] - Hb, gb[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
-        d = np.empty_like(gb)
-        for b in range(B):
-            try:
-                d[b] = np.linalg.solve(H - Hb[b], gb[b])
-            except np.linalg.LinAlgError:
-                d[b] = np.linalg.lstsq(H - Hb[b], gb[b], rcond=None)[0]
+        # A parameter the data do not excite (a singular H): the least-norm moves, all
+        # blocks in one batched pseudo-inverse (lstsq's answer, without its loop).
+        d = (np.linalg.pinv(H[None, :, :] - Hb) @ gb[:, :, None])[:, :, 0]
     d -= d.mean(axis=0)
     return (B - 1) / B * (d.T @ d)
 

@@ -203,8 +203,9 @@ def fit_idim(data: IdimData, free: list[str], values: dict[str, float],
     Hb, gb = [], []
     for L, Gb in zip(data.logs, data.blocks):
         w = coefficients(vals, model, L.dJ, L.dG)
-        Hb.append(np.einsum("ik,bij,jl->bkl", D, Gb, D))
-        gb.append(np.einsum("ik,bij,j->bk", D, Gb, w))
+        # matmul, not a three-operand einsum (which loops naively: 40 ms against 1 ms)
+        Hb.append(D.T @ Gb @ D)
+        gb.append((Gb @ w) @ D)
     Hb_all = np.concatenate(Hb)
     H = Hb_all.sum(axis=0)
     cov = jackknife_cov(Hb_all, np.concatenate(gb))

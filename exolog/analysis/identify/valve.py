@@ -76,11 +76,12 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
                 or float(np.nanmax(pc) - np.nanmin(pc)) <= 0:
             continue
         used.append((pm, pc))
+        n = len(pm)
         for d in range(max_dead_ticks + 1):
-            k = np.arange(d, len(pm) - 1)
-            c = pc[k - d]
-            y = pm[k + 1] - c
-            z = pm[k] - c
+            # ticks k = d .. n-2: slices, not an index array (the same elements in order)
+            c = pc[:n - 1 - d]
+            y = pm[d + 1:] - c
+            z = pm[d:n - 1] - c
             ok = np.isfinite(y) & np.isfinite(z)
             y, z = y[ok], z[ok]
             # Sums of products, not BLAS dots (whose threads spin on a loaded machine).
