@@ -20,7 +20,7 @@ from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_t
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
 from .didim import (fit_didim, didim_score, make_segments, pressure_commands,
-                    segment_length)
+                    segment_length, segment_starts)
 from .idim import IdimData, fit_idim, idim_score
 from .names import (DIDIM_ONLY, IDX, LIMIT_NAMES, LINEAR_NAMES, LOWER, METHODS,
                     MIN_PRESSURE_BAR, MUSCLE_MODEL_CHOICES, MUSCLE_PARAMS, PARAM_NAMES,
@@ -519,8 +519,8 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         infos.append(LogInfo(
             L.path, float(L.n * ts), L.p.load_kg, float(L.usable.sum() * ts),
             int(L.usable[:L.n_train].sum()), int(L.usable[L.n_train:].sum()),
-            len(make_segments(L, seg_len, "train").starts) if didim_res is not None else 0,
-            len(make_segments(L, seg_len, "validation").starts) if didim_res is not None else 0,
+            len(segment_starts(L, seg_len, "train")) if didim_res is not None else 0,
+            len(segment_starts(L, seg_len, "validation")) if didim_res is not None else 0,
             float(final.values["inertia_kgm2"] + L.dJ),
             float(final.values["gravity_moment_Nm"] + L.dG), fp))
     return IdentificationResult(

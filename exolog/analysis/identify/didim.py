@@ -230,14 +230,19 @@ def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
                          p.supply_pressure_bar) for u in (L.u1, L.u2))
 
 
-def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
-    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
+    """First tick of each segment of ``seg_len`` ticks inside the usable runs of ``part``."""
     u = L.usable
     lo, hi = (0, L.n_train) if part == "train" else (L.n_train, L.n)
     starts: list[int] = []
     for a, b in runs(u[lo:hi]):
         starts.extend(range(a + lo, b + lo - seg_len, seg_len))
-    st = np.asarray(starts, dtype=np.int64)
+    return np.asarray(starts, dtype=np.int64)
+
+
+def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
+    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+    st = segment_starts(L, seg_len, part)
     idx = st[:, None] + np.arange(seg_len + 1)[None, :]
     x0 = np.column_stack([L.theta_f[st], L.omega_f[st]]) if len(st) else np.zeros((0, 2))
     pc1, pc2 = pressure_commands(L)
