@@ -262,3 +262,15 @@ def test_free_and_device_fixed_is_a_usage_error(wide, tmp_path, runner):
                                "--free", "inertia_kgm2,muscle1_gain_N_per_bar,muscle_beta"])
     assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.exception
     assert "muscle_beta" in res.stderr and str(dev) in res.stderr
+
+
+def test_a_held_beta_is_written_as_given(wide):
+    """A device's beta above the estimate's clip (0.99) reaches the parameters unchanged."""
+    from exolog.analysis.device import DeviceSettings
+
+    _, _, path = wide
+    r = identify_logs([read_log(path)], method="idim", device=DeviceSettings(
+        muscle_beta=0.995, muscle_precontraction=0.02))
+    assert r.parameters["muscle_beta"].fixed
+    assert r.device_changes()["muscle_beta"] == 0.995
+    assert r.params.values["muscle_beta"] == 0.995

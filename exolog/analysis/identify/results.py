@@ -169,7 +169,10 @@ class IdentificationResult:
             "pressure_time_constant_s": max(v["pressure_time_constant_s"], 0.0),
             "torque_offset_Nm": v["torque_offset_Nm"],
             "muscle_model": self.muscle_model,
-            "muscle_beta": min(max(v["muscle_beta"], 0.0), 0.99),
+            # a held beta (device file, --fixed) is written as given; an estimate is
+            # kept inside the force curve's range
+            "muscle_beta": (v["muscle_beta"] if self.parameters["muscle_beta"].fixed
+                            else min(max(v["muscle_beta"], 0.0), 0.99)),
             "muscle_contraction_per_rad": max(v["muscle_contraction_per_rad"], 0.0),
             "muscle_precontraction": max(v["muscle_precontraction"], 0.0),
             "valve_dead_time_s": max(v["valve_dead_time_s"], 0.0),
