@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import tiered
 
 #: Highest cut-off used, as a fraction of the sampling rate (Nyquist is 0.5).
 MAX_CUTOFF_FRACTION = 0.4
@@ -84,7 +84,32 @@ def sosfilt_zi(sos: np.ndarray) -> np.ndarray:
     return zi
 
 
-@njit
+# -- kernels, each with its small-input tier (the same arithmetic in plain Python) --------
+#: Samples (times sections) a process filters in Python before numba compiles a
+#: filter loop: at 0.2-0.5 µs a sample in Python, about the 0.2-0.3 s of CPU numba
+#: takes to compile one. The bundled sessions (4,500 ticks) never compile.
+COMPILE_FROM_SAMPLES = 1_000_000
+
+
+def _sosfilt_inplace_py(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
+    """:func:`_sosfilt_inplace` in Python floats: the same operations in the same order."""
+    rows = [tuple(r) for r in sos.tolist()]
+    z = zi.tolist()
+    out = x.tolist()
+    for s, (b0, b1, b2, _a0, a1, a2) in enumerate(rows):  # section by section: no carry
+        z0, z1 = z[s]
+        for n, xc in enumerate(out):
+            xn = b0 * xc + z0
+            z0 = b1 * xc - a1 * xn + z1
+            z1 = b2 * xc - a2 * xn
+            out[n] = xn
+        z[s] = [z0, z1]
+    x[:] = out
+    zi[:] = z
+
+
+@tiered(_sosfilt_inplace_py, work=lambda sos, x, zi: x.shape[0] * sos.shape[0],
+        compile_from=COMPILE_FROM_SAMPLES)
 def _sosfilt_inplace(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
     """Transposed direct form II, section by section, sample by sample; ``x`` overwritten."""
     ns = sos.shape[0]
@@ -146,7 +171,40 @@ def lag_gain(tau_s: float, ts: float) -> float:
     return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
 
 
-@njit
+def _lag_py(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
+    """:func:`_lag_kernel` in Python floats."""
+    n = u.shape[0]
+    src = [p0] * min(delay, n) + u[:max(n - delay, 0)].tolist()
+    y = [0.0] * n
+    cur = p0
+    for k, v in enumerate(src):
+        y[k] = cur
+        cur = cur + a * (v - cur)
+        if abs(cur) < _TINY:
+            cur = 0.0
+    return np.array(y, dtype=np.float64)
+
+
+def _lag_mse_py(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0: float,
+                delay: int) -> float:
+    """:func:`_lag_mse_kernel` in Python floats."""
+    n = u.shape[0]
+    src = [p0] * min(delay, n) + u[:max(n - delay, 0)].tolist()
+    cur = p0
+    s = 0.0
+    m = 0
+    for v, ym, good in zip(src, y_meas.tolist(), ok.tolist()):
+        if good:
+            r = ym - cur
+            s += r * r
+            m += 1
+        cur = cur + a * (v - cur)
+        if abs(cur) < _TINY:
+            cur = 0.0
+    return s / m if m else 0.0
+
+
+@tiered(_lag_py, work=lambda u, *_: u.shape[0], compile_from=COMPILE_FROM_SAMPLES)
 def _lag_kernel(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
     n = u.shape[0]
     y = np.empty(n)
@@ -160,7 +218,7 @@ def _lag_kernel(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
     return y
 
 
-@njit
+@tiered(_lag_mse_py, work=lambda u, *_: u.shape[0], compile_from=COMPILE_FROM_SAMPLES)
 def _lag_mse_kernel(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0: float,
                     delay: int) -> float:
     cur = p0

@@ -56,11 +56,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import tiered
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
-from ..filters import (first_order_lag, first_order_lag_mse, lag_gain, lowpass_sos,
-                       sosfiltfilt)
+from ..filters import (COMPILE_FROM_SAMPLES, first_order_lag, first_order_lag_mse, lag_gain,
+                       lowpass_sos, sosfiltfilt)
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -317,7 +317,20 @@ def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> 
     return first_order_lag(pc, lag_gain(tau_s, ts), p0, delay)
 
 
-@njit
+def _play_py(x: np.ndarray, half_width: float) -> np.ndarray:
+    """:func:`_play` in Python floats (a session of thousands of ticks: milliseconds)."""
+    y = x.tolist()
+    cur = y[0] if y else 0.0
+    for k, v in enumerate(y):
+        if v > cur + half_width:
+            cur = v - half_width
+        elif v < cur - half_width:
+            cur = v + half_width
+        y[k] = cur
+    return np.array(y, dtype=np.float64)
+
+
+@tiered(_play_py, work=lambda x, _w: x.shape[0], compile_from=COMPILE_FROM_SAMPLES)
 def _play(x: np.ndarray, half_width: float) -> np.ndarray:
     """Play (backlash) operator: the output moves only when ``x`` leaves ``±half_width``."""
     y = np.empty_like(x)

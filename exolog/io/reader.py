@@ -7,7 +7,8 @@ Built like foxglove/mcap's ``stream_reader.py`` — records are walked in file o
 * The file is mapped once, read-only; nothing needs the summary section, footer or
   indexes, so a file without them (a logger that died) reads the same.
 * Each Chunk is decompressed (zstd, lz4 or none) and checked against its CRC; a
-  compiled scanner (:func:`scan_messages`, numba via :func:`exolog._jit.njit`)
+  scanner (:func:`scan_messages`, numba via :func:`exolog._jit.tiered` once a process
+  has read tens of megabytes, ``struct`` before)
   records channel, log_time, offset and length of every message record into
   arrays, handing each other record back to Python and resuming after it.
   Messages are grouped per channel (:func:`group_by_channel`) into
@@ -39,7 +40,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, tiered
 from ..errors import LogError
 from .opcode import KNOWN_OPCODES, MAGIC, PRIVATE_OPCODE_START, Opcode
 
@@ -57,6 +58,7 @@ _BATCH = 65536
 
 _REC = struct.Struct("<BQ")
 _REC_MSG = struct.Struct("<BQHIQ")  # opcode, length, channel_id, sequence, log_time
+_MSG_BODY = struct.Struct("<HIQ")  # channel_id, sequence, log_time
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -66,6 +68,9 @@ _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, len
 _ST_END, _ST_STOP, _ST_OTHER = 0, 1, 2
 #: Bytes of a message record before its data: opcode, length, channel, sequence, log_time.
 _MSG_HEAD = 31
+#: Decompressed chunk bytes a process scans in Python before compiling the scanner:
+#: at 0.5 µs a record of 30-100 bytes, about the 0.3-0.5 s numba takes to compile it.
+SCAN_COMPILE_FROM_BYTES = 32 * 2**20
 
 
 # --------------------------------------------------------------------------- records
@@ -202,7 +207,49 @@ def _u64(a: np.ndarray, p: int) -> np.uint64:
     return v
 
 
-@njit
+def _scan_messages_py(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
+                      offs: np.ndarray, lens: np.ndarray) -> tuple[int, int, int]:
+    """:func:`scan_messages` for small chunks: the same walk with ``struct``.
+
+    About 0.5 µs a record: the bundled sessions' 18,000 messages in 10 ms, where
+    numba would spend 0.3-0.5 s of CPU compiling the loop.
+    """
+    end = a.shape[0]
+    rec = _REC.unpack_from
+    body = _MSG_BODY.unpack_from
+    c, t, o, ln_ = [], [], [], []
+    status = _ST_END
+    while pos < end:
+        if end - pos < 9:
+            status = _ST_STOP
+            break
+        op, ln = rec(a, pos)
+        if ln > end - pos - 9:
+            status = _ST_STOP
+            break
+        if op != 5:
+            status = _ST_OTHER
+            break
+        if ln < _MSG_HEAD - 9:
+            status = _ST_STOP
+            break
+        cid, _seq, lt = body(a, pos + 9)
+        nxt = pos + 9 + ln
+        c.append(cid)
+        t.append(lt)
+        o.append(pos + _MSG_HEAD)
+        ln_.append(ln - (_MSG_HEAD - 9))
+        pos = nxt
+    m = n + len(c)
+    cids[n:m] = c
+    lts[n:m] = t
+    offs[n:m] = o
+    lens[n:m] = ln_
+    return pos, m, status
+
+
+@tiered(_scan_messages_py, work=lambda a, pos, *_: a.shape[0] - pos,
+        compile_from=SCAN_COMPILE_FROM_BYTES)
 def scan_messages(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
                   offs: np.ndarray, lens: np.ndarray) -> tuple[int, int, int]:
     """Scan a decompressed chunk ``a`` (uint8) from ``pos`` while its records are messages.
@@ -212,7 +259,9 @@ def scan_messages(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.nda
     ``len(a) // 31 + 1`` entries. Returns ``(position, messages so far, status)``:
     end (scanned to the end), stop (the record at ``position`` runs past the end, or
     is a message too short for its header) or other (a whole record that is not a
-    message starts at ``position``: the caller handles it and resumes).
+    message starts at ``position``: the caller handles it and resumes). Compiled
+    (numba) from :data:`SCAN_COMPILE_FROM_BYTES` of chunks a process, before that
+    :func:`_scan_messages_py`.
     """
     end = a.shape[0]
     while pos < end:

@@ -7,8 +7,9 @@ decodes each v1 topic's groups with :class:`V1JsonDecoder` and hands the samples
 Decoding
 --------
 A group of messages that are all flat ``{"k1": num, ...}`` objects with one key order
-has its keys stripped by a compiled pass (:func:`_values`; any JSON whitespace,
-as ``json.dumps`` writes by default, is skipped) and its values decoded by one
+has its keys stripped by one pass (:func:`_values`, compiled by numba once a
+process has read tens of megabytes, ``re`` before; any JSON whitespace, as
+``json.dumps`` writes by default, is skipped) and its values decoded by one
 ``orjson`` call into one ``n x keys`` float array. Anything else (strings,
 booleans, nesting, NaN tokens, differing keys) goes through the general path: one
 ``orjson`` call on the joined ``[m1,m2,...]`` (stdlib ``json`` for NaN/Infinity
@@ -21,13 +22,14 @@ see ``bench/bench_ingest.py``.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 import orjson
 
-from .._jit import njit
+from .._jit import njit, tiered
 from ..errors import ConfigError, LogContentError, LogError
 from .align import (Problems, SessionLog, TopicSamples, align_topics,
                     truncation_message)
@@ -54,7 +56,83 @@ def _ws(src: np.ndarray, p: int, e: int) -> int:
     return p
 
 
-@njit
+#: JSON whitespace and a value the fast path takes (``null`` or a number's characters).
+_WS = rb"[ \t\n\r]*"
+_VALUE = rb"(null|[-0-9][-+.eE0-9]*)"
+#: A key of the first message, its value, and a comma (or the closing brace, the end).
+_FIRST_KEY = re.compile(rb'"([^"\\]*)"' + _WS + rb":" + _WS + _VALUE + _WS
+                        + rb"(?:(,)" + _WS + rb"|\}" + _WS + rb"\Z)")
+_OPEN = re.compile(_WS + rb"\{" + _WS)
+#: Bytes the message pattern matches outside its keys: never the separator.
+_SYNTAX = frozenset(b' \t\n\r{}":,-+.eE0123456789nul')
+#: Message bytes a process strips with ``re`` before compiling :func:`_values`: at
+#: 30-60 MB/s about the second of CPU numba takes to compile it (the bundled sessions
+#: are 1 MB each, an hour of log 90 MB).
+VALUES_COMPILE_FROM_BYTES = 32 * 2**20
+
+
+def _first_keys(src: np.ndarray, pos: int, end: int) -> tuple[list[bytes], list[int]] | None:
+    """Keys of the flat numeric message ``src[pos:end]`` and where they start (None: not
+    that form)."""
+    o = _OPEN.match(src, pos, end)
+    if o is None:
+        return None
+    keys, starts, pos = [], [], o.end()
+    while True:
+        kv = _FIRST_KEY.match(src, pos, end)
+        if kv is None:
+            return None
+        keys.append(kv.group(1))
+        starts.append(kv.start(1))
+        if kv.group(3) is None:  # the closing brace, then only whitespace
+            return keys, starts
+        pos = kv.end()
+
+
+def _message_pattern(sep: int, keys: list[bytes]) -> re.Pattern[bytes]:
+    """The byte ``sep``, then one message with exactly ``keys`` in order, each value
+    captured, up to the next ``sep`` or the end."""
+    pairs = (rb'"' + re.escape(k) + rb'"' + _WS + rb":" + _WS + _VALUE + _WS for k in keys)
+    s = re.escape(bytes([sep]))
+    return re.compile(s + _OPEN.pattern + (rb"," + _WS).join(pairs) + rb"\}" + _WS
+                      + rb"(?=" + s + rb"|\Z)")
+
+
+def _values_py(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
+               ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_values` for small groups, with ``re``: the same answer, bit for bit.
+
+    The first message gives the keys; a pattern made of them (the keys literal, each
+    value captured) must then match every message whole. The messages are joined
+    with a separator byte that no key holds and that the pattern matches only as
+    its first byte, a match running up to the next separator: as many matches as
+    separators as messages are the messages one by one.
+    """
+    fail = (0, np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.uint8))
+    n = len(offs)
+    if n == 0:
+        return fail
+    first = _first_keys(src, int(offs[0]), int(offs[0] + lens[0]))
+    if first is None:
+        return fail
+    keys, starts = first
+    sep = next(b for b in range(256) if b not in _SYNTAX and all(b not in k for k in keys))
+    # Slices of bytes are the quickest to join: the chunk's own bytes when src is them.
+    whole = src.base if type(src.base) is bytes and len(src.base) == src.size else \
+        src.tobytes()
+    s = bytes([sep])
+    body = s + s.join([whole[o:o + m] for o, m in zip(offs.tolist(), lens.tolist())])
+    rows = _message_pattern(sep, keys).findall(body)
+    if len(rows) != n or body.count(sep) != n:
+        return fail
+    flat = rows if len(keys) == 1 else [v for row in rows for v in row]
+    out = np.frombuffer(b"[" + b",".join(flat) + b"]", np.uint8).copy()
+    return (len(keys), np.array(starts, np.int64), np.array([len(k) for k in keys], np.int64),
+            out)
+
+
+@tiered(_values_py, work=lambda src, offs, lens: int(lens.sum()),
+        compile_from=VALUES_COMPILE_FROM_BYTES)
 def _values(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
             ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """The values of flat, numeric messages as one JSON array ``[v11,v12,..,v21,..]``.

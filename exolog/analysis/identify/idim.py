@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..._jit import njit
+from ..._jit import tiered
 from ...errors import LogContentError
 from .checks import fit_percent, information_criterion, jackknife_cov
 from .data import (COL_FC, COL_G, COL_J, COL_K1, COL_K2, COL_KM, COL_M1_X, COL_M1_XX,
@@ -116,7 +116,32 @@ def _block_grams(C: np.ndarray, idx: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit
+#: Rows a process sums with numpy before numba compiles :func:`_gram_kernel`: numpy
+#: takes about 1 µs a row, numba 0.2 s of CPU to compile (the bundled lift: 3,000 rows).
+GRAM_COMPILE_FROM_ROWS = 200_000
+
+
+def _gram_numpy(C: np.ndarray, idx: np.ndarray, block: np.ndarray, out: np.ndarray) -> None:
+    """:func:`_gram_kernel` with numpy: the same sums in the same order, bit for bit.
+
+    Step ``j`` adds the ``j``-th row of every block to that block's sum at once, so
+    each block still adds its rows in order (a row's zero entries skipped, as there).
+    """
+    if len(idx) == 0:
+        return
+    start = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
+    rank = np.arange(len(idx)) - np.repeat(start, np.diff(np.r_[start, len(idx)]))
+    order = np.argsort(rank, kind="stable")
+    cuts = np.cumsum(np.bincount(rank))
+    for sel in np.split(order, cuts[:-1]):
+        Z = C[idx[sel]]
+        P = Z[:, :, None] * Z[:, None, :]
+        P[Z == 0.0] = 0.0
+        out[block[sel]] += P
+
+
+@tiered(_gram_numpy, work=lambda C, idx, block, out: idx.shape[0],
+        compile_from=GRAM_COMPILE_FROM_ROWS)
 def _gram_kernel(C: np.ndarray, idx: np.ndarray, block: np.ndarray, out: np.ndarray) -> None:
     # One pass over the rows, in order (the sums are the same run after run).
     m = C.shape[1]
