@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..._jit import njit
+from ..._jit import njit, tiered
 from ...dynamics import params as P
 from ...dynamics import plant
 from ...errors import LogContentError
@@ -147,7 +147,39 @@ def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
             p_out[s, j + 1, 1] = p2
 
 
-@njit
+def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
+                       warm: int, out: np.ndarray) -> None:
+    """:func:`_start_pressure_kernel` in Python floats (the same steps, bit for bit)."""
+    pcl = pc.tolist()
+    pml = pm.tolist()
+    k = -1
+    p = 0.0
+    res = []
+    for t in starts.tolist():
+        if k < 0 or t - warm > k:
+            k = t - warm if t - warm > 0 else 0
+            p = pml[k] if math.isfinite(pml[k]) else pcl[k]
+        while k < t:
+            p = pcl[k] + (p - pcl[k]) * e
+            k += 1
+        res.append(p)
+    out[:] = res
+
+
+def _start_pressure_work(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
+                         warm: int, out: np.ndarray) -> int:
+    """Ticks the valve model runs for, at most (warm-ups overlap when segments are near)."""
+    return min(pc.shape[0], starts.shape[0] * (warm + 1))
+
+
+#: Valve-model ticks a process runs in Python before numba compiles the loop: at about
+#: 0.3 µs a tick, the 0.2-0.3 s of CPU numba takes (the bundled lift's identification
+#: asks 340,000; an hour's, 250,000 an evaluation).
+START_PRESSURE_COMPILE_FROM = 1_000_000
+
+
+@tiered(_start_pressure_py, work=_start_pressure_work,
+        compile_from=START_PRESSURE_COMPILE_FROM)
 def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
                            warm: int, out: np.ndarray) -> None:
     # Valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` run from ``warm`` ticks before

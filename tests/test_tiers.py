@@ -1,0 +1,265 @@
+"""Every tiered kernel gives one answer in both tiers (exolog._jit.tiered).
+
+Small jobs run a plain-Python, ``struct``, ``re`` or numpy implementation and large
+ones the numba kernel; each pair is compared here, bit for bit, on inputs chosen for
+their edges: truncated chunks and short records, JSON with spaces, NaN tokens and
+near misses of the fast path, NaN and subnormal samples, blocks with zero entries.
+The compiled side is a fresh numba dispatcher of the kernel's source, so the tier
+the rest of the suite runs is left as it is.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from exolog import _jit
+from exolog.analysis import energy
+from exolog.analysis.identify import didim, idim
+from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace, lowpass_sos,
+                            sosfilt_zi)
+from exolog.io import reader, v1
+
+pytestmark = pytest.mark.skipif(_jit._numba is None, reason="needs numba (and EXOLOG_NO_JIT unset)")
+
+_COMPILED: dict[str, object] = {}
+
+
+def compiled(k: _jit.Kernel):
+    """The numba side of a tiered kernel (its own dispatcher; numba's disk cache)."""
+    if k.__qualname__ not in _COMPILED:
+        _COMPILED[k.__qualname__] = _jit._numba.njit(**_jit._OPTIONS)(k.py_func)
+    return _COMPILED[k.__qualname__]
+
+
+def same(a, b) -> None:
+    """Equal bit for bit (NaN and the sign of zero included), dtype too."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape
+    assert a.tobytes() == b.tobytes()
+
+
+# -- the MCAP scanner ---------------------------------------------------------------------
+def message(cid: int, seq: int, t: int, data: bytes) -> bytes:
+    return struct.pack("<BQHIQ", 5, 22 + len(data), cid, seq, t) + data
+
+
+def channel_record() -> bytes:
+    body = struct.pack("<HH", 3, 1) + struct.pack("<I", 4) + b"/x/y" + struct.pack("<I", 4) \
+        + b"json" + struct.pack("<I", 0)
+    return struct.pack("<BQ", 4, len(body)) + body
+
+
+def scan_both(buf: bytes) -> None:
+    """Walk ``buf`` as the reader does (resuming after other records) in both tiers."""
+    a = np.frombuffer(buf, np.uint8)
+    cap = len(buf) // 31 + 1
+    runs = []
+    for scan in (reader.scan_messages.python, compiled(reader.scan_messages)):
+        arrs = [np.zeros(cap, np.int64), np.zeros(cap, np.uint64), np.zeros(cap, np.int64),
+                np.zeros(cap, np.int64)]
+        steps, pos, n = [], 0, 0
+        while True:
+            pos, n, status = scan(a, pos, n, *arrs)
+            steps.append((int(pos), int(n), int(status)))
+            if status != 2:
+                break
+            pos += 9 + struct.unpack_from("<Q", buf, pos + 1)[0]
+        runs.append((steps, arrs))
+    (s1, a1), (s2, a2) = runs
+    assert s1 == s2
+    for x, y in zip(a1, a2):
+        same(x, y)
+
+
+def test_scanner_tiers_agree_on_whole_cut_and_odd_chunks() -> None:
+    rng = np.random.default_rng(14)
+    msgs = [message(int(rng.integers(0, 65536)), int(rng.integers(0, 2**32)),
+                    int(rng.integers(0, 2**64, dtype=np.uint64)),
+                    bytes(rng.integers(0, 256, int(rng.integers(0, 80)), dtype=np.uint8)))
+            for _ in range(300)]
+    whole = b"".join(msgs[:150]) + channel_record() + b"".join(msgs[150:])
+    scan_both(whole)
+    scan_both(b"")
+    for cut in (1, 8, 9, 20, 30, 31, 32, len(whole) // 2, len(whole) - 1):
+        scan_both(whole[:cut])  # a chunk cut inside a header, a record, or at a boundary
+    short = struct.pack("<BQ", 5, 10) + bytes(10)  # a message too short for its header
+    scan_both(msgs[0] + short + msgs[1])
+    scan_both(msgs[0] + struct.pack("<BQ", 5, 2**64 - 1) + bytes(40))  # absurd length
+    scan_both(msgs[0] + struct.pack("<BQ", 0x80, 3) + b"abc" + msgs[1])  # private record
+
+
+# -- the JSON key stripper ---------------------------------------------------------------
+def values_both(messages: list[bytes], gap: int = 0) -> int:
+    """Both tiers on one group (message bytes ``gap`` bytes apart, as in a chunk)."""
+    buf, offs = b"", []
+    for m in messages:
+        buf += b"\x05" * gap
+        offs.append(len(buf))
+        buf += m
+    src = np.frombuffer(buf, np.uint8)
+    offs_a = np.array(offs, np.int64)
+    lens = np.array([len(m) for m in messages], np.int64)
+    r1 = v1._values.python(src, offs_a, lens)
+    r2 = compiled(v1._values)(src, offs_a, lens)
+    assert r1[0] == r2[0], messages[:3]
+    if r1[0]:
+        for x, y in zip(r1[1:], r2[1:]):
+            same(x, y)
+    return int(r1[0])
+
+
+def rows(n: int, **dumps) -> list[bytes]:
+    rng = np.random.default_rng(n)
+    return [json.dumps({"angle_rad": float(rng.normal()), "omega_rad_s": -0.0,
+                        "p1_bar": None, "n": int(rng.integers(-5, 5))}, **dumps).encode()
+            for _ in range(n)]
+
+
+@pytest.mark.parametrize("group, fast", [
+    (rows(50, separators=(",", ":")), True),           # compact
+    (rows(50), True),                                   # json.dumps' default spacing
+    (rows(20, indent=2), True),                         # newlines and indents
+    ([b' \t{ "a" :1e-3 ,"b":\r\n-2E+5 }\n '] * 3, True),
+    ([b'{"a":1}'], True),
+    ([b'{"a":NaN,"b":1}', b'{"a":1,"b":2}'], False),      # NaN tokens: the general path
+    ([b'{"a":1,"b":2}', b'{"a":Infinity,"b":2}'], False),
+    ([b'{"a":1,"b":2}', b'{"b":1,"a":2}'], False),        # another key order
+    ([b'{"a":1,"b":2}', b'{"a":1}'], False),              # a key missing
+    ([b'{"a":1}', b'{"a":1,"b":2}'], False),              # a key more
+    ([b'{"a":1,"a":2}'] * 2, True),                     # duplicate keys (the caller refuses)
+    ([b'{"a\\"b":1}'], False),                           # an escape in a key
+    ([b'{"\xc3\xa9":1}', b'{"\xc3\xa9":2}'], True),       # UTF-8 keys
+    ([b'{"a":"x"}'], False), ([b'{"a":true}'], False), ([b'{"a":{"b":1}}'], False),
+    ([b'{"a":1}x'], False), ([b'{"a":1},{"a":2}'], False), ([b'{"a":1,}'], False),
+    ([b"{}"], False), ([b"{"], False), ([b""], False), ([b'{"a":1'], False),
+    ([b'{"a":nul}'], False), ([b'{"a":nullx}'], False), ([b'{"a":-}'], True),
+    ([b'{"a":1}', b'{"a":1}\x00{"a":2}'], False),       # the separator byte in a message
+    ([b'{"a\x00":1}', b'{"a\x00":2}'], True),            # ... and in a key
+    ([b'{"a":1}'] * 3 + [b'{"a":2} ,'], False),
+])
+def test_values_tiers_agree(group: list[bytes], fast: bool) -> None:
+    assert (values_both(group) > 0) == fast
+    values_both(group, gap=31)
+
+
+def test_values_tiers_agree_on_mutated_messages() -> None:
+    # Random edits of a spaced group near the fast path's edges, each in both tiers.
+    rng = np.random.default_rng(2026)
+    base = rows(6)
+    alphabet = np.frombuffer(b' \t\n{}":,-+.eE0123456789nulNaI\\x\x00', np.uint8)
+    taken = 0
+    for _ in range(300):
+        group = [bytearray(m) for m in base]
+        for _ in range(int(rng.integers(1, 3))):
+            m = group[int(rng.integers(len(group)))]
+            i = int(rng.integers(len(m) + 1))
+            op = int(rng.integers(3))
+            if op == 0:
+                m[i:i] = bytes([int(rng.choice(alphabet))])
+            elif op == 1 and i < len(m):
+                del m[i]
+            elif i < len(m):
+                m[i] = int(rng.choice(alphabet))
+        taken += values_both([bytes(m) for m in group]) > 0
+    assert 0 < taken < 300  # both outcomes were exercised
+
+
+# -- filters, the valve lag, the play operator, IDIM's Gram sums --------------------------
+def signal(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = np.cumsum(rng.normal(0, 1, n))
+    x[n // 3] = np.nan
+    x[n // 2:n // 2 + 5] = 1e-310  # subnormals
+    return x
+
+
+def test_filter_and_lag_tiers_agree() -> None:
+    x = signal(800, 1)
+    for order, cut in ((2, 5.0), (4, 0.3)):
+        sos = lowpass_sos(order, cut, 0.01)
+        zi = sosfilt_zi(sos) * 0.7
+        outs = []
+        for f in (_sosfilt_inplace.python, compiled(_sosfilt_inplace)):
+            y, z = x.copy(), zi.copy()
+            f(sos, y, z)
+            outs.append((y, z))
+        same(*[o[0] for o in outs])
+        same(*[o[1] for o in outs])
+    u = np.abs(x)
+    u[400:] = 0.0  # the lag decays towards zero: the subnormal flush
+    ok = np.isfinite(x) & (np.arange(800) % 7 != 0)
+    for a, p0, delay in ((0.3, 2.0, 0), (0.05, 1e-29, 3), (1.0, 0.0, 900), (0.5, 1.0, 800)):
+        same(_lag_kernel.python(u, a, p0, delay), compiled(_lag_kernel)(u, a, p0, delay))
+        same(_lag_mse_kernel.python(u, x, ok, a, p0, delay),
+             compiled(_lag_mse_kernel)(u, x, ok, a, p0, delay))
+    none = np.zeros(800, np.bool_)
+    same(_lag_mse_kernel.python(u, x, none, 0.3, 0.0, 0),
+         compiled(_lag_mse_kernel)(u, x, none, 0.3, 0.0, 0))
+    for w in (0.0, 0.05, 2.0):
+        same(energy._play.python(x, w), compiled(energy._play)(x, w))
+
+
+def test_gram_tiers_agree() -> None:
+    rng = np.random.default_rng(3)
+    C = rng.normal(0, 1, (500, 12))
+    C[rng.random((500, 12)) < 0.2] = 0.0
+    C[10, 3] = 0.0
+    C[10, 5] = np.inf  # skipped where its row partner is zero, in both tiers
+    C[20:40, 7] = 1e-300  # products underflow to zero and minus zero
+    C[20:40, 8] = -1e-300
+    idx = np.sort(rng.choice(500, 300, replace=False)).astype(np.int64)
+    for blk in (1, 7, 80, 1000):
+        _, block = np.unique(idx // blk, return_inverse=True)
+        block = block.astype(np.int64)
+        nb = int(block.max()) + 1
+        a, b = np.zeros((nb, 12, 12)), np.zeros((nb, 12, 12))
+        idim._gram_kernel.python(C, idx, block, a)
+        compiled(idim._gram_kernel)(C, idx, block, b)
+        same(a, b)
+    empty = np.zeros((0, 12, 12))
+    idim._gram_kernel.python(C, idx[:0], idx[:0], empty)
+
+
+def test_didim_start_pressure_tiers_agree() -> None:
+    # Segments near each other (the warm-up runs on from the last start), far apart
+    # (restarted from the measurement), at the log's start, and a NaN measurement.
+    pc = np.abs(signal(3000, 5))
+    pc[np.isnan(pc)] = 0.5
+    pm = signal(3000, 6)
+    pm[1480:1500] = np.nan
+    starts = np.array([0, 3, 40, 80, 120, 1500, 1540, 2900], np.int64)
+    for e, warm in ((0.8, 50), (0.0, 2), (0.999, 10)):
+        a, b = np.empty(len(starts)), np.empty(len(starts))
+        didim._start_pressure_kernel.python(pc, pm, e, starts, warm, a)
+        compiled(didim._start_pressure_kernel)(pc, pm, e, starts, warm, b)
+        same(a, b)
+
+
+# -- the dispatch ------------------------------------------------------------------------
+def test_tiered_kernel_runs_python_below_its_threshold_and_compiled_above(tmp_path,
+                                                                           monkeypatch):
+    if _jit._ALWAYS:
+        pytest.skip("EXOLOG_JIT=1 compiles every job")
+    calls = []
+
+    def small(x):
+        calls.append(len(x))
+        return x.sum()
+
+    def loop(x):
+        s = 0.0
+        for v in x:
+            s += v
+        return s
+
+    k = _jit.Kernel(loop, None, python=small, work=len, compile_from=100)
+    k._cached = False  # as on a fresh install
+    monkeypatch.setattr(k, "_marker", lambda: tmp_path / "marker.compiled")
+    assert k(np.ones(60)) == 60 and calls == [60]
+    assert k(np.ones(60)) == 60 and calls == [60]  # 120 >= 100: compiled from here on
+    assert k._compiled is not None and (tmp_path / "marker.compiled").exists()
+    assert k(np.ones(3)) == 3 and calls == [60]
