@@ -34,20 +34,19 @@ def commands(log: Path, out: Path) -> dict[str, list[str]]:
     }
 
 
-def measure(log: Path, label: str, tmp: Path) -> float:
-    """Print first and second run of each command on ``log``; the largest extra CPU."""
-    worst = 0.0
+def measure(log: Path, label: str, tmp: Path) -> list[tuple[str, float]]:
+    """Print first and second run of each command on ``log``; each command's extra CPU."""
+    extras = []
     for name, argv in commands(log, tmp / "report").items():
         cache = Path(tempfile.mkdtemp(prefix="numba-", dir=tmp))
         os.environ["NUMBA_CACHE_DIR"] = str(cache)
         first = run_command(argv)
         second = run_command(argv)
         extra = first.cpu_s - second.cpu_s
-        worst = max(worst, extra)
+        extras.append((f"{label} {name}", extra))
         print(f"{label:>8} {name:<22} {first.cpu_s:8.2f} {second.cpu_s:9.2f} {extra:8.2f} "
-              f"{first.cpu_s / second.cpu_s:6.2f} {first.peak_MB:8.0f}  "
-              f"{'ok' if extra <= GOAL_EXTRA_CPU_S else 'over'}")
-    return worst
+              f"{first.cpu_s / second.cpu_s:6.2f} {first.peak_MB:8.0f} {first.wall_s:7.2f}")
+    return extras
 
 
 def main() -> int:
@@ -59,11 +58,20 @@ def main() -> int:
     logs = [(SAMPLE, "45 s")]
     if args.hours:
         logs.append((long_log(args.hours), hours_label(args.hours)))
+    load = os.getloadavg()
+    print(f"load average {load[0]:.1f} (CPU times below; wall is stretched by other jobs)")
     print(f"{'log':>8} {'command':<22} {'first s':>8} {'second s':>9} {'extra s':>8} "
-          f"{'ratio':>6} {'peak MB':>8}  goal: first - second <= {GOAL_EXTRA_CPU_S:g} s CPU")
+          f"{'ratio':>6} {'peak MB':>8} {'wall s':>7}   (CPU seconds; wall of the first run)")
     with tempfile.TemporaryDirectory() as tmp:
-        worst = max(measure(log, label, Path(tmp)) for log, label in logs)
-    print(f"largest extra CPU of a first run: {worst:.2f} s")
+        extras = [e for log, label in logs for e in measure(log, label, Path(tmp))]
+    print(f"extra CPU of a fresh install's first run over the second "
+          f"(goal <= {GOAL_EXTRA_CPU_S:g} s each):")
+    for name, extra in extras:
+        verdict = "met" if extra <= GOAL_EXTRA_CPU_S else "NOT met"
+        print(f"  {name:<30} +{extra:5.2f} s CPU  {verdict}")
+    worst = max(e for _, e in extras)
+    print(f"largest extra CPU of a first run: {worst:.2f} s "
+          f"({'goal met' if worst <= GOAL_EXTRA_CPU_S else 'goal not met'})")
     return 0
 
 
