@@ -18,7 +18,7 @@ import pytest
 
 from exolog import _jit
 from exolog.analysis import energy
-from exolog.analysis.identify import didim, idim
+from exolog.analysis.identify import didim, idim, sensitivity
 from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace, lowpass_sos,
                             sosfilt_zi)
 from exolog.io import reader, v1
@@ -236,6 +236,10 @@ def test_didim_start_pressure_tiers_agree() -> None:
         a, b = np.empty(len(starts)), np.empty(len(starts))
         didim._start_pressure_kernel.python(pc, pm, e, starts, warm, a)
         compiled(didim._start_pressure_kernel)(pc, pm, e, starts, warm, b)
+        same(a, b)
+        tangent = sensitivity.start_pressure_tangent_kernel
+        tangent.python(pc, pm, e, 0.3, starts, warm, a)
+        compiled(tangent)(pc, pm, e, 0.3, starts, warm, b)
         same(a, b)
 
 
