@@ -8,12 +8,14 @@ within each tick; the motion is integrated with RK4, the M1 gate switching where
 measured angle crossed ``theta0`` (the step split there). Each segment's start angle
 and speed are nuisance parameters, projected out in closed form (variable
 projection on their simulated sensitivities). Solved by
-``scipy.optimize.least_squares`` (trust-region reflective, bounds) with a
-forward-difference Jacobian whose columns run in threads.
+``scipy.optimize.least_squares`` (trust-region reflective, bounds) with the
+Jacobian of forward sensitivities (:mod:`.sensitivity`: the simulation
+differentiated, every column in one pass, about the cost of two simulations where
+forward differences cost one a column), its segments split among threads.
 
-Determinism: every residual evaluation allocates its own start states and outputs
-(nothing shared is written), and the columns are gathered in order, so the result is
-the same bit for bit whatever the number of threads.
+Determinism: every evaluation allocates its own start states and outputs, and each
+thread writes its own segments' rows, so the result is the same bit for bit
+whatever the number of threads.
 
 Speed: a segment's start pressures come from the valve model run over a warm-up
 window before it (:func:`start_pressures`), not over the whole log, so an evaluation
@@ -29,15 +31,16 @@ from typing import Callable
 
 import numpy as np
 
-from ..._jit import njit
+from ..._jit import njit, tiered
 from ...dynamics import params as P
 from ...dynamics import plant
 from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
 from .data import COL_B, PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
-                    SIGN_SMOOTH_RAD_S, THREADS, TYPICAL, UPPER)
+                    SIGN_SMOOTH_RAD_S, THREADS, UPPER)
 from .results import MethodResult
+from .sensitivity import PV_INDEX, segments_tangent_kernel, start_pressure_tangent_kernel
 
 #: Warm-up of the valve model before a segment, in time constants: the start
 #: pressure's error is then below exp(-25) of the measured one's noise.
@@ -147,7 +150,39 @@ def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
             p_out[s, j + 1, 1] = p2
 
 
-@njit
+def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
+                       warm: int, out: np.ndarray) -> None:
+    """:func:`_start_pressure_kernel` in Python floats (the same steps, bit for bit)."""
+    pcl = pc.tolist()
+    pml = pm.tolist()
+    k = -1
+    p = 0.0
+    res = []
+    for t in starts.tolist():
+        if k < 0 or t - warm > k:
+            k = t - warm if t - warm > 0 else 0
+            p = pml[k] if math.isfinite(pml[k]) else pcl[k]
+        while k < t:
+            p = pcl[k] + (p - pcl[k]) * e
+            k += 1
+        res.append(p)
+    out[:] = res
+
+
+def _start_pressure_work(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
+                         warm: int, out: np.ndarray) -> int:
+    """Ticks the valve model runs for, at most (warm-ups overlap when segments are near)."""
+    return min(pc.shape[0], starts.shape[0] * (warm + 1))
+
+
+#: Valve-model ticks a process runs in Python before numba compiles the loop: at about
+#: 0.3 µs a tick, the 0.2-0.3 s of CPU numba takes (the bundled lift's identification
+#: asks 340,000; an hour's, 250,000 an evaluation).
+START_PRESSURE_COMPILE_FROM = 1_000_000
+
+
+@tiered(_start_pressure_py, work=_start_pressure_work,
+        compile_from=START_PRESSURE_COMPILE_FROM)
 def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
                            warm: int, out: np.ndarray) -> None:
     # Valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` run from ``warm`` ticks before
@@ -328,6 +363,31 @@ class DidimProblem:
         self.w_theta = 1.0
         self.w_p = 1.0
         self.basis: list[np.ndarray | None] = [None] * len(segs)
+        # The last simulations kept by the main thread, by ``x``: the start is simulated
+        # for the basis, the weights and the first residual, the solution for the
+        # residual and the score; each is one pass over every segment.
+        self._kept: dict[bytes, list[tuple[np.ndarray, np.ndarray]]] = {}
+
+    def simulations(self, x: np.ndarray, keep: bool = False
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per log, angle and pressures of every segment at ``x`` (:func:`simulate`).
+
+        ``keep``: remember them (the two latest), for the next call at the same ``x``;
+        only the main thread keeps, the Jacobian's threads read.
+        """
+        key = x.tobytes()
+        hit = self._kept.get(key)
+        if hit is not None:
+            return hit
+        v = self.vals(x)
+        sims = [simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
+                if len(sg.starts) else (np.zeros((0, self.seg_len + 1)),
+                                        np.zeros((0, self.seg_len + 1, 2)))
+                for sg in self.segs]
+        if keep:
+            self._kept = {k: s for k, s in list(self._kept.items())[-1:]}
+            self._kept[key] = sims
+        return sims
 
     def set_basis(self, x: np.ndarray) -> None:
         """Per segment, an orthonormal basis of the angle's response to its start state.
@@ -338,11 +398,12 @@ class DidimProblem:
         away from ``[1, t]`` within 0.4 s.
         """
         v = self.vals(x)
+        sims = self.simulations(x, keep=True)
         for i, sg in enumerate(self.segs):
             if len(sg.starts) == 0:
                 continue
             pv = kernel_vector(v, sg.log, self.model)
-            base, _ = simulate(sg, pv, self.seg_len)
+            base = sims[i][0]
             cols = []
             for c, d in ((0, 1e-4), (1, 1e-3)):
                 x0 = sg.x0.copy()
@@ -357,12 +418,10 @@ class DidimProblem:
             v[n] = float(xi)
         return v
 
-    def parts(self, x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def parts(self, x: np.ndarray, keep: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per log: projected angle residuals ``(nseg, m)`` and pressure ``(nseg, m, 2)``."""
-        v = self.vals(x)
         out = []
-        for sg, Q in zip(self.segs, self.basis):
-            th, pp = simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
+        for sg, Q, (th, pp) in zip(self.segs, self.basis, self.simulations(x, keep)):
             ra = th[:, self.j] - sg.theta_meas[:, self.j]
             if Q is None:
                 ra = ra @ self.P
@@ -372,27 +431,81 @@ class DidimProblem:
             out.append((ra, rp))
         return out
 
-    def residual(self, x: np.ndarray) -> np.ndarray:
+    def residual(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
         return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
-                               for ra, rp in self.parts(x)])
+                               for ra, rp in self.parts(x, keep)])
 
-    def steps(self, x: np.ndarray) -> np.ndarray:
-        return np.maximum(np.abs(x), np.array([TYPICAL[n] for n in self.free])) * 1e-6
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """The residual's Jacobian by forward sensitivities (:mod:`.sensitivity`).
 
-    def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None) -> np.ndarray:
-        """Forward differences; columns in threads, each with its own buffers."""
-        if r0 is None:
-            r0 = self.residual(x)
-        h = self.steps(x)
+        The segments are split among threads (the kernel releases the GIL), each
+        writing its own rows: the same numbers whatever the number of threads.
+        """
+        v = self.vals(x)
+        codes = np.array([PV_INDEX[n] for n in self.free], dtype=np.int64)
+        blocks = []
+        for sg, Q in zip(self.segs, self.basis):
+            if len(sg.starts) == 0:
+                continue
+            dth, dp = sensitivities(sg, kernel_vector(v, sg.log, self.model), self.seg_len,
+                                    codes, np.array([sg.log.p.gravity_sign
+                                                     if n == "gravity_moment_Nm" else 1.0
+                                                     for n in self.free]))
+            da = dth[:, self.j]
+            if Q is None:
+                da = self.P.T @ da
+            else:  # batched matmul: a quarter of einsum's time here
+                da = da - Q @ (np.swapaxes(Q, 1, 2) @ da)
+            ns, nd = len(sg.starts), len(codes)
+            blocks += [self.w_theta * da.reshape(-1, nd),
+                       self.w_p * dp[:, self.j].reshape(ns * len(self.j) * 2, nd)]
+        return np.concatenate(blocks)
 
-        def col(i: int) -> np.ndarray:
-            xp = x.copy()
-            xp[i] += h[i]
-            return (self.residual(xp) - r0) / h[i]
 
-        with ThreadPoolExecutor(THREADS) as ex:
-            cols = list(ex.map(col, range(len(x))))
-        return np.column_stack(cols)
+def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
+                  scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d(angle) ``(nseg, L+1, ndir)`` and d(pressures) ``(nseg, L+1, 2, ndir)`` of every
+    segment along the kernel-vector entries ``codes`` (times ``scales``)."""
+    ns, nd = len(sg.starts), len(codes)
+    L = sg.log
+    tau_p = float(pv[P.TAUP])
+    xs = np.empty((ns, 4))
+    xs[:, :2] = sg.x0
+    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
+    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    dx0 = np.zeros((ns, 4, nd))
+    for d in np.flatnonzero(codes == P.TAUP):
+        dx0[:, 2, d] = start_pressures_tangent(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
+        dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    dth = np.empty((ns, seg_len + 1, nd))
+    dp = np.empty((ns, seg_len + 1, 2, nd))
+    smooth = coulomb_smoothing(L.ts)
+    chunks = THREADS if ns >= 2 * THREADS else 1
+    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
+
+    def run(c: int) -> None:
+        a, b = cuts[c], cuts[c + 1]
+        segments_tangent_kernel(pv, sg.starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
+                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
+                                smooth, codes, scales, dth[a:b], dp[a:b])
+
+    if chunks > 1:
+        with ThreadPoolExecutor(chunks) as ex:
+            list(ex.map(run, range(chunks)))
+    else:
+        run(0)
+    return dth, dp
+
+
+def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
+                            tau_p_s: float, ts: float) -> np.ndarray:
+    """d(start pressure)/d(tau_p) of each segment (:func:`start_pressures` differentiated)."""
+    e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
+    de = e * ts / tau_p_s**2 if tau_p_s > 0 else 0.0
+    warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
+    out = np.empty(len(starts))
+    start_pressure_tangent_kernel(pc, pm, e, de, starts, warm, out)
+    return out
 
 
 def segment_length(ts: float) -> int:
@@ -431,21 +544,17 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
     rp = np.concatenate([b.ravel() for _, b in parts])
     prob.w_theta = 1.0 / max(float(np.sqrt(np.mean(ra**2))), 1e-5)
     prob.w_p = 1.0 / max(float(np.sqrt(np.mean(rp**2))), 1e-3)
-    cache: dict[bytes, np.ndarray] = {}
     evals = [0]
 
     def fun(x: np.ndarray) -> np.ndarray:
-        r = prob.residual(x)
-        cache.clear()
-        cache[x.tobytes()] = r
         evals[0] += 1
-        return r
+        return prob.residual(x, keep=True)
 
     def jac(x: np.ndarray) -> np.ndarray:
         if progress is not None:
             progress(evals[0], evals[0] + len(x) + 1)
         evals[0] += len(x)
-        return prob.jacobian(x, cache.get(x.tobytes()))
+        return prob.jacobian(x)
 
     from scipy import optimize  # 0.5 s to import: only where a fit runs
 
@@ -479,8 +588,8 @@ def _didim_result(prob: DidimProblem, segs: list[Segments], sol, free: list[str]
         pos += na + npr
         Js = np.concatenate([Ja, Jp], axis=1)
         rs = np.concatenate([ra, rp], axis=1)
-        Hs = np.einsum("sik,sil->skl", Js, Js)
-        gs = np.einsum("sik,si->sk", Js, rs)
+        Hs = np.swapaxes(Js, 1, 2) @ Js  # batched matmul: einsum takes 6 times as long
+        gs = (rs[:, None, :] @ Js)[:, 0, :]
         ids = np.arange(ns) // per_blk
         nb = int(ids.max()) + 1 if ns else 0
         Hl = np.zeros((nb, k, k))
@@ -499,19 +608,25 @@ def _didim_result(prob: DidimProblem, segs: list[Segments], sol, free: list[str]
                                        for i, n in enumerate(free)}, cov, list(free), cond,
                        {n: float(math.sqrt(max(naive[i, i], 0.0))) for i, n in enumerate(free)},
                        iterations=int(sol.nfev), muscle_model=prob.model)
-    res.fit_percent_train = didim_score(segs, vals, seg_len, prob.model)[0]
+    res.fit_percent_train = didim_score(segs, vals, seg_len, prob.model,
+                                        [th for th, _ in prob.simulations(x)])[0]
     return res
 
 
-def didim_score(segs: list[Segments], vals: dict[str, float], seg_len: int, model: str
+def didim_score(segs: list[Segments], vals: dict[str, float], seg_len: int, model: str,
+                angles: list[np.ndarray] | None = None
                 ) -> tuple[float, list[float], np.ndarray]:
-    """Angle fit % of the segments (unprojected, as resim scores), and end errors."""
+    """Angle fit % of the segments (unprojected, as resim scores), and end errors.
+
+    ``angles``: the segments' simulated angles at ``vals`` when already at hand.
+    """
     ys, ps, per, ends = [], [], [], []
-    for sg in segs:
+    for i, sg in enumerate(segs):
         if len(sg.starts) == 0:
             per.append(float("nan"))
             continue
-        th, _ = simulate(sg, kernel_vector(vals, sg.log, model), seg_len)
+        th = angles[i] if angles is not None else \
+            simulate(sg, kernel_vector(vals, sg.log, model), seg_len)[0]
         y = sg.theta_meas[:, 1:].ravel()
         yh = th[:, 1:].ravel()
         ys.append(y)

@@ -76,9 +76,9 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
                 or float(np.nanmax(pc) - np.nanmin(pc)) <= 0:
             continue
         used.append((pm, pc))
+        n = len(pm)
         for d in range(max_dead_ticks + 1):
-            # Ticks k = d .. n-2 as slices (views: no index arrays, no gathered copies).
-            n = len(pm)
+            # ticks k = d .. n-2: slices, not an index array (the same elements in order)
             c = pc[:n - 1 - d]
             y = pm[d + 1:] - c
             z = pm[d:n - 1] - c
