@@ -36,7 +36,8 @@ DIDIM / output error by multiple shooting
     dominate the residual. Long logs: at most 3000 segments (20 min), spread evenly,
     enter the fit. Solved by
     ``scipy.optimize.least_squares`` (trust-region reflective, bounds) from the IDIM
-    estimate, with a forward-difference Jacobian whose columns run in parallel threads.
+    estimate, with the Jacobian of forward sensitivities (the simulation differentiated
+    by hand, every column in one pass, :mod:`.sensitivity`), segments split among threads.
 
     This is the closed-loop *data* fitted open loop over short horizons, not a
     re-simulation through the controller: the recorded commands are what the
