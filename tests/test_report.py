@@ -8,6 +8,7 @@ order their file names do not follow.
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import math
 import os
@@ -162,6 +163,22 @@ def test_the_summary_comes_first_and_says_what_matters(lift_report):
     assert "Command chatter at rest" in summary
     for href in re.findall(r'href="#([^"]+)"', summary):
         assert f'id="{href}"' in page, href
+
+
+@pytest.mark.slow
+def test_the_page_names_its_own_log_once_and_stderr_still_names_it(lift_report):
+    """A warning on stderr and in the JSON starts with the log; the page drops that prefix."""
+    out, res = lift_report
+    doc = _json(out)["sessions"][0]
+    log = doc["file"]
+    warned = [w for w in doc["warnings"] if w.startswith(f"{log}: ")]
+    assert warned, doc["warnings"]  # the bundled lift warns about its residuals
+    assert all(f"warning: {w}" in res.stderr for w in warned)
+    page = (out / "report.html").read_text()
+    items = page[page.index('<ul class="warnings">'):]
+    items = items[:items.index("</ul>")]
+    assert f"{log}: " not in items
+    assert html.escape(warned[0][len(log) + 2:], quote=False)[:60] in items
 
 
 @pytest.mark.slow

@@ -429,6 +429,16 @@ class SummaryLine:
         return asdict(self)
 
 
+def on_page(warning: str, path: Path | str | None) -> str:
+    """A warning as the page shows it: without the leading ``path: ``.
+
+    On stderr and in the JSON a warning names its log; on the page of that log's
+    own report the name is already in the header, and repeating it is noise.
+    """
+    prefix = f"{path}: "
+    return warning[len(prefix):] if path is not None and warning.startswith(prefix) else warning
+
+
 @dataclass
 class SessionReport:
     """Every section of one log, and the lines of its summary."""
@@ -994,7 +1004,8 @@ def summarise(r: SessionReport) -> list[SummaryLine]:
         out.append(SummaryLine("plan", txt, "#plan", "warn" if failing else "info"))
     if r.warnings:
         out.append(SummaryLine("warnings", f"{len(r.warnings)} warning"
-                               f"{'s' if len(r.warnings) != 1 else ''}: {r.warnings[0]}"
+                               f"{'s' if len(r.warnings) != 1 else ''}: "
+                               f"{on_page(r.warnings[0], r.path)}"
                                + (" …" if len(r.warnings) > 1 else ""), "#warnings", "warn"))
     return out
 

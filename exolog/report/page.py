@@ -11,7 +11,8 @@ from typing import Any, Callable
 
 from .. import __version__
 from . import figures as F
-from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text)
+from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text,
+                   on_page)
 from .tables import esc, num, sig, table, value_std
 
 CSS = """
@@ -343,8 +344,9 @@ class SessionPage:
         if not a.available:
             return out[0] + _na(a.reason)
         out_fig = self.fig(F.depletion(a, self.r.facts.duration_s),
-                           "Battery and usable air left at the session's mean draw; shaded: "
-                           "the session's length.")
+                           "Battery and usable air left at the session's mean draw; shaded "
+                           "grey at the left: the session itself "
+                           f"({duration_text(self.r.facts.duration_s / 3600.0)}).")
         s = a.assumptions
         op_min = a.operating_h * 60.0
         optext = (f"{num(self.key('autonomy', 'operating_min'), f'{op_min:.0f}', 1.0)} min"
@@ -441,7 +443,9 @@ class SessionPage:
         out = [f'<h2 id="{self.anchor("warnings")}">Warnings</h2>']
         if not w:
             return ""
-        out.append('<ul class="warnings">' + "".join(f"<li>{esc(x)}</li>" for x in w) + "</ul>")
+        path = self.r.path if isinstance(self.r, SessionReport) else None
+        out.append('<ul class="warnings">'
+                   + "".join(f"<li>{esc(on_page(x, path))}</li>" for x in w) + "</ul>")
         return "".join(out)
 
     def sections(self) -> str:
