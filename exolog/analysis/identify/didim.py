@@ -262,14 +262,19 @@ def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
                          p.supply_pressure_bar) for u in (L.u1, L.u2))
 
 
-def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
-    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
+    """First tick of each segment of ``seg_len`` ticks inside the usable runs of ``part``."""
     u = L.usable
     lo, hi = (0, L.n_train) if part == "train" else (L.n_train, L.n)
     starts: list[int] = []
     for a, b in runs(u[lo:hi]):
         starts.extend(range(a + lo, b + lo - seg_len, seg_len))
-    st = np.asarray(starts, dtype=np.int64)
+    return np.asarray(starts, dtype=np.int64)
+
+
+def make_segments(L: PreparedLog, seg_len: int, part: str, dead_ticks: int = 0) -> Segments:
+    """Consecutive segments of ``seg_len`` ticks inside the usable runs of ``part``."""
+    st = segment_starts(L, seg_len, part)
     idx = st[:, None] + np.arange(seg_len + 1)[None, :]
     x0 = np.column_stack([L.theta_f[st], L.omega_f[st]]) if len(st) else np.zeros((0, 2))
     pc1, pc2 = pressure_commands(L)
@@ -439,9 +444,9 @@ class DidimProblem:
                                                      for n in self.free]))
             da = dth[:, self.j]
             if Q is None:
-                da = np.einsum("smd,mn->snd", da, self.P)
-            else:
-                da = da - np.einsum("smi,sid->smd", Q, np.einsum("smi,smd->sid", Q, da))
+                da = self.P.T @ da
+            else:  # batched matmul: a quarter of einsum's time here
+                da = da - Q @ (np.swapaxes(Q, 1, 2) @ da)
             ns, nd = len(sg.starts), len(codes)
             blocks += [self.w_theta * da.reshape(-1, nd),
                        self.w_p * dp[:, self.j].reshape(ns * len(self.j) * 2, nd)]
@@ -573,8 +578,8 @@ def _didim_result(prob: DidimProblem, segs: list[Segments], sol, free: list[str]
         pos += na + npr
         Js = np.concatenate([Ja, Jp], axis=1)
         rs = np.concatenate([ra, rp], axis=1)
-        Hs = np.einsum("sik,sil->skl", Js, Js)
-        gs = np.einsum("sik,si->sk", Js, rs)
+        Hs = np.swapaxes(Js, 1, 2) @ Js  # batched matmul: einsum takes 6 times as long
+        gs = (rs[:, None, :] @ Js)[:, 0, :]
         ids = np.arange(ns) // per_blk
         nb = int(ids.max()) + 1 if ns else 0
         Hl = np.zeros((nb, k, k))
