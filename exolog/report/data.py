@@ -863,10 +863,13 @@ def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
     if isinstance(path, SessionLog):  # a session already read (the library's flow)
         return path
     if mapping is None and not facts:
-        return read_log(path, progress=progress)
-    from ..io import open_log
+        log = read_log(path, progress=progress)
+    else:
+        from ..io import open_log
 
-    return open_log(path, mapping=mapping, facts=facts, progress=progress)
+        log = open_log(path, mapping=mapping, facts=facts, progress=progress)
+    # Every signal, without the writers' joint stamps (23 MB for 8 h) no analysis reads.
+    return log.keeping(log.signals)
 
 
 def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
