@@ -2,73 +2,147 @@
 """`exolog batch` on 200 one-minute sessions: 1 worker against 2 (issue 12).
 
     python bench/bench_batch.py [--sessions 200] [--workers 2] [--devices 4] [--duration 60]
+                                [--repeat 1]
 
 The fleet comes from ``bench/make_fleet.py`` (4 devices × 50 one-minute lifts,
-generated once). Each run analyses every session again (``force``) into a fresh
-folder. Prints, for 1 worker (in this process: the baseline) and for a local
-cluster of ``--workers`` processes: wall time, seconds per session-hour, the
-speed-up over 1 worker, and the peak memory (max RSS) of each worker process.
-The cluster's time includes starting it; the machine's load average is printed
-with it, since other work on the cores changes the ratio.
+generated once). Each configuration runs as its own fresh Python process, as a user's
+``exolog batch DIR -o OUT --force --workers N`` would (its imports, the numba kernels
+loaded from the disk cache, every session analysed again, the table, fleet.json and
+fleet.html written), so 1 worker (in that process) and a local cluster of
+``--workers`` processes pay the same. Printed for each:
+
+* wall time of the process, seconds per session-hour, and the speed-up over 1 worker;
+* CPU seconds of the process and of every worker process (user + system, from the
+  kernel's accounting of finished children) per session: on a machine that other
+  work shares, wall times lie and this does not;
+* peak memory (max RSS) of each worker process;
+* where the wall time went: process start and imports, cluster start, worker
+  warm-up, hashing, the sessions, then the serial tail (table, trends, page) and
+  waiting for the cluster to close.
+
+The load average before each run is printed with it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from make_fleet import fleet
 
-
-def _peak_rss_MB() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+HERE = Path(__file__).resolve().parent
 
 
-def run(folder: Path, workers: int) -> tuple[float, list[float], int, float]:
-    """Wall time, peak RSS of each worker (MB), sessions analysed, session-hours."""
-    from exolog.analysis.batch.cluster import dask_client
-    from exolog.analysis.batch.runner import analyse, find_logs, make_settings
-    from exolog.analysis.batch.table import frame, write_table
-
-    logs = find_logs([str(folder)])
-    settings = make_settings(None, None)
+def child(folder: str, workers: int) -> None:
+    """One configuration, in this (fresh) process; its timings as JSON on stdout."""
     t = time.perf_counter()
-    with dask_client(workers, None) as client:
-        done = analyse(logs, [], client, settings, force=True)
-        peaks = ([_peak_rss_MB()] if client is None else
-                 sorted(client.run(_peak_rss_MB).values()))
+    from exolog.report.fleet import build_fleet
+
+    imports = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as out:
-        write_table(Path(out) / "sessions.parquet", frame(done.rows))
+        o = build_fleet([folder], Path(out), workers=workers, force=True)
+    print(json.dumps({"imports_s": imports, "analysed": o.analysed, "failed": o.failed,
+                      **o.timings}))
+
+
+def _env() -> dict[str, str]:
+    """This environment with this checkout of exolog (and bench/) first on the path."""
+    old = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)] + old)}
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run(folder: Path, workers: int) -> dict:
+    """Run one configuration in a fresh process: its timings, wall and CPU seconds."""
+    env = _env()
+    cpu = _children_cpu()
+    t = time.perf_counter()
+    res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child",
+                          str(folder), str(workers)], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t
-    hours = sum(r.get("duration_s") or 0.0 for r in done.rows) / 3600.0
-    return wall, peaks, done.analysed, hours
+    if res.returncode != 0:
+        sys.exit(f"the run with {workers} workers failed:\n{res.stderr}")
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    out.update(wall_s=wall, cpu_s=_children_cpu() - cpu)
+    return out
+
+
+def _session_hours(folder: Path) -> float:
+    truth = json.loads((folder / "truth.json").read_text())
+    return truth["shape"]["duration_s"] * len(truth["sessions"]) / 3600.0
+
+
+def report(w: int, r: dict, hours: float, base: dict | None) -> None:
+    n = r["analysed"] + r["failed"]
+    workers = r.get("workers") or {}
+    peaks = ([v["peak_rss_MB"] for v in workers.values()] if workers
+             else [r["driver"]["peak_rss_MB"]])
+    worker_cpu = sum(v["cpu_s"] for v in workers.values())
+    name = f"{w} worker{'s' if w > 1 else ''}" + (" (in process)" if w == 1 else
+                                                   " (LocalCluster)")
+    print(f"{name}: {n} sessions ({hours:.2f} h of log), load average before "
+          f"{r['load']:.1f}")
+    print(f"  wall {r['wall_s']:6.1f} s = {r['wall_s'] / hours:5.1f} s per session-hour"
+          + (f"; speed-up over 1 worker {base['wall_s'] / r['wall_s']:.2f}x" if base else ""))
+    print(f"  CPU  {r['cpu_s']:6.1f} s = {r['cpu_s'] / n:.3f} s per session (driver "
+          f"{r['driver']['cpu_s']:.1f} s, workers {worker_cpu:.1f} s)"
+          + (f"; {r['cpu_s'] / base['cpu_s']:.2f}x the CPU of 1 worker; CPU-bound "
+             f"estimate on {w} idle cores {base['wall_s'] / (r['cpu_s'] / w):.2f}x"
+             if base else ""))
+    print(f"  peak RSS per worker {', '.join(f'{p:.0f}' for p in peaks)} MB")
+    steps = [("process + imports", r["wall_s"] - r["total_s"] + r["imports_s"]),
+             ("cluster start", r.get("cluster_start_s", 0.0)),
+             ("worker warm-up", r.get("warm_up_s", 0.0)),
+             ("find logs, old table", r.get("start_s", 0.0)),
+             ("hashing", r.get("hash_s", 0.0)), ("sessions", r.get("sessions_s", 0.0)),
+             ("table", r.get("table_s", 0.0)), ("trends", r.get("trends_s", 0.0)),
+             ("page", r.get("page_s", 0.0)), ("cluster close (waited)", r.get("close_wait_s", 0.0))]
+    print("  wall by step: " + ", ".join(f"{k} {v:.2f} s" for k, v in steps))
 
 
 def main() -> None:
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        child(sys.argv[2], int(sys.argv[3]))
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sessions", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--devices", type=int, default=4)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds a session")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each configuration "
+                    "(the fastest counts)")
     a = ap.parse_args()
     folder = fleet(devices=a.devices, sessions=max(1, a.sessions // a.devices), days=60.0,
                    duration_s=a.duration)
-    # warm the caches (numba's compiled kernels, the files) outside the timing
-    from exolog.analysis.batch.row import session_row
-    session_row(str(next(folder.rglob("*.mcap"))))
-    results = {}
-    for w in (1, a.workers):
-        load = os.getloadavg()[0]
-        wall, peaks, n, hours = run(folder, w)
-        results[w] = wall
-        print(f"{w} worker{'s' if w > 1 else ' '}: {n} sessions ({hours:.2f} h of log) in "
-              f"{wall:6.1f} s = {wall / hours:5.1f} s per session-hour; peak RSS per worker "
-              f"{', '.join(f'{p:.0f}' for p in peaks)} MB; load average before {load:.1f}")
-    print(f"speed-up {a.workers} workers / 1 worker: {results[1] / results[a.workers]:.2f}x")
+    hours = _session_hours(folder)
+    # numba's disk cache filled and the files read once, outside the timing
+    subprocess.run([sys.executable, "-c", "import sys; from exolog.analysis.batch.row "
+                    "import session_row; session_row(sys.argv[1])",
+                    str(next(folder.rglob("*.mcap")))], check=True, env=_env())
+    best: dict[int, dict] = {}
+    for _ in range(max(1, a.repeat)):
+        for w in (1, a.workers):
+            load = os.getloadavg()[0]
+            r = run(folder, w)
+            r["load"] = load
+            if w not in best or r["wall_s"] < best[w]["wall_s"]:
+                best[w] = r
+    report(1, best[1], hours, None)
+    report(a.workers, best[a.workers], hours, best[1])
+    print(f"speed-up {a.workers} workers / 1 worker: "
+          f"{best[1]['wall_s'] / best[a.workers]['wall_s']:.2f}x wall, "
+          f"{best[a.workers]['cpu_s'] / best[1]['cpu_s']:.2f}x the CPU")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ import html
 import io
 import json
 import math
+import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -59,6 +61,9 @@ class FleetOutcome:
     files: dict[str, Path]
     summary: dict[str, Any] = field(repr=False, default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: Where the time went (wall seconds of each step, the CPU of the driver and of
+    #: each worker, the workers' peak memory): ``bench/bench_batch.py`` prints it.
+    timings: dict[str, Any] = field(repr=False, default_factory=dict)
 
     def summary_line(self) -> str:
         return (f"{self.analysed} analysed, {self.skipped} skipped (unchanged), "
@@ -112,7 +117,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         Every session failed (the table is still written): the class of the first
         failure, so that the exit code says what kind of failure it was.
     """
-    from ..analysis.batch.cluster import dask_client
+    from ..analysis.batch.cluster import Cluster, process_stats
     from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
                                          make_settings)
     from ..analysis.batch.table import TABLE_NAME, frame, read_table, records, write_table
@@ -121,6 +126,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
+    t0 = time.perf_counter()
     settings = make_settings(params, device, device_source)
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
@@ -128,20 +134,39 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     outputs = [table_path, out_dir / "fleet.json", out_dir / "fleet.html"]
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: a file, not a folder; give a folder to write into")
+    clock = _Clock()
     with protect_inputs(logs):
         refuse_inputs(outputs, option="-o")
         old = [] if force or not table_path.exists() else records(read_table(table_path))
         n = workers or default_workers()
-        with dask_client(min(n, len(logs)) if scheduler is None else n, scheduler) as client:
-            done = analyse(logs, old, client, settings, force=force, progress=progress)
-        df = frame(done.rows)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_table(table_path, df)
-        rows = records(df)
-        summary = fleet_summary(rows, settings, level)
-        atomic_write(outputs[1], lambda fh: fh.write(
-            json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
-        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+        clock.lap("start")
+        with Cluster(min(n, len(logs)) if scheduler is None else n, scheduler) as cluster:
+            clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
+            clock.lap()
+            prefetch = _prefetch_page_modules() if cluster.client is not None else None
+            done = analyse(logs, old, cluster.client, settings, force=force,
+                           progress=progress, timings=clock.laps)
+            worker_stats = cluster.worker_stats()
+            clock.lap()
+            # the cluster closes while the outputs are written: nothing below needs it
+            cluster.close_in_background()
+            if prefetch is not None:
+                prefetch.join()
+            df = frame(done.rows)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_table(table_path, df)
+            rows = records(df)
+            clock.lap("table")
+            summary = fleet_summary(rows, settings, level)
+            atomic_write(outputs[1], lambda fh: fh.write(
+                json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
+            clock.lap("trends")
+            atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+            clock.lap("page")
+        clock.lap("close_wait")
+    timings = {f"{k}_s": v for k, v in clock.laps.items()}
+    timings.update(total_s=time.perf_counter() - t0, driver=process_stats(),
+                   workers=worker_stats)
     if not any(not r.get("error") for r in rows):
         raise _fail_all(rows)
     warnings = [f"{a}: the same bytes as {b}; one row for both" for a, b in done.duplicates]
@@ -152,7 +177,37 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
                         "--force with all of them, to redo them)")
     return FleetOutcome(done.analysed, done.skipped, done.failed, len(rows),
                         {"table": outputs[0], "trends": outputs[1], "page": outputs[2]},
-                        summary, warnings)
+                        summary, warnings, timings)
+
+
+class _Clock:
+    """Wall seconds between laps, by name."""
+
+    def __init__(self) -> None:
+        self.laps: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str | None = None) -> None:
+        t = time.perf_counter()
+        if name is not None:
+            self.laps[name] = self.laps.get(name, 0.0) + t - self._t
+        self._t = t
+
+
+def _prefetch_page_modules() -> threading.Thread:
+    """Import what the table and the page need while the workers analyse.
+
+    The driver is idle then; afterwards, with every row in, its work is serial.
+    """
+    def load() -> None:
+        import matplotlib.backends.backend_svg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+        import pandas  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+
+    thread = threading.Thread(target=load, name="exolog-batch-prefetch", daemon=True)
+    thread.start()
+    return thread
 
 
 # -- the page ----------------------------------------------------------------------------
@@ -226,13 +281,31 @@ def _device_table(d: dict[str, Any]) -> list[str]:
 def _svg(fig: Any) -> str:
     buf = io.StringIO()
     # no date in the picture: the same fleet gives the same page
-    fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
+    fig.savefig(buf, format="svg", metadata={"Date": None})
     text = buf.getvalue()
     return text[text.index("<svg"):]
 
 
+#: Layout of a device's trend figure, inches: fixed margins instead of a layout engine
+#: (constrained layout and tight bounding boxes re-measured every label several
+#: times, a second and a half a device), room for two-line axis labels at 7 pt.
+PANEL_IN, TOP_IN, BOTTOM_IN, LEFT, RIGHT = 1.45, 0.8, 0.75, 0.15, 0.98
+#: Date ticks on the shared time axis.
+DATE_TICKS = 6
+
+
+def _date_ticks(times: list[dt.datetime]) -> list[float]:
+    """A few whole days spread over ``times`` (matplotlib date numbers)."""
+    import numpy as np
+    from matplotlib.dates import date2num
+
+    lo, hi = date2num(min(times)), date2num(max(times))
+    return [float(x) for x in np.unique(np.round(np.linspace(lo, hi, DATE_TICKS)))]
+
+
 def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     """Each quantity's estimates with error bars over the dates, and the fitted line."""
+    from matplotlib.dates import DateFormatter
     from matplotlib.figure import Figure
 
     qs = [q for q, tr in d["trends"].items() if tr["n"] >= 2]
@@ -240,12 +313,17 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         return None
     mine = sorted((r for r in rows if r.get("device_id") == dev
                    and r.get("start_time_utc") is not None), key=lambda r: r["start_time_utc"])
-    fig = Figure(figsize=(8.0, 1.7 * len(qs) + 0.6), layout="constrained")
+    height = PANEL_IN * len(qs) + TOP_IN + BOTTOM_IN
+    fig = Figure(figsize=(8.0, height))
+    fig.subplots_adjust(left=LEFT, right=RIGHT, top=1.0 - TOP_IN / height,
+                        bottom=BOTTOM_IN / height, hspace=0.6)
     axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
+    every: list[dt.datetime] = []
     for ax, q in zip(axes, qs):
         pts = [(r["start_time_utc"], float(r[q]), r.get(f"{q}_std")) for r in mine
                if isinstance(r.get(q), (int, float)) and math.isfinite(r[q])]
         t = [p[0].to_pydatetime() if hasattr(p[0], "to_pydatetime") else p[0] for p in pts]
+        every += t
         y = [p[1] for p in pts]
         e = [float(p[2]) if isinstance(p[2], (int, float)) and math.isfinite(p[2]) else 0.0
              for p in pts]
@@ -261,10 +339,14 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         ax.tick_params(labelsize=7)
         mark = "significant" if tr.get("significant") else "not significant"
         ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8)
+    if every:
+        # fixed ticks: matplotlib's automatic date locator is slow on shared axes
+        axes[-1].set_xticks(_date_ticks(every))
+        axes[-1].xaxis.set_major_formatter(DateFormatter("%Y-%m-%d"))
     for label in axes[-1].get_xticklabels():
         label.set_rotation(30)
         label.set_horizontalalignment("right")
-    fig.suptitle(f"{dev}: trends over calendar time", fontsize=10)
+    fig.suptitle(f"{dev}: trends over calendar time", fontsize=10, y=1.0 - 0.2 / height)
     return _svg(fig)
 
 

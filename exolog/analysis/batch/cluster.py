@@ -1,83 +1,184 @@
-"""Running one function over many inputs on Dask, one task an input.
+"""Running one function over many inputs on Dask, a few inputs a task.
 
-``workers == 1`` without a scheduler runs the tasks in this process, one after the
-other (Dask's synchronous scheduler in effect: no cluster to start, which takes a
-second or two and a fresh import of exolog in every worker). Otherwise a
-``distributed.LocalCluster`` of ``workers`` processes (one thread each: the
-analyses are CPU-bound Python and numba) bound to 127.0.0.1, or the existing
-cluster at ``scheduler``.
+``workers == 1`` without a scheduler runs the work in this process, one input after
+the other (no cluster to start, which takes a second or two and an import of exolog
+in every worker). Otherwise a ``distributed.LocalCluster`` of ``workers`` processes
+(one thread each: the analyses are CPU-bound Python and numba) bound to 127.0.0.1,
+or the existing cluster at ``scheduler``.
 
-At most :func:`window` tasks are in flight: the driver holds the rows that came
+What a batch pays for its cluster, and how it keeps that small:
+
+* **start**: every worker imports exolog's analyses once, when the cluster starts
+  (:class:`~exolog.analysis.batch.worker.BatchWorker`), all workers at once;
+* **per task**: a task takes a few inputs (:data:`PER_TASK`, fewer towards the end so
+  that no worker waits long for the last one), and the settings every input shares
+  go to the workers once (``Client.scatter``), not with every task; the statistical
+  profiler of the workers is off (it samples the task's stack every 10 ms);
+* **end**: the local cluster closes while the batch writes its outputs
+  (:meth:`Cluster.close_in_background`), and its workers skip Python's interpreter
+  teardown.
+
+At most :func:`window` tasks are in flight: the driver holds the results that came
 back and a bounded number of futures, never one future per session of a
-100,000-session batch, and a worker that dies loses only its own task (its input
-comes back as a :class:`TaskFailed`).
+100,000-session batch, and a worker that dies loses only its own task (its inputs
+come back as :class:`TaskFailed`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
+import threading
+import time
 from typing import Any, Callable, Iterator, Sequence
 
 from ...errors import UsageError
 
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
+#: Dask settings of the batch's own local cluster (documented ``distributed`` keys).
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 class TaskFailed(Exception):
     """A task that did not come back: the worker died, or the cluster lost it."""
 
 
-@contextlib.contextmanager
-def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
-    """A ``distributed.Client`` (``None``: run in this process), closed at the end."""
-    if scheduler is None and workers <= 1:
-        yield None
-        return
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:  # pragma: no cover - a dependency
-        raise UsageError("exolog batch needs dask and distributed: pip install "
-                         "'dask>=2024.1' 'distributed>=2024.1'") from None
-    if scheduler is not None:
+class Cluster:
+    """A Dask client and the local cluster it may own, with what starting them cost.
+
+    ``client`` is ``None`` when the batch runs in this process. Use as a context
+    manager; :meth:`close_in_background` lets the caller go on while it closes.
+    """
+
+    def __init__(self, workers: int, scheduler: str | None) -> None:
+        self.client: Any = None
+        self._cluster: Any = None
+        self._closer: threading.Thread | None = None
+        #: Wall seconds: starting the cluster, warming its workers up.
+        self.start_s = 0.0
+        self.warm_up_s = 0.0
+        if scheduler is None and workers <= 1:
+            return
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answered within "
-                             f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}); start one "
-                             "(`dask scheduler`) or check the address") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
-    client = Client(cluster, set_as_default=False)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
+            from distributed import Client, LocalCluster
+        except ImportError:  # pragma: no cover - a dependency
+            raise UsageError("exolog batch needs dask and distributed: pip install "
+                             "'dask>=2024.1' 'distributed>=2024.1'") from None
+        from .worker import BatchWorker
+
+        t = time.perf_counter()
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S,
+                                     set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answered "
+                                 f"within {CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}); "
+                                 "start one (`dask scheduler`) or check the address") from None
+        else:
+            import dask
+
+            with dask.config.set(LOCAL_CONFIG):
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                             processes=True, host="127.0.0.1",
+                                             dashboard_address=None,
+                                             silence_logs=logging.CRITICAL)
+            self.client = Client(self._cluster, set_as_default=False)
+        self.start_s = time.perf_counter() - t
+        t = time.perf_counter()
+        # only the batch's own workers may end without their interpreter's teardown
+        self.client.register_plugin(BatchWorker(fast_exit=self._cluster is not None))
+        self.warm_up_s = time.perf_counter() - t
+
+    def worker_stats(self) -> dict[str, dict[str, float]]:
+        """Per worker: CPU seconds since it started and its peak RSS (MB)."""
+        if self.client is None:
+            return {}
+        return dict(self.client.run(process_stats))
+
+    def _close(self) -> None:
+        if self.client is None:
+            return
+        if self._cluster is None:
+            # a cluster that is not ours keeps running: only our plugin leaves it
+            try:
+                self.client.unregister_worker_plugin("exolog-batch")
+            except Exception:  # noqa: BLE001 - best effort on a cluster we do not own
+                pass
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def close_in_background(self) -> None:
+        """Start closing (the caller goes on); :meth:`close` waits for the end."""
+        if self._closer is None and self.client is not None:
+            self._closer = threading.Thread(target=self._close, name="exolog-batch-close",
+                                            daemon=True)
+            self._closer.start()
+
+    def close(self) -> None:
+        """Close the client and the local cluster, and wait until they are closed."""
+        if self._closer is None:
+            self._close()
+        else:
+            self._closer.join()
+        self.client = None
+
+    def __enter__(self) -> Cluster:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def process_stats() -> dict[str, float]:
+    """This process's CPU seconds (user + system) and peak resident memory, MB."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return {"cpu_s": r.ru_utime + r.ru_stime, "peak_rss_MB": r.ru_maxrss / 1024.0}
 
 
 def window(client: Any) -> int:
-    """Tasks kept in flight: a few per worker thread, so none waits for work."""
+    """Tasks kept in flight: two per worker thread and two more, so none waits."""
     if client is None:
         return 1
     threads = sum(client.nthreads().values()) or 1
-    return 4 * threads + 4
+    return 2 * threads + 2
+
+
+#: Inputs a task takes at most: a task's memory is one input's at a time (inputs run
+#: one after the other), and its Dask overhead is shared by a few.
+PER_TASK = 4
+
+
+def batch_sizes(total: int, threads: int, most: int = PER_TASK) -> Iterator[int]:
+    """Inputs of each task: ``most`` while there is plenty of work, then fewer, to 1.
+
+    A task never takes more than its share of what remains over twice the threads,
+    so the last tasks are short and the workers finish together.
+    """
+    left = total
+    while left > 0:
+        n = max(1, min(most, left // (2 * max(1, threads))))
+        yield n
+        left -= n
+
+
+def call_each(func: Callable[..., Any], items: list[tuple], *shared: Any) -> list[Any]:
+    """``[func(*item, *shared) for item in items]``: one task's work, on a worker."""
+    return [func(*item, *shared) for item in items]
 
 
 def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
-              progress: Callable[[int, int], None] | None = None
-              ) -> Iterator[tuple[tuple, Any]]:
-    """Yield ``(args, func(*args))`` for each argument tuple, as the tasks finish.
+              progress: Callable[[int, int], None] | None = None,
+              shared: tuple = (), most: int = PER_TASK) -> Iterator[tuple[tuple, Any]]:
+    """Yield ``(item, func(*item, *shared))`` for each item of ``args``, as tasks finish.
 
-    A task whose worker died yields a :class:`TaskFailed` as its result; an
-    exception ``func`` raises on a worker is re-raised here (``func`` should not raise).
+    ``shared`` are arguments every call takes (sent to the workers once); a task
+    takes up to ``most`` items. An item whose worker died yields a
+    :class:`TaskFailed` as its result; an exception ``func`` raises on a worker is
+    re-raised here (``func`` should not raise).
     """
     total = len(args)
     done = 0
@@ -85,7 +186,7 @@ def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
         progress(0, total)
     if client is None:
         for a in args:
-            yield a, func(*a)
+            yield a, func(*a, *shared)
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -93,30 +194,38 @@ def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
+    if any(s is not None for s in shared):
+        shared = tuple(client.scatter(list(shared), broadcast=True, hash=False))
+    threads = sum(client.nthreads().values()) or 1
+    sizes = batch_sizes(total, threads, most)
     todo = iter(args)
-    pending: dict[Any, tuple] = {}
+    pending: dict[Any, list[tuple]] = {}
 
     def submit_next() -> Any:
-        a = next(todo, None)
-        if a is None:
+        n = next(sizes, 0)
+        items = [a for a in (next(todo, None) for _ in range(n)) if a is not None]
+        if not items:
             return None
-        fut = client.submit(func, *a, pure=False)
-        pending[fut] = a
+        fut = client.submit(call_each, func, items, *shared, pure=False)
+        pending[fut] = items
         return fut
 
     first = [f for f in (submit_next() for _ in range(window(client))) if f is not None]
     queue = as_completed(first, loop=client.loop)
     for fut in queue:
-        a = pending.pop(fut)
+        items = pending.pop(fut)
         try:
-            result = fut.result()
+            results = fut.result()
         except (KilledWorker, OSError) as exc:
-            result = TaskFailed(f"the worker analysing it died or was lost ({type(exc).__name__})")
+            lost = TaskFailed("the worker analysing it died or was lost "
+                              f"({type(exc).__name__})")
+            results = [lost] * len(items)
         fut.release()
         nxt = submit_next()
         if nxt is not None:
             queue.add(nxt)
-        done += 1
-        if progress is not None:
-            progress(done, total)
-        yield a, result
+        for a, result in zip(items, results):
+            done += 1
+            if progress is not None:
+                progress(done, total)
+            yield a, result

@@ -69,15 +69,28 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def hash_files(paths: list[str]) -> list[tuple[str, str | None, str | None]]:
-    """``(path, sha256, error)`` of each file (``sha256`` None where it cannot be read)."""
-    out = []
-    for p in paths:
-        try:
-            out.append((p, file_sha256(p), None))
-        except OSError as exc:
-            out.append((p, None, f"{p}: cannot read ({exc.strerror or exc})"))
-    return out
+def hash_file(path: str) -> tuple[str | None, str | None]:
+    """``(sha256, error)`` of a file (``sha256`` None where it cannot be read)."""
+    try:
+        return file_sha256(path), None
+    except OSError as exc:
+        return None, f"{path}: cannot read ({exc.strerror or exc})"
+
+
+def warm_up() -> float:
+    """Import every module a session's analysis uses; the CPU seconds it took.
+
+    A batch's workers call it once when they start (:mod:`.worker`), so the first
+    task does not pay the import.
+    """
+    import time
+
+    start = time.process_time()
+    from ... import api  # noqa: F401 - the analyses behind session_row
+    from .. import autonomy, energy, resim  # noqa: F401
+    from ..identify import core  # noqa: F401
+
+    return time.process_time() - start
 
 
 def error_fields(exc: BaseException, stage: str | None = None) -> dict[str, str]:

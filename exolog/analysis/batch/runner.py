@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -25,7 +26,7 @@ from ...errors import UsageError
 from .cluster import TaskFailed, run_tasks
 from ...dynamics.physics import DeviceParams
 from ..device import DeviceSettings
-from .row import LOAD_DEPENDENT, hash_files, session_row
+from .row import LOAD_DEPENDENT, hash_file, session_row
 from .trends import DEFAULT_LEVEL, device_trends
 
 LOG_SUFFIXES = (".mcap",)
@@ -118,14 +119,13 @@ class Analysed:
 
 def _hashes(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None, str]]:
     """``(path, sha256, error, error_class)`` of every path, hashed as tasks."""
-    batches = [([str(p) for p in paths[i:i + HASH_BATCH]],)
-               for i in range(0, len(paths), HASH_BATCH)]
     out: list[tuple[str, str | None, str | None, str]] = []
-    for (batch,), result in run_tasks(client, hash_files, batches):
+    for (p,), result in run_tasks(client, hash_file, [(str(p),) for p in paths],
+                                  most=HASH_BATCH):
         if isinstance(result, TaskFailed):
-            out += [(p, None, f"{p}: {result}", "internal") for p in batch]
+            out.append((p, None, f"{p}: {result}", "internal"))
         else:
-            out += [(p, sha, err, "LogError") for p, sha, err in result]
+            out.append((p, result[0], result[1], "LogError"))
     return sorted(out, key=lambda x: x[0])
 
 
@@ -136,13 +136,17 @@ def _reusable(row: dict[str, Any], settings: Settings) -> bool:
 
 def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
             settings: Settings, force: bool = False,
-            progress: Callable[[int, int], None] | None = None) -> Analysed:
+            progress: Callable[[int, int], None] | None = None,
+            timings: dict[str, float] | None = None) -> Analysed:
     """Rows for every log in ``paths``, old rows kept where they still stand.
 
     Rows of the old table whose sha256 is not among ``paths`` stay in the table
     (the fleet's history outlives a folder's contents). A file with the same bytes
-    as another is one session: the first path keeps the row.
+    as another is one session: the first path keeps the row. ``timings``, if given,
+    receives the wall seconds of the hashing (``hash``) and of the sessions
+    (``sessions``).
     """
+    t = time.perf_counter()
     old = {r["sha256"]: r for r in old_rows if r.get("sha256")}
     keep: dict[str, dict[str, Any]] = {} if force else dict(old)
     todo: list[tuple] = []
@@ -167,9 +171,11 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
             res.skipped += 1
             continue
         keep.pop(sha, None)
-        todo.append((path, sha, settings.params, settings.device))
+        todo.append((path, sha))
+    t_hashed = time.perf_counter()
     new_rows = []
-    for (path, sha, *_), row in run_tasks(client, session_row, todo, progress):
+    for (path, sha), row in run_tasks(client, session_row, todo, progress,
+                                      shared=(settings.params, settings.device)):
         if isinstance(row, TaskFailed):
             row = {"file": path, "sha256": sha, "error": f"{path}: {row}",
                    "error_class": "internal", "warnings": []}
@@ -180,6 +186,9 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
         else:
             res.analysed += 1
     res.failed += len(unreadable)
+    if timings is not None:
+        timings["hash"] = t_hashed - t
+        timings["sessions"] = time.perf_counter() - t_hashed
     res.rows = list(keep.values()) + new_rows + unreadable
     res.other_settings = sum(1 for r in res.rows if r.get("settings_sha256") != settings.digest)
     return res
