@@ -16,9 +16,9 @@ fleet.html written), so 1 worker (in that process) and a local cluster of
   kernel's accounting of finished children) per session: on a machine that other
   work shares, wall times lie and this does not;
 * peak memory (max RSS) of each worker process;
-* where the wall time went: process start and imports, cluster start, worker
-  warm-up, hashing, the sessions, then the serial tail (table, trends, page) and
-  waiting for the cluster to close.
+* where the wall time went: Python's start and exit, imports, hashing (while a
+  local cluster starts and warms its workers up), the sessions, then the serial
+  tail (table, trends, page) and waiting for the cluster to close.
 
 The load average before each run is printed with it.
 """
@@ -97,18 +97,21 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
           + (f"; speed-up over 1 worker {base['wall_s'] / r['wall_s']:.2f}x" if base else ""))
     print(f"  CPU  {r['cpu_s']:6.1f} s = {r['cpu_s'] / n:.3f} s per session (driver "
           f"{r['driver']['cpu_s']:.1f} s, workers {worker_cpu:.1f} s)"
-          + (f"; {r['cpu_s'] / base['cpu_s']:.2f}x the CPU of 1 worker; CPU-bound "
-             f"estimate on {w} idle cores {base['wall_s'] / (r['cpu_s'] / w):.2f}x"
-             if base else ""))
+          + (f"; {r['cpu_s'] / base['cpu_s']:.2f}x the CPU of 1 worker" if base else ""))
     print(f"  peak RSS per worker {', '.join(f'{p:.0f}' for p in peaks)} MB")
-    steps = [("process + imports", r["wall_s"] - r["total_s"] + r["imports_s"]),
-             ("cluster start", r.get("cluster_start_s", 0.0)),
-             ("worker warm-up", r.get("warm_up_s", 0.0)),
+    steps = [("Python start and exit", r["wall_s"] - r["total_s"] - r["imports_s"]),
+             ("imports", r["imports_s"]),
              ("find logs, old table", r.get("start_s", 0.0)),
-             ("hashing", r.get("hash_s", 0.0)), ("sessions", r.get("sessions_s", 0.0)),
+             ("hashing", r.get("hash_while_starting_s", 0.0) + r.get("hash_s", 0.0)),
+             ("then waiting for the cluster", r.get("waiting_for_cluster_s", 0.0)),
+             ("sessions", r.get("sessions_s", 0.0)),
              ("table", r.get("table_s", 0.0)), ("trends", r.get("trends_s", 0.0)),
-             ("page", r.get("page_s", 0.0)), ("cluster close (waited)", r.get("close_wait_s", 0.0))]
+             ("page", r.get("page_s", 0.0)),
+             ("cluster close (waited)", r.get("close_wait_s", 0.0))]
     print("  wall by step: " + ", ".join(f"{k} {v:.2f} s" for k, v in steps))
+    if w > 1:
+        print(f"  the cluster: start {r.get('cluster_start_s', 0.0):.2f} s, then warm-up of "
+              f"its workers {r.get('warm_up_s', 0.0):.2f} s (the driver hashes meanwhile)")
 
 
 def main() -> None:

@@ -24,6 +24,7 @@ import json
 import math
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -119,7 +120,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     from ..analysis.batch.cluster import Cluster, process_stats
     from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
-                                         make_settings)
+                                         hash_logs, make_settings)
     from ..analysis.batch.table import TABLE_NAME, frame, read_table, records, write_table
 
     if not 0.0 < level < 1.0:
@@ -139,13 +140,25 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         refuse_inputs(outputs, option="-o")
         old = [] if force or not table_path.exists() else records(read_table(table_path))
         n = workers or default_workers()
+        if scheduler is None:
+            n = min(n, len(logs))
         clock.lap("start")
-        with Cluster(min(n, len(logs)) if scheduler is None else n, scheduler) as cluster:
+        hashes = None
+        if scheduler is None and n > 1:
+            # a local cluster's workers read this disk: hash here while they start
+            with ThreadPoolExecutor(1) as pool:
+                starting = pool.submit(Cluster, n, None)
+                hashes = hash_logs(None, logs)
+                clock.lap("hash_while_starting")
+                cluster = starting.result()
+        else:
+            cluster = Cluster(n, scheduler)
+        with cluster:
             clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
-            clock.lap()
+            clock.lap("waiting_for_cluster")
             prefetch = _prefetch_page_modules() if cluster.client is not None else None
             done = analyse(logs, old, cluster.client, settings, force=force,
-                           progress=progress, timings=clock.laps)
+                           progress=progress, timings=clock.laps, hashes=hashes)
             worker_stats = cluster.worker_stats()
             clock.lap()
             # the cluster closes while the outputs are written: nothing below needs it

@@ -117,8 +117,12 @@ class Analysed:
     other_settings: int = 0
 
 
-def _hashes(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None, str]]:
-    """``(path, sha256, error, error_class)`` of every path, hashed as tasks."""
+def hash_logs(client: Any, paths: list[Path]) -> list[tuple[str, str | None, str | None, str]]:
+    """``(path, sha256, error, error_class)`` of every path, hashed as tasks.
+
+    With ``client`` None the hashes are computed here: a local cluster's workers read
+    the same disk, and the driver hashes while they start.
+    """
     out: list[tuple[str, str | None, str | None, str]] = []
     for (p,), result in run_tasks(client, hash_file, [(str(p),) for p in paths],
                                   most=HASH_BATCH):
@@ -137,14 +141,15 @@ def _reusable(row: dict[str, Any], settings: Settings) -> bool:
 def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
             settings: Settings, force: bool = False,
             progress: Callable[[int, int], None] | None = None,
-            timings: dict[str, float] | None = None) -> Analysed:
+            timings: dict[str, float] | None = None,
+            hashes: list[tuple[str, str | None, str | None, str]] | None = None) -> Analysed:
     """Rows for every log in ``paths``, old rows kept where they still stand.
 
     Rows of the old table whose sha256 is not among ``paths`` stay in the table
     (the fleet's history outlives a folder's contents). A file with the same bytes
     as another is one session: the first path keeps the row. ``timings``, if given,
     receives the wall seconds of the hashing (``hash``) and of the sessions
-    (``sessions``).
+    (``sessions``). ``hashes`` are those of :func:`hash_logs` if already known.
     """
     t = time.perf_counter()
     old = {r["sha256"]: r for r in old_rows if r.get("sha256")}
@@ -153,7 +158,7 @@ def analyse(paths: list[Path], old_rows: list[dict[str, Any]], client: Any,
     res = Analysed([])
     unreadable: list[dict[str, Any]] = []
     by_sha: dict[str, list[str]] = {}
-    for path, sha, err, cls in _hashes(client, paths):
+    for path, sha, err, cls in (hashes if hashes is not None else hash_logs(client, paths)):
         if sha is None:
             unreadable.append({"file": path, "sha256": None, "settings_sha256": settings.digest,
                                "error": err, "error_class": cls, "warnings": []})
