@@ -35,8 +35,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from make_fleet import fleet
-
 HERE = Path(__file__).resolve().parent
 
 
@@ -98,6 +96,11 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
     print(f"  CPU  {r['cpu_s']:6.1f} s = {r['cpu_s'] / n:.3f} s per session (driver "
           f"{r['driver']['cpu_s']:.1f} s, workers {worker_cpu:.1f} s)"
           + (f"; {r['cpu_s'] / base['cpu_s']:.2f}x the CPU of 1 worker" if base else ""))
+    dc = r.get("driver_cpu_s", {})
+    print(f"  driver CPU: {dc.get('analyse', 0.0):.1f} s while the sessions ran (hashing, "
+          f"{'its Dask client, scheduler and prefetched imports' if w > 1 else 'the sessions'}"
+          f"), {sum(dc.get(k, 0.0) for k in ('table', 'trends', 'page')):.1f} s for the "
+          "table, trends and page")
     print(f"  peak RSS per worker {', '.join(f'{p:.0f}' for p in peaks)} MB")
     steps = [("Python start and exit", r["wall_s"] - r["total_s"] - r["imports_s"]),
              ("imports", r["imports_s"]),
@@ -118,6 +121,8 @@ def main() -> None:
     if len(sys.argv) == 4 and sys.argv[1] == "--child":
         child(sys.argv[2], int(sys.argv[3]))
         return
+    from make_fleet import fleet  # not in the child: a user's batch does not import it
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sessions", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)

@@ -160,7 +160,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
             done = analyse(logs, old, cluster.client, settings, force=force,
                            progress=progress, timings=clock.laps, hashes=hashes)
             worker_stats = cluster.worker_stats()
-            clock.lap()
+            clock.lap("analyse")
             # the cluster closes while the outputs are written: nothing below needs it
             cluster.close_in_background()
             if prefetch is not None:
@@ -177,7 +177,9 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
             atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
             clock.lap("page")
         clock.lap("close_wait")
+    clock.laps.pop("analyse", None)  # its parts are "hash" and "sessions"
     timings = {f"{k}_s": v for k, v in clock.laps.items()}
+    timings["driver_cpu_s"] = clock.cpu
     timings.update(total_s=time.perf_counter() - t0, driver=process_stats(),
                    workers=worker_stats)
     if not any(not r.get("error") for r in rows):
@@ -194,17 +196,20 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
 
 
 class _Clock:
-    """Wall seconds between laps, by name."""
+    """Wall seconds between laps, by name, and this process's CPU seconds in each."""
 
     def __init__(self) -> None:
         self.laps: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self._t = time.perf_counter()
+        self._c = time.process_time()
 
     def lap(self, name: str | None = None) -> None:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         if name is not None:
             self.laps[name] = self.laps.get(name, 0.0) + t - self._t
-        self._t = t
+            self.cpu[name] = self.cpu.get(name, 0.0) + c - self._c
+        self._t, self._c = t, c
 
 
 def _prefetch_page_modules() -> threading.Thread:
@@ -351,7 +356,10 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         ax.set_ylabel(f"{q}\n[{unit}]" if unit else q, fontsize=7)
         ax.tick_params(labelsize=7)
         mark = "significant" if tr.get("significant") else "not significant"
-        ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8)
+        # a fixed title height: matplotlib would otherwise measure every tick label
+        # of the axes to place it (a third of the figure's time)
+        ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8,
+                     y=1.0, pad=4)
     if every:
         # fixed ticks: matplotlib's automatic date locator is slow on shared axes
         axes[-1].set_xticks(_date_ticks(every))
