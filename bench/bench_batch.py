@@ -46,8 +46,10 @@ def child(folder: str, workers: int) -> None:
     imports = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as out:
         o = build_fleet([folder], Path(out), workers=workers, force=True)
+    timings = dict(o.timings)
+    timings["imports_s_in_batch"] = timings.pop("imports_s", 0.0)
     print(json.dumps({"imports_s": imports, "analysed": o.analysed, "failed": o.failed,
-                      **o.timings}))
+                      **timings}))
 
 
 def _env() -> dict[str, str]:
@@ -103,7 +105,7 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
           "table, trends and page")
     print(f"  peak RSS per worker {', '.join(f'{p:.0f}' for p in peaks)} MB")
     steps = [("Python start and exit", r["wall_s"] - r["total_s"] - r["imports_s"]),
-             ("imports", r["imports_s"]),
+             ("imports", r["imports_s"] + r.get("imports_s_in_batch", 0.0)),
              ("find logs, old table", r.get("start_s", 0.0)),
              ("hashing", r.get("hash_while_starting_s", 0.0) + r.get("hash_s", 0.0)),
              ("then waiting for the cluster", r.get("waiting_for_cluster_s", 0.0)),

@@ -118,6 +118,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         Every session failed (the table is still written): the class of the first
         failure, so that the exit code says what kind of failure it was.
     """
+    t0 = time.perf_counter()
+    clock = _Clock()
     from ..analysis.batch.cluster import Cluster, process_stats
     from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
                                          hash_logs, make_settings)
@@ -127,7 +129,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
-    t0 = time.perf_counter()
+    clock.lap("imports")
     settings = make_settings(params, device, device_source)
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
@@ -135,7 +137,6 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     outputs = [table_path, out_dir / "fleet.json", out_dir / "fleet.html"]
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: a file, not a folder; give a folder to write into")
-    clock = _Clock()
     with protect_inputs(logs):
         refuse_inputs(outputs, option="-o")
         old = [] if force or not table_path.exists() else records(read_table(table_path))
