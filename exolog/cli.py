@@ -444,13 +444,15 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
              as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Identify inertia, friction, offset, muscle gains and force model from one or more LOGS."""
     from .analysis.identify import format_identification, identify_logs, write_params
+    from .analysis.identify.data import SIGNALS_READ
 
     _outputs(output)
     if free is not None and not free.replace(",", "").strip():
         raise click.BadParameter(f"{free!r} names no parameter; give NAME,NAME,... or leave "
                                  "--free out to estimate all the data allow", param_hint="--free")
     params, device = _load_params(params_file), _load_device(device_file)
-    sessions = [_open(p, mapping, facts) for p in logs]
+    # Each log keeps only what identification reads: 8 h of the rest is 200 MB a log.
+    sessions = [_open(p, mapping, facts).keeping(SIGNALS_READ) for p in logs]
     free_names = [n.strip() for n in free.split(",") if n.strip()] if free else None
     result = identify_logs(sessions, free=free_names, fixed=_parse_fixed(fixed),
                            method=method, validate=validate, params=params,
@@ -473,12 +475,18 @@ PARAMS_OPT = click.option("--params", "params_file",
 
 
 @main.command()
+@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the settings as JSON on stdout.")
 @_handle_errors
-def device() -> None:
-    """Print the default device file (TOML), a file to start from."""
-    from .analysis.device import default_device_toml
+def device(file: Path | None, as_json: bool) -> None:
+    """Print the default device file (TOML), a file to start from; or FILE's settings, checked."""
+    from .analysis.device import default_device_toml, load_device
 
-    click.echo(default_device_toml(), nl=False)
+    d = load_device(file)
+    if as_json:
+        _emit_json({"device": d.to_dict(), "source": d.source})
+    else:
+        click.echo(default_device_toml(d), nl=False)
 
 
 @main.command()

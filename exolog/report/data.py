@@ -19,12 +19,14 @@ import math
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from types import SimpleNamespace
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from .. import __version__
+from .._malloc import trim
 from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.plan import Task
 from ..analysis.resolve import Resolved
@@ -429,6 +431,16 @@ class SummaryLine:
         return asdict(self)
 
 
+def on_page(warning: str, path: Path | str | None) -> str:
+    """A warning as the page shows it: without the leading ``path: ``.
+
+    On stderr and in the JSON a warning names its log; on the page of that log's
+    own report the name is already in the header, and repeating it is noise.
+    """
+    prefix = f"{path}: "
+    return warning[len(prefix):] if path is not None and warning.startswith(prefix) else warning
+
+
 @dataclass
 class SessionReport:
     """Every section of one log, and the lines of its summary."""
@@ -503,6 +515,25 @@ def _session_facts(log: SessionLog) -> SessionFacts:
         device_id=info.device_id if info else None, controller=info.controller if info else None,
         load_kg=info.load_kg if info else None, duration_s=float(log.duration_s),
         start_time_utc=start, data_quality=q, verdict=verdict, clean=not problems)
+
+
+def _angles_only(run: Any) -> Any:
+    """What :func:`_tracking` reads of a re-simulation (scores, settings and the
+    simulated angles), without the rest of its per-tick arrays; None stays None."""
+    if run is None:
+        return None
+
+    def part(r: Any, *keep: str) -> Any:
+        if r is None:
+            return None
+        return SimpleNamespace(trajectory=SimpleNamespace(theta_rad=r.trajectory.theta_rad),
+                               **{k: getattr(r, k) for k in keep})
+
+    return SimpleNamespace(
+        controller=run.controller, ruled_out=run.ruled_out,
+        control_effort_recorded=run.control_effort_recorded,
+        closed_loop=part(run.closed_loop, "score", "control_effort"),
+        open_loop=part(run.open_loop, "score", "segment_s"))
 
 
 def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
@@ -869,15 +900,19 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     say(f"{name}: re-simulating")
 
     def tracking() -> Section:
+        # Each re-simulation is cut down to what the section takes before the next
+        # runs: two whole 8 h runs at once were 1.2 GB.
         nominal = resimulate(log, params=params, device=device)
         warnings.extend(nominal.warnings)
+        nominal = _angles_only(nominal)
         again = None
         if ident.available:
-            again = _guard_value(lambda: resimulate(log, params=ident.result.params,
-                                                    device=device))
+            again = _angles_only(_guard_value(lambda: resimulate(
+                log, params=ident.result.params, device=device, closed=False)))
         return _tracking(log, nominal, again)
 
     sections["tracking"] = _guard(tracking)
+    trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
     say(f"{name}: energy and autonomy")
     try:
         en_rep = session_energy(log, params=params, device=device)
@@ -885,6 +920,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         sections["energy"] = _energy(en_rep)
         sections["autonomy"] = _autonomy(auton)
         warnings.extend(auton.warnings)
+        del en_rep, auton  # their per-tick arrays are in the sections they needed
     except ExologError as exc:
         sections["energy"] = Unavailable(exc.message)
         sections["autonomy"] = Unavailable(exc.message)
@@ -994,7 +1030,8 @@ def summarise(r: SessionReport) -> list[SummaryLine]:
         out.append(SummaryLine("plan", txt, "#plan", "warn" if failing else "info"))
     if r.warnings:
         out.append(SummaryLine("warnings", f"{len(r.warnings)} warning"
-                               f"{'s' if len(r.warnings) != 1 else ''}: {r.warnings[0]}"
+                               f"{'s' if len(r.warnings) != 1 else ''}: "
+                               f"{on_page(r.warnings[0], r.path)}"
                                + (" …" if len(r.warnings) > 1 else ""), "#warnings", "warn"))
     return out
 

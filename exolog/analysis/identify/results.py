@@ -115,6 +115,8 @@ class IdentificationResult:
     #: Device limits set with ``--fixed`` (they go into the parameters file).
     limits: dict[str, float] = field(default_factory=dict)
     device: DeviceSettings | None = None
+    #: Parameters the device file fixes (held, not fitted): name -> why.
+    device_fixed: dict[str, str] = field(default_factory=dict)
     #: Wall time of each stage, s (for benchmarks; not in the JSON, which must not
     #: change from run to run).
     timings_s: dict[str, float] = field(default_factory=dict)
@@ -147,6 +149,7 @@ class IdentificationResult:
             "filter": self.filter,
             "model": model_dict(self.model_params()),
             **({"device": self.device.to_dict()} if self.device is not None else {}),
+            "fixed_by_device": list(self.device_fixed),
             "device_params": self.params.to_dict(),
         }
 
@@ -166,7 +169,10 @@ class IdentificationResult:
             "pressure_time_constant_s": max(v["pressure_time_constant_s"], 0.0),
             "torque_offset_Nm": v["torque_offset_Nm"],
             "muscle_model": self.muscle_model,
-            "muscle_beta": min(max(v["muscle_beta"], 0.0), 0.99),
+            # a held beta (device file, --fixed) is written as given; an estimate is
+            # kept inside the force curve's range
+            "muscle_beta": (v["muscle_beta"] if self.parameters["muscle_beta"].fixed
+                            else min(max(v["muscle_beta"], 0.0), 0.99)),
             "muscle_contraction_per_rad": max(v["muscle_contraction_per_rad"], 0.0),
             "muscle_precontraction": max(v["muscle_precontraction"], 0.0),
             "valve_dead_time_s": max(v["valve_dead_time_s"], 0.0),
@@ -205,6 +211,10 @@ class IdentificationResult:
             "fixed": [n for n, p in self.parameters.items() if p.fixed],
             "std_widened": list(self.std_widening),
         }
+        if self.device_fixed:
+            prov["fixed_by_device"] = list(self.device_fixed)
+            if self.device is not None and self.device.source:
+                prov["device_file"] = self.device.source
         for k, val in self.fit_percent.items():
             if math.isfinite(val):
                 prov[f"fit_percent_{k}"] = val
