@@ -69,15 +69,28 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def hash_files(paths: list[str]) -> list[tuple[str, str | None, str | None]]:
-    """``(path, sha256, error)`` of each file (``sha256`` None where it cannot be read)."""
-    out = []
-    for p in paths:
-        try:
-            out.append((p, file_sha256(p), None))
-        except OSError as exc:
-            out.append((p, None, f"{p}: cannot read ({exc.strerror or exc})"))
-    return out
+def hash_file(path: str) -> tuple[str | None, str | None]:
+    """``(sha256, error)`` of a file (``sha256`` None where it cannot be read)."""
+    try:
+        return file_sha256(path), None
+    except OSError as exc:
+        return None, f"{path}: cannot read ({exc.strerror or exc})"
+
+
+def warm_up() -> float:
+    """Import every module a session's analysis uses; the CPU seconds it took.
+
+    A batch's workers call it once when they start (:mod:`.worker`), so the first
+    task does not pay the import.
+    """
+    import time
+
+    start = time.process_time()
+    from ... import api  # noqa: F401 - the analyses behind session_row
+    from .. import autonomy, energy, resim  # noqa: F401
+    from ..identify import core  # noqa: F401
+
+    return time.process_time() - start
 
 
 def error_fields(exc: BaseException, stage: str | None = None) -> dict[str, str]:
@@ -260,12 +273,18 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
         parameters, energy and autonomy columns, ``warnings`` (a list of lines),
         ``error`` and ``error_class`` (``None`` when every stage ran).
     """
+    from threadpoolctl import threadpool_limits
+
     row: dict[str, Any] = {"file": str(path), "sha256": sha256}
     warnings: list[str] = []
     try:
         if sha256 is None:
             row["sha256"] = file_sha256(path)
-        row.update(_analyse(Path(path), params, device, warnings))
+        # One BLAS thread, as Dask gives its workers: a batch is parallel over sessions,
+        # OpenBLAS's threads spin on a session's small matrices (twice the CPU, and
+        # worse when the cores are shared), and every back end computes alike.
+        with threadpool_limits(limits=1, user_api="blas"):
+            row.update(_analyse(Path(path), params, device, warnings))
     except Exception as exc:  # noqa: BLE001 - a batch must survive anything one log does
         row.update(error_fields(exc))
     except RecursionError as exc:  # pragma: no cover - a pathological log
