@@ -111,12 +111,14 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
 
 def resimulate(session: "SessionLog", params: "DeviceParams | None" = None,
                device: "DeviceSettings | None" = None, controller: str | None = None,
-               segment_s: float = 0.5) -> "ResimResult":
-    """Re-simulate a session open loop and closed loop through the model."""
+               segment_s: float = 0.5, keep: str = "all") -> "ResimResult":
+    """Re-simulate a session open loop and closed loop through the model.
+
+    ``keep="angles"`` keeps only each run's simulated angle (less memory)."""
     from .analysis.resim import resimulate as _resim
 
     return _resim(session, params=params, device=device, controller=controller,
-                  segment_s=segment_s)
+                  segment_s=segment_s, keep=keep)
 
 
 def energy(session: "SessionLog", params: "DeviceParams | None" = None,

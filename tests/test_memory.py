@@ -12,6 +12,7 @@ log-long array held at the peak adds about 0.07.
 from __future__ import annotations
 
 import math
+from typing import Any
 import tracemalloc
 from pathlib import Path
 
@@ -100,3 +101,49 @@ def test_keeping_shares_the_kept_signals(two_logs) -> None:
     assert few.joint_stamp_ns is None and log.joint_stamp_ns is not None
     assert math.isclose(few.duration_s, log.duration_s)
     assert set(log.signals) > set(few.signals)  # the original is untouched
+
+
+def _other_bytes(tr: Any) -> int:
+    """Bytes of a trajectory's per-tick arrays besides its simulated angle."""
+    return sum(v.nbytes for k, v in vars(tr).items()
+               if isinstance(v, np.ndarray) and k != "theta_rad")
+
+
+def test_resimulate_keep_angles_same_angles_and_less_held(sim_logs, monkeypatch) -> None:
+    """``keep="angles"``: the same angles and scores, bit for bit, and the open loop's
+    other arrays already gone when the closed loop starts."""
+    from exolog.analysis import resim
+    from exolog.dynamics import simulate
+    from exolog.errors import UsageError
+
+    for k in (simulate._open_loop_kernel, simulate._closed_loop_kernel):
+        # Python tier: no compiler allocating while memory is traced
+        monkeypatch.setattr(k, "for_work", lambda work, k=k: k.python)
+    at_closed: list[int] = []
+    real = resim.closed_loop
+
+    def probe(*args: Any, **kw: Any) -> Any:
+        at_closed.append(tracemalloc.get_traced_memory()[0])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(resim, "closed_loop", probe)
+    log = read_log(sim_logs["lift"])
+    held = {}
+    tracemalloc.start()
+    try:
+        for keep in ("angles", "all"):
+            before = tracemalloc.get_traced_memory()[0]
+            held[keep] = (resim.resimulate(log, keep=keep), at_closed[-1] - before
+                          if at_closed else None)
+    finally:
+        tracemalloc.stop()
+    (lean, lean_held), (full, full_held) = held["angles"], held["all"]
+    assert full.open_loop is not None and full.closed_loop is not None
+    for run in ("open_loop", "closed_loop"):
+        a, b = getattr(lean, run).trajectory, getattr(full, run).trajectory
+        np.testing.assert_array_equal(a.theta_rad, b.theta_rad)
+        assert _other_bytes(a) == 0 < _other_bytes(b)
+    assert lean.to_dict() == full.to_dict()
+    assert full_held - lean_held >= 0.9 * _other_bytes(full.open_loop.trajectory)
+    with pytest.raises(UsageError, match="keep"):
+        resim.resimulate(log, keep="everything")

@@ -39,6 +39,8 @@ from .device import DeviceSettings
 from .resolve import Resolved, recorded_controller, resolve_model
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
+#: What each run keeps of its trajectory: everything, or the simulated angle only.
+RESIM_KEEP = ("all", "angles")
 
 
 @dataclass
@@ -111,6 +113,23 @@ class ResimResult:
             "warnings": self.warnings,
             **self.resolved.to_dict(),
         }
+
+
+def angles_only(tr: Trajectory) -> Trajectory:
+    """``tr`` with its simulated angle and nothing else per tick (the other arrays empty).
+
+    The report's tracking section reads only the angle; at 8 h the rest of one run
+    is 230-320 MB, held while the next run computes.
+    """
+    def none(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else np.empty((0, *a.shape[1:]))
+
+    return Trajectory(t_s=none(tr.t_s), theta_rad=tr.theta_rad, omega_rad_s=none(tr.omega_rad_s),
+                      p_bar=none(tr.p_bar), u=none(tr.u), motor_work_J=none(tr.motor_work_J),
+                      pressure_rise_bar=none(tr.pressure_rise_bar),
+                      theta_meas_rad=none(tr.theta_meas_rad),
+                      omega_meas_rad_s=none(tr.omega_meas_rad_s), p_meas_bar=none(tr.p_meas_bar),
+                      params=tr.params, controller=tr.controller)
 
 
 def angle_score(measured: np.ndarray, simulated: np.ndarray, mask: np.ndarray) -> AngleScore:
@@ -262,9 +281,47 @@ def _reference(log: SessionLog, warnings: list[str]
     return ref_th, ref_om, gr | go
 
 
+def _recorded_effort(log: SessionLog, ts: float) -> float | None:
+    """The logged commands' control effort over the ticks with all three, or None."""
+    if not all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")):
+        return None
+    u_rec = np.column_stack([log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm")])
+    return control_effort(u_rec, ts, np.all(np.isfinite(u_rec), axis=1))
+
+
+def _run_closed_loop(log: SessionLog, p: ModelParams, name: str, settings: dict,
+                     ref: tuple[np.ndarray, np.ndarray, np.ndarray], omega: np.ndarray,
+                     warnings: list[str]) -> RunResult:
+    """The recorded reference through controller ``name``, from the first measured state."""
+    ref_th, ref_om, gaps = ref
+    theta = log.signals["angle_rad"]
+    theta_ok = np.isfinite(theta)
+    i0 = int(np.argmax(theta_ok))
+    x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
+    tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
+    keep = theta_ok[i0:] & ~gaps[i0:]
+    if gaps.any():
+        warnings.append(f"{log.path}: {int(gaps.sum())} ticks without a reference were "
+                        "held at the last value and left out of the closed-loop score")
+    return RunResult("closed loop", f"reference → {name}",
+                     angle_score(theta[i0:], tr.theta_rad, keep),
+                     control_effort(tr.u, p.sample_time_s), tr)
+
+
+def _check_args(controller: str, segment_s: float, keep: str) -> None:
+    if controller not in RESIM_CONTROLLERS:
+        raise UsageError(f"unknown controller '{controller}'; choose one of: "
+                         f"{', '.join(RESIM_CONTROLLERS)}")
+    if not (math.isfinite(segment_s) and 0 < segment_s <= 3600.0):
+        raise UsageError(f"--segment must be a time in (0, 3600] s, got {segment_s}")
+    if keep not in RESIM_KEEP:
+        raise UsageError(f"keep must be one of {', '.join(RESIM_KEEP)}, got '{keep}'")
+
+
 def resimulate(log: SessionLog, params: DeviceParams | None = None,
                device: DeviceSettings | None = None, controller: str | None = None,
-               segment_s: float = 0.5, closed: bool = True) -> ResimResult:
+               segment_s: float = 0.5, closed: bool = True, keep: str = "all"
+               ) -> ResimResult:
     """Re-simulate a session open loop and closed loop (see the module docstring).
 
     Parameters
@@ -277,32 +334,26 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     segment_s : open-loop restart interval, s.
     closed : also run the closed loop (the report's run with identified parameters
         scores the open loop only).
+    keep : ``all`` (default) keeps each run's whole trajectory; ``angles`` only its
+        simulated angle (see :func:`angles_only`), dropped before the next run
+        starts: the scores are the same, the peak memory lower.
     """
     controller = controller or "recorded"
-    if controller not in RESIM_CONTROLLERS:
-        raise UsageError(f"unknown controller '{controller}'; choose one of: "
-                         f"{', '.join(RESIM_CONTROLLERS)}")
-    if not (math.isfinite(segment_s) and 0 < segment_s <= 3600.0):
-        raise UsageError(f"--segment must be a time in (0, 3600] s, got {segment_s}")
+    _check_args(controller, segment_s, keep)
     log.require("angle_rad", analysis="re-simulation")
     resolved = session_model(log, params, device)
     p = resolved.model
-    ts = p.sample_time_s
-    theta = log.signals["angle_rad"]
-    theta_ok = np.isfinite(theta)
-    if theta_ok.sum() < 3:
+    if np.isfinite(log.signals["angle_rad"]).sum() < 3:
         raise LogContentError("fewer than 3 valid /exo/joint samples: nothing to re-simulate",
                               log.path)
+    cut = angles_only if keep == "angles" else (lambda tr: tr)
     warnings: list[str] = list(resolved.warnings)
     ruled_out: dict[str, str] = {}
     omega = _velocity(log)
-    has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
-    effort_rec = None
-    if has_cmd:
-        u_rec = np.column_stack([log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm")])
-        ok = np.all(np.isfinite(u_rec), axis=1)
-        effort_rec = control_effort(u_rec, ts, ok)
+    effort_rec = _recorded_effort(log, p.sample_time_s)
     ol = _run_open_loop(log, p, omega, segment_s, warnings, ruled_out)
+    if ol is not None:
+        ol.trajectory = cut(ol.trajectory)
 
     name, settings, raw = _closed_loop_controller(log, controller, warnings, ruled_out)
     ref = _reference(log, warnings)
@@ -310,17 +361,8 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
     cl = None
     if closed and "closed-loop resim" not in ruled_out:
-        ref_th, ref_om, gaps = ref
-        i0 = int(np.argmax(theta_ok))
-        x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
-        tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
-        keep = theta_ok[i0:] & ~gaps[i0:]
-        cl = RunResult("closed loop", f"reference → {name}",
-                       angle_score(theta[i0:], tr.theta_rad, keep),
-                       control_effort(tr.u, ts), tr)
-        if gaps.any():
-            warnings.append(f"{log.path}: {int(gaps.sum())} ticks without a reference were "
-                            "held at the last value and left out of the closed-loop score")
+        cl = _run_closed_loop(log, p, name, settings, ref, omega, warnings)
+        cl.trajectory = cut(cl.trajectory)
     return ResimResult(
         log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
         resolved=resolved, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,

@@ -905,13 +905,14 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     def tracking() -> Section:
         # Each re-simulation is cut down to what the section takes before the next
         # runs: two whole 8 h runs at once were 1.2 GB.
-        nominal = resimulate(log, params=params, device=device)
+        nominal = resimulate(log, params=params, device=device, keep="angles")
         warnings.extend(nominal.warnings)
         nominal = _angles_only(nominal)
         again = None
         if ident.available:
             again = _angles_only(_guard_value(lambda: resimulate(
-                log, params=ident.result.params, device=device, closed=False)))
+                log, params=ident.result.params, device=device, closed=False,
+                keep="angles")))
         return _tracking(log, nominal, again)
 
     sections["tracking"] = _guard(tracking)
