@@ -64,7 +64,7 @@ from ..filters import (COMPILE_FROM_SAMPLES, first_order_lag, first_order_lag_ms
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
-from .resim import control_effort, hold_gaps, session_model
+from .resim import hold_gaps, recorded_effort, session_model
 from .resolve import Resolved
 
 #: Residual low-pass of the command-model filter, Hz.
@@ -610,75 +610,53 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     return tau * dth
 
 
-def session_energy(log: SessionLog, params: DeviceParams | None = None,
-                   device: DeviceSettings | None = None) -> EnergyReport:
-    """Energy of each actuator over ``log`` (see the module docstring).
-
-    Parameters
-    ----------
-    log : the session, from :func:`exolog.open_log`.
-    params : the device's physics (default: nominal).
-    device : the device's energy settings (default: the default device).
-
-    Raises
-    ------
-    ConfigError
-        A wrong device or parameters file.
-    LogContentError
-        The log has neither muscle pressures, commands nor power samples: nothing
-        to account for.
-    """
-    d = device if device is not None else DeviceSettings()
-    resolved = session_model(log, params, d)
-    p = resolved.model
-    ts = log.sample_time_s
-    n = len(log.t_s)
-    sig = log.signals
-    warnings: list[str] = list(resolved.warnings)
-    ruled_out: dict[str, str] = {}
-    where = str(log.path)
-    has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
-    has_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
-    has_power = log.power_raw is not None
-    if not (has_cmd or has_p or has_power):
-        raise LogContentError("no /exo/muscles, /exo/command or /exo/power: no energy to "
-                              "account for; record at least one of them", log.path)
-
-    # -- muscles
-    air = np.zeros((n, 2))
+def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: bool,
+                warnings: list[str]) -> tuple[np.ndarray, list[AirFilter], float]:
+    """Air per tick of each muscle (NL), its filter, and the highest estimated pressure."""
+    sig, where = log.signals, str(log.path)
+    air = np.zeros((len(log.t_s), 2))
     filters = [AirFilter("none"), AirFilter("none")]
-    highest = None
-    if has_p:
-        peaks = []
-        for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
-            est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
-            air[:, i] = air_per_tick_NL(est, d)
-            pm = sig[ps][np.isfinite(sig[ps])]
-            filt.raw_air_NL = float(normal_litres(air_mass_kg(
-                np.maximum(np.diff(pm), 0.0).sum() if len(pm) > 1 else 0.0, d), d))
-            filters[i] = filt
-            peaks.append(float(np.max(est)) if len(est) else 0.0)
-            if filt.residual_rms_bar is not None and filt.residual_rms_bar > 0.05:
-                warnings.append(f"{where}: muscle {i + 1}'s pressure follows its command "
-                                f"poorly (residual {filt.residual_rms_bar:.3f} bar RMS); "
-                                "its air estimate is uncertain")
-        highest = max(peaks)
-        if not has_cmd:
-            warnings.append(f"{where}: no /exo/command; air from the pressures alone "
-                            f"(low-pass {FALLBACK_CUTOFF_HZ:g} Hz, play ±{FALLBACK_BAND_BAR:g} "
-                            "bar): chatter below the sensor noise is not counted")
-    else:
-        ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
-    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
-        normal_litres(air_mass_kg(1.0, d), d))
+    peaks = []
+    for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
+        est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
+        air[:, i] = air_per_tick_NL(est, d)
+        pm = sig[ps][np.isfinite(sig[ps])]
+        filt.raw_air_NL = float(normal_litres(air_mass_kg(
+            np.maximum(np.diff(pm), 0.0).sum() if len(pm) > 1 else 0.0, d), d))
+        filters[i] = filt
+        peaks.append(float(np.max(est)) if len(est) else 0.0)
+        del est, pm  # log-long: gone before the next muscle's estimate
+        if filt.residual_rms_bar is not None and filt.residual_rms_bar > 0.05:
+            warnings.append(f"{where}: muscle {i + 1}'s pressure follows its command "
+                            f"poorly (residual {filt.residual_rms_bar:.3f} bar RMS); "
+                            "its air estimate is uncertain")
+    if not has_cmd:
+        warnings.append(f"{where}: no /exo/command; air from the pressures alone "
+                        f"(low-pass {FALLBACK_CUTOFF_HZ:g} Hz, play ±{FALLBACK_BAND_BAR:g} "
+                        "bar): chatter below the sensor noise is not counted")
+    return air, filters, max(peaks)
 
-    # -- motor
+
+def _modelled_motor(log: SessionLog, p: ModelParams, d: DeviceSettings) -> MotorTicks:
+    """The motor model's energy per tick from the logged torque command."""
+    u3, _ = hold_gaps(log.signals["u3_Nm"])
+    tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+    ts = log.sample_time_s
+    return motor_model_ticks(tau, _mean_speed_work(log.signals["angle_rad"], tau, ts), ts, d)
+
+
+def _motor(log: SessionLog, p: ModelParams, d: DeviceSettings, warnings: list[str],
+           ruled_out: dict[str, str]) -> tuple[np.ndarray, np.ndarray, MotorEnergy]:
+    """The motor's electrical and mechanical energy per tick (J), and its totals.
+
+    Its temporaries (the torque, the model's loss terms, the measured ticks) die
+    on return: at 8 h each is 23 MB.
+    """
+    n, ts, where = len(log.t_s), log.sample_time_s, str(log.path)
     mech = np.zeros(n)
     modelled: MotorTicks | None = None
     if log.has("u3_Nm") and log.has("angle_rad"):
-        u3, _ = hold_gaps(sig["u3_Nm"])
-        tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        modelled = motor_model_ticks(tau, _mean_speed_work(sig["angle_rad"], tau, ts), ts, d)
+        modelled = _modelled_motor(log, p, d)
         mech = modelled.mechanical_J
     else:
         ruled_out["modelled motor energy"] = "the log has no /exo/command (motor torque)"
@@ -716,65 +694,118 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
         modelled_J=float(mt.electrical_J.sum()) if modelled is not None else None,
         copper_loss_J=float(mt.copper_J.sum()), drive_loss_J=float(mt.drive_J.sum()),
         braking_loss_J=float(mt.braking_J.sum()), measured_coverage=coverage)
+    return motor_ticks, mech, motor
 
-    # -- valves and board
+
+def _valves(log: SessionLog, d: DeviceSettings, has_p: bool, warnings: list[str],
+            ruled_out: dict[str, str]) -> np.ndarray:
+    """The valves' electrical energy per tick (J): a valve draws while driven."""
+    sig, ts, n = log.signals, log.sample_time_s, len(log.t_s)
     if log.has("u1_N") and log.has("u2_N"):
         u12 = np.column_stack([hold_gaps(sig["u1_N"])[0], hold_gaps(sig["u2_N"])[0]])
-        valves = d.valve_power_W * ts * (u12 > 0.0).sum(axis=1)
-    elif has_p:
+        return d.valve_power_W * ts * (u12 > 0.0).sum(axis=1)
+    if has_p:
         driven = np.column_stack([np.nan_to_num(sig[s]) > FALLBACK_BAND_BAR
                                   for s in ("p1_bar", "p2_bar")])
-        valves = d.valve_power_W * ts * driven.sum(axis=1)
-        warnings.append(f"{where}: no /exo/command; a valve counts as driven while its "
+        warnings.append(f"{log.path}: no /exo/command; a valve counts as driven while its "
                         f"muscle's pressure is above {FALLBACK_BAND_BAR:g} bar")
-    else:
-        valves = np.zeros(n)
-        ruled_out["valve energy"] = ("the log has no muscle commands (u1_N, u2_N) and no "
-                                     "/exo/muscles: no valves to count")
-    board = np.full(n, d.board_power_W * ts)
-    ticks = TickEnergy(air, motor_ticks, mech, valves, board, exergy_per_NL)
-    totals = ticks.totals(slice(None), ts)
+        return d.valve_power_W * ts * driven.sum(axis=1)
+    ruled_out["valve energy"] = ("the log has no muscle commands (u1_N, u2_N) and no "
+                                 "/exo/muscles: no valves to count")
+    return np.zeros(n)
 
-    # -- phases and cycles
+
+def _phases_and_cycles(log: SessionLog, ticks: TickEnergy, ruled_out: dict[str, str]
+                       ) -> tuple[list[Segment], list[PhaseEnergy], list[CycleEnergy]]:
+    """The session's phases and lift cycles, each with its energy totals."""
+    sig, ts, n = log.signals, log.sample_time_s, len(log.t_s)
     segs: list[Segment] = []
     phases: list[PhaseEnergy] = []
     cycles: list[CycleEnergy] = []
-    if log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any():
-        segs = find_phases(sig["angle_rad"], ts)
-        for kind in PHASES:
-            mask = np.zeros(n, dtype=bool)
-            count = 0
-            for s in segs:
-                if s.phase == kind:
-                    mask[s.start:s.stop] = True
-                    count += 1
-            phases.append(PhaseEnergy(kind, count, ticks.totals(mask, ts)))
-        for i, (a, b, complete) in enumerate(find_cycles(segs, n)):
-            cycles.append(CycleEnergy(i + 1, a * ts, b * ts, complete,
-                                      ticks.totals(slice(a, b), ts)))
-    else:
+    if not (log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any()):
         ruled_out["phases and cycles"] = "the log has no joint angle"
+        return segs, phases, cycles
+    segs = find_phases(sig["angle_rad"], ts)
+    for kind in PHASES:
+        mask = np.zeros(n, dtype=bool)
+        count = 0
+        for s in segs:
+            if s.phase == kind:
+                mask[s.start:s.stop] = True
+                count += 1
+        phases.append(PhaseEnergy(kind, count, ticks.totals(mask, ts)))
+    for i, (a, b, complete) in enumerate(find_cycles(segs, n)):
+        cycles.append(CycleEnergy(i + 1, a * ts, b * ts, complete,
+                                  ticks.totals(slice(a, b), ts)))
+    return segs, phases, cycles
 
-    effort = None
-    if has_cmd:
-        u = np.column_stack([sig[s] for s in ("u1_N", "u2_N", "u3_Nm")])
-        ok = np.all(np.isfinite(u), axis=1)
-        effort = control_effort(u, ts, ok)
 
-    tank = None
-    if has_power:
-        tank = tank_check(log, d, air.sum(axis=1))
-        if tank is None:
-            ruled_out["tank check"] = "/exo/power has no tank pressure"
-        elif has_p and tank.tank_NL > 0.05 and abs(tank.difference_percent) > 15.0:
-            warnings.append(f"{where}: the muscles' air ({tank.muscles_NL:.2f} NL) and the "
-                            f"tank's drop ({tank.tank_NL:.2f} NL) differ by "
-                            f"{tank.difference_percent:+.0f} % (a leak, or wrong volumes in "
-                            "the device file?)")
-    else:
+def _tank(log: SessionLog, d: DeviceSettings, air: np.ndarray, has_p: bool,
+          warnings: list[str], ruled_out: dict[str, str]) -> TankCheck | None:
+    """The tank's pressure drop against the muscles' air, where /exo/power has it."""
+    if log.power_raw is None:
         ruled_out["tank check"] = "the log has no /exo/power"
+        return None
+    tank = tank_check(log, d, air.sum(axis=1))
+    if tank is None:
+        ruled_out["tank check"] = "/exo/power has no tank pressure"
+    elif has_p and tank.tank_NL > 0.05 and abs(tank.difference_percent) > 15.0:
+        warnings.append(f"{log.path}: the muscles' air ({tank.muscles_NL:.2f} NL) and the "
+                        f"tank's drop ({tank.tank_NL:.2f} NL) differ by "
+                        f"{tank.difference_percent:+.0f} % (a leak, or wrong volumes in "
+                        "the device file?)")
+    return tank
+
+
+def session_energy(log: SessionLog, params: DeviceParams | None = None,
+                   device: DeviceSettings | None = None) -> EnergyReport:
+    """Energy of each actuator over ``log`` (see the module docstring).
+
+    Parameters
+    ----------
+    log : the session, from :func:`exolog.open_log`.
+    params : the device's physics (default: nominal).
+    device : the device's energy settings (default: the default device).
+
+    Raises
+    ------
+    ConfigError
+        A wrong device or parameters file.
+    LogContentError
+        The log has neither muscle pressures, commands nor power samples: nothing
+        to account for.
+    """
+    d = device if device is not None else DeviceSettings()
+    resolved = session_model(log, params, d)
+    p = resolved.model
+    ts = log.sample_time_s
+    n = len(log.t_s)
+    warnings: list[str] = list(resolved.warnings)
+    ruled_out: dict[str, str] = {}
+    has_cmd = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
+    has_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
+    if not (has_cmd or has_p or log.power_raw is not None):
+        raise LogContentError("no /exo/muscles, /exo/command or /exo/power: no energy to "
+                              "account for; record at least one of them", log.path)
+    # Each part runs in its own function, so its log-long temporaries are gone before
+    # the next part allocates its own (the 8 h report's peak was here).
+    effort = recorded_effort(log, ts)
+    air, filters, highest = np.zeros((n, 2)), [AirFilter("none"), AirFilter("none")], None
+    if has_p:
+        air, filters, highest = _muscle_air(log, p, d, has_cmd, warnings)
+    else:
+        ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
+    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
+        normal_litres(air_mass_kg(1.0, d), d))
+    motor_ticks, mech, motor = _motor(log, p, d, warnings, ruled_out)
+    valves = _valves(log, d, has_p, warnings, ruled_out)
+    ticks = TickEnergy(air, motor_ticks, mech, valves, np.full(n, d.board_power_W * ts),
+                       exergy_per_NL)
+    totals = ticks.totals(slice(None), ts)
+    segs, phases, cycles = _phases_and_cycles(log, ticks, ruled_out)
+    tank = _tank(log, d, air, has_p, warnings, ruled_out)
     return EnergyReport(
-        log=where, duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
+        log=str(log.path), duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
         air_filters=filters, phases=phases, cycles=cycles, control_effort=effort, tank=tank,
         highest_pressure_bar=highest, ruled_out=ruled_out, warnings=warnings, device=d,
         ticks=ticks, segments=segs, resolved=resolved)

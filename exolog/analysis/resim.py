@@ -281,7 +281,7 @@ def _reference(log: SessionLog, warnings: list[str]
     return ref_th, ref_om, gr | go
 
 
-def _recorded_effort(log: SessionLog, ts: float) -> float | None:
+def recorded_effort(log: SessionLog, ts: float) -> float | None:
     """The logged commands' control effort over the ticks with all three, or None."""
     if not all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")):
         return None
@@ -350,7 +350,7 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     warnings: list[str] = list(resolved.warnings)
     ruled_out: dict[str, str] = {}
     omega = _velocity(log)
-    effort_rec = _recorded_effort(log, p.sample_time_s)
+    effort_rec = recorded_effort(log, p.sample_time_s)
     ol = _run_open_loop(log, p, omega, segment_s, warnings, ruled_out)
     if ol is not None:
         ol.trajectory = cut(ol.trajectory)

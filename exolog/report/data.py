@@ -719,13 +719,18 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
-def _phase_kinds(n: int, ts: float, energy: Energy | None) -> np.ndarray:
-    """The phase kind of each tick (``still`` where the phases are not known)."""
-    kind = np.full(n, "still", dtype=object)
+def _phase_kinds(n: int, ts: float, energy: Energy | None) -> tuple[np.ndarray, list[str]]:
+    """The phase kind of each tick, as an index into the names returned (``still``
+    where the phases are not known); one byte a tick, not an object pointer (8 h: 2.9
+    MB, where an array of strings was 200 MB while it was filled)."""
+    names = ["still"]
+    kind = np.zeros(n, dtype=np.int8)
     if energy is not None:
         for p in energy.phase_spans:
-            kind[int(round(p.start_s / ts)):int(round(p.stop_s / ts))] = p.phase
-    return kind
+            if p.phase not in names:
+                names.append(p.phase)
+            kind[int(round(p.start_s / ts)):int(round(p.stop_s / ts))] = names.index(p.phase)
+    return kind, names
 
 
 def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts: float,
@@ -759,7 +764,7 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     still = still_mask(log)
     if still.sum() < 10:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
-    kind = _phase_kinds(len(still), ts, energy)
+    kind, names = _phase_kinds(len(still), ts, energy)
     full = {"u1_N": ("muscle1", "N", p.muscle_force_max_N),
             "u2_N": ("muscle2", "N", p.muscle_force_max_N),
             "u3_Nm": ("motor", "N·m", p.motor_torque_max_Nm)}
@@ -768,7 +773,7 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
     rows, costs = [], []
     for ph in ("hold", "rest", "still"):
-        m = still & (kind == ph)
+        m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
         pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
         if pair.sum() < 10:
             continue
