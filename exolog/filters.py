@@ -131,6 +131,7 @@ def _filtfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray, edge: int) -> n
     ext[edge + n:] = 2.0 * x[-1] - x[-2:-edge - 2:-1]
     _sosfilt_inplace(sos, ext, zi * ext[0])
     rev = ext[::-1].copy()
+    del ext  # two log-long buffers at a time, not three (8 h: 23 MB each)
     _sosfilt_inplace(sos, rev, zi * rev[0])
     return rev[::-1][edge:edge + n].copy()
 

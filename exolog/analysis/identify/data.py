@@ -349,7 +349,7 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
-                     cols[a:b], theta_f[a:b], np.empty(b - a), np.empty(b - a))
+                     cols[a:b], theta_f[a:b])
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
@@ -360,10 +360,10 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
 
 def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
-                 out: np.ndarray, tf: np.ndarray, om: np.ndarray, ac: np.ndarray) -> None:
+                 out: np.ndarray, tf: np.ndarray) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
 
-    ``tf``, ``om``, ``ac`` receive the filtered angle and its derivatives. Each column
+    ``tf`` receives the filtered angle. Each column
     is made, filtered and stored before the next is made: an 8 h run holds one raw
     column at a time, not twelve (and their filtered copies), which is what keeps
     identification of a long log under 1 GB. The motor command is used as recorded
@@ -372,10 +372,15 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     """
     ts = p.sample_time_s
     tf[:] = sosfiltfilt(sos, th)
-    om[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
-    om[0], om[-1] = om[1], om[-2]
-    ac[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
-    ac[0], ac[-1] = ac[1], ac[-2]
+    # The derivatives go into their columns at once: not held while the others filter.
+    d = np.empty(len(tf))
+    d[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
+    d[0], d[-1] = d[1], d[-2]
+    out[:, COL_J] = -d
+    d[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
+    d[0], d[-1] = d[1], d[-2]
+    out[:, COL_B] = -d
+    del d
     s = np.sin(tg)
 
     def m1() -> np.ndarray:
@@ -401,8 +406,6 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         lambda: m1() * x1(), lambda: m1() * x1()**2,
         lambda: m2() * x2(), lambda: m2() * x2()**2,
     ]
-    out[:, COL_J] = -ac
-    out[:, COL_B] = -om
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
     # motor-only axis).
