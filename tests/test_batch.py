@@ -432,3 +432,21 @@ def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> Non
     assert "analysing [#######" in tty.getvalue() and "1/4" in tty.getvalue()
     bar(4, 4)
     assert tty.getvalue().endswith("\r\033[K")
+
+
+def test_tasks_take_a_few_sessions_and_fewer_at_the_end() -> None:
+    """Batch sizes cover every input once, at most PER_TASK, down to 1 at the end."""
+    from exolog.analysis.batch.cluster import PER_TASK, batch_sizes, call_each
+
+    for total, threads in [(200, 2), (7, 2), (1, 4), (1000, 8), (0, 2)]:
+        sizes = list(batch_sizes(total, threads))
+        assert sum(sizes) == total and all(1 <= s <= PER_TASK for s in sizes)
+        if total >= 4 * threads * PER_TASK:
+            assert sizes[0] == PER_TASK and sizes[-1] == 1
+            # no task's work exceeds its share of what is left for the threads
+            left = total
+            for s in sizes:
+                assert s <= max(1, left // (2 * threads))
+                left -= s
+    assert call_each(lambda a, b, k: (a, b, k), [(1, 2), (3, 4)], "shared") == [
+        (1, 2, "shared"), (3, 4, "shared")]

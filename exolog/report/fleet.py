@@ -121,63 +121,37 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     t0 = time.perf_counter()
     clock = _Clock()
     from ..analysis.batch.cluster import Cluster, process_stats
-    from ..analysis.batch.runner import (analyse, default_workers, find_logs, fleet_summary,
-                                         hash_logs, make_settings)
-    from ..analysis.batch.table import TABLE_NAME, frame, read_table, records, write_table
+    from ..analysis.batch.inputs import default_workers, find_logs
+    from ..analysis.batch.table import TABLE_NAME
 
     if not 0.0 < level < 1.0:
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
-    clock.lap("imports")
-    settings = make_settings(params, device, device_source)
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
     table_path = out_dir / TABLE_NAME
     outputs = [table_path, out_dir / "fleet.json", out_dir / "fleet.html"]
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: a file, not a folder; give a folder to write into")
-    with protect_inputs(logs):
-        refuse_inputs(outputs, option="-o")
-        old = [] if force or not table_path.exists() else records(read_table(table_path))
-        n = workers or default_workers()
-        if scheduler is None:
-            n = min(n, len(logs))
-        clock.lap("start")
-        hashes = None
-        if scheduler is None and n > 1:
-            # a local cluster's workers read this disk: hash here while they start
-            with ThreadPoolExecutor(1) as pool:
-                starting = pool.submit(Cluster, n, None)
-                hashes = hash_logs(None, logs)
-                clock.lap("hash_while_starting")
-                cluster = starting.result()
-        else:
-            cluster = Cluster(n, scheduler)
-        with cluster:
-            clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
-            clock.lap("waiting_for_cluster")
-            prefetch = _prefetch_page_modules() if cluster.client is not None else None
-            done = analyse(logs, old, cluster.client, settings, force=force,
-                           progress=progress, timings=clock.laps, hashes=hashes)
-            worker_stats = cluster.worker_stats()
-            clock.lap("analyse")
-            # the cluster closes while the outputs are written: nothing below needs it
-            cluster.close_in_background()
-            if prefetch is not None:
-                prefetch.join()
-            df = frame(done.rows)
-            out_dir.mkdir(parents=True, exist_ok=True)
-            write_table(table_path, df)
-            rows = records(df)
-            clock.lap("table")
-            summary = fleet_summary(rows, settings, level)
-            atomic_write(outputs[1], lambda fh: fh.write(
-                json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
-            clock.lap("trends")
-            atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
-            clock.lap("page")
-        clock.lap("close_wait")
+    n = workers or default_workers()
+    if scheduler is None:
+        n = min(n, len(logs))
+    with ThreadPoolExecutor(1) as pool:
+        # a local cluster starts (its workers import distributed and exolog) while this
+        # process imports the analyses, reads the old table and hashes the logs
+        starting = pool.submit(Cluster, n, None) if scheduler is None and n > 1 else None
+        try:
+            with protect_inputs(logs):
+                refuse_inputs(outputs, option="-o")
+                done, rows, summary, worker_stats = _run_batch(
+                    logs, outputs, starting, n, scheduler, params, device, device_source,
+                    force, level, progress, clock)
+        except BaseException:
+            if starting is not None:
+                _discard(starting)
+            raise
+    clock.lap("close_wait")
     clock.laps.pop("analyse", None)  # its parts are "hash" and "sessions"
     timings = {f"{k}_s": v for k, v in clock.laps.items()}
     timings["driver_cpu_s"] = clock.cpu
@@ -194,6 +168,67 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     return FleetOutcome(done.analysed, done.skipped, done.failed, len(rows),
                         {"table": outputs[0], "trends": outputs[1], "page": outputs[2]},
                         summary, warnings, timings)
+
+
+def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
+               scheduler: str | None, params: DeviceParams | None,
+               device: DeviceSettings | None, device_source: str | None, force: bool,
+               level: float, progress: Callable[[int, int], None] | None,
+               clock: _Clock) -> tuple[Any, list[dict[str, Any]], dict[str, Any], dict]:
+    """Analyse, then write the table, ``fleet.json`` and ``fleet.html``.
+
+    ``starting`` is the future of a local cluster being started (else the work runs
+    in this process or on ``scheduler``).
+    """
+    from ..analysis.batch.cluster import Cluster
+    from ..analysis.batch.runner import analyse, fleet_summary, hash_logs, make_settings
+    from ..analysis.batch.table import frame, read_table, records, write_table
+
+    table_path = outputs[0]
+    clock.lap("imports")
+    settings = make_settings(params, device, device_source)
+    old = [] if force or not table_path.exists() else records(read_table(table_path))
+    clock.lap("start")
+    hashes = None
+    if starting is not None:
+        # a local cluster's workers read this disk: hash here while they start
+        hashes = hash_logs(None, logs)
+        clock.lap("hash_while_starting")
+        cluster = starting.result()
+    else:
+        cluster = Cluster(n, scheduler)
+    with cluster:
+        clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
+        clock.lap("waiting_for_cluster")
+        prefetch = _prefetch_page_modules() if cluster.client is not None else None
+        done = analyse(logs, old, cluster.client, settings, force=force,
+                       progress=progress, timings=clock.laps, hashes=hashes)
+        worker_stats = cluster.worker_stats()
+        clock.lap("analyse")
+        # the cluster closes while the outputs are written: nothing below needs it
+        cluster.close_in_background()
+        if prefetch is not None:
+            prefetch.join()
+        df = frame(done.rows)
+        table_path.parent.mkdir(parents=True, exist_ok=True)
+        write_table(table_path, df)
+        rows = records(df)
+        clock.lap("table")
+        summary = fleet_summary(rows, settings, level)
+        atomic_write(outputs[1], lambda fh: fh.write(
+            json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
+        clock.lap("trends")
+        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+        clock.lap("page")
+    return done, rows, summary, worker_stats
+
+
+def _discard(starting: Any) -> None:
+    """Close a local cluster whose batch failed, once it has started."""
+    try:
+        starting.result().close()
+    except Exception:  # noqa: BLE001 - the batch's own error is the one to report
+        pass
 
 
 class _Clock:

@@ -11,57 +11,26 @@ ties them together and writes the outputs.
 
 from __future__ import annotations
 
-import glob
 import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from ... import __version__
-from ...errors import UsageError
 from .cluster import TaskFailed, run_tasks
+from .inputs import LOG_SUFFIXES, default_workers, find_logs  # noqa: F401 - re-exported
 from ...dynamics.physics import DeviceParams
 from ..device import DeviceSettings
 from .row import LOAD_DEPENDENT, hash_file, session_row
 from .trends import DEFAULT_LEVEL, device_trends
 
-LOG_SUFFIXES = (".mcap",)
 #: Files a hashing task reads (fewer, larger tasks: a hash is quick).
 HASH_BATCH = 64
 #: Quantities besides the identified parameters that get a trend.
 EXTRA_TRENDS = ("forearm_inertia_kgm2", "air_NL_per_cycle", "leak_NL_per_min")
-
-
-def find_logs(inputs: list[str]) -> list[Path]:
-    """Every log named by ``inputs`` (files, folders searched for ``*.mcap``, globs).
-
-    Paths are absolute and sorted; a path given twice counts once. A name that is
-    neither an existing path nor a glob matching something is a :class:`UsageError`.
-    """
-    found: dict[Path, None] = {}
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            hits = sorted(q for q in p.rglob("*") if q.suffix.lower() in LOG_SUFFIXES
-                          and q.is_file())
-        elif p.exists():
-            hits = [p]
-        elif glob.has_magic(item):
-            hits = sorted(Path(q) for q in glob.glob(item, recursive=True) if Path(q).is_file())
-            if not hits:
-                raise UsageError(f"{item}: the pattern matches no file; check it (quote it "
-                                 "so that exolog, not the shell, expands it)")
-        else:
-            raise UsageError(f"{item}: no such file or folder")
-        for q in hits:
-            found[q.resolve()] = None
-    if not found:
-        raise UsageError(f"no session log (*.mcap) in {', '.join(inputs)}")
-    return sorted(found)
 
 
 @dataclass
@@ -286,11 +255,3 @@ def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
                      "without_device": len(unattributed)},
         "devices": devices,
     }
-
-
-def default_workers() -> int:
-    """The machine's cores (the CPU count this process may use)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
