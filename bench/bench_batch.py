@@ -103,6 +103,11 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
           f"{'its Dask client, scheduler and prefetched imports' if w > 1 else 'the sessions'}"
           f"), {sum(dc.get(k, 0.0) for k in ('table', 'trends', 'page')):.1f} s for the "
           "table, trends and page")
+    if workers and r.get("sessions_s"):
+        busy = sum(v.get("sessions_cpu_s", 0.0) for v in workers.values())
+        print(f"  workers' CPU while the sessions ran: {busy:.1f} s = "
+              f"{busy / len(workers) / r['sessions_s']:.0%} of their wall time (less than "
+              "100 %: other work on the cores, or waiting for tasks)")
     print(f"  peak RSS per worker {', '.join(f'{p:.0f}' for p in peaks)} MB")
     steps = [("Python start and exit", r["wall_s"] - r["total_s"] - r["imports_s"]),
              ("imports", r["imports_s"] + r.get("imports_s_in_batch", 0.0)),

@@ -200,10 +200,14 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
     with cluster:
         clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
         clock.lap("waiting_for_cluster")
+        before = cluster.worker_stats()
         prefetch = _prefetch_page_modules() if cluster.client is not None else None
         done = analyse(logs, old, cluster.client, settings, force=force,
                        progress=progress, timings=clock.laps, hashes=hashes)
         worker_stats = cluster.worker_stats()
+        for addr, st in worker_stats.items():
+            # the CPU a worker spent on the sessions (its start and warm-up left out)
+            st["sessions_cpu_s"] = st["cpu_s"] - before.get(addr, {}).get("cpu_s", 0.0)
         clock.lap("analyse")
         # the cluster closes while the outputs are written: nothing below needs it
         cluster.close_in_background()
