@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis.identify.didim import _segments_kernel
+from exolog.analysis.identify.sensitivity import segments_tangent_kernel
 from exolog.analysis.plan import (
     PLAN_SENSORS, PLANT_SUBSTEPS, _Setup, cycle_energy, simulate_cycle,
 )
@@ -191,9 +191,11 @@ def test_five_consumers_give_one_trajectory(tmp_path):
                                       q.supply_pressure_bar), 0.0) for i in (0, 1)]
     th_out = np.empty((1, n))
     p_out = np.empty((1, n, 2))
-    _segments_kernel(q.as_vector(), np.array([0]), n - 1, np.array([[*x0, 0.0, 0.0]]),
-                     np.ones(n), np.full(n, -1.0), pc[0], pc[1], rk.u[:, 2].copy(), 1,
-                     COULOMB_SMOOTH_RAD_S, th_out, p_out)
+    segments_tangent_kernel(q.as_vector(), np.array([0]), n - 1, np.array([[*x0, 0.0, 0.0]]),
+                            np.empty((1, 4, 0)), np.ones(n), np.full(n, -1.0), pc[0], pc[1],
+                            rk.u[:, 2].copy(), 1, COULOMB_SMOOTH_RAD_S,
+                            np.empty(0, dtype=np.int64), np.empty(0), th_out, p_out,
+                            np.empty((1, n, 0)), np.empty((1, n, 2, 0)))
     np.testing.assert_allclose(th_out[0], rk.theta_rad, rtol=1e-12, atol=1e-12)
 
     # 5. plan: its cycle is the simulator's closed loop of the same plant

@@ -31,9 +31,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..._jit import njit, tiered
+from ..._jit import tiered
 from ...dynamics import params as P
-from ...dynamics import plant
 from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
 from .data import COL_B, PreparedLog, runs
@@ -47,109 +46,9 @@ from .sensitivity import PV_INDEX, segments_tangent_kernel, start_pressure_tange
 WARMUP_TIME_CONSTANTS = 25.0
 
 
-# -- the compiled step -------------------------------------------------------------------
-@njit
-def _accel(th: float, om: float, p1: float, p2: float, tau3: float, g1: float,
-           pv: np.ndarray, smooth: float) -> float:
-    # The plant's own torque balance (exolog.dynamics.plant): M1's gate is g1, M2's its
-    # complement, the Coulomb friction smoothed over ``smooth``.
-    F1, F2 = plant.muscle_forces(pv, th, p1, p2)
-    return plant.joint_torque(pv, th, om, F1, F2, tau3, g1, 1.0 - g1, smooth) / pv[P.J]
-
-
-@njit
-def _rk4(th: float, om: float, ea: float, em: float, eb: float, h: float, a1: float,
-         d1: float, a2: float, d2: float, tau3: float, g1: float,
-         pv: np.ndarray, smooth: float) -> tuple[float, float]:
-    """One RK4 step of the motion, the gate held at ``g1``.
-
-    The pressures are the exact lag response within the tick, ``a + d exp(-t/tau_p)``;
-    ``ea, em, eb`` are that exponential at the step's start, middle and end.
-    """
-    k1t = om
-    k1o = _accel(th, om, a1 + d1 * ea, a2 + d2 * ea, tau3, g1, pv, smooth)
-    k2t = om + 0.5 * h * k1o
-    k2o = _accel(th + 0.5 * h * k1t, k2t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, smooth)
-    k3t = om + 0.5 * h * k2o
-    k3o = _accel(th + 0.5 * h * k2t, k3t, a1 + d1 * em, a2 + d2 * em, tau3, g1, pv, smooth)
-    k4t = om + h * k3o
-    k4o = _accel(th + h * k3t, k4t, a1 + d1 * eb, a2 + d2 * eb, tau3, g1, pv, smooth)
-    return (th + h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0,
-            om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
-
-
-@njit
-def _lag(t: float, tau_p: float) -> float:
-    return math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
-
-
-@njit
-def _segments_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
-                     x0: np.ndarray, gate_start: np.ndarray, cross_frac: np.ndarray,
-                     pc1: np.ndarray, pc2: np.ndarray, u3: np.ndarray, nsub: int,
-                     smooth: float, th_out: np.ndarray, p_out: np.ndarray) -> None:
-    """Simulate every segment from its start state; write angle and pressures per tick.
-
-    ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``. The pressure follows its
-    command exactly within a tick (``p = pc + (p_k - pc) exp(-t/tau_p)``); the motion
-    is RK4 with ``nsub`` steps a tick. The motor command is applied as recorded,
-    times ``k_m``. The M1 gate is ``gate_start[k]`` at the start of tick ``k`` and
-    flips at the fraction ``cross_frac[k]`` of the tick (negative: no crossing),
-    where the *measured* angle crossed ``theta0``; the step is split there. Switched
-    on the simulated angle instead, the gate would repel the simulation from the data
-    (M1 pushes the arm up above ``theta0``, M2 down below it); switched at grid
-    points, a 5 ms timing error of a 12 N·m jump moves a light arm's speed by tenths
-    of a rad/s.
-    """
-    ts = pv[P.TS]
-    tau_p = pv[P.TAUP]
-    km = pv[P.KM]
-    h = ts / nsub
-    # The lag's exponential at every half step of a tick: the same for all ticks.
-    E = np.empty(2 * nsub + 1)
-    for m in range(2 * nsub + 1):
-        E[m] = _lag(m * 0.5 * h, tau_p)
-    e_tick = E[2 * nsub]
-    for s in range(starts.shape[0]):
-        k0 = starts[s]
-        th = x0[s, 0]
-        om = x0[s, 1]
-        p1 = x0[s, 2]
-        p2 = x0[s, 3]
-        th_out[s, 0] = th
-        p_out[s, 0, 0] = p1
-        p_out[s, 0, 1] = p2
-        for j in range(seg_len):
-            k = k0 + j
-            a1 = pc1[k]
-            a2 = pc2[k]
-            tau3 = km * u3[k]
-            d1 = p1 - a1
-            d2 = p2 - a2
-            g1 = gate_start[k]
-            fc = cross_frac[k]
-            for i in range(nsub):
-                t0 = i * h
-                f0 = i / nsub
-                f1 = (i + 1.0) / nsub
-                if fc >= f0 and fc < f1:
-                    hs = (fc - f0) * ts
-                    tc = t0 + hs
-                    th, om = _rk4(th, om, E[2 * i], _lag(t0 + 0.5 * hs, tau_p),
-                                  _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, g1, pv, smooth)
-                    g1 = 1.0 - g1
-                    th, om = _rk4(th, om, _lag(tc, tau_p), _lag(0.5 * (tc + t0 + h), tau_p),
-                                  E[2 * i + 2], h - hs, a1, d1, a2, d2, tau3, g1, pv, smooth)
-                else:
-                    th, om = _rk4(th, om, E[2 * i], E[2 * i + 1], E[2 * i + 2], h, a1, d1,
-                                  a2, d2, tau3, g1, pv, smooth)
-            p1 = a1 + d1 * e_tick
-            p2 = a2 + d2 * e_tick
-            th_out[s, j + 1] = th
-            p_out[s, j + 1, 0] = p1
-            p_out[s, j + 1, 1] = p2
-
-
+# -- the start pressures -----------------------------------------------------------------
+# The segments' simulation is one compiled kernel for the residual and the Jacobian
+# (:func:`.sensitivity.segments_tangent_kernel`, called with no directions here).
 def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
                        warm: int, out: np.ndarray) -> None:
     """:func:`_start_pressure_kernel` in Python floats (the same steps, bit for bit)."""
@@ -319,6 +218,11 @@ def kernel_vector(vals: dict[str, float], L: PreparedLog, model: str) -> np.ndar
     return pv
 
 
+#: No directions: the segments kernel then simulates only.
+_NO_CODES = np.empty(0, dtype=np.int64)
+_NO_SCALES = np.empty(0)
+
+
 def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
     """Angle ``(nseg, L+1)`` and pressures ``(nseg, L+1, 2)`` of every segment.
@@ -335,9 +239,11 @@ def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None =
     xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
     th = np.empty((ns, seg_len + 1))
     pp = np.empty((ns, seg_len + 1, 2))
-    _segments_kernel(pv, sg.starts, seg_len, xs, L.gate_start, L.cross_frac,
-                     sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK, coulomb_smoothing(L.ts),
-                     th, pp)
+    none = np.empty((ns, 4, 0))
+    segments_tangent_kernel(pv, sg.starts, seg_len, xs, none, L.gate_start, L.cross_frac,
+                            sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
+                            coulomb_smoothing(L.ts), _NO_CODES, _NO_SCALES, th, pp,
+                            np.empty((ns, seg_len + 1, 0)), np.empty((ns, seg_len + 1, 2, 0)))
     return th, pp
 
 
@@ -479,6 +385,8 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
         dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
     dth = np.empty((ns, seg_len + 1, nd))
     dp = np.empty((ns, seg_len + 1, 2, nd))
+    th = np.empty((ns, seg_len + 1))  # the states, as simulate's (unused here)
+    pp = np.empty((ns, seg_len + 1, 2))
     smooth = coulomb_smoothing(L.ts)
     chunks = THREADS if ns >= 2 * THREADS else 1
     cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
@@ -487,7 +395,7 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
         a, b = cuts[c], cuts[c + 1]
         segments_tangent_kernel(pv, sg.starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
                                 L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
-                                smooth, codes, scales, dth[a:b], dp[a:b])
+                                smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
 
     if chunks > 1:
         with ThreadPoolExecutor(chunks) as ex:

@@ -112,11 +112,11 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
 
 
 @njit
-def _stage_pressures(t: float, tau_p: float, a1: float, d1: float, a2: float, d2: float,
-                     dd1: np.ndarray, dd2: np.ndarray, codes: np.ndarray,
+def _stage_pressures(t: float, e: float, tau_p: float, a1: float, d1: float, a2: float,
+                     d2: float, dd1: np.ndarray, dd2: np.ndarray, codes: np.ndarray,
                      dp1: np.ndarray, dp2: np.ndarray) -> tuple[float, float]:
-    """Pressures ``a + d exp(-t/tau_p)`` at ``t`` into the tick, and their derivatives."""
-    e = math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
+    """Pressures ``a + d e`` at ``t`` into the tick (``e = exp(-t/tau_p)``), and their
+    derivatives."""
     de = e * t / (tau_p * tau_p) if tau_p > 0.0 else 0.0
     for d in range(codes.shape[0]):
         dp1[d] = dd1[d] * e
@@ -128,24 +128,27 @@ def _stage_pressures(t: float, tau_p: float, a1: float, d1: float, a2: float, d2
 
 
 @njit
-def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, h: float,
-                 a1: float, d1: float, a2: float, d2: float, tau3: float, u3: float,
+def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, ea: float,
+                 em: float, eb: float, h: float, a1: float, d1: float, a2: float, d2: float, tau3: float, u3: float,
                  g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
                  dth: np.ndarray, dom: np.ndarray, dd1: np.ndarray, dd2: np.ndarray,
                  w: np.ndarray) -> tuple[float, float]:
-    """One RK4 step as ``didim._rk4`` (stage times ``ta, tm, tb`` into the tick),
-    ``dth, dom`` advanced in place. ``w``: work rows (10, ndir)."""
+    """One RK4 step of the motion, the gate held at ``g1``; ``dth, dom`` advanced in place.
+
+    Stage times ``ta, tm, tb`` into the tick, ``ea, em, eb`` the lag's exponential
+    there. ``w``: work rows (10, ndir).
+    """
     tau_p = pv[P.TAUP]
     dp1, dp2, st, so = w[0], w[1], w[2], w[3]
     k1o_d, k2o_d, k3o_d, k4o_d = w[4], w[5], w[6], w[7]
     nd = codes.shape[0]
     # stage 1
-    q1, q2 = _stage_pressures(ta, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    q1, q2 = _stage_pressures(ta, ea, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
     k1t = om
     k1o = _accel_tangent(th, om, q1, q2, tau3, u3, g1, pv, smooth, codes, dth, dom, dp1, dp2,
                          k1o_d)
     # stage 2
-    q1, q2 = _stage_pressures(tm, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    q1, q2 = _stage_pressures(tm, em, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
     k2t = om + 0.5 * h * k1o
     for d in range(nd):
         st[d] = dth[d] + 0.5 * h * dom[d]
@@ -163,7 +166,7 @@ def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, h: float
     k3o = _accel_tangent(th + 0.5 * h * k2t, k3t, q1, q2, tau3, u3, g1, pv, smooth, codes,
                          st, so, dp1, dp2, k3o_d)
     # stage 4 (k3t's tangent is so)
-    q1, q2 = _stage_pressures(tb, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
+    q1, q2 = _stage_pressures(tb, eb, tau_p, a1, d1, a2, d2, dd1, dd2, codes, dp1, dp2)
     k4t = om + h * k3o
     k3t_d = w[9]
     for d in range(nd):
@@ -182,24 +185,48 @@ def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, h: float
 
 
 @njit
+def _lag(t: float, tau_p: float) -> float:
+    return math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
+
+
+@njit
 def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                             x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
                             cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray,
                             u3: np.ndarray, nsub: int, smooth: float, codes: np.ndarray,
-                            scales: np.ndarray, dth_out: np.ndarray,
-                            dp_out: np.ndarray) -> None:
-    """Derivatives of every segment's angle ``(nseg, L+1, ndir)`` and pressures
-    ``(nseg, L+1, 2, ndir)`` along each free parameter (``codes``, ``scales``).
+                            scales: np.ndarray, th_out: np.ndarray, p_out: np.ndarray,
+                            dth_out: np.ndarray, dp_out: np.ndarray) -> None:
+    """Simulate every segment from its start state: angle ``th_out (nseg, L+1)`` and
+    pressures ``p_out (nseg, L+1, 2)`` per tick, and their derivatives ``dth_out
+    (nseg, L+1, ndir)``, ``dp_out (nseg, L+1, 2, ndir)`` along each free parameter
+    (``codes``, ``scales``; none: the simulation alone, ``dx0``, ``dth_out`` and
+    ``dp_out`` then of size 0 in their last axis).
 
-    The same steps as ``didim._segments_kernel``; ``dx0[s, 2:]`` are the start
-    pressures' derivatives ``(2, ndir)`` (the start angle and speed are measured).
+    ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``; ``dx0[s, 2:]`` are the
+    start pressures' derivatives ``(2, ndir)`` (the start angle and speed are
+    measured). The pressure follows its command exactly within a tick (``p = pc +
+    (p_k - pc) exp(-t/tau_p)``); the motion is RK4 with ``nsub`` steps a tick. The
+    motor command is applied as recorded, times ``k_m``. The M1 gate is
+    ``gate_start[k]`` at the start of tick ``k`` and flips at the fraction
+    ``cross_frac[k]`` of the tick (negative: no crossing), where the *measured* angle
+    crossed ``theta0``; the step is split there. Switched on the simulated angle
+    instead, the gate would repel the simulation from the data (M1 pushes the arm up
+    above ``theta0``, M2 down below it); switched at grid points, a 5 ms timing error
+    of a 12 N·m jump moves a light arm's speed by tenths of a rad/s.
+
+    One kernel serves the residual and the Jacobian (one compile, not two), and the
+    states do not depend on the directions asked: the derivative loops only read them.
     """
     ts = pv[P.TS]
     tau_p = pv[P.TAUP]
     km = pv[P.KM]
     h = ts / nsub
     nd = codes.shape[0]
-    e_tick = math.exp(-ts / tau_p) if tau_p > 0.0 else 0.0
+    # The lag's exponential at every half step of a tick: the same for all ticks.
+    E = np.empty(2 * nsub + 1)
+    for m in range(2 * nsub + 1):
+        E[m] = _lag(m * 0.5 * h, tau_p)
+    e_tick = E[2 * nsub]
     de_tick = e_tick * ts / (tau_p * tau_p) if tau_p > 0.0 else 0.0
     dth = np.empty(nd)
     dom = np.empty(nd)
@@ -212,6 +239,9 @@ def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
         om = x0[s, 1]
         p1 = x0[s, 2]
         p2 = x0[s, 3]
+        th_out[s, 0] = th
+        p_out[s, 0, 0] = p1
+        p_out[s, 0, 1] = p2
         for d in range(nd):
             dth[d] = 0.0
             dom[d] = 0.0
@@ -238,19 +268,26 @@ def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                 if fc >= f0 and fc < f1:
                     hs = (fc - f0) * ts
                     tc = t0 + hs
-                    th, om = _rk4_tangent(th, om, t0, t0 + 0.5 * hs, tc, hs, a1, d1, a2, d2,
-                                          tau3, u3[k], g1, pv, smooth, codes, dth, dom, dd1,
-                                          dd2, w)
+                    tm = t0 + 0.5 * hs
+                    th, om = _rk4_tangent(th, om, t0, tm, tc, E[2 * i], _lag(tm, tau_p),
+                                          _lag(tc, tau_p), hs, a1, d1, a2, d2, tau3, u3[k],
+                                          g1, pv, smooth, codes, dth, dom, dd1, dd2, w)
                     g1 = 1.0 - g1
-                    th, om = _rk4_tangent(th, om, tc, 0.5 * (tc + t0 + h), t0 + h, h - hs,
-                                          a1, d1, a2, d2, tau3, u3[k], g1, pv, smooth, codes,
-                                          dth, dom, dd1, dd2, w)
-                else:
-                    th, om = _rk4_tangent(th, om, t0, t0 + 0.5 * h, t0 + h, h, a1, d1, a2,
+                    tm = 0.5 * (tc + t0 + h)
+                    th, om = _rk4_tangent(th, om, tc, tm, t0 + h, _lag(tc, tau_p),
+                                          _lag(tm, tau_p), E[2 * i + 2], h - hs, a1, d1, a2,
                                           d2, tau3, u3[k], g1, pv, smooth, codes, dth, dom,
                                           dd1, dd2, w)
+                else:
+                    th, om = _rk4_tangent(th, om, t0, t0 + 0.5 * h, t0 + h, E[2 * i],
+                                          E[2 * i + 1], E[2 * i + 2], h, a1, d1, a2, d2,
+                                          tau3, u3[k], g1, pv, smooth, codes, dth, dom, dd1,
+                                          dd2, w)
             p1 = a1 + d1 * e_tick
             p2 = a2 + d2 * e_tick
+            th_out[s, j + 1] = th
+            p_out[s, j + 1, 0] = p1
+            p_out[s, j + 1, 1] = p2
             for d in range(nd):
                 g = de_tick if codes[d] == P.TAUP else 0.0
                 dd1[d] = dd1[d] * e_tick + d1 * g
