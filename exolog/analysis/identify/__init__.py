@@ -22,7 +22,8 @@ IDIM-LS (inverse dynamic model, least squares)
 DIDIM / output error by multiple shooting
     The session is re-simulated through the model in segments of
     :data:`SEGMENT_S` (0.4 s), each started from the measured state, all segments in
-    one compiled pass (:func:`_segments_kernel`, cost linear in log length). The
+    one compiled pass (:func:`.sensitivity.segments_tangent_kernel`, with no
+    derivative directions; cost linear in log length). The
     valves follow the recorded commands through the first-order lag ``tau_p`` (solved
     exactly within each tick, simulated over the whole log), so the fit uses the
     recorded motion *and* the measured pressures: ``tau_p`` is fitted from commanded

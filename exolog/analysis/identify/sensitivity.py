@@ -1,11 +1,14 @@
-"""DIDIM's Jacobian by forward sensitivities: the simulation differentiated, in one pass.
+"""DIDIM's segments kernel: the simulation and, in the same pass, its derivatives.
 
-The segments kernel (:func:`exolog.analysis.identify.didim._segments_kernel`) is a
-discrete map: each tick, the exact valve lag and RK4 steps of the torque balance.
-Its derivative with respect to the kernel's parameters is the same map's tangent:
-alongside the state ``[theta, omega, p1, p2]`` each step carries its derivative
+The kernel (:func:`segments_tangent_kernel`) is a discrete map: each tick, the exact
+valve lag and RK4 steps of the torque balance. The residual calls it with no
+directions (the states alone); the Jacobian with one direction per free parameter:
+alongside the state ``[theta, omega, p1, p2]`` each step then carries its derivative
 along every free parameter, through the same RK4 stages (the chain rule of each
 stage; the gate's switching times are the measured angle's, so they do not move).
+The derivative loops only read the states, so these are the same bit for bit
+whatever the directions, and one kernel compiles where two did.
+
 One pass gives every column of the Jacobian for about twice the cost of one
 simulation, where forward differences cost one simulation a column, and its
 columns carry no truncation error (forward differences: about 1e-6 relative).
@@ -55,7 +58,9 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
                    g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
                    dth: np.ndarray, dom: np.ndarray, dp1: np.ndarray, dp2: np.ndarray,
                    out: np.ndarray) -> float:
-    """The acceleration (as ``didim._accel``) and, in ``out``, its derivative per direction.
+    """The acceleration (the plant's torque balance over ``J``, as
+    :func:`exolog.dynamics.plant.joint_torque`) and, in ``out``, its derivative per
+    direction.
 
     ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
     """
