@@ -18,7 +18,7 @@ import pytest
 
 from exolog import _jit
 from exolog.analysis import energy
-from exolog.analysis.identify import didim, idim, sensitivity
+from exolog.analysis.identify import didim, idim
 from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace, lowpass_sos,
                             sosfilt_zi)
 from exolog.io import reader, v1
@@ -232,14 +232,16 @@ def test_didim_start_pressure_tiers_agree() -> None:
     pm = signal(3000, 6)
     pm[1480:1500] = np.nan
     starts = np.array([0, 3, 40, 80, 120, 1500, 1540, 2900], np.int64)
+    kernel = didim._start_pressure_kernel
     for e, warm in ((0.8, 50), (0.0, 2), (0.999, 10)):
         a, b = np.empty(len(starts)), np.empty(len(starts))
-        didim._start_pressure_kernel.python(pc, pm, e, starts, warm, a)
-        compiled(didim._start_pressure_kernel)(pc, pm, e, starts, warm, b)
+        da, db = np.empty(len(starts)), np.empty(len(starts))
+        kernel.python(pc, pm, e, 0.3, starts, warm, a, da)
+        compiled(kernel)(pc, pm, e, 0.3, starts, warm, b, db)
         same(a, b)
-        tangent = sensitivity.start_pressure_tangent_kernel
-        tangent.python(pc, pm, e, 0.3, starts, warm, a)
-        compiled(tangent)(pc, pm, e, 0.3, starts, warm, b)
+        same(da, db)
+        # The pressures do not depend on whether the derivative is asked for.
+        kernel.python(pc, pm, e, 0.0, starts, warm, b, db)
         same(a, b)
 
 

@@ -39,7 +39,7 @@ from .data import COL_B, PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
                     SIGN_SMOOTH_RAD_S, THREADS, UPPER)
 from .results import MethodResult
-from .sensitivity import PV_INDEX, segments_tangent_kernel, start_pressure_tangent_kernel
+from .sensitivity import PV_INDEX, segments_tangent_kernel
 
 #: Warm-up of the valve model before a segment, in time constants: the start
 #: pressure's error is then below exp(-25) of the measured one's noise.
@@ -49,55 +49,70 @@ WARMUP_TIME_CONSTANTS = 25.0
 # -- the start pressures -----------------------------------------------------------------
 # The segments' simulation is one compiled kernel for the residual and the Jacobian
 # (:func:`.sensitivity.segments_tangent_kernel`, called with no directions here).
-def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
-                       warm: int, out: np.ndarray) -> None:
+def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                       starts: np.ndarray, warm: int, out: np.ndarray, dout: np.ndarray) -> None:
     """:func:`_start_pressure_kernel` in Python floats (the same steps, bit for bit)."""
     pcl = pc.tolist()
     pml = pm.tolist()
     k = -1
     p = 0.0
+    dp = 0.0
     res = []
+    dres = []
     for t in starts.tolist():
         if k < 0 or t - warm > k:
             k = t - warm if t - warm > 0 else 0
             p = pml[k] if math.isfinite(pml[k]) else pcl[k]
+            dp = 0.0
         while k < t:
+            dp = dp * e + (p - pcl[k]) * de
             p = pcl[k] + (p - pcl[k]) * e
             k += 1
         res.append(p)
+        dres.append(dp)
     out[:] = res
+    dout[:] = dres
 
 
-def _start_pressure_work(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
-                         warm: int, out: np.ndarray) -> int:
+def _start_pressure_work(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                         starts: np.ndarray, warm: int, out: np.ndarray,
+                         dout: np.ndarray) -> int:
     """Ticks the valve model runs for, at most (warm-ups overlap when segments are near)."""
     return min(pc.shape[0], starts.shape[0] * (warm + 1))
 
 
 #: Valve-model ticks a process runs in Python before numba compiles the loop: at about
-#: 0.3 µs a tick, the 0.2-0.3 s of CPU numba takes (the bundled lift's identification
-#: asks 340,000; an hour's, 250,000 an evaluation).
+#: 0.4 µs a tick, the 0.2-0.3 s of CPU numba takes (the bundled lift's identification
+#: asks 340,000 for the residuals and 100,000 for the Jacobian; an hour's, 250,000 an
+#: evaluation).
 START_PRESSURE_COMPILE_FROM = 1_000_000
 
 
 @tiered(_start_pressure_py, work=_start_pressure_work,
         compile_from=START_PRESSURE_COMPILE_FROM)
-def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, starts: np.ndarray,
-                           warm: int, out: np.ndarray) -> None:
+def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                           starts: np.ndarray, warm: int, out: np.ndarray,
+                           dout: np.ndarray) -> None:
     # Valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` run from ``warm`` ticks before
     # each start (from the measured pressure there), or on from the previous start
-    # when that is nearer: ``starts`` is non-decreasing.
+    # when that is nearer: ``starts`` is non-decreasing. ``dout`` is d(p)/d(tau_p),
+    # the same recursion differentiated (``de = de/dtau_p``; 0 when not wanted): one
+    # loop serves the residual and the Jacobian, and ``p`` does not depend on it.
     k = -1
     p = 0.0
+    dp = 0.0
     for s in range(starts.shape[0]):
         t = starts[s]
         if k < 0 or t - warm > k:
             k = t - warm if t - warm > 0 else 0
             p = pm[k] if math.isfinite(pm[k]) else pc[k]
+            dp = 0.0
         while k < t:
+            dp = dp * e + (p - pc[k]) * de
             p = pc[k] + (p - pc[k]) * e
             k += 1
         out[s] = p
+        dout[s] = dp
 
 
 def coulomb_smoothing(ts: float) -> float:
@@ -125,7 +140,7 @@ def start_pressures(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray, tau_p_s:
     e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
     warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
     out = np.empty(len(starts))
-    _start_pressure_kernel(pc, pm, e, starts, warm, out)
+    _start_pressure_kernel(pc, pm, e, 0.0, starts, warm, out, np.empty(len(starts)))
     return out
 
 
@@ -412,7 +427,7 @@ def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
     de = e * ts / tau_p_s**2 if tau_p_s > 0 else 0.0
     warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
     out = np.empty(len(starts))
-    start_pressure_tangent_kernel(pc, pm, e, de, starts, warm, out)
+    _start_pressure_kernel(pc, pm, e, de, starts, warm, np.empty(len(starts)), out)
     return out
 
 

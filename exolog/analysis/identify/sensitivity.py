@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ..._jit import njit, tiered
+from ..._jit import njit
 from ...dynamics import params as P
 from ...dynamics.plant import MCKIBBEN
 
@@ -300,58 +300,3 @@ def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                 dth_out[s, j + 1, d] = dth[d] * scales[d]
                 dp_out[s, j + 1, 0, d] = dd1[d] * scales[d]
                 dp_out[s, j + 1, 1, d] = dd2[d] * scales[d]
-
-
-def _start_pressure_tangent_py(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                               starts: np.ndarray, warm: int, dout: np.ndarray) -> None:
-    """:func:`start_pressure_tangent_kernel` in Python floats (the same steps, bit for bit)."""
-    pcl = pc.tolist()
-    pml = pm.tolist()
-    k = -1
-    p = 0.0
-    dp = 0.0
-    res = []
-    for t in starts.tolist():
-        if k < 0 or t - warm > k:
-            k = t - warm if t - warm > 0 else 0
-            p = pml[k] if math.isfinite(pml[k]) else pcl[k]
-            dp = 0.0
-        while k < t:
-            dp = dp * e + (p - pcl[k]) * de
-            p = pcl[k] + (p - pcl[k]) * e
-            k += 1
-        res.append(dp)
-    dout[:] = res
-
-
-def _start_pressure_tangent_work(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                                 starts: np.ndarray, warm: int, dout: np.ndarray) -> int:
-    """Ticks the recursion runs for, at most (as ``didim._start_pressure_work``)."""
-    return min(pc.shape[0], starts.shape[0] * (warm + 1))
-
-
-#: Ticks a process runs in Python before numba compiles the tangent recursion (about
-#: 0.4 µs a tick against 0.2-0.3 s of compiling; the bundled lift's fit asks 100,000).
-START_PRESSURE_TANGENT_COMPILE_FROM = 700_000
-
-
-@tiered(_start_pressure_tangent_py, work=_start_pressure_tangent_work,
-        compile_from=START_PRESSURE_TANGENT_COMPILE_FROM)
-def start_pressure_tangent_kernel(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                                  starts: np.ndarray, warm: int, dout: np.ndarray) -> None:
-    """d(start pressure)/d(tau_p) of each segment: ``didim._start_pressure_kernel``'s
-    recursion ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` differentiated (``de = de/dtau_p``)."""
-    k = -1
-    p = 0.0
-    dp = 0.0
-    for s in range(starts.shape[0]):
-        t = starts[s]
-        if k < 0 or t - warm > k:
-            k = t - warm if t - warm > 0 else 0
-            p = pm[k] if math.isfinite(pm[k]) else pc[k]
-            dp = 0.0
-        while k < t:
-            dp = dp * e + (p - pc[k]) * de
-            p = pc[k] + (p - pc[k]) * e
-            k += 1
-        dout[s] = dp
