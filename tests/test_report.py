@@ -166,6 +166,13 @@ def test_the_summary_comes_first_and_says_what_matters(lift_report):
 
 
 @pytest.mark.slow
+def test_the_whiteness_caption_names_the_lags_the_test_used(lift_report):
+    out, _ = lift_report
+    ws = _json(out)["sessions"][0]["identification"]["whiteness"]
+    page = (out / "report.html").read_text()
+    assert f"residuals, lags 1–{max(w['lags'] for w in ws)};" in page
+
+@pytest.mark.slow
 def test_the_page_names_its_own_log_once_and_stderr_still_names_it(lift_report):
     """A warning on stderr and in the JSON starts with the log; the page drops that prefix."""
     out, res = lift_report

@@ -250,8 +250,11 @@ class SessionPage:
                        + "</div>")
         parts = []
         if d.whiteness:
+            # the lags drawn are the ones the whiteness test used (fewer on short logs)
+            n_lags = max(int(w["lags"]) for w in d.whiteness)
+            lags = f"lags 1–{n_lags}; " if n_lags > 1 else ""
             parts.append(self.fig(F.whiteness(d), "Autocorrelation of the validation residuals, "
-                                  "lags 1–10; grey band: 99 % bound of white noise. White only "
+                                  f"{lags}grey band: 99 % bound of white noise. White only "
                                   "when the Ljung–Box p ≥ 0.05."))
         fits = [[esc(k.replace("_", " ")), f"{v:.1f}"] for k, v in d.fit_percent.items()]
         wrows = [[esc(w["key"]), sig(w["ljung_box_p"], 2),
