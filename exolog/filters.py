@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ._jit import tiered
+from ._native import BOOLA, F64, F64A, I64, native
 
 #: Highest cut-off used, as a fraction of the sampling rate (Nyquist is 0.5).
 MAX_CUTOFF_FRACTION = 0.4
@@ -84,43 +84,36 @@ def sosfilt_zi(sos: np.ndarray) -> np.ndarray:
     return zi
 
 
-# -- kernels, each with its small-input tier (the same arithmetic in plain Python) --------
-#: Samples (times sections) a process filters in Python before numba compiles a
-#: filter loop: at 0.2-0.5 µs a sample in Python, about the 0.2-0.3 s of CPU numba
-#: takes to compile one. The bundled sessions (4,500 ticks) never compile.
+# -- kernels: C (exolog/_native/filters.c), each with its Python tier ---------------------
+#: Samples a process runs in Python before numba compiles a loop (for the kernels not
+#: yet in C: energy's play operator).
 COMPILE_FROM_SAMPLES = 1_000_000
 
+@native("exo_sosfilt", None, [F64A, I64, F64A, I64, F64A])
+def _sosfilt_inplace_py(sos: np.ndarray, ns: int, x: np.ndarray, n: int,
+                        zi: np.ndarray) -> None:
+    """Transposed direct form II, section by section; ``x`` and ``zi`` overwritten.
 
-def _sosfilt_inplace_py(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
-    """:func:`_sosfilt_inplace` in Python floats: the same operations in the same order."""
+    ``sos`` is ``(ns, 6)``, ``zi`` ``(ns, 2)``, ``x`` ``n`` samples, all C-contiguous.
+    """
     rows = [tuple(r) for r in sos.tolist()]
     z = zi.tolist()
     out = x.tolist()
     for s, (b0, b1, b2, _a0, a1, a2) in enumerate(rows):  # section by section: no carry
         z0, z1 = z[s]
-        for n, xc in enumerate(out):
+        for i, xc in enumerate(out):
             xn = b0 * xc + z0
             z0 = b1 * xc - a1 * xn + z1
             z1 = b2 * xc - a2 * xn
-            out[n] = xn
+            out[i] = xn
         z[s] = [z0, z1]
     x[:] = out
     zi[:] = z
 
 
-@tiered(_sosfilt_inplace_py, work=lambda sos, x, zi: x.shape[0] * sos.shape[0],
-        compile_from=COMPILE_FROM_SAMPLES)
 def _sosfilt_inplace(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
-    """Transposed direct form II, section by section, sample by sample; ``x`` overwritten."""
-    ns = sos.shape[0]
-    for n in range(x.shape[0]):
-        xc = x[n]
-        for s in range(ns):
-            xn = sos[s, 0] * xc + zi[s, 0]
-            zi[s, 0] = sos[s, 1] * xc - sos[s, 4] * xn + zi[s, 1]
-            zi[s, 1] = sos[s, 2] * xc - sos[s, 5] * xn
-            xc = xn
-        x[n] = xc
+    """Filter ``x`` in place by the sections ``sos`` from the states ``zi`` (updated)."""
+    _sosfilt_inplace_py(sos, sos.shape[0], x, x.shape[0], zi)
 
 
 def _filtfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray, edge: int) -> np.ndarray:
@@ -172,24 +165,25 @@ def lag_gain(tau_s: float, ts: float) -> float:
     return 1.0 - math.exp(-ts / tau_s) if tau_s > 0 else 1.0
 
 
-def _lag_py(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
-    """:func:`_lag_kernel` in Python floats."""
-    n = u.shape[0]
+@native("exo_lag", None, [F64A, I64, F64, F64, I64, F64A])
+def _lag_kernel(u: np.ndarray, n: int, a: float, p0: float, delay: int,
+                y: np.ndarray) -> None:
+    """:func:`first_order_lag` of the ``n`` samples ``u`` into ``y``, in Python floats."""
     src = [p0] * min(delay, n) + u[:max(n - delay, 0)].tolist()
-    y = [0.0] * n
+    out = [0.0] * n
     cur = p0
     for k, v in enumerate(src):
-        y[k] = cur
+        out[k] = cur
         cur = cur + a * (v - cur)
         if abs(cur) < _TINY:
             cur = 0.0
-    return np.array(y, dtype=np.float64)
+    y[:] = out
 
 
-def _lag_mse_py(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0: float,
-                delay: int) -> float:
-    """:func:`_lag_mse_kernel` in Python floats."""
-    n = u.shape[0]
+@native("exo_lag_mse", F64, [F64A, F64A, BOOLA, I64, F64, F64, I64])
+def _lag_mse_kernel(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, n: int, a: float,
+                    p0: float, delay: int) -> float:
+    """:func:`first_order_lag_mse` of the ``n`` samples, in Python floats."""
     src = [p0] * min(delay, n) + u[:max(n - delay, 0)].tolist()
     cur = p0
     s = 0.0
@@ -205,46 +199,16 @@ def _lag_mse_py(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0:
     return s / m if m else 0.0
 
 
-@tiered(_lag_py, work=lambda u, *_: u.shape[0], compile_from=COMPILE_FROM_SAMPLES)
-def _lag_kernel(u: np.ndarray, a: float, p0: float, delay: int) -> np.ndarray:
-    n = u.shape[0]
-    y = np.empty(n)
-    cur = p0
-    for k in range(n):
-        y[k] = cur
-        v = p0 if k < delay else u[k - delay]
-        cur = cur + a * (v - cur)
-        if abs(cur) < _TINY:
-            cur = 0.0
-    return y
-
-
-@tiered(_lag_mse_py, work=lambda u, *_: u.shape[0], compile_from=COMPILE_FROM_SAMPLES)
-def _lag_mse_kernel(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float, p0: float,
-                    delay: int) -> float:
-    cur = p0
-    s = 0.0
-    m = 0
-    for k in range(u.shape[0]):
-        if ok[k]:
-            r = y_meas[k] - cur
-            s += r * r
-            m += 1
-        v = p0 if k < delay else u[k - delay]
-        cur = cur + a * (v - cur)
-        if abs(cur) < _TINY:
-            cur = 0.0
-    return s / m if m else 0.0
-
-
 def first_order_lag(u: np.ndarray, a: float, p0: float, delay: int = 0) -> np.ndarray:
     """``y[0] = p0``, ``y[k+1] = y[k] + a (u[k - delay] - y[k])``, ``u`` before 0 = ``p0``.
 
     A valve's pressure following its command held over each tick, sampled before
     that tick's command acts (as the device logs it), ``delay`` ticks late.
     """
-    return _lag_kernel(np.ascontiguousarray(u, dtype=np.float64), float(a), float(p0),
-                       int(delay))
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    y = np.empty(u.shape[0])
+    _lag_kernel(u, u.shape[0], float(a), float(p0), int(delay), y)
+    return y
 
 
 def first_order_lag_mse(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: float,
@@ -253,7 +217,7 @@ def first_order_lag_mse(u: np.ndarray, y_meas: np.ndarray, ok: np.ndarray, a: fl
 
     One pass, no array: a fit evaluates it about a hundred times over the whole log.
     """
-    return _lag_mse_kernel(np.ascontiguousarray(u, dtype=np.float64),
-                           np.ascontiguousarray(y_meas, dtype=np.float64),
-                           np.ascontiguousarray(ok, dtype=np.bool_), float(a), float(p0),
-                           int(delay))
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    return _lag_mse_kernel(u, np.ascontiguousarray(y_meas, dtype=np.float64),
+                           np.ascontiguousarray(ok, dtype=np.bool_), u.shape[0], float(a),
+                           float(p0), int(delay))

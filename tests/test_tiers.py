@@ -16,23 +16,34 @@ import struct
 import numpy as np
 import pytest
 
-from exolog import _jit
+from exolog import _jit, _native
 from exolog.analysis import energy
 from exolog.analysis.identify import didim, idim
-from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace, lowpass_sos,
+from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace_py, lowpass_sos,
                             sosfilt_zi)
 from exolog.io import reader, v1
-
-pytestmark = pytest.mark.skipif(_jit._numba is None, reason="needs numba (and EXOLOG_NO_JIT unset)")
 
 _COMPILED: dict[str, object] = {}
 
 
-def compiled(k: _jit.Kernel):
-    """The numba side of a tiered kernel (its own dispatcher; numba's disk cache)."""
+def compiled(k):
+    """The compiled side of a kernel: its C function, or a numba dispatcher of its source."""
+    if isinstance(k, _native.Native):
+        if k.c is None:
+            pytest.skip("EXOLOG_NO_NATIVE=1: the compiled kernels are off")
+        return k.c
+    if _jit._numba is None:
+        pytest.skip("needs numba (and EXOLOG_NO_JIT unset)")
     if k.__qualname__ not in _COMPILED:
         _COMPILED[k.__qualname__] = _jit._numba.njit(**_jit._OPTIONS)(k.py_func)
     return _COMPILED[k.__qualname__]
+
+
+def test_the_compiled_kernels_are_in_use() -> None:
+    """The install built the C kernels from these sources (CI's compiler is there)."""
+    if _native._DISABLED:
+        pytest.skip("EXOLOG_NO_NATIVE=1")
+    assert _native.available(), "the C kernels are not built: pip install . (see setup.py)"
 
 
 def same(a, b) -> None:
@@ -183,9 +194,9 @@ def test_filter_and_lag_tiers_agree() -> None:
         sos = lowpass_sos(order, cut, 0.01)
         zi = sosfilt_zi(sos) * 0.7
         outs = []
-        for f in (_sosfilt_inplace.python, compiled(_sosfilt_inplace)):
+        for f in (_sosfilt_inplace_py.python, compiled(_sosfilt_inplace_py)):
             y, z = x.copy(), zi.copy()
-            f(sos, y, z)
+            f(sos, len(sos), y, len(y), z)
             outs.append((y, z))
         same(*[o[0] for o in outs])
         same(*[o[1] for o in outs])
@@ -193,12 +204,15 @@ def test_filter_and_lag_tiers_agree() -> None:
     u[400:] = 0.0  # the lag decays towards zero: the subnormal flush
     ok = np.isfinite(x) & (np.arange(800) % 7 != 0)
     for a, p0, delay in ((0.3, 2.0, 0), (0.05, 1e-29, 3), (1.0, 0.0, 900), (0.5, 1.0, 800)):
-        same(_lag_kernel.python(u, a, p0, delay), compiled(_lag_kernel)(u, a, p0, delay))
-        same(_lag_mse_kernel.python(u, x, ok, a, p0, delay),
-             compiled(_lag_mse_kernel)(u, x, ok, a, p0, delay))
+        ys = [np.empty(800), np.empty(800)]
+        _lag_kernel.python(u, 800, a, p0, delay, ys[0])
+        compiled(_lag_kernel)(u, 800, a, p0, delay, ys[1])
+        same(*ys)
+        same(_lag_mse_kernel.python(u, x, ok, 800, a, p0, delay),
+             compiled(_lag_mse_kernel)(u, x, ok, 800, a, p0, delay))
     none = np.zeros(800, np.bool_)
-    same(_lag_mse_kernel.python(u, x, none, 0.3, 0.0, 0),
-         compiled(_lag_mse_kernel)(u, x, none, 0.3, 0.0, 0))
+    same(_lag_mse_kernel.python(u, x, none, 800, 0.3, 0.0, 0),
+         compiled(_lag_mse_kernel)(u, x, none, 800, 0.3, 0.0, 0))
     for w in (0.0, 0.05, 2.0):
         same(energy._play.python(x, w), compiled(energy._play)(x, w))
 
