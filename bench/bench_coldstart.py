@@ -3,24 +3,27 @@
 
     python bench/bench_coldstart.py [--hours H]
 
-Each command runs twice, each time in a fresh process (``common.run_command``),
-with an empty numba cache of its own (a temporary ``NUMBA_CACHE_DIR``): the first
-run compiles whatever it compiles, the second loads it from the cache. CPU is user
-plus system time of that process, which other load on the machine inflates less
-than wall time. The goal (issue 14): a first run costs at most 2 s of CPU more than
-the second. The bundled 45 s lift is measured; ``--hours`` adds a generated log of
-that length (its simulator loops run compiled, see ``exolog._jit.kernel``).
+exolog is installed afresh into a temporary folder (``pip install --no-deps
+--target``, which builds the C kernels and compiles the bytecode as any install
+does), then each command runs twice from that install, each time in a fresh process
+(``common.run_command``): the first run is what a user sees right after ``pip
+install``, the second what they see from then on. CPU is user plus system time of
+that process, which other load on the machine inflates less than wall time. The
+goal (issue 14): a first run costs at most 2 s of CPU more than the second. The
+bundled 45 s lift is measured; ``--hours`` adds a generated log of that length.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
-from common import SAMPLE, hours_label, long_log, run_command
+from common import REPO, SAMPLE, hours_label, long_log, run_command
 
 GOAL_EXTRA_CPU_S = 2.0
 
@@ -34,14 +37,22 @@ def commands(log: Path, out: Path) -> dict[str, list[str]]:
     }
 
 
+def fresh_install(target: Path) -> float:
+    """Install this checkout into ``target`` as ``pip install .`` would; its wall seconds."""
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-build-isolation", "--target", str(target), str(REPO)], check=True)
+    return time.perf_counter() - t
+
+
 def measure(log: Path, label: str, tmp: Path) -> list[tuple[str, float]]:
     """Print first and second run of each command on ``log``; each command's extra CPU."""
     extras = []
     for name, argv in commands(log, tmp / "report").items():
-        cache = Path(tempfile.mkdtemp(prefix="numba-", dir=tmp))
-        os.environ["NUMBA_CACHE_DIR"] = str(cache)
-        first = run_command(argv)
-        second = run_command(argv)
+        root = tmp / f"install-{len(list(tmp.glob('install-*')))}"
+        fresh_install(root)
+        first = run_command(argv, root)
+        second = run_command(argv, root)
         extra = first.cpu_s - second.cpu_s
         extras.append((f"{label} {name}", extra))
         print(f"{label:>8} {name:<22} {first.cpu_s:8.2f} {second.cpu_s:9.2f} {extra:8.2f} "
@@ -53,8 +64,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=None, help="also a log this long")
     args = ap.parse_args()
-    os.environ.pop("EXOLOG_NO_JIT", None)
-    os.environ.pop("EXOLOG_JIT", None)
+    os.environ.pop("EXOLOG_NO_NATIVE", None)
     logs = [(SAMPLE, "45 s")]
     if args.hours:
         logs.append((long_log(args.hours), hours_label(args.hours)))

@@ -11,9 +11,9 @@ command runs as a user runs it, in a fresh Python process (``exolog.cli.main``):
 the wall time covers importing exolog and what the command imports, reading the
 log and the analysis; not the interpreter's own start (about 20 ms). Its peak
 memory is ``VmHWM`` of that process (``/proc/self/status``): the interpreter,
-numpy, numba, scipy and the data. Each command runs once untimed on the sample log
-first, so numba's on-disk cache is filled: a fresh install's first run, which
-compiles the kernels, is not in these figures.
+numpy, scipy and the data. The checkout's compiled kernels must be built
+(``python setup.py build_ext --inplace``, or ``pip install -e .``): without them
+every kernel runs its Python tier, and the figures say so (exolog prints one line).
 """
 
 from __future__ import annotations
@@ -50,8 +50,10 @@ ru = resource.getrusage(resource.RUSAGE_SELF)
 with open("/proc/self/status") as fh:
     hwm = int(next(l for l in fh if l.startswith("VmHWM")).split()[1])
 mods = [m for m in ("matplotlib", "scipy.signal", "scipy.optimize") if m in sys.modules]
+import exolog
 sys.stderr.write("BENCH " + json.dumps({"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime,
-                                        "peak_MB": hwm / 1024, "modules": mods}) + "\n")
+                                        "peak_MB": hwm / 1024, "modules": mods,
+                                        "origin": exolog.__file__}) + "\n")
 """
 
 
@@ -63,19 +65,28 @@ class Run:
     cpu_s: float
     peak_MB: float
     modules: list[str]
+    origin: str = ""
 
 
-def run_command(argv: list[str]) -> Run:
-    """``exolog ARGV`` in a fresh process, measured (see the module docstring)."""
+def run_command(argv: list[str], root: Path = REPO) -> Run:
+    """``exolog ARGV`` in a fresh process, measured (see the module docstring).
+
+    ``root`` is where exolog is imported from: this checkout, or an install's folder.
+    """
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])}
+        [str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    # From an install's folder, the checkout must not be the current directory (which
+    # ``python -c`` puts first on the path).
+    cwd = None if root == REPO else root
     r = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(argv)], capture_output=True,
-                       text=True, env=env)
+                       text=True, env=env, cwd=cwd)
     line = [ln for ln in r.stderr.splitlines() if ln.startswith("BENCH ")]
     if not line:
         raise SystemExit(f"exolog {' '.join(argv)} failed:\n{r.stderr[-3000:]}")
     d = json.loads(line[-1][6:])
-    return Run(d["wall_s"], d["cpu_s"], d["peak_MB"], d["modules"])
+    if not Path(d["origin"]).resolve().is_relative_to(Path(root).resolve()):
+        raise SystemExit(f"exolog was imported from {d['origin']}, not from {root}")
+    return Run(d["wall_s"], d["cpu_s"], d["peak_MB"], d["modules"], d["origin"])
 
 
 def decode_baseline(path: Path) -> Run:
