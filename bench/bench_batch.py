@@ -48,6 +48,10 @@ def child(folder: str, workers: int) -> None:
         o = build_fleet([folder], Path(out), workers=workers, force=True)
     timings = dict(o.timings)
     timings["imports_s_in_batch"] = timings.pop("imports_s", 0.0)
+    if workers > 1:
+        from exolog.analysis.batch.cluster import local_start_method
+
+        timings["start_method"] = local_start_method()
     print(json.dumps({"imports_s": imports, "analysed": o.analysed, "failed": o.failed,
                       **timings}))
 
@@ -112,6 +116,7 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
     steps = [("Python start and exit", r["wall_s"] - r["total_s"] - r["imports_s"]),
              ("imports", r["imports_s"] + r.get("imports_s_in_batch", 0.0)),
              ("find logs, old table", r.get("start_s", 0.0)),
+             ("the analyses' imports for forked workers", r.get("imports_for_workers_s", 0.0)),
              ("hashing", r.get("hash_while_starting_s", 0.0) + r.get("hash_s", 0.0)),
              ("then waiting for the cluster", r.get("waiting_for_cluster_s", 0.0)),
              ("sessions", r.get("sessions_s", 0.0)),
@@ -120,8 +125,9 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
              ("cluster close (waited)", r.get("close_wait_s", 0.0))]
     print("  wall by step: " + ", ".join(f"{k} {v:.2f} s" for k, v in steps))
     if w > 1:
-        print(f"  the cluster: start {r.get('cluster_start_s', 0.0):.2f} s, then warm-up of "
-              f"its workers {r.get('warm_up_s', 0.0):.2f} s (the driver hashes meanwhile)")
+        print(f"  the cluster ({r.get('start_method', '?')}): start "
+              f"{r.get('cluster_start_s', 0.0):.2f} s, then warm-up of its workers "
+              f"{r.get('warm_up_s', 0.0):.2f} s (the driver hashes meanwhile)")
 
 
 def main() -> None:

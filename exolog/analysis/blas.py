@@ -1,4 +1,4 @@
-"""One BLAS thread while an analysis runs.
+"""How many threads an analysis may use: BLAS's, and the ones exolog starts itself.
 
 numpy's and scipy's OpenBLAS start a thread per core and keep them spinning between
 calls. The analyses call BLAS on tall, thin matrices (DIDIM's 180,000 x 6
@@ -7,18 +7,60 @@ runs its Jacobian's columns in threads of its own: on the 1 h log the spinning
 threads cost DIDIM 0.7 s of CPU of 1.6 s (same result bit for bit, one thread or
 two). threadpoolctl limits the libraries loaded in the process, whichever they are,
 and restores them afterwards, so a caller's own BLAS setting survives.
+
+A batch of sessions is parallel over sessions (one Dask worker a core), so each
+session runs on one thread: :func:`one_thread` also keeps DIDIM's segments in the
+calling thread (:func:`kernel_threads`). The results are the same bit for bit.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import Iterator
+from contextvars import ContextVar
+from functools import lru_cache
+from typing import Any, Iterator
+
+#: Threads exolog's own kernels may split a job into; None: their default.
+_KERNEL_THREADS: ContextVar[int | None] = ContextVar("exolog_kernel_threads", default=None)
+
+
+@lru_cache(maxsize=1)
+def _controller() -> Any:
+    """One threadpoolctl controller a process: finding the libraries costs a millisecond.
+
+    numpy's and scipy's BLAS (the libraries the analyses and the kernels call) are
+    loaded first, so the controller sees both.
+    """
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 @contextmanager
 def one_blas_thread() -> Iterator[None]:
     """Run the ``with`` block with BLAS limited to one thread (restored after)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _controller().limit(limits=1, user_api="blas"):
         yield
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Run the ``with`` block on this thread alone: one BLAS thread, no kernel threads.
+
+    The setting belongs to the calling thread (a ``contextvars`` variable), so other
+    threads of the process (a Dask worker's other tasks) keep theirs.
+    """
+    token = _KERNEL_THREADS.set(1)
+    try:
+        with one_blas_thread():
+            yield
+    finally:
+        _KERNEL_THREADS.reset(token)
+
+
+def kernel_threads(default: int) -> int:
+    """Threads a kernel may split its job into here: ``default`` unless :func:`one_thread`."""
+    limit = _KERNEL_THREADS.get()
+    return default if limit is None else min(default, limit)

@@ -120,7 +120,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
-    from ..analysis.batch.cluster import Cluster, process_stats
+    from ..analysis.batch.cluster import Cluster, prepare_local_workers, process_stats
     from ..analysis.batch.inputs import default_workers, find_logs
     from ..analysis.batch.table import TABLE_NAME
 
@@ -137,16 +137,27 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     n = workers or default_workers()
     if scheduler is None:
         n = min(n, len(logs))
+    from ..analysis.batch.runner import make_settings
+    from ..analysis.batch.table import read_table, records
+
+    clock.lap("imports")
+    settings = make_settings(params, device, device_source)
+    old = [] if force or not table_path.exists() else records(read_table(table_path))
+    clock.lap("start")
+    local = scheduler is None and n > 1
+    if local:
+        # forked workers inherit the analyses imported here (this thread imports
+        # nothing more while the cluster forks: it hashes the logs meanwhile)
+        prepare_local_workers()
+        clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
-        # a local cluster starts (its workers import distributed and exolog) while this
-        # process imports the analyses, reads the old table and hashes the logs
-        starting = pool.submit(Cluster, n, None) if scheduler is None and n > 1 else None
+        starting = pool.submit(Cluster, n, None) if local else None
         try:
             with protect_inputs(logs):
                 refuse_inputs(outputs, option="-o")
                 done, rows, summary, worker_stats = _run_batch(
-                    logs, outputs, starting, n, scheduler, params, device, device_source,
-                    force, level, progress, clock)
+                    logs, outputs, starting, n, scheduler, settings, old, force, level,
+                    progress, clock)
         except BaseException:
             if starting is not None:
                 _discard(starting)
@@ -171,24 +182,19 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
 
 
 def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
-               scheduler: str | None, params: DeviceParams | None,
-               device: DeviceSettings | None, device_source: str | None, force: bool,
+               scheduler: str | None, settings: Any, old: list[dict[str, Any]], force: bool,
                level: float, progress: Callable[[int, int], None] | None,
                clock: _Clock) -> tuple[Any, list[dict[str, Any]], dict[str, Any], dict]:
     """Analyse, then write the table, ``fleet.json`` and ``fleet.html``.
 
     ``starting`` is the future of a local cluster being started (else the work runs
-    in this process or on ``scheduler``).
+    in this process or on ``scheduler``); ``old`` the rows of the existing table.
     """
     from ..analysis.batch.cluster import Cluster
-    from ..analysis.batch.runner import analyse, fleet_summary, hash_logs, make_settings
-    from ..analysis.batch.table import frame, read_table, records, write_table
+    from ..analysis.batch.runner import analyse, fleet_summary, hash_logs
+    from ..analysis.batch.table import frame, records, write_table
 
     table_path = outputs[0]
-    clock.lap("imports")
-    settings = make_settings(params, device, device_source)
-    old = [] if force or not table_path.exists() else records(read_table(table_path))
-    clock.lap("start")
     hashes = None
     if starting is not None:
         # a local cluster's workers read this disk: hash here while they start
@@ -225,6 +231,19 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
         atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
         clock.lap("page")
     return done, rows, summary, worker_stats
+
+
+def _import_batch_modules(read_old: bool) -> None:
+    """What :func:`_run_batch` imports before its sessions, imported now.
+
+    ``read_old``: the old table will be read (pandas and pyarrow). See
+    :func:`build_fleet`: this thread must not import while a local cluster forks.
+    """
+    from ..analysis.batch import runner, table  # noqa: F401
+
+    if read_old:
+        import pandas  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
 
 
 def _discard(starting: Any) -> None:

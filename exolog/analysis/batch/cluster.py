@@ -3,17 +3,22 @@
 ``workers == 1`` without a scheduler runs the work in this process, one input after
 the other (no cluster to start, which takes a second or two and an import of exolog
 in every worker). Otherwise a ``distributed.LocalCluster`` of ``workers`` processes
-(one thread each: the analyses are CPU-bound Python and numba) bound to 127.0.0.1,
+(one thread each: the analyses are CPU-bound Python and compiled kernels) bound to 127.0.0.1,
 or the existing cluster at ``scheduler``.
 
 What a batch pays for its cluster, and how it keeps that small:
 
-* **start**: every worker imports exolog's analyses once, when the cluster starts
+* **start**: on Linux the local workers are forked from this process once it has
+  imported the analyses (:func:`local_start_method`, :func:`prepare_local_workers`);
+  elsewhere every worker imports them once, when the cluster starts
   (:class:`~exolog.analysis.batch.worker.BatchWorker`), all workers at once;
 * **per task**: a task takes a few inputs (:data:`PER_TASK`, fewer towards the end so
   that no worker waits long for the last one), and the settings every input shares
-  go to the workers once (``Client.scatter``), not with every task; the statistical
-  profiler of the workers is off (it samples the task's stack every 10 ms);
+  go to the workers once (``Client.scatter``), not with every task; each session
+  runs on its task's thread alone (:func:`exolog.analysis.blas.one_thread`);
+* **between tasks**: the local cluster's periodic callbacks (the statistical
+  profiler, health checks, monitors) run rarely or not at all (:data:`LOCAL_CONFIG`):
+  each takes the GIL from a session;
 * **end**: the local cluster closes while the batch writes its outputs
   (:meth:`Cluster.close_in_background`), and its workers skip Python's interpreter
   teardown.
@@ -27,6 +32,7 @@ come back as :class:`TaskFailed`).
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from typing import Any, Callable, Iterator, Sequence
@@ -36,7 +42,60 @@ from ...errors import UsageError
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
 #: Dask settings of the batch's own local cluster (documented ``distributed`` keys).
-LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
+#: Each worker's event loop shares the GIL and the core with the task it runs, and
+#: the scheduler and the nannies share this process's with the driver: every wake-up
+#: of a periodic callback takes the GIL from a session. The defaults suit an
+#: interactive cluster (a dashboard, short tasks); a batch of sessions of a tenth of
+#: a second each needs none of them often. On 80 sessions this took the workers'
+#: event loops from 0.6-0.7 s of CPU to 0.15 s each and the driver's from 1.25 s to
+#: 0.43 s (``bench/bench_batch.py`` prints the effect on the whole batch).
+LOCAL_CONFIG = {
+    # the statistical profiler samples the task's stack every 10 ms
+    "distributed.worker.profile.enabled": False,
+    # the event loop's health check, every 20 ms in every server
+    "distributed.admin.tick.interval": "1s",
+    # psutil's CPU, memory and disk figures for the dashboard, every 500 ms
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    # the memory limits (spill, pause, terminate) are still checked, every second
+    # instead of every 100 ms: a session's memory does not grow that fast
+    "distributed.worker.memory.monitor-interval": "1s",
+    # tasks without dependencies, at most window() in flight and queued on the
+    # scheduler: there is nothing to steal and no replica to drop
+    "distributed.scheduler.work-stealing": False,
+    "distributed.scheduler.active-memory-manager.start": False,
+}
+
+
+def local_start_method() -> str:
+    """How the batch's local cluster starts its workers: ``fork`` on Linux, else ``spawn``.
+
+    A forked worker starts with what this process has imported (distributed, exolog's
+    analyses: :func:`prepare_local_workers`) and shares its pages until it writes
+    them: it is ready in a tenth of a second instead of importing everything again
+    (a second or two of CPU a worker, while the driver imports the same). ``spawn``,
+    Dask's default, is kept where forking a process with threads is unsafe (macOS's
+    system libraries) or impossible (Windows).
+    """
+    import multiprocessing
+
+    forks = sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+    return "fork" if forks else "spawn"
+
+
+def prepare_local_workers() -> None:
+    """Import what a session's analysis needs, here, before a local cluster forks.
+
+    Call it in the thread that goes on while the cluster starts, before starting it:
+    that thread must not be importing while the cluster forks (a module lock held at
+    the fork stays held in the child). Nothing to do for spawned workers, which
+    import for themselves (:class:`~exolog.analysis.batch.worker.BatchWorker`).
+    """
+    if local_start_method() == "fork":
+        from .row import warm_up
+
+        warm_up()
 
 
 class TaskFailed(Exception):
@@ -78,7 +137,8 @@ class Cluster:
         else:
             import dask
 
-            with dask.config.set(LOCAL_CONFIG):
+            with dask.config.set({**LOCAL_CONFIG, "distributed.worker.multiprocessing-method":
+                                  local_start_method()}):
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                              processes=True, host="127.0.0.1",
                                              dashboard_address=None,

@@ -273,17 +273,18 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
         parameters, energy and autonomy columns, ``warnings`` (a list of lines),
         ``error`` and ``error_class`` (``None`` when every stage ran).
     """
-    from threadpoolctl import threadpool_limits
+    from ..blas import one_thread
 
     row: dict[str, Any] = {"file": str(path), "sha256": sha256}
     warnings: list[str] = []
     try:
         if sha256 is None:
             row["sha256"] = file_sha256(path)
-        # One BLAS thread, as Dask gives its workers: a batch is parallel over sessions,
-        # OpenBLAS's threads spin on a session's small matrices (twice the CPU, and
-        # worse when the cores are shared), and every back end computes alike.
-        with threadpool_limits(limits=1, user_api="blas"):
+        # One thread, as Dask gives its workers: a batch is parallel over sessions, so
+        # a session's own threads (BLAS's spin on its small matrices, DIDIM's segments)
+        # would only compete with the other workers, and every back end computes alike
+        # (in process too: one worker is one core).
+        with one_thread():
             row.update(_analyse(Path(path), params, device, warnings))
     except Exception as exc:  # noqa: BLE001 - a batch must survive anything one log does
         row.update(error_fields(exc))

@@ -34,6 +34,7 @@ import numpy as np
 from ..._jit import tiered
 from ...dynamics import params as P
 from ...errors import LogContentError
+from ..blas import kernel_threads
 from .checks import fit_percent, jackknife_cov
 from .data import COL_B, PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
@@ -403,7 +404,8 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
     th = np.empty((ns, seg_len + 1))  # the states, as simulate's (unused here)
     pp = np.empty((ns, seg_len + 1, 2))
     smooth = coulomb_smoothing(L.ts)
-    chunks = THREADS if ns >= 2 * THREADS else 1
+    threads = kernel_threads(THREADS)  # one inside a batch's session
+    chunks = threads if ns >= 2 * threads else 1
     cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
 
     def run(c: int) -> None:
