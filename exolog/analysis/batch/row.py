@@ -80,12 +80,18 @@ def hash_file(path: str) -> tuple[str | None, str | None]:
 def warm_up() -> float:
     """Import every module a session's analysis uses; the CPU seconds it took.
 
-    A batch's workers call it once when they start (:mod:`.worker`), so the first
-    task does not pay the import.
+    A batch's workers call it once when they start (:mod:`.worker`), or the batch
+    calls it before a local cluster forks them (:mod:`.cluster`), so the first task
+    does not pay the import. The analyses import scipy's optimisers where a fit runs
+    (half a second that commands without a fit do not pay): a session always fits.
     """
     import time
 
     start = time.process_time()
+    import scipy.linalg  # noqa: F401
+    import scipy.special  # noqa: F401
+    from scipy import optimize  # noqa: F401
+
     from ... import api  # noqa: F401 - the analyses behind session_row
     from .. import autonomy, energy, resim  # noqa: F401
     from ..identify import core  # noqa: F401
