@@ -111,6 +111,10 @@ def test_weighted_slope_and_std_match_the_closed_form() -> None:
     assert tr["std"] == pytest.approx(sb, rel=1e-10)
     assert tr["n"] == 12 and tr["weighted"]
     assert tr["first"]["value"] == pytest.approx(y[0]) and tr["last"]["std"] == pytest.approx(sd[-1])
+    # two-sided Student t with n - 2 degrees of freedom, as scipy.stats computes it
+    from scipy import stats
+
+    assert tr["p_value"] == pytest.approx(2 * stats.t.sf(abs(b / sb), len(days) - 2), rel=1e-9)
 
 
 def test_scatter_beyond_the_stds_widens_the_slope_std() -> None:

@@ -73,3 +73,10 @@ def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
     loaded = _loaded(["report", LOG, "-o", str(tmp_path), "--format", "json"])
     assert (tmp_path / "report.json").is_file()
     assert _present(loaded, HEAVY) == []
+
+
+def test_batch_loads_no_scipy_stats(tmp_path: Path) -> None:
+    out = tmp_path / "fleet"
+    loaded = _loaded(["batch", LOG, "-o", str(out), "--workers", "1"])
+    assert (out / "fleet.html").is_file() and "scipy.optimize" in loaded
+    assert _present(loaded, ["scipy.signal", "scipy.stats"]) == []

@@ -27,7 +27,7 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 #: Sessions a trend needs for a test (a line through 2 points has no scatter to judge).
 MIN_SESSIONS = 3
@@ -119,7 +119,9 @@ def trend(times: list[dt.datetime], values: list[float], stds: list[float]) -> d
     out["std"] = sb
     out["birge_ratio"] = math.sqrt(chi2 / dof)
     if sb > 0:
-        out["p_value"] = float(2.0 * stats.t.sf(abs(coef[1]) / sb, dof))
+        # Student t's survival function, as scipy.stats.t.sf computes it (importing
+        # scipy.stats for it would cost the batch 0.7 s)
+        out["p_value"] = float(2.0 * special.stdtr(dof, -abs(coef[1]) / sb))
     else:
         out["p_value"] = 0.0 if coef[1] != 0 else 1.0
     out["since"] = _iso(tt[_since(t, y, w)])
