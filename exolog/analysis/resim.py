@@ -333,7 +333,7 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         settings) or a law's name (with its default settings).
     segment_s : open-loop restart interval, s.
     closed : also run the closed loop (the report's run with identified parameters
-        scores the open loop only).
+        scores the open loop only); without it the result has no recorded effort.
     keep : ``all`` (default) keeps each run's whole trajectory; ``angles`` only its
         simulated angle (see :func:`angles_only`), dropped before the next run
         starts: the scores are the same, the peak memory lower.
@@ -350,19 +350,21 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     warnings: list[str] = list(resolved.warnings)
     ruled_out: dict[str, str] = {}
     omega = _velocity(log)
-    effort_rec = recorded_effort(log, p.sample_time_s)
+    # The recorded effort is the closed loop's yardstick: an open loop alone has none.
+    effort_rec = recorded_effort(log, p.sample_time_s) if closed else None
     ol = _run_open_loop(log, p, omega, segment_s, warnings, ruled_out)
     if ol is not None:
         ol.trajectory = cut(ol.trajectory)
 
     name, settings, raw = _closed_loop_controller(log, controller, warnings, ruled_out)
-    ref = _reference(log, warnings)
-    if ref is None:
-        ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
     cl = None
-    if closed and "closed-loop resim" not in ruled_out:
-        cl = _run_closed_loop(log, p, name, settings, ref, omega, warnings)
-        cl.trajectory = cut(cl.trajectory)
+    if closed:
+        ref = _reference(log, warnings)
+        if ref is None:
+            ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
+        if "closed-loop resim" not in ruled_out:
+            cl = _run_closed_loop(log, p, name, settings, ref, omega, warnings)
+            cl.trajectory = cut(cl.trajectory)
     return ResimResult(
         log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
         resolved=resolved, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,

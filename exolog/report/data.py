@@ -36,6 +36,7 @@ from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
 from ..io import SessionLog, read_log
+from ..io.logformat import SIGNAL_NAMES
 
 PHASES = ("lift", "hold", "lower", "rest")
 
@@ -63,6 +64,9 @@ CHATTER_SHARE = 0.005
 CHATTER_MIN_S = 0.5
 #: A planned task is done when the arm stays within this of the reference, degrees.
 TASK_TOLERANCE_DEG = 5.0
+#: A session longer than this shows a window of :data:`WINDOW_S` in the time plots, s.
+WHOLE_MAX_S = 120.0
+WINDOW_S = 60.0
 
 
 # -- sections ------------------------------------------------------------------------
@@ -107,11 +111,62 @@ class Phase:
     stop_s: float
 
 
+def window(t: np.ndarray, phases: list[Phase]) -> tuple[int, int]:
+    """Ticks ``[a, b)`` the time plots show: all of a short session, else one minute
+    from the first lift."""
+    n = len(t)
+    if n == 0 or t[-1] - t[0] <= WHOLE_MAX_S:
+        return 0, n
+    start = next((p.start_s for p in phases if p.phase == "lift"), float(t[0]))
+    start = max(float(t[0]), start - 1.0)
+    a = int(np.searchsorted(t, start))
+    b = int(np.searchsorted(t, start + WINDOW_S))
+    return a, max(b, a + 2)
+
+
+@dataclass
+class Shown:
+    """The ticks the time plots draw (:func:`window`), and what their caption says.
+
+    The figures' series hold these ticks only, copied out of the session's: an 8 h
+    session's whole series were 23 MB each, for a figure that draws one minute.
+    """
+
+    start: int
+    stop: int
+    t_s: np.ndarray          # the shown ticks' times, s
+    session_ticks: int
+    session_end_s: float     # the session's last tick, s
+    tick_s: float            # the grid's first step, s (NaN for a one-tick session)
+
+    @classmethod
+    def of(cls, t: np.ndarray, phases: list[Phase]) -> Shown:
+        a, b = window(t, phases)
+        b = min(b, len(t))
+        return cls(a, b, np.array(t[a:b]), len(t), float(t[-1]) if len(t) else math.nan,
+                   float(t[1] - t[0]) if len(t) > 1 else math.nan)
+
+    @property
+    def whole(self) -> bool:
+        return self.start == 0 and self.stop >= self.session_ticks
+
+    def cut(self, x: np.ndarray | None) -> np.ndarray | None:
+        """The shown ticks of a session-long series, as a copy (a view would hold it all)."""
+        return None if x is None else np.array(x[self.start:self.stop])
+
+    def note(self) -> str:
+        """The caption's words on the window, or "" when the figure shows it all."""
+        if self.whole:
+            return ""
+        return (f"{self.t_s[0]:.0f}–{self.t_s[-1]:.0f} s of {self.session_end_s:.0f} s shown; "
+                "numbers are over the whole session")
+
+
 @dataclass
 class TrackingSeries:
-    """Angles for the tracking figures, degrees, on the log's grid."""
+    """Angles for the tracking figures, degrees, over the shown ticks."""
 
-    t_s: np.ndarray
+    shown: Shown
     reference_deg: np.ndarray | None
     measured_deg: np.ndarray
     closed_loop_deg: np.ndarray | None
@@ -162,7 +217,7 @@ class Control:
     motor_torque_max_Nm: float | None
     highest_pressure_bar: float | None
     pressure_error_rms_bar: list[float | None]
-    t_s: np.ndarray = field(repr=False)
+    shown: Shown = field(repr=False)   # the series below hold the shown ticks
     u: dict[str, np.ndarray] = field(repr=False)
     p_measured: dict[str, np.ndarray] = field(repr=False)
     p_commanded: dict[str, np.ndarray] = field(repr=False)
@@ -183,7 +238,7 @@ class Human:
     human_torque_max_Nm: float
     joint_torque_max_Nm: float
     amplification: float
-    t_s: np.ndarray = field(repr=False)
+    shown: Shown = field(repr=False)   # the series below hold the shown ticks
     human_Nm: np.ndarray = field(repr=False)
     joint_Nm: np.ndarray = field(repr=False)
     available: bool = field(default=True, init=False)
@@ -292,7 +347,6 @@ class Energy:
     tank_check: dict[str, Any] | None
     highest_pressure_bar: float | None
     phase_spans: list[Phase] = field(repr=False, default_factory=list)
-    report: Any = field(repr=False, default=None)
     available: bool = field(default=True, init=False)
 
     def complete_cycles(self) -> list[dict[str, Any]]:
@@ -517,80 +571,96 @@ def _session_facts(log: SessionLog) -> SessionFacts:
         start_time_utc=start, data_quality=q, verdict=verdict, clean=not problems)
 
 
-def _angles_only(run: Any) -> Any:
-    """What :func:`_tracking` reads of a re-simulation (scores, settings and the
-    simulated angles), without the rest of its per-tick arrays; None stays None."""
+def _scores_only(run: Any) -> Any:
+    """What the tracking section reads of a re-simulation (scores, settings, warnings and
+    the simulated angles), without the rest of its per-tick arrays; None stays None."""
     if run is None:
         return None
 
     def part(r: Any, *keep: str) -> Any:
         if r is None:
             return None
-        return SimpleNamespace(trajectory=SimpleNamespace(theta_rad=r.trajectory.theta_rad),
+        return SimpleNamespace(theta_rad=r.trajectory.theta_rad,
                                **{k: getattr(r, k) for k in keep})
 
     return SimpleNamespace(
-        controller=run.controller, ruled_out=run.ruled_out,
+        controller=run.controller, ruled_out=run.ruled_out, warnings=run.warnings,
         control_effort_recorded=run.control_effort_recorded,
         closed_loop=part(run.closed_loop, "score", "control_effort"),
         open_loop=part(run.open_loop, "score", "segment_s"))
 
 
-def _tracking(log: SessionLog, nominal: Any, identified: Any) -> Tracking:
-    t = log.t_s
+def _tracking(log: SessionLog, nominal: Any, shown: Shown) -> Tracking:
+    """The section from the re-simulation at nominal parameters; the identified
+    parameters' open loop joins it later (:func:`_add_identified`)."""
     meas = np.degrees(log.signals["angle_rad"])
     ref = np.degrees(log.signals["ref_angle_rad"]) if log.has("ref_angle_rad") else None
     err = meas - ref if ref is not None else None
-    cl = nominal.closed_loop
+    cl, ol = nominal.closed_loop, nominal.open_loop
     cl_deg = None
     if cl is not None:
-        cl_deg = np.full(len(t), np.nan)
-        th = np.degrees(cl.trajectory.theta_rad)
-        cl_deg[len(t) - len(th):] = th
-    ol, oli = nominal.open_loop, identified.open_loop if identified is not None else None
-    not_done = {k: v for k, v in nominal.ruled_out.items()}
+        # The closed loop starts at the first valid angle: NaN before it.
+        n, th = len(meas), cl.theta_rad
+        cl_deg = np.full(shown.stop - shown.start, np.nan)
+        first = max(shown.start, n - len(th))
+        if first < shown.stop:
+            cl_deg[first - shown.start:] = np.degrees(th[first - (n - len(th)):
+                                                         shown.stop - (n - len(th))])
     return Tracking(
         controller=nominal.controller,
         tracking_rmse_deg=_rms(err) if err is not None else None,
         tracking_max_error_deg=_finite_max(np.abs(err)) if err is not None else None,
         closed_loop=_score_dict(cl),
         open_loop_nominal=_score_dict(ol),
-        open_loop_identified=_score_dict(oli),
+        open_loop_identified=None,
         segment_s=ol.segment_s if ol is not None else None,
         control_effort_recorded=nominal.control_effort_recorded,
         control_effort_simulated=cl.control_effort if cl is not None else None,
-        not_done=not_done,
+        not_done=dict(nominal.ruled_out),
         series=TrackingSeries(
-            t, ref, meas, cl_deg,
-            np.degrees(ol.trajectory.theta_rad) if ol is not None else None,
-            np.degrees(oli.trajectory.theta_rad) if oli is not None else None))
+            shown, shown.cut(ref), shown.cut(meas), cl_deg,
+            np.degrees(shown.cut(ol.theta_rad)) if ol is not None else None, None))
 
 
-def _control(log: SessionLog, p: ModelParams, highest_bar: float | None) -> Section:
+def _add_identified(tr: Tracking, identified: Any) -> None:
+    """The open loop at the identified parameters into the tracking section."""
+    oli = identified.open_loop if identified is not None else None
+    tr.open_loop_identified = _score_dict(oli)
+    if oli is not None:
+        tr.series.open_identified_deg = np.degrees(tr.series.shown.cut(oli.theta_rad))
+
+
+def _control(log: SessionLog, p: ModelParams, highest_bar: float | None,
+             shown: Shown) -> Section:
     have_u = all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm"))
     have_p = all(log.has(s) for s in ("p1_bar", "p2_bar"))
     if not (have_u or have_p):
         return Unavailable("the log has neither /exo/command nor /exo/muscles")
     u = {s: log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm") if have_u}
     pm = {s: log.signals[s] for s in ("p1_bar", "p2_bar") if have_p}
+    err: list[float | None] = [None, None]
     pc = {}
     if have_u:
         for i, s in ((1, "u1_N"), (2, "u2_N")):
             # The valve's pressure command: the force command over the nominal gain.
-            pc[f"p{i}_bar"] = np.clip(log.signals[s] / p.muscle_nominal_gain_N_per_bar, 0.0,
-                                      p.supply_pressure_bar)
-    err = [(_rms(pm[k] - pc[k]) if (k in pm and k in pc) else None)
-           for k in ("p1_bar", "p2_bar")]
+            k = f"p{i}_bar"
+            c = np.clip(log.signals[s] / p.muscle_nominal_gain_N_per_bar, 0.0,
+                        p.supply_pressure_bar)
+            if k in pm:
+                err[i - 1] = _rms(pm[k] - c)
+            pc[k] = shown.cut(c)
+            del c  # log-long: gone before the next muscle's
     if highest_bar is None and have_p:
         highest_bar = _finite_max(np.fmax(pm["p1_bar"], pm["p2_bar"]))
     return Control(
         motor_torque_rms_Nm=_rms(u["u3_Nm"]) if have_u else None,
         motor_torque_max_Nm=_finite_max(np.abs(u["u3_Nm"])) if have_u else None,
-        highest_pressure_bar=highest_bar, pressure_error_rms_bar=err,
-        t_s=log.t_s, u=u, p_measured=pm, p_commanded=pc)
+        highest_pressure_bar=highest_bar, pressure_error_rms_bar=err, shown=shown,
+        u={k: shown.cut(v) for k, v in u.items()},
+        p_measured={k: shown.cut(v) for k, v in pm.items()}, p_commanded=pc)
 
 
-def _human(log: SessionLog, p: ModelParams) -> Section:
+def _human(log: SessionLog, p: ModelParams, shown: Shown) -> Section:
     need = ("joystick_rad", "angle_rad", "p1_bar", "p2_bar", "u3_Nm")
     missing = [s for s in need if not log.has(s)]
     if missing:
@@ -602,12 +672,13 @@ def _human(log: SessionLog, p: ModelParams) -> Section:
     joint = joint_torque_Nm(theta, f1, f2,
                             p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                                    p.motor_torque_max_Nm), p)
+    del f1, f2
     h = _finite_max(np.abs(human))
     j = _finite_max(np.abs(joint))
     if h is None or j is None:
         return Unavailable("no valid joystick or joint samples")
-    return Human(h, j, j / h if h > 0 else math.nan, log.t_s, np.asarray(human),
-                 np.asarray(joint))
+    return Human(h, j, j / h if h > 0 else math.nan, shown, shown.cut(np.asarray(human)),
+                 shown.cut(np.asarray(joint)))
 
 
 def _nominal_values(p: ModelParams) -> dict[str, float]:
@@ -672,8 +743,7 @@ def _energy(rep: Any) -> Energy:
         air_NL_per_min=60.0 * rep.totals.air_total_NL / dur if dur else math.nan,
         actuators=d["actuators"], phases=phases, cycles=d["cycles"],
         tank_check=d["tank_check"], highest_pressure_bar=rep.highest_pressure_bar,
-        phase_spans=[Phase(s.phase, s.start * ts, s.stop * ts) for s in rep.segments],
-        report=rep)
+        phase_spans=[Phase(s.phase, s.start * ts, s.stop * ts) for s in rep.segments])
 
 
 def _autonomy(ar: Any) -> Autonomy:
@@ -734,13 +804,13 @@ def _phase_kinds(n: int, ts: float, energy: Energy | None) -> tuple[np.ndarray, 
 
 
 def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts: float,
-                  d: DeviceSettings, energy: Energy | None) -> ChatterCost:
+                  d: DeviceSettings, air_ticks: np.ndarray | None) -> ChatterCost:
     """What the ticks ``m`` drew: air (a steady command draws none) and the motor's power
     beyond its mean torque held steady, stretch by stretch."""
     still_s = float(m.sum() * ts)
     air = total = math.nan
-    if energy is not None and energy.report.ticks is not None:
-        a = energy.report.ticks.air_NL.sum(axis=1)
+    if air_ticks is not None:
+        a = air_ticks.sum(axis=1)
         k = min(len(a), len(m))
         air = float(a[:k][m[:k]].sum())
         total = float(a.sum())
@@ -755,8 +825,10 @@ def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts:
                        extra / still_s if still_s else math.nan)
 
 
-def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy | None
-             ) -> Section:
+def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy | None,
+             air_ticks: np.ndarray | None) -> Section:
+    """Command chatter at hold and rest; ``air_ticks`` is the energy's air per tick and
+    muscle (NL), None without it."""
     if any(not log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")) or not (
             log.has("ref_velocity_rad_s") or log.has("ref_angle_rad")):
         return Unavailable("needs /exo/command and /exo/reference")
@@ -788,7 +860,7 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
             rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts),
                                    float(np.percentile(us, 1)), float(np.percentile(us, 99)),
                                    rms, rms / span, rms / span > CHATTER_SHARE))
-        costs.append(_chatter_cost(ph, m, u3, om, ts, d, energy))
+        costs.append(_chatter_cost(ph, m, u3, om, ts, d, air_ticks))
     if not rows:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
     return Chatter(rows, costs)
@@ -863,6 +935,11 @@ def _guard(fn: Callable[[], Section]) -> Section:
         return Unavailable(exc.message)
 
 
+#: Signals no section reads on the grid: energy and the tank check take /exo/power's
+#: raw 10 Hz samples (``SessionLog.power_raw``). Not held: 69 MB of an 8 h log.
+UNREAD_SIGNALS = tuple(SIGNAL_NAMES["/exo/power"].values())
+
+
 def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
           mapping: Path | None, facts: dict[str, Any] | None) -> SessionLog:
     if isinstance(path, SessionLog):  # a session already read (the library's flow)
@@ -873,8 +950,8 @@ def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
         from ..io import open_log
 
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
-    # Every signal, without the writers' joint stamps (23 MB for 8 h) no analysis reads.
-    return log.keeping(log.signals)
+    # Without the writers' joint stamps (23 MB for 8 h) and the signals no section reads.
+    return log.keeping([s for s in log.signals if s not in UNREAD_SIGNALS])
 
 
 def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
@@ -883,10 +960,16 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
                     mapping: Path | None = None, facts: dict[str, Any] | None = None,
                     stage: Callable[[str], None] | None = None,
                     plan_samples: int = 100) -> SessionReport:
-    """Run every analysis on one log and gather the sections (module docstring)."""
-    from ..analysis.autonomy import session_autonomy
-    from ..analysis.energy import session_energy
+    """Run every analysis on one log and gather the sections (module docstring).
+
+    The analyses that read the whole log run first, each section keeping only
+    numbers and the shown ticks of its figures (:class:`Shown`); identification and
+    the re-simulation at its parameters then run on the signals they read, the rest
+    of the log let go: at 8 h each signal is 23 MB, and identification's own arrays
+    are the report's largest.
+    """
     from ..analysis.identify import identify_logs
+    from ..analysis.identify.data import SIGNALS_READ
     from ..analysis.resim import resimulate, session_model
 
     say = stage or (lambda _msg: None)
@@ -894,63 +977,78 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     say(f"{name}: reading")
     log = _read(path, progress, mapping, facts)
     path = Path(log.path)
-    warnings = list(log.warnings)
+    session = _session_facts(log)
     resolved = session_model(log, params, device)
-    warnings += list(resolved.warnings)
+    # In the order a reader follows: the log, its model, the re-simulation, autonomy,
+    # the device's limits, identification.
+    warnings = [*log.warnings, *resolved.warnings]
     p = resolved.model
     d = device if device is not None else DeviceSettings()
-    sections: dict[str, Section] = {}
-
+    say(f"{name}: re-simulating")
+    try:
+        # Cut down to its scores and angles at once: a whole 8 h run is 0.6 GB.
+        nominal = _scores_only(resimulate(log, params=params, device=device, keep="angles"))
+        warnings += nominal.warnings
+    except ExologError as exc:
+        nominal, tracking = None, Unavailable(exc.message)
+    trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
+    say(f"{name}: energy and autonomy")
+    energy, autonomy, more, air_ticks = _energy_autonomy(log, params, device)
+    warnings += more
+    shown = Shown.of(log.t_s, energy.phase_spans if energy.available else [])
+    if nominal is not None:
+        tracking = _tracking(log, nominal, shown)
+        del nominal  # its angles are in the section, over the shown ticks
+    control = _control(log, p, energy.highest_pressure_bar if energy.available else None, shown)
+    human = _human(log, p, shown)
+    chatter = _chatter(log, p, d, energy if energy.available else None, air_ticks)
+    del air_ticks
+    warnings += _limits_warnings(log, p, d)
+    trim()
     say(f"{name}: identifying")
+    # Identification and the open loop at its parameters (which starts from the measured
+    # speed) read only these: the reference and the joystick go.
+    log = log.keeping((*SIGNALS_READ, "velocity_rad_s"))
     ident = _guard(lambda: _identification(
         identify_logs([log], free=None, fixed={}, method="both", validate=0.3,
                       params=params, progress=None, device=device), p))
-    say(f"{name}: re-simulating")
-
-    def tracking() -> Section:
-        # Each re-simulation is cut down to what the section takes before the next
-        # runs: two whole 8 h runs at once were 1.2 GB.
-        nominal = resimulate(log, params=params, device=device, keep="angles")
-        warnings.extend(nominal.warnings)
-        nominal = _angles_only(nominal)
-        again = None
-        if ident.available:
-            again = _angles_only(_guard_value(lambda: resimulate(
-                log, params=ident.result.params, device=device, closed=False,
-                keep="angles")))
-        return _tracking(log, nominal, again)
-
-    sections["tracking"] = _guard(tracking)
-    trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
-    say(f"{name}: energy and autonomy")
-    try:
-        en_rep = session_energy(log, params=params, device=device)
-        auton = session_autonomy(log, params=params, device=device, energy=en_rep)
-        sections["energy"] = _energy(en_rep)
-        sections["autonomy"] = _autonomy(auton)
-        warnings.extend(auton.warnings)
-        del en_rep, auton  # their per-tick arrays are in the sections they needed
-    except ExologError as exc:
-        sections["energy"] = Unavailable(exc.message)
-        sections["autonomy"] = Unavailable(exc.message)
-    en = sections["energy"] if sections["energy"].available else None
-    sections["control"] = _control(log, p, en.highest_pressure_bar if en else None)
-    sections["human"] = _human(log, p)
-    sections["identification"] = ident
-    sections["chatter"] = _chatter(log, p, d, en)
+    if tracking.available and ident.available:
+        say(f"{name}: re-simulating at the identified parameters")
+        _add_identified(tracking, _guard_value(lambda: _scores_only(resimulate(
+            log, params=ident.result.params, device=device, closed=False, keep="angles"))))
+    trim()
+    sections: dict[str, Section] = {
+        "tracking": tracking, "energy": energy, "autonomy": autonomy, "control": control,
+        "human": human, "identification": ident, "chatter": chatter}
     if task is not None:
         say(f"{name}: planned task")
         sections["plan"] = _guard(lambda: _plan(task, params, device,
                                                 ident if ident.available else None,
                                                 plan_samples))
-    warnings += _limits_warnings(log, p, d)
     if ident.available:
-        warnings += [f"{path}: identification: {w}"
-                     for w in ident.result.warnings]
+        warnings += [f"{path}: identification: {w}" for w in ident.result.warnings]
     warnings = list(dict.fromkeys(warnings))
-    rep = SessionReport(Path(path), _session_facts(log), sections, warnings, resolved)
+    rep = SessionReport(path, session, sections, warnings, resolved)
     rep.summary = summarise(rep)
     return rep
+
+
+def _energy_autonomy(log: SessionLog, params: DeviceParams | None,
+                     device: DeviceSettings | None
+                     ) -> tuple[Section, Section, list[str], np.ndarray | None]:
+    """The energy and autonomy sections, autonomy's warnings, and the air per tick and
+    muscle (NL) the chatter's cost reads; the rest of the energy's per-tick arrays die
+    on return (at 8 h six of 23 MB)."""
+    from ..analysis.autonomy import session_autonomy
+    from ..analysis.energy import session_energy
+
+    try:
+        en_rep = session_energy(log, params=params, device=device)
+        auton = session_autonomy(log, params=params, device=device, energy=en_rep)
+    except ExologError as exc:
+        return Unavailable(exc.message), Unavailable(exc.message), [], None
+    air = en_rep.ticks.air_NL if en_rep.ticks is not None else None
+    return _energy(en_rep), _autonomy(auton), list(auton.warnings), air
 
 
 def _guard_value(fn: Callable[[], Any]) -> Any:

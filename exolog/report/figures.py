@@ -23,9 +23,6 @@ from .tables import sig
 from .style import COLOURS, COLUMN_IN, PAGE_IN, PHASE_FILL, RC
 
 MAX_POINTS = 1200  # 600 min/max pairs: more than one a point across a 7 in figure
-#: A session longer than this shows a window of :data:`WINDOW_S` in the time plots.
-WHOLE_MAX_S = 120.0
-WINDOW_S = 60.0
 
 
 
@@ -91,26 +88,6 @@ def _new(width: float, height: float, rows: int = 1, cols: int = 1, **kw: Any) -
     return fig, axes
 
 
-def window(t: np.ndarray, phases: list[Any]) -> tuple[int, int]:
-    """Ticks ``[a, b)`` the time plots show: all of a short session, else one minute
-    from the first lift."""
-    n = len(t)
-    if n == 0 or t[-1] - t[0] <= WHOLE_MAX_S:
-        return 0, n
-    start = next((p.start_s for p in phases if p.phase == "lift"), float(t[0]))
-    start = max(float(t[0]), start - 1.0)
-    a = int(np.searchsorted(t, start))
-    b = int(np.searchsorted(t, start + WINDOW_S))
-    return a, max(b, a + 2)
-
-
-def window_note(t: np.ndarray, a: int, b: int) -> str:
-    if a == 0 and b >= len(t):
-        return ""
-    return (f"{t[a]:.0f}–{t[b - 1]:.0f} s of {t[-1]:.0f} s shown; numbers are over "
-            "the whole session")
-
-
 def _shade(ax: Any, phases: list[Any], t0: float, t1: float) -> None:
     for p in phases:
         if p.stop_s < t0 or p.start_s > t1 or p.phase == "rest":
@@ -145,26 +122,25 @@ def _plot(ax: Any, t: np.ndarray, y: np.ndarray, **kw: Any) -> None:
 @figure("Tracking: reference, measured and re-simulated angle, with the error below")
 def tracking(tr: Any, phases: list[Any]) -> Any:
     s = tr.series
-    a, b = window(s.t_s, phases)
-    t = s.t_s[a:b]
+    t = s.shown.t_s
     fig, ax = _new(PAGE_IN, 3.4, 2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1.2]})
     top, err = ax[0, 0], ax[1, 0]
     for x in (top, err):
         _shade(x, phases, t[0], t[-1])
     if s.reference_deg is not None:
-        _plot(top, t, s.reference_deg[a:b], color=COLOURS["reference"], lw=2.6,
+        _plot(top, t, s.reference_deg, color=COLOURS["reference"], lw=2.6,
               label="reference", solid_capstyle="butt")
-    _plot(top, t, s.measured_deg[a:b], color=COLOURS["measured"], lw=0.9, label="measured")
+    _plot(top, t, s.measured_deg, color=COLOURS["measured"], lw=0.9, label="measured")
     if s.closed_loop_deg is not None:
-        _plot(top, t, s.closed_loop_deg[a:b], color=COLOURS["simulated"], lw=0.9,
+        _plot(top, t, s.closed_loop_deg, color=COLOURS["simulated"], lw=0.9,
               ls=(0, (4, 2)), label=f"re-simulated ({tr.controller})")
     top.set_ylabel("angle [°]")
     _above(top, 3)
     if s.reference_deg is not None:
-        _plot(err, t, (s.measured_deg - s.reference_deg)[a:b], color=COLOURS["measured"],
+        _plot(err, t, s.measured_deg - s.reference_deg, color=COLOURS["measured"],
               lw=0.8, label="measured − reference")
     if s.closed_loop_deg is not None:
-        _plot(err, t, (s.closed_loop_deg - s.measured_deg)[a:b], color=COLOURS["simulated"],
+        _plot(err, t, s.closed_loop_deg - s.measured_deg, color=COLOURS["simulated"],
               lw=0.8, label="re-simulated − measured")
     err.axhline(0.0, color="#999999", lw=0.5)
     err.set_ylabel("error [°]")
@@ -178,10 +154,11 @@ def tracking(tr: Any, phases: list[Any]) -> Any:
 @figure("Open-loop re-simulation at nominal and at identified parameters")
 def open_loop(tr: Any, phases: list[Any]) -> Any:
     s = tr.series
-    a, b = window(s.t_s, phases)
     # One cycle is enough to see the model's drift: at most 12 s.
-    b = min(b, a + int(round(12.0 / max(s.t_s[1] - s.t_s[0], 1e-9))) if len(s.t_s) > 1 else b)
-    t = s.t_s[a:b]
+    k = len(s.shown.t_s)
+    if s.shown.session_ticks > 1:
+        k = min(k, int(round(12.0 / max(s.shown.tick_s, 1e-9))))
+    t = s.shown.t_s[:k]
     fig, ax = _new(PAGE_IN, 2.3, 1, 2, sharey=True)
     for x, sim, fit, title, colour in (
             (ax[0, 0], s.open_nominal_deg, tr.open_loop_nominal, "nominal parameters",
@@ -189,9 +166,9 @@ def open_loop(tr: Any, phases: list[Any]) -> Any:
             (ax[0, 1], s.open_identified_deg, tr.open_loop_identified, "identified parameters",
              COLOURS["identified"])):
         _shade(x, phases, t[0], t[-1])
-        _plot(x, t, s.measured_deg[a:b], color=COLOURS["measured"], lw=0.9, label="measured")
+        _plot(x, t, s.measured_deg[:k], color=COLOURS["measured"], lw=0.9, label="measured")
         if sim is not None:
-            _plot(x, t, sim[a:b], color=colour, lw=0.9, ls=(0, (4, 2)),
+            _plot(x, t, sim[:k], color=colour, lw=0.9, ls=(0, (4, 2)),
                   label=f"{title}: fit {fit['angle_fit_percent']:.1f} %")
         else:
             x.text(0.5, 0.5, f"{title}: not available", transform=x.transAxes, ha="center")
@@ -204,8 +181,7 @@ def open_loop(tr: Any, phases: list[Any]) -> Any:
 
 @figure("Commands and muscle pressures, commanded against measured")
 def control(c: Any, phases: list[Any]) -> Any:
-    a, b = window(c.t_s, phases)
-    t = c.t_s[a:b]
+    t = c.shown.t_s
     rows = [k for k in ("force", "torque", "pressure")
             if (k != "pressure" or c.p_measured) and (k == "pressure" or c.u)]
     fig, ax = _new(PAGE_IN, 1.35 * len(rows) + 0.5, len(rows), 1, sharex=True)
@@ -215,10 +191,10 @@ def control(c: Any, phases: list[Any]) -> Any:
     if "force" in axes:
         for name, act, lab in (("u1_N", "muscle1", "u1 (muscle 1)"),
                               ("u2_N", "muscle2", "u2 (muscle 2)")):
-            _plot(axes["force"], t, c.u[name][a:b], color=COLOURS[act], lw=0.8, label=lab)
+            _plot(axes["force"], t, c.u[name], color=COLOURS[act], lw=0.8, label=lab)
         axes["force"].set_ylabel("force [N]")
         _above(axes["force"], 2)
-        _plot(axes["torque"], t, c.u["u3_Nm"][a:b], color=COLOURS["motor"], lw=0.8,
+        _plot(axes["torque"], t, c.u["u3_Nm"], color=COLOURS["motor"], lw=0.8,
               label="u3 (motor)")
         axes["torque"].set_ylabel("torque [N·m]")
         _above(axes["torque"], 1)
@@ -227,9 +203,9 @@ def control(c: Any, phases: list[Any]) -> Any:
         for i, act in ((1, "muscle1"), (2, "muscle2")):
             k = f"p{i}_bar"
             if k in c.p_commanded:
-                _plot(x, t, c.p_commanded[k][a:b], color=COLOURS[act], lw=0.8, ls=(0, (3, 1.5)),
+                _plot(x, t, c.p_commanded[k], color=COLOURS[act], lw=0.8, ls=(0, (3, 1.5)),
                       label=f"p{i} commanded")
-            _plot(x, t, c.p_measured[k][a:b], color=COLOURS[act], lw=0.9, label=f"p{i} measured")
+            _plot(x, t, c.p_measured[k], color=COLOURS[act], lw=0.9, label=f"p{i} measured")
         x.set_ylabel("pressure [bar]")
         _above(x, 4)
     ax[-1, 0].set_xlabel("time [s]")
@@ -240,13 +216,12 @@ def control(c: Any, phases: list[Any]) -> Any:
 
 @figure("The user's torque on the joystick against the actuators' torque on the joint")
 def human(h: Any, phases: list[Any]) -> Any:
-    a, b = window(h.t_s, phases)
-    t = h.t_s[a:b]
+    t = h.shown.t_s
     fig, ax = _new(PAGE_IN, 2.0)
     x = ax[0, 0]
     _shade(x, phases, t[0], t[-1])
-    _plot(x, t, h.human_Nm[a:b], color=COLOURS["measured"], lw=0.9, label="user (joystick)")
-    _plot(x, t, h.joint_Nm[a:b], color=COLOURS["identified"], lw=0.9,
+    _plot(x, t, h.human_Nm, color=COLOURS["measured"], lw=0.9, label="user (joystick)")
+    _plot(x, t, h.joint_Nm, color=COLOURS["identified"], lw=0.9,
           label="joint (muscles + motor)")
     x.set_ylabel("torque [N·m]")
     x.set_xlabel("time [s]")

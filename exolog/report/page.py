@@ -131,8 +131,7 @@ class SessionPage:
         if not t.available:
             return out[0] + _na(t.reason)
         ph = self.phases()
-        a, b = F.window(t.series.t_s, ph)
-        note = F.window_note(t.series.t_s, a, b)
+        note = t.series.shown.note()
         out.append(self.fig(F.tracking(t, ph), "Reference (wide grey), measured (black) and "
                             f"the closed-loop re-simulation through {t.controller} (dashed); "
                             "below, the errors. Shaded: lift, hold, lower."
