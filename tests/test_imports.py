@@ -73,3 +73,7 @@ def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
     loaded = _loaded(["report", LOG, "-o", str(tmp_path), "--format", "json"])
     assert (tmp_path / "report.json").is_file()
     assert _present(loaded, HEAVY) == []
+    # Nor the page, its figures and the PDF printer; the planner only with a --task.
+    assert _present(loaded, ["exolog.report.page", "exolog.report.figures",
+                             "exolog.report.pdf", "exolog.analysis.plan"]) == []
+    assert "exolog.report.data" in loaded  # the check above is not vacuous

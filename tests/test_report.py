@@ -369,6 +369,55 @@ def test_no_python_warning_reaches_stderr(lift_report, three_report):
         assert not re.search(r"\w+Warning\b", res.stderr), res.stderr
 
 
+def _arrays(obj: object, where: str, seen: set[int], out: list[tuple[int, str]]) -> None:
+    """Every numpy array reachable from ``obj`` (dataclasses, dicts, lists, objects)."""
+    if id(obj) in seen or isinstance(obj, (str, bytes, int, float, type)) or obj is None:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        out.append((obj.size, where))
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            _arrays(v, f"{where}[{k!r}]", seen, out)
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            _arrays(v, f"{where}[{i}]", seen, out)
+    elif hasattr(obj, "__dict__"):
+        for k, v in vars(obj).items():
+            _arrays(v, f"{where}.{k}", seen, out)
+
+
+@pytest.mark.slow
+def test_a_long_session_keeps_the_minute_its_figures_show_not_the_session(tmp_path):
+    from exolog.dynamics.scenarios import write_scenario
+    from exolog.io import read_log
+    from exolog.report.data import WINDOW_S, analyse_session
+
+    path = tmp_path / "long.mcap"
+    write_scenario(path, "lift", seed=3, duration_s=130.0)
+    rep = analyse_session(path)
+    log = read_log(path)
+    s = rep.sections
+    shown = s["tracking"].series.shown
+    first_lift = next(p.start_s for p in s["energy"].phase_spans if p.phase == "lift")
+    a = int(np.searchsorted(log.t_s, max(first_lift - 1.0, 0.0)))
+    assert shown.start == a
+    assert len(shown.t_s) == pytest.approx(WINDOW_S / log.sample_time_s, abs=2)
+    b = shown.stop
+    # The shown ticks are the session's, computed as from the whole log.
+    np.testing.assert_array_equal(s["tracking"].series.measured_deg,
+                                  np.degrees(log.signals["angle_rad"])[a:b])
+    np.testing.assert_array_equal(s["control"].p_commanded["p1_bar"], np.clip(
+        log.signals["u1_N"] / rep.model.muscle_nominal_gain_N_per_bar, 0.0,
+        rep.model.supply_pressure_bar)[a:b])
+    np.testing.assert_array_equal(s["control"].u["u3_Nm"], log.signals["u3_Nm"][a:b])
+    assert f"of {log.t_s[-1]:.0f} s shown" in shown.note()
+    # Nothing session-long outlives the analyses: no series, no energy per tick.
+    found: list[tuple[int, str]] = []
+    _arrays(rep, "report", set(), found)
+    assert max(found)[0] == b - a, sorted(found)[-3:]
+
+
 def test_importing_the_report_leaves_matplotlib_alone():
     code = ("import sys, matplotlib; matplotlib.use('svg'); "
             "import exolog, exolog.report.render, exolog.report.figures as F; "

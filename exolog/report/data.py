@@ -8,9 +8,9 @@ time order and fits a trend to each quantity that shows wear or a leak.
 :class:`Report` holds all of it; ``Report.to_dict()`` is ``report.json``.
 
 A section an analysis cannot fill is an :class:`Unavailable` that says why. The
-series kept for the figures (``repr=False`` fields) are not in the JSON; every
-number is computed on the full data, the figures only are decimated.
-Nothing here imports matplotlib.
+series kept for the figures (``repr=False`` fields) are not in the JSON and hold
+only the ticks the time plots show (:class:`Shown`, a minute of a long session);
+every number is computed on the full data. Nothing here imports matplotlib.
 """
 
 from __future__ import annotations
@@ -21,14 +21,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 from types import SimpleNamespace
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import __version__
 from .._malloc import trim
 from ..analysis.device import DeviceSettings, motor_electrical_power_W
-from ..analysis.plan import Task
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
 from ..dynamics.params import ModelParams
@@ -37,6 +36,9 @@ from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
 from ..io import SessionLog, read_log
 from ..io.logformat import SIGNAL_NAMES
+
+if TYPE_CHECKING:  # the planner is imported only when a task is planned
+    from ..analysis.plan import Task
 
 PHASES = ("lift", "hold", "lower", "rest")
 

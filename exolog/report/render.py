@@ -3,7 +3,8 @@
 The content is gathered by :mod:`.data` (typed results; ``Report.to_dict()`` is
 ``report.json``), drawn by :mod:`.figures` in the style of :mod:`.style`, laid out
 by :mod:`.page` and printed to PDF by :mod:`.pdf`. Importing this module does not
-import matplotlib, and drawing never touches pyplot or the global backend.
+import matplotlib, and drawing never touches pyplot or the global backend; a report
+with no page (``--format json``) imports none of the drawing modules.
 """
 
 from __future__ import annotations
@@ -13,22 +14,21 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..analysis.device import DeviceSettings
-from ..analysis.plan import Task
 from ..dynamics.physics import DeviceParams
 from ..errors import UsageError
 from ..io import SessionLog
 from ..fileio import atomic_write, json_safe, output_folder
 from .data import Report, build
-from .figures import MAX_POINTS, envelope
-from .page import render_html
-from .pdf import PdfUnavailable, print_pdf
+
+if TYPE_CHECKING:  # the planner is imported only when a task is planned
+    from ..analysis.plan import Task
 
 FORMATS = ("html", "pdf", "json")
 
-__all__ = ["FORMATS", "MAX_POINTS", "ReportOutcome", "build_report", "envelope", "write_report"]
+__all__ = ["FORMATS", "ReportOutcome", "build_report", "write_report"]
 
 
 @dataclass
@@ -58,10 +58,16 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     # printing leaves none, and a failed write leaves no folder it made.
     notes: list[str] = []
     blobs: dict[str, bytes] = {}
-    page = render_html(rep) if ("html" in formats or "pdf" in formats) else ""
+    page = ""
+    if "html" in formats or "pdf" in formats:
+        from .page import render_html
+
+        page = render_html(rep)
     if "html" in formats:
         blobs["html"] = page.encode("utf-8")
     if "pdf" in formats:
+        from .pdf import PdfUnavailable, print_pdf
+
         try:
             with tempfile.TemporaryDirectory(prefix="exolog-page-") as d:
                 src = Path(d) / "report.html"
