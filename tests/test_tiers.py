@@ -11,6 +11,7 @@ the rest of the suite runs is left as it is.
 from __future__ import annotations
 
 import json
+import math
 import struct
 
 import numpy as np
@@ -69,13 +70,15 @@ def scan_both(buf: bytes) -> None:
     a = np.frombuffer(buf, np.uint8)
     cap = len(buf) // 31 + 1
     runs = []
-    for scan in (reader.scan_messages.python, compiled(reader.scan_messages)):
+    for scan in (reader._scan.python, compiled(reader._scan)):
         arrs = [np.zeros(cap, np.int64), np.zeros(cap, np.uint64), np.zeros(cap, np.int64),
                 np.zeros(cap, np.int64)]
+        state = np.zeros(2, np.int64)
         steps, pos, n = [], 0, 0
         while True:
-            pos, n, status = scan(a, pos, n, *arrs)
-            steps.append((int(pos), int(n), int(status)))
+            status = scan(a, len(a), pos, n, *arrs, state)
+            pos, n = int(state[0]), int(state[1])
+            steps.append((pos, n, int(status)))
             if status != 2:
                 break
             pos += 9 + struct.unpack_from("<Q", buf, pos + 1)[0]
@@ -105,7 +108,9 @@ def test_scanner_tiers_agree_on_whole_cut_and_odd_chunks() -> None:
 
 # -- the JSON key stripper ---------------------------------------------------------------
 def values_both(messages: list[bytes], gap: int = 0) -> int:
-    """Both tiers on one group (message bytes ``gap`` bytes apart, as in a chunk)."""
+    """Both tiers on one group (message bytes ``gap`` bytes apart, as in a chunk): the
+    keys of the first message, then the values of all; returns the keys found (0:
+    not the fast path's form)."""
     buf, offs = b"", []
     for m in messages:
         buf += b"\x05" * gap
@@ -114,13 +119,32 @@ def values_both(messages: list[bytes], gap: int = 0) -> int:
     src = np.frombuffer(buf, np.uint8)
     offs_a = np.array(offs, np.int64)
     lens = np.array([len(m) for m in messages], np.int64)
-    r1 = v1._values.python(src, offs_a, lens)
-    r2 = compiled(v1._values)(src, offs_a, lens)
-    assert r1[0] == r2[0], messages[:3]
-    if r1[0]:
-        for x, y in zip(r1[1:], r2[1:]):
-            same(x, y)
-    return int(r1[0])
+    cap = len(messages[0]) // 4 + 1
+    found = []
+    for keys in (v1._keys.python, compiled(v1._keys)):
+        kpos, klen = np.zeros(cap, np.int64), np.zeros(cap, np.int64)
+        nk = keys(src, offs[0], offs[0] + lens[0], kpos, klen, cap)
+        found.append((nk, kpos[:nk], klen[:nk]))
+    (nk, kpos, klen), (nk2, kpos2, klen2) = found
+    assert nk == nk2, messages[:3]
+    same(kpos, kpos2)
+    same(klen, klen2)
+    if not nk:
+        return 0
+    outs = []
+    for values in (v1._values.python, compiled(v1._values)):
+        out = np.full(nk * len(messages), -7.0)
+        outs.append((values(src, offs_a, lens, len(messages), kpos, klen, nk, out), out))
+    (ok, out), (ok2, out2) = outs
+    assert ok == ok2, messages[:3]
+    if ok:
+        same(out, out2)
+        # ... and each number is what json.loads reads (the general path's numbers)
+        pairs = [json.loads(m, strict=False, object_pairs_hook=lambda kv: [v for _, v in kv])
+                 for m in messages]
+        want = [[math.nan if v is None else float(v) for v in row] for row in pairs]
+        same(out, np.array(want, np.float64).T.ravel())
+    return nk if ok else 0
 
 
 def rows(n: int, **dumps) -> list[bytes]:
@@ -147,7 +171,7 @@ def rows(n: int, **dumps) -> list[bytes]:
     ([b'{"a":"x"}'], False), ([b'{"a":true}'], False), ([b'{"a":{"b":1}}'], False),
     ([b'{"a":1}x'], False), ([b'{"a":1},{"a":2}'], False), ([b'{"a":1,}'], False),
     ([b"{}"], False), ([b"{"], False), ([b""], False), ([b'{"a":1'], False),
-    ([b'{"a":nul}'], False), ([b'{"a":nullx}'], False), ([b'{"a":-}'], True),
+    ([b'{"a":nul}'], False), ([b'{"a":nullx}'], False), ([b'{"a":-}'], False),
     ([b'{"a":1}', b'{"a":1}\x00{"a":2}'], False),       # the separator byte in a message
     ([b'{"a\x00":1}', b'{"a\x00":2}'], True),            # ... and in a key
     ([b'{"a":1}'] * 3 + [b'{"a":2} ,'], False),
@@ -177,6 +201,39 @@ def test_values_tiers_agree_on_mutated_messages() -> None:
                 m[i] = int(rng.choice(alphabet))
         taken += values_both([bytes(m) for m in group]) > 0
     assert 0 < taken < 300  # both outcomes were exercised
+
+
+def number_tokens(seed: int) -> list[bytes]:
+    """Numbers as loggers write them and as they may: shortest reprs of any double,
+    %.Ne forms, long mantissas, integers past 2**53 and 2**64, huge exponents."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**64, 400, dtype=np.uint64).view(np.float64)
+    toks = [repr(float(x)) for x in bits if np.isfinite(x)]
+    toks += [f"{float(rng.normal()) * 10.0 ** int(rng.integers(-30, 30)):.{int(rng.integers(0, 25))}e}"
+             for _ in range(200)]
+    toks += [("".join(map(str, rng.integers(0, 10, int(rng.integers(1, 40))))).lstrip("0")
+              or "0") + "." + "".join(map(str, rng.integers(0, 10, int(rng.integers(1, 40)))))
+             + f"e{int(rng.integers(-400, 400))}" for _ in range(200)]
+    toks += [str(int(rng.integers(0, 2**63)) * int(rng.integers(1, 10**6))) for _ in range(50)]
+    toks += ["0", "-0", "0.0", "-0.0", "0e0", "-0e-0", "0e999999", "1e400", "-1e400",
+             "1e-400", "4.9e-324", "2.4703282292062327e-324", "2.4703282292062328e-324",
+             "2.2250738585072011e-308", "1.7976931348623157e308", "1.7976931348623159e308",
+             "9007199254740993", "9007199254740992.5", "18446744073709551617",
+             "123456789012345678901234567890", "1E+2", "1e-00001", "0.1", "-5",
+             "1" + "0" * 99, "1" + "0" * 100, "1." + "0" * 97 + "1"]
+    return [t.encode() for t in toks]
+
+
+def test_number_tiers_agree_with_python_float() -> None:
+    toks = [t for seed in (1, 2) for t in number_tokens(seed)]
+    for t in toks:  # one message per number
+        msgs = [b'{"x": ' + t + b', "y":null}', b'{"x":' + t + b',"y":-0}']
+        nk = values_both(msgs)
+        assert nk == (2 if len(t) <= v1.MAX_NUMBER_BYTES else 0), t
+    # Not JSON numbers (Python's float() reads some): never the fast path.
+    for t in (b"01", b"-01", b"1.", b".5", b"+1", b"-", b"1e", b"1e+", b"1.e5", b"0x10",
+              b"1_000", b"--1", b"1-2", b"1.2.3", b"1e5e5", b"NaN", b"-Infinity", b"inf"):
+        assert values_both([b'{"x":' + t + b"}"]) == 0, t
 
 
 # -- filters, the valve lag, the play operator, IDIM's Gram sums --------------------------

@@ -39,7 +39,7 @@ from numpy.ctypeslib import ndpointer
 
 from .digest import sources_digest
 
-__all__ = ["F64", "I64", "F64A", "I64A", "I32A", "U8A", "BOOLA", "Native", "native",
+__all__ = ["F64", "I64", "F64A", "I64A", "I32A", "U8A", "U64A", "BOOLA", "Native", "native",
            "library", "available"]
 
 _HERE = Path(__file__).resolve().parent
@@ -53,6 +53,7 @@ F64A = ndpointer(np.float64, flags="C_CONTIGUOUS")
 I64A = ndpointer(np.int64, flags="C_CONTIGUOUS")
 I32A = ndpointer(np.int32, flags="C_CONTIGUOUS")
 U8A = ndpointer(np.uint8, flags="C_CONTIGUOUS")
+U64A = ndpointer(np.uint64, flags="C_CONTIGUOUS")
 BOOLA = ndpointer(np.bool_, flags="C_CONTIGUOUS")
 
 

@@ -7,10 +7,9 @@ Built like foxglove/mcap's ``stream_reader.py`` — records are walked in file o
 * The file is mapped once, read-only; nothing needs the summary section, footer or
   indexes, so a file without them (a logger that died) reads the same.
 * Each Chunk is decompressed (zstd, lz4 or none) and checked against its CRC; a
-  scanner (:func:`scan_messages`, numba via :func:`exolog._jit.tiered` once a process
-  has read tens of megabytes, ``struct`` before)
-  records channel, log_time, offset and length of every message record into
-  arrays, handing each other record back to Python and resuming after it.
+  scanner (:func:`scan_messages`, a C loop of :mod:`exolog._native`) records
+  channel, log_time, offset and length of every message record into arrays,
+  handing each other record back to Python and resuming after it.
   Messages are grouped per channel (:func:`group_by_channel`) into
   :class:`MessageGroup` objects, which a :class:`ChannelSink` takes.
 * A file cut short keeps every record before the cut and the whole records of a
@@ -40,7 +39,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .._jit import njit, tiered
+from .._native import I64, I64A, U8A, U64A, native
 from ..errors import LogError
 from .opcode import KNOWN_OPCODES, MAGIC, PRIVATE_OPCODE_START, Opcode
 
@@ -68,9 +67,6 @@ _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, len
 _ST_END, _ST_STOP, _ST_OTHER = 0, 1, 2
 #: Bytes of a message record before its data: opcode, length, channel, sequence, log_time.
 _MSG_HEAD = 31
-#: Decompressed chunk bytes a process scans in Python before compiling the scanner:
-#: at 0.5 µs a record of 30-100 bytes, about the 0.3-0.5 s numba takes to compile it.
-SCAN_COMPILE_FROM_BYTES = 32 * 2**20
 
 
 # --------------------------------------------------------------------------- records
@@ -198,36 +194,26 @@ class WalkResult:
 # --------------------------------------------------------------------------- kernels
 
 
-@njit
-def _u64(a: np.ndarray, p: int) -> np.uint64:
-    """Little-endian u64 at ``a[p:p+8]``."""
-    v = np.uint64(0)
-    for i in range(7, -1, -1):
-        v = (v << np.uint64(8)) | np.uint64(a[p + i])
-    return v
+@native("exo_scan_messages", I64, [U8A, I64, I64, I64, I64A, U64A, I64A, I64A, I64A])
+def _scan(a: np.ndarray, size: int, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
+          offs: np.ndarray, lens: np.ndarray, state: np.ndarray) -> int:
+    """:func:`scan_messages` on ``a[:size]``, its position and count in ``state``.
 
-
-def _scan_messages_py(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
-                      offs: np.ndarray, lens: np.ndarray) -> tuple[int, int, int]:
-    """:func:`scan_messages` for small chunks: the same walk with ``struct``.
-
-    About 0.5 µs a record: the bundled sessions' 18,000 messages in 10 ms, where
-    numba would spend 0.3-0.5 s of CPU compiling the loop.
+    The Python tier walks with ``struct``, about 0.5 µs a record.
     """
-    end = a.shape[0]
     rec = _REC.unpack_from
     body = _MSG_BODY.unpack_from
     c, t, o, ln_ = [], [], [], []
     status = _ST_END
-    while pos < end:
-        if end - pos < 9:
+    while pos < size:
+        if size - pos < 9:
             status = _ST_STOP
             break
         op, ln = rec(a, pos)
-        if ln > end - pos - 9:
+        if ln > size - pos - 9:
             status = _ST_STOP
             break
-        if op != 5:
+        if op != 5:  # Opcode.MESSAGE
             status = _ST_OTHER
             break
         if ln < _MSG_HEAD - 9:
@@ -245,43 +231,25 @@ def _scan_messages_py(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np
     lts[n:m] = t
     offs[n:m] = o
     lens[n:m] = ln_
-    return pos, m, status
+    state[0], state[1] = pos, m
+    return status
 
 
-@tiered(_scan_messages_py, work=lambda a, pos, *_: a.shape[0] - pos,
-        compile_from=SCAN_COMPILE_FROM_BYTES)
 def scan_messages(a: np.ndarray, pos: int, n: int, cids: np.ndarray, lts: np.ndarray,
                   offs: np.ndarray, lens: np.ndarray) -> tuple[int, int, int]:
     """Scan a decompressed chunk ``a`` (uint8) from ``pos`` while its records are messages.
 
-    Message ``n, n+1, ...`` goes to ``cids`` (channel id), ``lts`` (log_time, u64),
-    ``offs``/``lens`` (its data's offset in ``a`` and length); the arrays must hold
-    ``len(a) // 31 + 1`` entries. Returns ``(position, messages so far, status)``:
-    end (scanned to the end), stop (the record at ``position`` runs past the end, or
-    is a message too short for its header) or other (a whole record that is not a
-    message starts at ``position``: the caller handles it and resumes). Compiled
-    (numba) from :data:`SCAN_COMPILE_FROM_BYTES` of chunks a process, before that
-    :func:`_scan_messages_py`.
+    Message ``n, n+1, ...`` goes to ``cids`` (channel id, int64), ``lts`` (log_time,
+    uint64), ``offs``/``lens`` (its data's offset in ``a`` and length, int64); the
+    arrays must hold ``len(a) // 31 + 1`` entries. Returns ``(position, messages so
+    far, status)``: end (scanned to the end), stop (the record at ``position`` runs
+    past the end, or is a message too short for its header) or other (a whole record
+    that is not a message starts at ``position``: the caller handles it and
+    resumes). The loop is C (:func:`_scan`).
     """
-    end = a.shape[0]
-    while pos < end:
-        if end - pos < 9:
-            return pos, n, _ST_STOP
-        ln = _u64(a, pos + 1)
-        if ln > np.uint64(end - pos - 9):
-            return pos, n, _ST_STOP
-        if a[pos] != 5:
-            return pos, n, _ST_OTHER
-        if ln < np.uint64(_MSG_HEAD - 9):
-            return pos, n, _ST_STOP
-        nxt = pos + 9 + np.int64(ln)
-        cids[n] = np.int64(a[pos + 9]) | (np.int64(a[pos + 10]) << 8)
-        lts[n] = _u64(a, pos + 15)
-        offs[n] = pos + _MSG_HEAD
-        lens[n] = nxt - pos - _MSG_HEAD
-        n += 1
-        pos = nxt
-    return pos, n, _ST_END
+    state = np.empty(2, np.int64)
+    status = _scan(a, a.shape[0], pos, n, cids, lts, offs, lens, state)
+    return int(state[0]), int(state[1]), int(status)
 
 
 def group_by_channel(cids: np.ndarray) -> list[tuple[int, np.ndarray]]:

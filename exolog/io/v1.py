@@ -7,21 +7,22 @@ decodes each v1 topic's groups with :class:`V1JsonDecoder` and hands the samples
 Decoding
 --------
 A group of messages that are all flat ``{"k1": num, ...}`` objects with one key order
-has its keys stripped by one pass (:func:`_values`, compiled by numba once a
-process has read tens of megabytes, ``re`` before; any JSON whitespace, as
-``json.dumps`` writes by default, is skipped) and its values decoded by one
-``orjson`` call into one ``n x keys`` float array. Anything else (strings,
-booleans, nesting, NaN tokens, differing keys) goes through the general path: one
-``orjson`` call on the joined ``[m1,m2,...]`` (stdlib ``json`` for NaN/Infinity
-tokens), one float array per field. A message nested deeper than
+is decoded by one pass in C (:func:`_keys` on the first message, then
+:func:`_values`; any JSON whitespace, as ``json.dumps`` writes by default, is
+skipped) into one ``keys x n`` float array, each number read as Python's
+``float()`` reads its text. Anything else (strings, booleans, nesting, NaN tokens,
+differing keys) goes through the general path: one ``orjson`` call on the joined
+``[m1,m2,...]`` (stdlib ``json`` for NaN/Infinity tokens), one float array per
+field. Both paths give the same numbers. A message nested deeper than
 :data:`MAX_JSON_DEPTH` is a bad sample (counted, all its fields NaN), never a crash.
-About 27x faster than ``mcap``'s ``make_reader(f).iter_messages()`` + ``json.loads``;
+About 30x faster than ``mcap``'s ``make_reader(f).iter_messages()`` + ``json.loads``;
 see ``bench/bench_ingest.py``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -29,7 +30,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import orjson
 
-from .._jit import njit, tiered
+from .._native import F64A, I64, I64A, U8A, native
 from ..errors import ConfigError, LogContentError, LogError
 from .align import (Problems, SessionLog, TopicSamples, align_topics,
                     truncation_message)
@@ -47,15 +48,10 @@ _I64_MAX = 2**63 - 1
 
 # --------------------------------------------------------------------------- fast path
 
-
-@njit
-def _ws(src: np.ndarray, p: int, e: int) -> int:
-    """First position at or after ``p`` that is not JSON whitespace."""
-    while p < e and (src[p] == 32 or src[p] == 9 or src[p] == 10 or src[p] == 13):
-        p += 1
-    return p
-
-
+#: A number token longer than this is left to the general path (json.loads): a flat
+#: message's numbers are at most 24 bytes; a 300-digit integer the general path reads
+#: as a non-number (beyond 1.7e308).
+MAX_NUMBER_BYTES = 100
 #: JSON whitespace and a value the fast path takes (``null`` or a number's characters).
 _WS = rb"[ \t\n\r]*"
 _VALUE = rb"(null|[-0-9][-+.eE0-9]*)"
@@ -65,175 +61,125 @@ _FIRST_KEY = re.compile(rb'"([^"\\]*)"' + _WS + rb":" + _WS + _VALUE + _WS
 _OPEN = re.compile(_WS + rb"\{" + _WS)
 #: Bytes the message pattern matches outside its keys: never the separator.
 _SYNTAX = frozenset(b' \t\n\r{}":,-+.eE0123456789nul')
-#: Message bytes a process strips with ``re`` before compiling :func:`_values`: at
-#: 30-60 MB/s about the second of CPU numba takes to compile it (the bundled sessions
-#: are 1 MB each, an hour of log 90 MB).
-VALUES_COMPILE_FROM_BYTES = 32 * 2**20
+#: Value tokens, comma-separated, each ``null`` or a JSON number.
+_NUMBER = rb"(?:null|-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?)"
+_NUMBERS = re.compile(_NUMBER + rb"(?:," + _NUMBER + rb")*")
+#: Tokens whose value is not float(text): null, and -0, an integer (json.loads: 0).
+_SPECIAL = {b"null": math.nan, b"-0": 0.0}
 
 
-def _first_keys(src: np.ndarray, pos: int, end: int) -> tuple[list[bytes], list[int]] | None:
-    """Keys of the flat numeric message ``src[pos:end]`` and where they start (None: not
-    that form)."""
+@native("exo_json_keys", I64, [U8A, I64, I64, I64A, I64A, I64])
+def _keys(src: np.ndarray, pos: int, end: int, kpos: np.ndarray, klen: np.ndarray,
+          cap: int) -> int:
+    """Keys of the flat message ``src[pos:end]``: their offsets and lengths in ``src``.
+
+    The form is ``{"k1": v1, ...}``: JSON whitespace between tokens, no escapes in
+    keys, each value ``null`` or a run of ``-+.eE0-9`` starting with ``-`` or a
+    digit (:func:`_values` checks it is a JSON number). Returns how many keys (at
+    most ``cap``, written to ``kpos``/``klen``), 0 if the message is not of that form.
+    """
     o = _OPEN.match(src, pos, end)
     if o is None:
-        return None
-    keys, starts, pos = [], [], o.end()
+        return 0
+    nk, pos = 0, o.end()
     while True:
         kv = _FIRST_KEY.match(src, pos, end)
-        if kv is None:
-            return None
-        keys.append(kv.group(1))
-        starts.append(kv.start(1))
+        if kv is None or nk >= cap:
+            return 0
+        kpos[nk], klen[nk] = kv.start(1), kv.end(1) - kv.start(1)
+        nk += 1
         if kv.group(3) is None:  # the closing brace, then only whitespace
-            return keys, starts
+            return nk
         pos = kv.end()
 
 
-def _message_pattern(sep: int, keys: list[bytes]) -> re.Pattern[bytes]:
-    """The byte ``sep``, then one message with exactly ``keys`` in order, each value
-    captured, up to the next ``sep`` or the end."""
+def _message_pattern(sep: int | None, keys: list[bytes]) -> re.Pattern[bytes]:
+    """One message with exactly ``keys`` in order, each value captured; after the
+    byte ``sep`` and up to the next ``sep`` or the end (None: the whole string)."""
     pairs = (rb'"' + re.escape(k) + rb'"' + _WS + rb":" + _WS + _VALUE + _WS for k in keys)
-    s = re.escape(bytes([sep]))
-    return re.compile(s + _OPEN.pattern + (rb"," + _WS).join(pairs) + rb"\}" + _WS
-                      + rb"(?=" + s + rb"|\Z)")
+    s = b"" if sep is None else re.escape(bytes([sep]))
+    follow = rb"\Z" if sep is None else rb"(?=" + s + rb"|\Z)"
+    return re.compile(s + _OPEN.pattern + (rb"," + _WS).join(pairs) + rb"\}" + _WS + follow)
 
 
-def _values_py(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
-               ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_values` for small groups, with ``re``: the same answer, bit for bit.
+def _tokens(src: np.ndarray, offs: np.ndarray, lens: np.ndarray, keys: list[bytes]
+            ) -> list[bytes] | None:
+    """The value tokens of every message, message by message (None: one does not
+    have exactly ``keys``).
 
-    The first message gives the keys; a pattern made of them (the keys literal, each
-    value captured) must then match every message whole. The messages are joined
-    with a separator byte that no key holds and that the pattern matches only as
-    its first byte, a match running up to the next separator: as many matches as
-    separators as messages are the messages one by one.
+    The messages are joined with a separator byte that no key holds and that the
+    pattern matches only as its first byte, a match running up to the next
+    separator: as many matches as separators as messages are the messages one by
+    one. (Keys holding every other byte: one match per message.)
     """
-    fail = (0, np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.uint8))
     n = len(offs)
-    if n == 0:
-        return fail
-    first = _first_keys(src, int(offs[0]), int(offs[0] + lens[0]))
-    if first is None:
-        return fail
-    keys, starts = first
-    sep = next(b for b in range(256) if b not in _SYNTAX and all(b not in k for k in keys))
     # Slices of bytes are the quickest to join: the chunk's own bytes when src is them.
     whole = src.base if type(src.base) is bytes and len(src.base) == src.size else \
         src.tobytes()
-    s = bytes([sep])
-    body = s + s.join([whole[o:o + m] for o, m in zip(offs.tolist(), lens.tolist())])
-    rows = _message_pattern(sep, keys).findall(body)
-    if len(rows) != n or body.count(sep) != n:
-        return fail
-    flat = rows if len(keys) == 1 else [v for row in rows for v in row]
-    out = np.frombuffer(b"[" + b",".join(flat) + b"]", np.uint8).copy()
-    return (len(keys), np.array(starts, np.int64), np.array([len(k) for k in keys], np.int64),
-            out)
+    parts = [whole[o:o + m] for o, m in zip(offs.tolist(), lens.tolist())]
+    sep = next((b for b in range(256) if b not in _SYNTAX and all(b not in k for k in keys)),
+               None)
+    if sep is None:
+        pattern = _message_pattern(None, keys)
+        found = [pattern.match(m) for m in parts]
+        if not all(found):
+            return None
+        rows = [m.groups() for m in found]
+    else:
+        s = bytes([sep])
+        body = s + s.join(parts)
+        rows = _message_pattern(sep, keys).findall(body)
+        if len(rows) != n or body.count(sep) != n:
+            return None
+        if len(keys) == 1:
+            return rows
+    return [v for row in rows for v in row]
 
 
-@tiered(_values_py, work=lambda src, offs, lens: int(lens.sum()),
-        compile_from=VALUES_COMPILE_FROM_BYTES)
-def _values(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
-            ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """The values of flat, numeric messages as one JSON array ``[v11,v12,..,v21,..]``.
+@native("exo_json_values", I64, [U8A, I64A, I64A, I64, I64A, I64A, I64, F64A])
+def _values(src: np.ndarray, offs: np.ndarray, lens: np.ndarray, n: int, kpos: np.ndarray,
+            klen: np.ndarray, nk: int, out: np.ndarray) -> int:
+    """The values of ``n`` flat, numeric messages with the ``nk`` keys of :func:`_keys`.
 
-    Succeeds only if every message is ``{"k1":v1,"k2":v2,...}`` (JSON whitespace
-    anywhere between tokens, no escapes in keys) with the keys of the first message
-    in the same order, and every value is ``null`` or a token of ``-+.eE0-9``
-    starting with ``-`` or a digit (orjson then checks it is a JSON number).
-    Returns ``(number of keys (0: not that form), key offsets and lengths in src
-    (of the first message), JSON buffer)``.
+    Message ``i`` is ``src[offs[i]:offs[i] + lens[i]]``; it must have exactly the
+    keys at ``kpos``/``klen`` (in ``src``) in that order, each value ``null`` or a
+    JSON number of at most :data:`MAX_NUMBER_BYTES` bytes. Key ``k``'s value goes to
+    ``out[k * n + i]`` as Python reads it: ``null`` is NaN, an integer is
+    ``float(int(text))`` (so ``-0`` is 0.0, as ``json.loads`` reads it), any other
+    number ``float(text)`` (correctly rounded; beyond the float range ±inf).
+    Returns 1, or 0 if a message is not of that form (``out`` then is undefined).
     """
-    n = offs.shape[0]
-    kpos = np.empty(lens[0] // 4 + 1, np.int64)
-    klen = np.empty(lens[0] // 4 + 1, np.int64)
-    fail = (0, kpos, klen, np.empty(0, np.uint8))
-    total = 1
-    for i in range(n):
-        total += lens[i]
-    out = np.empty(total, np.uint8)
-    out[0] = 91  # '['
-    w = 1
-    nk = 0
-    for i in range(n):
-        p = offs[i]
-        e = p + lens[i]
-        p = _ws(src, p, e)
-        if e - p < 2 or src[p] != 123:  # '{'
-            return fail
-        p = _ws(src, p + 1, e)
-        k = 0
-        while True:
-            # key
-            if p >= e or src[p] != 34:  # '"'
-                return fail
-            p += 1
-            if i == 0:
-                q = p
-                while q < e and src[q] != 34:
-                    if src[q] == 92:  # backslash
-                        return fail
-                    q += 1
-                if q + 1 >= e:
-                    return fail
-                kpos[k] = p
-                klen[k] = q - p
-                nk += 1
-                p = q + 1
-            else:
-                if k >= nk:
-                    return fail
-                kl = klen[k]
-                kp = kpos[k]
-                if p + kl + 1 >= e or src[p + kl] != 34:
-                    return fail
-                for j in range(kl):
-                    if src[p + j] != src[kp + j]:
-                        return fail
-                p += kl + 1
-            p = _ws(src, p, e)
-            if p >= e or src[p] != 58:  # ':'
-                return fail
-            p = _ws(src, p + 1, e)
-            # value
-            c = src[p] if p < e else 0
-            if c == 110:  # 'n'
-                if p + 4 > e or src[p + 1] != 117 or src[p + 2] != 108 or src[p + 3] != 108:
-                    return fail
-                for j in range(4):
-                    out[w + j] = src[p + j]
-                w += 4
-                p += 4
-            elif c == 45 or 48 <= c <= 57:  # '-' or a digit
-                while p < e:
-                    c = src[p]
-                    if (48 <= c <= 57) or c == 45 or c == 43 or c == 46 or c == 101 \
-                            or c == 69:
-                        out[w] = c
-                        w += 1
-                        p += 1
-                    else:
-                        break
-            else:
-                return fail
-            out[w] = 44  # ','
-            w += 1
-            k += 1
-            p = _ws(src, p, e)
-            if p >= e:
-                return fail
-            if src[p] == 44:
-                p = _ws(src, p + 1, e)
-                continue
-            if src[p] == 125 and _ws(src, p + 1, e) == e:  # '}' ends the message
-                break
-            return fail
-        if k != nk:
-            return fail
+    keys = [bytes(src[p:p + m]) for p, m in zip(kpos[:nk].tolist(), klen[:nk].tolist())]
+    flat = _tokens(src, offs[:n], lens[:n], keys)
+    if flat is None or not flat:
+        return int(n == 0)
+    joined = b",".join(flat)
+    if _NUMBERS.fullmatch(joined) is None or max(map(len, flat)) > MAX_NUMBER_BYTES:
+        return 0
+    special = _SPECIAL
+    vals = np.array([special[t] if t in special else float(t) for t in flat], np.float64)
+    out[:nk * n] = vals.reshape(n, nk).T.ravel()
+    return 1
+
+
+def _flat_values(src: np.ndarray, offs: np.ndarray, lens: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Key offsets and lengths (of the first message) and the values (keys x messages)
+    of a group of flat, numeric messages with one key order, or None."""
+    n = len(offs)
+    if n == 0:
+        return None
+    cap = int(lens[0]) // 4 + 1
+    kpos, klen = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    nk = _keys(src, int(offs[0]), int(offs[0] + lens[0]), kpos, klen, cap)
     if nk == 0:
-        return fail
-    out[w - 1] = 93  # ']' replaces the last ','
-    return nk, kpos[:nk], klen[:nk], out[:w]
+        return None
+    out = np.empty((nk, n), np.float64)
+    offs = np.ascontiguousarray(offs, np.int64)
+    lens = np.ascontiguousarray(lens, np.int64)
+    if not _values(src, offs, lens, n, kpos, klen, nk, out.reshape(-1)):
+        return None
+    return kpos[:nk], klen[:nk], out
 
 
 # --------------------------------------------------------------------------- decoder
@@ -275,9 +221,11 @@ class V1JsonDecoder:
 
     def _fast(self, group: MessageGroup) -> dict[str, np.ndarray] | None:
         """The fields of a group of flat, numeric messages with one key order, or None."""
-        nk, kpos, klen, vals = _values(group.src, group.offs, group.lens)
-        if nk == 0:
+        got = _flat_values(group.src, group.offs, group.lens)
+        if got is None:
             return None
+        kpos, klen, vals = got
+        nk = len(kpos)
         src = group.src
         try:
             keys = [bytes(src[p:p + n]).decode("utf-8")
@@ -286,15 +234,10 @@ class V1JsonDecoder:
             return None
         if len(set(keys)) != nk:
             return None
-        try:
-            arr = np.array(orjson.loads(memoryview(vals)), dtype=np.float64)
-        except (orjson.JSONDecodeError, OverflowError, TypeError, ValueError):
-            return None
-        arr = arr.reshape(len(group), nk)
         wanted = {s[0] for s in self.fields}
-        # Each field its own array (not a view of ``arr``): alignment releases a
+        # Each field its own array (not a view of ``vals``): alignment releases a
         # topic's pieces field by field, which frees memory only if they share nothing.
-        return {k: arr[:, j].copy() for j, k in enumerate(keys) if k in wanted}
+        return {k: vals[j].copy() for j, k in enumerate(keys) if k in wanted}
 
     def parse(self, group: MessageGroup) -> tuple[list[Any], int]:
         """Every message as a Python object (None for one nested too deeply), and how
