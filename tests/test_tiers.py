@@ -22,7 +22,7 @@ from exolog.analysis import energy
 from exolog.analysis.identify import didim, idim
 from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace_py, lowpass_sos,
                             sosfilt_zi)
-from exolog.io import reader, v1
+from exolog.io import align, reader, v1
 
 _COMPILED: dict[str, object] = {}
 
@@ -234,6 +234,69 @@ def test_number_tiers_agree_with_python_float() -> None:
     for t in (b"01", b"-01", b"1.", b".5", b"+1", b"-", b"1e", b"1e+", b"1.e5", b"0x10",
               b"1_000", b"--1", b"1-2", b"1.2.3", b"1e5e5", b"NaN", b"-Infinity", b"inf"):
         assert values_both([b'{"x":' + t + b"}"]) == 0, t
+
+
+# -- alignment: nearest slots, value checks, power interpolation -------------------------
+def test_slot_tiers_agree() -> None:
+    rng = np.random.default_rng(7)
+    t0 = 1_717_243_200_000_000_000
+    on = t0 + np.arange(3000) * 10_000_000 + rng.integers(-2_000_000, 2_000_000, 3000)
+    jitter = np.sort(t0 + rng.integers(0, 30_000_000_000, 3000))
+    dup = np.sort(np.concatenate([on, on[::50], on[::70] + 1]))  # repeats, and shared slots
+    gap = np.concatenate([on[:1000], on[1300:]])
+    cases = [on, jitter, dup, gap, on[:1], on[:0], on[:2], np.array([t0, t0 + 3 * 10**7])]
+    for times in cases:
+        times = np.ascontiguousarray(times, np.int64)
+        for base, period in ((t0, 1e7), (int(times[0]) if len(times) else 0, 1e8),
+                             (t0 + 5_000_000, 1e7)):
+            got = []
+            for slots in (align._slots.python, compiled(align._slots)):
+                idx, facts = np.full(len(times), -9, np.int64), np.full(3, -9, np.int64)
+                got.append((slots(times, len(times), base, period, idx, facts), idx, facts))
+            (j1, i1, f1), (j2, i2, f2) = got
+            same(np.float64(j1), np.float64(j2))
+            same(i1, i2)
+            same(f1, f2)
+
+
+def test_value_check_tiers_agree() -> None:
+    rng = np.random.default_rng(8)
+    v = rng.normal(0, 30, 2000)
+    v[rng.integers(0, 2000, 40)] = np.nan
+    v[rng.integers(0, 2000, 20)] = np.inf
+    v[rng.integers(0, 2000, 20)] = -np.inf
+    v[:6] = [5e-324, -0.0, 0.0, 50.0, 10.0, -1.01325]
+    for x in (v, v[:1], v[:0], np.full(5, np.nan), np.array([np.inf, 3.0, -np.inf])):
+        for lo, hi, sat in ((-1.01325, 50.0, 10.0), (-np.inf, np.inf, np.nan),
+                            (0.0, 0.0, 0.0), (-200.0, 200.0, np.nan)):
+            got = []
+            for check in (align._value_facts.python, compiled(align._value_facts)):
+                w, facts = x.copy(), np.full(6, -9, np.int64)
+                got.append((check(w, len(w), lo, hi, sat, facts), w, facts))
+            (e1, w1, f1), (e2, w2, f2) = got
+            same(np.float64(e1), np.float64(e2))
+            same(w1, w2)
+            same(f1, f2)
+
+
+def test_power_interpolation_tiers_agree() -> None:
+    rng = np.random.default_rng(9)
+    g = np.arange(5000) * 0.01
+    tp = np.cumsum(rng.choice([0.1, 0.1, 0.1, 0.3, 0.099, 1.0], 400)) + rng.uniform(-1, 1)
+    tp[5] = tp[4] + 0.25 + 1e-9  # exactly the longest interval interpolated
+    tp = np.ascontiguousarray(np.sort(tp))
+    v = rng.normal(size=400)
+    v[3] = np.nan
+    for m in (400, 1, 2, 50):
+        for grid in (g, g[:1], g[:0], g + 0.005):
+            grid = np.ascontiguousarray(grid)
+            got = []
+            for interp in (align._interp_short_gaps.python, compiled(align._interp_short_gaps)):
+                out, ok = np.full(len(grid), -7.0), np.zeros(len(grid), bool)
+                interp(tp, m, grid, len(grid), v, 0.25 + 1e-9, out, ok)
+                got.append((out, ok))
+            same(got[0][0], got[1][0])
+            same(got[0][1], got[1][1])
 
 
 # -- filters, the valve lag, the play operator, IDIM's Gram sums --------------------------

@@ -242,3 +242,106 @@ EXO_API int64_t exo_json_values(const uint8_t *src, const int64_t *offs,
     }
     return 1;
 }
+
+/* --------------------------------------------------- alignment (exolog/io/align.py) */
+
+/* A stamp minus a base as numpy's int64 subtraction gives it (wrapping, not UB). */
+static int64_t sub_wrap(int64_t a, int64_t b) { return (int64_t)((uint64_t)a - (uint64_t)b); }
+
+/* _slots: idx[i] = rint((times[i] - base) / period) of the sorted stamps; facts[0] the
+ * stamps sharing their slot with the one before, facts[1] the first of them (-1: none),
+ * facts[2] 1 if the stamps are on the grid (no two different stamps share a slot, no
+ * slot is skipped between stamps less than 1.5 periods apart), else 0. Returns the
+ * largest |times[i] - base - idx[i] * period| (0 without stamps). */
+EXO_API double exo_slots(const int64_t *times, int64_t n, int64_t base, double period,
+                         int64_t *idx, int64_t *facts) {
+    double jitter = 0.0;
+    int64_t dups = 0, first = -1, on_grid = 1;
+    const double near = 1.5 * period;
+    for (int64_t i = 0; i < n; ++i) {
+        const double rel = (double)sub_wrap(times[i], base);
+        idx[i] = (int64_t)nearbyint(rel / period);
+        const double d = fabs(rel - (double)idx[i] * period);
+        if (d > jitter) jitter = d;
+        if (i) {
+            const int64_t di = idx[i] - idx[i - 1];
+            const int64_t dt = sub_wrap(times[i], times[i - 1]);
+            if (di == 0) {
+                if (!dups) first = i;
+                ++dups;
+                if (dt != 0) on_grid = 0;
+            } else if (di > 1 && (double)dt < near) {
+                on_grid = 0;
+            }
+        }
+    }
+    facts[0] = dups;
+    facts[1] = first;
+    facts[2] = on_grid;
+    return jitter;
+}
+
+/* _value_facts: of v[0..n-1], facts[0] NaN count and facts[1] the first; facts[2]
+ * values outside [lo, hi] or infinite (set to NaN here) and facts[3] the first; facts[4]
+ * values >= sat afterwards (none if sat is NaN) and facts[5] the first (-1: none).
+ * Returns the first out-of-range value as it was (0 if none). */
+EXO_API double exo_value_facts(double *v, int64_t n, double lo, double hi, double sat,
+                               int64_t *facts) {
+    int64_t nan_n = 0, nan_at = -1, bad_n = 0, bad_at = -1, sat_n = 0, sat_at = -1;
+    double example = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+        const double x = v[i];
+        if (isnan(x)) {
+            if (!nan_n++) nan_at = i;
+            continue;
+        }
+        if (x < lo || x > hi || isinf(x)) {
+            if (!bad_n++) {
+                bad_at = i;
+                example = x;
+            }
+            v[i] = NAN;
+            continue;
+        }
+        if (x >= sat && !sat_n++) sat_at = i;
+    }
+    facts[0] = nan_n;
+    facts[1] = nan_at;
+    facts[2] = bad_n;
+    facts[3] = bad_at;
+    facts[4] = sat_n;
+    facts[5] = sat_at;
+    return example;
+}
+
+/* _interp_short_gaps: v (at the sorted times tp[0..m-1]) on the increasing grid
+ * g[0..n-1]: linear between two samples at most max_dt apart, v[m-1] on the last
+ * sample's time, NaN elsewhere (outside the samples or across a longer interval);
+ * ok[k] says slot k has a value. */
+EXO_API void exo_interp_short_gaps(const double *tp, int64_t m, const double *g, int64_t n,
+                                   const double *v, double max_dt, double *out,
+                                   uint8_t *ok) {
+    int64_t j = -1; /* the last sample at or before g[k] */
+    for (int64_t k = 0; k < n; ++k) {
+        const double t = g[k];
+        while (j + 1 < m && tp[j + 1] <= t) ++j;
+        const int inside = j >= 0 && t <= tp[m - 1];
+        double a = NAN;
+        int have = 0;
+        if (inside && j == m - 1) {
+            a = v[m - 1];
+            have = 1;
+        } else if (inside && m > 1) {
+            const int64_t jj = j < m - 2 ? j : m - 2;
+            const double ta = tp[jj], dt = tp[jj + 1] - ta;
+            if (dt <= max_dt) {
+                const double w = (t - ta) / (dt > 0 ? dt : 1.0);
+                const double va = v[jj], vb = v[jj + 1];
+                a = va + w * (vb - va);
+                have = 1;
+            }
+        }
+        out[k] = a;
+        ok[k] = (uint8_t)have;
+    }
+}

@@ -39,6 +39,7 @@ from typing import Any, Iterable, Iterator, Mapping
 import numpy as np
 
 from .._malloc import trim
+from .._native import BOOLA, F64, F64A, I64, I64A, native
 from ..errors import ConfigError, DataQualityError, LogContentError, LogError
 from .logformat import SIGNAL_NAMES, TOPICS, SessionInfo
 
@@ -334,44 +335,63 @@ def _join(parts: list[np.ndarray]) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
+@native("exo_value_facts", F64, [F64A, I64, F64, F64, F64, I64A])
+def _value_facts(v: np.ndarray, n: int, lo: float, hi: float, sat: float,
+                 facts: np.ndarray) -> float:
+    """NaN, out-of-range and saturated values of ``v[:n]``; out-of-range ones become NaN.
+
+    ``facts``: NaN count and first index, out-of-range (outside ``[lo, hi]`` or
+    infinite) count and first index, count and first index of values ``>= sat``
+    after that (none for NaN ``sat``); -1 where there is none. Returns the first
+    out-of-range value as it was (0.0 if none).
+    """
+    v = v[:n]
+    nan = np.isnan(v)
+    with np.errstate(invalid="ignore"):
+        bad = ~nan & ((v < lo) | (v > hi) | np.isinf(v))
+    example = float(v[np.argmax(bad)]) if bad.any() else 0.0
+    v[bad] = np.nan
+    with np.errstate(invalid="ignore"):
+        s = v >= sat
+    for k, m in enumerate((nan, bad, s)):
+        facts[2 * k] = np.count_nonzero(m)
+        facts[2 * k + 1] = np.argmax(m) if facts[2 * k] else -1
+    return example
+
+
 def _check_values(topic: str, fields: dict[str, np.ndarray], rel_s: _RelTimes,
                   q: TopicQuality, probs: Problems, acc: TopicSamples) -> None:
     """Count NaN, out of range and saturation per field; out-of-range → NaN in place."""
+    facts = np.empty(6, np.int64)
     for f in TOPICS[topic].fields:
         if f not in fields:
             continue
         v = fields[f]
         sig = SIGNAL_NAMES[topic][f]
-        nan = np.isnan(v)
-        q.nan[f] = int(nan.sum())
-        if q.nan[f]:
-            first = rel_s[np.argmax(nan)]
+        lo, hi, sat = LIMITS.get(sig, (-math.inf, math.inf, None))
+        example = _value_facts(v, len(v), lo, hi, math.nan if sat is None else sat, facts)
+        n_nan, at_nan, n_bad, at_bad, n_sat, at_sat = facts.tolist()
+        q.nan[f] = n_nan
+        if n_nan:
             extra = ""
             if f in acc.non_numeric and acc.non_numeric[f][0]:
-                n_bad, ex = acc.non_numeric[f]
-                extra = f" ({n_bad} of them non-numeric, e.g. {ex!r})"
-            probs.add("nan", f"{topic} {f}: {q.nan[f]} NaN samples{extra}, first at "
-                             f"{first:.2f} s; marked as gaps")
-        lo, hi, sat = LIMITS.get(sig, (-math.inf, math.inf, None))
-        with np.errstate(invalid="ignore"):
-            bad = ~nan & ((v < lo) | (v > hi) | np.isinf(v))
-        q.out_of_range[f] = int(bad.sum())
-        if q.out_of_range[f]:
-            first = rel_s[np.argmax(bad)]
+                n_bad_json, ex = acc.non_numeric[f]
+                extra = f" ({n_bad_json} of them non-numeric, e.g. {ex!r})"
+            probs.add("nan", f"{topic} {f}: {n_nan} NaN samples{extra}, first at "
+                             f"{rel_s[at_nan]:.2f} s; marked as gaps")
+        q.out_of_range[f] = n_bad
+        if n_bad:
             rng = f"[{lo:.5g}, {hi:.5g}]" if math.isfinite(lo) or math.isfinite(hi) \
                 else "(finite values)"
             probs.add("out_of_range",
-                      f"{topic} {f}: {q.out_of_range[f]} samples out of range {rng} "
-                      f"(e.g. {v[np.argmax(bad)]:.6g}), first at {first:.2f} s; set to NaN")
-            v[bad] = np.nan
+                      f"{topic} {f}: {n_bad} samples out of range {rng} "
+                      f"(e.g. {example:.6g}), first at {rel_s[at_bad]:.2f} s; set to NaN")
         if sat is not None:
-            with np.errstate(invalid="ignore"):
-                s = v >= sat
-            q.saturated[f] = int(s.sum())
-            if q.saturated[f]:
+            q.saturated[f] = n_sat
+            if n_sat:
                 probs.add("saturated",
-                          f"{topic} {f}: {q.saturated[f]} samples at sensor full scale "
-                          f"(>= {sat:g}), first at {rel_s[np.argmax(s)]:.2f} s; kept, "
+                          f"{topic} {f}: {n_sat} samples at sensor full scale "
+                          f"(>= {sat:g}), first at {rel_s[at_sat]:.2f} s; kept, "
                           "the true value may be higher")
 
 
@@ -480,68 +500,100 @@ def _timing(times: np.ndarray, q: TopicQuality) -> None:
                         "std": stats["std"]}
 
 
-def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float) -> np.ndarray:
-    """``round((times - base) / period)`` as int64, a block at a time (no float copy)."""
-    idx = np.empty(len(times), np.int64)
-    for b in _blocks(len(times)):
+@native("exo_slots", F64, [I64A, I64, I64, F64, I64A, I64A])
+def _slots(times: np.ndarray, n: int, base_ns: int, period_ns: float, idx: np.ndarray,
+           facts: np.ndarray) -> float:
+    """Nearest slots ``idx = rint((times - base) / period)`` of sorted stamps, and facts.
+
+    ``facts``: how many stamps share their slot with the one before, the first of
+    them (-1: none), and 1 if the stamps are on the grid (no two different stamps
+    share a slot, no slot is skipped between stamps less than 1.5 periods apart),
+    else 0. Returns the largest distance of a stamp from its slot in ns (0.0 without
+    stamps). The Python tier works a block at a time (no stamp-long float copy).
+    """
+    times = times[:n]
+    jitter = 0.0
+    for b in _blocks(n):
         idx[b] = np.rint((times[b] - base_ns) / period_ns)
-    return idx
+        jitter = max(jitter, float(np.abs((times[b] - base_ns) - idx[b] * period_ns).max()))
+    dups, first, on_grid = 0, -1, 1
+    for b in _blocks(n - 1):
+        nxt = slice(b.start + 1, b.stop + 1)
+        dt = times[nxt] - times[b]
+        di = idx[nxt] - idx[b]
+        same = di == 0
+        if first < 0 and same.any():
+            first = b.start + 1 + int(np.argmax(same))
+        dups += int(np.count_nonzero(same))
+        if np.any(same & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * period_ns)):
+            on_grid = 0
+    facts[0], facts[1], facts[2] = dups, first, on_grid
+    return jitter
 
 
-def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> np.ndarray | None:
-    """Nearest slot of each sorted stamp if the logger stamps on the grid, else None.
+@dataclass(frozen=True)
+class _Slots:
+    """A topic's nearest slots on a grid (:func:`_slots`)."""
+
+    idx: np.ndarray
+    jitter_ns: float
+    duplicates: int
+    first_duplicate: int
+    on_grid: bool
+
+
+def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float) -> _Slots:
+    """The nearest slots of sorted ``times`` on the grid ``base + k * period`` (ns)."""
+    idx = np.empty(len(times), np.int64)
+    facts = np.empty(3, np.int64)
+    jitter = _slots(times, len(times), base_ns, period_ns, idx, facts)
+    return _Slots(idx, jitter, int(facts[0]), int(facts[1]), bool(facts[2]))
+
+
+def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> _Slots | None:
+    """The nearest slots of sorted stamps if the logger stamps on the grid, else None.
 
     On the grid means: the median interval ``median_s`` is the grid's period (within
     25 %), two stamps share a slot only if they are equal (a repeated sample), and
     no slot is skipped between two stamps less than 1.5 periods apart.
     """
-    idx = _nearest_slots(times, grid.t0, grid.ts_ns)
-    if len(idx) < 2:
-        return idx
-    if median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
+    if len(times) >= 2 and median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
         return None  # another rate than the grid's
-    for b in _blocks(len(idx) - 1):
-        nxt = slice(b.start + 1, b.stop + 1)
-        dt = times[nxt] - times[b]
-        di = idx[nxt] - idx[b]
-        if np.any((di == 0) & (dt != 0)) or np.any((di > 1) & (dt < 1.5 * grid.ts_ns)):
-            return None
-    return idx
+    slots = _nearest_slots(times, grid.t0, grid.ts_ns)
+    return slots if slots.on_grid or len(times) < 2 else None
 
 
-def _slot_stats(topic: str, times: np.ndarray, idx: np.ndarray, base_ns: int,
-                period_ns: float, q: TopicQuality, probs: Problems, t0: int
-                ) -> np.ndarray | None:
-    """Which samples to keep of those at slots ``idx`` of the grid ``base + k*period``.
+def _slot_stats(topic: str, times: np.ndarray, slots: _Slots, period_ns: float,
+                q: TopicQuality, probs: Problems, t0: int) -> np.ndarray | None:
+    """Which samples to keep of those at their nearest slots.
 
     Returns the indices (into ``times``) of the first sample in each slot, or None
     when that is every sample (no duplicates); fills jitter and duplicate counts.
     """
-    jitter = 0.0
-    for b in _blocks(len(idx)):
-        jitter = max(jitter, float(np.abs((times[b] - base_ns) - idx[b] * period_ns).max()))
-    q.max_jitter_s = jitter / 1e9 if len(idx) else None
-    keep = np.ones(len(idx), dtype=bool)
-    keep[1:] = idx[1:] != idx[:-1]
-    q.duplicates = int(len(idx) - np.count_nonzero(keep))
+    idx = slots.idx
+    q.max_jitter_s = slots.jitter_ns / 1e9 if len(idx) else None
+    q.duplicates = slots.duplicates
     if not q.duplicates:
         return None
-    first = (times[np.argmin(keep)] - t0) / 1e9
+    first = (times[slots.first_duplicate] - t0) / 1e9
     probs.add("duplicates", f"{topic}: {q.duplicates} duplicate samples (two in one "
                             f"{period_ns / 1e6:g} ms slot), first at {first:.2f} s; "
                             "kept the first of each")
+    keep = np.ones(len(idx), dtype=bool)
+    keep[1:] = idx[1:] != idx[:-1]
     return np.flatnonzero(keep)
 
 
 def _put_on_slots(topic: str, times: np.ndarray, cols: dict[str, np.ndarray],
-                  idx: np.ndarray, grid: _Grid, q: TopicQuality, probs: Problems,
+                  slots: _Slots, grid: _Grid, q: TopicQuality, probs: Problems,
                   out: dict[str, np.ndarray], stamps_wanted: bool) -> np.ndarray | None:
     """Slot-by-slot alignment (a logger on the grid).
 
     Returns the stamp kept per slot (-1: none) if ``stamps_wanted``, else None.
     """
     n = grid.n
-    kept = _slot_stats(topic, times, idx, grid.t0, grid.ts_ns, q, probs, grid.t0)
+    kept = _slot_stats(topic, times, slots, grid.ts_ns, q, probs, grid.t0)
+    idx = slots.idx
     slot = idx if kept is None else idx[kept]
     on_grid = (slot >= 0) & (slot < n)
     q.outside_grid = int(len(slot) - np.count_nonzero(on_grid))
@@ -632,48 +684,61 @@ def _resample(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], grid: 
     _coverage(topic, float(t[0]), float(t[-1]), grid.end_s, probs)
 
 
+@native("exo_interp_short_gaps", None, [F64A, I64, F64A, I64, F64A, F64, F64A, BOOLA])
+def _interp_short_gaps(tp: np.ndarray, m: int, g: np.ndarray, n: int, v: np.ndarray,
+                       max_dt: float, out: np.ndarray, ok: np.ndarray) -> None:
+    """``v`` (at sorted times ``tp[:m]``) onto the increasing grid ``g[:n]``, in ``out``.
+
+    Linear between two samples at most ``max_dt`` apart, ``v[m-1]`` on the last
+    sample's time, NaN elsewhere; ``ok`` says which slots have a value. The Python
+    tier works a block of slots at a time.
+    """
+    tp, v = tp[:m], v[:m]
+    for b in _blocks(n):
+        t_s = g[b]
+        a = out[b]
+        a[:] = np.nan
+        j = np.searchsorted(tp, t_s, side="right") - 1
+        inside = (j >= 0) & (t_s <= tp[-1])
+        at_last = inside & (j == m - 1)  # exactly on the last sample
+        if m > 1:
+            jj = np.clip(j, 0, m - 2)
+            ta, tb = tp[jj], tp[jj + 1]
+            dt = tb - ta
+            good = inside & (dt <= max_dt)
+            w = np.where(good, (t_s - ta) / np.where(dt > 0, dt, 1.0), 0.0)
+            va, vb = v[jj], v[jj + 1]
+            a[good] = (va + w * (vb - va))[good]
+            good |= at_last
+        else:
+            good = at_last
+        a[at_last] = v[-1]
+        ok[b] = good
+
+
 def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: _RelTimes,
                grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]
                ) -> dict[str, np.ndarray]:
     """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base.
 
-    Filled block by block as :func:`_resample` is.
+    Consecutive samples at most :data:`POWER_MAX_INTERP_S` apart are interpolated
+    (:func:`_interp_short_gaps`).
     """
     period_ns = 1e9 / TOPICS[topic].rate_hz
     base = int(times[0])
-    idx = _nearest_slots(times, base, period_ns)
-    kept = _slot_stats(topic, times, idx, base, period_ns, q, probs, grid.t0)
+    slots = _nearest_slots(times, base, period_ns)
+    kept = _slot_stats(topic, times, slots, period_ns, q, probs, grid.t0)
+    del slots
     if kept is None:
         kept = np.arange(len(times))
     tp = rel_s[kept]
     vks = {f: v[kept] for f, v in cols.items()}
     n, ts = grid.n, grid.ts
     ok_all = np.zeros(n, bool)
-    for f in cols:
-        out[f] = np.full(n, np.nan)
-    # Interpolate between consecutive samples at most POWER_MAX_INTERP_S apart.
-    for b in _blocks(n):
-        t_s = grid.t_s[b]
-        j = np.searchsorted(tp, t_s, side="right") - 1
-        inside = (j >= 0) & (t_s <= tp[-1])
-        jj = np.clip(j, 0, max(len(tp) - 2, 0))
-        if len(tp) > 1:
-            ta, tb = tp[jj], tp[jj + 1]
-            dt = tb - ta
-            ok = inside & (dt <= POWER_MAX_INTERP_S + 1e-9)
-            w = np.where(ok, (t_s - ta) / np.where(dt > 0, dt, 1.0), 0.0)
-            at_last = inside & (j == len(tp) - 1)  # exactly on the last sample
-            ok |= at_last
-        else:
-            at_last = inside & (j == 0)
-            ok = at_last
-        ok_all[b] = ok
-        for f, vk in vks.items():
-            a = out[f][b]
-            if len(tp) > 1:
-                va, vb = vk[jj], vk[jj + 1]
-                a[ok] = (va + w * (vb - va))[ok]
-            a[at_last] = vk[-1]
+    for f, vk in vks.items():
+        out[f] = np.empty(n)
+        _interp_short_gaps(tp, len(tp), grid.t_s, n, vk, POWER_MAX_INTERP_S + 1e-9, out[f],
+                           ok_all)
     first_slot = int(np.searchsorted(grid.t_s, tp[0] - 1e-9))
     last_slot = int(np.searchsorted(grid.t_s, tp[-1] + 1e-9)) - 1
     if last_slot >= first_slot:
@@ -752,14 +817,15 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         if topic == "/exo/power":
             power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
         else:
-            idx = _on_slots(times, grid, q.interval_s.get("median"))
+            slots = _on_slots(times, grid, q.interval_s.get("median"))
             is_joint = topic == "/exo/joint"
-            if idx is not None:
-                stamps = _put_on_slots(topic, times, cols, idx, grid, q, probs, out, is_joint)
+            if slots is not None:
+                stamps = _put_on_slots(topic, times, cols, slots, grid, q, probs, out,
+                                       is_joint)
             else:
                 _resample(topic, times, cols, grid, q, probs, out)
                 stamps = np.full(grid.n, -1, np.int64) if is_joint else None
-            del idx
+            del slots
             if is_joint:
                 joint_stamp_ns = stamps
         for f, v in out.items():
