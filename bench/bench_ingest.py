@@ -21,12 +21,12 @@ jitter; deleted afterwards unless ``--keep`` or it existed before). Measured:
     ``json.dumps``' default spacing (``bench/data/<name>_spaced.mcap``, made once),
     as other loggers write it; for both, the floor: decompress, scan, key-strip and
     parse with exolog's own kernels (:class:`exolog.io.reader.RecordWalker` and
-    :class:`exolog.io.v1.V1JsonDecoder`), no sorting or alignment. That subprocess first reads ``sample_logs/lift_5kg.mcap``
-    (untimed warm-up) so that numba's compile / cache load is not in the figure;
-    then it times ``--repeat`` reads of the log and the best is reported. Its peak
-    memory is ``VmHWM`` of ``/proc/self/status`` read by the subprocess at its end
-    (includes the interpreter, numpy, numba, the warm-up and the mapped file pages it
-    touched). Not ``getrusage(RUSAGE_CHILDREN).ru_maxrss``: on Linux that carries
+    :class:`exolog.io.v1.V1JsonDecoder`, the same C kernels as (b)), no sorting or
+    alignment. That subprocess first reads ``sample_logs/lift_5kg.mcap`` (untimed
+    warm-up: imports, the kernels' library loaded); then it times ``--repeat`` reads
+    of the log and the best is reported. Its peak memory is ``VmHWM`` of
+    ``/proc/self/status`` read by the subprocess at its end (includes the
+    interpreter, numpy, the warm-up and the mapped file pages it touched). Not ``getrusage(RUSAGE_CHILDREN).ru_maxrss``: on Linux that carries
     over the pages of this (large) parent process at fork.
 
 Every exolog ratio compares CPU seconds (``time.process_time``), compact and spaced
@@ -151,7 +151,7 @@ def floor(path):
     return time.process_time() - t
 
 
-read_log(sys.argv[2])  # warm-up: numba compile / cache load, not timed
+read_log(sys.argv[2])  # warm-up: imports and the kernels' library, not timed
 floor(sys.argv[2])
 paths = {"compact": sys.argv[1], "spaced": sys.argv[4]}
 runs = {name: {"wall": [], "cpu": [], "floor": []} for name in paths}
@@ -280,7 +280,7 @@ def main() -> None:
                   f"{total / r['seconds']:10,.0f} msg/s; CPU {r['cpu_s']:.2f} s, floor "
                   f"{r['floor_s']:.2f} s CPU, exolog/floor {r['cpu_s'] / r['floor_s']:.2f}"
                   f"{reads}")
-        print(f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; numba warmed up on "
+        print(f"peak RSS {peak_mb:.0f} MB (VmHWM of the subprocess; warmed up on "
               f"{WARMUP_LOG.name}, not timed)")
         # The exolog ratios compare CPU seconds (process time): on a shared machine
         # wall time mostly measures the other processes.
