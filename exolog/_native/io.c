@@ -245,6 +245,14 @@ EXO_API int64_t exo_json_values(const uint8_t *src, const int64_t *offs,
 
 /* --------------------------------------------------- alignment (exolog/io/align.py) */
 
+/* rint (half to even, the default rounding mode) without a libm call: adding and
+ * taking away 2**52 rounds to an integer; from 2**52 on every double is one. */
+static double round_even(double x) {
+    if (!(fabs(x) < 0x1p52)) return x;
+    const double big = copysign(0x1p52, x);
+    return (x + big) - big;
+}
+
 /* A stamp minus a base as numpy's int64 subtraction gives it (wrapping, not UB). */
 static int64_t sub_wrap(int64_t a, int64_t b) { return (int64_t)((uint64_t)a - (uint64_t)b); }
 
@@ -260,7 +268,7 @@ EXO_API double exo_slots(const int64_t *times, int64_t n, int64_t base, double p
     const double near = 1.5 * period;
     for (int64_t i = 0; i < n; ++i) {
         const double rel = (double)sub_wrap(times[i], base);
-        idx[i] = (int64_t)nearbyint(rel / period);
+        idx[i] = (int64_t)round_even(rel / period);
         const double d = fabs(rel - (double)idx[i] * period);
         if (d > jitter) jitter = d;
         if (i) {
@@ -289,6 +297,29 @@ EXO_API double exo_value_facts(double *v, int64_t n, double lo, double hi, doubl
                                int64_t *facts) {
     int64_t nan_n = 0, nan_at = -1, bad_n = 0, bad_at = -1, sat_n = 0, sat_at = -1;
     double example = 0.0;
+    /* First, without branches: usually every value is in range. */
+    int64_t fine = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        const double x = v[i];
+        fine += (x >= lo) & (x <= hi) & (fabs(x) < INFINITY);
+        sat_n += x >= sat;
+    }
+    if (fine == n) {
+        for (int64_t i = 0; sat_n && i < n; ++i) {
+            if (v[i] >= sat) {
+                sat_at = i;
+                break;
+            }
+        }
+        facts[0] = 0;
+        facts[1] = -1;
+        facts[2] = 0;
+        facts[3] = -1;
+        facts[4] = sat_n;
+        facts[5] = sat_at;
+        return 0.0;
+    }
+    sat_n = 0;
     for (int64_t i = 0; i < n; ++i) {
         const double x = v[i];
         if (isnan(x)) {

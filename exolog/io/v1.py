@@ -364,7 +364,7 @@ class V1Topics:
         acc = self.samples.get(topic)
         if acc is None:
             acc = self.samples[topic] = TopicSamples(topic)
-        acc.add(key, group.times.astype(np.int64),
+        acc.add(key, group.times.view(np.int64),  # checked above: below 2**63
                 {s[0]: v for s, v in got.values.items()},
                 present={s[0] for s in got.present},
                 non_numeric={s[0]: v for s, v in got.non_numeric.items()})
