@@ -19,10 +19,12 @@
     paper did) or ``split`` (a share to the motor, the rest to the muscle the gate
     allows, the motor taking what a muscle cannot).
 
-Everything the closed loop calls per sample is a scalar kernel compiled by numba
-(:mod:`exolog._jit`); the numpy functions :func:`suboptimal_paper_matrix` and
-:func:`model.f0`/:func:`model.f1` are the readable reference the tests check the
-kernels against.
+What the closed loop calls per sample (:func:`controller_step`,
+:func:`solve_bounded_step`) is plain Python on scalars, the reference of its C twin in
+``exolog/_native/simulate.c`` (``exo_controller_step``, ...), which the compiled loop
+runs; the numpy functions :func:`suboptimal_paper_matrix` and
+:func:`plant.f0`/:func:`plant.f1` are the readable reference the tests check both
+against.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .._jit import jitable
+from .._native import F64, F64A, I64, native
 from ..errors import UsageError
 from . import params as P
 from . import plant
@@ -194,8 +196,7 @@ def suboptimal_paper_matrix(x: np.ndarray, x_ref_next: np.ndarray, p: ModelParam
     return -np.linalg.solve(F1.T @ Q @ F1 + R, F1.T @ Q @ d)
 
 
-# -- scalar kernels (run by the simulator's loops, as Python or compiled) ----------------------------------------------------------
-@jitable
+# -- scalar kernels (the simulator's Python tier; their C twins in simulate.c) -----------
 def _g_of(lam, c, q22, a, r, lo, hi):
     """``g(lambda) = lambda - c - q22 * sum a_i clip(-a_i lambda / r_i)``."""
     s = 0.0
@@ -209,7 +210,7 @@ def _g_of(lam, c, q22, a, r, lo, hi):
     return lam - c - q22 * s
 
 
-@jitable
+@native("exo_solve_bounded_step", None, [F64, F64, F64A, F64A, F64A, F64A, F64A])
 def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
     """Exact minimiser of ``q22/2 v^2 + c v + 1/2 sum r_i u_i^2``, ``v = a.u``, in a box.
 
@@ -220,8 +221,7 @@ def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
     increasing and piecewise linear, with at most six kinks. The root is found on
     the right piece and solved for exactly; with infinite bounds it is eq. (24).
     """
-    # The kinks, sorted by insertion as they come (six at most: a general sort
-    # would cost more to compile than this whole kernel).
+    # The kinks, sorted by insertion as they come (six at most; the C twin does the same).
     pts = np.empty(6)
     n = 0
     for i in range(3):
@@ -265,7 +265,7 @@ def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
         u_out[i] = ui
 
 
-@jitable
+@native("exo_controller_step", None, [I64, F64A, F64A, F64, F64, F64, F64, F64, F64, I64, F64A])
 def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_ref_next,
                     terminal, u_out):
     """One controller output ``u(k)`` from the measured state and the reference.
@@ -311,10 +311,10 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
             hi[1] = fmax
             lo[2] = -tmax
             hi[2] = tmax
-        solve_bounded_step(c, q22, a, r, lo, hi, u_out)
+        solve_bounded_step.python(c, q22, a, r, lo, hi, u_out)
     elif cid == 3:
         # Joint torque per newton of each muscle's command, from the same model.
-        s = math.sin(theta)
+        s = plant.sin_of(theta)
         w1, w2 = plant.command_gains(pv, theta)
         arm1 = pv[P.L1] * s * w1
         arm2 = pv[P.L2] * s * w2

@@ -24,16 +24,23 @@ Motor: ``tau3 = k_m clip(u3, -tau_max, tau_max)``.
 
 Two levels of code:
 
-* ``jitable`` helpers (:func:`gate`, :func:`muscle_forces`, :func:`joint_torque`,
-  :func:`euler_step`, ...) are plain Python over numpy: the array functions at the
-  end of this module call them on whole series, and the compiled kernels call them
-  on scalars, so the equations exist once. :func:`discrete_model` is the Euler step
-  arranged as the paper's ``f0 + f1 u`` (eq. 11–12), the form the controllers
-  optimise over; a test holds the two equal to round-off.
+* the equations (:func:`gate`, :func:`muscle_forces`, :func:`joint_torque`,
+  :func:`euler_step`, ...), plain Python over numpy: the array functions at the end
+  of this module call them on whole series, the simulator's Python tier on scalars.
+  :func:`discrete_model` is the Euler step arranged as the paper's ``f0 + f1 u``
+  (eq. 11–12), the form the controllers optimise over; a test holds the two equal
+  to round-off.
 * the tick of the plant, on scalars: :func:`deriv` (the continuous derivative),
   :func:`step` (one tick: the paper's explicit Euler model, or RK4 substeps) and
   :func:`tick` (valve, dead time and motor limit in front of :func:`step`), which
-  the simulator's loops (:mod:`.simulate`) run as Python or compiled.
+  the simulator's loops (:mod:`.simulate`) run.
+
+Every function here has a C twin of the same name in ``exolog/_native/plant.h``
+(``plant_gate``, ...), the same operations in the same order, which the simulator's
+compiled loops call: the Python is the reference they are held to bit for bit.
+On scalars the Python goes through libm (:func:`sin_of`, :func:`tanh_of`) and one
+rule for ``maximum``/``minimum`` as the C does; numpy's SIMD loops may round
+``tanh`` differently or break a tie of signed zeros the other way.
 """
 
 from __future__ import annotations
@@ -42,7 +49,6 @@ import math
 
 import numpy as np
 
-from .._jit import jitable
 from . import params as P
 from .params import ModelParams
 
@@ -55,14 +61,49 @@ MCKIBBEN = P.MUSCLE_MODELS.index("mckibben")
 COULOMB_SMOOTH_RAD_S = 0.005
 
 
+# -- scalars as the C twins compute them, arrays by numpy ----------------------------------
+def sin_of(x):
+    """``sin(x)``: libm's on a float (Python's math, as C), numpy's on an array."""
+    if isinstance(x, float) and math.isfinite(x):
+        return math.sin(x)
+    return np.sin(x)
+
+
+def tanh_of(x):
+    """``tanh(x)``: libm's on a float (numpy's SIMD tanh differs in the last bit)."""
+    if isinstance(x, float):
+        return math.tanh(x)
+    return np.tanh(x)
+
+
+def maximum(a, b):
+    """``np.maximum(a, b)``; on two floats: a NaN wins (the first), else ``a if a >= b``.
+
+    numpy's SIMD loops give a tie of ``-0.0`` and ``0.0`` to ``b``, its plain loop to
+    ``a``; the floats follow one rule, the C twins' (``plant_maximum``).
+    """
+    if isinstance(a, float) and isinstance(b, float):
+        if a != a or b != b:
+            return a if a != a else b
+        return a if a >= b else b
+    return np.maximum(a, b)
+
+
+def minimum(a, b):
+    """``np.minimum(a, b)``; on two floats: a NaN wins (the first), else ``a if a <= b``."""
+    if isinstance(a, float) and isinstance(b, float):
+        if a != a or b != b:
+            return a if a != a else b
+        return a if a <= b else b
+    return np.minimum(a, b)
+
+
 # -- the equations (plain Python on scalars or arrays) ----------------------------------
-@jitable
 def gate(z):
     """The muscle selector ``s(z)`` of eq. (2): 1 where ``z >= 0``, else 0."""
     return (z >= 0.0) * 1.0
 
 
-@jitable
 def muscle_factor(pv, travel):
     """Force per unit ``k p`` of a muscle shortened by ``travel`` (rad) past theta0.
 
@@ -71,11 +112,10 @@ def muscle_factor(pv, travel):
     """
     if pv[P.MUSCLE_MODEL] == MCKIBBEN:
         r = 1.0 - (pv[P.EPS0] + pv[P.CPR] * travel)
-        return np.maximum((r * r - pv[P.BETA]) / (1.0 - pv[P.BETA]), 0.0)
+        return maximum((r * r - pv[P.BETA]) / (1.0 - pv[P.BETA]), 0.0)
     return 1.0
 
 
-@jitable
 def muscle_forces(pv, th, p1, p2):
     """Forces ``F1, F2`` (N) of the muscles at pressures ``p1, p2`` (bar), angle ``th``."""
     F1 = pv[P.K1] * p1
@@ -86,19 +126,16 @@ def muscle_forces(pv, th, p1, p2):
     return F1, F2
 
 
-@jitable
 def gravity_torque(pv, th):
     """``tau_g sin(theta)``, the vector holding ``gravity_sign (Mp Lm + m l) g``."""
-    return pv[P.TAUG] * np.sin(th)
+    return pv[P.TAUG] * sin_of(th)
 
 
-@jitable
 def actuator_torque(pv, th, F1, F2, tau3, g1, g2):
     """Torque of the gated muscles (forces ``F1, F2``, gates ``g1, g2``) and the motor."""
-    return (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * np.sin(th) + tau3
+    return (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * sin_of(th) + tau3
 
 
-@jitable
 def joint_torque(pv, th, om, F1, F2, tau3, g1, g2, smooth):
     """``J domega/dt``: actuators, gravity, viscous and Coulomb friction, the offset.
 
@@ -108,13 +145,12 @@ def joint_torque(pv, th, om, F1, F2, tau3, g1, g2, smooth):
     torque = actuator_torque(pv, th, F1, F2, tau3, g1, g2) + gravity_torque(pv, th) \
         - pv[P.B] * om
     if smooth > 0.0:
-        torque = torque - pv[P.FC] * np.tanh(om / smooth)
+        torque = torque - pv[P.FC] * tanh_of(om / smooth)
     else:
         torque = torque - pv[P.FC] * np.sign(om)
     return torque - pv[P.TAU0]
 
 
-@jitable
 def command_gains(pv, th):
     """Force per newton of command of each muscle at angle ``th``: ``(k_i / k_nom) m_i``.
 
@@ -129,7 +165,6 @@ def command_gains(pv, th):
     return w1, w2
 
 
-@jitable
 def discrete_model(pv, th, om):
     """The paper's discrete model (eq. 9–13) in the controller's units, at one state.
 
@@ -140,7 +175,7 @@ def discrete_model(pv, th, om):
     """
     ts = pv[P.TS]
     J = pv[P.J]
-    s = np.sin(th)
+    s = sin_of(th)
     w1, w2 = command_gains(pv, th)
     om0 = om * (1.0 - ts * pv[P.B] / J) + ts * pv[P.TAUG] * s / J \
         - ts * pv[P.FC] * np.sign(om) / J - ts * pv[P.TAU0] / J
@@ -149,7 +184,6 @@ def discrete_model(pv, th, om):
     return th + ts * om, om0, a1, a2, ts * pv[P.KM] / J
 
 
-@jitable
 def euler_step(pv, th, om, p1, p2, tau3, th_gate):
     """One explicit Euler step of ``ts`` (eq. 9), the inputs held, gates on ``th_gate``."""
     F1, F2 = muscle_forces(pv, th, p1, p2)
@@ -158,20 +192,17 @@ def euler_step(pv, th, om, p1, p2, tau3, th_gate):
     return th + pv[P.TS] * om, om + pv[P.TS] * torque / pv[P.J]
 
 
-@jitable
 def valve_command(pv, u):
     """Pressure command (bar) of a force command ``u`` (N): ``clip(u / k_nom, 0, p_supply)``."""
-    return np.minimum(np.maximum(u / pv[P.KNOM], 0.0), pv[P.PSUP])
+    return minimum(maximum(u / pv[P.KNOM], 0.0), pv[P.PSUP])
 
 
-@jitable
 def motor_torque(pv, u3):
     """Torque the motor applies for command ``u3``: ``k_m clip(u3, -tau_max, tau_max)``."""
-    return pv[P.KM] * np.minimum(np.maximum(u3, -pv[P.TAUMAX]), pv[P.TAUMAX])
+    return pv[P.KM] * minimum(maximum(u3, -pv[P.TAUMAX]), pv[P.TAUMAX])
 
 
 # -- one tick of the plant (scalars only) ---------------------------------------------------------------------
-@jitable
 def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     """Continuous dynamics ``d/dt [theta, omega, p1, p2]``.
 
@@ -189,7 +220,6 @@ def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     return om, torque / pv[P.J], 0.0, 0.0
 
 
-@jitable
 def step(pv, x, pc1, pc2, tau3, substeps, pressure_given, th_gate, acc):
     """Advance ``x = [theta, omega, p1, p2]`` over one tick, in place.
 
@@ -261,7 +291,6 @@ def step(pv, x, pc1, pc2, tau3, substeps, pressure_given, th_gate, acc):
             acc[2] += x[3] - p2
 
 
-@jitable
 def tick(pv, x, line, k, u1, u2, u3, substeps, th_gate, acc):
     """Tick ``k`` of the plant driven by commands ``u = [u1_N, u2_N, u3_Nm]``.
 

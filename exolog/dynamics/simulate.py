@@ -13,9 +13,13 @@ Two plants share one tick function, :func:`_advance`:
     identification on its logs meets a realistic model mismatch.
 
 The closed loop is a recursion over samples (the controller reads the state the
-last command produced), so it cannot be vectorised over time; the loop runs in a
-compiled kernel (numba) instead. An hour at 10 ms, 360,000 ticks, takes a fraction
-of a second that way against minutes in per-sample Python.
+last command produced), so it cannot be vectorised over time; both loops run in C
+(``exolog/_native/simulate.c`` over ``plant.h``), built at install time. Their
+Python tier below is the reference, the same operations in the same order, bit for
+bit (``tests/test_tiers.py``): it runs only without the library or with
+``EXOLOG_NO_NATIVE=1``. An hour at 10 ms, 360,000 ticks, takes a fraction of a
+second in C against tens of seconds in per-sample Python. The sensors' noise is
+drawn by numpy before the loop, so both tiers see the same stream.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import jitable, kernel
+from .._native import F64, F64A, I64, native
 from .controllers import CONTROLLER_ID, controller_params, controller_step, controller_vector
 from ..errors import UsageError
 from . import params as P
@@ -33,26 +37,32 @@ from . import plant
 from .params import ModelParams
 
 
-@jitable
 def _quantize(v: float, step: float) -> float:
+    """``v`` rounded half up to a multiple of ``step`` (none when ``step <= 0``).
+
+    ``np.floor``, not ``math.floor``: it keeps NaN and infinities as C's ``floor`` does.
+    """
     if step <= 0.0:
         return v
-    return step * math.floor(v / step + 0.5)
+    return step * np.floor(v / step + 0.5)
 
 
-@kernel("void(float64[::1], float64[::1], int64, float64[::1], float64[::1], float64[::1], "
-      "float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1], int64, int64, float64, "
-      "float64[:, ::1], float64, float64, float64, float64[::1], float64[::1], float64[::1], "
-      "float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])")
-def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, u_add, x, line, line_c, substeps,
-                        horizon, enc_step, p_noise, p_step, obs_alpha, obs_beta, theta_out,
-                        omega_out, theta_meas, omega_meas, p_out, p_meas, u_out, acc_out):
+@native("exo_closed_loop", None,
+        [F64A, F64A, I64, F64A, F64A, F64A, I64, F64A, F64A, F64A, I64, F64A, I64, I64, I64,
+         F64, F64A, F64, F64, F64, F64A, F64A, F64A, F64A, F64A, F64A, F64A, F64A])
+def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, n, u_add, x, line, nd, line_c, nd_c,
+                        substeps, horizon, enc_step, p_noise, p_step, obs_alpha, obs_beta,
+                        theta_out, omega_out, theta_meas, omega_meas, p_out, p_meas, u_out,
+                        acc_out):
     """Reference → sensors → controller → plant, tick by tick (``x``: the start state).
 
     ``pv`` is the plant, ``cpv`` the model the controller and its observer believe;
-    ``line`` and ``line_c`` are their valves' delay lines (:func:`plant.delay_line`).
+    ``line`` and ``line_c`` are their valves' delay lines (:func:`plant.delay_line`,
+    ``nd`` and ``nd_c`` rows). Every array is C-contiguous float64: ``n`` rows of
+    the reference, the noise ``p_noise`` (n, 2), ``u_add`` (n, 3) and the outputs.
     """
-    n = ref_th.shape[0]
+    assert line.shape[0] == nd and line_c.shape[0] == nd_c
+    step = controller_step.python
     u = np.zeros(3)
     acc = np.zeros(3)
     scratch = np.zeros(3)
@@ -85,8 +95,8 @@ def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, u_add, x, line, line_c
         p_meas[k, 1] = _quantize(x[3] + p_noise[k, 1], p_step)
         kn = k + 1 if k + 1 < n else k
         terminal = horizon > 0 and (k % horizon) == horizon - 1
-        controller_step(cid, cv, cpv, thm, om_hat, ref_th[k], ref_om[k], ref_th[kn],
-                        ref_om[kn], terminal, u)
+        step(cid, cv, cpv, thm, om_hat, ref_th[k], ref_om[k], ref_th[kn], ref_om[kn],
+             terminal, u)
         for i in range(3):
             u[i] += u_add[k, i]
             u_out[k, i] = u[i]
@@ -96,14 +106,16 @@ def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, u_add, x, line, line_c
             acc_out[k, i] = acc[i]
 
 
-@kernel("void(float64[::1], float64[:, ::1], boolean, float64[:, ::1], int64, int64, "
-      "float64[::1], float64[::1], float64[:, ::1], float64[::1], float64[::1], "
-      "float64[:, ::1], float64[:, ::1])")
-def _open_loop_kernel(pv, inputs, pressure_given, x_start, every, substeps, gate_theta, x,
-                      line, theta_out, omega_out, p_out, acc_out):
-    """Recorded inputs → plant; restart from ``x_start[k]`` every ``every`` ticks (0: never)."""
-    n = inputs.shape[0]
-    nd = line.shape[0]
+@native("exo_open_loop", None,
+        [F64A, F64A, I64, I64, F64A, I64, I64, F64A, F64A, F64A, I64, F64A, F64A, F64A, F64A])
+def _open_loop_kernel(pv, inputs, n, pressure_given, x_start, every, substeps, gate_theta, x,
+                      line, nd, theta_out, omega_out, p_out, acc_out):
+    """Recorded inputs → plant; restart from ``x_start[k]`` every ``every`` ticks (0: never).
+
+    ``inputs`` (n, 3), ``x_start`` (n, 4), ``line`` the valves' delay line (nd, 2);
+    ``pressure_given`` is 0 or 1.
+    """
+    assert line.shape[0] == nd
     acc = np.zeros(3)
     for k in range(n):
         if k == 0 or (every > 0 and k % every == 0):
@@ -233,6 +245,9 @@ def closed_loop(
     ref_th = np.ascontiguousarray(ref_theta_rad, dtype=np.float64)
     ref_om = np.ascontiguousarray(ref_omega_rad_s, dtype=np.float64)
     n = len(ref_th)
+    if ref_th.shape != (n,) or ref_om.shape != (n,):
+        raise UsageError(f"the reference angle and velocity must be two series of one "
+                         f"length, got shapes {ref_th.shape} and {ref_om.shape}")
     if x0 is None:
         x0 = (ref_th[0], 0.0)
     xs = np.array([x0[0], x0[1], p0_bar[0], p0_bar[1]], dtype=np.float64)
@@ -250,13 +265,13 @@ def closed_loop(
         np.ascontiguousarray(input_excitation, dtype=np.float64)
     if u_add.shape != (n, 3):
         raise UsageError(f"input_excitation must have shape ({n}, 3), got {u_add.shape}")
-    run = _closed_loop_kernel.for_work(n * max(int(substeps), 1))
-    run(p.as_vector(), cmodel.as_vector(), cid, cv, ref_th, ref_om, u_add, xs,
-        plant.delay_line(p, p0_bar), plant.delay_line(cmodel, p0_bar), int(substeps),
-        int(horizon_steps), float(sensors.encoder_step_rad), p_noise,
-        float(sensors.pressure_step_bar), float(sensors.observer_alpha),
-        float(sensors.observer_beta), out["th"], out["om"], out["thm"], out["omm"], p_out,
-        p_meas, u, acc)
+    line, line_c = plant.delay_line(p, p0_bar), plant.delay_line(cmodel, p0_bar)
+    _closed_loop_kernel(p.as_vector(), cmodel.as_vector(), cid, cv, ref_th, ref_om, n, u_add,
+                        xs, line, len(line), line_c, len(line_c), int(substeps),
+                        int(horizon_steps), float(sensors.encoder_step_rad), p_noise,
+                        float(sensors.pressure_step_bar), float(sensors.observer_alpha),
+                        float(sensors.observer_beta), out["th"], out["om"], out["thm"],
+                        out["omm"], p_out, p_meas, u, acc)
     return Trajectory(
         t_s=np.arange(n) * p.sample_time_s, theta_rad=out["th"], omega_rad_s=out["om"],
         p_bar=p_out, u=u, motor_work_J=acc[:, 0], pressure_rise_bar=acc[:, 1:],
@@ -311,9 +326,12 @@ def open_loop_segments(
     acc = np.empty((n, 3))
     gates = np.full(n, np.nan) if gate_theta_rad is None else \
         np.ascontiguousarray(gate_theta_rad, dtype=np.float64)
-    run = _open_loop_kernel.for_work(n * max(int(substeps), 1))
-    run(p.as_vector(), inp, bool(pressure_given), xs, int(every), int(substeps),
-        gates, np.empty(4), plant.delay_line(p, xs[0, 2:]), th, om, p_out, acc)
+    if inp.shape != (n, 3) or gates.shape != (n,):
+        raise UsageError(f"inputs must have shape ({n}, 3) and gate_theta_rad ({n},), got "
+                         f"{inp.shape} and {gates.shape}")
+    line = plant.delay_line(p, xs[0, 2:]) if n else np.zeros((0, 2))
+    _open_loop_kernel(p.as_vector(), inp, n, int(bool(pressure_given)), xs, int(every),
+                      int(substeps), gates, np.empty(4), line, len(line), th, om, p_out, acc)
     u = inp if not pressure_given else np.column_stack(
         [inp[:, 0] * p.muscle_nominal_gain_N_per_bar, inp[:, 1] * p.muscle_nominal_gain_N_per_bar,
          inp[:, 2]])
