@@ -11,9 +11,10 @@ times in one run:
     the baseline decode of the same file, mcap's ``iter_messages`` +
     ``json.loads`` (``bench/common.py``); goal: at least 15x;
 (b) in this process, after a warm-up on the sample log: the ingest, exolog's
-    ``resimulate``, and the closed loop alone, compiled against the same loop in
-    per-sample Python (the kernel with ``EXOLOG_NO_JIT=1``), timed on the first
-    ``--baseline-minutes`` and scaled to the log.
+    ``resimulate``, and the closed loop alone, in C (``exolog/_native/simulate.c``)
+    against its Python tier (``EXOLOG_NO_NATIVE=1``), timed on the first
+    ``--baseline-minutes`` and scaled to the log. The in-process figures are wall
+    and CPU seconds (CPU is what other load on the machine inflates least).
 """
 
 from __future__ import annotations
@@ -37,9 +38,9 @@ n = int(float(sys.argv[2]) / log.sample_time_s)
 p = session_model(log).model
 th = log.signals["ref_angle_rad"][:n]
 om = log.signals["ref_velocity_rad_s"][:n]
-t = time.perf_counter()
+t = time.process_time()
 closed_loop(p, log.info.controller, th, om, x0=(log.signals["angle_rad"][0], 0.0))
-print(time.perf_counter() - t)
+print(time.process_time() - t)
 """
 
 
@@ -48,11 +49,11 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--baseline-minutes", type=float, default=2.0)
     ap.add_argument("--no-warm-up", action="store_true",
-                    help="Skip the untimed run on the sample log (numba's cache already full).")
+                    help="Skip the untimed run on the sample log (the OS's file cache warm).")
     args = ap.parse_args()
     path = long_log(args.hours)
     if not args.no_warm_up:
-        run_command(["resim", str(SAMPLE), "--json"])  # fills numba's cache
+        run_command(["resim", str(SAMPLE), "--json"])  # imports and files in the OS's cache
     cli = run_command(["resim", str(path), "--json"])
     base = decode_baseline(path)
 
@@ -60,7 +61,7 @@ def main() -> None:
     from exolog.analysis.resim import resimulate, session_model
     from exolog.dynamics.simulate import closed_loop
 
-    resimulate(read_log(SAMPLE))  # compile (or load the numba cache) once
+    resimulate(read_log(SAMPLE))  # imports, first calls
 
     t = time.perf_counter()
     log = read_log(path)
@@ -69,12 +70,12 @@ def main() -> None:
     result = resimulate(log)
     t_resim = time.perf_counter() - t
     p = session_model(log).model
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     closed_loop(p, log.info.controller, log.signals["ref_angle_rad"],
                 log.signals["ref_velocity_rad_s"], x0=(log.signals["angle_rad"][0], 0.0))
-    t_closed = time.perf_counter() - t
+    t_closed, c_closed = time.perf_counter() - t, time.process_time() - c
 
-    env = {**os.environ, "EXOLOG_NO_JIT": "1"}
+    env = {**os.environ, "EXOLOG_NO_NATIVE": "1"}
     seconds = args.baseline_minutes * 60.0
     out = subprocess.run([sys.executable, "-c", BASELINE, str(path), str(seconds)],
                          capture_output=True, text=True, env=env, check=True)
@@ -89,10 +90,10 @@ def main() -> None:
           f"in CPU time {base.cpu_s / cli.cpu_s:.1f}x")
     print(f"ingest                                  {t_ingest:8.2f} s")
     print(f"resimulate (open + closed loop)         {t_resim:8.2f} s")
-    print(f"  closed loop alone (compiled)          {t_closed:8.2f} s")
-    print(f"  closed loop, per-sample Python        {t_py:8.2f} s "
+    print(f"  closed loop alone (C)                 {t_closed:8.2f} s (cpu {c_closed:.2f} s)")
+    print(f"  closed loop, Python tier              {'':8} cpu {t_py:.2f} s "
           f"(timed on {args.baseline_minutes:g} min, scaled to the log)")
-    print(f"compiled / per-sample Python speed-up   {t_py / t_closed:8.1f} x")
+    print(f"C / Python tier speed-up (CPU)          {t_py / max(c_closed, 1e-9):8.1f} x")
     print(f"closed-loop fit {cl.angle_fit_percent:.2f} %, RMSE {cl.angle_rmse_deg:.3f} deg")
 
 

@@ -113,12 +113,8 @@ def test_resimulate_keep_angles_same_angles_and_less_held(sim_logs, monkeypatch)
     """``keep="angles"``: the same angles and scores, bit for bit, and the open loop's
     other arrays already gone when the closed loop starts."""
     from exolog.analysis import resim
-    from exolog.dynamics import simulate
     from exolog.errors import UsageError
 
-    for k in (simulate._open_loop_kernel, simulate._closed_loop_kernel):
-        # Python tier: no compiler allocating while memory is traced
-        monkeypatch.setattr(k, "for_work", lambda work, k=k: k.python)
     at_closed: list[int] = []
     real = resim.closed_loop
 

@@ -84,14 +84,16 @@ def test_open_loop_segments_restart_from_the_given_states():
 
 
 def test_compiled_and_plain_python_kernels_agree(tmp_path):
-    # The same loops compiled (EXOLOG_JIT=1: whatever the job's size) and as Python,
-    # on the paper's plant and on one with McKibben muscles, dead time and offset.
+    # The same loops in C (the default) and as Python (EXOLOG_NO_NATIVE=1), each in its
+    # own process, on the paper's plant and on one with McKibben muscles, dead time and
+    # offset: the same numbers bit for bit (JSON keeps every float exactly).
     code = """
 import json, math, numpy as np
+from exolog import _native
 from exolog.dynamics.params import ModelParams
 from exolog.dynamics.reference import hold, move, profile
 from exolog.dynamics.simulate import SensorModel, closed_loop, open_loop
-out = []
+out = [_native.available()]
 for p in (ModelParams(pressure_time_constant_s=0.03),
           ModelParams(pressure_time_constant_s=0.03, muscle_model="mckibben", muscle_beta=0.3,
                       muscle_contraction_per_rad=0.12, muscle_precontraction=0.02,
@@ -99,35 +101,17 @@ for p in (ModelParams(pressure_time_constant_s=0.03),
     th, om, _ = profile(math.radians(20), [move(70, 1.0), hold(0.5)], p.sample_time_s)
     tr = closed_loop(p, 'suboptimal', th, om, substeps=4, sensors=SensorModel(), seed=5)
     ol = open_loop(p, tr.u, False, (th[0], 0.0), substeps=0)
-    out += [tr.theta_rad.tolist(), tr.u.tolist(), ol.theta_rad.tolist()]
+    out += [tr.theta_rad.tolist(), tr.u.tolist(), tr.p_meas_bar.tolist(), ol.theta_rad.tolist()]
 print(json.dumps(out))
 """
     outs = []
-    for flags in ({"EXOLOG_JIT": "1"}, {"EXOLOG_NO_JIT": "1"}):
-        env = {k: v for k, v in os.environ.items() if k not in ("EXOLOG_JIT", "EXOLOG_NO_JIT")}
+    for flags in ({}, {"EXOLOG_NO_NATIVE": "1"}):
+        env = {k: v for k, v in os.environ.items() if k != "EXOLOG_NO_NATIVE"}
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              env={**env, **flags}, check=True)
         outs.append(json.loads(res.stdout))
-    for compiled, python in zip(*outs):
-        np.testing.assert_allclose(compiled, python, rtol=1e-9, atol=1e-9)
-
-
-def test_small_jobs_run_as_python_and_large_ones_compiled():
-    from exolog import _jit
-
-    def loop(x):
-        return x
-
-    k = _jit.Kernel(loop, "float64(float64)")
-    small = _jit.COMPILE_FROM_WORK // 3
-    if _jit._numba is None or _jit._ALWAYS:
-        pytest.skip("the tiers need numba, and EXOLOG_JIT unset")
-    k._cached = False  # as on a fresh install: no compiled copy on disk yet
-    assert k.for_work(small) is loop and k.for_work(small) is loop
-    # Many short jobs add up: the third reaches the threshold and runs compiled.
-    assert k.compiles_for(small + 2)
-    run = k.for_work(small + 2)
-    assert run is not loop and run(2.5) == 2.5
-    assert k.for_work(1) is run
-    # Compiled once, it is on disk: the next process compiles (loads) at once.
-    assert _jit.Kernel(loop, "float64(float64)").compiles_for(1)
+    (compiled_on, *compiled), (python_on, *python) = outs
+    if not compiled_on:
+        pytest.skip("the C kernels are not built")
+    assert not python_on
+    assert compiled == python

@@ -11,13 +11,17 @@ the rest of the suite runs is left as it is.
 from __future__ import annotations
 
 import json
+import re
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from exolog import _jit, _native
 from exolog.analysis import energy
+from exolog.dynamics import controllers, params, plant, simulate
+from exolog.dynamics.params import ModelParams
 from exolog.analysis.identify import didim, idim
 from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace_py, lowpass_sos,
                             sosfilt_zi)
@@ -257,6 +261,193 @@ def test_didim_start_pressure_tiers_agree() -> None:
         # The pressures do not depend on whether the derivative is asked for.
         kernel.python(pc, pm, e, 0.0, starts, warm, b, db)
         same(a, b)
+
+
+# -- the simulator: the plant (plant.h), the controllers and the loops (simulate.c) --------
+def test_plant_h_names_the_parameter_layout_of_params_py() -> None:
+    """plant.h's ``P_*`` indices are params.py's, every one of them, and its constants
+    the plant's."""
+    text = (Path(_native.__file__).parent / "plant.h").read_text()
+    defines = dict(re.findall(r"^#define (\w+) (\S+)\s*$", text, re.M))
+    layout = {k[2:]: int(v) for k, v in defines.items() if k.startswith("P_")}
+    assert layout.pop("N_PARAMS") == params.N_PARAMS
+    assert sorted(layout.values()) == list(range(params.N_PARAMS))
+    for name, index in layout.items():
+        assert getattr(params, name) == index, name
+    for model in params.MUSCLE_MODELS:
+        assert int(defines[f"PLANT_{model.upper()}"]) == params.MUSCLE_MODELS.index(model)
+    assert float(defines["PLANT_COULOMB_SMOOTH_RAD_S"]) == plant.COULOMB_SMOOTH_RAD_S
+
+
+def same_but_nan(a, b) -> None:
+    """Equal bit for bit (the sign of zero included), every NaN equal to every NaN.
+
+    Which NaN an operation on two NaNs returns is left to the implementation by IEEE
+    754: x86 returns the first operand, and either compiler (numpy's, the kernels')
+    may swap the operands of a sum or a product. A NaN angle meets NaN gains in the
+    controller, so the simulator's NaNs may differ in sign, and in nothing else.
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape
+    nan = np.isnan(a)
+    assert np.array_equal(nan, np.isnan(b))
+    assert a[~nan].tobytes() == b[~nan].tobytes()
+
+
+#: Plants for the loops: the paper's (instant valves), a lagging one with a dead time,
+#: McKibben muscles with friction and offset, and one without a motor.
+_PLANTS = {
+    "linear": ModelParams(),
+    "lag": ModelParams(pressure_time_constant_s=0.03, valve_dead_time_s=0.02),
+    "mckibben": ModelParams(pressure_time_constant_s=0.03, muscle_model="mckibben",
+                            muscle_beta=0.3, muscle_contraction_per_rad=0.12,
+                            muscle_precontraction=0.02, valve_dead_time_s=0.03,
+                            torque_offset_Nm=0.5, coulomb_friction_Nm=0.2),
+    "no-motor": ModelParams(motor_gain=0.0, muscle2_gain_N_per_bar=0.0),
+}
+
+
+def _reference(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A wandering reference with a NaN angle and subnormal velocities."""
+    rng = np.random.default_rng(seed)
+    th = np.radians(20.0) + np.abs(np.cumsum(rng.normal(0, 0.02, n)))
+    om = np.gradient(th, 0.01) if n > 1 else np.zeros(n)
+    om[n // 2:n // 2 + 4] = 1e-310
+    th[n // 3:n // 3 + 1] = np.nan
+    return th, om
+
+
+def closed_both(p, cmodel, controller, settings, n, substeps, sensors, horizon, u_add,
+                seed=3):
+    """The closed loop's two tiers on one job; every output and every buffer compared."""
+    cid = simulate.CONTROLLER_ID[controller]
+    cp = controllers.controller_params(controller if cid else "pdg", settings)
+    cv = controllers.controller_vector(controller if cid else "pdg", cp, cmodel)
+    th, om = _reference(n, seed)
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0, sensors.pressure_noise_bar, (n, 2)) if sensors.pressure_noise_bar \
+        else np.zeros((n, 2))
+    runs = []
+    for run in (simulate._closed_loop_kernel.python, compiled(simulate._closed_loop_kernel)):
+        x = np.array([th[0] if n else 0.3, 0.1, 0.5, 0.0])
+        line, line_c = plant.delay_line(p, (0.5, 0.0)), plant.delay_line(cmodel, (0.5, 0.0))
+        outs = [np.full(n, 7.0) for _ in range(4)] + [np.full((n, 2), 7.0) for _ in range(2)] \
+            + [np.full((n, 3), 7.0) for _ in range(2)]
+        with np.errstate(all="ignore"):
+            run(p.as_vector(), cmodel.as_vector(), cid, cv, th, om, n, u_add, x, line,
+                len(line), line_c, len(line_c), substeps, horizon,
+                float(sensors.encoder_step_rad), noise, float(sensors.pressure_step_bar),
+                float(sensors.observer_alpha), float(sensors.observer_beta), *outs)
+        runs.append([x, line, line_c, *outs])
+    for a, b in zip(*runs):
+        same_but_nan(a, b)
+    return runs[0]
+
+
+@pytest.mark.parametrize("plant_name", list(_PLANTS))
+@pytest.mark.parametrize("controller, settings", [
+    ("suboptimal-paper", None), ("suboptimal", None), ("pdg", None),
+    ("pdg", {"allocation": "paper"}), ("recorded", None)])
+def test_closed_loop_tiers_agree(plant_name: str, controller: str, settings) -> None:
+    p = _PLANTS[plant_name]
+    n = 240
+    rng = np.random.default_rng(1)
+    u_add = rng.normal(0, 2, (n, 3)) * (rng.random((n, 3)) < 0.3)
+    u_add[50:60] = -0.0
+    u_add[60:70] = 1e-310
+    noisy = simulate.SensorModel()
+    # The plant and the controller's model apart (the device's nominal model), noisy
+    # sensors, RK4 substeps, a short horizon (its terminal weights every 7 ticks).
+    out = closed_both(p, controllers.nominal_model(p), controller, settings, n, 3, noisy, 7,
+                      u_add)
+    assert np.isfinite(out[3][:n // 3]).all()  # real numbers compared, up to the NaN
+    # The controller on the plant itself, ideal sensors, the paper's discrete model.
+    closed_both(p, p, controller, settings, n, 0, simulate.IDEAL_SENSORS, n, np.zeros((n, 3)))
+    # An observer on exact angles (no encoder): the plant's steps, alpha below 1.
+    closed_both(p, p, controller, settings, 50, 0,
+                simulate.SensorModel(encoder_counts_per_rev=0, pressure_bits=0), 0,
+                np.zeros((50, 3)))
+
+
+def test_closed_loop_tiers_agree_on_an_empty_run() -> None:
+    p = _PLANTS["lag"]
+    closed_both(p, p, "suboptimal", None, 0, 2, simulate.SensorModel(), 0, np.zeros((0, 3)))
+
+
+def open_both(p, inputs, pressure_given, x_start, every, substeps, gates):
+    """The open loop's two tiers on one job; every output and every buffer compared."""
+    n = len(inputs)
+    runs = []
+    for run in (simulate._open_loop_kernel.python, compiled(simulate._open_loop_kernel)):
+        x = np.full(4, 7.0)
+        line = plant.delay_line(p, (0.0, 0.0))
+        outs = [np.full(n, 7.0), np.full(n, 7.0), np.full((n, 2), 7.0), np.full((n, 3), 7.0)]
+        with np.errstate(all="ignore"):
+            run(p.as_vector(), inputs, n, pressure_given, x_start, every, substeps, gates, x,
+                line, len(line), *outs)
+        runs.append([x, line, *outs])
+    for a, b in zip(*runs):
+        same_but_nan(a, b)
+
+
+@pytest.mark.parametrize("plant_name", list(_PLANTS))
+@pytest.mark.parametrize("pressure_given", [0, 1])
+def test_open_loop_tiers_agree(plant_name: str, pressure_given: int) -> None:
+    p = _PLANTS[plant_name]
+    n = 300
+    rng = np.random.default_rng(9)
+    if pressure_given:  # measured pressures (bar), some below zero, NaN and subnormal
+        inputs = np.column_stack([rng.uniform(-0.2, 4, n), rng.uniform(-0.2, 4, n),
+                                  rng.normal(0, 3, n)])
+    else:  # force commands (N), beyond the supply and below zero
+        inputs = np.column_stack([rng.uniform(-300, 4000, n), rng.uniform(-300, 4000, n),
+                                  rng.normal(0, 40, n)])
+    inputs[17] = np.nan
+    inputs[40:45, :2] = -0.0
+    inputs[45:50, 2] = 1e-310
+    x_start = np.column_stack([rng.uniform(0.2, 1.6, n), rng.normal(0, 1, n),
+                               rng.uniform(0, 4, n), rng.uniform(0, 4, n)])
+    x_start[100] = np.nan  # a segment that starts from a NaN state
+    gates = np.where(rng.random(n) < 0.5, np.nan, rng.uniform(0.2, 0.5, n))
+    for every, substeps in ((0, 0), (7, 0), (25, 2), (1, 1)):
+        open_both(p, inputs, pressure_given, x_start, every, substeps, gates)
+        open_both(p, inputs, pressure_given, x_start, every, substeps, np.full(n, np.nan))
+    open_both(p, inputs[:0], pressure_given, x_start[:0], 0, 0, gates[:0])
+
+
+def test_controller_and_bounded_step_tiers_agree() -> None:
+    rng = np.random.default_rng(4)
+    inf = np.full(3, np.inf)
+    for _ in range(400):
+        a = rng.normal(0, 1, 3) * (rng.random(3) < 0.8)
+        r = rng.uniform(1e-6, 3.0, 3)
+        lo = np.array([0.0, 0.0, -rng.uniform(0.1, 2)])
+        hi = np.array([rng.uniform(0.1, 2), rng.uniform(0.1, 2), -lo[2]])
+        c, q22 = rng.normal(0, 3), rng.uniform(0, 20)
+        for args in ((c, q22, a, r, lo, hi), (c, q22, a, r, -inf, inf), (np.nan, q22, a, r, lo, hi),
+                     (c, q22, np.zeros(3), r, lo, hi), (1e-310, q22, a, r, lo, -lo)):
+            u1, u2 = np.full(3, 7.0), np.full(3, 7.0)
+            with np.errstate(all="ignore"):
+                controllers.solve_bounded_step.python(*args, u1)
+                compiled(controllers.solve_bounded_step)(*args, u2)
+            same_but_nan(u1, u2)
+    for name in ("linear", "mckibben", "no-motor"):
+        p = _PLANTS[name]
+        pv = p.as_vector()
+        for controller, settings in (("suboptimal-paper", None), ("suboptimal", None),
+                                     ("pdg", None), ("pdg", {"allocation": "paper"})):
+            cv = controllers.controller_vector(
+                controller, controllers.controller_params(controller, settings), p)
+            for theta in (0.1, p.theta0_rad, 0.9, np.nan, -0.0, 1e-310):
+                for omega in (0.0, -0.0, 2.0, np.nan):
+                    for terminal in (0, 1):
+                        u1, u2 = np.full(3, 7.0), np.full(3, 7.0)
+                        args = (simulate.CONTROLLER_ID[controller], cv, pv, theta, omega,
+                                0.5, -0.3, 0.52, -0.1, terminal)
+                        with np.errstate(all="ignore"):
+                            controllers.controller_step.python(*args, u1)
+                            compiled(controllers.controller_step)(*args, u2)
+                        same_but_nan(u1, u2)
 
 
 # -- the dispatch ------------------------------------------------------------------------
