@@ -85,10 +85,6 @@ def sosfilt_zi(sos: np.ndarray) -> np.ndarray:
 
 
 # -- kernels: C (exolog/_native/filters.c), each with its Python tier ---------------------
-#: Samples a process runs in Python before numba compiles a loop (for the kernels not
-#: yet in C: energy's play operator).
-COMPILE_FROM_SAMPLES = 1_000_000
-
 @native("exo_sosfilt", None, [F64A, I64, F64A, I64, F64A])
 def _sosfilt_inplace_py(sos: np.ndarray, ns: int, x: np.ndarray, n: int,
                         zi: np.ndarray) -> None:

@@ -179,7 +179,7 @@ def test_values_tiers_agree_on_mutated_messages() -> None:
     assert 0 < taken < 300  # both outcomes were exercised
 
 
-# -- filters, the valve lag, the play operator, IDIM's Gram sums --------------------------
+# -- filters, the valve lag, the play operator, IDIM's Gram sums, DIDIM's kernels ---------
 def signal(n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     x = np.cumsum(rng.normal(0, 1, n))
@@ -213,8 +213,19 @@ def test_filter_and_lag_tiers_agree() -> None:
     none = np.zeros(800, np.bool_)
     same(_lag_mse_kernel.python(u, x, none, 800, 0.3, 0.0, 0),
          compiled(_lag_mse_kernel)(u, x, none, 800, 0.3, 0.0, 0))
-    for w in (0.0, 0.05, 2.0):
-        same(energy._play.python(x, w), compiled(energy._play)(x, w))
+
+
+def test_play_tiers_agree() -> None:
+    x = signal(800, 1)
+    x[700:] = [np.inf, -np.inf, np.nan, 0.0, -0.0, 1e-310, -1e-310] * 14 + [5.0, 5.0]
+    k = energy._play_kernel
+    for w in (0.0, 0.05, 2.0, 1e-310, np.inf, np.nan):
+        for n in (800, 699, 1, 0):  # whole, cut, one sample, empty
+            ys = [np.full(800, 7.0), np.full(800, 7.0)]
+            k.python(x, n, w, ys[0])
+            compiled(k)(x, n, w, ys[1])
+            same(*ys)
+    same(energy._play(x[:0], 0.1), np.zeros(0))
 
 
 def test_gram_tiers_agree() -> None:
@@ -230,12 +241,20 @@ def test_gram_tiers_agree() -> None:
         _, block = np.unique(idx // blk, return_inverse=True)
         block = block.astype(np.int64)
         nb = int(block.max()) + 1
-        a, b = np.zeros((nb, 12, 12)), np.zeros((nb, 12, 12))
-        idim._gram_kernel.python(C, idx, block, a)
-        compiled(idim._gram_kernel)(C, idx, block, b)
+        for n in (300, 137):  # every row, the first ones
+            a, b = np.zeros((nb, 12, 12)), np.zeros((nb, 12, 12))
+            idim._gram_kernel.python(C, 12, idx, n, block, a)
+            compiled(idim._gram_kernel)(C, 12, idx, n, block, b)
+            same(a, b)
+    for C2 in (np.full((3, 12), np.nan), np.zeros((3, 12))):  # NaN rows, all-zero rows
+        a, b = np.zeros((1, 12, 12)), np.zeros((1, 12, 12))
+        rows = np.arange(3, dtype=np.int64)
+        idim._gram_kernel.python(C2, 12, rows, 3, rows * 0, a)
+        compiled(idim._gram_kernel)(C2, 12, rows, 3, rows * 0, b)
         same(a, b)
     empty = np.zeros((0, 12, 12))
-    idim._gram_kernel.python(C, idx[:0], idx[:0], empty)
+    idim._gram_kernel.python(C, 12, idx[:0], 0, idx[:0], empty)
+    compiled(idim._gram_kernel)(C, 12, idx[:0], 0, idx[:0], empty)
 
 
 def test_didim_start_pressure_tiers_agree() -> None:
@@ -248,15 +267,106 @@ def test_didim_start_pressure_tiers_agree() -> None:
     starts = np.array([0, 3, 40, 80, 120, 1500, 1540, 2900], np.int64)
     kernel = didim._start_pressure_kernel
     for e, warm in ((0.8, 50), (0.0, 2), (0.999, 10)):
-        a, b = np.empty(len(starts)), np.empty(len(starts))
-        da, db = np.empty(len(starts)), np.empty(len(starts))
-        kernel.python(pc, pm, e, 0.3, starts, warm, a, da)
-        compiled(kernel)(pc, pm, e, 0.3, starts, warm, b, db)
-        same(a, b)
-        same(da, db)
+        for n in (0, 5, len(starts)):
+            a, b = np.full(len(starts), 9.0), np.full(len(starts), 9.0)
+            da, db = np.full(len(starts), 9.0), np.full(len(starts), 9.0)
+            kernel.python(pc, pm, e, 0.3, starts, n, warm, a, da)
+            compiled(kernel)(pc, pm, e, 0.3, starts, n, warm, b, db)
+            same(a, b)
+            same(da, db)
         # The pressures do not depend on whether the derivative is asked for.
-        kernel.python(pc, pm, e, 0.0, starts, warm, b, db)
+        kernel.python(pc, pm, e, 0.0, starts, len(starts), warm, b, db)
         same(a, b)
+    # A NaN measurement where a warm-up starts is replaced by the command; a NaN
+    # command runs through.
+    pm[0], pc[2950] = np.nan, np.nan
+    a, b, da, db = (np.empty(len(starts)) for _ in range(4))
+    kernel.python(pc, pm, 0.5, 0.1, starts, len(starts), 10, a, da)
+    compiled(kernel)(pc, pm, 0.5, 0.1, starts, len(starts), 10, b, db)
+    same(a, b)
+    same(da, db)
+
+
+def segments_case(nd_codes: list[int], model: str, seed: int) -> dict:
+    """A small DIDIM segments job: a random drive, gate crossings, start states."""
+    from exolog.dynamics import params as P
+    from exolog.dynamics.params import ModelParams
+
+    rng = np.random.default_rng(seed)
+    n = 120
+    pv = ModelParams(pressure_time_constant_s=0.04, coulomb_friction_Nm=0.3,
+                     torque_offset_Nm=0.1, muscle_model=model, muscle_beta=0.2,
+                     muscle_contraction_per_rad=0.15, muscle_precontraction=0.05).as_vector()
+    cross = np.full(n, -1.0)
+    cross[rng.choice(n, 15, replace=False)] = rng.random(15)
+    cross[7] = 0.0  # a crossing at the very start of a tick
+    starts = np.array([0, 30, 31, 80], np.int64)
+    codes = np.array(nd_codes, np.int64)
+    ns, nd, L = len(starts), len(codes), 30
+    x0 = np.column_stack([rng.normal(0.3, 0.4, ns), rng.normal(0, 1, ns),
+                          rng.uniform(0, 3, ns), rng.uniform(0, 3, ns)])
+    x0[2, 1] = 1e-310  # a subnormal speed
+    return dict(pv=pv, starts=starts, seg_len=L, x0=x0,
+                dx0=rng.normal(size=(ns, 4, nd)), gate_start=(rng.random(n) < 0.5) * 1.0,
+                cross_frac=cross, pc1=rng.uniform(0, 4, n), pc2=rng.uniform(0, 4, n),
+                u3=rng.normal(0, 2, n), nsub=1, smooth=0.01, codes=codes,
+                scales=np.where(codes == P.TAUG, -1.0, 1.0) * 1.0)
+
+
+def same_but_nan_signs(a, b) -> None:
+    """:func:`same`, except that a NaN's sign and payload may differ.
+
+    Where two NaNs of different signs meet (an input's NaN, and libm's or an invalid
+    operation's, which is negative on x86), IEEE 754 leaves the result's unspecified
+    and compilers commute ``a + b``: numpy's scalar arithmetic (the Python tier) and
+    the C compiler do not pick the same operand.
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape
+    nan = np.isnan(a)
+    assert (nan == np.isnan(b)).all()
+    assert a[~nan].tobytes() == b[~nan].tobytes()
+
+
+def segments_both(case: dict, compare=same) -> None:
+    """Both tiers of the segments kernel on one job (scratch and outputs prefilled)."""
+    from exolog.analysis.identify import sensitivity
+
+    c = dict(case)
+    ns, nd, L1 = len(c["starts"]), len(c["codes"]), c["seg_len"] + 1
+    outs = []
+    for f in (sensitivity._segments_tangent.python, compiled(sensitivity._segments_tangent)):
+        o = [np.full((ns, L1), 7.0), np.full((ns, L1, 2), 7.0), np.full((ns, L1, nd), 7.0),
+             np.full((ns, L1, 2, nd), 7.0)]
+        f(c["pv"], c["starts"], ns, c["seg_len"], c["x0"], c["dx0"], c["gate_start"],
+          c["cross_frac"], c["pc1"], c["pc2"], c["u3"], c["nsub"], c["smooth"], c["codes"], nd,
+          c["scales"], *o, np.full(2 * c["nsub"] + 1 + 14 * nd, 7.0))
+        outs.append(o)
+    for a, b in zip(*outs):
+        compare(a, b)
+
+
+@pytest.mark.parametrize("model", ["linear", "mckibben"])
+def test_segments_kernel_tiers_agree(model: str) -> None:
+    from exolog.analysis.identify.sensitivity import PV_INDEX
+    from exolog.dynamics import params as P
+
+    every = sorted(set(PV_INDEX.values())) + [P.L1]  # L1: no derivative (zeros)
+    segments_both(segments_case(every, model, 1))
+    segments_both(segments_case([], model, 2))  # the residual's call: no directions
+    case = segments_case([P.TAUP, P.J], model, 3)
+    segments_both({**case, "nsub": 3})  # several steps a tick, crossings inside them
+    segments_both({**case, "pv": np.where(np.arange(P.N_PARAMS) == P.TAUP, 0.0, case["pv"])})
+    bad = {**case, "x0": case["x0"].copy(), "pc1": case["pc1"].copy(), "u3": case["u3"].copy()}
+    bad["x0"][1, 1] = np.nan
+    bad["pc1"][85] = np.nan
+    bad["u3"][100] = -1e-310
+    segments_both(bad, same_but_nan_signs)
+    bad["x0"][0, 0] = np.inf  # an infinite angle: sin and cos NaN (Python's math raises)
+    segments_both(bad, same_but_nan_signs)
+    segments_both({**case, "starts": case["starts"][:0], "x0": case["x0"][:0],
+                   "dx0": case["dx0"][:0]})  # no segment
+    segments_both({**case, "seg_len": 0})
 
 
 # -- the dispatch ------------------------------------------------------------------------

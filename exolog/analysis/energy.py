@@ -56,11 +56,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import tiered
+from .._native import F64, F64A, I64, native
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from ..errors import LogContentError
-from ..filters import (COMPILE_FROM_SAMPLES, first_order_lag, first_order_lag_mse, lag_gain,
-                       lowpass_sos, sosfiltfilt)
+from ..filters import (first_order_lag, first_order_lag_mse, lag_gain, lowpass_sos,
+                       sosfiltfilt)
 from ..io import SessionLog
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -317,31 +317,26 @@ def _lag(pc: np.ndarray, tau_s: float, ts: float, p0: float, delay: int = 0) -> 
     return first_order_lag(pc, lag_gain(tau_s, ts), p0, delay)
 
 
-def _play_py(x: np.ndarray, half_width: float) -> np.ndarray:
-    """:func:`_play` in Python floats (a session of thousands of ticks: milliseconds)."""
-    y = x.tolist()
-    cur = y[0] if y else 0.0
-    for k, v in enumerate(y):
+@native("exo_play", None, [F64A, I64, F64, F64A])
+def _play_kernel(x: np.ndarray, n: int, half_width: float, y: np.ndarray) -> None:
+    """:func:`_play` of the ``n`` samples ``x`` into ``y``, in Python floats (the C twin:
+    ``exo_play``, exolog/_native/energy.c)."""
+    out = x[:n].tolist()
+    cur = out[0] if out else 0.0
+    for k, v in enumerate(out):
         if v > cur + half_width:
             cur = v - half_width
         elif v < cur - half_width:
             cur = v + half_width
-        y[k] = cur
-    return np.array(y, dtype=np.float64)
+        out[k] = cur
+    y[:n] = out
 
 
-@tiered(_play_py, work=lambda x, _w: x.shape[0], compile_from=COMPILE_FROM_SAMPLES)
 def _play(x: np.ndarray, half_width: float) -> np.ndarray:
     """Play (backlash) operator: the output moves only when ``x`` leaves ``±half_width``."""
-    y = np.empty_like(x)
-    cur = x[0]
-    for k in range(x.shape[0]):
-        v = x[k]
-        if v > cur + half_width:
-            cur = v - half_width
-        elif v < cur - half_width:
-            cur = v + half_width
-        y[k] = cur
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.empty(x.shape[0])
+    _play_kernel(x, x.shape[0], float(half_width), y)
     return y
 
 

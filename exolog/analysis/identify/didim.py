@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..._jit import tiered
+from ..._native import F64, F64A, I64, I64A, native
 from ...dynamics import params as P
 from ...errors import LogContentError
 from .checks import fit_percent, jackknife_cov
@@ -47,11 +47,21 @@ WARMUP_TIME_CONSTANTS = 25.0
 
 
 # -- the start pressures -----------------------------------------------------------------
-# The segments' simulation is one compiled kernel for the residual and the Jacobian
+# The segments' simulation is one kernel for the residual and the Jacobian
 # (:func:`.sensitivity.segments_tangent_kernel`, called with no directions here).
-def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                       starts: np.ndarray, warm: int, out: np.ndarray, dout: np.ndarray) -> None:
-    """:func:`_start_pressure_kernel` in Python floats (the same steps, bit for bit)."""
+@native("exo_start_pressures", None, [F64A, F64A, F64, F64, I64A, I64, I64, F64A, F64A])
+def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                           starts: np.ndarray, nstarts: int, warm: int, out: np.ndarray,
+                           dout: np.ndarray) -> None:
+    """Each start's pressure into ``out``, its d/d(tau_p) into ``dout``, in Python floats.
+
+    The valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` runs from ``warm`` ticks
+    before each start (from the measured pressure there), or on from the previous
+    start when that is nearer: ``starts`` is non-decreasing. ``dout`` is the same
+    recursion differentiated (``de = de/dtau_p``; 0 when not wanted): one loop serves
+    the residual and the Jacobian, and ``p`` does not depend on it. The C twin is
+    ``exo_start_pressures`` (exolog/_native/identify.c).
+    """
     pcl = pc.tolist()
     pml = pm.tolist()
     k = -1
@@ -59,7 +69,7 @@ def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
     dp = 0.0
     res = []
     dres = []
-    for t in starts.tolist():
+    for t in starts[:nstarts].tolist():
         if k < 0 or t - warm > k:
             k = t - warm if t - warm > 0 else 0
             p = pml[k] if math.isfinite(pml[k]) else pcl[k]
@@ -70,49 +80,27 @@ def _start_pressure_py(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
             k += 1
         res.append(p)
         dres.append(dp)
-    out[:] = res
-    dout[:] = dres
+    out[:nstarts] = res
+    dout[:nstarts] = dres
 
 
-def _start_pressure_work(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                         starts: np.ndarray, warm: int, out: np.ndarray,
-                         dout: np.ndarray) -> int:
-    """Ticks the valve model runs for, at most (warm-ups overlap when segments are near)."""
-    return min(pc.shape[0], starts.shape[0] * (warm + 1))
-
-
-#: Valve-model ticks a process runs in Python before numba compiles the loop: at about
-#: 0.4 µs a tick, the 0.2-0.3 s of CPU numba takes (the bundled lift's identification
-#: asks 340,000 for the residuals and 100,000 for the Jacobian; an hour's, 250,000 an
-#: evaluation).
-START_PRESSURE_COMPILE_FROM = 1_000_000
-
-
-@tiered(_start_pressure_py, work=_start_pressure_work,
-        compile_from=START_PRESSURE_COMPILE_FROM)
-def _start_pressure_kernel(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
-                           starts: np.ndarray, warm: int, out: np.ndarray,
-                           dout: np.ndarray) -> None:
-    # Valve model ``p(k+1) = pc(k) + (p(k) - pc(k)) e`` run from ``warm`` ticks before
-    # each start (from the measured pressure there), or on from the previous start
-    # when that is nearer: ``starts`` is non-decreasing. ``dout`` is d(p)/d(tau_p),
-    # the same recursion differentiated (``de = de/dtau_p``; 0 when not wanted): one
-    # loop serves the residual and the Jacobian, and ``p`` does not depend on it.
-    k = -1
-    p = 0.0
-    dp = 0.0
-    for s in range(starts.shape[0]):
-        t = starts[s]
-        if k < 0 or t - warm > k:
-            k = t - warm if t - warm > 0 else 0
-            p = pm[k] if math.isfinite(pm[k]) else pc[k]
-            dp = 0.0
-        while k < t:
-            dp = dp * e + (p - pc[k]) * de
-            p = pc[k] + (p - pc[k]) * e
-            k += 1
-        out[s] = p
-        dout[s] = dp
+def _run_start_pressures(pc: np.ndarray, pm: np.ndarray, e: float, de: float,
+                         starts: np.ndarray, warm: int) -> tuple[np.ndarray, np.ndarray]:
+    """The start pressures and their d/d(tau_p) (:func:`_start_pressure_kernel`), the
+    arrays checked first (the C kernel indexes them unchecked)."""
+    pc = np.ascontiguousarray(pc, dtype=np.float64)
+    pm = np.ascontiguousarray(pm, dtype=np.float64)
+    starts = np.ascontiguousarray(starts, dtype=np.int64)
+    n = len(starts)
+    if pm.shape != pc.shape or pc.ndim != 1:
+        raise ValueError(f"pc and pm must be one series each of the same length, got "
+                         f"{pc.shape} and {pm.shape}")
+    if n and (starts[0] < 0 or starts[-1] >= len(pc) or (np.diff(starts) < 0).any()):
+        raise ValueError(f"starts must be non-decreasing ticks within the {len(pc)} of "
+                         "the series")
+    out, dout = np.empty(n), np.empty(n)
+    _start_pressure_kernel(pc, pm, float(e), float(de), starts, n, int(warm), out, dout)
+    return out, dout
 
 
 def coulomb_smoothing(ts: float) -> float:
@@ -139,9 +127,7 @@ def start_pressures(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray, tau_p_s:
     """
     e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
     warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
-    out = np.empty(len(starts))
-    _start_pressure_kernel(pc, pm, e, 0.0, starts, warm, out, np.empty(len(starts)))
-    return out
+    return _run_start_pressures(pc, pm, e, 0.0, starts, warm)[0]
 
 
 # -- segments ----------------------------------------------------------------------------
@@ -426,9 +412,7 @@ def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
     e = math.exp(-ts / tau_p_s) if tau_p_s > 0 else 0.0
     de = e * ts / tau_p_s**2 if tau_p_s > 0 else 0.0
     warm = int(math.ceil(WARMUP_TIME_CONSTANTS * max(tau_p_s, 0.0) / ts)) + 2
-    out = np.empty(len(starts))
-    _start_pressure_kernel(pc, pm, e, de, starts, warm, np.empty(len(starts)), out)
-    return out
+    return _run_start_pressures(pc, pm, e, de, starts, warm)[1]
 
 
 def segment_length(ts: float) -> int:

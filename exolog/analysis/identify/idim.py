@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..._jit import tiered
+from ..._native import F64A, I64, I64A, native
 from ...errors import LogContentError
 from .checks import fit_percent, information_criterion, jackknife_cov
 from .data import (COL_FC, COL_G, COL_J, COL_K1, COL_K2, COL_KM, COL_M1_X, COL_M1_XX,
@@ -111,49 +111,41 @@ def _block_grams(C: np.ndarray, idx: np.ndarray, ids: np.ndarray) -> np.ndarray:
     if len(idx) == 0:
         return np.zeros((0, N_COLUMNS, N_COLUMNS))
     uniq, block = np.unique(ids, return_inverse=True)
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    if C.ndim != 2 or C.shape[1] != N_COLUMNS or idx.min() < 0 or idx.max() >= len(C):
+        raise ValueError(f"the rows {idx.min()}..{idx.max()} of a {C.shape} array are not "
+                         f"{N_COLUMNS} regressor columns")
     out = np.zeros((len(uniq), N_COLUMNS, N_COLUMNS))
-    _gram_kernel(np.ascontiguousarray(C), idx.astype(np.int64), block.astype(np.int64), out)
+    _gram_kernel(C, N_COLUMNS, idx, len(idx), np.ascontiguousarray(block, dtype=np.int64), out)
     return out
 
 
-#: Rows a process sums with numpy before numba compiles :func:`_gram_kernel`: numpy
-#: takes about 1 µs a row, numba 0.2 s of CPU to compile (the bundled lift: 3,000 rows).
-GRAM_COMPILE_FROM_ROWS = 200_000
+@native("exo_gram", None, [F64A, I64, I64A, I64, I64A, F64A])
+def _gram_kernel(C: np.ndarray, m: int, idx: np.ndarray, n: int, block: np.ndarray,
+                 out: np.ndarray) -> None:
+    """``out[block[r]] += C[idx[r]] C[idx[r]]'`` over the rows ``r < n`` in order, with
+    numpy: the C twin's sums (``exo_gram``, exolog/_native/identify.c) bit for bit.
 
-
-def _gram_numpy(C: np.ndarray, idx: np.ndarray, block: np.ndarray, out: np.ndarray) -> None:
-    """:func:`_gram_kernel` with numpy: the same sums in the same order, bit for bit.
-
-    Step ``j`` adds the ``j``-th row of every block to that block's sum at once, so
-    each block still adds its rows in order (a row's zero entries skipped, as there).
+    ``C`` is ``(rows, m)``, ``out`` ``(blocks, m, m)``, ``block`` non-decreasing. The C
+    loop adds each block's rows in order, skipping a row's zero entries. Here step
+    ``j`` adds the ``j``-th row of every block to that block's sum at once, so each
+    block still adds its rows in order; a product is added, not a reduction summed
+    (no pairwise summation), and where C skips a zero entry this adds +0.0, which
+    changes no sum of an ``out`` that starts at zeros (such a sum is never -0.0).
     """
-    if len(idx) == 0:
+    if n == 0:
         return
+    idx, block = idx[:n], block[:n]
     start = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
-    rank = np.arange(len(idx)) - np.repeat(start, np.diff(np.r_[start, len(idx)]))
+    rank = np.arange(n) - np.repeat(start, np.diff(np.r_[start, n]))
     order = np.argsort(rank, kind="stable")
     cuts = np.cumsum(np.bincount(rank))
     for sel in np.split(order, cuts[:-1]):
-        Z = C[idx[sel]]
+        Z = C[idx[sel], :m]
         P = Z[:, :, None] * Z[:, None, :]
         P[Z == 0.0] = 0.0
         out[block[sel]] += P
-
-
-@tiered(_gram_numpy, work=lambda C, idx, block, out: idx.shape[0],
-        compile_from=GRAM_COMPILE_FROM_ROWS)
-def _gram_kernel(C: np.ndarray, idx: np.ndarray, block: np.ndarray, out: np.ndarray) -> None:
-    # One pass over the rows, in order (the sums are the same run after run).
-    m = C.shape[1]
-    for r in range(idx.shape[0]):
-        k = idx[r]
-        b = block[r]
-        for i in range(m):
-            ci = C[k, i]
-            if ci == 0.0:
-                continue
-            for j in range(m):
-                out[b, i, j] += ci * C[k, j]
 
 
 def _solve_linear(data: IdimData, vals: dict[str, float], lin: list[str], model: str

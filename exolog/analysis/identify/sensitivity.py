@@ -7,7 +7,7 @@ alongside the state ``[theta, omega, p1, p2]`` each step then carries its deriva
 along every free parameter, through the same RK4 stages (the chain rule of each
 stage; the gate's switching times are the measured angle's, so they do not move).
 The derivative loops only read the states, so these are the same bit for bit
-whatever the directions, and one kernel compiles where two did.
+whatever the directions.
 
 One pass gives every column of the Jacobian for about twice the cost of one
 simulation, where forward differences cost one simulation a column, and its
@@ -18,6 +18,11 @@ warm-up, differentiated the same way.
 ``codes`` name, for each free parameter, the entry of the kernel vector it moves
 (:mod:`exolog.dynamics.params`); ``scales`` are d(entry)/d(parameter) (the gravity
 moment enters with the axis's gravity sign).
+
+The loop runs in C (``exo_segments_tangent`` in exolog/_native/identify.c); the
+functions here are its Python tier, the same operations in the same order
+(tests/test_tiers.py holds the two to one answer bit for bit), which runs when the
+library is not built or ``EXOLOG_NO_NATIVE=1``.
 """
 
 from __future__ import annotations
@@ -26,9 +31,11 @@ import math
 
 import numpy as np
 
-from ..._jit import njit
+from ..._native import F64, F64A, I64, I64A, native
 from ...dynamics import params as P
-from ...dynamics.plant import MCKIBBEN
+
+#: The McKibben model's code in the kernel vector (:data:`exolog.dynamics.plant.MCKIBBEN`).
+MCKIBBEN = P.MUSCLE_MODELS.index("mckibben")
 
 #: The kernel vector's entry each identified parameter moves.
 PV_INDEX = {
@@ -40,7 +47,15 @@ PV_INDEX = {
 }
 
 
-@njit
+def _sin_cos(th: float) -> tuple[float, float]:
+    """``sin``, ``cos`` as C's libm gives them, at an infinite angle too (NaN: ``inf -
+    inf``, which is libm's NaN bit for bit, where Python's math raises)."""
+    if math.isinf(th):
+        nan = float(th) - float(th)
+        return nan, nan
+    return math.sin(th), math.cos(th)
+
+
 def _factor(pv: np.ndarray, travel: float) -> tuple[float, float, float]:
     """McKibben factor ``m``, dm/d(eps) and dm/d(beta) (1, 0, 0 for the linear model)."""
     if pv[P.MUSCLE_MODEL] != MCKIBBEN:
@@ -53,7 +68,6 @@ def _factor(pv: np.ndarray, travel: float) -> tuple[float, float, float]:
     return m, -2.0 * r / (1.0 - beta), (r * r - 1.0) / ((1.0 - beta) * (1.0 - beta))
 
 
-@njit
 def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: float,
                    g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
                    dth: np.ndarray, dom: np.ndarray, dp1: np.ndarray, dp2: np.ndarray,
@@ -65,8 +79,7 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
     ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
     """
     g2 = 1.0 - g1
-    s = math.sin(th)
-    c = math.cos(th)
+    s, c = _sin_cos(th)
     tr1 = th - pv[P.THETA0]
     tr2 = pv[P.THETA0] - th
     m1, e1, b1 = _factor(pv, tr1)
@@ -116,7 +129,6 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
     return f
 
 
-@njit
 def _stage_pressures(t: float, e: float, tau_p: float, a1: float, d1: float, a2: float,
                      d2: float, dd1: np.ndarray, dd2: np.ndarray, codes: np.ndarray,
                      dp1: np.ndarray, dp2: np.ndarray) -> tuple[float, float]:
@@ -132,7 +144,6 @@ def _stage_pressures(t: float, e: float, tau_p: float, a1: float, d1: float, a2:
     return a1 + d1 * e, a2 + d2 * e
 
 
-@njit
 def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, ea: float,
                  em: float, eb: float, h: float, a1: float, d1: float, a2: float, d2: float, tau3: float, u3: float,
                  g1: float, pv: np.ndarray, smooth: float, codes: np.ndarray,
@@ -189,56 +200,54 @@ def _rk4_tangent(th: float, om: float, ta: float, tm: float, tb: float, ea: floa
             om + h * (k1o + 2.0 * k2o + 2.0 * k3o + k4o) / 6.0)
 
 
-@njit
 def _lag(t: float, tau_p: float) -> float:
     return math.exp(-t / tau_p) if tau_p > 0.0 else 0.0
 
 
-@njit
-def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
-                            x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
-                            cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray,
-                            u3: np.ndarray, nsub: int, smooth: float, codes: np.ndarray,
-                            scales: np.ndarray, th_out: np.ndarray, p_out: np.ndarray,
-                            dth_out: np.ndarray, dp_out: np.ndarray) -> None:
-    """Simulate every segment from its start state: angle ``th_out (nseg, L+1)`` and
-    pressures ``p_out (nseg, L+1, 2)`` per tick, and their derivatives ``dth_out
-    (nseg, L+1, ndir)``, ``dp_out (nseg, L+1, 2, ndir)`` along each free parameter
-    (``codes``, ``scales``; none: the simulation alone, ``dx0``, ``dth_out`` and
-    ``dp_out`` then of size 0 in their last axis).
+#: Argument types of :func:`_segments_tangent` (exolog/_native/identify.c).
+_SEGMENTS_ARGS = [F64A, I64A, I64, I64, F64A, F64A, F64A, F64A, F64A, F64A, F64A, I64, F64,
+                  I64A, I64, F64A, F64A, F64A, F64A, F64A, F64A]
 
-    ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``; ``dx0[s, 2:]`` are the
-    start pressures' derivatives ``(2, ndir)`` (the start angle and speed are
-    measured). The pressure follows its command exactly within a tick (``p = pc +
-    (p_k - pc) exp(-t/tau_p)``); the motion is RK4 with ``nsub`` steps a tick. The
-    motor command is applied as recorded, times ``k_m``. The M1 gate is
-    ``gate_start[k]`` at the start of tick ``k`` and flips at the fraction
-    ``cross_frac[k]`` of the tick (negative: no crossing), where the *measured* angle
-    crossed ``theta0``; the step is split there. Switched on the simulated angle
-    instead, the gate would repel the simulation from the data (M1 pushes the arm up
-    above ``theta0``, M2 down below it); switched at grid points, a 5 ms timing error
-    of a 12 N·m jump moves a light arm's speed by tenths of a rad/s.
 
-    One kernel serves the residual and the Jacobian (one compile, not two), and the
-    states do not depend on the directions asked: the derivative loops only read them.
+@native("exo_segments_tangent", None, _SEGMENTS_ARGS)
+def _segments_tangent(pv: np.ndarray, starts: np.ndarray, nseg: int, seg_len: int,
+                      x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
+                      cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray,
+                      u3: np.ndarray, nsub: int, smooth: float, codes: np.ndarray, nd: int,
+                      scales: np.ndarray, th_out: np.ndarray, p_out: np.ndarray,
+                      dth_out: np.ndarray, dp_out: np.ndarray, work: np.ndarray) -> None:
+    """:func:`segments_tangent_kernel` on checked arrays, ``work`` its scratch
+    (``2 nsub + 1 + 14 nd`` floats): the C function's Python tier.
+
+    Its arithmetic is numpy's on float64 scalars, IEEE as C's: a diverging segment
+    gives inf and NaN quietly, as the C kernel does (numpy would warn each time).
     """
+    with np.errstate(all="ignore"):
+        _segments_loop(pv, starts, nseg, seg_len, x0, dx0, gate_start, cross_frac, pc1, pc2,
+                       u3, nsub, smooth, codes, nd, scales, th_out, p_out, dth_out, dp_out,
+                       work)
+
+
+def _segments_loop(pv: np.ndarray, starts: np.ndarray, nseg: int, seg_len: int,
+                   x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
+                   cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray, u3: np.ndarray,
+                   nsub: int, smooth: float, codes: np.ndarray, nd: int, scales: np.ndarray,
+                   th_out: np.ndarray, p_out: np.ndarray, dth_out: np.ndarray,
+                   dp_out: np.ndarray, work: np.ndarray) -> None:
     ts = pv[P.TS]
     tau_p = pv[P.TAUP]
     km = pv[P.KM]
     h = ts / nsub
-    nd = codes.shape[0]
     # The lag's exponential at every half step of a tick: the same for all ticks.
-    E = np.empty(2 * nsub + 1)
+    E = work[:2 * nsub + 1]
     for m in range(2 * nsub + 1):
         E[m] = _lag(m * 0.5 * h, tau_p)
     e_tick = E[2 * nsub]
     de_tick = e_tick * ts / (tau_p * tau_p) if tau_p > 0.0 else 0.0
-    dth = np.empty(nd)
-    dom = np.empty(nd)
-    dd1 = np.empty(nd)
-    dd2 = np.empty(nd)
-    w = np.empty((10, nd))
-    for s in range(starts.shape[0]):
+    o = 2 * nsub + 1
+    dth, dom, dd1, dd2 = (work[o + r * nd:o + (r + 1) * nd] for r in range(4))
+    w = work[o + 4 * nd:o + 14 * nd].reshape(10, nd)
+    for s in range(nseg):
         k0 = starts[s]
         th = x0[s, 0]
         om = x0[s, 1]
@@ -300,3 +309,80 @@ def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
                 dth_out[s, j + 1, d] = dth[d] * scales[d]
                 dp_out[s, j + 1, 0, d] = dd1[d] * scales[d]
                 dp_out[s, j + 1, 1, d] = dd2[d] * scales[d]
+
+
+def _input(a: np.ndarray, dtype: type, shape: tuple[int, ...] | None, name: str
+           ) -> np.ndarray:
+    """``a`` as a C-contiguous array of ``dtype`` (copied only if it is not one), of
+    ``shape`` if given."""
+    out = np.ascontiguousarray(a, dtype=dtype)
+    if shape is not None and out.shape != shape:
+        raise ValueError(f"{name} has shape {out.shape}, the kernel needs {shape}")
+    return out
+
+
+def _output(a: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """``a`` itself, checked: the kernel writes through it, so no copy may stand in."""
+    if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable \
+            or a.shape != shape:
+        raise ValueError(f"{name} must be a writeable C-contiguous float64 array of shape "
+                         f"{shape}, got {a.dtype} {a.shape}")
+    return a
+
+
+def segments_tangent_kernel(pv: np.ndarray, starts: np.ndarray, seg_len: int,
+                            x0: np.ndarray, dx0: np.ndarray, gate_start: np.ndarray,
+                            cross_frac: np.ndarray, pc1: np.ndarray, pc2: np.ndarray,
+                            u3: np.ndarray, nsub: int, smooth: float, codes: np.ndarray,
+                            scales: np.ndarray, th_out: np.ndarray, p_out: np.ndarray,
+                            dth_out: np.ndarray, dp_out: np.ndarray) -> None:
+    """Simulate every segment from its start state: angle ``th_out (nseg, L+1)`` and
+    pressures ``p_out (nseg, L+1, 2)`` per tick, and their derivatives ``dth_out
+    (nseg, L+1, ndir)``, ``dp_out (nseg, L+1, 2, ndir)`` along each free parameter
+    (``codes``, ``scales``; none: the simulation alone, ``dx0``, ``dth_out`` and
+    ``dp_out`` then of size 0 in their last axis).
+
+    ``x0[s] = [theta, omega, p1, p2]`` at tick ``starts[s]``; ``dx0[s, 2:]`` are the
+    start pressures' derivatives ``(2, ndir)`` (the start angle and speed are
+    measured). The pressure follows its command exactly within a tick (``p = pc +
+    (p_k - pc) exp(-t/tau_p)``); the motion is RK4 with ``nsub`` steps a tick. The
+    motor command is applied as recorded, times ``k_m``. The M1 gate is
+    ``gate_start[k]`` at the start of tick ``k`` and flips at the fraction
+    ``cross_frac[k]`` of the tick (negative: no crossing), where the *measured* angle
+    crossed ``theta0``; the step is split there. Switched on the simulated angle
+    instead, the gate would repel the simulation from the data (M1 pushes the arm up
+    above ``theta0``, M2 down below it); switched at grid points, a 5 ms timing error
+    of a 12 N·m jump moves a light arm's speed by tenths of a rad/s.
+
+    One kernel serves the residual and the Jacobian, and the states do not depend on
+    the directions asked: the derivative loops only read them. The C kernel
+    (exolog/_native/identify.c) does the work, the GIL released (threads split the
+    segments); the shapes are checked here, as C does not.
+
+    Raises
+    ------
+    ValueError
+        An array of the wrong shape, an output that is not a writeable C-contiguous
+        float64 array, or a segment reaching past the drive arrays.
+    """
+    starts = _input(starts, np.int64, None, "starts")
+    codes = _input(codes, np.int64, None, "codes")
+    ns, nd, L1 = starts.shape[0], codes.shape[0], seg_len + 1
+    n = len(pc1)
+    drive = [_input(a, np.float64, (n,), name) for a, name in
+             ((gate_start, "gate_start"), (cross_frac, "cross_frac"), (pc1, "pc1"),
+              (pc2, "pc2"), (u3, "u3"))]
+    if seg_len < 0 or nsub < 1:
+        raise ValueError(f"seg_len must be >= 0 and nsub >= 1, got {seg_len} and {nsub}")
+    if ns and seg_len and (starts.min() < 0 or starts.max() + seg_len > n):
+        raise ValueError(f"segments of {seg_len} ticks from {starts.min()} to "
+                         f"{starts.max()} reach past the {n} ticks of the drive")
+    _segments_tangent(_input(pv, np.float64, (P.N_PARAMS,), "pv"), starts, ns, int(seg_len),
+                      _input(x0, np.float64, (ns, 4), "x0"),
+                      _input(dx0, np.float64, (ns, 4, nd), "dx0"), *drive, int(nsub),
+                      float(smooth), codes, nd, _input(scales, np.float64, (nd,), "scales"),
+                      _output(th_out, (ns, L1), "th_out"),
+                      _output(p_out, (ns, L1, 2), "p_out"),
+                      _output(dth_out, (ns, L1, nd), "dth_out"),
+                      _output(dp_out, (ns, L1, 2, nd), "dp_out"),
+                      np.empty(2 * nsub + 1 + 14 * nd))
