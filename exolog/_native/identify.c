@@ -273,18 +273,28 @@ EXO_API void exo_start_pressures(const double *pc, const double *pm, double e, d
 
 /* -- IDIM's Gram sums (idim.py: _gram_numpy) -------------------------------------- */
 
+/* One row's products added to its block's sum: o += ci row' for each nonzero ci. */
+static inline void gram_row(const double *restrict row, int64_t m, double *restrict o) {
+    for (int64_t i = 0; i < m; ++i) {
+        const double ci = row[i];
+        if (ci == 0.0) continue;
+        for (int64_t j = 0; j < m; ++j) o[i * m + j] += ci * row[j];
+    }
+}
+
 /* out[block[r]] += C[idx[r]] C[idx[r]]' over the n rows in order, C (rows, m), out
  * (blocks, m, m); a row's zero entries skipped (the numpy tier adds +0.0 there, which
- * changes no sum: a sum that starts at +0.0 is never -0.0). */
+ * changes no sum of an out that starts at zeros: such a sum is never -0.0). IDIM's
+ * twelve columns get a loop of known length, which the compiler vectorises (the same
+ * products and sums, element by element). */
 EXO_API void exo_gram(const double *C, int64_t m, const int64_t *idx, int64_t n,
                       const int64_t *block, double *out) {
     for (int64_t r = 0; r < n; ++r) {
         const double *row = C + idx[r] * m;
         double *o = out + block[r] * m * m;
-        for (int64_t i = 0; i < m; ++i) {
-            const double ci = row[i];
-            if (ci == 0.0) continue;
-            for (int64_t j = 0; j < m; ++j) o[i * m + j] += ci * row[j];
-        }
+        if (m == 12)
+            gram_row(row, 12, o);
+        else
+            gram_row(row, m, o);
     }
 }
