@@ -20,7 +20,7 @@ import pytest
 
 from exolog import _jit, _native
 from exolog.analysis import energy
-from exolog.dynamics import controllers, params, plant, simulate
+from exolog.dynamics import controllers, plant, simulate
 from exolog.dynamics.params import ModelParams
 from exolog.analysis.identify import didim, idim
 from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace_py, lowpass_sos,
@@ -374,34 +374,14 @@ def test_segments_kernel_tiers_agree(model: str) -> None:
 
 
 # -- the simulator: the plant (plant.h), the controllers and the loops (simulate.c) --------
-def test_plant_h_names_the_parameter_layout_of_params_py() -> None:
-    """plant.h's ``P_*`` indices are params.py's, every one of them, and its constants
-    the plant's."""
+def test_plant_h_takes_the_layout_of_params_h_and_the_plant_s_constant() -> None:
+    """plant.h indexes by params.h (checked against params.py by test_native_params)
+    and defines no position of its own; its friction width is the plant's."""
     text = (Path(_native.__file__).parent / "plant.h").read_text()
+    assert '#include "params.h"' in text
     defines = dict(re.findall(r"^#define (\w+) (\S+)\s*$", text, re.M))
-    layout = {k[2:]: int(v) for k, v in defines.items() if k.startswith("P_")}
-    assert layout.pop("N_PARAMS") == params.N_PARAMS
-    assert sorted(layout.values()) == list(range(params.N_PARAMS))
-    for name, index in layout.items():
-        assert getattr(params, name) == index, name
-    for model in params.MUSCLE_MODELS:
-        assert int(defines[f"PLANT_{model.upper()}"]) == params.MUSCLE_MODELS.index(model)
+    assert not [k for k in defines if k.startswith("P_")]
     assert float(defines["PLANT_COULOMB_SMOOTH_RAD_S"]) == plant.COULOMB_SMOOTH_RAD_S
-
-
-def same_but_nan(a, b) -> None:
-    """Equal bit for bit (the sign of zero included), every NaN equal to every NaN.
-
-    Which NaN an operation on two NaNs returns is left to the implementation by IEEE
-    754: x86 returns the first operand, and either compiler (numpy's, the kernels')
-    may swap the operands of a sum or a product. A NaN angle meets NaN gains in the
-    controller, so the simulator's NaNs may differ in sign, and in nothing else.
-    """
-    a, b = np.asarray(a), np.asarray(b)
-    assert a.dtype == b.dtype and a.shape == b.shape
-    nan = np.isnan(a)
-    assert np.array_equal(nan, np.isnan(b))
-    assert a[~nan].tobytes() == b[~nan].tobytes()
 
 
 #: Plants for the loops: the paper's (instant valves), a lagging one with a dead time,
@@ -450,7 +430,7 @@ def closed_both(p, cmodel, controller, settings, n, substeps, sensors, horizon, 
                 float(sensors.observer_alpha), float(sensors.observer_beta), *outs)
         runs.append([x, line, line_c, *outs])
     for a, b in zip(*runs):
-        same_but_nan(a, b)
+        same_but_nan_signs(a, b)
     return runs[0]
 
 
@@ -497,7 +477,7 @@ def open_both(p, inputs, pressure_given, x_start, every, substeps, gates):
                 line, len(line), *outs)
         runs.append([x, line, *outs])
     for a, b in zip(*runs):
-        same_but_nan(a, b)
+        same_but_nan_signs(a, b)
 
 
 @pytest.mark.parametrize("plant_name", list(_PLANTS))
@@ -540,7 +520,7 @@ def test_controller_and_bounded_step_tiers_agree() -> None:
             with np.errstate(all="ignore"):
                 controllers.solve_bounded_step.python(*args, u1)
                 compiled(controllers.solve_bounded_step)(*args, u2)
-            same_but_nan(u1, u2)
+            same_but_nan_signs(u1, u2)
     for name in ("linear", "mckibben", "no-motor"):
         p = _PLANTS[name]
         pv = p.as_vector()
@@ -557,7 +537,7 @@ def test_controller_and_bounded_step_tiers_agree() -> None:
                         with np.errstate(all="ignore"):
                             controllers.controller_step.python(*args, u1)
                             compiled(controllers.controller_step)(*args, u2)
-                        same_but_nan(u1, u2)
+                        same_but_nan_signs(u1, u2)
 
 
 # -- the dispatch ------------------------------------------------------------------------

@@ -3,48 +3,21 @@
  * Each function is the twin of the Python function of the same name without the
  * "plant_" prefix, the same operations in the same order (exolog_native.h), so the
  * simulator's loops in C give the Python tier's numbers bit for bit. The parameters
- * are ModelParams.as_vector(), indexed by the names below: the layout of
- * exolog/dynamics/params.py, which tests/test_tiers.py checks these against.
+ * are ModelParams.as_vector(), indexed by the names of params.h (P_J, ...), which
+ * tests/test_native_params.py checks against exolog/dynamics/params.py.
  */
 #ifndef EXOLOG_PLANT_H
 #define EXOLOG_PLANT_H
 
 #include "exolog_native.h"
-
-/* -- the parameter vector's layout (exolog/dynamics/params.py) ------------------------ */
-#define P_TS 0
-#define P_J 1
-#define P_B 2
-#define P_FC 3
-#define P_TAU0 4
-#define P_TAUG 5
-#define P_L1 6
-#define P_L2 7
-#define P_THETA0 8
-#define P_K1 9
-#define P_K2 10
-#define P_KNOM 11
-#define P_PSUP 12
-#define P_TAUP 13
-#define P_DEAD 14
-#define P_KM 15
-#define P_TAUMAX 16
-#define P_MUSCLE_MODEL 17
-#define P_BETA 18
-#define P_CPR 19
-#define P_EPS0 20
-#define P_N_PARAMS 21
-
-/* Codes of the muscle force models (params.MUSCLE_MODELS order). */
-#define PLANT_LINEAR 0
-#define PLANT_MCKIBBEN 1
+#include "params.h"
 
 /* plant.COULOMB_SMOOTH_RAD_S: width of the RK4 plant's smooth Coulomb friction. */
 #define PLANT_COULOMB_SMOOTH_RAD_S 0.005
 
 /* -- numpy's element rules on scalars -------------------------------------------------- */
 /* np.maximum / np.minimum as exolog's Python tier applies them to floats
- * (plant._maximum): a NaN wins (the first), else a >= b ? a : b (a <= b). */
+ * (plant.maximum): a NaN wins (the first), else a >= b ? a : b (a <= b). */
 static inline double plant_maximum(double a, double b) {
     if (isnan(a)) return a;
     if (isnan(b)) return b;
@@ -69,7 +42,7 @@ static inline double plant_sign(double x) {
 static inline double plant_gate(double z) { return z >= 0.0 ? 1.0 : 0.0; }
 
 static inline double plant_muscle_factor(const double *pv, double travel) {
-    if (pv[P_MUSCLE_MODEL] == PLANT_MCKIBBEN) {
+    if (pv[P_MUSCLE_MODEL] == P_MUSCLE_MCKIBBEN) {
         const double r = 1.0 - (pv[P_EPS0] + pv[P_CPR] * travel);
         return plant_maximum((r * r - pv[P_BETA]) / (1.0 - pv[P_BETA]), 0.0);
     }
@@ -80,7 +53,7 @@ static inline void plant_muscle_forces(const double *pv, double th, double p1, d
                                        double *F1, double *F2) {
     double f1 = pv[P_K1] * p1;
     double f2 = pv[P_K2] * p2;
-    if (pv[P_MUSCLE_MODEL] == PLANT_MCKIBBEN) {
+    if (pv[P_MUSCLE_MODEL] == P_MUSCLE_MCKIBBEN) {
         f1 = f1 * plant_muscle_factor(pv, th - pv[P_THETA0]);
         f2 = f2 * plant_muscle_factor(pv, pv[P_THETA0] - th);
     }
@@ -112,7 +85,7 @@ static inline double plant_joint_torque(const double *pv, double th, double om, 
 static inline void plant_command_gains(const double *pv, double th, double *w1, double *w2) {
     double a = pv[P_K1] / pv[P_KNOM];
     double b = pv[P_K2] / pv[P_KNOM];
-    if (pv[P_MUSCLE_MODEL] == PLANT_MCKIBBEN) {
+    if (pv[P_MUSCLE_MODEL] == P_MUSCLE_MCKIBBEN) {
         a = a * plant_muscle_factor(pv, th - pv[P_THETA0]);
         b = b * plant_muscle_factor(pv, pv[P_THETA0] - th);
     }
