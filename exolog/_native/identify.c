@@ -1,5 +1,6 @@
 /* Identification's kernels (exolog/analysis/identify): DIDIM's segments simulation
- * with its forward sensitivities (sensitivity.py), the segments' start pressures
+ * with its forward sensitivities (sensitivity.py: _segments_tangent and its helpers,
+ * each C function named after the Python one it twins), the segments' start pressures
  * (didim.py) and IDIM's per-block Gram sums (idim.py). Each is the C twin of the
  * Python function named in its comment, the same operations in the same order. */
 #include "exolog_native.h"
@@ -243,7 +244,7 @@ EXO_API void exo_segments_tangent(
     }
 }
 
-/* -- the segments' start pressures (didim.py: _start_pressure_py) ----------------- */
+/* -- the segments' start pressures (didim.py: _start_pressure_kernel) ------------- */
 
 /* The valve model p(k+1) = pc(k) + (p(k) - pc(k)) e from warm ticks before each start
  * (from the measured pressure there, or the command where it is not finite), or on
@@ -271,7 +272,7 @@ EXO_API void exo_start_pressures(const double *pc, const double *pm, double e, d
     }
 }
 
-/* -- IDIM's Gram sums (idim.py: _gram_numpy) -------------------------------------- */
+/* -- IDIM's Gram sums (idim.py: _gram_kernel, numpy) ------------------------------ */
 
 /* One row's products added to its block's sum: o += ci row' for each nonzero ci. */
 static inline void gram_row(const double *restrict row, int64_t m, double *restrict o) {
