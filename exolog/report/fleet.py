@@ -375,8 +375,9 @@ def _svg(fig: Any) -> str:
 #: (constrained layout and tight bounding boxes re-measured every label several
 #: times, a second and a half a device), room for two-line axis labels at 7 pt.
 PANEL_IN, TOP_IN, BOTTOM_IN, LEFT, RIGHT = 1.45, 0.8, 0.75, 0.15, 0.98
-#: Date ticks on the shared time axis.
+#: Date ticks on the time axis, and its margin beyond the sessions (matplotlib's default).
 DATE_TICKS = 6
+X_MARGIN = 0.05
 
 
 def _date_ticks(times: list[dt.datetime]) -> list[float]:
@@ -390,8 +391,9 @@ def _date_ticks(times: list[dt.datetime]) -> list[float]:
 
 def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     """Each quantity's estimates with error bars over the dates, and the fitted line."""
-    from matplotlib.dates import DateFormatter
+    from matplotlib.dates import DateFormatter, date2num
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullLocator
 
     qs = [q for q, tr in d["trends"].items() if tr["n"] >= 2]
     if not qs:
@@ -402,7 +404,9 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
     fig = Figure(figsize=(8.0, height))
     fig.subplots_adjust(left=LEFT, right=RIGHT, top=1.0 - TOP_IN / height,
                         bottom=BOTTOM_IN / height, hspace=0.6)
-    axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
+    # one time axis for all, set by hand rather than shared: a shared axis would draw
+    # the date ticks of every panel (half the figure's time is making tick objects)
+    axes = fig.subplots(len(qs), 1, squeeze=False)[:, 0]
     every: list[dt.datetime] = []
     for ax, q in zip(axes, qs):
         pts = [(r["start_time_utc"], float(r[q]), r.get(f"{q}_std")) for r in mine
@@ -428,7 +432,13 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8,
                      y=1.0, pad=4)
     if every:
-        # fixed ticks: matplotlib's automatic date locator is slow on shared axes
+        lo, hi = date2num(min(every)), date2num(max(every))
+        pad = X_MARGIN * (hi - lo) if hi > lo else 0.5
+        for ax in axes:
+            ax.set_xlim(lo - pad, hi + pad)
+        for ax in axes[:-1]:
+            ax.xaxis.set_major_locator(NullLocator())
+        # fixed ticks: matplotlib's automatic date locator is slow
         axes[-1].set_xticks(_date_ticks(every))
         axes[-1].xaxis.set_major_formatter(DateFormatter("%Y-%m-%d"))
     for label in axes[-1].get_xticklabels():
