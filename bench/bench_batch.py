@@ -41,9 +41,10 @@ HERE = Path(__file__).resolve().parent
 def child(folder: str, workers: int) -> None:
     """One configuration, in this (fresh) process; its timings as JSON on stdout."""
     t = time.perf_counter()
-    from exolog.report.fleet import build_fleet
+    from exolog.report.fleet import build_fleet, skip_exit_collection
 
     imports = time.perf_counter() - t
+    skip_exit_collection()  # as `exolog batch` does
     with tempfile.TemporaryDirectory() as out:
         o = build_fleet([folder], Path(out), workers=workers, force=True)
     timings = dict(o.timings)

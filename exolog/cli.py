@@ -704,8 +704,9 @@ def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler
           params_file: Path | None, device_file: Path | None, force: bool, level: float,
           as_json: bool) -> None:
     """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
-    from .report.fleet import build_fleet
+    from .report.fleet import build_fleet, skip_exit_collection
 
+    skip_exit_collection()
     outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
                           params=_load_params(params_file), device=_load_device(device_file),
                           device_source=str(device_file) if device_file else None,
