@@ -360,7 +360,9 @@ class Energy:
                 "actuators": self.actuators, "phases": [p.to_dict() for p in self.phases],
                 "cycles": self.cycles, "tank_check": self.tank_check,
                 "highest_pressure_bar": self.highest_pressure_bar,
-                "phase_spans": [asdict(p) for p in self.phase_spans]}
+                # Not asdict, which deep-copies: 10,000 spans in 8 h.
+                "phase_spans": [{"phase": p.phase, "start_s": p.start_s, "stop_s": p.stop_s}
+                                for p in self.phase_spans]}
 
 
 @dataclass
@@ -845,6 +847,7 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                p.motor_torque_max_Nm) * p.motor_gain)
     om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
+    steps = {sig: np.diff(log.signals[sig]) for sig in full}  # once, not once a phase
     rows, costs = [], []
     for ph in ("hold", "rest", "still"):
         m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
@@ -852,10 +855,10 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
         if pair.sum() < 10:
             continue
         for sig, (act, unit, span) in full.items():
-            u = log.signals[sig]
-            du = np.diff(u)[pair]
+            du = steps[sig][pair]
             du = du[np.isfinite(du)]
-            us = u[m][np.isfinite(u[m])]
+            us = log.signals[sig][m]
+            us = us[np.isfinite(us)]
             if len(du) == 0 or len(us) == 0:
                 continue
             rms = float(np.sqrt(np.mean(du**2)))

@@ -83,7 +83,8 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
             y = pm[d + 1:] - c
             z = pm[d:n - 1] - c
             ok = np.isfinite(y) & np.isfinite(z)
-            y, z = y[ok], z[ok]
+            if not ok.all():  # a log without gaps is summed as it is, not copied
+                y, z = y[ok], z[ok]
             # Sums of products, not BLAS dots (whose threads spin on a loaded machine).
             sums[d] += (float(np.sum(z * y)), float(np.sum(z * z)), float(np.sum(y * y)))
             counts[d] += len(y)
