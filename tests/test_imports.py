@@ -77,3 +77,10 @@ def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
     assert _present(loaded, ["exolog.report.page", "exolog.report.figures",
                              "exolog.report.pdf", "exolog.analysis.plan"]) == []
     assert "exolog.report.data" in loaded  # the check above is not vacuous
+
+
+def test_batch_loads_no_scipy_stats(tmp_path: Path) -> None:
+    out = tmp_path / "fleet"
+    loaded = _loaded(["batch", LOG, "-o", str(out), "--workers", "1"])
+    assert (out / "fleet.html").is_file() and "scipy.optimize" in loaded
+    assert _present(loaded, ["scipy.signal", "scipy.stats"]) == []

@@ -120,7 +120,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
-    from ..analysis.batch.cluster import Cluster, process_stats
+    from ..analysis.batch.cluster import Cluster, prepare_local_workers, process_stats
     from ..analysis.batch.inputs import default_workers, find_logs
     from ..analysis.batch.table import TABLE_NAME
 
@@ -137,16 +137,27 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     n = workers or default_workers()
     if scheduler is None:
         n = min(n, len(logs))
+    from ..analysis.batch.runner import make_settings
+    from ..analysis.batch.table import read_table, records
+
+    clock.lap("imports")
+    settings = make_settings(params, device, device_source)
+    old = [] if force or not table_path.exists() else records(read_table(table_path))
+    clock.lap("start")
+    local = scheduler is None and n > 1
+    if local:
+        # forked workers inherit the analyses imported here (this thread imports
+        # nothing more while the cluster forks: it hashes the logs meanwhile)
+        prepare_local_workers()
+        clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
-        # a local cluster starts (its workers import distributed and exolog) while this
-        # process imports the analyses, reads the old table and hashes the logs
-        starting = pool.submit(Cluster, n, None) if scheduler is None and n > 1 else None
+        starting = pool.submit(Cluster, n, None) if local else None
         try:
             with protect_inputs(logs):
                 refuse_inputs(outputs, option="-o")
                 done, rows, summary, worker_stats = _run_batch(
-                    logs, outputs, starting, n, scheduler, params, device, device_source,
-                    force, level, progress, clock)
+                    logs, outputs, starting, n, scheduler, settings, old, force, level,
+                    progress, clock)
         except BaseException:
             if starting is not None:
                 _discard(starting)
@@ -171,24 +182,19 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
 
 
 def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
-               scheduler: str | None, params: DeviceParams | None,
-               device: DeviceSettings | None, device_source: str | None, force: bool,
+               scheduler: str | None, settings: Any, old: list[dict[str, Any]], force: bool,
                level: float, progress: Callable[[int, int], None] | None,
                clock: _Clock) -> tuple[Any, list[dict[str, Any]], dict[str, Any], dict]:
     """Analyse, then write the table, ``fleet.json`` and ``fleet.html``.
 
     ``starting`` is the future of a local cluster being started (else the work runs
-    in this process or on ``scheduler``).
+    in this process or on ``scheduler``); ``old`` the rows of the existing table.
     """
     from ..analysis.batch.cluster import Cluster
-    from ..analysis.batch.runner import analyse, fleet_summary, hash_logs, make_settings
-    from ..analysis.batch.table import frame, read_table, records, write_table
+    from ..analysis.batch.runner import analyse, fleet_summary, hash_logs
+    from ..analysis.batch.table import frame, records, write_table
 
     table_path = outputs[0]
-    clock.lap("imports")
-    settings = make_settings(params, device, device_source)
-    old = [] if force or not table_path.exists() else records(read_table(table_path))
-    clock.lap("start")
     hashes = None
     if starting is not None:
         # a local cluster's workers read this disk: hash here while they start
@@ -209,8 +215,6 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
             # the CPU a worker spent on the sessions (its start and warm-up left out)
             st["sessions_cpu_s"] = st["cpu_s"] - before.get(addr, {}).get("cpu_s", 0.0)
         clock.lap("analyse")
-        # the cluster closes while the outputs are written: nothing below needs it
-        cluster.close_in_background()
         if prefetch is not None:
             prefetch.join()
         df = frame(done.rows)
@@ -222,9 +226,27 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
         atomic_write(outputs[1], lambda fh: fh.write(
             json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
         clock.lap("trends")
-        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+        # the workers are idle now: each draws some devices' figures
+        figures = trend_figures(summary, rows, cluster.client)
+        # the cluster closes while the page is written: nothing below needs it
+        cluster.close_in_background()
+        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows,
+                                                                figures).encode()))
         clock.lap("page")
     return done, rows, summary, worker_stats
+
+
+def _import_batch_modules(read_old: bool) -> None:
+    """What :func:`_run_batch` imports before its sessions, imported now.
+
+    ``read_old``: the old table will be read (pandas and pyarrow). See
+    :func:`build_fleet`: this thread must not import while a local cluster forks.
+    """
+    from ..analysis.batch import runner, table  # noqa: F401
+
+    if read_old:
+        import pandas  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
 
 
 def _discard(starting: Any) -> None:
@@ -253,13 +275,11 @@ class _Clock:
 
 
 def _prefetch_page_modules() -> threading.Thread:
-    """Import what the table and the page need while the workers analyse.
+    """Import what the table needs while the workers analyse (they draw the figures).
 
     The driver is idle then; afterwards, with every row in, its work is serial.
     """
     def load() -> None:
-        import matplotlib.backends.backend_svg  # noqa: F401
-        import matplotlib.figure  # noqa: F401
         import pandas  # noqa: F401
         import pyarrow.parquet  # noqa: F401
 
@@ -337,9 +357,16 @@ def _device_table(d: dict[str, Any]) -> list[str]:
 
 
 def _svg(fig: Any) -> str:
+    import matplotlib
+
+    from .style import RC
+
     buf = io.StringIO()
-    # no date in the picture: the same fleet gives the same page
-    fig.savefig(buf, format="svg", metadata={"Date": None})
+    # no date in the picture and the report's fixed salt of the SVG ids: the same
+    # fleet gives the same page, whichever process drew it; text stays text (as in
+    # the report, and quicker to write than every glyph as a path)
+    with matplotlib.rc_context({k: RC[k] for k in ("svg.hashsalt", "svg.fonttype")}):
+        fig.savefig(buf, format="svg", metadata={"Date": None})
     text = buf.getvalue()
     return text[text.index("<svg"):]
 
@@ -348,8 +375,9 @@ def _svg(fig: Any) -> str:
 #: (constrained layout and tight bounding boxes re-measured every label several
 #: times, a second and a half a device), room for two-line axis labels at 7 pt.
 PANEL_IN, TOP_IN, BOTTOM_IN, LEFT, RIGHT = 1.45, 0.8, 0.75, 0.15, 0.98
-#: Date ticks on the shared time axis.
+#: Date ticks on the time axis, and its margin beyond the sessions (matplotlib's default).
 DATE_TICKS = 6
+X_MARGIN = 0.05
 
 
 def _date_ticks(times: list[dt.datetime]) -> list[float]:
@@ -363,8 +391,9 @@ def _date_ticks(times: list[dt.datetime]) -> list[float]:
 
 def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     """Each quantity's estimates with error bars over the dates, and the fitted line."""
-    from matplotlib.dates import DateFormatter
+    from matplotlib.dates import DateFormatter, date2num
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullLocator
 
     qs = [q for q, tr in d["trends"].items() if tr["n"] >= 2]
     if not qs:
@@ -375,7 +404,9 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
     fig = Figure(figsize=(8.0, height))
     fig.subplots_adjust(left=LEFT, right=RIGHT, top=1.0 - TOP_IN / height,
                         bottom=BOTTOM_IN / height, hspace=0.6)
-    axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
+    # one time axis for all, set by hand rather than shared: a shared axis would draw
+    # the date ticks of every panel (half the figure's time is making tick objects)
+    axes = fig.subplots(len(qs), 1, squeeze=False)[:, 0]
     every: list[dt.datetime] = []
     for ax, q in zip(axes, qs):
         pts = [(r["start_time_utc"], float(r[q]), r.get(f"{q}_std")) for r in mine
@@ -401,7 +432,13 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
         ax.set_title(f"{q}: {_fmt(tr.get('slope_per_day'))} a day ({mark})", fontsize=8,
                      y=1.0, pad=4)
     if every:
-        # fixed ticks: matplotlib's automatic date locator is slow on shared axes
+        lo, hi = date2num(min(every)), date2num(max(every))
+        pad = X_MARGIN * (hi - lo) if hi > lo else 0.5
+        for ax in axes:
+            ax.set_xlim(lo - pad, hi + pad)
+        for ax in axes[:-1]:
+            ax.xaxis.set_major_locator(NullLocator())
+        # fixed ticks: matplotlib's automatic date locator is slow
         axes[-1].set_xticks(_date_ticks(every))
         axes[-1].xaxis.set_major_formatter(DateFormatter("%Y-%m-%d"))
     for label in axes[-1].get_xticklabels():
@@ -411,8 +448,35 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
     return _svg(fig)
 
 
-def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
-    """The fleet page: what changed, then per device its trends and failed sessions."""
+def trend_figures(summary: dict[str, Any], rows: list[dict[str, Any]],
+                  client: Any = None) -> dict[str, str | None]:
+    """Each device's trend figure (SVG, or None without a trend to draw), by device.
+
+    With a Dask ``client`` the figures are tasks, one a device, each given only its
+    device's rows: a batch's workers draw them in parallel once the sessions are
+    done. A figure whose worker was lost is drawn here.
+    """
+    from ..analysis.batch.cluster import TaskFailed, run_tasks
+
+    by_device: dict[str, list[dict[str, Any]]] = {dev: [] for dev in summary["devices"]}
+    for r in rows:
+        if r.get("device_id") in by_device:
+            by_device[r["device_id"]].append(r)
+    args = [(dev, d, by_device[dev]) for dev, d in summary["devices"].items()]
+    out: dict[str, str | None] = {}
+    for (dev, d, mine), svg in run_tasks(client, _trend_figure, args, most=1):
+        out[dev] = _trend_figure(dev, d, mine) if isinstance(svg, TaskFailed) else svg
+    return out
+
+
+def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]],
+               figures: dict[str, str | None] | None = None) -> str:
+    """The fleet page: what changed, then per device its trends and failed sessions.
+
+    ``figures``: the trend figures of :func:`trend_figures` (drawn here if not given).
+    """
+    if figures is None:
+        figures = trend_figures(summary, rows)
     model, device = summary["model"], summary["device"]
     now = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
     out = ["<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
@@ -432,7 +496,7 @@ def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
                    f"({d['failed']} failed), {_date(d['first_session_utc'])} to "
                    f"{_date(d['last_session_utc'])}.</p>")
         out += _device_table(d)
-        svg = _trend_figure(dev, d, rows)
+        svg = figures.get(dev)
         if svg:
             out.append(svg)
     failed = [r for r in rows if r.get("error")]
