@@ -387,9 +387,9 @@ def _arrays(obj: object, where: str, seen: set[int], out: list[tuple[int, str]])
             _arrays(v, f"{where}.{k}", seen, out)
 
 
-@pytest.mark.slow
 def test_a_long_session_keeps_the_minute_its_figures_show_not_the_session(tmp_path):
     from exolog.dynamics.scenarios import write_scenario
+    from exolog.analysis.resim import resimulate
     from exolog.io import read_log
     from exolog.report.data import WINDOW_S, analyse_session
 
@@ -411,6 +411,10 @@ def test_a_long_session_keeps_the_minute_its_figures_show_not_the_session(tmp_pa
         log.signals["u1_N"] / rep.model.muscle_nominal_gain_N_per_bar, 0.0,
         rep.model.supply_pressure_bar)[a:b])
     np.testing.assert_array_equal(s["control"].u["u3_Nm"], log.signals["u3_Nm"][a:b])
+    cl = resimulate(log, keep="angles").closed_loop.trajectory.theta_rad
+    whole = np.full(len(log.t_s), np.nan)
+    whole[len(whole) - len(cl):] = np.degrees(cl)  # the closed loop from its first angle
+    np.testing.assert_array_equal(s["tracking"].series.closed_loop_deg, whole[a:b])
     assert f"of {log.t_s[-1]:.0f} s shown" in shown.note()
     # Nothing session-long outlives the analyses: no series, no energy per tick.
     found: list[tuple[int, str]] = []

@@ -603,13 +603,12 @@ def _tracking(log: SessionLog, nominal: Any, shown: Shown) -> Tracking:
     cl, ol = nominal.closed_loop, nominal.open_loop
     cl_deg = None
     if cl is not None:
-        # The closed loop starts at the first valid angle: NaN before it.
-        n, th = len(meas), cl.theta_rad
+        # The closed loop starts at the first valid angle (tick ``off``): NaN before it.
+        off = len(meas) - len(cl.theta_rad)
         cl_deg = np.full(shown.stop - shown.start, np.nan)
-        first = max(shown.start, n - len(th))
-        if first < shown.stop:
-            cl_deg[first - shown.start:] = np.degrees(th[first - (n - len(th)):
-                                                         shown.stop - (n - len(th))])
+        a = max(shown.start, off)
+        if a < shown.stop:
+            cl_deg[a - shown.start:] = np.degrees(cl.theta_rad[a - off:shown.stop - off])
     return Tracking(
         controller=nominal.controller,
         tracking_rmse_deg=_rms(err) if err is not None else None,
