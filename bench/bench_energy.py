@@ -14,8 +14,8 @@ Run by hand (not a test)::
     (:func:`bench.make_logs.long_log`, generated if missing), after its ingest,
     which is timed apart. Goal: < 3 s beyond ingest.
 
-Both run after an untimed warm-up on the sample log, so numba's compile / cache
-load is not in the figures; the best of ``--repeat`` runs is reported.
+Both run after an untimed warm-up on the sample log, so first-use costs (imports,
+the page cache) are not in the figures; the best of ``--repeat`` runs is reported.
 
 Figures on the dev box (2 vCPU VM shared with other jobs, Python 3.11.7, numba
 0.68.1), one run of ``python bench/bench_energy.py``:

@@ -59,12 +59,12 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
     ap.add_argument("--no-warm-up", action="store_true",
-                    help="Skip the untimed run on the sample log (numba's cache already full).")
+                    help="Skip the untimed run on the sample log (files already in the page cache).")
     ap.add_argument("--stages", action="store_true", help="Also time each stage.")
     args = ap.parse_args()
     argv = ["identify", "", "--method", "both", "--json"]
     if not args.no_warm_up:
-        run_command([argv[0], str(SAMPLE), *argv[2:]])  # fills numba's cache
+        run_command([argv[0], str(SAMPLE), *argv[2:]])  # warms the page cache and the bytecode
     short = (args.hours, run_command([argv[0], str(long_log(args.hours)), *argv[2:]]))
     long = None
     if args.long_hours > 0:

@@ -129,7 +129,7 @@ def main() -> None:
         mp = Path(d) / "m.toml"
         mp.write_text(MAPPING)
         mapping = load_mapping(mp)
-        decode_log(HERE.parent / "sample_logs" / "lift_5kg.mcap")  # warm-up (numba cache)
+        decode_log(HERE.parent / "sample_logs" / "lift_5kg.mcap")  # warm-up (page cache)
         best_dec = best_open = math.inf
         for _ in range(args.repeat):
             t = time.perf_counter()

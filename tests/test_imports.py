@@ -1,10 +1,7 @@
 """Each command imports only what it uses: what a fresh process has loaded after it.
 
 scipy's signal and stats packages take 0.5-1 s to import and matplotlib 1 s; a
-command that does not need them must not pay that. numba, when installed, imports
-``scipy`` and ``scipy.linalg`` itself (for its BLAS bindings) as soon as a compiled
-kernel loads, so "no scipy at all" is checked with the kernels in Python
-(``EXOLOG_NO_JIT=1``).
+command that does not need them must not pay that.
 """
 
 from __future__ import annotations
@@ -53,7 +50,7 @@ def _present(loaded: set[str], names: list[str]) -> list[str]:
 
 
 def test_info_loads_no_scipy_and_no_matplotlib() -> None:
-    loaded = _loaded(["info", LOG], EXOLOG_NO_JIT="1")
+    loaded = _loaded(["info", LOG])
     assert _present(loaded, ["scipy", "matplotlib", "pandas"]) == []
 
 

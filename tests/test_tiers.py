@@ -1,11 +1,12 @@
-"""Every tiered kernel gives one answer in both tiers (exolog._jit.tiered).
+"""Every kernel gives one answer in both tiers: its C function and its Python twin.
 
-Small jobs run a plain-Python, ``struct``, ``re`` or numpy implementation and large
-ones the numba kernel; each pair is compared here, bit for bit, on inputs chosen for
-their edges: truncated chunks and short records, JSON with spaces, NaN tokens and
-near misses of the fast path, NaN and subnormal samples, blocks with zero entries.
-The compiled side is a fresh numba dispatcher of the kernel's source, so the tier
-the rest of the suite runs is left as it is.
+The C (exolog/_native/*.c, built at install time) runs wherever the library is
+built; the Python tier (plain Python, ``struct``, ``re`` or numpy) without it or
+with ``EXOLOG_NO_NATIVE=1``. Each pair is compared here, bit for bit, on inputs
+chosen for their edges: truncated chunks and short records, JSON with spaces, NaN
+tokens and near misses of the fast path, NaN and subnormal samples, blocks with zero
+entries. Where two NaNs meet, IEEE 754 leaves which one comes out (and so its sign)
+to the implementation: those cases compare with ``same_but_nan_signs``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exolog import _jit, _native
+from exolog import _native
 from exolog.analysis import energy
 from exolog.dynamics import controllers, plant, simulate
 from exolog.dynamics.params import ModelParams
@@ -28,20 +29,11 @@ from exolog.filters import (_lag_kernel, _lag_mse_kernel, _sosfilt_inplace_py, l
                             sosfilt_zi)
 from exolog.io import align, reader, v1
 
-_COMPILED: dict[str, object] = {}
-
-
-def compiled(k):
-    """The compiled side of a kernel: its C function, or a numba dispatcher of its source."""
-    if isinstance(k, _native.Native):
-        if k.c is None:
-            pytest.skip("EXOLOG_NO_NATIVE=1: the compiled kernels are off")
-        return k.c
-    if _jit._numba is None:
-        pytest.skip("needs numba (and EXOLOG_NO_JIT unset)")
-    if k.__qualname__ not in _COMPILED:
-        _COMPILED[k.__qualname__] = _jit._numba.njit(**_jit._OPTIONS)(k.py_func)
-    return _COMPILED[k.__qualname__]
+def compiled(k: _native.Native):
+    """The compiled side of a kernel: its C function."""
+    if k.c is None:
+        pytest.skip("EXOLOG_NO_NATIVE=1: the compiled kernels are off")
+    return k.c
 
 
 def test_the_compiled_kernels_are_in_use() -> None:
@@ -658,29 +650,3 @@ def test_controller_and_bounded_step_tiers_agree() -> None:
                             controllers.controller_step.python(*args, u1)
                             compiled(controllers.controller_step)(*args, u2)
                         same_but_nan_signs(u1, u2)
-
-
-# -- the dispatch ------------------------------------------------------------------------
-def test_tiered_kernel_runs_python_below_its_threshold_and_compiled_above(tmp_path,
-                                                                           monkeypatch):
-    if _jit._ALWAYS:
-        pytest.skip("EXOLOG_JIT=1 compiles every job")
-    calls = []
-
-    def small(x):
-        calls.append(len(x))
-        return x.sum()
-
-    def loop(x):
-        s = 0.0
-        for v in x:
-            s += v
-        return s
-
-    k = _jit.Kernel(loop, None, python=small, work=len, compile_from=100)
-    k._cached = False  # as on a fresh install
-    monkeypatch.setattr(k, "_marker", lambda: tmp_path / "marker.compiled")
-    assert k(np.ones(60)) == 60 and calls == [60]
-    assert k(np.ones(60)) == 60 and calls == [60]  # 120 >= 100: compiled from here on
-    assert k._compiled is not None and (tmp_path / "marker.compiled").exists()
-    assert k(np.ones(3)) == 3 and calls == [60]

@@ -199,7 +199,8 @@ MUSCLE_MODELS = ("linear", "mckibben")
 
 # -- the kernel parameter layout ---------------------------------------------------------
 # One vector, named positions: every compiled kernel indexes the parameters by these
-# module constants (numba freezes them as compile-time integers), never by bare numbers.
+# module constants (the C kernels by the same names in exolog/_native/params.h, which a
+# test checks against these), never by bare numbers.
 (TS, J, B, FC, TAU0, TAUG, L1, L2, THETA0, K1, K2, KNOM, PSUP, TAUP, DEAD, KM, TAUMAX,
  MUSCLE_MODEL, BETA, CPR, EPS0) = range(21)
 N_PARAMS = 21
