@@ -75,6 +75,10 @@ def run_command(argv: list[str], root: Path = REPO) -> Run:
     """
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(root), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    # An installed exolog has its bytecode compiled by pip; a checkout run with
+    # PYTHONDONTWRITEBYTECODE set (this project's machines set it) would compile every
+    # module from source in every process, 0.15 s a command that no user pays.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     # From an install's folder, the checkout must not be the current directory (which
     # ``python -c`` puts first on the path).
     cwd = None if root == REPO else root
