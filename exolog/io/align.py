@@ -53,10 +53,6 @@ POWER_MAX_INTERP_S = 0.25
 GAP_PERIODS = 2.5
 #: Topics whose values are set-points, held until the next one (zero-order hold).
 HELD_TOPICS = frozenset({"/exo/command", "/exo/reference"})
-#: A topic's decoded samples from this size on are given back to the system once
-#: aligned (:func:`exolog._malloc.trim`); smaller, the pages are kept for the next topic
-#: (a trim walks the heap, and the pages it gives back fault in again when reused).
-_TRIM_BYTES = 16 * 2**20
 #: A topic that starts later / ends earlier than the grid by more than this is reported.
 _COVERAGE_TOL_S = 0.25
 
@@ -834,10 +830,8 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
                 joint_stamp_ns = stamps
         for f, v in out.items():
             signals[SIGNAL_NAMES[topic][f]] = v
-        held = q.count * 8 * (1 + len(cols))  # the topic's decoded pieces, freed by now
         times = cols = out = rel_s = None
-        if held >= _TRIM_BYTES:
-            trim()  # give their pages back
+        trim()  # the topic's decoded pieces are freed: give their pages back
     missing, ruled_out = _ruled_out(topics, probs)
     if strict:
         probs.raise_strict()
