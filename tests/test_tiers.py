@@ -263,6 +263,18 @@ def test_slot_tiers_agree() -> None:
             same(f1, f2)
 
 
+def test_backwards_tiers_agree() -> None:
+    rng = np.random.default_rng(10)
+    t = np.cumsum(rng.integers(-3, 10, 500)).astype(np.int64)
+    for times in (t, np.sort(t), t[:0], t[:1], np.array([5, 5, 4, 4, 6], np.int64)):
+        got = []
+        for backwards in (align._backwards.python, compiled(align._backwards)):
+            facts = np.full(2, -9, np.int64)
+            backwards(times, len(times), facts)
+            got.append(facts)
+        same(got[0], got[1])
+
+
 def test_value_check_tiers_agree() -> None:
     rng = np.random.default_rng(8)
     v = rng.normal(0, 30, 2000)

@@ -376,3 +376,14 @@ EXO_API void exo_interp_short_gaps(const double *tp, int64_t m, const double *g,
         ok[k] = (uint8_t)have;
     }
 }
+
+/* _backwards: how many stamps are smaller than the one before; facts[0] that count,
+ * facts[1] the index of the first (-1: none). */
+EXO_API void exo_backwards(const int64_t *times, int64_t n, int64_t *facts) {
+    int64_t count = 0, first = -1;
+    for (int64_t i = 1; i < n; ++i) {
+        if (times[i] < times[i - 1] && !count++) first = i;
+    }
+    facts[0] = count;
+    facts[1] = first;
+}

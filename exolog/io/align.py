@@ -320,14 +320,24 @@ class TopicSamples:
             # field by field, each piece's part dropped once it is joined
             cols[f] = _join([p[2].pop(f) for p in pieces])
         del pieces
-        back = np.flatnonzero(np.diff(times) < 0)
-        ooo = len(back)
-        first_back = int(times[back[0] + 1]) if ooo else 0
+        facts = np.empty(2, np.int64)
+        _backwards(times, len(times), facts)
+        ooo = int(facts[0])
+        first_back = int(times[facts[1]]) if ooo else 0
         if ooo:
             order = np.argsort(times, kind="stable")
             times = times[order]
             cols = {f: v[order] for f, v in cols.items()}
         return times, cols, ooo, first_back
+
+
+@native("exo_backwards", None, [I64A, I64, I64A])
+def _backwards(times: np.ndarray, n: int, facts: np.ndarray) -> None:
+    """How many of ``times[:n]`` are smaller than the one before (``facts[0]``) and the
+    index of the first (``facts[1]``, -1: none); no temporary arrays."""
+    back = np.flatnonzero(np.diff(times[:n]) < 0)
+    facts[0] = len(back)
+    facts[1] = back[0] + 1 if len(back) else -1
 
 
 def _join(parts: list[np.ndarray]) -> np.ndarray:
@@ -434,12 +444,12 @@ class _Grid:
         return float(self.t_s[-1])
 
 
-def _grid(path: Path, jt: np.ndarray, info: SessionInfo | None, probs: Problems) -> _Grid:
-    """The grid from the sorted ``/exo/joint`` stamps and the session's sample time."""
+def _grid(path: Path, jt: np.ndarray, median_s: float | None, info: SessionInfo | None,
+          probs: Problems) -> _Grid:
+    """The grid from the sorted ``/exo/joint`` stamps, their median interval (None:
+    no two differ) and the session's sample time."""
     t0 = int(jt[0])
-    jd = _positive_steps(jt)
-    med_dt = float(np.median(jd, overwrite_input=True)) / 1e9 if len(jd) else math.nan
-    del jd
+    med_dt = math.nan if median_s is None else median_s
     if info is not None:
         ts = info.sample_time_s
     else:
@@ -782,7 +792,10 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
     """The grid, alignment and quality checks shared by every reader (module docstring)."""
     joint = samples["/exo/joint"]
     assembled = {"/exo/joint": joint.assemble()}
-    grid = _grid(path, assembled["/exo/joint"][0], info, probs)
+    timed = {"/exo/joint": TopicQuality("/exo/joint")}  # the grid needs the joint's timing
+    _timing(assembled["/exo/joint"][0], timed["/exo/joint"])
+    grid = _grid(path, assembled["/exo/joint"][0],
+                 timed["/exo/joint"].interval_s.get("median"), info, probs)
     if truncation is not None:
         probs.items.insert(0, ("truncated", truncation.replace("{end_s}",
                                                                f"{grid.end_s:.1f}")))
@@ -804,7 +817,10 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         if ooo:
             probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
                                       f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
-        _timing(times, q)
+        if topic in timed:
+            q.rate_hz, q.interval_s = timed[topic].rate_hz, timed[topic].interval_s
+        else:
+            _timing(times, q)
         rel_s = _RelTimes(times, grid.t0)
         q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
         q.duration_s = q.last_s - q.first_s
