@@ -53,6 +53,13 @@ POWER_MAX_INTERP_S = 0.25
 GAP_PERIODS = 2.5
 #: Topics whose values are set-points, held until the next one (zero-order hold).
 HELD_TOPICS = frozenset({"/exo/command", "/exo/reference"})
+#: A topic's decoded samples from this size on are given back to the system once
+#: aligned (:func:`exolog._malloc.trim`); smaller, their pages are kept for the next
+#: topic's arrays. A trim makes every later array fault its pages in afresh: on the
+#: 1 h log trimming after each topic (8-12 MB) doubled the page faults (16k -> 32k,
+#: +0.04 s of system time) for 24 MB less peak; at 8 h (topics of 70-90 MB) it
+#: keeps the peak at 505 MB instead of 705 MB.
+_TRIM_BYTES = 16 * 2**20
 #: A topic that starts later / ends earlier than the grid by more than this is reported.
 _COVERAGE_TOL_S = 0.25
 
@@ -846,8 +853,10 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
                 joint_stamp_ns = stamps
         for f, v in out.items():
             signals[SIGNAL_NAMES[topic][f]] = v
+        held = q.count * 8 * (1 + len(cols))  # the topic's decoded pieces, freed by now
         times = cols = out = rel_s = None
-        trim()  # the topic's decoded pieces are freed: give their pages back
+        if held >= _TRIM_BYTES:
+            trim()  # give their pages back
     missing, ruled_out = _ruled_out(topics, probs)
     if strict:
         probs.raise_strict()
