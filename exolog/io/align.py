@@ -499,15 +499,29 @@ class _RelTimes:
         return (self.times[i] - self.t0) / 1e9
 
 
-def _positive_steps(times: np.ndarray) -> np.ndarray:
-    """The intervals of sorted stamps that are not zero (a new array)."""
-    d = np.diff(times)
+class _Scratch:
+    """One int64 buffer a read reuses for each topic's stamp-long temporaries (its
+    intervals, its slots): a new array would fault its pages in again each time."""
+
+    def __init__(self) -> None:
+        self._buf = np.empty(0, np.int64)
+
+    def get(self, n: int) -> np.ndarray:
+        """``n`` int64 entries (the same memory as the last call's, when it fits)."""
+        if len(self._buf) < n:
+            self._buf = np.empty(n, np.int64)
+        return self._buf[:n]
+
+
+def _positive_steps(times: np.ndarray, scratch: _Scratch) -> np.ndarray:
+    """The intervals of sorted stamps that are not zero (in ``scratch`` when all are)."""
+    d = np.subtract(times[1:], times[:-1], out=scratch.get(max(len(times) - 1, 0)))
     return d if len(d) and d.min() > 0 else d[d > 0]
 
 
-def _timing(times: np.ndarray, q: TopicQuality) -> None:
+def _timing(times: np.ndarray, q: TopicQuality, scratch: _Scratch) -> None:
     """Rate and interval statistics of a topic's sorted stamps."""
-    d = _positive_steps(times)
+    d = _positive_steps(times, scratch)
     if len(d):
         stats = {"min": float(d.min()) / 1e9, "max": float(d.max()) / 1e9,
                  "std": float(d.std()) / 1e9}
@@ -559,15 +573,18 @@ class _Slots:
     on_grid: bool
 
 
-def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float) -> _Slots:
-    """The nearest slots of sorted ``times`` on the grid ``base + k * period`` (ns)."""
-    idx = np.empty(len(times), np.int64)
+def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float, scratch: _Scratch
+                   ) -> _Slots:
+    """The nearest slots of sorted ``times`` on the grid ``base + k * period`` (ns); the
+    slots are in ``scratch`` (good until its next use)."""
+    idx = scratch.get(len(times))
     facts = np.empty(3, np.int64)
     jitter = _slots(times, len(times), base_ns, period_ns, idx, facts)
     return _Slots(idx, jitter, int(facts[0]), int(facts[1]), bool(facts[2]))
 
 
-def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> _Slots | None:
+def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None, scratch: _Scratch
+              ) -> _Slots | None:
     """The nearest slots of sorted stamps if the logger stamps on the grid, else None.
 
     On the grid means: the median interval ``median_s`` is the grid's period (within
@@ -576,7 +593,7 @@ def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> _Slots 
     """
     if len(times) >= 2 and median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
         return None  # another rate than the grid's
-    slots = _nearest_slots(times, grid.t0, grid.ts_ns)
+    slots = _nearest_slots(times, grid.t0, grid.ts_ns, scratch)
     return slots if slots.on_grid or len(times) < 2 else None
 
 
@@ -734,8 +751,8 @@ def _interp_short_gaps(tp: np.ndarray, m: int, g: np.ndarray, n: int, v: np.ndar
 
 
 def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: _RelTimes,
-               grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]
-               ) -> dict[str, np.ndarray]:
+               grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray],
+               scratch: _Scratch) -> dict[str, np.ndarray]:
     """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base.
 
     Consecutive samples at most :data:`POWER_MAX_INTERP_S` apart are interpolated
@@ -743,7 +760,7 @@ def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s
     """
     period_ns = 1e9 / TOPICS[topic].rate_hz
     base = int(times[0])
-    slots = _nearest_slots(times, base, period_ns)
+    slots = _nearest_slots(times, base, period_ns, scratch)
     kept = _slot_stats(topic, times, slots, period_ns, q, probs, grid.t0)
     del slots
     if kept is None:
@@ -800,7 +817,8 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
     joint = samples["/exo/joint"]
     assembled = {"/exo/joint": joint.assemble()}
     timed = {"/exo/joint": TopicQuality("/exo/joint")}  # the grid needs the joint's timing
-    _timing(assembled["/exo/joint"][0], timed["/exo/joint"])
+    scratch = _Scratch()
+    _timing(assembled["/exo/joint"][0], timed["/exo/joint"], scratch)
     grid = _grid(path, assembled["/exo/joint"][0],
                  timed["/exo/joint"].interval_s.get("median"), info, probs)
     if truncation is not None:
@@ -827,7 +845,7 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         if topic in timed:
             q.rate_hz, q.interval_s = timed[topic].rate_hz, timed[topic].interval_s
         else:
-            _timing(times, q)
+            _timing(times, q, scratch)
         rel_s = _RelTimes(times, grid.t0)
         q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
         q.duration_s = q.last_s - q.first_s
@@ -838,9 +856,9 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         _check_values(topic, cols, rel_s, q, probs, acc)
         out: dict[str, np.ndarray] = {}
         if topic == "/exo/power":
-            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
+            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out, scratch)
         else:
-            slots = _on_slots(times, grid, q.interval_s.get("median"))
+            slots = _on_slots(times, grid, q.interval_s.get("median"), scratch)
             is_joint = topic == "/exo/joint"
             if slots is not None:
                 stamps = _put_on_slots(topic, times, cols, slots, grid, q, probs, out,
