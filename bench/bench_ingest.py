@@ -34,19 +34,25 @@ reads interleaved: on this shared 2-core machine (load average ~11 while measure
 wall time mostly measures the other processes.
 
 Figures, ``lift_1h.mcap``: 1,475,185 messages (4 topics x 359,801 at 100 Hz, 35,980
-power, 1 session), 37.5 MB zstd; three runs of ``python bench/bench_ingest.py
---repeat 3..7`` (Python 3.11, mcap 1.6.0, numba 0.68.1, orjson 3.13.0)::
+power, 1 session), 37.5 MB zstd; four runs of ``python bench/bench_ingest.py
+--repeat 5 --baseline-minutes 5`` (Python 3.11, orjson 3.13.0, load average 2.2-3.0,
+2026-12-16 09:16-09:20 UTC; the kernels in C, exolog/_native/io.c)::
 
-    (a) mcap make_reader + json.loads : 27-30 s CPU
-    (b) exolog read_log, compact JSON : 0.84-1.03 s CPU; floor 0.54-0.81 s CPU
-    (c) exolog read_log, spaced JSON  : 0.80-1.00 s CPU
-    => 32-33x faster than (a); spaced/compact 0.88-1.19 (run to run noise: the
-       spaced fast path costs ~3 % more bytes to scan); exolog/floor 1.27-1.69
+    (a) mcap make_reader + json.loads : 18.6-30.0 s CPU
+    (b) exolog read_log, compact JSON : 0.43-0.66 s CPU; floor 0.30-0.43 s CPU
+    (c) exolog read_log, spaced JSON  : 0.43-0.46 s CPU
+    => 43-59x faster than (a); spaced/compact 0.96-1.05 (one run 0.70, its
+       compact read disturbed); exolog/floor 1.35-1.42 (the disturbed run 1.52)
 
-The peak (~300 MB VmHWM) includes the fixed cost of numba in the process (importing
-it ~66 MB, loading the compiled kernels ~70 MB, both before any data); what the read
-itself adds is ~140 MB. The floor is the walk and the decode to float arrays; the
-rest of (b) is sorting, alignment and the quality report.
+Before (numba kernels, the same machine and day, load 2.5-3.2): compact 0.72-0.76 s
+CPU, floor 0.52 s, exolog/floor 1.39-1.47; spaced/compact 0.92-1.15; 233 MB peak.
+
+The peak (~140 MB VmHWM) is the interpreter, numpy, the warm-up and the reads; the
+1 h read alone peaks at ~120 MB (its topics are below the size from which the
+heap is trimmed after each, exolog.io.align._TRIM_BYTES). The floor is the walk and
+the decode to float arrays; the rest of (b) is sorting, alignment and the quality
+report, a third to a half of it system time (the page faults of the arrays a read
+returns: ~16k against the floor's ~600).
 """
 
 from __future__ import annotations
