@@ -12,9 +12,15 @@
 #define MSG_HEAD 31 /* opcode, length, channel, sequence, log_time */
 
 static uint64_t u64le(const uint8_t *a) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    uint64_t v;
+    memcpy(&v, a, 8); /* one unaligned load */
+    return v;
+#else
     uint64_t v = 0;
     for (int i = 7; i >= 0; --i) v = (v << 8) | a[i];
     return v;
+#endif
 }
 
 /* scan_messages: messages from a[pos] on into cids/lts/offs/lens from entry n on,
