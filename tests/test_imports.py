@@ -1,10 +1,7 @@
 """Each command imports only what it uses: what a fresh process has loaded after it.
 
 scipy's signal and stats packages take 0.5-1 s to import and matplotlib 1 s; a
-command that does not need them must not pay that. numba, when installed, imports
-``scipy`` and ``scipy.linalg`` itself (for its BLAS bindings) as soon as a compiled
-kernel loads, so "no scipy at all" is checked with the kernels in Python
-(``EXOLOG_NO_JIT=1``).
+command that does not need them must not pay that.
 """
 
 from __future__ import annotations
@@ -53,7 +50,7 @@ def _present(loaded: set[str], names: list[str]) -> list[str]:
 
 
 def test_info_loads_no_scipy_and_no_matplotlib() -> None:
-    loaded = _loaded(["info", LOG], EXOLOG_NO_JIT="1")
+    loaded = _loaded(["info", LOG])
     assert _present(loaded, ["scipy", "matplotlib", "pandas"]) == []
 
 
@@ -73,3 +70,14 @@ def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
     loaded = _loaded(["report", LOG, "-o", str(tmp_path), "--format", "json"])
     assert (tmp_path / "report.json").is_file()
     assert _present(loaded, HEAVY) == []
+    # Nor the page, its figures and the PDF printer; the planner only with a --task.
+    assert _present(loaded, ["exolog.report.page", "exolog.report.figures",
+                             "exolog.report.pdf", "exolog.analysis.plan"]) == []
+    assert "exolog.report.data" in loaded  # the check above is not vacuous
+
+
+def test_batch_loads_no_scipy_stats(tmp_path: Path) -> None:
+    out = tmp_path / "fleet"
+    loaded = _loaded(["batch", LOG, "-o", str(out), "--workers", "1"])
+    assert (out / "fleet.html").is_file() and "scipy.optimize" in loaded
+    assert _present(loaded, ["scipy.signal", "scipy.stats"]) == []
