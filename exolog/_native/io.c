@@ -12,9 +12,15 @@
 #define MSG_HEAD 31 /* opcode, length, channel, sequence, log_time */
 
 static uint64_t u64le(const uint8_t *a) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    uint64_t v;
+    memcpy(&v, a, 8); /* one unaligned load */
+    return v;
+#else
     uint64_t v = 0;
     for (int i = 7; i >= 0; --i) v = (v << 8) | a[i];
     return v;
+#endif
 }
 
 /* scan_messages: messages from a[pos] on into cids/lts/offs/lens from entry n on,
@@ -375,4 +381,15 @@ EXO_API void exo_interp_short_gaps(const double *tp, int64_t m, const double *g,
         out[k] = a;
         ok[k] = (uint8_t)have;
     }
+}
+
+/* _backwards: how many stamps are smaller than the one before; facts[0] that count,
+ * facts[1] the index of the first (-1: none). */
+EXO_API void exo_backwards(const int64_t *times, int64_t n, int64_t *facts) {
+    int64_t count = 0, first = -1;
+    for (int64_t i = 1; i < n; ++i) {
+        if (times[i] < times[i - 1] && !count++) first = i;
+    }
+    facts[0] = count;
+    facts[1] = first;
 }

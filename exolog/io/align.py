@@ -54,8 +54,11 @@ GAP_PERIODS = 2.5
 #: Topics whose values are set-points, held until the next one (zero-order hold).
 HELD_TOPICS = frozenset({"/exo/command", "/exo/reference"})
 #: A topic's decoded samples from this size on are given back to the system once
-#: aligned (:func:`exolog._malloc.trim`); smaller, the pages are kept for the next topic
-#: (a trim walks the heap, and the pages it gives back fault in again when reused).
+#: aligned (:func:`exolog._malloc.trim`); smaller, their pages are kept for the next
+#: topic's arrays. A trim makes every later array fault its pages in afresh: on the
+#: 1 h log trimming after each topic (8-12 MB) doubled the page faults (16k -> 32k,
+#: +0.04 s of system time) for 24 MB less peak; at 8 h (topics of 70-90 MB) it
+#: keeps the peak at 505 MB instead of 705 MB.
 _TRIM_BYTES = 16 * 2**20
 #: A topic that starts later / ends earlier than the grid by more than this is reported.
 _COVERAGE_TOL_S = 0.25
@@ -324,14 +327,24 @@ class TopicSamples:
             # field by field, each piece's part dropped once it is joined
             cols[f] = _join([p[2].pop(f) for p in pieces])
         del pieces
-        back = np.flatnonzero(np.diff(times) < 0)
-        ooo = len(back)
-        first_back = int(times[back[0] + 1]) if ooo else 0
+        facts = np.empty(2, np.int64)
+        _backwards(times, len(times), facts)
+        ooo = int(facts[0])
+        first_back = int(times[facts[1]]) if ooo else 0
         if ooo:
             order = np.argsort(times, kind="stable")
             times = times[order]
             cols = {f: v[order] for f, v in cols.items()}
         return times, cols, ooo, first_back
+
+
+@native("exo_backwards", None, [I64A, I64, I64A])
+def _backwards(times: np.ndarray, n: int, facts: np.ndarray) -> None:
+    """How many of ``times[:n]`` are smaller than the one before (``facts[0]``) and the
+    index of the first (``facts[1]``, -1: none); no temporary arrays."""
+    back = np.flatnonzero(np.diff(times[:n]) < 0)
+    facts[0] = len(back)
+    facts[1] = back[0] + 1 if len(back) else -1
 
 
 def _join(parts: list[np.ndarray]) -> np.ndarray:
@@ -438,12 +451,12 @@ class _Grid:
         return float(self.t_s[-1])
 
 
-def _grid(path: Path, jt: np.ndarray, info: SessionInfo | None, probs: Problems) -> _Grid:
-    """The grid from the sorted ``/exo/joint`` stamps and the session's sample time."""
+def _grid(path: Path, jt: np.ndarray, median_s: float | None, info: SessionInfo | None,
+          probs: Problems) -> _Grid:
+    """The grid from the sorted ``/exo/joint`` stamps, their median interval (None:
+    no two differ) and the session's sample time."""
     t0 = int(jt[0])
-    jd = _positive_steps(jt)
-    med_dt = float(np.median(jd, overwrite_input=True)) / 1e9 if len(jd) else math.nan
-    del jd
+    med_dt = math.nan if median_s is None else median_s
     if info is not None:
         ts = info.sample_time_s
     else:
@@ -486,15 +499,29 @@ class _RelTimes:
         return (self.times[i] - self.t0) / 1e9
 
 
-def _positive_steps(times: np.ndarray) -> np.ndarray:
-    """The intervals of sorted stamps that are not zero (a new array)."""
-    d = np.diff(times)
+class _Scratch:
+    """One int64 buffer a read reuses for each topic's stamp-long temporaries (its
+    intervals, its slots): a new array would fault its pages in again each time."""
+
+    def __init__(self) -> None:
+        self._buf = np.empty(0, np.int64)
+
+    def get(self, n: int) -> np.ndarray:
+        """``n`` int64 entries (the same memory as the last call's, when it fits)."""
+        if len(self._buf) < n:
+            self._buf = np.empty(n, np.int64)
+        return self._buf[:n]
+
+
+def _positive_steps(times: np.ndarray, scratch: _Scratch) -> np.ndarray:
+    """The intervals of sorted stamps that are not zero (in ``scratch`` when all are)."""
+    d = np.subtract(times[1:], times[:-1], out=scratch.get(max(len(times) - 1, 0)))
     return d if len(d) and d.min() > 0 else d[d > 0]
 
 
-def _timing(times: np.ndarray, q: TopicQuality) -> None:
+def _timing(times: np.ndarray, q: TopicQuality, scratch: _Scratch) -> None:
     """Rate and interval statistics of a topic's sorted stamps."""
-    d = _positive_steps(times)
+    d = _positive_steps(times, scratch)
     if len(d):
         stats = {"min": float(d.min()) / 1e9, "max": float(d.max()) / 1e9,
                  "std": float(d.std()) / 1e9}
@@ -546,15 +573,18 @@ class _Slots:
     on_grid: bool
 
 
-def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float) -> _Slots:
-    """The nearest slots of sorted ``times`` on the grid ``base + k * period`` (ns)."""
-    idx = np.empty(len(times), np.int64)
+def _nearest_slots(times: np.ndarray, base_ns: int, period_ns: float, scratch: _Scratch
+                   ) -> _Slots:
+    """The nearest slots of sorted ``times`` on the grid ``base + k * period`` (ns); the
+    slots are in ``scratch`` (good until its next use)."""
+    idx = scratch.get(len(times))
     facts = np.empty(3, np.int64)
     jitter = _slots(times, len(times), base_ns, period_ns, idx, facts)
     return _Slots(idx, jitter, int(facts[0]), int(facts[1]), bool(facts[2]))
 
 
-def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> _Slots | None:
+def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None, scratch: _Scratch
+              ) -> _Slots | None:
     """The nearest slots of sorted stamps if the logger stamps on the grid, else None.
 
     On the grid means: the median interval ``median_s`` is the grid's period (within
@@ -563,7 +593,7 @@ def _on_slots(times: np.ndarray, grid: _Grid, median_s: float | None) -> _Slots 
     """
     if len(times) >= 2 and median_s is not None and abs(median_s - grid.ts) > 0.25 * grid.ts:
         return None  # another rate than the grid's
-    slots = _nearest_slots(times, grid.t0, grid.ts_ns)
+    slots = _nearest_slots(times, grid.t0, grid.ts_ns, scratch)
     return slots if slots.on_grid or len(times) < 2 else None
 
 
@@ -721,8 +751,8 @@ def _interp_short_gaps(tp: np.ndarray, m: int, g: np.ndarray, n: int, v: np.ndar
 
 
 def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s: _RelTimes,
-               grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray]
-               ) -> dict[str, np.ndarray]:
+               grid: _Grid, q: TopicQuality, probs: Problems, out: dict[str, np.ndarray],
+               scratch: _Scratch) -> dict[str, np.ndarray]:
     """``/exo/power`` onto the grid by interpolation over short gaps; returns its raw base.
 
     Consecutive samples at most :data:`POWER_MAX_INTERP_S` apart are interpolated
@@ -730,7 +760,7 @@ def _put_power(topic: str, times: np.ndarray, cols: dict[str, np.ndarray], rel_s
     """
     period_ns = 1e9 / TOPICS[topic].rate_hz
     base = int(times[0])
-    slots = _nearest_slots(times, base, period_ns)
+    slots = _nearest_slots(times, base, period_ns, scratch)
     kept = _slot_stats(topic, times, slots, period_ns, q, probs, grid.t0)
     del slots
     if kept is None:
@@ -786,7 +816,11 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
     """The grid, alignment and quality checks shared by every reader (module docstring)."""
     joint = samples["/exo/joint"]
     assembled = {"/exo/joint": joint.assemble()}
-    grid = _grid(path, assembled["/exo/joint"][0], info, probs)
+    timed = {"/exo/joint": TopicQuality("/exo/joint")}  # the grid needs the joint's timing
+    scratch = _Scratch()
+    _timing(assembled["/exo/joint"][0], timed["/exo/joint"], scratch)
+    grid = _grid(path, assembled["/exo/joint"][0],
+                 timed["/exo/joint"].interval_s.get("median"), info, probs)
     if truncation is not None:
         probs.items.insert(0, ("truncated", truncation.replace("{end_s}",
                                                                f"{grid.end_s:.1f}")))
@@ -808,7 +842,10 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         if ooo:
             probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
                                       f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
-        _timing(times, q)
+        if topic in timed:
+            q.rate_hz, q.interval_s = timed[topic].rate_hz, timed[topic].interval_s
+        else:
+            _timing(times, q, scratch)
         rel_s = _RelTimes(times, grid.t0)
         q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
         q.duration_s = q.last_s - q.first_s
@@ -819,9 +856,9 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         _check_values(topic, cols, rel_s, q, probs, acc)
         out: dict[str, np.ndarray] = {}
         if topic == "/exo/power":
-            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out)
+            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out, scratch)
         else:
-            slots = _on_slots(times, grid, q.interval_s.get("median"))
+            slots = _on_slots(times, grid, q.interval_s.get("median"), scratch)
             is_joint = topic == "/exo/joint"
             if slots is not None:
                 stamps = _put_on_slots(topic, times, cols, slots, grid, q, probs, out,
