@@ -137,7 +137,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
-    from ..analysis.batch.cluster import Cluster, prepare_local_workers, process_stats
+    from ..analysis.batch.cluster import (Cluster, local_start_method, prepare_local_workers,
+                                          process_stats)
     from ..analysis.batch.inputs import default_workers, find_logs
     from ..analysis.batch.table import TABLE_NAME
 
@@ -166,6 +167,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         # forked workers inherit the analyses imported here (this thread imports
         # nothing more while the cluster forks: it hashes the logs meanwhile)
         prepare_local_workers()
+        if local_start_method() == "fork":
+            _import_figure_modules()  # the forked workers draw the figures at the end
         clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
         starting = pool.submit(Cluster, n, None) if local else None
@@ -232,8 +235,6 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
             # the CPU a worker spent on the sessions (its start and warm-up left out)
             st["sessions_cpu_s"] = st["cpu_s"] - before.get(addr, {}).get("cpu_s", 0.0)
         clock.lap("analyse")
-        # the cluster closes while the outputs are written: nothing below needs it
-        cluster.close_in_background()
         if prefetch is not None:
             prefetch.join()
         df = frame(done.rows)
@@ -245,7 +246,12 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
         atomic_write(outputs[1], lambda fh: fh.write(
             json.dumps(json_safe(summary), indent=2, ensure_ascii=False).encode()))
         clock.lap("trends")
-        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows).encode()))
+        # forked workers, idle now and with matplotlib imported, draw the figures
+        figures = trend_figures(summary, rows, cluster.client if cluster.forked else None)
+        # the cluster closes while the page is written: nothing below needs it
+        cluster.close_in_background()
+        atomic_write(outputs[2], lambda fh: fh.write(fleet_html(summary, rows,
+                                                                figures).encode()))
         clock.lap("page")
     return done, rows, summary, worker_stats
 
@@ -288,14 +294,19 @@ class _Clock:
         self._t, self._c = t, c
 
 
+def _import_figure_modules() -> None:
+    """matplotlib's figure and SVG back end (imported before forked workers start)."""
+    import matplotlib.backends.backend_svg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+
 def _prefetch_page_modules() -> threading.Thread:
     """Import what the table and the page need while the workers analyse.
 
     The driver is idle then; afterwards, with every row in, its work is serial.
     """
     def load() -> None:
-        import matplotlib.backends.backend_svg  # noqa: F401
-        import matplotlib.figure  # noqa: F401
+        _import_figure_modules()  # already there if the workers were forked
         import pandas  # noqa: F401
         import pyarrow.parquet  # noqa: F401
 
@@ -464,8 +475,34 @@ def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> st
     return _svg(fig)
 
 
-def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
-    """The fleet page: what changed, then per device its trends and failed sessions."""
+def trend_figures(summary: dict[str, Any], rows: list[dict[str, Any]],
+                  client: Any = None) -> dict[str, str | None]:
+    """Each device's trend figure (SVG, or None without a trend to draw), by device.
+
+    With a Dask ``client`` the figures are tasks, one a device, each given only its
+    device's rows. A figure whose worker was lost is drawn here.
+    """
+    from ..analysis.batch.cluster import TaskFailed, run_tasks
+
+    by_device: dict[str, list[dict[str, Any]]] = {dev: [] for dev in summary["devices"]}
+    for r in rows:
+        if r.get("device_id") in by_device:
+            by_device[r["device_id"]].append(r)
+    args = [(dev, d, by_device[dev]) for dev, d in summary["devices"].items()]
+    out: dict[str, str | None] = {}
+    for (dev, d, mine), svg in run_tasks(client, _trend_figure, args, most=1):
+        out[dev] = _trend_figure(dev, d, mine) if isinstance(svg, TaskFailed) else svg
+    return out
+
+
+def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]],
+               figures: dict[str, str | None] | None = None) -> str:
+    """The fleet page: what changed, then per device its trends and failed sessions.
+
+    ``figures``: those of :func:`trend_figures` (drawn here if not given).
+    """
+    if figures is None:
+        figures = trend_figures(summary, rows)
     model, device = summary["model"], summary["device"]
     now = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
     out = ["<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
@@ -485,7 +522,7 @@ def fleet_html(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
                    f"({d['failed']} failed), {_date(d['first_session_utc'])} to "
                    f"{_date(d['last_session_utc'])}.</p>")
         out += _device_table(d)
-        svg = _trend_figure(dev, d, rows)
+        svg = figures.get(dev)
         if svg:
             out.append(svg)
     failed = [r for r in rows if r.get("error")]

@@ -150,6 +150,11 @@ class Cluster:
         self.client.register_plugin(BatchWorker(fast_exit=self._cluster is not None))
         self.warm_up_s = time.perf_counter() - t
 
+    @property
+    def forked(self) -> bool:
+        """Whether the workers are this batch's own, forked from this process."""
+        return self._cluster is not None and local_start_method() == "fork"
+
     def worker_stats(self) -> dict[str, dict[str, float]]:
         """Per worker: CPU seconds since it started and its peak RSS (MB)."""
         if self.client is None:
