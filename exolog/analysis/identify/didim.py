@@ -271,29 +271,58 @@ class DidimProblem:
         self.w_theta = 1.0
         self.w_p = 1.0
         self.basis: list[np.ndarray | None] = [None] * len(segs)
+        # The measured ticks the residual compares, taken out once (not every evaluation).
+        self._meas = [(sg.theta_meas[:, self.j], sg.p_meas[:, self.j]) for sg in segs]
+        self._codes = np.array([PV_INDEX[n] for n in free], dtype=np.int64)
         # The last simulations kept by the main thread, by ``x``: the start is simulated
         # for the basis, the weights and the first residual, the solution for the
         # residual and the score; each is one pass over every segment.
-        self._kept: dict[bytes, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._kept: dict[bytes, list[_Simulated]] = {}
 
-    def simulations(self, x: np.ndarray, keep: bool = False
-                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    def _scales(self, sg: Segments) -> np.ndarray:
+        """d(kernel entry)/d(parameter) of each free parameter (the gravity sign)."""
+        return np.array([sg.log.p.gravity_sign if n == "gravity_moment_Nm" else 1.0
+                         for n in self.free])
+
+    def _simulate_all(self, x: np.ndarray, tangents: bool) -> list[_Simulated]:
+        v = self.vals(x)
+        nd, L1 = len(self.free), self.seg_len + 1
+        out = []
+        for sg in self.segs:
+            if len(sg.starts) == 0:
+                out.append(_Simulated(np.zeros((0, L1)), np.zeros((0, L1, 2)),
+                                      *((np.zeros((0, L1, nd)), np.zeros((0, L1, 2, nd)))
+                                        if tangents else ())))
+                continue
+            pv = kernel_vector(v, sg.log, self.model)
+            if tangents:
+                out.append(_Simulated(*sensitivities(sg, pv, self.seg_len, self._codes,
+                                                     self._scales(sg), states=True)))
+            else:
+                out.append(_Simulated(*simulate(sg, pv, self.seg_len)))
+        return out
+
+    def simulations(self, x: np.ndarray, keep: bool = False, tangents: bool = False
+                    ) -> list[_Simulated]:
         """Per log, angle and pressures of every segment at ``x`` (:func:`simulate`).
 
         ``keep``: remember them (the two latest), for the next call at the same ``x``;
-        only the main thread keeps, the Jacobian's threads read.
+        only the main thread keeps, the Jacobian's threads read. ``tangents``: with
+        their derivatives along the free parameters (:func:`sensitivities`), from the
+        same kernel pass, whose states are the same bit for bit. ``least_squares``
+        asks for the Jacobian at every point whose residual it accepts, so the
+        residual's pass serves the Jacobian too: the tangents cost about a fifth of a
+        simulation more, a second pass for the Jacobian a whole simulation.
         """
         key = x.tobytes()
         hit = self._kept.get(key)
-        if hit is not None:
+        if hit is not None and (not tangents or all(s.dth is not None for s in hit)):
             return hit
-        v = self.vals(x)
-        sims = [simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
-                if len(sg.starts) else (np.zeros((0, self.seg_len + 1)),
-                                        np.zeros((0, self.seg_len + 1, 2)))
-                for sg in self.segs]
+        if keep:  # only the latest keeps its tangents (the Jacobian is asked for there)
+            self._kept = {k: [s.states() for s in sims]
+                          for k, sims in list(self._kept.items())[-1:] if k != key}
+        sims = self._simulate_all(x, tangents)
         if keep:
-            self._kept = {k: s for k, s in list(self._kept.items())[-1:]}
             self._kept[key] = sims
         return sims
 
@@ -306,12 +335,13 @@ class DidimProblem:
         away from ``[1, t]`` within 0.4 s.
         """
         v = self.vals(x)
-        sims = self.simulations(x, keep=True)
+        # With the tangents: least_squares's first Jacobian is at this start.
+        sims = self.simulations(x, keep=True, tangents=True)
         for i, sg in enumerate(self.segs):
             if len(sg.starts) == 0:
                 continue
             pv = kernel_vector(v, sg.log, self.model)
-            base = sims[i][0]
+            base = sims[i].th
             cols = []
             for c, d in ((0, 1e-4), (1, 1e-3)):
                 x0 = sg.x0.copy()
@@ -326,54 +356,90 @@ class DidimProblem:
             v[n] = float(xi)
         return v
 
-    def parts(self, x: np.ndarray, keep: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+    def parts(self, x: np.ndarray, keep: bool = False, tangents: bool = False
+              ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per log: projected angle residuals ``(nseg, m)`` and pressure ``(nseg, m, 2)``."""
         out = []
-        for sg, Q, (th, pp) in zip(self.segs, self.basis, self.simulations(x, keep)):
-            ra = th[:, self.j] - sg.theta_meas[:, self.j]
+        for (th_m, p_m), Q, sim in zip(self._meas, self.basis,
+                                       self.simulations(x, keep, tangents)):
+            ra = sim.th[:, self.j] - th_m
             if Q is None:
                 ra = ra @ self.P
             else:
                 ra = ra - np.einsum("smi,si->sm", Q, np.einsum("smi,sm->si", Q, ra))
-            rp = pp[:, self.j] - sg.p_meas[:, self.j]
+            rp = sim.pp[:, self.j] - p_m
             out.append((ra, rp))
         return out
 
     def residual(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
-        return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
-                               for ra, rp in self.parts(x, keep)])
+        """The weighted residuals, angle then pressure of each log, in one new array.
+
+        ``keep``: as :meth:`simulations`, with the tangents (the Jacobian at ``x``
+        is then a hit: see there).
+        """
+        parts = self.parts(x, keep, tangents=keep)
+        out = np.empty(sum(ra.size + rp.size for ra, rp in parts))
+        pos = 0
+        for ra, rp in parts:
+            np.multiply(self.w_theta, ra.reshape(-1), out=out[pos:pos + ra.size])
+            pos += ra.size
+            np.multiply(self.w_p, rp.reshape(-1), out=out[pos:pos + rp.size])
+            pos += rp.size
+        return out
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """The residual's Jacobian by forward sensitivities (:mod:`.sensitivity`).
 
         The segments are split among threads (the kernel releases the GIL), each
-        writing its own rows: the same numbers whatever the number of threads.
+        writing its own rows: the same numbers whatever the number of threads. The
+        blocks are written into the one array returned.
         """
-        v = self.vals(x)
-        codes = np.array([PV_INDEX[n] for n in self.free], dtype=np.int64)
-        blocks = []
-        for sg, Q in zip(self.segs, self.basis):
-            if len(sg.starts) == 0:
+        sims = self.simulations(x, keep=True, tangents=True)
+        m, nd = len(self.j), len(self.free)
+        rows = sum(3 * len(sg.starts) * m for sg in self.segs)
+        out = np.empty((rows, nd))
+        pos = 0
+        for sg, Q, sim in zip(self.segs, self.basis, sims):
+            ns = len(sg.starts)
+            if ns == 0:
                 continue
-            dth, dp = sensitivities(sg, kernel_vector(v, sg.log, self.model), self.seg_len,
-                                    codes, np.array([sg.log.p.gravity_sign
-                                                     if n == "gravity_moment_Nm" else 1.0
-                                                     for n in self.free]))
-            da = dth[:, self.j]
+            da = sim.dth[:, self.j]
             if Q is None:
                 da = self.P.T @ da
             else:  # batched matmul: a quarter of einsum's time here
                 da = da - Q @ (np.swapaxes(Q, 1, 2) @ da)
-            ns, nd = len(sg.starts), len(codes)
-            blocks += [self.w_theta * da.reshape(-1, nd),
-                       self.w_p * dp[:, self.j].reshape(ns * len(self.j) * 2, nd)]
-        return np.concatenate(blocks)
+            np.multiply(self.w_theta, da.reshape(-1, nd), out=out[pos:pos + ns * m])
+            pos += ns * m
+            np.multiply(self.w_p, sim.dp[:, self.j],
+                        out=out[pos:pos + 2 * ns * m].reshape(ns, m, 2, nd))
+            pos += 2 * ns * m
+        return out
+
+
+@dataclass
+class _Simulated:
+    """One log's segments simulated: angle, pressures and, if asked, their tangents."""
+
+    th: np.ndarray
+    pp: np.ndarray
+    dth: np.ndarray | None = None
+    dp: np.ndarray | None = None
+
+    def __iter__(self):  # ``th, pp = sim``, as the plain simulation's pair
+        return iter((self.th, self.pp))
+
+    def states(self) -> _Simulated:
+        """The states alone (the tangents let go)."""
+        return _Simulated(self.th, self.pp)
 
 
 def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
-                  scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  scales: np.ndarray, states: bool = False) -> tuple[np.ndarray, ...]:
     """d(angle) ``(nseg, L+1, ndir)`` and d(pressures) ``(nseg, L+1, 2, ndir)`` of every
-    segment along the kernel-vector entries ``codes`` (times ``scales``)."""
+    segment along the kernel-vector entries ``codes`` (times ``scales``).
+
+    ``states``: the angle and pressures first (as :func:`simulate`'s, bit for bit).
+    """
     ns, nd = len(sg.starts), len(codes)
     L = sg.log
     tau_p = float(pv[P.TAUP])
@@ -387,7 +453,7 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
         dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
     dth = np.empty((ns, seg_len + 1, nd))
     dp = np.empty((ns, seg_len + 1, 2, nd))
-    th = np.empty((ns, seg_len + 1))  # the states, as simulate's (unused here)
+    th = np.empty((ns, seg_len + 1))  # the states, as simulate's
     pp = np.empty((ns, seg_len + 1, 2))
     smooth = coulomb_smoothing(L.ts)
     threads = kernel_threads(THREADS)  # one inside a batch's session
@@ -405,7 +471,7 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
             list(ex.map(run, range(chunks)))
     else:
         run(0)
-    return dth, dp
+    return (th, pp, dth, dp) if states else (dth, dp)
 
 
 def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
