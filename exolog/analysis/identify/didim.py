@@ -230,23 +230,64 @@ def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None =
     """Angle ``(nseg, L+1)`` and pressures ``(nseg, L+1, 2)`` of every segment.
 
     ``x0`` (default: the measured start angle and speed) may be perturbed by the
-    caller; the start pressures always come from the valve model.
+    caller, and may hold several sets of starts, ``(k nseg, 2)``: the segments are
+    then simulated from each set in one pass, the outputs ``(k nseg, ...)`` in the
+    same order. The start pressures always come from the valve model.
     """
+    x0 = sg.x0 if x0 is None else x0
     ns = len(sg.starts)
-    L = sg.log
-    xs = np.empty((ns, 4))
-    xs[:, :2] = sg.x0 if x0 is None else x0
-    tau_p = float(pv[P.TAUP])
-    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
-    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
-    th = np.empty((ns, seg_len + 1))
-    pp = np.empty((ns, seg_len + 1, 2))
-    none = np.empty((ns, 4, 0))
-    segments_tangent_kernel(pv, sg.starts, seg_len, xs, none, L.gate_start, L.cross_frac,
-                            sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
-                            coulomb_smoothing(L.ts), _NO_CODES, _NO_SCALES, th, pp,
-                            np.empty((ns, seg_len + 1, 0)), np.empty((ns, seg_len + 1, 2, 0)))
+    reps = len(x0) // ns if ns else 1
+    xs = np.empty((len(x0), 4))
+    xs[:, :2] = x0
+    xs[:, 2:] = np.tile(_start_states(sg, pv), (reps, 1))
+    starts = sg.starts if reps == 1 else np.tile(sg.starts, reps)
+    th, pp, _, _ = _run_segments(sg, pv, seg_len, starts, xs, np.empty((len(xs), 4, 0)),
+                                 _NO_CODES, _NO_SCALES)
     return th, pp
+
+
+def _start_states(sg: Segments, pv: np.ndarray) -> np.ndarray:
+    """``(nseg, 2)``: each segment's start pressures (:func:`start_pressures`)."""
+    L = sg.log
+    tau_p = float(pv[P.TAUP])
+    return np.column_stack([start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts),
+                            start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)])
+
+
+def _run_segments(sg: Segments, pv: np.ndarray, seg_len: int, starts: np.ndarray,
+                  xs: np.ndarray, dx0: np.ndarray, codes: np.ndarray, scales: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The segments kernel over ``starts`` from the states ``xs``: angle, pressures and
+    their tangents along ``codes`` (:func:`.sensitivity.segments_tangent_kernel`).
+
+    The segments are split among threads (the kernel releases the GIL), the first
+    part in the calling thread; each writes its own rows, so the numbers are the same
+    whatever the number of threads.
+    """
+    ns, nd, L1 = len(starts), len(codes), seg_len + 1
+    L = sg.log
+    th, pp = np.empty((ns, L1)), np.empty((ns, L1, 2))
+    dth, dp = np.empty((ns, L1, nd)), np.empty((ns, L1, 2, nd))
+    smooth = coulomb_smoothing(L.ts)
+    threads = kernel_threads(THREADS)  # one inside a batch's session
+    chunks = threads if ns >= 2 * threads else 1
+    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
+
+    def run(c: int) -> None:
+        a, b = cuts[c], cuts[c + 1]
+        segments_tangent_kernel(pv, starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
+                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
+                                smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
+
+    if chunks > 1:
+        with ThreadPoolExecutor(chunks - 1) as ex:
+            rest = [ex.submit(run, c) for c in range(1, chunks)]
+            run(0)
+            for f in rest:
+                f.result()
+    else:
+        run(0)
+    return th, pp, dth, dp
 
 
 def _projector(seg_len: int, step: int) -> tuple[np.ndarray, np.ndarray]:
@@ -342,12 +383,14 @@ class DidimProblem:
                 continue
             pv = kernel_vector(v, sg.log, self.model)
             base = sims[i].th
-            cols = []
-            for c, d in ((0, 1e-4), (1, 1e-3)):
-                x0 = sg.x0.copy()
-                x0[:, c] += d
-                th, _ = simulate(sg, pv, self.seg_len, x0)
-                cols.append((th[:, self.j] - base[:, self.j]) / d)
+            steps = ((0, 1e-4), (1, 1e-3))
+            x0 = np.concatenate([sg.x0] * len(steps))  # both perturbations in one pass
+            ns = len(sg.starts)
+            for k, (c, d) in enumerate(steps):
+                x0[k * ns:(k + 1) * ns, c] += d
+            th = simulate(sg, pv, self.seg_len, x0)[0]
+            cols = [(th[k * ns:(k + 1) * ns, self.j] - base[:, self.j]) / d
+                    for k, (_, d) in enumerate(steps)]
             self.basis[i] = np.linalg.qr(np.stack(cols, axis=-1))[0]
 
     def vals(self, x: np.ndarray) -> dict[str, float]:
@@ -445,32 +488,12 @@ def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
     tau_p = float(pv[P.TAUP])
     xs = np.empty((ns, 4))
     xs[:, :2] = sg.x0
-    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
-    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    xs[:, 2:] = _start_states(sg, pv)
     dx0 = np.zeros((ns, 4, nd))
     for d in np.flatnonzero(codes == P.TAUP):
         dx0[:, 2, d] = start_pressures_tangent(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
         dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
-    dth = np.empty((ns, seg_len + 1, nd))
-    dp = np.empty((ns, seg_len + 1, 2, nd))
-    th = np.empty((ns, seg_len + 1))  # the states, as simulate's
-    pp = np.empty((ns, seg_len + 1, 2))
-    smooth = coulomb_smoothing(L.ts)
-    threads = kernel_threads(THREADS)  # one inside a batch's session
-    chunks = threads if ns >= 2 * threads else 1
-    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
-
-    def run(c: int) -> None:
-        a, b = cuts[c], cuts[c + 1]
-        segments_tangent_kernel(pv, sg.starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
-                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
-                                smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
-
-    if chunks > 1:
-        with ThreadPoolExecutor(chunks) as ex:
-            list(ex.map(run, range(chunks)))
-    else:
-        run(0)
+    th, pp, dth, dp = _run_segments(sg, pv, seg_len, sg.starts, xs, dx0, codes, scales)
     return (th, pp, dth, dp) if states else (dth, dp)
 
 
