@@ -157,10 +157,16 @@ def delayed(x: np.ndarray, ticks: int) -> np.ndarray:
 
 
 def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
-    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle)."""
-    p = L.p
-    return tuple(np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
-                         p.supply_pressure_bar) for u in (L.u1, L.u2))
+    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle).
+
+    Made once per log (the valve estimate and DIDIM's drive both read them).
+    """
+    if "pressure_commands" not in L.derived:
+        p = L.p
+        L.derived["pressure_commands"] = tuple(
+            np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
+                    p.supply_pressure_bar) for u in (L.u1, L.u2))
+    return L.derived["pressure_commands"]
 
 
 def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
@@ -182,6 +188,7 @@ def _drive(L: PreparedLog, dead_ticks: int) -> tuple[np.ndarray, np.ndarray, np.
     key = ("drive", dead_ticks)
     if key not in L.derived:
         pc1, pc2 = pressure_commands(L)
+        del L.derived["pressure_commands"]  # the delayed ones stand in (not held twice)
         L.derived[key] = (np.ascontiguousarray(delayed(pc1, dead_ticks)),
                           np.ascontiguousarray(delayed(pc2, dead_ticks)),
                           L.u3 if np.isfinite(L.u3).all() else np.nan_to_num(L.u3))
@@ -309,6 +316,9 @@ class DidimProblem:
         self.seg_len = seg_len
         self.model = model
         self.j, self.P = _projector(seg_len, max(step, int(round(step * 0.01 / segs[0].log.ts))))
+        # ``j`` as a slice: the same ticks, read in place where no copy is needed.
+        self._ticks = slice(int(self.j[0]), int(self.j[-1]) + 1, int(self.j[1] - self.j[0])) \
+            if len(self.j) > 1 else self.j
         self.w_theta = 1.0
         self.w_p = 1.0
         self.basis: list[np.ndarray | None] = [None] * len(segs)
@@ -410,7 +420,7 @@ class DidimProblem:
                 ra = ra @ self.P
             else:
                 ra = ra - np.einsum("smi,si->sm", Q, np.einsum("smi,sm->si", Q, ra))
-            rp = sim.pp[:, self.j] - p_m
+            rp = sim.pp[:, self._ticks] - p_m
             out.append((ra, rp))
         return out
 
@@ -450,10 +460,10 @@ class DidimProblem:
             if Q is None:
                 da = self.P.T @ da
             else:  # batched matmul: a quarter of einsum's time here
-                da = da - Q @ (np.swapaxes(Q, 1, 2) @ da)
+                da -= Q @ (np.swapaxes(Q, 1, 2) @ da)
             np.multiply(self.w_theta, da.reshape(-1, nd), out=out[pos:pos + ns * m])
             pos += ns * m
-            np.multiply(self.w_p, sim.dp[:, self.j],
+            np.multiply(self.w_p, sim.dp[:, self._ticks],
                         out=out[pos:pos + 2 * ns * m].reshape(ns, m, 2, nd))
             pos += 2 * ns * m
         return out
