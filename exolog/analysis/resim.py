@@ -286,7 +286,9 @@ def recorded_effort(log: SessionLog, ts: float) -> float | None:
     if not all(log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")):
         return None
     u_rec = np.column_stack([log.signals[s] for s in ("u1_N", "u2_N", "u3_Nm")])
-    return control_effort(u_rec, ts, np.all(np.isfinite(u_rec), axis=1))
+    ok = np.all(np.isfinite(u_rec), axis=1)
+    # A log without gaps is summed as it is, not copied (69 MB at 8 h): the same sum.
+    return control_effort(u_rec, ts, None if ok.all() else ok)
 
 
 def _run_closed_loop(log: SessionLog, p: ModelParams, name: str, settings: dict,
