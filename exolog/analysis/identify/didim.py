@@ -157,10 +157,16 @@ def delayed(x: np.ndarray, ticks: int) -> np.ndarray:
 
 
 def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
-    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle)."""
-    p = L.p
-    return tuple(np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
-                         p.supply_pressure_bar) for u in (L.u1, L.u2))
+    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle).
+
+    Made once per log (the valve estimate and DIDIM's drive both read them).
+    """
+    if "pressure_commands" not in L.derived:
+        p = L.p
+        L.derived["pressure_commands"] = tuple(
+            np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
+                    p.supply_pressure_bar) for u in (L.u1, L.u2))
+    return L.derived["pressure_commands"]
 
 
 def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
@@ -182,6 +188,7 @@ def _drive(L: PreparedLog, dead_ticks: int) -> tuple[np.ndarray, np.ndarray, np.
     key = ("drive", dead_ticks)
     if key not in L.derived:
         pc1, pc2 = pressure_commands(L)
+        del L.derived["pressure_commands"]  # the delayed ones stand in (not held twice)
         L.derived[key] = (np.ascontiguousarray(delayed(pc1, dead_ticks)),
                           np.ascontiguousarray(delayed(pc2, dead_ticks)),
                           L.u3 if np.isfinite(L.u3).all() else np.nan_to_num(L.u3))
@@ -230,23 +237,64 @@ def simulate(sg: Segments, pv: np.ndarray, seg_len: int, x0: np.ndarray | None =
     """Angle ``(nseg, L+1)`` and pressures ``(nseg, L+1, 2)`` of every segment.
 
     ``x0`` (default: the measured start angle and speed) may be perturbed by the
-    caller; the start pressures always come from the valve model.
+    caller, and may hold several sets of starts, ``(k nseg, 2)``: the segments are
+    then simulated from each set in one pass, the outputs ``(k nseg, ...)`` in the
+    same order. The start pressures always come from the valve model.
     """
+    x0 = sg.x0 if x0 is None else x0
     ns = len(sg.starts)
-    L = sg.log
-    xs = np.empty((ns, 4))
-    xs[:, :2] = sg.x0 if x0 is None else x0
-    tau_p = float(pv[P.TAUP])
-    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
-    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
-    th = np.empty((ns, seg_len + 1))
-    pp = np.empty((ns, seg_len + 1, 2))
-    none = np.empty((ns, 4, 0))
-    segments_tangent_kernel(pv, sg.starts, seg_len, xs, none, L.gate_start, L.cross_frac,
-                            sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
-                            coulomb_smoothing(L.ts), _NO_CODES, _NO_SCALES, th, pp,
-                            np.empty((ns, seg_len + 1, 0)), np.empty((ns, seg_len + 1, 2, 0)))
+    reps = len(x0) // ns if ns else 1
+    xs = np.empty((len(x0), 4))
+    xs[:, :2] = x0
+    xs[:, 2:] = np.tile(_start_states(sg, pv), (reps, 1))
+    starts = sg.starts if reps == 1 else np.tile(sg.starts, reps)
+    th, pp, _, _ = _run_segments(sg, pv, seg_len, starts, xs, np.empty((len(xs), 4, 0)),
+                                 _NO_CODES, _NO_SCALES)
     return th, pp
+
+
+def _start_states(sg: Segments, pv: np.ndarray) -> np.ndarray:
+    """``(nseg, 2)``: each segment's start pressures (:func:`start_pressures`)."""
+    L = sg.log
+    tau_p = float(pv[P.TAUP])
+    return np.column_stack([start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts),
+                            start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)])
+
+
+def _run_segments(sg: Segments, pv: np.ndarray, seg_len: int, starts: np.ndarray,
+                  xs: np.ndarray, dx0: np.ndarray, codes: np.ndarray, scales: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The segments kernel over ``starts`` from the states ``xs``: angle, pressures and
+    their tangents along ``codes`` (:func:`.sensitivity.segments_tangent_kernel`).
+
+    The segments are split among threads (the kernel releases the GIL), the first
+    part in the calling thread; each writes its own rows, so the numbers are the same
+    whatever the number of threads.
+    """
+    ns, nd, L1 = len(starts), len(codes), seg_len + 1
+    L = sg.log
+    th, pp = np.empty((ns, L1)), np.empty((ns, L1, 2))
+    dth, dp = np.empty((ns, L1, nd)), np.empty((ns, L1, 2, nd))
+    smooth = coulomb_smoothing(L.ts)
+    threads = kernel_threads(THREADS)  # one inside a batch's session
+    chunks = threads if ns >= 2 * threads else 1
+    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
+
+    def run(c: int) -> None:
+        a, b = cuts[c], cuts[c + 1]
+        segments_tangent_kernel(pv, starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
+                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
+                                smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
+
+    if chunks > 1:
+        with ThreadPoolExecutor(chunks - 1) as ex:
+            rest = [ex.submit(run, c) for c in range(1, chunks)]
+            run(0)
+            for f in rest:
+                f.result()
+    else:
+        run(0)
+    return th, pp, dth, dp
 
 
 def _projector(seg_len: int, step: int) -> tuple[np.ndarray, np.ndarray]:
@@ -268,32 +316,64 @@ class DidimProblem:
         self.seg_len = seg_len
         self.model = model
         self.j, self.P = _projector(seg_len, max(step, int(round(step * 0.01 / segs[0].log.ts))))
+        # ``j`` as a slice: the same ticks, read in place where no copy is needed.
+        self._ticks = slice(int(self.j[0]), int(self.j[-1]) + 1, int(self.j[1] - self.j[0])) \
+            if len(self.j) > 1 else self.j
         self.w_theta = 1.0
         self.w_p = 1.0
         self.basis: list[np.ndarray | None] = [None] * len(segs)
+        # The measured ticks the residual compares, taken out once (not every evaluation).
+        self._meas = [(sg.theta_meas[:, self.j], sg.p_meas[:, self.j]) for sg in segs]
+        self._codes = np.array([PV_INDEX[n] for n in free], dtype=np.int64)
         # The last simulations kept by the main thread, by ``x``: the start is simulated
         # for the basis, the weights and the first residual, the solution for the
         # residual and the score; each is one pass over every segment.
-        self._kept: dict[bytes, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._kept: dict[bytes, list[_Simulated]] = {}
 
-    def simulations(self, x: np.ndarray, keep: bool = False
-                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    def _scales(self, sg: Segments) -> np.ndarray:
+        """d(kernel entry)/d(parameter) of each free parameter (the gravity sign)."""
+        return np.array([sg.log.p.gravity_sign if n == "gravity_moment_Nm" else 1.0
+                         for n in self.free])
+
+    def _simulate_all(self, x: np.ndarray, tangents: bool) -> list[_Simulated]:
+        v = self.vals(x)
+        nd, L1 = len(self.free), self.seg_len + 1
+        out = []
+        for sg in self.segs:
+            if len(sg.starts) == 0:
+                out.append(_Simulated(np.zeros((0, L1)), np.zeros((0, L1, 2)),
+                                      *((np.zeros((0, L1, nd)), np.zeros((0, L1, 2, nd)))
+                                        if tangents else ())))
+                continue
+            pv = kernel_vector(v, sg.log, self.model)
+            if tangents:
+                out.append(_Simulated(*sensitivities(sg, pv, self.seg_len, self._codes,
+                                                     self._scales(sg), states=True)))
+            else:
+                out.append(_Simulated(*simulate(sg, pv, self.seg_len)))
+        return out
+
+    def simulations(self, x: np.ndarray, keep: bool = False, tangents: bool = False
+                    ) -> list[_Simulated]:
         """Per log, angle and pressures of every segment at ``x`` (:func:`simulate`).
 
         ``keep``: remember them (the two latest), for the next call at the same ``x``;
-        only the main thread keeps, the Jacobian's threads read.
+        only the main thread keeps, the Jacobian's threads read. ``tangents``: with
+        their derivatives along the free parameters (:func:`sensitivities`), from the
+        same kernel pass, whose states are the same bit for bit. ``least_squares``
+        asks for the Jacobian at every point whose residual it accepts, so the
+        residual's pass serves the Jacobian too: the tangents cost about a fifth of a
+        simulation more, a second pass for the Jacobian a whole simulation.
         """
         key = x.tobytes()
         hit = self._kept.get(key)
-        if hit is not None:
+        if hit is not None and (not tangents or all(s.dth is not None for s in hit)):
             return hit
-        v = self.vals(x)
-        sims = [simulate(sg, kernel_vector(v, sg.log, self.model), self.seg_len)
-                if len(sg.starts) else (np.zeros((0, self.seg_len + 1)),
-                                        np.zeros((0, self.seg_len + 1, 2)))
-                for sg in self.segs]
+        if keep:  # only the latest keeps its tangents (the Jacobian is asked for there)
+            self._kept = {k: [s.states() for s in sims]
+                          for k, sims in list(self._kept.items())[-1:] if k != key}
+        sims = self._simulate_all(x, tangents)
         if keep:
-            self._kept = {k: s for k, s in list(self._kept.items())[-1:]}
             self._kept[key] = sims
         return sims
 
@@ -306,18 +386,21 @@ class DidimProblem:
         away from ``[1, t]`` within 0.4 s.
         """
         v = self.vals(x)
-        sims = self.simulations(x, keep=True)
+        # With the tangents: least_squares's first Jacobian is at this start.
+        sims = self.simulations(x, keep=True, tangents=True)
         for i, sg in enumerate(self.segs):
             if len(sg.starts) == 0:
                 continue
             pv = kernel_vector(v, sg.log, self.model)
-            base = sims[i][0]
-            cols = []
-            for c, d in ((0, 1e-4), (1, 1e-3)):
-                x0 = sg.x0.copy()
-                x0[:, c] += d
-                th, _ = simulate(sg, pv, self.seg_len, x0)
-                cols.append((th[:, self.j] - base[:, self.j]) / d)
+            base = sims[i].th
+            steps = ((0, 1e-4), (1, 1e-3))
+            x0 = np.concatenate([sg.x0] * len(steps))  # both perturbations in one pass
+            ns = len(sg.starts)
+            for k, (c, d) in enumerate(steps):
+                x0[k * ns:(k + 1) * ns, c] += d
+            th = simulate(sg, pv, self.seg_len, x0)[0]
+            cols = [(th[k * ns:(k + 1) * ns, self.j] - base[:, self.j]) / d
+                    for k, (_, d) in enumerate(steps)]
             self.basis[i] = np.linalg.qr(np.stack(cols, axis=-1))[0]
 
     def vals(self, x: np.ndarray) -> dict[str, float]:
@@ -326,86 +409,102 @@ class DidimProblem:
             v[n] = float(xi)
         return v
 
-    def parts(self, x: np.ndarray, keep: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+    def parts(self, x: np.ndarray, keep: bool = False, tangents: bool = False
+              ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per log: projected angle residuals ``(nseg, m)`` and pressure ``(nseg, m, 2)``."""
         out = []
-        for sg, Q, (th, pp) in zip(self.segs, self.basis, self.simulations(x, keep)):
-            ra = th[:, self.j] - sg.theta_meas[:, self.j]
+        for (th_m, p_m), Q, sim in zip(self._meas, self.basis,
+                                       self.simulations(x, keep, tangents)):
+            ra = sim.th[:, self.j] - th_m
             if Q is None:
                 ra = ra @ self.P
             else:
                 ra = ra - np.einsum("smi,si->sm", Q, np.einsum("smi,sm->si", Q, ra))
-            rp = pp[:, self.j] - sg.p_meas[:, self.j]
+            rp = sim.pp[:, self._ticks] - p_m
             out.append((ra, rp))
         return out
 
     def residual(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
-        return np.concatenate([np.concatenate([self.w_theta * ra.ravel(), self.w_p * rp.ravel()])
-                               for ra, rp in self.parts(x, keep)])
+        """The weighted residuals, angle then pressure of each log, in one new array.
+
+        ``keep``: as :meth:`simulations`, with the tangents (the Jacobian at ``x``
+        is then a hit: see there).
+        """
+        parts = self.parts(x, keep, tangents=keep)
+        out = np.empty(sum(ra.size + rp.size for ra, rp in parts))
+        pos = 0
+        for ra, rp in parts:
+            np.multiply(self.w_theta, ra.reshape(-1), out=out[pos:pos + ra.size])
+            pos += ra.size
+            np.multiply(self.w_p, rp.reshape(-1), out=out[pos:pos + rp.size])
+            pos += rp.size
+        return out
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """The residual's Jacobian by forward sensitivities (:mod:`.sensitivity`).
 
         The segments are split among threads (the kernel releases the GIL), each
-        writing its own rows: the same numbers whatever the number of threads.
+        writing its own rows: the same numbers whatever the number of threads. The
+        blocks are written into the one array returned.
         """
-        v = self.vals(x)
-        codes = np.array([PV_INDEX[n] for n in self.free], dtype=np.int64)
-        blocks = []
-        for sg, Q in zip(self.segs, self.basis):
-            if len(sg.starts) == 0:
+        sims = self.simulations(x, keep=True, tangents=True)
+        m, nd = len(self.j), len(self.free)
+        rows = sum(3 * len(sg.starts) * m for sg in self.segs)
+        out = np.empty((rows, nd))
+        pos = 0
+        for sg, Q, sim in zip(self.segs, self.basis, sims):
+            ns = len(sg.starts)
+            if ns == 0:
                 continue
-            dth, dp = sensitivities(sg, kernel_vector(v, sg.log, self.model), self.seg_len,
-                                    codes, np.array([sg.log.p.gravity_sign
-                                                     if n == "gravity_moment_Nm" else 1.0
-                                                     for n in self.free]))
-            da = dth[:, self.j]
+            da = sim.dth[:, self.j]
             if Q is None:
                 da = self.P.T @ da
             else:  # batched matmul: a quarter of einsum's time here
-                da = da - Q @ (np.swapaxes(Q, 1, 2) @ da)
-            ns, nd = len(sg.starts), len(codes)
-            blocks += [self.w_theta * da.reshape(-1, nd),
-                       self.w_p * dp[:, self.j].reshape(ns * len(self.j) * 2, nd)]
-        return np.concatenate(blocks)
+                da -= Q @ (np.swapaxes(Q, 1, 2) @ da)
+            np.multiply(self.w_theta, da.reshape(-1, nd), out=out[pos:pos + ns * m])
+            pos += ns * m
+            np.multiply(self.w_p, sim.dp[:, self._ticks],
+                        out=out[pos:pos + 2 * ns * m].reshape(ns, m, 2, nd))
+            pos += 2 * ns * m
+        return out
+
+
+@dataclass
+class _Simulated:
+    """One log's segments simulated: angle, pressures and, if asked, their tangents."""
+
+    th: np.ndarray
+    pp: np.ndarray
+    dth: np.ndarray | None = None
+    dp: np.ndarray | None = None
+
+    def __iter__(self):  # ``th, pp = sim``, as the plain simulation's pair
+        return iter((self.th, self.pp))
+
+    def states(self) -> _Simulated:
+        """The states alone (the tangents let go)."""
+        return _Simulated(self.th, self.pp)
 
 
 def sensitivities(sg: Segments, pv: np.ndarray, seg_len: int, codes: np.ndarray,
-                  scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  scales: np.ndarray, states: bool = False) -> tuple[np.ndarray, ...]:
     """d(angle) ``(nseg, L+1, ndir)`` and d(pressures) ``(nseg, L+1, 2, ndir)`` of every
-    segment along the kernel-vector entries ``codes`` (times ``scales``)."""
+    segment along the kernel-vector entries ``codes`` (times ``scales``).
+
+    ``states``: the angle and pressures first (as :func:`simulate`'s, bit for bit).
+    """
     ns, nd = len(sg.starts), len(codes)
     L = sg.log
     tau_p = float(pv[P.TAUP])
     xs = np.empty((ns, 4))
     xs[:, :2] = sg.x0
-    xs[:, 2] = start_pressures(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
-    xs[:, 3] = start_pressures(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
+    xs[:, 2:] = _start_states(sg, pv)
     dx0 = np.zeros((ns, 4, nd))
     for d in np.flatnonzero(codes == P.TAUP):
         dx0[:, 2, d] = start_pressures_tangent(sg.pc1, L.p1, sg.starts, tau_p, L.ts)
         dx0[:, 3, d] = start_pressures_tangent(sg.pc2, L.p2, sg.starts, tau_p, L.ts)
-    dth = np.empty((ns, seg_len + 1, nd))
-    dp = np.empty((ns, seg_len + 1, 2, nd))
-    th = np.empty((ns, seg_len + 1))  # the states, as simulate's (unused here)
-    pp = np.empty((ns, seg_len + 1, 2))
-    smooth = coulomb_smoothing(L.ts)
-    threads = kernel_threads(THREADS)  # one inside a batch's session
-    chunks = threads if ns >= 2 * threads else 1
-    cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
-
-    def run(c: int) -> None:
-        a, b = cuts[c], cuts[c + 1]
-        segments_tangent_kernel(pv, sg.starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
-                                L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
-                                smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
-
-    if chunks > 1:
-        with ThreadPoolExecutor(chunks) as ex:
-            list(ex.map(run, range(chunks)))
-    else:
-        run(0)
-    return dth, dp
+    th, pp, dth, dp = _run_segments(sg, pv, seg_len, sg.starts, xs, dx0, codes, scales)
+    return (th, pp, dth, dp) if states else (dth, dp)
 
 
 def start_pressures_tangent(pc: np.ndarray, pm: np.ndarray, starts: np.ndarray,
