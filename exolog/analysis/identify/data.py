@@ -382,46 +382,36 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     out[:, COL_B] = -d
     del d
     s = np.sin(tg)
-    # Each muscle's column and travel are made once and held while its three columns
-    # are filtered (the same operations as making them afresh for each), one muscle at
-    # a time: the columns are independent, so their order does not change them.
-    held: dict[str, np.ndarray] = {}
-
-    def once(name: str, make) -> np.ndarray:
-        if name not in held:
-            held[name] = make()
-        return held[name]
 
     def m1() -> np.ndarray:
-        return once("m", lambda: p.muscle1_arm_m * s * g1 * p1)
+        return p.muscle1_arm_m * s * g1 * p1
 
     def m2() -> np.ndarray:
-        return once("m", lambda: -p.muscle2_arm_m * s * (1.0 - g1) * p2)
+        return -p.muscle2_arm_m * s * (1.0 - g1) * p2
 
     # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
     # above theta0, M2 as it extends below it.
     def x1() -> np.ndarray:
-        return once("x", lambda: np.maximum(tg - p.theta0_rad, 0.0))
+        return np.maximum(tg - p.theta0_rad, 0.0)
 
     def x2() -> np.ndarray:
-        return once("x", lambda: np.maximum(p.theta0_rad - tg, 0.0))
+        return np.maximum(p.theta0_rad - tg, 0.0)
 
-    raw = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
-        COL_FC: lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
-        COL_K1: m1, COL_M1_X: lambda: m1() * x1(), COL_M1_XX: lambda: m1() * x1()**2,
-        COL_K2: m2, COL_M2_X: lambda: m2() * x2(), COL_M2_XX: lambda: m2() * x2()**2,
-        COL_KM: lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
-        COL_G: lambda: p.gravity_sign * np.sin(th),
-        COL_TAU0: lambda: -np.ones_like(tf),
-    }
+    raw = [  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
+        lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        m1, m2,
+        lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
+        lambda: p.gravity_sign * np.sin(th),
+        lambda: -np.ones_like(tf),
+        lambda: m1() * x1(), lambda: m1() * x1()**2,
+        lambda: m2() * x2(), lambda: m2() * x2()**2,
+    ]
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
     # motor-only axis).
-    for j, column in raw.items():
+    for j, column in enumerate(raw, start=2):
         x = column()
         out[:, j] = sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x
-        if j in (COL_M1_XX, COL_M2_XX):
-            held.clear()  # the muscle's last column: let its arrays go
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:

@@ -157,16 +157,10 @@ def delayed(x: np.ndarray, ticks: int) -> np.ndarray:
 
 
 def pressure_commands(L: PreparedLog) -> tuple[np.ndarray, np.ndarray]:
-    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle).
-
-    Made once per log (the valve estimate and DIDIM's drive both read them).
-    """
-    if "pressure_commands" not in L.derived:
-        p = L.p
-        L.derived["pressure_commands"] = tuple(
-            np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
-                    p.supply_pressure_bar) for u in (L.u1, L.u2))
-    return L.derived["pressure_commands"]
+    """The valves' pressure commands ``clip(u / k_nom, 0, p_supply)`` (zeros: no muscle)."""
+    p = L.p
+    return tuple(np.clip(np.nan_to_num(u) / p.muscle_nominal_gain_N_per_bar, 0.0,
+                         p.supply_pressure_bar) for u in (L.u1, L.u2))
 
 
 def segment_starts(L: PreparedLog, seg_len: int, part: str) -> np.ndarray:
@@ -188,7 +182,6 @@ def _drive(L: PreparedLog, dead_ticks: int) -> tuple[np.ndarray, np.ndarray, np.
     key = ("drive", dead_ticks)
     if key not in L.derived:
         pc1, pc2 = pressure_commands(L)
-        del L.derived["pressure_commands"]  # the delayed ones stand in (not held twice)
         L.derived[key] = (np.ascontiguousarray(delayed(pc1, dead_ticks)),
                           np.ascontiguousarray(delayed(pc2, dead_ticks)),
                           L.u3 if np.isfinite(L.u3).all() else np.nan_to_num(L.u3))
