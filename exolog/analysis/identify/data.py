@@ -376,11 +376,11 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     d = np.empty(len(tf))
     d[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
     d[0], d[-1] = d[1], d[-2]
-    out[:, COL_J] = -d
+    acc = -d
     d[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
     d[0], d[-1] = d[1], d[-2]
-    out[:, COL_B] = -d
-    del d
+    _store_columns(out, [(COL_J, acc), (COL_B, np.negative(d, out=d))])
+    del d, acc
     s = np.sin(tg)
 
     def m1() -> np.ndarray:
@@ -409,9 +409,33 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
     # motor-only axis).
+    done: list[tuple[int, np.ndarray]] = []
     for j, column in enumerate(raw, start=2):
         x = column()
-        out[:, j] = sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x
+        done.append((j, sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x))
+        del x
+        if len(done) == 2:  # two filtered columns at a time: one more array held
+            _store_columns(out, done)
+            done = []
+    _store_columns(out, done)
+
+
+#: Rows :func:`_store_columns` writes at a time (a block's rows stay in cache).
+_STORE_ROWS = 16384
+
+
+def _store_columns(out: np.ndarray, cols: list[tuple[int, np.ndarray]]) -> None:
+    """``out[:, j] = c`` for each ``(j, c)``, block of rows by block of rows.
+
+    A column of the ``(n, 12)`` regressors is strided: storing one moves every cache
+    line of the array, so storing two together over the same rows halves that
+    traffic (about 5 ms a column for the hour).
+    """
+    n = len(out)
+    for a in range(0, n, _STORE_ROWS):
+        b = min(a + _STORE_ROWS, n)
+        for j, c in cols:
+            out[a:b, j] = c[a:b]
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:
