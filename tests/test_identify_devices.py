@@ -125,6 +125,42 @@ def test_valve_dead_time_exact_and_lag(dead, tau):
     assert est.rms_bar < 0.02
 
 
+@pytest.mark.parametrize("gaps", [[], [(0, 40), (1450, 1500)], [(0, 40), (600, 620)]])
+def test_valve_sums_only_the_finite_pairs(gaps):
+    """NaN edges (the samples one run) and gaps inside (several runs) enter the
+    equation-error sums alike: only pairs of finite samples, as the closed form says."""
+    ts, tau, dead = 0.01, 0.03, 2
+    rng = np.random.default_rng(5)
+    steps = np.repeat(rng.uniform(0.0, 3.0, 40), rng.integers(15, 60, 40))[:1500]
+    pm = valve_response(steps, tau, ts, 0.0, dead) + rng.normal(0.0, 0.01, len(steps))
+    for a, b in gaps:
+        pm[a:b] = np.nan
+    est = estimate_valve([(pm, steps)], ts)
+    n = len(pm)
+    for d, rms in enumerate(est.rms_by_dead_time_bar):
+        y = pm[d + 1:] - steps[:n - 1 - d]
+        z = pm[d:n - 1] - steps[:n - 1 - d]
+        ok = np.isfinite(y) & np.isfinite(z)
+        y, z = y[ok], z[ok]
+        e = min(max(float(z @ y) / float(z @ z), 0.0), 1.0 - 1e-12)
+        want = math.sqrt(max(float(y @ y) - 2 * e * float(z @ y) + e * e * float(z @ z), 0.0)
+                         / len(y))
+        assert rms == pytest.approx(want, rel=1e-9), d
+    assert est.dead_time_ticks == dead
+
+
+def test_one_run():
+    from exolog.analysis.identify.valve import _one_run
+
+    ok = np.zeros(10, dtype=bool)
+    assert _one_run(ok) == (0, 0)
+    ok[3:7] = True
+    assert _one_run(ok) == (3, 7)
+    ok[9] = True
+    assert _one_run(ok) is None
+    assert _one_run(np.ones(5, dtype=bool)) == (0, 5)
+
+
 def test_valve_needs_a_moving_command():
     assert estimate_valve([(np.zeros(100), np.zeros(100))], 0.01) is None
 
