@@ -258,7 +258,11 @@ def idim_residuals(L: PreparedLog, vals: dict[str, float], part: str, model: str
     inertial = np.empty(len(idx))
     pred = np.empty(len(idx))
     for a in range(0, len(idx), _RESIDUAL_ROWS):
-        C = L.columns[idx[a:a + _RESIDUAL_ROWS]]
+        rows = idx[a:a + _RESIDUAL_ROWS]
+        # Consecutive rows (the usual case: a part is one or a few runs) are read in
+        # place; others are gathered. Either way the same rows, in the same layout.
+        C = L.columns[rows[0]:rows[-1] + 1] if rows[-1] - rows[0] == len(rows) - 1 \
+            else L.columns[rows]
         inertial[a:a + len(C)] = -C[:, COL_J] * w[COL_J]
         pred[a:a + len(C)] = C @ w + inertial[a:a + len(C)]
     return inertial, pred
