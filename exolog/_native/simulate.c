@@ -8,15 +8,18 @@ static inline double py_min(double a, double b) { return b < a ? b : a; }
 static inline double py_max(double a, double b) { return b > a ? b : a; }
 
 /* -- controllers.py ------------------------------------------------------------------ */
+/* An input held in its box [lo, hi] (NaN passes through, as in the Python tier). */
+static inline double box_input(double u, double lo, double hi) {
+    if (u < lo) return lo;
+    if (u > hi) return hi;
+    return u;
+}
+
 static double g_of(double lam, double c, double q22, const double *a, const double *r,
                    const double *lo, const double *hi) {
     double s = 0.0;
     for (int i = 0; i < 3; ++i) {
-        double ui = -a[i] * lam / r[i];
-        if (ui < lo[i])
-            ui = lo[i];
-        else if (ui > hi[i])
-            ui = hi[i];
+        const double ui = box_input(-a[i] * lam / r[i], lo[i], hi[i]);
         s += a[i] * ui;
     }
     return lam - c - q22 * s;
@@ -71,12 +74,7 @@ EXO_API void exo_solve_bounded_step(double c, double q22, const double *a, const
     const double slope = (g2 - g1) / (l2 - l1);
     const double lam = l1 - g1 / slope;
     for (int i = 0; i < 3; ++i) {
-        double ui = -a[i] * lam / r[i];
-        if (ui < lo[i])
-            ui = lo[i];
-        else if (ui > hi[i])
-            ui = hi[i];
-        u_out[i] = ui;
+        u_out[i] = box_input(-a[i] * lam / r[i], lo[i], hi[i]);
     }
 }
 
