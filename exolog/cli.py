@@ -692,6 +692,10 @@ def _export_name(log: Path, to: str) -> Path:
                    "this process).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="An existing Dask scheduler, e.g. tcp://10.0.0.5:8786.")
+@click.option("--local", "local", type=click.Choice(["processes", "distributed"]),
+              default="processes", show_default=True,
+              help="How --workers N>1 run without --scheduler: Dask's multiprocessing "
+                   "scheduler, or a distributed LocalCluster.")
 @PARAMS_OPT
 @DEVICE_OPT
 @click.option("--force", is_flag=True, help="Analyse every session again, ignoring the "
@@ -701,7 +705,7 @@ def _export_name(log: Path, to: str) -> Path:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 @_handle_errors
 def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler: str | None,
-          params_file: Path | None, device_file: Path | None, force: bool, level: float,
+          local: str, params_file: Path | None, device_file: Path | None, force: bool, level: float,
           as_json: bool) -> None:
     """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
     from .report.fleet import build_fleet, skip_exit_collection
@@ -710,7 +714,7 @@ def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler
     outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
                           params=_load_params(params_file), device=_load_device(device_file),
                           device_source=str(device_file) if device_file else None,
-                          force=force, level=level, progress=_bar("analysing"))
+                          force=force, level=level, progress=_bar("analysing"), local=local)
     _warn(outcome.warnings)
     if as_json:
         _emit_json(outcome.to_dict())

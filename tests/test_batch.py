@@ -333,9 +333,44 @@ def test_local_cluster_gives_the_same_table(sim_logs: dict[str, Path],
                                             tmp_path: Path) -> None:
     src = _subset(sim_logs, tmp_path)
     one = build_fleet([str(src)], tmp_path / "one", workers=1)
-    two = build_fleet([str(src)], tmp_path / "two", workers=2)
+    two = build_fleet([str(src)], tmp_path / "two", workers=2, local="distributed")
     assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
     _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+    assert len(two.timings["workers"]) == 2
+
+
+@pytest.mark.slow
+def test_multiprocessing_scheduler_gives_the_same_table(sim_logs: dict[str, Path],
+                                                         tmp_path: Path) -> None:
+    """Dask's own multiprocessing scheduler (the default local back end), then incremental."""
+    src = _subset(sim_logs, tmp_path)
+    one = build_fleet([str(src)], tmp_path / "one", workers=1)
+    two = build_fleet([str(src)], tmp_path / "two", workers=2, local="processes")
+    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
+    _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+    # both workers ran tasks (the hashes, the sessions, the figures) and reported
+    assert 1 <= len(two.timings["workers"]) <= 2
+    assert all(w["peak_rss_MB"] > 0 for w in two.timings["workers"].values())
+    again = build_fleet([str(src)], tmp_path / "two", workers=2, local="processes")
+    assert (again.analysed, again.skipped) == (0, 3)  # the junk row stands too
+    _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+
+
+def test_process_pool_reports_a_dead_worker_as_lost(tmp_path: Path) -> None:
+    """A worker that dies breaks the pool: its inputs come back as TaskFailed, not a hang."""
+    from exolog.analysis.batch.cluster import Cluster, TaskFailed, run_tasks
+
+    with Cluster(2, None, "processes") as cluster:
+        got = dict(run_tasks(cluster.client, _die_on_three, [(i,) for i in range(6)], most=1))
+    assert set(got) == {(i,) for i in range(6)}
+    assert isinstance(got[(3,)], TaskFailed)
+    assert all(got[(i,)] == 2 * i for i in range(6) if not isinstance(got[(i,)], TaskFailed))
+
+
+def _die_on_three(i: int) -> int:
+    if i == 3:
+        os._exit(1)
+    return 2 * i
 
 
 @pytest.mark.slow

@@ -111,7 +111,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
                 scheduler: str | None = None, params: DeviceParams | None = None,
                 device: DeviceSettings | None = None, device_source: str | None = None,
                 force: bool = False, level: float = 0.05,
-                progress: Callable[[int, int], None] | None = None) -> FleetOutcome:
+                progress: Callable[[int, int], None] | None = None,
+                local: str | None = None) -> FleetOutcome:
     """Analyse the logs of ``inputs`` and write the fleet's table, trends and page.
 
     Parameters
@@ -126,6 +127,10 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     force : analyse every session again, ignoring the existing table.
     level : significance level of the trends (Holm-corrected per device).
     progress : called with ``(done, total)`` as sessions finish.
+    local : how more than one local worker runs (without ``scheduler``):
+        ``"processes"`` (Dask's multiprocessing scheduler) or ``"distributed"`` (a
+        ``distributed.LocalCluster``); default
+        :data:`~exolog.analysis.batch.cluster.DEFAULT_LOCAL`.
 
     Raises
     ------
@@ -137,7 +142,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
-    from ..analysis.batch.cluster import (Cluster, local_start_method, prepare_local_workers,
+    from ..analysis.batch.cluster import (DEFAULT_LOCAL, LOCAL_BACKENDS, Cluster,
+                                          local_start_method, prepare_local_workers,
                                           process_stats)
     from ..analysis.batch.inputs import default_workers, find_logs
     from ..analysis.batch.table import TABLE_NAME
@@ -146,6 +152,9 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
+    local = local or DEFAULT_LOCAL
+    if local not in LOCAL_BACKENDS:
+        raise UsageError(f"--local {local}: give one of {', '.join(LOCAL_BACKENDS)}")
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
     table_path = out_dir / TABLE_NAME
@@ -162,8 +171,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     settings = make_settings(params, device, device_source)
     old = [] if force or not table_path.exists() else records(read_table(table_path))
     clock.lap("start")
-    local = scheduler is None and n > 1
-    if local:
+    here = scheduler is None and n > 1
+    if here:
         # forked workers inherit the analyses imported here (this thread imports
         # nothing more while the cluster forks: it hashes the logs meanwhile)
         prepare_local_workers()
@@ -171,13 +180,15 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
             _import_figure_modules()  # the forked workers draw the figures at the end
         clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
-        starting = pool.submit(Cluster, n, None) if local else None
+        # a LocalCluster starts beside the hashing; a process pool starts at once
+        starting = (pool.submit(Cluster, n, None, local) if here and local == "distributed"
+                    else None)
         try:
             with protect_inputs(logs):
                 refuse_inputs(outputs, option="-o")
                 done, rows, summary, worker_stats = _run_batch(
-                    logs, outputs, starting, n, scheduler, settings, old, force, level,
-                    progress, clock)
+                    logs, outputs, starting, n, scheduler, local, settings, old, force,
+                    level, progress, clock)
         except BaseException:
             if starting is not None:
                 _discard(starting)
@@ -202,7 +213,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
 
 
 def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
-               scheduler: str | None, settings: Any, old: list[dict[str, Any]], force: bool,
+               scheduler: str | None, local: str, settings: Any, old: list[dict[str, Any]], force: bool,
                level: float, progress: Callable[[int, int], None] | None,
                clock: _Clock) -> tuple[Any, list[dict[str, Any]], dict[str, Any], dict]:
     """Analyse, then write the table, ``fleet.json`` and ``fleet.html``.
@@ -222,7 +233,7 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
         clock.lap("hash_while_starting")
         cluster = starting.result()
     else:
-        cluster = Cluster(n, scheduler)
+        cluster = Cluster(n, scheduler, local)
     with cluster:
         clock.laps.update(cluster_start=cluster.start_s, warm_up=cluster.warm_up_s)
         clock.lap("waiting_for_cluster")

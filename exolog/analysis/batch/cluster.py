@@ -2,9 +2,11 @@
 
 ``workers == 1`` without a scheduler runs the work in this process, one input after
 the other (no cluster to start, which takes a second or two and an import of exolog
-in every worker). Otherwise a ``distributed.LocalCluster`` of ``workers`` processes
-(one thread each: the analyses are CPU-bound Python and compiled kernels) bound to 127.0.0.1,
-or the existing cluster at ``scheduler``.
+in every worker). Otherwise, by default (:data:`DEFAULT_LOCAL`), ``workers`` processes
+under Dask's own multiprocessing scheduler (:mod:`.processes`: the fastest on one
+machine), or a ``distributed.LocalCluster`` of ``workers`` processes (one thread each:
+the analyses are CPU-bound Python and compiled kernels) bound to 127.0.0.1, or the
+existing cluster at ``scheduler``. What follows is about the ``distributed`` cluster.
 
 What a batch pays for its cluster, and how it keeps that small:
 
@@ -39,6 +41,13 @@ from typing import Any, Callable, Iterator, Sequence
 
 from ...errors import UsageError
 
+#: The local back ends of ``workers > 1``: Dask's multiprocessing scheduler and a
+#: ``distributed.LocalCluster``.
+LOCAL_BACKENDS = ("processes", "distributed")
+#: The default local back end. On 200 one-minute sessions on 2 cores
+#: (``bench/bench_batch.py``) the multiprocessing scheduler's run took less wall
+#: time than the LocalCluster's: it has no servers to start, heartbeat and close.
+DEFAULT_LOCAL = "processes"
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
 #: Dask settings of the batch's own local cluster (documented ``distributed`` keys).
@@ -105,18 +114,30 @@ class TaskFailed(Exception):
 class Cluster:
     """A Dask client and the local cluster it may own, with what starting them cost.
 
-    ``client`` is ``None`` when the batch runs in this process. Use as a context
-    manager; :meth:`close_in_background` lets the caller go on while it closes.
+    ``client`` is ``None`` when the batch runs in this process, a
+    :class:`~exolog.analysis.batch.processes.ProcessPool` on ``local="processes"``,
+    else a ``distributed`` client. Use as a context manager;
+    :meth:`close_in_background` lets the caller go on while it closes.
     """
 
-    def __init__(self, workers: int, scheduler: str | None) -> None:
+    def __init__(self, workers: int, scheduler: str | None, local: str = DEFAULT_LOCAL) -> None:
         self.client: Any = None
         self._cluster: Any = None
         self._closer: threading.Thread | None = None
         #: Wall seconds: starting the cluster, warming its workers up.
         self.start_s = 0.0
         self.warm_up_s = 0.0
+        if local not in LOCAL_BACKENDS:
+            raise UsageError(f"--local {local}: not a local back end; give one of "
+                             f"{', '.join(LOCAL_BACKENDS)}")
         if scheduler is None and workers <= 1:
+            return
+        if scheduler is None and local == "processes":
+            from .processes import ProcessPool
+
+            t = time.perf_counter()
+            self.client = ProcessPool(workers)
+            self.start_s = time.perf_counter() - t
             return
         try:
             from distributed import Client, LocalCluster
@@ -153,16 +174,37 @@ class Cluster:
     @property
     def forked(self) -> bool:
         """Whether the workers are this batch's own, forked from this process."""
+        if self.pool is not None:
+            return self.pool.forked
         return self._cluster is not None and local_start_method() == "fork"
+
+    @property
+    def pool(self) -> Any:
+        """The :class:`~exolog.analysis.batch.processes.ProcessPool`, if that is the back end."""
+        from .processes import ProcessPool
+
+        return self.client if isinstance(self.client, ProcessPool) else None
+
+    @property
+    def backend(self) -> str:
+        """``in process``, ``processes`` or ``distributed``."""
+        if self.client is None:
+            return "in process"
+        return "processes" if self.pool is not None else "distributed"
 
     def worker_stats(self) -> dict[str, dict[str, float]]:
         """Per worker: CPU seconds since it started and its peak RSS (MB)."""
         if self.client is None:
             return {}
+        if self.pool is not None:
+            return self.pool.worker_stats()
         return dict(self.client.run(process_stats))
 
     def _close(self) -> None:
         if self.client is None:
+            return
+        if self.pool is not None:
+            self.pool.close()
             return
         if self._cluster is None:
             # a cluster that is not ours keeps running: only our plugin leaves it
@@ -204,11 +246,20 @@ def process_stats() -> dict[str, float]:
     return {"cpu_s": r.ru_utime + r.ru_stime, "peak_rss_MB": r.ru_maxrss / 1024.0}
 
 
+def _threads(client: Any) -> int:
+    """Worker threads of ``client`` (a pool's processes, a cluster's threads)."""
+    from .processes import ProcessPool
+
+    if isinstance(client, ProcessPool):
+        return client.workers
+    return sum(client.nthreads().values()) or 1
+
+
 def window(client: Any) -> int:
     """Tasks kept in flight: two per worker thread and two more, so none waits."""
     if client is None:
         return 1
-    threads = sum(client.nthreads().values()) or 1
+    threads = _threads(client)
     return 2 * threads + 2
 
 
@@ -256,12 +307,19 @@ def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
             if progress is not None:
                 progress(done, total)
         return
+    from .processes import ProcessPool, run_on_pool
+
+    if isinstance(client, ProcessPool):
+        yield from run_on_pool(client, func, args, batch_sizes(total, client.workers, most),
+                               shared, progress, lambda: TaskFailed(
+                                   "the worker process analysing it died"))
+        return
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
     if any(s is not None for s in shared):
         shared = tuple(client.scatter(list(shared), broadcast=True, hash=False))
-    threads = sum(client.nthreads().values()) or 1
+    threads = _threads(client)
     sizes = batch_sizes(total, threads, most)
     todo = iter(args)
     pending: dict[Any, list[tuple]] = {}
