@@ -2,7 +2,11 @@
 """`exolog batch` on 200 one-minute sessions: 1 worker against 2 (issue 12).
 
     python bench/bench_batch.py [--sessions 200] [--workers 2] [--devices 4] [--duration 60]
-                                [--repeat 1]
+                                [--repeat 1] [--local processes,distributed]
+
+``--workers`` N runs on each local back end of ``--local``: Dask's multiprocessing
+scheduler (``processes``, the default of ``exolog batch``) and a
+``distributed.LocalCluster`` (``distributed``).
 
 The fleet comes from ``bench/make_fleet.py`` (4 devices × 50 one-minute lifts,
 generated once). Each configuration runs as its own fresh Python process, as a user's
@@ -38,7 +42,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def child(folder: str, workers: int) -> None:
+def child(folder: str, workers: int, local: str) -> None:
     """One configuration, in this (fresh) process; its timings as JSON on stdout."""
     t = time.perf_counter()
     from exolog.report.fleet import build_fleet, skip_exit_collection
@@ -46,7 +50,7 @@ def child(folder: str, workers: int) -> None:
     imports = time.perf_counter() - t
     skip_exit_collection()  # as `exolog batch` does
     with tempfile.TemporaryDirectory() as out:
-        o = build_fleet([folder], Path(out), workers=workers, force=True)
+        o = build_fleet([folder], Path(out), workers=workers, force=True, local=local)
     timings = dict(o.timings)
     timings["imports_s_in_batch"] = timings.pop("imports_s", 0.0)
     if workers > 1:
@@ -68,13 +72,14 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run(folder: Path, workers: int) -> dict:
+def run(folder: Path, workers: int, local: str) -> dict:
     """Run one configuration in a fresh process: its timings, wall and CPU seconds."""
     env = _env()
     cpu = _children_cpu()
     t = time.perf_counter()
     res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child",
-                          str(folder), str(workers)], env=env, capture_output=True, text=True)
+                          str(folder), str(workers), local], env=env, capture_output=True,
+                         text=True)
     wall = time.perf_counter() - t
     if res.returncode != 0:
         sys.exit(f"the run with {workers} workers failed:\n{res.stderr}")
@@ -88,14 +93,17 @@ def _session_hours(folder: Path) -> float:
     return truth["shape"]["duration_s"] * len(truth["sessions"]) / 3600.0
 
 
-def report(w: int, r: dict, hours: float, base: dict | None) -> None:
+NAMES = {"processes": "Dask's multiprocessing scheduler", "distributed": "LocalCluster"}
+
+
+def report(w: int, r: dict, hours: float, base: dict | None, local: str = "") -> None:
     n = r["analysed"] + r["failed"]
     workers = r.get("workers") or {}
     peaks = ([v["peak_rss_MB"] for v in workers.values()] if workers
              else [r["driver"]["peak_rss_MB"]])
     worker_cpu = sum(v["cpu_s"] for v in workers.values())
     name = f"{w} worker{'s' if w > 1 else ''}" + (" (in process)" if w == 1 else
-                                                   " (LocalCluster)")
+                                                   f" ({NAMES[local]})")
     print(f"{name}: {n} sessions ({hours:.2f} h of log), load average before "
           f"{r['load']:.1f}")
     print(f"  wall {r['wall_s']:6.1f} s = {r['wall_s'] / hours:5.1f} s per session-hour"
@@ -105,7 +113,7 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
           + (f"; {r['cpu_s'] / base['cpu_s']:.2f}x the CPU of 1 worker" if base else ""))
     dc = r.get("driver_cpu_s", {})
     print(f"  driver CPU: {dc.get('analyse', 0.0):.1f} s while the sessions ran (hashing, "
-          f"{'its Dask client, scheduler and prefetched imports' if w > 1 else 'the sessions'}"
+          f"{'its Dask scheduler and prefetched imports' if w > 1 else 'the sessions'}"
           f"), {sum(dc.get(k, 0.0) for k in ('table', 'trends', 'page')):.1f} s for the "
           "table, trends and page")
     if workers and r.get("sessions_s"):
@@ -125,15 +133,18 @@ def report(w: int, r: dict, hours: float, base: dict | None) -> None:
              ("page", r.get("page_s", 0.0)),
              ("cluster close (waited)", r.get("close_wait_s", 0.0))]
     print("  wall by step: " + ", ".join(f"{k} {v:.2f} s" for k, v in steps))
-    if w > 1:
+    if w > 1 and local == "distributed":
         print(f"  the cluster ({r.get('start_method', '?')}): start "
               f"{r.get('cluster_start_s', 0.0):.2f} s, then warm-up of its workers "
               f"{r.get('warm_up_s', 0.0):.2f} s (the driver hashes meanwhile)")
+    elif w > 1:
+        print(f"  the pool ({r.get('start_method', '?')}): start "
+              f"{r.get('cluster_start_s', 0.0):.2f} s (then the workers hash)")
 
 
 def main() -> None:
-    if len(sys.argv) == 4 and sys.argv[1] == "--child":
-        child(sys.argv[2], int(sys.argv[3]))
+    if len(sys.argv) == 5 and sys.argv[1] == "--child":
+        child(sys.argv[2], int(sys.argv[3]), sys.argv[4])
         return
     from make_fleet import fleet  # not in the child: a user's batch does not import it
 
@@ -144,7 +155,12 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="seconds a session")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each configuration "
                     "(the fastest counts)")
+    ap.add_argument("--local", default="processes,distributed",
+                    help="the local back ends to run --workers on, comma-separated")
     a = ap.parse_args()
+    locals_ = [b for b in a.local.split(",") if b]
+    if not set(locals_) <= set(NAMES):
+        ap.error(f"--local: give some of {', '.join(NAMES)}")
     folder = fleet(devices=a.devices, sessions=max(1, a.sessions // a.devices), days=60.0,
                    duration_s=a.duration)
     hours = _session_hours(folder)
@@ -152,19 +168,23 @@ def main() -> None:
     subprocess.run([sys.executable, "-c", "import sys; from exolog.analysis.batch.row "
                     "import session_row; session_row(sys.argv[1])",
                     str(next(folder.rglob("*.mcap")))], check=True, env=_env())
-    best: dict[int, dict] = {}
+    best: dict[str, dict] = {}
+    configs = [(1, "processes")] + [(a.workers, b) for b in locals_]
     for _ in range(max(1, a.repeat)):
-        for w in (1, a.workers):
+        for w, local in configs:
+            key = "1" if w == 1 else local
             load = os.getloadavg()[0]
-            r = run(folder, w)
+            r = run(folder, w, local)
             r["load"] = load
-            if w not in best or r["wall_s"] < best[w]["wall_s"]:
-                best[w] = r
-    report(1, best[1], hours, None)
-    report(a.workers, best[a.workers], hours, best[1])
-    print(f"speed-up {a.workers} workers / 1 worker: "
-          f"{best[1]['wall_s'] / best[a.workers]['wall_s']:.2f}x wall, "
-          f"{best[a.workers]['cpu_s'] / best[1]['cpu_s']:.2f}x the CPU")
+            if key not in best or r["wall_s"] < best[key]["wall_s"]:
+                best[key] = r
+    report(1, best["1"], hours, None)
+    for local in locals_:
+        report(a.workers, best[local], hours, best["1"], local)
+    for local in locals_:
+        print(f"speed-up {a.workers} workers ({NAMES[local]}) / 1 worker: "
+              f"{best['1']['wall_s'] / best[local]['wall_s']:.2f}x wall, "
+              f"{best[local]['cpu_s'] / best['1']['cpu_s']:.2f}x the CPU")
 
 
 if __name__ == "__main__":

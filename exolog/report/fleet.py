@@ -180,9 +180,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
             _import_figure_modules()  # the forked workers draw the figures at the end
         clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
-        # a LocalCluster starts beside the hashing; a process pool starts at once
-        starting = (pool.submit(Cluster, n, None, local) if here and local == "distributed"
-                    else None)
+        starting = pool.submit(Cluster, n, None, local) if here else None
         try:
             with protect_inputs(logs):
                 refuse_inputs(outputs, option="-o")

@@ -49,6 +49,9 @@ class ProcessPool:
     def __init__(self, workers: int) -> None:
         import multiprocessing
 
+        # imported before the fork: the workers run dask.local's task code
+        import dask.multiprocessing  # noqa: F401
+
         from .cluster import local_start_method
 
         method = local_start_method()
@@ -57,8 +60,8 @@ class ProcessPool:
         self._pool = ProcessPoolExecutor(
             workers, mp_context=multiprocessing.get_context(method),
             initializer=None if self.forked else _warm_up_spawned)
-        # start every worker now, in this thread: no other thread of this process
-        # imports while they fork (see prepare_local_workers)
+        # start every worker now: what the caller does next (its imports) must not
+        # overlap their fork (see prepare_local_workers)
         for f in [self._pool.submit(os.getpid) for _ in range(workers)]:
             f.result()
         #: Per worker pid: its CPU seconds and peak RSS as of its last task.
