@@ -21,6 +21,7 @@ waiting for ever): the inputs whose results had not come back yet come back as
 
 from __future__ import annotations
 
+import gc
 import os
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -60,10 +61,17 @@ class ProcessPool:
         self._pool = ProcessPoolExecutor(
             workers, mp_context=multiprocessing.get_context(method),
             initializer=None if self.forked else _warm_up_spawned)
-        # start every worker now: what the caller does next (its imports) must not
-        # overlap their fork (see prepare_local_workers)
-        for f in [self._pool.submit(os.getpid) for _ in range(workers)]:
-            f.result()
+        # what the workers inherit is out of their collector's reach: its full
+        # collections would walk (and write to, unsharing the pages) every object
+        # of the imported modules in every worker (gc.freeze's documented use)
+        gc.freeze()
+        try:
+            # start every worker now: what the caller does next (its imports) must
+            # not overlap their fork (see prepare_local_workers)
+            for f in [self._pool.submit(os.getpid) for _ in range(workers)]:
+                f.result()
+        finally:
+            gc.unfreeze()  # this process collects as before
         #: Per worker pid: its CPU seconds and peak RSS as of its last task.
         self.stats: dict[int, dict[str, float]] = {}
 
