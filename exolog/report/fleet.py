@@ -175,12 +175,15 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     if here:
         # forked workers inherit the analyses imported here (this thread imports
         # nothing more while the cluster forks: it hashes the logs meanwhile)
-        prepare_local_workers()
+        prepare_local_workers(local)
         if local_start_method() == "fork":
             _import_figure_modules()  # the forked workers draw the figures at the end
         clock.lap("imports_for_workers")
     with ThreadPoolExecutor(1) as pool:
-        starting = pool.submit(Cluster, n, None, local) if here else None
+        # a LocalCluster starts while this thread hashes; a process pool forks in
+        # a few hundredths of a second and hashes on its workers
+        starting = (pool.submit(Cluster, n, None, local) if here and local == "distributed"
+                    else None)
         try:
             with protect_inputs(logs):
                 refuse_inputs(outputs, option="-o")

@@ -93,7 +93,7 @@ def local_start_method() -> str:
     return "fork" if forks else "spawn"
 
 
-def prepare_local_workers() -> None:
+def prepare_local_workers(local: str = DEFAULT_LOCAL) -> None:
     """Import what a session's analysis needs, here, before a local cluster forks.
 
     Call it in the thread that goes on while the cluster starts, before starting it:
@@ -105,6 +105,9 @@ def prepare_local_workers() -> None:
         from .row import warm_up
 
         warm_up()
+        if local == "processes":
+            # the workers run dask.local's task code (a tenth of a second to import)
+            import dask.multiprocessing  # noqa: F401
 
 
 class TaskFailed(Exception):

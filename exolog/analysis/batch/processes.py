@@ -50,9 +50,6 @@ class ProcessPool:
     def __init__(self, workers: int) -> None:
         import multiprocessing
 
-        # imported before the fork: the workers run dask.local's task code
-        import dask.multiprocessing  # noqa: F401
-
         from .cluster import local_start_method
 
         method = local_start_method()
