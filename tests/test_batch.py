@@ -20,7 +20,7 @@ import pytest
 from exolog.analysis.batch.row import session_row
 from exolog.analysis.batch.trends import device_trends, holm, trend
 from exolog.dynamics.scenarios import SCENARIOS, FleetDevice, write_fleet, write_scenario
-from exolog.errors import LogError
+from exolog.errors import LogError, UsageError
 from exolog.report.fleet import build_fleet
 
 REPO = Path(__file__).resolve().parent.parent
@@ -434,6 +434,18 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path, fleet: tuple[Path, li
                                "--scheduler", "tcp://127.0.0.1:9"])
     assert res.exit_code == 2, (res.exception, res.stderr)
     assert "no Dask scheduler answered" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_unknown_local_back_end_is_a_usage_error(tmp_path: Path, runner) -> None:
+    from exolog.analysis.batch.cluster import Cluster
+    from exolog.cli import main
+
+    with pytest.raises(UsageError, match="processes, distributed"):
+        Cluster(2, None, "threads")
+    res = runner.invoke(main, ["batch", str(tmp_path), "-o", str(tmp_path / "o"),
+                               "--local", "threads"])
+    assert res.exit_code == 2, (res.exception, res.stderr)
+    assert "--local" in res.stderr
 
 
 def test_trends_do_not_mix_muscle_force_models() -> None:
