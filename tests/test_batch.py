@@ -360,9 +360,13 @@ def test_process_pool_reports_a_dead_worker_as_lost(tmp_path: Path) -> None:
     """A worker that dies breaks the pool: its inputs come back as TaskFailed, not a hang."""
     from exolog.analysis.batch.cluster import Cluster, TaskFailed, run_tasks
 
+    seen: list[tuple[int, int]] = []
     with Cluster(2, None, "processes") as cluster:
-        got = dict(run_tasks(cluster.client, _die_on_three, [(i,) for i in range(6)], most=1))
+        got = dict(run_tasks(cluster.client, _die_on_three, [(i,) for i in range(6)],
+                             progress=lambda done, total: seen.append((done, total)),
+                             most=1))
     assert set(got) == {(i,) for i in range(6)}
+    assert seen[0] == (0, 6) and seen[-1] == (6, 6)  # the lost ones count as done
     assert isinstance(got[(3,)], TaskFailed)
     assert all(got[(i,)] == 2 * i for i in range(6) if not isinstance(got[(i,)], TaskFailed))
 

@@ -131,4 +131,5 @@ def run_on_pool(pool: ProcessPool, func: Callable[..., Any], args: Sequence[tupl
     for items, results in zip(tasks, pool.run_tasks(func, tasks, shared, on_result)):
         if results is None:
             results = [lost()] * len(items)
+            on_result(results)  # they are done too, as failures
         yield from zip(items, results)
