@@ -45,7 +45,8 @@ HERE = Path(__file__).resolve().parent
 def child(folder: str, workers: int, local: str) -> None:
     """One configuration, in this (fresh) process; its timings as JSON on stdout."""
     t = time.perf_counter()
-    from exolog.report.fleet import build_fleet, skip_exit_collection
+    from exolog.cli import skip_exit_collection
+    from exolog.report.fleet import build_fleet
 
     imports = time.perf_counter() - t
     skip_exit_collection()  # as `exolog batch` does

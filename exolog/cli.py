@@ -206,12 +206,32 @@ class Bounded(click.ParamType):
         return x
 
 
+def skip_exit_collection() -> None:
+    """At this process's exit, skip the interpreter's last garbage collections.
+
+    A command ends with numpy, scipy (and for some pandas, matplotlib, distributed)
+    loaded; the collections Python runs while it shuts down walk all of their objects:
+    0.1-0.3 s of a command on the hour's log, 0.35-0.8 s of a batch. ``gc.freeze()``
+    at exit puts them out of the collector's reach; the exit handlers still run and
+    every file is closed as always (outputs are already renamed into place). Only for
+    a process that ends with the command (the ``exolog`` program); registering it
+    twice does nothing more.
+    """
+    import atexit
+    import gc
+
+    atexit.unregister(gc.freeze)
+    atexit.register(gc.freeze)
+
+
 class ExologGroup(click.Group):
     """The command group; a usage error is one line (``exolog: error: ...``), exit 2."""
 
     def main(self, args: Any = None, prog_name: str | None = None,
              complete_var: str | None = None, standalone_mode: bool = True,
              **extra: Any) -> Any:
+        if standalone_mode:  # the process ends with the command (not a test's runner)
+            skip_exit_collection()
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.exceptions.UsageError as exc:
@@ -708,9 +728,8 @@ def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler
           local: str, params_file: Path | None, device_file: Path | None, force: bool, level: float,
           as_json: bool) -> None:
     """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
-    from .report.fleet import build_fleet, skip_exit_collection
+    from .report.fleet import build_fleet
 
-    skip_exit_collection()
     outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
                           params=_load_params(params_file), device=_load_device(device_file),
                           device_source=str(device_file) if device_file else None,

@@ -77,23 +77,6 @@ class FleetOutcome:
                 "warnings": self.warnings}
 
 
-def skip_exit_collection() -> None:
-    """At this process's exit, skip the interpreter's last garbage collections.
-
-    A batch's process ends with every module of pandas, matplotlib, scipy and
-    distributed loaded; the collections Python runs while it shuts down walk all of
-    their objects (0.35-0.8 s of a batch's wall time, measured with 20 sessions).
-    ``gc.freeze()`` at exit puts them out of the collector's reach; the exit handlers
-    still run and every file is closed as always. For ``exolog batch`` (the command
-    ends with its process); registering it twice does nothing more.
-    """
-    import atexit
-    import gc
-
-    atexit.unregister(gc.freeze)
-    atexit.register(gc.freeze)
-
-
 def _fail_all(rows: list[dict[str, Any]]) -> ExologError:
     """The error to exit with when no session at all could be analysed."""
     from .. import errors
