@@ -40,8 +40,10 @@ def commands(log: Path, out: Path) -> dict[str, list[str]]:
 def fresh_install(target: Path) -> float:
     """Install this checkout into ``target`` as ``pip install .`` would; its wall seconds."""
     t = time.perf_counter()
+    # Build isolation, as a user's install: pip fetches the setuptools pyproject.toml
+    # asks for, whatever the running environment holds.
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                    "--no-build-isolation", "--target", str(target), str(REPO)], check=True)
+                    "--target", str(target), str(REPO)], check=True)
     return time.perf_counter() - t
 
 
