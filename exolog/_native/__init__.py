@@ -40,7 +40,7 @@ from numpy.ctypeslib import ndpointer
 from .digest import sources_digest
 
 __all__ = ["F64", "I64", "F64A", "I64A", "I32A", "U8A", "U64A", "BOOLA", "Native", "native",
-           "library", "available"]
+           "available"]
 
 _HERE = Path(__file__).resolve().parent
 _DISABLED = os.environ.get("EXOLOG_NO_NATIVE", "") not in ("", "0")
@@ -90,11 +90,6 @@ def _load() -> ctypes.CDLL | None:
 
 
 _LIB = _load()
-
-
-def library() -> ctypes.CDLL | None:
-    """The loaded library, or None when every kernel runs its Python tier."""
-    return _LIB
 
 
 def available() -> bool:
