@@ -112,17 +112,38 @@ def _sosfilt_inplace(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
     _sosfilt_inplace_py(sos, sos.shape[0], x, x.shape[0], zi)
 
 
+#: Elements :func:`_reverse` swaps at a time (two blocks stay in cache).
+_REVERSE_BLOCK = 4096
+
+
+def _reverse(a: np.ndarray) -> None:
+    """Reverse the 1-D array ``a`` in place, block by block (no array-long copy)."""
+    n = len(a)
+    half = n // 2
+    for i in range(0, half, _REVERSE_BLOCK):
+        j = min(i + _REVERSE_BLOCK, half)
+        lo = a[i:j].copy()
+        a[i:j] = a[n - j:n - i][::-1]
+        a[n - j:n - i] = lo[::-1]
+
+
 def _filtfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray, edge: int) -> np.ndarray:
+    """Forward then backward over ``x`` extended at both ends, in ONE buffer.
+
+    The backward pass runs on the buffer reversed in place, which is reversed back
+    after: one log-long buffer besides ``x`` (8 h: 23 MB), not two. The result is a
+    view of that buffer.
+    """
     n = len(x)
     ext = np.empty(n + 2 * edge)
     ext[edge:edge + n] = x
     ext[:edge] = 2.0 * x[0] - x[edge:0:-1]
     ext[edge + n:] = 2.0 * x[-1] - x[-2:-edge - 2:-1]
     _sosfilt_inplace(sos, ext, zi * ext[0])
-    rev = ext[::-1].copy()
-    del ext  # two log-long buffers at a time, not three (8 h: 23 MB each)
-    _sosfilt_inplace(sos, rev, zi * rev[0])
-    return rev[::-1][edge:edge + n].copy()
+    _reverse(ext)
+    _sosfilt_inplace(sos, ext, zi * ext[0])
+    _reverse(ext)
+    return ext[edge:edge + n]
 
 
 def sosfiltfilt(sos: np.ndarray, x: np.ndarray, axis: int = -1) -> np.ndarray:

@@ -11,14 +11,21 @@ and restores them afterwards, so a caller's own BLAS setting survives.
 A batch of sessions is parallel over sessions (one Dask worker a core), so each
 session runs on one thread: :func:`one_thread` also keeps DIDIM's segments in the
 calling thread (:func:`kernel_threads`). The results are the same bit for bit.
+
+:func:`in_threads` is the one way exolog splits a job among threads of its own
+(DIDIM's segments, identification's filters): the kernels release the GIL.
 """
 
 from __future__ import annotations
 
+import contextvars
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from contextvars import ContextVar
 from functools import lru_cache
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator, Sequence, TypeVar
+
+T = TypeVar("T")
 
 #: Threads exolog's own kernels may split a job into; None: their default.
 _KERNEL_THREADS: ContextVar[int | None] = ContextVar("exolog_kernel_threads", default=None)
@@ -64,3 +71,22 @@ def kernel_threads(default: int) -> int:
     """Threads a kernel may split its job into here: ``default`` unless :func:`one_thread`."""
     limit = _KERNEL_THREADS.get()
     return default if limit is None else min(default, limit)
+
+
+def in_threads(calls: Sequence[Callable[[], T]], threads: int) -> list[T]:
+    """``[c() for c in calls]``, on up to :func:`kernel_threads` ``(threads)`` threads.
+
+    The first call runs in the calling thread, the others each on a thread of a pool
+    made for them (with the caller's context, so :func:`one_thread` reaches them);
+    with one thread allowed, all run in the calling thread, in order. The calls must
+    be independent (each writes only its own output), so the results do not depend on
+    the number of threads. Meant for a few calls that release the GIL (C kernels,
+    large numpy operations); the pool costs about 0.1 ms a thread.
+    """
+    threads = min(kernel_threads(threads), len(calls))
+    if threads <= 1:
+        return [c() for c in calls]
+    with ThreadPoolExecutor(threads - 1) as ex:
+        rest = [ex.submit(contextvars.copy_context().run, c) for c in calls[1:]]
+        first = calls[0]()
+        return [first] + [f.result() for f in rest]

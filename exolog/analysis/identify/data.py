@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from ...errors import LogContentError
 from ...filters import cutoff_Hz, lowpass_sos, sosfiltfilt
 from ...io import SessionLog
 from ...dynamics.params import ModelParams
+from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
                     MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, edge_ticks)
@@ -336,20 +338,17 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
         raise LogContentError(
             f"no motion: the angle spans {math.degrees(span):.2f}°; identification needs the "
             "joint to move (an excitation run: `exolog simulate excitation` shows one)", path)
-    cutoff = idim_cutoff_Hz(theta, valid_runs, ts)
-    sos = lowpass_sos(4, cutoff, ts)
-    sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
     usable = np.zeros(n, dtype=bool)
     theta_f = np.full(n, np.nan)
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
-    for a, b in valid_runs:
-        theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
+    cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    order = _column_order(act)
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
-                     cols[a:b], theta_f[a:b])
+                     cols[a:b], theta_f[a:b], order)
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
@@ -358,20 +357,72 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
                        cross_frac, dJ, dG, p.gravity_torque_max_Nm, cutoff_Hz(cutoff, ts))
 
 
+#: Threads the filters of prepare_log run on (two filters, two log-long buffers, at once).
+FILTER_THREADS = 2
+
+
+def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: float,
+                  theta_f: np.ndarray, theta_gate: np.ndarray) -> tuple[float, np.ndarray]:
+    """IDIM's filtered angle into ``theta_f`` and the gates' into ``theta_gate``, on
+    each run; returns IDIM's cut-off (:func:`idim_cutoff_Hz`) and its filter.
+
+    The two are independent: the gates' filter runs on a second thread while this
+    one finds IDIM's cut-off and filters with it (the kernels release the GIL).
+    """
+    def idim() -> tuple[float, np.ndarray]:
+        cutoff = idim_cutoff_Hz(theta, valid_runs, ts)
+        sos = lowpass_sos(4, cutoff, ts)
+        for a, b in valid_runs:
+            theta_f[a:b] = sosfiltfilt(sos, theta[a:b])
+        return cutoff, sos
+
+    def gate() -> None:
+        sos_g = lowpass_sos(2, GATE_CUTOFF_HZ, ts)
+        for a, b in valid_runs:
+            theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
+
+    found, _ = in_threads([idim, gate], FILTER_THREADS)
+    return found
+
+
+def _column_order(act: Actuators) -> list[int]:
+    """Columns 2 and on in the order :func:`_run_columns` makes them, by pairs.
+
+    Those of the session's actuators first: each pair is filtered on two threads at
+    once, so the columns that will be zeros (an absent actuator's) and the offset's
+    constant, which are not filtered, are paired with each other, not with a column
+    that is (any order gives the same columns).
+    """
+    zero = {COL_TAU0}
+    if not act.muscle1:
+        zero |= {COL_K1, COL_M1_X, COL_M1_XX}
+    if not act.muscle2:
+        zero |= {COL_K2, COL_M2_X, COL_M2_XX}
+    if not act.motor:
+        zero.add(COL_KM)
+    every = range(COL_FC, N_COLUMNS)
+    return [j for j in every if j not in zero] + [j for j in every if j in zero]
+
+
+def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
+    """Column ``j`` made as ``x``, filtered if it carries something (see _run_columns)."""
+    return sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x
+
+
 def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
-                 out: np.ndarray, tf: np.ndarray) -> None:
+                 out: np.ndarray, tf: np.ndarray, order: list[int]) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
 
-    ``tf`` receives the filtered angle. Each column
-    is made, filtered and stored before the next is made: an 8 h run holds one raw
-    column at a time, not twelve (and their filtered copies), which is what keeps
-    identification of a long log under 1 GB. The motor command is used as recorded
-    (no clipping to a limit the data may not share; :func:`command_limits_warnings`
-    reports commands beyond the limits).
+    ``tf`` is the filtered angle (:func:`_filter_angle`), whose derivatives are the
+    first two columns; the others are made in ``order`` (:func:`_column_order`).
+    Columns are made, filtered and stored two at a time, the two filters on two
+    threads: an 8 h run holds two raw columns at a time, not twelve (and their
+    filtered copies), which is what keeps identification of a long log under 1 GB.
+    The motor command is used as recorded (no clipping to a limit the data may not
+    share; :func:`command_limits_warnings` reports commands beyond the limits).
     """
     ts = p.sample_time_s
-    tf[:] = sosfiltfilt(sos, th)
     # The derivatives go into their columns at once: not held while the others filter.
     d = np.empty(len(tf))
     d[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
@@ -397,27 +448,27 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     def x2() -> np.ndarray:
         return np.maximum(p.theta0_rad - tg, 0.0)
 
-    raw = [  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
-        lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
-        m1, m2,
-        lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
-        lambda: p.gravity_sign * np.sin(th),
-        lambda: -np.ones_like(tf),
-        lambda: m1() * x1(), lambda: m1() * x1()**2,
-        lambda: m2() * x2(), lambda: m2() * x2()**2,
-    ]
+    raw = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
+        COL_FC: lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        COL_K1: m1, COL_K2: m2,
+        COL_KM: lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
+        COL_G: lambda: p.gravity_sign * np.sin(th),
+        COL_TAU0: lambda: -np.ones_like(tf),
+        COL_M1_X: lambda: m1() * x1(), COL_M1_XX: lambda: m1() * x1()**2,
+        COL_M2_X: lambda: m2() * x2(), COL_M2_XX: lambda: m2() * x2()**2,
+    }
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
-    # motor-only axis).
-    done: list[tuple[int, np.ndarray]] = []
-    for j, column in enumerate(raw, start=2):
-        x = column()
-        done.append((j, sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x))
-        del x
-        if len(done) == 2:  # two filtered columns at a time: one more array held
-            _store_columns(out, done)
-            done = []
-    _store_columns(out, done)
+    # motor-only axis). Both columns of a pair are made before either is filtered: two
+    # raw columns and two filter buffers at once, as many as one after the other held.
+    for k in range(0, len(order), 2):
+        pair = order[k:k + 2]
+        made = [raw[j]() for j in pair]
+        done = in_threads([partial(_filtered, sos, j, x) for j, x in zip(pair, made)],
+                          FILTER_THREADS)
+        del made
+        _store_columns(out, list(zip(pair, done)))
+        del done
 
 
 #: Rows :func:`_store_columns` writes at a time (a block's rows stay in cache).

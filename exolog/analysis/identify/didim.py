@@ -25,8 +25,8 @@ costs in proportion to the segments fitted, whatever the log's length.
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -34,7 +34,7 @@ import numpy as np
 from ..._native import F64, F64A, I64, I64A, native
 from ...dynamics import params as P
 from ...errors import LogContentError
-from ..blas import kernel_threads
+from ..blas import in_threads, kernel_threads
 from .checks import fit_percent, jackknife_cov
 from .data import COL_B, PreparedLog, runs
 from .names import (JACK_BLOCK_S, LOWER, MAX_DIDIM_SEGMENTS, RK4_STEPS_PER_TICK, SEGMENT_S,
@@ -273,20 +273,12 @@ def _run_segments(sg: Segments, pv: np.ndarray, seg_len: int, starts: np.ndarray
     chunks = threads if ns >= 2 * threads else 1
     cuts = np.linspace(0, ns, chunks + 1).astype(np.int64)
 
-    def run(c: int) -> None:
-        a, b = cuts[c], cuts[c + 1]
+    def run(a: int, b: int) -> None:
         segments_tangent_kernel(pv, starts[a:b], seg_len, xs[a:b], dx0[a:b], L.gate_start,
                                 L.cross_frac, sg.pc1, sg.pc2, sg.u3, RK4_STEPS_PER_TICK,
                                 smooth, codes, scales, th[a:b], pp[a:b], dth[a:b], dp[a:b])
 
-    if chunks > 1:
-        with ThreadPoolExecutor(chunks - 1) as ex:
-            rest = [ex.submit(run, c) for c in range(1, chunks)]
-            run(0)
-            for f in rest:
-                f.result()
-    else:
-        run(0)
+    in_threads([partial(run, cuts[c], cuts[c + 1]) for c in range(chunks)], chunks)
     return th, pp, dth, dp
 
 

@@ -1,0 +1,87 @@
+"""exolog's own threads (:func:`exolog.analysis.blas.in_threads`): same numbers, any count.
+
+Identification filters its regressor columns two at a time on two threads, and DIDIM
+splits its segments among threads; inside a batch's session (``one_thread``) all of
+it stays on the calling thread. The prepared log must be the same bit for bit either
+way, and whatever order the columns are made in.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from exolog.analysis.blas import in_threads, kernel_threads, one_thread
+from exolog.analysis.identify import data
+from exolog.analysis.identify.data import N_COLUMNS, prepare_log
+from exolog.analysis.resim import session_model
+from exolog.io import read_log
+
+
+def test_in_threads_keeps_the_order_and_one_thread_keeps_the_caller() -> None:
+    barrier = threading.Barrier(2, timeout=10)
+
+    def call(k: int):
+        def run() -> tuple[int, int, int]:
+            barrier.wait()  # both calls running at once, or this times out
+            return k, threading.get_ident(), kernel_threads(4)
+        return run
+
+    caller = threading.get_ident()
+    (k0, t0, _), (k1, t1, lim1) = in_threads([call(0), call(1)], 2)
+    assert (k0, k1) == (0, 1) and t0 == caller and t1 != caller and lim1 == 4
+    with one_thread():
+        got = in_threads([lambda: (threading.get_ident(), kernel_threads(4))] * 3, 2)
+    assert got == [(caller, 1)] * 3
+
+
+def test_an_error_in_a_thread_reaches_the_caller() -> None:
+    def boom() -> None:
+        raise ValueError("from a thread")
+
+    with pytest.raises(ValueError, match="from a thread"):
+        in_threads([lambda: None, boom], 2)
+
+
+def _prepared(path):
+    session = read_log(path)
+    return prepare_log(session, session_model(session).model, None, 0.3, True)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal bit for bit (NaN where NaN, the sign of every zero)."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("name", ["excitation", "lift"])
+def test_prepared_log_is_the_same_on_one_thread_and_on_two(sim_logs, monkeypatch, name):
+    seen: list[int] = []
+    filt = data.sosfiltfilt
+
+    def recording(sos, x):
+        seen.append(threading.get_ident())
+        return filt(sos, x)
+
+    monkeypatch.setattr(data, "sosfiltfilt", recording)
+    two = _prepared(sim_logs[name])
+    assert threading.get_ident() in seen and len(set(seen)) >= 2  # and on other threads
+    seen.clear()
+    with one_thread():
+        one = _prepared(sim_logs[name])
+    assert set(seen) == {threading.get_ident()}
+    assert np.isfinite(two.columns[two.usable]).all()
+    for field in ("columns", "theta_f", "theta_gate", "gate_start", "cross_frac"):
+        assert _same_bits(getattr(two, field), getattr(one, field)), field
+    assert two.idim_cutoff_Hz == one.idim_cutoff_Hz
+
+
+def test_columns_do_not_depend_on_the_order_they_are_made_in(sim_logs, monkeypatch):
+    first = _prepared(sim_logs["excitation"])
+    order = data._column_order(first.actuators)
+    assert sorted(order) == list(range(2, N_COLUMNS))
+    # Reversed, every pair of the first order is split up.
+    monkeypatch.setattr(data, "_column_order", lambda act: order[::-1])
+    again = _prepared(sim_logs["excitation"])
+    assert _same_bits(first.columns, again.columns)
