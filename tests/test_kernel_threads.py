@@ -15,7 +15,7 @@ import pytest
 
 from exolog.analysis.blas import in_threads, kernel_threads, one_thread
 from exolog.analysis.identify import data
-from exolog.analysis.identify.data import N_COLUMNS, prepare_log
+from exolog.analysis.identify.data import COL_B, COL_J, COL_M2_XX, prepare_log
 from exolog.analysis.resim import session_model
 from exolog.io import read_log
 
@@ -77,11 +77,23 @@ def test_prepared_log_is_the_same_on_one_thread_and_on_two(sim_logs, monkeypatch
     assert two.idim_cutoff_Hz == one.idim_cutoff_Hz
 
 
-def test_columns_do_not_depend_on_the_order_they_are_made_in(sim_logs, monkeypatch):
-    first = _prepared(sim_logs["excitation"])
-    order = data._column_order(first.actuators)
-    assert sorted(order) == list(range(2, N_COLUMNS))
-    # Reversed, every pair of the first order is split up.
-    monkeypatch.setattr(data, "_column_order", lambda act: order[::-1])
-    again = _prepared(sim_logs["excitation"])
+def test_columns_made_by_blocks_are_the_columns_made_whole(sim_logs, monkeypatch):
+    # The derivatives, the offset and an absent actuator's columns are made block by
+    # block as they are stored; made whole and checked for zeros instead, as every
+    # other column is, they must come out the same, every zero with its sign.
+    first = _prepared(sim_logs["lift"])
+    unfiltered = data._unfiltered_columns(first.actuators)
+    assert not first.actuators.muscle2 and COL_M2_XX in unfiltered
+    assert not first.columns[first.usable][:, COL_M2_XX].any()
+    monkeypatch.setattr(data, "_unfiltered_columns", lambda act: set())
+    monkeypatch.setattr(data, "_STORE_ROWS", 1000)  # blocks of other sizes, and ends
+    again = _prepared(sim_logs["lift"])
     assert _same_bits(first.columns, again.columns)
+    # The derivatives against the whole run's central differences of the filtered angle.
+    ts = again.ts
+    for a, b in data.runs(np.isfinite(again.theta_f)):
+        tf = again.theta_f[a:b]
+        acc = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
+        speed = (tf[2:] - tf[:-2]) / (2 * ts)
+        assert _same_bits(again.columns[a:b, COL_J], -np.r_[acc[0], acc, acc[-1]])
+        assert _same_bits(again.columns[a:b, COL_B], -np.r_[speed[0], speed, speed[-1]])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 from functools import partial
 
 import numpy as np
@@ -344,11 +345,11 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     theta_gate = np.full(n, np.nan)
     cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
-    order = _column_order(act)
+    unfiltered = _unfiltered_columns(act)
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
-                     cols[a:b], theta_f[a:b], order)
+                     cols[a:b], theta_f[a:b], unfiltered)
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
@@ -385,23 +386,18 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
     return found
 
 
-def _column_order(act: Actuators) -> list[int]:
-    """Columns 2 and on in the order :func:`_run_columns` makes them, by pairs.
-
-    Those of the session's actuators first: each pair is filtered on two threads at
-    once, so the columns that will be zeros (an absent actuator's) and the offset's
-    constant, which are not filtered, are paired with each other, not with a column
-    that is (any order gives the same columns).
-    """
-    zero = {COL_TAU0}
+def _unfiltered_columns(act: Actuators) -> set[int]:
+    """Columns 2 and on that are not filtered whatever the data: the offset's constant
+    and an absent actuator's (its signal is zeros, so its columns are zeros, each of
+    its sign, NaN nowhere on a valid run)."""
+    out = {COL_TAU0}
     if not act.muscle1:
-        zero |= {COL_K1, COL_M1_X, COL_M1_XX}
+        out |= {COL_K1, COL_M1_X, COL_M1_XX}
     if not act.muscle2:
-        zero |= {COL_K2, COL_M2_X, COL_M2_XX}
+        out |= {COL_K2, COL_M2_X, COL_M2_XX}
     if not act.motor:
-        zero.add(COL_KM)
-    every = range(COL_FC, N_COLUMNS)
-    return [j for j in every if j not in zero] + [j for j in every if j in zero]
+        out.add(COL_KM)
+    return out
 
 
 def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
@@ -409,65 +405,86 @@ def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
     return sosfiltfilt(sos, x) if j != COL_TAU0 and np.any(x != 0.0) else x
 
 
+#: A column for :func:`_store_columns`: the whole run's values, or the values of rows
+#: ``a:b`` made when they are stored.
+Column = np.ndarray | Callable[[int, int], np.ndarray]
+
+
 def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
-                 out: np.ndarray, tf: np.ndarray, order: list[int]) -> None:
+                 out: np.ndarray, tf: np.ndarray, unfiltered: set[int]) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
 
-    ``tf`` is the filtered angle (:func:`_filter_angle`), whose derivatives are the
-    first two columns; the others are made in ``order`` (:func:`_column_order`).
-    Columns are made, filtered and stored two at a time, the two filters on two
-    threads: an 8 h run holds two raw columns at a time, not twelve (and their
+    ``tf`` is the filtered angle (:func:`_filter_angle`). The columns to filter are
+    made and filtered two at a time, the two filters on two threads, and stored
+    together: an 8 h run holds two raw columns at a time, not twelve (and their
     filtered copies), which is what keeps identification of a long log under 1 GB.
-    The motor command is used as recorded (no clipping to a limit the data may not
-    share; :func:`command_limits_warnings` reports commands beyond the limits).
+    The others (the angle's two derivatives and the ``unfiltered`` columns,
+    :func:`_unfiltered_columns`) are made block by block as the first pair is
+    stored: no log-long array, and no pass of their own over ``out`` (each costs as
+    much as storing two columns). The motor command is used as recorded (no
+    clipping to a limit the data may not share; :func:`command_limits_warnings`
+    reports commands beyond the limits).
     """
     ts = p.sample_time_s
-    # The derivatives go into their columns at once: not held while the others filter.
-    d = np.empty(len(tf))
-    d[1:-1] = (tf[2:] - 2 * tf[1:-1] + tf[:-2]) / ts**2
-    d[0], d[-1] = d[1], d[-2]
-    acc = -d
-    d[1:-1] = (tf[2:] - tf[:-2]) / (2 * ts)
-    d[0], d[-1] = d[1], d[-2]
-    _store_columns(out, [(COL_J, acc), (COL_B, np.negative(d, out=d))])
-    del d, acc
+    n = len(tf)
     s = np.sin(tg)
 
-    def m1() -> np.ndarray:
-        return p.muscle1_arm_m * s * g1 * p1
+    # Each column's values on rows a:b, elementwise, so a block's are the whole run's.
+    def m1(a: int, b: int) -> np.ndarray:
+        return p.muscle1_arm_m * s[a:b] * g1[a:b] * p1[a:b]
 
-    def m2() -> np.ndarray:
-        return -p.muscle2_arm_m * s * (1.0 - g1) * p2
+    def m2(a: int, b: int) -> np.ndarray:
+        return -p.muscle2_arm_m * s[a:b] * (1.0 - g1[a:b]) * p2[a:b]
 
     # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
     # above theta0, M2 as it extends below it.
-    def x1() -> np.ndarray:
-        return np.maximum(tg - p.theta0_rad, 0.0)
+    def x1(a: int, b: int) -> np.ndarray:
+        return np.maximum(tg[a:b] - p.theta0_rad, 0.0)
 
-    def x2() -> np.ndarray:
-        return np.maximum(p.theta0_rad - tg, 0.0)
+    def x2(a: int, b: int) -> np.ndarray:
+        return np.maximum(p.theta0_rad - tg[a:b], 0.0)
 
-    raw = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
-        COL_FC: lambda: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
-        COL_K1: m1, COL_K2: m2,
-        COL_KM: lambda: 0.5 * (u3 + np.r_[u3[0], u3[:-1]]),  # ZOH: the two ticks around t_k
-        COL_G: lambda: p.gravity_sign * np.sin(th),
-        COL_TAU0: lambda: -np.ones_like(tf),
-        COL_M1_X: lambda: m1() * x1(), COL_M1_XX: lambda: m1() * x1()**2,
-        COL_M2_X: lambda: m2() * x2(), COL_M2_XX: lambda: m2() * x2()**2,
+    def zoh(a: int, b: int) -> np.ndarray:  # ZOH: the two ticks around t_k
+        return 0.5 * (u3[a:b] + (u3[a - 1:b - 1] if a > 0 else np.r_[u3[0], u3[:b - 1]]))
+
+    # The filtered angle's derivatives, negated; an end takes its neighbour's value.
+    def acc(a: int, b: int) -> np.ndarray:
+        r = np.clip(np.arange(a, b), 1, n - 2)
+        d = (tf[r + 1] - 2 * tf[r] + tf[r - 1]) / ts**2
+        return np.negative(d, out=d)
+
+    def speed(a: int, b: int) -> np.ndarray:
+        r = np.clip(np.arange(a, b), 1, n - 2)
+        d = (tf[r + 1] - tf[r - 1]) / (2 * ts)
+        return np.negative(d, out=d)
+
+    make = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
+        # (the friction column's gradient is the whole run's: never made by blocks)
+        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        COL_K1: m1, COL_K2: m2, COL_KM: zoh,
+        COL_G: lambda a, b: p.gravity_sign * np.sin(th[a:b]),
+        COL_TAU0: lambda a, b: np.full(b - a, -1.0),
+        COL_M1_X: lambda a, b: m1(a, b) * x1(a, b),
+        COL_M1_XX: lambda a, b: m1(a, b) * x1(a, b)**2,
+        COL_M2_X: lambda a, b: m2(a, b) * x2(a, b),
+        COL_M2_XX: lambda a, b: m2(a, b) * x2(a, b)**2,
     }
+    cheap: list[tuple[int, Column]] = [(COL_J, acc), (COL_B, speed)]
+    cheap += [(j, make[j]) for j in sorted(unfiltered)]
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
-    # motor-only axis). Both columns of a pair are made before either is filtered: two
-    # raw columns and two filter buffers at once, as many as one after the other held.
-    for k in range(0, len(order), 2):
-        pair = order[k:k + 2]
-        made = [raw[j]() for j in pair]
+    # motor-only axis); one that turns out zeros here is stored as made. Both columns
+    # of a pair are made before either is filtered: two raw columns and two filter
+    # buffers at once, as many as one after the other held.
+    rest = [j for j in range(COL_FC, N_COLUMNS) if j not in unfiltered]
+    for k in range(0, max(len(rest), 1), 2):
+        pair = rest[k:k + 2]
+        made = [make[j](0, n) for j in pair]
         done = in_threads([partial(_filtered, sos, j, x) for j, x in zip(pair, made)],
                           FILTER_THREADS)
         del made
-        _store_columns(out, list(zip(pair, done)))
+        _store_columns(out, list(zip(pair, done)) + (cheap if k == 0 else []))
         del done
 
 
@@ -475,18 +492,27 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
 _STORE_ROWS = 16384
 
 
-def _store_columns(out: np.ndarray, cols: list[tuple[int, np.ndarray]]) -> None:
+def _store_columns(out: np.ndarray, cols: list[tuple[int, Column]]) -> None:
     """``out[:, j] = c`` for each ``(j, c)``, block of rows by block of rows.
 
     A column of the ``(n, 12)`` regressors is strided: storing one moves every cache
-    line of the array, so storing two together over the same rows halves that
-    traffic (about 5 ms a column for the hour).
+    line of the array, so storing several together over the same rows divides that
+    traffic (about 5 ms a pass for the hour). A callable ``c`` gives rows ``a:b`` as
+    ``c(a, b)``. The two halves of the rows are stored on two threads (numpy's
+    copies release the GIL).
     """
     n = len(out)
-    for a in range(0, n, _STORE_ROWS):
-        b = min(a + _STORE_ROWS, n)
-        for j, c in cols:
-            out[a:b, j] = c[a:b]
+
+    def rows(lo: int, hi: int) -> None:
+        for a in range(lo, hi, _STORE_ROWS):
+            b = min(a + _STORE_ROWS, hi)
+            for j, c in cols:
+                out[a:b, j] = c[a:b] if isinstance(c, np.ndarray) else c(a, b)
+
+    blocks = -(-n // _STORE_ROWS)
+    mid = min(n, (blocks + 1) // 2 * _STORE_ROWS)
+    in_threads([partial(rows, 0, mid), partial(rows, mid, n)] if mid < n
+               else [partial(rows, 0, n)], FILTER_THREADS)
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:
