@@ -77,17 +77,28 @@ def test_prepared_log_is_the_same_on_one_thread_and_on_two(sim_logs, monkeypatch
     assert two.idim_cutoff_Hz == one.idim_cutoff_Hz
 
 
-def test_columns_made_by_blocks_are_the_columns_made_whole(sim_logs, monkeypatch):
-    # The derivatives, the offset and an absent actuator's columns are made block by
-    # block as they are stored; made whole and checked for zeros instead, as every
-    # other column is, they must come out the same, every zero with its sign.
-    first = _prepared(sim_logs["lift"])
-    unfiltered = data._unfiltered_columns(first.actuators)
-    assert not first.actuators.muscle2 and COL_M2_XX in unfiltered
+@pytest.mark.parametrize("m2", ["absent", "shut"])
+def test_columns_made_by_blocks_are_the_columns_made_whole(sim_logs, monkeypatch, m2):
+    # The derivatives, the offset and the zero columns of a muscle that is absent (the
+    # simulated lift's M2 has no pressure) or whose gate never opens (given one, M2
+    # still never works: the lift stays above theta0) are made block by block as they
+    # are stored; made whole and checked for zeros instead, as every other column
+    # is, they must come out the same, every zero with its sign.
+    session = read_log(sim_logs["lift"])
+    if m2 == "shut":
+        session.signals["p2_bar"] = np.asarray(session.signals["p2_bar"]) + 0.5
+
+    def prepared():
+        return prepare_log(session, session_model(session).model, None, 0.3, True)
+
+    first = prepared()
+    g1 = data.gate_weights(first.gate_start, first.cross_frac)[np.isfinite(first.theta_f)]
+    assert COL_M2_XX in data._unfiltered_columns(first.actuators, g1)
+    assert first.actuators.muscle2 == (m2 == "shut")
     assert not first.columns[first.usable][:, COL_M2_XX].any()
-    monkeypatch.setattr(data, "_unfiltered_columns", lambda act: set())
+    monkeypatch.setattr(data, "_unfiltered_columns", lambda act, g1: set())
     monkeypatch.setattr(data, "_STORE_ROWS", 1000)  # blocks of other sizes, and ends
-    again = _prepared(sim_logs["lift"])
+    again = prepared()
     assert _same_bits(first.columns, again.columns)
     # The derivatives against the whole run's central differences of the filtered angle.
     ts = again.ts

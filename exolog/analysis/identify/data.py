@@ -345,11 +345,10 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     theta_gate = np.full(n, np.nan)
     cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
-    unfiltered = _unfiltered_columns(act)
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
-                     cols[a:b], theta_f[a:b], unfiltered)
+                     cols[a:b], theta_f[a:b], act)
         usable[a + edge:b - edge] = True
     n_train = int(round(n * (1.0 - validate)))
     dJ, dG = _load_differences(p, ref)
@@ -386,18 +385,32 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
     return found
 
 
-def _unfiltered_columns(act: Actuators) -> set[int]:
-    """Columns 2 and on that are not filtered whatever the data: the offset's constant
-    and an absent actuator's (its signal is zeros, so its columns are zeros, each of
-    its sign, NaN nowhere on a valid run)."""
+def _unfiltered_columns(act: Actuators, g1: np.ndarray) -> set[int]:
+    """Columns 2 and on that are zeros or a constant on a run, so are not filtered: the
+    offset's, an absent actuator's (its signal is zeros), and a muscle's whose gate
+    ``g1`` (M1's; M2's is ``1 - g1``) stays shut over the run (each such column is
+    zeros, each of its sign, NaN nowhere on a valid run)."""
     out = {COL_TAU0}
-    if not act.muscle1:
+    if not act.muscle1 or not np.any(g1 != 0.0):
         out |= {COL_K1, COL_M1_X, COL_M1_XX}
-    if not act.muscle2:
+    if not act.muscle2 or not np.any(g1 != 1.0):
         out |= {COL_K2, COL_M2_X, COL_M2_XX}
     if not act.motor:
         out.add(COL_KM)
     return out
+
+
+def _with_ends(inner: Callable[[int, int], np.ndarray], n: int, a: int, b: int
+               ) -> np.ndarray:
+    """Rows ``a:b`` of a central difference over ``n`` rows, ``inner(lo, hi)`` on the
+    rows ``lo:hi`` that have both neighbours; an end row takes its neighbour's value."""
+    lo, hi = max(a, 1), min(b, n - 1)
+    parts = [inner(1, 2)] if a == 0 else []
+    if hi > lo:
+        parts.append(inner(lo, hi))
+    if b == n:
+        parts.append(inner(n - 2, n - 1))
+    return np.concatenate(parts)
 
 
 def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
@@ -412,15 +425,15 @@ Column = np.ndarray | Callable[[int, int], np.ndarray]
 
 def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
-                 out: np.ndarray, tf: np.ndarray, unfiltered: set[int]) -> None:
+                 out: np.ndarray, tf: np.ndarray, act: Actuators) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
 
     ``tf`` is the filtered angle (:func:`_filter_angle`). The columns to filter are
     made and filtered two at a time, the two filters on two threads, and stored
     together: an 8 h run holds two raw columns at a time, not twelve (and their
     filtered copies), which is what keeps identification of a long log under 1 GB.
-    The others (the angle's two derivatives and the ``unfiltered`` columns,
-    :func:`_unfiltered_columns`) are made block by block as the first pair is
+    The others (the angle's two derivatives and the columns that need no filter on
+    this run, :func:`_unfiltered_columns`) are made block by block as the first pair is
     stored: no log-long array, and no pass of their own over ``out`` (each costs as
     much as storing two columns). The motor command is used as recorded (no
     clipping to a limit the data may not share; :func:`command_limits_warnings`
@@ -448,16 +461,12 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     def zoh(a: int, b: int) -> np.ndarray:  # ZOH: the two ticks around t_k
         return 0.5 * (u3[a:b] + (u3[a - 1:b - 1] if a > 0 else np.r_[u3[0], u3[:b - 1]]))
 
-    # The filtered angle's derivatives, negated; an end takes its neighbour's value.
-    def acc(a: int, b: int) -> np.ndarray:
-        r = np.clip(np.arange(a, b), 1, n - 2)
-        d = (tf[r + 1] - 2 * tf[r] + tf[r - 1]) / ts**2
-        return np.negative(d, out=d)
+    # The filtered angle's derivatives, negated, on the rows lo:hi inside the run.
+    def acc(lo: int, hi: int) -> np.ndarray:
+        return -((tf[lo + 1:hi + 1] - 2 * tf[lo:hi] + tf[lo - 1:hi - 1]) / ts**2)
 
-    def speed(a: int, b: int) -> np.ndarray:
-        r = np.clip(np.arange(a, b), 1, n - 2)
-        d = (tf[r + 1] - tf[r - 1]) / (2 * ts)
-        return np.negative(d, out=d)
+    def speed(lo: int, hi: int) -> np.ndarray:
+        return -((tf[lo + 1:hi + 1] - tf[lo - 1:hi - 1]) / (2 * ts))
 
     make = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
         # (the friction column's gradient is the whole run's: never made by blocks)
@@ -470,7 +479,9 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         COL_M2_X: lambda a, b: m2(a, b) * x2(a, b),
         COL_M2_XX: lambda a, b: m2(a, b) * x2(a, b)**2,
     }
-    cheap: list[tuple[int, Column]] = [(COL_J, acc), (COL_B, speed)]
+    cheap: list[tuple[int, Column]] = [(COL_J, partial(_with_ends, acc, n)),
+                                       (COL_B, partial(_with_ends, speed, n))]
+    unfiltered = _unfiltered_columns(act, g1)
     cheap += [(j, make[j]) for j in sorted(unfiltered)]
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
