@@ -108,3 +108,22 @@ def test_columns_made_by_blocks_are_the_columns_made_whole(sim_logs, monkeypatch
         speed = (tf[2:] - tf[:-2]) / (2 * ts)
         assert _same_bits(again.columns[a:b, COL_J], -np.r_[acc[0], acc, acc[-1]])
         assert _same_bits(again.columns[a:b, COL_B], -np.r_[speed[0], speed, speed[-1]])
+
+
+def test_block_grams_are_the_same_on_one_thread_and_on_two() -> None:
+    from exolog.analysis.identify.idim import _block_grams
+
+    rng = np.random.default_rng(5)
+    C = rng.normal(size=(5000, 12))
+    C[rng.random(C.shape) < 0.2] = 0.0  # zero entries, which the kernel skips
+    idx = np.sort(rng.choice(5000, size=3001, replace=False))
+    ids = idx // 70  # blocks of rows with gaps between them (no rows: no block)
+    two = _block_grams(C, idx, ids)
+    with one_thread():
+        one = _block_grams(C, idx, ids)
+    assert _same_bits(one, two)
+    uniq = np.unique(ids)
+    assert two.shape == (len(uniq), 12, 12)
+    for k, u in enumerate(uniq):
+        Z = C[idx[ids == u]]
+        np.testing.assert_allclose(two[k], Z.T @ Z, rtol=1e-12, atol=1e-12)

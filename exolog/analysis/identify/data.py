@@ -24,7 +24,8 @@ from ...dynamics.params import ModelParams
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, edge_ticks)
+                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
+                    edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
 #: column times its travel and times the travel squared (the McKibben force's terms).
@@ -357,10 +358,6 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
                        cross_frac, dJ, dG, p.gravity_torque_max_Nm, cutoff_Hz(cutoff, ts))
 
 
-#: Threads the filters of prepare_log run on (two filters, two log-long buffers, at once).
-FILTER_THREADS = 2
-
-
 def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: float,
                   theta_f: np.ndarray, theta_gate: np.ndarray) -> tuple[float, np.ndarray]:
     """IDIM's filtered angle into ``theta_f`` and the gates' into ``theta_gate``, on
@@ -381,7 +378,7 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
         for a, b in valid_runs:
             theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
 
-    found, _ = in_threads([idim, gate], FILTER_THREADS)
+    found, _ = in_threads([idim, gate], SPLIT_THREADS)
     return found
 
 
@@ -493,7 +490,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
         pair = rest[k:k + 2]
         made = [make[j](0, n) for j in pair]
         done = in_threads([partial(_filtered, sos, j, x) for j, x in zip(pair, made)],
-                          FILTER_THREADS)
+                          SPLIT_THREADS)
         del made
         _store_columns(out, list(zip(pair, done)) + (cheap if k == 0 else []))
         del done
@@ -523,7 +520,7 @@ def _store_columns(out: np.ndarray, cols: list[tuple[int, Column]]) -> None:
     blocks = -(-n // _STORE_ROWS)
     mid = min(n, (blocks + 1) // 2 * _STORE_ROWS)
     in_threads([partial(rows, 0, mid), partial(rows, mid, n)] if mid < n
-               else [partial(rows, 0, n)], FILTER_THREADS)
+               else [partial(rows, 0, n)], SPLIT_THREADS)
 
 
 def _load_differences(p: ModelParams, ref: ModelParams | None) -> tuple[float, float]:

@@ -18,15 +18,17 @@ projection, a grid and then L-BFGS-B), and the jackknife needs no pass over the 
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 
 from ..._native import F64A, I64, I64A, native
 from ...errors import LogContentError
+from ..blas import in_threads
 from .checks import fit_percent, information_criterion, jackknife_cov
 from .data import (COL_FC, COL_G, COL_J, COL_K1, COL_K2, COL_KM, COL_M1_X, COL_M1_XX,
                    COL_M2_X, COL_M2_XX, COL_TAU0, COL_B, N_COLUMNS, PreparedLog, train_mask)
-from .names import JACK_BLOCK_S, LINEAR_NAMES, LOWER, SHAPE_NAMES, UPPER
+from .names import JACK_BLOCK_S, LINEAR_NAMES, LOWER, SHAPE_NAMES, SPLIT_THREADS, UPPER
 from .results import MethodResult
 
 _LINEAR_COL = {"inertia_kgm2": COL_J, "viscous_friction_Nms": COL_B,
@@ -107,17 +109,32 @@ def residual_step(L: PreparedLog) -> int:
 
 
 def _block_grams(C: np.ndarray, idx: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """``sum Z_k Z_k'`` over the rows ``idx`` of each block ``ids`` (non-decreasing)."""
-    if len(idx) == 0:
+    """``sum Z_k Z_k'`` over the rows ``idx`` of each block ``ids`` (non-decreasing).
+
+    The rows are split at a block's start between two threads (the kernel releases
+    the GIL); each block's rows are summed in order by one of them, so the sums are
+    the same whatever the number of threads.
+    """
+    n = len(idx)
+    if n == 0:
         return np.zeros((0, N_COLUMNS, N_COLUMNS))
-    uniq, block = np.unique(ids, return_inverse=True)
+    ids = np.asarray(ids)
+    # Block numbers 0, 1, ... in order (np.unique's inverse, without its sort).
+    block = np.cumsum(np.r_[True, ids[1:] != ids[:-1]], dtype=np.int64) - 1
     C = np.ascontiguousarray(C, dtype=np.float64)
     idx = np.ascontiguousarray(idx, dtype=np.int64)
     if C.ndim != 2 or C.shape[1] != N_COLUMNS or idx.min() < 0 or idx.max() >= len(C):
         raise ValueError(f"the rows {idx.min()}..{idx.max()} of a {C.shape} array are not "
                          f"{N_COLUMNS} regressor columns")
-    out = np.zeros((len(uniq), N_COLUMNS, N_COLUMNS))
-    _gram_kernel(C, N_COLUMNS, idx, len(idx), np.ascontiguousarray(block, dtype=np.int64), out)
+    out = np.zeros((int(block[-1]) + 1, N_COLUMNS, N_COLUMNS))
+    cut = int(np.searchsorted(block, block[n // 2]))  # the first row of the middle block
+
+    def rows(a: int, b: int) -> None:
+        first = int(block[a]) if a < b else 0
+        _gram_kernel(C, N_COLUMNS, idx[a:b], b - a, block[a:b] - first, out[first:])
+
+    in_threads([partial(rows, 0, cut), partial(rows, cut, n)] if cut > 0
+               else [partial(rows, 0, n)], SPLIT_THREADS)
     return out
 
 

@@ -75,6 +75,9 @@ RK4_STEPS_PER_TICK = 1
 #: Longest valve dead time searched, in ticks.
 MAX_DEAD_TICKS = 8
 THREADS = max(1, min(4, os.cpu_count() or 1))
+#: Threads a whole-log job of prepare or IDIM is split into (filters, stores, Gram
+#: sums): each thread holds its own buffers, so two, whatever the cores.
+SPLIT_THREADS = 2
 
 # Coulomb friction and the offset are left unbounded below: with a true value of 0 a
 # bound at 0 would bias them upwards, and b and J with them; a negative estimate is
