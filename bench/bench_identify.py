@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """``exolog identify --method both`` on the hour and on eight hours, against the baseline decode.
 
-    python bench/bench_identify.py [--hours 1] [--long-hours 8]
+    python bench/bench_identify.py [--hours 1] [--long-hours 8] [--repeat 1]
 
 Runs ``exolog identify LOG --method both --json`` in a fresh process on the
 ``--hours`` log and the ``--long-hours`` log (``0``: skip it) of
@@ -10,6 +10,13 @@ times the baseline decode of the short one in the same run (see ``bench/common.p
 Prints wall and CPU seconds and peak memory of each, the ratio to the baseline
 (goal: at least 10x for the hour), long / short (goal: 8 h at most 8.5 times 1 h)
 and the memory per hour of log (goal: the 8 h log under 1 GB).
+
+``--repeat N`` runs each of them N times, interleaved round by round (the short
+log's command, the long log's, the baseline; again), each command in a fresh
+process, and prints the median wall and CPU seconds with their min-max range, the
+highest peak memory, and the ratio of the medians with the range of the ratios
+round by round (``bench/common.py``: ``repeat``). One run of either side moves by
+20-40 % on a shared machine; the default, 1, prints the figures of one run.
 
 DIDIM fits at most 3000 segments (20 min) spread over a longer log, so past 20 min
 only reading, filtering and IDIM grow with the log. ``--stages`` also prints the
@@ -23,8 +30,11 @@ import argparse
 import json
 import subprocess
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
-from common import SAMPLE, decode_baseline, long_log, run_command, scaling
+from common import (SAMPLE, Run, add_repeat_option, decode_baseline, long_log, repeat, run_command,
+                    scaling)
 
 
 STAGES = r"""
@@ -61,17 +71,23 @@ def main() -> None:
     ap.add_argument("--no-warm-up", action="store_true",
                     help="Skip the untimed run on the sample log (files already in the page cache).")
     ap.add_argument("--stages", action="store_true", help="Also time each stage.")
+    add_repeat_option(ap)
     args = ap.parse_args()
-    argv = ["identify", "", "--method", "both", "--json"]
+
+    def identify(path: Path) -> Callable[[], Run]:
+        return lambda: run_command(["identify", str(path), "--method", "both", "--json"])
+
     if not args.no_warm_up:
-        run_command([argv[0], str(SAMPLE), *argv[2:]])  # warms the page cache and the bytecode
-    short = (args.hours, run_command([argv[0], str(long_log(args.hours)), *argv[2:]]))
-    long = None
+        identify(SAMPLE)()  # warms the page cache and the bytecode
+    short_path = long_log(args.hours)
+    jobs = {"short": identify(short_path)}
     if args.long_hours > 0:
-        long = (args.long_hours,
-                run_command([argv[0], str(long_log(args.long_hours)), *argv[2:]]))
-    base = decode_baseline(long_log(args.hours))
-    print("\n".join(scaling("identify --method both", short, long, base, 10.0)))
+        jobs["long"] = identify(long_log(args.long_hours))
+    jobs["base"] = lambda: decode_baseline(short_path)
+    runs = repeat(args.repeat, **jobs)
+    short = (args.hours, runs["short"])
+    long = (args.long_hours, runs["long"]) if "long" in runs else None
+    print("\n".join(scaling("identify --method both", short, long, runs["base"], 10.0)))
     if args.stages:
         print_stages([args.hours] + ([args.long_hours] if args.long_hours > 0 else []))
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """``exolog report --format json`` on the hour and on eight hours, against the baseline decode.
 
-    python bench/bench_report.py [--hours 1] [--long-hours 8]
+    python bench/bench_report.py [--hours 1] [--long-hours 8] [--repeat 1]
 
 Runs ``exolog report LOG --format json`` (every analysis: re-simulation,
 identification, energy, autonomy; no figure drawn, matplotlib not imported) in a
@@ -14,10 +14,18 @@ under 1 GB, the full report of the hour under 15 s. Figures are drawn from min/m
 envelopes of at most 1,200 points a series (``exolog.report.figures.MAX_POINTS``) and
 a one-minute window of the time plots, never from the samples of the hour.
 
+``--repeat N`` runs each of them N times, interleaved round by round (the json
+report of the short log, of the long one, the full report, the baseline; again),
+each command in a fresh process, and prints the median wall and CPU seconds with
+their min-max range, the highest peak memory, and the ratio of the medians with the
+range of the ratios round by round (``bench/common.py``: ``repeat``); what the
+figures cost is then the difference of the medians. One run of either side moves
+by 20-40 % on a shared machine; the default, 1, prints the figures of one run.
+
 Then, in this process on the short log, what each stage of the full report costs:
 the analyses (:func:`exolog.report.data.build`), the page with its inline SVG
 figures (:func:`exolog.report.page.render_html`) and the PDF printed by headless
-Chromium (:func:`exolog.report.pdf.print_pdf`).
+Chromium (:func:`exolog.report.pdf.print_pdf`), once whatever ``--repeat``.
 """
 
 from __future__ import annotations
@@ -25,9 +33,11 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from common import SAMPLE, Run, decode_baseline, long_log, run_command, scaling
+from common import (SAMPLE, Run, add_repeat_option, decode_baseline, long_log, repeat,
+                    run_command, scaling)
 
 
 def main() -> None:
@@ -36,23 +46,28 @@ def main() -> None:
     ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
     ap.add_argument("--no-warm-up", action="store_true",
                     help="Skip the untimed run on the sample log (numba's cache already full).")
+    add_repeat_option(ap)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
-        def report(path: Path, formats: str = "json") -> Run:
-            return run_command(["report", str(path), "-o", str(Path(d) / path.stem),
-                                "--format", formats])
+        def report(path: Path, formats: str = "json") -> Callable[[], Run]:
+            return lambda: run_command(["report", str(path), "-o", str(Path(d) / path.stem),
+                                        "--format", formats])
 
         if not args.no_warm_up:
-            report(SAMPLE, "html,pdf,json")  # fills numba's cache
+            report(SAMPLE, "html,pdf,json")()  # fills numba's cache
         short_path = long_log(args.hours)
-        short = (args.hours, report(short_path))
-        long = (args.long_hours, report(long_log(args.long_hours))) \
-            if args.long_hours > 0 else None
-        full = report(short_path, "html,pdf,json")
-        base = decode_baseline(short_path)
-    print("\n".join(scaling("report --format json", short, long, base, 5.0)))
+        jobs = {"short": report(short_path)}
+        if args.long_hours > 0:
+            jobs["long"] = report(long_log(args.long_hours))
+        jobs["full"] = report(short_path, "html,pdf,json")
+        jobs["base"] = lambda: decode_baseline(short_path)
+        runs = repeat(args.repeat, **jobs)
+    short = (args.hours, runs["short"])
+    long = (args.long_hours, runs["long"]) if "long" in runs else None
+    full = runs["full"]
+    print("\n".join(scaling("report --format json", short, long, runs["base"], 5.0)))
     print(f"full report (html, pdf, json) of the short log: {full.wall_s:.2f} s, so drawing "
-          f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s")
+          f"and writing the figures take {full.wall_s - short[1].wall_s:.2f} s{full.spread()}")
     print(f"goal for the full report of the hour: under 15 s ({full.wall_s:.2f} s here on "
           f"{args.hours:g} h)")
     if short[1].modules and "matplotlib" in short[1].modules:

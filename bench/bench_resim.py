@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """``exolog resim`` of the hour against the baseline decode; the compiled loop against Python.
 
-    python bench/bench_resim.py [--hours 1] [--baseline-minutes 2]
+    python bench/bench_resim.py [--hours 1] [--baseline-minutes 2] [--repeat 1]
 
 Reads the ``--hours`` log of ``bench/make_logs.py`` (generated if missing), then
 times in one run:
@@ -15,6 +15,13 @@ times in one run:
     against its Python tier (``EXOLOG_NO_NATIVE=1``), timed on the first
     ``--baseline-minutes`` and scaled to the log. The in-process figures are wall
     and CPU seconds (CPU is what other load on the machine inflates least).
+
+``--repeat N`` runs (a) N times, the command and the baseline interleaved (command,
+baseline, command, baseline, ...), and prints the median wall and CPU seconds of
+each with their min-max range, the highest peak memory, and the ratio of the
+medians with the range of the ratios round by round (``bench/common.py``:
+``repeat``); one run of either side moves by 20-40 % on a shared machine. The
+default, 1, prints the figures of one run. (b) runs once whatever N.
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import subprocess
 import sys
 import time
 
-from common import SAMPLE, decode_baseline, long_log, run_command
+from common import (SAMPLE, add_repeat_option, decode_baseline, long_log, ratio_line, repeat,
+                    run_command)
 
 BASELINE = r"""
 import sys, time
@@ -50,12 +58,14 @@ def main() -> None:
     ap.add_argument("--baseline-minutes", type=float, default=2.0)
     ap.add_argument("--no-warm-up", action="store_true",
                     help="Skip the untimed run on the sample log (the OS's file cache warm).")
+    add_repeat_option(ap)
     args = ap.parse_args()
     path = long_log(args.hours)
     if not args.no_warm_up:
         run_command(["resim", str(SAMPLE), "--json"])  # imports and files in the OS's cache
-    cli = run_command(["resim", str(path), "--json"])
-    base = decode_baseline(path)
+    runs = repeat(args.repeat, cli=lambda: run_command(["resim", str(path), "--json"]),
+                  base=lambda: decode_baseline(path))
+    cli, base = runs["cli"], runs["base"]
 
     from exolog.io import read_log
     from exolog.analysis.resim import resimulate, session_model
@@ -84,10 +94,10 @@ def main() -> None:
     cl = result.closed_loop.score
     print(f"log: {path.name}, {log.duration_s:.0f} s, {len(log.t_s)} ticks")
     print(f"exolog resim, end to end                {cli.wall_s:8.2f} s "
-          f"(cpu {cli.cpu_s:.2f} s, peak {cli.peak_MB:.0f} MB)")
-    print(f"baseline, mcap iter_messages + json.loads {base.wall_s:6.2f} s (cpu {base.cpu_s:.2f} s)")
-    print(f"resim: {base.wall_s / cli.wall_s:.1f}x faster than the baseline (goal >= 15x); "
-          f"in CPU time {base.cpu_s / cli.cpu_s:.1f}x")
+          f"(cpu {cli.cpu_s:.2f} s, peak {cli.peak_MB:.0f} MB){cli.spread()}")
+    print(f"baseline, mcap iter_messages + json.loads {base.wall_s:6.2f} s "
+          f"(cpu {base.cpu_s:.2f} s){base.spread()}")
+    print(ratio_line("resim", base, cli, 15.0))
     print(f"ingest                                  {t_ingest:8.2f} s")
     print(f"resimulate (open + closed loop)         {t_resim:8.2f} s")
     print(f"  closed loop alone (C)                 {t_closed:8.2f} s (cpu {c_closed:.2f} s)")
