@@ -145,16 +145,20 @@ def test_the_repeat_option_refuses_fewer_than_one_run(common: ModuleType) -> Non
 _RANGE = r"(\d+\.\d+)-(\d+\.\d+)"
 
 
+#: long enough that the baseline's decode, 0.3 s, prints a ratio above 0.0x under any load
+REPEAT_H = 0.02
+
+
 @pytest.mark.slow
 def test_bench_identify_repeat_prints_medians_and_ranges(bench_data: Path) -> None:
-    r = subprocess.run([sys.executable, str(BENCH / "bench_identify.py"), "--hours", str(SHORT_H),
+    r = subprocess.run([sys.executable, str(BENCH / "bench_identify.py"), "--hours", str(REPEAT_H),
                         "--long-hours", "0", "--no-warm-up", "--repeat", "2"],
                        capture_output=True, text=True, env=_env(bench_data), cwd=REPO,
                        timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     lines = r.stdout.splitlines()
     assert "median" in next(ln for ln in lines if ln.lstrip().startswith("log"))
-    row = next(ln for ln in lines if ln.lstrip().startswith("18 s"))
+    row = next(ln for ln in lines if ln.lstrip().startswith(f"{REPEAT_H * 3600:g} s"))
     wall_s, cpu_s = (float(x) for x in row.split()[2:4])
     (w0, w1), (c0, c1) = [tuple(map(float, m)) for m in re.findall(_RANGE, row)]
     assert "2 runs" in row and w0 <= wall_s <= w1 and c0 <= cpu_s <= c1
