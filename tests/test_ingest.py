@@ -526,6 +526,50 @@ def test_flipped_byte_zstd(tmp_path: Path) -> None:
     assert "CRC" in msg or "decompress" in msg or "corrupt" in msg
 
 
+def _walker_threads() -> list[str]:
+    import threading
+
+    return [t.name for t in threading.enumerate() if t.name.startswith("ThreadPoolExecutor")]
+
+
+def test_read_ahead_reads_what_one_thread_reads(tmp_path: Path, monkeypatch) -> None:
+    """Chunks decompressed ahead on a second thread: the same samples, in file order."""
+    from exolog.analysis.blas import one_thread
+    from exolog.io import reader
+
+    path = write(tmp_path / "many.mcap", chunk_size=4096)
+    assert sum(op == 0x06 for op, _, _ in records(path.read_bytes())) > 20
+    started = []
+    submit = reader.ThreadPoolExecutor.submit
+    monkeypatch.setattr(reader.ThreadPoolExecutor, "submit",
+                        lambda self, fn, *a: started.append(a[1]) or submit(self, fn, *a))
+    ahead = read_log(path)
+    with one_thread():
+        alone = read_log(path)
+    assert len(started) > 20  # the read-ahead ran, and not inside one_thread()
+    assert len(started) == len(set(started))
+    for name, x in alone.signals.items():
+        np.testing.assert_array_equal(ahead.signals[name], x, err_msg=name)
+    np.testing.assert_allclose(ahead.signals["angle_rad"], truth()["/exo/joint"]["angle_rad"])
+    assert not _walker_threads()
+
+
+@pytest.mark.parametrize("which", [0, 5])
+def test_read_ahead_corrupt_chunk_same_error(tmp_path: Path, which: int) -> None:
+    """A bad chunk decompressed ahead fails where the walk reaches it, and only then."""
+    from exolog.analysis.blas import one_thread
+
+    path = write(tmp_path / "flip.mcap", compression="none", chunk_size=4096)
+    data = bytearray(path.read_bytes())
+    s, e = [(s, e) for op, s, e in records(bytes(data)) if op == 0x06][which]
+    data[s + (e - s) // 2] ^= 0x20
+    path.write_bytes(bytes(data))
+    msg = bad(path, LogError, f"chunk at byte {s}", "CRC")
+    with one_thread():
+        assert bad(path, LogError) == msg
+    assert not _walker_threads()
+
+
 def test_chunk_opcode_flipped(tmp_path: Path) -> None:
     path = write(tmp_path / "op.mcap", chunk_size=4096)
     data = bytearray(path.read_bytes())

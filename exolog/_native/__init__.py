@@ -30,7 +30,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
-from importlib import metadata
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, Callable
 
@@ -40,7 +40,7 @@ from numpy.ctypeslib import ndpointer
 from .digest import sources_digest
 
 __all__ = ["F64", "I64", "F64A", "I64A", "I32A", "U8A", "U64A", "BOOLA", "Native", "native",
-           "available"]
+           "available", "KERNEL_THREADS", "kernel_threads"]
 
 _HERE = Path(__file__).resolve().parent
 _DISABLED = os.environ.get("EXOLOG_NO_NATIVE", "") not in ("", "0")
@@ -57,11 +57,26 @@ U64A = ndpointer(np.uint64, flags="C_CONTIGUOUS")
 BOOLA = ndpointer(np.bool_, flags="C_CONTIGUOUS")
 
 
+#: Threads exolog's own kernels may split a job into (DIDIM's segments, the reader's
+#: read-ahead); None: their default. A batch's session sets 1
+#: (:func:`exolog.analysis.blas.one_thread`); a ``contextvars`` variable, so the setting
+#: belongs to the calling thread and other threads of the process keep theirs.
+KERNEL_THREADS: ContextVar[int | None] = ContextVar("exolog_kernel_threads", default=None)
+
+
+def kernel_threads(default: int) -> int:
+    """Threads a kernel may split its job into here: ``default`` unless limited."""
+    limit = KERNEL_THREADS.get()
+    return default if limit is None else min(default, limit)
+
+
 def _candidates() -> list[Path]:
     """Built libraries beside this file, then in the installed distribution's files."""
     found = sorted(_HERE.glob("_lib.*.so")) + sorted(_HERE.glob("_lib.*.pyd"))
     if found:
         return found
+    from importlib import metadata  # 13 ms of email.* parsing: only for an installed copy
+
     return [Path(str(f.locate())) for dist in metadata.distributions(name="exolog")
             for f in dist.files or []
             if f.parent.as_posix() == "exolog/_native" and f.name.startswith("_lib.")]

@@ -9,19 +9,20 @@ two). threadpoolctl limits the libraries loaded in the process, whichever they a
 and restores them afterwards, so a caller's own BLAS setting survives.
 
 A batch of sessions is parallel over sessions (one Dask worker a core), so each
-session runs on one thread: :func:`one_thread` also keeps DIDIM's segments in the
-calling thread (:func:`kernel_threads`). The results are the same bit for bit.
+session runs on one thread: :func:`one_thread` also keeps DIDIM's segments and the
+log reader's read-ahead in the calling thread (:func:`kernel_threads`). The results
+are the same bit for bit.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
-from contextvars import ContextVar
 from functools import lru_cache
 from typing import Any, Iterator
 
-#: Threads exolog's own kernels may split a job into; None: their default.
-_KERNEL_THREADS: ContextVar[int | None] = ContextVar("exolog_kernel_threads", default=None)
+from .._native import KERNEL_THREADS, kernel_threads
+
+__all__ = ["one_blas_thread", "one_thread", "kernel_threads"]
 
 
 @lru_cache(maxsize=1)
@@ -52,15 +53,9 @@ def one_thread() -> Iterator[None]:
     The setting belongs to the calling thread (a ``contextvars`` variable), so other
     threads of the process (a Dask worker's other tasks) keep theirs.
     """
-    token = _KERNEL_THREADS.set(1)
+    token = KERNEL_THREADS.set(1)
     try:
         with one_blas_thread():
             yield
     finally:
-        _KERNEL_THREADS.reset(token)
-
-
-def kernel_threads(default: int) -> int:
-    """Threads a kernel may split its job into here: ``default`` unless :func:`one_thread`."""
-    limit = _KERNEL_THREADS.get()
-    return default if limit is None else min(default, limit)
+        KERNEL_THREADS.reset(token)

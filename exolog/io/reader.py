@@ -33,13 +33,14 @@ import os
 import stat
 import struct
 import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .._native import I64, I64A, U8A, U64A, native
+from .._native import I64, I64A, U8A, U64A, kernel_threads, native
 from ..errors import LogError
 from .opcode import KNOWN_OPCODES, MAGIC, PRIVATE_OPCODE_START, Opcode
 
@@ -483,6 +484,73 @@ class _Chunks:
         return b""
 
 
+class _ReadAhead:
+    """Whole chunks decompressed one ahead, on a second thread, while the walk scans.
+
+    Decompressing and checking a chunk (zstd or lz4, then its CRC) is a quarter of
+    reading a v1 log, and both release the GIL; scanning and decoding the chunk
+    before it is the rest. So when the walk takes chunk ``k`` it starts chunk
+    ``k + 1`` on a worker thread: the next Chunk record after ``k``'s end, past the
+    Message Index records that follow it. The walk still takes every record in file
+    order; a chunk it reaches that was not started (the first, one after other
+    records) is decompressed on its own thread as before. An error of a started chunk
+    is raised when the walk reaches it, the same error at the same place. With one
+    kernel thread (a batch's session, :func:`exolog._native.kernel_threads`)
+    nothing runs ahead. One decompressed chunk more is held (the logger's are 1 MiB).
+    """
+
+    #: Records looked at after a chunk for the next one (Message Indexes: one a channel).
+    _LOOK = 256
+
+    def __init__(self, chunks: _Chunks, mm: mmap.mmap, size: int) -> None:
+        self._chunks, self._mm, self._size = chunks, mm, size
+        self._pool = ThreadPoolExecutor(1) if kernel_threads(2) > 1 else None
+        self._next: tuple[int, Future] | None = None
+
+    def inflate(self, pos: int, end: int) -> tuple[int, bytes] | None:
+        """The whole chunk at ``pos`` (record end ``end``), then the next one started."""
+        ahead, self._next = self._next, None
+        if ahead is not None and ahead[0] == pos:
+            got = ahead[1].result()
+        else:
+            self._drop(ahead)
+            got = self._chunks.inflate(self._mm, pos, end, False)
+        self._start_after(end)
+        return got
+
+    def _start_after(self, pos: int) -> None:
+        if self._pool is None:
+            return
+        mm, size = self._mm, self._size
+        for _ in range(self._LOOK):
+            if pos + 9 > size:
+                return
+            op, ln = _REC.unpack_from(mm, pos)
+            nxt = pos + 9 + ln
+            if nxt > size:  # a cut chunk: the walk salvages it
+                return
+            if op == Opcode.CHUNK:
+                self._next = (pos, self._pool.submit(self._chunks.inflate, mm, pos, nxt,
+                                                     False))
+                return
+            if op != Opcode.MESSAGE_INDEX:
+                return
+            pos = nxt
+
+    @staticmethod
+    def _drop(ahead: tuple[int, Future] | None) -> None:
+        """Wait for a started chunk the walk will not take (its error too: not its place)."""
+        if ahead is not None:
+            ahead[1].exception()
+
+    def close(self) -> None:
+        """Wait for the worker (it reads the map, which is closed next) and stop it."""
+        ahead, self._next = self._next, None
+        self._drop(ahead)
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
+
 # --------------------------------------------------------------------------- the walk
 
 #: The mapped file's pages behind the walk are given back every this many bytes.
@@ -516,6 +584,7 @@ class RecordWalker:
         self._resolved: dict[int, bool] = {}
         self._pending: list[tuple[tuple[int, int], MessageGroup]] = []
         self._chunks = _Chunks(self.path)
+        self._ahead: _ReadAhead  # set by run(), for the file it maps
         self._chunks_read: set[int] = set()
         self._chunks_indexed: set[int] = set()
         self._saw_data_end = False
@@ -627,7 +696,11 @@ class RecordWalker:
             mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
             try:
                 self._check_start(mm, size)
-                self._walk(mm, size)
+                self._ahead = _ReadAhead(self._chunks, mm, size)
+                try:
+                    self._walk(mm, size)
+                finally:
+                    self._ahead.close()
             finally:
                 mm.close()
         self._finish()
@@ -687,7 +760,7 @@ class RecordWalker:
         op, ln = _REC.unpack_from(mm, pos)
         nxt = pos + 9 + ln
         if op == Opcode.CHUNK:
-            self._chunk(self._chunks.inflate(mm, pos, nxt, False), pos, partial=False)
+            self._chunk(self._ahead.inflate(pos, nxt), pos, partial=False)
             self._chunks_read.add(pos)
         elif op == Opcode.CHUNK_INDEX and ln >= 24:
             self._chunks_indexed.add(_U64.unpack_from(mm, pos + 9 + 16)[0])
