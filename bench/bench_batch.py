@@ -10,10 +10,9 @@ scheduler (``processes``, the default of ``exolog batch``) and a
 
 The fleet comes from ``bench/make_fleet.py`` (4 devices × 50 one-minute lifts,
 generated once). Each configuration runs as its own fresh Python process, as a user's
-``exolog batch DIR -o OUT --force --workers N`` would (its imports, the numba kernels
-loaded from the disk cache, every session analysed again, the table, fleet.json and
-fleet.html written), so 1 worker (in that process) and a local cluster of
-``--workers`` processes pay the same. Printed for each:
+``exolog batch DIR -o OUT --force --workers N`` would (its imports, every session
+analysed again, the table, fleet.json and fleet.html written), so 1 worker (in that
+process) and a local cluster of ``--workers`` processes pay the same. Printed for each:
 
 * wall time of the process, seconds per session-hour, and the speed-up over 1 worker;
 * CPU seconds of the process and of every worker process (user + system, from the
@@ -165,7 +164,7 @@ def main() -> None:
     folder = fleet(devices=a.devices, sessions=max(1, a.sessions // a.devices), days=60.0,
                    duration_s=a.duration)
     hours = _session_hours(folder)
-    # numba's disk cache filled and the files read once, outside the timing
+    # the files read once (the page cache) and bytecode compiled, outside the timing
     subprocess.run([sys.executable, "-c", "import sys; from exolog.analysis.batch.row "
                     "import session_row; session_row(sys.argv[1])",
                     str(next(folder.rglob("*.mcap")))], check=True, env=_env())

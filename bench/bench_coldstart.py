@@ -80,7 +80,7 @@ def main() -> int:
           f"(goal <= {GOAL_EXTRA_CPU_S:g} s each):")
     for name, extra in extras:
         verdict = "met" if extra <= GOAL_EXTRA_CPU_S else "NOT met"
-        print(f"  {name:<30} +{extra:5.2f} s CPU  {verdict}")
+        print(f"  {name:<30} {extra:+6.2f} s CPU  {verdict}")
     worst = max(e for _, e in extras)
     print(f"largest extra CPU of a first run: {worst:.2f} s "
           f"({'goal met' if worst <= GOAL_EXTRA_CPU_S else 'goal not met'})")

@@ -45,7 +45,7 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--long-hours", type=float, default=8.0, help="0: skip the long log")
     ap.add_argument("--no-warm-up", action="store_true",
-                    help="Skip the untimed run on the sample log (numba's cache already full).")
+                    help="Skip the untimed run on the sample log (files already in the page cache).")
     add_repeat_option(ap)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
@@ -54,7 +54,7 @@ def main() -> None:
                                         "--format", formats])
 
         if not args.no_warm_up:
-            report(SAMPLE, "html,pdf,json")()  # fills numba's cache
+            report(SAMPLE, "html,pdf,json")()  # the page cache and the bytecode
         short_path = long_log(args.hours)
         jobs = {"short": report(short_path)}
         if args.long_hours > 0:

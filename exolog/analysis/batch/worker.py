@@ -7,7 +7,7 @@
   every worker at once, instead of inside the first task;
 * ``teardown`` (only on workers of the batch's own ``LocalCluster``) ends the worker
   process without Python's interpreter teardown once it has closed: freeing every
-  module and numba's compiled kernels costs a second or more a process and the
+  module (numpy, scipy, pandas, distributed) costs up to a second a process and the
   batch would wait for it. Workers of a cluster given with ``--scheduler`` are
   never touched.
 
