@@ -63,6 +63,7 @@ table { break-inside: avoid; }
 .flag { color: #A04000; font-weight: 600; }
 .fail { color: #A00000; font-weight: 600; }
 .note { font-size: 8.5pt; color: #444; }
+ol.note { break-inside: avoid; }  /* a table's notes on one page, never one line alone */
 .session + .session, .many .session { break-before: page; }
 ul.warnings li { margin: .15rem 0; }
 """
