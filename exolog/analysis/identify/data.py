@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
 from functools import partial
+from typing import Callable
 
 import numpy as np
 
