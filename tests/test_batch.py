@@ -21,7 +21,7 @@ from exolog.analysis.batch.row import session_row
 from exolog.analysis.batch.trends import device_trends, holm, trend
 from exolog.dynamics.scenarios import SCENARIOS, FleetDevice, write_fleet, write_scenario
 from exolog.errors import LogError, UsageError
-from exolog.report.fleet import build_fleet
+from exolog.report.fleet import FleetOutcome, build_fleet
 
 REPO = Path(__file__).resolve().parent.parent
 GAIN_LOSS_PER_DAY = 0.012          # muscle 1 loses 12 % of its gain over 10 days
@@ -328,14 +328,22 @@ def _subset(sim_logs: dict[str, Path], tmp_path: Path) -> Path:
     return src
 
 
+def _same_as_one_worker(sim_logs: dict[str, Path], tmp_path: Path, local: str
+                        ) -> tuple[Path, FleetOutcome]:
+    """The subset's fleet on 1 worker (``one/``) and on 2 of ``local`` (``two/``): the
+    same counts and the same table. Returns the subset's folder and the 2-worker run."""
+    src = _subset(sim_logs, tmp_path)
+    one = build_fleet([str(src)], tmp_path / "one", workers=1)
+    two = build_fleet([str(src)], tmp_path / "two", workers=2, local=local)
+    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
+    _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+    return src, two
+
+
 @pytest.mark.slow
 def test_local_cluster_gives_the_same_table(sim_logs: dict[str, Path],
                                             tmp_path: Path) -> None:
-    src = _subset(sim_logs, tmp_path)
-    one = build_fleet([str(src)], tmp_path / "one", workers=1)
-    two = build_fleet([str(src)], tmp_path / "two", workers=2, local="distributed")
-    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
-    _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+    _, two = _same_as_one_worker(sim_logs, tmp_path, "distributed")
     assert len(two.timings["workers"]) == 2
 
 
@@ -343,11 +351,7 @@ def test_local_cluster_gives_the_same_table(sim_logs: dict[str, Path],
 def test_multiprocessing_scheduler_gives_the_same_table(sim_logs: dict[str, Path],
                                                          tmp_path: Path) -> None:
     """Dask's own multiprocessing scheduler (the default local back end), then incremental."""
-    src = _subset(sim_logs, tmp_path)
-    one = build_fleet([str(src)], tmp_path / "one", workers=1)
-    two = build_fleet([str(src)], tmp_path / "two", workers=2, local="processes")
-    assert (one.analysed, one.failed) == (two.analysed, two.failed) == (2, 1)
-    _same_table(_table(tmp_path / "one"), _table(tmp_path / "two"))
+    src, two = _same_as_one_worker(sim_logs, tmp_path, "processes")
     # both workers ran tasks (the hashes, the sessions, the figures) and reported
     assert 1 <= len(two.timings["workers"]) <= 2
     assert all(w["peak_rss_MB"] > 0 for w in two.timings["workers"].values())

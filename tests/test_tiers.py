@@ -50,6 +50,18 @@ def same(a, b) -> None:
     assert a.tobytes() == b.tobytes()
 
 
+def both_tiers(kernel: _native.Native, run, *args) -> None:
+    """``run(f, *args)`` with the Python tier and with the C function: the same outputs.
+
+    ``run`` calls ``f`` on fresh output arrays and returns what to compare (the
+    return value and the outputs), each held to :func:`same`.
+    """
+    py, c = run(kernel.python, *args), run(compiled(kernel), *args)
+    assert len(py) == len(c)
+    for a, b in zip(py, c):
+        same(a, b)
+
+
 # -- the MCAP scanner ---------------------------------------------------------------------
 def message(cid: int, seq: int, t: int, data: bytes) -> bytes:
     return struct.pack("<BQHIQ", 5, 22 + len(data), cid, seq, t) + data
@@ -241,30 +253,29 @@ def test_slot_tiers_agree() -> None:
     dup = np.sort(np.concatenate([on, on[::50], on[::70] + 1]))  # repeats, and shared slots
     gap = np.concatenate([on[:1000], on[1300:]])
     cases = [on, jitter, dup, gap, on[:1], on[:0], on[:2], np.array([t0, t0 + 3 * 10**7])]
+
+    def run(slots, times, base, period):
+        idx, facts = np.full(len(times), -9, np.int64), np.full(3, -9, np.int64)
+        return np.float64(slots(times, len(times), base, period, idx, facts)), idx, facts
+
     for times in cases:
         times = np.ascontiguousarray(times, np.int64)
         for base, period in ((t0, 1e7), (int(times[0]) if len(times) else 0, 1e8),
                              (t0 + 5_000_000, 1e7)):
-            got = []
-            for slots in (align._slots.python, compiled(align._slots)):
-                idx, facts = np.full(len(times), -9, np.int64), np.full(3, -9, np.int64)
-                got.append((slots(times, len(times), base, period, idx, facts), idx, facts))
-            (j1, i1, f1), (j2, i2, f2) = got
-            same(np.float64(j1), np.float64(j2))
-            same(i1, i2)
-            same(f1, f2)
+            both_tiers(align._slots, run, times, base, period)
 
 
 def test_backwards_tiers_agree() -> None:
     rng = np.random.default_rng(10)
     t = np.cumsum(rng.integers(-3, 10, 500)).astype(np.int64)
+
+    def run(backwards, times):
+        facts = np.full(2, -9, np.int64)
+        backwards(times, len(times), facts)
+        return (facts,)
+
     for times in (t, np.sort(t), t[:0], t[:1], np.array([5, 5, 4, 4, 6], np.int64)):
-        got = []
-        for backwards in (align._backwards.python, compiled(align._backwards)):
-            facts = np.full(2, -9, np.int64)
-            backwards(times, len(times), facts)
-            got.append(facts)
-        same(got[0], got[1])
+        both_tiers(align._backwards, run, times)
 
 
 def test_value_check_tiers_agree() -> None:
@@ -274,17 +285,15 @@ def test_value_check_tiers_agree() -> None:
     v[rng.integers(0, 2000, 20)] = np.inf
     v[rng.integers(0, 2000, 20)] = -np.inf
     v[:6] = [5e-324, -0.0, 0.0, 50.0, 10.0, -1.01325]
+
+    def run(check, x, lo, hi, sat):
+        w, facts = x.copy(), np.full(6, -9, np.int64)
+        return np.float64(check(w, len(w), lo, hi, sat, facts)), w, facts
+
     for x in (v, v[:1], v[:0], np.full(5, np.nan), np.array([np.inf, 3.0, -np.inf])):
         for lo, hi, sat in ((-1.01325, 50.0, 10.0), (-np.inf, np.inf, np.nan),
                             (0.0, 0.0, 0.0), (-200.0, 200.0, np.nan)):
-            got = []
-            for check in (align._value_facts.python, compiled(align._value_facts)):
-                w, facts = x.copy(), np.full(6, -9, np.int64)
-                got.append((check(w, len(w), lo, hi, sat, facts), w, facts))
-            (e1, w1, f1), (e2, w2, f2) = got
-            same(np.float64(e1), np.float64(e2))
-            same(w1, w2)
-            same(f1, f2)
+            both_tiers(align._value_facts, run, x, lo, hi, sat)
 
 
 def test_power_interpolation_tiers_agree() -> None:
@@ -295,16 +304,15 @@ def test_power_interpolation_tiers_agree() -> None:
     tp = np.ascontiguousarray(np.sort(tp))
     v = rng.normal(size=400)
     v[3] = np.nan
+
+    def run(interp, m, grid):
+        out, ok = np.full(len(grid), -7.0), np.zeros(len(grid), bool)
+        interp(tp, m, grid, len(grid), v, 0.25 + 1e-9, out, ok)
+        return out, ok
+
     for m in (400, 1, 2, 50):
         for grid in (g, g[:1], g[:0], g + 0.005):
-            grid = np.ascontiguousarray(grid)
-            got = []
-            for interp in (align._interp_short_gaps.python, compiled(align._interp_short_gaps)):
-                out, ok = np.full(len(grid), -7.0), np.zeros(len(grid), bool)
-                interp(tp, m, grid, len(grid), v, 0.25 + 1e-9, out, ok)
-                got.append((out, ok))
-            same(got[0][0], got[1][0])
-            same(got[0][1], got[1][1])
+            both_tiers(align._interp_short_gaps, run, m, np.ascontiguousarray(grid))
 
 
 # -- filters, the valve lag, the play operator, IDIM's Gram sums, DIDIM's kernels ---------
