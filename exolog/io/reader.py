@@ -493,7 +493,7 @@ class _ReadAhead:
     ``k + 1`` on a worker thread: the next Chunk record after ``k``'s end, past the
     Message Index records that follow it. The walk still takes every record in file
     order; a chunk it reaches that was not started (the first, one after other
-    records) is decompressed on its own thread as before. An error of a started chunk
+    records) is decompressed on the walk's thread, as before. An error of a started chunk
     is raised when the walk reaches it, the same error at the same place. With one
     kernel thread (a batch's session, :func:`exolog._native.kernel_threads`)
     nothing runs ahead. One decompressed chunk more is held (the logger's are 1 MiB).

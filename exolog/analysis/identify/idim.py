@@ -130,7 +130,7 @@ def _block_grams(C: np.ndarray, idx: np.ndarray, ids: np.ndarray) -> np.ndarray:
     cut = int(np.searchsorted(block, block[n // 2]))  # the first row of the middle block
 
     def rows(a: int, b: int) -> None:
-        first = int(block[a]) if a < b else 0
+        first = int(block[a])  # a < b: the parts are 0:cut and cut:n with 0 < cut < n, or 0:n
         _gram_kernel(C, N_COLUMNS, idx[a:b], b - a, block[a:b] - first, out[first:])
 
     in_threads([partial(rows, 0, cut), partial(rows, cut, n)] if cut > 0
