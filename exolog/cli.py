@@ -224,6 +224,31 @@ def skip_exit_collection() -> None:
     atexit.register(gc.freeze)
 
 
+#: The variables that set the BLAS libraries' thread count (OpenBLAS, which numpy's
+#: and scipy's wheels ship; OpenMP builds; MKL), as Dask's nanny sets them for its
+#: workers.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_blas_thread_default() -> None:
+    """Start this process's BLAS with one thread, unless the environment says otherwise.
+
+    OpenBLAS starts a thread per core as it loads, numpy's at ``import numpy`` and
+    scipy's at ``import scipy.linalg``, and each spins for a while on a core. exolog
+    gives BLAS only tall, thin matrices, where the threads gain nothing (the analyses
+    that call it most already hold it to one thread), so on two cores the spinning
+    took a core from the reader's and DIDIM's own threads: 0.2-0.4 s of CPU of a
+    command on the hour's log. Only the thread count read at load can prevent the
+    threads, so this runs before numpy is imported (the command line imports it only
+    for a command), and only for a process that ends with the command (the
+    ``exolog`` program); a variable already set is kept.
+    """
+    if "numpy" in sys.modules:
+        return  # loaded already: too late to change, and not this process's to change
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 class ExologGroup(click.Group):
     """The command group; a usage error is one line (``exolog: error: ...``), exit 2."""
 
@@ -232,6 +257,7 @@ class ExologGroup(click.Group):
              **extra: Any) -> Any:
         if standalone_mode:  # the process ends with the command (not a test's runner)
             skip_exit_collection()
+            one_blas_thread_default()
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.exceptions.UsageError as exc:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import math
 import os
 import stat
@@ -26,8 +27,6 @@ import tempfile
 import tomllib
 from pathlib import Path
 from typing import Any, BinaryIO, Callable, Iterable, Iterator
-
-import numpy as np
 
 from .errors import ConfigError, OutputError, UsageError
 
@@ -283,9 +282,18 @@ def output_folder(folder: str | Path) -> Iterator[Path]:
         raise
 
 
+@functools.lru_cache(maxsize=1)
+def _np_scalar_types() -> tuple[type, ...]:
+    """numpy's scalar types, imported on first use: the command line imports this
+    module before it decides how numpy's BLAS may start (:mod:`exolog.cli`)."""
+    import numpy as np
+
+    return (np.floating, np.integer, np.bool_)
+
+
 def json_safe(obj: Any) -> Any:
     """``obj`` with non-finite floats as ``None`` and numpy scalars as Python ones."""
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+    if isinstance(obj, _np_scalar_types()):
         obj = obj.item()
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None

@@ -1,7 +1,13 @@
-"""The ``exolog`` program ends its process without the interpreter's last collections."""
+"""What the ``exolog`` program sets for its own process, and leaves alone for a library caller.
+
+It ends its process without the interpreter's last collections, and it starts BLAS
+with one thread unless the environment says otherwise.
+"""
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 
@@ -28,3 +34,47 @@ def test_the_program_freezes_its_objects_at_exit_and_a_library_caller_is_left_al
     assert r.returncode == 0, r.stderr
     count = int(r.stdout.strip().splitlines()[-1].split()[1])
     assert (count > 0) is standalone
+
+
+_BLAS_CHILD = r"""
+import atexit, json, os, sys
+def show():
+    from threadpoolctl import threadpool_info
+    print(json.dumps({"env": {n: os.environ.get(n) for n in sys.argv[3].split(",")},
+                      "threads": [i["num_threads"] for i in threadpool_info()
+                                  if i["user_api"] == "blas"]}))
+atexit.register(show)
+from exolog.cli import main
+assert "numpy" not in sys.modules  # the program loads numpy only for its command
+main(["info", sys.argv[1]], standalone_mode=sys.argv[2] == "1")
+"""
+
+
+def _blas_in_child(standalone: bool, **env: str) -> dict:
+    from exolog.cli import BLAS_THREAD_VARIABLES
+
+    clean = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+    r = subprocess.run([sys.executable, "-c", _BLAS_CHILD, str(REPO / "sample_logs" / "lift_5kg.mcap"),
+                        "1" if standalone else "0", ",".join(BLAS_THREAD_VARIABLES)],
+                       capture_output=True, text=True, cwd=REPO, timeout=120,
+                       env={**clean, **env})
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_the_program_starts_blas_with_one_thread() -> None:
+    out = _blas_in_child(True)
+    assert out["threads"], "numpy's BLAS was not found loaded"
+    assert set(out["threads"]) == {1}
+    assert set(out["env"].values()) == {"1"}
+
+
+def test_the_program_keeps_a_blas_thread_count_the_user_set() -> None:
+    out = _blas_in_child(True, OPENBLAS_NUM_THREADS="3")
+    assert out["env"]["OPENBLAS_NUM_THREADS"] == "3"
+    assert out["env"]["OMP_NUM_THREADS"] == "1"  # the variables not set get their default
+
+
+def test_a_library_caller_keeps_its_environment() -> None:
+    out = _blas_in_child(False)
+    assert set(out["env"].values()) == {None}
