@@ -224,29 +224,39 @@ def skip_exit_collection() -> None:
     atexit.register(gc.freeze)
 
 
-#: The variables that set the BLAS libraries' thread count (OpenBLAS, which numpy's
-#: and scipy's wheels ship; OpenMP builds; MKL), as Dask's nanny sets them for its
-#: workers.
-BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: What the exolog program sets in its own environment before numpy loads, where the
+#: variable is not set already: BLAS on one thread (OpenBLAS, which numpy's and
+#: scipy's wheels ship; OpenMP builds; MKL), as Dask's nanny sets it for its workers,
+#: and numpy's large arrays on ordinary pages (numpy's documented switch).
+PROCESS_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                       "MKL_NUM_THREADS": "1", "NUMPY_MADVISE_HUGEPAGE": "0"}
 
 
-def one_blas_thread_default() -> None:
-    """Start this process's BLAS with one thread, unless the environment says otherwise.
+def process_environment_defaults() -> None:
+    """Set :data:`PROCESS_ENVIRONMENT` where the environment does not say otherwise.
 
-    OpenBLAS starts a thread per core as it loads, numpy's at ``import numpy`` and
-    scipy's at ``import scipy.linalg``, and each spins for a while on a core. exolog
-    gives BLAS only tall, thin matrices, where the threads gain nothing (the analyses
-    that call it most already hold it to one thread), so on two cores the spinning
-    took a core from the reader's and DIDIM's own threads: 0.2-0.4 s of CPU of a
-    command on the hour's log. Only the thread count read at load can prevent the
-    threads, so this runs before numpy is imported (the command line imports it only
-    for a command), and only for a process that ends with the command (the
-    ``exolog`` program); a variable already set is kept.
+    * BLAS threads. OpenBLAS starts a thread per core as it loads, numpy's at
+      ``import numpy`` and scipy's at ``import scipy.linalg``, and each spins for a
+      while on a core. exolog gives BLAS only tall, thin matrices, where the threads
+      gain nothing (the analyses that call it most hold it to one thread anyway), so
+      on two cores the spinning took a core from the reader's and DIDIM's own
+      threads: 0.2-0.5 s of CPU of a command on the hour's log.
+    * Huge pages. numpy asks the kernel for 2 MB pages for every array of 4 MB or
+      more. A command makes and frees such arrays by the hundred, each new one
+      zeroed a whole 2 MB page at a time, and in a virtual machine a huge page is
+      often memory the host has to hand back first: identify of the hour took 0.25 s
+      longer for the same CPU time, and report 0.3 s. exolog streams through its
+      arrays once or twice, where ordinary pages cost nothing measurable.
+
+    Both are read once, as numpy and its BLAS load, so this runs before numpy is
+    imported (the command line imports it only for a command), and only for a
+    process that ends with the command (the ``exolog`` program). Child processes (a
+    batch's workers) inherit the settings.
     """
     if "numpy" in sys.modules:
         return  # loaded already: too late to change, and not this process's to change
-    for name in BLAS_THREAD_VARIABLES:
-        os.environ.setdefault(name, "1")
+    for name, value in PROCESS_ENVIRONMENT.items():
+        os.environ.setdefault(name, value)
 
 
 class ExologGroup(click.Group):
@@ -257,7 +267,7 @@ class ExologGroup(click.Group):
              **extra: Any) -> Any:
         if standalone_mode:  # the process ends with the command (not a test's runner)
             skip_exit_collection()
-            one_blas_thread_default()
+            process_environment_defaults()
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.exceptions.UsageError as exc:

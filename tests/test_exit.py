@@ -1,7 +1,7 @@
 """What the ``exolog`` program sets for its own process, and leaves alone for a library caller.
 
-It ends its process without the interpreter's last collections, and it starts BLAS
-with one thread unless the environment says otherwise.
+It ends its process without the interpreter's last collections, and unless the
+environment says otherwise it starts BLAS with one thread and numpy without huge pages.
 """
 
 from __future__ import annotations
@@ -40,7 +40,9 @@ _BLAS_CHILD = r"""
 import atexit, json, os, sys
 def show():
     from threadpoolctl import threadpool_info
+    from numpy._core.multiarray import _get_madvise_hugepage
     print(json.dumps({"env": {n: os.environ.get(n) for n in sys.argv[3].split(",")},
+                      "hugepage": bool(_get_madvise_hugepage()),
                       "threads": [i["num_threads"] for i in threadpool_info()
                                   if i["user_api"] == "blas"]}))
 atexit.register(show)
@@ -51,22 +53,25 @@ main(["info", sys.argv[1]], standalone_mode=sys.argv[2] == "1")
 
 
 def _blas_in_child(standalone: bool, **env: str) -> dict:
-    from exolog.cli import BLAS_THREAD_VARIABLES
+    from exolog.cli import PROCESS_ENVIRONMENT
 
-    clean = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+    clean = {k: v for k, v in os.environ.items() if k not in PROCESS_ENVIRONMENT}
     r = subprocess.run([sys.executable, "-c", _BLAS_CHILD, str(REPO / "sample_logs" / "lift_5kg.mcap"),
-                        "1" if standalone else "0", ",".join(BLAS_THREAD_VARIABLES)],
+                        "1" if standalone else "0", ",".join(PROCESS_ENVIRONMENT)],
                        capture_output=True, text=True, cwd=REPO, timeout=120,
                        env={**clean, **env})
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def test_the_program_starts_blas_with_one_thread() -> None:
+def test_the_program_starts_blas_with_one_thread_and_numpy_without_huge_pages() -> None:
+    from exolog.cli import PROCESS_ENVIRONMENT
+
     out = _blas_in_child(True)
     assert out["threads"], "numpy's BLAS was not found loaded"
     assert set(out["threads"]) == {1}
-    assert set(out["env"].values()) == {"1"}
+    assert out["env"] == PROCESS_ENVIRONMENT
+    assert out["hugepage"] is False
 
 
 def test_the_program_keeps_a_blas_thread_count_the_user_set() -> None:
