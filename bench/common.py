@@ -7,9 +7,12 @@ library's JSON, the first thing anyone writes to read a v1 log::
         json.loads(message.data)
 
 timed on the same file in the same run as the command it is compared with. A
-command runs as a user runs it, in a fresh Python process (``exolog.cli.main``):
-the wall time covers importing exolog and what the command imports, reading the
-log and the analysis; not the interpreter's own start (about 20 ms). Its peak
+command runs as a user runs it: in a fresh Python process, as the ``exolog``
+program calls ``exolog.cli.main`` (with the settings the program makes for its own
+process, ``exolog.cli.process_environment_defaults``), and a command that fails
+stops the benchmark. The wall time covers importing exolog and what the command
+imports, reading the log and the analysis; not the interpreter's own start (about
+20 ms). Its peak
 memory is ``VmHWM`` of that process (``/proc/self/status``): the interpreter,
 numpy, scipy and the data. The checkout's compiled kernels must be built
 (``python setup.py build_ext --inplace``, or ``pip install -e .``): without them
@@ -53,17 +56,18 @@ _CHILD = r"""
 import json, resource, sys, time
 t = time.perf_counter()
 from exolog.cli import main
+code = 0
 try:
-    main(json.loads(sys.argv[1]), standalone_mode=False)
-except SystemExit:
-    pass
+    main(json.loads(sys.argv[1]), prog_name="exolog")  # as the exolog program calls it
+except SystemExit as exc:
+    code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
 wall = time.perf_counter() - t
 ru = resource.getrusage(resource.RUSAGE_SELF)
 with open("/proc/self/status") as fh:
     hwm = int(next(l for l in fh if l.startswith("VmHWM")).split()[1])
 mods = [m for m in ("matplotlib", "scipy.signal", "scipy.optimize") if m in sys.modules]
 import exolog
-sys.stderr.write("BENCH " + json.dumps({"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime,
+sys.stderr.write("BENCH " + json.dumps({"code": code, "wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime,
                                         "peak_MB": hwm / 1024, "modules": mods,
                                         "origin": exolog.__file__}) + "\n")
 """
@@ -233,6 +237,8 @@ def run_command(argv: list[str], root: Path = REPO) -> Run:
     if not line:
         raise SystemExit(f"exolog {' '.join(argv)} failed:\n{r.stderr[-3000:]}")
     d = json.loads(line[-1][6:])
+    if d["code"] != 0:
+        raise SystemExit(f"exolog {' '.join(argv)} exited with {d['code']}:\n{r.stderr[-3000:]}")
     if not Path(d["origin"]).resolve().is_relative_to(Path(root).resolve()):
         raise SystemExit(f"exolog was imported from {d['origin']}, not from {root}")
     return Run(d["wall_s"], d["cpu_s"], d["peak_MB"], d["modules"], d["origin"])

@@ -169,3 +169,10 @@ def test_bench_identify_repeat_prints_medians_and_ranges(bench_data: Path) -> No
     lo, hi = map(float, re.search(_RANGE + r"x wall", line).groups())
     # The ratio of two medians of two runs is their mediant, between the two paired ratios.
     assert 0 < lo <= ratio <= hi, line
+
+
+def test_a_command_that_fails_stops_the_benchmark(common: ModuleType, tmp_path: Path) -> None:
+    run = common.run_command(["info", str(REPO / "sample_logs" / "lift_5kg.mcap")])
+    assert run.wall_s > 0 and run.peak_MB > 0
+    with pytest.raises(SystemExit, match="exited with 3"):  # a log that cannot be read
+        common.run_command(["info", str(tmp_path / "missing.mcap")])
