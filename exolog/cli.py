@@ -245,8 +245,9 @@ def process_environment_defaults() -> None:
       more. A command makes and frees such arrays by the hundred, each new one
       zeroed a whole 2 MB page at a time, and in a virtual machine a huge page is
       often memory the host has to hand back first: identify of the hour took 0.25 s
-      longer for the same CPU time, and report 0.3 s. exolog streams through its
-      arrays once or twice, where ordinary pages cost nothing measurable.
+      longer for the same CPU time, report 0.3 s, identify of eight hours 8 s.
+      exolog goes through its arrays once or twice in order, where ordinary pages
+      cost nothing measurable.
 
     Both are read once, as numpy and its BLAS load, so this runs before numpy is
     imported (the command line imports it only for a command), and only for a
@@ -254,7 +255,7 @@ def process_environment_defaults() -> None:
     batch's workers) inherit the settings.
     """
     if "numpy" in sys.modules:
-        return  # loaded already: too late to change, and not this process's to change
+        return  # loaded already with its settings: children would differ from this process
     for name, value in PROCESS_ENVIRONMENT.items():
         os.environ.setdefault(name, value)
 

@@ -285,7 +285,8 @@ def output_folder(folder: str | Path) -> Iterator[Path]:
 @functools.lru_cache(maxsize=1)
 def _np_scalar_types() -> tuple[type, ...]:
     """numpy's scalar types, imported on first use: the command line imports this
-    module before it decides how numpy's BLAS may start (:mod:`exolog.cli`)."""
+    module before it sets how numpy starts
+    (:func:`exolog.cli.process_environment_defaults`)."""
     import numpy as np
 
     return (np.floating, np.integer, np.bool_)

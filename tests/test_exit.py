@@ -36,11 +36,11 @@ def test_the_program_freezes_its_objects_at_exit_and_a_library_caller_is_left_al
     assert (count > 0) is standalone
 
 
-_BLAS_CHILD = r"""
+_SETTINGS_CHILD = r"""
 import atexit, json, os, sys
 def show():
     from threadpoolctl import threadpool_info
-    from numpy._core.multiarray import _get_madvise_hugepage
+    from numpy._core.multiarray import _get_madvise_hugepage  # what numpy read at import
     print(json.dumps({"env": {n: os.environ.get(n) for n in sys.argv[3].split(",")},
                       "hugepage": bool(_get_madvise_hugepage()),
                       "threads": [i["num_threads"] for i in threadpool_info()
@@ -52,11 +52,11 @@ main(["info", sys.argv[1]], standalone_mode=sys.argv[2] == "1")
 """
 
 
-def _blas_in_child(standalone: bool, **env: str) -> dict:
+def _settings_in_child(standalone: bool, **env: str) -> dict:
     from exolog.cli import PROCESS_ENVIRONMENT
 
     clean = {k: v for k, v in os.environ.items() if k not in PROCESS_ENVIRONMENT}
-    r = subprocess.run([sys.executable, "-c", _BLAS_CHILD, str(REPO / "sample_logs" / "lift_5kg.mcap"),
+    r = subprocess.run([sys.executable, "-c", _SETTINGS_CHILD, str(REPO / "sample_logs" / "lift_5kg.mcap"),
                         "1" if standalone else "0", ",".join(PROCESS_ENVIRONMENT)],
                        capture_output=True, text=True, cwd=REPO, timeout=120,
                        env={**clean, **env})
@@ -67,7 +67,7 @@ def _blas_in_child(standalone: bool, **env: str) -> dict:
 def test_the_program_starts_blas_with_one_thread_and_numpy_without_huge_pages() -> None:
     from exolog.cli import PROCESS_ENVIRONMENT
 
-    out = _blas_in_child(True)
+    out = _settings_in_child(True)
     assert out["threads"], "numpy's BLAS was not found loaded"
     assert set(out["threads"]) == {1}
     assert out["env"] == PROCESS_ENVIRONMENT
@@ -75,11 +75,11 @@ def test_the_program_starts_blas_with_one_thread_and_numpy_without_huge_pages() 
 
 
 def test_the_program_keeps_a_blas_thread_count_the_user_set() -> None:
-    out = _blas_in_child(True, OPENBLAS_NUM_THREADS="3")
+    out = _settings_in_child(True, OPENBLAS_NUM_THREADS="3")
     assert out["env"]["OPENBLAS_NUM_THREADS"] == "3"
     assert out["env"]["OMP_NUM_THREADS"] == "1"  # the variables not set get their default
 
 
 def test_a_library_caller_keeps_its_environment() -> None:
-    out = _blas_in_child(False)
+    out = _settings_in_child(False)
     assert set(out["env"].values()) == {None}
