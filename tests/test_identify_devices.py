@@ -149,16 +149,16 @@ def test_valve_sums_only_the_finite_pairs(gaps):
     assert est.dead_time_ticks == dead
 
 
-def test_one_run():
-    from exolog.analysis.identify.valve import _one_run
+def test_runs_finds_the_one_run_the_valve_sums_in_place():
+    from exolog.analysis.identify.data import runs
 
     ok = np.zeros(10, dtype=bool)
-    assert _one_run(ok) == (0, 0)
+    assert runs(ok) == []
     ok[3:7] = True
-    assert _one_run(ok) == (3, 7)
+    assert runs(ok) == [(3, 7)]
     ok[9] = True
-    assert _one_run(ok) is None
-    assert _one_run(np.ones(5, dtype=bool)) == (0, 5)
+    assert runs(ok) == [(3, 7), (9, 10)]
+    assert runs(np.ones(5, dtype=bool)) == [(0, 5)]
 
 
 def test_valve_needs_a_moving_command():

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...filters import first_order_lag, lag_gain
+from .data import runs
 from .names import MAX_DEAD_TICKS
 
 #: Seconds of data (the start of each series) the output-error refinement uses.
@@ -84,8 +85,9 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
             z = pm[d:n - 1] - c
             ok = np.isfinite(y) & np.isfinite(z)
             if not ok.all():  # a log without gaps is summed as it is, not copied
-                run = _one_run(ok)  # nor one whose samples are one run (the usable part)
-                y, z = (y[ok], z[ok]) if run is None else (y[run[0]:run[1]], z[run[0]:run[1]])
+                one = runs(ok)  # nor one whose samples are one run (the usable part)
+                y, z = (y[one[0][0]:one[0][1]], z[one[0][0]:one[0][1]]) if len(one) == 1 \
+                    else (y[ok], z[ok])
             # Sums of products, not BLAS dots (whose threads spin on a loaded machine).
             sums[d] += (float(np.sum(z * y)), float(np.sum(z * z)), float(np.sum(y * y)))
             counts[d] += len(y)
@@ -100,16 +102,6 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
     tau = _refine_tau(used, ts, d, tau0)
     return ValveEstimate(tau, d, d * ts, float(rms[d]), int(counts[d]),
                          tuple(float(r) for r in rms))
-
-
-def _one_run(ok: np.ndarray) -> tuple[int, int] | None:
-    """``(a, b)`` when the True entries of ``ok`` are exactly ``ok[a:b]``, else None."""
-    k = int(np.count_nonzero(ok))
-    if k == 0:
-        return 0, 0
-    a = int(ok.argmax())
-    b = len(ok) - int(ok[::-1].argmax())
-    return (a, b) if b - a == k else None
 
 
 def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
