@@ -27,6 +27,7 @@ from typing import Any, Callable, Iterator
 
 import click
 
+from .analysis.batch.cluster import DEFAULT_LOCAL, LOCAL_BACKENDS
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
 
@@ -749,8 +750,8 @@ def _export_name(log: Path, to: str) -> Path:
                    "this process).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="An existing Dask scheduler, e.g. tcp://10.0.0.5:8786.")
-@click.option("--local", "local", type=click.Choice(["processes", "distributed"]),
-              default="processes", show_default=True,
+@click.option("--local", "local", type=click.Choice(LOCAL_BACKENDS),
+              default=DEFAULT_LOCAL, show_default=True,
               help="How --workers N>1 run without --scheduler: Dask's multiprocessing "
                    "scheduler, or a distributed LocalCluster.")
 @PARAMS_OPT

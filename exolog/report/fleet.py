@@ -125,9 +125,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
-    from ..analysis.batch.cluster import (DEFAULT_LOCAL, LOCAL_BACKENDS, Cluster,
-                                          local_start_method, prepare_local_workers,
-                                          process_stats)
+    from ..analysis.batch.cluster import (Cluster, local_backend, local_start_method,
+                                          prepare_local_workers, process_stats)
     from ..analysis.batch.inputs import default_workers, find_logs
     from ..analysis.batch.table import TABLE_NAME
 
@@ -135,9 +134,7 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
-    local = local or DEFAULT_LOCAL
-    if local not in LOCAL_BACKENDS:
-        raise UsageError(f"--local {local}: give one of {', '.join(LOCAL_BACKENDS)}")
+    local = local_backend(local)
     logs = find_logs(inputs)
     out_dir = Path(out_dir)
     table_path = out_dir / TABLE_NAME

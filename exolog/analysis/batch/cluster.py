@@ -48,6 +48,19 @@ LOCAL_BACKENDS = ("processes", "distributed")
 #: (``bench/bench_batch.py``) the multiprocessing scheduler's run took less wall
 #: time than the LocalCluster's: it has no servers to start, heartbeat and close.
 DEFAULT_LOCAL = "processes"
+
+
+def local_backend(local: str | None) -> str:
+    """``local`` checked to be one of :data:`LOCAL_BACKENDS`; none given:
+    :data:`DEFAULT_LOCAL`. The one check of ``--local``, for the command line and
+    :func:`exolog.report.fleet.build_fleet` alike."""
+    local = local or DEFAULT_LOCAL
+    if local not in LOCAL_BACKENDS:
+        raise UsageError(f"--local {local}: not a local back end; give one of "
+                         f"{', '.join(LOCAL_BACKENDS)}")
+    return local
+
+
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
 #: Dask settings of the batch's own local cluster (documented ``distributed`` keys).
@@ -130,9 +143,7 @@ class Cluster:
         #: Wall seconds: starting the cluster, warming its workers up.
         self.start_s = 0.0
         self.warm_up_s = 0.0
-        if local not in LOCAL_BACKENDS:
-            raise UsageError(f"--local {local}: not a local back end; give one of "
-                             f"{', '.join(LOCAL_BACKENDS)}")
+        local = local_backend(local)
         if scheduler is None and workers <= 1:
             return
         if scheduler is None and local == "processes":
