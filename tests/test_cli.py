@@ -202,10 +202,14 @@ def test_truncated_log_is_recovered_with_a_warning(runner, tmp_path):
 
 
 @pytest.mark.slow
-def test_sample_logs_regenerate_bit_for_bit():
+def test_sample_logs_regenerate_within_tolerance():
+    # Bit for bit on the machine that made them; on another CPU within the stated
+    # tolerances (sample_logs/make_samples.py), and the output says by how much.
     res = subprocess.run([sys.executable, str(SAMPLES / "make_samples.py"), "--check"],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
+    assert all(f"{name}: " in res.stdout for name in ("fig3.mcap", "excitation.mcap",
+                                                      "truth.json")), res.stdout
 
 
 @pytest.mark.parametrize("log", sorted(p.name for p in SAMPLES.glob("*.mcap")))
