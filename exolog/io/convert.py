@@ -83,10 +83,11 @@ def convert_log(source: str | Path, output: str | Path,
     if output.exists() and output.resolve() == source.resolve():
         raise UsageError(f"-o {output} is the input; exolog never modifies an input log")
     dec = decode_log(source, mapping, facts, progress)
-    streams = [Stream(t, times, cols) for t, (times, cols) in dec.topics.items()]
-    if not streams:
+    streams, left_out = _decoded_streams(dec, source)
+    stamped = [int(np.min(s.log_time_ns)) for s in streams if len(s.log_time_ns)]
+    if not stamped:
         raise LogError("no mapped signal has samples; nothing to convert", source)
-    start = min(int(np.min(s.log_time_ns)) for s in streams if len(s.log_time_ns))
+    start = min(stamped)
     assert dec.info is not None  # decode_log fills it from the log, mapping or defaults
     info = dec.info
     if not info.notes:
@@ -95,7 +96,27 @@ def convert_log(source: str | Path, output: str | Path,
         info = replace(info, notes=f"converted by exolog from {source.name}")
     write_log(output, info, streams, start_ns=start, compression=compression, source=source)
     return ConvertResult(source, output, {s.topic: len(s.log_time_ns) for s in streams},
-                         dec.warnings)
+                         dec.warnings + left_out)
+
+
+def _decoded_streams(dec: Any, source: Path) -> tuple[list[Stream], list[str]]:
+    """The streams of ``dec`` to write, and a warning for each topic left out.
+
+    A topic none of whose messages decoded has stamps but no field: it is left out
+    of the copy. Without ``/exo/joint`` the copy would not be a v1 log, so every
+    joint message unreadable is a :class:`LogError`.
+    """
+    streams, left_out = [], []
+    for topic, (times, cols) in dec.topics.items():
+        if cols or not len(times):
+            streams.append(Stream(topic, times, cols))
+            continue
+        if topic == "/exo/joint":
+            raise LogError(f"none of the {len(times)} /exo/joint messages decodes; nothing to "
+                           "convert (the log's joint messages are damaged)", source)
+        left_out.append(f"{source}: {topic}: none of its {len(times)} messages decodes; "
+                        "left out of the copy")
+    return streams, left_out
 
 
 def export_frame(log: SessionLog) -> Any:
@@ -243,12 +264,14 @@ def _converted_records(src: Path, w: Any, mapping: ChannelMapping | str | Path |
 
     dec = decode_log(src, mapping, facts)
     ch: dict[str, int] = {}
-    for topic in ["/exo/session", *dec.topics]:
+    for topic in ["/exo/session", *[t for t, (_times, cols) in dec.topics.items() if cols]]:
         name = TOPICS[topic].schema
         ch[topic] = w.register_channel(
             topic, "json", w.register_schema(name, "jsonschema", schema_bytes(name)))
     msgs: list[tuple[int, int, bytes]] = []
     for topic, (times, cols) in dec.topics.items():
+        if not cols:
+            continue  # no message of the topic decodes (the reader has warned)
         times = check_stamps(topic, times, src)
         for t, r in zip(times.tolist(), encode_rows(cols, len(times))):
             msgs.append((int(t), ch[topic], r))

@@ -46,10 +46,15 @@ def encode_rows(fields: Mapping[str, np.ndarray], n: int) -> list[bytes]:
     message and made an hour's log take gigabytes while it was written.
     """
     names = list(fields)
+    if n and not names:
+        # zip() of no columns would give no rows, not n: a message needs a field
+        raise UsageError(f"cannot encode {n} messages without a field")
     template = "{" + ",".join(f'"{k}":%s' for k in names) + "}"
     cols = []
     for k in names:
         col = np.asarray(fields[k], dtype=np.float64)
+        if col.shape != (n,):
+            raise UsageError(f"field {k} has shape {col.shape}, not the {n} messages' ({n},)")
         text = [repr(x) for x in col.tolist()]
         for i in np.flatnonzero(~np.isfinite(col)).tolist():
             text[i] = "null"
@@ -101,6 +106,9 @@ def write_log(
         if set(s.fields) - set(TOPICS[s.topic].fields):
             raise UsageError(f"{s.topic} has no field(s) "
                              f"{', '.join(sorted(set(s.fields) - set(TOPICS[s.topic].fields)))}")
+        if len(s.log_time_ns) and not s.fields:
+            raise UsageError(f"{s.topic}: {len(s.log_time_ns)} stamps but no field to write; "
+                             "leave the topic out")
     times = [check_stamps(s.topic, s.log_time_ns, source) for s in streams]
     start_ns = int(check_stamps("/exo/session", np.array([start_ns]), source)[0])
     if compression not in COMPRESSIONS:
