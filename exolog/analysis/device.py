@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..model import device_doc
 from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
@@ -244,44 +245,9 @@ _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
                            "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
-#: Comment and unit of every setting, in file order, with a section title before
-#: the first setting of each group. ``*``: an assumption the paper does not give.
-_DOC: dict[str, tuple[str, str]] = {
-    "muscle_volume_L": ("muscles", "inner volume of each muscle, L *"),
-    "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
-    "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
-    "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
-    "muscle_max_pressure_bar": ("", "rated pressure of a muscle (datasheet limit), gauge bar *"),
-    "muscle_rest_length_m": ("", "length of a muscle at rest, uncontracted, m *"),
-    "muscle_max_contraction": ("", "largest rated contraction, fraction of the rest length *"),
-    "muscle_beta": ("", 'McKibben beta, in [0, 1), or "identify" (params file or fit)'),
-    "muscle_contraction_per_rad": (
-        "", 'McKibben c, 1/rad of travel, "geometry" (arm / rest length) or "identify"'),
-    "muscle_precontraction": ("", 'McKibben contraction at theta0, in [0, 1), or "identify" '
-                                  "(params file's)"),
-    "motor_torque_constant_Nm_per_A": (
-        "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
-    "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
-    "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
-    "motor_continuous_torque_Nm": ("", "rated continuous (RMS) output torque, N·m *"),
-    "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
-    "motor_regeneration": ("", "true if braking power flows back to the battery"),
-    "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
-    "board_power_W": ("electronics", "controller board (myRIO-1900) constant draw, W *"),
-    "battery_voltage_V": ("battery", "nominal voltage, V"),
-    "battery_capacity_Ah": ("", "capacity, A·h *"),
-    "battery_usable_fraction": ("", "fraction of the capacity that may be used, 0..1 *"),
-    "battery_internal_resistance_ohm": ("", "internal resistance (bus sag in simulation), ohm *"),
-    "tank_volume_L": ("tanks", "volume of one tank, L"),
-    "tank_count": ("", "number of tanks"),
-    "tank_start_pressure_bar": ("", "tank pressure at start, gauge bar"),
-    "min_supply_bar": ("", 'lowest usable tank pressure, gauge bar, or "auto": the task\'s '
-                           "highest muscle pressure + valve_margin_bar"),
-    "valve_margin_bar": ("", "margin above the highest muscle pressure for 'auto', bar"),
-    "p_atm_bar": ("air", "atmospheric pressure, bar (absolute)"),
-    "air_temperature_K": ("", "air temperature (isothermal model), K"),
-    "r_air_J_per_kgK": ("", "specific gas constant of air, J/(kg·K)"),
-}
+#: Comment and unit of every setting, with a section title before the first setting
+#: of each group, from the parameter table. ``*``: an assumption the paper does not give.
+_DOC: dict[str, tuple[str, str]] = device_doc()
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
                                 if f.name != "source")

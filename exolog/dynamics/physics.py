@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError
+from ..model import alias_warning, file_aliases, uncertainty_keys
 from ..ranges import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
 from .params import MODEL_FIELDS, MUSCLE_MODELS, ModelParams
@@ -43,6 +44,12 @@ PHYSICS = tuple(n for n in MODEL_FIELDS if n not in SESSION_FACTS + LOAD_DEPENDE
 #: Tables of a parameters file.
 TABLES = ("model", "uncertainty", "identification")
 _STRINGS = ("muscle_model",)
+#: ``[uncertainty]`` keys of the totals identify fits: the std of the session's inertia
+#: is that of the forearm's own (the load is known), stored under the [model] key.
+STD_KEYS: dict[str, str] = uncertainty_keys()
+_STD_NAMES = {v: k for k, v in STD_KEYS.items()}
+#: Old names a parameters file's tables still read, with a warning (the parameter table's).
+OLD_NAMES: dict[str, dict[str, str]] = {t: file_aliases(t) for t in ("params", "uncertainty")}
 
 
 @dataclass(frozen=True)
@@ -122,7 +129,8 @@ class DeviceParams:
         lines += [f"{n} = {_toml_value(self.values[n])}" for n in PHYSICS if n in self.values]
         if self.std:
             lines += ["", "[uncertainty]"]
-            lines += [f"{n} = {v!r}" for n, v in self.std.items() if math.isfinite(v)]
+            lines += [f"{STD_KEYS.get(n, n)} = {v!r}" for n, v in self.std.items()
+                      if math.isfinite(v)]
         prov = {k: v for k, v in self.provenance.items() if not k.startswith("_")}
         if prov:
             lines += ["", "[identification]"]
@@ -166,7 +174,25 @@ def _number(key: str, value: Any, path: Path) -> Any:
     return float(value)
 
 
-def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
+def _renamed(table: dict[str, Any], where: str, path: Path,
+             notes: list[str]) -> dict[str, Any]:
+    """``table`` with old names (the parameter table's aliases) as the new, each with a note."""
+    old = OLD_NAMES[where]
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        new = old.get(key, key)
+        if new != key:
+            if new in table:
+                raise ConfigError(f"[{'model' if where == 'params' else where}] states both "
+                                  f"{key} and {new}, the old and the new name of one "
+                                  f"parameter; keep {new}", path)
+            notes.append(alias_warning(where, key, new, str(path)))
+        out[new] = value
+    return out
+
+
+def _model_table(doc: dict[str, Any], path: Path,
+                 notes: list[str] | None = None) -> dict[str, Any]:
     for table in doc:
         if table not in TABLES:
             raise ConfigError(f"unknown table [{table}]; a parameters file has [model] "
@@ -177,6 +203,7 @@ def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     if not isinstance(model, dict):
         raise ConfigError("[model] must be a table of NAME = VALUE", path)
     out = {}
+    model = _renamed(model, "params", path, [] if notes is None else notes)
     for key, value in model.items():
         if key not in MODEL_FIELDS:
             raise ConfigError(f"[model] has unknown key '{key}'; valid keys: "
@@ -185,20 +212,26 @@ def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     return out
 
 
-def _uncertainty_table(doc: dict[str, Any], path: Path) -> dict[str, float]:
+def _uncertainty_table(doc: dict[str, Any], path: Path,
+                       notes: list[str] | None = None) -> dict[str, float]:
+    """Standard deviations by identification names (``forearm_inertia_kgm2``'s as the
+    session inertia's, ``inertia_kgm2``; the old name is read with a note)."""
     table = doc.get("uncertainty", {})
     if not isinstance(table, dict):
         raise ConfigError("[uncertainty] must be a table of NAME = STD", path)
     out = {}
-    for k, v in table.items():
+    written = {new: k for k, new in zip(table, _renamed(table, "uncertainty", path,
+                                                         [] if notes is None else notes))}
+    for new, k in written.items():
+        v = table[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0):
             raise ConfigError(f"[uncertainty] {k} must be a standard deviation >= 0 (same "
                               f"unit as the parameter), got {v!r}", path)
-        rng = MODEL_RANGES.get(k)
+        rng = MODEL_RANGES.get(new)
         if rng is not None and not v <= rng.hi - rng.lo:
             raise ConfigError(f"[uncertainty] {k} = {v!r} is wider than the parameter's whole "
                               f"physical range {rng}", path)
-        out[k] = float(v)
+        out[_STD_NAMES.get(new, new)] = float(v)
     return out
 
 
@@ -236,17 +269,18 @@ def load_device_params(path: str | Path) -> DeviceParams:
     """
     path = Path(path)
     doc = read_toml(path, "parameters")
-    model = _model_table(doc, path)
+    notes: list[str] = []
+    model = _model_table(doc, path, notes)
     facts = {k: model.pop(k) for k in SESSION_FACTS if k in model}
     msg = first_outside(facts, MODEL_RANGES, prefix="[model] ")
     if msg:
         raise ConfigError(msg, path)
-    notes = _split_old_totals(model, facts, path)
+    notes += _split_old_totals(model, facts, path)
+    std = _uncertainty_table(doc, path, notes)
     prov = doc.get("identification", {})
     if not isinstance(prov, dict):
         raise ConfigError("[identification] must be a table", path)
     prov = {**prov, "_conversion_notes": notes}
-    std = _uncertainty_table(doc, path)
     try:
         return DeviceParams(values=model, std=std,
                             provenance=prov, stated_facts=facts, source=str(path))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import os
 
+from ...model import fit_table
+
 #: Parameters by the names exolog prints and writes, in the order of the internal vectors.
 #: The first eight enter the inverse model linearly (one IDIM column each).
 PARAM_NAMES: tuple[str, ...] = (
@@ -17,14 +19,8 @@ PARAM_NAMES: tuple[str, ...] = (
 LINEAR_NAMES: tuple[str, ...] = PARAM_NAMES[:8]
 N_LINEAR = len(LINEAR_NAMES)
 IDX = {n: i for i, n in enumerate(PARAM_NAMES)}
-UNITS = {
-    "inertia_kgm2": "kg·m²", "viscous_friction_Nms": "N·m·s/rad",
-    "coulomb_friction_Nm": "N·m", "muscle1_gain_N_per_bar": "N/bar",
-    "muscle2_gain_N_per_bar": "N/bar", "motor_gain": "1", "gravity_moment_Nm": "N·m",
-    "torque_offset_Nm": "N·m", "pressure_time_constant_s": "s", "muscle_beta": "1",
-    "muscle_contraction_per_rad": "1/rad", "muscle_precontraction": "1",
-    "valve_dead_time_s": "s",
-}
+#: Units, and (below) the fit bounds and scales, from the parameter table (exolog.model).
+UNITS, _LOWER, _UPPER, _TYPICAL = fit_table(PARAM_NAMES)
 #: Parameters whose default is fixed, to set the scale.
 SCALE_PARAMS = ("motor_gain", "gravity_moment_Nm")
 #: Parameters fitted by DIDIM only (IDIM uses the measured pressures).
@@ -79,20 +75,13 @@ THREADS = max(1, min(4, os.cpu_count() or 1))
 #: sums): each thread holds its own buffers, so two, whatever the cores.
 SPLIT_THREADS = 2
 
-# Coulomb friction and the offset are left unbounded below: with a true value of 0 a
-# bound at 0 would bias them upwards, and b and J with them; a negative estimate is
-# reported as it is.
-LOWER = {"inertia_kgm2": 1e-5, "pressure_time_constant_s": 1e-4,
-         "coulomb_friction_Nm": -math.inf, "torque_offset_Nm": -math.inf,
-         "muscle_beta": 0.0, "muscle_contraction_per_rad": 0.0, "muscle_precontraction": 0.0}
-UPPER = {"pressure_time_constant_s": 1.0, "muscle_beta": 0.9,
-         "muscle_contraction_per_rad": 1.0, "muscle_precontraction": 0.5}
-TYPICAL = {"inertia_kgm2": 0.01, "viscous_friction_Nms": 0.01, "coulomb_friction_Nm": 0.01,
-           "muscle1_gain_N_per_bar": 10.0, "muscle2_gain_N_per_bar": 10.0, "motor_gain": 0.01,
-           "gravity_moment_Nm": 0.1, "torque_offset_Nm": 0.01,
-           "pressure_time_constant_s": 0.001, "muscle_beta": 0.01,
-           "muscle_contraction_per_rad": 0.01, "muscle_precontraction": 0.01,
-           "valve_dead_time_s": 0.001}
+# Coulomb friction and the offset are left unbounded below (the table's fit bounds):
+# with a true value of 0 a bound at 0 would bias them upwards, and b and J with them; a
+# negative estimate is reported as it is. A name absent from LOWER is bounded at 0,
+# from UPPER not bounded above.
+LOWER = _LOWER
+UPPER = _UPPER
+TYPICAL = _TYPICAL
 
 
 def edge_ticks(ts: float) -> int:
