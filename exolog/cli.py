@@ -541,6 +541,7 @@ def device(file: Path | None, as_json: bool) -> None:
     from .analysis.device import default_device_toml, load_device
 
     d = load_device(file)
+    _warn(list(d.notes))
     if as_json:
         _emit_json({"device": d.to_dict(), "source": d.source})
     else:

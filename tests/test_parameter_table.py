@@ -395,3 +395,44 @@ def test_an_old_model_name_is_read_as_the_new(tmp_path: Path,
     assert p.values == {"viscous_friction_Nms": 0.03}
     assert any("[model] friction_viscous_Nms is the old name of viscous_friction_Nms" in w
                for w in _warnings(p))
+
+
+def test_an_old_device_key_is_read_as_the_new(tmp_path: Path, runner: Any,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    from exolog.analysis.device import load_device
+    from exolog.cli import main
+
+    # No device key has been renamed yet; the reader takes one the table would add.
+    monkeypatch.setitem(device_mod.OLD_NAMES, "tank_size_L", "tank_volume_L")
+    path = tmp_path / "d.toml"
+    path.write_text("tank_size_L = 6.0\n")
+    d = load_device(path)
+    assert d.tank_volume_L == 6.0 and d == DeviceSettings(tank_volume_L=6.0)
+    w = resolve_model(ModelParams(), device=d).warnings
+    assert any(f"{path}: tank_size_L is the old name of tank_volume_L" in x for x in w)
+    res = runner.invoke(main, ["device", str(path)])
+    assert res.exit_code == 0 and res.exception is None
+    assert "warning: " in res.stderr and "tank_size_L is the old name" in res.stderr
+    assert "tank_volume_L = 6.0" in res.stdout
+    path.write_text("tank_size_L = 6.0\ntank_volume_L = 6.0\n")
+    res = runner.invoke(main, ["device", str(path)])
+    assert res.exit_code == 6 and "both tank_size_L and tank_volume_L" in res.stderr
+
+
+def test_python_m_exolog_model_writes_the_files_and_checks_them(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "exolog.model", "--root", str(tmp_path),
+                               *args], capture_output=True, text=True, cwd=REPO, timeout=120)
+
+    assert run("--check").returncode == 1  # nothing there yet
+    assert run().returncode == 0
+    for rel, text in rendered().items():
+        assert (tmp_path / rel).read_text(encoding="utf-8") == text
+    assert run("--check").returncode == 0
+    doc = tmp_path / "docs" / "parameters.md"
+    doc.write_text(doc.read_text().replace("viscous friction", "dry friction"))
+    res = run("--check")
+    assert res.returncode == 1 and "docs/parameters.md" in res.stderr

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..model import device_doc
+from ..model import alias_warning, device_doc, file_aliases
 from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
@@ -111,11 +111,13 @@ class DeviceSettings:
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
     #: The file the settings came from (named in errors and warnings); not a setting.
     source: str | None = field(default=None, compare=False, repr=False)
+    #: Warnings from reading the file (an old key name); not a setting.
+    notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "source":
+            if f.name in ("source", "notes"):
                 continue
             if f.name == "motor_regeneration":
                 if not isinstance(v, bool):
@@ -249,8 +251,11 @@ _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
 #: of each group, from the parameter table. ``*``: an assumption the paper does not give.
 _DOC: dict[str, tuple[str, str]] = device_doc()
 
+#: Old keys a device file still reads, as the new, with a warning (the parameter table's).
+OLD_NAMES: dict[str, str] = file_aliases("device")
+
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
-                                if f.name != "source")
+                                if f.name not in ("source", "notes"))
 assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
@@ -295,7 +300,15 @@ def load_device(path: str | Path | None) -> DeviceSettings:
     path = Path(path)
     doc = read_toml(path, "device")
     changes: dict[str, Any] = {}
+    notes: list[str] = []
     for key, value in doc.items():
+        if key in OLD_NAMES:
+            new = OLD_NAMES[key]
+            if new in doc:
+                raise ConfigError(f"states both {key} and {new}, the old and the new name of "
+                                  f"one setting; keep {new}", path)
+            notes.append(alias_warning("device", key, new, str(path)))
+            key = new
         if isinstance(value, dict):
             raise ConfigError(f"[{key}]: a device file has no tables; write each setting "
                               "as NAME = VALUE at the top level", path)
@@ -330,7 +343,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
             value = float(value)
         changes[key] = value
     try:
-        d = DeviceSettings(**changes, source=str(path))
+        d = DeviceSettings(**changes, source=str(path), notes=tuple(notes))
     except ConfigError as exc:
         raise ConfigError(exc.message, path) from None
     ms = d.min_supply_bar

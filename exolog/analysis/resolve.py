@@ -81,6 +81,7 @@ def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
         shape, notes = device.muscle_shape(p.muscle1_arm_m, p.muscle2_arm_m)
         shared = {**device.model_changes(), **shape}
         warnings += notes
+        warnings += list(device.notes)  # an old key read from the device file
         source = device_source or device.source or ""
         if params is not None:
             for name, value in shared.items():

@@ -61,7 +61,9 @@ class DeviceParams:
     values : ``{name: value}`` over :data:`PHYSICS` names; names not given keep the
         defaults of :class:`ModelParams` (or of the base they are applied to).
     std : standard deviations by identification names (``inertia_kgm2`` is the
-        forearm's inertia, whose std equals the session inertia's: the load is known).
+        forearm's inertia, whose std equals the session inertia's: the load is known);
+        a file holds them under the [model] names (``forearm_inertia_kgm2``,
+        :data:`STD_KEYS`).
     provenance : how the values were obtained (logs, loads, method, fit).
     stated_facts : session facts (or load-dependent totals) an older file stated;
         never applied, reported by :meth:`fact_warnings`.

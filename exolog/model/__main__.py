@@ -1,8 +1,8 @@
-"""``python -m exolog.model [--check]``: write the files built from the parameter table.
+"""``python -m exolog.model [--check] [--root DIR]``: write the files built from the table.
 
 Writes ``schemas/exolog.Params.json``, ``schemas/exolog.Device.json`` and
-``docs/parameters.md`` of the checkout this package sits in; ``--check`` writes
-nothing and exits 1 if any of them differs from the table.
+``docs/parameters.md`` of the checkout this package sits in (or of ``DIR``);
+``--check`` writes nothing and exits 1 if any of them differs from the table.
 """
 
 from __future__ import annotations
@@ -31,9 +31,11 @@ def _write(path: Path, text: str) -> None:
 
 def main(argv: list[str]) -> int:
     check = "--check" in argv
+    root = Path(argv[argv.index("--root") + 1]) if "--root" in argv else ROOT
     stale = []
     for rel, text in rendered().items():
-        path = ROOT / rel
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
         old = path.read_text(encoding="utf-8") if path.exists() else None
         if old == text:
             continue

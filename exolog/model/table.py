@@ -42,6 +42,10 @@ where ``where`` is the file table that still reads the old name (``"params"`` fo
 parameters file's ``[model]``, ``"uncertainty"``, ``"device"``) or ``"attribute"``
 for a Python property that names the same quantity. The readers map an old name
 to the new one with a warning: :func:`file_aliases`.
+
+The log's own keys (``geometry.L1_m`` for ``muscle1_arm_m``) belong to log format
+v1, which loggers write; they are not old names but the format's, mapped to the one
+name by ``session_key``. Renaming them is a new log format.
 """
 
 from __future__ import annotations
