@@ -436,3 +436,40 @@ def test_python_m_exolog_model_writes_the_files_and_checks_them(tmp_path: Path) 
     doc.write_text(doc.read_text().replace("viscous friction", "dry friction"))
     res = run("--check")
     assert res.returncode == 1 and "docs/parameters.md" in res.stderr
+
+
+#: How each unit is written at the end of a name (the project's naming rule).
+UNIT_SUFFIX = {"kg": "_kg", "m": "_m", "s": "_s", "rad": "_rad", "kg·m²": "_kgm2",
+               "N·m": "_Nm", "N/bar": "_N_per_bar", "bar": "_bar", "m/s²": "_m_s2", "L": "_L",
+               "N·m/A": "_Nm_per_A", "Ω": "_ohm", "W": "_W", "V": "_V", "A·h": "_Ah", "K": "_K",
+               "J/(kg·K)": "_J_per_kgK", "1/rad": "_per_rad", "N·m·s/rad": "_Nms"}
+
+
+def test_every_name_carries_its_unit() -> None:
+    for p in PARAMETERS:
+        if p.unit in ("", "1"):
+            continue
+        assert p.unit in UNIT_SUFFIX, f"{p.name}: unit {p.unit} has no suffix rule"
+        assert p.name.endswith(UNIT_SUFFIX[p.unit]), p.name
+    t = by_name()
+    for p in PARAMETERS:
+        if p.device_part is not None:
+            assert t[p.device_part].kind == DEVICE_PHYSICS and t[p.device_part].unit == p.unit
+
+
+def test_the_table_is_the_ground_floor() -> None:
+    import ast
+    import sys
+
+    for path in (REPO / "exolog" / "model").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                mods = [("." * node.level) + (node.module or "")]
+            elif isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            else:
+                continue
+            for mod in mods:
+                ok = (mod.startswith(".") and not mod.startswith("..")) or \
+                    mod.split(".")[0] in sys.stdlib_module_names or mod == "__future__"
+                assert ok, f"{path.name} imports {mod}"
