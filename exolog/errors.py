@@ -60,3 +60,9 @@ class OutputError(ExologError):
     """An output cannot be stored: the disk is full, a write fails. Nothing partial is left."""
 
     exit_code = 7
+
+
+class MissingExtraError(ExologError):
+    """An optional part of exolog is not installed (``pip install 'exolog[EXTRA]'``)."""
+
+    exit_code = 8

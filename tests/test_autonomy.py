@@ -57,7 +57,17 @@ def test_limiting_resource_both_ways(runner):
     assert d2["limiting"] == "battery" and d2["operating_h"] == d2["battery_h"] < d2["air_h"]
     for k in ("battery_h", "air_h", "operating_h", "limiting", "cycles"):
         assert k in d and k in d2
-    assert d2["cycles"] < d["cycles"] or d2["cycles"] >= 0
+    # The cycles that fit: each store's usable amount over one cycle's draw, the
+    # smaller of the two, whole cycles only.
+    for doc in (d, d2):
+        assert doc["cycles_battery"] == pytest.approx(
+            doc["battery_usable_J"] / doc["cycle_battery_J"], rel=1e-12)
+        assert doc["cycles_air"] == pytest.approx(
+            doc["air_usable_NL"] / doc["cycle_air_NL"], rel=1e-12)
+        assert doc["cycles"] == math.floor(min(doc["cycles_battery"], doc["cycles_air"]))
+    assert d["cycles_air"] < d["cycles_battery"] and d2["cycles_battery"] < d2["cycles_air"]
+    # the battery's cycles scale with its capacity: 5 A·h against 0.001 A·h
+    assert d["cycles_battery"] / d2["cycles_battery"] == pytest.approx(5.0 / 0.001, rel=1e-9)
 
 
 def test_min_supply_option_and_text(runner):

@@ -119,11 +119,25 @@ def test_energy_balance_in_simulation(lift45):
 
 
 def test_regeneration_returns_braking_energy():
-    d = DeviceSettings(motor_regeneration=True)
-    mt = motor_model_ticks(np.array([2.0, 2.0]), np.array([0.05, -0.05]), 0.01, d)
-    assert mt.electrical_J[1] < 0
-    assert mt.electrical_J.sum() == pytest.approx(
-        mt.mechanical_J.sum() + mt.copper_J.sum() + mt.drive_J.sum() + mt.braking_J.sum())
+    # Closed form, from the drive's equations written out here: I = tau / K_T,
+    # shaft power I^2 R + tau omega; drawn at 1/eta while driving, returned at eta
+    # while braking (with regeneration), nothing returned without it.
+    tau, omega, ts = 2.0, 0.05, 0.01
+    kt, r, eta = 2.9, 0.07, 0.9
+    d = DeviceSettings(motor_regeneration=True, motor_torque_constant_Nm_per_A=kt,
+                       motor_winding_resistance_ohm=r, drive_efficiency=eta)
+    copper_W = (tau / kt) ** 2 * r
+    driving_J = (copper_W + tau * omega) / eta * ts
+    braking_J = eta * (copper_W - tau * omega) * ts
+    assert braking_J < 0  # the test's case brakes: tau omega outweighs the copper
+    work = np.array([tau * omega * ts, -tau * omega * ts])
+    mt = motor_model_ticks(np.array([tau, tau]), work, ts, d)
+    np.testing.assert_allclose(mt.electrical_J, [driving_J, braking_J], rtol=1e-12)
+    plain = motor_model_ticks(np.array([tau, tau]), work, ts,
+                              d.replace(motor_regeneration=False))
+    np.testing.assert_allclose(plain.electrical_J, [driving_J, 0.0], rtol=1e-12, atol=0)
+    # without regeneration the braking power is lost: what the shaft returned
+    assert plain.braking_J[1] == pytest.approx(-(copper_W - tau * omega) * ts, rel=1e-12)
 
 
 def test_phases_and_cycles_of_the_lift(lift45):

@@ -103,7 +103,9 @@ def test_old_params_file_session_facts_warn(tmp_path):
     d = json.loads(res.stdout)
     assert d["model"]["inertia_kgm2"] == pytest.approx(TRUE_J_2KG, rel=1e-9)
     warn = [ln for ln in res.stderr.splitlines() if "load_kg" in ln]
-    assert len(warn) == 1 and "5" in warn[0] and "2" in warn[0], res.stderr
+    # The values themselves, not digits that the temporary path may hold.
+    assert len(warn) == 1, res.stderr
+    assert "states load_kg = 5," in warn[0] and "own load_kg = 2 is used" in warn[0], warn[0]
 
 
 def test_identify_with_old_params_does_not_write_the_old_inertia_back(tmp_path):

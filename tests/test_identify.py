@@ -155,21 +155,33 @@ def test_wrong_fixed_gravity_shows(logs, lift_result):
 
 @pytest.mark.slow
 def test_coverage_of_reported_std(tmp_path):
-    """24 seeds: each true value within 3 reported std in >= 95 % of the logs."""
-    inside = {n: 0 for n in EXC_TRUTH}
-    count = {n: 0 for n in EXC_TRUTH}
+    """24 seeds: the truth within 3 reported std as 3 std promises, and std not too wide.
+
+    A normal error lies within 3 std 99.7 % of the time: over all (parameter, seed)
+    pairs at least 99 % must. A std inflated to be safe would pass that, so each
+    parameter's errors in units of its std must also have an RMS of at least 0.5
+    (a std at most twice the actual error's) and at most 1.6.
+    """
+    z = {n: [] for n in EXC_TRUTH}
     for seed in range(24):
         path = _write(tmp_path / f"c{seed}.mcap", "excitation", 1000 + seed, 15.0)
         r = identify_logs([read_log(path)], method="both")
         for n, truth in EXC_TRUTH.items():
             p = r.parameters[n]
-            if p.std is None:
-                continue
-            count[n] += 1
-            inside[n] += abs(p.value - truth) <= 3.0 * p.std
-    for n in EXC_TRUTH:
-        assert count[n] >= 20, (n, count[n])
-        assert inside[n] / count[n] >= 0.95, (n, inside[n], count[n])
+            if p.std is not None:
+                z[n].append((p.value - truth) / p.std)
+    _assert_honest_std(z, min_count=20)
+
+
+def _assert_honest_std(z: dict[str, list[float]], min_count: int) -> None:
+    """The coverage and the width of reported stds, from errors in units of std."""
+    pooled = np.concatenate([np.asarray(v, dtype=float) for v in z.values()])
+    assert np.mean(np.abs(pooled) <= 3.0) >= 0.99, sorted(np.round(np.abs(pooled), 2))[-5:]
+    for n, v in z.items():
+        v = np.asarray(v, dtype=float)
+        assert len(v) >= min_count, (n, len(v))
+        rms = float(np.sqrt(np.mean(v**2)))
+        assert 0.5 <= rms <= 1.6, (n, rms)
 
 
 def test_textbook_std_would_understate(exc_result):

@@ -74,7 +74,7 @@ def two_logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_reading_holds_the_series_not_a_second_copy(two_logs, monkeypatch) -> None:
     # Small blocks: the blockwise steps' fixed working set then does not hide the slope.
-    monkeypatch.setattr(align, "_BLOCK", 2048, raising=False)
+    monkeypatch.setattr(align, "_BLOCK", 2048)
     short, long = two_logs
     read_log(short)  # kernels compiled, caches filled: not counted
     p1, a1 = _read_peak(short)

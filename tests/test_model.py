@@ -11,7 +11,7 @@ from exolog.errors import ConfigError
 from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.dynamics.params import ModelParams
 from exolog.dynamics.plant import (
-    angular_acceleration, f0, f1, gate, gravity_torque_Nm, step_discrete,
+    f0, f1, gate, gravity_torque_Nm, step_discrete,
 )
 
 
@@ -35,13 +35,23 @@ def test_gate_switches_the_muscles_at_theta0():
 
 @pytest.mark.parametrize("theta_deg", [10.0, 20.0, 45.0, 80.0])
 def test_discrete_step_is_euler_of_the_continuous_model(theta_deg):
-    # eq. (9): x(k+1) = x + ts * dx/dt, with the gate applied to the forces (eq. 13).
-    p = ModelParams(theta0_rad=math.radians(30.0), coulomb_friction_Nm=0.2)
-    x = np.array([math.radians(theta_deg), 0.7])
-    u = np.array([300.0, 200.0, 4.0])
-    acc = angular_acceleration(x[0], x[1], u[0], u[1], p.motor_gain * u[2], p)
-    expected = x + p.sample_time_s * np.array([x[1], acc])
-    np.testing.assert_allclose(step_discrete(x, u, p), expected, rtol=1e-12)
+    # eq. (3), (4) and (9) written out here from the paper's symbols, not through
+    # the plant module: x(k+1) = x + ts * [omega, domega/dt], the gate on the forces.
+    ts, I_cm, m, l, Mp, Lm = 0.01, 0.0469, 0.2, 0.18, 5.0, 0.35
+    L1 = L2 = 0.0532
+    b, fc, theta0, g = 0.010, 0.2, math.radians(30.0), 9.80665
+    p = ModelParams(theta0_rad=theta0, coulomb_friction_Nm=fc)
+    th, om = math.radians(theta_deg), 0.7
+    F1, F2, tau3 = 300.0, 200.0, 4.0
+    J = I_cm + m * l**2 + Mp * Lm**2
+    s1 = 1.0 if th - theta0 >= 0 else 0.0
+    s2 = 1.0 if theta0 - th >= 0 else 0.0
+    tau_g = -(Mp * Lm + m * l) * g * math.sin(th)
+    acc = ((F1 * s1 * L1 - F2 * s2 * L2) * math.sin(th) + tau3 + tau_g - b * om
+           - fc * math.copysign(1.0, om)) / J
+    expected = np.array([th + ts * om, om + ts * acc])
+    np.testing.assert_allclose(step_discrete(np.array([th, om]), np.array([F1, F2, tau3]), p),
+                               expected, rtol=1e-12)
 
 
 def test_f1_has_the_factor_ts_and_a_zero_first_row():

@@ -842,3 +842,30 @@ def test_identify_uses_nearly_all_of_a_jittered_48hz_bag(tmp_path: Path) -> None
     r = identify([log], method="idim", fixed={"gravity_moment_Nm": 0.0})
     used = r.logs[0].used_s / r.logs[0].duration_s
     assert used >= 0.95, (r.logs[0].used_s, r.logs[0].duration_s)
+
+
+# -- the fast CDR path's use of mcap-ros2-support's internals -----------------------------
+def test_the_installed_mcap_ros2_has_the_internals_the_fast_path_reads() -> None:
+    # Fails loudly on a release that renames them: the pin in pyproject.toml is then
+    # to be moved only with exolog/io/ros2_internals.py.
+    from exolog.io.ros2_internals import layout_internals
+
+    internals, why = layout_internals()
+    assert internals is not None, why
+
+
+def test_without_the_internals_a_bag_reads_the_same_and_says_why(tmp_path: Path,
+                                                                  monkeypatch) -> None:
+    import exolog.io.ros2 as ros2
+
+    bag, _t = _jittered_bag(tmp_path / "arm.mcap", seconds=10.0)
+    mp = tmp_path / "arm.toml"
+    mp.write_text(JITTER_MAPPING)
+    fast = open_log(bag, mp)
+    assert not any("message by message" in w for w in fast.warnings)
+    monkeypatch.setattr(ros2, "layout_internals",
+                        lambda: (None, "mcap-ros2-support 9.9 lacks mcap_ros2._cdr"))
+    slow = open_log(bag, mp)
+    np.testing.assert_array_equal(slow.signals["angle_rad"], fast.signals["angle_rad"])
+    said = [w for w in slow.warnings if "message by message" in w]
+    assert len(said) == 1 and "9.9 lacks mcap_ros2._cdr" in said[0], slow.warnings

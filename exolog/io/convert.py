@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import LogError, UsageError
+from ..extras import require
 from ..fileio import atomic_write
 from .align import SessionLog
 from .logformat import SIGNAL_NAMES, TOPICS, schema_bytes
@@ -126,11 +127,7 @@ def export_log(log: SessionLog, output: str | Path, to: str = "csv") -> ExportRe
     if to == "csv":
         atomic_write(output, lambda fh: df.to_csv(fh, index=False, encoding="utf-8"))
     else:
-        try:
-            import pyarrow  # noqa: F401 - pandas writes Parquet through it
-        except ImportError:
-            raise UsageError("--to parquet needs pyarrow: pip install 'exolog[parquet]'") \
-                from None
+        require("pyarrow", "parquet", "export --to parquet")  # pandas writes through it
         atomic_write(output, lambda fh: df.to_parquet(fh, index=False))
     return ExportResult(output, len(df), list(df.columns), list(log.warnings))
 

@@ -41,6 +41,8 @@ from .decoded import DecodedLog, assemble_topics
 from .decoder import DecodedGroup, FieldSpec, MissingField, decoder_for
 from .mapping import ChannelMapping
 from .reader import Channel, MessageGroup, RecordWalker, Schema
+from .ros2_internals import layout_internals, package_version
+from ..extras import require
 
 __all__ = ["CdrDecoder", "CdrDecoders", "RosJsonDecoder", "RosJsonDecoders", "BagTopics",
            "read_bag"]
@@ -143,6 +145,19 @@ def _leaf(msg: Any, parts: list[str | int], joint: str | None, path: str) -> Any
 # --------------------------------------------------------------------------- CDR
 
 
+def _public_decoder(schema_name: str, schema_text: str) -> Callable[[bytes], Any]:
+    """mcap-ros2-support's public decoder of one ROS 2 message definition."""
+    decoder_module = require("mcap_ros2.decoder", "ros2", "reading ROS 2 bags")
+    from mcap.records import Schema as McapSchema
+
+    schema = McapSchema(id=1, name=schema_name, encoding="ros2msg",
+                        data=schema_text.encode("utf-8"))
+    decode = decoder_module.DecoderFactory().decoder_for("cdr", schema)
+    if decode is None:  # pragma: no cover - the factory takes every cdr/ros2msg schema
+        raise LogError(f"schema {schema_name!r}: mcap-ros2-support has no decoder for it")
+    return decode
+
+
 class _Template:
     """One message layout: its bytes, which of them are structure, and where each leaf is.
 
@@ -164,30 +179,29 @@ class CdrDecoder:
 
     def __init__(self, topic: str, schema_name: str, schema_text: str,
                  specs: Sequence[FieldSpec]) -> None:
-        from mcap_ros2._dynamic import generate_dynamic
-
         self.topic = topic
         self.schema_name = schema_name
-        self.full_decode = generate_dynamic(schema_name, schema_text)[schema_name]
+        self.full_decode = _public_decoder(schema_name, schema_text)
         self.specs = list(specs)
         self.templates: list[_Template] = []
-        self.fast = True
-        try:  # the tracing needs the decoder's internals; without them, message by message
-            from mcap_ros2._cdr import CdrReader
-            from mcap_ros2._dynamic import TimeDefinition, _for_each_msgdef, _read_complex_type
-
-            msgdefs: dict[str, Any] = {"builtin_interfaces/Time": TimeDefinition,
-                                       "builtin_interfaces/Duration": TimeDefinition}
+        internals, self.slow_reason = layout_internals()
+        self.fast = internals is not None
+        if internals is not None:
+            msgdefs: dict[str, Any] = {"builtin_interfaces/Time": internals.time_definition,
+                                       "builtin_interfaces/Duration": internals.time_definition}
 
             def keep(cur: str, short: str, msgdef: Any) -> None:
                 msgdefs[cur] = msgdefs[short] = msgdef
 
-            _for_each_msgdef(schema_name, schema_text, keep)
+            try:  # the public decoder parsed the schema: a failure here is the internals'
+                internals.for_each_msgdef(schema_name, schema_text, keep)
+            except Exception as exc:  # noqa: BLE001 - any change of internals
+                self.fast = False
+                self.slow_reason = (f"mcap-ros2-support {package_version()}'s message-"
+                                    f"definition walker changed ({type(exc).__name__})")
             self._msgdefs = msgdefs
-            self._read_complex = _read_complex_type
-            self._tracer = _tracer_class(CdrReader)
-        except Exception:  # noqa: BLE001 - any change of internals means: no fast path
-            self.fast = False
+            self._read_complex = internals.read_complex_type
+            self._tracer = _tracer_class(internals.cdr_reader)
 
     # -- layout discovery
     def _trace(self, data: bytes) -> tuple[list[tuple[int, int, str]], int]:
@@ -524,6 +538,11 @@ def _decode_topic(path: Path, m: ChannelMapping, topic: str,
     missing: list[tuple[int, MissingField]] = []
     empty: dict[FieldSpec, int] = {}
     start = 0
+    if isinstance(dec, CdrDecoder) and not dec.fast and dec.slow_reason:
+        problems.append(("decoder", f"{topic}: {dec.slow_reason}, which exolog's fast CDR "
+                                    "path reads; the topic is decoded message by message "
+                                    "(about 20k messages/s); install "
+                                    "'mcap-ros2-support>=0.5,<0.7' for the fast path"))
     for _k, _c, g in pieces:
         got = dec.decode(g)
         for s in specs:

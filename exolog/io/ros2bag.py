@@ -14,6 +14,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..extras import require
+
 __all__ = ["JOINT_STATE", "header", "logger_stamps", "write_joint_state",
            "write_jointstate_bag"]
 
@@ -82,7 +84,7 @@ def write_jointstate_bag(path: str | Path, stamps_ns: np.ndarray, names: Sequenc
     """A bag with one JointState topic; ``position`` (and ``velocity``, ``effort``) are
     ``messages x joints`` arrays in ``names`` order (None: an empty array, as ROS
     allows). The file is written whole, then renamed into place."""
-    from mcap_ros2.writer import Writer
+    Writer = require("mcap_ros2.writer", "ros2", "writing ROS 2 bags").Writer
 
     path = Path(path)
     pos = np.asarray(position, dtype=np.float64).reshape(len(stamps_ns), -1)

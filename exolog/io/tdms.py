@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, LogContentError, LogError
+from ..extras import require
 from .decoded import DecodedLog, assemble_topics
 from .mapping import ChannelMapping, SignalSource, times_ns
 from .reader import open_regular
@@ -63,7 +64,7 @@ def _one_ns(value: Any) -> int:
 
 def _open(path: Path) -> tuple[Any, list[str]]:
     """The TDMS file and npTDMS's notes saying it is incomplete."""
-    from nptdms import TdmsFile
+    TdmsFile = require("nptdms", "tdms", "reading LabVIEW TDMS files").TdmsFile
 
     open_regular(path).close()
     cap = _Capture()

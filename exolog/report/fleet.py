@@ -33,6 +33,7 @@ from .. import __version__
 from ..analysis.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError, UsageError
+from ..extras import require
 from ..fileio import atomic_write, json_safe, protect_inputs, refuse_inputs
 
 TITLE = "exolog fleet"
@@ -125,6 +126,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
+    for module in ("dask", "distributed", "pyarrow"):  # before any log is analysed
+        require(module, "fleet", "exolog batch")
     from ..analysis.batch.cluster import (Cluster, local_backend, local_start_method,
                                           prepare_local_workers, process_stats)
     from ..analysis.batch.inputs import default_workers, find_logs
