@@ -180,7 +180,10 @@ def test_leak_std_covers_the_truth(fleet: tuple[Path, list[dict]], fleet_out: Pa
     df = _table(fleet_out).set_index("file")
     z = [(df.loc[t["file"], "leak_NL_per_min"] - t["leak_NL_per_min"])
          / df.loc[t["file"], "leak_NL_per_min_std"] for t in fleet[1]]
-    assert sum(abs(x) < 3 for x in z) >= 0.9 * len(z)
+    # 3 std hold 99.7 % of normal errors; and a std inflated to be safe would pass
+    # that, so the errors' RMS in units of std must not be far below 1 either.
+    assert sum(abs(x) <= 3 for x in z) >= 0.99 * len(z), sorted(np.round(np.abs(z), 2))
+    assert 0.5 <= float(np.sqrt(np.mean(np.square(z)))) <= 1.6, z
 
 
 @pytest.mark.slow

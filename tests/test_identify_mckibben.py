@@ -153,15 +153,19 @@ def _inside(sim, r) -> list[bool]:
     return out
 
 
-def _coverage(tmp_path: Path, seeds: range, duration_s: float) -> tuple[int, int]:
-    inside = total = 0
+def _errors_in_std(tmp_path: Path, seeds: range, duration_s: float) -> dict[str, list[float]]:
+    """Per covered parameter, each seed's error in units of its reported std."""
+    z: dict[str, list[float]] = {n: [] for n in COVERED}
     for seed in seeds:
         path = tmp_path / f"c{seed}.mcap"
         sim = _write(path, "wide", seed=100 + seed, duration_s=duration_s)
-        ok = _inside(sim, identify_logs([read_log(path)], fixed=EPS0))
-        inside += sum(ok)
-        total += len(ok)
-    return inside, total
+        r = identify_logs([read_log(path)], fixed=EPS0)
+        truth = {**{n: getattr(TRUTH, n) for n in COVERED if n != "inertia_kgm2"},
+                 "inertia_kgm2": sim.truth["inertia_kgm2"]}
+        for n in COVERED:
+            p = r.parameters[n]
+            z[n].append((p.value - truth[n]) / p.std)
+    return z
 
 
 def test_coverage_small(wide):
@@ -172,9 +176,15 @@ def test_coverage_small(wide):
 
 @pytest.mark.slow
 def test_coverage_20_seeds(tmp_path):
-    """The truth within 3 reported std for >= 90 % of the (parameter, seed) pairs."""
-    inside, total = _coverage(tmp_path, range(20), 20.0)
-    assert inside / total >= 0.90, (inside, total)
+    """The truth within 3 reported std for >= 99 % of the (parameter, seed) pairs, as 3 std
+    promise, and no std grossly wider than the errors (each parameter's RMS error in
+    units of its std between 0.5 and 1.6)."""
+    z = _errors_in_std(tmp_path, range(20), 20.0)
+    pooled = np.concatenate([np.asarray(v) for v in z.values()])
+    assert np.mean(np.abs(pooled) <= 3.0) >= 0.99, sorted(np.round(np.abs(pooled), 2))[-5:]
+    for n, v in z.items():
+        rms = float(np.sqrt(np.mean(np.square(v))))
+        assert 0.5 <= rms <= 1.6, (n, rms)
 
 
 # -- the device file fixes the force curve (beta, c, eps0) -----------------------------------
