@@ -207,10 +207,19 @@ def kernel_drift(table: Table, header: str | None = None) -> list[str]:
     return out
 
 
+def report_drift(table: Table) -> list[str]:
+    """The fleet report's units of the parameters it trends are the table's."""
+    from exolog.report.fleet import UNITS
+
+    t = {p.name: p for p in table}
+    return [f"report.fleet.UNITS[{k!r}] = {u!r}, table {t[k].unit!r}"
+            for k, u in UNITS.items() if k in t and t[k].unit != u]
+
+
 CHECKS: dict[str, Callable[[Table], list[str]]] = {
     "model": model_drift, "physics": physics_drift, "device": device_drift,
     "geometry": geometry_drift, "ranges": ranges_drift, "identify": identify_drift,
-    "files": files_drift, "kernel": kernel_drift,
+    "files": files_drift, "kernel": kernel_drift, "report": report_drift,
 }
 
 
@@ -248,6 +257,7 @@ DRIFTS: list[tuple[str, Callable[[], Table]]] = [
     ("files", lambda: _altered("motor_gain", description="motor gain")),
     ("kernel", lambda: _swapped_kernels("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")),
     ("kernel", lambda: _altered("muscle_model", choices=("mckibben", "linear"))),
+    ("report", lambda: _altered("viscous_friction_Nms", unit="N·m·s")),
 ]
 
 

@@ -256,7 +256,8 @@ OLD_NAMES: dict[str, str] = file_aliases("device")
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
                                 if f.name not in ("source", "notes"))
-assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
+assert set(FIELDS) == set(_DOC), \
+    "every device setting needs its row in exolog/model/table.py (containers=('device',))"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
 _UNIT_RE = re.compile(

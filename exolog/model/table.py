@@ -445,6 +445,8 @@ def fit_table(names: Iterable[str], table: Iterable[Parameter] = PARAMETERS
     t = by_name(table)
     units, lower, upper, typical = {}, {}, {}, {}
     for n in names:
+        if n not in t:
+            raise ValueError(f"{n} is fitted by identify but has no row in the table")
         fit = t[n].fit
         if fit is None:
             raise ValueError(f"{n} is fitted by identify but has no fit bounds in the table")
