@@ -32,8 +32,8 @@ from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.errors import ConfigError
 from exolog.io.logformat import Geometry, SessionInfo
 from exolog.model import (DEVICE_PHYSICS, DEVICE_SETTING, PARAMETERS, SESSION_FACT,
-                          SESSION_TOTAL, Alias, Parameter, by_name, device_doc, fit_table,
-                          ranges, rows)
+                          SESSION_TOTAL, Alias, Parameter, by_name, controller_settings,
+                          device_doc, fit_table, ranges, rows)
 from exolog.model.files import rendered
 
 REPO = Path(__file__).resolve().parent.parent
@@ -207,6 +207,43 @@ def kernel_drift(table: Table, header: str | None = None) -> list[str]:
     return out
 
 
+def controller_drift(table: Table) -> list[str]:
+    """Each controller's settings: names, defaults, the choices and the lower bounds it keeps."""
+    from exolog.dynamics.controllers import CONTROLLER_PARAMS, controller_params
+    from exolog.errors import UsageError
+
+    out = _names_differ("CONTROLLER_PARAMS", set(CONTROLLER_PARAMS),
+                        {p.controller for p in table if p.controller})
+    for name, cls in CONTROLLER_PARAMS.items():
+        rows_ = controller_settings(name, table)
+        fields = _field_defaults(cls)
+        out += _names_differ(f"{name}'s settings", set(fields), set(rows_))
+        for k in set(fields) & set(rows_):
+            p = rows_[k]
+            if not _same(fields[k], p.default):
+                out.append(f"{name}.{k} = {fields[k]!r}, table {p.default!r}")
+            if p.choices:
+                inside, outside = list(p.choices), ["no such choice"]
+            elif p.range is not None:
+                r, step = p.range, 1 if p.value_type == "integer" else 1e-9
+                inside = [r.lo] + ([r.hi] if math.isfinite(r.hi) else [])
+                outside = [r.lo - step] + ([r.hi + step] if math.isfinite(r.hi) else [])
+            else:
+                inside, outside = [], []
+            for x in inside:
+                try:
+                    controller_params(name, {k: x})
+                except UsageError:
+                    out.append(f"{name} refuses {k} = {x!r}, inside the table's range")
+            for x in outside:
+                try:
+                    controller_params(name, {k: x})
+                    out.append(f"{name} takes {k} = {x!r}, outside the table's range")
+                except UsageError:
+                    pass
+    return out
+
+
 def report_drift(table: Table) -> list[str]:
     """The fleet report's units of the parameters it trends are the table's."""
     from exolog.report.fleet import UNITS
@@ -220,6 +257,7 @@ CHECKS: dict[str, Callable[[Table], list[str]]] = {
     "model": model_drift, "physics": physics_drift, "device": device_drift,
     "geometry": geometry_drift, "ranges": ranges_drift, "identify": identify_drift,
     "files": files_drift, "kernel": kernel_drift, "report": report_drift,
+    "controller": controller_drift,
 }
 
 
@@ -258,6 +296,9 @@ DRIFTS: list[tuple[str, Callable[[], Table]]] = [
     ("kernel", lambda: _swapped_kernels("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")),
     ("kernel", lambda: _altered("muscle_model", choices=("mckibben", "linear"))),
     ("report", lambda: _altered("viscous_friction_Nms", unit="N·m·s")),
+    ("controller", lambda: _altered("suboptimal.r_muscle1", default=1.0)),
+    ("controller", lambda: _altered("pdg.motor_share", limits=dataclasses.replace(
+        by_name()["pdg.motor_share"].limits, lo=0.1))),
 ]
 
 
@@ -449,10 +490,13 @@ def test_python_m_exolog_model_writes_the_files_and_checks_them(tmp_path: Path) 
 
 
 #: How each unit is written at the end of a name (the project's naming rule).
-UNIT_SUFFIX = {"kg": "_kg", "m": "_m", "s": "_s", "rad": "_rad", "kg·m²": "_kgm2",
-               "N·m": "_Nm", "N/bar": "_N_per_bar", "bar": "_bar", "m/s²": "_m_s2", "L": "_L",
-               "N·m/A": "_Nm_per_A", "Ω": "_ohm", "W": "_W", "V": "_V", "A·h": "_Ah", "K": "_K",
-               "J/(kg·K)": "_J_per_kgK", "1/rad": "_per_rad", "N·m·s/rad": "_Nms"}
+UNIT_SUFFIX = {"kg": ("_kg",), "m": ("_m",), "s": ("_s",), "rad": ("_rad",),
+               "kg·m²": ("_kgm2",), "N·m": ("_Nm",), "N/bar": ("_N_per_bar",), "bar": ("_bar",),
+               "m/s²": ("_m_s2",), "L": ("_L",), "N·m/A": ("_Nm_per_A",), "Ω": ("_ohm",),
+               "W": ("_W",), "V": ("_V",), "A·h": ("_Ah",), "K": ("_K",),
+               "J/(kg·K)": ("_J_per_kgK",), "1/rad": ("_per_rad",),
+               "N·m·s/rad": ("_Nms", "_Nms_per_rad"), "N·m/rad": ("_Nm_per_rad",),
+               "1/s": ("_1_s",)}
 
 
 def test_every_name_carries_its_unit() -> None:

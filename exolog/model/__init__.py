@@ -10,12 +10,12 @@ from __future__ import annotations
 from .range import Range, first_outside, outside
 from .table import (ALIAS_PLACES, BY_NAME, CONTAINERS, CONTROLLER_SETTING, DEVICE_PHYSICS,
                     DEVICE_SETTING, KINDS, PARAMETERS, SESSION_FACT, SESSION_TOTAL, Alias, Fit,
-                    Parameter, alias_warning, by_name, device_doc, file_aliases, fit_table,
+                    Parameter, alias_warning, by_name, controller_settings, device_doc, file_aliases, fit_table,
                     ranges, rows, uncertainty_keys)
 
 __all__ = [
     "ALIAS_PLACES", "BY_NAME", "CONTAINERS", "CONTROLLER_SETTING", "DEVICE_PHYSICS",
     "DEVICE_SETTING", "KINDS", "PARAMETERS", "SESSION_FACT", "SESSION_TOTAL", "Alias", "Fit",
-    "Parameter", "Range", "alias_warning", "by_name", "device_doc", "file_aliases",
+    "Parameter", "Range", "alias_warning", "by_name", "controller_settings", "device_doc", "file_aliases",
     "first_outside", "fit_table", "outside", "ranges", "rows", "uncertainty_keys",
 ]

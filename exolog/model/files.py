@@ -155,6 +155,8 @@ def _where(p: Parameter) -> str:
         out.append("device")
     if p.session_key:
         out.append(f"log `{p.session_key}`")
+    if p.controller:
+        out.append(f"task `[controller.{p.controller}]`, log `controller_params`")
     return ", ".join(out)
 
 

@@ -66,12 +66,13 @@ SESSION_TOTAL = "session total"
 DEVICE_PHYSICS = "device physics"
 #: A setting of the device's hardware, from a device file.
 DEVICE_SETTING = "device setting"
-#: A setting of a controller (the controllers' own dataclasses; no row yet).
+#: A setting of a controller (a task's ``[controller.NAME]``, a log's controller_params).
 CONTROLLER_SETTING = "controller setting"
 KINDS = (SESSION_FACT, SESSION_TOTAL, DEVICE_PHYSICS, DEVICE_SETTING, CONTROLLER_SETTING)
 
-#: Containers a row can be in: ModelParams, DeviceSettings, the log's session facts.
-CONTAINERS = ("model", "device", "session")
+#: Containers a row can be in: ModelParams, DeviceSettings, the log's session facts, a
+#: controller's settings (exolog.dynamics.controllers.CONTROLLER_PARAMS).
+CONTAINERS = ("model", "device", "session", "controller")
 #: File tables that may still read an old name, and the Python attribute aliases.
 ALIAS_PLACES = ("params", "uncertainty", "device", "attribute")
 VALUE_TYPES = ("number", "integer", "boolean", "string", "pairs")
@@ -126,6 +127,8 @@ class Parameter:
     none_means : what a None default stands for (docs and schemas).
     details : more words for the schemas and docs, after the description.
     device_part : for a session total, the device physics row it is stored as.
+    controller : for a controller setting, the controller; the row's name is
+        ``controller.setting`` (two laws may give one setting name different meanings).
     """
 
     name: str
@@ -150,6 +153,7 @@ class Parameter:
     none_means: str = ""
     details: str = ""
     device_part: str | None = None
+    controller: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -163,6 +167,11 @@ class Parameter:
         for a in self.aliases:
             if a.where not in ALIAS_PLACES:
                 raise ValueError(f"{self.name}: alias {a.name} in unknown place {a.where!r}")
+
+    @property
+    def setting(self) -> str:
+        """The name within its controller's settings (the name, for other rows)."""
+        return self.name.split(".", 1)[1] if self.controller else self.name
 
     @property
     def identifiable(self) -> bool:
@@ -215,8 +224,15 @@ INERTIA = _r(1e-4, 1e3)
 MOMENT = _r(-1e4, 1e4)
 FRACTION = _r(0.0, 1.0, lo_open=True)
 
-_OLD_FILE = ("a session fact that files of exolog 0.1 wrote; read, never applied: each "
-             "session's own value is used, with a warning")
+WEIGHT = _r(0.0, math.inf)
+
+
+def _ctl(controller: str, setting: str, unit: str, default: Any, description: str,
+         **kw: Any) -> Parameter:
+    """A controller setting's row (controllers refuse a negative number)."""
+    kw.setdefault("limits", WEIGHT if not kw.get("choices") else None)
+    return Parameter(f"{controller}.{setting}", unit, default, CONTROLLER_SETTING, description,
+                     containers=("controller",), controller=controller, **kw)
 _IDENTIFY = {"identify": None}
 
 #: The table. Order matters: the ranges are checked (and the first value outside
@@ -387,6 +403,31 @@ PARAMETERS: tuple[Parameter, ...] = (
               "air temperature (isothermal model), K", _r(200.0, 400.0), ("device",)),
     Parameter("r_air_J_per_kgK", "J/(kg·K)", 287.058, DEVICE_SETTING,
               "specific gas constant of air, J/(kg·K)", _r(200.0, 400.0), ("device",)),
+    # -- controller settings (a task's [controller.NAME]; a log's controller_params) -----
+    _ctl("suboptimal-paper", "q_angle", "", 10.0, "Q's angle weight (SI units), eq. (24)"),
+    _ctl("suboptimal-paper", "q_velocity", "", 15.0, "Q's velocity weight (SI units)"),
+    _ctl("suboptimal-paper", "h_angle", "", 10.0,
+         "H's angle weight, at the horizon's last step (eq. 19)"),
+    _ctl("suboptimal-paper", "h_velocity", "", 15.0, "H's velocity weight"),
+    _ctl("suboptimal-paper", "r_muscle1", "", 1.0, "R's weight of muscle 1's force (per N²)"),
+    _ctl("suboptimal-paper", "r_muscle2", "", 1.0, "R's weight of muscle 2's force (per N²)"),
+    _ctl("suboptimal-paper", "r_motor", "", 1.0, "R's weight of the motor torque (per (N·m)²)"),
+    _ctl("suboptimal-paper", "horizon_steps", "1", 0,
+         "the horizon N of eq. (14); 0: the session's length", limits=_r(0, 1e7),
+         value_type="integer"),
+    _ctl("suboptimal", "q_angle", "1", 10.0, "angle weight, per unit of (ts/J)²"),
+    _ctl("suboptimal", "q_velocity", "1", 15.0, "velocity weight, per unit of (ts/J)²"),
+    _ctl("suboptimal", "r_muscle1", "1", 0.1, "cost of muscle 1 per (N·m)² of joint torque"),
+    _ctl("suboptimal", "r_muscle2", "1", 0.1, "cost of muscle 2 per (N·m)² of joint torque"),
+    _ctl("suboptimal", "r_motor", "1", 1.0, "cost of the motor per (N·m)² of joint torque"),
+    _ctl("suboptimal", "position_gain_1_s", "1/s", 5.0,
+         "lambda: the rate a position error becomes a velocity target"),
+    _ctl("pdg", "kp_Nm_per_rad", "N·m/rad", 60.0, "proportional gain Kp"),
+    _ctl("pdg", "kd_Nms_per_rad", "N·m·s/rad", 8.0, "derivative gain Kd"),
+    _ctl("pdg", "allocation", "", "split",
+         "paper: the same signal to every actuator; split: a share to the motor, the rest "
+         "to the muscle the gate allows", value_type="string", choices=("paper", "split")),
+    _ctl("pdg", "motor_share", "1", 0.2, "the motor's share of the torque (split allocation)"),
 )
 
 
@@ -428,6 +469,12 @@ def ranges(container: str, table: Iterable[Parameter] = PARAMETERS) -> dict[str,
                 out[key.split(".", 1)[-1]] = p.range
         return out
     return {p.name: r for p in rows(container, table=table) if (r := p.range) is not None}
+
+
+def controller_settings(controller: str, table: Iterable[Parameter] = PARAMETERS
+                        ) -> dict[str, Parameter]:
+    """``{setting: row}`` of one controller."""
+    return {p.setting: p for p in table if p.controller == controller}
 
 
 def device_doc(table: Iterable[Parameter] = PARAMETERS) -> dict[str, tuple[str, str]]:
