@@ -214,6 +214,10 @@ def controller_drift(table: Table) -> list[str]:
 
     out = _names_differ("CONTROLLER_PARAMS", set(CONTROLLER_PARAMS),
                         {p.controller for p in table if p.controller})
+    task = json.loads((REPO / "schemas" / "exolog.Task.json").read_text())
+    out += _names_differ("Task.json's [controller]",
+                         set(task["properties"]["controller"]["properties"]),
+                         {p.controller for p in table if p.controller})
     for name, cls in CONTROLLER_PARAMS.items():
         rows_ = controller_settings(name, table)
         fields = _field_defaults(cls)

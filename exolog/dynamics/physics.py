@@ -131,8 +131,8 @@ class DeviceParams:
         lines += [f"{n} = {_toml_value(self.values[n])}" for n in PHYSICS if n in self.values]
         if self.std:
             lines += ["", "[uncertainty]"]
-            lines += [f"{STD_KEYS.get(n, n)} = {v!r}" for n, v in self.std.items()
-                      if math.isfinite(v)]
+            std = {STD_KEYS.get(n, n): v for n, v in self.std.items() if math.isfinite(v)}
+            lines += [f"{n} = {v!r}" for n, v in std.items()]
         prov = {k: v for k, v in self.provenance.items() if not k.startswith("_")}
         if prov:
             lines += ["", "[identification]"]
