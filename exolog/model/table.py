@@ -16,7 +16,8 @@ built from these rows or checked against them (``tests/test_parameter_table.py``
 * the session's :class:`exolog.io.logformat.Geometry` and facts (``session_key``:
   the key in the log's ``/exo/session`` message, log format v1);
 * :mod:`exolog.ranges` (built from :func:`ranges`), identify's ``UNITS``,
-  ``LOWER``, ``UPPER`` and ``TYPICAL`` (built from :func:`fit_table`).
+  ``LOWER``, ``UPPER`` and ``TYPICAL`` (built from :func:`fit_table`);
+* the controllers' settings, ``CONTROLLER_PARAMS`` (rows with ``controller``).
 
 ``python -m exolog.model`` writes the two schemas and ``docs/parameters.md`` from
 this table; the test fails when a file on disk differs from what it would write.
@@ -27,7 +28,8 @@ Add one row below, in the group of its kind, then the field with the same name a
 default to the dataclass that holds it, and run ``python -m exolog.model``. The
 ranges, the device file's comments, identify's bounds, the schemas and the docs
 follow from the row; ``pytest tests/test_parameter_table.py`` says what still
-disagrees. A value need not be a number: ``value_type="string"`` with ``choices``
+disagrees. A parameter identify fits gets ``fit=Fit(typical, lower, upper)`` and its
+place in identify's ``PARAM_NAMES``. A value need not be a number: ``value_type="string"`` with ``choices``
 (a chemistry), ``"boolean"``, ``"integer"``, or ``"pairs"`` (a list of
 ``(x, y)`` pairs, a curve), for example::
 
