@@ -11,6 +11,11 @@ Air
     the session's mean air rate of both muscles.
 Operating time
     The smaller of the two; the report names the resource that runs out first.
+Time left (``remaining``)
+    The answers above are for a full, ideal pack and full tanks. From the device's
+    state at the session's end (the state of charge read from the bus voltage, the
+    tank's pressure and leak) :mod:`exolog.analysis.remaining` gives the time left
+    at the session's duty, with P10-P90; the report leads with it.
     The task cycles that fit come from the mean consumption of the session's
     complete cycles (a session's lead-in and tail do not repeat with the task):
     ``floor(min(E / E_cycle, NL_usable / NL_cycle))``.
@@ -24,6 +29,7 @@ from dataclasses import dataclass, field
 from ..dynamics.physics import DeviceParams
 from .device import DeviceSettings
 from .energy import EnergyReport, session_energy
+from .remaining import EndState, Percentiles, Remaining, remaining_time, session_end_state
 from ..errors import ConfigError, LogContentError, UsageError
 from ..io import SessionLog
 
@@ -130,10 +136,14 @@ class AutonomyReport:
     tank_air_NL_per_h: float | None
     warnings: list[str] = field(default_factory=list)
     energy: EnergyReport | None = field(default=None, repr=False)
+    remaining: Remaining | None = None
+    end_state: EndState | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         d = self.device
-        return {**self.result.to_dict(), "log": self.log, "duration_s": self.duration_s,
+        return {**self.result.to_dict(),
+                "remaining": self.remaining.to_dict() if self.remaining else None,
+                "log": self.log, "duration_s": self.duration_s,
                 "motor_source": self.motor_source,
                 "complete_cycles_in_log": self.complete_cycles,
                 "tank_air_NL_per_h": self.tank_air_NL_per_h,
@@ -226,9 +236,13 @@ def session_autonomy(log: SessionLog, params: DeviceParams | None = None,
     tank_rate = None
     if rep.tank is not None:
         tank_rate = rep.tank.tank_NL / duration * 3600.0
+    state = session_end_state(log, d, rep)
+    left = remaining_time(state, rep, d, ms, has_air, res.battery_h)
+    warnings += left.notes
     return AutonomyReport(log=str(log.path), duration_s=duration, result=res, device=d,
                           motor_source=rep.motor.source, complete_cycles=len(complete),
-                          tank_air_NL_per_h=tank_rate, warnings=warnings, energy=rep)
+                          tank_air_NL_per_h=tank_rate, warnings=warnings, energy=rep,
+                          remaining=left, end_state=state)
 
 
 def _h(x: float | None) -> str:
@@ -239,10 +253,38 @@ def _h(x: float | None) -> str:
     return f"{x:.2f} h" if x >= 0.1 else f"{x * 60:.1f} min"
 
 
+def _range(p: Percentiles | None) -> str:
+    if p is None:
+        return "unknown"
+    return f"{_h(p.p50)} (P10-P90 {_h(p.p10)} to {_h(p.p90)})"
+
+
+def format_remaining(r: Remaining) -> list[str]:
+    """The time left, as the text output's first lines."""
+    lines = [f"time left  {_range(r.operating_h)}, limited by {r.limiting}"]
+    if r.battery_source == "log" and r.state_of_charge_end is not None:
+        s0, s1, r0 = r.state_of_charge_start, r.state_of_charge_end, \
+            r.battery_internal_resistance_ohm
+        lines.append(f"  battery  {_range(r.battery_h)} to the cut-off; charge "
+                     f"{100 * s0.value:.0f} ± {100 * s0.std:.0f} % at the start, "
+                     f"{100 * s1.value:.0f} ± {100 * s1.std:.0f} % now; R0 {r0.value:.3f} ± "
+                     f"{r0.std:.3f} ohm ({r0.source})")
+    else:
+        lines.append(f"  battery  {_range(r.battery_h)} (a full pack: the log has no "
+                     "/exo/power)")
+    if r.air_h is not None:
+        lines.append(f"  air      {_range(r.air_h)} from {r.tank_pressure_bar:.2f} to "
+                     f"{r.min_supply_bar:.2f} bar; leak {r.leak_NL_per_min.value:.2f} ± "
+                     f"{r.leak_NL_per_min.std:.2f} NL/min")
+    return lines
+
+
 def format_autonomy(r: AutonomyReport) -> str:
-    """The report ``exolog autonomy`` prints."""
+    """The report ``exolog autonomy`` prints: the time left first, then a full charge."""
     a, d = r.result, r.device
     lines = [f"{r.log}: {r.duration_s:.1f} s measured (motor {r.motor_source})", ""]
+    if r.remaining is not None:
+        lines += format_remaining(r.remaining) + ["", "on a full charge and full tanks:"]
     lines.append(f"battery  {d.battery_voltage_V:g} V × {d.battery_capacity_Ah:g} A·h × "
                  f"{d.battery_usable_fraction:g} = {a.battery_usable_J / 3600:.1f} Wh usable; "
                  f"draw {a.battery_W:.2f} W → {_h(a.battery_h)}")

@@ -48,6 +48,8 @@ SHAPE_KEYS = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontractio
 GEOMETRY = "geometry"
 #: How a device file says "not fixed here" for a shape key.
 IDENTIFY = "identify"
+#: ``battery_ocv_curve = "chemistry"``: the chemistry's curve times the cells in series.
+CHEMISTRY = "chemistry"
 #: Relative difference of the two muscles' lever arms beyond which the one ``c`` of
 #: the plant (the mean arm's) is said to be an approximation.
 ARM_MISMATCH = 0.01
@@ -100,6 +102,12 @@ class DeviceSettings:
     battery_capacity_Ah: float = 5.0
     battery_usable_fraction: float = 0.8
     battery_internal_resistance_ohm: float = 0.12
+    battery_polarisation_resistance_ohm: float = 0.04
+    battery_polarisation_time_constant_s: float = 30.0
+    battery_chemistry: str = "nmc"
+    battery_cells_series: int = 7
+    battery_ocv_curve: tuple[tuple[float, float], ...] | None = None
+    battery_cutoff_V: float = 22.0
     tank_volume_L: float = 4.0
     tank_count: int = 2
     tank_start_pressure_bar: float = 10.0
@@ -120,6 +128,8 @@ class DeviceSettings:
                 if not isinstance(v, bool):
                     raise ConfigError(f"{f.name} must be true or false, got {v!r}")
                 continue
+            if f.name in _BATTERY_SHAPE:
+                continue  # checked by _check_battery below
             if (f.name == "min_supply_bar" or f.name in SHAPE_KEYS) and v is None:
                 continue
             if f.name == "muscle_contraction_per_rad" and v == GEOMETRY:
@@ -138,9 +148,41 @@ class DeviceSettings:
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
         msg = first_outside({n: getattr(self, n) for n in FIELDS
-                             if not isinstance(getattr(self, n), str)}, DEVICE_RANGES)
+                             if not isinstance(getattr(self, n), (str, tuple))}, DEVICE_RANGES)
         if msg:
             raise ConfigError(msg)
+        self._check_battery()
+
+    def _check_battery(self) -> None:
+        """The pack's chemistry, cells, OCV curve and cut-off: each possible, and together."""
+        from .battery import CHEMISTRIES, curve_problem
+
+        if self.battery_chemistry not in CHEMISTRIES:
+            raise ConfigError(f"battery_chemistry must be one of {', '.join(CHEMISTRIES)}, "
+                              f"got {self.battery_chemistry!r}")
+        n = self.battery_cells_series
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1000:
+            raise ConfigError(f"battery_cells_series must be a whole number from 1 to 1000, "
+                              f"got {n!r}")
+        if self.battery_ocv_curve is not None:
+            why = curve_problem(self.battery_ocv_curve)
+            if why:
+                raise ConfigError(f"battery_ocv_curve: {why}")
+        full = self.ocv_curve[-1][1]
+        if self.battery_cutoff_V >= full:
+            raise ConfigError(
+                f"battery_cutoff_V = {self.battery_cutoff_V:g} V is not below the pack's full "
+                f"voltage {full:g} V (battery_ocv_curve's last point"
+                f"{'' if self.battery_ocv_curve else ', from battery_chemistry and battery_cells_series'})"
+                ": the device could never run; state the drive's real under-voltage lockout")
+
+    @property
+    def ocv_curve(self) -> tuple[tuple[float, float], ...]:
+        """The pack's OCV curve: the stated one, else the chemistry's times the cells."""
+        from .battery import chemistry_curve
+
+        return self.battery_ocv_curve or chemistry_curve(self.battery_chemistry,
+                                                         self.battery_cells_series)
 
     def muscle_contraction(self, theta_rad: np.ndarray, lever_arm_m: float,
                            muscle: int) -> np.ndarray:
@@ -233,14 +275,19 @@ class DeviceSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """Every setting by name (units in the names), as JSON results carry it."""
-        return {n: getattr(self, n) for n in FIELDS}
+        out = {n: getattr(self, n) for n in FIELDS}
+        out["battery_ocv_curve"] = [list(p) for p in self.ocv_curve]
+        return out
 
     def replace(self, **changes: Any) -> "DeviceSettings":
         """A copy with some settings changed (validated)."""
         return dataclasses.replace(self, **changes)
 
 
-_NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
+#: The battery's settings that are not plain numbers (checked together).
+_BATTERY_SHAPE = frozenset({"battery_chemistry", "battery_cells_series", "battery_ocv_curve"})
+
+_NON_NEGATIVE = frozenset({"battery_polarisation_resistance_ohm", "tube_dead_volume_L", "motor_winding_resistance_ohm",
                            "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
@@ -271,7 +318,16 @@ _DOC: dict[str, tuple[str, str]] = {
     "battery_voltage_V": ("battery", "nominal voltage, V"),
     "battery_capacity_Ah": ("", "capacity, A·h *"),
     "battery_usable_fraction": ("", "fraction of the capacity that may be used, 0..1 *"),
-    "battery_internal_resistance_ohm": ("", "internal resistance (bus sag in simulation), ohm *"),
+    "battery_internal_resistance_ohm": (
+        "", "series resistance R0: the prior, identified from a log's bus voltage, ohm *"),
+    "battery_polarisation_resistance_ohm": ("", "RC pair's resistance R1 (polarisation), ohm *"),
+    "battery_polarisation_time_constant_s": ("", "RC pair's time constant R1 C1, s *"),
+    "battery_chemistry": ("", '"nmc", "lfp" or "lead-acid": the default OCV curve\'s cells'),
+    "battery_cells_series": ("", "cells in series (the default curve is the cell's times this)"),
+    "battery_ocv_curve": ("", 'open-circuit voltage: [[state_of_charge, volts], ...] from empty '
+                              'to full, or "chemistry" (the chemistry\'s curve)'),
+    "battery_cutoff_V": ("", "terminal voltage at which the device stops (drive's under-voltage "
+                             "lockout), V *"),
     "tank_volume_L": ("tanks", "volume of one tank, L"),
     "tank_count": ("", "number of tanks"),
     "tank_start_pressure_bar": ("", "tank pressure at start, gauge bar"),
@@ -317,6 +373,31 @@ def _check_key(key: str, path: Path) -> None:
                       path)
 
 
+def _battery_value(key: str, value: Any, path: Path) -> Any:
+    """A battery chemistry, cell count or OCV curve as the file states it, typed."""
+    from .battery import CHEMISTRIES, curve_problem
+
+    if key == "battery_chemistry":
+        if value not in CHEMISTRIES:
+            raise ConfigError(f"battery_chemistry must be one of "
+                              f"{', '.join(repr(c) for c in CHEMISTRIES)}, got {value!r}", path)
+        return value
+    if key == "battery_cells_series":
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000:
+            raise ConfigError(f"battery_cells_series must be a whole number from 1 to 1000, "
+                              f"got {value!r}", path)
+        return value
+    if value == CHEMISTRY:
+        return None
+    if not isinstance(value, list):
+        raise ConfigError(f"battery_ocv_curve must be a list of [state_of_charge, volts] "
+                          f'pairs or "{CHEMISTRY}", got {value!r}', path)
+    why = curve_problem(value)
+    if why:
+        raise ConfigError(f"battery_ocv_curve: {why}", path)
+    return tuple((float(a), float(b)) for a, b in value)
+
+
 def load_device(path: str | Path | None) -> DeviceSettings:
     """Read a device file (TOML); ``None`` gives the defaults.
 
@@ -338,6 +419,8 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         if key == "motor_regeneration":
             if not isinstance(value, bool):
                 raise ConfigError(f"{key} must be true or false, got {value!r}", path)
+        elif key in _BATTERY_SHAPE:
+            value = _battery_value(key, value, path)
         elif key == "min_supply_bar" and value == "auto":
             value = None
         elif key in SHAPE_KEYS and value == IDENTIFY:
@@ -377,6 +460,9 @@ def load_device(path: str | Path | None) -> DeviceSettings:
 
 
 def _toml_value(v: Any, key: str = "") -> str:
+    if key == "battery_ocv_curve":
+        return f'"{CHEMISTRY}"' if v is None else (
+            "[" + ", ".join(f"[{a!r}, {b!r}]" for a, b in v) + "]")
     if v is None:
         return f'"{IDENTIFY}"' if key in SHAPE_KEYS else '"auto"'
     if isinstance(v, str):
@@ -392,7 +478,8 @@ def default_device_toml(d: DeviceSettings | None = None) -> str:
     lines = ["# exolog device file (schema: schemas/exolog.Device.json)",
              "# Units are in the key names; pressures are gauge unless marked absolute.",
              "# '*' marks an assumption the paper does not give.", ""]
-    width = max(len(f"{k} = {_toml_value(getattr(d, k), k)}") for k in FIELDS)
+    width = max(len(f"{k} = {_toml_value(getattr(d, k), k)}") for k in FIELDS
+                if k != "battery_ocv_curve" or d.battery_ocv_curve is None)
     for key in FIELDS:
         section, comment = _DOC[key]
         if section:
@@ -401,6 +488,9 @@ def default_device_toml(d: DeviceSettings | None = None) -> str:
             lines.append(f"# -- {section}")
         entry = f"{key} = {_toml_value(getattr(d, key), key)}"
         lines.append(f"{entry:<{width}}  # {comment}")
+        if key == "battery_ocv_curve" and d.battery_ocv_curve is None:
+            lines.append(f"#   {d.battery_cells_series} x {d.battery_chemistry}: "
+                         f"{_toml_value(d.ocv_curve, key)}")
     return "\n".join(lines) + "\n"
 
 

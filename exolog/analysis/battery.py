@@ -1,0 +1,562 @@
+"""The battery as an equivalent circuit: open-circuit voltage, R0 and one RC pair.
+
+The pack is the classical Thevenin circuit (the equivalent-circuit model of, for
+example, PyBaMM's ``Thevenin`` with one RC element)::
+
+    d soc / dt = -I / (3600 Q)                 Q the capacity, A·h
+    d v1 / dt  = (R1 I - v1) / tau1            the polarisation, tau1 = R1 C1
+    V          = OCV(soc) - R0 I - v1          the terminal (bus) voltage
+
+with ``I`` the pack current (positive discharging) and ``OCV`` the pack's
+open-circuit voltage, piecewise linear between the points of its curve. The device
+stops when ``V`` under a current peak falls below its cut-off (the drive's
+under-voltage lockout), before the charge is gone, and the sag grows as the
+open-circuit voltage falls.
+
+A load that draws a power ``P`` (the drive regulates its motor's power, not its
+current) draws ``I = (E - sqrt(E^2 - 4 R0 P)) / (2 R0)`` with ``E = OCV - v1``: the
+current grows as the voltage falls.
+
+:func:`discharge` steps the circuit sample by sample (the simulator's battery);
+:func:`discharge_curve` and :func:`time_to_cutoff` answer "how long until the
+cut-off" for a duty repeated from a state of charge, quasi-statically (below); and
+:func:`identify_battery` reads R0, the RC pair and the state of charge from a
+session's ``/exo/power``.
+
+A library? PyBaMM's ``Thevenin`` solves the same three equations through CasADi
+and a DAE solver, with a lumped thermal model exolog has no data for, at a cost of
+seconds a run and a heavy dependency; the forecast needs thousands of
+evaluations in milliseconds. The circuit is a few lines of numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from ..filters import first_order_lag
+
+#: Per-cell open-circuit voltage (rest, 25 °C) against state of charge of the
+#: chemistries a device file may name: typical published curves (NMC: 3.0-4.2 V;
+#: LiFePO4: the long flat plateau near 3.3 V; lead-acid: a 2 V cell, 1.93-2.12 V).
+CELL_OCV: dict[str, tuple[tuple[float, float], ...]] = {
+    "nmc": ((0.0, 3.00), (0.05, 3.30), (0.10, 3.45), (0.20, 3.56), (0.30, 3.62),
+            (0.40, 3.66), (0.50, 3.71), (0.60, 3.78), (0.70, 3.86), (0.80, 3.95),
+            (0.90, 4.06), (1.0, 4.20)),
+    "lfp": ((0.0, 2.50), (0.05, 3.00), (0.10, 3.15), (0.20, 3.22), (0.30, 3.25),
+            (0.40, 3.27), (0.50, 3.285), (0.60, 3.295), (0.70, 3.305), (0.80, 3.32),
+            (0.90, 3.34), (0.95, 3.37), (1.0, 3.60)),
+    "lead-acid": ((0.0, 1.93), (0.2, 1.97), (0.4, 2.01), (0.6, 2.05), (0.8, 2.09),
+                  (1.0, 2.12)),
+}
+CHEMISTRIES = tuple(CELL_OCV)
+#: How far a real cell's rest voltage strays from its published curve (hysteresis,
+#: temperature, ageing), V per cell, one standard deviation: what the voltage can
+#: tell about the charge is no better than this.
+OCV_STD_V_PER_CELL = 0.010
+#: The state-of-charge grid of the quasi-static forecast.
+GRID_POINTS = 401
+
+
+def chemistry_curve(chemistry: str, cells_series: int) -> tuple[tuple[float, float], ...]:
+    """The default pack curve: the chemistry's cell curve times the cells in series."""
+    return tuple((s, round(v * cells_series, 4)) for s, v in CELL_OCV[chemistry])
+
+
+def curve_problem(curve: Sequence[Sequence[float]]) -> str | None:
+    """What is wrong with an OCV curve (``[[soc, volts], ...]``), or ``None``.
+
+    At least two points; each a pair of finite numbers; state of charge within
+    0..1 and strictly ascending, voltage positive and strictly ascending.
+    """
+    pts = list(curve)
+    if len(pts) < 2:
+        return "needs at least two [state_of_charge, volts] pairs"
+    for i, pt in enumerate(pts):
+        if (not isinstance(pt, (list, tuple)) or len(pt) != 2
+                or any(isinstance(x, bool) or not isinstance(x, (int, float))
+                       or not math.isfinite(x) for x in pt)):
+            return f"point {i + 1} is {pt!r}, not a pair [state_of_charge, volts] of numbers"
+        if not 0.0 <= pt[0] <= 1.0:
+            return f"point {i + 1}'s state of charge {pt[0]!r} is outside 0..1"
+        if not pt[1] > 0:
+            return f"point {i + 1}'s voltage {pt[1]!r} is not positive"
+    for i in range(1, len(pts)):
+        if not pts[i][0] > pts[i - 1][0]:
+            return (f"the states of charge are not ascending (point {i + 1}: {pts[i][0]!r} "
+                    f"after {pts[i - 1][0]!r}); list the points from empty to full")
+        if not pts[i][1] > pts[i - 1][1]:
+            return (f"the voltages are not ascending (point {i + 1}: {pts[i][1]!r} V after "
+                    f"{pts[i - 1][1]!r} V); the open-circuit voltage rises with the charge")
+    return None
+
+
+@dataclass(frozen=True)
+class BatteryModel:
+    """A pack: OCV curve, R0, one RC pair, cut-off and capacity (units in the names).
+
+    ``ocv_std_V`` is how well the rest voltage is known against the curve (pack
+    level), what the state of charge read from a voltage inherits.
+    """
+
+    soc: tuple[float, ...]
+    ocv_V: tuple[float, ...]
+    capacity_Ah: float
+    r0_ohm: float
+    r1_ohm: float
+    tau1_s: float
+    cutoff_V: float
+    ocv_std_V: float = OCV_STD_V_PER_CELL * 7
+
+    @classmethod
+    def from_device(cls, d, r0_ohm: float | None = None, r1_ohm: float | None = None,
+                    tau1_s: float | None = None) -> "BatteryModel":
+        """The pack a device file describes (:class:`~exolog.analysis.device.DeviceSettings`),
+        the resistances optionally replaced (by identified values)."""
+        curve = d.battery_ocv_curve or chemistry_curve(d.battery_chemistry,
+                                                       d.battery_cells_series)
+        return cls(soc=tuple(float(p[0]) for p in curve),
+                   ocv_V=tuple(float(p[1]) for p in curve),
+                   capacity_Ah=float(d.battery_capacity_Ah),
+                   r0_ohm=float(d.battery_internal_resistance_ohm if r0_ohm is None
+                                else r0_ohm),
+                   r1_ohm=float(d.battery_polarisation_resistance_ohm if r1_ohm is None
+                                else r1_ohm),
+                   tau1_s=float(d.battery_polarisation_time_constant_s if tau1_s is None
+                                else tau1_s),
+                   cutoff_V=float(d.battery_cutoff_V),
+                   ocv_std_V=OCV_STD_V_PER_CELL * d.battery_cells_series)
+
+    def replace(self, **changes) -> "BatteryModel":
+        return replace(self, **changes)
+
+    @property
+    def full_V(self) -> float:
+        return self.ocv_V[-1]
+
+    def ocv(self, soc: np.ndarray | float) -> np.ndarray:
+        """Open-circuit voltage at ``soc`` (clipped to the curve's ends), V."""
+        return np.interp(soc, self.soc, self.ocv_V)
+
+    def soc_at(self, ocv_V: np.ndarray | float) -> np.ndarray:
+        """The state of charge whose open-circuit voltage is ``ocv_V`` (clipped to 0..1)."""
+        return np.interp(ocv_V, self.ocv_V, self.soc)
+
+    def slope_V(self, soc: np.ndarray | float) -> np.ndarray:
+        """``d OCV / d soc`` at ``soc`` (V per unit of charge), of the curve's segment."""
+        s = np.asarray(self.soc)
+        v = np.asarray(self.ocv_V)
+        k = np.clip(np.searchsorted(s, soc, side="right") - 1, 0, len(s) - 2)
+        return (v[k + 1] - v[k]) / (s[k + 1] - s[k])
+
+    def soc_interval(self, ocv_V: float, std_V: float, z: float = 1.0) -> tuple[float, float]:
+        """The states of charge of ``ocv_V ∓ z std_V``: on a flat curve, a wide interval."""
+        return float(self.soc_at(ocv_V - z * std_V)), float(self.soc_at(ocv_V + z * std_V))
+
+
+# -- stepping the circuit ----------------------------------------------------------------
+@dataclass
+class Discharge:
+    """A discharge stepped sample by sample (arrays one value a sample)."""
+
+    soc: np.ndarray
+    current_A: np.ndarray
+    terminal_V: np.ndarray
+    polarisation_V: np.ndarray
+
+    def first_below(self, cutoff_V: float) -> int | None:
+        """The first sample whose terminal voltage is below ``cutoff_V``, or ``None``."""
+        k = np.flatnonzero(self.terminal_V < cutoff_V)
+        return int(k[0]) if len(k) else None
+
+
+def _current_for_power(e_V: float, r0: float, p_W: float) -> tuple[float, bool]:
+    """The current drawing ``p_W`` from a source ``e_V`` behind ``r0`` (and if it can)."""
+    if r0 <= 0:
+        return p_W / e_V, True
+    disc = e_V * e_V - 4.0 * r0 * p_W
+    if disc < 0:  # more than the pack can deliver: the voltage collapses
+        return e_V / (2.0 * r0), False
+    return (e_V - math.sqrt(disc)) / (2.0 * r0), True
+
+
+def discharge(m: BatteryModel, soc0: float, dt_s: float, *,
+              power_W: np.ndarray | None = None, current_A: np.ndarray | None = None,
+              v1_V: float = 0.0) -> Discharge:
+    """Step the circuit over a load given as power or as current, one sample each ``dt_s``.
+
+    Each sample's load is held over its ``dt_s`` (the sample's terminal voltage is
+    the one under that load, before the charge it draws is gone); the RC pair is
+    stepped exactly for a held current. A power the pack cannot deliver gives a
+    terminal voltage of half the source's (its maximum-power point).
+    """
+    if (power_W is None) == (current_A is None):
+        raise ValueError("give the load as power_W or as current_A")
+    load = np.asarray(power_W if power_W is not None else current_A, dtype=np.float64)
+    n = len(load)
+    soc = np.empty(n)
+    cur = np.empty(n)
+    vt = np.empty(n)
+    pol = np.empty(n)
+    a = math.exp(-dt_s / m.tau1_s) if m.tau1_s > 0 else 0.0
+    s, v1 = float(soc0), float(v1_V)
+    per_Ah = dt_s / 3600.0 / m.capacity_Ah
+    xs, ys = list(m.soc), list(m.ocv_V)
+    by_power = power_W is not None
+    r0, r1 = m.r0_ohm, m.r1_ohm
+    for k, x in enumerate(load.tolist()):
+        e = float(np.interp(s, xs, ys)) - v1
+        i = _current_for_power(e, r0, x)[0] if by_power else x
+        soc[k], cur[k], vt[k], pol[k] = s, i, e - r0 * i, v1
+        v1 = a * v1 + (1.0 - a) * r1 * i
+        s -= i * per_Ah
+    return Discharge(soc, cur, vt, pol)
+
+
+# -- the forecast: time until the cut-off under a repeated duty -------------------------------
+def _periodic_lowpass(x: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
+    """``x`` through ``dv/dt = (x - v)/tau`` in its periodic steady state (the duty repeated)."""
+    if tau_s <= 0 or len(x) == 0:
+        return x.copy()
+    a = math.exp(-dt_s / tau_s)
+    # the state before each sample from 0, and after the last one
+    y = first_order_lag(np.append(x, 0.0), 1.0 - a, 0.0)
+    # periodic: the state v0 before the first sample comes back after the last,
+    # v0 = a^m v0 + y_end
+    am = a ** len(x)
+    v0 = y[-1] / (1.0 - am) if am < 1.0 else float(np.mean(x))
+    return y[:-1] + v0 * a ** np.arange(len(x))
+
+
+@dataclass
+class DischargeCurve:
+    """Time to the cut-off from any state of charge, for one model and one duty.
+
+    Quasi-static: over one repetition of the duty the charge hardly moves, so at each
+    state of charge ``s`` on a grid the duty is in its periodic steady state. Its
+    polarisation is the RC pair's low-pass of the duty's load, and each sample's
+    terminal voltage solves ``V = E(s) - (R0 P_k + R1 L_k) / V`` (``L_k`` the low-passed
+    power; a current duty: ``V = E(s) - R0 I_k - R1 L_k``). The cut-off state ``s_cut``
+    is where the lowest of them meets the cut-off; the time from ``s`` is
+    ``∫_{s_cut}^{s} 3600 Q / Ibar(u) du`` with ``Ibar`` the duty's mean current there.
+    The RC pair's transient into the duty (a pack at rest sags less in its first
+    minute) is not counted: the forecast is on the safe side by at most ``tau1``.
+    """
+
+    soc_grid: np.ndarray
+    cum_s: np.ndarray
+    soc_cut: float
+    mean_current_A: np.ndarray
+    min_terminal_V: np.ndarray
+
+    def seconds_from(self, soc0: np.ndarray | float) -> np.ndarray:
+        """Seconds until the cut-off from ``soc0`` (0 when already below it)."""
+        t0 = np.interp(soc0, self.soc_grid, self.cum_s)
+        tc = float(np.interp(self.soc_cut, self.soc_grid, self.cum_s))
+        return np.maximum(t0 - tc, 0.0)
+
+
+def _duty(dt_s: float, power_W, current_A, tau_s: float
+          ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The duty's samples, their periodic RC low-pass, and whether they are power."""
+    if (power_W is None) == (current_A is None):
+        raise ValueError("give the duty as power_W or as current_A")
+    x = np.asarray(power_W if power_W is not None else current_A, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    return x, _periodic_lowpass(x, dt_s, tau_s), power_W is not None
+
+
+def _curves(m: BatteryModel, x: np.ndarray, lp: np.ndarray, by_power: bool,
+            r0: np.ndarray, r1: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The discharge curves of ``len(r0)`` packs (``m`` with each R0, R1) under one duty.
+
+    Returns ``(grid, cum_s (D, G), soc_cut (D,), ibar (D, G), vmin (D, G))``.
+    """
+    s = np.linspace(0.0, 1.0, GRID_POINTS)
+    e = m.ocv(s)[None, :]
+    r0, r1 = np.atleast_1d(r0)[:, None], np.atleast_1d(r1)[:, None]
+    d = len(r0)
+    mean = float(np.mean(x)) if len(x) else 0.0
+    if mean <= 0:
+        inf = np.full((d, len(s)), np.inf)
+        return s, inf, np.zeros(d), np.zeros((d, len(s))), np.broadcast_to(e, (d, len(s)))
+    # the peak of R0 x + R1 L (R0, R1 >= 0) is among the largest x or the largest L
+    k = min(len(x), 256)
+    cand = np.unique(np.concatenate([np.argpartition(-x, k - 1)[:k],
+                                     np.argpartition(-lp, k - 1)[:k]]))
+    peak = np.max(r0 * x[cand][None, :] + r1 * lp[cand][None, :], axis=1)[:, None]
+    if by_power:
+        disc = e * e - 4.0 * peak
+        vmin = np.where(disc >= 0, 0.5 * (e + np.sqrt(np.maximum(disc, 0.0))), 0.0)
+        vbar = 0.5 * (e + np.sqrt(np.maximum(e * e - 4.0 * (r0 + r1) * mean, 0.0)))
+        ibar = mean / np.maximum(vbar, 1e-9)
+    else:
+        vmin = e - peak
+        ibar = np.full((d, len(s)), mean)
+    below = vmin < m.cutoff_V
+    cut = np.zeros(d)
+    for row in range(d):  # D is small (a forecast's draws): the crossing per row
+        bl = np.flatnonzero(below[row])
+        if len(bl) == 0:
+            continue
+        j = int(bl[-1])
+        if j >= len(s) - 1:
+            cut[row] = 1.0
+            continue
+        v0, v1 = vmin[row, j] - m.cutoff_V, vmin[row, j + 1] - m.cutoff_V
+        cut[row] = s[j] + (s[j + 1] - s[j]) * (-v0) / (v1 - v0) if v1 != v0 else s[j]
+    rate = 3600.0 * m.capacity_Ah / np.maximum(ibar, 1e-12)   # seconds per unit of charge
+    cum = np.concatenate([np.zeros((d, 1)),
+                          np.cumsum(0.5 * (rate[:, 1:] + rate[:, :-1]) * np.diff(s), axis=1)],
+                         axis=1)
+    return s, cum, cut, ibar, vmin
+
+
+def discharge_curve(m: BatteryModel, dt_s: float, *, power_W: np.ndarray | None = None,
+                    current_A: np.ndarray | None = None) -> DischargeCurve:
+    """The :class:`DischargeCurve` of the duty (its samples, ``dt_s`` apart, repeated).
+
+    Give the duty as battery power (W, what the drive, valves and board draw; the
+    current then grows as the voltage falls) or as pack current (A).
+    """
+    x, lp, by_power = _duty(dt_s, power_W, current_A, m.tau1_s)
+    s, cum, cut, ibar, vmin = _curves(m, x, lp, by_power, np.array([m.r0_ohm]),
+                                      np.array([m.r1_ohm]))
+    return DischargeCurve(s, cum[0], float(cut[0]), ibar[0], vmin[0])
+
+
+def time_to_cutoff(m: BatteryModel, soc0: np.ndarray | float, dt_s: float, *,
+                   power_W: np.ndarray | None = None, current_A: np.ndarray | None = None,
+                   r0_ohm: np.ndarray | None = None, r1_ohm: np.ndarray | None = None
+                   ) -> np.ndarray | float:
+    """Seconds from ``soc0`` until the terminal voltage under the duty's peaks first
+    falls below the cut-off, the duty (samples ``dt_s`` apart) repeated.
+
+    ``soc0`` may be an array (one answer each); so may ``r0_ohm`` and ``r1_ohm``
+    (default: the model's), of the same length, for a forecast's draws. ``inf``
+    when the duty draws nothing. See :class:`DischargeCurve`.
+    """
+    x, lp, by_power = _duty(dt_s, power_W, current_A, m.tau1_s)
+    soc = np.atleast_1d(np.asarray(soc0, dtype=np.float64))
+    r0 = np.full(len(soc), m.r0_ohm) if r0_ohm is None else np.broadcast_to(r0_ohm, soc.shape)
+    r1 = np.full(len(soc), m.r1_ohm) if r1_ohm is None else np.broadcast_to(r1_ohm, soc.shape)
+    if r0_ohm is None and r1_ohm is None:   # one curve serves every state of charge
+        s, cum, cut, _, _ = _curves(m, x, lp, by_power, r0[:1], r1[:1])
+        cum = np.broadcast_to(cum, (len(soc), len(s)))
+        cut = np.full(len(soc), cut[0])
+    else:
+        s, cum, cut, _, _ = _curves(m, x, lp, by_power, np.asarray(r0), np.asarray(r1))
+    if not np.isfinite(cum).all():
+        out = np.full(len(soc), np.inf)
+    else:
+        t0 = np.array([np.interp(a, s, c) for a, c in zip(soc, cum)])
+        tc = np.array([np.interp(a, s, c) for a, c in zip(cut, cum)])
+        out = np.maximum(t0 - tc, 0.0)
+    return float(out[0]) if np.ndim(soc0) == 0 else out
+
+
+# -- reading the pack from a session ----------------------------------------------------------
+#: Time constants the RC pair is searched over, s (those above a third of the session
+#: are left out: a polarisation that never settles is the OCV's drift).
+TAU_GRID_S = (2.0, 4.0, 8.0, 15.0, 30.0, 60.0, 120.0, 240.0)
+#: The current must vary this much (A, std of its fast part) for R0 to be read.
+MIN_CURRENT_STD_A = 0.05
+#: The window at each end of the session the state of charge is read over, s.
+SOC_WINDOW_S = 30.0
+#: How well the device file's capacity is known (fraction, one std): the counted
+#: charge's share of the end state's uncertainty.
+CAPACITY_STD_FRACTION = 0.05
+#: Above this std (of a state of charge, 0..1) a note says the curve is too flat.
+FLAT_STD = 0.06
+#: The prior's std, a fraction of its value, where the data do not tell.
+PRIOR_STD_FRACTION = 0.3
+
+
+@dataclass
+class Estimate:
+    """A value with its standard deviation (and where it came from)."""
+
+    value: float
+    std: float
+    source: str = "identified"
+
+    def to_dict(self, with_source: bool = False) -> dict:
+        out = {"value": self.value, "std": self.std}
+        if with_source:
+            out["source"] = self.source
+        return out
+
+
+@dataclass
+class BatteryFit:
+    """The pack as a session's ``/exo/power`` shows it."""
+
+    r0_ohm: Estimate
+    r1_ohm: Estimate
+    tau1_s: float
+    soc_start: Estimate
+    soc_end: Estimate
+    soc_start_voltage: Estimate
+    soc_end_voltage: Estimate
+    counted_Ah: float
+    model: BatteryModel
+    residual_rms_V: float
+    notes: list[str]
+
+    def to_dict(self) -> dict:
+        return {"battery_internal_resistance_ohm": self.r0_ohm.to_dict(True),
+                "battery_polarisation_resistance_ohm": self.r1_ohm.to_dict(True),
+                "battery_polarisation_time_constant_s": self.tau1_s,
+                "state_of_charge": {"start": self.soc_start.to_dict(),
+                                    "end": self.soc_end.to_dict()},
+                "state_of_charge_from_voltage": {"start": self.soc_start_voltage.to_dict(),
+                                                 "end": self.soc_end_voltage.to_dict()},
+                "counted_Ah": self.counted_Ah, "voltage_residual_rms_V": self.residual_rms_V}
+
+
+def _lowpass(x: np.ndarray, a: float) -> np.ndarray:
+    """``y[k] = a y[k-1] + (1 - a) x[k]`` from ``y[-1] = 0``: the state after sample ``k``."""
+    return first_order_lag(np.append(x, 0.0), 1.0 - a, 0.0)[1:]
+
+
+def _inflation(resid: np.ndarray) -> float:
+    """How much an LS std understates with correlated residuals: ``sqrt((1+r)/(1-r))``."""
+    if len(resid) < 3 or not np.any(resid):
+        return 1.0
+    r = float(np.corrcoef(resid[:-1], resid[1:])[0, 1])
+    r = min(max(r, 0.0), 0.998)
+    return math.sqrt((1.0 + r) / (1.0 - r))
+
+
+def least_squares(cols: list[np.ndarray], y: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares: coefficients, their std (residual autocorrelation counted), residual."""
+    a = np.column_stack(cols)
+    scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
+    coef, *_ = np.linalg.lstsq(a / scale, y, rcond=None)
+    resid = y - (a / scale) @ coef
+    dof = max(len(y) - a.shape[1], 1)
+    s2 = float(resid @ resid) / dof
+    cov = s2 * np.linalg.pinv((a / scale).T @ (a / scale))
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0)) * _inflation(resid)
+    return coef / scale, std / scale, resid
+
+
+def _fit_circuit(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float
+                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The best RC time constant, and the fit with it: ``(tau, coef, std, resid, cols)``.
+
+    ``V = c0 + c1 x + c2 x^2 + c3 x^3 - R0 I - R1 y - c4 a^k`` (``x`` the charge
+    drawn, a fraction of the capacity: the OCV's drift; ``y`` the current through the
+    RC pair's low-pass; ``a^k`` the polarisation the session started with). ``tau = 0``:
+    no RC pair (``V = c0 + ... - R0 I``).
+    """
+    base = [np.ones_like(x), x, x * x, x ** 3, -i]
+    best = (0.0, *least_squares(base, v), base)
+    span = t[-1] - t[0]
+    for tau in TAU_GRID_S:
+        if tau > span / 3.0:
+            break
+        a = math.exp(-dt / tau)
+        cols = base + [-_lowpass(i, a), -a ** np.arange(len(i), dtype=np.float64)]
+        fit = least_squares(cols, v)
+        if float(fit[2] @ fit[2]) < float(best[3] @ best[3]):
+            best = (tau, *fit, cols)
+    return best
+
+
+def _soc_window(m: BatteryModel, ocv: np.ndarray, x: np.ndarray, x_ref: float, sel: slice,
+                extra_std_V: float) -> Estimate:
+    """The state of charge at ``x_ref`` read from the corrected voltage over ``sel``."""
+    o = ocv[sel]
+    socs = m.soc_at(o) + (x[sel] - x_ref)
+    value = float(np.clip(np.mean(socs), 0.0, 1.0))
+    noise = float(np.std(o)) / math.sqrt(max(len(o), 1))
+    std_V = math.sqrt(m.ocv_std_V ** 2 + extra_std_V ** 2 + noise ** 2)
+    mid = float(m.ocv(value))
+    lo, hi = m.soc_interval(mid, std_V)
+    return Estimate(value, max((hi - lo) / 2.0, 1e-4), "voltage")
+
+
+def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
+                     prior: BatteryModel) -> BatteryFit | None:
+    """R0, the RC pair and the state of charge at the start and end, from a session.
+
+    Parameters
+    ----------
+    t_s, bus_V, pack_A : the power topic's samples: time, terminal voltage and the
+        pack's current (each the mean over the period before it), finite ones only
+        are used.
+    prior : the device's pack (curve, capacity, the resistances' prior, cut-off).
+
+    Returns ``None`` when fewer than 50 samples are usable. R0 is read when the
+    current varies enough (else the prior, its std 30 %); the RC pair where the fit
+    shows it (its resistance above three stds), else the prior. The state of charge
+    at each end is read from the voltage corrected for both (over 30 s) and the two
+    are tied by the charge counted between them; its std is the curve's: a volt of
+    doubt is a wide interval where the curve is flat.
+    """
+    ok = np.isfinite(t_s) & np.isfinite(bus_V) & np.isfinite(pack_A)
+    t, v, i = (np.asarray(a, dtype=np.float64)[ok] for a in (t_s, bus_V, pack_A))
+    if len(t) < 50:
+        return None
+    notes: list[str] = []
+    dts = np.diff(t)
+    dt = float(np.median(dts))
+    per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
+    q_Ah = np.cumsum(i * per) / 3600.0
+    x = q_Ah / prior.capacity_Ah
+    tau, coef, std, resid, _ = _fit_circuit(t, v, i, x, dt)
+    fast = i - np.convolve(i, np.ones(101) / 101, mode="same") if len(i) > 101 else i - i.mean()
+    r0 = Estimate(float(coef[4]), float(std[4]))
+    if float(np.std(fast)) < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < 0.5 * r0.value):
+        why = ("the current hardly varies" if float(np.std(fast)) < MIN_CURRENT_STD_A
+               else f"the fit gave {r0.value:.3g} ± {r0.std:.2g} ohm")
+        notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "
+                     f"{why}")
+        r0 = Estimate(prior.r0_ohm, PRIOR_STD_FRACTION * prior.r0_ohm, "prior")
+    shown = tau > 0 and coef[5] > 0 and coef[5] > 3.0 * std[5]
+    if shown:
+        r1, tau1 = Estimate(float(coef[5]), float(std[5])), tau
+        v1 = coef[5] * _lowpass(i, math.exp(-dt / tau)) + coef[6] * math.exp(-dt / tau) ** \
+            np.arange(len(i))
+    else:
+        r1 = Estimate(prior.r1_ohm, PRIOR_STD_FRACTION * prior.r1_ohm, "prior")
+        tau1 = prior.tau1_s
+        v1 = r1.value * _lowpass(i, math.exp(-dt / tau1))
+    m = prior.replace(r0_ohm=r0.value, r1_ohm=r1.value, tau1_s=tau1)
+    ocv = v + r0.value * i + v1
+    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
+    head, tail = slice(0, w), slice(len(t) - w, len(t))
+    sag_std = lambda sl: math.hypot(float(np.mean(i[sl])) * r0.std,  # noqa: E731
+                                    float(np.mean(v1[sl])) * r1.std / max(r1.value, 1e-9))
+    s_a = _soc_window(m, ocv, x, 0.0, head, sag_std(head))
+    s_b = _soc_window(m, ocv, x, float(x[-1]), tail, sag_std(tail))
+    drawn = float(x[-1])
+    d_std = CAPACITY_STD_FRACTION * drawn
+    # the two readings of the start: the voltage at the start, and the end's plus the charge
+    b_start = Estimate(s_b.value + drawn, math.hypot(s_b.std, d_std))
+    wa, wb = 1.0 / s_a.std ** 2, 1.0 / b_start.std ** 2
+    start = (wa * s_a.value + wb * b_start.value) / (wa + wb)
+    # the curve's own error is common to both readings: no credit for averaging it
+    start_std = (wa * s_a.std + wb * b_start.std) / (wa + wb)
+    gap = s_a.value - b_start.value
+    if abs(gap) > 3.0 * math.hypot(s_a.std, b_start.std):
+        notes.append(f"state of charge: the voltage says {s_a.value:.2f} at the start and "
+                     f"{s_b.value:.2f} at the end, {drawn:.3f} apart by the charge counted "
+                     f"({q_Ah[-1]:.3f} A·h of {prior.capacity_Ah:g}): the capacity or the OCV "
+                     "curve in the device file is off")
+    s_start = Estimate(float(np.clip(start, 0.0, 1.0)), start_std, "voltage and counted charge")
+    s_end = Estimate(float(np.clip(start - drawn, 0.0, 1.0)), math.hypot(start_std, d_std),
+                     "voltage and counted charge")
+    if s_end.std > FLAT_STD:
+        slope = float(m.slope_V(s_end.value))
+        notes.append(f"state of charge: the OCV curve is flat here ({1e3 * slope / 100:.1f} mV "
+                     f"per % of charge at {s_end.value:.2f}): the voltage reads the charge "
+                     f"only to ±{s_end.std:.2f}")
+    return BatteryFit(r0_ohm=r0, r1_ohm=r1, tau1_s=tau1, soc_start=s_start, soc_end=s_end,
+                      soc_start_voltage=s_a, soc_end_voltage=s_b, counted_Ah=float(q_Ah[-1]),
+                      model=m, residual_rms_V=float(np.sqrt(np.mean(resid ** 2))), notes=notes)
