@@ -32,6 +32,7 @@ evaluations in milliseconds. The circuit is a few lines of numpy.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -173,16 +174,6 @@ class Discharge:
         return int(k[0]) if len(k) else None
 
 
-def _current_for_power(e_V: float, r0: float, p_W: float) -> tuple[float, bool]:
-    """The current drawing ``p_W`` from a source ``e_V`` behind ``r0`` (and if it can)."""
-    if r0 <= 0:
-        return p_W / e_V, True
-    disc = e_V * e_V - 4.0 * r0 * p_W
-    if disc < 0:  # more than the pack can deliver: the voltage collapses
-        return e_V / (2.0 * r0), False
-    return (e_V - math.sqrt(disc)) / (2.0 * r0), True
-
-
 def discharge(m: BatteryModel, soc0: float, dt_s: float, *,
               power_W: np.ndarray | None = None, current_A: np.ndarray | None = None,
               v1_V: float = 0.0) -> Discharge:
@@ -196,23 +187,37 @@ def discharge(m: BatteryModel, soc0: float, dt_s: float, *,
     if (power_W is None) == (current_A is None):
         raise ValueError("give the load as power_W or as current_A")
     load = np.asarray(power_W if power_W is not None else current_A, dtype=np.float64)
-    n = len(load)
-    soc = np.empty(n)
-    cur = np.empty(n)
-    vt = np.empty(n)
-    pol = np.empty(n)
     a = math.exp(-dt_s / m.tau1_s) if m.tau1_s > 0 else 0.0
     s, v1 = float(soc0), float(v1_V)
     per_Ah = dt_s / 3600.0 / m.capacity_Ah
     xs, ys = list(m.soc), list(m.ocv_V)
+    slopes = [(ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) for j in range(len(xs) - 1)]
+    last = len(xs) - 2
     by_power = power_W is not None
     r0, r1 = m.r0_ohm, m.r1_ohm
-    for k, x in enumerate(load.tolist()):
-        e = float(np.interp(s, xs, ys)) - v1
-        i = _current_for_power(e, r0, x)[0] if by_power else x
-        soc[k], cur[k], vt[k], pol[k] = s, i, e - r0 * i, v1
+    out_s, out_i, out_v, out_p = [], [], [], []
+    lo, hi = xs[0], xs[-1]
+    sqrt = math.sqrt
+    for x in load.tolist():  # the current depends on the voltage it drives: a recursion
+        c = lo if s < lo else (hi if s > hi else s)
+        j = bisect_right(xs, c) - 1
+        j = 0 if j < 0 else (last if j > last else j)
+        e = ys[j] + slopes[j] * (c - xs[j]) - v1
+        if not by_power:
+            i = x
+        elif r0 > 0:
+            disc = e * e - 4.0 * r0 * x
+            # more than the pack can deliver: the voltage collapses to half the source's
+            i = (e - sqrt(disc)) / (2.0 * r0) if disc >= 0 else e / (2.0 * r0)
+        else:
+            i = x / e
+        out_s.append(s)
+        out_i.append(i)
+        out_v.append(e - r0 * i)
+        out_p.append(v1)
         v1 = a * v1 + (1.0 - a) * r1 * i
         s -= i * per_Ah
+    soc, cur, vt, pol = (np.array(v, dtype=np.float64) for v in (out_s, out_i, out_v, out_p))
     return Discharge(soc, cur, vt, pol)
 
 
@@ -371,6 +376,11 @@ SOC_WINDOW_S = 30.0
 CAPACITY_STD_FRACTION = 0.05
 #: Above this std (of a state of charge, 0..1) a note says the curve is too flat.
 FLAT_STD = 0.06
+#: The RC pair's time constant is ranked on every this many samples (10 Hz: 0.4 s).
+SEARCH_STRIDE = 4
+#: The least identified resistance std, a fraction of its value: a fit's own std
+#: counts the noise, not what the circuit misses.
+FIT_STD_FLOOR = 0.02
 #: The prior's std, a fraction of its value, where the data do not tell.
 PRIOR_STD_FRACTION = 0.3
 
@@ -431,41 +441,89 @@ def _inflation(resid: np.ndarray) -> float:
     return math.sqrt((1.0 + r) / (1.0 - r))
 
 
-def least_squares(cols: list[np.ndarray], y: np.ndarray
+def least_squares(cols: list[np.ndarray], y: np.ndarray, stats: bool = True
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least squares: coefficients, their std (residual autocorrelation counted), residual."""
+    """Least squares: coefficients, their std (residual autocorrelation counted), residual.
+
+    By the normal equations of the scaled columns (a handful of columns, tens of
+    thousands of rows: the cheap way, and well conditioned once scaled). Without
+    ``stats`` the stds are not computed (zeros): a search needs only the residual.
+    """
     a = np.column_stack(cols)
     scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
-    coef, *_ = np.linalg.lstsq(a / scale, y, rcond=None)
-    resid = y - (a / scale) @ coef
+    a = a / scale
+    ata = a.T @ a
+    inv = np.linalg.pinv(ata)
+    coef = inv @ (a.T @ y)
+    resid = y - a @ coef
+    if not stats:
+        return coef / scale, np.zeros(len(coef)), resid
     dof = max(len(y) - a.shape[1], 1)
     s2 = float(resid @ resid) / dof
-    cov = s2 * np.linalg.pinv((a / scale).T @ (a / scale))
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0)) * _inflation(resid)
+    std = np.sqrt(np.maximum(np.diag(inv) * s2, 0.0)) * _inflation(resid)
     return coef / scale, std / scale, resid
 
 
-def _fit_circuit(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float
-                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The best RC time constant, and the fit with it: ``(tau, coef, std, resid, cols)``.
+def _fit_circuit(v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float, span_s: float,
+                 shape: np.ndarray, tau_s: float | None = None, search_rows: int = 1
+                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The best RC time constant, and the fit with it: ``(tau, coef, std, resid)``.
 
-    ``V = c0 + c1 x + c2 x^2 + c3 x^3 - R0 I - R1 y - c4 a^k`` (``x`` the charge
-    drawn, a fraction of the capacity: the OCV's drift; ``y`` the current through the
-    RC pair's low-pass; ``a^k`` the polarisation the session started with). ``tau = 0``:
-    no RC pair (``V = c0 + ... - R0 I``).
+    ``V - OCV(s0 - x) = c0 + c1 x - R0 I - R1 y - c2 a^k`` (``shape = OCV(s0 - x)`` the
+    curve along the charge drawn ``x``, a fraction of the capacity; ``c0 + c1 x`` what
+    the start ``s0`` and the curve are off by; ``y`` the current through the RC pair's
+    low-pass; ``a^k`` the polarisation the session started with). ``tau = 0``: no RC
+    pair (``... = c0 + c1 x - R0 I``). ``tau_s`` given: that one, not searched. The
+    search ranks the time constants on every ``search_rows``-th sample (the RC pair's
+    low-pass runs over all of them): a subset of the rows ranks them as well.
     """
-    base = [np.ones_like(x), x, x * x, x ** 3, -i]
-    best = (0.0, *least_squares(base, v), base)
-    span = t[-1] - t[0]
-    for tau in TAU_GRID_S:
-        if tau > span / 3.0:
-            break
+    y = v - shape
+    base = [np.ones_like(x), x, -i]
+
+    def at(tau: float, stats: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a = math.exp(-dt / tau)
-        cols = base + [-_lowpass(i, a), -a ** np.arange(len(i), dtype=np.float64)]
-        fit = least_squares(cols, v)
-        if float(fit[2] @ fit[2]) < float(best[3] @ best[3]):
-            best = (tau, *fit, cols)
-    return best
+        cols = base + [-_lowpass(i, a), -a ** np.arange(len(i), dtype=float)]
+        if stats:
+            return least_squares(cols, y, True)
+        return least_squares([c[::search_rows] for c in cols], y[::search_rows], False)
+
+    def rss(fit: tuple) -> float:
+        return float(fit[2] @ fit[2])
+
+    if tau_s is not None:
+        return (0.0, *least_squares(base, y, True)) if tau_s <= 0 else (tau_s, *at(tau_s, True))
+    best = (0.0, *least_squares([c[::search_rows] for c in base], y[::search_rows], False))
+    taus = [tau for tau in TAU_GRID_S if tau <= span_s / 3.0]
+    fits = {tau: at(tau) for tau in taus}
+    if not fits or rss(best[1:]) <= min(rss(f) for f in fits.values()):
+        return best
+    tau = min(fits, key=lambda k: rss(fits[k]))
+    # refine between the grid's neighbours (golden section on log tau)
+    lo, hi = math.log(tau / 2.0), math.log(min(2.0 * tau, span_s / 3.0))
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a_, b_ = hi - g * (hi - lo), lo + g * (hi - lo)
+    fa, fb = rss(at(math.exp(a_))), rss(at(math.exp(b_)))
+    for _ in range(5):
+        if fa < fb:
+            hi, b_, fb = b_, a_, fa
+            a_ = hi - g * (hi - lo)
+            fa = rss(at(math.exp(a_)))
+        else:
+            lo, a_, fa = a_, b_, fb
+            b_ = lo + g * (hi - lo)
+            fb = rss(at(math.exp(b_)))
+    tau = math.exp(0.5 * (lo + hi))
+    return (tau, *at(tau))
+
+
+def _tau_doubt(v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float, span_s: float,
+               shape: np.ndarray, tau_s: float) -> np.ndarray:
+    """What the time constant's own doubt (a factor 1.5 either way) does to the coefficients."""
+    if tau_s <= 0:
+        return np.zeros(3)
+    up = _fit_circuit(v, i, x, dt, span_s, shape, min(1.5 * tau_s, span_s))[1]
+    down = _fit_circuit(v, i, x, dt, span_s, shape, tau_s / 1.5)[1]
+    return 0.5 * np.abs(up - down)
 
 
 def _soc_window(m: BatteryModel, ocv: np.ndarray, x: np.ndarray, x_ref: float, sel: slice,
@@ -509,19 +567,41 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
     per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
     q_Ah = np.cumsum(i * per) / 3600.0
     x = q_Ah / prior.capacity_Ah
-    tau, coef, std, resid, _ = _fit_circuit(t, v, i, x, dt)
-    fast = i - np.convolve(i, np.ones(101) / 101, mode="same") if len(i) > 101 else i - i.mean()
-    r0 = Estimate(float(coef[4]), float(std[4]))
-    if float(np.std(fast)) < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < 0.5 * r0.value):
-        why = ("the current hardly varies" if float(np.std(fast)) < MIN_CURRENT_STD_A
+    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
+    # the start's charge, refined with the fit: the curve's offset c0 moves it
+    s0 = float(np.mean(prior.soc_at(v[:w] + prior.r0_ohm * i[:w]) + x[:w]))
+    span = float(t[-1] - t[0])
+
+    def settle(tau: float) -> tuple:
+        """The start's charge refined at a held time constant: the curve's offset moves it."""
+        nonlocal s0
+        for _ in range(8):
+            fit = _fit_circuit(v, i, x, dt, span, prior.ocv(s0 - x), tau)
+            s_new = float(prior.soc_at(prior.ocv(s0) + fit[1][0]))
+            if abs(s_new - s0) < 1e-4:
+                break
+            s0 = s_new
+        return fit
+
+    fast = float(np.std(np.diff(i))) / math.sqrt(2.0)   # the current's sample-to-sample part
+    tau, coef, std, resid = settle(0.0)   # first without the RC pair: a fair start's charge
+    if fast >= MIN_CURRENT_STD_A:         # then the time constant searched, the charge again
+        tau = _fit_circuit(v, i, x, dt, span, prior.ocv(s0 - x), search_rows=SEARCH_STRIDE)[0]
+        tau, coef, std, resid = settle(tau)
+        std = np.hypot(std, _tau_doubt(v, i, x, dt, span, prior.ocv(s0 - x), tau))
+        # a fit's std understates what it misses (the circuit is a model): at least 2 %
+        std[2:4] = np.maximum(std[2:4], FIT_STD_FLOOR * np.abs(coef[2:4]))
+    r0 = Estimate(float(coef[2]), float(std[2]))
+    if fast < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < 0.5 * r0.value):
+        why = ("the current hardly varies" if fast < MIN_CURRENT_STD_A
                else f"the fit gave {r0.value:.3g} ± {r0.std:.2g} ohm")
         notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "
                      f"{why}")
         r0 = Estimate(prior.r0_ohm, PRIOR_STD_FRACTION * prior.r0_ohm, "prior")
-    shown = tau > 0 and coef[5] > 0 and coef[5] > 3.0 * std[5]
+    shown = tau > 0 and coef[3] > 0 and coef[3] > 3.0 * std[3]
     if shown:
-        r1, tau1 = Estimate(float(coef[5]), float(std[5])), tau
-        v1 = coef[5] * _lowpass(i, math.exp(-dt / tau)) + coef[6] * math.exp(-dt / tau) ** \
+        r1, tau1 = Estimate(float(coef[3]), float(std[3])), tau
+        v1 = coef[3] * _lowpass(i, math.exp(-dt / tau)) + coef[4] * math.exp(-dt / tau) ** \
             np.arange(len(i))
     else:
         r1 = Estimate(prior.r1_ohm, PRIOR_STD_FRACTION * prior.r1_ohm, "prior")
@@ -529,7 +609,6 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
         v1 = r1.value * _lowpass(i, math.exp(-dt / tau1))
     m = prior.replace(r0_ohm=r0.value, r1_ohm=r1.value, tau1_s=tau1)
     ocv = v + r0.value * i + v1
-    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
     head, tail = slice(0, w), slice(len(t) - w, len(t))
     sag_std = lambda sl: math.hypot(float(np.mean(i[sl])) * r0.std,  # noqa: E731
                                     float(np.mean(v1[sl])) * r1.std / max(r1.value, 1e-9))

@@ -13,8 +13,8 @@ Time left (:func:`remaining_time`)
     first falls below the cut-off (:func:`exolog.analysis.battery.time_to_cutoff`);
     the air from the end pressure down to the minimum supply at the muscles' draw
     plus the leak. Both are drawn ``DRAWS`` times from the estimates' stds (state of
-    charge, R0, R1, end pressure, leak and the muscles' air, anti-correlated with the
-    leak: their sum is what the tank shows) and given as P10, P50 and P90; the
+    charge, R0, R1, the capacity's 5 %, end pressure, leak and the muscles' air,
+    anti-correlated with the leak: their sum is what the tank shows) and given as P10, P50 and P90; the
     operating time is the smaller of the two in each draw.
 """
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .battery import BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
+from .battery import CAPACITY_STD_FRACTION, BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
 from .device import DeviceSettings
 from .energy import EnergyReport
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
@@ -228,8 +228,10 @@ def remaining_time(state: EndState, rep: EnergyReport, device: DeviceSettings,
         socs = _normal(rng, fit.soc_end, 0.0, 1.0)
         r0s = _normal(rng, fit.r0_ohm)
         r1s = _normal(rng, fit.r1_ohm)
-        bat = np.asarray(time_to_cutoff(fit.model, socs, dt, power_W=power, r0_ohm=r0s,
-                                        r1_ohm=r1s)) / 3600.0
+        # the device file's capacity is a nominal one: each draw's pack differs from it
+        caps = np.clip(rng.normal(1.0, CAPACITY_STD_FRACTION, DRAWS), 0.5, 1.5)
+        bat = caps * np.asarray(time_to_cutoff(fit.model, socs, dt, power_W=power,
+                                               r0_ohm=r0s, r1_ohm=r1s)) / 3600.0
         r0, src = fit.r0_ohm, "log"
     else:
         bat = np.full(DRAWS, full_battery_h)

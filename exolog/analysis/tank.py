@@ -29,6 +29,8 @@ MUSCLE_AIR_STD_FRACTION = 0.10
 SWAP_BAR = 0.5
 #: A leak estimate within this many stds of zero is called none.
 LEAK_SIGNIFICANCE = 2.0
+#: Below this draw of the muscles (NL/min) a tank that drops less says nothing.
+MIN_RATE_NL_PER_MIN = 0.05
 
 
 @dataclass
@@ -83,7 +85,8 @@ def tank_state(t_s: np.ndarray, tank_bar: np.ndarray, muscles_cum_NL: np.ndarray
     leak = coef[1] * 60.0
     leak_std = math.hypot(std[1] * 60.0, MUSCLE_AIR_STD_FRACTION * muscles_rate)
     if leak < 0:
-        if leak < -LEAK_SIGNIFICANCE * leak_std:
+        if leak < -LEAK_SIGNIFICANCE * leak_std and -leak > 0.1 * muscles_rate \
+                and muscles_rate > MIN_RATE_NL_PER_MIN:
             notes.append(f"tank: the muscles' air ({muscles_rate:.3f} NL/min) is more than "
                          f"the tank's drop shows ({muscles_rate + leak:.3f} NL/min): wrong "
                          "muscle or tank volumes in the device file?")

@@ -18,6 +18,10 @@ Scenarios
                 random moves across it and random force steps added to both
                 muscles' commands, so that both muscles work.
 ``joystick``    Tracking a joystick (eq. 1) pushed by a simulated user, 2 kg.
+``drain``       Motor-heavy: the motor alone lifts 5 kg 20° → 90° in 0.8 s and back,
+                over and over (2.2 s a cycle, drive peaks of about 3.5 A); with
+                ``to_cutoff`` the run goes on past the log until the battery's cut-off,
+                the truth of the time left.
 ``axis``        A motor-only axis at 1 kHz, horizontal (no gravity): a torque offset,
                 Coulomb and viscous friction, no muscles (no ``/exo/muscles``); random
                 moves under PD control with random torque steps added to the motor.
@@ -86,6 +90,16 @@ def _lift_reference(p: ModelParams, rng: np.random.Generator, duration_s: float 
     reps = max(1, int(round(((duration_s or 45.0) - 1.0) / 11.0)))
     th, om, _ = profile(math.radians(20), [hold(1.0)] + cycle * reps, p.sample_time_s)
     return th, om
+
+
+def _drain_reference(p: ModelParams, rng: np.random.Generator, duration_s: float | None):
+    cycle = [move(90, 0.8), hold(0.3), move(20, 0.8), hold(0.3)]
+    reps = max(1, int(round(((duration_s or 120.0) - 1.0) / 2.2)))
+    # one cycle, repeated (a profile of thousands of steps is slow to build)
+    th, om, _ = profile(math.radians(20), [hold(1.0)] + cycle, p.sample_time_s)
+    head = int(round(1.0 / p.sample_time_s))
+    return (np.concatenate([th[:head], np.tile(th[head:-1], reps), th[-1:]]),
+            np.concatenate([om[:head], np.tile(om[head:-1], reps), om[-1:]]))
 
 
 def _excitation_reference(p: ModelParams, rng: np.random.Generator,
@@ -171,6 +185,10 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("joystick", "tracking a joystick pushed by a user (eq. 1), 2 kg",
                  HARDWARE_TRUTH.replace(load_kg=2.0), "suboptimal", _joystick_reference,
                  default_duration_s=40.0),
+        Scenario("drain", "motor-heavy: 5 kg lifted by the motor alone, 20°→90° in 0.8 s and "
+                 "back, again and again (with after_log_s or to_cutoff: to the battery's "
+                 "cut-off)", HARDWARE_TRUTH, "pdg", _drain_reference,
+                 settings={"motor_share": 1.0}, default_duration_s=120.0),
         Scenario("axis", "motor-only horizontal axis at 1 kHz: offset, Coulomb and viscous "
                  "friction, no muscles", AXIS_TRUTH, "pdg", _excitation_reference,
                  settings={"motor_share": 1.0}, default_duration_s=30.0,
@@ -191,69 +209,116 @@ class SimulatedSession:
     start_ns: int = START_NS
 
 
-def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
-                 valve_driven: np.ndarray, leak_NL_per_min: float = 0.0
-                 ) -> tuple[Stream, dict[str, float]]:
-    """10 Hz power samples: bus voltage with sag, drive current, tank pressure.
+#: The power topic's sensors: bus voltage and drive current noise (one std) and the
+#: tank's pressure sensor noise; each 10 Hz sample is the mean over its period.
+BUS_NOISE_V = 0.005
+CURRENT_NOISE_A = 0.002
+TANK_NOISE_BAR = 0.003
 
-    ``leak_NL_per_min`` is a leak upstream of the muscles (a fitting, the regulator):
-    it empties the tank and shows in nothing but the tank pressure.
+
+@dataclass
+class PowerTruth:
+    """The battery and the tank tick by tick over a whole simulated run."""
+
+    v_bus: np.ndarray
+    i_bus: np.ndarray
+    soc: np.ndarray
+    p_motor: np.ndarray
+    p_valves: np.ndarray
+    p_tank: np.ndarray
+    air_kg: np.ndarray
+    swaps: int
+
+
+def _battery_and_tank(tr: Trajectory, d: DeviceSettings, valve_driven: np.ndarray,
+                      leak_NL_per_min: float, soc_start: float,
+                      tank_start_bar: float | None) -> PowerTruth:
+    """The pack (OCV curve, R0 + RC pair) under the run's power, and the tank's pressure.
+
+    The pack is stepped tick by tick (:func:`exolog.analysis.battery.discharge`): the
+    drive, the valves and the board draw a power, so the current grows as the
+    voltage falls. The tank loses the muscles' air and ``leak_NL_per_min``. From the
+    device's full tanks the operator swaps in full ones when the supply nears the
+    regulator's setting; a run that starts from a stated ``tank_start_bar`` has no
+    swaps and its tank just empties (to 0 gauge at most).
     """
+    from ..analysis.battery import BatteryModel, discharge
+
     p = tr.params
     ts = p.sample_time_s
-    every = max(1, int(round(0.1 / ts)))
     tau = tr.motor_torque_Nm
     omega_mean = tr.motor_work_J / np.where(np.abs(tau) > 0, tau, np.inf) / ts
     p_motor = motor_electrical_power_W(tau, omega_mean, d)
     p_valves = d.valve_power_W * valve_driven.sum(axis=1)
-    p_total = p_motor + p_valves + d.board_power_W
-    # Battery: open-circuit voltage falls with charge drawn; the bus sags by R_int I.
-    capacity_C = d.battery_capacity_Ah * 3600.0
-    v_full = d.battery_voltage_V * 1.05
-    v_empty = d.battery_voltage_V * 0.92
-    n = len(tau)
-    charge = np.zeros(n)
-    v_bus = np.empty(n)
-    q = 0.0
-    for k in range(n):  # voltage depends on the current it drives: a short recursion
-        soc = 1.0 - q / capacity_C
-        v_oc = v_empty + (v_full - v_empty) * soc
-        r = d.battery_internal_resistance_ohm
-        i_bus = (v_oc - math.sqrt(max(v_oc**2 - 4 * r * p_total[k], 0.0))) / (2 * r)
-        v_bus[k] = v_oc - r * i_bus
-        q += i_bus * ts
-        charge[k] = q
-    i_motor = p_motor / v_bus
+    pack = discharge(BatteryModel.from_device(d), soc_start, ts,
+                     power_W=p_motor + p_valves + d.board_power_W)
     mass = air_mass_kg(tr.pressure_rise_bar, d)
     leak_kg = leak_NL_per_min / 60.0 * ts / normal_litres(1.0, d)
     used = np.cumsum(mass.sum(axis=1) + leak_kg)
     tank_V = d.tank_count * d.tank_volume_L * 1e-3
     drop_bar = used * d.r_air_J_per_kgK * d.air_temperature_K / tank_V / 1e5
-    # The operator swaps in full tanks when the supply nears the regulator's setting
-    # (supply + 0.5 bar), so a long session never runs the tanks below it.
-    usable_bar = d.tank_start_pressure_bar - (p.supply_pressure_bar + 0.5)
-    p_tank = d.tank_start_pressure_bar - np.mod(drop_bar, usable_bar)
-    swaps = int(drop_bar[-1] // usable_bar) if n else 0
+    n = len(tau)
+    if tank_start_bar is None:
+        usable_bar = d.tank_start_pressure_bar - (p.supply_pressure_bar + 0.5)
+        p_tank = d.tank_start_pressure_bar - np.mod(drop_bar, usable_bar)
+        swaps = int(drop_bar[-1] // usable_bar) if n else 0
+    else:
+        p_tank = np.maximum(tank_start_bar - drop_bar, 0.0)
+        swaps = 0
+    return PowerTruth(pack.terminal_V, pack.current_A, pack.soc, p_motor, p_valves, p_tank,
+                      mass, swaps)
+
+
+def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray, pt: PowerTruth,
+                 rng: np.random.Generator) -> tuple[Stream, dict[str, float]]:
+    """10 Hz power samples of the logged ticks: bus voltage, drive current, tank pressure.
+
+    Voltage and current are each the mean over the sample's period (the converter
+    averages), with a little noise; the tank pressure is sampled.
+    """
+    p = tr.params
+    ts = p.sample_time_s
+    n = len(log_ns)
+    every = max(1, int(round(0.1 / ts)))
+    i_motor = pt.p_motor[:n] / pt.v_bus[:n]
     idx = np.arange(every - 1, n, every)
-    i_avg = np.add.reduceat(i_motor, idx - (every - 1)) / every if len(idx) else np.zeros(0)
+    starts = idx - (every - 1)
+    end = int(idx[-1]) + 1 if len(idx) else 0   # the last sample's period ends at its tick
+    mean = (lambda x: np.add.reduceat(x[:end], starts) / every) if len(idx) else (
+        lambda x: np.zeros(0))
+    m = len(idx)
     stream = Stream("/exo/power", log_ns[idx], {
-        "bus_voltage_V": np.round(v_bus[idx], 3),
-        "motor_current_A": np.round(i_avg[:len(idx)], 4),
-        "tank_pressure_bar": np.round(p_tank[idx], 3),
+        "bus_voltage_V": np.round(mean(pt.v_bus) + rng.normal(0.0, BUS_NOISE_V, m), 3),
+        "motor_current_A": np.round(mean(i_motor) + rng.normal(0.0, CURRENT_NOISE_A, m), 4),
+        "tank_pressure_bar": np.round(pt.p_tank[idx] + rng.normal(0.0, TANK_NOISE_BAR, m), 3),
     })
+    mass = pt.air_kg[:n]
     truth = {
         "air_NL_muscle1": float(normal_litres(mass[:, 0].sum(), d)),
         "air_NL_muscle2": float(normal_litres(mass[:, 1].sum(), d)),
-        "motor_mechanical_J": float(tr.motor_work_J.sum()),
-        "motor_electrical_J": float((p_motor * ts).sum()),
-        "valves_electrical_J": float((p_valves * ts).sum()),
+        "motor_mechanical_J": float(tr.motor_work_J[:n].sum()),
+        "motor_electrical_J": float((pt.p_motor[:n] * ts).sum()),
+        "valves_electrical_J": float((pt.p_valves[:n] * ts).sum()),
         "electronics_electrical_J": float(d.board_power_W * n * ts),
-        "battery_charge_Ah": float(charge[-1] / 3600.0) if n else 0.0,
-        "tank_swaps": swaps,
+        "battery_charge_Ah": float((pt.i_bus[:n] * ts).sum() / 3600.0),
+        "tank_swaps": pt.swaps,
     }
-    if leak_NL_per_min > 0:
-        truth["leak_NL_per_min"] = float(leak_NL_per_min)
     return stream, truth
+
+
+def _after_log(pt: PowerTruth, n: int, ts: float, d: DeviceSettings, min_supply_bar: float
+               ) -> dict[str, Any]:
+    """What the run past the log's end shows: the time to the cut-off and to the minimum supply."""
+    cut = np.flatnonzero(pt.v_bus[n:] < d.battery_cutoff_V)
+    low = np.flatnonzero(pt.p_tank[n:] <= min_supply_bar)
+    return {"state_of_charge_start": float(pt.soc[0]),
+            "state_of_charge_end": float(pt.soc[n - 1]) if n else float(pt.soc[0]),
+            "tank_pressure_end_bar": float(pt.p_tank[n - 1]) if n else math.nan,
+            "time_to_cutoff_s": float(cut[0] * ts) if len(cut) else None,
+            "time_to_min_supply_s": float(low[0] * ts) if len(low) else None,
+            "min_supply_bar": float(min_supply_bar),
+            "simulated_after_log_s": float((len(pt.v_bus) - n) * ts),
+            "soc_after_run": float(pt.soc[-1])}
 
 
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
@@ -263,7 +328,9 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       truth: ModelParams | None = None, *,
                       plant: dict[str, Any] | None = None, leak_NL_per_min: float = 0.0,
                       device_id: str = "exo-sim-1",
-                      start_ns: int = START_NS) -> SimulatedSession:
+                      start_ns: int = START_NS, battery_soc_start: float = 1.0,
+                      tank_start_bar: float | None = None, after_log_s: float = 0.0,
+                      to_cutoff: bool = False) -> SimulatedSession:
     """Simulate scenario ``name`` and build the streams of its log.
 
     ``truth`` replaces the scenario's plant (e.g. McKibben muscles, a valve dead
@@ -273,17 +340,55 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
     ``leak_NL_per_min`` adds a leak upstream of the muscles, seen only in the tank
     pressure. ``device_id`` and ``start_ns`` (the session's UTC start, ns) go into
     the log.
+
+    The pack starts at ``battery_soc_start`` (0..1) and the tank at ``tank_start_bar``
+    (default: the device's full tanks, swapped when low). ``after_log_s`` runs the
+    same duty that much longer than the log holds, for the truth of what is left:
+    the time from the log's end to the battery's cut-off and to the minimum supply
+    (the device's, else the logged muscles' highest pressure plus the valve margin);
+    ``to_cutoff`` doubles it until the battery reaches its cut-off.
     """
     if name not in SCENARIOS:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
     if not (math.isfinite(leak_NL_per_min) and leak_NL_per_min >= 0):
         raise UsageError(f"leak_NL_per_min must be a number >= 0, got {leak_NL_per_min!r}")
+    if not (math.isfinite(battery_soc_start) and 0.0 <= battery_soc_start <= 1.0):
+        raise UsageError(f"battery_soc_start must be within 0..1, got {battery_soc_start!r}")
+    if not (math.isfinite(after_log_s) and after_log_s >= 0):
+        raise UsageError(f"after_log_s must be a number >= 0, got {after_log_s!r}")
     sc = SCENARIOS[name]
     p = sc.truth if truth is None else truth
     if plant:
         p = p.replace(**plant)
+    dur = duration_s if duration_s is not None else sc.default_duration_s
+    n_log = None
+    if after_log_s > 0 or to_cutoff:
+        n_log = len(sc.reference(p, np.random.default_rng(seed), dur)[0])
+        if to_cutoff and after_log_s <= 0:
+            after_log_s = max(600.0, n_log * p.sample_time_s)
+    while True:
+        sim = _simulate(sc, p, seed, dur, n_log, after_log_s, controller, device, sensors,
+                        leak_NL_per_min, device_id, start_ns, battery_soc_start,
+                        tank_start_bar)
+        tr = sim.truth
+        if not to_cutoff or tr["time_to_cutoff_s"] is not None or after_log_s > 48 * 3600.0:
+            return sim
+        # long enough to empty the pack at the rate the run drew it (the cut-off comes first)
+        used = tr["state_of_charge_start"] - tr["soc_after_run"]
+        run_s = n_log * p.sample_time_s + after_log_s
+        after_log_s = max(2.0 * after_log_s, 1.1 * run_s * tr["state_of_charge_start"]
+                          / used if used > 0 else 0.0)
+
+
+def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log: int | None,
+              after_log_s: float, controller: str | None, device: DeviceSettings,
+              sensors: SensorModel, leak_NL_per_min: float, device_id: str, start_ns: int,
+              battery_soc_start: float, tank_start_bar: float | None) -> SimulatedSession:
+    """One run of :func:`simulate_scenario`: ``n_log`` ticks logged of a longer run."""
+    name = sc.name
     rng = np.random.default_rng(seed)
-    ref = sc.reference(p, rng, duration_s if duration_s is not None else sc.default_duration_s)
+    total = dur if n_log is None else n_log * p.sample_time_s + after_log_s
+    ref = sc.reference(p, rng, total)
     th_ref, om_ref = ref[0], ref[1]
     jp = JoystickParams()
     joystick = ref[2] if len(ref) > 2 else (
@@ -298,6 +403,13 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                      sensors=sensors, seed=int(rng.integers(2**31)), controller_model=nominal,
                      input_excitation=excitation)
     ts = p.sample_time_s
+    valve_driven = tr.u[:, :2] > 0.0
+    pt = _battery_and_tank(tr, device, valve_driven, leak_NL_per_min, battery_soc_start,
+                           tank_start_bar)
+    if n_log is not None:   # the log holds the first n_log ticks of the run
+        n = n_log
+        th_ref, om_ref, joystick = th_ref[:n], om_ref[:n], joystick[:n]
+        tr = _head(tr, n)
     # Stamp jitter scales down with a faster logger (a 1 kHz axis keeps its slots).
     jstd, jmax = min(JITTER_STD_S, 0.03 * ts), min(JITTER_MAX_S, 0.2 * ts)
     jitter = np.clip(rng.normal(0.0, jstd, n), -jmax, jmax)
@@ -315,8 +427,13 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                           l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg),
         notes=f"simulated by exolog: scenario {name}, seed {seed}",
     )
-    valve_driven = tr.u[:, :2] > 0.0
-    power, energy_truth = _power_topic(tr, device, log_ns, valve_driven, leak_NL_per_min)
+    power, energy_truth = _power_topic(tr, device, log_ns, pt, rng)
+    if leak_NL_per_min > 0:
+        energy_truth["leak_NL_per_min"] = float(leak_NL_per_min)
+    est_high = float(np.max(tr.p_bar)) if sc.muscles and len(tr.p_bar) else 0.0
+    ms = device.min_supply_bar if device.min_supply_bar is not None else \
+        est_high + device.valve_margin_bar
+    energy_truth.update(_after_log(pt, n, ts, device, ms))
     streams = [
         Stream("/exo/joint", log_ns, {"angle_rad": tr.theta_meas_rad,
                                       "velocity_rad_s": np.round(tr.omega_meas_rad_s, 6)}),
@@ -336,6 +453,16 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
              "inertia_kgm2": p.J_kgm2, "gravity_moment_Nm": p.gravity_torque_max_Nm,
              **energy_truth}
     return SimulatedSession(info, streams, tr, truth, start_ns=int(start_ns))
+
+
+def _head(tr: Trajectory, n: int) -> Trajectory:
+    """The first ``n`` ticks of a run."""
+    cut = {}
+    for f in ("t_s", "theta_rad", "omega_rad_s", "p_bar", "u", "motor_work_J",
+              "pressure_rise_bar", "theta_meas_rad", "omega_meas_rad_s", "p_meas_bar"):
+        v = getattr(tr, f)
+        cut[f] = None if v is None else v[:n]
+    return Trajectory(**cut, params=tr.params, controller=tr.controller, extra=tr.extra)
 
 
 def write_scenario(path: str | Path, name: str, seed: int = 0,
