@@ -419,7 +419,8 @@ def resim(log: Path, controller: str, params_file: Path | None, device_file: Pat
 
 
 @main.command()
-@click.argument("scenario", type=click.Choice(["fig3", "lift", "excitation", "joystick", "axis"]))
+@click.argument("scenario",
+                type=click.Choice(["fig3", "lift", "excitation", "joystick", "drain", "axis"]))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               required=True, help="The log to write (MCAP).")
 @click.option("--seed", default=0, show_default=True, type=Bounded(0, 2**32 - 1, integer=True),
@@ -431,15 +432,33 @@ def resim(log: Path, controller: str, params_file: Path | None, device_file: Pat
               default=None, help="Controller of the simulated device (default: the scenario's).")
 @click.option("--compression", type=click.Choice(["zstd", "lz4", "none"]), default="zstd",
               show_default=True)
+@click.option("--device", "device_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Device file of the simulated device (battery, tanks; default: the defaults).")
+@click.option("--battery-soc", "battery_soc", type=Bounded(0.0, 1.0), default=1.0,
+              show_default=True, help="The pack's state of charge at the start, 0..1.")
+@click.option("--tank-bar", "tank_bar", type=Bounded(0.0, 400.0, "bar", lo_open=True),
+              default=None, help="Tank pressure at the start (gauge); the tank then empties, "
+                                 "no swaps (default: the device's full tanks, swapped).")
+@click.option("--leak", "leak_NL_per_min", type=Bounded(0.0, 1000.0, "NL/min"), default=0.0,
+              help="A leak upstream of the muscles, NL/min.")
+@click.option("--to-cutoff", is_flag=True,
+              help="Run the duty on past the log until the battery's cut-off: the truth "
+                   "(--json) gets the time left.")
 @click.option("--json", "as_json", is_flag=True, help="Print the simulation's truth as JSON.")
 @_handle_errors
 def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
-             controller: str | None, compression: str, as_json: bool) -> None:
+             controller: str | None, compression: str, device_file: Path | None,
+             battery_soc: float, tank_bar: float | None, leak_NL_per_min: float,
+             to_cutoff: bool, as_json: bool) -> None:
     """Simulate SCENARIO on a device with realistic sensors and write a v1 log."""
+    from .analysis.device import DeviceSettings
     from .dynamics.scenarios import write_scenario
 
     sim = write_scenario(output, scenario, seed=seed, duration_s=duration_s,
-                         controller=controller, compression=compression)
+                         controller=controller, compression=compression,
+                         device=_load_device(device_file) or DeviceSettings(),
+                         battery_soc_start=battery_soc, tank_start_bar=tank_bar,
+                         leak_NL_per_min=leak_NL_per_min, to_cutoff=to_cutoff)
     if as_json:
         _emit_json(sim.truth)
     else:

@@ -26,6 +26,7 @@ from exolog.report.fleet import FleetOutcome, build_fleet
 REPO = Path(__file__).resolve().parent.parent
 GAIN_LOSS_PER_DAY = 0.012          # muscle 1 loses 12 % of its gain over 10 days
 LEAK_START, LEAK_GROWTH = 0.1, 0.06  # NL/min, NL/min a day
+R0_GROWTH = 0.01                   # ohm a day: the pack's resistance from 0.12 to 0.22 ohm
 DAYS = 10.0
 SESSIONS = 6
 DURATION_S = 34.0                  # three lift cycles a session
@@ -37,7 +38,8 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict]]:
     root = tmp_path_factory.mktemp("fleet")
     truths = write_fleet(root, [
         FleetDevice("exo-worn", muscle1_gain_loss_per_day=GAIN_LOSS_PER_DAY,
-                    leak_NL_per_min=LEAK_START, leak_growth_NL_per_min_per_day=LEAK_GROWTH),
+                    leak_NL_per_min=LEAK_START, leak_growth_NL_per_min_per_day=LEAK_GROWTH,
+                    battery_resistance_growth_ohm_per_day=R0_GROWTH),
         FleetDevice("exo-ok"),
     ], SESSIONS, DAYS, duration_s=DURATION_S, seed=11)
     return root, truths
@@ -167,6 +169,9 @@ def test_fleet_trends_find_wear_and_leak(fleet_out: Path) -> None:
     leak = worn["leak_NL_per_min"]
     assert leak["significant"]
     assert leak["slope_per_day"] == pytest.approx(LEAK_GROWTH, rel=0.2)
+    # the pack ages: its resistance, read from the valves' current steps at the bus
+    r0 = worn["battery_internal_resistance_ohm"]
+    assert r0["significant"] and r0["slope_per_day"] == pytest.approx(R0_GROWTH, rel=0.25)
     # the load-independent quantities only: the forearm's inertia, not the session's J
     assert "forearm_inertia_kgm2" in worn and "inertia_kgm2" not in worn
     assert "gravity_moment_Nm" not in worn

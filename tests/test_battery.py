@@ -251,3 +251,45 @@ def test_a_log_without_power_gets_the_full_charge_projection(tmp_path, runner):
                 "battery_h", "air_h", "operating_h", "limiting"):
         assert key in rem
     assert math.isfinite(doc["operating_h"])
+
+
+# -- the fleet: rows and the resistance trend ----------------------------------------------
+def test_batch_row_has_the_charge_and_the_identified_resistance(tmp_path):
+    from exolog.analysis.batch.row import battery_columns
+
+    d = DeviceSettings(battery_internal_resistance_ohm=0.2)
+    sim = simulate_scenario("drain", seed=3, duration_s=30.0, device=d, battery_soc_start=0.8)
+    path = tmp_path / "row.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns)
+    # analysed with the default device: its prior (0.12 ohm) is not what the log shows
+    row = battery_columns(session_autonomy(read_log(path)))
+    assert row["battery_internal_resistance_source"] == "identified"
+    assert row["battery_internal_resistance_ohm"] == pytest.approx(0.2, rel=0.05)
+    assert row["state_of_charge_start"] == pytest.approx(0.8, abs=0.03)
+    assert row["state_of_charge_end"] == pytest.approx(sim.truth["state_of_charge_end"], abs=0.03)
+    assert math.isfinite(row["remaining_operating_h"])
+
+
+def test_fleet_summary_trends_the_resistance():
+    import datetime as dt
+
+    from exolog.analysis.batch.runner import fleet_summary, trend_quantities
+
+    t0 = dt.datetime(2026, 1, 5, 9, tzinfo=dt.timezone.utc)
+    rows = [{"device_id": "exo-a", "start_time_utc": t0 + dt.timedelta(days=k),
+             "battery_internal_resistance_ohm": 0.12 + 0.01 * k + 0.002 * (-1) ** k,
+             "battery_internal_resistance_ohm_std": 0.003} for k in range(8)]
+    assert "battery_internal_resistance_ohm" in trend_quantities(list(rows[0]))
+
+    class _Settings:
+        digest = "x"
+
+        def to_model(self):
+            return {}
+
+        def to_device(self):
+            return {}
+
+    doc = fleet_summary(rows, _Settings())
+    tr = doc["devices"]["exo-a"]["trends"]["battery_internal_resistance_ohm"]
+    assert tr["significant"] and tr["slope_per_day"] == pytest.approx(0.01, rel=0.1)

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 from ..dynamics.physics import DeviceParams
+from .blas import one_blas_thread
 from .device import DeviceSettings
 from .energy import EnergyReport, session_energy
 from .remaining import EndState, Percentiles, Remaining, remaining_time, session_end_state
@@ -236,8 +237,10 @@ def session_autonomy(log: SessionLog, params: DeviceParams | None = None,
     tank_rate = None
     if rep.tank is not None:
         tank_rate = rep.tank.tank_NL / duration * 3600.0
-    state = session_end_state(log, d, rep)
-    left = remaining_time(state, rep, d, ms, has_air, res.battery_h)
+    # tall, thin least squares: BLAS's threads only spin (10x slower on a busy machine)
+    with one_blas_thread():
+        state = session_end_state(log, d, rep)
+        left = remaining_time(state, rep, d, ms, has_air, res.battery_h)
     warnings += left.notes
     return AutonomyReport(log=str(log.path), duration_s=duration, result=res, device=d,
                           motor_source=rep.motor.source, complete_cycles=len(complete),

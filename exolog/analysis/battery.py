@@ -367,8 +367,10 @@ def time_to_cutoff(m: BatteryModel, soc0: np.ndarray | float, dt_s: float, *,
 #: Time constants the RC pair is searched over, s (those above a third of the session
 #: are left out: a polarisation that never settles is the OCV's drift).
 TAU_GRID_S = (2.0, 4.0, 8.0, 15.0, 30.0, 60.0, 120.0, 240.0)
-#: The current must vary this much (A, std of its fast part) for R0 to be read.
-MIN_CURRENT_STD_A = 0.05
+#: The current must vary this much (A, std of its sample-to-sample part) for R0 to be
+#: read at all; then the fit must give R0 to a quarter of its value.
+MIN_CURRENT_STD_A = 0.002
+R0_MAX_REL_STD = 0.25
 #: The window at each end of the session the state of charge is read over, s.
 SOC_WINDOW_S = 30.0
 #: How well the device file's capacity is known (fraction, one std): the counted
@@ -434,96 +436,116 @@ def _lowpass(x: np.ndarray, a: float) -> np.ndarray:
 
 def _inflation(resid: np.ndarray) -> float:
     """How much an LS std understates with correlated residuals: ``sqrt((1+r)/(1-r))``."""
-    if len(resid) < 3 or not np.any(resid):
+    ss = float(resid @ resid)
+    if len(resid) < 3 or ss <= 0:
         return 1.0
-    r = float(np.corrcoef(resid[:-1], resid[1:])[0, 1])
+    r = float(resid[:-1] @ resid[1:]) / ss   # lag-1 autocorrelation (the mean is ~0)
     r = min(max(r, 0.0), 0.998)
     return math.sqrt((1.0 + r) / (1.0 - r))
 
 
-def least_squares(cols: list[np.ndarray], y: np.ndarray, stats: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least squares: coefficients, their std (residual autocorrelation counted), residual.
+class _Design:
+    """Least squares on fixed columns, for many right-hand sides.
 
     By the normal equations of the scaled columns (a handful of columns, tens of
-    thousands of rows: the cheap way, and well conditioned once scaled). Without
-    ``stats`` the stds are not computed (zeros): a search needs only the residual.
+    thousands of rows: the cheap way, and well conditioned once scaled); the
+    matrix is formed once (column-major: each product runs along a column), each
+    ``solve`` is one product.
     """
-    a = np.column_stack(cols)
-    scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
-    a = a / scale
-    ata = a.T @ a
-    inv = np.linalg.pinv(ata)
-    coef = inv @ (a.T @ y)
-    resid = y - a @ coef
-    if not stats:
-        return coef / scale, np.zeros(len(coef)), resid
-    dof = max(len(y) - a.shape[1], 1)
-    s2 = float(resid @ resid) / dof
-    std = np.sqrt(np.maximum(np.diag(inv) * s2, 0.0)) * _inflation(resid)
-    return coef / scale, std / scale, resid
+
+    def __init__(self, cols: list[np.ndarray]) -> None:
+        self.scale = np.array([max(float(np.max(np.abs(c))), 1e-12) for c in cols])
+        self.a = np.empty((len(cols[0]), len(cols)), order="F")
+        for j, c in enumerate(cols):
+            np.divide(c, self.scale[j], out=self.a[:, j])
+        self.inv = np.linalg.pinv(self.a.T @ self.a)
+
+    def rss(self, y: np.ndarray) -> float:
+        """The residual sum of squares alone: ``y'y - b' A'y``."""
+        aty = self.a.T @ y
+        return float(y @ y - aty @ (self.inv @ aty))
+
+    def coef(self, y: np.ndarray) -> np.ndarray:
+        """The coefficients alone."""
+        return (self.inv @ (self.a.T @ y)) / self.scale
+
+    def solve(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficients, their std (residual autocorrelation counted) and the residual."""
+        coef = self.inv @ (self.a.T @ y)
+        resid = y - self.a @ coef
+        s2 = float(resid @ resid) / max(len(y) - self.a.shape[1], 1)
+        std = np.sqrt(np.maximum(np.diag(self.inv) * s2, 0.0)) * _inflation(resid)
+        return coef / self.scale, std / self.scale, resid
 
 
-def _fit_circuit(v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float, span_s: float,
-                 shape: np.ndarray, tau_s: float | None = None, search_rows: int = 1
-                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """The best RC time constant, and the fit with it: ``(tau, coef, std, resid)``.
+def least_squares(cols: list[np.ndarray], y: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares: coefficients, their std (residual autocorrelation counted), residual."""
+    return _Design(cols).solve(y)
 
-    ``V - OCV(s0 - x) = c0 + c1 x - R0 I - R1 y - c2 a^k`` (``shape = OCV(s0 - x)`` the
-    curve along the charge drawn ``x``, a fraction of the capacity; ``c0 + c1 x`` what
-    the start ``s0`` and the curve are off by; ``y`` the current through the RC pair's
-    low-pass; ``a^k`` the polarisation the session started with). ``tau = 0``: no RC
-    pair (``... = c0 + c1 x - R0 I``). ``tau_s`` given: that one, not searched. The
-    search ranks the time constants on every ``search_rows``-th sample (the RC pair's
-    low-pass runs over all of them): a subset of the rows ranks them as well.
+
+class _Circuit:
+    """The pack's fit to a session: ``V - OCV(s0 - x) = c0 + c1 x - R0 I - R1 y - c2 a^k``.
+
+    ``x`` is the charge drawn (a fraction of the capacity), so ``OCV(s0 - x)`` is the
+    curve along the session; ``c0 + c1 x`` is what the start ``s0`` and the curve are
+    off by; ``y`` the current through the RC pair's low-pass; ``a^k`` the polarisation
+    the session started with. A time constant of 0: no RC pair.
     """
-    y = v - shape
-    base = [np.ones_like(x), x, -i]
 
-    def at(tau: float, stats: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        a = math.exp(-dt / tau)
-        cols = base + [-_lowpass(i, a), -a ** np.arange(len(i), dtype=float)]
-        if stats:
-            return least_squares(cols, y, True)
-        return least_squares([c[::search_rows] for c in cols], y[::search_rows], False)
+    def __init__(self, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float) -> None:
+        self.v, self.i, self.x, self.dt = v, i, x, dt
+        self.base = [np.ones_like(x), x, -i]
+        self._designs: dict[tuple[float, int], _Design] = {}
 
-    def rss(fit: tuple) -> float:
-        return float(fit[2] @ fit[2])
+    def design(self, tau: float, stride: int = 1) -> _Design:
+        key = (tau, stride)
+        if key not in self._designs:
+            cols = list(self.base)
+            if tau > 0:
+                a = math.exp(-self.dt / tau)
+                cols += [-_lowpass(self.i, a), -a ** np.arange(len(self.i), dtype=float)]
+            self._designs[key] = _Design([c[::stride] for c in cols])
+        return self._designs[key]
 
-    if tau_s is not None:
-        return (0.0, *least_squares(base, y, True)) if tau_s <= 0 else (tau_s, *at(tau_s, True))
-    best = (0.0, *least_squares([c[::search_rows] for c in base], y[::search_rows], False))
-    taus = [tau for tau in TAU_GRID_S if tau <= span_s / 3.0]
-    fits = {tau: at(tau) for tau in taus}
-    if not fits or rss(best[1:]) <= min(rss(f) for f in fits.values()):
-        return best
-    tau = min(fits, key=lambda k: rss(fits[k]))
-    # refine between the grid's neighbours (golden section on log tau)
-    lo, hi = math.log(tau / 2.0), math.log(min(2.0 * tau, span_s / 3.0))
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    a_, b_ = hi - g * (hi - lo), lo + g * (hi - lo)
-    fa, fb = rss(at(math.exp(a_))), rss(at(math.exp(b_)))
-    for _ in range(5):
-        if fa < fb:
-            hi, b_, fb = b_, a_, fa
-            a_ = hi - g * (hi - lo)
-            fa = rss(at(math.exp(a_)))
-        else:
-            lo, a_, fa = a_, b_, fb
-            b_ = lo + g * (hi - lo)
-            fb = rss(at(math.exp(b_)))
-    tau = math.exp(0.5 * (lo + hi))
-    return (tau, *at(tau))
+    def search(self, shape: np.ndarray, span_s: float, stride: int) -> float:
+        """The time constant with the least residual (0: none), ranked on every
+        ``stride``-th sample: grid, then a golden section between its neighbours."""
+        y = (self.v - shape)[::stride]
+        taus = [tau for tau in TAU_GRID_S if tau <= span_s / 3.0]
+        rss = {tau: self.design(tau, stride).rss(y) for tau in [0.0] + taus}
+        best = min(rss, key=lambda k: rss[k])
+        if best == 0.0:
+            return 0.0
+        f = lambda lt: _probe_rss(self, math.exp(lt), stride, y)  # noqa: E731
+        lo, hi = math.log(best / 2.0), math.log(min(2.0 * best, span_s / 3.0))
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        a_, b_ = hi - g * (hi - lo), lo + g * (hi - lo)
+        fa, fb = f(a_), f(b_)
+        for _ in range(5):
+            if fa < fb:
+                hi, b_, fb = b_, a_, fa
+                a_ = hi - g * (hi - lo)
+                fa = f(a_)
+            else:
+                lo, a_, fa = a_, b_, fb
+                b_ = lo + g * (hi - lo)
+                fb = f(b_)
+        return math.exp(0.5 * (lo + hi))
+
+    def fit(self, tau: float, shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.design(tau).solve(self.v - shape)
+
+    def coef(self, tau: float, shape: np.ndarray) -> np.ndarray:
+        return self.design(tau).coef(self.v - shape)
 
 
-def _tau_doubt(v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float, span_s: float,
-               shape: np.ndarray, tau_s: float) -> np.ndarray:
-    """What the time constant's own doubt (a factor 1.5 either way) does to the coefficients."""
-    if tau_s <= 0:
-        return np.zeros(3)
-    up = _fit_circuit(v, i, x, dt, span_s, shape, min(1.5 * tau_s, span_s))[1]
-    down = _fit_circuit(v, i, x, dt, span_s, shape, tau_s / 1.5)[1]
-    return 0.5 * np.abs(up - down)
+def _probe_rss(c: _Circuit, tau: float, stride: int, y: np.ndarray) -> float:
+    """The residual of a golden-section probe (its design is not kept)."""
+    cols = list(b[::stride] for b in c.base)
+    a = math.exp(-c.dt / tau)
+    cols += [-_lowpass(c.i, a)[::stride], -a ** np.arange(0, len(c.i), stride, dtype=float)]
+    return _Design(cols).rss(y)
 
 
 def _soc_window(m: BatteryModel, ocv: np.ndarray, x: np.ndarray, x_ref: float, sel: slice,
@@ -572,27 +594,34 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
     s0 = float(np.mean(prior.soc_at(v[:w] + prior.r0_ohm * i[:w]) + x[:w]))
     span = float(t[-1] - t[0])
 
+    circuit = _Circuit(v, i, x, dt)
+
     def settle(tau: float) -> tuple:
         """The start's charge refined at a held time constant: the curve's offset moves it."""
         nonlocal s0
         for _ in range(8):
-            fit = _fit_circuit(v, i, x, dt, span, prior.ocv(s0 - x), tau)
-            s_new = float(prior.soc_at(prior.ocv(s0) + fit[1][0]))
+            c0 = float(circuit.coef(tau, prior.ocv(s0 - x))[0])
+            s_new = float(prior.soc_at(prior.ocv(s0) + c0))
             if abs(s_new - s0) < 1e-4:
                 break
             s0 = s_new
-        return fit
+        return circuit.fit(tau, prior.ocv(s0 - x))
 
     fast = float(np.std(np.diff(i))) / math.sqrt(2.0)   # the current's sample-to-sample part
-    tau, coef, std, resid = settle(0.0)   # first without the RC pair: a fair start's charge
-    if fast >= MIN_CURRENT_STD_A:         # then the time constant searched, the charge again
-        tau = _fit_circuit(v, i, x, dt, span, prior.ocv(s0 - x), search_rows=SEARCH_STRIDE)[0]
-        tau, coef, std, resid = settle(tau)
-        std = np.hypot(std, _tau_doubt(v, i, x, dt, span, prior.ocv(s0 - x), tau))
+    tau = 0.0
+    coef, std, resid = settle(0.0)   # first without the RC pair: a fair start's charge
+    if fast >= MIN_CURRENT_STD_A:    # then the time constant searched, the charge again
+        tau = circuit.search(prior.ocv(s0 - x), span, SEARCH_STRIDE)
+        coef, std, resid = settle(tau)
+        if tau > 0:  # what the time constant's own doubt (x1.5 either way) does to them
+            shape = prior.ocv(s0 - x)
+            up = circuit.coef(min(1.5 * tau, span), shape)
+            down = circuit.coef(tau / 1.5, shape)
+            std = np.hypot(std, 0.5 * np.abs(up - down))
         # a fit's std understates what it misses (the circuit is a model): at least 2 %
         std[2:4] = np.maximum(std[2:4], FIT_STD_FLOOR * np.abs(coef[2:4]))
     r0 = Estimate(float(coef[2]), float(std[2]))
-    if fast < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < 0.5 * r0.value):
+    if fast < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < R0_MAX_REL_STD * r0.value):
         why = ("the current hardly varies" if fast < MIN_CURRENT_STD_A
                else f"the fit gave {r0.value:.3g} ± {r0.std:.2g} ohm")
         notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "

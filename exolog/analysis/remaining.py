@@ -49,10 +49,11 @@ class PackSamples:
         return self.bus_V * self.pack_A
 
 
-def _cumulative_at(per_tick: np.ndarray, ts: float, t_s: np.ndarray) -> np.ndarray:
-    """The sum of a per-tick quantity up to each time in ``t_s`` (tick ``k`` ends at ``(k+1) ts``)."""
+def _cumulative_at(per_tick: np.ndarray, ts: float, *times: np.ndarray) -> list[np.ndarray]:
+    """The sum of a per-tick quantity up to each of ``times`` (tick ``k`` ends at ``(k+1) ts``)."""
     c = np.concatenate([[0.0], np.cumsum(per_tick)])
-    return np.interp(t_s, np.arange(len(c)) * ts, c)
+    grid = np.arange(len(c)) * ts
+    return [np.interp(t, grid, c) for t in times]
 
 
 def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
@@ -72,11 +73,11 @@ def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
         return None
     ts = log.sample_time_s
     if rep.ticks is not None:
-        # each sample is the mean over the period before it: so is the rest's power
-        per_tick = rep.ticks.valves_J + rep.ticks.electronics_J
+        # each sample is the mean over the period before it: so is the rest's power (the
+        # board's is constant)
         period = np.diff(t, prepend=t[0] - float(np.median(np.diff(t))))
-        other_W = (_cumulative_at(per_tick, ts, t) - _cumulative_at(per_tick, ts, t - period)
-                   ) / period
+        end, start = _cumulative_at(rep.ticks.valves_J, ts, t, t - period)
+        other_W = (end - start) / period + rep.device.board_power_W
     else:
         other_W = np.full(len(t), rep.device.board_power_W)
     return PackSamples(t, v, i + other_W / v)
@@ -124,8 +125,8 @@ def session_end_state(log: SessionLog, device: DeviceSettings, energy: EnergyRep
         t = np.asarray(pr["t_s"], dtype=np.float64)
         air = (energy.ticks.air_NL.sum(axis=1) if energy.ticks is not None
                else np.zeros(len(log.t_s)))
-        tank = tank_state(t, pr["tank_pressure_bar"], _cumulative_at(air, log.sample_time_s, t),
-                          device)
+        tank = tank_state(t, pr["tank_pressure_bar"],
+                          _cumulative_at(air, log.sample_time_s, t)[0], device)
         if tank is not None:
             notes += [f"{where}: {n}" for n in tank.notes]
     if tank is None:

@@ -490,13 +490,16 @@ class FleetDevice:
 
     ``muscle1_gain_loss_per_day`` is the fraction of the first day's gain lost each
     day (0.012: 12 % over 10 days); the leak is ``leak_NL_per_min`` on the first
-    day and grows by ``leak_growth_NL_per_min_per_day``.
+    day and grows by ``leak_growth_NL_per_min_per_day``; the pack's series resistance
+    grows by ``battery_resistance_growth_ohm_per_day`` from the device file's (a pack
+    ages).
     """
 
     device_id: str
     muscle1_gain_loss_per_day: float = 0.0
     leak_NL_per_min: float = 0.0
     leak_growth_NL_per_min_per_day: float = 0.0
+    battery_resistance_growth_ohm_per_day: float = 0.0
 
     def truth_on(self, day: float, base: ModelParams) -> tuple[dict[str, float], float]:
         """``(plant changes, leak NL/min)`` of this device ``day`` days after the first."""
@@ -510,7 +513,8 @@ class FleetDevice:
 def write_fleet(out_dir: str | Path, devices: list[FleetDevice], sessions_per_device: int,
                 days: float, scenario: str = "lift", duration_s: float | None = 60.0,
                 seed: int = 0, start_ns: int = START_NS,
-                compression: str = "zstd") -> list[dict[str, Any]]:
+                compression: str = "zstd",
+                device: DeviceSettings = DeviceSettings()) -> list[dict[str, Any]]:
     """Write ``sessions_per_device`` sessions of each device, spread over ``days`` days.
 
     Session ``i`` of a device starts on day ``floor(i * days / (M - 1))`` after
@@ -529,6 +533,7 @@ def write_fleet(out_dir: str | Path, devices: list[FleetDevice], sessions_per_de
     if base is None:
         raise UsageError(f"unknown scenario '{scenario}'; choose one of: {', '.join(SCENARIOS)}")
     rng = np.random.default_rng(seed)
+    charge_rng = np.random.default_rng([seed, 7])
     truths = []
     for d_i, dev in enumerate(devices):
         folder = out / dev.device_id
@@ -542,11 +547,17 @@ def write_fleet(out_dir: str | Path, devices: list[FleetDevice], sessions_per_de
             t_ns = midnight + int(round(math.floor(day) * DAY_NS + hour_s * 1e9))
             day_exact = (t_ns - midnight) / DAY_NS
             plant, leak = dev.truth_on(day_exact, base)
+            r0 = device.battery_internal_resistance_ohm \
+                + dev.battery_resistance_growth_ohm_per_day * day_exact
+            soc = float(charge_rng.uniform(0.55, 1.0))
             stamp = dt.datetime.fromtimestamp(t_ns / 1e9, tz=dt.timezone.utc)
             path = folder / f"{dev.device_id}_{stamp:%Y-%m-%dT%H%M}.mcap"
             write_scenario(path, scenario, seed=seed + 1000 * d_i + i, duration_s=duration_s,
                            compression=compression, plant=plant, leak_NL_per_min=leak,
-                           device_id=dev.device_id, start_ns=t_ns)
+                           device_id=dev.device_id, start_ns=t_ns,
+                           device=device.replace(battery_internal_resistance_ohm=r0),
+                           battery_soc_start=soc)
             truths.append({"file": str(path), "device_id": dev.device_id, "day": day_exact,
-                           "start_ns": t_ns, **plant, "leak_NL_per_min": leak})
+                           "start_ns": t_ns, **plant, "leak_NL_per_min": leak,
+                           "battery_internal_resistance_ohm": r0, "battery_soc_start": soc})
     return truths

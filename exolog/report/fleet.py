@@ -42,7 +42,7 @@ UNITS = {
     "muscle2_gain_N_per_bar": "N/bar", "motor_gain": "1",
     "pressure_time_constant_s": "s", "valve_dead_time_s": "s", "muscle_beta": "1",
     "muscle_contraction_per_rad": "1/rad", "air_NL_per_cycle": "NL",
-    "leak_NL_per_min": "NL/min",
+    "leak_NL_per_min": "NL/min", "battery_internal_resistance_ohm": "ohm",
 }
 CSS = """body{font-family:system-ui,sans-serif;margin:2em;max-width:70em;color:#222}
 table{border-collapse:collapse;margin:0.5em 0 1.5em}th,td{border:1px solid #ccc;

@@ -14,7 +14,9 @@ Columns (besides the facts of the session)
     identify it) and the load-independent ``forearm_inertia_kgm2`` (the session's
     ``J`` minus ``load Lm²``); fit % of both methods; air per cycle (mean over the
     complete cycles, with the std of that mean) and per minute; battery energy per
-    cycle; operating time and its limiting resource; the leak indicator.
+    cycle; operating time and its limiting resource; the leak indicator; the state
+    of charge at the start and the end and the pack's identified resistance
+    (:func:`battery_columns`: a pack ages as its resistance grows).
 
 Leak indicator
     ``leak_NL_per_min``: the tank's drop minus the muscles' air, per minute. The
@@ -258,6 +260,38 @@ def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[s
         row["operating_h"] = _nan(a.operating_h)
         row["limiting_resource"] = a.limiting
         row["cycles_that_fit"] = a.cycles if a.cycles is not None else -1
+        row.update(battery_columns(autonomy))
+    return row
+
+
+def battery_columns(autonomy: Any) -> dict[str, Any]:
+    """The pack as the session shows it: state of charge at start and end, resistance.
+
+    ``battery_internal_resistance_ohm`` is NaN unless the session identified it (a
+    prior is no measurement: a trend must not take it for one); its source is in
+    ``battery_internal_resistance_source``. ``remaining_operating_h`` is the time
+    left's P50 from the session's end.
+    """
+    nan = math.nan
+    row: dict[str, Any] = {k: nan for k in (
+        "state_of_charge_start", "state_of_charge_start_std", "state_of_charge_end",
+        "state_of_charge_end_std", "battery_internal_resistance_ohm",
+        "battery_internal_resistance_ohm_std", "remaining_operating_h")}
+    row["battery_internal_resistance_source"] = ""
+    state = getattr(autonomy, "end_state", None)
+    fit = state.battery if state is not None else None
+    if fit is not None:
+        row["state_of_charge_start"] = fit.soc_start.value
+        row["state_of_charge_start_std"] = fit.soc_start.std
+        row["state_of_charge_end"] = fit.soc_end.value
+        row["state_of_charge_end_std"] = fit.soc_end.std
+        row["battery_internal_resistance_source"] = fit.r0_ohm.source
+        if fit.r0_ohm.source == "identified":
+            row["battery_internal_resistance_ohm"] = fit.r0_ohm.value
+            row["battery_internal_resistance_ohm_std"] = fit.r0_ohm.std
+    rem = getattr(autonomy, "remaining", None)
+    if rem is not None:
+        row["remaining_operating_h"] = _nan(rem.operating_h.p50)
     return row
 
 

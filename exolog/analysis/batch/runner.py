@@ -30,7 +30,8 @@ from .trends import DEFAULT_LEVEL, device_trends
 #: Files a hashing task reads (fewer, larger tasks: a hash is quick).
 HASH_BATCH = 64
 #: Quantities besides the identified parameters that get a trend.
-EXTRA_TRENDS = ("forearm_inertia_kgm2", "air_NL_per_cycle", "leak_NL_per_min")
+EXTRA_TRENDS = ("forearm_inertia_kgm2", "air_NL_per_cycle", "leak_NL_per_min",
+                "battery_internal_resistance_ohm")
 
 
 @dataclass

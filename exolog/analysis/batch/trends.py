@@ -1,7 +1,8 @@
 """Per-device trends over calendar time: wear, leaks, drift.
 
 For each device and each quantity (the load-independent device parameters, air per
-cycle, the leak indicator) :func:`trend` fits ``y = a + b t`` over the sessions'
+cycle, the leak indicator, the pack's identified resistance: a pack ages as it grows)
+:func:`trend` fits ``y = a + b t`` over the sessions'
 start times ``t`` (days since the device's first session) by weighted least squares,
 each estimate weighted by ``1 / std²``.
 

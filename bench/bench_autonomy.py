@@ -1,0 +1,117 @@
+#!/usr/bin/env python3
+"""``exolog autonomy`` of the hour: what the time left (battery state, tank, leak) adds.
+
+    python bench/bench_autonomy.py [--hours 1] [--repeat 5] [--baseline-rev REV]
+
+(a) In fresh processes, as a user runs it: ``exolog autonomy LOG --json`` on the
+    ``--hours`` log of ``bench/make_logs.py`` from this checkout and from a checkout of
+    ``--baseline-rev`` (default: the merge base with ``main``, the autonomy without the
+    time left), made with ``git worktree add`` in a temporary folder, the compiled
+    kernels copied when their sources are the same. Interleaved ``--repeat`` times
+    (``bench/common.py``: ``repeat``); the ratio of the medians. Goal: at most 1.10.
+(b) In this process, the stages the time left adds (the battery's fit and state of
+    charge, the tank's leak, the forecast's 200 draws) against today's
+    (:func:`exolog.analysis.energy.session_energy` and the full-charge projection),
+    best of ``--repeat``, after the log is read.
+
+Figures on the dev box (2 vCPU VM shared with up to eight other jobs, Python 3.11.7),
+``python bench/bench_autonomy.py --repeat 5`` at the commit that added it:
+
+    see the commit message: the machine's load moves one run by 20-40 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from common import REPO, add_repeat_option, long_log, repeat, run_command
+
+sys.path.insert(0, str(REPO))
+
+
+def _baseline_tree(rev: str, where: Path) -> Path:
+    """A checkout of ``rev`` at ``where`` with this checkout's kernels if they fit."""
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(where), rev],
+                   check=True, capture_output=True)
+    native = REPO / "exolog" / "_native"
+    same = subprocess.run(["git", "-C", str(REPO), "diff", "--quiet", rev, "--",
+                           "exolog/_native"]).returncode == 0
+    if same:
+        for so in native.glob("_lib*.so"):
+            shutil.copy2(so, where / "exolog" / "_native" / so.name)
+    else:
+        print("note: the kernels' sources differ; the baseline runs its Python tier")
+    return where
+
+
+def _in_process(path: Path, n: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Best (wall, CPU) seconds of today's stages and of the added ones, on the read log."""
+    from exolog.analysis.autonomy import autonomy, resolve_min_supply
+    from exolog.analysis.blas import one_blas_thread
+    from exolog.analysis.device import DeviceSettings
+    from exolog.analysis.energy import session_energy
+    from exolog.analysis.remaining import remaining_time, session_end_state
+    from exolog.io import read_log
+
+    log = read_log(path)
+    d = DeviceSettings()
+    old, new = [], []
+    for _ in range(n):
+        t, c = time.perf_counter(), time.process_time()
+        rep = session_energy(log, device=d)
+        ms, src = resolve_min_supply(d, rep.highest_pressure_bar, None)
+        full = autonomy(d, rep.totals.battery_J / rep.duration_s,
+                        rep.totals.air_total_NL / rep.duration_s, ms, src)
+        old.append((time.perf_counter() - t, time.process_time() - c))
+        t, c = time.perf_counter(), time.process_time()
+        with one_blas_thread():
+            state = session_end_state(log, d, rep)
+            remaining_time(state, rep, d, ms, True, full.battery_h)
+        new.append((time.perf_counter() - t, time.process_time() - c))
+    return ((min(w for w, _ in old), min(c for _, c in old)),
+            (min(w for w, _ in new), min(c for _, c in new)))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--baseline-rev", default=None,
+                    help="The revision to compare with (default: merge base with main).")
+    add_repeat_option(ap)
+    args = ap.parse_args()
+    path = long_log(args.hours)
+    rev = args.baseline_rev or subprocess.run(
+        ["git", "-C", str(REPO), "merge-base", "HEAD", "main"], check=True,
+        capture_output=True, text=True).stdout.strip()
+    argv = ["autonomy", str(path), "--json"]
+    with tempfile.TemporaryDirectory() as tmp:
+        base = _baseline_tree(rev, Path(tmp) / "baseline")
+        try:
+            run_command(argv)  # the page cache and the bytecode, untimed
+            run_command(argv, root=base)
+            runs = repeat(args.repeat, now=lambda: run_command(argv),
+                          before=lambda: run_command(argv, root=base))
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force",
+                            str(base)], capture_output=True)
+    now, before = runs["now"], runs["before"]
+    print(f"(a) exolog autonomy {path.name} --json, fresh processes, {args.repeat} rounds")
+    print(f"    before ({rev[:7]}): {before.wall_s:.2f} s wall, {before.cpu_s:.2f} s CPU"
+          f"{before.spread()}")
+    print(f"    now:            {now.wall_s:.2f} s wall, {now.cpu_s:.2f} s CPU{now.spread()}")
+    print(f"    ratio now/before: {now.wall_s / before.wall_s:.3f} wall, "
+          f"{now.cpu_s / before.cpu_s:.3f} CPU (goal <= 1.10)")
+    (ow, oc), (nw, nc) = _in_process(path, args.repeat)
+    print(f"(b) in process, best of {args.repeat}: energy + full-charge projection "
+          f"{ow:.2f} s wall, {oc:.2f} s CPU; the time left adds {nw:.3f} s wall "
+          f"({100 * nw / ow:.1f} %), {nc:.3f} s CPU ({100 * nc / oc:.1f} %)")
+
+
+if __name__ == "__main__":
+    main()
