@@ -51,6 +51,8 @@ SCRIPTS = [
     pytest.param("bench_batch.py", ["--sessions", "4", "--devices", "2", "--duration", "12"],
                  "speed-up", marks=pytest.mark.slow),
     pytest.param("bench_coldstart.py", [], "largest extra CPU", marks=pytest.mark.slow),
+    pytest.param("bench_autonomy.py", ["--hours", str(SHORT_H), "--repeat", "1"],
+                 "ratio now/before", marks=pytest.mark.slow),
 ]
 
 

@@ -377,10 +377,13 @@ class Autonomy:
     battery_W: float
     air_NL_per_min: float | None
     assumptions: dict[str, Any]
+    #: The time left from the session's end (``autonomy --json``'s ``remaining``).
+    remaining: dict[str, Any] | None = None
     available: bool = field(default=True, init=False)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"available": True, "operating_h": self.operating_h,
+        return {"available": True, "remaining": self.remaining,
+                "operating_h": self.operating_h,
                 "operating_min": 60.0 * self.operating_h, "battery_h": self.battery_h,
                 "air_h": self.air_h, "limiting": self.limiting, "cycles": self.cycles,
                 "battery_W": self.battery_W, "air_NL_per_min": self.air_NL_per_min,
@@ -755,6 +758,7 @@ def _autonomy(ar: Any) -> Autonomy:
         operating_h=r.operating_h, battery_h=r.battery_h, air_h=r.air_h, limiting=r.limiting,
         cycles=r.cycles, battery_W=r.battery_W,
         air_NL_per_min=None if r.air_NL_per_h is None else r.air_NL_per_h / 60.0,
+        remaining=ar.remaining.to_dict() if getattr(ar, "remaining", None) else None,
         assumptions={
             "battery_capacity_Ah": d.battery_capacity_Ah, "battery_voltage_V": d.battery_voltage_V,
             "battery_usable_fraction": d.battery_usable_fraction,
@@ -1082,12 +1086,25 @@ def summarise(r: SessionReport) -> list[SummaryLine]:
     out = []
     a = s.get("autonomy")
     if a is not None and a.available:
+        rem = a.remaining
+        if rem is not None:
+            op = rem["operating_h"]
+            soc = (rem.get("state_of_charge") or {}).get("end")
+            charge = (f"; the pack at {100 * soc['value']:.0f} ± {100 * soc['std']:.0f} %"
+                      if soc else "")
+            out.append(SummaryLine(
+                "time_left",
+                f"Time left from the session's end: {duration_text(op['p50'])} (P10–P90 "
+                f"{duration_text(op['p10'])} to {duration_text(op['p90'])}): the "
+                f"{rem['limiting']} runs out first{charge}", "#autonomy",
+                "warn" if op["p10"] < 1.0 else "info"))
         other = "air" if a.limiting == "battery" else "battery"
         other_h = a.air_h if other == "air" else a.battery_h
         out.append(SummaryLine(
             "operating_time",
-            f"Operating time {duration_text(a.operating_h)} ({a.operating_h:.2f} h): the "
-            f"{a.limiting} runs out first ({other} would last {duration_text(other_h)})",
+            f"On a full charge and full tanks: operating time {duration_text(a.operating_h)} "
+            f"({a.operating_h:.2f} h), the {a.limiting} runs out first ({other} would last "
+            f"{duration_text(other_h)})",
             "#autonomy", "warn" if a.operating_h < 1.0 else "info"))
         if a.cycles is not None:
             out.append(SummaryLine("cycles_left", f"{a.cycles} task cycles fit on a full "

@@ -295,28 +295,58 @@ def energy_cycles(e: Any) -> Any:
     return fig
 
 
-@figure("Battery and air left over time, at the session's mean draw, to the predicted end")
+@figure("Battery and air left from the session's end, at its duty, to the predicted end")
 def depletion(au: Any, session_s: float) -> Any:
+    """From now (the session's end): the charge above the cut-off and the air above the
+    minimum supply, falling to empty at the time left's P50 (P10-P90 shaded); a log
+    without that state: a full pack and full tanks at the session's mean draw."""
     fig, ax = _new(COLUMN_IN, 2.4)
     x = ax[0, 0]
-    end_h = au.operating_h if math.isfinite(au.operating_h) else au.battery_h
-    horizon = min(max(end_h, 1e-6) * 1.25, 1e6)
+    rem = getattr(au, "remaining", None)
+    lives: dict[str, tuple[float, float, float] | None] = {}
+    start = {"battery": 100.0, "air": 100.0}
+    if rem is not None:
+        for key in ("battery", "air"):
+            p = rem.get(f"{key}_h")
+            lives[key] = None if p is None else (p["p10"], p["p50"], p["p90"])
+        soc = (rem.get("state_of_charge") or {}).get("end")
+        if soc is not None:
+            start["battery"] = 100.0 * soc["value"]
+        s = au.assumptions
+        full = s["tank_start_pressure_bar"] - rem["min_supply_bar"]
+        if full > 0:
+            start["air"] = float(np.clip(100.0 * (rem["tank_pressure_bar"] - rem["min_supply_bar"])
+                                         / full, 0.0, 100.0))
+        end_h = rem["operating_h"]["p50"]
+    else:
+        lives = {"battery": (au.battery_h,) * 3,
+                 "air": None if au.air_h is None else (au.air_h,) * 3}
+        end_h = au.operating_h if math.isfinite(au.operating_h) else au.battery_h
+    finite = [v[2] for v in lives.values() if v is not None and math.isfinite(v[2])]
+    horizon = min(max(min([end_h] + finite) if math.isfinite(end_h) else max(finite or [1.0]),
+                      1e-6) * 1.25, 1e6)
     minutes = horizon < 2.0
     scale = 60.0 if minutes else 1.0
     tt = np.linspace(0.0, horizon, 200)
-    for key, life in (("battery", au.battery_h), ("air", au.air_h)):
-        if life is None or not math.isfinite(life):
+    for key, life in lives.items():
+        if life is None or not math.isfinite(life[1]) or life[1] <= 0:
             continue
-        left = np.clip(100.0 * (1.0 - tt / life), 0.0, 100.0)
+        left = np.clip(start[key] * (1.0 - tt / life[1]), 0.0, 100.0)
         x.plot(tt * scale, left, color=COLOURS[key],
-               label=f"{key}: empty at {_dur(life)}", lw=1.2)
-    x.axvline(end_h * scale, color="#444444", lw=0.7, ls=(0, (3, 2)))
-    x.text(end_h * scale, 103, f" end {_dur(end_h)}", ha="left", va="bottom", fontsize=8)
-    x.axvspan(0, session_s / 3600.0 * scale, color="#E8E8E8", lw=0, zorder=0)
+               label=f"{key}: empty at {_dur(life[1])}", lw=1.2)
+        if life[0] != life[2] and math.isfinite(life[2]):
+            x.axvspan(life[0] * scale, min(life[2], horizon) * scale, color=COLOURS[key],
+                      alpha=0.12, lw=0)
+    if math.isfinite(end_h):
+        x.axvline(end_h * scale, color="#444444", lw=0.7, ls=(0, (3, 2)))
+        x.text(end_h * scale, 103, f" end {_dur(end_h)}", ha="left", va="bottom", fontsize=8)
+    if rem is None:
+        x.axvspan(0, session_s / 3600.0 * scale, color="#E8E8E8", lw=0, zorder=0)
     x.set_ylim(0, 115)
     x.set_yticks([0, 25, 50, 75, 100])
     x.set_xlim(0, horizon * scale)
-    x.set_xlabel(f"operating time [{'min' if minutes else 'h'}]")
+    x.set_xlabel(f"time from {'now' if rem is not None else 'a full charge'} "
+                 f"[{'min' if minutes else 'h'}]")
     x.set_ylabel("left [%]")
     x.legend(loc="lower left")
     return fig

@@ -346,7 +346,11 @@ class SessionPage:
         out = [self.head("autonomy", "Autonomy")]
         if not a.available:
             return out[0] + _na(a.reason)
+        rem = a.remaining
         out_fig = self.fig(F.depletion(a, self.r.facts.duration_s),
+                           "From the session's end: the charge above the cut-off and the air "
+                           "above the lowest supply pressure, at the session's duty; shaded: "
+                           "P10 to P90 of when each runs out." if rem is not None else
                            "Battery and usable air left at the session's mean draw; shaded "
                            "grey at the left: the session itself "
                            f"({duration_text(self.r.facts.duration_s / 3600.0)}).")
@@ -363,7 +367,10 @@ class SessionPage:
                 ["task cycles that fit",
                  num(self.key("autonomy", "cycles"), str(a.cycles)) if a.cycles is not None
                  else "–", f"{s['cycle_s']:.1f} s a cycle" if s.get("cycle_s") else ""]]
-        tab = table(["", "time", "at"], rows, raw=True)
+        tab = table(["", "time", "at"], rows, raw=True,
+                    caption="On a full charge and full tanks, at the session's mean draw.")
+        if rem is not None:
+            tab = _time_left(rem) + tab
         assume = _kv([
             ("battery", f"{s['battery_capacity_Ah']:g} A·h at {s['battery_voltage_V']:g} V, "
                         f"{100 * s['battery_usable_fraction']:g} % usable = "
@@ -471,6 +478,30 @@ class SessionPage:
                 body = f"<strong>{body}</strong>"
             out.append(f'<li class="{line.level}">{body}</li>')
         return "<ul>" + "".join(out) + "</ul>"
+
+
+def _time_left(rem: dict[str, Any]) -> str:
+    """The time left from the session's end: P50 with P10-P90, and the state it starts from."""
+    def span(p: dict[str, float] | None) -> str:
+        if p is None:
+            return "–"
+        return (f"{duration_text(p['p50'])} (P10–P90 {duration_text(p['p10'])} to "
+                f"{duration_text(p['p90'])})")
+
+    soc = rem.get("state_of_charge") or {}
+    r0 = rem["battery_internal_resistance_ohm"]
+    leak = rem["leak_NL_per_min"]
+    rows = [["time left", span(rem["operating_h"]), f"limited by the {esc(rem['limiting'])}"],
+            ["battery", span(rem["battery_h"]),
+             (f"charge {100 * soc['end']['value']:.0f} ± {100 * soc['end']['std']:.0f} % "
+              f"(start {100 * soc['start']['value']:.0f} %), R0 {r0['value']:.3f} ± "
+              f"{r0['std']:.3f} Ω ({esc(r0['source'])})") if soc.get("end") else
+             "a full pack: the log has no bus voltage"],
+            ["air", span(rem.get("air_h")),
+             f"tank {rem['tank_pressure_bar']:.2f} bar, leak {leak['value']:.2f} ± "
+             f"{leak['std']:.2f} NL/min"]]
+    return table(["", "time", "from"], rows, raw=True,
+                 caption="From the session's end, at its duty (its complete cycles repeated).")
 
 
 def _summary_time(key: str, hours: float) -> str:
