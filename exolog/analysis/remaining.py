@@ -97,14 +97,22 @@ class EndState:
                 "tank": self.tank.to_dict() if self.tank else None, "notes": self.notes}
 
 
-def session_end_state(log: SessionLog, device: DeviceSettings, energy: EnergyReport
-                      ) -> EndState:
+def session_end_state(log: SessionLog, device: DeviceSettings | None = None,
+                      energy: EnergyReport | None = None, params=None) -> EndState:
     """The battery (R0, RC pair, state of charge) and the tank (pressure, leak) at the end.
 
-    ``energy`` is the session's :func:`~exolog.analysis.energy.session_energy`: its
-    board and valve power per tick enter the pack current, its muscles' air the leak.
-    Either part is ``None`` (with a note) when the log lacks what it needs.
+    ``energy`` is the session's :func:`~exolog.analysis.energy.session_energy` (computed
+    here, with ``params``, when not given): its board and valve power per tick enter
+    the pack current, its muscles' air the leak. Either part is ``None`` (with a
+    note) when the log lacks what it needs. The battery's model, with the identified
+    resistances, is ``state.battery.model``; its state of charge ``state.battery.soc_end``;
+    the tank's ``state.tank.end_bar`` and ``state.tank.leak_NL_per_min``.
     """
+    device = device if device is not None else DeviceSettings()
+    if energy is None:
+        from .energy import session_energy
+
+        energy = session_energy(log, params=params, device=device)
     notes: list[str] = []
     where = str(log.path)
     pack = pack_samples(log, energy)
@@ -144,8 +152,12 @@ class Percentiles:
 
     @classmethod
     def of(cls, x: np.ndarray) -> "Percentiles":
-        q = np.percentile(x, [10.0, 50.0, 90.0]) if len(x) else [math.nan] * 3
-        return cls(*(float(v) for v in q))
+        """P10, P50, P90 of the draws (``inf`` where the draws are: nothing runs out)."""
+        if not len(x):
+            return cls(math.nan, math.nan, math.nan)
+        big = 1e300   # interpolating between infinities would give NaN
+        q = np.percentile(np.where(np.isinf(x), big, x), [10.0, 50.0, 90.0])
+        return cls(*(math.inf if v >= big / 2 else float(v) for v in q))
 
     def to_dict(self) -> dict:
         return {"p10": self.p10, "p50": self.p50, "p90": self.p90}
@@ -254,8 +266,8 @@ def remaining_time(state: EndState, rep: EnergyReport, device: DeviceSettings,
         muscles = rep.totals.air_total_NL / max(rep.duration_s, 1e-9) * 60.0
         draw = np.full(DRAWS, muscles)
         ends = np.full(DRAWS, end_bar.value)
-    air = air_hours(device, ends, min_supply_bar, draw) if (has_air or tank is not None) \
-        else None
+    # no muscles logged: the air time is not known (a leak alone is no duty's air)
+    air = air_hours(device, ends, min_supply_bar, draw) if has_air else None
     op = bat if air is None else np.minimum(bat, air)
     bp, ap = Percentiles.of(bat), (Percentiles.of(air) if air is not None else None)
     limiting = "battery" if ap is None or bp.p50 <= ap.p50 else "air"
