@@ -58,6 +58,8 @@ CHEMISTRIES = tuple(CELL_OCV)
 #: temperature, ageing), V per cell, one standard deviation: what the voltage can
 #: tell about the charge is no better than this.
 OCV_STD_V_PER_CELL = 0.010
+#: The highest pack voltage a curve may state (the device file's voltage range).
+MAX_PACK_V = 1000.0
 #: The state-of-charge grid of the quasi-static forecast.
 GRID_POINTS = 401
 
@@ -83,8 +85,9 @@ def curve_problem(curve: Sequence[Sequence[float]]) -> str | None:
             return f"point {i + 1} is {pt!r}, not a pair [state_of_charge, volts] of numbers"
         if not 0.0 <= pt[0] <= 1.0:
             return f"point {i + 1}'s state of charge {pt[0]!r} is outside 0..1"
-        if not pt[1] > 0:
-            return f"point {i + 1}'s voltage {pt[1]!r} is not positive"
+        if not 0 < pt[1] <= MAX_PACK_V:
+            return (f"point {i + 1}'s voltage {pt[1]!r} is outside its physical range "
+                    f"(0, {MAX_PACK_V:g}] V")
     for i in range(1, len(pts)):
         if not pts[i][0] > pts[i - 1][0]:
             return (f"the states of charge are not ascending (point {i + 1}: {pts[i][0]!r} "
@@ -586,6 +589,8 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
     notes: list[str] = []
     dts = np.diff(t)
     dt = float(np.median(dts))
+    if not dt > 0:
+        return None
     per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
     q_Ah = np.cumsum(i * per) / 3600.0
     x = q_Ah / prior.capacity_Ah

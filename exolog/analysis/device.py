@@ -168,6 +168,9 @@ class DeviceSettings:
             why = curve_problem(self.battery_ocv_curve)
             if why:
                 raise ConfigError(f"battery_ocv_curve: {why}")
+            # pairs of floats in a tuple, however given: the settings stay hashable
+            object.__setattr__(self, "battery_ocv_curve", tuple(
+                (float(a), float(b)) for a, b in self.battery_ocv_curve))
         full = self.ocv_curve[-1][1]
         if self.battery_cutoff_V >= full:
             raise ConfigError(

@@ -69,6 +69,10 @@ def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
     i = np.asarray(pr["motor_current_A"], dtype=np.float64)
     ok = np.isfinite(t) & np.isfinite(v) & np.isfinite(i) & (v > 0)
     t, v, i = t[ok], v[ok], i[ok]
+    # strictly increasing stamps: a duplicated or backward sample has no period of its own
+    if len(t):
+        keep = np.concatenate([[True], t[1:] > np.maximum.accumulate(t)[:-1]])
+        t, v, i = t[keep], v[keep], i[keep]
     if len(t) < 2:
         return None
     ts = log.sample_time_s
