@@ -564,45 +564,17 @@ def _soc_window(m: BatteryModel, ocv: np.ndarray, x: np.ndarray, x_ref: float, s
     return Estimate(value, max((hi - lo) / 2.0, 1e-4), "voltage")
 
 
-def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
-                     prior: BatteryModel) -> BatteryFit | None:
-    """R0, the RC pair and the state of charge at the start and end, from a session.
-
-    Parameters
-    ----------
-    t_s, bus_V, pack_A : the power topic's samples: time, terminal voltage and the
-        pack's current (each the mean over the period before it), finite ones only
-        are used.
-    prior : the device's pack (curve, capacity, the resistances' prior, cut-off).
-
-    Returns ``None`` when fewer than 50 samples are usable. R0 is read when the
-    current varies enough (else the prior, its std 30 %); the RC pair where the fit
-    shows it (its resistance above three stds), else the prior. The state of charge
-    at each end is read from the voltage corrected for both (over 30 s) and the two
-    are tied by the charge counted between them; its std is the curve's: a volt of
-    doubt is a wide interval where the curve is flat.
-    """
-    ok = np.isfinite(t_s) & np.isfinite(bus_V) & np.isfinite(pack_A)
-    t, v, i = (np.asarray(a, dtype=np.float64)[ok] for a in (t_s, bus_V, pack_A))
-    if len(t) < 50:
-        return None
-    notes: list[str] = []
-    dts = np.diff(t)
-    dt = float(np.median(dts))
-    if not dt > 0:
-        return None
-    per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
-    q_Ah = np.cumsum(i * per) / 3600.0
-    x = q_Ah / prior.capacity_Ah
-    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
+def _fit_pack(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float,
+              prior: BatteryModel, w: int, notes: list[str]
+              ) -> tuple[Estimate, Estimate, float, np.ndarray, np.ndarray]:
+    """R0, R1, the time constant, the polarisation at each sample and the fit's residual."""
+    span = float(t[-1] - t[0])
+    circuit = _Circuit(v, i, x, dt)
     # the start's charge, refined with the fit: the curve's offset c0 moves it
     s0 = float(np.mean(prior.soc_at(v[:w] + prior.r0_ohm * i[:w]) + x[:w]))
-    span = float(t[-1] - t[0])
-
-    circuit = _Circuit(v, i, x, dt)
 
     def settle(tau: float) -> tuple:
-        """The start's charge refined at a held time constant: the curve's offset moves it."""
+        """The fit at a held time constant, the start's charge refined with it."""
         nonlocal s0
         for _ in range(8):
             c0 = float(circuit.coef(tau, prior.ocv(s0 - x))[0])
@@ -632,20 +604,25 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
         notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "
                      f"{why}")
         r0 = Estimate(prior.r0_ohm, PRIOR_STD_FRACTION * prior.r0_ohm, "prior")
-    shown = tau > 0 and coef[3] > 0 and coef[3] > 3.0 * std[3]
-    if shown:
-        r1, tau1 = Estimate(float(coef[3]), float(std[3])), tau
-        v1 = coef[3] * _lowpass(i, math.exp(-dt / tau)) + coef[4] * math.exp(-dt / tau) ** \
-            np.arange(len(i))
-    else:
-        r1 = Estimate(prior.r1_ohm, PRIOR_STD_FRACTION * prior.r1_ohm, "prior")
-        tau1 = prior.tau1_s
-        v1 = r1.value * _lowpass(i, math.exp(-dt / tau1))
-    m = prior.replace(r0_ohm=r0.value, r1_ohm=r1.value, tau1_s=tau1)
-    ocv = v + r0.value * i + v1
-    head, tail = slice(0, w), slice(len(t) - w, len(t))
-    sag_std = lambda sl: math.hypot(float(np.mean(i[sl])) * r0.std,  # noqa: E731
-                                    float(np.mean(v1[sl])) * r1.std / max(r1.value, 1e-9))
+    if tau > 0 and coef[3] > 0 and coef[3] > 3.0 * std[3]:   # the data show the RC pair
+        a = math.exp(-dt / tau)
+        v1 = coef[3] * _lowpass(i, a) + coef[4] * a ** np.arange(len(i))
+        return r0, Estimate(float(coef[3]), float(std[3])), tau, v1, resid
+    r1 = Estimate(prior.r1_ohm, PRIOR_STD_FRACTION * prior.r1_ohm, "prior")
+    return r0, r1, prior.tau1_s, r1.value * _lowpass(i, math.exp(-dt / prior.tau1_s)), resid
+
+
+def _read_charge(m: BatteryModel, ocv: np.ndarray, i: np.ndarray, v1: np.ndarray,
+                 x: np.ndarray, w: int, r0: Estimate, r1: Estimate, q_Ah: float,
+                 notes: list[str]) -> tuple[Estimate, Estimate, Estimate, Estimate]:
+    """The charge at each end by voltage, and both tied by the charge counted."""
+    n = len(ocv)
+    head, tail = slice(0, w), slice(n - w, n)
+
+    def sag_std(sl: slice) -> float:
+        return math.hypot(float(np.mean(i[sl])) * r0.std,
+                          float(np.mean(v1[sl])) * r1.std / max(r1.value, 1e-9))
+
     s_a = _soc_window(m, ocv, x, 0.0, head, sag_std(head))
     s_b = _soc_window(m, ocv, x, float(x[-1]), tail, sag_std(tail))
     drawn = float(x[-1])
@@ -656,20 +633,57 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
     start = (wa * s_a.value + wb * b_start.value) / (wa + wb)
     # the curve's own error is common to both readings: no credit for averaging it
     start_std = (wa * s_a.std + wb * b_start.std) / (wa + wb)
-    gap = s_a.value - b_start.value
-    if abs(gap) > 3.0 * math.hypot(s_a.std, b_start.std):
+    if abs(s_a.value - b_start.value) > 3.0 * math.hypot(s_a.std, b_start.std):
         notes.append(f"state of charge: the voltage says {s_a.value:.2f} at the start and "
                      f"{s_b.value:.2f} at the end, {drawn:.3f} apart by the charge counted "
-                     f"({q_Ah[-1]:.3f} A·h of {prior.capacity_Ah:g}): the capacity or the OCV "
+                     f"({q_Ah:.3f} A·h of {m.capacity_Ah:g}): the capacity or the OCV "
                      "curve in the device file is off")
-    s_start = Estimate(float(np.clip(start, 0.0, 1.0)), start_std, "voltage and counted charge")
-    s_end = Estimate(float(np.clip(start - drawn, 0.0, 1.0)), math.hypot(start_std, d_std),
-                     "voltage and counted charge")
+    how = "voltage and counted charge"
+    s_start = Estimate(float(np.clip(start, 0.0, 1.0)), start_std, how)
+    s_end = Estimate(float(np.clip(start - drawn, 0.0, 1.0)), math.hypot(start_std, d_std), how)
     if s_end.std > FLAT_STD:
         slope = float(m.slope_V(s_end.value))
         notes.append(f"state of charge: the OCV curve is flat here ({1e3 * slope / 100:.1f} mV "
                      f"per % of charge at {s_end.value:.2f}): the voltage reads the charge "
                      f"only to ±{s_end.std:.2f}")
+    return s_a, s_b, s_start, s_end
+
+
+def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
+                     prior: BatteryModel) -> BatteryFit | None:
+    """R0, the RC pair and the state of charge at the start and end, from a session.
+
+    Parameters
+    ----------
+    t_s, bus_V, pack_A : the power topic's samples: time, terminal voltage and the
+        pack's current (each the mean over the period before it), finite ones only
+        are used.
+    prior : the device's pack (curve, capacity, the resistances' prior, cut-off).
+
+    Returns ``None`` when fewer than 50 samples are usable. R0 is read when the
+    current varies enough (else the prior, its std 30 %); the RC pair where the fit
+    shows it (its resistance above three stds), else the prior. The state of charge
+    at each end is read from the voltage corrected for both (over 30 s) and the two
+    are tied by the charge counted between them; its std is the curve's: a volt of
+    doubt is a wide interval where the curve is flat.
+    """
+    ok = np.isfinite(t_s) & np.isfinite(bus_V) & np.isfinite(pack_A)
+    t, v, i = (np.asarray(a, dtype=np.float64)[ok] for a in (t_s, bus_V, pack_A))
+    if len(t) < 50:
+        return None
+    dts = np.diff(t)
+    dt = float(np.median(dts))
+    if not dt > 0:
+        return None
+    notes: list[str] = []
+    per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
+    q_Ah = np.cumsum(i * per) / 3600.0
+    x = q_Ah / prior.capacity_Ah
+    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
+    r0, r1, tau1, v1, resid = _fit_pack(t, v, i, x, dt, prior, w, notes)
+    m = prior.replace(r0_ohm=r0.value, r1_ohm=r1.value, tau1_s=tau1)
+    s_a, s_b, s_start, s_end = _read_charge(m, v + r0.value * i + v1, i, v1, x, w, r0, r1,
+                                            float(q_Ah[-1]), notes)
     return BatteryFit(r0_ohm=r0, r1_ohm=r1, tau1_s=tau1, soc_start=s_start, soc_end=s_end,
                       soc_start_voltage=s_a, soc_end_voltage=s_b, counted_Ah=float(q_Ah[-1]),
                       model=m, residual_rms_V=float(np.sqrt(np.mean(resid ** 2))), notes=notes)
