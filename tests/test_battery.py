@@ -257,12 +257,20 @@ def test_a_log_without_power_gets_the_full_charge_projection(tmp_path, runner):
 def test_batch_row_has_the_charge_and_the_identified_resistance(tmp_path):
     from exolog.analysis.batch.row import battery_columns
 
-    d = DeviceSettings(battery_internal_resistance_ohm=0.2)
-    sim = simulate_scenario("drain", seed=3, duration_s=30.0, device=d, battery_soc_start=0.8)
+    d = DeviceSettings(battery_internal_resistance_ohm=0.2,
+                       battery_polarisation_resistance_ohm=0.08,
+                       battery_polarisation_time_constant_s=20.0)
+    sim = simulate_scenario("drain", seed=3, duration_s=120.0, device=d, battery_soc_start=0.8)
     path = tmp_path / "row.mcap"
     write_log(path, sim.info, sim.streams, start_ns=sim.start_ns)
-    # analysed with the default device: its prior (0.12 ohm) is not what the log shows
-    row = battery_columns(session_autonomy(read_log(path)))
+    # analysed with the default device: its priors (0.12 ohm, 0.04 ohm over 30 s) are not
+    # what the log shows
+    aut = session_autonomy(read_log(path))
+    fit = aut.end_state.battery
+    assert fit.r1_ohm.source == "identified"
+    assert abs(fit.r1_ohm.value - 0.08) < 2.0 * fit.r1_ohm.std
+    assert fit.tau1_s == pytest.approx(20.0, rel=0.5)
+    row = battery_columns(aut)
     assert row["battery_internal_resistance_source"] == "identified"
     assert row["battery_internal_resistance_ohm"] == pytest.approx(0.2, rel=0.05)
     assert row["state_of_charge_start"] == pytest.approx(0.8, abs=0.03)

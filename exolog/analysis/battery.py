@@ -587,9 +587,11 @@ def _fit_pack(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: fl
     fast = float(np.std(np.diff(i))) / math.sqrt(2.0)   # the current's sample-to-sample part
     tau = 0.0
     coef, std, resid = settle(0.0)   # first without the RC pair: a fair start's charge
+    ls_std = std
     if fast >= MIN_CURRENT_STD_A:    # then the time constant searched, the charge again
         tau = circuit.search(prior.ocv(s0 - x), span, SEARCH_STRIDE)
         coef, std, resid = settle(tau)
+        ls_std = std.copy()
         if tau > 0:  # what the time constant's own doubt (x1.5 either way) does to them
             shape = prior.ocv(s0 - x)
             up = circuit.coef(min(1.5 * tau, span), shape)
@@ -604,7 +606,9 @@ def _fit_pack(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: fl
         notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "
                      f"{why}")
         r0 = Estimate(prior.r0_ohm, PRIOR_STD_FRACTION * prior.r0_ohm, "prior")
-    if tau > 0 and coef[3] > 0 and coef[3] > 3.0 * std[3]:   # the data show the RC pair
+    # the data show the RC pair when its polarisation stands out of the noise (the fit's
+    # own std); how large R1 is depends on the time constant too (the wider std)
+    if tau > 0 and coef[3] > 0 and coef[3] > 3.0 * ls_std[3]:
         a = math.exp(-dt / tau)
         v1 = coef[3] * _lowpass(i, a) + coef[4] * a ** np.arange(len(i))
         return r0, Estimate(float(coef[3]), float(std[3])), tau, v1, resid
