@@ -301,3 +301,16 @@ def test_fleet_summary_trends_the_resistance():
     doc = fleet_summary(rows, _Settings())
     tr = doc["devices"]["exo-a"]["trends"]["battery_internal_resistance_ohm"]
     assert tr["significant"] and tr["slope_per_day"] == pytest.approx(0.01, rel=0.1)
+
+
+def test_a_wrong_capacity_shows_as_voltage_and_counted_charge_disagreeing():
+    truth = _linear(capacity_Ah=0.5, r0_ohm=0.1)
+    rng = np.random.default_rng(4)
+    cur = np.concatenate([np.full(rng.integers(5, 40), rng.uniform(0.5, 3.0))
+                          for _ in range(300)])[:4000]
+    run = discharge(truth, 0.9, 0.1, current_A=cur)
+    t = np.arange(len(cur)) * 0.1
+    right = identify_battery(t, run.terminal_V, cur, truth)
+    assert not any("capacity" in n for n in right.notes)
+    wrong = identify_battery(t, run.terminal_V, cur, truth.replace(capacity_Ah=1.0))
+    assert any("the capacity or the OCV curve" in n for n in wrong.notes)
