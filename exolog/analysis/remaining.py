@@ -238,7 +238,7 @@ def remaining_time(state: EndState, rep: EnergyReport, device: DeviceSettings,
         pk = state.pack
         sel, why = _duty_window(rep, pk.t_s)
         if why:
-            notes.append(why)
+            notes.append(f"{rep.log}: {why}")
         power = pk.power_W[sel]
         dt = float(np.median(np.diff(pk.t_s)))
         duty_s, duty_W = float(len(power) * dt), float(np.mean(power))
