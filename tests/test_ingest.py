@@ -668,12 +668,15 @@ def test_describe_handles_all_nan_fields(tmp_path: Path) -> None:
 REPO = Path(__file__).resolve().parent.parent
 #: sha256 over every aligned array of each bundled sample log, as read before the
 #: timing of real loggers was added (exolog 0.1's nearest-slot alignment): the myRIO's
-#: exact 10 ms logs must read bit for bit the same.
+#: exact 10 ms logs must read bit for bit the same. Pinned again when the logs were
+#: regenerated for the battery's power topic, by the reader that still gave the old
+#: digests on the old logs. Reading is parsing and IEEE arithmetic: the same on
+#: every x86-64 machine.
 SAMPLE_DIGESTS = {
-    "excitation.mcap": "16be92ed03b2bbe20f0e4679662ddcfd170bad3ac08568883599dd8927269a27",
-    "fig3.mcap": "2d09bd8842e2444b7ac7727dcd13b0c25a66190e0abc2a27b2cb25fdcede8c24",
-    "joystick_2kg.mcap": "0cbcf86f68bd9c2ca803ee70b9909f569a578d34db9fd4c5beedb150d6d3e38c",
-    "lift_5kg.mcap": "9928fd1f54e8f4cd303cb1f966ec702ff4bd728392f1258870d688636a3b58d0",
+    "excitation.mcap": "06e057ba8e4e1354f340847f8c016fe66eeb8f3480a5fffe4c215c53aa483cd2",
+    "fig3.mcap": "d32529ebe3f3feb6b65f51dc34286b9724e714c5e33bcda8f19577d98bc9b990",
+    "joystick_2kg.mcap": "b47b628333685e41dfaa09d5da1c76f4cbe3951f185d8bc289af56d6a6729f2c",
+    "lift_5kg.mcap": "271726aeac7f45a63c0f4901d524b99bea07905f0294b0c8d87e38829baee26f",
 }
 
 
