@@ -42,14 +42,14 @@ SAMPLES = {
     "joystick_2kg.mcap": ("joystick", 3, 40.0),
 }
 
-#: Truth keys that sum over the closed loop (energies, air, charge): relative tolerance.
-#: Two CPUs differ by up to 4e-4 (the excitation run's net motor work).
-SUMMED_TRUTH = ("air_NL_muscle1", "air_NL_muscle2", "motor_mechanical_J",
-                "motor_electrical_J", "valves_electrical_J", "electronics_electrical_J",
-                "battery_charge_Ah")
-SUMMED_REL = 1e-3
-#: Every other float of the truth comes from the parameters by arithmetic alone.
-OTHER_REL = 1e-12
+#: Truth keys that come from the parameters by arithmetic alone: equal to rounding.
+FROM_PARAMETERS = ("params", "inertia_kgm2", "gravity_moment_Nm", "duration_s",
+                   "electronics_electrical_J", "state_of_charge_start", "leak_NL_per_min")
+PARAMETER_REL = 1e-12
+#: Every other float of the truth is a result of the closed loop (energies, air,
+#: charge, end states): relative tolerance. Two CPUs differ by up to 4e-4 (the
+#: excitation run's net motor work).
+CLOSED_LOOP_REL = 1e-3
 #: A logged series' RMS difference may be this fraction of its spread (standard
 #: deviation) in the committed log; two CPUs differ by up to 0.6 % (motor torque).
 SERIES_REL = 0.02
@@ -122,14 +122,14 @@ def compare_truth(new: dict, old: dict) -> tuple[list[str], list[str]]:
     bad: list[str] = []
     notes: list[str] = []
 
-    def walk(a: object, b: object, where: str, key: str) -> None:
+    def walk(a: object, b: object, where: str, exact: bool) -> None:
         if isinstance(b, dict) and isinstance(a, dict):
             if set(a) != set(b):
                 bad.append(f"{where}: keys {sorted(set(a) ^ set(b))} in one only")
             for k in sorted(set(a) & set(b)):
-                walk(a[k], b[k], f"{where}.{k}", k)
+                walk(a[k], b[k], f"{where}.{k}", exact or k in FROM_PARAMETERS)
         elif isinstance(b, float) and isinstance(a, (int, float)) and not isinstance(a, bool):
-            tol = SUMMED_REL if key in SUMMED_TRUTH else OTHER_REL
+            tol = PARAMETER_REL if exact else CLOSED_LOOP_REL
             r = _rel(float(a), b)
             if not (math.isfinite(r) and r <= tol):
                 bad.append(f"{where}: {a!r} against {b!r}, {r:.2g} relative (limit {tol:g})")
@@ -142,7 +142,7 @@ def compare_truth(new: dict, old: dict) -> tuple[list[str], list[str]]:
         if name not in new or name not in old:
             bad.append(f"truth.json: {name} in one only")
             continue
-        walk(new[name], old[name], f"truth.json {name}", "")
+        walk(new[name], old[name], f"truth.json {name}", False)
     return bad, notes
 
 
