@@ -85,6 +85,19 @@ def _in_process(path: Path, n: int) -> tuple[tuple[float, float], tuple[float, f
             (min(w for w, _ in new), min(c for _, c in new)))
 
 
+def _default_baseline() -> str:
+    """The merge base with ``main``, or ``origin/main`` in a clone of another branch
+    (CI's clone has no local ``main``); HEAD itself, with a note, if neither is there."""
+    for ref in ("main", "origin/main"):
+        res = subprocess.run(["git", "-C", str(REPO), "merge-base", "HEAD", ref],
+                             capture_output=True, text=True)
+        if res.returncode == 0:
+            return res.stdout.strip()
+    print("note: no main branch here; the baseline is HEAD itself")
+    return subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0)
@@ -93,9 +106,7 @@ def main() -> None:
     add_repeat_option(ap)
     args = ap.parse_args()
     path = long_log(args.hours)
-    rev = args.baseline_rev or subprocess.run(
-        ["git", "-C", str(REPO), "merge-base", "HEAD", "main"], check=True,
-        capture_output=True, text=True).stdout.strip()
+    rev = args.baseline_rev or _default_baseline()
     argv = ["autonomy", str(path), "--json"]
     with tempfile.TemporaryDirectory() as tmp:
         base = _baseline_tree(rev, Path(tmp) / "baseline")
