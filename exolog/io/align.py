@@ -20,6 +20,8 @@ The grid is ``t_k = t0 + k*ts``, ``k = 0 .. n-1``: ``ts`` is the session's
   :attr:`SessionLog.power_raw`, and put on the grid by linear interpolation
   between consecutive power samples at most :data:`POWER_MAX_INTERP_S` (2.5 power
   periods) apart; farther apart, or outside the power samples, the slot is NaN.
+* A joint angle that wraps (jumps of about a turn, or a mapping's ``wrap = true``)
+  is unwrapped into a continuous angle first, with a warning (:func:`wrap_jumps`).
 * Out-of-range values (table :data:`LIMITS`) and non-finite values become NaN;
   saturated values are kept. Every NaN is ``False`` in :attr:`SessionLog.valid`.
 
@@ -68,9 +70,13 @@ _VACUUM_BAR = -1.01325  # gauge pressure of a perfect vacuum
 #: Outside [lowest, highest] a value is impossible → NaN and counted as out of range;
 #: at or beyond ``saturation`` (sensor full scale) it is kept and counted as saturated.
 #: Non-finite values (±Infinity) are out of range for every signal.
+#: A joint may turn full circles (a pendulum's swing-up): its continuous angle is
+#: allowed this many turns either way; past that a value is a glitch, not a motion.
+ANGLE_TURNS_MAX = 4
+_ANGLE_MAX_RAD = 2 * math.pi * ANGLE_TURNS_MAX
 LIMITS: dict[str, tuple[float, float, float | None]] = {
-    "angle_rad": (-math.pi, math.pi, None),
-    "ref_angle_rad": (-math.pi, math.pi, None),
+    "angle_rad": (-_ANGLE_MAX_RAD, _ANGLE_MAX_RAD, None),
+    "ref_angle_rad": (-_ANGLE_MAX_RAD, _ANGLE_MAX_RAD, None),
     "joystick_rad": (-math.pi, math.pi, None),
     # 10 bar full scale = tank pressure; no pneumatic muscle holds 50 bar (one corrupt
     # 1e15 bar sample would otherwise become tonnes of air and a supply no tank has).
@@ -410,6 +416,42 @@ def _check_values(topic: str, fields: dict[str, np.ndarray], rel_s: _RelTimes,
                           f"{topic} {f}: {n_sat} samples at sensor full scale "
                           f"(>= {sat:g}), first at {rel_s[at_sat]:.2f} s; kept, "
                           "the true value may be higher")
+
+
+def wrap_jumps(v: np.ndarray) -> np.ndarray:
+    """Indices ``i`` where a wrapped angle jumps by about a turn from ``v[i]`` to the next
+    finite sample (NaN skipped): a step larger than half a turn whose size is within a
+    quarter turn of a whole turn, in a signal that stays within one turn's span (a
+    wrapped signal does: ``[-pi, pi)`` or ``[0, 2 pi)``)."""
+    idx = np.flatnonzero(np.isfinite(v))
+    if len(idx) < 2:
+        return np.zeros(0, np.int64)
+    x = v[idx]
+    if float(x.max() - x.min()) > 2 * math.pi * 1.01:
+        return np.zeros(0, np.int64)  # spans more than a turn: not a wrapped signal
+    d = np.diff(x)
+    turn = 2 * math.pi
+    jump = (np.abs(d) > math.pi) & (np.abs(np.abs(d) - turn) < turn / 4)
+    return idx[:-1][jump]
+
+
+def _unwrap_angle(topic: str, cols: dict[str, np.ndarray], rel_s: _RelTimes,
+                  wrap: bool | None, probs: Problems) -> None:
+    """Unwrap a wrapped joint angle in place (``wrap``: True always, False never, None
+    when jumps of about a turn are found), and say so. Samples are in time order."""
+    if topic != "/exo/joint" or "angle_rad" not in cols or wrap is False:
+        return
+    v = cols["angle_rad"]
+    jumps = wrap_jumps(v)
+    if not len(jumps) and not wrap:
+        return
+    ok = np.isfinite(v)
+    if ok.sum() >= 2:
+        v[ok] = np.unwrap(v[ok])
+    why = "as the mapping asks (wrap = true)" if wrap else "jumps of about 2π detected"
+    first = f", the first at {rel_s[int(jumps[0])]:.2f} s" if len(jumps) else ""
+    probs.add("unwrapped", f"{topic} angle_rad: unwrapped into a continuous angle ({why}; "
+                           f"{len(jumps)} wraps{first})")
 
 
 def _gap_report(topic: str, missing: np.ndarray, offset: int, ts: float,
@@ -812,8 +854,12 @@ def truncation_message(res: Any, salvaged: int = 0) -> str | None:
 def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo | None,
                  probs: Problems, *, strict: bool, session_count: int,
                  truncation: str | None, bytes_lost: int, size_bytes: int,
-                 unknown_topics: list[str]) -> SessionLog:
-    """The grid, alignment and quality checks shared by every reader (module docstring)."""
+                 unknown_topics: list[str], wrap_angle: bool | None = None) -> SessionLog:
+    """The grid, alignment and quality checks shared by every reader (module docstring).
+
+    ``wrap_angle``: unwrap the joint angle (True), never (False), or when it is seen
+    to wrap (None, :func:`wrap_jumps`).
+    """
     joint = samples["/exo/joint"]
     assembled = {"/exo/joint": joint.assemble()}
     timed = {"/exo/joint": TopicQuality("/exo/joint")}  # the grid needs the joint's timing
@@ -853,6 +899,7 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
             if f not in acc.seen:
                 probs.add("field", f"{topic}: field {f} is absent from every message; "
                                    f"{SIGNAL_NAMES[topic][f]} is not available")
+        _unwrap_angle(topic, cols, rel_s, wrap_angle, probs)
         _check_values(topic, cols, rel_s, q, probs, acc)
         out: dict[str, np.ndarray] = {}
         if topic == "/exo/power":
@@ -898,6 +945,7 @@ def session_from_topics(
     bytes_lost: int = 0,
     size_bytes: int = 0,
     unknown_topics: list[str] | tuple[str, ...] = (),
+    wrap_angle: bool | None = None,
 ) -> SessionLog:
     """Build a :class:`SessionLog` from already-decoded per-topic arrays.
 
@@ -926,6 +974,8 @@ def session_from_topics(
         duration in s.
     bytes_lost, size_bytes, unknown_topics
         Copied into the result.
+    wrap_angle
+        As in :func:`align_topics` (a mapping's ``wrap`` on ``angle_rad``).
 
     Returns
     -------
@@ -959,6 +1009,6 @@ def session_from_topics(
     return align_topics(path, accs, info, probs, strict=strict,
                   session_count=0 if info is None else 1, truncation=truncation,
                   bytes_lost=bytes_lost, size_bytes=size_bytes,
-                  unknown_topics=list(unknown_topics))
+                  unknown_topics=list(unknown_topics), wrap_angle=wrap_angle)
 
 

@@ -48,7 +48,12 @@ class DecodedLog:
         return session_from_topics(self.path, self.info, self.topics, strict=strict,
                                    problems=self.problems, truncation=self.truncation,
                                    bytes_lost=self.bytes_lost, size_bytes=self.size_bytes,
-                                   unknown_topics=self.unknown_topics)
+                                   unknown_topics=self.unknown_topics,
+                                   wrap_angle=self._wrap())
+
+    def _wrap(self) -> bool | None:
+        src = self.mapping.signals.get("angle_rad")
+        return None if src is None else src.wrap
 
 
 

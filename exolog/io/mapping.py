@@ -25,6 +25,9 @@ Each signal is one of the aligned names of :data:`exolog.io.logformat.SIGNAL_NAM
 ...). A value is converted as ``to_unit(raw * scale + offset)``; ``unit`` is one of
 :data:`UNITS` for the signal's dimension, ``"counts"`` (``scale`` then carries the
 unit) or ``"mA"`` with ``range = [at 4 mA, at 20 mA]`` for a current-loop sensor.
+``wrap = true`` on ``angle_rad`` says the encoder wraps (``[-pi, pi)`` or
+``[0, 2 pi)``): the angle is unwrapped into a continuous one (jumps of about a turn
+are unwrapped without it too; ``wrap = false`` keeps them).
 Log format v1 itself is the built-in mapping :data:`V1`.
 """
 
@@ -128,6 +131,9 @@ class SignalSource:
     range: tuple[float, float] | None = None
     absolute: bool = False
     time: str | None = None
+    #: The joint angle wraps (``[-pi, pi)`` or ``[0, 2 pi)``): True unwraps it, False
+    #: never, None when jumps of about a turn are seen (:func:`exolog.io.align.wrap_jumps`).
+    wrap: bool | None = None
 
     @property
     def v1(self) -> tuple[str, str]:
@@ -205,7 +211,7 @@ V1 = ChannelMapping(
 _TOP_KEYS = {"format", "time", "time_unit", "time_group", "start_time", "session", "signals",
              "delimiter", "decimal", "unit_row", "skip_rows", "description"}
 _SIGNAL_KEYS = {"topic", "field", "joint", "group", "channel", "column", "unit", "scale",
-                "offset", "range", "absolute", "time"}
+                "offset", "range", "absolute", "time", "wrap"}
 _SESSION_KEYS = {"device_id", "controller", "controller_params", "load_kg", "theta0_rad",
                  "theta0_deg", "sample_time_s", "geometry", "notes"}
 
@@ -356,6 +362,10 @@ def _signal_source(name: str, spec: Any, fmt: str, path: Path) -> SignalSource:
             raise ConfigError(f"signals.{name}.absolute: true or false, pressures only",
                               path)
         kw["absolute"] = spec["absolute"]
+    if "wrap" in spec:
+        if not isinstance(spec["wrap"], bool) or name != "angle_rad":
+            raise ConfigError(f"signals.{name}.wrap: true or false, angle_rad only", path)
+        kw["wrap"] = spec["wrap"]
     src = SignalSource(name, **kw)
     need = {"mcap": ("topic",), "tdms": ("channel",), "csv": ("column",),
             "lvm": ("column",)}[fmt]
@@ -510,9 +520,13 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
         missing = [k for k in ("load_kg", "theta0_rad", "geometry")
                    if k not in kw]
         if missing:
+            d = info
+            said = {"load_kg": f"load {d.load_kg:g} kg",
+                    "theta0_rad": f"theta0 {math.degrees(d.theta0_rad):g}°",
+                    "geometry": "the paper's geometry"}
             warnings.append(f"session facts not in the log, the mapping or --fact: "
-                            f"{', '.join(missing)}; exolog's defaults apply (load 5 kg, "
-                            "theta0 20°, the paper's geometry)")
+                            f"{', '.join(missing)}; exolog's defaults apply "
+                            f"({', '.join(said[k] for k in missing)})")
         if "sample_time_s" not in kw:
             if ts_from_stamps_s is None:
                 raise ConfigError(f"{where}: sample_time_s unknown; give it in [session] "

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..._malloc import trim
 from ...errors import LogContentError, UsageError
+from ...ranges import MODEL as MODEL_RANGES
 from ...io import SessionLog
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
@@ -20,12 +21,13 @@ from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
-from .didim import (fit_didim, didim_score, make_segments, pressure_commands,
+from .didim import (StartNotFinite, TooFewSegments, fit_didim, didim_score, make_segments, pressure_commands,
                     segment_length, segment_starts)
 from .idim import IdimData, fit_idim, idim_score
 from .names import (DIDIM_ONLY, IDX, LIMIT_NAMES, LINEAR_NAMES, LOWER, METHODS,
                     MIN_PRESSURE_BAR, MUSCLE_MODEL_CHOICES, MUSCLE_PARAMS, PARAM_NAMES,
-                    SCALE_PARAMS, SHAPE_FREE_DEFAULT, SHAPE_NAMES, TYPICAL, UPPER)
+                    SCALE_PARAMS, SHAPE_FREE_DEFAULT, SHAPE_NAMES, SHORT_RUN_REL_STD,
+                    SHORT_RUN_S, TYPICAL, UPPER)
 from .results import (IdentificationResult, LogInfo, MethodResult, ParameterEstimate)
 from .valve import ValveEstimate, estimate_valve
 
@@ -336,9 +338,68 @@ def choose_model(fits: dict[str, ModelFit], requested: str) -> tuple[str, str]:
         return "mckibben", (f"McKibben: its information criterion is lower by {d_ic:.1f} "
                             f"(> {IC_MARGIN:g}) and its held-out torque fit is "
                             f"{d_fit:+.2f} points better")
-    return "linear", (f"linear: McKibben's information criterion is lower by only {d_ic:.1f} "
-                      f"(needs > {IC_MARGIN:g}) or its held-out fit is not better "
-                      f"({d_fit:+.2f} points); the simpler model is kept")
+    if d_ic > IC_MARGIN:
+        return "linear", (f"linear: McKibben's information criterion is lower by {d_ic:.1f} "
+                          f"(> {IC_MARGIN:g}) but its held-out torque fit is "
+                          f"{-d_fit:.2f} points worse; the simpler model is kept")
+    ic = (f"lower by only {d_ic:.1f}" if d_ic > 0 else f"higher by {-d_ic:.1f}")
+    return "linear", (f"linear: McKibben's information criterion is {ic} "
+                      f"(needs to be lower by > {IC_MARGIN:g}); the simpler model is kept")
+
+
+#: Below this an inertia is no joint's (the parameters files' range, exolog/ranges.py).
+INERTIA_MIN_KGM2 = MODEL_RANGES["inertia_kgm2"].lo
+
+
+def _scale_source(n: str, st: _State) -> str:
+    if n in st.opts.fixed:
+        return "given with --fixed"
+    if n == "motor_gain":
+        return "the default"
+    return "from the session's load and geometry"
+
+
+def _explain_unphysical(st: _State, data: IdimData, motion: list[str], model: str,
+                        r: MethodResult | None, path: str) -> str | None:
+    """A non-physical inertia (negative, or below any joint's): which fixed value the
+    data contradict, found by freeing each fixed scale value in turn.
+
+    The gravity moment is tried first (a session fact a mapping often lacks), then
+    the motor gain. A contradicted value that is only a default is returned, to be
+    freed (with a warning); one given with ``--fixed``, or no value that explains it,
+    is a :class:`LogContentError` quoting the estimate.
+    """
+    if r is None or "inertia_kgm2" not in r.free:
+        return None
+    J = r.values["inertia_kgm2"]
+    if math.isfinite(J) and J >= INERTIA_MIN_KGM2:
+        return None
+    said = f"inertia_kgm2 comes out {J:.4g} kg·m² (IDIM), which no joint has"
+    for n in ("gravity_moment_Nm", "motor_gain"):
+        others = [m for m in SCALE_PARAMS if m != n]
+        if n in motion or any(o in motion or st.values[o] == 0 for o in others):
+            continue
+        if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
+            continue
+        try:
+            t = fit_idim(data, motion + [n], st.values, model, score=False)
+        except (LogContentError, np.linalg.LinAlgError):
+            continue
+        Jt, est, sd = t.values["inertia_kgm2"], t.values[n], t.stds[n]
+        if not (math.isfinite(Jt) and Jt >= INERTIA_MIN_KGM2 and math.isfinite(est)):
+            continue
+        why = (f"{said}: the data contradict the fixed {n} = {st.values[n]:.5g} "
+               f"({_scale_source(n, st)}); freed, it comes out {est:.5g} ± {sd:.2g} "
+               f"and the inertia {Jt:.5g} kg·m²")
+        if n in st.opts.fixed:
+            raise LogContentError(why + f"; drop --fixed {n}, or check the value", path)
+        st.warnings.append(why + "; identified with it free (give the session's geometry "
+                           "and load, or --fixed the right value)" if n == "gravity_moment_Nm"
+                           else why + "; identified with it free (check the command's units)")
+        return n
+    raise LogContentError(
+        f"{said}, and freeing the gravity moment or the motor gain does not explain it: "
+        "check the signs and units of the angle and the commands, and the mapping", path)
 
 
 def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodResult | None,
@@ -354,7 +415,23 @@ def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodRe
                 lo_n = LOWER.get(n, 0.0)
                 start[n] = max(v, lo_n * 1.01 + 1e-9) if math.isfinite(lo_n) else v
     free = [n for n in free_names if model == "mckibben" or n not in SHAPE_NAMES]
-    res, prob, _ = fit_didim(st.logs, free, st.values, start, model, st.dead_ticks, progress)
+    try:
+        res, prob, _ = fit_didim(st.logs, free, st.values, start, model, st.dead_ticks,
+                                 progress)
+    except StartNotFinite as exc:
+        # IDIM's estimate makes a segment diverge: start from the prior values instead
+        # (the parameters file's, or exolog's defaults), checked the same way.
+        fallback = dict(st.values)
+        fallback["pressure_time_constant_s"] = start["pressure_time_constant_s"]
+        try:
+            res, prob, _ = fit_didim(st.logs, free, st.values, fallback, model,
+                                     st.dead_ticks, progress)
+        except StartNotFinite:
+            raise LogContentError(
+                f"DIDIM cannot start: {exc.args[0]}, and from the prior values too; "
+                "use --method idim, or check the fixed values against the data",
+                st.logs[0].path) from None
+        st.warnings.append(f"DIDIM started from the prior values: {exc.args[0]}")
     seg_len = prob.seg_len
     vsegs = [make_segments(L, seg_len, "validation", st.dead_ticks) for L in st.logs]
     v_all, per, ends = didim_score(vsegs, res.values, seg_len, model)
@@ -453,11 +530,32 @@ def _identify(sessions: list[SessionLog], opts: Options, params: DeviceParams | 
     fits = _fit_models(st, data, motion, models) if motion else {}
     model, why_model = choose_model(fits, opts.muscle_model) if fits else (models[0], "")
     idim_res = fits[model].result if model in fits else None
+    freed = _explain_unphysical(st, data, motion, model, idim_res, logs[0].path)
+    if freed:  # a default scale value the data contradict: freed, and fitted again
+        motion.append(freed)
+        free_names.append(freed)
+        fits = _fit_models(st, data, motion, models)
+        model, why_model = choose_model(fits, opts.muscle_model)
+        idim_res = fits[model].result
     lap("idim")
     if progress is not None:
         progress(3, 10)
-    didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
-        if need_cmd else None
+    try:
+        didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
+            if need_cmd else None
+    except TooFewSegments as exc:
+        if method == "didim" or idim_res is None:
+            raise
+        st.warnings.append(f"{exc.args[0].split(';')[0]} ({logs[0].path}): IDIM only")
+        didim_res = None
+    if didim_res is not None and "inertia_kgm2" in didim_res.free \
+            and not didim_res.values["inertia_kgm2"] >= INERTIA_MIN_KGM2:
+        why = (f"DIDIM's inertia_kgm2 comes out {didim_res.values['inertia_kgm2']:.4g} kg·m², "
+               "at its bound: the re-simulation does not follow these data")
+        if method == "didim" or idim_res is None:
+            raise LogContentError(why + "; try --method idim", logs[0].path)
+        st.warnings.append(why + "; IDIM's estimate is reported")
+        didim_res = None
     lap("didim")
     if progress is not None:
         progress(9, 10)
@@ -500,8 +598,14 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     params = _parameters(st, final, model, widening, didim_res is not None)
     warnings = st.warnings
     warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
+    warnings += _short_run_warnings(final, logs)
+    # The offset the check holds is held at its estimate (at its prior value it would
+    # push its share into the freed value, and the check would see a contradiction).
+    held = dict(values)
+    if "torque_offset_Nm" in final.free:
+        held["torque_offset_Nm"] = final.values["torque_offset_Nm"]
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
-                            values, opts.fixed, model)
+                            held, opts.fixed, model)
     corr = correlation(final.covariance) if len(final.free) else np.zeros((0, 0))
     correlations = {"names": list(final.free), "matrix": corr.round(4).tolist()}
     for i, a in enumerate(final.free):
@@ -599,6 +703,21 @@ def _parameters(st: _State, final: MethodResult, model: str,
     return params
 
 
+def _short_run_warnings(final: MethodResult, logs: list[PreparedLog]) -> list[str]:
+    """A short run is used; each parameter it leaves loosely determined is named."""
+    used_s = sum(float(L.usable.sum()) * L.ts for L in logs)
+    if used_s >= SHORT_RUN_S:
+        return []
+    loose = [f"{n} {final.values[n]:.4g} ± {final.stds[n]:.2g}" for n in final.free
+             if final.stds.get(n) is not None and abs(final.values[n]) > 0
+             and final.stds[n] > SHORT_RUN_REL_STD * abs(final.values[n])]
+    if not loose:
+        return []
+    return [f"only {used_s:.1f} s of usable samples: too short to pin down "
+            f"{', '.join(loose)} (std above {100 * SHORT_RUN_REL_STD:g} %); a longer run, or "
+            "one that excites them more, would"]
+
+
 def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
                       didim_res: MethodResult | None, whiteness, widening) -> list[str]:
     warnings = []
@@ -666,5 +785,6 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
             src = "given with --fixed" if n in fixed else (
                 "the default" if n == "motor_gain" else "from the session's load and geometry")
             out.append(f"the data contradict the fixed {n} = {val:.5g} ({src}): freed, it "
-                       f"comes out {est:.5g} ± {sd:.2g}; check the load or the value")
+                       f"comes out {est:.5g} ± {sd:.2g}; check the load or the value "
+                       f"(--fixed {n}={est:.4g})")
     return out

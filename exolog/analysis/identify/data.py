@@ -23,8 +23,8 @@ from ...io import SessionLog
 from ...dynamics.params import ModelParams
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
-                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
+                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_DIRECTION_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
+                    MIN_SPEED_RAD_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
                     edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
@@ -329,12 +329,14 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
         & np.isfinite(u2) & np.isfinite(u3)
     min_run = 2 * edge + int(1.0 / ts)
     valid_runs = [(a, b) for a, b in runs(ok) if b - a >= min_run]
-    valid_s = sum(b - a - 2 * edge for a, b in valid_runs) * ts
-    if valid_s < MIN_VALID_S:
+    # No fixed duration: a short run is used, and the parameters' std say what it
+    # supports (core._short_run_warnings). Only a run too short to filter is refused.
+    if not valid_runs:
+        longest = max((b - a for a, b in runs(ok)), default=0) * ts
         raise LogContentError(
-            f"only {max(valid_s, 0.0):.1f} s of usable samples (angle, pressures and commands "
-            f"all present, in runs of at least 1 s); identification needs at least "
-            f"{MIN_VALID_S:g} s: record a longer session", path)
+            f"no run of usable samples (angle, pressures and commands all present) of at "
+            f"least {min_run * ts:.1f} s (the longest is {longest:.1f} s): identification "
+            "drops the filter's edges at each end; record a longer session", path)
     span = float(np.nanmax(theta[ok]) - np.nanmin(theta[ok]))
     if span < MIN_MOTION_RAD:
         raise LogContentError(
@@ -598,10 +600,12 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
             out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar "
                          f"while its gate was open (theta {'above' if k == 1 else 'below'} "
                          f"theta0)")
-    if up < need or down < need:
+    need_dir = MIN_DIRECTION_S / ts
+    if up < need_dir or down < need_dir:
         out["coulomb_friction_Nm"] = (
             f"no steady motion in both directions (|omega| > {MIN_SPEED_RAD_S} rad/s for "
-            f"{up * ts:.1f} s flexing, {down * ts:.1f} s extending; need {MIN_ACTIVE_S:g} s each)")
+            f"{up * ts:.2f} s flexing, {down * ts:.2f} s extending; need "
+            f"{MIN_DIRECTION_S:g} s each)")
     return out
 
 

@@ -505,6 +505,14 @@ def segment_length(ts: float) -> int:
     return max(4, int(round(SEGMENT_S / ts)))
 
 
+class TooFewSegments(LogContentError):
+    """Fewer than four 0.4 s segments in the training part: DIDIM has nothing to fit."""
+
+
+class StartNotFinite(LogContentError):
+    """The segments' simulation is not finite at the starting point (it diverged)."""
+
+
 def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float],
               start: dict[str, float], model: str = "linear", dead_ticks: int = 0,
               progress: Callable[[int, int], None] | None = None
@@ -521,8 +529,8 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
         stride = int(math.ceil(total / MAX_DIDIM_SEGMENTS))
     segs = [make_segments(L, seg_len, "train", dead_ticks, stride) for L in logs]
     if sum(len(s.starts) for s in segs) < 4:
-        raise LogContentError("too few usable 0.4 s segments for DIDIM; record a longer session",
-                              logs[0].path)
+        raise TooFewSegments("too few usable 0.4 s segments for DIDIM; record a longer "
+                             "session", logs[0].path)
     prob = DidimProblem(segs, free, values, seg_len, model)
     lo = np.array([LOWER.get(n, 0.0) for n in free])
     hi = np.array([UPPER.get(n, np.inf) for n in free])
@@ -535,6 +543,10 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
     parts = prob.parts(x0)
     ra = np.concatenate([a.ravel() for a, _ in parts])
     rp = np.concatenate([b.ravel() for _, b in parts])
+    if not (np.all(np.isfinite(ra)) and np.all(np.isfinite(rp))):
+        raise StartNotFinite(
+            "the segments' simulation diverges at the start (" + ", ".join(
+                f"{n} = {v:.4g}" for n, v in zip(free, x0)) + ")", logs[0].path)
     prob.w_theta = 1.0 / max(float(np.sqrt(np.mean(ra**2))), 1e-5)
     prob.w_p = 1.0 / max(float(np.sqrt(np.mean(rp**2))), 1e-3)
     evals = [0]

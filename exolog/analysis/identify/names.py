@@ -59,11 +59,19 @@ SEGMENT_S = 0.4
 #: neighbourhood), in seconds, and at least this many ticks.
 EDGE_S = 0.3
 EDGE_TICKS_MIN = 30
-MIN_VALID_S = 5.0
+#: No fixed duration is required: what the data support is read from the parameters'
+#: std and the condition number. Below this many seconds of usable samples a run is
+#: "short", and each parameter it leaves poorly determined (relative std above
+#: SHORT_RUN_REL_STD) is named in a warning.
+SHORT_RUN_S = 5.0
+SHORT_RUN_REL_STD = 0.1
 MIN_MOTION_RAD = math.radians(2.0)
 MIN_PRESSURE_BAR = 0.05
 #: A muscle or a direction of motion must be seen this long to identify its parameter.
 MIN_ACTIVE_S = 1.0
+#: Coulomb friction needs motion both ways: this long each way at least (a few filter
+#: periods); past it the estimate's std says whether the run pinned it down.
+MIN_DIRECTION_S = 0.25
 MIN_SPEED_RAD_S = 0.1
 SIGN_SMOOTH_RAD_S = 0.01
 #: Block length of the jackknife (IDIM rows, DIDIM segments).

@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 
 from ...dynamics.params import ModelParams
+from ...errors import LogContentError
+from ...ranges import MODEL as MODEL_RANGES
 from ...dynamics.physics import DeviceParams
 from ..device import DeviceSettings
 from ..resolve import model_dict
@@ -226,6 +228,13 @@ class IdentificationResult:
     def model_params(self) -> ModelParams:
         """The first log's model with the identified values (``inertia_kgm2`` fixed)."""
         v = {n: p.value for n, p in self.parameters.items()}
+        rng = MODEL_RANGES["inertia_kgm2"]
+        if not rng.holds(v["inertia_kgm2"]):
+            # Quote the estimate itself, not a value clipped into the range.
+            raise LogContentError(f"the identified inertia_kgm2 = {v['inertia_kgm2']:.4g} "
+                                  f"kg·m² is outside its physical range {rng}: no model "
+                                  "to use or write; see the warnings",
+                                  self.logs[0].path if self.logs else None)
         return self.base_params.replace(**self.device_changes(),
-                                        inertia_kgm2=max(v["inertia_kgm2"], 1e-6),
+                                        inertia_kgm2=v["inertia_kgm2"],
                                         gravity_moment_Nm=v["gravity_moment_Nm"])
