@@ -53,7 +53,8 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {
         "excitation": _write(d / "exc60.mcap", "excitation", 100, 60.0),
         "lift": _write(d / "lift45.mcap", "lift", 1, 45.0),
-        "short": _write(d / "short.mcap", "excitation", 5, 3.0),
+        # too short to filter (a short run that can be filtered is used: test_identify_rigs)
+        "short": _write(d / "short.mcap", "excitation", 5, 1.2),
         "still": _write(d / "still.mcap", "excitation", 6, 12.0,
                         replace("/exo/joint", angle_rad=0.9, velocity_rad_s=0.0)),
         "nopressure": _write(d / "nop.mcap", "excitation", 7, 12.0,

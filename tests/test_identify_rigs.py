@@ -149,3 +149,45 @@ def test_model_choice_note_says_why(d_ic, d_fit, needle, absent):
     assert model == "linear"
     assert needle in why and absent not in why, why
     assert math.isfinite(d_ic)
+
+
+# -- muscles only: no command topic, no motor -----------------------------------------
+@pytest.fixture(scope="module")
+def muscles_only(tmp_path_factory: pytest.TempPathFactory):
+    """25 s of lifts with the motor unpowered, logged without /exo/command."""
+    from exolog.dynamics.scenarios import SCENARIOS, START_NS, simulate_scenario
+    from exolog.io.writer import write_log
+
+    path = tmp_path_factory.mktemp("muscles") / "muscles.mcap"
+    truth = SCENARIOS["lift"].truth.replace(motor_gain=0.0)
+    sim = simulate_scenario("lift", seed=2, duration_s=25.0, truth=truth)
+    assert np.abs(sim.trajectory.u[:, 2] * truth.motor_gain).max() == 0.0
+    write_log(path, sim.info, [s for s in sim.streams if s.topic != "/exo/command"],
+              start_ns=START_NS)
+    return path, sim, truth
+
+
+def test_muscles_only_session_without_commands_is_identified(muscles_only):
+    path, sim, truth = muscles_only
+    r = identify_logs([read_log(path)])
+    P = r.parameters
+    assert _rel(P["muscle1_gain_N_per_bar"].value, truth.muscle1_gain_N_per_bar) < 0.02
+    assert _rel(P["inertia_kgm2"].value, sim.truth["inertia_kgm2"]) < 0.05
+    assert P["viscous_friction_Nms"].std is not None
+    assert not P["motor_gain"].identifiable and "no motor" in P["motor_gain"].reason
+    # the motor does not set the scale here, so no check pretends the gravity moment is
+    # contradicted by freeing it against the absent motor's gain
+    assert not any("contradict" in w for w in r.warnings), r.warnings
+    assert r.actuators[0]["motor"] is False
+
+
+def test_muscles_only_session_resimulates_from_the_pressures(muscles_only, tmp_path):
+    from exolog.analysis.resim import resimulate
+
+    path, _, _ = muscles_only
+    log = read_log(path)
+    assert "identification" not in log.ruled_out
+    r = identify_logs([log])
+    res = resimulate(log, r.params)
+    ol = res.to_dict()["open_loop"]
+    assert ol["source"] == "pressures" and ol["angle_fit_percent"] > 90.0

@@ -98,8 +98,9 @@ LIMITS: dict[str, tuple[float, float, float | None]] = {
 ANALYSIS_NEEDS: dict[str, tuple[tuple[str, ...], ...]] = {
     "closed-loop resim": (("/exo/reference", "/exo/session"),),
     "open-loop resim": (("/exo/command",), ("/exo/muscles",)),
-    # a motor-only session identifies the motor and link; muscles add their gains
-    "identification": (("/exo/command",),),
+    # a motor-only session identifies the motor and link; muscles add their gains, and
+    # a muscles-only session (no command topic: no motor) identifies from the pressures
+    "identification": (("/exo/command",), ("/exo/muscles",)),
     "measured motor energy": (("/exo/power",),),
     "air consumption": (("/exo/muscles",),),
     "tank check": (("/exo/power",),),

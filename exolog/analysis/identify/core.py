@@ -376,8 +376,8 @@ def _explain_unphysical(st: _State, data: IdimData, motion: list[str], model: st
         return None
     said = f"inertia_kgm2 comes out {J:.4g} kg·m² (IDIM), which no joint has"
     for n in ("gravity_moment_Nm", "motor_gain"):
-        others = [m for m in SCALE_PARAMS if m != n]
-        if n in motion or any(o in motion or st.values[o] == 0 for o in others):
+        if n in motion or not _sets_scale([m for m in SCALE_PARAMS if m != n], motion,
+                                          st.values, data):
             continue
         if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
             continue
@@ -599,13 +599,8 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     warnings = st.warnings
     warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
     warnings += _short_run_warnings(final, logs)
-    # The offset the check holds is held at its estimate (at its prior value it would
-    # push its share into the freed value, and the check would see a contradiction).
-    held = dict(values)
-    if "torque_offset_Nm" in final.free:
-        held["torque_offset_Nm"] = final.values["torque_offset_Nm"]
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
-                            held, opts.fixed, model)
+                            values, opts.fixed, model)
     corr = correlation(final.covariance) if len(final.free) else np.zeros((0, 0))
     correlations = {"names": list(final.free), "matrix": corr.round(4).tolist()}
     for i, a in enumerate(final.free):
@@ -761,6 +756,18 @@ def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
     return warnings
 
 
+def _sets_scale(names: list[str], motion: list[str], values: dict[str, float],
+                data: IdimData) -> bool:
+    """Whether the held ``names`` set the scale: each fixed, nonzero, and (the motor
+    gain) with a motor in some log to act through."""
+    for o in names:
+        if o in motion or values[o] == 0:
+            return False
+        if o == "motor_gain" and not any(L.actuators.motor for L in data.logs):
+            return False
+    return True
+
+
 def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
                 fixed: dict[str, float], model: str) -> list[str]:
     """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it."""
@@ -768,9 +775,8 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
     for n in SCALE_PARAMS:
         if n in motion or n in MUSCLE_PARAMS:
             continue
-        others = [m for m in SCALE_PARAMS if m != n]
-        if any(o in motion or values[o] == 0 for o in others):
-            continue  # the other scale parameter is free or zero: freeing this one loses the scale
+        if not _sets_scale([m for m in SCALE_PARAMS if m != n], motion, values, data):
+            continue  # the other scale parameter is free, zero or absent: no scale left
         if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
             continue
         # The offset is held at its value: on a lift (sin(theta) from 0.3 to 0.9) a free
@@ -781,7 +787,17 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
         except (LogContentError, np.linalg.LinAlgError):
             continue
         est, sd, val = r.values[n], r.stds[n], values[n]
-        if abs(est - val) > max(4.0 * sd, 0.03 * abs(val)):
+        contradicted = abs(est - val) > max(4.0 * sd, 0.03 * abs(val))
+        if contradicted and "torque_offset_Nm" in motion:
+            # Held at its prior value, the offset pushes its own share into the freed
+            # value: a contradiction must also stand with the offset free (its std
+            # then carries the two's correlation).
+            try:
+                r2 = fit_idim(data, motion + [n], values, model, score=False)
+                contradicted = abs(r2.values[n] - val) > 2.0 * r2.stds[n]
+            except (LogContentError, np.linalg.LinAlgError):
+                pass
+        if contradicted:
             src = "given with --fixed" if n in fixed else (
                 "the default" if n == "motor_gain" else "from the session's load and geometry")
             out.append(f"the data contradict the fixed {n} = {val:.5g} ({src}): freed, it "

@@ -263,19 +263,18 @@ def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
 def session_actuators(log: SessionLog, need_commands: bool) -> Actuators:
     """The actuators ``log`` recorded (see the module docstring).
 
-    Raises :class:`LogContentError` when the log has none, or when the command topic
-    that IDIM needs for the motor torque is missing altogether (a session without
-    ``/exo/command`` could still have had a motor).
+    A session without ``/exo/command`` has no motor (a muscles-only session, the
+    motor unpowered): the muscles' pressures and the motion identify the rest.
+    Raises :class:`LogContentError` when the log has no actuator at all.
     """
     path = str(log.path)
     absent: dict[str, str] = {}
-    if "/exo/command" in log.missing_topics:
-        log.require("u3_Nm", analysis=("DIDIM identification (the commands drive the "
-                                       "re-simulation)" if need_commands
-                                       else "IDIM identification (the motor torque)"))
     motor = log.has("u3_Nm")
     if not motor:
-        absent["motor"] = "no motor command (u3_Nm) in this session"
+        absent["motor"] = ("no /exo/command topic: no motor in this session (muscles only; "
+                           "if the motor was powered, its torque is missing from the model)"
+                           if "/exo/command" in log.missing_topics
+                           else "no motor command (u3_Nm) in this session")
     muscles = []
     for i in (1, 2):
         pn = f"p{i}_bar"
