@@ -191,3 +191,66 @@ def test_muscles_only_session_resimulates_from_the_pressures(muscles_only, tmp_p
     res = resimulate(log, r.params)
     ol = res.to_dict()["open_loop"]
     assert ol["source"] == "pressures" and ol["angle_fit_percent"] > 90.0
+
+
+# -- a weakly excited session: unloaded, theta0 45°, both muscles at low pressure -------
+def _weak(seed: int, dead_ticks: int, duration_s: float, path: Path):
+    import exolog.dynamics.scenarios as scenarios
+
+    truth = scenarios.SCENARIOS["weak"].truth.replace(valve_dead_time_s=0.01 * dead_ticks)
+    sim = write_scenario(path, "weak", seed=seed, duration_s=duration_s, truth=truth)
+    return sim, truth
+
+
+def _valve_series(log, truth):
+    out = []
+    for i in (1, 2):
+        pc = np.clip(np.nan_to_num(log.signals[f"u{i}_N"]) / truth.muscle_nominal_gain_N_per_bar,
+                     0.0, truth.supply_pressure_bar)
+        out.append((np.asarray(log.signals[f"p{i}_bar"]), pc))
+    return out
+
+
+@pytest.mark.parametrize("dead_ticks", [0, 1])
+def test_weak_session_dead_time_found_as_it_is(tmp_path, dead_ticks):
+    from exolog.analysis.identify import estimate_valve
+
+    sim, truth = _weak(1, dead_ticks, 30.0, tmp_path / "weak.mcap")
+    assert sim.trajectory.p_meas_bar.max() < 0.12  # weak indeed: 0.01 bar of noise
+    v = estimate_valve(_valve_series(read_log(tmp_path / "weak.mcap"), truth), 0.01)
+    assert v.dead_time_ticks == dead_ticks
+    assert _rel(v.time_constant_s, truth.pressure_time_constant_s) < 0.03
+
+
+def test_dead_time_rule_prefers_zero_at_the_noise_level():
+    from exolog.analysis.identify.valve import choose_dead_ticks
+
+    n, s2 = 10_000, 1e-4
+    margin = math.log(n) * s2
+    assert choose_dead_ticks([1.0, 1.0 - 0.5 * margin, 1.1], s2, n) == 0  # weak: zero
+    assert choose_dead_ticks([1.0, 1.0 - 2.0 * margin, 1.1], s2, n) == 1  # clear: one
+    # among several within the margin of the least, the smallest
+    assert choose_dead_ticks([1.0, 0.5, 0.5 + 0.5 * margin, 0.5 - 0.5 * margin], s2, n) == 1
+
+
+@pytest.mark.slow
+def test_weak_session_accuracy(tmp_path):
+    """60 s of the weak session: what last round had, with the truth inside 3 std."""
+    from exolog.analysis.energy import session_energy
+
+    sim, truth = _weak(1, 0, 60.0, tmp_path / "weak.mcap")
+    log = read_log(tmp_path / "weak.mcap")
+    r = identify_logs([log])
+    P = r.parameters
+    for n, v in (("muscle1_gain_N_per_bar", truth.muscle1_gain_N_per_bar),
+                 ("muscle2_gain_N_per_bar", truth.muscle2_gain_N_per_bar)):
+        assert _rel(P[n].value, v) < 0.005, (n, P[n])
+    J = P["inertia_kgm2"]
+    assert _rel(J.value, sim.truth["inertia_kgm2"]) < 0.005
+    assert abs(J.value - sim.truth["inertia_kgm2"]) < 3 * J.std
+    assert P["valve_dead_time_s"].value == 0.0
+    assert not any("contradict the fixed motor_gain" in w for w in r.warnings), r.warnings
+    e = session_energy(log).to_dict()
+    for i in (1, 2):
+        assert _rel(e["actuators"][f"muscle{i}"]["air_NL"],
+                    sim.truth[f"air_NL_muscle{i}"]) < 0.03

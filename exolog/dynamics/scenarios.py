@@ -17,6 +17,8 @@ Scenarios
 ``excitation``  An identification run: 0.2 kg, ``theta0`` at 50° inside the range,
                 random moves across it and random force steps added to both
                 muscles' commands, so that both muscles work.
+``weak``        A weakly excited identification run: unloaded, ``theta0`` at 45°,
+                force steps of at most 0.06 bar worth on both muscles.
 ``joystick``    Tracking a joystick (eq. 1) pushed by a simulated user, 2 kg.
 ``axis``        A motor-only axis at 1 kHz, horizontal (no gravity): a torque offset,
                 Coulomb and viscous friction, no muscles (no ``/exo/muscles``); random
@@ -121,6 +123,12 @@ def _muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.n
     return u
 
 
+def _weak_muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random force steps on both muscles at low pressure (0 to 0.06 bar worth, against
+    0.01 bar of sensor noise)."""
+    return _muscle_excitation(p, rng, n) * 0.1
+
+
 def _motor_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
     """Random torque steps on the motor (±1.5 N·m, held 0.05–0.3 s), none on the muscles."""
     u = np.zeros((n, 3))
@@ -168,6 +176,11 @@ SCENARIOS: dict[str, Scenario] = {
                  HARDWARE_TRUTH.replace(load_kg=0.2, theta0_rad=math.radians(50.0)),
                  "suboptimal", _excitation_reference,
                  default_duration_s=60.0, excitation=_muscle_excitation),
+        Scenario("weak", "weakly excited identification run: unloaded, theta0 = 45°, both "
+                 "muscles at low pressure", HARDWARE_TRUTH.replace(
+                     load_kg=0.0, theta0_rad=math.radians(45.0)),
+                 "suboptimal", _excitation_reference, default_duration_s=60.0,
+                 excitation=_weak_muscle_excitation),
         Scenario("joystick", "tracking a joystick pushed by a user (eq. 1), 2 kg",
                  HARDWARE_TRUTH.replace(load_kg=2.0), "suboptimal", _joystick_reference,
                  default_duration_s=40.0),

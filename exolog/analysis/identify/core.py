@@ -599,8 +599,9 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     warnings = st.warnings
     warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
     warnings += _short_run_warnings(final, logs)
+    confirm = _didim_confirm(st, final, model) if final.method == "didim" else None
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
-                            values, opts.fixed, model)
+                            values, opts.fixed, model, confirm)
     corr = correlation(final.covariance) if len(final.free) else np.zeros((0, 0))
     correlations = {"names": list(final.free), "matrix": corr.round(4).tolist()}
     for i, a in enumerate(final.free):
@@ -768,9 +769,33 @@ def _sets_scale(names: list[str], motion: list[str], values: dict[str, float],
     return True
 
 
+def _didim_confirm(st: _State, final: MethodResult, model: str
+                   ) -> Callable[[str], tuple[float, float] | None]:
+    """DIDIM with one more parameter freed, from the reported estimate: a fixed value
+    IDIM finds contradicted is confirmed (or not) by the method reported, since IDIM's
+    measured-pressure regressors bias it where the muscles barely work (noise against
+    0.06 bar steps): on such a session it put the true motor gain 1 at 0.77 ± 0.02."""
+    def run(n: str) -> tuple[float, float] | None:
+        start = dict(st.values)
+        start.update(final.values)
+        try:
+            r, _, _ = fit_didim(st.logs, list(final.free) + [n], st.values, start, model,
+                                st.dead_ticks)
+        except (LogContentError, np.linalg.LinAlgError):
+            return None
+        return r.values[n], r.stds[n]
+    return run
+
+
 def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
-                fixed: dict[str, float], model: str) -> list[str]:
-    """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it."""
+                fixed: dict[str, float], model: str,
+                confirm: Callable[[str], tuple[float, float] | None] | None = None
+                ) -> list[str]:
+    """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it.
+
+    ``confirm(name)`` (the reported method with ``name`` freed too: ``(estimate, std)``)
+    has the last word on a contradiction IDIM finds; its estimate is the one quoted.
+    """
     out = []
     for n in SCALE_PARAMS:
         if n in motion or n in MUSCLE_PARAMS:
@@ -797,6 +822,11 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
                 contradicted = abs(r2.values[n] - val) > 2.0 * r2.stds[n]
             except (LogContentError, np.linalg.LinAlgError):
                 pass
+        if contradicted and confirm is not None:
+            got = confirm(n)
+            if got is not None:
+                est, sd = got
+                contradicted = abs(est - val) > max(4.0 * sd, 0.03 * abs(val))
         if contradicted:
             src = "given with --fixed" if n in fixed else (
                 "the default" if n == "motor_gain" else "from the session's load and geometry")

@@ -12,12 +12,16 @@ where ``p(k)`` is the sample at tick ``k``, taken before that tick's command act
 pressure model can take both).
 
 Method: for each candidate ``d`` the equation above is linear in ``e``, so one
-closed-form least squares per ``d`` over every sample gives ``e`` and its residual;
-the ``d`` with the least residual wins (a wrong ``d`` leaves a residual of
-``(1 - e)`` times each command step, far above the sensor noise). ``tau_p`` is then
-refined by output error at that ``d`` (the pressure simulated from the commands
-alone), on at most :data:`REFINE_S` seconds of data, which removes the bias that the
-measured pressure's noise gives the equation error.
+closed-form least squares per ``d`` over every sample gives ``e`` (a start for the
+lag). Each ``d``'s ``tau_p`` is then refined by output error (the pressure simulated
+from the commands alone), on at most :data:`REFINE_S` seconds of data, which removes
+the bias that the measured pressure's noise gives the equation error: on weakly
+excited muscles (steps of 0.06 bar against 0.01 bar of noise) the equation error
+preferred one tick too many and a lag a third short. The dead time is decided on the
+output error, by a test at the noise level: the smallest ``d`` whose residual sum of
+squares is within ``ln(N) sigma^2`` of the least (``sigma^2`` the sensor noise, from
+the residual's tick-to-tick differences; ``ln N`` is the information criterion's
+price of one parameter), so zero is kept unless the data show a delay.
 """
 
 from __future__ import annotations
@@ -97,16 +101,43 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
     e = np.clip(np.where(zz > 0, zy / np.where(zz > 0, zz, 1.0), 0.0), 0.0, 1.0 - 1e-12)
     rss = yy - 2 * e * zy + e * e * zz
     rms = np.sqrt(np.maximum(rss, 0.0) / counts)
-    d = int(np.argmin(rms))
-    tau0 = -ts / math.log(e[d]) if e[d] > 0 else 0.0
-    tau = _refine_tau(used, ts, d, tau0)
-    return ValveEstimate(tau, d, d * ts, float(rms[d]), int(counts[d]),
+    taus = [-ts / math.log(x) if x > 0 else 0.0 for x in e]
+    parts = _refine_parts(used, ts)
+    if not parts:
+        d = int(np.argmin(rms))
+        return ValveEstimate(taus[d], d, d * ts, float(rms[d]), int(counts[d]),
+                             tuple(float(r) for r in rms))
+    fits = [_refine_tau(parts, ts, d, taus[d]) for d in range(max_dead_ticks + 1)]
+    rss = [c for _, c in fits]
+    best = int(np.argmin(rss))
+    d = choose_dead_ticks(rss, _noise_var(parts, ts, fits[best][0], best),
+                          sum(int(ok.sum()) for _, _, ok, _ in parts))
+    return ValveEstimate(fits[d][0], d, d * ts, float(rms[d]), int(counts[d]),
                          tuple(float(r) for r in rms))
 
 
-def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
-                tau0: float) -> float:
-    """Output-error ``tau_p`` at dead time ``d`` (bounded, log-spaced search)."""
+def choose_dead_ticks(rss: list[float], noise_var: float, n: int) -> int:
+    """The smallest dead time whose output-error ``rss`` is within ``ln(n)`` noise
+    variances of the least: a tick more must buy more than the noise would."""
+    best = min(rss)
+    margin = math.log(max(n, 2)) * max(noise_var, 0.0)
+    return next(d for d, r in enumerate(rss) if r <= best + margin)
+
+
+def _noise_var(parts: list[tuple], ts: float, tau: float, d: int) -> float:
+    """The sensor noise's variance: half the variance of the output-error residual's
+    tick-to-tick differences at the best fit (the slow model error cancels in them)."""
+    diffs = []
+    for pm, pc, ok, p0 in parts:
+        r = np.where(ok, pm - valve_response(pc, tau, ts, p0, d), np.nan)
+        dr = np.diff(r)
+        diffs.append(dr[np.isfinite(dr)])
+    dr = np.concatenate(diffs) if diffs else np.zeros(0)
+    return float(np.var(dr) / 2.0) if len(dr) > 1 else 0.0
+
+
+def _refine_parts(series: list[tuple[np.ndarray, np.ndarray]], ts: float) -> list[tuple]:
+    """The first :data:`REFINE_S` seconds of each series, for the output error."""
     n_max = int(REFINE_S / ts)
     parts = []
     for pm, pc in series:
@@ -115,8 +146,12 @@ def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
         if ok.sum() < 10:
             continue
         parts.append((pm, pc, ok, float(pm[ok][0])))
-    if not parts:
-        return tau0
+    return parts
+
+
+def _refine_tau(parts: list[tuple], ts: float, d: int, tau0: float) -> tuple[float, float]:
+    """Output-error ``tau_p`` at dead time ``d`` (bounded, log-spaced search) and its
+    residual sum of squares."""
 
     def cost(z: float) -> float:
         tau = math.exp(z)
@@ -129,4 +164,4 @@ def _refine_tau(series: list[tuple[np.ndarray, np.ndarray]], ts: float, d: int,
 
     res = optimize.minimize_scalar(cost, bounds=(max(lo, guess - 2.0), min(hi, guess + 2.0)),
                                    method="bounded", options={"xatol": 1e-4})
-    return float(math.exp(float(res.x)))
+    return float(math.exp(float(res.x))), float(res.fun)
