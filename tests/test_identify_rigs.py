@@ -254,3 +254,23 @@ def test_weak_session_accuracy(tmp_path):
     for i in (1, 2):
         assert _rel(e["actuators"][f"muscle{i}"]["air_NL"],
                     sim.truth[f"air_NL_muscle{i}"]) < 0.03
+
+
+# -- the bundled samples read clean ----------------------------------------------------
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("name", ["lift_5kg", pytest.param("joystick_2kg",
+                                                          marks=pytest.mark.slow)])
+def test_bundled_sample_is_not_called_a_model_miss(name):
+    """The simulator's own sessions: the model matches the plant, and the whiteness
+    verdict (on end errors with the start state projected out) says so."""
+    r = identify_logs([read_log(REPO / "sample_logs" / f"{name}.mcap")])
+    assert r.whiteness["didim"].white, r.whiteness["didim"]
+    assert not any("not white" in w or "contradict" in w for w in r.warnings), r.warnings
+
+
+def test_an_instant_valve_is_said_to_have_no_measurable_lag():
+    r = identify_logs([read_log(REPO / "sample_logs" / "fig3.mcap")])
+    tau = [w for w in r.warnings if w.startswith("pressure_time_constant_s")]
+    assert len(tau) == 1 and "no lag is measurable" in tau[0], r.warnings

@@ -72,7 +72,10 @@ methods' estimates under ``estimates``.
 
 Fit % is measured on the last ``validate`` fraction of each log, not used for
 the fit; the residual whiteness check is a Ljung-Box test on the validation residuals
-(IDIM: the equation residual every 0.1 s; DIDIM: each segment's end error).
+(IDIM: the equation residual every 0.1 s; DIDIM: each segment's end error, with the
+segment's start angle and speed projected out as in the fit, since the error of a
+start speed differentiated from the encoder is shared by consecutive segments and
+would fail the test on a model that matches the plant).
 
 Stages, one module each: :mod:`.data` (preparation, actuators present), :mod:`.idim`,
 :mod:`.didim`, :mod:`.valve` (lag and dead time), :mod:`.checks` (uncertainty,

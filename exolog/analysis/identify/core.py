@@ -21,7 +21,7 @@ from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
-from .didim import (StartNotFinite, TooFewSegments, fit_didim, didim_score, make_segments, pressure_commands,
+from .didim import (DidimProblem, StartNotFinite, TooFewSegments, fit_didim, didim_score, make_segments, pressure_commands,
                     segment_length, segment_starts)
 from .idim import IdimData, fit_idim, idim_score
 from .names import (DIDIM_ONLY, IDX, LIMIT_NAMES, LINEAR_NAMES, LOWER, METHODS,
@@ -434,12 +434,33 @@ def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodRe
         st.warnings.append(f"DIDIM started from the prior values: {exc.args[0]}")
     seg_len = prob.seg_len
     vsegs = [make_segments(L, seg_len, "validation", st.dead_ticks) for L in st.logs]
-    v_all, per, ends = didim_score(vsegs, res.values, seg_len, model)
+    v_all, per, _ = didim_score(vsegs, res.values, seg_len, model)
     res.fit_percent_validation = v_all
     res.per_log_fit_percent = per
-    res.whiteness = whiteness_test("didim segment end error", ends)
+    ends = projected_end_errors(vsegs, res, st.values, seg_len, model)
+    res.whiteness = whiteness_test("didim segment end error, start state projected out",
+                                   ends)
     res.residual_rho = lag1_autocorrelation(ends)
     return res
+
+
+def projected_end_errors(vsegs: list, res: MethodResult, values: dict[str, float],
+                         seg_len: int, model: str) -> np.ndarray:
+    """Each held-out segment's end error with its start angle and speed projected out,
+    as the fit does.
+
+    The plain end error carries the error of the start speed, which is a filtered
+    encoder difference: it varies slowly, so consecutive segments share it and the
+    end errors of a model that matches the plant exactly are correlated (the bundled
+    lift failed the whiteness test, p = 0.047, and passes it projected, p = 0.74).
+    Projected, what is left over a segment is what the model does not explain.
+    """
+    if sum(len(sg.starts) for sg in vsegs) == 0:
+        return np.zeros(0)
+    prob = DidimProblem(vsegs, list(res.free), values, seg_len, model)
+    x = np.array([res.values[n] for n in res.free], dtype=np.float64)
+    prob.set_basis(x)
+    return np.concatenate([ra[:, -1] for ra, _ in prob.parts(x) if len(ra)])
 
 
 def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
@@ -597,7 +618,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     widening = _widen(final, idim_res, didim_res)
     params = _parameters(st, final, model, widening, didim_res is not None)
     warnings = st.warnings
-    warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
+    warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening, logs[0].ts)
     warnings += _short_run_warnings(final, logs)
     confirm = _didim_confirm(st, final, model) if final.method == "didim" else None
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
@@ -715,7 +736,8 @@ def _short_run_warnings(final: MethodResult, logs: list[PreparedLog]) -> list[st
 
 
 def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
-                      didim_res: MethodResult | None, whiteness, widening) -> list[str]:
+                      didim_res: MethodResult | None, whiteness, widening,
+                      final_ts: float) -> list[str]:
     warnings = []
     if final.condition_number > 1e4:
         warnings.append(f"condition number {final.condition_number:.3g} is high: the excitation "
@@ -729,9 +751,16 @@ def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
                      else "outside its physical bounds (IDIM's least squares is unbounded)")
             warnings.append(f"{n} = {v:.4g} is {where} [{lo:g}, {hi:g}]: the data do not "
                             "pin it down")
+    ts = final_ts
     for n in final.free:
         sd = final.stds[n]
         v = final.values[n]
+        if n == "pressure_time_constant_s" and v < 0.1 * ts:
+            # exp(-ts/tau) is 0 to many digits: any lag this short fits alike
+            warnings.append(f"{n} comes out {v:.2g} s, under a tenth of the sample time "
+                            f"({ts:g} s): the pressures follow their commands within a tick, "
+                            "so no lag is measurable here")
+            continue
         if sd is not None and abs(v) > 0 and sd > 0.5 * abs(v) and \
                 n not in ("coulomb_friction_Nm", "torque_offset_Nm"):
             warnings.append(f"{n} is poorly determined: {v:.4g} ± {sd:.2g}")
