@@ -7,7 +7,8 @@ IDIM-LS (inverse dynamic model, least squares)
     ``J acc + b omega + f_c sgn(omega) = k1 X1 - k2 X2 + k_m u3 + tau_g``,
     so one linear least-squares solve fits them. Signals: the measured angle through a
     zero-phase 4th-order Butterworth low-pass (``sosfiltfilt``) whose cut-off follows
-    the motion (:func:`idim_cutoff_Hz`: 3–10 Hz, at most 0.4 of the sampling rate),
+    the motion (:func:`idim_cutoff_Hz`: 3–10 Hz on 10 ms logs, higher by
+    ``(10 ms / ts)^(1/5)`` on faster ones, at most 0.4 of the sampling rate),
     so 8th order in effect and no phase lag), differentiated by central differences
     (``omega``) and the second difference (``acc``). *Every* column is built from the
     raw samples first and then passed through the same filter ("parallel filtering"):
@@ -16,7 +17,8 @@ IDIM-LS (inverse dynamic model, least squares)
     smoothed exactly as ``acc`` is. The motor command is held over a tick (zero-order
     hold), so the second difference of the angle sees the mean of the commands of the
     two ticks around a sample (exact for piecewise-constant torque); the regressor is
-    that mean. The gates ``s(theta - theta0)`` switch on the measured angle, at the
+    that mean. The speed's sign (Coulomb friction) is a ``tanh`` 0.01 rad/s wide, or a
+    hundredth of the motion's RMS speed if narrower (a linear axis in m/s). The gates ``s(theta - theta0)`` switch on the measured angle, at the
     crossing of ``theta0`` timed to a fraction of a tick (:func:`_gate_schedule`),
     weighted by the share of each sample's triangular window past it.
 DIDIM / output error by multiple shooting

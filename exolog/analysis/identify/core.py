@@ -653,7 +653,8 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         base_params=st.bases[0], validate=opts.validate,
         filter=(f"zero-phase Butterworth low-pass, order 4 at "
                 f"{', '.join(f'{L.idim_cutoff_Hz:.2g}' for L in logs)} Hz (sosfiltfilt; "
-                "five times the motion's 90 % bandwidth, within 3-10 Hz), "
+                "five times the motion's 90 % bandwidth, within 3-10 Hz at 10 ms, "
+                "times (10 ms / ts)^(1/5) faster), "
                 "applied to every IDIM column; central differences"),
         muscle_model=model, muscle_model_reason=why_model,
         model_comparison={m: f.to_dict() for m, f in fits.items()},

@@ -24,7 +24,8 @@ from ...dynamics.params import ModelParams
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_DIRECTION_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
+                    CUTOFF_REFERENCE_TS_S, MIN_SPEED_RAD_S, SIGN_SMOOTH_RAD_S,
+                    SIGN_SMOOTH_SPEED_FRACTION, SPLIT_THREADS,
                     edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
@@ -235,7 +236,11 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
     the noise it lets through (errors in variables): with a fixed 10 Hz cut-off the
     slow 5 kg lifts came out 4 % light. The cut-off is set to five times the
     frequency below which 90 % of the speed's power lies (0.6 Hz on a lift, about
-    3 Hz on an excitation run), kept within 3–10 Hz.
+    3 Hz on an excitation run), kept within 3–10 Hz on 10 ms logs. A faster log
+    spreads the encoder's noise over a wider band, so the same noise in the
+    acceleration allows bounds higher by ``(10 ms / ts)^(1/5)`` (4.8–16 Hz at 1 kHz):
+    the EMPS axis at 1 kHz, whose accelerations change sharply, had its inertia 1.2 %
+    light at 3 Hz and 0.8 % at 4.8 Hz.
     """
     power = None
     grid = np.linspace(0.0, 0.5 / ts, 4096)
@@ -248,10 +253,26 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
         # Runs differ in length: add their power on one frequency grid.
         part = np.interp(grid, f, np.cumsum(spec))
         power = part if power is None else power + part
+    rate = max(1.0, CUTOFF_REFERENCE_TS_S / ts) ** 0.2  # faster logs: see names.py
     if power is None or power[-1] <= 0:
-        return IDIM_CUTOFF_HZ
+        return IDIM_CUTOFF_HZ * rate
     f90 = float(grid[np.searchsorted(power / power[-1], 0.9)])
-    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ))
+    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ * rate,
+                         IDIM_CUTOFF_HZ * rate))
+
+
+def sign_width(theta_gate: np.ndarray, runs: list[tuple[int, int]], ts: float) -> float:
+    """Width of IDIM's ``tanh`` sign of the speed: :data:`SIGN_SMOOTH_RAD_S`, or a
+    hundredth of the motion's RMS speed if that is smaller (a slow axis in m/s)."""
+    ss, n = 0.0, 0
+    for a, b in runs:
+        if b - a > 2:
+            v = np.diff(theta_gate[a:b]) / ts
+            ss += float(np.sum(v * v))
+            n += len(v)
+    rms = math.sqrt(ss / n) if n else 0.0
+    width = SIGN_SMOOTH_SPEED_FRACTION * rms
+    return SIGN_SMOOTH_RAD_S if not width > 0 else min(SIGN_SMOOTH_RAD_S, width)
 
 
 def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
@@ -347,8 +368,9 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     theta_gate = np.full(n, np.nan)
     cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
     gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    width = sign_width(theta_gate, valid_runs, ts)
     for a, b in valid_runs:
-        _run_columns(p, sos, theta[a:b], theta_gate[a:b],
+        _run_columns(p, sos, width, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
                      cols[a:b], theta_f[a:b], act)
         usable[a + edge:b - edge] = True
@@ -421,7 +443,8 @@ def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
 Column = np.ndarray | Callable[[int, int], np.ndarray]
 
 
-def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
+def _run_columns(p: ModelParams, sos: np.ndarray, width: float, th: np.ndarray,
+                 tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
                  out: np.ndarray, tf: np.ndarray, act: Actuators) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
@@ -468,7 +491,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
 
     make = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
         # (the friction column's gradient is the whole run's: never made by blocks)
-        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / width),
         COL_K1: m1, COL_K2: m2, COL_KM: zoh,
         COL_G: lambda a, b: p.gravity_sign * np.sin(th[a:b]),
         COL_TAU0: lambda a, b: np.full(b - a, -1.0),

@@ -74,6 +74,15 @@ MIN_ACTIVE_S = 1.0
 MIN_DIRECTION_S = 0.25
 MIN_SPEED_RAD_S = 0.1
 SIGN_SMOOTH_RAD_S = 0.01
+#: IDIM's sign width is at most this fraction of the motion's RMS speed: 0.01 rad/s is
+#: a hundredth of an elbow's speed, but a linear axis moving at 0.1 m/s would see its
+#: Coulomb friction smeared over every reversal (EMPS: viscous 9 % low, Coulomb 9 % high).
+SIGN_SMOOTH_SPEED_FRACTION = 0.01
+#: The IDIM cut-off's bounds were set on 10 ms logs; a faster log's encoder noise is
+#: spread over a wider band, so the same acceleration noise allows a cut-off higher by
+#: (10 ms / ts)^(1/5) (the noise of a twice-differentiated, low-passed white noise
+#: grows as ts fc^5).
+CUTOFF_REFERENCE_TS_S = 0.01
 #: Block length of the jackknife (IDIM rows, DIDIM segments).
 JACK_BLOCK_S = 0.8
 #: DIDIM fits at most this many segments (20 min of 0.4 s), spread evenly over the logs.
