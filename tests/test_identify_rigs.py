@@ -274,3 +274,25 @@ def test_an_instant_valve_is_said_to_have_no_measurable_lag():
     r = identify_logs([read_log(REPO / "sample_logs" / "fig3.mcap")])
     tau = [w for w in r.warnings if w.startswith("pressure_time_constant_s")]
     assert len(tau) == 1 and "no lag is measurable" in tau[0], r.warnings
+
+
+def test_a_defaulted_geometry_frees_the_gravity_moment(tmp_path):
+    """A pendulum logged without session facts (as a CSV without geometry reads): its
+    gravity moment is fitted, with the motor gain setting the scale."""
+    from exolog.dynamics.scenarios import simulate_scenario
+    from exolog.io.align import session_from_topics
+
+    truth = AXIS_TRUTH.replace(sample_time_s=TS_300HZ, load_kg=0.0, gravity_moment_Nm=3.7,
+                               forearm_inertia_kgm2=0.05, torque_offset_Nm=0.0)
+    sim = simulate_scenario("axis", seed=1, duration_s=6.0, truth=truth)
+    topics = {s.topic: (s.log_time_ns, s.fields) for s in sim.streams
+              if s.topic in ("/exo/joint", "/exo/command")}
+    log = session_from_topics(tmp_path / "pend.csv", None, topics)
+    r = identify_logs([log], method="idim")
+    g = r.parameters["gravity_moment_Nm"]
+    assert not g.fixed and abs(g.value - 3.7) < 3 * g.std + 0.05 * 3.7, g
+    assert any("gravity_moment_Nm is fitted, not held" in w for w in r.warnings)
+    assert not any("which no joint has" in w for w in r.warnings)
+    # held when the user says so
+    r2 = identify_logs([log], method="idim", fixed={"gravity_moment_Nm": 3.7})
+    assert r2.parameters["gravity_moment_Nm"].fixed

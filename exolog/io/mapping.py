@@ -483,6 +483,21 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
     return out
 
 
+#: Start of the warning that names the session facts exolog's defaults stand in for
+#: (identification reads it: a defaulted geometry's gravity moment is no fact).
+DEFAULTED_FACTS = "session facts not in the log, the mapping or --fact: "
+
+
+def defaulted_facts(warnings: list[str]) -> set[str]:
+    """The session facts a log's warnings say were defaulted (``geometry``, ...)."""
+    out: set[str] = set()
+    for w in warnings:
+        i = w.find(DEFAULTED_FACTS)
+        if i >= 0:
+            out |= {k.strip() for k in w[i + len(DEFAULTED_FACTS):].split(";")[0].split(",")}
+    return out
+
+
 def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
                  ts_from_stamps_s: float | None = None, where: str = "mapping",
                  path: Path | None = None) -> tuple[SessionInfo, list[str]]:
@@ -524,7 +539,7 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
             said = {"load_kg": f"load {d.load_kg:g} kg",
                     "theta0_rad": f"theta0 {math.degrees(d.theta0_rad):g}°",
                     "geometry": "the paper's geometry"}
-            warnings.append(f"session facts not in the log, the mapping or --fact: "
+            warnings.append(f"{DEFAULTED_FACTS}"
                             f"{', '.join(missing)}; exolog's defaults apply "
                             f"({', '.join(said[k] for k in missing)})")
         if "sample_time_s" not in kw:

@@ -13,6 +13,7 @@ from ..._malloc import trim
 from ...errors import LogContentError, UsageError
 from ...ranges import MODEL as MODEL_RANGES
 from ...io import SessionLog
+from ...io.mapping import defaulted_facts
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
 from ..blas import one_blas_thread
@@ -81,6 +82,8 @@ class _State:
     device: DeviceSettings | None = None
     #: Shape parameters the device file fixes: name -> why (held, never fitted).
     device_fixed: dict[str, str] = field(default_factory=dict)
+    #: Scale parameters freed by default (a gravity moment from a defaulted geometry).
+    free_scale: list[str] = field(default_factory=list)
 
 
 # -- options ----------------------------------------------------------------------------
@@ -233,6 +236,23 @@ def _estimate_valve(st: _State) -> None:
         st.values["valve_dead_time_s"] = st.dead_ticks * ts
 
 
+def _free_default_gravity(st: _State, sessions: list[SessionLog]) -> None:
+    """Fit the gravity moment when every session's geometry is exolog's default (a
+    mapping gave none, or no /exo/session) and a motor sets the scale: a pendulum's
+    3.7 N·m is not the paper's forearm's 0.35 N·m."""
+    if st.opts.free is not None or "gravity_moment_Nm" in st.opts.fixed \
+            or "motor_gain" in st.opts.fixed and st.opts.fixed["motor_gain"] == 0:
+        return
+    if not all(L.actuators.motor for L in st.logs):
+        return
+    if not all(s.info is None or "geometry" in defaulted_facts(s.warnings) for s in sessions):
+        return
+    st.free_scale.append("gravity_moment_Nm")
+    st.warnings.append("gravity_moment_Nm is fitted, not held: the session's geometry is "
+                       "exolog's default, not this device's (the motor gain sets the scale; "
+                       "give the geometry, or --fixed gravity_moment_Nm=..., to hold it)")
+
+
 def default_shape_free(fixed: dict[str, float]) -> tuple[str, ...]:
     """The McKibben shape parameters free by default, given the fixed ones.
 
@@ -255,7 +275,7 @@ def _free_names(st: _State) -> tuple[list[str], list[str]]:
     fixed = opts.fixed
     if opts.free is None:
         req = [n for n in LINEAR_NAMES + DIDIM_ONLY + default_shape_free(fixed)
-               if n not in fixed and n not in SCALE_PARAMS]
+               if n not in fixed and (n not in SCALE_PARAMS or n in st.free_scale)]
         if opts.method == "idim":
             req = [n for n in req if n not in DIDIM_ONLY]
         free_names = [n for n in req if n not in reasons]
@@ -399,7 +419,9 @@ def _explain_unphysical(st: _State, data: IdimData, motion: list[str], model: st
         return n
     raise LogContentError(
         f"{said}, and freeing the gravity moment or the motor gain does not explain it: "
-        "check the signs and units of the angle and the commands, and the mapping", path)
+        "the recorded torque does not explain the motion (check the signs and units of the "
+        "angle and the commands in the mapping, or a force that was not recorded moved the "
+        "joint)", path)
 
 
 def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodResult | None,
@@ -531,6 +553,7 @@ def _identify(sessions: list[SessionLog], opts: Options, params: DeviceParams | 
                 device_fixed=device_fixed)
     _estimate_valve(st)
     lap("valve")
+    _free_default_gravity(st, sessions)
     req, free_names = _free_names(st)
     no_cmd = [L.path for L in logs if L.actuators.muscles and not L.actuators.muscle_commands]
     if need_cmd and no_cmd:
