@@ -645,10 +645,11 @@ def test_describe_log_json_and_counts(tmp_path: Path) -> None:
     assert d["topics"]["/exo/joint"]["nan"] == {"angle_rad": 1, "velocity_rad_s": 0}
     assert d["topics"]["/exo/power"]["count"] == N // 10
     assert d["missing_topics"] == ["/exo/command", "/exo/reference"]
-    assert "identification" in d["ruled_out"]
+    # no command topic, but the muscles' pressures: a muscles-only session, identifiable
+    assert "identification" not in d["ruled_out"] and "closed-loop resim" in d["ruled_out"]
     assert any("NaN" in w for w in d["warnings"])
     out = format_info(d)
-    for t in ("/exo/joint", "/exo/muscles", "/exo/power", "identification", str(path)):
+    for t in ("/exo/joint", "/exo/muscles", "/exo/power", "closed-loop resim", str(path)):
         assert t in out
     with pytest.raises(DataQualityError):
         describe_log(path, strict=True)

@@ -107,7 +107,10 @@ def estimate_valve(series: list[tuple[np.ndarray, np.ndarray]], ts: float,
         d = int(np.argmin(rms))
         return ValveEstimate(taus[d], d, d * ts, float(rms[d]), int(counts[d]),
                              tuple(float(r) for r in rms))
-    fits = [_refine_tau(parts, ts, d, taus[d]) for d in range(max_dead_ticks + 1)]
+    # Candidates: up to two ticks past the equation error's choice (its noise bias
+    # adds ticks, it does not take them away), not all of them: a refinement each.
+    d_eq = int(np.argmin(rms))
+    fits = [_refine_tau(parts, ts, d, taus[d]) for d in range(min(max_dead_ticks, d_eq + 2) + 1)]
     rss = [c for _, c in fits]
     best = int(np.argmin(rss))
     d = choose_dead_ticks(rss, _noise_var(parts, ts, fits[best][0], best),
