@@ -33,6 +33,7 @@ from .. import __version__
 from ..analysis.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError, UsageError
+from ..extras import require
 from ..fileio import atomic_write, json_safe, protect_inputs, refuse_inputs
 
 TITLE = "exolog fleet"
@@ -42,7 +43,7 @@ UNITS = {
     "muscle2_gain_N_per_bar": "N/bar", "motor_gain": "1",
     "pressure_time_constant_s": "s", "valve_dead_time_s": "s", "muscle_beta": "1",
     "muscle_contraction_per_rad": "1/rad", "air_NL_per_cycle": "NL",
-    "leak_NL_per_min": "NL/min",
+    "leak_NL_per_min": "NL/min", "battery_internal_resistance_ohm": "Ω",
 }
 CSS = """body{font-family:system-ui,sans-serif;margin:2em;max-width:70em;color:#222}
 table{border-collapse:collapse;margin:0.5em 0 1.5em}th,td{border:1px solid #ccc;
@@ -125,6 +126,8 @@ def build_fleet(inputs: list[str], out_dir: Path, workers: int | None = None,
     """
     t0 = time.perf_counter()
     clock = _Clock()
+    for module in ("dask", "distributed", "pyarrow"):  # before any log is analysed
+        require(module, "fleet", "exolog batch")
     from ..analysis.batch.cluster import (Cluster, local_backend, local_start_method,
                                           prepare_local_workers, process_stats)
     from ..analysis.batch.inputs import default_workers, find_logs
