@@ -474,14 +474,15 @@ def projected_end_errors(vsegs: list, res: MethodResult, values: dict[str, float
     The plain end error carries the error of the start speed, which is a filtered
     encoder difference: it varies slowly, so consecutive segments share it and the
     end errors of a model that matches the plant exactly are correlated (the bundled
-    lift failed the whiteness test, p = 0.047, and passes it projected, p = 0.74).
+    lift failed the whiteness test, p = 0.047, and passes it projected, p = 0.32).
     Projected, what is left over a segment is what the model does not explain.
     """
     if sum(len(sg.starts) for sg in vsegs) == 0:
         return np.zeros(0)
     prob = DidimProblem(vsegs, list(res.free), values, seg_len, model)
     x = np.array([res.values[n] for n in res.free], dtype=np.float64)
-    prob.set_basis(x)
+    # Off [1, t] (no basis of simulated start responses): one simulation, not three,
+    # and over 0.4 s the start state's effect is nearly that line.
     return np.concatenate([ra[:, -1] for ra, _ in prob.parts(x) if len(ra)])
 
 
