@@ -419,7 +419,8 @@ def resim(log: Path, controller: str, params_file: Path | None, device_file: Pat
 
 
 @main.command()
-@click.argument("scenario", type=click.Choice(["fig3", "lift", "excitation", "joystick", "axis"]))
+@click.argument("scenario", type=click.Choice(["fig3", "lift", "excitation", "joystick", "axis",
+                                               "pulley"]))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               required=True, help="The log to write (MCAP).")
 @click.option("--seed", default=0, show_default=True, type=Bounded(0, 2**32 - 1, integer=True),

@@ -72,6 +72,8 @@ SESSION: dict[str, Range] = {
 #: The session's ``geometry``.
 GEOMETRY: dict[str, Range] = {
     "L1_m": ARM_M, "L2_m": ARM_M, "Lm_m": LENGTH_M, "l_m": LENGTH_M, "m_kg": MASS_KG,
+    # a pulley joint's radii (optional: recorded by a pulley joint's logger)
+    "R1_m": ARM_M, "R2_m": ARM_M,
 }
 
 #: Fields of :class:`exolog.dynamics.params.ModelParams` (a parameters file's ``[model]``).
@@ -106,6 +108,8 @@ MODEL: dict[str, Range] = {
     "muscle_contraction_per_rad": Range(0.0, 10.0, "1/rad"),
     "muscle_precontraction": Range(0.0, 1.0, hi_open=True),
     "valve_dead_time_s": Range(0.0, 1.0, "s"),
+    "muscle1_pulley_radius_m": ARM_M,
+    "muscle2_pulley_radius_m": ARM_M,
 }
 
 #: Settings of a device file (:class:`exolog.analysis.device.DeviceSettings`).
@@ -123,6 +127,8 @@ DEVICE: dict[str, Range] = {
     "muscle_beta": MODEL["muscle_beta"],
     "muscle_contraction_per_rad": Range(0.0, 1.0, "1/rad", lo_open=True),
     "muscle_precontraction": MODEL["muscle_precontraction"],
+    "muscle1_pulley_radius_m": ARM_M,
+    "muscle2_pulley_radius_m": ARM_M,
     "motor_torque_constant_Nm_per_A": Range(0.0, 1e3, "N·m/A", lo_open=True),
     "motor_winding_resistance_ohm": Range(0.0, 1e3, "Ω"),
     "motor_torque_max_Nm": MODEL["motor_torque_max_Nm"],

@@ -33,9 +33,12 @@ static double accel_tangent(double th, double om, double p1, double p2, double t
                             const int64_t *codes, int64_t nd, const double *dth,
                             const double *dom, const double *dp1, const double *dp2,
                             double *out) {
-    const double g2 = 1.0 - g1;
     const double s = sin(th);
     const double c = cos(th);
+    /* the geometry's moment-arm factor and M2's gate (plant_muscle_geometry) */
+    const int pulley = pv[P_JOINT] == JOINT_PULLEY;
+    const double sm = pulley ? 1.0 : s;
+    const double g2 = pulley ? 1.0 : 1.0 - g1;
     const double tr1 = th - pv[P_THETA0];
     const double tr2 = pv[P_THETA0] - th;
     double m1, e1, b1, m2, e2, b2;
@@ -48,29 +51,29 @@ static double accel_tangent(double th, double om, double p1, double p2, double t
     const double F2 = pv[P_K2] * p2 * m2;
     const double A = F1 * g1 * pv[P_L1] - F2 * g2 * pv[P_L2];
     const double tnh = tanh(om / smooth);
-    const double T = A * s + tau3 + pv[P_TAUG] * s - pv[P_B] * om - pv[P_FC] * tnh
+    const double T = A * sm + tau3 + pv[P_TAUG] * s - pv[P_B] * om - pv[P_FC] * tnh
                      - pv[P_TAU0];
     const double f = T / J;
     const double cpr = pv[P_CPR];
-    const double f_th = ((k1l * p1 * e1 * cpr + k2l * p2 * e2 * cpr) * s
-                         + (A + pv[P_TAUG]) * c) / J;
+    const double arm_g = pulley ? pv[P_TAUG] * c : (A + pv[P_TAUG]) * c;
+    const double f_th = ((k1l * p1 * e1 * cpr + k2l * p2 * e2 * cpr) * sm + arm_g) / J;
     const double f_om = (-pv[P_B] - pv[P_FC] * (1.0 - tnh * tnh) / smooth) / J;
-    const double f_p1 = k1l * m1 * s / J;
-    const double f_p2 = -k2l * m2 * s / J;
+    const double f_p1 = k1l * m1 * sm / J;
+    const double f_p2 = -k2l * m2 * sm / J;
     for (int64_t d = 0; d < nd; ++d) {
         double fq;
         switch (codes[d]) {
         case P_J: fq = -f / J; break;
         case P_B: fq = -om / J; break;
         case P_FC: fq = -tnh / J; break;
-        case P_K1: fq = p1 * m1 * g1 * pv[P_L1] * s / J; break;
-        case P_K2: fq = -p2 * m2 * g2 * pv[P_L2] * s / J; break;
+        case P_K1: fq = p1 * m1 * g1 * pv[P_L1] * sm / J; break;
+        case P_K2: fq = -p2 * m2 * g2 * pv[P_L2] * sm / J; break;
         case P_KM: fq = u3 / J; break;
         case P_TAUG: fq = s / J; break;
         case P_TAU0: fq = -1.0 / J; break;
-        case P_BETA: fq = (k1l * p1 * b1 - k2l * p2 * b2) * s / J; break;
-        case P_CPR: fq = (k1l * p1 * e1 * tr1 - k2l * p2 * e2 * tr2) * s / J; break;
-        case P_EPS0: fq = (k1l * p1 * e1 - k2l * p2 * e2) * s / J; break;
+        case P_BETA: fq = (k1l * p1 * b1 - k2l * p2 * b2) * sm / J; break;
+        case P_CPR: fq = (k1l * p1 * e1 * tr1 - k2l * p2 * e2 * tr2) * sm / J; break;
+        case P_EPS0: fq = (k1l * p1 * e1 - k2l * p2 * e2) * sm / J; break;
         default: fq = 0.0;
         }
         out[d] = f_th * dth[d] + f_om * dom[d] + f_p1 * dp1[d] + f_p2 * dp2[d] + fq;

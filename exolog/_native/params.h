@@ -26,10 +26,16 @@
 #define P_BETA 18
 #define P_CPR 19
 #define P_EPS0 20
-#define P_N_PARAMS 21
+#define P_JOINT 21
+#define P_N_PARAMS 22
 
 /* The muscle force model's code at pv[P_MUSCLE_MODEL] (params.MUSCLE_MODELS). */
 #define P_MUSCLE_LINEAR 0
 #define P_MUSCLE_MCKIBBEN 1
+
+/* The joint geometry's code at pv[P_JOINT] (params.JOINT_GEOMETRIES); pv[P_L1], pv[P_L2]
+ * hold each muscle's lever arm (lever) or pulley radius (pulley). */
+#define JOINT_LEVER 0
+#define JOINT_PULLEY 1
 
 #endif

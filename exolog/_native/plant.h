@@ -41,6 +41,21 @@ static inline double plant_sign(double x) {
 /* -- the equations --------------------------------------------------------------------- */
 static inline double plant_gate(double z) { return z >= 0.0 ? 1.0 : 0.0; }
 
+/* The muscles' moment-arm factor and gates at th: muscle i's moment arm is
+ * pv[P_L_i] * s * g_i. Lever: s = sin(th), gates at theta0 (eq. 2); pulley: 1, 1, 1. */
+static inline void plant_muscle_geometry(const double *pv, double th, double *s, double *g1,
+                                         double *g2) {
+    if (pv[P_JOINT] == JOINT_PULLEY) {
+        *s = 1.0;
+        *g1 = 1.0;
+        *g2 = 1.0;
+        return;
+    }
+    *s = sin(th);
+    *g1 = plant_gate(th - pv[P_THETA0]);
+    *g2 = plant_gate(pv[P_THETA0] - th);
+}
+
 static inline double plant_muscle_factor(const double *pv, double travel) {
     if (pv[P_MUSCLE_MODEL] == P_MUSCLE_MCKIBBEN) {
         const double r = 1.0 - (pv[P_EPS0] + pv[P_CPR] * travel);
@@ -67,7 +82,9 @@ static inline double plant_gravity_torque(const double *pv, double th) {
 
 static inline double plant_actuator_torque(const double *pv, double th, double F1, double F2,
                                            double tau3, double g1, double g2) {
-    return (F1 * g1 * pv[P_L1] - F2 * g2 * pv[P_L2]) * sin(th) + tau3;
+    double s, h1, h2;
+    plant_muscle_geometry(pv, th, &s, &h1, &h2);
+    return (F1 * g1 * pv[P_L1] - F2 * g2 * pv[P_L2]) * s + tau3;
 }
 
 static inline double plant_joint_torque(const double *pv, double th, double om, double F1,
@@ -98,25 +115,26 @@ static inline void plant_discrete_model(const double *pv, double th, double om, 
     const double ts = pv[P_TS];
     const double J = pv[P_J];
     const double s = sin(th);
+    double sm, g1, g2;
+    plant_muscle_geometry(pv, th, &sm, &g1, &g2);
     double w1, w2;
     plant_command_gains(pv, th, &w1, &w2);
     const double om0 = om * (1.0 - ts * pv[P_B] / J) + ts * pv[P_TAUG] * s / J
                        - ts * pv[P_FC] * plant_sign(om) / J - ts * pv[P_TAU0] / J;
     out[0] = th + ts * om;
     out[1] = om0;
-    out[2] = ts * pv[P_L1] * s * plant_gate(th - pv[P_THETA0]) * w1 / J;
-    out[3] = -ts * pv[P_L2] * s * plant_gate(pv[P_THETA0] - th) * w2 / J;
+    out[2] = ts * pv[P_L1] * sm * g1 * w1 / J;
+    out[3] = -ts * pv[P_L2] * sm * g2 * w2 / J;
     out[4] = ts * pv[P_KM] / J;
 }
 
 static inline void plant_euler_step(const double *pv, double th, double om, double p1,
                                     double p2, double tau3, double th_gate, double *th1,
                                     double *om1) {
-    double F1, F2;
+    double F1, F2, sg, g1, g2;
     plant_muscle_forces(pv, th, p1, p2, &F1, &F2);
-    const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3,
-                                             plant_gate(th_gate - pv[P_THETA0]),
-                                             plant_gate(pv[P_THETA0] - th_gate), 0.0);
+    plant_muscle_geometry(pv, th_gate, &sg, &g1, &g2);
+    const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3, g1, g2, 0.0);
     *th1 = th + pv[P_TS] * om;
     *om1 = om + pv[P_TS] * torque / pv[P_J];
 }
@@ -135,11 +153,10 @@ static inline void plant_deriv(const double *pv, double th, double om, double p1
                                double pc1, double pc2, double tau3, int lag, double th_gate,
                                double *d) {
     const double tg = isnan(th_gate) ? th : th_gate;
-    double F1, F2;
+    double F1, F2, sg, g1, g2;
     plant_muscle_forces(pv, th, p1, p2, &F1, &F2);
-    const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3,
-                                             plant_gate(tg - pv[P_THETA0]),
-                                             plant_gate(pv[P_THETA0] - tg),
+    plant_muscle_geometry(pv, tg, &sg, &g1, &g2);
+    const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3, g1, g2,
                                              PLANT_COULOMB_SMOOTH_RAD_S);
     d[0] = om;
     d[1] = torque / pv[P_J];

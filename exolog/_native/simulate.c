@@ -114,7 +114,8 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
         }
         exo_solve_bounded_step(c, q22, a, r, lo, hi, u_out);
     } else if (cid == 3) {
-        const double s = sin(theta);
+        double s, g1, g2;
+        plant_muscle_geometry(pv, theta, &s, &g1, &g2);
         double w1, w2;
         plant_command_gains(pv, theta, &w1, &w2);
         const double arm1 = pv[P_L1] * s * w1;
@@ -130,10 +131,10 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
             const double share = cv[14];
             double tau_mus = (1.0 - share) * tau;
             double u1 = 0.0, u2 = 0.0;
-            if (tau_mus > 0.0 && theta >= pv[P_THETA0] && arm1 > 1e-6) {
+            if (tau_mus > 0.0 && g1 > 0.0 && arm1 > 1e-6) {
                 u1 = py_min(tau_mus / arm1, fmax);
                 tau_mus -= u1 * arm1;
-            } else if (tau_mus < 0.0 && theta <= pv[P_THETA0] && arm2 > 1e-6) {
+            } else if (tau_mus < 0.0 && g2 > 0.0 && arm2 > 1e-6) {
                 u2 = py_min(-tau_mus / arm2, fmax);
                 tau_mus += u2 * arm2;
             }

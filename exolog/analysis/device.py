@@ -18,6 +18,11 @@ A device file can also fix the shape of the McKibben muscles' force curve
 length and each session's lever arms (:func:`contraction_from_geometry`). Fixed
 values enter every model through :mod:`exolog.analysis.resolve` and are held, not
 fitted, by ``exolog identify``.
+
+A device file also says how the muscles pull on the joint (``joint_geometry``):
+``"lever"``, the paper's, or ``"pulley"``, an antagonistic pair over pulleys of radius
+``muscle1_pulley_radius_m``, ``muscle2_pulley_radius_m`` (``pulley_radius_m`` sets
+both). :func:`contraction` is each muscle's contraction by the geometry.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics.params import JOINT_GEOMETRIES
 from ..errors import ConfigError
 from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
@@ -56,6 +62,11 @@ ARM_MISMATCH = 0.01
 GEOMETRY_TOLERANCE = 0.02
 
 
+#: A device file's shorthand for both muscles' pulley radius (not a setting of its own).
+PULLEY_RADIUS_KEY = "pulley_radius_m"
+PULLEY_RADIUS_KEYS = ("muscle1_pulley_radius_m", "muscle2_pulley_radius_m")
+
+
 def contraction_from_geometry(arm_m: float, rest_length_m: float) -> float:
     """A muscle's contraction per radian of joint travel: ``c = arm / rest length``.
 
@@ -64,9 +75,33 @@ def contraction_from_geometry(arm_m: float, rest_length_m: float) -> float:
     and its contraction (a fraction of the rest length ``l0``) grows at
     ``L sin(theta) / l0`` per radian. The plant takes the contraction linear in the
     travel; this is its slope where the moment arm is largest (90°), and an upper
-    bound of the slope anywhere else.
+    bound of the slope anywhere else. Over a pulley of radius ``R`` the muscle
+    shortens by ``R dtheta``: ``c = R / l0`` is then exact at every angle.
     """
     return arm_m / rest_length_m
+
+
+def contraction(theta_rad: np.ndarray | float, joint_geometry: str, arm_m: float,
+                muscle: int, rest_length_m: float) -> np.ndarray:
+    """Contraction of muscle 1 or 2 at ``theta_rad``, as a fraction of its rest length.
+
+    ``arm_m`` is the muscle's lever arm ``L`` (``lever``) or pulley radius ``R``
+    (``pulley``: :attr:`exolog.dynamics.params.ModelParams.muscle_arms_m` gives the
+    one of a model). M1 is at rest with the elbow straight (``theta = 0``) and
+    shortens as it flexes; M2 is at rest at full flexion (90°) and lengthens as the
+    elbow flexes.
+
+    * ``lever``: a moment arm ``L sin(theta)`` shortens a muscle by
+      ``L sin(theta) dtheta``: M1 by ``L (1 - cos theta)``, M2 by ``L cos theta``;
+    * ``pulley``: the rope winds ``R dtheta``: M1 by ``R theta``, M2 by
+      ``R (pi/2 - theta)``.
+    """
+    th = np.asarray(theta_rad, dtype=np.float64)
+    if joint_geometry == "pulley":
+        dl = arm_m * (th if muscle == 1 else 0.5 * math.pi - th)
+    else:
+        dl = arm_m * ((1.0 - np.cos(th)) if muscle == 1 else np.cos(th))
+    return dl / rest_length_m
 
 
 @dataclass(frozen=True)
@@ -88,6 +123,9 @@ class DeviceSettings:
     muscle_beta: float | None = None
     muscle_contraction_per_rad: float | str | None = None
     muscle_precontraction: float | None = None
+    joint_geometry: str = "lever"
+    muscle1_pulley_radius_m: float = 0.0532
+    muscle2_pulley_radius_m: float = 0.0532
     motor_torque_constant_Nm_per_A: float = 2.9
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
@@ -110,11 +148,18 @@ class DeviceSettings:
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
     #: The file the settings came from (named in errors and warnings); not a setting.
     source: str | None = field(default=None, compare=False, repr=False)
+    #: The keys that file stated (a stated ``joint_geometry`` wins over the log's).
+    stated: frozenset = field(default=frozenset(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "source":
+            if f.name in ("source", "stated"):
+                continue
+            if f.name == "joint_geometry":
+                if v not in JOINT_GEOMETRIES:
+                    raise ConfigError(f"joint_geometry must be one of "
+                                      f"{', '.join(map(repr, JOINT_GEOMETRIES))}, got {v!r}")
                 continue
             if f.name == "motor_regeneration":
                 if not isinstance(v, bool):
@@ -143,18 +188,15 @@ class DeviceSettings:
             raise ConfigError(msg)
 
     def muscle_contraction(self, theta_rad: np.ndarray, lever_arm_m: float,
-                           muscle: int) -> np.ndarray:
+                           muscle: int, joint_geometry: str = "lever") -> np.ndarray:
         """Contraction of muscle 1 or 2, as a fraction of its rest length.
 
-        A muscle pulling on a lever arm ``L`` with moment arm ``L sin(theta)``
-        (eq. 3) shortens by ``dl = L sin(theta) dtheta``. M1 is at rest with the
-        elbow straight (``theta = 0``) and shortens as it flexes,
-        ``L (1 - cos theta)``; M2 is at rest at the device's full flexion (90°)
-        and shortens as the elbow extends, ``L cos theta``.
+        :func:`contraction` with this device's rest length: ``lever_arm_m`` is the
+        muscle's lever arm, or its pulley radius when ``joint_geometry`` is
+        ``"pulley"`` (a model's ``joint_geometry`` and ``muscle_arms_m``).
         """
-        th = np.asarray(theta_rad, dtype=np.float64)
-        dl = lever_arm_m * ((1.0 - np.cos(th)) if muscle == 1 else np.cos(th))
-        return dl / self.muscle_rest_length_m
+        return contraction(theta_rad, joint_geometry, lever_arm_m, muscle,
+                           self.muscle_rest_length_m)
 
     @property
     def muscle_air_volume_m3(self) -> float:
@@ -184,13 +226,30 @@ class DeviceSettings:
                 "supply_pressure_bar": float(self.supply_pressure_bar),
                 "motor_torque_max_Nm": float(self.motor_torque_max_Nm)}
 
+    def joint_changes(self) -> dict[str, Any]:
+        """The joint geometry this device states, by :class:`ModelParams` names.
+
+        Empty when the device leaves it to the session: the default lever not stated
+        in a file, so that a log recording a pulley keeps it. A pulley comes with its
+        radii.
+        """
+        if self.joint_geometry == "lever" and "joint_geometry" not in self.stated:
+            return {}
+        out: dict[str, Any] = {"joint_geometry": self.joint_geometry}
+        if self.joint_geometry == "pulley":
+            out.update(muscle1_pulley_radius_m=float(self.muscle1_pulley_radius_m),
+                       muscle2_pulley_radius_m=float(self.muscle2_pulley_radius_m))
+        return out
+
     @property
     def fixed_shape(self) -> tuple[str, ...]:
         """The McKibben shape parameters this device fixes (a number, or ``"geometry"``)."""
         return tuple(n for n in SHAPE_KEYS if getattr(self, n) is not None)
 
-    def muscle_shape(self, arm1_m: float, arm2_m: float) -> tuple[dict[str, float], list[str]]:
-        """The shape values this device fixes for a session with these lever arms.
+    def muscle_shape(self, arm1_m: float, arm2_m: float, joint_geometry: str = "lever"
+                     ) -> tuple[dict[str, float], list[str]]:
+        """The shape values this device fixes for a session with these lever arms
+        (or, on a ``pulley`` joint, pulley radii).
 
         ``"geometry"`` gives ``c`` from the muscles' rest length and the mean of the
         two arms (the plant has one ``c`` for both muscles). Returns the values by
@@ -198,6 +257,8 @@ class DeviceSettings:
         differ, or a stated ``c`` is beyond what the rest length allows. A derived
         ``c`` outside its physical range is a :class:`ConfigError` naming the file.
         """
+        arms = "pulley radii" if joint_geometry == "pulley" else "lever arms"
+        arm_word = "pulley radius" if joint_geometry == "pulley" else "arm"
         out: dict[str, float] = {n: float(getattr(self, n)) for n in self.fixed_shape
                                  if getattr(self, n) != GEOMETRY}
         notes: list[str] = []
@@ -211,13 +272,13 @@ class DeviceSettings:
                 "muscle_contraction_per_rad"])
             if msg:
                 raise ConfigError(
-                    f"muscle_contraction_per_rad = \"geometry\" gives arm {arm:g} m / "
+                    f"muscle_contraction_per_rad = \"geometry\" gives {arm_word} {arm:g} m / "
                     f"muscle_rest_length_m {l0:g} m = {c:.3g} 1/rad, which is outside its "
                     f"physical range {DEVICE_RANGES['muscle_contraction_per_rad']}; state the "
                     "muscle's real rest length, or c as a number", self.source)
             out["muscle_contraction_per_rad"] = c
             if mismatch:
-                notes.append(f"{where}: the muscles' lever arms differ ({arm1_m:g} and "
+                notes.append(f"{where}: the muscles' {arms} differ ({arm1_m:g} and "
                              f"{arm2_m:g} m) but the model has one contraction per radian: "
                              f"c = {c:.4g} 1/rad from their mean")
         elif "muscle_contraction_per_rad" in out:
@@ -226,7 +287,8 @@ class DeviceSettings:
             if c > bound * (1.0 + GEOMETRY_TOLERANCE):
                 notes.append(
                     f"{where}: muscle_contraction_per_rad = {c:g} 1/rad is more than a muscle "
-                    f"of muscle_rest_length_m = {l0:g} m on a {max(arm1_m, arm2_m):g} m arm "
+                    f"of muscle_rest_length_m = {l0:g} m on a {max(arm1_m, arm2_m):g} m "
+                    f"{arm_word} "
                     f"can contract ({bound:.4g} 1/rad at most); the stated c is used: check "
                     "it or the rest length")
         return out, notes
@@ -259,6 +321,12 @@ _DOC: dict[str, tuple[str, str]] = {
         "", 'McKibben c, 1/rad of travel, "geometry" (arm / rest length) or "identify"'),
     "muscle_precontraction": ("", 'McKibben contraction at theta0, in [0, 1), or "identify" '
                                   "(params file's)"),
+    "joint_geometry": ("joint", '"lever" (the paper\'s: arm L sin(theta), each muscle acting '
+                                'on its side of theta0) or "pulley" (radii R, both muscles '
+                                "always acting)"),
+    "muscle1_pulley_radius_m": ("", "pulley: radius muscle 1 pulls over, m "
+                                    "(pulley_radius_m = R sets both) *"),
+    "muscle2_pulley_radius_m": ("", "pulley: radius muscle 2 pulls over, m *"),
     "motor_torque_constant_Nm_per_A": (
         "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
     "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
@@ -284,7 +352,7 @@ _DOC: dict[str, tuple[str, str]] = {
 }
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
-                                if f.name != "source")
+                                if f.name not in ("source", "stated"))
 assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
@@ -303,7 +371,7 @@ def _unit(key: str) -> str:
 
 
 def _check_key(key: str, path: Path) -> None:
-    if key in FIELDS:
+    if key in FIELDS or key == PULLEY_RADIUS_KEY:
         return
     stem = _stem(key)
     same = [f for f in FIELDS if _stem(f) == stem and _unit(f)]
@@ -344,6 +412,10 @@ def load_device(path: str | Path | None) -> DeviceSettings:
             value = None
         elif key == "muscle_contraction_per_rad" and value == GEOMETRY:
             pass
+        elif key == "joint_geometry":
+            if value not in JOINT_GEOMETRIES:
+                raise ConfigError(f"joint_geometry must be \"lever\" or \"pulley\", got "
+                                  f"{value!r}", path)
         elif isinstance(value, str):
             number = re.match(r"^\s*([-+0-9.eE]+)\s*(\S.*)?$", value)
             fix = f"write {key} = {number.group(1)}" if number else f"write {key} = <number>"
@@ -363,8 +435,9 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         else:
             value = float(value)
         changes[key] = value
+    _pulley_radii(changes, path)
     try:
-        d = DeviceSettings(**changes, source=str(path))
+        d = DeviceSettings(**changes, source=str(path), stated=frozenset(doc))
     except ConfigError as exc:
         raise ConfigError(exc.message, path) from None
     ms = d.min_supply_bar
@@ -374,6 +447,25 @@ def load_device(path: str | Path | None) -> DeviceSettings:
             f"min_supply_bar ({ms:g} bar): no air would be usable; raise the tank pressure "
             "or lower min_supply_bar", path)
     return d
+
+
+def _pulley_radii(changes: dict[str, Any], path: Path) -> None:
+    """``pulley_radius_m`` into both muscles' radii, in place; a pulley needs a radius."""
+    own = [k for k in PULLEY_RADIUS_KEYS if k in changes]
+    if PULLEY_RADIUS_KEY in changes:
+        if own:
+            raise ConfigError(f"{PULLEY_RADIUS_KEY} and {own[0]} are both set; write "
+                              f"{PULLEY_RADIUS_KEY} for both muscles or "
+                              f"{' and '.join(PULLEY_RADIUS_KEYS)} for each, not both", path)
+        r = changes.pop(PULLEY_RADIUS_KEY)
+        changes.update({k: r for k in PULLEY_RADIUS_KEYS})
+        own = list(PULLEY_RADIUS_KEYS)
+    if changes.get("joint_geometry") == "pulley" and len(own) < 2:
+        missing = [k for k in PULLEY_RADIUS_KEYS if k not in own]
+        raise ConfigError(f"joint_geometry = \"pulley\" needs the pulleys' radii: write "
+                          f"{PULLEY_RADIUS_KEY} = R (m, both muscles)"
+                          + (f" or {missing[0]}" if own else
+                             f" or {' and '.join(PULLEY_RADIUS_KEYS)}"), path)
 
 
 def _toml_value(v: Any, key: str = "") -> str:

@@ -5,10 +5,12 @@ so a parameters file from one session gives the right numbers on another:
 
 1. the defaults of :class:`~exolog.dynamics.params.ModelParams`;
 2. the device physics of a :class:`~exolog.dynamics.physics.DeviceParams`;
-3. the device file's settings that the model shares (nominal muscle gain, supply
-   pressure, motor torque limit, and the McKibben shape where the file fixes it,
-   ``c`` derived from the session's lever arms for ``"geometry"``); where the
-   parameters say otherwise, the device file wins and a warning names both values;
+3. the device file's settings that the model shares (the joint's geometry where the
+   file states it, nominal muscle gain, supply pressure, motor torque limit, and the
+   McKibben shape where the file fixes it, ``c`` derived from the session's lever arms
+   or pulley radii for ``"geometry"``); where the parameters say otherwise, the
+   device file wins and a warning names both values, as where the log recorded
+   another joint geometry;
 4. the session's own facts (load, ``theta0``, sample time, geometry), from its log
    or, for a planned task, from the task. A parameters file never overrides them.
 
@@ -78,10 +80,11 @@ def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
         p = params.apply(p)
         warnings += params.fact_warnings(facts, where)
     if device is not None:
-        shape, notes = device.muscle_shape(p.muscle1_arm_m, p.muscle2_arm_m)
+        source = device_source or device.source or ""
+        p = _with_joint(p, device, source, where, warnings)
+        shape, notes = device.muscle_shape(*p.muscle_arms_m, joint_geometry=p.joint_geometry)
         shared = {**device.model_changes(), **shape}
         warnings += notes
-        source = device_source or device.source or ""
         if params is not None:
             for name, value in shared.items():
                 stated = params.values.get(name)
@@ -97,6 +100,29 @@ def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
         except ConfigError as exc:
             raise ConfigError(exc.message, source or None) from None
     return Resolved(model=p, device=device, warnings=tuple(warnings))
+
+
+def _joint_text(kind: str, r1: float, r2: float) -> str:
+    return "lever" if kind == "lever" else f"pulley (radii {r1:g} and {r2:g} m)"
+
+
+def _with_joint(p: ModelParams, device: DeviceSettings, source: str, where: str,
+                warnings: list[str]) -> ModelParams:
+    """``p`` with the joint geometry the device file states (it wins over the log's)."""
+    joint = device.joint_changes()
+    if not joint:
+        return p
+    try:
+        q = p.replace(**joint)
+    except ConfigError as exc:
+        raise ConfigError(exc.message, source or None) from None
+    was = _joint_text(p.joint_geometry, *p.muscle_arms_m)
+    now = _joint_text(q.joint_geometry, *q.muscle_arms_m)
+    if was != now:
+        warnings.append(f"{where}: the session records a {was} joint, but the device file "
+                        f"{source} says {now}; the device file's is used"
+                        .replace("file  says", "file says"))
+    return q
 
 
 # -- recorded controller settings ---------------------------------------------------------

@@ -178,8 +178,9 @@ def controller_vector(name: str, cp: Any, p: ModelParams) -> np.ndarray:
     elif name == "suboptimal":
         scale = (p.J_kgm2 / p.sample_time_s) ** 2
         q = [cp.q_angle * scale, 0.0, cp.q_velocity * scale]
-        v[:9] = [*q, *q, cp.r_muscle1 * p.muscle1_arm_m**2,
-                 cp.r_muscle2 * p.muscle2_arm_m**2, cp.r_motor * max(p.motor_gain, 1e-9)**2]
+        arm1, arm2 = p.muscle_arms_m
+        v[:9] = [*q, *q, cp.r_muscle1 * arm1**2,
+                 cp.r_muscle2 * arm2**2, cp.r_motor * max(p.motor_gain, 1e-9)**2]
         v[10] = cp.position_gain_1_s
     elif name == "pdg":
         v[11:15] = [cp.kp_Nm_per_rad, cp.kd_Nms_per_rad,
@@ -314,7 +315,7 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
         solve_bounded_step.python(c, q22, a, r, lo, hi, u_out)
     elif cid == 3:
         # Joint torque per newton of each muscle's command, from the same model.
-        s = plant.sin_of(theta)
+        s, g1, g2 = plant.muscle_geometry(pv, theta)
         w1, w2 = plant.command_gains(pv, theta)
         arm1 = pv[P.L1] * s * w1
         arm2 = pv[P.L2] * s * w2
@@ -331,10 +332,10 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
             tau_mus = (1.0 - share) * tau
             u1 = 0.0
             u2 = 0.0
-            if tau_mus > 0.0 and theta >= pv[P.THETA0] and arm1 > 1e-6:
+            if tau_mus > 0.0 and g1 > 0.0 and arm1 > 1e-6:
                 u1 = min(tau_mus / arm1, fmax)
                 tau_mus -= u1 * arm1
-            elif tau_mus < 0.0 and theta <= pv[P.THETA0] and arm2 > 1e-6:
+            elif tau_mus < 0.0 and g2 > 0.0 and arm2 > 1e-6:
                 u2 = min(-tau_mus / arm2, fmax)
                 tau_mus += u2 * arm2
             u3 = (share * tau + tau_mus) / km if km > 0.0 else 0.0

@@ -13,6 +13,11 @@ Conventions (docs/model.md, where the paper is silent or inconsistent):
 * Muscles only pull, ``F_i = k_i p_i`` (or the McKibben model), with the gauge
   pressure following its command through a dead time and a first-order lag
   ``tau_p``; the motor applies ``k_m u3``, bounded by ``tau_max``.
+* The joint's geometry (``joint_geometry``): ``lever``, the paper's, where muscle i
+  pulls with the moment arm ``L_i sin(theta)`` and only on its side of ``theta0``;
+  or ``pulley``, where both muscles pull over pulleys of radius ``R_i`` at every
+  angle, torque ``R1 F1 - R2 F2``. :func:`exolog.dynamics.plant.muscle_geometry`
+  is the one function of the angle and the geometry that every tier uses.
 """
 
 from __future__ import annotations
@@ -78,11 +83,19 @@ class ModelParams:
     muscle_precontraction: float = 0.0
     # Valve dead time before the pressure starts to follow its command (whole ticks).
     valve_dead_time_s: float = 0.0
+    # The joint's geometry (JOINT_GEOMETRIES): "lever", the paper's (arms L_i sin θ,
+    # each muscle gated at theta0), or "pulley" (radii R_i, both muscles always
+    # acting). The radii serve a pulley only; by default the paper's lever arm, so
+    # that a pulley's torque equals the lever's at 90°.
+    joint_geometry: str = "lever"
+    muscle1_pulley_radius_m: float = 0.0532
+    muscle2_pulley_radius_m: float = 0.0532
 
     def __post_init__(self) -> None:
         positive = (
             "sample_time_s", "forearm_mass_kg", "forearm_com_m", "load_arm_m",
-            "muscle1_arm_m", "muscle2_arm_m", "muscle_nominal_gain_N_per_bar",
+            "muscle1_arm_m", "muscle2_arm_m", "muscle1_pulley_radius_m",
+            "muscle2_pulley_radius_m", "muscle_nominal_gain_N_per_bar",
             "supply_pressure_bar", "motor_torque_max_Nm", "gravity_m_s2",
         )
         for name in positive:
@@ -109,6 +122,9 @@ class ModelParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
+        if self.joint_geometry not in JOINT_GEOMETRIES:
+            raise ConfigError(f"joint_geometry must be one of {', '.join(JOINT_GEOMETRIES)}, "
+                              f"got {self.joint_geometry!r}")
         if not self.muscle_beta < 1.0:
             raise ConfigError(f"muscle_beta must be below 1, got {self.muscle_beta!r}")
         if self.gravity_sign not in (-1, 1):
@@ -154,6 +170,17 @@ class ModelParams:
         return own + self.load_kg * self.load_arm_m * self.gravity_m_s2
 
     @property
+    def muscle_arms_m(self) -> tuple[float, float]:
+        """Each muscle's arm constant: its lever arm ``L_i`` (lever) or pulley radius ``R_i``.
+
+        The moment arm is this times the geometry's factor of the angle
+        (:func:`exolog.dynamics.plant.muscle_geometry`): ``sin(theta)`` or 1.
+        """
+        if self.joint_geometry == "pulley":
+            return float(self.muscle1_pulley_radius_m), float(self.muscle2_pulley_radius_m)
+        return float(self.muscle1_arm_m), float(self.muscle2_arm_m)
+
+    @property
     def muscle_force_max_N(self) -> float:
         """Largest force a muscle can be commanded: ``k_nom * p_supply``."""
         return self.muscle_nominal_gain_N_per_bar * self.supply_pressure_bar
@@ -176,8 +203,7 @@ class ModelParams:
         v[FC] = self.coulomb_friction_Nm
         v[TAU0] = self.torque_offset_Nm
         v[TAUG] = self.gravity_sign * self.gravity_torque_max_Nm
-        v[L1] = self.muscle1_arm_m
-        v[L2] = self.muscle2_arm_m
+        v[L1], v[L2] = self.muscle_arms_m
         v[THETA0] = self.theta0_rad
         v[K1] = self.muscle1_gain_N_per_bar
         v[K2] = self.muscle2_gain_N_per_bar
@@ -191,19 +217,26 @@ class ModelParams:
         v[BETA] = self.muscle_beta
         v[CPR] = self.muscle_contraction_per_rad
         v[EPS0] = self.muscle_precontraction
+        v[JOINT] = JOINT_GEOMETRIES.index(self.joint_geometry)
         return v
 
 
 #: Muscle force models, in the order of their code in the kernel vector.
 MUSCLE_MODELS = ("linear", "mckibben")
+#: Joint geometries, in the order of their code in the kernel vector (``pv[JOINT]``).
+JOINT_GEOMETRIES = ("lever", "pulley")
+#: The fields that describe the joint's geometry beyond the session's lever arms: from
+#: the device file or the log's ``/exo/session`` geometry, never a parameters file.
+JOINT_FIELDS = ("joint_geometry", "muscle1_pulley_radius_m", "muscle2_pulley_radius_m")
 
 # -- the kernel parameter layout ---------------------------------------------------------
 # One vector, named positions: every compiled kernel indexes the parameters by these
 # module constants (the C kernels by the same names in exolog/_native/params.h, which a
-# test checks against these), never by bare numbers.
+# test checks against these), never by bare numbers. L1, L2 hold each muscle's arm
+# constant (ModelParams.muscle_arms_m: lever arm or pulley radius), JOINT the geometry.
 (TS, J, B, FC, TAU0, TAUG, L1, L2, THETA0, K1, K2, KNOM, PSUP, TAUP, DEAD, KM, TAUMAX,
- MUSCLE_MODEL, BETA, CPR, EPS0) = range(21)
-N_PARAMS = 21
+ MUSCLE_MODEL, BETA, CPR, EPS0, JOINT) = range(22)
+N_PARAMS = 22
 
 #: Field names a parameters file may set in its ``[model]`` table.
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))

@@ -29,7 +29,7 @@ from typing import Any, Mapping
 from ..errors import ConfigError
 from ..ranges import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
-from .params import MODEL_FIELDS, MUSCLE_MODELS, ModelParams
+from .params import JOINT_FIELDS, MODEL_FIELDS, MUSCLE_MODELS, ModelParams
 
 #: Facts of one session: they come from its log (or task), never from a params file.
 SESSION_FACTS = (
@@ -38,8 +38,10 @@ SESSION_FACTS = (
 )
 #: Totals that depend on the session's load; a params file holds their device part.
 LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
-#: Everything a parameters file's ``[model]`` table may set.
-PHYSICS = tuple(n for n in MODEL_FIELDS if n not in SESSION_FACTS + LOAD_DEPENDENT)
+#: Everything a parameters file's ``[model]`` table may set (the joint's geometry is the
+#: device file's or the log's: see :data:`~exolog.dynamics.params.JOINT_FIELDS`).
+PHYSICS = tuple(n for n in MODEL_FIELDS
+                if n not in SESSION_FACTS + LOAD_DEPENDENT + JOINT_FIELDS)
 #: Tables of a parameters file.
 TABLES = ("model", "uncertainty", "identification")
 _STRINGS = ("muscle_model",)
@@ -178,6 +180,10 @@ def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
         raise ConfigError("[model] must be a table of NAME = VALUE", path)
     out = {}
     for key, value in model.items():
+        if key in JOINT_FIELDS:
+            raise ConfigError(f"[model] {key}: the joint's geometry is not identified physics; "
+                              "state it in the device file (--device), where every command "
+                              "reads it", path)
         if key not in MODEL_FIELDS:
             raise ConfigError(f"[model] has unknown key '{key}'; valid keys: "
                               f"{', '.join(PHYSICS)}", path)

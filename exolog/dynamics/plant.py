@@ -11,6 +11,10 @@ State ``x = [theta, omega, p1, p2]`` (rad, rad/s, bar). The torque balance:
     J domega/dt = (F1 s(theta - theta0) L1 - F2 s(theta0 - theta) L2) sin(theta)
                   + tau3 + tau_g sin(theta) - b omega - f_c sign(omega) - tau_0
 
+on the paper's ``lever`` joint; on a ``pulley`` joint the muscles pull over radii
+``R1, R2`` at every angle, ``(F1 R1 - F2 R2)`` in place of the first line's muscle
+term (:func:`muscle_geometry`, the one function of the angle and the geometry).
+
 Muscles (they only pull):
     ``linear``    ``F_i = k_i p_i``, the paper's model;
     ``mckibben``  ``F_i = k_i p_i ((1 - eps_i)^2 - beta) / (1 - beta)``, clipped at 0,
@@ -55,6 +59,9 @@ from .params import ModelParams
 #: Codes of the muscle force models in the kernel vector (``MUSCLE_MODELS`` order).
 LINEAR = P.MUSCLE_MODELS.index("linear")
 MCKIBBEN = P.MUSCLE_MODELS.index("mckibben")
+#: Codes of the joint geometries in the kernel vector (``JOINT_GEOMETRIES`` order).
+LEVER = P.JOINT_GEOMETRIES.index("lever")
+PULLEY = P.JOINT_GEOMETRIES.index("pulley")
 
 #: Width of the simulated plant's smooth Coulomb friction, ``f_c tanh(omega / w)``:
 #: a sign would chatter at rest under RK4. The discrete model keeps the sign.
@@ -104,6 +111,25 @@ def gate(z):
     return (z >= 0.0) * 1.0
 
 
+def muscle_geometry(pv, th):
+    """The muscles' moment-arm factor and gates at angle ``th``: ``(s, g1, g2)``.
+
+    Muscle i's moment arm is ``pv[L_i] * s * g_i`` (``pv[L_i]`` holds its lever arm
+    or pulley radius, :attr:`ModelParams.muscle_arms_m`):
+
+    * ``lever`` (the paper's): ``s = sin(theta)``, ``g1 = s(theta - theta0)``,
+      ``g2 = s(theta0 - theta)`` (eq. 2);
+    * ``pulley``: ``s = 1``, ``g1 = g2 = 1``: both muscles act at every angle and
+      their co-contraction sets the joint's stiffness.
+
+    The one place the geometry enters the torque: the plant, the controllers'
+    prediction and the identification's regressors call it.
+    """
+    if pv[P.JOINT] == PULLEY:
+        return 1.0, 1.0, 1.0
+    return sin_of(th), gate(th - pv[P.THETA0]), gate(pv[P.THETA0] - th)
+
+
 def muscle_factor(pv, travel):
     """Force per unit ``k p`` of a muscle shortened by ``travel`` (rad) past theta0.
 
@@ -133,7 +159,8 @@ def gravity_torque(pv, th):
 
 def actuator_torque(pv, th, F1, F2, tau3, g1, g2):
     """Torque of the gated muscles (forces ``F1, F2``, gates ``g1, g2``) and the motor."""
-    return (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * sin_of(th) + tau3
+    s, _, _ = muscle_geometry(pv, th)
+    return (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * s + tau3
 
 
 def joint_torque(pv, th, om, F1, F2, tau3, g1, g2, smooth):
@@ -176,19 +203,20 @@ def discrete_model(pv, th, om):
     ts = pv[P.TS]
     J = pv[P.J]
     s = sin_of(th)
+    sm, g1, g2 = muscle_geometry(pv, th)
     w1, w2 = command_gains(pv, th)
     om0 = om * (1.0 - ts * pv[P.B] / J) + ts * pv[P.TAUG] * s / J \
         - ts * pv[P.FC] * np.sign(om) / J - ts * pv[P.TAU0] / J
-    a1 = ts * pv[P.L1] * s * gate(th - pv[P.THETA0]) * w1 / J
-    a2 = -ts * pv[P.L2] * s * gate(pv[P.THETA0] - th) * w2 / J
+    a1 = ts * pv[P.L1] * sm * g1 * w1 / J
+    a2 = -ts * pv[P.L2] * sm * g2 * w2 / J
     return th + ts * om, om0, a1, a2, ts * pv[P.KM] / J
 
 
 def euler_step(pv, th, om, p1, p2, tau3, th_gate):
     """One explicit Euler step of ``ts`` (eq. 9), the inputs held, gates on ``th_gate``."""
     F1, F2 = muscle_forces(pv, th, p1, p2)
-    torque = joint_torque(pv, th, om, F1, F2, tau3, gate(th_gate - pv[P.THETA0]),
-                          gate(pv[P.THETA0] - th_gate), 0.0)
+    _, g1, g2 = muscle_geometry(pv, th_gate)
+    torque = joint_torque(pv, th, om, F1, F2, tau3, g1, g2, 0.0)
     return th + pv[P.TS] * om, om + pv[P.TS] * torque / pv[P.J]
 
 
@@ -213,8 +241,8 @@ def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     """
     tg = th if math.isnan(th_gate) else th_gate
     F1, F2 = muscle_forces(pv, th, p1, p2)
-    torque = joint_torque(pv, th, om, F1, F2, tau3, gate(tg - pv[P.THETA0]),
-                          gate(pv[P.THETA0] - tg), COULOMB_SMOOTH_RAD_S)
+    _, g1, g2 = muscle_geometry(pv, tg)
+    torque = joint_torque(pv, th, om, F1, F2, tau3, g1, g2, COULOMB_SMOOTH_RAD_S)
     if lag:
         return om, torque / pv[P.J], (pc1 - p1) / pv[P.TAUP], (pc2 - p2) / pv[P.TAUP]
     return om, torque / pv[P.J], 0.0, 0.0
@@ -358,10 +386,10 @@ def joint_torque_Nm(theta_rad: np.ndarray | float, F1_N: np.ndarray | float,
     """Actuator torque at the joint (eq. 6 times ``J``): gated muscle forces plus motor."""
     pv = p.as_vector()
     th = np.asarray(theta_rad, dtype=np.float64)
+    _, g1, g2 = muscle_geometry(pv, th)
     return actuator_torque(pv, th, np.asarray(F1_N, dtype=np.float64),
                            np.asarray(F2_N, dtype=np.float64),
-                           np.asarray(tau3_Nm, dtype=np.float64),
-                           gate(th - p.theta0_rad), gate(p.theta0_rad - th))
+                           np.asarray(tau3_Nm, dtype=np.float64), g1, g2)
 
 
 def angular_acceleration(theta_rad: np.ndarray | float, omega_rad_s: np.ndarray | float,
@@ -374,10 +402,10 @@ def angular_acceleration(theta_rad: np.ndarray | float, omega_rad_s: np.ndarray 
     """
     pv = p.as_vector()
     th = np.asarray(theta_rad, dtype=np.float64)
+    _, g1, g2 = muscle_geometry(pv, th)
     torque = joint_torque(pv, th, np.asarray(omega_rad_s, dtype=np.float64),
                           np.asarray(F1_N, dtype=np.float64), np.asarray(F2_N, dtype=np.float64),
-                          np.asarray(tau3_Nm, dtype=np.float64),
-                          gate(th - p.theta0_rad), gate(p.theta0_rad - th), 0.0)
+                          np.asarray(tau3_Nm, dtype=np.float64), g1, g2, 0.0)
     return torque / p.J_kgm2
 
 

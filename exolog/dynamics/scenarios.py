@@ -21,6 +21,9 @@ Scenarios
 ``axis``        A motor-only axis at 1 kHz, horizontal (no gravity): a torque offset,
                 Coulomb and viscous friction, no muscles (no ``/exo/muscles``); random
                 moves under PD control with random torque steps added to the motor.
+``pulley``      The excitation run on a pulley joint: the muscles pull over pulleys of
+                30 and 35 mm radius at every angle (no theta0 gate), the random force
+                steps on both making them co-contract; the log's geometry records it.
 """
 
 from __future__ import annotations
@@ -140,6 +143,13 @@ AXIS_TRUTH = HARDWARE_TRUTH.replace(
     coulomb_friction_Nm=0.2, torque_offset_Nm=0.03)
 
 
+# An antagonistic pair over pulleys (unequal radii, so that a mix-up of the two shows),
+# otherwise the excitation run's plant.
+PULLEY_TRUTH = HARDWARE_TRUTH.replace(
+    load_kg=0.2, theta0_rad=math.radians(50.0), joint_geometry="pulley",
+    muscle1_pulley_radius_m=0.030, muscle2_pulley_radius_m=0.035)
+
+
 def _joystick_reference(p: ModelParams, rng: np.random.Generator, duration_s: float | None):
     n = int(round((duration_s or 40.0) / p.sample_time_s)) + 1
     jp = JoystickParams()
@@ -175,6 +185,10 @@ SCENARIOS: dict[str, Scenario] = {
                  "friction, no muscles", AXIS_TRUTH, "pdg", _excitation_reference,
                  settings={"motor_share": 1.0}, default_duration_s=30.0,
                  excitation=_motor_excitation, muscles=False),
+        Scenario("pulley", "identification run on a pulley joint (radii 30 and 35 mm, both "
+                 "muscles always acting), 0.2 kg, both muscles excited", PULLEY_TRUTH,
+                 "suboptimal", _excitation_reference, default_duration_s=60.0,
+                 excitation=_muscle_excitation),
     )
 }
 
@@ -256,6 +270,14 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
     return stream, truth
 
 
+def _joint_record(p: ModelParams) -> dict[str, Any]:
+    """What a pulley joint's logger records of it (a lever's record is the paper's)."""
+    if p.joint_geometry == "lever":
+        return {}
+    return {"joint_geometry": p.joint_geometry, "R1_m": p.muscle1_pulley_radius_m,
+            "R2_m": p.muscle2_pulley_radius_m}
+
+
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       controller: str | None = None,
                       device: DeviceSettings = DeviceSettings(),
@@ -312,7 +334,7 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         controller_params=dict(settings), load_kg=p.load_kg, theta0_rad=p.theta0_rad,
         sample_time_s=ts,
         geometry=Geometry(L1_m=p.muscle1_arm_m, L2_m=p.muscle2_arm_m, Lm_m=p.load_arm_m,
-                          l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg),
+                          l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg, **_joint_record(p)),
         notes=f"simulated by exolog: scenario {name}, seed {seed}",
     )
     valve_driven = tr.u[:, :2] > 0.0

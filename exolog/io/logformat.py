@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError, DataQualityError, ExologError, UsageError
-from ..dynamics.params import ModelParams
+from ..dynamics.params import JOINT_GEOMETRIES, ModelParams
 
 FORMAT_VERSION = 1
 
@@ -86,13 +86,45 @@ def schema_bytes(name: str) -> bytes:
 
 @dataclass(frozen=True)
 class Geometry:
-    """Lengths and masses of the arm (the session's ``geometry``)."""
+    """Lengths and masses of the arm (the session's ``geometry``).
+
+    A pulley joint's logger may also record ``joint_geometry = "pulley"`` and the
+    radii ``R1_m``, ``R2_m`` the muscles pull over; ``None`` (the paper's lever, no
+    radii) is left out of the message, so a lever session's record is unchanged.
+    """
 
     L1_m: float = 0.0532
     L2_m: float = 0.0532
     Lm_m: float = 0.35
     l_m: float = 0.18
     m_kg: float = 0.2
+    joint_geometry: str | None = None
+    R1_m: float | None = None
+    R2_m: float | None = None
+
+    def to_message(self) -> dict[str, Any]:
+        """The geometry as the session message holds it (unset optional keys left out)."""
+        return {k: v for k, v in asdict(self).items() if v is not None}
+
+    def model_changes(self) -> dict[str, Any]:
+        """The joint geometry it records, by :class:`ModelParams` names (none: {})."""
+        out: dict[str, Any] = {}
+        if self.joint_geometry is not None:
+            out["joint_geometry"] = self.joint_geometry
+        if self.R1_m is not None:
+            out["muscle1_pulley_radius_m"] = self.R1_m
+        if self.R2_m is not None:
+            out["muscle2_pulley_radius_m"] = self.R2_m
+        return out
+
+
+def _geometry_value(key: str, value: Any) -> Any:
+    """A recorded geometry value: the joint's kind as text, the rest numbers."""
+    if key == "joint_geometry":
+        if not isinstance(value, str):
+            raise TypeError(f"geometry.joint_geometry must be text, got {value!r}")
+        return value
+    return _fact(value)
 
 
 def _fact(value: Any) -> float:
@@ -116,6 +148,7 @@ class SessionInfo:
     def to_message(self) -> dict[str, Any]:
         d = asdict(self)
         d["controller_params"] = dict(self.controller_params)
+        d["geometry"] = self.geometry.to_message()
         return {"format_version": FORMAT_VERSION, **d}
 
     @classmethod
@@ -125,8 +158,8 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message is not a JSON object")
         try:
             geo = msg.get("geometry") or {}
-            geometry = Geometry(**{k: _fact(geo[k]) for k in Geometry.__dataclass_fields__
-                                   if k in geo})
+            geometry = Geometry(**{k: _geometry_value(k, geo[k])
+                                   for k in Geometry.__dataclass_fields__ if k in geo})
             return cls(
                 device_id=str(msg.get("device_id", "")),
                 controller=str(msg.get("controller", "")),
@@ -156,9 +189,14 @@ class SessionInfo:
             if msg:
                 return key, msg
         for key, rng in GEOMETRY.items():
-            msg = outside(f"geometry.{key}", getattr(self.geometry, key), rng)
+            value = getattr(self.geometry, key)
+            msg = None if value is None else outside(f"geometry.{key}", value, rng)
             if msg:
                 return f"geometry.{key}", msg
+        kind = self.geometry.joint_geometry
+        if kind is not None and kind not in JOINT_GEOMETRIES:
+            return ("geometry.joint_geometry", f"geometry.joint_geometry = {kind!r} is no joint "
+                    f"exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
         return None
 
     def model_params(self, base: ModelParams | None = None) -> ModelParams:
@@ -167,7 +205,7 @@ class SessionInfo:
         return (base or ModelParams()).replace(
             load_kg=self.load_kg, theta0_rad=self.theta0_rad, sample_time_s=self.sample_time_s,
             muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
-            forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
+            forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg, **g.model_changes(),
         )
 
 

@@ -444,6 +444,10 @@ def load_mapping(path: str | Path) -> ChannelMapping:
     )
 
 
+#: Geometry keys a session may leave out (a pulley joint's record).
+_OPTIONAL_GEOMETRY = ("joint_geometry", "R1_m", "R2_m")
+
+
 def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
     """``NAME=VALUE`` strings (``--fact``) → session facts; ``geometry.L1_m=0.05`` nests."""
     out: dict[str, Any] = {}
@@ -456,7 +460,7 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
         if key[0] not in _SESSION_KEYS or (len(key) == 2 and key[0] != "geometry"):
             raise UsageError(f"--fact {name}: not a session fact; facts are "
                              f"{', '.join(sorted(_SESSION_KEYS - {'controller_params'}))}")
-        if key[0] in ("device_id", "controller", "notes"):
+        if key[0] in ("device_id", "controller", "notes") or name == "geometry.joint_geometry":
             val: Any = value
         else:
             try:
@@ -503,7 +507,10 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
             if bad:
                 raise ConfigError(f"{where}: session.geometry has no {sorted(bad)[0]!r}; keys "
                                   f"are {', '.join(Geometry.__dataclass_fields__)}", path)
-            kw["geometry"] = replace(info.geometry, **{k: float(v) for k, v in geo.items()})
+            # a pulley's optional keys may be given as None: not recorded
+            kw["geometry"] = replace(info.geometry, **{
+                k: (str(v) if k == "joint_geometry" else float(v)) for k, v in geo.items()
+                if v is not None or k not in _OPTIONAL_GEOMETRY})
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: a session fact has a wrong value ({exc})", path) from None
     if base is None:

@@ -920,8 +920,8 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
                 out.append(f"{log.path}: {name} above the muscle's {d.muscle_max_pressure_bar:g} "
                            f"bar rating for {over * ts:.2f} s")
     if log.has("angle_rad"):
-        for i, arm in ((1, p.muscle1_arm_m), (2, p.muscle2_arm_m)):
-            c = d.muscle_contraction(log.signals["angle_rad"], arm, i)
+        for i, arm in enumerate(p.muscle_arms_m, start=1):
+            c = d.muscle_contraction(log.signals["angle_rad"], arm, i, p.joint_geometry)
             over = int(np.count_nonzero(c > d.muscle_max_contraction))
             if over:
                 out.append(f"{log.path}: muscle {i} contracted beyond "

@@ -21,6 +21,7 @@ from ...errors import LogContentError
 from ...filters import cutoff_Hz, lowpass_sos, sosfiltfilt
 from ...io import SessionLog
 from ...dynamics.params import ModelParams
+from ...dynamics.plant import muscle_geometry
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
                     IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
@@ -345,7 +346,11 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
     cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
-    gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    if p.joint_geometry == "pulley":
+        # no gate: both muscles act at every angle (muscle_geometry), nothing switches
+        gate_start, cross_frac = np.ones(n), np.full(n, -1.0)
+    else:
+        gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
     for a, b in valid_runs:
         _run_columns(p, sos, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
@@ -382,15 +387,16 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
     return found
 
 
-def _unfiltered_columns(act: Actuators, g1: np.ndarray) -> set[int]:
+def _unfiltered_columns(act: Actuators, g1: np.ndarray, g2: np.ndarray | None = None
+                        ) -> set[int]:
     """Columns 2 and on that are zeros or a constant on a run, so are not filtered: the
     offset's, an absent actuator's (its signal is zeros), and a muscle's whose gate
-    ``g1`` (M1's; M2's is ``1 - g1``) stays shut over the run (each such column is
-    zeros, each of its sign, NaN nowhere on a valid run)."""
+    ``g1`` (M1's; M2's is ``g2``, on a lever ``1 - g1``) stays shut over the run (each
+    such column is zeros, each of its sign, NaN nowhere on a valid run)."""
     out = {COL_TAU0}
     if not act.muscle1 or not np.any(g1 != 0.0):
         out |= {COL_K1, COL_M1_X, COL_M1_XX}
-    if not act.muscle2 or not np.any(g1 != 1.0):
+    if not act.muscle2 or not (np.any(g1 != 1.0) if g2 is None else np.any(g2 != 0.0)):
         out |= {COL_K2, COL_M2_X, COL_M2_XX}
     if not act.motor:
         out.add(COL_KM)
@@ -438,22 +444,32 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     """
     ts = p.sample_time_s
     n = len(tf)
-    s = np.sin(tg)
+    arm1, arm2 = p.muscle_arms_m
+    # The moment arms by the joint's geometry (muscle_geometry): a lever's sin(theta)
+    # and IDIM's M1 gate weights ``g1`` (M2's is their complement), a pulley's
+    # constant radii with both muscles acting everywhere.
+    pulley = p.joint_geometry == "pulley"
+    s = np.broadcast_to(muscle_geometry(p.as_vector(), tg)[0], (n,))
+    g2 = np.ones(n) if pulley else 1.0 - g1
 
     # Each column's values on rows a:b, elementwise, so a block's are the whole run's.
     def m1(a: int, b: int) -> np.ndarray:
-        return p.muscle1_arm_m * s[a:b] * g1[a:b] * p1[a:b]
+        return arm1 * s[a:b] * g1[a:b] * p1[a:b]
 
     def m2(a: int, b: int) -> np.ndarray:
-        return -p.muscle2_arm_m * s[a:b] * (1.0 - g1[a:b]) * p2[a:b]
+        return -arm2 * s[a:b] * g2[a:b] * p2[a:b]
 
     # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
-    # above theta0, M2 as it extends below it.
+    # above theta0, M2 as it extends below it. On a lever each muscle works only on
+    # its side of theta0; on a pulley both work everywhere, the other side's travel
+    # negative (the muscle longer than at theta0).
+    lo = -np.inf if pulley else 0.0
+
     def x1(a: int, b: int) -> np.ndarray:
-        return np.maximum(tg[a:b] - p.theta0_rad, 0.0)
+        return np.maximum(tg[a:b] - p.theta0_rad, lo)
 
     def x2(a: int, b: int) -> np.ndarray:
-        return np.maximum(p.theta0_rad - tg[a:b], 0.0)
+        return np.maximum(p.theta0_rad - tg[a:b], lo)
 
     def zoh(a: int, b: int) -> np.ndarray:  # ZOH: the two ticks around t_k
         return 0.5 * (u3[a:b] + (u3[a - 1:b - 1] if a > 0 else np.r_[u3[0], u3[:b - 1]]))
@@ -478,7 +494,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     }
     cheap: list[tuple[int, Column]] = [(COL_J, partial(_with_ends, acc, n)),
                                        (COL_B, partial(_with_ends, speed, n))]
-    unfiltered = _unfiltered_columns(act, g1)
+    unfiltered = _unfiltered_columns(act, g1, g2) if pulley else _unfiltered_columns(act, g1)
     cheap += [(j, make[j]) for j in sorted(unfiltered)]
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
@@ -554,6 +570,7 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
     ts = logs[0].ts
     need = MIN_ACTIVE_S / ts
     gate1 = gate2 = act1 = act2 = up = down = 0
+    pulley = False
     th0s = set()
     out: dict[str, str] = {}
     vented: dict[str, str] = {}
@@ -577,10 +594,14 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
         th0 = L.p.theta0_rad
         th0s.add(round(math.degrees(th0), 2))
         g1 = tg >= th0
+        g2 = ~g1
+        if L.p.joint_geometry == "pulley":  # no gate: both muscles act at every angle
+            g1 = g2 = np.ones(len(tg), dtype=bool)
+            pulley = True
         gate1 += int(g1.sum())
-        gate2 += int((~g1).sum())
+        gate2 += int(g2.sum())
         act1 += int((g1 & (L.p1[m] > MIN_PRESSURE_BAR)).sum())
-        act2 += int((~g1 & (L.p2[m] > MIN_PRESSURE_BAR)).sum())
+        act2 += int((g2 & (L.p2[m] > MIN_PRESSURE_BAR)).sum())
         om = L.omega_f[m]
         up += int((om > MIN_SPEED_RAD_S).sum())
         down += int((om < -MIN_SPEED_RAD_S).sum())
@@ -595,9 +616,10 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
         elif name in vented:
             out[name] = vented[name]
         elif act < need:
-            out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar "
-                         f"while its gate was open (theta {'above' if k == 1 else 'below'} "
-                         f"theta0)")
+            out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar"
+                         + ("" if pulley else
+                            f" while its gate was open (theta {'above' if k == 1 else 'below'} "
+                            f"theta0)"))
     if up < need or down < need:
         out["coulomb_friction_Nm"] = (
             f"no steady motion in both directions (|omega| > {MIN_SPEED_RAD_S} rad/s for "

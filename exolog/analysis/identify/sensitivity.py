@@ -36,6 +36,8 @@ from ...dynamics import params as P
 
 #: The McKibben model's code in the kernel vector (:data:`exolog.dynamics.plant.MCKIBBEN`).
 MCKIBBEN = P.MUSCLE_MODELS.index("mckibben")
+#: The pulley joint's code in the kernel vector (:data:`exolog.dynamics.plant.PULLEY`).
+PULLEY = P.JOINT_GEOMETRIES.index("pulley")
 
 #: The kernel vector's entry each identified parameter moves.
 PV_INDEX = {
@@ -78,8 +80,15 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
 
     ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
     """
-    g2 = 1.0 - g1
     s, c = _sin_cos(th)
+    # The geometry's moment-arm factor sm and its derivative cm, and M2's gate
+    # (exolog.dynamics.plant.muscle_geometry): a lever's sin/cos and the gate's
+    # complement, a pulley's constants (no gate).
+    pulley = pv[P.JOINT] == PULLEY
+    if pulley:
+        sm, g2 = 1.0, 1.0
+    else:
+        sm, g2 = s, 1.0 - g1
     tr1 = th - pv[P.THETA0]
     tr2 = pv[P.THETA0] - th
     m1, e1, b1 = _factor(pv, tr1)
@@ -91,14 +100,16 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
     F2 = pv[P.K2] * p2 * m2
     A = F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]
     tnh = math.tanh(om / smooth)
-    T = A * s + tau3 + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * tnh - pv[P.TAU0]
+    T = A * sm + tau3 + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * tnh - pv[P.TAU0]
     f = T / J
     cpr = pv[P.CPR]
-    # d travel1 / d theta = 1, d travel2 / d theta = -1
-    f_th = ((k1l * p1 * e1 * cpr + k2l * p2 * e2 * cpr) * s + (A + pv[P.TAUG]) * c) / J
+    # d travel1 / d theta = 1, d travel2 / d theta = -1; a lever's arm and gravity
+    # share cos(theta), a pulley's arm is constant
+    arm_g = pv[P.TAUG] * c if pulley else (A + pv[P.TAUG]) * c
+    f_th = ((k1l * p1 * e1 * cpr + k2l * p2 * e2 * cpr) * sm + arm_g) / J
     f_om = (-pv[P.B] - pv[P.FC] * (1.0 - tnh * tnh) / smooth) / J
-    f_p1 = k1l * m1 * s / J
-    f_p2 = -k2l * m2 * s / J
+    f_p1 = k1l * m1 * sm / J
+    f_p2 = -k2l * m2 * sm / J
     for d in range(codes.shape[0]):
         q = codes[d]
         if q == P.J:
@@ -108,9 +119,9 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
         elif q == P.FC:
             fq = -tnh / J
         elif q == P.K1:
-            fq = p1 * m1 * g1 * pv[P.L1] * s / J
+            fq = p1 * m1 * g1 * pv[P.L1] * sm / J
         elif q == P.K2:
-            fq = -p2 * m2 * g2 * pv[P.L2] * s / J
+            fq = -p2 * m2 * g2 * pv[P.L2] * sm / J
         elif q == P.KM:
             fq = u3 / J
         elif q == P.TAUG:
@@ -118,11 +129,11 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
         elif q == P.TAU0:
             fq = -1.0 / J
         elif q == P.BETA:
-            fq = (k1l * p1 * b1 - k2l * p2 * b2) * s / J
+            fq = (k1l * p1 * b1 - k2l * p2 * b2) * sm / J
         elif q == P.CPR:
-            fq = (k1l * p1 * e1 * tr1 - k2l * p2 * e2 * tr2) * s / J
+            fq = (k1l * p1 * e1 * tr1 - k2l * p2 * e2 * tr2) * sm / J
         elif q == P.EPS0:
-            fq = (k1l * p1 * e1 - k2l * p2 * e2) * s / J
+            fq = (k1l * p1 * e1 - k2l * p2 * e2) * sm / J
         else:
             fq = 0.0
         out[d] = f_th * dth[d] + f_om * dom[d] + f_p1 * dp1[d] + f_p2 * dp2[d] + fq
