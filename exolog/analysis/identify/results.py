@@ -211,6 +211,9 @@ class IdentificationResult:
             "fixed": [n for n, p in self.parameters.items() if p.fixed],
             "std_widened": list(self.std_widening),
         }
+        if b.joint_geometry != "lever":  # the geometry the gains hold with
+            prov["joint_geometry"] = b.joint_geometry
+            prov["pulley_radii_m"] = list(b.muscle_arms_m)
         if self.device_fixed:
             prov["fixed_by_device"] = list(self.device_fixed)
             if self.device is not None and self.device.source:
