@@ -310,3 +310,30 @@ def test_plan_takes_the_pulley_from_the_device_file(runner, tmp_path):
     d = json.loads(res.stdout)
     assert d["model"]["joint_geometry"] == "pulley"
     assert d["model"]["muscle2_pulley_radius_m"] == 0.035
+
+
+def test_the_c_header_codes_the_geometries_as_params_py():
+    import re
+    from pathlib import Path
+
+    import exolog._native
+
+    text = (Path(exolog._native.__file__).parent / "params.h").read_text()
+    codes = dict(re.findall(r"^#define JOINT_(\w+) (\d+)\s*$", text, re.M))
+    assert {k.lower(): int(v) for k, v in codes.items()} == {
+        g: i for i, g in enumerate(P.JOINT_GEOMETRIES)}
+
+
+def test_a_log_recording_a_pulley_without_its_radii_is_refused(runner, pulley_log, tmp_path):
+    from test_cli import one_line_error
+
+    path, sim = pulley_log
+    bad = tmp_path / "bad.mcap"
+    info = dataclasses.replace(sim.info, geometry=Geometry(joint_geometry="pulley"))
+    write_log(bad, info, sim.streams, start_ns=sim.start_ns)
+    one_line_error(runner.invoke(main, ["resim", str(bad)]), 5, "R1_m", "--fact")
+    # the facts the logger left out, given on the command line
+    res = runner.invoke(main, ["resim", str(bad), "--json", "--fact", "geometry.R1_m=0.03",
+                               "--fact", "geometry.R2_m=0.035"])
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["model"]["muscle2_pulley_radius_m"] == 0.035

@@ -193,10 +193,13 @@ class SessionInfo:
             msg = None if value is None else outside(f"geometry.{key}", value, rng)
             if msg:
                 return f"geometry.{key}", msg
-        kind = self.geometry.joint_geometry
-        if kind is not None and kind not in JOINT_GEOMETRIES:
-            return ("geometry.joint_geometry", f"geometry.joint_geometry = {kind!r} is no joint "
-                    f"exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
+        g = self.geometry
+        if g.joint_geometry is not None and g.joint_geometry not in JOINT_GEOMETRIES:
+            return ("geometry.joint_geometry", f"geometry.joint_geometry = {g.joint_geometry!r} "
+                    f"is no joint exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
+        if g.joint_geometry == "pulley" and (g.R1_m is None or g.R2_m is None):
+            return ("geometry.joint_geometry", "geometry.joint_geometry = 'pulley' without the "
+                    "pulleys' radii R1_m and R2_m (m)")
         return None
 
     def model_params(self, base: ModelParams | None = None) -> ModelParams:

@@ -11,9 +11,12 @@ from .results import IdentificationResult
 def format_identification(result: IdentificationResult) -> str:
     """A readable table of the estimates, fit and checks."""
     r = result
+    b = r.base_params
+    joint = ("" if b.joint_geometry == "lever" else
+             "; {} joint, radii {:g} and {:g} m".format(b.joint_geometry, *b.muscle_arms_m))
     lines = [f"identification ({r.method}; values from {r.chosen}; muscle force "
-             f"{r.muscle_model}) from {len(r.logs)} log(s), last {100 * r.validate:g} % of "
-             "each held out"]
+             f"{r.muscle_model}{joint}) from {len(r.logs)} log(s), last {100 * r.validate:g} % "
+             "of each held out"]
     head = f"{'parameter':<26} {'value':>12} {'std':>10} {'unit':<10} status"
     lines += [head, "-" * len(head)]
     for n, p in r.parameters.items():
