@@ -337,3 +337,30 @@ def test_a_log_recording_a_pulley_without_its_radii_is_refused(runner, pulley_lo
                                "--fact", "geometry.R2_m=0.035"])
     assert res.exit_code == 0, res.stderr
     assert json.loads(res.stdout)["model"]["muscle2_pulley_radius_m"] == 0.035
+
+
+@pytest.mark.slow
+def test_mckibben_muscles_over_a_pulley_are_identified_with_c_from_the_radius():
+    # c = R / l0 exactly on a pulley; with beta and c held (the device file), the
+    # gain and the precontraction come out, the lengthening muscle's negative travel
+    # included.
+    truth = PULLEY_TRUTH.replace(muscle1_pulley_radius_m=0.03, muscle2_pulley_radius_m=0.03,
+                                 muscle_model="mckibben", muscle_beta=0.3,
+                                 muscle_contraction_per_rad=0.1, muscle_precontraction=0.02)
+    sim = simulate_scenario("pulley", seed=3, duration_s=30.0, truth=truth)
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "m.mcap"
+        write_log(path, sim.info, sim.streams, start_ns=sim.start_ns)
+        dev = DeviceSettings(muscle_beta=0.3, muscle_contraction_per_rad="geometry",
+                             muscle_rest_length_m=0.3)
+        r = identify_logs([read_log(path)], method="both", device=dev)
+    v = {n: p.value for n, p in r.parameters.items()}
+    assert r.parameters["muscle_contraction_per_rad"].fixed and v[
+        "muscle_contraction_per_rad"] == pytest.approx(0.1)
+    assert v["muscle1_gain_N_per_bar"] == pytest.approx(470.0, rel=0.02)
+    assert v["muscle2_gain_N_per_bar"] == pytest.approx(520.0, rel=0.02)
+    assert v["muscle_precontraction"] == pytest.approx(0.02, abs=0.002)
+    assert v["inertia_kgm2"] == pytest.approx(sim.truth["inertia_kgm2"], rel=0.01)

@@ -164,7 +164,8 @@ def hold_device_shape(opts: Options, device: DeviceSettings | None,
         derived = n == "muscle_contraction_per_rad" and \
             device.muscle_contraction_per_rad == GEOMETRY
         out[n] = f"fixed by the device file {where}" + (
-            f" (lever arm / rest length {device.muscle_rest_length_m:g} m)" if derived else "")
+            f" ({'pulley radius' if bases[0].joint_geometry == 'pulley' else 'lever arm'} / "
+            f"rest length {device.muscle_rest_length_m:g} m)" if derived else "")
         opts.fixed[n] = value
         if any(not math.isclose(getattr(b, n), value, rel_tol=1e-9) for b in bases[1:]):
             warnings.append(f"{where}: {n} differs between the logs (their lever arms differ); "
