@@ -364,3 +364,15 @@ def test_mckibben_muscles_over_a_pulley_are_identified_with_c_from_the_radius():
     assert v["muscle2_gain_N_per_bar"] == pytest.approx(520.0, rel=0.02)
     assert v["muscle_precontraction"] == pytest.approx(0.02, abs=0.002)
     assert v["inertia_kgm2"] == pytest.approx(sim.truth["inertia_kgm2"], rel=0.01)
+
+
+def test_radii_in_the_device_file_are_the_devices_and_a_lever_log_is_not_warned(tmp_path):
+    facts = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03,
+                                          R2_m=0.035)).model_params()
+    radii = load_device(_pulley_device(tmp_path, "pulley_radius_m = 0.04\n"))
+    r = resolve_model(facts, device=radii, where="s.mcap")
+    assert r.model.joint_geometry == "pulley" and r.model.muscle_arms_m == (0.04, 0.04)
+    assert any("radii 0.03 and 0.035" in w and "radii 0.04 and 0.04" in w for w in r.warnings)
+    # a log without a record (the paper's lever by default) takes the file's pulley quietly
+    q = resolve_model(ModelParams(), device=load_device(_pulley_device(tmp_path)))
+    assert q.model.joint_geometry == "pulley" and not q.warnings

@@ -231,12 +231,13 @@ class DeviceSettings:
 
         Empty when the device leaves it to the session: the default lever not stated
         in a file, so that a log recording a pulley keeps it. A pulley comes with its
-        radii.
+        radii, and radii a file states are its own even where the log says pulley.
         """
-        if self.joint_geometry == "lever" and "joint_geometry" not in self.stated:
-            return {}
-        out: dict[str, Any] = {"joint_geometry": self.joint_geometry}
-        if self.joint_geometry == "pulley":
+        out: dict[str, Any] = {}
+        if self.joint_geometry != "lever" or "joint_geometry" in self.stated:
+            out["joint_geometry"] = self.joint_geometry
+        if self.joint_geometry == "pulley" or self.stated & {PULLEY_RADIUS_KEY,
+                                                             *PULLEY_RADIUS_KEYS}:
             out.update(muscle1_pulley_radius_m=float(self.muscle1_pulley_radius_m),
                        muscle2_pulley_radius_m=float(self.muscle2_pulley_radius_m))
         return out
@@ -458,6 +459,9 @@ def _pulley_radii(changes: dict[str, Any], path: Path) -> None:
                               f"{PULLEY_RADIUS_KEY} for both muscles or "
                               f"{' and '.join(PULLEY_RADIUS_KEYS)} for each, not both", path)
         r = changes.pop(PULLEY_RADIUS_KEY)
+        msg = outside(PULLEY_RADIUS_KEY, r, DEVICE_RANGES[PULLEY_RADIUS_KEYS[0]])
+        if msg:
+            raise ConfigError(msg, path)
         changes.update({k: r for k in PULLEY_RADIUS_KEYS})
         own = list(PULLEY_RADIUS_KEYS)
     if changes.get("joint_geometry") == "pulley" and len(own) < 2:

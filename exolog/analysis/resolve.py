@@ -108,7 +108,11 @@ def _joint_text(kind: str, r1: float, r2: float) -> str:
 
 def _with_joint(p: ModelParams, device: DeviceSettings, source: str, where: str,
                 warnings: list[str]) -> ModelParams:
-    """``p`` with the joint geometry the device file states (it wins over the log's)."""
+    """``p`` with the joint geometry the device file states (it wins over the log's).
+
+    A log records a joint only when it is a pulley (a lever's record is the paper's
+    default), so the warning is for a recorded pulley the file contradicts.
+    """
     joint = device.joint_changes()
     if not joint:
         return p
@@ -118,7 +122,7 @@ def _with_joint(p: ModelParams, device: DeviceSettings, source: str, where: str,
         raise ConfigError(exc.message, source or None) from None
     was = _joint_text(p.joint_geometry, *p.muscle_arms_m)
     now = _joint_text(q.joint_geometry, *q.muscle_arms_m)
-    if was != now:
+    if p.joint_geometry == "pulley" and was != now:
         warnings.append(f"{where}: the session records a {was} joint, but the device file "
                         f"{source} says {now}; the device file's is used"
                         .replace("file  says", "file says"))
