@@ -376,3 +376,15 @@ def test_radii_in_the_device_file_are_the_devices_and_a_lever_log_is_not_warned(
     # a log without a record (the paper's lever by default) takes the file's pulley quietly
     q = resolve_model(ModelParams(), device=load_device(_pulley_device(tmp_path)))
     assert q.model.joint_geometry == "pulley" and not q.warnings
+
+
+def test_a_pulley_record_is_a_valid_v1_session_message():
+    # The optional keys are an addition v1's schema allows (its geometry is open), so
+    # a pulley's log is read by any v1 reader and the schema's bytes, embedded in every
+    # log, stay as they are.
+    jsonschema = pytest.importorskip("jsonschema")
+    from conftest import REPO
+
+    schema = json.loads((REPO / "schemas" / "exolog.SessionInfo.json").read_text())
+    info = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03, R2_m=0.035))
+    jsonschema.validate(json.loads(json.dumps(info.to_message())), schema)
