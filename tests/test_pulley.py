@@ -388,3 +388,17 @@ def test_a_pulley_record_is_a_valid_v1_session_message():
     schema = json.loads((REPO / "schemas" / "exolog.SessionInfo.json").read_text())
     info = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03, R2_m=0.035))
     jsonschema.validate(json.loads(json.dumps(info.to_message())), schema)
+
+
+def test_exolog_simulate_pulley_writes_the_joint_in_the_log(runner, tmp_path):
+    out = tmp_path / "p.mcap"
+    res = runner.invoke(main, ["simulate", "pulley", "-o", str(out), "--duration", "2",
+                               "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    truth = json.loads(res.stdout)["params"]
+    assert truth["joint_geometry"] == "pulley"
+    info = runner.invoke(main, ["info", str(out), "--json"])
+    assert info.exit_code == 0, info.stderr
+    geo = json.loads(info.stdout)["session"]["geometry"]
+    assert (geo["joint_geometry"], geo["R1_m"], geo["R2_m"]) == (
+        "pulley", truth["muscle1_pulley_radius_m"], truth["muscle2_pulley_radius_m"])
