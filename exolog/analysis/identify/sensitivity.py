@@ -81,9 +81,9 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
     ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
     """
     s, c = _sin_cos(th)
-    # The geometry's moment-arm factor sm and its derivative cm, and M2's gate
-    # (exolog.dynamics.plant.muscle_geometry): a lever's sin/cos and the gate's
-    # complement, a pulley's constants (no gate).
+    # The geometry's moment-arm factor sm and M2's gate, as
+    # exolog.dynamics.plant.muscle_geometry has them: a lever's sin(theta) and the
+    # gate's complement, a pulley's 1 and 1 (no gate, a constant arm).
     pulley = pv[P.JOINT] == PULLEY
     if pulley:
         sm, g2 = 1.0, 1.0
