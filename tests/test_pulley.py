@@ -26,7 +26,7 @@ from exolog.dynamics.params import ModelParams
 from exolog.dynamics.physics import load_device_params
 from exolog.dynamics.scenarios import PULLEY_TRUTH, simulate_scenario
 from exolog.io import read_log
-from exolog.io.logformat import Geometry, SessionInfo
+from exolog.io.logformat import JointRecord, SessionInfo
 from exolog.io.writer import write_log
 
 PULLEY = ModelParams(joint_geometry="pulley", muscle1_pulley_radius_m=0.03,
@@ -47,8 +47,8 @@ def test_a_pulley_acts_through_its_radii_at_every_angle():
     tau = plant.joint_torque_Nm(ANGLES, F1, F2, 0.0, PULLEY)
     assert np.allclose(tau, 0.03 * 800.0 - 0.035 * 300.0, rtol=0, atol=1e-12)
     # both muscles on both sides of theta0: no gate
-    s, g1, g2 = plant.muscle_geometry(PULLEY.as_vector(), float(ANGLES[0]))
-    assert (s, g1, g2) == (1.0, 1.0, 1.0)
+    a1, a2, s, g1, g2 = plant.muscle_geometry(PULLEY.as_vector(), float(ANGLES[0]))
+    assert (a1, a2, s, g1, g2) == (0.03, 0.035, 1.0, 1.0, 1.0)
 
 
 def test_the_lever_is_the_papers_bit_for_bit():
@@ -62,7 +62,7 @@ def test_the_lever_is_the_papers_bit_for_bit():
     assert plant.joint_torque_Nm(ANGLES, F1, F2, 0.0, p).tobytes() == paper.tobytes()
     # a lever's pulley radii are unused
     q = p.replace(muscle1_pulley_radius_m=0.01)
-    assert q.as_vector().tobytes() == p.as_vector().tobytes()
+    assert plant.joint_torque_Nm(ANGLES, F1, F2, 0.0, q).tobytes() == paper.tobytes()
 
 
 def test_the_controllers_predict_with_the_pulley():
@@ -176,7 +176,10 @@ def test_c_from_the_geometry_is_the_pulley_radius_over_the_rest_length(tmp_path)
 def test_the_device_file_takes_one_radius_or_one_per_muscle(tmp_path):
     one = load_device(_pulley_device(tmp_path, 'joint_geometry = "pulley"\n'
                                                "pulley_radius_m = 0.04\n"))
-    assert (one.muscle1_pulley_radius_m, one.muscle2_pulley_radius_m) == (0.04, 0.04)
+    assert one.pulley_radii_m == (0.04, 0.04)
+    mixed = load_device(_pulley_device(tmp_path, 'joint_geometry = "pulley"\npulley_radius_m '
+                                                 '= 0.04\nmuscle2_pulley_radius_m = 0.05\n'))
+    assert mixed.pulley_radii_m == (0.04, 0.05)
     each = load_device(_pulley_device(tmp_path))
     assert each.joint_changes() == {"joint_geometry": "pulley",
                                     "muscle1_pulley_radius_m": 0.03,
@@ -186,10 +189,8 @@ def test_the_device_file_takes_one_radius_or_one_per_muscle(tmp_path):
 
 @pytest.mark.parametrize("text, needle", [
     ('joint_geometry = "pulley"\n', "needs the pulleys' radii"),
-    ('joint_geometry = "pulley"\nmuscle1_pulley_radius_m = 0.03\n',
-     "muscle2_pulley_radius_m"),
-    ('joint_geometry = "pulley"\npulley_radius_m = 0.03\nmuscle2_pulley_radius_m = 0.03\n',
-     "not both"),
+    ('joint_geometry = "pulley"\nmuscle1_pulley_radius_m = 0.03\n'
+     'muscle2_pulley_radius_m = "same"\n', "needs pulley_radius_m"),
     ('joint_geometry = "chain"\n', "joint_geometry"),
     ('joint_geometry = "pulley"\npulley_radius_m = 3.0\n', "physical range"),
     ('joint_geometry = "pulley"\npulley_radius_m = "30 mm"\n', "pulley_radius_m"),
@@ -202,32 +203,36 @@ def test_a_bad_pulley_in_the_device_file_is_exit_6(runner, sim_logs, tmp_path, t
                    6, needle, str(f))
 
 
-def test_a_parameters_file_stating_the_geometry_is_exit_6(runner, sim_logs, tmp_path):
+def test_a_parameters_file_may_state_the_geometry_and_the_device_file_wins(
+        runner, sim_logs, tmp_path):
     from test_cli import one_line_error
 
     f = tmp_path / "p.toml"
-    f.write_text('[model]\njoint_geometry = "pulley"\n')
-    with pytest.raises(Exception, match="device file"):
-        load_device_params(f)
+    f.write_text('[model]\njoint_geometry = "pulley"\nmuscle1_pulley_radius_m = 0.03\n')
+    p = resolve_model(ModelParams(), load_device_params(f)).model
+    assert p.joint_geometry == "pulley" and p.muscle_arms_m == (0.03, 0.0532)
+    lever = load_device(_pulley_device(tmp_path, 'joint_geometry = "lever"\n'))
+    assert resolve_model(ModelParams(), load_device_params(f), lever).model.joint_geometry \
+        == "lever"
+    f.write_text('[model]\njoint_geometry = "chain"\n')
     one_line_error(runner.invoke(main, ["resim", str(sim_logs["lift"]), "--params", str(f)]),
-                   6, "device file")
+                   6, "joint_geometry")
 
 
 def test_the_log_records_a_pulley_and_a_lever_as_before():
     lever = SessionInfo().to_message()
     assert set(lever["geometry"]) == {"L1_m", "L2_m", "Lm_m", "l_m", "m_kg"}
-    info = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03, R2_m=0.035))
+    info = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035))
     back = SessionInfo.from_message(json.loads(json.dumps(info.to_message())))
     assert back == info
     p = back.model_params()
     assert p.joint_geometry == "pulley" and p.muscle_arms_m == (0.03, 0.035)
-    bad = SessionInfo(geometry=Geometry(joint_geometry="chain"))
+    bad = SessionInfo(joint=JointRecord("chain"))
     assert bad.out_of_range()[0] == "geometry.joint_geometry"
 
 
 def test_a_stated_device_geometry_wins_over_the_log_with_a_warning(tmp_path):
-    facts = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03,
-                                          R2_m=0.035)).model_params()
+    facts = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)).model_params()
     kept = resolve_model(facts, device=DeviceSettings())  # the device does not say
     assert kept.model.joint_geometry == "pulley" and not kept.warnings
     f = _pulley_device(tmp_path, 'joint_geometry = "lever"\n')
@@ -247,7 +252,7 @@ def pulley_log(tmp_path_factory):
 
 def test_a_pulley_session_is_identified(pulley_log):
     path, sim = pulley_log
-    assert read_log(path).info.geometry.joint_geometry == "pulley"
+    assert read_log(path).info.joint.joint_geometry == "pulley"
     r = identify_logs([read_log(path)], method="both")
     v = {n: p.value for n, p in r.parameters.items()}
     assert v["muscle1_gain_N_per_bar"] == pytest.approx(
@@ -260,7 +265,7 @@ def test_a_pulley_session_is_identified(pulley_log):
 def test_the_device_file_gives_the_geometry_a_log_does_not_record(pulley_log, tmp_path):
     path, sim = pulley_log
     bare = tmp_path / "bare.mcap"
-    info = dataclasses.replace(sim.info, geometry=Geometry())  # no joint record
+    info = dataclasses.replace(sim.info, joint=None)  # no joint record
     write_log(bare, info, sim.streams, start_ns=sim.start_ns)
     dev = load_device(_pulley_device(tmp_path))
     r = identify_logs([read_log(bare)], method="both", device=dev)
@@ -329,7 +334,7 @@ def test_a_log_recording_a_pulley_without_its_radii_is_refused(runner, pulley_lo
 
     path, sim = pulley_log
     bad = tmp_path / "bad.mcap"
-    info = dataclasses.replace(sim.info, geometry=Geometry(joint_geometry="pulley"))
+    info = dataclasses.replace(sim.info, joint=JointRecord("pulley"))
     write_log(bad, info, sim.streams, start_ns=sim.start_ns)
     one_line_error(runner.invoke(main, ["resim", str(bad)]), 5, "R1_m", "--fact")
     # the facts the logger left out, given on the command line
@@ -367,8 +372,7 @@ def test_mckibben_muscles_over_a_pulley_are_identified_with_c_from_the_radius():
 
 
 def test_radii_in_the_device_file_are_the_devices_and_a_lever_log_is_not_warned(tmp_path):
-    facts = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03,
-                                          R2_m=0.035)).model_params()
+    facts = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)).model_params()
     radii = load_device(_pulley_device(tmp_path, "pulley_radius_m = 0.04\n"))
     r = resolve_model(facts, device=radii, where="s.mcap")
     assert r.model.joint_geometry == "pulley" and r.model.muscle_arms_m == (0.04, 0.04)
@@ -386,7 +390,7 @@ def test_a_pulley_record_is_a_valid_v1_session_message():
     from conftest import REPO
 
     schema = json.loads((REPO / "schemas" / "exolog.SessionInfo.json").read_text())
-    info = SessionInfo(geometry=Geometry(joint_geometry="pulley", R1_m=0.03, R2_m=0.035))
+    info = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035))
     jsonschema.validate(json.loads(json.dumps(info.to_message())), schema)
 
 

@@ -37,6 +37,8 @@ static double accel_tangent(double th, double om, double p1, double p2, double t
     const double c = cos(th);
     /* the geometry's moment-arm factor and M2's gate (plant_muscle_geometry) */
     const int pulley = pv[P_JOINT] == JOINT_PULLEY;
+    const double a1 = pulley ? pv[P_R1] : pv[P_L1];
+    const double a2 = pulley ? pv[P_R2] : pv[P_L2];
     const double sm = pulley ? 1.0 : s;
     const double g2 = pulley ? 1.0 : 1.0 - g1;
     const double tr1 = th - pv[P_THETA0];
@@ -45,11 +47,11 @@ static double accel_tangent(double th, double om, double p1, double p2, double t
     factor(pv, tr1, &m1, &e1, &b1);
     factor(pv, tr2, &m2, &e2, &b2);
     const double J = pv[P_J];
-    const double k1l = pv[P_K1] * g1 * pv[P_L1];
-    const double k2l = pv[P_K2] * g2 * pv[P_L2];
+    const double k1l = pv[P_K1] * g1 * a1;
+    const double k2l = pv[P_K2] * g2 * a2;
     const double F1 = pv[P_K1] * p1 * m1;
     const double F2 = pv[P_K2] * p2 * m2;
-    const double A = F1 * g1 * pv[P_L1] - F2 * g2 * pv[P_L2];
+    const double A = F1 * g1 * a1 - F2 * g2 * a2;
     const double tnh = tanh(om / smooth);
     const double T = A * sm + tau3 + pv[P_TAUG] * s - pv[P_B] * om - pv[P_FC] * tnh
                      - pv[P_TAU0];
@@ -66,8 +68,8 @@ static double accel_tangent(double th, double om, double p1, double p2, double t
         case P_J: fq = -f / J; break;
         case P_B: fq = -om / J; break;
         case P_FC: fq = -tnh / J; break;
-        case P_K1: fq = p1 * m1 * g1 * pv[P_L1] * sm / J; break;
-        case P_K2: fq = -p2 * m2 * g2 * pv[P_L2] * sm / J; break;
+        case P_K1: fq = p1 * m1 * g1 * a1 * sm / J; break;
+        case P_K2: fq = -p2 * m2 * g2 * a2 * sm / J; break;
         case P_KM: fq = u3 / J; break;
         case P_TAUG: fq = s / J; break;
         case P_TAU0: fq = -1.0 / J; break;

@@ -41,16 +41,20 @@ static inline double plant_sign(double x) {
 /* -- the equations --------------------------------------------------------------------- */
 static inline double plant_gate(double z) { return z >= 0.0 ? 1.0 : 0.0; }
 
-/* The muscles' moment-arm factor and gates at th: muscle i's moment arm is
- * pv[P_L_i] * s * g_i. Lever: s = sin(th), gates at theta0 (eq. 2); pulley: 1, 1, 1. */
-static inline void plant_muscle_geometry(const double *pv, double th, double *s, double *g1,
-                                         double *g2) {
+/* The muscles' moment arms and gates at th: muscle i's moment arm is a_i * s * g_i.
+ * Lever: the arms L_i, s = sin(th), gates at theta0 (eq. 2); pulley: the radii R_i, 1, 1, 1. */
+static inline void plant_muscle_geometry(const double *pv, double th, double *a1, double *a2,
+                                         double *s, double *g1, double *g2) {
     if (pv[P_JOINT] == JOINT_PULLEY) {
+        *a1 = pv[P_R1];
+        *a2 = pv[P_R2];
         *s = 1.0;
         *g1 = 1.0;
         *g2 = 1.0;
         return;
     }
+    *a1 = pv[P_L1];
+    *a2 = pv[P_L2];
     *s = sin(th);
     *g1 = plant_gate(th - pv[P_THETA0]);
     *g2 = plant_gate(pv[P_THETA0] - th);
@@ -82,9 +86,9 @@ static inline double plant_gravity_torque(const double *pv, double th) {
 
 static inline double plant_actuator_torque(const double *pv, double th, double F1, double F2,
                                            double tau3, double g1, double g2) {
-    double s, h1, h2;
-    plant_muscle_geometry(pv, th, &s, &h1, &h2);
-    return (F1 * g1 * pv[P_L1] - F2 * g2 * pv[P_L2]) * s + tau3;
+    double a1, a2, s, h1, h2;
+    plant_muscle_geometry(pv, th, &a1, &a2, &s, &h1, &h2);
+    return (F1 * g1 * a1 - F2 * g2 * a2) * s + tau3;
 }
 
 static inline double plant_joint_torque(const double *pv, double th, double om, double F1,
@@ -115,25 +119,25 @@ static inline void plant_discrete_model(const double *pv, double th, double om, 
     const double ts = pv[P_TS];
     const double J = pv[P_J];
     const double s = sin(th);
-    double sm, g1, g2;
-    plant_muscle_geometry(pv, th, &sm, &g1, &g2);
+    double r1, r2, sm, g1, g2;
+    plant_muscle_geometry(pv, th, &r1, &r2, &sm, &g1, &g2);
     double w1, w2;
     plant_command_gains(pv, th, &w1, &w2);
     const double om0 = om * (1.0 - ts * pv[P_B] / J) + ts * pv[P_TAUG] * s / J
                        - ts * pv[P_FC] * plant_sign(om) / J - ts * pv[P_TAU0] / J;
     out[0] = th + ts * om;
     out[1] = om0;
-    out[2] = ts * pv[P_L1] * sm * g1 * w1 / J;
-    out[3] = -ts * pv[P_L2] * sm * g2 * w2 / J;
+    out[2] = ts * r1 * sm * g1 * w1 / J;
+    out[3] = -ts * r2 * sm * g2 * w2 / J;
     out[4] = ts * pv[P_KM] / J;
 }
 
 static inline void plant_euler_step(const double *pv, double th, double om, double p1,
                                     double p2, double tau3, double th_gate, double *th1,
                                     double *om1) {
-    double F1, F2, sg, g1, g2;
+    double F1, F2, r1, r2, sg, g1, g2;
     plant_muscle_forces(pv, th, p1, p2, &F1, &F2);
-    plant_muscle_geometry(pv, th_gate, &sg, &g1, &g2);
+    plant_muscle_geometry(pv, th_gate, &r1, &r2, &sg, &g1, &g2);
     const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3, g1, g2, 0.0);
     *th1 = th + pv[P_TS] * om;
     *om1 = om + pv[P_TS] * torque / pv[P_J];
@@ -153,9 +157,9 @@ static inline void plant_deriv(const double *pv, double th, double om, double p1
                                double pc1, double pc2, double tau3, int lag, double th_gate,
                                double *d) {
     const double tg = isnan(th_gate) ? th : th_gate;
-    double F1, F2, sg, g1, g2;
+    double F1, F2, r1, r2, sg, g1, g2;
     plant_muscle_forces(pv, th, p1, p2, &F1, &F2);
-    plant_muscle_geometry(pv, tg, &sg, &g1, &g2);
+    plant_muscle_geometry(pv, tg, &r1, &r2, &sg, &g1, &g2);
     const double torque = plant_joint_torque(pv, th, om, F1, F2, tau3, g1, g2,
                                              PLANT_COULOMB_SMOOTH_RAD_S);
     d[0] = om;

@@ -114,12 +114,12 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
         }
         exo_solve_bounded_step(c, q22, a, r, lo, hi, u_out);
     } else if (cid == 3) {
-        double s, g1, g2;
-        plant_muscle_geometry(pv, theta, &s, &g1, &g2);
+        double r1, r2, s, g1, g2;
+        plant_muscle_geometry(pv, theta, &r1, &r2, &s, &g1, &g2);
         double w1, w2;
         plant_command_gains(pv, theta, &w1, &w2);
-        const double arm1 = pv[P_L1] * s * w1;
-        const double arm2 = pv[P_L2] * s * w2;
+        const double arm1 = r1 * s * w1;
+        const double arm2 = r2 * s * w2;
         const double km = pv[P_KM];
         const double tau = cv[11] * (th_ref - theta) + cv[12] * (om_ref - omega)
                            - plant_gravity_torque(pv, theta);

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..dynamics.params import JOINT_GEOMETRIES
 from ..errors import ConfigError
+from ..model import alias_warning, device_doc, file_aliases
 from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
@@ -62,7 +63,7 @@ ARM_MISMATCH = 0.01
 GEOMETRY_TOLERANCE = 0.02
 
 
-#: A device file's shorthand for both muscles' pulley radius (not a setting of its own).
+#: The pulley radius of both muscles, and each muscle's own (``"same"``: the former's).
 PULLEY_RADIUS_KEY = "pulley_radius_m"
 PULLEY_RADIUS_KEYS = ("muscle1_pulley_radius_m", "muscle2_pulley_radius_m")
 
@@ -124,8 +125,9 @@ class DeviceSettings:
     muscle_contraction_per_rad: float | str | None = None
     muscle_precontraction: float | None = None
     joint_geometry: str = "lever"
-    muscle1_pulley_radius_m: float = 0.0532
-    muscle2_pulley_radius_m: float = 0.0532
+    pulley_radius_m: float = 0.0532
+    muscle1_pulley_radius_m: float | None = None
+    muscle2_pulley_radius_m: float | None = None
     motor_torque_constant_Nm_per_A: float = 2.9
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
@@ -148,13 +150,15 @@ class DeviceSettings:
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
     #: The file the settings came from (named in errors and warnings); not a setting.
     source: str | None = field(default=None, compare=False, repr=False)
+    #: Warnings from reading the file (an old key name); not a setting.
+    notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
     #: The keys that file stated (a stated ``joint_geometry`` wins over the log's).
     stated: frozenset = field(default=frozenset(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name in ("source", "stated"):
+            if f.name in ("source", "notes", "stated"):
                 continue
             if f.name == "joint_geometry":
                 if v not in JOINT_GEOMETRIES:
@@ -165,7 +169,8 @@ class DeviceSettings:
                 if not isinstance(v, bool):
                     raise ConfigError(f"{f.name} must be true or false, got {v!r}")
                 continue
-            if (f.name == "min_supply_bar" or f.name in SHAPE_KEYS) and v is None:
+            if (f.name in ("min_supply_bar", *PULLEY_RADIUS_KEYS) or f.name in SHAPE_KEYS) \
+                    and v is None:
                 continue
             if f.name == "muscle_contraction_per_rad" and v == GEOMETRY:
                 continue
@@ -238,9 +243,15 @@ class DeviceSettings:
             out["joint_geometry"] = self.joint_geometry
         if self.joint_geometry == "pulley" or self.stated & {PULLEY_RADIUS_KEY,
                                                              *PULLEY_RADIUS_KEYS}:
-            out.update(muscle1_pulley_radius_m=float(self.muscle1_pulley_radius_m),
-                       muscle2_pulley_radius_m=float(self.muscle2_pulley_radius_m))
+            r1, r2 = self.pulley_radii_m
+            out.update(muscle1_pulley_radius_m=r1, muscle2_pulley_radius_m=r2)
         return out
+
+    @property
+    def pulley_radii_m(self) -> tuple[float, float]:
+        """Each muscle's pulley radius: its own, else ``pulley_radius_m``."""
+        return tuple(float(self.pulley_radius_m if r is None else r)  # type: ignore[return-value]
+                     for r in (self.muscle1_pulley_radius_m, self.muscle2_pulley_radius_m))
 
     @property
     def fixed_shape(self) -> tuple[str, ...]:
@@ -307,54 +318,17 @@ _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
                            "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
-#: Comment and unit of every setting, in file order, with a section title before
-#: the first setting of each group. ``*``: an assumption the paper does not give.
-_DOC: dict[str, tuple[str, str]] = {
-    "muscle_volume_L": ("muscles", "inner volume of each muscle, L *"),
-    "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
-    "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
-    "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
-    "muscle_max_pressure_bar": ("", "rated pressure of a muscle (datasheet limit), gauge bar *"),
-    "muscle_rest_length_m": ("", "length of a muscle at rest, uncontracted, m *"),
-    "muscle_max_contraction": ("", "largest rated contraction, fraction of the rest length *"),
-    "muscle_beta": ("", 'McKibben beta, in [0, 1), or "identify" (params file or fit)'),
-    "muscle_contraction_per_rad": (
-        "", 'McKibben c, 1/rad of travel, "geometry" (arm / rest length) or "identify"'),
-    "muscle_precontraction": ("", 'McKibben contraction at theta0, in [0, 1), or "identify" '
-                                  "(params file's)"),
-    "joint_geometry": ("joint", '"lever" (the paper\'s: arm L sin(theta), each muscle acting '
-                                'on its side of theta0) or "pulley" (radii R, both muscles '
-                                "always acting)"),
-    "muscle1_pulley_radius_m": ("", "pulley: radius muscle 1 pulls over, m "
-                                    "(pulley_radius_m = R sets both) *"),
-    "muscle2_pulley_radius_m": ("", "pulley: radius muscle 2 pulls over, m *"),
-    "motor_torque_constant_Nm_per_A": (
-        "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
-    "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
-    "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
-    "motor_continuous_torque_Nm": ("", "rated continuous (RMS) output torque, N·m *"),
-    "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
-    "motor_regeneration": ("", "true if braking power flows back to the battery"),
-    "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
-    "board_power_W": ("electronics", "controller board (myRIO-1900) constant draw, W *"),
-    "battery_voltage_V": ("battery", "nominal voltage, V"),
-    "battery_capacity_Ah": ("", "capacity, A·h *"),
-    "battery_usable_fraction": ("", "fraction of the capacity that may be used, 0..1 *"),
-    "battery_internal_resistance_ohm": ("", "internal resistance (bus sag in simulation), ohm *"),
-    "tank_volume_L": ("tanks", "volume of one tank, L"),
-    "tank_count": ("", "number of tanks"),
-    "tank_start_pressure_bar": ("", "tank pressure at start, gauge bar"),
-    "min_supply_bar": ("", 'lowest usable tank pressure, gauge bar, or "auto": the task\'s '
-                           "highest muscle pressure + valve_margin_bar"),
-    "valve_margin_bar": ("", "margin above the highest muscle pressure for 'auto', bar"),
-    "p_atm_bar": ("air", "atmospheric pressure, bar (absolute)"),
-    "air_temperature_K": ("", "air temperature (isothermal model), K"),
-    "r_air_J_per_kgK": ("", "specific gas constant of air, J/(kg·K)"),
-}
+#: Comment and unit of every setting, with a section title before the first setting
+#: of each group, from the parameter table. ``*``: an assumption the paper does not give.
+_DOC: dict[str, tuple[str, str]] = device_doc()
+
+#: Old keys a device file still reads, as the new, with a warning (the parameter table's).
+OLD_NAMES: dict[str, str] = file_aliases("device")
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
-                                if f.name not in ("source", "stated"))
-assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
+                                if f.name not in ("source", "notes", "stated"))
+assert set(FIELDS) == set(_DOC), \
+    "every device setting needs its row in exolog/model/table.py (containers=('device',))"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
 _UNIT_RE = re.compile(
@@ -372,7 +346,7 @@ def _unit(key: str) -> str:
 
 
 def _check_key(key: str, path: Path) -> None:
-    if key in FIELDS or key == PULLEY_RADIUS_KEY:
+    if key in FIELDS:
         return
     stem = _stem(key)
     same = [f for f in FIELDS if _stem(f) == stem and _unit(f)]
@@ -398,7 +372,15 @@ def load_device(path: str | Path | None) -> DeviceSettings:
     path = Path(path)
     doc = read_toml(path, "device")
     changes: dict[str, Any] = {}
+    notes: list[str] = []
     for key, value in doc.items():
+        if key in OLD_NAMES:
+            new = OLD_NAMES[key]
+            if new in doc:
+                raise ConfigError(f"states both {key} and {new}, the old and the new name of "
+                                  f"one setting; keep {new}", path)
+            notes.append(alias_warning("device", key, new, str(path)))
+            key = new
         if isinstance(value, dict):
             raise ConfigError(f"[{key}]: a device file has no tables; write each setting "
                               "as NAME = VALUE at the top level", path)
@@ -410,6 +392,8 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         elif key == "min_supply_bar" and value == "auto":
             value = None
         elif key in SHAPE_KEYS and value == IDENTIFY:
+            value = None
+        elif key in PULLEY_RADIUS_KEYS and value == "same":
             value = None
         elif key == "muscle_contraction_per_rad" and value == GEOMETRY:
             pass
@@ -438,7 +422,8 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         changes[key] = value
     _pulley_radii(changes, path)
     try:
-        d = DeviceSettings(**changes, source=str(path), stated=frozenset(doc))
+        d = DeviceSettings(**changes, source=str(path), notes=tuple(notes),
+                           stated=frozenset(doc))
     except ConfigError as exc:
         raise ConfigError(exc.message, path) from None
     ms = d.min_supply_bar
@@ -451,30 +436,23 @@ def load_device(path: str | Path | None) -> DeviceSettings:
 
 
 def _pulley_radii(changes: dict[str, Any], path: Path) -> None:
-    """``pulley_radius_m`` into both muscles' radii, in place; a pulley needs a radius."""
-    own = [k for k in PULLEY_RADIUS_KEYS if k in changes]
-    if PULLEY_RADIUS_KEY in changes:
-        if own:
-            raise ConfigError(f"{PULLEY_RADIUS_KEY} and {own[0]} are both set; write "
-                              f"{PULLEY_RADIUS_KEY} for both muscles or "
-                              f"{' and '.join(PULLEY_RADIUS_KEYS)} for each, not both", path)
-        r = changes.pop(PULLEY_RADIUS_KEY)
-        msg = outside(PULLEY_RADIUS_KEY, r, DEVICE_RANGES[PULLEY_RADIUS_KEYS[0]])
-        if msg:
-            raise ConfigError(msg, path)
-        changes.update({k: r for k in PULLEY_RADIUS_KEYS})
-        own = list(PULLEY_RADIUS_KEYS)
-    if changes.get("joint_geometry") == "pulley" and len(own) < 2:
-        missing = [k for k in PULLEY_RADIUS_KEYS if k not in own]
+    """A pulley stated without any radius is an error: it has no default joint."""
+    if changes.get("joint_geometry") == "pulley" and not any(
+            changes.get(k) is not None for k in (PULLEY_RADIUS_KEY, *PULLEY_RADIUS_KEYS)):
         raise ConfigError(f"joint_geometry = \"pulley\" needs the pulleys' radii: write "
-                          f"{PULLEY_RADIUS_KEY} = R (m, both muscles)"
-                          + (f" or {missing[0]}" if own else
-                             f" or {' and '.join(PULLEY_RADIUS_KEYS)}"), path)
+                          f"{PULLEY_RADIUS_KEY} = R (m, both muscles) or "
+                          f"{' and '.join(PULLEY_RADIUS_KEYS)}", path)
+    for k in PULLEY_RADIUS_KEYS:
+        if changes.get("joint_geometry") == "pulley" and changes.get(k, 0) is None \
+                and PULLEY_RADIUS_KEY not in changes:
+            raise ConfigError(f"{k} = \"same\" needs {PULLEY_RADIUS_KEY}, which the file "
+                              "does not state", path)
 
 
 def _toml_value(v: Any, key: str = "") -> str:
     if v is None:
-        return f'"{IDENTIFY}"' if key in SHAPE_KEYS else '"auto"'
+        return (f'"{IDENTIFY}"' if key in SHAPE_KEYS else '"same"' if key in PULLEY_RADIUS_KEYS
+                else '"auto"')
     if isinstance(v, str):
         return f'"{v}"'
     if isinstance(v, bool):

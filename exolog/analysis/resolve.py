@@ -85,6 +85,7 @@ def resolve_model(facts: ModelParams, params: DeviceParams | None = None,
         shape, notes = device.muscle_shape(*p.muscle_arms_m, joint_geometry=p.joint_geometry)
         shared = {**device.model_changes(), **shape}
         warnings += notes
+        warnings += list(device.notes)  # an old key read from the device file
         if params is not None:
             for name, value in shared.items():
                 stated = params.values.get(name)

@@ -315,10 +315,10 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
         solve_bounded_step.python(c, q22, a, r, lo, hi, u_out)
     elif cid == 3:
         # Joint torque per newton of each muscle's command, from the same model.
-        s, g1, g2 = plant.muscle_geometry(pv, theta)
+        r1, r2, s, g1, g2 = plant.muscle_geometry(pv, theta)
         w1, w2 = plant.command_gains(pv, theta)
-        arm1 = pv[P.L1] * s * w1
-        arm2 = pv[P.L2] * s * w2
+        arm1 = r1 * s * w1
+        arm2 = r2 * s * w2
         km = pv[P.KM]
         tau = cv[11] * (th_ref - theta) + cv[12] * (om_ref - omega) \
             - plant.gravity_torque(pv, theta)

@@ -203,7 +203,8 @@ class ModelParams:
         v[FC] = self.coulomb_friction_Nm
         v[TAU0] = self.torque_offset_Nm
         v[TAUG] = self.gravity_sign * self.gravity_torque_max_Nm
-        v[L1], v[L2] = self.muscle_arms_m
+        v[L1] = self.muscle1_arm_m
+        v[L2] = self.muscle2_arm_m
         v[THETA0] = self.theta0_rad
         v[K1] = self.muscle1_gain_N_per_bar
         v[K2] = self.muscle2_gain_N_per_bar
@@ -218,6 +219,8 @@ class ModelParams:
         v[CPR] = self.muscle_contraction_per_rad
         v[EPS0] = self.muscle_precontraction
         v[JOINT] = JOINT_GEOMETRIES.index(self.joint_geometry)
+        v[R1] = self.muscle1_pulley_radius_m
+        v[R2] = self.muscle2_pulley_radius_m
         return v
 
 
@@ -225,18 +228,18 @@ class ModelParams:
 MUSCLE_MODELS = ("linear", "mckibben")
 #: Joint geometries, in the order of their code in the kernel vector (``pv[JOINT]``).
 JOINT_GEOMETRIES = ("lever", "pulley")
-#: The fields that describe the joint's geometry beyond the session's lever arms: from
-#: the device file or the log's ``/exo/session`` geometry, never a parameters file.
+#: The fields that describe the joint's geometry beyond the session's lever arms (the
+#: device file's, or the log's ``/exo/session`` record of a pulley).
 JOINT_FIELDS = ("joint_geometry", "muscle1_pulley_radius_m", "muscle2_pulley_radius_m")
 
 # -- the kernel parameter layout ---------------------------------------------------------
 # One vector, named positions: every compiled kernel indexes the parameters by these
 # module constants (the C kernels by the same names in exolog/_native/params.h, which a
-# test checks against these), never by bare numbers. L1, L2 hold each muscle's arm
-# constant (ModelParams.muscle_arms_m: lever arm or pulley radius), JOINT the geometry.
+# test checks against these), never by bare numbers. JOINT holds the joint's geometry,
+# R1 and R2 a pulley's radii (L1 and L2 a lever's arms).
 (TS, J, B, FC, TAU0, TAUG, L1, L2, THETA0, K1, K2, KNOM, PSUP, TAUP, DEAD, KM, TAUMAX,
- MUSCLE_MODEL, BETA, CPR, EPS0, JOINT) = range(22)
-N_PARAMS = 22
+ MUSCLE_MODEL, BETA, CPR, EPS0, JOINT, R1, R2) = range(24)
+N_PARAMS = 24
 
 #: Field names a parameters file may set in its ``[model]`` table.
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))

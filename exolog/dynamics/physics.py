@@ -27,9 +27,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError
+from ..model import alias_warning, file_aliases, uncertainty_keys
 from ..ranges import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
-from .params import JOINT_FIELDS, MODEL_FIELDS, MUSCLE_MODELS, ModelParams
+from .params import JOINT_GEOMETRIES, MODEL_FIELDS, MUSCLE_MODELS, ModelParams
 
 #: Facts of one session: they come from its log (or task), never from a params file.
 SESSION_FACTS = (
@@ -38,13 +39,17 @@ SESSION_FACTS = (
 )
 #: Totals that depend on the session's load; a params file holds their device part.
 LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
-#: Everything a parameters file's ``[model]`` table may set (the joint's geometry is the
-#: device file's or the log's: see :data:`~exolog.dynamics.params.JOINT_FIELDS`).
-PHYSICS = tuple(n for n in MODEL_FIELDS
-                if n not in SESSION_FACTS + LOAD_DEPENDENT + JOINT_FIELDS)
+#: Everything a parameters file's ``[model]`` table may set.
+PHYSICS = tuple(n for n in MODEL_FIELDS if n not in SESSION_FACTS + LOAD_DEPENDENT)
 #: Tables of a parameters file.
 TABLES = ("model", "uncertainty", "identification")
-_STRINGS = ("muscle_model",)
+_STRINGS = {"muscle_model": MUSCLE_MODELS, "joint_geometry": JOINT_GEOMETRIES}
+#: ``[uncertainty]`` keys of the totals identify fits: the std of the session's inertia
+#: is that of the forearm's own (the load is known), stored under the [model] key.
+STD_KEYS: dict[str, str] = uncertainty_keys()
+_STD_NAMES = {v: k for k, v in STD_KEYS.items()}
+#: Old names a parameters file's tables still read, with a warning (the parameter table's).
+OLD_NAMES: dict[str, dict[str, str]] = {t: file_aliases(t) for t in ("params", "uncertainty")}
 
 
 @dataclass(frozen=True)
@@ -56,7 +61,9 @@ class DeviceParams:
     values : ``{name: value}`` over :data:`PHYSICS` names; names not given keep the
         defaults of :class:`ModelParams` (or of the base they are applied to).
     std : standard deviations by identification names (``inertia_kgm2`` is the
-        forearm's inertia, whose std equals the session inertia's: the load is known).
+        forearm's inertia, whose std equals the session inertia's: the load is known);
+        a file holds them under the [model] names (``forearm_inertia_kgm2``,
+        :data:`STD_KEYS`).
     provenance : how the values were obtained (logs, loads, method, fit).
     stated_facts : session facts (or load-dependent totals) an older file stated;
         never applied, reported by :meth:`fact_warnings`.
@@ -124,7 +131,8 @@ class DeviceParams:
         lines += [f"{n} = {_toml_value(self.values[n])}" for n in PHYSICS if n in self.values]
         if self.std:
             lines += ["", "[uncertainty]"]
-            lines += [f"{n} = {v!r}" for n, v in self.std.items() if math.isfinite(v)]
+            std = {STD_KEYS.get(n, n): v for n, v in self.std.items() if math.isfinite(v)}
+            lines += [f"{n} = {v!r}" for n, v in std.items()]
         prov = {k: v for k, v in self.provenance.items() if not k.startswith("_")}
         if prov:
             lines += ["", "[identification]"]
@@ -158,8 +166,8 @@ def _number(key: str, value: Any, path: Path) -> Any:
             raise ConfigError("[model] gravity_sign must be -1 or 1", path)
         return int(value)
     if key in _STRINGS:
-        if value not in MUSCLE_MODELS:
-            raise ConfigError(f"[model] {key} must be one of {', '.join(MUSCLE_MODELS)}, "
+        if value not in _STRINGS[key]:
+            raise ConfigError(f"[model] {key} must be one of {', '.join(_STRINGS[key])}, "
                               f"got {value!r}", path)
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -168,7 +176,25 @@ def _number(key: str, value: Any, path: Path) -> Any:
     return float(value)
 
 
-def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
+def _renamed(table: dict[str, Any], where: str, path: Path,
+             notes: list[str]) -> dict[str, Any]:
+    """``table`` with old names (the parameter table's aliases) as the new, each with a note."""
+    old = OLD_NAMES[where]
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        new = old.get(key, key)
+        if new != key:
+            if new in table:
+                raise ConfigError(f"[{'model' if where == 'params' else where}] states both "
+                                  f"{key} and {new}, the old and the new name of one "
+                                  f"parameter; keep {new}", path)
+            notes.append(alias_warning(where, key, new, str(path)))
+        out[new] = value
+    return out
+
+
+def _model_table(doc: dict[str, Any], path: Path,
+                 notes: list[str] | None = None) -> dict[str, Any]:
     for table in doc:
         if table not in TABLES:
             raise ConfigError(f"unknown table [{table}]; a parameters file has [model] "
@@ -179,11 +205,8 @@ def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     if not isinstance(model, dict):
         raise ConfigError("[model] must be a table of NAME = VALUE", path)
     out = {}
+    model = _renamed(model, "params", path, [] if notes is None else notes)
     for key, value in model.items():
-        if key in JOINT_FIELDS:
-            raise ConfigError(f"[model] {key}: the joint's geometry is not identified physics; "
-                              "state it in the device file (--device), where every command "
-                              "reads it", path)
         if key not in MODEL_FIELDS:
             raise ConfigError(f"[model] has unknown key '{key}'; valid keys: "
                               f"{', '.join(PHYSICS)}", path)
@@ -191,20 +214,26 @@ def _model_table(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     return out
 
 
-def _uncertainty_table(doc: dict[str, Any], path: Path) -> dict[str, float]:
+def _uncertainty_table(doc: dict[str, Any], path: Path,
+                       notes: list[str] | None = None) -> dict[str, float]:
+    """Standard deviations by identification names (``forearm_inertia_kgm2``'s as the
+    session inertia's, ``inertia_kgm2``; the old name is read with a note)."""
     table = doc.get("uncertainty", {})
     if not isinstance(table, dict):
         raise ConfigError("[uncertainty] must be a table of NAME = STD", path)
     out = {}
-    for k, v in table.items():
+    written = {new: k for k, new in zip(table, _renamed(table, "uncertainty", path,
+                                                         [] if notes is None else notes))}
+    for new, k in written.items():
+        v = table[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0):
             raise ConfigError(f"[uncertainty] {k} must be a standard deviation >= 0 (same "
                               f"unit as the parameter), got {v!r}", path)
-        rng = MODEL_RANGES.get(k)
+        rng = MODEL_RANGES.get(new)
         if rng is not None and not v <= rng.hi - rng.lo:
             raise ConfigError(f"[uncertainty] {k} = {v!r} is wider than the parameter's whole "
                               f"physical range {rng}", path)
-        out[k] = float(v)
+        out[_STD_NAMES.get(new, new)] = float(v)
     return out
 
 
@@ -242,17 +271,18 @@ def load_device_params(path: str | Path) -> DeviceParams:
     """
     path = Path(path)
     doc = read_toml(path, "parameters")
-    model = _model_table(doc, path)
+    notes: list[str] = []
+    model = _model_table(doc, path, notes)
     facts = {k: model.pop(k) for k in SESSION_FACTS if k in model}
     msg = first_outside(facts, MODEL_RANGES, prefix="[model] ")
     if msg:
         raise ConfigError(msg, path)
-    notes = _split_old_totals(model, facts, path)
+    notes += _split_old_totals(model, facts, path)
+    std = _uncertainty_table(doc, path, notes)
     prov = doc.get("identification", {})
     if not isinstance(prov, dict):
         raise ConfigError("[identification] must be a table", path)
     prov = {**prov, "_conversion_notes": notes}
-    std = _uncertainty_table(doc, path)
     try:
         return DeviceParams(values=model, std=std,
                             provenance=prov, stated_facts=facts, source=str(path))

@@ -112,22 +112,21 @@ def gate(z):
 
 
 def muscle_geometry(pv, th):
-    """The muscles' moment-arm factor and gates at angle ``th``: ``(s, g1, g2)``.
+    """The muscles' moment arms and gates at angle ``th``: ``(a1, a2, s, g1, g2)``.
 
-    Muscle i's moment arm is ``pv[L_i] * s * g_i`` (``pv[L_i]`` holds its lever arm
-    or pulley radius, :attr:`ModelParams.muscle_arms_m`):
+    Muscle i's moment arm is ``a_i * s * g_i``:
 
-    * ``lever`` (the paper's): ``s = sin(theta)``, ``g1 = s(theta - theta0)``,
-      ``g2 = s(theta0 - theta)`` (eq. 2);
-    * ``pulley``: ``s = 1``, ``g1 = g2 = 1``: both muscles act at every angle and
-      their co-contraction sets the joint's stiffness.
+    * ``lever`` (the paper's): ``a_i = L_i``, ``s = sin(theta)``,
+      ``g1 = s(theta - theta0)``, ``g2 = s(theta0 - theta)`` (eq. 2);
+    * ``pulley``: ``a_i = R_i``, ``s = 1``, ``g1 = g2 = 1``: both muscles act at
+      every angle and their co-contraction sets the joint's stiffness.
 
     The one place the geometry enters the torque: the plant, the controllers'
     prediction and the identification's regressors call it.
     """
     if pv[P.JOINT] == PULLEY:
-        return 1.0, 1.0, 1.0
-    return sin_of(th), gate(th - pv[P.THETA0]), gate(pv[P.THETA0] - th)
+        return pv[P.R1], pv[P.R2], 1.0, 1.0, 1.0
+    return pv[P.L1], pv[P.L2], sin_of(th), gate(th - pv[P.THETA0]), gate(pv[P.THETA0] - th)
 
 
 def muscle_factor(pv, travel):
@@ -159,8 +158,8 @@ def gravity_torque(pv, th):
 
 def actuator_torque(pv, th, F1, F2, tau3, g1, g2):
     """Torque of the gated muscles (forces ``F1, F2``, gates ``g1, g2``) and the motor."""
-    s, _, _ = muscle_geometry(pv, th)
-    return (F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]) * s + tau3
+    a1, a2, s, _, _ = muscle_geometry(pv, th)
+    return (F1 * g1 * a1 - F2 * g2 * a2) * s + tau3
 
 
 def joint_torque(pv, th, om, F1, F2, tau3, g1, g2, smooth):
@@ -203,19 +202,19 @@ def discrete_model(pv, th, om):
     ts = pv[P.TS]
     J = pv[P.J]
     s = sin_of(th)
-    sm, g1, g2 = muscle_geometry(pv, th)
+    r1, r2, sm, g1, g2 = muscle_geometry(pv, th)
     w1, w2 = command_gains(pv, th)
     om0 = om * (1.0 - ts * pv[P.B] / J) + ts * pv[P.TAUG] * s / J \
         - ts * pv[P.FC] * np.sign(om) / J - ts * pv[P.TAU0] / J
-    a1 = ts * pv[P.L1] * sm * g1 * w1 / J
-    a2 = -ts * pv[P.L2] * sm * g2 * w2 / J
+    a1 = ts * r1 * sm * g1 * w1 / J
+    a2 = -ts * r2 * sm * g2 * w2 / J
     return th + ts * om, om0, a1, a2, ts * pv[P.KM] / J
 
 
 def euler_step(pv, th, om, p1, p2, tau3, th_gate):
     """One explicit Euler step of ``ts`` (eq. 9), the inputs held, gates on ``th_gate``."""
     F1, F2 = muscle_forces(pv, th, p1, p2)
-    _, g1, g2 = muscle_geometry(pv, th_gate)
+    *_, g1, g2 = muscle_geometry(pv, th_gate)
     torque = joint_torque(pv, th, om, F1, F2, tau3, g1, g2, 0.0)
     return th + pv[P.TS] * om, om + pv[P.TS] * torque / pv[P.J]
 
@@ -241,7 +240,7 @@ def deriv(pv, th, om, p1, p2, pc1, pc2, tau3, lag, th_gate):
     """
     tg = th if math.isnan(th_gate) else th_gate
     F1, F2 = muscle_forces(pv, th, p1, p2)
-    _, g1, g2 = muscle_geometry(pv, tg)
+    *_, g1, g2 = muscle_geometry(pv, tg)
     torque = joint_torque(pv, th, om, F1, F2, tau3, g1, g2, COULOMB_SMOOTH_RAD_S)
     if lag:
         return om, torque / pv[P.J], (pc1 - p1) / pv[P.TAUP], (pc2 - p2) / pv[P.TAUP]
@@ -386,7 +385,7 @@ def joint_torque_Nm(theta_rad: np.ndarray | float, F1_N: np.ndarray | float,
     """Actuator torque at the joint (eq. 6 times ``J``): gated muscle forces plus motor."""
     pv = p.as_vector()
     th = np.asarray(theta_rad, dtype=np.float64)
-    _, g1, g2 = muscle_geometry(pv, th)
+    *_, g1, g2 = muscle_geometry(pv, th)
     return actuator_torque(pv, th, np.asarray(F1_N, dtype=np.float64),
                            np.asarray(F2_N, dtype=np.float64),
                            np.asarray(tau3_Nm, dtype=np.float64), g1, g2)
@@ -402,7 +401,7 @@ def angular_acceleration(theta_rad: np.ndarray | float, omega_rad_s: np.ndarray 
     """
     pv = p.as_vector()
     th = np.asarray(theta_rad, dtype=np.float64)
-    _, g1, g2 = muscle_geometry(pv, th)
+    *_, g1, g2 = muscle_geometry(pv, th)
     torque = joint_torque(pv, th, np.asarray(omega_rad_s, dtype=np.float64),
                           np.asarray(F1_N, dtype=np.float64), np.asarray(F2_N, dtype=np.float64),
                           np.asarray(tau3_Nm, dtype=np.float64), g1, g2, 0.0)

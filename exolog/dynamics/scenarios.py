@@ -38,7 +38,7 @@ import numpy as np
 from .controllers import JoystickParams, joystick_reference, nominal_model
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
-from ..io.logformat import Geometry, SessionInfo
+from ..io.logformat import Geometry, JointRecord, SessionInfo
 from ..io.writer import Stream, write_log
 from .params import ModelParams
 from .reference import hold, move, profile
@@ -270,12 +270,11 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
     return stream, truth
 
 
-def _joint_record(p: ModelParams) -> dict[str, Any]:
+def _joint_record(p: ModelParams) -> JointRecord | None:
     """What a pulley joint's logger records of it (a lever's record is the paper's)."""
     if p.joint_geometry == "lever":
-        return {}
-    return {"joint_geometry": p.joint_geometry, "R1_m": p.muscle1_pulley_radius_m,
-            "R2_m": p.muscle2_pulley_radius_m}
+        return None
+    return JointRecord(p.joint_geometry, p.muscle1_pulley_radius_m, p.muscle2_pulley_radius_m)
 
 
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
@@ -334,8 +333,8 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         controller_params=dict(settings), load_kg=p.load_kg, theta0_rad=p.theta0_rad,
         sample_time_s=ts,
         geometry=Geometry(L1_m=p.muscle1_arm_m, L2_m=p.muscle2_arm_m, Lm_m=p.load_arm_m,
-                          l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg, **_joint_record(p)),
-        notes=f"simulated by exolog: scenario {name}, seed {seed}",
+                          l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg),
+        notes=f"simulated by exolog: scenario {name}, seed {seed}", joint=_joint_record(p),
     )
     valve_driven = tr.u[:, :2] > 0.0
     power, energy_truth = _power_topic(tr, device, log_ns, valve_driven, leak_NL_per_min)

@@ -86,31 +86,34 @@ def schema_bytes(name: str) -> bytes:
 
 @dataclass(frozen=True)
 class Geometry:
-    """Lengths and masses of the arm (the session's ``geometry``).
-
-    A pulley joint's logger may also record ``joint_geometry = "pulley"`` and the
-    radii ``R1_m``, ``R2_m`` the muscles pull over; ``None`` (the paper's lever, no
-    radii) is left out of the message, so a lever session's record is unchanged.
-    """
+    """Lengths and masses of the arm (the session's ``geometry``)."""
 
     L1_m: float = 0.0532
     L2_m: float = 0.0532
     Lm_m: float = 0.35
     l_m: float = 0.18
     m_kg: float = 0.2
-    joint_geometry: str | None = None
+
+
+#: The geometry keys of a pulley joint's record (:class:`JointRecord`).
+JOINT_KEYS = ("joint_geometry", "R1_m", "R2_m")
+
+
+@dataclass(frozen=True)
+class JointRecord:
+    """A pulley joint's logger's record, optional keys of the session's ``geometry``.
+
+    ``joint_geometry = "pulley"`` and the radii ``R1_m``, ``R2_m`` the muscles pull
+    over. A lever session has none (the paper's joint): its message is unchanged.
+    """
+
+    joint_geometry: str = "pulley"
     R1_m: float | None = None
     R2_m: float | None = None
 
-    def to_message(self) -> dict[str, Any]:
-        """The geometry as the session message holds it (unset optional keys left out)."""
-        return {k: v for k, v in asdict(self).items() if v is not None}
-
     def model_changes(self) -> dict[str, Any]:
-        """The joint geometry it records, by :class:`ModelParams` names (none: {})."""
-        out: dict[str, Any] = {}
-        if self.joint_geometry is not None:
-            out["joint_geometry"] = self.joint_geometry
+        """The joint it records, by :class:`ModelParams` names."""
+        out: dict[str, Any] = {"joint_geometry": self.joint_geometry}
         if self.R1_m is not None:
             out["muscle1_pulley_radius_m"] = self.R1_m
         if self.R2_m is not None:
@@ -118,13 +121,15 @@ class Geometry:
         return out
 
 
-def _geometry_value(key: str, value: Any) -> Any:
-    """A recorded geometry value: the joint's kind as text, the rest numbers."""
-    if key == "joint_geometry":
-        if not isinstance(value, str):
-            raise TypeError(f"geometry.joint_geometry must be text, got {value!r}")
-        return value
-    return _fact(value)
+def joint_record(geo: Mapping[str, Any]) -> JointRecord | None:
+    """The :class:`JointRecord` in a geometry object, or None (a lever's)."""
+    if not any(geo.get(k) is not None for k in JOINT_KEYS):
+        return None
+    kind = geo.get("joint_geometry", "lever")
+    if not isinstance(kind, str):
+        raise TypeError(f"geometry.joint_geometry must be text, got {kind!r}")
+    return JointRecord(kind, *(None if geo.get(k) is None else float(geo[k])
+                               for k in ("R1_m", "R2_m")))
 
 
 def _fact(value: Any) -> float:
@@ -144,11 +149,15 @@ class SessionInfo:
     sample_time_s: float = 0.01
     geometry: Geometry = field(default_factory=Geometry)
     notes: str = ""
+    #: A pulley joint's record, inside ``geometry`` in the message; None: the lever.
+    joint: JointRecord | None = None
 
     def to_message(self) -> dict[str, Any]:
         d = asdict(self)
         d["controller_params"] = dict(self.controller_params)
-        d["geometry"] = self.geometry.to_message()
+        joint = d.pop("joint")
+        if joint is not None:
+            d["geometry"].update({k: v for k, v in joint.items() if v is not None})
         return {"format_version": FORMAT_VERSION, **d}
 
     @classmethod
@@ -158,8 +167,8 @@ class SessionInfo:
             raise ConfigError(f"{where}: the session message is not a JSON object")
         try:
             geo = msg.get("geometry") or {}
-            geometry = Geometry(**{k: _geometry_value(k, geo[k])
-                                   for k in Geometry.__dataclass_fields__ if k in geo})
+            geometry = Geometry(**{k: _fact(geo[k]) for k in Geometry.__dataclass_fields__
+                                   if k in geo})
             return cls(
                 device_id=str(msg.get("device_id", "")),
                 controller=str(msg.get("controller", "")),
@@ -171,6 +180,7 @@ class SessionInfo:
                 sample_time_s=_fact(msg["sample_time_s"]),
                 geometry=geometry,
                 notes=str(msg.get("notes", "")),
+                joint=joint_record(geo),
             )
         except KeyError as exc:
             raise ConfigError(f"{where}: the session message lacks field {exc}") from None
@@ -189,15 +199,26 @@ class SessionInfo:
             if msg:
                 return key, msg
         for key, rng in GEOMETRY.items():
-            value = getattr(self.geometry, key)
-            msg = None if value is None else outside(f"geometry.{key}", value, rng)
+            msg = outside(f"geometry.{key}", getattr(self.geometry, key), rng)
             if msg:
                 return f"geometry.{key}", msg
-        g = self.geometry
-        if g.joint_geometry is not None and g.joint_geometry not in JOINT_GEOMETRIES:
-            return ("geometry.joint_geometry", f"geometry.joint_geometry = {g.joint_geometry!r} "
+        return self._joint_out_of_range()
+
+    def _joint_out_of_range(self) -> tuple[str, str] | None:
+        from ..ranges import MODEL, outside
+
+        j = self.joint
+        if j is None:
+            return None
+        if j.joint_geometry not in JOINT_GEOMETRIES:
+            return ("geometry.joint_geometry", f"geometry.joint_geometry = {j.joint_geometry!r} "
                     f"is no joint exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
-        if g.joint_geometry == "pulley" and (g.R1_m is None or g.R2_m is None):
+        for key, name in (("R1_m", "muscle1_pulley_radius_m"), ("R2_m", "muscle2_pulley_radius_m")):
+            value = getattr(j, key)
+            msg = None if value is None else outside(f"geometry.{key}", value, MODEL[name])
+            if msg:
+                return f"geometry.{key}", msg
+        if j.joint_geometry == "pulley" and (j.R1_m is None or j.R2_m is None):
             return ("geometry.joint_geometry", "geometry.joint_geometry = 'pulley' without the "
                     "pulleys' radii R1_m and R2_m (m)")
         return None
@@ -208,7 +229,8 @@ class SessionInfo:
         return (base or ModelParams()).replace(
             load_kg=self.load_kg, theta0_rad=self.theta0_rad, sample_time_s=self.sample_time_s,
             muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
-            forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg, **g.model_changes(),
+            forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
+            **(self.joint.model_changes() if self.joint is not None else {}),
         )
 
 

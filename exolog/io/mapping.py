@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import ConfigError, LogContentError, UsageError
 from ..fileio import read_toml
-from .logformat import SIGNAL_NAMES, Geometry, SessionInfo
+from .logformat import JOINT_KEYS, SIGNAL_NAMES, Geometry, JointRecord, SessionInfo, joint_record
 
 __all__ = ["FORMATS", "UNITS", "SIGNALS", "MAX_MAPPING_BYTES", "MAX_ARRAY_ITEMS",
            "SignalSource", "ChannelMapping", "V1", "load_mapping", "parse_facts",
@@ -444,10 +444,6 @@ def load_mapping(path: str | Path) -> ChannelMapping:
     )
 
 
-#: Geometry keys a session may leave out (a pulley joint's record).
-_OPTIONAL_GEOMETRY = ("joint_geometry", "R1_m", "R2_m")
-
-
 def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
     """``NAME=VALUE`` strings (``--fact``) → session facts; ``geometry.L1_m=0.05`` nests."""
     out: dict[str, Any] = {}
@@ -468,13 +464,22 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
             except ValueError:
                 raise UsageError(f"--fact {name}={value}: not a number") from None
         if len(key) == 2:
-            if key[1] not in Geometry.__dataclass_fields__:
+            if key[1] not in (*Geometry.__dataclass_fields__, *JOINT_KEYS):
                 raise UsageError(f"--fact {name}: geometry has no {key[1]!r}; its keys are "
-                                 f"{', '.join(Geometry.__dataclass_fields__)}")
+                                 f"{', '.join((*Geometry.__dataclass_fields__, *JOINT_KEYS))}")
             out.setdefault("geometry", {})[key[1]] = val
         else:
             out[key[0]] = val
     return out
+
+
+def _joint_facts(base: JointRecord | None, geo: Mapping[str, Any]) -> JointRecord | None:
+    """A pulley joint's record from facts given (over the log's own, if any)."""
+    given = {k: geo[k] for k in JOINT_KEYS if geo.get(k) is not None}
+    if not given:
+        return None
+    old = {} if base is None else {k: getattr(base, k) for k in JOINT_KEYS}
+    return joint_record({**old, **given})
 
 
 def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
@@ -503,14 +508,15 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
             kw["controller_params"] = dict(facts["controller_params"])
         if "geometry" in facts:
             geo = facts["geometry"]
-            bad = set(geo) - set(Geometry.__dataclass_fields__)
+            bad = set(geo) - set(Geometry.__dataclass_fields__) - set(JOINT_KEYS)
             if bad:
                 raise ConfigError(f"{where}: session.geometry has no {sorted(bad)[0]!r}; keys "
                                   f"are {', '.join(Geometry.__dataclass_fields__)}", path)
-            # a pulley's optional keys may be given as None: not recorded
-            kw["geometry"] = replace(info.geometry, **{
-                k: (str(v) if k == "joint_geometry" else float(v)) for k, v in geo.items()
-                if v is not None or k not in _OPTIONAL_GEOMETRY})
+            kw["geometry"] = replace(info.geometry, **{k: float(v) for k, v in geo.items()
+                                                       if k not in JOINT_KEYS})
+            joint = _joint_facts(info.joint, geo)
+            if joint is not None:
+                kw["joint"] = joint
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: a session fact has a wrong value ({exc})", path) from None
     if base is None:

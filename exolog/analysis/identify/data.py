@@ -444,12 +444,12 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     """
     ts = p.sample_time_s
     n = len(tf)
-    arm1, arm2 = p.muscle_arms_m
-    # The moment arms by the joint's geometry (muscle_geometry): a lever's sin(theta)
+    # The moment arms by the joint's geometry (muscle_geometry): a lever's arms, sin(theta)
     # and IDIM's M1 gate weights ``g1`` (M2's is their complement), a pulley's
     # constant radii with both muscles acting everywhere.
     pulley = p.joint_geometry == "pulley"
-    s = np.broadcast_to(muscle_geometry(p.as_vector(), tg)[0], (n,))
+    arm1, arm2, s, *_ = muscle_geometry(p.as_vector(), tg)
+    s = np.broadcast_to(s, (n,))
     g2 = np.ones(n) if pulley else 1.0 - g1
 
     # Each column's values on rows a:b, elementwise, so a block's are the whole run's.

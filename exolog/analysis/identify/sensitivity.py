@@ -81,24 +81,24 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
     ``dth, dom, dp1, dp2`` are the state's derivatives along each direction.
     """
     s, c = _sin_cos(th)
-    # The geometry's moment-arm factor sm and M2's gate, as
-    # exolog.dynamics.plant.muscle_geometry has them: a lever's sin(theta) and the
-    # gate's complement, a pulley's 1 and 1 (no gate, a constant arm).
+    # The geometry's arms a1, a2, moment-arm factor sm and M2's gate, as
+    # exolog.dynamics.plant.muscle_geometry has them: a lever's arms, sin(theta) and the
+    # gate's complement, a pulley's radii, 1 and 1 (no gate, a constant arm).
     pulley = pv[P.JOINT] == PULLEY
     if pulley:
-        sm, g2 = 1.0, 1.0
+        a1, a2, sm, g2 = pv[P.R1], pv[P.R2], 1.0, 1.0
     else:
-        sm, g2 = s, 1.0 - g1
+        a1, a2, sm, g2 = pv[P.L1], pv[P.L2], s, 1.0 - g1
     tr1 = th - pv[P.THETA0]
     tr2 = pv[P.THETA0] - th
     m1, e1, b1 = _factor(pv, tr1)
     m2, e2, b2 = _factor(pv, tr2)
     J = pv[P.J]
-    k1l = pv[P.K1] * g1 * pv[P.L1]
-    k2l = pv[P.K2] * g2 * pv[P.L2]
+    k1l = pv[P.K1] * g1 * a1
+    k2l = pv[P.K2] * g2 * a2
     F1 = pv[P.K1] * p1 * m1
     F2 = pv[P.K2] * p2 * m2
-    A = F1 * g1 * pv[P.L1] - F2 * g2 * pv[P.L2]
+    A = F1 * g1 * a1 - F2 * g2 * a2
     tnh = math.tanh(om / smooth)
     T = A * sm + tau3 + pv[P.TAUG] * s - pv[P.B] * om - pv[P.FC] * tnh - pv[P.TAU0]
     f = T / J
@@ -119,9 +119,9 @@ def _accel_tangent(th: float, om: float, p1: float, p2: float, tau3: float, u3: 
         elif q == P.FC:
             fq = -tnh / J
         elif q == P.K1:
-            fq = p1 * m1 * g1 * pv[P.L1] * sm / J
+            fq = p1 * m1 * g1 * a1 * sm / J
         elif q == P.K2:
-            fq = -p2 * m2 * g2 * pv[P.L2] * sm / J
+            fq = -p2 * m2 * g2 * a2 * sm / J
         elif q == P.KM:
             fq = u3 / J
         elif q == P.TAUG:
