@@ -26,10 +26,18 @@
 #define P_BETA 18
 #define P_CPR 19
 #define P_EPS0 20
-#define P_N_PARAMS 21
+#define P_JOINT 21
+#define P_R1 22
+#define P_R2 23
+#define P_N_PARAMS 24
 
 /* The muscle force model's code at pv[P_MUSCLE_MODEL] (params.MUSCLE_MODELS). */
 #define P_MUSCLE_LINEAR 0
 #define P_MUSCLE_MCKIBBEN 1
+
+/* The joint geometry's code at pv[P_JOINT] (params.JOINT_GEOMETRIES): a lever's muscles
+ * pull on the arms pv[P_L1], pv[P_L2], a pulley's over the radii pv[P_R1], pv[P_R2]. */
+#define JOINT_LEVER 0
+#define JOINT_PULLEY 1
 
 #endif

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError, DataQualityError, ExologError, UsageError
-from ..dynamics.params import ModelParams
+from ..dynamics.params import JOINT_GEOMETRIES, ModelParams
 
 FORMAT_VERSION = 1
 
@@ -95,6 +95,43 @@ class Geometry:
     m_kg: float = 0.2
 
 
+#: The geometry keys of a pulley joint's record (:class:`JointRecord`).
+JOINT_KEYS = ("joint_geometry", "R1_m", "R2_m")
+
+
+@dataclass(frozen=True)
+class JointRecord:
+    """A pulley joint's logger's record, optional keys of the session's ``geometry``.
+
+    ``joint_geometry = "pulley"`` and the radii ``R1_m``, ``R2_m`` the muscles pull
+    over. A lever session has none (the paper's joint): its message is unchanged.
+    """
+
+    joint_geometry: str = "pulley"
+    R1_m: float | None = None
+    R2_m: float | None = None
+
+    def model_changes(self) -> dict[str, Any]:
+        """The joint it records, by :class:`ModelParams` names."""
+        out: dict[str, Any] = {"joint_geometry": self.joint_geometry}
+        if self.R1_m is not None:
+            out["muscle1_pulley_radius_m"] = self.R1_m
+        if self.R2_m is not None:
+            out["muscle2_pulley_radius_m"] = self.R2_m
+        return out
+
+
+def joint_record(geo: Mapping[str, Any]) -> JointRecord | None:
+    """The :class:`JointRecord` in a geometry object, or None (a lever's)."""
+    if not any(geo.get(k) is not None for k in JOINT_KEYS):
+        return None
+    kind = geo.get("joint_geometry", "lever")
+    if not isinstance(kind, str):
+        raise TypeError(f"geometry.joint_geometry must be text, got {kind!r}")
+    return JointRecord(kind, *(None if geo.get(k) is None else float(geo[k])
+                               for k in ("R1_m", "R2_m")))
+
+
 def _fact(value: Any) -> float:
     """A numeric session fact; JSON's null (how NaN is written) is NaN."""
     return math.nan if value is None else float(value)
@@ -112,10 +149,15 @@ class SessionInfo:
     sample_time_s: float = 0.01
     geometry: Geometry = field(default_factory=Geometry)
     notes: str = ""
+    #: A pulley joint's record, inside ``geometry`` in the message; None: the lever.
+    joint: JointRecord | None = None
 
     def to_message(self) -> dict[str, Any]:
         d = asdict(self)
         d["controller_params"] = dict(self.controller_params)
+        joint = d.pop("joint")
+        if joint is not None:
+            d["geometry"].update({k: v for k, v in joint.items() if v is not None})
         return {"format_version": FORMAT_VERSION, **d}
 
     @classmethod
@@ -138,6 +180,7 @@ class SessionInfo:
                 sample_time_s=_fact(msg["sample_time_s"]),
                 geometry=geometry,
                 notes=str(msg.get("notes", "")),
+                joint=joint_record(geo),
             )
         except KeyError as exc:
             raise ConfigError(f"{where}: the session message lacks field {exc}") from None
@@ -159,6 +202,25 @@ class SessionInfo:
             msg = outside(f"geometry.{key}", getattr(self.geometry, key), rng)
             if msg:
                 return f"geometry.{key}", msg
+        return self._joint_out_of_range()
+
+    def _joint_out_of_range(self) -> tuple[str, str] | None:
+        from ..ranges import MODEL, outside
+
+        j = self.joint
+        if j is None:
+            return None
+        if j.joint_geometry not in JOINT_GEOMETRIES:
+            return ("geometry.joint_geometry", f"geometry.joint_geometry = {j.joint_geometry!r} "
+                    f"is no joint exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
+        for key, name in (("R1_m", "muscle1_pulley_radius_m"), ("R2_m", "muscle2_pulley_radius_m")):
+            value = getattr(j, key)
+            msg = None if value is None else outside(f"geometry.{key}", value, MODEL[name])
+            if msg:
+                return f"geometry.{key}", msg
+        if j.joint_geometry == "pulley" and (j.R1_m is None or j.R2_m is None):
+            return ("geometry.joint_geometry", "geometry.joint_geometry = 'pulley' without the "
+                    "pulleys' radii R1_m and R2_m (m)")
         return None
 
     def model_params(self, base: ModelParams | None = None) -> ModelParams:
@@ -168,6 +230,7 @@ class SessionInfo:
             load_kg=self.load_kg, theta0_rad=self.theta0_rad, sample_time_s=self.sample_time_s,
             muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
             forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
+            **(self.joint.model_changes() if self.joint is not None else {}),
         )
 
 

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import ConfigError, LogContentError, UsageError
 from ..fileio import read_toml
-from .logformat import SIGNAL_NAMES, Geometry, SessionInfo
+from .logformat import JOINT_KEYS, SIGNAL_NAMES, Geometry, JointRecord, SessionInfo, joint_record
 
 __all__ = ["FORMATS", "UNITS", "SIGNALS", "MAX_MAPPING_BYTES", "MAX_ARRAY_ITEMS",
            "SignalSource", "ChannelMapping", "V1", "load_mapping", "parse_facts",
@@ -466,7 +466,7 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
         if key[0] not in _SESSION_KEYS or (len(key) == 2 and key[0] != "geometry"):
             raise UsageError(f"--fact {name}: not a session fact; facts are "
                              f"{', '.join(sorted(_SESSION_KEYS - {'controller_params'}))}")
-        if key[0] in ("device_id", "controller", "notes"):
+        if key[0] in ("device_id", "controller", "notes") or name == "geometry.joint_geometry":
             val: Any = value
         else:
             try:
@@ -474,9 +474,9 @@ def parse_facts(items: tuple[str, ...] | list[str]) -> dict[str, Any]:
             except ValueError:
                 raise UsageError(f"--fact {name}={value}: not a number") from None
         if len(key) == 2:
-            if key[1] not in Geometry.__dataclass_fields__:
+            if key[1] not in (*Geometry.__dataclass_fields__, *JOINT_KEYS):
                 raise UsageError(f"--fact {name}: geometry has no {key[1]!r}; its keys are "
-                                 f"{', '.join(Geometry.__dataclass_fields__)}")
+                                 f"{', '.join((*Geometry.__dataclass_fields__, *JOINT_KEYS))}")
             out.setdefault("geometry", {})[key[1]] = val
         else:
             out[key[0]] = val
@@ -496,6 +496,15 @@ def defaulted_facts(warnings: list[str]) -> set[str]:
         if i >= 0:
             out |= {k.strip() for k in w[i + len(DEFAULTED_FACTS):].split(";")[0].split(",")}
     return out
+
+
+def _joint_facts(base: JointRecord | None, geo: Mapping[str, Any]) -> JointRecord | None:
+    """A pulley joint's record from facts given (over the log's own, if any)."""
+    given = {k: geo[k] for k in JOINT_KEYS if geo.get(k) is not None}
+    if not given:
+        return None
+    old = {} if base is None else {k: getattr(base, k) for k in JOINT_KEYS}
+    return joint_record({**old, **given})
 
 
 def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
@@ -524,11 +533,15 @@ def session_info(facts: Mapping[str, Any], base: SessionInfo | None = None,
             kw["controller_params"] = dict(facts["controller_params"])
         if "geometry" in facts:
             geo = facts["geometry"]
-            bad = set(geo) - set(Geometry.__dataclass_fields__)
+            bad = set(geo) - set(Geometry.__dataclass_fields__) - set(JOINT_KEYS)
             if bad:
                 raise ConfigError(f"{where}: session.geometry has no {sorted(bad)[0]!r}; keys "
                                   f"are {', '.join(Geometry.__dataclass_fields__)}", path)
-            kw["geometry"] = replace(info.geometry, **{k: float(v) for k, v in geo.items()})
+            kw["geometry"] = replace(info.geometry, **{k: float(v) for k, v in geo.items()
+                                                       if k not in JOINT_KEYS})
+            joint = _joint_facts(info.joint, geo)
+            if joint is not None:
+                kw["joint"] = joint
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: a session fact has a wrong value ({exc})", path) from None
     if base is None:
