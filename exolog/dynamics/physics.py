@@ -30,7 +30,7 @@ from ..errors import ConfigError
 from ..model import alias_warning, file_aliases, uncertainty_keys
 from ..ranges import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
-from .params import MODEL_FIELDS, MUSCLE_MODELS, ModelParams
+from .params import JOINT_GEOMETRIES, MODEL_FIELDS, MUSCLE_MODELS, ModelParams
 
 #: Facts of one session: they come from its log (or task), never from a params file.
 SESSION_FACTS = (
@@ -43,7 +43,7 @@ LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
 PHYSICS = tuple(n for n in MODEL_FIELDS if n not in SESSION_FACTS + LOAD_DEPENDENT)
 #: Tables of a parameters file.
 TABLES = ("model", "uncertainty", "identification")
-_STRINGS = ("muscle_model",)
+_STRINGS = {"muscle_model": MUSCLE_MODELS, "joint_geometry": JOINT_GEOMETRIES}
 #: ``[uncertainty]`` keys of the totals identify fits: the std of the session's inertia
 #: is that of the forearm's own (the load is known), stored under the [model] key.
 STD_KEYS: dict[str, str] = uncertainty_keys()
@@ -166,8 +166,8 @@ def _number(key: str, value: Any, path: Path) -> Any:
             raise ConfigError("[model] gravity_sign must be -1 or 1", path)
         return int(value)
     if key in _STRINGS:
-        if value not in MUSCLE_MODELS:
-            raise ConfigError(f"[model] {key} must be one of {', '.join(MUSCLE_MODELS)}, "
+        if value not in _STRINGS[key]:
+            raise ConfigError(f"[model] {key} must be one of {', '.join(_STRINGS[key])}, "
                               f"got {value!r}", path)
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):

@@ -17,6 +17,8 @@ Scenarios
 ``excitation``  An identification run: 0.2 kg, ``theta0`` at 50° inside the range,
                 random moves across it and random force steps added to both
                 muscles' commands, so that both muscles work.
+``weak``        A weakly excited identification run: unloaded, ``theta0`` at 45°,
+                force steps of at most 0.06 bar worth on both muscles.
 ``joystick``    Tracking a joystick (eq. 1) pushed by a simulated user, 2 kg.
 ``drain``       Motor-heavy: the motor alone lifts 5 kg 20° → 90° in 0.8 s and back,
                 over and over (2.2 s a cycle, drive peaks of about 3.5 A); with
@@ -25,6 +27,9 @@ Scenarios
 ``axis``        A motor-only axis at 1 kHz, horizontal (no gravity): a torque offset,
                 Coulomb and viscous friction, no muscles (no ``/exo/muscles``); random
                 moves under PD control with random torque steps added to the motor.
+``pulley``      The excitation run on a pulley joint: the muscles pull over pulleys of
+                30 and 35 mm radius at every angle (no theta0 gate), the random force
+                steps on both making them co-contract; the log's geometry records it.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ import numpy as np
 from .controllers import JoystickParams, joystick_reference, nominal_model
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
-from ..io.logformat import Geometry, SessionInfo
+from ..io.logformat import Geometry, JointRecord, SessionInfo
 from ..io.writer import Stream, write_log
 from .params import ModelParams
 from .reference import hold, move, profile
@@ -135,6 +140,12 @@ def _muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.n
     return u
 
 
+def _weak_muscle_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random force steps on both muscles at low pressure (0 to 0.06 bar worth, against
+    0.01 bar of sensor noise)."""
+    return _muscle_excitation(p, rng, n) * 0.1
+
+
 def _motor_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.ndarray:
     """Random torque steps on the motor (±1.5 N·m, held 0.05–0.3 s), none on the muscles."""
     u = np.zeros((n, 3))
@@ -152,6 +163,13 @@ AXIS_TRUTH = HARDWARE_TRUTH.replace(
     sample_time_s=0.001, load_kg=0.5, gravity_moment_Nm=0.0, muscle1_gain_N_per_bar=0.0,
     muscle2_gain_N_per_bar=0.0, pressure_time_constant_s=0.0, viscous_friction_Nms=0.05,
     coulomb_friction_Nm=0.2, torque_offset_Nm=0.03)
+
+
+# An antagonistic pair over pulleys (unequal radii, so that a mix-up of the two shows),
+# otherwise the excitation run's plant.
+PULLEY_TRUTH = HARDWARE_TRUTH.replace(
+    load_kg=0.2, theta0_rad=math.radians(50.0), joint_geometry="pulley",
+    muscle1_pulley_radius_m=0.030, muscle2_pulley_radius_m=0.035)
 
 
 def _joystick_reference(p: ModelParams, rng: np.random.Generator, duration_s: float | None):
@@ -182,6 +200,11 @@ SCENARIOS: dict[str, Scenario] = {
                  HARDWARE_TRUTH.replace(load_kg=0.2, theta0_rad=math.radians(50.0)),
                  "suboptimal", _excitation_reference,
                  default_duration_s=60.0, excitation=_muscle_excitation),
+        Scenario("weak", "weakly excited identification run: unloaded, theta0 = 45°, both "
+                 "muscles at low pressure", HARDWARE_TRUTH.replace(
+                     load_kg=0.0, theta0_rad=math.radians(45.0)),
+                 "suboptimal", _excitation_reference, default_duration_s=60.0,
+                 excitation=_weak_muscle_excitation),
         Scenario("joystick", "tracking a joystick pushed by a user (eq. 1), 2 kg",
                  HARDWARE_TRUTH.replace(load_kg=2.0), "suboptimal", _joystick_reference,
                  default_duration_s=40.0),
@@ -193,6 +216,10 @@ SCENARIOS: dict[str, Scenario] = {
                  "friction, no muscles", AXIS_TRUTH, "pdg", _excitation_reference,
                  settings={"motor_share": 1.0}, default_duration_s=30.0,
                  excitation=_motor_excitation, muscles=False),
+        Scenario("pulley", "identification run on a pulley joint (radii 30 and 35 mm, both "
+                 "muscles always acting), 0.2 kg, both muscles excited", PULLEY_TRUTH,
+                 "suboptimal", _excitation_reference, default_duration_s=60.0,
+                 excitation=_muscle_excitation),
     )
 }
 
@@ -304,6 +331,13 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray, pt: Powe
         "tank_swaps": pt.swaps,
     }
     return stream, truth
+
+
+def _joint_record(p: ModelParams) -> JointRecord | None:
+    """What a pulley joint's logger records of it (a lever's record is the paper's)."""
+    if p.joint_geometry == "lever":
+        return None
+    return JointRecord(p.joint_geometry, p.muscle1_pulley_radius_m, p.muscle2_pulley_radius_m)
 
 
 def _after_log(pt: PowerTruth, n: int, ts: float, d: DeviceSettings, min_supply_bar: float
@@ -425,7 +459,7 @@ def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log:
         sample_time_s=ts,
         geometry=Geometry(L1_m=p.muscle1_arm_m, L2_m=p.muscle2_arm_m, Lm_m=p.load_arm_m,
                           l_m=p.forearm_com_m, m_kg=p.forearm_mass_kg),
-        notes=f"simulated by exolog: scenario {name}, seed {seed}",
+        notes=f"simulated by exolog: scenario {name}, seed {seed}", joint=_joint_record(p),
     )
     power, energy_truth = _power_topic(tr, device, log_ns, pt, rng)
     if leak_NL_per_min > 0:

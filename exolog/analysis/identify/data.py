@@ -21,10 +21,12 @@ from ...errors import LogContentError
 from ...filters import cutoff_Hz, lowpass_sos, sosfiltfilt
 from ...io import SessionLog
 from ...dynamics.params import ModelParams
+from ...dynamics.plant import muscle_geometry
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
-                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
+                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_DIRECTION_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
+                    CUTOFF_REFERENCE_TS_S, MIN_SPEED_RAD_S, SIGN_SMOOTH_RAD_S,
+                    SIGN_SMOOTH_SPEED_FRACTION, SPLIT_THREADS,
                     edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
@@ -235,7 +237,11 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
     the noise it lets through (errors in variables): with a fixed 10 Hz cut-off the
     slow 5 kg lifts came out 4 % light. The cut-off is set to five times the
     frequency below which 90 % of the speed's power lies (0.6 Hz on a lift, about
-    3 Hz on an excitation run), kept within 3–10 Hz.
+    3 Hz on an excitation run), kept within 3–10 Hz on 10 ms logs. A faster log
+    spreads the encoder's noise over a wider band, so the same noise in the
+    acceleration allows bounds higher by ``(10 ms / ts)^(1/5)`` (4.8–16 Hz at 1 kHz):
+    the EMPS axis at 1 kHz, whose accelerations change sharply, had its inertia 1.2 %
+    light at 3 Hz and 0.8 % at 4.8 Hz.
     """
     power = None
     grid = np.linspace(0.0, 0.5 / ts, 4096)
@@ -248,10 +254,26 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
         # Runs differ in length: add their power on one frequency grid.
         part = np.interp(grid, f, np.cumsum(spec))
         power = part if power is None else power + part
+    rate = max(1.0, CUTOFF_REFERENCE_TS_S / ts) ** 0.2  # faster logs: see names.py
     if power is None or power[-1] <= 0:
-        return IDIM_CUTOFF_HZ
+        return IDIM_CUTOFF_HZ * rate
     f90 = float(grid[np.searchsorted(power / power[-1], 0.9)])
-    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ))
+    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ * rate,
+                         IDIM_CUTOFF_HZ * rate))
+
+
+def sign_width(theta_gate: np.ndarray, runs: list[tuple[int, int]], ts: float) -> float:
+    """Width of IDIM's ``tanh`` sign of the speed: :data:`SIGN_SMOOTH_RAD_S`, or a
+    hundredth of the motion's RMS speed if that is smaller (a slow axis in m/s)."""
+    ss, n = 0.0, 0
+    for a, b in runs:
+        if b - a > 2:
+            v = np.diff(theta_gate[a:b]) / ts
+            ss += float(np.sum(v * v))
+            n += len(v)
+    rms = math.sqrt(ss / n) if n else 0.0
+    width = SIGN_SMOOTH_SPEED_FRACTION * rms
+    return SIGN_SMOOTH_RAD_S if not width > 0 else min(SIGN_SMOOTH_RAD_S, width)
 
 
 def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
@@ -263,19 +285,18 @@ def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
 def session_actuators(log: SessionLog, need_commands: bool) -> Actuators:
     """The actuators ``log`` recorded (see the module docstring).
 
-    Raises :class:`LogContentError` when the log has none, or when the command topic
-    that IDIM needs for the motor torque is missing altogether (a session without
-    ``/exo/command`` could still have had a motor).
+    A session without ``/exo/command`` has no motor (a muscles-only session, the
+    motor unpowered): the muscles' pressures and the motion identify the rest.
+    Raises :class:`LogContentError` when the log has no actuator at all.
     """
     path = str(log.path)
     absent: dict[str, str] = {}
-    if "/exo/command" in log.missing_topics:
-        log.require("u3_Nm", analysis=("DIDIM identification (the commands drive the "
-                                       "re-simulation)" if need_commands
-                                       else "IDIM identification (the motor torque)"))
     motor = log.has("u3_Nm")
     if not motor:
-        absent["motor"] = "no motor command (u3_Nm) in this session"
+        absent["motor"] = ("no /exo/command topic: no motor in this session (muscles only; "
+                           "if the motor was powered, its torque is missing from the model)"
+                           if "/exo/command" in log.missing_topics
+                           else "no motor command (u3_Nm) in this session")
     muscles = []
     for i in (1, 2):
         pn = f"p{i}_bar"
@@ -329,12 +350,14 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
         & np.isfinite(u2) & np.isfinite(u3)
     min_run = 2 * edge + int(1.0 / ts)
     valid_runs = [(a, b) for a, b in runs(ok) if b - a >= min_run]
-    valid_s = sum(b - a - 2 * edge for a, b in valid_runs) * ts
-    if valid_s < MIN_VALID_S:
+    # No fixed duration: a short run is used, and the parameters' std say what it
+    # supports (core._short_run_warnings). Only a run too short to filter is refused.
+    if not valid_runs:
+        longest = max((b - a for a, b in runs(ok)), default=0) * ts
         raise LogContentError(
-            f"only {max(valid_s, 0.0):.1f} s of usable samples (angle, pressures and commands "
-            f"all present, in runs of at least 1 s); identification needs at least "
-            f"{MIN_VALID_S:g} s: record a longer session", path)
+            f"no run of usable samples (angle, pressures and commands all present) of at "
+            f"least {min_run * ts:.1f} s (the longest is {longest:.1f} s): identification "
+            "drops the filter's edges at each end; record a longer session", path)
     span = float(np.nanmax(theta[ok]) - np.nanmin(theta[ok]))
     if span < MIN_MOTION_RAD:
         raise LogContentError(
@@ -345,9 +368,14 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
     cols = np.full((n, N_COLUMNS), np.nan)
     theta_gate = np.full(n, np.nan)
     cutoff, sos = _filter_angle(theta, valid_runs, ts, theta_f, theta_gate)
-    gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    if p.joint_geometry == "pulley":
+        # no gate: both muscles act at every angle (muscle_geometry), nothing switches
+        gate_start, cross_frac = np.ones(n), np.full(n, -1.0)
+    else:
+        gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    width = sign_width(theta_gate, valid_runs, ts)
     for a, b in valid_runs:
-        _run_columns(p, sos, theta[a:b], theta_gate[a:b],
+        _run_columns(p, sos, width, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
                      cols[a:b], theta_f[a:b], act)
         usable[a + edge:b - edge] = True
@@ -382,15 +410,16 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
     return found
 
 
-def _unfiltered_columns(act: Actuators, g1: np.ndarray) -> set[int]:
+def _unfiltered_columns(act: Actuators, g1: np.ndarray, g2: np.ndarray | None = None
+                        ) -> set[int]:
     """Columns 2 and on that are zeros or a constant on a run, so are not filtered: the
     offset's, an absent actuator's (its signal is zeros), and a muscle's whose gate
-    ``g1`` (M1's; M2's is ``1 - g1``) stays shut over the run (each such column is
-    zeros, each of its sign, NaN nowhere on a valid run)."""
+    ``g1`` (M1's; M2's is ``g2``, on a lever ``1 - g1``) stays shut over the run (each
+    such column is zeros, each of its sign, NaN nowhere on a valid run)."""
     out = {COL_TAU0}
     if not act.muscle1 or not np.any(g1 != 0.0):
         out |= {COL_K1, COL_M1_X, COL_M1_XX}
-    if not act.muscle2 or not np.any(g1 != 1.0):
+    if not act.muscle2 or not (np.any(g1 != 1.0) if g2 is None else np.any(g2 != 0.0)):
         out |= {COL_K2, COL_M2_X, COL_M2_XX}
     if not act.motor:
         out.add(COL_KM)
@@ -420,7 +449,8 @@ def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
 Column = np.ndarray | Callable[[int, int], np.ndarray]
 
 
-def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
+def _run_columns(p: ModelParams, sos: np.ndarray, width: float, th: np.ndarray,
+                 tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
                  out: np.ndarray, tf: np.ndarray, act: Actuators) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
@@ -438,22 +468,32 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     """
     ts = p.sample_time_s
     n = len(tf)
-    s = np.sin(tg)
+    # The moment arms by the joint's geometry (muscle_geometry): a lever's arms, sin(theta)
+    # and IDIM's M1 gate weights ``g1`` (M2's is their complement), a pulley's
+    # constant radii with both muscles acting everywhere.
+    pulley = p.joint_geometry == "pulley"
+    arm1, arm2, s, *_ = muscle_geometry(p.as_vector(), tg)
+    s = np.broadcast_to(s, (n,))
+    g2 = np.ones(n) if pulley else 1.0 - g1
 
     # Each column's values on rows a:b, elementwise, so a block's are the whole run's.
     def m1(a: int, b: int) -> np.ndarray:
-        return p.muscle1_arm_m * s[a:b] * g1[a:b] * p1[a:b]
+        return arm1 * s[a:b] * g1[a:b] * p1[a:b]
 
     def m2(a: int, b: int) -> np.ndarray:
-        return -p.muscle2_arm_m * s[a:b] * (1.0 - g1[a:b]) * p2[a:b]
+        return -arm2 * s[a:b] * g2[a:b] * p2[a:b]
 
     # Travel that shortens each muscle (0 at theta0): M1 shortens as the elbow flexes
-    # above theta0, M2 as it extends below it.
+    # above theta0, M2 as it extends below it. On a lever each muscle works only on
+    # its side of theta0; on a pulley both work everywhere, the other side's travel
+    # negative (the muscle longer than at theta0).
+    lo = -np.inf if pulley else 0.0
+
     def x1(a: int, b: int) -> np.ndarray:
-        return np.maximum(tg[a:b] - p.theta0_rad, 0.0)
+        return np.maximum(tg[a:b] - p.theta0_rad, lo)
 
     def x2(a: int, b: int) -> np.ndarray:
-        return np.maximum(p.theta0_rad - tg[a:b], 0.0)
+        return np.maximum(p.theta0_rad - tg[a:b], lo)
 
     def zoh(a: int, b: int) -> np.ndarray:  # ZOH: the two ticks around t_k
         return 0.5 * (u3[a:b] + (u3[a - 1:b - 1] if a > 0 else np.r_[u3[0], u3[:b - 1]]))
@@ -467,7 +507,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
 
     make = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
         # (the friction column's gradient is the whole run's: never made by blocks)
-        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / width),
         COL_K1: m1, COL_K2: m2, COL_KM: zoh,
         COL_G: lambda a, b: p.gravity_sign * np.sin(th[a:b]),
         COL_TAU0: lambda a, b: np.full(b - a, -1.0),
@@ -478,7 +518,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
     }
     cheap: list[tuple[int, Column]] = [(COL_J, partial(_with_ends, acc, n)),
                                        (COL_B, partial(_with_ends, speed, n))]
-    unfiltered = _unfiltered_columns(act, g1)
+    unfiltered = _unfiltered_columns(act, g1, g2) if pulley else _unfiltered_columns(act, g1)
     cheap += [(j, make[j]) for j in sorted(unfiltered)]
     # Filter only the columns that carry something: the offset's constant passes the
     # filter unchanged, and an absent actuator's columns are zeros (half the work on a
@@ -554,6 +594,7 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
     ts = logs[0].ts
     need = MIN_ACTIVE_S / ts
     gate1 = gate2 = act1 = act2 = up = down = 0
+    pulley = False
     th0s = set()
     out: dict[str, str] = {}
     vented: dict[str, str] = {}
@@ -577,10 +618,14 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
         th0 = L.p.theta0_rad
         th0s.add(round(math.degrees(th0), 2))
         g1 = tg >= th0
+        g2 = ~g1
+        if L.p.joint_geometry == "pulley":  # no gate: both muscles act at every angle
+            g1 = g2 = np.ones(len(tg), dtype=bool)
+            pulley = True
         gate1 += int(g1.sum())
-        gate2 += int((~g1).sum())
+        gate2 += int(g2.sum())
         act1 += int((g1 & (L.p1[m] > MIN_PRESSURE_BAR)).sum())
-        act2 += int((~g1 & (L.p2[m] > MIN_PRESSURE_BAR)).sum())
+        act2 += int((g2 & (L.p2[m] > MIN_PRESSURE_BAR)).sum())
         om = L.omega_f[m]
         up += int((om > MIN_SPEED_RAD_S).sum())
         down += int((om < -MIN_SPEED_RAD_S).sum())
@@ -595,13 +640,16 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
         elif name in vented:
             out[name] = vented[name]
         elif act < need:
-            out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar "
-                         f"while its gate was open (theta {'above' if k == 1 else 'below'} "
-                         f"theta0)")
-    if up < need or down < need:
+            out[name] = (f"M{k} never active: its pressure stayed below {MIN_PRESSURE_BAR} bar"
+                         + ("" if pulley else
+                            f" while its gate was open (theta {'above' if k == 1 else 'below'} "
+                            f"theta0)"))
+    need_dir = MIN_DIRECTION_S / ts
+    if up < need_dir or down < need_dir:
         out["coulomb_friction_Nm"] = (
             f"no steady motion in both directions (|omega| > {MIN_SPEED_RAD_S} rad/s for "
-            f"{up * ts:.1f} s flexing, {down * ts:.1f} s extending; need {MIN_ACTIVE_S:g} s each)")
+            f"{up * ts:.2f} s flexing, {down * ts:.2f} s extending; need "
+            f"{MIN_DIRECTION_S:g} s each)")
     return out
 
 
