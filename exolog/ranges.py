@@ -111,6 +111,7 @@ MODEL: dict[str, Range] = {
 #: Settings of a device file (:class:`exolog.analysis.device.DeviceSettings`).
 DEVICE: dict[str, Range] = {
     "muscle_volume_L": Range(0.0, 100.0, "L", lo_open=True),
+    "muscle_volume_at_max_contraction_L": Range(0.0, 100.0, "L", lo_open=True),
     "tube_dead_volume_L": Range(0.0, 100.0, "L"),
     "muscle_nominal_gain_N_per_bar": MODEL["muscle_nominal_gain_N_per_bar"],
     "supply_pressure_bar": MODEL["supply_pressure_bar"],
@@ -127,6 +128,9 @@ DEVICE: dict[str, Range] = {
     "motor_winding_resistance_ohm": Range(0.0, 1e3, "Ω"),
     "motor_torque_max_Nm": MODEL["motor_torque_max_Nm"],
     "motor_continuous_torque_Nm": Range(0.0, 1e4, "N·m", lo_open=True),
+    # A drive's winding-to-housing time constant: seconds for a bare winding, hours for
+    # a large frame; an FHA-14C class actuator is minutes.
+    "motor_thermal_time_constant_s": Range(1.0, 1e5, "s"),
     "drive_efficiency": Range(0.0, 1.0, lo_open=True),
     "valve_power_W": Range(0.0, 1e4, "W"),
     "board_power_W": Range(0.0, 1e4, "W"),

@@ -48,6 +48,10 @@ SHAPE_KEYS = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontractio
 GEOMETRY = "geometry"
 #: How a device file says "not fixed here" for a shape key.
 IDENTIFY = "identify"
+#: ``muscle_volume_at_max_contraction_L = "auto"``: this many times the rest volume
+#: (an assumption: an ideal braid from 20-25 deg grows 2-3 times by 25 % contraction;
+#: end caps and fittings make it less).
+VOLUME_GROWTH_DEFAULT = 1.6
 #: Relative difference of the two muscles' lever arms beyond which the one ``c`` of
 #: the plant (the mean arm's) is said to be an approximation.
 ARM_MISMATCH = 0.01
@@ -79,6 +83,7 @@ class DeviceSettings:
     """
 
     muscle_volume_L: float = 0.25
+    muscle_volume_at_max_contraction_L: float | None = None
     tube_dead_volume_L: float = 0.02
     muscle_nominal_gain_N_per_bar: float = 500.0
     supply_pressure_bar: float = 6.0
@@ -92,6 +97,7 @@ class DeviceSettings:
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
     motor_continuous_torque_Nm: float = 9.0
+    motor_thermal_time_constant_s: float = 600.0
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
@@ -120,7 +126,7 @@ class DeviceSettings:
                 if not isinstance(v, bool):
                     raise ConfigError(f"{f.name} must be true or false, got {v!r}")
                 continue
-            if (f.name == "min_supply_bar" or f.name in SHAPE_KEYS) and v is None:
+            if f.name in _AUTO_KEYS and v is None:
                 continue
             if f.name == "muscle_contraction_per_rad" and v == GEOMETRY:
                 continue
@@ -135,6 +141,12 @@ class DeviceSettings:
                 raise ConfigError(f"{f.name} must be positive, got {v!r}")
         if self.drive_efficiency > 1 or self.battery_usable_fraction > 1:
             raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
+        vmax = self.muscle_volume_at_max_contraction_L
+        if vmax is not None and vmax < self.muscle_volume_L:
+            raise ConfigError(
+                f"muscle_volume_at_max_contraction_L ({vmax:g} L) is below muscle_volume_L "
+                f"({self.muscle_volume_L:g} L): a McKibben muscle's volume grows as it "
+                "contracts; set it to at least the rest volume (equal: a constant volume)")
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
         msg = first_outside({n: getattr(self, n) for n in FIELDS
@@ -155,6 +167,13 @@ class DeviceSettings:
         th = np.asarray(theta_rad, dtype=np.float64)
         dl = lever_arm_m * ((1.0 - np.cos(th)) if muscle == 1 else np.cos(th))
         return dl / self.muscle_rest_length_m
+
+    @property
+    def muscle_volume_contracted_L(self) -> float:
+        """A muscle's inner volume at ``muscle_max_contraction`` (tube not included), L:
+        the setting, or :data:`VOLUME_GROWTH_DEFAULT` times the rest volume ("auto")."""
+        v = self.muscle_volume_at_max_contraction_L
+        return VOLUME_GROWTH_DEFAULT * self.muscle_volume_L if v is None else float(v)
 
     @property
     def muscle_air_volume_m3(self) -> float:
@@ -240,6 +259,9 @@ class DeviceSettings:
         return dataclasses.replace(self, **changes)
 
 
+#: Settings whose ``None`` means "auto" or "identify" (written as a string in a file).
+_AUTO_KEYS = frozenset({"min_supply_bar", "muscle_volume_at_max_contraction_L", *SHAPE_KEYS})
+
 _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
                            "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
@@ -247,7 +269,9 @@ _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
 #: Comment and unit of every setting, in file order, with a section title before
 #: the first setting of each group. ``*``: an assumption the paper does not give.
 _DOC: dict[str, tuple[str, str]] = {
-    "muscle_volume_L": ("muscles", "inner volume of each muscle, L *"),
+    "muscle_volume_L": ("muscles", "inner volume of each muscle at rest (uncontracted), L *"),
+    "muscle_volume_at_max_contraction_L": (
+        "", 'inner volume at muscle_max_contraction, L, or "auto": 1.6 x muscle_volume_L *'),
     "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
     "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
     "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
@@ -264,6 +288,8 @@ _DOC: dict[str, tuple[str, str]] = {
     "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
     "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
     "motor_continuous_torque_Nm": ("", "rated continuous (RMS) output torque, N·m *"),
+    "motor_thermal_time_constant_s": (
+        "", "thermal time constant of the drive (RMS torque window), s *"),
     "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
     "motor_regeneration": ("", "true if braking power flows back to the battery"),
     "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
@@ -338,7 +364,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         if key == "motor_regeneration":
             if not isinstance(value, bool):
                 raise ConfigError(f"{key} must be true or false, got {value!r}", path)
-        elif key == "min_supply_bar" and value == "auto":
+        elif key in ("min_supply_bar", "muscle_volume_at_max_contraction_L") and value == "auto":
             value = None
         elif key in SHAPE_KEYS and value == IDENTIFY:
             value = None
@@ -347,7 +373,8 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         elif isinstance(value, str):
             number = re.match(r"^\s*([-+0-9.eE]+)\s*(\S.*)?$", value)
             fix = f"write {key} = {number.group(1)}" if number else f"write {key} = <number>"
-            extra = ' or "auto"' if key == "min_supply_bar" else (
+            extra = ' or "auto"' if key in ("min_supply_bar",
+                                            "muscle_volume_at_max_contraction_L") else (
                 ', "geometry" or "identify"' if key == "muscle_contraction_per_rad" else
                 ' or "identify"' if key in SHAPE_KEYS else "")
             raise ConfigError(
