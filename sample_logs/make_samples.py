@@ -19,9 +19,15 @@ import sys
 import tempfile
 from pathlib import Path
 
+from exolog.analysis.device import DeviceSettings
 from exolog.dynamics.scenarios import write_scenario
 
 HERE = Path(__file__).resolve().parent
+#: The device the samples were simulated on: the default one, but with muscles of a
+#: constant volume (their volume does not grow as they contract), as exolog's air
+#: model had it when they were made. Only the tank pressure and the true air depend
+#: on it; ``exolog energy``'s tank check finds it (a volume growth of 1.0).
+SAMPLE_DEVICE = DeviceSettings(muscle_volume_at_max_contraction_L=DeviceSettings().muscle_volume_L)
 
 #: file name -> (scenario, seed, duration in s or None for the scenario's own)
 SAMPLES = {
@@ -35,7 +41,8 @@ SAMPLES = {
 def generate(out: Path) -> dict:
     truth = {}
     for name, (scenario, seed, duration) in SAMPLES.items():
-        sim = write_scenario(out / name, scenario, seed=seed, duration_s=duration)
+        sim = write_scenario(out / name, scenario, seed=seed, duration_s=duration,
+                             device=SAMPLE_DEVICE)
         truth[name] = sim.truth
     (out / "truth.json").write_text(json.dumps(truth, indent=2, sort_keys=True) + "\n")
     return truth

@@ -20,6 +20,9 @@ from conftest import REPO
 
 SAMPLES = REPO / "sample_logs"
 TRUTH = json.loads((SAMPLES / "truth.json").read_text())
+#: The device the sample logs were simulated on (sample_logs/make_samples.py): muscles
+#: of a constant volume.
+SAMPLE_DEVICE = DeviceSettings(muscle_volume_at_max_contraction_L=0.25)
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +36,7 @@ def lift45(tmp_path_factory):
 
 @pytest.mark.parametrize("name", ["lift_5kg.mcap", "excitation.mcap", "joystick_2kg.mcap"])
 def test_air_within_5_percent_of_truth_on_sample_logs(name):
-    r = session_energy(read_log(SAMPLES / name))
+    r = session_energy(read_log(SAMPLES / name), device=SAMPLE_DEVICE)
     truth = TRUTH[name]
     for i in (1, 2):
         true = truth[f"air_NL_muscle{i}"]

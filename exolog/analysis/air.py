@@ -119,29 +119,38 @@ def volume_ratio(strain: np.ndarray, d: DeviceSettings) -> np.ndarray:
     return (muscle_volume_L(strain, d) + tube) / (d.muscle_volume_L + tube)
 
 
-def _rise_bar(p_bar: np.ndarray, ratio: np.ndarray, d: DeviceSettings,
-              p_end_bar: float | None, ratio_end: float | None) -> np.ndarray:
-    """Positive increments of ``p_abs r`` per tick in bar (of the rest volume).
+def _rise_bar(p_bar: np.ndarray, dp_bar: np.ndarray, ratio: np.ndarray,
+              ratio_next: np.ndarray, d: DeviceSettings) -> np.ndarray:
+    """Positive increments of ``p_abs r`` over each tick in bar (of the rest volume).
 
     ``Δ(p_abs r) = r[k+1] Δp + p_abs[k] Δr``: with ``r ≡ 1`` this is ``Δp`` to the
     last bit, the constant-volume model. The volume term is left out while the muscle
     is vented (see :data:`VENTED_BAR`).
     """
     p = np.asarray(p_bar, dtype=np.float64)
-    r = np.asarray(ratio, dtype=np.float64)
-    n = len(p)
-    rise = np.zeros(n)
-    if n == 0:
-        return rise
-    p_next = np.empty(n)
-    r_next = np.empty(n)
-    p_next[:-1], r_next[:-1] = p[1:], r[1:]
-    p_next[-1] = p[-1] if p_end_bar is None else p_end_bar
-    r_next[-1] = r[-1] if ratio_end is None else ratio_end
-    dr = r_next - r
-    pressurised = np.maximum(p, p_next) > VENTED_BAR
-    d_m = r_next * (p_next - p) + np.where(pressurised, (p + d.p_atm_bar) * dr, 0.0)
+    dp = np.asarray(dp_bar, dtype=np.float64)
+    dr = ratio_next - ratio
+    pressurised = np.maximum(p, p + dp) > VENTED_BAR
+    d_m = ratio_next * dp + np.where(pressurised, (p + d.p_atm_bar) * dr, 0.0)
     return np.maximum(d_m, 0.0)
+
+
+def _next(x: np.ndarray, last: float | None) -> np.ndarray:
+    """``x`` one tick on: ``x[k+1]``, and ``last`` (default ``x[-1]``) after the end."""
+    out = np.empty(len(x))
+    if len(x):
+        out[:-1] = x[1:]
+        out[-1] = x[-1] if last is None else last
+    return out
+
+
+def _ratios(theta_rad: np.ndarray, muscle: int, p: ModelParams, d: DeviceSettings,
+            theta_end: float | None) -> tuple[np.ndarray, np.ndarray]:
+    th = np.asarray(theta_rad, dtype=np.float64)
+    r = volume_ratio(muscle_strain(th, muscle, p, d), d)
+    r_end = None if theta_end is None else float(
+        volume_ratio(muscle_strain(np.array([theta_end]), muscle, p, d), d)[0])
+    return r, _next(r, r_end)
 
 
 def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
@@ -164,14 +173,10 @@ def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
     The increment from tick ``k`` to ``k+1`` booked at tick ``k`` (the command of
     tick ``k`` drew it).
     """
-    th = np.asarray(theta_rad, dtype=np.float64)
-    ratio = volume_ratio(muscle_strain(th, muscle, p, d), d)
-    p_end = r_end = None
-    if end is not None:
-        p_end = float(end[0])
-        r_end = float(volume_ratio(muscle_strain(np.array([end[1]]), muscle, p, d), d)[0])
-    rise = _rise_bar(p_bar, ratio, d, p_end, r_end)
-    return np.asarray(normal_litres(air_mass_kg(rise, d), d))
+    pb = np.asarray(p_bar, dtype=np.float64)
+    r, r_next = _ratios(theta_rad, muscle, p, d, None if end is None else end[1])
+    dp = _next(pb, None if end is None else float(end[0])) - pb
+    return np.asarray(normal_litres(air_mass_kg(_rise_bar(pb, dp, r, r_next, d), d), d))
 
 
 def muscle_air_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,
@@ -180,23 +185,31 @@ def muscle_air_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: Mode
     return float(muscle_air_ticks_NL(p_bar, theta_rad, muscle, p, d, end=end).sum())
 
 
-def trajectory_air_ticks_NL(tr, d: DeviceSettings) -> np.ndarray:
-    """Air per tick of both muscles ``(n, 2)``, NL, of a simulated run
-    (:class:`exolog.dynamics.simulate.Trajectory`, its true pressures and angle).
+def trajectory_air_mass_kg(tr, d: DeviceSettings) -> np.ndarray:
+    """Air mass per tick of both muscles ``(n, 2)``, kg, of a simulated run
+    (:class:`exolog.dynamics.simulate.Trajectory`: its true pressures and angle).
 
-    The state after the last tick is not stored; its pressure is the last one plus
-    the kernel's own rise over that tick (a fall there is not seen), its angle the
-    last one moved on at the last speed.
+    A tick's pressure rise is the kernel's own (summed over its substeps; within a
+    tick the pressure moves one way), its fall the next tick's pressure less this
+    one's: at a constant volume this is the kernel's air to the last bit. The angle
+    after the last tick is the last one moved on at the last speed.
     """
     p = tr.params
-    ts = p.sample_time_s
     n = len(tr.theta_rad)
     out = np.zeros((n, 2))
     if n == 0:
         return out
-    th_end = float(tr.theta_rad[-1] + tr.omega_rad_s[-1] * ts)
+    th_end = float(tr.theta_rad[-1] + tr.omega_rad_s[-1] * p.sample_time_s)
     for i in range(2):
-        pb = tr.p_bar[:, i]
-        end = (float(pb[-1] + tr.pressure_rise_bar[-1, i]), th_end)
-        out[:, i] = muscle_air_ticks_NL(pb, tr.theta_rad, i + 1, p, d, end=end)
+        pb = np.asarray(tr.p_bar[:, i], dtype=np.float64)
+        rise = np.asarray(tr.pressure_rise_bar[:, i], dtype=np.float64)
+        dp = np.where(rise > 0.0, rise, np.minimum(_next(pb, None) - pb, 0.0))
+        r, r_next = _ratios(tr.theta_rad, i + 1, p, d, th_end)
+        out[:, i] = air_mass_kg(_rise_bar(pb, dp, r, r_next, d), d)
     return out
+
+
+def trajectory_air_ticks_NL(tr, d: DeviceSettings) -> np.ndarray:
+    """Normal litres per tick of both muscles ``(n, 2)`` of a simulated run
+    (:func:`trajectory_air_mass_kg`)."""
+    return np.asarray(normal_litres(trajectory_air_mass_kg(tr, d), d))

@@ -9,8 +9,13 @@ Air
     isothermal: a slow draw); ``p_min`` is the minimum supply pressure, by default
     the task's highest muscle pressure plus the valve margin (0.5 bar). The draw is
     the session's mean air rate of both muscles.
+Motor heat
+    The motor's RMS output torque over its thermal time constant against its
+    continuous rating (:mod:`exolog.analysis.heat`), the session (or the task's
+    cycle) repeated from a cold start: where it passes the rating, the time it takes
+    to get there is a third limit, ``motor heat``.
 Operating time
-    The smaller of the two; the report names the resource that runs out first.
+    The smallest of the three; the report names what runs out first.
     The task cycles that fit come from the mean consumption of the session's
     complete cycles (a session's lead-in and tail do not repeat with the task):
     ``floor(min(E / E_cycle, NL_usable / NL_cycle))``.
@@ -24,6 +29,7 @@ from dataclasses import dataclass, field
 from ..dynamics.physics import DeviceParams
 from .device import DeviceSettings
 from .energy import EnergyReport, session_energy
+from .heat import MOTOR_HEAT, MotorHeat
 from ..errors import ConfigError, LogContentError, UsageError
 from ..io import SessionLog
 
@@ -48,6 +54,11 @@ class Autonomy:
     cycle_air_NL: float | None = None
     cycles_battery: float | None = None
     cycles_air: float | None = None
+    #: The motor's heat: hours from cold to its continuous rating (inf: never), the
+    #: largest RMS torque over the thermal time constant, cycles that fit.
+    motor_heat_h: float | None = None
+    motor_rms_torque_Nm: float | None = None
+    cycles_motor_heat: float | None = None
 
     def to_dict(self) -> dict:
         return {"battery_h": self.battery_h, "air_h": self.air_h,
@@ -75,8 +86,9 @@ def resolve_min_supply(d: DeviceSettings, highest_pressure_bar: float | None,
 
 def autonomy(d: DeviceSettings, battery_W: float, air_NL_per_s: float | None,
              min_supply_bar: float, min_supply_source: str,
-             cycle: tuple[float, float, float] | None = None) -> Autonomy:
-    """Battery, air and operating time at a mean draw.
+             cycle: tuple[float, float, float] | None = None,
+             heat: MotorHeat | None = None) -> Autonomy:
+    """Battery, air, the motor's heat and operating time at a mean draw.
 
     Parameters
     ----------
@@ -86,6 +98,7 @@ def autonomy(d: DeviceSettings, battery_W: float, air_NL_per_s: float | None,
     min_supply_bar : lowest usable tank pressure, gauge bar.
     cycle : ``(duration_s, battery_J, air_NL)`` of one task cycle, for the cycles
         that fit.
+    heat : the motor's heat over the repeated cycle or session (``None``: not known).
     """
     if min_supply_bar >= d.tank_start_pressure_bar:
         raise ConfigError(
@@ -96,7 +109,9 @@ def autonomy(d: DeviceSettings, battery_W: float, air_NL_per_s: float | None,
     nl = d.usable_air_NL(min_supply_bar)
     bat_h = _hours(e_J, battery_W)
     air_h = None if air_NL_per_s is None else _hours(nl, air_NL_per_s)
-    candidates = {"battery": bat_h, **({"air": air_h} if air_h is not None else {})}
+    heat_h = None if heat is None else heat.time_to_limit_h
+    candidates = {"battery": bat_h, **({"air": air_h} if air_h is not None else {}),
+                  **({MOTOR_HEAT: heat_h} if heat_h is not None else {})}
     limiting = min(candidates, key=lambda k: candidates[k])
     op_h = candidates[limiting]
     if math.isinf(op_h):
@@ -105,14 +120,19 @@ def autonomy(d: DeviceSettings, battery_W: float, air_NL_per_s: float | None,
                    air_usable_NL=nl,
                    air_NL_per_h=None if air_NL_per_s is None else air_NL_per_s * 3600.0,
                    air_h=air_h, min_supply_bar=min_supply_bar,
-                   min_supply_source=min_supply_source, operating_h=op_h, limiting=limiting)
+                   min_supply_source=min_supply_source, operating_h=op_h, limiting=limiting,
+                   motor_heat_h=heat_h,
+                   motor_rms_torque_Nm=None if heat is None else heat.rms_torque_Nm)
     if cycle is not None:
         cyc_s, cyc_J, cyc_NL = cycle
         out.cycle_s, out.cycle_battery_J, out.cycle_air_NL = cyc_s, cyc_J, cyc_NL
         out.cycles_battery = e_J / cyc_J if cyc_J > 0 else math.inf
         out.cycles_air = (nl / cyc_NL if cyc_NL > 0 else math.inf) \
             if air_NL_per_s is not None else math.inf
-        fit = min(out.cycles_battery, out.cycles_air)
+        if heat_h is not None:
+            out.cycles_motor_heat = heat_h * 3600.0 / cyc_s if cyc_s > 0 else math.inf
+        fit = min(out.cycles_battery, out.cycles_air,
+                  math.inf if out.cycles_motor_heat is None else out.cycles_motor_heat)
         out.cycles = None if math.isinf(fit) else int(math.floor(fit))
     return out
 
@@ -222,7 +242,8 @@ def session_autonomy(log: SessionLog, params: DeviceParams | None = None,
                  sum(c.totals.battery_J for c in complete) / k,
                  sum(c.totals.air_total_NL for c in complete) / k)
     res = autonomy(d, rep.totals.battery_J / duration,
-                   rep.totals.air_total_NL / duration if has_air else None, ms, src, cycle)
+                   rep.totals.air_total_NL / duration if has_air else None, ms, src, cycle,
+                   heat=rep.motor_heat)
     tank_rate = None
     if rep.tank is not None:
         tank_rate = rep.tank.tank_NL / duration * 3600.0
@@ -255,6 +276,12 @@ def format_autonomy(r: AutonomyReport) -> str:
                      f"{a.air_NL_per_h:.1f} NL/h → {_h(a.air_h)}")
     if r.tank_air_NL_per_h is not None:
         lines.append(f"         (the logged tank pressure says {r.tank_air_NL_per_h:.1f} NL/h)")
+    if a.motor_rms_torque_Nm is not None:
+        heat = ("never reached" if a.motor_heat_h is None or math.isinf(a.motor_heat_h)
+                else f"reached after {_h(a.motor_heat_h)}")
+        lines.append(f"motor    RMS torque over {d.motor_thermal_time_constant_s:g} s up to "
+                     f"{a.motor_rms_torque_Nm:.2f} N·m, rating "
+                     f"{d.motor_continuous_torque_Nm:g} N·m: {heat}")
     lines.append(f"operating time {_h(a.operating_h)}, limited by {a.limiting}")
     if a.cycles is not None:
         lines.append(f"task cycles that fit: {a.cycles} (a cycle: {a.cycle_s:.1f} s, "

@@ -2,8 +2,14 @@
 
 Muscles (air)
     Air drawn from the supply is the sum of the positive increments of each
-    muscle's air mass, ``dm = V d(p_abs) / (R T)`` (isothermal, muscle plus tube
-    volume). The pressure sensors are noisy (about 0.01 bar, 12 bit), and on the
+    muscle's air mass ``m = p_abs V(eps) / (R T)`` (isothermal, muscle plus tube
+    volume), the muscle's volume growing as it contracts (:mod:`exolog.analysis.air`):
+    a pressure rise draws ``V dp``, a muscle that holds its pressure while it
+    shortens draws ``p_abs dV``. The contraction comes from the joint angle, smoothed
+    (zero-phase 2nd-order Butterworth, 5 Hz) and passed through a play of 1 mrad
+    (about an encoder count): the encoder's count-to-count flicker at a still joint
+    moves no air. Without an angle in the log the volume is the rest volume. The
+    pressure sensors are noisy (about 0.01 bar, 12 bit), and on the
     device a muscle's pressure really does move by that much from tick to tick
     (the valves trim the force at every encoder count): a low-pass filter that
     removes the noise removes that real air too (a 2 Hz filter found a fifth of
@@ -46,7 +52,13 @@ Tank check
     Where ``/exo/power`` has the tank pressure, its drop (isothermal,
     ``n V_tank Δp / p_atm``) is compared with the muscles' air; a sudden rise of
     more than 0.5 bar is a tank swap, and the drop is summed over the stretches
-    between swaps.
+    between swaps. The muscles' air is the part their pressure rises draw plus the
+    part their volume growth draws; the tank's drop says which volume at full
+    contraction would make the two agree (the volume part taken as proportional to
+    the growth ``V_max - V_rest``).
+Motor heat
+    The commanded output torque's RMS over the drive's thermal time constant
+    (:mod:`exolog.analysis.heat`), the session taken as repeating from a cold start.
 """
 
 from __future__ import annotations
@@ -57,7 +69,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._native import F64, F64A, I64, native
+from .air import muscle_air_ticks_NL
 from .device import DeviceSettings, air_mass_kg, normal_litres
+from .heat import MotorHeat, motor_heat
 from ..errors import LogContentError
 from ..filters import (first_order_lag, first_order_lag_mse, lag_gain, lowpass_sos,
                        sosfiltfilt)
@@ -74,6 +88,10 @@ FALLBACK_CUTOFF_HZ = 5.0
 FALLBACK_BAND_BAR = 0.03
 #: Angle smoothing for the motor's speed, Hz.
 SPEED_CUTOFF_HZ = 10.0
+#: The angle for the muscles' contraction: low-pass (Hz), then a play (rad) of about
+#: an encoder count (E6B2, 2000 lines: 0.79 mrad a count).
+ANGLE_CUTOFF_HZ = 5.0
+ANGLE_PLAY_RAD = 1e-3
 #: Phase detection.
 PHASE_SMOOTH_S = 0.2
 PHASE_SPEED_RAD_S = 0.05
@@ -208,15 +226,40 @@ class TankCheck:
     swaps: int
     start_bar: float
     end_bar: float
+    #: Of ``muscles_NL``, the part the muscles' volume growth draws (NL).
+    volume_part_NL: float = 0.0
+    #: The device's muscle volumes, at rest and at full contraction (L).
+    rest_volume_L: float = math.nan
+    contracted_volume_L: float = math.nan
 
     @property
     def difference_percent(self) -> float:
         return 100.0 * (self.muscles_NL - self.tank_NL) / self.tank_NL if self.tank_NL else math.nan
 
+    @property
+    def implied_contracted_volume_L(self) -> float | None:
+        """The volume at full contraction that makes the muscles' air the tank's drop.
+
+        The volume part is taken as proportional to the growth ``V_max - V_rest``
+        (it is, but for ticks where a falling pressure and a growing volume cancel).
+        ``None`` where the session draws (next to) nothing through volume growth, or
+        the device has none to scale.
+        """
+        growth = self.contracted_volume_L - self.rest_volume_L
+        if not (growth > 0 and self.volume_part_NL > 1e-3 * max(self.muscles_NL, 1e-9)):
+            return None
+        scale = (self.tank_NL - (self.muscles_NL - self.volume_part_NL)) / self.volume_part_NL
+        return self.rest_volume_L + scale * growth
+
     def to_dict(self) -> dict:
+        implied = self.implied_contracted_volume_L
         return {"tank_NL": self.tank_NL, "muscles_NL": self.muscles_NL,
                 "difference_percent": self.difference_percent, "swaps": self.swaps,
-                "start_bar": self.start_bar, "end_bar": self.end_bar}
+                "start_bar": self.start_bar, "end_bar": self.end_bar,
+                "muscles_volume_growth_NL": self.volume_part_NL,
+                "implied_volume_at_max_contraction_L": implied,
+                "implied_volume_growth": None if implied is None
+                else implied / self.rest_volume_L}
 
 
 @dataclass
@@ -229,6 +272,8 @@ class TickEnergy:
     valves_J: np.ndarray
     electronics_J: np.ndarray
     exergy_J_per_NL: float
+    #: Of ``air_NL``, both muscles' part from volume growth (float32; None: not split).
+    air_volume_NL: np.ndarray | None = None
 
     def totals(self, sl: slice = slice(None), ts: float = 0.01) -> EnergyTotals:
         a = self.air_NL[sl]
@@ -273,6 +318,7 @@ class EnergyReport:
     device: DeviceSettings = field(repr=False, default_factory=DeviceSettings)
     ticks: TickEnergy | None = field(repr=False, default=None)
     segments: list[Segment] = field(repr=False, default_factory=list)
+    motor_heat: MotorHeat | None = None
 
     def complete_cycles(self) -> list[CycleEnergy]:
         return [c for c in self.cycles if c.complete]
@@ -300,6 +346,7 @@ class EnergyReport:
             "cycles": [c.to_dict() for c in self.cycles],
             "control_effort": self.control_effort,
             "tank_check": self.tank.to_dict() if self.tank else None,
+            "motor_heat": self.motor_heat.to_dict() if self.motor_heat else None,
             "ruled_out": self.ruled_out,
             "warnings": self.warnings,
             **(self.resolved.to_dict() if self.resolved else {"device": self.device.to_dict()}),
@@ -385,7 +432,8 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
 
 
 def air_per_tick_NL(p_est_bar: np.ndarray, d: DeviceSettings) -> np.ndarray:
-    """Normal litres drawn at each tick: positive increments of the estimated pressure.
+    """Normal litres drawn at each tick at the rest volume: positive increments of the
+    estimated pressure (what the muscles' pressure rises alone draw).
 
     The increment from tick ``k`` to ``k+1`` is booked at tick ``k`` (the command of
     tick ``k`` drew it); the last tick draws nothing.
@@ -536,12 +584,13 @@ def find_cycles(segs: list[Segment], n: int) -> list[tuple[int, int, bool]]:
 
 
 # -- the tank ------------------------------------------------------------------------
-def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray) -> TankCheck | None:
+def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
+               volume_NL: np.ndarray | None = None) -> TankCheck | None:
     """Air drawn from the tank by its logged pressure, tank swaps taken out.
 
-    ``air_NL`` is the muscles' air per tick; it is summed over the same stretch of
-    time the tank samples span (the tank's first sample already misses the air
-    drawn before it).
+    ``air_NL`` is the muscles' air per tick, ``volume_NL`` the part of it their
+    volume growth draws; each is summed over the same stretch of time the tank
+    samples span (the tank's first sample already misses the air drawn before it).
     """
     pr = log.power_raw
     if pr is None or "tank_pressure_bar" not in pr:
@@ -571,6 +620,7 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray) -> TankCh
     bounds.append(len(p))
     drop = 0.0
     muscles = 0.0
+    volume = 0.0
     ts = log.sample_time_s
     for a, b in zip(bounds[0::2], bounds[1::2]):
         seg = p[a:b]
@@ -582,9 +632,13 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray) -> TankCh
         t0, t1 = float(np.median(t[a:a + k])), float(np.median(t[b - k:b]))
         i0, i1 = int(round(t0 / ts)), int(round(t1 / ts))
         muscles += float(air_NL[max(i0, 0):max(i1, 0)].sum())
+        if volume_NL is not None:
+            volume += float(volume_NL[max(i0, 0):max(i1, 0)].sum(dtype=np.float64))
     tank_NL = d.tank_count * d.tank_volume_L * drop / d.p_atm_bar
     return TankCheck(tank_NL=tank_NL, muscles_NL=muscles, swaps=len(swaps),
-                     start_bar=float(p[0]), end_bar=float(p[-1]))
+                     start_bar=float(p[0]), end_bar=float(p[-1]), volume_part_NL=volume,
+                     rest_volume_L=d.muscle_volume_L,
+                     contracted_volume_L=d.muscle_volume_contracted_L)
 
 
 # -- the session ---------------------------------------------------------------------
@@ -605,22 +659,43 @@ def _mean_speed_work(theta: np.ndarray, tau: np.ndarray, ts: float) -> np.ndarra
     return tau * dth
 
 
+def angle_estimate(theta_rad: np.ndarray, ts: float) -> np.ndarray:
+    """The joint angle the muscles' contraction is read from: gaps held, low-passed
+    (:data:`ANGLE_CUTOFF_HZ`, zero phase), then a play of :data:`ANGLE_PLAY_RAD`."""
+    th, _ = hold_gaps(np.asarray(theta_rad, dtype=np.float64))
+    if len(th) > 12 and ANGLE_CUTOFF_HZ < 0.5 / ts:
+        th = sosfiltfilt(lowpass_sos(2, ANGLE_CUTOFF_HZ, ts), th)
+    return _play(np.ascontiguousarray(th), ANGLE_PLAY_RAD)
+
+
 def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: bool,
-                warnings: list[str]) -> tuple[np.ndarray, list[AirFilter], float]:
-    """Air per tick of each muscle (NL), its filter, and the highest estimated pressure."""
+                warnings: list[str]
+                ) -> tuple[np.ndarray, list[AirFilter], float, np.ndarray]:
+    """Air per tick of each muscle (NL), its filter, the highest estimated pressure, and
+    both muscles' part from volume growth per tick (float32)."""
     sig, where = log.signals, str(log.path)
     air = np.zeros((len(log.t_s), 2))
+    volume = np.zeros(len(log.t_s), dtype=np.float32)
     filters = [AirFilter("none"), AirFilter("none")]
     peaks = []
+    if log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any():
+        theta = angle_estimate(sig["angle_rad"], log.sample_time_s)
+        dv = d
+    else:
+        theta = np.zeros(len(log.t_s))
+        dv = d.replace(muscle_volume_at_max_contraction_L=d.muscle_volume_L)
+        if d.muscle_volume_contracted_L != d.muscle_volume_L:
+            warnings.append(f"{where}: no joint angle: the muscles' air at their rest volume "
+                            "(what their volume growth draws is not counted)")
     for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
         est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
-        air[:, i] = air_per_tick_NL(est, d)
-        pm = sig[ps][np.isfinite(sig[ps])]
-        filt.raw_air_NL = float(normal_litres(air_mass_kg(
-            np.maximum(np.diff(pm), 0.0).sum() if len(pm) > 1 else 0.0, d), d))
+        air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv)
+        volume += (air[:, i] - air_per_tick_NL(est, d)).astype(np.float32)
+        raw, _ = hold_gaps(np.asarray(sig[ps], dtype=np.float64))
+        filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv).sum())
         filters[i] = filt
         peaks.append(float(np.max(est)) if len(est) else 0.0)
-        del est, pm  # log-long: gone before the next muscle's estimate
+        del est, raw  # log-long: gone before the next muscle's estimate
         if filt.residual_rms_bar is not None and filt.residual_rms_bar > 0.05:
             warnings.append(f"{where}: muscle {i + 1}'s pressure follows its command "
                             f"poorly (residual {filt.residual_rms_bar:.3f} bar RMS); "
@@ -629,7 +704,16 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
         warnings.append(f"{where}: no /exo/command; air from the pressures alone "
                         f"(low-pass {FALLBACK_CUTOFF_HZ:g} Hz, play ±{FALLBACK_BAND_BAR:g} "
                         "bar): chatter below the sensor noise is not counted")
-    return air, filters, max(peaks)
+    return air, filters, max(peaks), volume
+
+
+def _motor_heat(log: SessionLog, p: ModelParams, d: DeviceSettings) -> MotorHeat | None:
+    """The motor's heat over the session's commanded output torque, repeated from cold."""
+    if not log.has("u3_Nm"):
+        return None
+    u3, _ = hold_gaps(log.signals["u3_Nm"])
+    tau = p.motor_gain * np.clip(u3, -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+    return motor_heat(tau, log.sample_time_s, d)
 
 
 def _modelled_motor(log: SessionLog, p: ModelParams, d: DeviceSettings) -> MotorTicks:
@@ -735,21 +819,30 @@ def _phases_and_cycles(log: SessionLog, ticks: TickEnergy, ruled_out: dict[str, 
     return segs, phases, cycles
 
 
-def _tank(log: SessionLog, d: DeviceSettings, air: np.ndarray, has_p: bool,
-          warnings: list[str], ruled_out: dict[str, str]) -> TankCheck | None:
+def _tank(log: SessionLog, d: DeviceSettings, air: np.ndarray, volume: np.ndarray | None,
+          has_p: bool, warnings: list[str], ruled_out: dict[str, str]) -> TankCheck | None:
     """The tank's pressure drop against the muscles' air, where /exo/power has it."""
     if log.power_raw is None:
         ruled_out["tank check"] = "the log has no /exo/power"
         return None
-    tank = tank_check(log, d, air.sum(axis=1))
+    tank = tank_check(log, d, air.sum(axis=1), volume)
     if tank is None:
         ruled_out["tank check"] = "/exo/power has no tank pressure"
     elif has_p and tank.tank_NL > 0.05 and abs(tank.difference_percent) > 15.0:
         warnings.append(f"{log.path}: the muscles' air ({tank.muscles_NL:.2f} NL) and the "
                         f"tank's drop ({tank.tank_NL:.2f} NL) differ by "
                         f"{tank.difference_percent:+.0f} % (a leak, or wrong volumes in "
-                        "the device file?)")
+                        "the device file?)" + _implied_text(tank, d))
     return tank
+
+
+def _implied_text(tank: TankCheck, d: DeviceSettings) -> str:
+    v = tank.implied_contracted_volume_L
+    if v is None:
+        return ""
+    return (f"; the tank's drop implies muscle_volume_at_max_contraction_L = {v:.3g} L "
+            f"({v / d.muscle_volume_L:.2f} × the rest volume; the device says "
+            f"{d.muscle_volume_contracted_L:.3g} L)")
 
 
 def session_energy(log: SessionLog, params: DeviceParams | None = None,
@@ -786,24 +879,26 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
     # the next part allocates its own (the 8 h report's peak was here).
     effort = recorded_effort(log, ts)
     air, filters, highest = np.zeros((n, 2)), [AirFilter("none"), AirFilter("none")], None
+    volume = None
     if has_p:
-        air, filters, highest = _muscle_air(log, p, d, has_cmd, warnings)
+        air, filters, highest, volume = _muscle_air(log, p, d, has_cmd, warnings)
     else:
         ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
     exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
         normal_litres(air_mass_kg(1.0, d), d))
     motor_ticks, mech, motor = _motor(log, p, d, warnings, ruled_out)
     valves = _valves(log, d, has_p, warnings, ruled_out)
+    heat = _motor_heat(log, p, d)
     ticks = TickEnergy(air, motor_ticks, mech, valves, np.full(n, d.board_power_W * ts),
-                       exergy_per_NL)
+                       exergy_per_NL, volume)
     totals = ticks.totals(slice(None), ts)
     segs, phases, cycles = _phases_and_cycles(log, ticks, ruled_out)
-    tank = _tank(log, d, air, has_p, warnings, ruled_out)
+    tank = _tank(log, d, air, volume, has_p, warnings, ruled_out)
     return EnergyReport(
         log=str(log.path), duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
         air_filters=filters, phases=phases, cycles=cycles, control_effort=effort, tank=tank,
         highest_pressure_bar=highest, ruled_out=ruled_out, warnings=warnings, device=d,
-        ticks=ticks, segments=segs, resolved=resolved)
+        ticks=ticks, segments=segs, resolved=resolved, motor_heat=heat)
 
 
 # -- text ----------------------------------------------------------------------------
@@ -851,7 +946,22 @@ def format_energy(r: EnergyReport) -> str:
     if r.tank is not None:
         tk = r.tank
         lines.append(f"tank check: tank drop {tk.tank_NL:.3f} NL ({tk.swaps} swaps), muscles "
-                     f"{tk.muscles_NL:.3f} NL, difference {_f(tk.difference_percent, '+.1f')} %")
+                     f"{tk.muscles_NL:.3f} NL (volume growth {tk.volume_part_NL:.3f}), "
+                     f"difference {_f(tk.difference_percent, '+.1f')} %")
+        v = tk.implied_contracted_volume_L
+        if v is not None:
+            lines.append(f"  the tank's drop implies a volume at full contraction of {v:.3f} L "
+                         f"({v / tk.rest_volume_L:.2f} × rest; device "
+                         f"{tk.contracted_volume_L:.3f} L)")
+    if r.motor_heat is not None:
+        h = r.motor_heat
+        when = ("never reached" if math.isinf(h.time_to_limit_s) else
+                f"reached after {h.time_to_limit_s / 60:.1f} min" + (
+                    " (in this session)" if h.time_to_limit_s <= r.duration_s else
+                    " (the session repeated)"))
+        lines.append(f"motor heat: RMS torque {h.trace_rms_torque_Nm:.2f} N·m, over "
+                     f"{h.time_constant_s:g} s up to {h.rms_torque_Nm:.2f} N·m against "
+                     f"{h.continuous_torque_Nm:g} N·m continuous: {when}")
     if r.control_effort is not None:
         lines.append(f"control effort (ts·Σ u'u, R = I): {r.control_effort:.4g}")
     head = (f"{'':<16} {'time s':>8} {'M1 NL':>8} {'M2 NL':>8} {'motor J':>9} "

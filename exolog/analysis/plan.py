@@ -36,8 +36,15 @@ Simulation
     stands for every repetition: a 10-cycle task is one cycle times ten, plus the
     start-up air.
 Energy
-    The same formulas as ``exolog energy`` (muscle air from the true pressure
-    rises, the motor from torque and speed, valves while driven, the board).
+    The same formulas as ``exolog energy`` (muscle air from the true pressures and
+    angle, the muscles' volume growing as they contract: :mod:`exolog.analysis.air`;
+    the motor from torque and speed, valves while driven, the board).
+Motor heat and chatter
+    The motor's RMS output torque over its thermal time constant, the cycle repeated
+    from a cold start (:mod:`exolog.analysis.heat`): past the continuous rating the
+    motor's heat ends the shift, a third limit beside the battery and the air. Each
+    phase of the cycle is ``steady`` or ``chatter`` by the report's measure of the
+    commands (:mod:`exolog.analysis.chatter`).
 Uncertainty
     A params file's ``[uncertainty]`` table gives standard deviations by identification
     names. Each sample draws the parameters independently (normal, cut at their
@@ -58,10 +65,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .air import trajectory_air_ticks_NL
 from .autonomy import Autonomy, autonomy, resolve_min_supply
+from .chatter import phase_chatter
 from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
+from .heat import MotorHeat, motor_heat
 from ..errors import ConfigError, UsageError
 from ..ranges import MODEL as MODEL_RANGES
 from ..fileio import read_toml
@@ -330,6 +340,15 @@ class CycleResult:
     highest_pressure_bar: float
     startup_air_NL: float
     motor_losses_J: float
+    #: The motor against its rating, the cycle repeated from cold.
+    motor_heat: MotorHeat | None = None
+    #: "steady" or "chatter" per phase (None: too short to judge).
+    chatter: dict[str, str | None] = field(default_factory=dict)
+
+    @property
+    def motor_rms_torque_Nm(self) -> float:
+        """The largest RMS output torque over the thermal time constant (repeated cycle)."""
+        return self.motor_heat.rms_torque_Nm if self.motor_heat else math.nan
 
     def to_dict(self) -> dict:
         return {**self.totals.to_dict(),
@@ -337,7 +356,8 @@ class CycleResult:
                 "tracking_rms_deg": self.tracking_rms_deg,
                 "tracking_max_deg": self.tracking_max_deg,
                 "highest_pressure_bar": self.highest_pressure_bar,
-                "startup_air_NL": self.startup_air_NL, "motor_losses_J": self.motor_losses_J}
+                "startup_air_NL": self.startup_air_NL, "motor_losses_J": self.motor_losses_J,
+                "motor_heat": self.motor_heat.to_dict() if self.motor_heat else None}
 
 
 @dataclass
@@ -368,7 +388,7 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
     p = tr.params
     ts = p.sample_time_s
     a = setup.first
-    air = np.asarray(normal_litres(air_mass_kg(tr.pressure_rise_bar, d), d))
+    air = trajectory_air_ticks_NL(tr, d)
     mt = motor_model_ticks(tr.motor_torque_Nm, tr.motor_work_J, ts, d)
     valves = d.valve_power_W * ts * (tr.u[:, :2] > 0.0).sum(axis=1)
     exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
@@ -393,7 +413,9 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
         tracking_max_deg=float(np.max(np.abs(err))),
         highest_pressure_bar=float(np.max(tr.p_bar[a:])),
         startup_air_NL=float(air[:a].sum()),
-        motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()))
+        motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()),
+        motor_heat=motor_heat(tr.motor_torque_Nm[a:], ts, d),
+        chatter=phase_chatter(tr.u, setup.phase_of_tick, PHASE_NAMES, p))
 
 
 def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
@@ -443,6 +465,8 @@ class ControllerPlan:
     def to_dict(self) -> dict:
         return {"controller": self.controller, "energy_per_cycle": self.cycle.to_dict(),
                 "autonomy": self.autonomy.to_dict(),
+                "chatter": self.cycle.chatter,
+                "motor_rms_torque_Nm": self.cycle.motor_rms_torque_Nm,
                 "task": {"cycles": self.task_cycles, "battery_J": self.task_battery_J,
                          "air_NL": self.task_air_NL, "duration_h": self.task_h},
                 "samples": self.samples, "percentiles": self.percentiles}
@@ -484,6 +508,7 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
     return {"muscle1_air_NL": t.air_NL[0], "muscle2_air_NL": t.air_NL[1],
             "motor_electrical_J": t.motor_electrical_J, "battery_J": t.battery_J,
             "tracking_rms_deg": c.tracking_rms_deg,
+            "motor_rms_torque_Nm": c.motor_rms_torque_Nm,
             "operating_h": a.operating_h,
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
@@ -492,11 +517,13 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
              min_supply: float, src: str) -> Autonomy:
     cyc_s = c.totals.duration_s
     a = autonomy(d, c.totals.battery_J / cyc_s, c.totals.air_total_NL / cyc_s,
-                 min_supply, src, (cyc_s, c.totals.battery_J, c.totals.air_total_NL))
+                 min_supply, src, (cyc_s, c.totals.battery_J, c.totals.air_total_NL),
+                 heat=c.motor_heat)
     # the start-up fill comes out of the tanks once, before the first cycle
     if a.cycles_air is not None and math.isfinite(a.cycles_air) and c.totals.air_total_NL > 0:
         a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / c.totals.air_total_NL
-        a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air)))
+        heat = math.inf if a.cycles_motor_heat is None else a.cycles_motor_heat
+        a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air, heat)))
     return a
 
 

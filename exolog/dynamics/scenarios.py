@@ -33,7 +33,8 @@ from typing import Any, Callable
 import numpy as np
 
 from .controllers import JoystickParams, joystick_reference, nominal_model
-from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
+from ..analysis.air import trajectory_air_mass_kg
+from ..analysis.device import DeviceSettings, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, SessionInfo
 from ..io.writer import Stream, write_log
@@ -224,7 +225,7 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray,
         q += i_bus * ts
         charge[k] = q
     i_motor = p_motor / v_bus
-    mass = air_mass_kg(tr.pressure_rise_bar, d)
+    mass = trajectory_air_mass_kg(tr, d)   # the muscles' volume growth included
     leak_kg = leak_NL_per_min / 60.0 * ts / normal_litres(1.0, d)
     used = np.cumsum(mass.sum(axis=1) + leak_kg)
     tank_V = d.tank_count * d.tank_volume_L * 1e-3

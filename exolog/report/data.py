@@ -27,6 +27,9 @@ import numpy as np
 
 from .. import __version__
 from .._malloc import trim
+from ..analysis.chatter import (CHATTER_MIN_S, CHATTER_SHARE, MIN_PAIRS, STILL_RAD_S,
+                                SIGNALS, command_chatter, full_scales)
+from ..analysis.chatter import still_mask as _still_mask
 from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
@@ -55,15 +58,6 @@ LABELS = {
     "air_NL_per_cycle": "air per cycle", "air_NL_per_min": "air per minute",
     "leak_NL_per_min": "leak (tank − muscles)",
 }
-#: A reference slower than this is "still" (rad/s): about 0.3°/s.
-STILL_RAD_S = 0.005
-#: Command chatter: a tick-to-tick RMS change of the command above this share of the
-#: actuator's full scale while the reference is still. The bundled lift's rest (u1
-#: 150–210 N, 0.7 %; u3 1.1 %) is over it, its hold (0.2 %) and a joystick session's
-#: rest (0.3–0.4 %) under it.
-CHATTER_SHARE = 0.005
-#: Shortest still stretch looked at for chatter, s.
-CHATTER_MIN_S = 0.5
 #: A planned task is done when the arm stays within this of the reference, degrees.
 TASK_TOLERANCE_DEG = 5.0
 #: A session longer than this shows a window of :data:`WINDOW_S` in the time plots, s.
@@ -778,13 +772,7 @@ def still_mask(log: SessionLog, min_s: float = CHATTER_MIN_S) -> np.ndarray:
         v = log.signals["ref_velocity_rad_s"]
     else:
         v = np.gradient(log.signals["ref_angle_rad"], ts)
-    still = np.abs(v) < STILL_RAD_S
-    out = np.zeros_like(still)
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], still.astype(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2]):
-        if (b - a) * ts >= min_s:
-            out[a:b] = True
-    return out
+    return _still_mask(v, ts, min_s)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -840,9 +828,8 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     if still.sum() < 10:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
     kind, names = _phase_kinds(len(still), ts, energy)
-    full = {"u1_N": ("muscle1", "N", p.muscle_force_max_N),
-            "u2_N": ("muscle2", "N", p.muscle_force_max_N),
-            "u3_Nm": ("motor", "N·m", p.motor_torque_max_Nm)}
+    scales = full_scales(p)
+    full = {sig: (act, unit, scales[sig]) for sig, (act, unit) in SIGNALS.items()}
     u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                p.motor_torque_max_Nm) * p.motor_gain)
     om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
@@ -851,19 +838,14 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     for ph in ("hold", "rest", "still"):
         m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
         pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
-        if pair.sum() < 10:
+        if pair.sum() < MIN_PAIRS:
             continue
         for sig, (act, unit, span) in full.items():
-            du = steps[sig][pair]
-            du = du[np.isfinite(du)]
-            us = log.signals[sig][m]
-            us = us[np.isfinite(us)]
-            if len(du) == 0 or len(us) == 0:
+            c = command_chatter(log.signals[sig], m, span, steps=steps[sig])
+            if c is None:
                 continue
-            rms = float(np.sqrt(np.mean(du**2)))
-            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts),
-                                   float(np.percentile(us, 1)), float(np.percentile(us, 99)),
-                                   rms, rms / span, rms / span > CHATTER_SHARE))
+            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts), c.range_low,
+                                   c.range_high, c.tick_rms, c.share_of_range, c.chatter))
         costs.append(_chatter_cost(ph, m, u3, om, ts, d, air_ticks))
     if not rows:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")

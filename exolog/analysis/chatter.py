@@ -1,0 +1,135 @@
+"""Command chatter: a command that oscillates from tick to tick where it should be steady.
+
+The measure (one implementation, for the report of a session and for a planned task)
+is the RMS of a command's tick-to-tick change over a phase, as a share of the
+actuator's full scale (the muscles' largest force, the motor's largest torque). Over
+:data:`CHATTER_SHARE` the command chatters. A change counts where both of its ticks
+belong to the phase; a phase with fewer than :data:`MIN_PAIRS` such changes is not
+judged.
+
+While the reference is still (hold, rest) the change itself is measured. While it
+moves (lift, lower) a command also changes because the load's moment does: there
+the change's own running mean over :data:`TREND_S` (the move's smooth part) is taken
+out first, and what is left is the oscillation.
+
+A session's hold and rest are the ticks where its reference is still for at least
+:data:`CHATTER_MIN_S` (:func:`still_mask`); a planned task's are its steps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics.params import ModelParams
+
+#: A reference slower than this is "still" (rad/s): about 0.3°/s.
+STILL_RAD_S = 0.005
+#: Command chatter: a tick-to-tick RMS change of the command above this share of the
+#: actuator's full scale. The bundled lift's rest (u1 150–210 N, 0.7 %; u3 1.1 %) is
+#: over it, its hold (0.2 %) and a joystick session's rest (0.3–0.4 %) under it.
+CHATTER_SHARE = 0.005
+#: Shortest still stretch looked at for chatter, s.
+CHATTER_MIN_S = 0.5
+#: Fewest tick-to-tick changes a phase needs to be judged.
+MIN_PAIRS = 10
+#: While the reference moves: the running mean taken out of the change, s.
+TREND_S = 0.25
+#: The commands measured: signal -> (actuator, unit).
+SIGNALS = {"u1_N": ("muscle1", "N"), "u2_N": ("muscle2", "N"), "u3_Nm": ("motor", "N·m")}
+STEADY, CHATTER = "steady", "chatter"
+
+
+@dataclass
+class ChatterMeasure:
+    """One command over one phase."""
+
+    tick_rms: float           # RMS tick-to-tick change, the command's unit
+    share_of_range: float     # tick_rms / full scale
+    range_low: float          # 1st and 99th percentile of the command over the phase
+    range_high: float
+    chatter: bool
+
+
+def full_scales(p: ModelParams) -> dict[str, float]:
+    """Each command's full scale: the muscles' largest force, the motor's largest torque."""
+    return {"u1_N": p.muscle_force_max_N, "u2_N": p.muscle_force_max_N,
+            "u3_Nm": p.motor_torque_max_Nm}
+
+
+def _detrended(du: np.ndarray, ticks: int) -> np.ndarray:
+    """``du`` less its centred running mean over ``ticks`` (edges: the mean of what is there)."""
+    if ticks <= 1 or len(du) == 0:
+        return du
+    k = np.ones(ticks)
+    x = np.nan_to_num(du)
+    ok = np.isfinite(du).astype(np.float64)
+    num = np.convolve(x, k, mode="same")
+    den = np.convolve(ok, k, mode="same")
+    return du - num / np.maximum(den, 1.0)
+
+
+def command_chatter(u: np.ndarray, mask: np.ndarray, full_scale: float, *,
+                    moving: bool = False, ts: float = 0.01,
+                    steps: np.ndarray | None = None) -> ChatterMeasure | None:
+    """The chatter measure of one command ``u`` over the ticks ``mask`` (module docstring).
+
+    ``moving``: the reference moves over these ticks (take out the change's trend).
+    ``steps``: ``np.diff(u)`` when already computed (a log-long array, once for all
+    phases). ``None`` when the phase has too few ticks to judge.
+    """
+    m = np.asarray(mask, dtype=bool)
+    pair = m[1:] & m[:-1]
+    if pair.sum() < MIN_PAIRS:
+        return None
+    du_all = np.diff(u) if steps is None else steps
+    if moving:
+        du_all = _detrended(np.where(pair, du_all, np.nan),
+                            max(1, int(round(TREND_S / ts))))
+    du = du_all[pair]
+    du = du[np.isfinite(du)]
+    us = np.asarray(u)[m]
+    us = us[np.isfinite(us)]
+    if len(du) == 0 or len(us) == 0:
+        return None
+    rms = float(np.sqrt(np.mean(du * du)))
+    share = rms / full_scale if full_scale > 0 else math.inf
+    return ChatterMeasure(rms, share, float(np.percentile(us, 1)),
+                          float(np.percentile(us, 99)), share > CHATTER_SHARE)
+
+
+def phase_chatter(u: np.ndarray, phase_of_tick: np.ndarray, phases: tuple[str, ...],
+                  p: ModelParams) -> dict[str, str | None]:
+    """``"steady"`` or ``"chatter"`` for each phase of a run, ``None`` where not judged.
+
+    ``u`` is ``(n, 3)``, the commands ``[u1_N, u2_N, u3_Nm]``; ``phase_of_tick`` the
+    index into ``phases`` of each tick (-1: none). A phase chatters when any of its
+    three commands does. Lift and lower are moving phases.
+    """
+    scales = full_scales(p)
+    ts = p.sample_time_s
+    steps = {sig: np.diff(u[:, i]) for i, sig in enumerate(SIGNALS)}
+    out: dict[str, str | None] = {}
+    for k, name in enumerate(phases):
+        m = phase_of_tick == k
+        verdicts = [command_chatter(u[:, i], m, scales[sig], moving=name in ("lift", "lower"),
+                                    ts=ts, steps=steps[sig])
+                    for i, sig in enumerate(SIGNALS)]
+        judged = [v for v in verdicts if v is not None]
+        out[name] = None if not judged else (
+            CHATTER if any(v.chatter for v in judged) else STEADY)
+    return out
+
+
+def still_mask(ref_velocity_rad_s: np.ndarray, ts: float,
+               min_s: float = CHATTER_MIN_S) -> np.ndarray:
+    """Ticks where the reference is still, in stretches of at least ``min_s``."""
+    still = np.abs(ref_velocity_rad_s) < STILL_RAD_S
+    out = np.zeros_like(still)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], still.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if (b - a) * ts >= min_s:
+            out[a:b] = True
+    return out
