@@ -80,3 +80,36 @@ def test_bad_autonomy_options(runner, args, code, needle):
     assert res.exit_code == code, (res.exit_code, res.stderr)
     assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     assert needle in res.stderr
+
+
+def test_the_motor_heat_is_a_third_limit(tmp_path):
+    # The bundled lift's motor: 2.3 N·m RMS. Rated at 1 N·m with a 30 s time constant it
+    # overheats within the session; the shift ends there.
+    from exolog.analysis.heat import motor_heat
+
+    d = DeviceSettings(motor_continuous_torque_Nm=1.0, motor_thermal_time_constant_s=30.0)
+    r = session_autonomy(read_log(LIFT), device=d)
+    a = r.result
+    assert a.limiting == "motor heat"
+    assert a.operating_h == a.motor_heat_h < min(a.battery_h, a.air_h)
+    log = read_log(LIFT)
+    want = motor_heat(log.signals["u3_Nm"], log.sample_time_s, d)   # motor_gain 1
+    assert a.motor_heat_h == pytest.approx(want.time_to_limit_h)
+    assert a.motor_heat_h * 3600 < r.duration_s
+    assert a.cycles == math.floor(a.motor_heat_h * 3600 / a.cycle_s)
+    # the default drive never reaches its 9 N·m rating on this session
+    b = session_autonomy(read_log(LIFT)).result
+    assert b.limiting == "air" and math.isinf(b.motor_heat_h)
+    default = motor_heat(log.signals["u3_Nm"], log.sample_time_s, DeviceSettings())
+    assert b.motor_rms_torque_Nm == pytest.approx(default.rms_torque_Nm)
+
+
+def test_hand_calculation_with_the_motor_heat():
+    from exolog.analysis.heat import motor_heat
+
+    d = DeviceSettings(motor_continuous_torque_Nm=9.0, motor_thermal_time_constant_s=600.0)
+    h = motor_heat([12.0] * 100, 0.01, d)               # 12 N·m held, a 1 s trace
+    a = autonomy(d, 8.0, 1.0 / 3600.0, 1.5, "set", cycle=(1.0, 8.0, 1.0 / 3600.0), heat=h)
+    t = -600.0 * math.log(1.0 - 81.0 / 144.0)           # 496.0 s
+    assert a.limiting == "motor heat" and a.operating_h == pytest.approx(t / 3600, abs=1e-5)
+    assert a.cycles == math.floor(a.cycles_motor_heat) == 496

@@ -235,3 +235,41 @@ def test_bad_device_file_is_one_line(runner, tmp_path, text, needle):
     assert len(err.splitlines()) == 1
     assert isinstance(res.exception, (SystemExit, type(None))), res.exception
     assert needle in err and str(f) in err
+
+
+def test_equal_volumes_give_todays_constant_volume_air_exactly(lift45):
+    from exolog.analysis.energy import air_per_tick_NL, pressure_estimate
+
+    sim, log = lift45
+    d = DeviceSettings(muscle_volume_at_max_contraction_L=0.25)
+    r = session_energy(log, device=d)
+    p = r.resolved.model
+    for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
+        est, _ = pressure_estimate(log.signals[ps], log.signals[us], p)
+        assert np.array_equal(r.ticks.air_NL[:, i], air_per_tick_NL(est, d))
+    assert r.tank.volume_part_NL == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_tank_check_finds_the_volume_growth(lift45):
+    # The fresh simulation's muscles grow 1.6x (the default device); the bundled
+    # samples' do not (a constant volume). The tank's drop tells them apart.
+    sim, log = lift45
+    r = session_energy(log)
+    assert r.tank.volume_part_NL > 0.1 * r.tank.muscles_NL
+    assert r.tank.implied_contracted_volume_L == pytest.approx(0.40, rel=0.1)
+    assert r.to_dict()["tank_check"]["implied_volume_growth"] == pytest.approx(1.6, rel=0.1)
+    s = session_energy(read_log(SAMPLES / "lift_5kg.mcap"))
+    assert s.tank.implied_contracted_volume_L == pytest.approx(0.25, rel=0.1)
+    assert any("implies muscle_volume_at_max_contraction_L" in w for w in s.warnings)
+
+
+@pytest.mark.parametrize("growth", [1.0, 2.5])
+def test_the_tank_check_recovers_the_simulated_growth(tmp_path, growth):
+    truth = DeviceSettings(muscle_volume_at_max_contraction_L=0.25 * growth)
+    sim = simulate_scenario("lift", seed=9, duration_s=23.0, device=truth)
+    write_log(tmp_path / "lift.mcap", sim.info, sim.streams, start_ns=START_NS)
+    r = session_energy(read_log(tmp_path / "lift.mcap"))       # the default device: 1.6
+    assert r.tank.implied_growth == pytest.approx(growth, abs=0.1 * growth)
+    # the device's own growth is on the curve: more growth, more air
+    nl = [a for _, a in r.tank.growth_curve]
+    assert nl == sorted(nl) and nl[0] < nl[-1]

@@ -158,3 +158,52 @@ def test_bad_uncertainty_key(runner, tmp_path, truth_params):
     p.write_text(truth_params.read_text() + "\n[uncertainty]\nmass_kg = 1.0\n")
     res = runner.invoke(main, ["plan", str(LIFT_TASK), "--params", str(p)])
     assert res.exit_code == 6 and "mass_kg" in res.stderr
+
+
+def test_each_controller_has_chatter_per_phase_and_its_motor_rms(runner):
+    res = runner.invoke(main, ["plan", str(LIFT_TASK), "--controller", "all", "--json"])
+    assert res.exit_code == 0 and res.exception is None, res.stderr
+    doc = json.loads(res.stdout)
+    for name, c in doc["controllers"].items():
+        assert set(c["chatter"]) == {"lift", "hold", "lower", "rest"}, name
+        assert set(c["chatter"].values()) <= {"steady", "chatter"}
+        assert 0.0 <= c["motor_rms_torque_Nm"] < 28.0
+        assert c["motor_rms_torque_Nm"] == c["energy_per_cycle"]["motor_heat"]["rms_torque_Nm"]
+    # PD+G holds a 5 kg load with the motor steadily; it is no limit cycle
+    assert set(doc["controllers"]["pdg"]["chatter"].values()) == {"steady"}
+
+
+def test_the_motor_heat_ends_the_shift_when_the_rating_is_low():
+    from exolog.analysis.device import DeviceSettings
+
+    d = DeviceSettings(motor_continuous_torque_Nm=1.0, motor_thermal_time_constant_s=60.0,
+                       battery_capacity_Ah=50.0)
+    r = run_plan(load_task(LIFT_TASK), device=d, controller="pdg", samples=1)
+    c, a = r.runs[0].cycle, r.runs[0].autonomy
+    assert c.motor_heat.exceeds and c.motor_rms_torque_Nm > 1.0
+    assert a.limiting == "motor heat"
+    assert a.operating_h == pytest.approx(c.motor_heat.time_to_limit_h)
+    assert a.operating_h < min(a.battery_h, a.air_h)
+    assert a.cycles == math.floor(a.operating_h * 3600.0 / c.totals.duration_s)
+
+
+def test_equal_muscle_volumes_give_the_kernels_constant_volume_air():
+    import numpy as np
+
+    from exolog.analysis.air import trajectory_air_ticks_NL
+    from exolog.analysis.device import DeviceSettings, air_mass_kg, normal_litres
+    from exolog.analysis.plan import _setup
+    from exolog.dynamics.controllers import nominal_model
+    from exolog.dynamics.simulate import closed_loop
+
+    task = load_task(LIFT_TASK)
+    p = task.session_facts().replace(pressure_time_constant_s=0.03)
+    setup = _setup(task, p.sample_time_s)
+    tr = closed_loop(p, "pdg", setup.ref_th, setup.ref_om, substeps=10,
+                     controller_model=nominal_model(p))
+    const = DeviceSettings(muscle_volume_at_max_contraction_L=0.25)
+    old = np.asarray(normal_litres(air_mass_kg(tr.pressure_rise_bar, const), const))
+    assert np.array_equal(trajectory_air_ticks_NL(tr, const), old)
+    # the default muscles grow: the lift draws more while M1 shortens under pressure
+    grown = trajectory_air_ticks_NL(tr, DeviceSettings())
+    assert grown[:, 0].sum() > 1.1 * old[:, 0].sum()

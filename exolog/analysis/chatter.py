@@ -9,8 +9,10 @@ judged.
 
 While the reference is still (hold, rest) the change itself is measured. While it
 moves (lift, lower) a command also changes because the load's moment does: there
-the change's own running mean over :data:`TREND_S` (the move's smooth part) is taken
-out first, and what is left is the oscillation.
+the change's local cubic fit over :data:`TREND_S` (Savitzky–Golay: the move's smooth
+part) is taken out first, and what is left is the oscillation. A full-scale
+min-jerk move in 0.5 s leaves 0.02 % of full scale; an oscillation of two to twelve
+ticks a period is kept whole.
 
 A session's hold and rest are the ticks where its reference is still for at least
 :data:`CHATTER_MIN_S` (:func:`still_mask`); a planned task's are its steps.
@@ -35,7 +37,7 @@ CHATTER_SHARE = 0.005
 CHATTER_MIN_S = 0.5
 #: Fewest tick-to-tick changes a phase needs to be judged.
 MIN_PAIRS = 10
-#: While the reference moves: the running mean taken out of the change, s.
+#: While the reference moves: the span of the local fit taken out of the change, s.
 TREND_S = 0.25
 #: The commands measured: signal -> (actuator, unit).
 SIGNALS = {"u1_N": ("muscle1", "N"), "u2_N": ("muscle2", "N"), "u3_Nm": ("motor", "N·m")}
@@ -59,16 +61,22 @@ def full_scales(p: ModelParams) -> dict[str, float]:
             "u3_Nm": p.motor_torque_max_Nm}
 
 
-def _detrended(du: np.ndarray, ticks: int) -> np.ndarray:
-    """``du`` less its centred running mean over ``ticks`` (edges: the mean of what is there)."""
-    if ticks <= 1 or len(du) == 0:
-        return du
-    k = np.ones(ticks)
-    x = np.nan_to_num(du)
-    ok = np.isfinite(du).astype(np.float64)
-    num = np.convolve(x, k, mode="same")
-    den = np.convolve(ok, k, mode="same")
-    return du - num / np.maximum(den, 1.0)
+def _detrended(du: np.ndarray, pair: np.ndarray, ticks: int) -> np.ndarray:
+    """``du`` less its local cubic fit over ``ticks`` (Savitzky–Golay), stretch by stretch
+    of ``pair``; a stretch shorter than the fit needs less its mean."""
+    from scipy.signal import savgol_filter  # only a plan's moving phases need it
+
+    out = np.full(len(du), np.nan)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], pair.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2]):
+        seg = np.nan_to_num(du[a:b])
+        w = min(ticks, b - a)
+        w -= 1 - w % 2                                   # odd
+        if w > 4:
+            out[a:b] = seg - savgol_filter(seg, w, 3, mode="interp")
+        else:
+            out[a:b] = seg - seg.mean()
+    return out
 
 
 def command_chatter(u: np.ndarray, mask: np.ndarray, full_scale: float, *,
@@ -86,8 +94,7 @@ def command_chatter(u: np.ndarray, mask: np.ndarray, full_scale: float, *,
         return None
     du_all = np.diff(u) if steps is None else steps
     if moving:
-        du_all = _detrended(np.where(pair, du_all, np.nan),
-                            max(1, int(round(TREND_S / ts))))
+        du_all = _detrended(du_all, pair, max(1, int(round(TREND_S / ts))))
     du = du_all[pair]
     du = du[np.isfinite(du)]
     us = np.asarray(u)[m]

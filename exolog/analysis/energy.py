@@ -53,9 +53,9 @@ Tank check
     ``n V_tank Δp / p_atm``) is compared with the muscles' air; a sudden rise of
     more than 0.5 bar is a tank swap, and the drop is summed over the stretches
     between swaps. The muscles' air is the part their pressure rises draw plus the
-    part their volume growth draws; the tank's drop says which volume at full
-    contraction would make the two agree (the volume part taken as proportional to
-    the growth ``V_max - V_rest``).
+    part their volume growth draws; the same air is also summed at a range of
+    growths (``V_max / V_rest`` of :data:`GROWTH_CURVE`), and the tank's drop read on
+    that curve says which volume at full contraction would make the two agree.
 Motor heat
     The commanded output torque's RMS over the drive's thermal time constant
     (:mod:`exolog.analysis.heat`), the session taken as repeating from a cold start.
@@ -99,6 +99,8 @@ PHASE_MIN_MOVE_RAD = math.radians(2.0)
 PHASE_MIN_S = 0.3
 #: A tank pressure rise larger than this (bar, within 1 s) is a tank swap.
 TANK_SWAP_BAR = 0.5
+#: Volume growths (V_max / V_rest) the tank check sums the muscles' air at.
+GROWTH_CURVE = (1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.5, 3.0, 4.0)
 PHASES = ("lift", "hold", "lower", "rest")
 
 
@@ -231,25 +233,39 @@ class TankCheck:
     #: The device's muscle volumes, at rest and at full contraction (L).
     rest_volume_L: float = math.nan
     contracted_volume_L: float = math.nan
+    #: The muscles' air over the same stretches at other growths ``(V_max/V_rest, NL)``.
+    growth_curve: list[tuple[float, float]] = field(default_factory=list)
 
     @property
     def difference_percent(self) -> float:
         return 100.0 * (self.muscles_NL - self.tank_NL) / self.tank_NL if self.tank_NL else math.nan
 
     @property
-    def implied_contracted_volume_L(self) -> float | None:
-        """The volume at full contraction that makes the muscles' air the tank's drop.
+    def implied_growth(self) -> float | None:
+        """The volume growth ``V_max / V_rest`` at which the muscles' air is the tank's drop.
 
-        The volume part is taken as proportional to the growth ``V_max - V_rest``
-        (it is, but for ticks where a falling pressure and a growing volume cancel).
-        ``None`` where the session draws (next to) nothing through volume growth, or
-        the device has none to scale.
+        Read from :attr:`growth_curve`, linear between its points and beyond its ends
+        (below 1: the tank gave less than even a constant volume draws; the estimate
+        or the device's volumes are off). ``None`` where the session draws (next to)
+        nothing through volume growth.
         """
-        growth = self.contracted_volume_L - self.rest_volume_L
-        if not (growth > 0 and self.volume_part_NL > 1e-3 * max(self.muscles_NL, 1e-9)):
+        c = self.growth_curve
+        if len(c) < 2 or not c[-1][1] - c[0][1] > 1e-3 * max(c[0][1], 1e-9):
             return None
-        scale = (self.tank_NL - (self.muscles_NL - self.volume_part_NL)) / self.volume_part_NL
-        return self.rest_volume_L + scale * growth
+        segs = [(g0, a0, g1, a1) for (g0, a0), (g1, a1) in zip(c, c[1:]) if a1 > a0]
+        pick = segs[0] if self.tank_NL < segs[0][1] else segs[-1]
+        for g0, a0, g1, a1 in segs:
+            if a0 <= self.tank_NL <= a1:
+                pick = (g0, a0, g1, a1)
+                break
+        g0, a0, g1, a1 = pick
+        return max(g0 + (g1 - g0) * (self.tank_NL - a0) / (a1 - a0), 0.0)
+
+    @property
+    def implied_contracted_volume_L(self) -> float | None:
+        """The volume at full contraction that :attr:`implied_growth` means, L."""
+        g = self.implied_growth
+        return None if g is None else g * self.rest_volume_L
 
     def to_dict(self) -> dict:
         implied = self.implied_contracted_volume_L
@@ -258,8 +274,9 @@ class TankCheck:
                 "start_bar": self.start_bar, "end_bar": self.end_bar,
                 "muscles_volume_growth_NL": self.volume_part_NL,
                 "implied_volume_at_max_contraction_L": implied,
-                "implied_volume_growth": None if implied is None
-                else implied / self.rest_volume_L}
+                "implied_volume_growth": self.implied_growth,
+                "growth_curve": [{"volume_growth": g, "muscles_NL": nl}
+                                 for g, nl in self.growth_curve]}
 
 
 @dataclass
@@ -272,8 +289,6 @@ class TickEnergy:
     valves_J: np.ndarray
     electronics_J: np.ndarray
     exergy_J_per_NL: float
-    #: Of ``air_NL``, both muscles' part from volume growth (float32; None: not split).
-    air_volume_NL: np.ndarray | None = None
 
     def totals(self, sl: slice = slice(None), ts: float = 0.01) -> EnergyTotals:
         a = self.air_NL[sl]
@@ -584,13 +599,29 @@ def find_cycles(segs: list[Segment], n: int) -> list[tuple[int, int, bool]]:
 
 
 # -- the tank ------------------------------------------------------------------------
-def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
-               volume_NL: np.ndarray | None = None) -> TankCheck | None:
-    """Air drawn from the tank by its logged pressure, tank swaps taken out.
+@dataclass
+class TankWindows:
+    """The logged tank pressure's stretches between tank swaps, as controller ticks."""
 
-    ``air_NL`` is the muscles' air per tick, ``volume_NL`` the part of it their
-    volume growth draws; each is summed over the same stretch of time the tank
-    samples span (the tank's first sample already misses the air drawn before it).
+    ticks: list[tuple[int, int]]   # [i0, i1) of each stretch the drop is read over
+    drop_bar: float                # summed over the stretches
+    swaps: int
+    start_bar: float
+    end_bar: float
+
+    def total(self, per_tick: np.ndarray) -> float:
+        """``per_tick`` summed over the stretches."""
+        return float(sum(per_tick[i0:i1].sum() for i0, i1 in self.ticks))
+
+
+def tank_windows(log: SessionLog) -> TankWindows | None:
+    """The tank pressure's stretches between swaps; ``None`` without a tank pressure.
+
+    A swap: the pressure 1 s later is higher by more than :data:`TANK_SWAP_BAR`.
+    Each stretch's drop is read from the medians of its first and last (up to) five
+    samples, which stand for the middle of those samples' times: the muscles' air is
+    summed over the ticks between them (the tank's first sample already misses the
+    air drawn before it).
     """
     pr = log.power_raw
     if pr is None or "tank_pressure_bar" not in pr:
@@ -601,7 +632,6 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
     t, p = t[good], p[good]
     if len(p) < 2:
         return None
-    # a swap: the pressure 1 s later is higher by more than TANK_SWAP_BAR
     lag = max(1, int(np.searchsorted(t, t[0] + 1.0)))
     rise = np.zeros(len(p))
     rise[:-1] = np.maximum(np.diff(p), 0.0)
@@ -619,8 +649,7 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
         bounds += [a + 1, b + 1]
     bounds.append(len(p))
     drop = 0.0
-    muscles = 0.0
-    volume = 0.0
+    ticks = []
     ts = log.sample_time_s
     for a, b in zip(bounds[0::2], bounds[1::2]):
         seg = p[a:b]
@@ -628,17 +657,33 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
             continue
         k = min(5, len(seg) // 2) or 1
         drop += float(np.median(seg[:k]) - np.median(seg[-k:]))
-        # the medians stand for the middle of their k samples
         t0, t1 = float(np.median(t[a:a + k])), float(np.median(t[b - k:b]))
-        i0, i1 = int(round(t0 / ts)), int(round(t1 / ts))
-        muscles += float(air_NL[max(i0, 0):max(i1, 0)].sum())
-        if volume_NL is not None:
-            volume += float(volume_NL[max(i0, 0):max(i1, 0)].sum(dtype=np.float64))
-    tank_NL = d.tank_count * d.tank_volume_L * drop / d.p_atm_bar
-    return TankCheck(tank_NL=tank_NL, muscles_NL=muscles, swaps=len(swaps),
-                     start_bar=float(p[0]), end_bar=float(p[-1]), volume_part_NL=volume,
+        ticks.append((max(int(round(t0 / ts)), 0), max(int(round(t1 / ts)), 0)))
+    return TankWindows(ticks, drop, len(swaps), float(p[0]), float(p[-1]))
+
+
+def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
+               growth_curve: list[tuple[float, float]] | None = None,
+               windows: TankWindows | None = None) -> TankCheck | None:
+    """Air drawn from the tank by its logged pressure, tank swaps taken out.
+
+    ``air_NL`` is the muscles' air per tick, summed over the tank's stretches
+    (:func:`tank_windows`); ``growth_curve`` the muscles' air over the same stretches
+    at other volume growths ``(V_max / V_rest, NL)``, from which the growth the
+    tank's drop implies is read.
+    """
+    w = windows if windows is not None else tank_windows(log)
+    if w is None:
+        return None
+    tank_NL = d.tank_count * d.tank_volume_L * w.drop_bar / d.p_atm_bar
+    curve = sorted(growth_curve or [])
+    constant = next((nl for g, nl in curve if g == 1.0), None)
+    muscles = w.total(air_NL)
+    return TankCheck(tank_NL=tank_NL, muscles_NL=muscles, swaps=w.swaps,
+                     start_bar=w.start_bar, end_bar=w.end_bar,
+                     volume_part_NL=0.0 if constant is None else muscles - constant,
                      rest_volume_L=d.muscle_volume_L,
-                     contracted_volume_L=d.muscle_volume_contracted_L)
+                     contracted_volume_L=d.muscle_volume_contracted_L, growth_curve=curve)
 
 
 # -- the session ---------------------------------------------------------------------
@@ -669,16 +714,17 @@ def angle_estimate(theta_rad: np.ndarray, ts: float) -> np.ndarray:
 
 
 def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: bool,
-                warnings: list[str]
-                ) -> tuple[np.ndarray, list[AirFilter], float, np.ndarray]:
+                warnings: list[str], windows: TankWindows | None
+                ) -> tuple[np.ndarray, list[AirFilter], float, list[tuple[float, float]]]:
     """Air per tick of each muscle (NL), its filter, the highest estimated pressure, and
-    both muscles' part from volume growth per tick (float32)."""
+    both muscles' air over the tank's stretches at each growth of :data:`GROWTH_CURVE`
+    (with the device's own; empty without a tank pressure or an angle)."""
     sig, where = log.signals, str(log.path)
     air = np.zeros((len(log.t_s), 2))
-    volume = np.zeros(len(log.t_s), dtype=np.float32)
     filters = [AirFilter("none"), AirFilter("none")]
     peaks = []
-    if log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any():
+    has_angle = log.has("angle_rad") and np.isfinite(sig["angle_rad"]).any()
+    if has_angle:
         theta = angle_estimate(sig["angle_rad"], log.sample_time_s)
         dv = d
     else:
@@ -687,10 +733,15 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
         if d.muscle_volume_contracted_L != d.muscle_volume_L:
             warnings.append(f"{where}: no joint angle: the muscles' air at their rest volume "
                             "(what their volume growth draws is not counted)")
+    growths = sorted({*GROWTH_CURVE, d.muscle_volume_contracted_L / d.muscle_volume_L}) \
+        if windows is not None and has_angle else []
+    curve = dict.fromkeys(growths, 0.0)
     for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
         est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
         air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv)
-        volume += (air[:, i] - air_per_tick_NL(est, d)).astype(np.float32)
+        for g in growths:
+            dg = d.replace(muscle_volume_at_max_contraction_L=g * d.muscle_volume_L)
+            curve[g] += windows.total(muscle_air_ticks_NL(est, theta, i + 1, p, dg))
         raw, _ = hold_gaps(np.asarray(sig[ps], dtype=np.float64))
         filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv).sum())
         filters[i] = filt
@@ -704,7 +755,7 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
         warnings.append(f"{where}: no /exo/command; air from the pressures alone "
                         f"(low-pass {FALLBACK_CUTOFF_HZ:g} Hz, play ±{FALLBACK_BAND_BAR:g} "
                         "bar): chatter below the sensor noise is not counted")
-    return air, filters, max(peaks), volume
+    return air, filters, max(peaks), list(curve.items())
 
 
 def _motor_heat(log: SessionLog, p: ModelParams, d: DeviceSettings) -> MotorHeat | None:
@@ -819,13 +870,14 @@ def _phases_and_cycles(log: SessionLog, ticks: TickEnergy, ruled_out: dict[str, 
     return segs, phases, cycles
 
 
-def _tank(log: SessionLog, d: DeviceSettings, air: np.ndarray, volume: np.ndarray | None,
-          has_p: bool, warnings: list[str], ruled_out: dict[str, str]) -> TankCheck | None:
+def _tank(log: SessionLog, d: DeviceSettings, air: np.ndarray, windows: TankWindows | None,
+          curve: list[tuple[float, float]], has_p: bool, warnings: list[str],
+          ruled_out: dict[str, str]) -> TankCheck | None:
     """The tank's pressure drop against the muscles' air, where /exo/power has it."""
     if log.power_raw is None:
         ruled_out["tank check"] = "the log has no /exo/power"
         return None
-    tank = tank_check(log, d, air.sum(axis=1), volume)
+    tank = tank_check(log, d, air.sum(axis=1), curve, windows) if windows else None
     if tank is None:
         ruled_out["tank check"] = "/exo/power has no tank pressure"
     elif has_p and tank.tank_NL > 0.05 and abs(tank.difference_percent) > 15.0:
@@ -841,7 +893,7 @@ def _implied_text(tank: TankCheck, d: DeviceSettings) -> str:
     if v is None:
         return ""
     return (f"; the tank's drop implies muscle_volume_at_max_contraction_L = {v:.3g} L "
-            f"({v / d.muscle_volume_L:.2f} × the rest volume; the device says "
+            f"({tank.implied_growth:.2f} × the rest volume; the device says "
             f"{d.muscle_volume_contracted_L:.3g} L)")
 
 
@@ -879,9 +931,10 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
     # the next part allocates its own (the 8 h report's peak was here).
     effort = recorded_effort(log, ts)
     air, filters, highest = np.zeros((n, 2)), [AirFilter("none"), AirFilter("none")], None
-    volume = None
+    windows = tank_windows(log)
+    curve: list[tuple[float, float]] = []
     if has_p:
-        air, filters, highest, volume = _muscle_air(log, p, d, has_cmd, warnings)
+        air, filters, highest, curve = _muscle_air(log, p, d, has_cmd, warnings, windows)
     else:
         ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
     exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
@@ -890,10 +943,10 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
     valves = _valves(log, d, has_p, warnings, ruled_out)
     heat = _motor_heat(log, p, d)
     ticks = TickEnergy(air, motor_ticks, mech, valves, np.full(n, d.board_power_W * ts),
-                       exergy_per_NL, volume)
+                       exergy_per_NL)
     totals = ticks.totals(slice(None), ts)
     segs, phases, cycles = _phases_and_cycles(log, ticks, ruled_out)
-    tank = _tank(log, d, air, volume, has_p, warnings, ruled_out)
+    tank = _tank(log, d, air, windows, curve, has_p, warnings, ruled_out)
     return EnergyReport(
         log=str(log.path), duration_s=n * ts, sample_time_s=ts, totals=totals, motor=motor,
         air_filters=filters, phases=phases, cycles=cycles, control_effort=effort, tank=tank,
@@ -951,8 +1004,9 @@ def format_energy(r: EnergyReport) -> str:
         v = tk.implied_contracted_volume_L
         if v is not None:
             lines.append(f"  the tank's drop implies a volume at full contraction of {v:.3f} L "
-                         f"({v / tk.rest_volume_L:.2f} × rest; device "
+                         f"({tk.implied_growth:.2f} × rest; device "
                          f"{tk.contracted_volume_L:.3f} L)")
+
     if r.motor_heat is not None:
         h = r.motor_heat
         when = ("never reached" if math.isinf(h.time_to_limit_s) else

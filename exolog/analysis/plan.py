@@ -655,14 +655,27 @@ def format_plan(r: PlanReport) -> str:
                      f"{c.electronics_electrical_J:8.2f} {c.battery_J:9.2f} "
                      f"{run.cycle.tracking_rms_deg:7.2f} {run.cycle.tracking_max_deg:7.2f}")
     lines.append("")
-    head = (f"{'autonomy':<18} {'battery':>10} {'air':>10} {'operating':>10} {'limit':>8} "
-            f"{'cycles':>8}")
+    head = (f"{'autonomy':<18} {'battery':>10} {'air':>10} {'motor heat':>10} "
+            f"{'operating':>10} {'limit':>10} {'cycles':>8}")
     lines += [head, "-" * len(head)]
     for run in r.runs:
         a = run.autonomy
         lines.append(f"{run.controller:<18} {_h(a.battery_h):>10} {_h(a.air_h):>10} "
-                     f"{_h(a.operating_h):>10} {a.limiting:>8} "
+                     f"{_h(a.motor_heat_h):>10} {_h(a.operating_h):>10} {a.limiting:>10} "
                      f"{a.cycles if a.cycles is not None else '—':>8}")
+    lines.append("")
+    head = f"{'motor, chatter':<18} {'RMS N·m':>8}  " + " ".join(
+        f"{ph:>8}" for ph in PHASE_NAMES)
+    lines += [head, "-" * len(head)]
+    for run in r.runs:
+        c = run.cycle
+        lines.append(f"{run.controller:<18} {c.motor_rms_torque_Nm:8.2f}  " + " ".join(
+            f"{c.chatter.get(ph) or '—':>8}" for ph in PHASE_NAMES))
+    d = r.resolved.device
+    if d is not None:
+        lines.append(f"motor RMS: the largest over its {d.motor_thermal_time_constant_s:g} s "
+                     f"thermal time constant, the cycle repeated; rating "
+                     f"{d.motor_continuous_torque_Nm:g} N·m continuous")
     a0 = r.runs[0].autonomy
     lines.append(f"min supply {a0.min_supply_bar:.2f} bar ({a0.min_supply_source}); "
                  f"usable air {a0.air_usable_NL:.1f} NL, battery {a0.battery_usable_J / 3600:.1f} Wh")

@@ -371,6 +371,10 @@ class Autonomy:
     battery_W: float
     air_NL_per_min: float | None
     assumptions: dict[str, Any]
+    #: The motor's heat: hours from cold to its rating (inf: never), the largest RMS
+    #: torque over its thermal time constant (None: no motor command in the log).
+    motor_heat_h: float | None = None
+    motor_rms_torque_Nm: float | None = None
     available: bool = field(default=True, init=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -378,6 +382,8 @@ class Autonomy:
                 "operating_min": 60.0 * self.operating_h, "battery_h": self.battery_h,
                 "air_h": self.air_h, "limiting": self.limiting, "cycles": self.cycles,
                 "battery_W": self.battery_W, "air_NL_per_min": self.air_NL_per_min,
+                "motor_heat_h": self.motor_heat_h,
+                "motor_rms_torque_Nm": self.motor_rms_torque_Nm,
                 "assumptions": self.assumptions}
 
 
@@ -448,6 +454,8 @@ class PlanRow:
     cycles: int | None
     percentiles: dict[str, dict[str, float]]
     rank: int | None = None
+    motor_rms_torque_Nm: float | None = None
+    chatter: dict[str, str | None] = field(default_factory=dict)
 
 
 @dataclass
@@ -749,12 +757,15 @@ def _autonomy(ar: Any) -> Autonomy:
         operating_h=r.operating_h, battery_h=r.battery_h, air_h=r.air_h, limiting=r.limiting,
         cycles=r.cycles, battery_W=r.battery_W,
         air_NL_per_min=None if r.air_NL_per_h is None else r.air_NL_per_h / 60.0,
+        motor_heat_h=r.motor_heat_h, motor_rms_torque_Nm=r.motor_rms_torque_Nm,
         assumptions={
             "battery_capacity_Ah": d.battery_capacity_Ah, "battery_voltage_V": d.battery_voltage_V,
             "battery_usable_fraction": d.battery_usable_fraction,
             "battery_usable_J": r.battery_usable_J,
             "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
             "tank_start_pressure_bar": d.tank_start_pressure_bar,
+            "motor_continuous_torque_Nm": d.motor_continuous_torque_Nm,
+            "motor_thermal_time_constant_s": d.motor_thermal_time_constant_s,
             "min_supply_bar": r.min_supply_bar,
             "min_supply_source": r.min_supply_source,
             "air_usable_NL": r.air_usable_NL, "motor_source": ar.motor_source,
@@ -873,7 +884,8 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
         rows.append(PlanRow(run.controller, c.tracking_rms_deg, c.tracking_max_deg,
                             bool(c.tracking_max_deg <= tol), c.totals.battery_J,
                             c.totals.air_total_NL, a.operating_h, a.limiting, a.cycles,
-                            run.percentiles))
+                            run.percentiles, motor_rms_torque_Nm=c.motor_rms_torque_Nm,
+                            chatter=dict(c.chatter)))
     # Rank only the controllers that do the task: the longest operating time first.
     ok = sorted((r for r in rows if r.passes), key=lambda r: -r.operating_h)
     for i, r in enumerate(ok, start=1):
@@ -886,11 +898,19 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
     out = []
     ts = log.sample_time_s
     if log.has("u3_Nm"):
-        tau = np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        rms = float(np.sqrt(np.nanmean(tau**2))) if np.isfinite(tau).any() else 0.0
-        if rms > d.motor_continuous_torque_Nm:
-            out.append(f"{log.path}: motor RMS torque {rms:.1f} N·m exceeds the continuous "
-                       f"rating {d.motor_continuous_torque_Nm:g} N·m (the drive will overheat)")
+        from ..analysis.heat import motor_heat
+
+        tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
+                                     -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+        h = motor_heat(tau, ts, d)
+        if h.exceeds:
+            when = (f"reaches it after {h.time_to_limit_s / 60:.1f} min"
+                    + ("" if h.time_to_limit_s <= log.t_s[-1] - log.t_s[0] + ts
+                       else " if the session repeats"))
+            out.append(f"{log.path}: motor RMS torque {h.rms_torque_Nm:.1f} N·m over its "
+                       f"{h.time_constant_s:g} s thermal time constant exceeds the continuous "
+                       f"rating {d.motor_continuous_torque_Nm:g} N·m: the drive overheats "
+                       f"(it {when})")
         sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
         if sat:
             out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "

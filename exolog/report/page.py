@@ -363,6 +363,11 @@ class SessionPage:
                 ["task cycles that fit",
                  num(self.key("autonomy", "cycles"), str(a.cycles)) if a.cycles is not None
                  else "–", f"{s['cycle_s']:.1f} s a cycle" if s.get("cycle_s") else ""]]
+        if a.motor_rms_torque_Nm is not None:
+            rows.insert(3, ["motor heat", duration_text(a.motor_heat_h),
+                            f"RMS {a.motor_rms_torque_Nm:.2f} N·m over "
+                            f"{s['motor_thermal_time_constant_s']:g} s, rating "
+                            f"{s['motor_continuous_torque_Nm']:g} N·m"])
         tab = table(["", "time", "at"], rows, raw=True)
         assume = _kv([
             ("battery", f"{s['battery_capacity_Ah']:g} A·h at {s['battery_voltage_V']:g} V, "
@@ -429,10 +434,14 @@ class SessionPage:
                          sig(r.battery_J_per_cycle, 3), sig(r.air_NL_per_cycle, 3),
                          duration_text(r.operating_h) if ok else "–", mid if ok else "–",
                          spread if ok else "–", esc(r.limiting) if ok else "–",
-                         str(r.cycles) if ok and r.cycles is not None else "–", status])
+                         str(r.cycles) if ok and r.cycles is not None else "–",
+                         "–" if r.motor_rms_torque_Nm is None else f"{r.motor_rms_torque_Nm:.2f}",
+                         esc(", ".join(k for k, v in r.chatter.items() if v == "chatter")
+                             or "steady"), status])
         out.append(table(["controller", "RMS error [°]", "largest [°]", "battery a cycle [J]",
                           "air a cycle [NL]", "operating time", "P50", "P10 – P90",
-                          "runs out", "cycles", ""], rows, raw=True,
+                          "runs out", "cycles", "motor RMS [N·m]", "chatter", ""], rows,
+                         raw=True,
                          caption=f"{pl.task}: each controller on the task; percentiles over "
                          f"{pl.samples} parameter draws from {pl.uncertainty_source}. A "
                          f"controller whose arm leaves the reference by more than "
