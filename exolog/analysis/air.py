@@ -98,6 +98,15 @@ def muscle_strain(theta_rad: np.ndarray, muscle: int, p: ModelParams,
     return d.muscle_contraction(np.asarray(theta_rad, dtype=np.float64), arm, muscle)
 
 
+def _shape(strain: np.ndarray | float, growth: float, eps_max: float) -> np.ndarray:
+    """The braid's normalised shape, 0 at rest and 1 at ``eps_max``, for a growth
+    ``V_max / V_rest`` (its ``α0``: :func:`braid_angle_rad`); the contraction clipped."""
+    eps = np.clip(np.asarray(strain, dtype=np.float64), 0.0, eps_max)
+    c0 = math.cos(braid_angle_rad(growth, eps_max))
+    g0, g1 = float(_braid(0.0, c0)), float(_braid(eps_max, c0))
+    return (_braid(eps, c0) - g0) / (g1 - g0)
+
+
 def muscle_volume_L(strain: np.ndarray | float, d: DeviceSettings) -> np.ndarray:
     """A muscle's inner volume (tube not included) at contraction ``strain``, L.
 
@@ -105,34 +114,15 @@ def muscle_volume_L(strain: np.ndarray | float, d: DeviceSettings) -> np.ndarray
     the contraction clipped to ``[0, muscle_max_contraction]``.
     """
     v0, v1 = d.muscle_volume_L, d.muscle_volume_contracted_L
-    eps = np.clip(np.asarray(strain, dtype=np.float64), 0.0, d.muscle_max_contraction)
     if v1 == v0:
-        return np.full_like(eps, v0)
-    c0 = math.cos(braid_angle_rad(v1 / v0, d.muscle_max_contraction))
-    g0, g1 = float(_braid(0.0, c0)), float(_braid(d.muscle_max_contraction, c0))
-    return v0 + (v1 - v0) * (_braid(eps, c0) - g0) / (g1 - g0)
+        return np.full_like(np.asarray(strain, dtype=np.float64), v0)
+    return v0 + (v1 - v0) * _shape(strain, v1 / v0, d.muscle_max_contraction)
 
 
 def volume_ratio(strain: np.ndarray, d: DeviceSettings) -> np.ndarray:
     """Air volume (muscle plus tube) over its value at rest: 1 for a constant volume."""
     tube = d.tube_dead_volume_L
     return (muscle_volume_L(strain, d) + tube) / (d.muscle_volume_L + tube)
-
-
-def _rise_bar(p_bar: np.ndarray, dp_bar: np.ndarray, ratio: np.ndarray,
-              ratio_next: np.ndarray, d: DeviceSettings) -> np.ndarray:
-    """Positive increments of ``p_abs r`` over each tick in bar (of the rest volume).
-
-    ``Δ(p_abs r) = r[k+1] Δp + p_abs[k] Δr``: with ``r ≡ 1`` this is ``Δp`` to the
-    last bit, the constant-volume model. The volume term is left out while the muscle
-    is vented (see :data:`VENTED_BAR`).
-    """
-    p = np.asarray(p_bar, dtype=np.float64)
-    dp = np.asarray(dp_bar, dtype=np.float64)
-    dr = ratio_next - ratio
-    pressurised = np.maximum(p, p + dp) > VENTED_BAR
-    d_m = ratio_next * dp + np.where(pressurised, (p + d.p_atm_bar) * dr, 0.0)
-    return np.maximum(d_m, 0.0)
 
 
 def _next(x: np.ndarray, last: float | None) -> np.ndarray:
@@ -144,13 +134,62 @@ def _next(x: np.ndarray, last: float | None) -> np.ndarray:
     return out
 
 
-def _ratios(theta_rad: np.ndarray, muscle: int, p: ModelParams, d: DeviceSettings,
-            theta_end: float | None) -> tuple[np.ndarray, np.ndarray]:
-    th = np.asarray(theta_rad, dtype=np.float64)
-    r = volume_ratio(muscle_strain(th, muscle, p, d), d)
-    r_end = None if theta_end is None else float(
-        volume_ratio(muscle_strain(np.array([theta_end]), muscle, p, d), d)[0])
-    return r, _next(r, r_end)
+class _Ticks:
+    """One muscle's ticks, split so that any volume growth ``g`` costs one pass.
+
+    The air volume over its rest value is ``r = 1 + (g - 1) q(eps)``, ``q`` the braid's
+    shape scaled by the muscle's share of the volume. So the increment of ``p_abs r``
+    over a tick, ``r[k+1] Δp + p_abs[k] Δr``, is ``Δp + (g - 1) b[k]`` with ``b = q[k+1]
+    Δp + p_abs[k] Δq`` (the volume term left out while vented, :data:`VENTED_BAR`).
+    At ``g = 1`` that is ``Δp`` to the last bit: the constant-volume model.
+    """
+
+    def __init__(self, p_bar: np.ndarray, dp_bar: np.ndarray, strain: np.ndarray,
+                 strain_end: float | None, d: DeviceSettings) -> None:
+        self.p = np.asarray(p_bar, dtype=np.float64)
+        self.dp = np.asarray(dp_bar, dtype=np.float64)
+        self.strain = np.asarray(strain, dtype=np.float64)
+        self.strain_end = strain_end
+        self.d = d
+        self._b: dict[float, np.ndarray] = {}   # by braid angle: one b for a whole group
+
+    def _b_for(self, growth: float) -> np.ndarray:
+        d = self.d
+        eps_max = d.muscle_max_contraction
+        a0 = braid_angle_rad(growth, eps_max)
+        if a0 not in self._b:
+            share = d.muscle_volume_L / (d.muscle_volume_L + d.tube_dead_volume_L)
+            q = share * _shape(self.strain, growth, eps_max)
+            end = None if self.strain_end is None else float(
+                share * _shape(self.strain_end, growth, eps_max))
+            q_next = _next(q, end)
+            pressurised = np.maximum(self.p, self.p + self.dp) > VENTED_BAR
+            self._b[a0] = q_next * self.dp + np.where(
+                pressurised, (self.p + d.p_atm_bar) * (q_next - q), 0.0)
+        return self._b[a0]
+
+    def rise_bar(self, growth: float) -> np.ndarray:
+        """Positive increments of ``p_abs r`` over each tick, bar (of the rest volume)."""
+        if growth == 1.0:
+            return np.maximum(self.dp, 0.0)
+        return np.maximum(self.dp + (growth - 1.0) * self._b_for(growth), 0.0)
+
+    def air_NL(self, growth: float) -> np.ndarray:
+        """Normal litres drawn at each tick at the volume growth ``growth``."""
+        return np.asarray(normal_litres(air_mass_kg(self.rise_bar(growth), self.d), self.d))
+
+
+def _growth(d: DeviceSettings) -> float:
+    return d.muscle_volume_contracted_L / d.muscle_volume_L
+
+
+def _muscle_ticks(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,
+                  d: DeviceSettings, end: tuple[float, float] | None) -> _Ticks:
+    pb = np.asarray(p_bar, dtype=np.float64)
+    dp = _next(pb, None if end is None else float(end[0])) - pb
+    eps_end = None if end is None else float(
+        muscle_strain(np.array([end[1]]), muscle, p, d)[0])
+    return _Ticks(pb, dp, muscle_strain(theta_rad, muscle, p, d), eps_end, d)
 
 
 def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
@@ -173,10 +212,16 @@ def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
     The increment from tick ``k`` to ``k+1`` booked at tick ``k`` (the command of
     tick ``k`` drew it).
     """
-    pb = np.asarray(p_bar, dtype=np.float64)
-    r, r_next = _ratios(theta_rad, muscle, p, d, None if end is None else end[1])
-    dp = _next(pb, None if end is None else float(end[0])) - pb
-    return np.asarray(normal_litres(air_mass_kg(_rise_bar(pb, dp, r, r_next, d), d), d))
+    return _muscle_ticks(p_bar, theta_rad, muscle, p, d, end).air_NL(_growth(d))
+
+
+def muscle_air_by_growth(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
+                         p: ModelParams, d: DeviceSettings, growths: list[float],
+                         reduce=np.sum) -> dict[float, float]:
+    """``reduce`` of one muscle's air per tick (NL) at each volume growth ``V_max / V_rest``
+    of ``growths`` (the device's other settings kept): one pass of the traces for all."""
+    t = _muscle_ticks(p_bar, theta_rad, muscle, p, d, None)
+    return {g: float(reduce(t.air_NL(g))) for g in growths}
 
 
 def muscle_air_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,
@@ -199,13 +244,14 @@ def trajectory_air_mass_kg(tr, d: DeviceSettings) -> np.ndarray:
     out = np.zeros((n, 2))
     if n == 0:
         return out
-    th_end = float(tr.theta_rad[-1] + tr.omega_rad_s[-1] * p.sample_time_s)
+    th_end = np.array([tr.theta_rad[-1] + tr.omega_rad_s[-1] * p.sample_time_s])
     for i in range(2):
         pb = np.asarray(tr.p_bar[:, i], dtype=np.float64)
         rise = np.asarray(tr.pressure_rise_bar[:, i], dtype=np.float64)
         dp = np.where(rise > 0.0, rise, np.minimum(_next(pb, None) - pb, 0.0))
-        r, r_next = _ratios(tr.theta_rad, i + 1, p, d, th_end)
-        out[:, i] = air_mass_kg(_rise_bar(pb, dp, r, r_next, d), d)
+        t = _Ticks(pb, dp, muscle_strain(tr.theta_rad, i + 1, p, d),
+                   float(muscle_strain(th_end, i + 1, p, d)[0]), d)
+        out[:, i] = air_mass_kg(t.rise_bar(_growth(d)), d)
     return out
 
 

@@ -69,7 +69,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._native import F64, F64A, I64, native
-from .air import muscle_air_ticks_NL
+from .air import muscle_air_by_growth, muscle_air_ticks_NL
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .heat import MotorHeat, motor_heat
 from ..errors import LogContentError
@@ -736,12 +736,12 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
     growths = sorted({*GROWTH_CURVE, d.muscle_volume_contracted_L / d.muscle_volume_L}) \
         if windows is not None and has_angle else []
     curve = dict.fromkeys(growths, 0.0)
+    total = windows.total if windows is not None else np.sum
     for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
         est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
         air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv)
-        for g in growths:
-            dg = d.replace(muscle_volume_at_max_contraction_L=g * d.muscle_volume_L)
-            curve[g] += windows.total(muscle_air_ticks_NL(est, theta, i + 1, p, dg))
+        for g, nl in muscle_air_by_growth(est, theta, i + 1, p, d, growths, total).items():
+            curve[g] += nl
         raw, _ = hold_gaps(np.asarray(sig[ps], dtype=np.float64))
         filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv).sum())
         filters[i] = filt

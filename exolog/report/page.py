@@ -309,7 +309,11 @@ class SessionPage:
             out.append(_kv([("tank check", f"the tank pressure fell {tc['start_bar']:.2f} → "
                              f"{tc['end_bar']:.2f} bar: {sig(tc['tank_NL'], 3)} NL drawn; "
                              f"the muscles' estimate {sig(tc['muscles_NL'], 3)} NL "
-                             f"({tc['difference_percent']:+.0f} %)")]))
+                             f"({tc['difference_percent']:+.0f} %)" + (
+                                 "" if tc.get("implied_volume_growth") is None else
+                                 f"; the drop implies the muscles' volume grows "
+                                 f"{tc['implied_volume_growth']:.2f}× from rest to full "
+                                 "contraction"))]))
         return "".join(out)
 
     def _cycle_table(self, e: Any) -> str:
