@@ -663,6 +663,15 @@ def format_plan(r: PlanReport) -> str:
         lines.append(f"{run.controller:<18} {_h(a.battery_h):>10} {_h(a.air_h):>10} "
                      f"{_h(a.motor_heat_h):>10} {_h(a.operating_h):>10} {a.limiting:>10} "
                      f"{a.cycles if a.cycles is not None else '—':>8}")
+    a0 = r.runs[0].autonomy
+    lines.append(f"min supply {a0.min_supply_bar:.2f} bar ({a0.min_supply_source}); "
+                 f"usable air {a0.air_usable_NL:.1f} NL, battery {a0.battery_usable_J / 3600:.1f} Wh")
+    for run in r.runs:
+        if run.task_cycles is not None:
+            lines.append(f"task under {run.controller}: {run.task_cycles} cycles, "
+                         f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
+                         f"{run.task_air_NL:.2f} NL (start-up fill "
+                         f"{run.cycle.startup_air_NL:.3f} NL included)")
     lines.append("")
     head = f"{'motor, chatter':<18} {'RMS N·m':>8}  " + " ".join(
         f"{ph:>8}" for ph in PHASE_NAMES)
@@ -676,15 +685,6 @@ def format_plan(r: PlanReport) -> str:
         lines.append(f"motor RMS: the largest over its {d.motor_thermal_time_constant_s:g} s "
                      f"thermal time constant, the cycle repeated; rating "
                      f"{d.motor_continuous_torque_Nm:g} N·m continuous")
-    a0 = r.runs[0].autonomy
-    lines.append(f"min supply {a0.min_supply_bar:.2f} bar ({a0.min_supply_source}); "
-                 f"usable air {a0.air_usable_NL:.1f} NL, battery {a0.battery_usable_J / 3600:.1f} Wh")
-    for run in r.runs:
-        if run.task_cycles is not None:
-            lines.append(f"task under {run.controller}: {run.task_cycles} cycles, "
-                         f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
-                         f"{run.task_air_NL:.2f} NL (start-up fill "
-                         f"{run.cycle.startup_air_NL:.3f} NL included)")
     for run in r.runs:
         if not run.percentiles:
             continue
