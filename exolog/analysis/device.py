@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..model import alias_warning, device_doc, file_aliases
 from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
@@ -116,11 +117,13 @@ class DeviceSettings:
     r_air_J_per_kgK: float = R_AIR_J_PER_KGK
     #: The file the settings came from (named in errors and warnings); not a setting.
     source: str | None = field(default=None, compare=False, repr=False)
+    #: Warnings from reading the file (an old key name); not a setting.
+    notes: tuple[str, ...] = field(default=(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "source":
+            if f.name in ("source", "notes"):
                 continue
             if f.name == "motor_regeneration":
                 if not isinstance(v, bool):
@@ -266,52 +269,17 @@ _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
                            "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
-#: Comment and unit of every setting, in file order, with a section title before
-#: the first setting of each group. ``*``: an assumption the paper does not give.
-_DOC: dict[str, tuple[str, str]] = {
-    "muscle_volume_L": ("muscles", "inner volume of each muscle at rest (uncontracted), L *"),
-    "muscle_volume_at_max_contraction_L": (
-        "", 'inner volume at muscle_max_contraction, L, or "auto": 1.6 x muscle_volume_L *'),
-    "tube_dead_volume_L": ("", "tube dead volume between valve and muscle, each, L *"),
-    "muscle_nominal_gain_N_per_bar": ("", "nominal muscle gain k_nom (force per gauge bar), N/bar *"),
-    "supply_pressure_bar": ("", "regulated supply pressure to the valves, gauge bar *"),
-    "muscle_max_pressure_bar": ("", "rated pressure of a muscle (datasheet limit), gauge bar *"),
-    "muscle_rest_length_m": ("", "length of a muscle at rest, uncontracted, m *"),
-    "muscle_max_contraction": ("", "largest rated contraction, fraction of the rest length *"),
-    "muscle_beta": ("", 'McKibben beta, in [0, 1), or "identify" (params file or fit)'),
-    "muscle_contraction_per_rad": (
-        "", 'McKibben c, 1/rad of travel, "geometry" (arm / rest length) or "identify"'),
-    "muscle_precontraction": ("", 'McKibben contraction at theta0, in [0, 1), or "identify" '
-                                  "(params file's)"),
-    "motor_torque_constant_Nm_per_A": (
-        "motor (Harmonic Drive FHA-14C-100 class)", "torque constant K_T at the output, N·m/A"),
-    "motor_winding_resistance_ohm": ("", "winding resistance R_w, ohm"),
-    "motor_torque_max_Nm": ("", "largest output torque tau_max, N·m"),
-    "motor_continuous_torque_Nm": ("", "rated continuous (RMS) output torque, N·m *"),
-    "motor_thermal_time_constant_s": (
-        "", "thermal time constant of the drive (RMS torque window), s *"),
-    "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
-    "motor_regeneration": ("", "true if braking power flows back to the battery"),
-    "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
-    "board_power_W": ("electronics", "controller board (myRIO-1900) constant draw, W *"),
-    "battery_voltage_V": ("battery", "nominal voltage, V"),
-    "battery_capacity_Ah": ("", "capacity, A·h *"),
-    "battery_usable_fraction": ("", "fraction of the capacity that may be used, 0..1 *"),
-    "battery_internal_resistance_ohm": ("", "internal resistance (bus sag in simulation), ohm *"),
-    "tank_volume_L": ("tanks", "volume of one tank, L"),
-    "tank_count": ("", "number of tanks"),
-    "tank_start_pressure_bar": ("", "tank pressure at start, gauge bar"),
-    "min_supply_bar": ("", 'lowest usable tank pressure, gauge bar, or "auto": the task\'s '
-                           "highest muscle pressure + valve_margin_bar"),
-    "valve_margin_bar": ("", "margin above the highest muscle pressure for 'auto', bar"),
-    "p_atm_bar": ("air", "atmospheric pressure, bar (absolute)"),
-    "air_temperature_K": ("", "air temperature (isothermal model), K"),
-    "r_air_J_per_kgK": ("", "specific gas constant of air, J/(kg·K)"),
-}
+#: Comment and unit of every setting, with a section title before the first setting
+#: of each group, from the parameter table. ``*``: an assumption the paper does not give.
+_DOC: dict[str, tuple[str, str]] = device_doc()
+
+#: Old keys a device file still reads, as the new, with a warning (the parameter table's).
+OLD_NAMES: dict[str, str] = file_aliases("device")
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DeviceSettings)
-                                if f.name != "source")
-assert set(FIELDS) == set(_DOC), "every device setting needs its comment"
+                                if f.name not in ("source", "notes"))
+assert set(FIELDS) == set(_DOC), \
+    "every device setting needs its row in exolog/model/table.py (containers=('device',))"
 
 # A unit suffix: the part of a key after the quantity, used to spot a wrong unit.
 _UNIT_RE = re.compile(
@@ -355,7 +323,15 @@ def load_device(path: str | Path | None) -> DeviceSettings:
     path = Path(path)
     doc = read_toml(path, "device")
     changes: dict[str, Any] = {}
+    notes: list[str] = []
     for key, value in doc.items():
+        if key in OLD_NAMES:
+            new = OLD_NAMES[key]
+            if new in doc:
+                raise ConfigError(f"states both {key} and {new}, the old and the new name of "
+                                  f"one setting; keep {new}", path)
+            notes.append(alias_warning("device", key, new, str(path)))
+            key = new
         if isinstance(value, dict):
             raise ConfigError(f"[{key}]: a device file has no tables; write each setting "
                               "as NAME = VALUE at the top level", path)
@@ -391,7 +367,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
             value = float(value)
         changes[key] = value
     try:
-        d = DeviceSettings(**changes, source=str(path))
+        d = DeviceSettings(**changes, source=str(path), notes=tuple(notes))
     except ConfigError as exc:
         raise ConfigError(exc.message, path) from None
     ms = d.min_supply_bar
