@@ -185,7 +185,7 @@ def test_the_page_names_its_own_log_once_and_stderr_still_names_it(lift_report):
     items = page[page.index('<ul class="warnings">'):]
     items = items[:items.index("</ul>")]
     assert f"{log}: " not in items
-    assert html.escape(warned[0][len(log) + 2:], quote=False)[:60] in items
+    assert html.escape(warned[0][len(log) + 2:])[:60] in items   # as the page escapes
 
 
 @pytest.mark.slow
