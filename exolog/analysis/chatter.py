@@ -10,9 +10,9 @@ judged.
 While the reference is still (hold, rest) the change itself is measured. While it
 moves (lift, lower) a command also changes because the load's moment does: there
 the change's local cubic fit over :data:`TREND_S` (Savitzky–Golay: the move's smooth
-part) is taken out first, and what is left is the oscillation. A full-scale
-min-jerk move in 0.5 s leaves 0.02 % of full scale; an oscillation of two to twelve
-ticks a period is kept whole.
+part) is taken out first, and what is left is the oscillation; half a window at each
+end of a move is not measured. A full-scale min-jerk move in 0.5 s leaves 0.02 % of
+full scale; an oscillation of two to twelve ticks a period is kept whole.
 
 A session's hold and rest are the ticks where its reference is still for at least
 :data:`CHATTER_MIN_S` (:func:`still_mask`); a planned task's are its steps.
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -61,32 +62,43 @@ def full_scales(p: ModelParams) -> dict[str, float]:
             "u3_Nm": p.motor_torque_max_Nm}
 
 
+@lru_cache(maxsize=16)
+def _smoother(ticks: int) -> np.ndarray:
+    """Savitzky–Golay weights: a cubic fitted over ``ticks`` (odd), its value at the centre."""
+    h = ticks // 2
+    x = np.arange(-h, h + 1, dtype=np.float64)
+    return np.linalg.pinv(np.vander(x, 4, increasing=True))[0]
+
+
 def _detrended(du: np.ndarray, pair: np.ndarray, ticks: int) -> np.ndarray:
     """``du`` less its local cubic fit over ``ticks`` (Savitzky–Golay), stretch by stretch
-    of ``pair``; a stretch shorter than the fit needs less its mean."""
-    from scipy.signal import savgol_filter  # only a plan's moving phases need it
-
+    of ``pair``; NaN where the fit's window leaves its stretch (half a window at each
+    end) or on a stretch shorter than one window."""
     out = np.full(len(du), np.nan)
+    w = ticks if ticks % 2 else ticks - 1
+    if w < 5:
+        return np.where(pair, du, np.nan)
+    c = _smoother(w)
+    h = w // 2
     edges = np.flatnonzero(np.diff(np.concatenate(([0], pair.astype(np.int8), [0]))))
     for a, b in zip(edges[::2], edges[1::2]):
+        if b - a < w:
+            continue
         seg = np.nan_to_num(du[a:b])
-        w = min(ticks, b - a)
-        w -= 1 - w % 2                                   # odd
-        if w > 4:
-            out[a:b] = seg - savgol_filter(seg, w, 3, mode="interp")
-        else:
-            out[a:b] = seg - seg.mean()
+        out[a + h:b - h] = seg[h:len(seg) - h] - np.convolve(seg, c[::-1], mode="valid")
     return out
 
 
 def command_chatter(u: np.ndarray, mask: np.ndarray, full_scale: float, *,
                     moving: bool = False, ts: float = 0.01,
-                    steps: np.ndarray | None = None) -> ChatterMeasure | None:
+                    steps: np.ndarray | None = None,
+                    with_range: bool = True) -> ChatterMeasure | None:
     """The chatter measure of one command ``u`` over the ticks ``mask`` (module docstring).
 
     ``moving``: the reference moves over these ticks (take out the change's trend).
     ``steps``: ``np.diff(u)`` when already computed (a log-long array, once for all
-    phases). ``None`` when the phase has too few ticks to judge.
+    phases). ``with_range``: also the command's 1st and 99th percentiles (else NaN).
+    ``None`` when the phase has too few ticks to judge.
     """
     m = np.asarray(mask, dtype=bool)
     pair = m[1:] & m[:-1]
@@ -103,8 +115,9 @@ def command_chatter(u: np.ndarray, mask: np.ndarray, full_scale: float, *,
         return None
     rms = float(np.sqrt(np.mean(du * du)))
     share = rms / full_scale if full_scale > 0 else math.inf
-    return ChatterMeasure(rms, share, float(np.percentile(us, 1)),
-                          float(np.percentile(us, 99)), share > CHATTER_SHARE)
+    lo, hi = (float(np.percentile(us, 1)), float(np.percentile(us, 99))) if with_range \
+        else (math.nan, math.nan)
+    return ChatterMeasure(rms, share, lo, hi, share > CHATTER_SHARE)
 
 
 def phase_chatter(u: np.ndarray, phase_of_tick: np.ndarray, phases: tuple[str, ...],
@@ -122,7 +135,7 @@ def phase_chatter(u: np.ndarray, phase_of_tick: np.ndarray, phases: tuple[str, .
     for k, name in enumerate(phases):
         m = phase_of_tick == k
         verdicts = [command_chatter(u[:, i], m, scales[sig], moving=name in ("lift", "lower"),
-                                    ts=ts, steps=steps[sig])
+                                    ts=ts, steps=steps[sig], with_range=False)
                     for i, sig in enumerate(SIGNALS)]
         judged = [v for v in verdicts if v is not None]
         out[name] = None if not judged else (
