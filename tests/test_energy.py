@@ -287,3 +287,15 @@ def test_the_tank_check_recovers_the_simulated_growth(tmp_path, growth):
     # the device's own growth is on the curve: more growth, more air
     nl = [a for _, a in r.tank.growth_curve]
     assert nl == sorted(nl) and nl[0] < nl[-1]
+
+
+def test_energy_json_has_the_motor_heat_and_the_implied_growth(runner):
+    res = runner.invoke(main, ["energy", str(SAMPLES / "lift_5kg.mcap"), "--json"])
+    assert res.exit_code == 0 and res.exception is None, res.stderr
+    d = json.loads(res.stdout)
+    h = d["motor_heat"]
+    assert h["continuous_torque_Nm"] == 9.0 and h["thermal_time_constant_s"] == 600.0
+    assert not h["exceeds"] and h["time_to_limit_h"] is None and 0 < h["rms_torque_Nm"] < 9
+    tc = d["tank_check"]
+    assert tc["implied_volume_growth"] == pytest.approx(1.0, abs=0.05)  # simulated so
+    assert d["device"]["muscle_volume_at_max_contraction_L"] is None     # "auto"
