@@ -94,3 +94,20 @@ def test_a_pressure_cycle_at_fixed_angle_draws_its_rises():
 def test_the_contracted_volume_below_the_rest_volume_is_refused():
     with pytest.raises(ConfigError, match="muscle_volume_at_max_contraction_L"):
         DeviceSettings(muscle_volume_at_max_contraction_L=0.2)
+
+
+def test_the_contraction_follows_the_joints_geometry(lift):
+    d = DeviceSettings()
+    lever = ModelParams()
+    pulley = ModelParams(joint_geometry="pulley")
+    r1, r2 = pulley.muscle_arms_m
+    assert muscle_strain(lift, 1, lever, d) == pytest.approx(
+        0.0532 * (1 - np.cos(lift)) / 0.25)
+    assert muscle_strain(lift, 1, pulley, d) == pytest.approx(r1 * lift / 0.25)
+    assert muscle_strain(lift, 2, pulley, d) == pytest.approx(r2 * (math.pi / 2 - lift) / 0.25)
+    # and the air with it: constant pressure over a pulley draws p_abs dV of its strain
+    pb = np.full(len(lift), 3.0)
+    eps = muscle_strain(lift, 1, pulley, d)
+    dv = float(muscle_volume_L(eps[-1], d) - muscle_volume_L(eps[0], d))
+    assert muscle_air_NL(pb, lift, 1, pulley, d) == pytest.approx(
+        (3.0 + d.p_atm_bar) * dv / d.p_atm_bar, rel=1e-12)

@@ -26,7 +26,8 @@ Volume against contraction
     the volume of the end it passed.
 Where the contraction comes from
     :func:`muscle_strain`, the one route from the joint angle to a muscle's
-    contraction (the device's geometry: :meth:`DeviceSettings.muscle_contraction`).
+    contraction (the joint's geometry, a lever or a pulley, and the device's rest
+    length: :meth:`DeviceSettings.muscle_contraction`).
 A vented muscle
     Below :data:`VENTED_BAR` (gauge) a muscle is open to the exhaust: a volume change
     there draws from (or vents to) the atmosphere, not the tanks, and is not counted.
@@ -91,11 +92,12 @@ def muscle_strain(theta_rad: np.ndarray, muscle: int, p: ModelParams,
                   d: DeviceSettings) -> np.ndarray:
     """Contraction of muscle 1 or 2 (fraction of its rest length) at the joint angles.
 
-    The one place the air model asks the joint's geometry: ``p``'s lever arm of that
-    muscle through :meth:`DeviceSettings.muscle_contraction`.
+    The one place the air model asks the joint's geometry: ``p``'s geometry (a lever
+    or a pulley) and that muscle's arm, through :meth:`DeviceSettings.muscle_contraction`.
     """
-    arm = p.muscle1_arm_m if muscle == 1 else p.muscle2_arm_m
-    return d.muscle_contraction(np.asarray(theta_rad, dtype=np.float64), arm, muscle)
+    arm = p.muscle_arms_m[muscle - 1]
+    return d.muscle_contraction(np.asarray(theta_rad, dtype=np.float64), arm, muscle,
+                                p.joint_geometry)
 
 
 def _shape(strain: np.ndarray | float, growth: float, eps_max: float) -> np.ndarray:
