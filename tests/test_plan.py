@@ -171,6 +171,9 @@ def test_each_controller_has_chatter_per_phase_and_its_motor_rms(runner):
         assert c["motor_rms_torque_Nm"] == c["energy_per_cycle"]["motor_heat"]["rms_torque_Nm"]
     # PD+G holds a 5 kg load with the motor steadily; it is no limit cycle
     assert set(doc["controllers"]["pdg"]["chatter"].values()) == {"steady"}
+    first = doc["controllers"][doc["controller"]]
+    assert doc["chatter"] == first["chatter"]
+    assert doc["motor_rms_torque_Nm"] == first["motor_rms_torque_Nm"]
 
 
 def test_the_motor_heat_ends_the_shift_when_the_rating_is_low():

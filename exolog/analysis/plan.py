@@ -495,6 +495,8 @@ class PlanReport:
                 "operating_h": first.autonomy.operating_h,
                 "limiting": first.autonomy.limiting,
                 "cycles": first.autonomy.cycles,
+                "chatter": first.cycle.chatter,
+                "motor_rms_torque_Nm": first.cycle.motor_rms_torque_Nm,
                 "percentiles": first.percentiles,
                 "controllers": {r.controller: r.to_dict() for r in self.runs},
                 "uncertainty": self.uncertainty,
