@@ -129,6 +129,7 @@ DEVICE: dict[str, Range] = {
     "motor_continuous_torque_Nm": Range(0.0, 1e4, "N·m", lo_open=True),
     "drive_efficiency": Range(0.0, 1.0, lo_open=True),
     "valve_power_W": Range(0.0, 1e4, "W"),
+    "valve_deadband_bar": Range(0.0, 1.0, "bar"),
     "board_power_W": Range(0.0, 1e4, "W"),
     "battery_voltage_V": Range(0.0, 1e3, "V", lo_open=True),
     "battery_capacity_Ah": Range(0.0, 1e3, "A·h", lo_open=True),

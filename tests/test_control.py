@@ -118,11 +118,11 @@ def _step(name, p, theta, omega, th_ref, om_ref, settings=None):
 def test_suboptimal_respects_the_actuator_bounds():
     p = ModelParams()
     # A huge demand: the muscles saturate at k_nom * p_supply, the motor at tau_max.
-    u = _step("suboptimal", p, math.radians(60), -5.0, math.radians(80), 5.0)
+    u = _step("suboptimal", p, math.radians(60), -50.0, math.radians(80), 50.0)
     assert u[0] == pytest.approx(p.muscle_force_max_N)
     assert u[1] == 0.0
     assert u[2] == pytest.approx(p.motor_torque_max_Nm)
-    u = _step("suboptimal", p, math.radians(60), 5.0, math.radians(30), -5.0)
+    u = _step("suboptimal", p, math.radians(60), 50.0, math.radians(30), -50.0)
     assert u[0] == 0.0 and u[2] == pytest.approx(-p.motor_torque_max_Nm)
 
 

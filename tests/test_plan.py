@@ -8,6 +8,7 @@ import math
 import pytest
 
 from exolog.cli import main
+from exolog.analysis.device import DeviceSettings
 from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
 from exolog.io import read_log
@@ -50,7 +51,11 @@ def test_plan_agrees_with_energy_on_a_simulated_log(truth_params, tmp_path):
     log_motor = sum(c.totals.motor_electrical_J for c in cycles) / k
     log_valves = sum(c.totals.valves_electrical_J for c in cycles) / k
     log_batt = sum(c.totals.battery_J for c in cycles) / k
-    r = run_plan(load_task(LIFT_TASK), params=load_device_params(truth_params), samples=1)
+    # The plan runs the law the simulated device ran, without the valves' dead band.
+    task = load_task(LIFT_TASK)
+    task.controller_settings["suboptimal"] = dict(sim.info.controller_params)
+    r = run_plan(task, params=load_device_params(truth_params), samples=1,
+                 device=DeviceSettings(valve_deadband_bar=0.0))
     c = r.runs[0].cycle.totals
     assert c.duration_s == pytest.approx(11.0)
     assert c.air_NL[0] == pytest.approx(log_air, rel=0.10)

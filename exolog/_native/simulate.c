@@ -15,41 +15,63 @@ static inline double box_input(double u, double lo, double hi) {
     return u;
 }
 
-static double g_of(double lam, double c, double q22, const double *a, const double *r,
-                   const double *lo, const double *hi) {
-    double s = 0.0;
-    for (int i = 0; i < 3; ++i) {
-        const double ui = box_input(-a[i] * lam / r[i], lo[i], hi[i]);
-        s += a[i] * ui;
-    }
-    return lam - c - q22 * s;
+/* _input_of: input i at multiplier lam, with a weight s[i] on its rise above up[i]. */
+static inline double input_of(double lam, const double *a, const double *r, const double *s,
+                              const double *up, const double *b, const double *lo,
+                              const double *hi, int i) {
+    const double t = -a[i] * lam;
+    double ui;
+    if (s[i] > 0.0 && t > r[i] * (up[i] - b[i]))
+        ui = (t + r[i] * b[i] + s[i] * up[i]) / (r[i] + s[i]);
+    else
+        ui = b[i] + t / r[i];
+    return box_input(ui, lo[i], hi[i]);
 }
 
-/* solve_bounded_step: the exact minimiser of the one-step cost in the box [lo, hi]. */
-EXO_API void exo_solve_bounded_step(double c, double q22, const double *a, const double *r,
-                                    const double *lo, const double *hi, double *u_out) {
-    double pts[6];
+static double g_of(double lam, double c, double q22, const double *a, const double *r,
+                   const double *s, const double *up, const double *b, const double *lo,
+                   const double *hi) {
+    double acc = 0.0;
+    for (int i = 0; i < 3; ++i) acc += a[i] * input_of(lam, a, r, s, up, b, lo, hi, i);
+    return lam - c - q22 * acc;
+}
+
+static inline int insert_sorted(double *pts, int n, double v) {
+    int j = n;
+    while (j > 0 && pts[j - 1] > v) {
+        pts[j] = pts[j - 1];
+        j -= 1;
+    }
+    pts[j] = v;
+    return n + 1;
+}
+
+/* solve_rise_core: the exact minimiser of the one-step cost in the box [lo, hi], with a
+ * weight s[i] on the rise of input i above up[i] (s = 0: solve_bounded_step). */
+static void solve_rise_core(double c, double q22, const double *a, const double *r,
+                            const double *s, const double *up, const double *b,
+                            const double *lo, const double *hi, double *u_out) {
+    double pts[9];
     int n = 0;
     for (int i = 0; i < 3; ++i) {
         if (a[i] != 0.0) {
             const double bounds[2] = {lo[i], hi[i]};
-            for (int b = 0; b < 2; ++b) {
-                if (isfinite(bounds[b])) {
-                    const double v = -bounds[b] * r[i] / a[i];
-                    int j = n;
-                    while (j > 0 && pts[j - 1] > v) {
-                        pts[j] = pts[j - 1];
-                        j -= 1;
-                    }
-                    pts[j] = v;
-                    n += 1;
+            for (int k = 0; k < 2; ++k) {
+                if (isfinite(bounds[k])) {
+                    double t;
+                    if (s[i] > 0.0 && bounds[k] > up[i])
+                        t = (r[i] + s[i]) * bounds[k] - r[i] * b[i] - s[i] * up[i];
+                    else
+                        t = r[i] * (bounds[k] - b[i]);
+                    n = insert_sorted(pts, n, -t / a[i]);
                 }
             }
+            if (s[i] > 0.0) n = insert_sorted(pts, n, -(r[i] * (up[i] - b[i])) / a[i]);
         }
     }
     double left = -INFINITY, right = INFINITY;
     for (int j = 0; j < n; ++j) {
-        if (g_of(pts[j], c, q22, a, r, lo, hi) >= 0.0) {
+        if (g_of(pts[j], c, q22, a, r, s, up, b, lo, hi) >= 0.0) {
             right = pts[j];
             break;
         }
@@ -69,13 +91,18 @@ EXO_API void exo_solve_bounded_step(double c, double q22, const double *a, const
         l1 = left;
         l2 = right;
     }
-    const double g1 = g_of(l1, c, q22, a, r, lo, hi);
-    const double g2 = g_of(l2, c, q22, a, r, lo, hi);
+    const double g1 = g_of(l1, c, q22, a, r, s, up, b, lo, hi);
+    const double g2 = g_of(l2, c, q22, a, r, s, up, b, lo, hi);
     const double slope = (g2 - g1) / (l2 - l1);
     const double lam = l1 - g1 / slope;
-    for (int i = 0; i < 3; ++i) {
-        u_out[i] = box_input(-a[i] * lam / r[i], lo[i], hi[i]);
-    }
+    for (int i = 0; i < 3; ++i) u_out[i] = input_of(lam, a, r, s, up, b, lo, hi, i);
+}
+
+/* solve_bounded_step: the exact minimiser of the one-step cost in the box [lo, hi]. */
+EXO_API void exo_solve_bounded_step(double c, double q22, const double *a, const double *r,
+                                    const double *lo, const double *hi, double *u_out) {
+    const double zero[3] = {0.0, 0.0, 0.0};
+    solve_rise_core(c, q22, a, r, zero, zero, zero, lo, hi, u_out);
 }
 
 /* controller_step: one controller output u(k) from the measured state and the reference. */
@@ -104,6 +131,7 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
                 lo[i] = -INFINITY;
                 hi[i] = INFINITY;
             }
+            exo_solve_bounded_step(c, q22, a, r, lo, hi, u_out);
         } else {
             lo[0] = 0.0;
             lo[1] = 0.0;
@@ -111,8 +139,18 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
             hi[1] = fmax;
             lo[2] = -tmax;
             hi[2] = tmax;
+            /* The rise of a muscle's command above its last one (u_out on entry). */
+            const double rise[3] = {cv[16], cv[17], 0.0};
+            const double up[3] = {u_out[0], u_out[1], 0.0};
+            /* Each input's cost centred on its share of the feedforward (controllers.py). */
+            const double v_ff = (om_ref_next - om_ref) + (omega - om_pred);
+            double spread = 0.0;
+            for (int i = 0; i < 3; ++i) spread += a[i] * a[i] / r[i];
+            double b[3] = {0.0, 0.0, 0.0};
+            if (spread > 0.0 && cv[18] != 0.0)
+                for (int i = 0; i < 3; ++i) b[i] = a[i] * v_ff / (r[i] * spread);
+            solve_rise_core(c, q22, a, r, rise, up, b, lo, hi, u_out);
         }
-        exo_solve_bounded_step(c, q22, a, r, lo, hi, u_out);
     } else if (cid == 3) {
         const double s = sin(theta);
         double w1, w2;
@@ -175,6 +213,10 @@ EXO_API void exo_closed_loop(const double *pv, const double *cpv, int64_t cid,
     double th_hat = quantize(x[0], enc_step);
     double om_hat = x[1];
     const int ideal = enc_step <= 0.0 && obs_alpha >= 1.0;
+    /* The muscle commands the valves hold (the law's last, after its dead band). */
+    double held0 = x[2] * cpv[P_KNOM];
+    double held1 = x[3] * cpv[P_KNOM];
+    const double band = cv[15];
     for (int64_t k = 0; k < n; ++k) {
         const double thm = quantize(x[0], enc_step);
         if (ideal) {
@@ -198,8 +240,17 @@ EXO_API void exo_closed_loop(const double *pv, const double *cpv, int64_t cid,
         p_meas[2 * k + 1] = quantize(x[3] + p_noise[2 * k + 1], p_step);
         const int64_t kn = k + 1 < n ? k + 1 : k;
         const int64_t terminal = horizon > 0 && (k % horizon) == horizon - 1;
+        u[0] = held0;
+        u[1] = held1;
         exo_controller_step(cid, cv, cpv, thm, om_hat, ref_th[k], ref_om[k], ref_th[kn],
                             ref_om[kn], terminal, u);
+        /* Where the valve cannot follow: a change within the dead band holds the command. */
+        if (band > 0.0) {
+            if (fabs(u[0] - held0) < band) u[0] = held0;
+            if (fabs(u[1] - held1) < band) u[1] = held1;
+        }
+        held0 = u[0];
+        held1 = u[1];
         for (int i = 0; i < 3; ++i) {
             u[i] += u_add[3 * k + i];
             u_out[3 * k + i] = u[i];

@@ -95,6 +95,7 @@ class DeviceSettings:
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
+    valve_deadband_bar: float = 0.02
     board_power_W: float = 5.0
     battery_voltage_V: float = 24.0
     battery_capacity_Ah: float = 5.0
@@ -241,7 +242,8 @@ class DeviceSettings:
 
 
 _NON_NEGATIVE = frozenset({"tube_dead_volume_L", "motor_winding_resistance_ohm",
-                           "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
+                           "valve_power_W", "valve_deadband_bar", "board_power_W",
+                           "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
 #: Comment and unit of every setting, in file order, with a section title before
@@ -267,6 +269,8 @@ _DOC: dict[str, tuple[str, str]] = {
     "drive_efficiency": ("", "drive efficiency eta, 0..1 *"),
     "motor_regeneration": ("", "true if braking power flows back to the battery"),
     "valve_power_W": ("valves", "coil power of each valve while it is driven, W *"),
+    "valve_deadband_bar": ("", "dead band of the valves: a muscle command that moves less "
+                           "than this (pressure) is held, bar *"),
     "board_power_W": ("electronics", "controller board (myRIO-1900) constant draw, W *"),
     "battery_voltage_V": ("battery", "nominal voltage, V"),
     "battery_capacity_Ah": ("", "capacity, A·h *"),

@@ -400,10 +400,18 @@ def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSett
                    settings: dict | None = None,
                    controller_model: ModelParams | None = None) -> CycleResult:
     """Simulate warm-up and one cycle of plant ``p`` under ``controller``."""
-    tr = closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
-                     substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
-                     controller_model=controller_model or nominal_model(p))
-    return cycle_energy(tr, setup, d)
+    return cycle_energy(simulate_trajectory(p, controller, setup, d, settings,
+                                            controller_model), setup, d)
+
+
+def simulate_trajectory(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
+                        settings: dict | None = None,
+                        controller_model: ModelParams | None = None) -> Trajectory:
+    """The closed loop of :func:`simulate_cycle`, warm-up included: the device's valves
+    (their dead band) and prices (the ``suboptimal`` law's weights) in the loop."""
+    return closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
+                       substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
+                       controller_model=controller_model or nominal_model(p), device=d)
 
 
 def sample_params(p: ModelParams, stds: dict[str, float], n: int,

@@ -44,6 +44,10 @@ from .params import ModelParams
 from .plant import f0, f1
 
 CONTROLLERS = ("suboptimal-paper", "suboptimal", "pdg")
+#: How the ``suboptimal`` law reads its ``r_*`` (see :class:`SuboptimalParams`).
+WEIGHTS = ("resources", "absolute")
+#: Length of :func:`controller_vector`.
+CV_LEN = 19
 CONTROLLER_ID = {"recorded": 0, "suboptimal-paper": 1, "suboptimal": 2, "pdg": 3}
 
 
@@ -69,23 +73,47 @@ class SuboptimalPaperParams:
 
 @dataclass(frozen=True)
 class SuboptimalParams:
-    """Weights of exolog's position-correcting, bounded law (dimensionless).
+    """Weights of exolog's position-correcting, bounded law.
 
-    ``q_velocity`` is the velocity weight per unit of ``(ts/J)^2``; ``r_*`` are
-    costs per (N·m)^2 of joint torque. With ``q_velocity = 15``, ``r_motor = 1``
-    the motor alone would cancel ``15/16`` of a velocity error in one step at any
-    ``ts`` and ``J``; ``r_muscle = 0.1`` makes a muscle ten times cheaper per
-    N·m than the motor, so the muscles carry the load and the motor trims.
-    ``position_gain_1_s`` is ``lambda``, the rate at which a position error is
-    turned into a velocity target.
+    ``weights = "resources"`` (the default), exolog's law:
+
+    * each input's cost is centred on its share of the feedforward (the torque the
+      reference's acceleration and the model's gravity and friction ask for), so the
+      weights shape only the feedback on the tracking error and the arm does not sag
+      under its load however dear the actuators are;
+    * ``q_velocity`` is per second and per unit of ``(ts/J)^2``: ``q ts / (1 + q ts)``
+      (with ``r = 1``) is about the share of a velocity error removed in one tick,
+      15/s removing 13 % a tick at 10 ms; a law that removes it all in one tick
+      (dead-beat) turns the encoder's counts into command chatter;
+    * ``r_*`` are costs per (N·m)^2 of joint torque, a muscle's multiplied by its
+      price in motor N·m from the device: what a N·m takes from the tanks against
+      what it takes from the battery, capped where the motor reaches its continuous
+      rating (:func:`exolog.analysis.law.resource_prices`). ``r = 1`` everywhere
+      spends each store as it lasts, so the law leans on the abundant one.
+
+    ``weights = "absolute"``: exolog's law before (no feedforward, ``q`` per unit of
+    ``(ts/J)^2`` alone, ``r_*`` as they are); :data:`SUBOPTIMAL_ABSOLUTE` is its old
+    default. ``position_gain_1_s`` is ``lambda``, the rate at which a position error is
+    turned into a velocity target. ``r_muscle_rise`` weighs the rise of a muscle's
+    command above its last one (the rise is what draws air), in the units of
+    ``r_muscle*``.
     """
 
     q_angle: float = 10.0
     q_velocity: float = 15.0
-    r_muscle1: float = 0.1
-    r_muscle2: float = 0.1
+    r_muscle1: float = 1.0
+    r_muscle2: float = 1.0
     r_motor: float = 1.0
-    position_gain_1_s: float = 5.0
+    position_gain_1_s: float = 10.0
+    r_muscle_rise: float = 0.0
+    weights: str = "resources"
+
+
+#: The settings exolog's own law ran with before its weights followed the resources
+#: (muscles ten times cheaper per N·m than the motor): the simulator's sessions.
+SUBOPTIMAL_ABSOLUTE = {"weights": "absolute", "q_angle": 10.0, "q_velocity": 15.0,
+                       "r_muscle1": 0.1, "r_muscle2": 0.1, "r_motor": 1.0,
+                       "position_gain_1_s": 5.0}
 
 
 @dataclass(frozen=True)
@@ -146,6 +174,12 @@ def controller_params(name: str, settings: Mapping[str, Any] | None = None) -> A
     obj = cls(**settings)
     if name == "pdg" and obj.allocation not in ("paper", "split"):
         raise UsageError("pdg allocation must be 'paper' or 'split'")
+    if name == "suboptimal" and obj.weights not in WEIGHTS:
+        raise UsageError(f"suboptimal weights must be {' or '.join(repr(w) for w in WEIGHTS)}, "
+                         f"got {obj.weights!r}")
+    if name == "suboptimal" and min(obj.r_muscle1, obj.r_muscle2, obj.r_motor) <= 0:
+        raise UsageError("suboptimal r_muscle1, r_muscle2 and r_motor must be > 0 (a free "
+                         "actuator has no finite command)")
     return obj
 
 
@@ -164,26 +198,38 @@ def nominal_model(p: ModelParams) -> ModelParams:
                      torque_offset_Nm=0.0, muscle_model="linear")
 
 
-def controller_vector(name: str, cp: Any, p: ModelParams) -> np.ndarray:
+def controller_vector(name: str, cp: Any, p: ModelParams, muscle_price: float = 1.0,
+                      deadband_N: float = 0.0) -> np.ndarray:
     """Pack a controller's settings into the float vector the kernels take.
 
     Layout: ``[q11, q12, q22, h11, h12, h22, r1, r2, r3, horizon, lambda, kp, kd,
-    allocation, motor_share]``. The ``suboptimal`` weights are turned into SI
-    weights here, once, from ``ts``, ``J`` and the lever arms.
+    allocation, motor_share, deadband_N, rise1, rise2, feedforward]``. The ``suboptimal`` weights
+    are turned into SI weights here, once, from ``ts``, ``J``, the lever arms and,
+    with ``weights = "resources"``, ``muscle_price`` (a muscle N·m's price in motor
+    N·m, :func:`exolog.analysis.law.resource_prices`). ``deadband_N`` is the valves'
+    dead band on the muscle commands, for every law (0: none).
     """
-    v = np.zeros(15)
+    v = np.zeros(CV_LEN)
     if name == "suboptimal-paper":
         v[:10] = [cp.q_angle, 0.0, cp.q_velocity, cp.h_angle, 0.0, cp.h_velocity,
                   cp.r_muscle1, cp.r_muscle2, cp.r_motor, cp.horizon_steps]
     elif name == "suboptimal":
-        scale = (p.J_kgm2 / p.sample_time_s) ** 2
+        resources = cp.weights == "resources"
+        # Per unit of (ts/J)^2, and with priced weights per second: q ts is the share of
+        # a velocity error the feedback removes in one tick (about), whatever ts is.
+        scale = (p.J_kgm2 / p.sample_time_s) ** 2 * (p.sample_time_s if resources else 1.0)
         q = [cp.q_angle * scale, 0.0, cp.q_velocity * scale]
-        v[:9] = [*q, *q, cp.r_muscle1 * p.muscle1_arm_m**2,
-                 cp.r_muscle2 * p.muscle2_arm_m**2, cp.r_motor * max(p.motor_gain, 1e-9)**2]
+        price = muscle_price if resources else 1.0
+        a1, a2 = price * p.muscle1_arm_m**2, price * p.muscle2_arm_m**2
+        v[:9] = [*q, *q, cp.r_muscle1 * a1, cp.r_muscle2 * a2,
+                 cp.r_motor * max(p.motor_gain, 1e-9)**2]
         v[10] = cp.position_gain_1_s
+        v[16:18] = [cp.r_muscle_rise * a1, cp.r_muscle_rise * a2]
+        v[18] = 1.0 if resources else 0.0
     elif name == "pdg":
         v[11:15] = [cp.kp_Nm_per_rad, cp.kd_Nms_per_rad,
                     0.0 if cp.allocation == "paper" else 1.0, cp.motor_share]
+    v[15] = deadband_N
     return v
 
 
@@ -197,17 +243,86 @@ def suboptimal_paper_matrix(x: np.ndarray, x_ref_next: np.ndarray, p: ModelParam
 
 
 # -- scalar kernels (the simulator's Python tier; their C twins in simulate.c) -----------
-def _g_of(lam, c, q22, a, r, lo, hi):
-    """``g(lambda) = lambda - c - q22 * sum a_i clip(-a_i lambda / r_i)``."""
-    s = 0.0
+def _input_of(lam, a, r, s, up, b, lo, hi, i):
+    """Input ``i`` at multiplier ``lambda``: the minimiser of ``r/2 (u - b)^2
+    + s/2 (u - up)_+^2 + a lambda u`` in ``[lo, hi]`` (``s = b = 0``: ``clip(-a lambda / r)``)."""
+    t = -a[i] * lam
+    if s[i] > 0.0 and t > r[i] * (up[i] - b[i]):
+        ui = (t + r[i] * b[i] + s[i] * up[i]) / (r[i] + s[i])
+    else:
+        ui = b[i] + t / r[i]
+    if ui < lo[i]:
+        ui = lo[i]
+    elif ui > hi[i]:
+        ui = hi[i]
+    return ui
+
+
+def _g_of(lam, c, q22, a, r, s, up, b, lo, hi):
+    """``g(lambda) = lambda - c - q22 * sum a_i u_i(lambda)``."""
+    acc = 0.0
     for i in range(3):
-        ui = -a[i] * lam / r[i]
-        if ui < lo[i]:
-            ui = lo[i]
-        elif ui > hi[i]:
-            ui = hi[i]
-        s += a[i] * ui
-    return lam - c - q22 * s
+        acc += a[i] * _input_of(lam, a, r, s, up, b, lo, hi, i)
+    return lam - c - q22 * acc
+
+
+def _insert(pts, n, v):
+    """Insert ``v`` into the sorted ``pts[:n]`` (the C twin does the same); returns ``n + 1``."""
+    j = n
+    while j > 0 and pts[j - 1] > v:
+        pts[j] = pts[j - 1]
+        j -= 1
+    pts[j] = v
+    return n + 1
+
+
+def solve_rise_core(c, q22, a, r, s, up, b, lo, hi, u_out):
+    """Exact minimiser of ``q22/2 v^2 + c v + sum [r_i/2 (u_i - b_i)^2 + s_i/2 (u_i - up_i)_+^2]``,
+    ``v = a.u``, in the box ``[lo, hi]``: :func:`solve_bounded_step` with each input's
+    cost centred on ``b_i`` (a feedforward) and a weight ``s_i`` on its rise above its
+    previous value ``up_i``.
+
+    KKT gives each ``u_i`` as a non-decreasing piecewise-linear function of
+    ``-a_i lambda`` (:func:`_input_of`), so ``g(lambda)`` is increasing and piecewise
+    linear, with at most eight kinks (two bounds an input, one rise an input with
+    ``s_i > 0``). The root is found on the right piece and solved for exactly.
+    """
+    pts = np.empty(9)
+    n = 0
+    for i in range(3):
+        if a[i] != 0.0:
+            for bound in (lo[i], hi[i]):
+                if math.isfinite(bound):
+                    if s[i] > 0.0 and bound > up[i]:
+                        t = (r[i] + s[i]) * bound - r[i] * b[i] - s[i] * up[i]
+                    else:
+                        t = r[i] * (bound - b[i])
+                    n = _insert(pts, n, -t / a[i])
+            if s[i] > 0.0:
+                n = _insert(pts, n, -(r[i] * (up[i] - b[i])) / a[i])
+# Find the piece [left, right] on which g changes sign.
+    left = -math.inf
+    right = math.inf
+    for j in range(n):
+        if _g_of(pts[j], c, q22, a, r, s, up, b, lo, hi) >= 0.0:
+            right = pts[j]
+            break
+        left = pts[j]
+    # g is linear on (left, right): two points inside give it exactly.
+    if math.isinf(left) and math.isinf(right):
+        l1, l2 = -1.0, 1.0
+    elif math.isinf(left):
+        l1, l2 = right - 1.0, right
+    elif math.isinf(right):
+        l1, l2 = left, left + 1.0
+    else:
+        l1, l2 = left, right
+    g1 = _g_of(l1, c, q22, a, r, s, up, b, lo, hi)
+    g2 = _g_of(l2, c, q22, a, r, s, up, b, lo, hi)
+    slope = (g2 - g1) / (l2 - l1)
+    lam = l1 - g1 / slope
+    for i in range(3):
+        u_out[i] = _input_of(lam, a, r, s, up, b, lo, hi, i)
 
 
 @native("exo_solve_bounded_step", None, [F64, F64, F64A, F64A, F64A, F64A, F64A])
@@ -221,54 +336,17 @@ def solve_bounded_step(c, q22, a, r, lo, hi, u_out):
     increasing and piecewise linear, with at most six kinks. The root is found on
     the right piece and solved for exactly; with infinite bounds it is eq. (24).
     """
-    # The kinks, sorted by insertion as they come (six at most; the C twin does the same).
-    pts = np.empty(6)
-    n = 0
-    for i in range(3):
-        if a[i] != 0.0:
-            for bound in (lo[i], hi[i]):
-                if math.isfinite(bound):
-                    v = -bound * r[i] / a[i]
-                    j = n
-                    while j > 0 and pts[j - 1] > v:
-                        pts[j] = pts[j - 1]
-                        j -= 1
-                    pts[j] = v
-                    n += 1
-    # Find the piece [left, right] on which g changes sign.
-    left = -math.inf
-    right = math.inf
-    for j in range(n):
-        if _g_of(pts[j], c, q22, a, r, lo, hi) >= 0.0:
-            right = pts[j]
-            break
-        left = pts[j]
-    # g is linear on (left, right): two points inside give it exactly.
-    if math.isinf(left) and math.isinf(right):
-        l1, l2 = -1.0, 1.0
-    elif math.isinf(left):
-        l1, l2 = right - 1.0, right
-    elif math.isinf(right):
-        l1, l2 = left, left + 1.0
-    else:
-        l1, l2 = left, right
-    g1 = _g_of(l1, c, q22, a, r, lo, hi)
-    g2 = _g_of(l2, c, q22, a, r, lo, hi)
-    slope = (g2 - g1) / (l2 - l1)
-    lam = l1 - g1 / slope
-    for i in range(3):
-        ui = -a[i] * lam / r[i]
-        if ui < lo[i]:
-            ui = lo[i]
-        elif ui > hi[i]:
-            ui = hi[i]
-        u_out[i] = ui
+    zero = np.zeros(3)
+    solve_rise_core(c, q22, a, r, zero, zero, zero, lo, hi, u_out)
 
 
 @native("exo_controller_step", None, [I64, F64A, F64A, F64, F64, F64, F64, F64, F64, I64, F64A])
 def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_ref_next,
                     terminal, u_out):
     """One controller output ``u(k)`` from the measured state and the reference.
+
+    On entry ``u_out`` holds the last command (the ``suboptimal`` law's weight on the
+    rise of a muscle's command reads it); on return, the new one.
 
     ``pv`` is :meth:`ModelParams.as_vector` of the model the controller believes,
     ``cv`` :func:`controller_vector`. The prediction is the plant's own discrete
@@ -304,6 +382,7 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
             for i in range(3):
                 lo[i] = -math.inf
                 hi[i] = math.inf
+            solve_bounded_step.python(c, q22, a, r, lo, hi, u_out)
         else:
             lo[0] = 0.0
             lo[1] = 0.0
@@ -311,7 +390,26 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
             hi[1] = fmax
             lo[2] = -tmax
             hi[2] = tmax
-        solve_bounded_step.python(c, q22, a, r, lo, hi, u_out)
+            # The rise of a muscle's command above its last one (u_out on entry) costs air.
+            rise = np.zeros(3)
+            up = np.zeros(3)
+            rise[0] = cv[16]
+            rise[1] = cv[17]
+            up[0] = u_out[0]
+            up[1] = u_out[1]
+            # Each input's cost is centred on its share of the feedforward: the speed change
+            # the reference asks for plus what the model's gravity and friction take, split
+            # as the weights price the actuators. The weights then shape only the feedback
+            # on the tracking error, and do not make the arm sag under its load.
+            v_ff = (om_ref_next - om_ref) + (omega - om_pred)
+            spread = 0.0
+            for i in range(3):
+                spread += a[i] * a[i] / r[i]
+            b = np.zeros(3)
+            if spread > 0.0 and cv[18] != 0.0:
+                for i in range(3):
+                    b[i] = a[i] * v_ff / (r[i] * spread)
+            solve_rise_core(c, q22, a, r, rise, up, b, lo, hi, u_out)
     elif cid == 3:
         # Joint torque per newton of each muscle's command, from the same model.
         s = plant.sin_of(theta)

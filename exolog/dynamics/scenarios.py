@@ -32,7 +32,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import JoystickParams, joystick_reference, nominal_model
+from .controllers import (SUBOPTIMAL_ABSOLUTE, JoystickParams, joystick_reference,
+                          nominal_model)
 from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, SessionInfo
@@ -290,6 +291,10 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         jp.rest_angle_rad + om_ref / (jp.speed_per_torque_rad_s_per_Nm * jp.stiffness_Nm_per_rad))
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
+    if ctrl == "suboptimal" and not settings:
+        # The simulated device's firmware runs exolog's law as it was before its weights
+        # followed the resources: the identification experiments and the bundled logs.
+        settings = dict(SUBOPTIMAL_ABSOLUTE)
     # The controller runs on the nominal model: it does not know the muscles' wear.
     nominal = nominal_model(p)
     n = len(th_ref)

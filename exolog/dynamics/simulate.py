@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from ..errors import UsageError
 from . import params as P
 from . import plant
 from .params import ModelParams
+
+if TYPE_CHECKING:
+    from ..analysis.device import DeviceSettings
 
 
 def _quantize(v: float, step: float) -> float:
@@ -73,6 +77,11 @@ def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, n, u_add, x, line, nd,
     th_hat = _quantize(x[0], enc_step)
     om_hat = x[1]
     ideal = enc_step <= 0.0 and obs_alpha >= 1.0
+    # The muscle commands the valves hold (the law's last, after its dead band); at the
+    # start, the ones that hold the start pressures.
+    held0 = x[2] * cpv[P.KNOM]
+    held1 = x[3] * cpv[P.KNOM]
+    band = cv[15]
     for k in range(n):
         thm = _quantize(x[0], enc_step)
         if ideal:
@@ -95,8 +104,18 @@ def _closed_loop_kernel(pv, cpv, cid, cv, ref_th, ref_om, n, u_add, x, line, nd,
         p_meas[k, 1] = _quantize(x[3] + p_noise[k, 1], p_step)
         kn = k + 1 if k + 1 < n else k
         terminal = horizon > 0 and (k % horizon) == horizon - 1
+        u[0] = held0
+        u[1] = held1
         step(cid, cv, cpv, thm, om_hat, ref_th[k], ref_om[k], ref_th[kn], ref_om[kn],
              terminal, u)
+        # Where the valve cannot follow: a change within the dead band holds the command.
+        if band > 0.0:
+            if abs(u[0] - held0) < band:
+                u[0] = held0
+            if abs(u[1] - held1) < band:
+                u[1] = held1
+        held0 = u[0]
+        held1 = u[1]
         for i in range(3):
             u[i] += u_add[k, i]
             u_out[k, i] = u[i]
@@ -145,6 +164,20 @@ def _open_loop_kernel(pv, inputs, n, pressure_given, x_start, every, substeps, g
                        gate_theta[k], acc)
         for i in range(3):
             acc_out[k, i] = acc[i]
+
+
+def law_terms(controller: str, cp: object, cmodel: ModelParams,
+              device: "DeviceSettings | None") -> tuple[float, float]:
+    """``(muscle_price, deadband_N)`` of :func:`controller_vector` for ``device``."""
+    from ..analysis.device import DeviceSettings
+    from ..analysis.law import resource_prices
+
+    price = 1.0
+    if controller == "suboptimal" and getattr(cp, "weights", "") == "resources":
+        price = resource_prices(device or DeviceSettings(), cmodel).muscle_price
+    band = 0.0 if device is None else \
+        device.valve_deadband_bar * cmodel.muscle_nominal_gain_N_per_bar
+    return price, band
 
 
 @dataclass(frozen=True)
@@ -217,6 +250,7 @@ def closed_loop(
     horizon_steps: int | None = None,
     p0_bar: tuple[float, float] = (0.0, 0.0),
     input_excitation: np.ndarray | None = None,
+    device: "DeviceSettings | None" = None,
 ) -> Trajectory:
     """Simulate reference → controller → plant.
 
@@ -234,6 +268,10 @@ def closed_loop(
     input_excitation : ``(n, 3)`` signal added to the controller's output before it
         goes to the actuators (an identification experiment's excitation); the
         logged command includes it.
+    device : the device's settings: the prices of the ``suboptimal`` law's weights
+        (:func:`exolog.analysis.law.resource_prices`, the default device's when None)
+        and the valves' dead band on the muscle commands (``valve_deadband_bar``;
+        none without a device).
     """
     cid = CONTROLLER_ID.get(controller)
     if cid is None or cid == 0:
@@ -241,7 +279,7 @@ def closed_loop(
                          "suboptimal-paper, suboptimal, pdg")
     cp = controller_params(controller, settings)
     cmodel = controller_model or p
-    cv = controller_vector(controller, cp, cmodel)
+    cv = controller_vector(controller, cp, cmodel, *law_terms(controller, cp, cmodel, device))
     ref_th = np.ascontiguousarray(ref_theta_rad, dtype=np.float64)
     ref_om = np.ascontiguousarray(ref_omega_rad_s, dtype=np.float64)
     n = len(ref_th)
