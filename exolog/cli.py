@@ -629,15 +629,40 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
               show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@click.option("--optimize", is_flag=True,
+              help="Also search the suboptimal law's settings for the longest operating time "
+                   "(all controllers are planned).")
+@click.option("--max-error-deg", "max_error_deg", type=float, default=1.0, show_default=True,
+              help="With --optimize: the largest tracking RMS error allowed, degrees (the "
+                   "largest error: 3 times it).")
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
-         samples: int, as_json: bool) -> None:
+         samples: int, as_json: bool, optimize: bool, max_error_deg: float) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
+    if not (math.isfinite(max_error_deg) and 0.0 < max_error_deg <= 90.0):
+        raise click.BadParameter(f"must be an angle in (0, 90] degrees, got {max_error_deg}",
+                                 param_hint="--max-error-deg")
     params, device = _load_params(params_file), _load_device(device_file)
+    if optimize:
+        from .analysis.optimize import format_optimized, optimize_plan
+
+        report, found = optimize_plan(load_task(task), params=params, device=device,
+                                      max_error_deg=max_error_deg, samples=samples,
+                                      progress=_progress())
+        _warn(report.warnings)
+        air = _air_model(report)
+        if as_json:
+            _emit_json({**report.to_dict(), "optimized": found.to_dict(),
+                        "optimize": {**found.search_dict(), "air_model": air}})
+        else:
+            click.echo(format_plan(report))
+            click.echo("")
+        click.echo(format_optimized(found, air), err=as_json)
+        return
     report = run_plan(load_task(task), params=params, device=device,
                       controller=controller, samples=samples, progress=_progress())
     _warn(report.warnings)
@@ -645,6 +670,18 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         _emit_json(report.to_dict())
     else:
         click.echo(format_plan(report))
+
+
+def _air_model(report: object) -> str:
+    """The air model a plan assumed, in words (the device's volume growth)."""
+    from .analysis.device import DeviceSettings
+
+    d = report.resolved.device or DeviceSettings()
+    grow = d.muscle_volume_contracted_L / d.muscle_volume_L
+    if abs(grow - 1.0) < 1e-9:
+        return "air model: constant muscle volume"
+    return (f"air model: muscle volume growing {grow:.2g}x from rest to "
+            f"{100 * d.muscle_max_contraction:g} % contraction")
 
 
 @main.command()

@@ -58,14 +58,10 @@ class ResourcePrices:
 
 
 def _muscle_volumes_L(d: DeviceSettings) -> tuple[float, float]:
-    """Air volume (muscle + tube) at rest and carrying the load, L.
-
-    The contracted volume is the device's ``muscle_volume_at_max_contraction_L`` where
-    the device file has it (a muscle grows as it shortens), else the rest volume.
-    """
-    rest = d.muscle_volume_L + d.tube_dead_volume_L
-    grown = getattr(d, "muscle_volume_at_max_contraction_L", None)
-    return rest, (rest if grown is None else float(grown) + d.tube_dead_volume_L)
+    """Air volume (muscle + tube) at rest and at the rated contraction, L: a muscle
+    carrying the load has shortened, and its volume has grown."""
+    return (d.muscle_volume_L + d.tube_dead_volume_L,
+            d.muscle_volume_contracted_L + d.tube_dead_volume_L)
 
 
 def resource_prices(d: DeviceSettings, p: ModelParams) -> ResourcePrices:

@@ -31,67 +31,20 @@ import numpy as np
 
 from ..dynamics.controllers import controller_params
 from ..dynamics.params import ModelParams
-from ..dynamics.simulate import Trajectory
 from ..errors import UsageError
 from .autonomy import resolve_min_supply
 from .device import DeviceSettings
 
-#: The report's chatter measure: a tick-to-tick RMS change of a command above this
-#: share of the actuator's full scale while the reference is still (report.data).
-CHATTER_SHARE = 0.005
-STILL_RAD_S = 0.005
-CHATTER_MIN_S = 0.5
 #: The settings searched: name, lower and upper bound (log10 space for all).
 SPACE = (("r_muscle1", 0.03, 30.0), ("r_muscle2", 0.03, 30.0), ("r_motor", 0.03, 30.0),
          ("position_gain_1_s", 0.5, 20.0), ("r_muscle_rise", 1e-3, 30.0))
 DEFAULT_MAX_ERROR_DEG = 1.0
 
 
-# -- what a closed loop did (swappable measures) -----------------------------------------
-def _still_stretches(still: np.ndarray, ts: float) -> np.ndarray:
-    out = np.zeros_like(still)
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], still.astype(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2]):
-        if (b - a) * ts >= CHATTER_MIN_S:
-            out[a:b] = True
-    return out
-
-
-def phase_chatter(u: np.ndarray, ref_om: np.ndarray, phase: np.ndarray, ts: float,
-                  full_scale: tuple[float, float, float],
-                  phases: dict[str, int]) -> dict[str, str]:
-    """``"steady"`` or ``"chatter"`` per phase kind, by the report's measure.
-
-    ``u`` the commands (n, 3), ``ref_om`` the reference speed, ``phase`` the phase
-    index of each tick, ``phases`` name -> index. A phase where the reference is
-    never still for 0.5 s (a lift, a lower) is judged on all its ticks.
-    """
-    still = _still_stretches(np.abs(ref_om) < STILL_RAD_S, ts)
-    out = {}
-    for name, idx in phases.items():
-        m = phase == idx
-        if not m.any():
-            continue
-        ms = m & still
-        use = ms if ms.sum() >= 10 else m
-        pair = use[1:] & use[:-1]
-        if pair.sum() < 2:
-            out[name] = "steady"
-            continue
-        du = np.diff(u, axis=0)[pair]
-        rms = np.sqrt(np.mean(du**2, axis=0))
-        out[name] = "chatter" if np.any(rms / np.asarray(full_scale) > CHATTER_SHARE) \
-            else "steady"
-    return out
-
-
-def motor_rms_torque_Nm(tr: Trajectory, first: int) -> float:
-    """RMS of the motor's applied torque over the cycle (warm-up left out)."""
-    return float(np.sqrt(np.mean(tr.motor_torque_Nm[first:] ** 2)))
-
-
+# -- what a closed loop did ---------------------------------------------------------------
 def motor_heat_ok(rms_Nm: float, d: DeviceSettings) -> bool:
-    """The motor within its thermal rating: RMS torque <= its continuous torque."""
+    """The motor within its thermal rating: RMS torque over its thermal time constant
+    (:mod:`exolog.analysis.heat`) at most its continuous torque."""
     return rms_Nm <= d.motor_continuous_torque_Nm
 
 
@@ -124,7 +77,7 @@ def evaluate(task: Any, p: ModelParams, d: DeviceSettings, settings: dict,
              max_error_deg: float, setup: Any = None, controller: str = "suboptimal"
              ) -> Evaluation:
     """Simulate the task's cycle under ``settings`` and check the constraints."""
-    from .plan import PHASE_NAMES, _project, _setup, cycle_energy, simulate_trajectory
+    from .plan import _project, _setup, cycle_energy, simulate_trajectory
 
     setup = setup if setup is not None else _setup(task, p.sample_time_s)
     tr = simulate_trajectory(p, controller, setup, d, settings)
@@ -132,15 +85,10 @@ def evaluate(task: Any, p: ModelParams, d: DeviceSettings, settings: dict,
     ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
     ms = min(ms, d.tank_start_pressure_bar - 1e-6)
     a = _project(d, task, c, ms, src)
-    first = setup.first
-    fs = (p.muscle_force_max_N, p.muscle_force_max_N, p.motor_torque_max_Nm)
-    chatter = phase_chatter(tr.u[first:], setup.ref_om[first:], setup.phase_of_tick[first:],
-                            p.sample_time_s, fs,
-                            {n: i for i, n in enumerate(PHASE_NAMES)})
-    rms = motor_rms_torque_Nm(tr, first)
-    sat = bool(np.any(np.abs(tr.u[first:, 2]) > p.motor_torque_max_Nm * (1 + 1e-9)))
+    sat = bool(np.any(np.abs(tr.u[setup.first:, 2]) > p.motor_torque_max_Nm * (1 + 1e-9)))
     ev = Evaluation(dict(settings), float(a.operating_h), a.limiting, c.tracking_rms_deg,
-                    c.tracking_max_deg, rms, chatter, sat, c.totals.air_total_NL)
+                    c.tracking_max_deg, c.motor_rms_torque_Nm, dict(c.chatter), sat,
+                    c.totals.air_total_NL)
     ev.violation = _violation(ev, d, max_error_deg)
     ev.feasible = ev.violation == 0.0
     return ev
@@ -157,3 +105,208 @@ def _violation(ev: Evaluation, d: DeviceSettings, e: float) -> float:
     v += 0.5 * sum(1 for ph in ("hold", "rest") if ev.chatter.get(ph) == "chatter")
     v += 0.5 if ev.motor_saturated else 0.0
     return v
+
+
+# -- the search ----------------------------------------------------------------------
+#: Differential evolution's budget: population per dimension and generations. About
+#: 500 closed loops of one cycle; the 5 kg lift takes well under a minute on two cores.
+POPSIZE = 8
+MAXITER = 12
+#: Significant digits the settings are given with (the table to paste).
+DIGITS = 4
+
+
+@dataclass
+class Optimized:
+    """The longest-lasting settings found, and the front of the search."""
+
+    max_error_deg: float
+    evaluated: int
+    default: Evaluation
+    best: Evaluation | None
+    best_error_deg: float
+    front: list[dict[str, float]]
+    operating_h: dict[str, float] = field(default_factory=dict)
+    gain_over_default: float | None = None
+    gain_over_pdg: float | None = None
+    message: str = ""
+
+    def to_dict(self) -> dict[str, Any] | None:
+        """The JSON ``optimized`` block, or None when no setting meets the constraints."""
+        if self.best is None:
+            return None
+        b = self.best
+        return {"settings": b.settings, "operating_h": self.operating_h,
+                "limiting": b.limiting, "tracking_rms_deg": b.tracking_rms_deg,
+                "tracking_max_deg": b.tracking_max_deg,
+                "motor_rms_torque_Nm": b.motor_rms_torque_Nm, "chatter": b.chatter,
+                "air_NL_per_cycle": b.air_NL_per_cycle,
+                "gain_over_default": self.gain_over_default,
+                "gain_over_pdg": self.gain_over_pdg,
+                "evaluated": self.evaluated, "front": self.front}
+
+    def search_dict(self) -> dict[str, Any]:
+        """What the search did, also when it found nothing."""
+        return {"max_error_deg": self.max_error_deg, "evaluated": self.evaluated,
+                "best_error_deg": self.best_error_deg, "message": self.message,
+                "default": self.default.to_dict()}
+
+
+def check_max_error(max_error_deg: float) -> float:
+    """``--max-error-deg``: a finite angle > 0, else a :class:`UsageError` (exit 2)."""
+    e = float(max_error_deg)
+    if not (math.isfinite(e) and 0.0 < e <= 90.0):
+        raise UsageError(f"--max-error-deg must be an angle in (0, 90] degrees, got "
+                         f"{max_error_deg!r}")
+    return e
+
+
+def _rounded(x: np.ndarray) -> dict[str, float]:
+    return {name: float(f"{10.0 ** v:.{DIGITS}g}") for (name, _, _), v in zip(SPACE, x)}
+
+
+def pareto_front(evals: list[Evaluation]) -> list[dict[str, float]]:
+    """The longest operating time against the tracking error: the settings that meet
+    every constraint but the error's, none of them beaten on both."""
+    ok = [e for e in evals if math.isfinite(e.tracking_rms_deg) and not e.motor_saturated
+          and e.motor_rms_torque_Nm <= e_rating(e)
+          and all(e.chatter.get(ph) != "chatter" for ph in ("hold", "rest"))]
+    ok.sort(key=lambda e: (e.tracking_rms_deg, -e.operating_h))
+    front, best_h = [], -math.inf
+    for e in ok:
+        if e.operating_h > best_h:
+            front.append({"tracking_rms_deg": e.tracking_rms_deg,
+                          "tracking_max_deg": e.tracking_max_deg,
+                          "operating_h": e.operating_h, "settings": e.settings})
+            best_h = e.operating_h
+    return front
+
+
+def e_rating(e: Evaluation) -> float:
+    """The motor's rating an evaluation was checked against (kept on it)."""
+    return e.__dict__.get("rating_Nm", math.inf)
+
+
+def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
+           workers: int | None = None, seed: int = 0,
+           progress: Callable[[int, int], None] | None = None,
+           popsize: int = POPSIZE, maxiter: int = MAXITER) -> tuple[list[Evaluation],
+                                                                    Evaluation]:
+    """Differential evolution over :data:`SPACE`; every evaluation and the default's."""
+    from scipy.optimize import differential_evolution
+
+    from .plan import _setup
+
+    setup = _setup(task, p.sample_time_s)
+    base = dict(task.controller_settings.get("suboptimal", {}))
+    evals: list[Evaluation] = []
+    total = popsize * len(SPACE) * (maxiter + 1)
+
+    def run(settings: dict) -> Evaluation:
+        ev = evaluate(task, p, d, {**base, **settings}, max_error_deg, setup)
+        ev.settings = dict(settings)
+        ev.__dict__["rating_Nm"] = d.motor_continuous_torque_Nm
+        evals.append(ev)  # list.append is atomic under the GIL
+        if progress is not None and len(evals) % 20 == 0:
+            progress(min(len(evals), total), total)
+        return ev
+
+    def objective(x: np.ndarray) -> float:
+        ev = run(_rounded(x))
+        if ev.feasible:
+            return -math.log(max(ev.operating_h, 1e-9))
+        return 100.0 + min(ev.violation, 1e6)
+
+    default = evaluate(task, p, d, base, max_error_deg, setup)
+    cp = controller_params("suboptimal", base)
+    x0 = np.array([math.log10(min(max(getattr(cp, n), lo), hi)) for n, lo, hi in SPACE[:-1]]
+                  + [math.log10(SPACE[-1][1])])
+    bounds = [(math.log10(lo), math.log10(hi)) for _, lo, hi in SPACE]
+    n = workers or max(1, min(os.cpu_count() or 1, 8))
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        differential_evolution(objective, bounds, x0=x0, popsize=popsize, maxiter=maxiter,
+                               seed=seed, polish=False, tol=1e-3, updating="deferred",
+                               workers=pool.map, init="sobol")
+    return evals, default
+
+
+def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None = None,
+                  max_error_deg: float = DEFAULT_MAX_ERROR_DEG, samples: int = 200,
+                  seed: int = 0, progress: Callable[[int, int], None] | None = None,
+                  workers: int | None = None) -> tuple[Any, Optimized]:
+    """``plan --optimize``: the plan of every controller and the longest-lasting settings.
+
+    Returns the :class:`~exolog.analysis.plan.PlanReport` of the task as it stands
+    (``--controller all``) and the :class:`Optimized` search. The winner's operating
+    time is its own plan's (the parameter samples' p10/p50/p90 where the parameters
+    carry an uncertainty), so pasting its settings into the task gives that time.
+    """
+    from .plan import run_plan
+    from .resolve import resolve_model
+
+    e = check_max_error(max_error_deg)
+    d = device if device is not None else DeviceSettings()
+    if task.tank_start_bar is not None:
+        d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
+    report = run_plan(task, params=params, device=device, controller="all",
+                      samples=samples, seed=seed)
+    p = resolve_model(task.session_facts(), params, d, where=task.path).model
+    evals, default = search(task, p, d, e, workers=workers, seed=seed, progress=progress)
+    feasible = [v for v in evals if v.feasible]
+    errs = [v.tracking_rms_deg for v in evals if math.isfinite(v.tracking_rms_deg)]
+    best_err = min(errs) if errs else math.nan
+    out = Optimized(e, len(evals), default, None, best_err, pareto_front(evals))
+    if not feasible:
+        out.message = (f"no setting of the suboptimal law tracks {task.name} within "
+                       f"{e:g}° RMS ({3 * e:g}° at most) with the motor within its rating "
+                       f"and no chatter; the best tracking error found is {best_err:.3g}° "
+                       f"RMS over {len(evals)} settings: raise --max-error-deg")
+        return report, out
+    best = max(feasible, key=lambda v: v.operating_h)
+    t_best = _with_settings(task, best.settings)
+    plan_best = run_plan(t_best, params=params, device=device, controller="suboptimal",
+                         samples=samples, seed=seed).runs[0]
+    out.best = best
+    out.operating_h = _percentiles(plan_best)
+    runs = {r.controller: r for r in report.runs}
+    base_h = _percentiles(runs["suboptimal"])["p50"]
+    pdg_h = _percentiles(runs["pdg"])["p50"]
+    out.gain_over_default = out.operating_h["p50"] / base_h if base_h > 0 else None
+    out.gain_over_pdg = out.operating_h["p50"] / pdg_h if pdg_h > 0 else None
+    return report, out
+
+
+def _with_settings(task: Any, settings: dict[str, float]) -> Any:
+    import dataclasses
+
+    table = {**task.controller_settings.get("suboptimal", {}), **settings}
+    return dataclasses.replace(task, controller_settings={**task.controller_settings,
+                                                          "suboptimal": table})
+
+
+def _percentiles(run: Any) -> dict[str, float]:
+    """A plan run's operating time: its samples' p10/p50/p90, or its one run's."""
+    q = run.percentiles.get("operating_h")
+    if q:
+        return dict(q)
+    h = float(run.autonomy.operating_h)
+    return {"p10": h, "p50": h, "p90": h}
+
+
+def format_optimized(o: Optimized, air_model: str) -> str:
+    """The closing note of ``plan --optimize``."""
+    if o.best is None:
+        return o.message
+    b = o.best
+    lines = [f"optimized suboptimal ({o.evaluated} settings tried, tracking RMS <= "
+             f"{o.max_error_deg:g}°, max <= {3 * o.max_error_deg:g}°, motor within its rating, "
+             "no chatter):",
+             f"  operating time p50 {o.operating_h['p50']:.2f} h (p10 {o.operating_h['p10']:.2f},"
+             f" p90 {o.operating_h['p90']:.2f}), limited by {b.limiting}; tracking RMS "
+             f"{b.tracking_rms_deg:.2f}°, max {b.tracking_max_deg:.2f}°; motor RMS "
+             f"{b.motor_rms_torque_Nm:.1f} N·m; air {b.air_NL_per_cycle:.3f} NL a cycle",
+             f"  gain over the default law x{o.gain_over_default:.2f}, over PD+G "
+             f"x{o.gain_over_pdg:.2f} ({air_model})",
+             "  paste into the task:", "  [controller.suboptimal]"]
+    lines += [f"  {k} = {v:g}" for k, v in b.settings.items()]
+    return "\n".join(lines)
