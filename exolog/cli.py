@@ -384,6 +384,9 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
 @click.option("--segment", "segment_s", default=0.5, show_default=True,
               type=Bounded(0.0, 86400.0, "s", lo_open=True),
               help="Open-loop horizon in seconds: restart from the measured state this often.")
+@click.option("--settings", "settings_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Proposed settings of the closed loop's law (TOML: a [controller.NAME] "
+                   "table, e.g. from `exolog plan --optimize`).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--strict", is_flag=True, help="Treat data-quality problems as errors (exit 5).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
@@ -392,16 +395,22 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
 @MAPPING_OPTS
 @_handle_errors
 def resim(log: Path, controller: str, params_file: Path | None, device_file: Path | None,
-          segment_s: float, as_json: bool, strict: bool, output: Path | None,
-          mapping: Path | None, facts: tuple[str, ...]) -> None:
+          segment_s: float, settings_file: Path | None, as_json: bool, strict: bool,
+          output: Path | None, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
-    from .analysis.resim import format_resim, resimulate
+    from .analysis.resim import format_resim, read_settings, resimulate
 
     _outputs(output)
     params, device = _load_params(params_file), _load_device(device_file)
+    settings = None
+    if settings_file is not None:
+        if controller == "recorded":
+            raise click.BadParameter("--settings needs --controller NAME (the law the "
+                                     "settings are for)", param_hint="--settings")
+        settings = read_settings(settings_file, controller)
     session = _open(log, mapping, facts, strict=strict)
     result = resimulate(session, params=params, device=device, controller=controller,
-                        segment_s=segment_s)
+                        segment_s=segment_s, settings=settings)
     _warn(result.warnings)
     if output is not None:
         from .io.convert import write_resim_mcap

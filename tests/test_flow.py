@@ -18,6 +18,7 @@ from click.testing import CliRunner
 import exolog
 from exolog.cli import main
 from exolog.dynamics.physics import DeviceParams, load_device_params
+from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE
 from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
 from exolog.io.writer import write_log
 
@@ -186,7 +187,8 @@ def test_unusable_controller_params_fall_back_to_defaults(tmp_path):
     path = tmp_path / "odd.mcap"
     write_log(path, info, sim.streams, start_ns=START_NS)
     r = exolog.resimulate(exolog.open_log(path))
-    assert r.closed_loop is not None and r.controller_settings == {}
+    # the defaults of the law the session ran (its weights unsaid: exolog's law before)
+    assert r.closed_loop is not None and r.controller_settings == SUBOPTIMAL_ABSOLUTE
     assert any("defaults" in w for w in r.warnings)
 
 

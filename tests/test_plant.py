@@ -14,7 +14,7 @@ from exolog.analysis.plan import (
 from exolog.analysis.device import DeviceSettings
 from exolog.analysis.resim import resimulate, session_model
 from exolog.dynamics import plant
-from exolog.dynamics.controllers import nominal_model
+from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE, nominal_model
 from exolog.dynamics.params import ModelParams
 from exolog.dynamics.physics import DeviceParams
 from exolog.dynamics.plant import (
@@ -33,12 +33,12 @@ RICH = dict(muscle_model="mckibben", muscle_beta=0.3, muscle_contraction_per_rad
             muscle2_gain_N_per_bar=480.0, theta0_rad=math.radians(15.0), load_kg=2.0)
 
 
-def _run(p: ModelParams, substeps: int = 0):
+def _run(p: ModelParams, substeps: int = 0, settings: dict | None = None):
     """A closed-loop run of plant ``p`` and the commands its controller gave."""
     th, om, _ = profile(math.radians(25), [hold(0.2), move(70, 1.0), hold(0.3), move(30, 1.0)],
                         p.sample_time_s)
     return closed_loop(p, "suboptimal", th, om, substeps=substeps,
-                       controller_model=nominal_model(p))
+                       controller_model=nominal_model(p), settings=settings)
 
 
 # -- closed forms ----------------------------------------------------------------------
@@ -104,7 +104,8 @@ def test_dead_time_reaches_the_closed_loop_and_the_open_loop_alike():
     # Driven by the commands a closed loop gave, the open loop retraces it exactly:
     # the same plant, the same delay line, the same RK4.
     p = ModelParams(**RICH, pressure_time_constant_s=0.03)
-    tr = _run(p, substeps=10)
+    # The near dead-beat law (exolog's before) feels a valve's delay most.
+    tr = _run(p, substeps=10, settings=SUBOPTIMAL_ABSOLUTE)
     ol = open_loop(p, tr.u, False, (tr.theta_rad[0], tr.omega_rad_s[0]), substeps=10)
     np.testing.assert_array_equal(ol.theta_rad, tr.theta_rad)
     np.testing.assert_array_equal(ol.p_bar, tr.p_bar)
@@ -113,7 +114,7 @@ def test_dead_time_reaches_the_closed_loop_and_the_open_loop_alike():
     seg = open_loop_segments(p, tr.u, False, states, every=7, substeps=10)
     np.testing.assert_allclose(seg.theta_rad, tr.theta_rad, rtol=0, atol=1e-13)
     # Without the dead time the run is measurably different.
-    other = _run(p.replace(valve_dead_time_s=0.0), substeps=10)
+    other = _run(p.replace(valve_dead_time_s=0.0), substeps=10, settings=SUBOPTIMAL_ABSOLUTE)
     assert np.max(np.abs(other.theta_rad - tr.theta_rad)) > 1e-3
 
 
@@ -201,14 +202,17 @@ def test_five_consumers_give_one_trajectory(tmp_path):
     # 5. plan: its cycle is the simulator's closed loop of the same plant
     setup = _lift_setup(p)
     d = DeviceSettings()
-    got = simulate_cycle(p, "suboptimal", setup, d)
+    # (the law that uses the muscles on a 2 kg load: the default leaves it to the motor)
+    law = SUBOPTIMAL_ABSOLUTE
+    got = simulate_cycle(p, "suboptimal", setup, d, law)
     own = closed_loop(p, "suboptimal", setup.ref_th, setup.ref_om, substeps=PLANT_SUBSTEPS,
-                      sensors=PLAN_SENSORS, controller_model=nominal_model(p))
+                      sensors=PLAN_SENSORS, controller_model=nominal_model(p), device=d,
+                      settings=law)
     assert got == cycle_energy(own, setup, d)
     again = open_loop(p, own.u, False, (own.theta_rad[0], own.omega_rad_s[0]),
                       substeps=PLANT_SUBSTEPS)
     np.testing.assert_array_equal(again.theta_rad, own.theta_rad)
-    assert got != simulate_cycle(p.replace(muscle_model="linear"), "suboptimal", setup, d)
+    assert got != simulate_cycle(p.replace(muscle_model="linear"), "suboptimal", setup, d, law)
 
 
 def _lift_setup(p: ModelParams) -> _Setup:

@@ -24,12 +24,13 @@ last command, and the ticks it covers are left out of the scores.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ..dynamics.controllers import CONTROLLERS
+from ..dynamics.controllers import CONTROLLERS, controller_params
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
@@ -63,6 +64,8 @@ class RunResult:
     control_effort: float | None
     trajectory: Trajectory = field(repr=False)
     segment_s: float | None = None
+    #: The closed loop's commands while the reference is still: steady or chatter.
+    chatter: str | None = None
 
 
 @dataclass
@@ -93,6 +96,8 @@ class ResimResult:
             d = {"source": r.source, **asdict(r.score), "control_effort": r.control_effort}
             if r.segment_s is not None:
                 d["segment_s"] = r.segment_s
+            if r.kind == "closed loop":
+                d["chatter"] = r.chatter
             return d
 
         return {
@@ -293,21 +298,39 @@ def recorded_effort(log: SessionLog, ts: float) -> float | None:
 
 def _run_closed_loop(log: SessionLog, p: ModelParams, name: str, settings: dict,
                      ref: tuple[np.ndarray, np.ndarray, np.ndarray], omega: np.ndarray,
-                     warnings: list[str]) -> RunResult:
+                     warnings: list[str], device: DeviceSettings | None = None) -> RunResult:
     """The recorded reference through controller ``name``, from the first measured state."""
     ref_th, ref_om, gaps = ref
     theta = log.signals["angle_rad"]
     theta_ok = np.isfinite(theta)
     i0 = int(np.argmax(theta_ok))
     x0 = (float(theta[i0]), float(omega[i0]) if np.isfinite(omega[i0]) else 0.0)
-    tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings)
+    tr = closed_loop(p, name, ref_th[i0:], ref_om[i0:], x0=x0, settings=settings,
+                     device=device or DeviceSettings())
     keep = theta_ok[i0:] & ~gaps[i0:]
     if gaps.any():
         warnings.append(f"{log.path}: {int(gaps.sum())} ticks without a reference were "
                         "held at the last value and left out of the closed-loop score")
-    return RunResult("closed loop", f"reference → {name}",
-                     angle_score(theta[i0:], tr.theta_rad, keep),
-                     control_effort(tr.u, p.sample_time_s), tr)
+    run = RunResult("closed loop", f"reference → {name}",
+                    angle_score(theta[i0:], tr.theta_rad, keep),
+                    control_effort(tr.u, p.sample_time_s), tr)
+    run.chatter = still_chatter(tr.u, ref_om[i0:], p)
+    return run
+
+
+def still_chatter(u: np.ndarray, ref_om: np.ndarray, p: ModelParams) -> str | None:
+    """``"steady"`` or ``"chatter"`` of commands ``u`` (n, 3) where the reference is still
+    (the report's measure); None when it is never still for long enough."""
+    from .chatter import CHATTER, STEADY, SIGNALS, command_chatter, full_scales, still_mask
+
+    still = still_mask(np.nan_to_num(ref_om), p.sample_time_s)
+    scales = full_scales(p)
+    verdicts = [command_chatter(u[:, i], still, scales[sig], ts=p.sample_time_s)
+                for i, sig in enumerate(SIGNALS)]
+    judged = [v for v in verdicts if v is not None]
+    if not judged:
+        return None
+    return CHATTER if any(v.chatter for v in judged) else STEADY
 
 
 def _check_args(controller: str, segment_s: float, keep: str) -> None:
@@ -322,8 +345,8 @@ def _check_args(controller: str, segment_s: float, keep: str) -> None:
 
 def resimulate(log: SessionLog, params: DeviceParams | None = None,
                device: DeviceSettings | None = None, controller: str | None = None,
-               segment_s: float = 0.5, closed: bool = True, keep: str = "all"
-               ) -> ResimResult:
+               segment_s: float = 0.5, closed: bool = True, keep: str = "all",
+               settings: dict[str, Any] | None = None) -> ResimResult:
     """Re-simulate a session open loop and closed loop (see the module docstring).
 
     Parameters
@@ -339,6 +362,9 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     keep : ``all`` (default) keeps each run's whole trajectory; ``angles`` only its
         simulated angle (see :func:`angles_only`), dropped before the next run
         starts: the scores are the same, the peak memory lower.
+    settings : proposed settings of the closed loop's law (e.g. ``plan --optimize``'s),
+        over the ones it would run otherwise; the closed loop always has the device's
+        valves (their dead band, ``valve_deadband_bar``).
     """
     controller = controller or "recorded"
     _check_args(controller, segment_s, keep)
@@ -358,19 +384,25 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
     if ol is not None:
         ol.trajectory = cut(ol.trajectory)
 
-    name, settings, raw = _closed_loop_controller(log, controller, warnings, ruled_out)
+    name, run_settings, raw = _closed_loop_controller(log, controller, warnings, ruled_out)
+    if settings:
+        if name not in CONTROLLERS:
+            raise UsageError(f"--settings needs a controller exolog knows; the session ran "
+                             f"'{name}': pass --controller")
+        controller_params(name, {**run_settings, **settings})  # a bad setting: exit 2
+        run_settings = {**run_settings, **settings}
     cl = None
     if closed:
         ref = _reference(log, warnings)
         if ref is None:
             ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
         if "closed-loop resim" not in ruled_out:
-            cl = _run_closed_loop(log, p, name, settings, ref, omega, warnings)
+            cl = _run_closed_loop(log, p, name, run_settings, ref, omega, warnings, device)
             cl.trajectory = cut(cl.trajectory)
     return ResimResult(
         log=str(log.path), duration_s=float(log.duration_s), controller=name or controller,
         resolved=resolved, open_loop=ol, closed_loop=cl, control_effort_recorded=effort_rec,
-        ruled_out=ruled_out, warnings=warnings, controller_settings=settings,
+        ruled_out=ruled_out, warnings=warnings, controller_settings=run_settings,
         controller_recorded=raw,
     )
 
@@ -393,6 +425,34 @@ def format_resim(r: ResimResult) -> str:
         lines.append(f"{'recorded':<12} {'the logged commands':<28} {'':>8} {'':>8} {'':>8} "
                      f"{r.control_effort_recorded:12.4g}")
     lines.append("effort: the paper's ts·Σ u'Ru with R = I (N², N²·m² summed, Fig. 5)")
+    if r.closed_loop is not None and r.closed_loop.chatter is not None:
+        told = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}"
+                         for k, v in r.controller_settings.items())
+        lines.append(f"closed loop under {r.controller}"
+                     f"{f' ({told})' if told else ''}: commands {r.closed_loop.chatter} "
+                     "while the reference is still")
     for analysis, why in r.ruled_out.items():
         lines.append(f"not done: {analysis}: {why}")
     return "\n".join(lines)
+
+
+def read_settings(path: str | Path, controller: str) -> dict[str, Any]:
+    """A law's settings from a TOML file: its ``[controller.NAME]`` table (as in a task
+    file, or ``plan --optimize``'s table pasted) or a flat table of settings."""
+    from ..errors import ConfigError
+    from ..fileio import read_toml
+
+    path = Path(path)
+    doc = read_toml(path, "settings")
+    table = doc.get("controller", {}).get(controller) if isinstance(
+        doc.get("controller"), dict) else None
+    if table is None:
+        table = {k: v for k, v in doc.items() if k != "controller"}
+    if not isinstance(table, dict) or not table:
+        raise ConfigError(f"no settings for '{controller}': give a [controller.{controller}] "
+                          "table (as in a task file) or its settings at the top level", path)
+    try:
+        controller_params(controller, table)
+    except UsageError as exc:
+        raise ConfigError(f"[controller.{controller}]: {exc.message}", path) from None
+    return dict(table)

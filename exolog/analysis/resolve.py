@@ -23,7 +23,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ..dynamics.controllers import CONTROLLER_PARAMS, CONTROLLERS, controller_params
+from ..dynamics.controllers import (CONTROLLER_PARAMS, CONTROLLERS, SUBOPTIMAL_ABSOLUTE,
+                                   controller_params)
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..errors import ConfigError, UsageError
@@ -174,6 +175,10 @@ def recorded_controller(name: str, raw: Mapping[str, Any] | None,
         except UsageError:
             rejected += list(settings)
             settings = {}
+    if name == "suboptimal" and "weights" not in raw:
+        # A session that does not say how its weights were read ran exolog's law before
+        # they followed the resources: its defaults then.
+        settings = {**SUBOPTIMAL_ABSOLUTE, **settings}
     warnings = []
     left = [k for k in foreign if k not in used] + rejected
     if left:
