@@ -540,11 +540,12 @@ def _reference(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def closed_both(p, cmodel, controller, settings, n, substeps, sensors, horizon, u_add,
-                seed=3):
+                seed=3, price=1.0, deadband_N=0.0):
     """The closed loop's two tiers on one job; every output and every buffer compared."""
     cid = simulate.CONTROLLER_ID[controller]
     cp = controllers.controller_params(controller if cid else "pdg", settings)
-    cv = controllers.controller_vector(controller if cid else "pdg", cp, cmodel)
+    cv = controllers.controller_vector(controller if cid else "pdg", cp, cmodel, price,
+                                       deadband_N)
     th, om = _reference(n, seed)
     rng = np.random.default_rng(seed)
     noise = rng.normal(0, sensors.pressure_noise_bar, (n, 2)) if sensors.pressure_noise_bar \
@@ -589,6 +590,20 @@ def test_closed_loop_tiers_agree(plant_name: str, controller: str, settings) -> 
     closed_both(p, p, controller, settings, 50, 0,
                 simulate.SensorModel(encoder_counts_per_rev=0, pressure_bits=0), 0,
                 np.zeros((50, 3)))
+
+
+@pytest.mark.parametrize("controller, settings", [
+    ("suboptimal", {"r_muscle_rise": 3.0, "r_muscle1": 0.3}), ("suboptimal", None),
+    ("pdg", None), ("suboptimal-paper", None)])
+def test_closed_loop_tiers_agree_with_a_dead_band_and_a_rise_weight(controller, settings):
+    # The valves' dead band (every law) and the rise weight read the held commands.
+    p = _PLANTS["mckibben"]
+    n = 240
+    rng = np.random.default_rng(2)
+    u_add = rng.normal(0, 5, (n, 3)) * (rng.random((n, 3)) < 0.3)
+    out = closed_both(p, controllers.nominal_model(p), controller, settings, n, 3,
+                      simulate.SensorModel(), 7, u_add, price=7.0, deadband_N=12.0)
+    assert np.isfinite(out[3][:n // 3]).all()
 
 
 def test_closed_loop_tiers_agree_on_an_empty_run() -> None:
@@ -657,9 +672,11 @@ def test_controller_and_bounded_step_tiers_agree() -> None:
         p = _PLANTS[name]
         pv = p.as_vector()
         for controller, settings in (("suboptimal-paper", None), ("suboptimal", None),
+                                     ("suboptimal", {"r_muscle_rise": 2.0}),
+                                     ("suboptimal", {"weights": "absolute"}),
                                      ("pdg", None), ("pdg", {"allocation": "paper"})):
             cv = controllers.controller_vector(
-                controller, controllers.controller_params(controller, settings), p)
+                controller, controllers.controller_params(controller, settings), p, 3.0)
             for theta in (0.1, p.theta0_rad, 0.9, np.nan, -0.0, 1e-310):
                 for omega in (0.0, -0.0, 2.0, np.nan):
                     for terminal in (0, 1):

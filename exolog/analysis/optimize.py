@@ -233,7 +233,8 @@ def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
 def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None = None,
                   max_error_deg: float = DEFAULT_MAX_ERROR_DEG, samples: int = 200,
                   seed: int = 0, progress: Callable[[int, int], None] | None = None,
-                  workers: int | None = None) -> tuple[Any, Optimized]:
+                  workers: int | None = None, popsize: int = POPSIZE,
+                  maxiter: int = MAXITER) -> tuple[Any, Optimized]:
     """``plan --optimize``: the plan of every controller and the longest-lasting settings.
 
     Returns the :class:`~exolog.analysis.plan.PlanReport` of the task as it stands
@@ -251,7 +252,8 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
     report = run_plan(task, params=params, device=device, controller="all",
                       samples=samples, seed=seed)
     p = resolve_model(task.session_facts(), params, d, where=task.path).model
-    evals, default = search(task, p, d, e, workers=workers, seed=seed, progress=progress)
+    evals, default = search(task, p, d, e, workers=workers, seed=seed, progress=progress,
+                            popsize=popsize, maxiter=maxiter)
     feasible = [v for v in evals if v.feasible]
     errs = [v.tracking_rms_deg for v in evals if math.isfinite(v.tracking_rms_deg)]
     best_err = min(errs) if errs else math.nan
