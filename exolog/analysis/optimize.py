@@ -165,10 +165,18 @@ def _rounded(x: np.ndarray) -> dict[str, float]:
     return {name: float(f"{10.0 ** v:.{DIGITS}g}") for (name, _, _), v in zip(SPACE, x)}
 
 
-def pareto_front(evals: list[Evaluation]) -> list[dict[str, float]]:
+#: The front goes up to this many times the error allowed (beyond, the arm hardly
+#: does the task).
+FRONT_SPAN = 5.0
+
+
+def pareto_front(evals: list[Evaluation], max_error_deg: float = math.inf
+                 ) -> list[dict[str, float]]:
     """The longest operating time against the tracking error: the settings that meet
-    every constraint but the error's, none of them beaten on both."""
-    ok = [e for e in evals if math.isfinite(e.tracking_rms_deg) and not e.motor_saturated
+    every constraint but the error's, none of them beaten on both, up to
+    :data:`FRONT_SPAN` times ``max_error_deg``."""
+    ok = [e for e in evals if e.tracking_rms_deg <= FRONT_SPAN * max_error_deg
+          and math.isfinite(e.tracking_rms_deg) and not e.motor_saturated
           and e.motor_rms_torque_Nm <= e_rating(e)
           and all(e.chatter.get(ph) != "chatter" for ph in ("hold", "rest"))]
     ok.sort(key=lambda e: (e.tracking_rms_deg, -e.operating_h))
@@ -234,13 +242,15 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
                   max_error_deg: float = DEFAULT_MAX_ERROR_DEG, samples: int = 200,
                   seed: int = 0, progress: Callable[[int, int], None] | None = None,
                   workers: int | None = None, popsize: int = POPSIZE,
-                  maxiter: int = MAXITER) -> tuple[Any, Optimized]:
+                  maxiter: int = MAXITER, report: Any = None) -> tuple[Any, Optimized]:
     """``plan --optimize``: the plan of every controller and the longest-lasting settings.
 
     Returns the :class:`~exolog.analysis.plan.PlanReport` of the task as it stands
     (``--controller all``) and the :class:`Optimized` search. The winner's operating
     time is its own plan's (the parameter samples' p10/p50/p90 where the parameters
     carry an uncertainty), so pasting its settings into the task gives that time.
+    ``report``: the task's plan of every controller when already made (same
+    parameters, device and samples).
     """
     from .plan import run_plan
     from .resolve import resolve_model
@@ -249,15 +259,16 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
     d = device if device is not None else DeviceSettings()
     if task.tank_start_bar is not None:
         d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
-    report = run_plan(task, params=params, device=device, controller="all",
-                      samples=samples, seed=seed)
+    if report is None:
+        report = run_plan(task, params=params, device=device, controller="all",
+                          samples=samples, seed=seed)
     p = resolve_model(task.session_facts(), params, d, where=task.path).model
     evals, default = search(task, p, d, e, workers=workers, seed=seed, progress=progress,
                             popsize=popsize, maxiter=maxiter)
     feasible = [v for v in evals if v.feasible]
     errs = [v.tracking_rms_deg for v in evals if math.isfinite(v.tracking_rms_deg)]
     best_err = min(errs) if errs else math.nan
-    out = Optimized(e, len(evals), default, None, best_err, pareto_front(evals))
+    out = Optimized(e, len(evals), default, None, best_err, pareto_front(evals, e))
     if not feasible:
         out.message = (f"no setting of the suboptimal law tracks {task.name} within "
                        f"{e:g}° RMS ({3 * e:g}° at most) with the motor within its rating "
@@ -265,28 +276,29 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
                        f"RMS over {len(evals)} settings: raise --max-error-deg")
         return report, out
     best = max(feasible, key=lambda v: v.operating_h)
-    t_best = _with_settings(task, best.settings)
+    t_best = with_settings(task, best.settings)
     plan_best = run_plan(t_best, params=params, device=device, controller="suboptimal",
                          samples=samples, seed=seed).runs[0]
     out.best = best
-    out.operating_h = _percentiles(plan_best)
+    out.operating_h = percentiles_h(plan_best)
     runs = {r.controller: r for r in report.runs}
-    base_h = _percentiles(runs["suboptimal"])["p50"]
-    pdg_h = _percentiles(runs["pdg"])["p50"]
+    base_h = percentiles_h(runs["suboptimal"])["p50"]
+    pdg_h = percentiles_h(runs["pdg"])["p50"]
     out.gain_over_default = out.operating_h["p50"] / base_h if base_h > 0 else None
     out.gain_over_pdg = out.operating_h["p50"] / pdg_h if pdg_h > 0 else None
     return report, out
 
 
-def _with_settings(task: Any, settings: dict[str, float]) -> Any:
+def with_settings(task: Any, settings: dict[str, Any], controller: str = "suboptimal") -> Any:
+    """``task`` with ``settings`` over its ``[controller.NAME]`` table."""
     import dataclasses
 
-    table = {**task.controller_settings.get("suboptimal", {}), **settings}
+    table = {**task.controller_settings.get(controller, {}), **settings}
     return dataclasses.replace(task, controller_settings={**task.controller_settings,
-                                                          "suboptimal": table})
+                                                          controller: table})
 
 
-def _percentiles(run: Any) -> dict[str, float]:
+def percentiles_h(run: Any) -> dict[str, float]:
     """A plan run's operating time: its samples' p10/p50/p90, or its one run's."""
     q = run.percentiles.get("operating_h")
     if q:

@@ -460,11 +460,26 @@ class Plan:
     rows: list[PlanRow]
     uncertainty_source: str
     available: bool = field(default=True, init=False)
+    #: ``plan --optimize``'s search on the task (a small budget), or None.
+    optimized: dict[str, Any] | None = None
+    optimize: dict[str, Any] = field(default_factory=dict)
+    #: The law the session ran, its operating time on the task (p50) and the gain of the
+    #: optimized settings over it.
+    own_law: str = ""
+    own_law_settings: dict[str, Any] = field(default_factory=dict)
+    own_law_h: float | None = None
+    own_law_rms_deg: float | None = None
+    gain_over_own: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"available": True, "task": self.task, "tolerance_deg": self.tolerance_deg,
                 "samples": self.samples, "uncertainty_source": self.uncertainty_source,
-                "controllers": [asdict(r) for r in self.rows]}
+                "controllers": [asdict(r) for r in self.rows],
+                "optimized": self.optimized, "optimize": self.optimize,
+                "own_law": {"controller": self.own_law, "settings": self.own_law_settings,
+                            "operating_h_p50": self.own_law_h,
+                            "tracking_rms_deg": self.own_law_rms_deg,
+                            "gain_of_optimized": self.gain_over_own}}
 
 
 Section = Any  # one of the dataclasses above, or Unavailable
@@ -852,8 +867,49 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     return Chatter(rows, costs)
 
 
+#: The report's search of the law's settings on its task: a small budget (about 100
+#: settings of one cycle each); ``plan --optimize`` searches wider.
+REPORT_POPSIZE, REPORT_MAXITER = 4, 4
+
+
+def _own_law(log: SessionLog) -> tuple[str, dict[str, Any]] | None:
+    """The law the session ran and its settings as exolog runs them, or None."""
+    from ..analysis.resolve import recorded_controller
+    from ..dynamics.controllers import CONTROLLERS
+
+    if log.info is None or log.info.controller not in CONTROLLERS:
+        return None
+    rc = recorded_controller(log.info.controller, log.info.controller_params,
+                             where=str(log.path))
+    return rc.name, dict(rc.settings)
+
+
+def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
+                   device: DeviceSettings | None, samples: int,
+                   own: tuple[str, dict[str, Any]] | None) -> None:
+    """The law's settings searched on the task, and their gain over the session's law."""
+    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
+    from ..analysis.plan import run_plan
+
+    _, found = optimize_plan(task, params=params, device=device, samples=samples,
+                             popsize=REPORT_POPSIZE, maxiter=REPORT_MAXITER, report=rep)
+    pl.optimized = found.to_dict()
+    pl.optimize = found.search_dict()
+    if own is None:
+        return
+    name, settings = own
+    run = run_plan(with_settings(task, settings, name), params=params, device=device,
+                   controller=name, samples=samples).runs[0]
+    pl.own_law, pl.own_law_settings = name, settings
+    pl.own_law_h = percentiles_h(run)["p50"]
+    pl.own_law_rms_deg = run.cycle.tracking_rms_deg
+    if pl.optimized is not None and pl.own_law_h > 0:
+        pl.gain_over_own = pl.optimized["operating_h"]["p50"] / pl.own_law_h
+
+
 def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None,
-          ident: Identification | None, samples: int) -> Plan:
+          ident: Identification | None, samples: int,
+          own: tuple[str, dict[str, Any]] | None = None) -> Plan:
     from ..analysis.plan import plan_uncertainty, run_plan
 
     tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
@@ -878,7 +934,9 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
     ok = sorted((r for r in rows if r.passes), key=lambda r: -r.operating_h)
     for i, r in enumerate(ok, start=1):
         r.rank = i
-    return Plan(task.name, tol, max((r.samples for r in rep.runs), default=0), rows, src)
+    pl = Plan(task.name, tol, max((r.samples for r in rep.runs), default=0), rows, src)
+    _optimize_plan(pl, rep, task, use, device, samples, own)
+    return pl
 
 
 def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
@@ -1008,9 +1066,10 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         "human": human, "identification": ident, "chatter": chatter}
     if task is not None:
         say(f"{name}: planned task")
+        own = _own_law(log)
         sections["plan"] = _guard(lambda: _plan(task, params, device,
                                                 ident if ident.available else None,
-                                                plan_samples))
+                                                plan_samples, own))
     if ident.available:
         warnings += [f"{path}: identification: {w}" for w in ident.result.warnings]
     warnings = list(dict.fromkeys(warnings))

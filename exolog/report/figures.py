@@ -416,8 +416,9 @@ def plan(pl: Any) -> Any:
         pc = r.percentiles.get("operating_h")
         x.barh(yi, r.operating_h, color=COLOURS["motor"], height=0.55)
         if pc:
-            x.errorbar(r.operating_h, yi, xerr=[[r.operating_h - pc["p10"]],
-                                                [pc["p90"] - r.operating_h]],
+            # the nominal run may fall outside its samples' P10–P90
+            x.errorbar(r.operating_h, yi, xerr=[[max(r.operating_h - pc["p10"], 0.0)],
+                                                [max(pc["p90"] - r.operating_h, 0.0)]],
                        fmt="none", color="#222222", capsize=2.5, lw=0.9)
     x.set_yticks(y, [r.controller for r in pl.rows])
     x.set_xlabel("operating time [h]")
@@ -493,3 +494,33 @@ def strip_ids(svg: str, prefix: str) -> str:
     """Give the ids of one SVG a prefix, so several inline SVGs never share one."""
     return re.sub(r'(id="|url\(#|href="#)([^")]+)', lambda m: f"{m.group(1)}{prefix}{m.group(2)}",
                   svg)
+
+
+@figure("Planned task: the longest operating time against the tracking error")
+def plan_front(pl: Any) -> Any:
+    """The search's front (the constraints but the error's met), the controllers, the
+    optimized settings and the session's own law."""
+    fig, ax = _new(COLUMN_IN, 2.4)
+    x = ax[0, 0]
+    front = pl.optimized["front"] if pl.optimized else []
+    if front:
+        e = [f["tracking_rms_deg"] for f in front]
+        h = [f["operating_h"] for f in front]
+        x.step(e, h, where="post", color="#555555", lw=1.0, label="best found at this error")
+    for r in pl.rows:
+        if r.passes:
+            x.plot(r.tracking_rms_deg, r.operating_h, "o", ms=4, label=r.controller + (
+                " (default)" if r.controller == "suboptimal" else ""))
+    if getattr(pl, "own_law_h", None) is not None and getattr(pl, "own_law_rms_deg", None):
+        x.plot(pl.own_law_rms_deg, pl.own_law_h, "s", ms=4, color="#444444",
+               label=f"this session's law ({pl.own_law})")
+    if pl.optimized:
+        o = pl.optimized
+        x.plot(o["tracking_rms_deg"], o["operating_h"]["p50"], "*", ms=9, color="#C00000",
+               label="optimized")
+    if pl.optimize:
+        x.axvline(pl.optimize["max_error_deg"], color="#999999", ls="--", lw=0.8)
+    x.set_xlabel("tracking RMS error [°]")
+    x.set_ylabel("operating time [h]")
+    x.legend(fontsize=7, loc="best")
+    return fig

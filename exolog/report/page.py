@@ -439,6 +439,32 @@ class SessionPage:
                          f"{pl.tolerance_deg:g}° fails the task and is not ranked."))
         out.append(self.fig(F.plan(pl), "Operating time of the task under each controller; "
                             "bars P10–P90; grey: fails the task."))
+        out.append(self._optimized(pl))
+        return "".join(out)
+
+    def _optimized(self, pl: Any) -> str:
+        """The settings the search found, their gain over the session's law, the front."""
+        o, info = pl.optimized, pl.optimize
+        if not info:
+            return ""
+        if o is None:
+            return f"<p>{esc(info.get('message', ''))}</p>"
+        own = ""
+        if pl.gain_over_own is not None:
+            own = (f" That is {pl.gain_over_own:.2f} times the {duration_text(pl.own_law_h)} "
+                   f"of the law this session ran ({esc(pl.own_law)}).")
+        table_text = "\n".join(["[controller.suboptimal]",
+                                 *(f"{k} = {v:g}" for k, v in o["settings"].items())])
+        out = [f"<p>The suboptimal law's settings that make the task last longest with "
+               f"tracking within {info['max_error_deg']:g}° RMS, the motor within its "
+               f"rating and no chatter ({o['evaluated']} settings tried): "
+               f"{duration_text(o['operating_h']['p50'])} (P50), limited by "
+               f"{esc(o['limiting'])}, tracking {o['tracking_rms_deg']:.2f}° RMS; "
+               f"{o['gain_over_default']:.2f} times the default law.{own} To use them, "
+               f"paste into the task:</p><pre>{esc(table_text)}</pre>"]
+        out.append(self.fig(F.plan_front(pl), "The longest operating time found at each "
+                            "tracking error (the other constraints met), the controllers, "
+                            "the optimized settings (star); dashed: the error allowed."))
         return "".join(out)
 
     def warnings(self) -> str:
