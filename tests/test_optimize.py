@@ -153,7 +153,7 @@ def test_pareto_front_keeps_only_unbeaten_points():
     def ev(rms, h, chatter="steady"):
         e = Evaluation({}, h, "air", rms, 2 * rms, 1.0, {"hold": chatter, "rest": "steady"},
                        False, 0.1)
-        e.__dict__["rating_Nm"] = 9.0
+        e.motor_rating_Nm = 9.0
         return e
 
     front = pareto_front([ev(0.5, 1.0), ev(0.4, 0.8), ev(0.6, 0.9), ev(0.7, 2.0),

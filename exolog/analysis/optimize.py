@@ -14,8 +14,7 @@ closed loop as ``exolog plan`` and is scored by its operating time, subject to:
 
 A candidate that breaks a constraint scores below every one that meets them, by how
 far it misses, so the search is led back to the feasible set. The candidates of one
-generation run in threads over the machine's cores (the closed loop is compiled and
-releases the GIL). The winner is then re-run through :func:`run_plan` with the task's
+generation run in worker processes, one a core (:func:`search` says why not threads). The winner is then re-run through :func:`run_plan` with the task's
 parameter samples, so its operating time is the plan's own (p10, p50, p90).
 """
 
@@ -64,6 +63,8 @@ class Evaluation:
     air_NL_per_cycle: float
     feasible: bool = False
     violation: float = 0.0
+    #: The motor's continuous rating it was checked against, N·m.
+    motor_rating_Nm: float = math.inf
 
     def to_dict(self) -> dict[str, Any]:
         return {"settings": self.settings, "operating_h": self.operating_h,
@@ -89,6 +90,7 @@ def evaluate(task: Any, p: ModelParams, d: DeviceSettings, settings: dict,
     ev = Evaluation(dict(settings), float(a.operating_h), a.limiting, c.tracking_rms_deg,
                     c.tracking_max_deg, c.motor_rms_torque_Nm, dict(c.chatter), sat,
                     c.totals.air_total_NL)
+    ev.motor_rating_Nm = d.motor_continuous_torque_Nm
     ev.violation = _violation(ev, d, max_error_deg)
     ev.feasible = ev.violation == 0.0
     return ev
@@ -177,7 +179,7 @@ def pareto_front(evals: list[Evaluation], max_error_deg: float = math.inf
     :data:`FRONT_SPAN` times ``max_error_deg``."""
     ok = [e for e in evals if e.tracking_rms_deg <= FRONT_SPAN * max_error_deg
           and math.isfinite(e.tracking_rms_deg) and not e.motor_saturated
-          and e.motor_rms_torque_Nm <= e_rating(e)
+          and e.motor_rms_torque_Nm <= e.motor_rating_Nm
           and all(e.chatter.get(ph) != "chatter" for ph in ("hold", "rest"))]
     ok.sort(key=lambda e: (e.tracking_rms_deg, -e.operating_h))
     front, best_h = [], -math.inf
@@ -190,9 +192,30 @@ def pareto_front(evals: list[Evaluation], max_error_deg: float = math.inf
     return front
 
 
-def e_rating(e: Evaluation) -> float:
-    """The motor's rating an evaluation was checked against (kept on it)."""
-    return e.__dict__.get("rating_Nm", math.inf)
+@dataclass(frozen=True)
+class _Candidate:
+    """One setting to evaluate: picklable, so that a worker process can run it."""
+
+    task: Any
+    p: ModelParams
+    d: DeviceSettings
+    base: dict
+    max_error_deg: float
+    setup: Any
+
+    def __call__(self, settings: dict[str, float]) -> Evaluation:
+        ev = evaluate(self.task, self.p, self.d, {**self.base, **settings},
+                      self.max_error_deg, self.setup)
+        ev.settings = dict(settings)
+        return ev
+
+
+def _score(ev: Evaluation) -> float:
+    """What differential evolution minimises: ``-log(hours)`` when the constraints are met,
+    else above every such score by how far they are missed."""
+    if ev.feasible:
+        return -math.log(max(ev.operating_h, 1e-9))
+    return 100.0 + min(ev.violation, 1e6)
 
 
 def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
@@ -200,41 +223,52 @@ def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
            progress: Callable[[int, int], None] | None = None,
            popsize: int = POPSIZE, maxiter: int = MAXITER) -> tuple[list[Evaluation],
                                                                     Evaluation]:
-    """Differential evolution over :data:`SPACE`; every evaluation and the default's."""
+    """Differential evolution over :data:`SPACE`; every evaluation and the default's.
+
+    A generation's candidates run in worker processes, one a core: the closed loop is
+    compiled, but the energy, heat and chatter measures after it are numpy on short
+    arrays and hold the GIL most of the time, so threads would share one core.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing
+
     from scipy.optimize import differential_evolution
 
     from .plan import _setup
 
     setup = _setup(task, p.sample_time_s)
     base = dict(task.controller_settings.get("suboptimal", {}))
+    one = _Candidate(task, p, d, base, max_error_deg, setup)
     evals: list[Evaluation] = []
     total = popsize * len(SPACE) * (maxiter + 1)
+    n = workers or max(1, min(os.cpu_count() or 1, 8))
 
-    def run(settings: dict) -> Evaluation:
-        ev = evaluate(task, p, d, {**base, **settings}, max_error_deg, setup)
-        ev.settings = dict(settings)
-        ev.__dict__["rating_Nm"] = d.motor_continuous_torque_Nm
-        evals.append(ev)  # list.append is atomic under the GIL
-        if progress is not None and len(evals) % 20 == 0:
-            progress(min(len(evals), total), total)
-        return ev
+    def generation(pool: Any) -> Callable:
+        def run(_objective: Callable, xs: Any) -> list[float]:
+            settings = [_rounded(np.asarray(x)) for x in xs]
+            got = list(pool.map(one, settings, chunksize=max(1, len(settings) // (4 * n))))
+            evals.extend(got)
+            if progress is not None:
+                progress(min(len(evals), total), total)
+            return [_score(ev) for ev in got]
+        return run
 
-    def objective(x: np.ndarray) -> float:
-        ev = run(_rounded(x))
-        if ev.feasible:
-            return -math.log(max(ev.operating_h, 1e-9))
-        return 100.0 + min(ev.violation, 1e6)
-
-    default = evaluate(task, p, d, base, max_error_deg, setup)
+    default = one(base)
+    default.settings = dict(base)
     cp = controller_params("suboptimal", base)
-    x0 = np.array([math.log10(min(max(getattr(cp, n), lo), hi)) for n, lo, hi in SPACE[:-1]]
+    x0 = np.array([math.log10(min(max(getattr(cp, k), lo), hi)) for k, lo, hi in SPACE[:-1]]
                   + [math.log10(SPACE[-1][1])])
     bounds = [(math.log10(lo), math.log10(hi)) for _, lo, hi in SPACE]
-    n = workers or max(1, min(os.cpu_count() or 1, 8))
-    with ThreadPoolExecutor(max_workers=n) as pool:
-        differential_evolution(objective, bounds, x0=x0, popsize=popsize, maxiter=maxiter,
-                               seed=seed, polish=False, tol=1e-3, updating="deferred",
-                               workers=pool.map, init="sobol")
+    if n > 1:
+        pool: Any = ProcessPoolExecutor(max_workers=n,
+                                        mp_context=multiprocessing.get_context("fork"))
+    else:
+        pool = ThreadPoolExecutor(max_workers=1)
+    with pool:
+        differential_evolution(lambda x: _score(one(_rounded(x))), bounds, x0=x0,
+                               popsize=popsize, maxiter=maxiter, seed=seed, polish=False,
+                               tol=1e-3, updating="deferred", workers=generation(pool),
+                               init="sobol")
     return evals, default
 
 

@@ -902,8 +902,10 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
     from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
     from ..analysis.plan import run_plan
 
+    # In this process (a report may run in a batch's worker thread: no fork there).
     _, found = optimize_plan(task, params=params, device=device, samples=samples,
-                             popsize=REPORT_POPSIZE, maxiter=REPORT_MAXITER, report=rep)
+                             popsize=REPORT_POPSIZE, maxiter=REPORT_MAXITER, report=rep,
+                             workers=1)
     pl.optimized = found.to_dict()
     pl.optimize = found.search_dict()
     if own is None:
