@@ -32,7 +32,10 @@ Simulation
     1 ms (10 substeps); the controller runs on the nominal model (muscle gains
     ``k_nom``, the default friction, no valve lag: what the device's controller
     is configured with) and reads the device's encoder through its α-β observer,
-    as the simulator's device does. The cycle ends where it started, so one cycle
+    as the simulator's device does. The device's valves hold a muscle command
+    that moves by less than ``valve_deadband_bar`` (every law), and the ``suboptimal``
+    law prices its actuators from the device (:mod:`exolog.analysis.law`). The
+    cycle ends where it started, so one cycle
     stands for every repetition: a 10-cycle task is one cycle times ten, plus the
     start-up air.
 Energy

@@ -12,7 +12,9 @@ Open loop
 Closed loop
     The recorded reference drives the chosen controller and the model, from the
     first measured state to the end of the session, as if the device had run that
-    controller.
+    controller (with proposed settings: ``--settings``). The device's valves hold a
+    muscle command that moves by less than ``valve_deadband_bar``; the commands are
+    judged steady or chattering while the reference is still, by the report's measure.
 
 Scores: fit % ``100 (1 - ||y - y_sim|| / ||y - mean(y)||)``, RMSE and the
 largest error of the angle, over the samples where the angle was measured; and the
