@@ -38,14 +38,14 @@ INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "ta
               "mapping")
 
 
-def _progress() -> Callable[[int, int], None] | None:
+def _progress(label: str = "reading") -> Callable[[int, int], None] | None:
     """A progress line on stderr when it is a terminal; nothing otherwise."""
     if not sys.stderr.isatty():
         return None
 
     def show(done: int, total: int) -> None:
         pct = 100.0 * done / total if total else 100.0
-        sys.stderr.write(f"\rreading {pct:5.1f} %")
+        sys.stderr.write(f"\r{label} {pct:5.1f} %")
         if done >= total:
             sys.stderr.write("\r" + " " * 20 + "\r")
         sys.stderr.flush()
@@ -661,7 +661,7 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
 
         report, found = optimize_plan(load_task(task), params=params, device=device,
                                       max_error_deg=max_error_deg, samples=samples,
-                                      progress=_progress())
+                                      progress=_progress("searching"))
         _warn(report.warnings)
         air = _air_model(report)
         if as_json:
