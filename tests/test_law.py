@@ -3,6 +3,7 @@ the default law against PD + G on the example tasks (steady, longer, tracking)."
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -141,10 +142,32 @@ def test_default_law_is_steady_and_outlasts_pdg_on_the_example_tasks(path):
     _holds_the_claim(*_task_results(path))
 
 
-def test_default_law_is_steady_on_the_bundled_lift():
-    r = resimulate(read_log(REPO / "sample_logs" / "lift_5kg.mcap"), controller="suboptimal")
+def test_default_law_is_steady_on_the_bundled_lift(tmp_path):
+    log = read_log(REPO / "sample_logs" / "lift_5kg.mcap")
+    # The session ran exolog's law before (its settings unsaid): resim replays that one;
+    # proposed settings run the law with the others at its defaults.
+    old = resimulate(log, controller="suboptimal")
+    assert old.controller_settings["weights"] == "absolute"
+    r = resimulate(log, controller="suboptimal", settings={"position_gain_1_s": 10.0})
+    assert r.controller_settings == {"position_gain_1_s": 10.0}
     assert r.closed_loop.chatter == "steady"
     assert r.closed_loop.score.angle_rmse_deg < 1.0
+    # the command line: a [controller.suboptimal] table, as plan --optimize prints it
+    f = tmp_path / "s.toml"
+    f.write_text("[controller.suboptimal]\nposition_gain_1_s = 10.0\n")
+    done = subprocess.run([sys.executable, "-m", "exolog", "resim", str(log.path),
+                           "--controller", "suboptimal", "--settings", str(f), "--json"],
+                          capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    d = json.loads(done.stdout)
+    assert d["controller_settings"] == {"position_gain_1_s": 10.0}
+    assert d["closed_loop"]["chatter"] == "steady"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[controller.suboptimal]\nr_motor = -1\n")
+    done = subprocess.run([sys.executable, "-m", "exolog", "resim", str(log.path),
+                           "--controller", "suboptimal", "--settings", str(bad)],
+                          capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 6 and "bad.toml" in done.stderr and "Traceback" not in done.stderr
 
 
 @pytest.fixture(scope="module")

@@ -142,13 +142,18 @@ EXO_API void exo_controller_step(int64_t cid, const double *cv, const double *pv
             /* The rise of a muscle's command above its last one (u_out on entry). */
             const double rise[3] = {cv[16], cv[17], 0.0};
             const double up[3] = {u_out[0], u_out[1], 0.0};
-            /* Each input's cost centred on its share of the feedforward (controllers.py). */
-            const double v_ff = (om_ref_next - om_ref) + (omega - om_pred);
-            double spread = 0.0;
-            for (int i = 0; i < 3; ++i) spread += a[i] * a[i] / r[i];
+            /* Each input's cost centred on its share of the feedforward, the model at the
+             * reference state (controllers.py). */
             double b[3] = {0.0, 0.0, 0.0};
-            if (spread > 0.0 && cv[18] != 0.0)
-                for (int i = 0; i < 3; ++i) b[i] = a[i] * v_ff / (r[i] * spread);
+            if (cv[18] != 0.0) {
+                double dr[5];
+                plant_discrete_model(pv, th_ref, om_ref, dr);
+                const double v_ff = om_ref_next - dr[1];
+                double spread = 0.0;
+                for (int i = 0; i < 3; ++i) spread += a[i] * a[i] / r[i];
+                if (spread > 0.0)
+                    for (int i = 0; i < 3; ++i) b[i] = a[i] * v_ff / (r[i] * spread);
+            }
             solve_rise_core(c, q22, a, r, rise, up, b, lo, hi, u_out);
         }
     } else if (cid == 3) {

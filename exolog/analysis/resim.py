@@ -322,10 +322,16 @@ def _run_closed_loop(log: SessionLog, p: ModelParams, name: str, settings: dict,
 
 def still_chatter(u: np.ndarray, ref_om: np.ndarray, p: ModelParams) -> str | None:
     """``"steady"`` or ``"chatter"`` of commands ``u`` (n, 3) where the reference is still
-    (the report's measure); None when it is never still for long enough."""
+    (the report's measure); None when it is never still for long enough.
+
+    A still stretch's last tick is left out: there a law with a feedforward already
+    acts for the move that follows (one step of the reference's acceleration, not an
+    oscillation).
+    """
     from .chatter import CHATTER, STEADY, SIGNALS, command_chatter, full_scales, still_mask
 
     still = still_mask(np.nan_to_num(ref_om), p.sample_time_s)
+    still[:-1] &= still[1:]
     scales = full_scales(p)
     verdicts = [command_chatter(u[:, i], still, scales[sig], ts=p.sample_time_s)
                 for i, sig in enumerate(SIGNALS)]
@@ -365,8 +371,8 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         simulated angle (see :func:`angles_only`), dropped before the next run
         starts: the scores are the same, the peak memory lower.
     settings : proposed settings of the closed loop's law (e.g. ``plan --optimize``'s),
-        over the ones it would run otherwise; the closed loop always has the device's
-        valves (their dead band, ``valve_deadband_bar``).
+        the others at the law's defaults (not the session's recorded ones); the closed
+        loop always has the device's valves (their dead band, ``valve_deadband_bar``).
     """
     controller = controller or "recorded"
     _check_args(controller, segment_s, keep)
@@ -391,8 +397,10 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         if name not in CONTROLLERS:
             raise UsageError(f"--settings needs a controller exolog knows; the session ran "
                              f"'{name}': pass --controller")
-        controller_params(name, {**run_settings, **settings})  # a bad setting: exit 2
-        run_settings = {**run_settings, **settings}
+        # The proposed law: these settings, the others at the law's defaults (a table
+        # from plan --optimize is complete so), not over what the session recorded.
+        controller_params(name, settings)  # a bad setting: exit 2
+        run_settings = dict(settings)
     cl = None
     if closed:
         ref = _reference(log, warnings)

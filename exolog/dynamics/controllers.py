@@ -398,17 +398,21 @@ def controller_step(cid, cv, pv, theta, omega, th_ref, om_ref, th_ref_next, om_r
             up[0] = u_out[0]
             up[1] = u_out[1]
             # Each input's cost is centred on its share of the feedforward: the speed change
-            # the reference asks for plus what the model's gravity and friction take, split
-            # as the weights price the actuators. The weights then shape only the feedback
-            # on the tracking error, and do not make the arm sag under its load.
-            v_ff = (om_ref_next - om_ref) + (omega - om_pred)
-            spread = 0.0
-            for i in range(3):
-                spread += a[i] * a[i] / r[i]
+            # that keeps the reference's own motion, its gravity and friction taken by the
+            # model at the reference state (not the measured one: its noise, and the sign of
+            # a speed near zero, stay out of it), split as the weights price the actuators.
+            # The weights then shape only the feedback on the tracking error, and do not
+            # make the arm sag under its load.
             b = np.zeros(3)
-            if spread > 0.0 and cv[18] != 0.0:
+            if cv[18] != 0.0:
+                om_ff = plant.discrete_model(pv, th_ref, om_ref)[1]
+                v_ff = om_ref_next - om_ff
+                spread = 0.0
                 for i in range(3):
-                    b[i] = a[i] * v_ff / (r[i] * spread)
+                    spread += a[i] * a[i] / r[i]
+                if spread > 0.0:
+                    for i in range(3):
+                        b[i] = a[i] * v_ff / (r[i] * spread)
             solve_rise_core(c, q22, a, r, rise, up, b, lo, hi, u_out)
     elif cid == 3:
         # Joint torque per newton of each muscle's command, from the same model.
