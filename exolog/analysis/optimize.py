@@ -259,11 +259,12 @@ def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
     x0 = np.array([math.log10(min(max(getattr(cp, k), lo), hi)) for k, lo, hi in SPACE[:-1]]
                   + [math.log10(SPACE[-1][1])])
     bounds = [(math.log10(lo), math.log10(hi)) for _, lo, hi in SPACE]
-    if n > 1:
+    if n > 1 and "fork" in multiprocessing.get_all_start_methods():
+        # fork: the workers start with the task and exolog already loaded, in milliseconds
         pool: Any = ProcessPoolExecutor(max_workers=n,
                                         mp_context=multiprocessing.get_context("fork"))
     else:
-        pool = ThreadPoolExecutor(max_workers=1)
+        pool = ThreadPoolExecutor(max_workers=n)
     with pool:
         differential_evolution(lambda x: _score(one(_rounded(x))), bounds, x0=x0,
                                popsize=popsize, maxiter=maxiter, seed=seed, polish=False,
