@@ -317,12 +317,15 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("gravity_m_s2", "m/s²", 9.80665, DEVICE_PHYSICS, "acceleration of gravity",
               _r(0.0, 100.0, lo_open=True), symbol="g"),
     # -- device settings (a device file) -------------------------------------------------
-    Parameter("muscle_volume_L", "L", 0.25, DEVICE_SETTING, "inner volume of each muscle, L",
+    Parameter("muscle_volume_L", "L", 0.25, DEVICE_SETTING,
+              "inner volume of each muscle at rest (uncontracted), L",
               _r(0.0, 100.0, lo_open=True), ("device",), assumed=True, section="muscles"),
     Parameter("muscle_volume_at_max_contraction_L", "L", None, DEVICE_SETTING,
-              "inner volume at muscle_max_contraction, L, or \"auto\": 1.6 x muscle_volume_L",
-              _r(0.0, 100.0, lo_open=True), ("device",), assumed=True, words={"auto": None},
-              none_means="auto"),
+              'inner volume of each muscle at muscle_max_contraction, L, or "auto": 1.6 x '
+              "muscle_volume_L", _r(0.0, 100.0, lo_open=True), ("device",), assumed=True,
+              words={"auto": None}, none_means="auto",
+              details="at least muscle_volume_L (equal: a constant volume); in between the "
+                      "volume follows an ideal braid's shape (docs/energy.md)"),
     Parameter("tube_dead_volume_L", "L", 0.02, DEVICE_SETTING,
               "tube dead volume between valve and muscle, each, L", _r(0.0, 100.0),
               ("device",), assumed=True),
@@ -373,7 +376,10 @@ PARAMETERS: tuple[Parameter, ...] = (
               ("device",), assumed=True),
     Parameter("motor_thermal_time_constant_s", "s", 600.0, DEVICE_SETTING,
               "thermal time constant of the drive (RMS torque window), s", _r(1.0, 1e5),
-              ("device",), assumed=True),
+              ("device",), assumed=True,
+              details="the window of the output torque's RMS compared with "
+                      "motor_continuous_torque_Nm: seconds for a bare winding, hours for a "
+                      "large frame, minutes for an FHA-14C class actuator (docs/energy.md)"),
     Parameter("drive_efficiency", "1", 0.9, DEVICE_SETTING, "drive efficiency eta, 0..1",
               FRACTION, ("device",), assumed=True),
     Parameter("motor_regeneration", "", False, DEVICE_SETTING,
