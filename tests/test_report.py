@@ -246,6 +246,22 @@ def test_a_controller_that_misses_the_task_fails_and_is_not_ranked(lift_report):
 
 
 @pytest.mark.slow
+def test_the_plan_names_settings_that_outlast_the_sessions_own_law(lift_report):
+    out, _ = lift_report
+    plan = _json(out)["sessions"][0]["plan"]
+    o, own = plan["optimized"], plan["own_law"]
+    assert o is not None and o["tracking_rms_deg"] <= plan["optimize"]["max_error_deg"]
+    # the session ran exolog's law before; the found settings outlast it, by the gain named
+    assert own["controller"] == "suboptimal" and own["settings"]["weights"] == "absolute"
+    assert own["gain_of_optimized"] == pytest.approx(o["operating_h"]["p50"] /
+                                                     own["operating_h_p50"])
+    assert own["gain_of_optimized"] > 1.0
+    page = (out / "report.html").read_text()
+    assert "[controller.suboptimal]" in page and "the law this session ran" in page
+    assert "The longest operating time found at each tracking error" in page
+
+
+@pytest.mark.slow
 def test_across_sessions_is_in_time_order_with_trends(three_report, three_logs):
     out, _ = three_report
     doc = _json(out)
