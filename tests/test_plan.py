@@ -9,6 +9,7 @@ import pytest
 
 from exolog.cli import main
 from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE
 from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
 from exolog.io import read_log
@@ -53,7 +54,8 @@ def test_plan_agrees_with_energy_on_a_simulated_log(truth_params, tmp_path):
     log_batt = sum(c.totals.battery_J for c in cycles) / k
     # The plan runs the law the simulated device ran, without the valves' dead band.
     task = load_task(LIFT_TASK)
-    task.controller_settings["suboptimal"] = dict(sim.info.controller_params)
+    assert sim.info.controller_params == {}   # read as exolog's law before
+    task.controller_settings["suboptimal"] = dict(SUBOPTIMAL_ABSOLUTE)
     r = run_plan(task, params=load_device_params(truth_params), samples=1,
                  device=DeviceSettings(valve_deadband_bar=0.0))
     c = r.runs[0].cycle.totals

@@ -23,8 +23,10 @@ static inline double input_of(double lam, const double *a, const double *r, cons
     double ui;
     if (s[i] > 0.0 && t > r[i] * (up[i] - b[i]))
         ui = (t + r[i] * b[i] + s[i] * up[i]) / (r[i] + s[i]);
-    else
-        ui = b[i] + t / r[i];
+    else {
+        ui = t / r[i];
+        if (b[i] != 0.0) ui = b[i] + ui;
+    }
     return box_input(ui, lo[i], hi[i]);
 }
 

@@ -250,7 +250,9 @@ def _input_of(lam, a, r, s, up, b, lo, hi, i):
     if s[i] > 0.0 and t > r[i] * (up[i] - b[i]):
         ui = (t + r[i] * b[i] + s[i] * up[i]) / (r[i] + s[i])
     else:
-        ui = b[i] + t / r[i]
+        ui = t / r[i]
+        if b[i] != 0.0:
+            ui = b[i] + ui
     if ui < lo[i]:
         ui = lo[i]
     elif ui > hi[i]:

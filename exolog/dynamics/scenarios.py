@@ -292,15 +292,17 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         jp.rest_angle_rad + om_ref / (jp.speed_per_torque_rad_s_per_Nm * jp.stiffness_Nm_per_rad))
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
+    run_settings = settings
     if ctrl == "suboptimal" and not settings:
         # The simulated device's firmware runs exolog's law as it was before its weights
-        # followed the resources: the identification experiments and the bundled logs.
-        settings = dict(SUBOPTIMAL_ABSOLUTE)
+        # followed the resources (the identification experiments, the bundled logs); its
+        # session records no settings, as then, which exolog reads as that law.
+        run_settings = dict(SUBOPTIMAL_ABSOLUTE)
     # The controller runs on the nominal model: it does not know the muscles' wear.
     nominal = nominal_model(p)
     n = len(th_ref)
     excitation = sc.excitation(p, rng, n) if sc.excitation else None
-    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=settings, substeps=PLANT_SUBSTEPS,
+    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=run_settings, substeps=PLANT_SUBSTEPS,
                      sensors=sensors, seed=int(rng.integers(2**31)), controller_model=nominal,
                      input_excitation=excitation)
     ts = p.sample_time_s
