@@ -187,3 +187,22 @@ def identified(tmp_path_factory):
 @pytest.mark.parametrize("path", TASKS, ids=lambda p: p.stem)
 def test_default_law_outlasts_pdg_with_the_identified_parameters(path, identified):
     _holds_the_claim(*_task_results(path, identified))
+
+
+@pytest.mark.parametrize("ts, load", [(0.005, 5.0), (0.02, 5.0), (0.01, 0.5)])
+def test_one_set_of_weights_behaves_alike_at_any_sample_time_and_load(ts, load):
+    # A 2° offset at rest, removed by the feedback alone: how long it takes does not
+    # depend on the sample time or the load (the weights per unit of (ts/J)², q per
+    # second, the position gain per second); the paper's SI weights sag at 5 kg.
+    def settle_s(p):
+        n = int(round(3.0 / p.sample_time_s))
+        th = np.full(n, math.radians(50.0))
+        tr = closed_loop(p, "suboptimal", th, np.zeros(n), x0=(math.radians(52.0), 0.0))
+        err = np.abs(np.degrees(tr.theta_rad - th))
+        assert err[-1] < 0.05
+        return np.argmax(err < 0.5) * p.sample_time_s   # first time within 0.5°
+
+    base = settle_s(ModelParams(load_kg=5.0, sample_time_s=0.01))
+    other = settle_s(ModelParams(load_kg=load, sample_time_s=ts))
+    assert 0.1 < base < 1.0
+    assert other == pytest.approx(base, rel=0.25)
