@@ -67,7 +67,7 @@ def _muscle_volumes_L(d: DeviceSettings) -> tuple[float, float]:
 def resource_prices(d: DeviceSettings, p: ModelParams) -> ResourcePrices:
     """The price of a muscle's N·m in motor N·m on device ``d`` carrying ``p``'s load."""
     tau = max(p.gravity_torque_max_Nm, 1e-3)
-    arm = max(p.muscle1_arm_m, p.muscle2_arm_m, 1e-6)
+    arm = max(*p.muscle_arms_m, 1e-6)
     p_gauge = tau / (p.muscle_nominal_gain_N_per_bar * arm)
     v0, v1 = _muscle_volumes_L(d)
     fill = ((p_gauge + d.p_atm_bar) * v1 - d.p_atm_bar * v0) / d.p_atm_bar
