@@ -143,6 +143,7 @@ class DeviceSettings:
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
+    valve_deadband_bar: float = 0.02
     board_power_W: float = 5.0
     battery_voltage_V: float = 24.0
     battery_capacity_Ah: float = 5.0
@@ -380,14 +381,16 @@ class DeviceSettings:
 
 
 #: Settings whose ``None`` means "auto" or "identify" (written as a string in a file).
-_AUTO_KEYS = frozenset({"min_supply_bar", "muscle_volume_at_max_contraction_L", *SHAPE_KEYS})
+_AUTO_KEYS = frozenset({"min_supply_bar", "muscle_volume_at_max_contraction_L", *SHAPE_KEYS,
+                        *PULLEY_RADIUS_KEYS})
 
 #: The battery's settings that are not plain numbers (checked together).
 _BATTERY_SHAPE = frozenset({"battery_chemistry", "battery_cells_series", "battery_ocv_curve"})
 
 _NON_NEGATIVE = frozenset({"battery_polarisation_resistance_ohm", "tube_dead_volume_L",
                            "motor_winding_resistance_ohm",
-                           "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
+                           "valve_power_W", "valve_deadband_bar", "board_power_W",
+                           "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
 #: Comment and unit of every setting, with a section title before the first setting

@@ -41,7 +41,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import JoystickParams, joystick_reference, nominal_model
+from .controllers import (SUBOPTIMAL_ABSOLUTE, JoystickParams, joystick_reference,
+                          nominal_model)
 from ..analysis.air import trajectory_air_mass_kg
 from ..analysis.device import DeviceSettings, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
@@ -430,11 +431,17 @@ def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log:
         jp.rest_angle_rad + om_ref / (jp.speed_per_torque_rad_s_per_Nm * jp.stiffness_Nm_per_rad))
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
+    run_settings = settings
+    if ctrl == "suboptimal" and not settings:
+        # The simulated device's firmware runs exolog's law as it was before its weights
+        # followed the resources (the identification experiments, the bundled logs); its
+        # session records no settings, as then, which exolog reads as that law.
+        run_settings = dict(SUBOPTIMAL_ABSOLUTE)
     # The controller runs on the nominal model: it does not know the muscles' wear.
     nominal = nominal_model(p)
     n = len(th_ref)
     excitation = sc.excitation(p, rng, n) if sc.excitation else None
-    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=settings, substeps=PLANT_SUBSTEPS,
+    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=run_settings, substeps=PLANT_SUBSTEPS,
                      sensors=sensors, seed=int(rng.integers(2**31)), controller_model=nominal,
                      input_excitation=excitation)
     ts = p.sample_time_s

@@ -227,6 +227,8 @@ MOMENT = _r(-1e4, 1e4)
 FRACTION = _r(0.0, 1.0, lo_open=True)
 
 WEIGHT = _r(0.0, math.inf)
+#: A weight that must be positive (an actuator with no cost has no finite command).
+POSITIVE_WEIGHT = _r(0.0, math.inf, lo_open=True)
 
 
 def _ctl(controller: str, setting: str, unit: str, default: Any, description: str,
@@ -405,6 +407,9 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("valve_power_W", "W", 3.0, DEVICE_SETTING,
               "coil power of each valve while it is driven, W", _r(0.0, 1e4), ("device",),
               assumed=True, section="valves"),
+    Parameter("valve_deadband_bar", "bar", 0.02, DEVICE_SETTING,
+              "dead band of the valves: a muscle command that moves less than this "
+              "(pressure) is held, bar", _r(0.0, 1.0), ("device",), assumed=True),
     Parameter("board_power_W", "W", 5.0, DEVICE_SETTING,
               "controller board (myRIO-1900) constant draw, W", _r(0.0, 1e4), ("device",),
               assumed=True, section="electronics"),
@@ -470,13 +475,27 @@ PARAMETERS: tuple[Parameter, ...] = (
     _ctl("suboptimal-paper", "horizon_steps", "1", 0,
          "the horizon N of eq. (14); 0: the session's length", limits=_r(0, 1e7),
          value_type="integer"),
-    _ctl("suboptimal", "q_angle", "1", 10.0, "angle weight, per unit of (ts/J)²"),
-    _ctl("suboptimal", "q_velocity", "1", 15.0, "velocity weight, per unit of (ts/J)²"),
-    _ctl("suboptimal", "r_muscle1", "1", 0.1, "cost of muscle 1 per (N·m)² of joint torque"),
-    _ctl("suboptimal", "r_muscle2", "1", 0.1, "cost of muscle 2 per (N·m)² of joint torque"),
-    _ctl("suboptimal", "r_motor", "1", 1.0, "cost of the motor per (N·m)² of joint torque"),
-    _ctl("suboptimal", "position_gain_1_s", "1/s", 5.0,
+    _ctl("suboptimal", "q_angle", "1", 10.0,
+         "angle weight, per unit of (ts/J)² (and per second with resource weights)"),
+    _ctl("suboptimal", "q_velocity", "1", 15.0,
+         "velocity weight, per unit of (ts/J)² (and per second with resource weights: "
+         "q ts is about the share of a velocity error removed a tick)"),
+    _ctl("suboptimal", "r_muscle1", "1", 1.0,
+         "cost of muscle 1 per (N·m)² of joint torque (times its resource price)",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "r_muscle2", "1", 1.0,
+         "cost of muscle 2 per (N·m)² of joint torque (times its resource price)",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "r_motor", "1", 1.0, "cost of the motor per (N·m)² of joint torque",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "position_gain_1_s", "1/s", 10.0,
          "lambda: the rate a position error becomes a velocity target"),
+    _ctl("suboptimal", "r_muscle_rise", "1", 0.0,
+         "cost of the rise of a muscle's command above its last, per (N·m)², like r_muscle*"),
+    _ctl("suboptimal", "weights", "", "resources",
+         "resources: muscle costs priced by what each store lasts, costs centred on the "
+         "feedforward; absolute: the r_* as they are (exolog's law before)",
+         value_type="string", choices=("resources", "absolute")),
     _ctl("pdg", "kp_Nm_per_rad", "N·m/rad", 60.0, "proportional gain Kp"),
     _ctl("pdg", "kd_Nms_per_rad", "N·m·s/rad", 8.0, "derivative gain Kd"),
     _ctl("pdg", "allocation", "", "split",
