@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""`exolog batch` on 200 one-minute sessions: 1 worker against 2 (issue 12).
+"""`exolog batch` on 200 one-minute sessions: 1 worker against 2.
 
     python bench/bench_batch.py [--sessions 200] [--workers 2] [--devices 4] [--duration 60]
                                 [--repeat 1] [--local processes,distributed]

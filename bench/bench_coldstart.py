@@ -9,7 +9,7 @@ does), then each command runs twice from that install, each time in a fresh proc
 (``common.run_command``): the first run is what a user sees right after ``pip
 install``, the second what they see from then on. CPU is user plus system time of
 that process, which other load on the machine inflates less than wall time. The
-goal (issue 14): a first run costs at most 2 s of CPU more than the second. The
+goal: a first run costs at most 2 s of CPU more than the second. The
 bundled 45 s lift is measured; ``--hours`` adds a generated log of that length.
 """
 

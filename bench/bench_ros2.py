@@ -29,7 +29,7 @@ mcap-ros2-support 0.6.0, numba 0.68.1, file in the page cache), one hour:
     (c) exolog open_log (decode + align)        :   0.24 s, 1,513,752 msg/s
     => exolog decodes the bag 34.9x faster (goal: the hour in under 10 s)
 
-(The baseline ran at 45k msg/s here, not the 17k msg/s quoted in issue 6 for a
+(The baseline ran at 45k msg/s here, not the 17k msg/s once measured on a
 different box; both are measured in the same run, so the ratio is what counts.)
 """
 

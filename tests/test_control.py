@@ -1,4 +1,4 @@
-"""The controllers of SPEC §3 against independent derivations."""
+"""The controllers (docs/model.md, docs/DESIGN.md) against independent derivations."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The same command on the same input gives the same bytes (issue 13, items 5 and 6).
+"""The same command on the same input gives the same bytes.
 
 Run as separate processes, as a user runs them: three times one after another,
 then eight at once on the same inputs (threads and a loaded machine must not

@@ -3,7 +3,7 @@ time exact, gains that do not depend on the range a session covered, honest stds
 
 The plant: ``F = k p ((1 - eps)^2 - beta)/(1 - beta)``, ``beta = 0.3``, ``eps = 0.02 +
 0.12 x`` with ``x`` the travel that shortens the muscle, ``k1 = 430 N/bar``, a valve
-dead time of two ticks and a 30 ms lag (issue 15). ``eps0`` is given (held): with the
+dead time of two ticks and a 30 ms lag. ``eps0`` is given (held): with the
 gains free the quadratic force fixes only three of ``k, beta, c, eps0``.
 """
 

@@ -1,4 +1,4 @@
-"""The model of SPEC §2 against closed forms and the continuous equations."""
+"""The model (docs/model.md) against closed forms and the continuous equations."""
 
 from __future__ import annotations
 

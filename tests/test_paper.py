@@ -35,7 +35,7 @@ def test_suboptimal_returns_within_half_a_degree(fig3):
 
 
 def test_paper_law_never_corrects_a_position_error():
-    # Property (SPEC §3): f1's first row is zero, so a position error persists while
+    # Property of the paper's law: f1's first row is zero, so a position error persists while
     # exolog's variant removes it. No gravity, the arm at rest 3° off its reference.
     p = ModelParams.paper(gravity_m_s2=1e-12)
     n = 200

@@ -1,4 +1,4 @@
-"""Hostile inputs and outputs (issue 13): an input is never written, side files are
+"""Hostile inputs and outputs: an input is never written, side files are
 bounded, every failure is one documented line, a full disk leaves nothing behind.
 
 Exit codes are checked in a subprocess where the process's own behaviour matters

@@ -1,5 +1,5 @@
-"""The elbow joint's dynamics, written once (docs/model.md, with the muscles and valve of
-issue 15 and the torque offset of issue 10).
+"""The elbow joint's dynamics, written once (docs/model.md: the muscles' force models,
+the valve's dead time and lag, the torque offset, the lever or pulley joint).
 
 Every consumer calls these functions: the simulator (:mod:`.simulate`), the
 controllers' one-step prediction (:mod:`.controllers`), and through them resim,

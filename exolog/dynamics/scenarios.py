@@ -160,7 +160,7 @@ def _motor_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.nd
 
 
 # A horizontal motor-driven axis at 1 kHz: no muscles, no gravity, an offset of 15 %
-# of the Coulomb friction (issue 10's real axis).
+# of the Coulomb friction (a real linear axis of that kind, docs/real-logs.md).
 AXIS_TRUTH = HARDWARE_TRUTH.replace(
     sample_time_s=0.001, load_kg=0.5, gravity_moment_Nm=0.0, muscle1_gain_N_per_bar=0.0,
     muscle2_gain_N_per_bar=0.0, pressure_time_constant_s=0.0, viscous_friction_Nms=0.05,

@@ -1,1 +1,1 @@
-"""A seeded fuzz suite of exolog (issue 13): ``python -m tests.fuzz --cases 10000``."""
+"""A seeded fuzz suite of exolog (docs/FUZZ.md): ``python -m tests.fuzz --cases 10000``."""
