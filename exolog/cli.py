@@ -38,14 +38,14 @@ INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "ta
               "mapping")
 
 
-def _progress() -> Callable[[int, int], None] | None:
+def _progress(label: str = "reading") -> Callable[[int, int], None] | None:
     """A progress line on stderr when it is a terminal; nothing otherwise."""
     if not sys.stderr.isatty():
         return None
 
     def show(done: int, total: int) -> None:
         pct = 100.0 * done / total if total else 100.0
-        sys.stderr.write(f"\rreading {pct:5.1f} %")
+        sys.stderr.write(f"\r{label} {pct:5.1f} %")
         if done >= total:
             sys.stderr.write("\r" + " " * 20 + "\r")
         sys.stderr.flush()
@@ -384,6 +384,9 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
 @click.option("--segment", "segment_s", default=0.5, show_default=True,
               type=Bounded(0.0, 86400.0, "s", lo_open=True),
               help="Open-loop horizon in seconds: restart from the measured state this often.")
+@click.option("--settings", "settings_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Proposed settings of the closed loop's law (TOML: a [controller.NAME] "
+                   "table, e.g. from `exolog plan --optimize`).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--strict", is_flag=True, help="Treat data-quality problems as errors (exit 5).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
@@ -392,16 +395,22 @@ def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
 @MAPPING_OPTS
 @_handle_errors
 def resim(log: Path, controller: str, params_file: Path | None, device_file: Path | None,
-          segment_s: float, as_json: bool, strict: bool, output: Path | None,
-          mapping: Path | None, facts: tuple[str, ...]) -> None:
+          segment_s: float, settings_file: Path | None, as_json: bool, strict: bool,
+          output: Path | None, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
-    from .analysis.resim import format_resim, resimulate
+    from .analysis.resim import format_resim, read_settings, resimulate
 
     _outputs(output)
     params, device = _load_params(params_file), _load_device(device_file)
+    settings = None
+    if settings_file is not None:
+        if controller == "recorded":
+            raise click.BadParameter("--settings needs --controller NAME (the law the "
+                                     "settings are for)", param_hint="--settings")
+        settings = read_settings(settings_file, controller)
     session = _open(log, mapping, facts, strict=strict)
     result = resimulate(session, params=params, device=device, controller=controller,
-                        segment_s=segment_s)
+                        segment_s=segment_s, settings=settings)
     _warn(result.warnings)
     if output is not None:
         from .io.convert import write_resim_mcap
@@ -650,15 +659,40 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
               show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@click.option("--optimize", is_flag=True,
+              help="Also search the suboptimal law's settings for the longest operating time "
+                   "(all controllers are planned).")
+@click.option("--max-error-deg", "max_error_deg", type=float, default=1.0, show_default=True,
+              help="With --optimize: the largest tracking RMS error allowed, degrees (the "
+                   "largest error: 3 times it).")
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
-         samples: int, as_json: bool) -> None:
+         samples: int, as_json: bool, optimize: bool, max_error_deg: float) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
+    if not (math.isfinite(max_error_deg) and 0.0 < max_error_deg <= 90.0):
+        raise click.BadParameter(f"must be an angle in (0, 90] degrees, got {max_error_deg}",
+                                 param_hint="--max-error-deg")
     params, device = _load_params(params_file), _load_device(device_file)
+    if optimize:
+        from .analysis.optimize import format_optimized, optimize_plan
+
+        report, found = optimize_plan(load_task(task), params=params, device=device,
+                                      max_error_deg=max_error_deg, samples=samples,
+                                      progress=_progress("searching"))
+        _warn(report.warnings)
+        air = _air_model(report)
+        if as_json:
+            _emit_json({**report.to_dict(), "optimized": found.to_dict(),
+                        "optimize": {**found.search_dict(), "air_model": air}})
+        else:
+            click.echo(format_plan(report))
+            click.echo("")
+        click.echo(format_optimized(found, air), err=as_json)
+        return
     report = run_plan(load_task(task), params=params, device=device,
                       controller=controller, samples=samples, progress=_progress())
     _warn(report.warnings)
@@ -666,6 +700,18 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         _emit_json(report.to_dict())
     else:
         click.echo(format_plan(report))
+
+
+def _air_model(report: object) -> str:
+    """The air model a plan assumed, in words (the device's volume growth)."""
+    from .analysis.device import DeviceSettings
+
+    d = report.resolved.device or DeviceSettings()
+    grow = d.muscle_volume_contracted_L / d.muscle_volume_L
+    if abs(grow - 1.0) < 1e-9:
+        return "air model: constant muscle volume"
+    return (f"air model: muscle volume growing {grow:.2g}x from rest to "
+            f"{100 * d.muscle_max_contraction:g} % contraction")
 
 
 @main.command()

@@ -230,8 +230,10 @@ def controller_drift(table: Table) -> list[str]:
                 inside, outside = list(p.choices), ["no such choice"]
             elif p.range is not None:
                 r, step = p.range, 1 if p.value_type == "integer" else 1e-9
-                inside = [r.lo] + ([r.hi] if math.isfinite(r.hi) else [])
-                outside = [r.lo - step] + ([r.hi + step] if math.isfinite(r.hi) else [])
+                # an open end is outside itself (a weight that must be > 0)
+                lo_in, lo_out = (r.lo + step, r.lo) if r.lo_open else (r.lo, r.lo - step)
+                inside = [lo_in] + ([r.hi] if math.isfinite(r.hi) else [])
+                outside = [lo_out] + ([r.hi + step] if math.isfinite(r.hi) else [])
             else:
                 inside, outside = [], []
             for x in inside:
@@ -300,7 +302,7 @@ DRIFTS: list[tuple[str, Callable[[], Table]]] = [
     ("kernel", lambda: _swapped_kernels("muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar")),
     ("kernel", lambda: _altered("muscle_model", choices=("mckibben", "linear"))),
     ("report", lambda: _altered("viscous_friction_Nms", unit="N·m·s")),
-    ("controller", lambda: _altered("suboptimal.r_muscle1", default=1.0)),
+    ("controller", lambda: _altered("suboptimal.r_muscle1", default=0.5)),
     ("controller", lambda: _altered("pdg.motor_share", limits=dataclasses.replace(
         by_name()["pdg.motor_share"].limits, lo=0.1))),
 ]

@@ -185,7 +185,7 @@ def test_the_page_names_its_own_log_once_and_stderr_still_names_it(lift_report):
     items = page[page.index('<ul class="warnings">'):]
     items = items[:items.index("</ul>")]
     assert f"{log}: " not in items
-    assert html.escape(warned[0][len(log) + 2:], quote=False)[:60] in items
+    assert html.escape(warned[0][len(log) + 2:])[:60] in items   # as the page escapes
 
 
 @pytest.mark.slow
@@ -243,6 +243,22 @@ def test_a_controller_that_misses_the_task_fails_and_is_not_ranked(lift_report):
         pc = r["percentiles"]["operating_h"]
         assert pc["p10"] <= pc["p50"] <= pc["p90"]
     assert "fails the task" in (out / "report.html").read_text()
+
+
+@pytest.mark.slow
+def test_the_plan_names_settings_that_outlast_the_sessions_own_law(lift_report):
+    out, _ = lift_report
+    plan = _json(out)["sessions"][0]["plan"]
+    o, own = plan["optimized"], plan["own_law"]
+    assert o is not None and o["tracking_rms_deg"] <= plan["optimize"]["max_error_deg"]
+    # the session ran exolog's law before; the found settings outlast it, by the gain named
+    assert own["controller"] == "suboptimal" and own["settings"]["weights"] == "absolute"
+    assert own["gain_of_optimized"] == pytest.approx(o["operating_h"]["p50"] /
+                                                     own["operating_h_p50"])
+    assert own["gain_of_optimized"] > 1.0
+    page = (out / "report.html").read_text()
+    assert "[controller.suboptimal]" in page and "the law this session ran" in page
+    assert "The longest operating time found at each tracking error" in page
 
 
 @pytest.mark.slow

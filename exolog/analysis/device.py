@@ -55,6 +55,10 @@ SHAPE_KEYS = ("muscle_beta", "muscle_contraction_per_rad", "muscle_precontractio
 GEOMETRY = "geometry"
 #: How a device file says "not fixed here" for a shape key.
 IDENTIFY = "identify"
+#: ``muscle_volume_at_max_contraction_L = "auto"``: this many times the rest volume
+#: (an assumption: an ideal braid from 20-25 deg grows 2-3 times by 25 % contraction;
+#: end caps and fittings make it less).
+VOLUME_GROWTH_DEFAULT = 1.6
 #: ``battery_ocv_curve = "chemistry"``: the chemistry's curve times the cells in series.
 CHEMISTRY = "chemistry"
 #: Relative difference of the two muscles' lever arms beyond which the one ``c`` of
@@ -117,6 +121,7 @@ class DeviceSettings:
     """
 
     muscle_volume_L: float = 0.25
+    muscle_volume_at_max_contraction_L: float | None = None
     tube_dead_volume_L: float = 0.02
     muscle_nominal_gain_N_per_bar: float = 500.0
     supply_pressure_bar: float = 6.0
@@ -134,9 +139,11 @@ class DeviceSettings:
     motor_winding_resistance_ohm: float = 0.07
     motor_torque_max_Nm: float = 28.0
     motor_continuous_torque_Nm: float = 9.0
+    motor_thermal_time_constant_s: float = 600.0
     drive_efficiency: float = 0.9
     motor_regeneration: bool = False
     valve_power_W: float = 3.0
+    valve_deadband_bar: float = 0.02
     board_power_W: float = 5.0
     battery_voltage_V: float = 24.0
     battery_capacity_Ah: float = 5.0
@@ -179,8 +186,7 @@ class DeviceSettings:
                 continue
             if f.name in _BATTERY_SHAPE:
                 continue  # checked by _check_battery below
-            if (f.name in ("min_supply_bar", *PULLEY_RADIUS_KEYS) or f.name in SHAPE_KEYS) \
-                    and v is None:
+            if (f.name in _AUTO_KEYS or f.name in PULLEY_RADIUS_KEYS) and v is None:
                 continue
             if f.name == "muscle_contraction_per_rad" and v == GEOMETRY:
                 continue
@@ -195,6 +201,12 @@ class DeviceSettings:
                 raise ConfigError(f"{f.name} must be positive, got {v!r}")
         if self.drive_efficiency > 1 or self.battery_usable_fraction > 1:
             raise ConfigError("drive_efficiency and battery_usable_fraction must be at most 1")
+        vmax = self.muscle_volume_at_max_contraction_L
+        if vmax is not None and vmax < self.muscle_volume_L:
+            raise ConfigError(
+                f"muscle_volume_at_max_contraction_L ({vmax:g} L) is below muscle_volume_L "
+                f"({self.muscle_volume_L:g} L): a McKibben muscle's volume grows as it "
+                "contracts; set it to at least the rest volume (equal: a constant volume)")
         if self.tank_count != int(self.tank_count):
             raise ConfigError(f"tank_count must be a whole number, got {self.tank_count!r}")
         msg = first_outside({n: getattr(self, n) for n in FIELDS
@@ -247,6 +259,13 @@ class DeviceSettings:
         """
         return contraction(theta_rad, joint_geometry, lever_arm_m, muscle,
                            self.muscle_rest_length_m)
+
+    @property
+    def muscle_volume_contracted_L(self) -> float:
+        """A muscle's inner volume at ``muscle_max_contraction`` (tube not included), L:
+        the setting, or :data:`VOLUME_GROWTH_DEFAULT` times the rest volume ("auto")."""
+        v = self.muscle_volume_at_max_contraction_L
+        return VOLUME_GROWTH_DEFAULT * self.muscle_volume_L if v is None else float(v)
 
     @property
     def muscle_air_volume_m3(self) -> float:
@@ -361,12 +380,17 @@ class DeviceSettings:
         return dataclasses.replace(self, **changes)
 
 
+#: Settings whose ``None`` means "auto" or "identify" (written as a string in a file).
+_AUTO_KEYS = frozenset({"min_supply_bar", "muscle_volume_at_max_contraction_L", *SHAPE_KEYS,
+                        *PULLEY_RADIUS_KEYS})
+
 #: The battery's settings that are not plain numbers (checked together).
 _BATTERY_SHAPE = frozenset({"battery_chemistry", "battery_cells_series", "battery_ocv_curve"})
 
 _NON_NEGATIVE = frozenset({"battery_polarisation_resistance_ohm", "tube_dead_volume_L",
                            "motor_winding_resistance_ohm",
-                           "valve_power_W", "board_power_W", "battery_internal_resistance_ohm",
+                           "valve_power_W", "valve_deadband_bar", "board_power_W",
+                           "battery_internal_resistance_ohm",
                            "valve_margin_bar", "min_supply_bar"})
 
 #: Comment and unit of every setting, with a section title before the first setting
@@ -467,7 +491,7 @@ def load_device(path: str | Path | None) -> DeviceSettings:
                 raise ConfigError(f"{key} must be true or false, got {value!r}", path)
         elif key in _BATTERY_SHAPE:
             value = _battery_value(key, value, path)
-        elif key == "min_supply_bar" and value == "auto":
+        elif key in ("min_supply_bar", "muscle_volume_at_max_contraction_L") and value == "auto":
             value = None
         elif key in SHAPE_KEYS and value == IDENTIFY:
             value = None
@@ -482,7 +506,8 @@ def load_device(path: str | Path | None) -> DeviceSettings:
         elif isinstance(value, str):
             number = re.match(r"^\s*([-+0-9.eE]+)\s*(\S.*)?$", value)
             fix = f"write {key} = {number.group(1)}" if number else f"write {key} = <number>"
-            extra = ' or "auto"' if key == "min_supply_bar" else (
+            extra = ' or "auto"' if key in ("min_supply_bar",
+                                            "muscle_volume_at_max_contraction_L") else (
                 ', "geometry" or "identify"' if key == "muscle_contraction_per_rad" else
                 ' or "identify"' if key in SHAPE_KEYS else "")
             raise ConfigError(

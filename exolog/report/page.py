@@ -309,7 +309,11 @@ class SessionPage:
             out.append(_kv([("tank check", f"the tank pressure fell {tc['start_bar']:.2f} → "
                              f"{tc['end_bar']:.2f} bar: {sig(tc['tank_NL'], 3)} NL drawn; "
                              f"the muscles' estimate {sig(tc['muscles_NL'], 3)} NL "
-                             f"({tc['difference_percent']:+.0f} %)")]))
+                             f"({tc['difference_percent']:+.0f} %)" + (
+                                 "" if tc.get("implied_volume_growth") is None else
+                                 f"; the drop implies the muscles' volume grows "
+                                 f"{tc['implied_volume_growth']:.2f}× from rest to full "
+                                 "contraction"))]))
         return "".join(out)
 
     def _cycle_table(self, e: Any) -> str:
@@ -367,6 +371,11 @@ class SessionPage:
                 ["task cycles that fit",
                  num(self.key("autonomy", "cycles"), str(a.cycles)) if a.cycles is not None
                  else "–", f"{s['cycle_s']:.1f} s a cycle" if s.get("cycle_s") else ""]]
+        if a.motor_rms_torque_Nm is not None:
+            rows.insert(3, ["motor heat", duration_text(a.motor_heat_h),
+                            f"RMS {a.motor_rms_torque_Nm:.2f} N·m over "
+                            f"{s['motor_thermal_time_constant_s']:g} s, rating "
+                            f"{s['motor_continuous_torque_Nm']:g} N·m"])
         tab = table(["", "time", "at"], rows, raw=True,
                     caption="On a full charge and full tanks, at the session's mean draw.")
         if rem is not None:
@@ -436,16 +445,46 @@ class SessionPage:
                          sig(r.battery_J_per_cycle, 3), sig(r.air_NL_per_cycle, 3),
                          duration_text(r.operating_h) if ok else "–", mid if ok else "–",
                          spread if ok else "–", esc(r.limiting) if ok else "–",
-                         str(r.cycles) if ok and r.cycles is not None else "–", status])
+                         str(r.cycles) if ok and r.cycles is not None else "–",
+                         "–" if r.motor_rms_torque_Nm is None else f"{r.motor_rms_torque_Nm:.2f}",
+                         esc(", ".join(k for k, v in r.chatter.items() if v == "chatter")
+                             or "steady"), status])
         out.append(table(["controller", "RMS error [°]", "largest [°]", "battery a cycle [J]",
                           "air a cycle [NL]", "operating time", "P50", "P10 – P90",
-                          "runs out", "cycles", ""], rows, raw=True,
+                          "runs out", "cycles", "motor RMS [N·m]", "chatter", ""], rows,
+                         raw=True,
                          caption=f"{pl.task}: each controller on the task; percentiles over "
                          f"{pl.samples} parameter draws from {pl.uncertainty_source}. A "
                          f"controller whose arm leaves the reference by more than "
                          f"{pl.tolerance_deg:g}° fails the task and is not ranked."))
         out.append(self.fig(F.plan(pl), "Operating time of the task under each controller; "
                             "bars P10–P90; grey: fails the task."))
+        out.append(self._optimized(pl))
+        return "".join(out)
+
+    def _optimized(self, pl: Any) -> str:
+        """The settings the search found, their gain over the session's law, the front."""
+        o, info = pl.optimized, pl.optimize
+        if not info:
+            return ""
+        if o is None:
+            return f"<p>{esc(info.get('message', ''))}</p>"
+        own = ""
+        if pl.gain_over_own is not None:
+            own = (f" That is {pl.gain_over_own:.2f} times the {duration_text(pl.own_law_h)} "
+                   f"of the law this session ran ({esc(pl.own_law)}).")
+        table_text = "\n".join(["[controller.suboptimal]",
+                                 *(f"{k} = {v:g}" for k, v in o["settings"].items())])
+        out = [f"<p>The suboptimal law's settings that make the task last longest with "
+               f"tracking within {info['max_error_deg']:g}° RMS, the motor within its "
+               f"rating and no chatter ({o['evaluated']} settings tried): "
+               f"{duration_text(o['operating_h']['p50'])} (P50), limited by "
+               f"{esc(o['limiting'])}, tracking {o['tracking_rms_deg']:.2f}° RMS; "
+               f"{o['gain_over_default']:.2f} times the default law.{own} To use them, "
+               f"paste into the task:</p><pre>{esc(table_text)}</pre>"]
+        out.append(self.fig(F.plan_front(pl), "The longest operating time found at each "
+                            "tracking error (the other constraints met), the controllers, "
+                            "the optimized settings (star); dashed: the error allowed."))
         return "".join(out)
 
     def warnings(self) -> str:
