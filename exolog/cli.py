@@ -628,10 +628,12 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--samples", type=int, default=200,
               show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
+@click.option("--shift-h", "shift_h", type=Bounded(0.0, 1000.0, "h", lo_open=True),
+              help="Size the battery (A·h) and the tanks to last this many hours at P10.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
-         samples: int, as_json: bool) -> None:
+         samples: int, shift_h: float | None, as_json: bool) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
@@ -639,7 +641,8 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
     params, device = _load_params(params_file), _load_device(device_file)
     report = run_plan(load_task(task), params=params, device=device,
-                      controller=controller, samples=samples, progress=_progress())
+                      controller=controller, samples=samples, progress=_progress(),
+                      shift_h=shift_h)
     _warn(report.warnings)
     if as_json:
         _emit_json(report.to_dict())

@@ -70,6 +70,7 @@ from ..dynamics.physics import DeviceParams
 from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
+from .tasklang import UNITS_RE, check_time, parse_schedule, parse_soc, seconds
 
 WORKING_RANGE_DEG = (20.0, 90.0)
 #: The heaviest load a task may state (the device's rating is far below).
@@ -91,11 +92,12 @@ UNCERTAIN = {
 #: Upper bounds of the draws where the model has one (beta < 1).
 UNCERTAIN_MAX = {"muscle_beta": 0.95}
 TASK_KEYS = ("name", "load_kg", "start_deg", "theta0_deg", "repetitions", "cycle",
-             "min_supply_bar", "tank_start_bar", "controller")
+             "min_supply_bar", "tank_start_bar", "controller", "duration", "period",
+             "battery_soc_start")
 PERCENTILES = (10, 50, 90)
 
 _NUM = r"([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+(?:[eE][-+]?\d+)?)"
-_DUR = _NUM + r"\s*(s|sec|secs|second|seconds|ms|min|mins|minute|minutes)"
+_DUR = _NUM + r"\s*" + UNITS_RE
 _ANG = _NUM + r"\s*(deg|degree|degrees|°|rad)"
 _MOVE_RE = re.compile(r"^(lift|lower|move)\s+to\s+" + _ANG + r"\s+(?:in|over)\s+" + _DUR + "$",
                       re.I)
@@ -135,6 +137,11 @@ class Task:
     controller_settings: dict[str, dict] = field(default_factory=dict)
     #: Where the muscles switch (eq. 2): a fact of the device's set-up for this task.
     theta0_rad: float = ModelParams().theta0_rad
+    #: ``duration = "2 h"`` (it set ``repetitions``) and ``period = "20 s"``.
+    duration_s: float | None = None
+    period_s: float | None = None
+    #: The battery's state of charge at the start (``None``: full).
+    battery_soc_start: float | None = None
 
     def session_facts(self) -> ModelParams:
         """The planned session's facts on default physics: its load and ``theta0``."""
@@ -144,22 +151,20 @@ class Task:
     def cycle_s(self) -> float:
         return sum(s.duration_s for s in self.steps)
 
+    @property
+    def idle_s(self) -> float:
+        """The device's idle time after each cycle, up to the next period."""
+        return 0.0 if self.period_s is None else max(self.period_s - self.cycle_s, 0.0)
+
     def to_dict(self) -> dict:
         return {"path": self.path, "name": self.name, "load_kg": self.load_kg,
                 "start_deg": math.degrees(self.start_rad),
                 "theta0_deg": math.degrees(self.theta0_rad),
                 "cycle": [s.text for s in self.steps], "cycle_s": self.cycle_s,
                 "repetitions": self.repetitions if self.repetitions is not None
-                else "until empty"}
-
-
-def _seconds(value: float, unit: str) -> float:
-    u = unit.lower()
-    if u == "ms":
-        return value / 1e3
-    if u.startswith("min"):
-        return value * 60.0
-    return value
+                else "until empty", "duration_s": self.duration_s, "period_s": self.period_s,
+                "idle_s": self.idle_s, "battery_soc_start": self.battery_soc_start,
+                "tank_start_bar": self.tank_start_bar}
 
 
 def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskStep:
@@ -172,15 +177,13 @@ def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskSte
     if m:
         verb, a, aunit, t, tunit = m.groups()
         angle = float(a) if aunit.lower() == "rad" else math.radians(float(a))
-        duration = _seconds(float(t), tunit)
+        duration = seconds(float(t), tunit)
         deg = math.degrees(angle)
         lo, hi = WORKING_RANGE_DEG
         if not (lo - 1e-9 <= deg <= hi + 1e-9):
             raise ConfigError(f"{where} '{text}': {deg:g}° is outside the working range "
                               f"{lo:g}°–{hi:g}°; pick a target inside it", path)
-        if not duration > 0:
-            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
-                              f"{duration:g} s", path)
+        check_time(duration, "step_s", f"{where} '{text}'", path)
         verb = verb.lower()
         if verb == "move":
             verb = "lift" if angle > current_rad else "lower"
@@ -196,10 +199,8 @@ def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskSte
     m = _HOLD_RE.match(s)
     if m:
         verb, t, tunit = m.groups()
-        duration = _seconds(float(t), tunit)
-        if not duration > 0:
-            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
-                              f"{duration:g} s", path)
+        duration = seconds(float(t), tunit)
+        check_time(duration, "step_s", f"{where} '{text}'", path)
         return TaskStep(s, verb.lower(), duration)
     if re.search(r"(^|\s)-\d", s) and re.match(r"^(lift|lower|move|hold|rest)\b", s, re.I):
         raise ConfigError(f"{where} '{text}': a duration or angle is negative; durations "
@@ -257,17 +258,8 @@ def load_task(path: str | Path) -> Task:
         raise ConfigError(f"the cycle ends at {math.degrees(current):g}° but starts at "
                           f"{start_deg:g}°; end it where it starts so that it can repeat",
                           path)
-    reps_raw = doc.get("repetitions", 1)
-    if isinstance(reps_raw, str):
-        if reps_raw.strip().lower().replace("_", " ") != "until empty":
-            raise ConfigError(f"repetitions must be a whole number or \"until empty\", got "
-                              f"{reps_raw!r}", path)
-        reps = None
-    elif isinstance(reps_raw, bool) or not isinstance(reps_raw, int) or reps_raw < 1:
-        raise ConfigError(f"repetitions must be a whole number >= 1 or \"until empty\", got "
-                          f"{reps_raw!r}", path)
-    else:
-        reps = int(reps_raw)
+    schedule = parse_schedule(doc, sum(st.duration_s for st in steps), path)
+    soc = parse_soc(doc, path)
     ms_raw = doc.get("min_supply_bar", "auto")
     if ms_raw == "auto":
         ms = None
@@ -297,8 +289,10 @@ def load_task(path: str | Path) -> Task:
     name = doc.get("name", path.stem)
     return Task(path=str(path), name=str(name), load_kg=load, start_rad=math.radians(start_deg),
                 theta0_rad=math.radians(theta0_deg),
-                steps=steps, repetitions=reps, min_supply_bar=ms, tank_start_bar=tank,
-                controller_settings=settings)
+                steps=steps, repetitions=schedule.repetitions, min_supply_bar=ms,
+                tank_start_bar=tank, controller_settings=settings,
+                duration_s=schedule.duration_s, period_s=schedule.period_s,
+                battery_soc_start=soc)
 
 
 def plan_uncertainty(params: DeviceParams | None) -> dict[str, float]:
@@ -346,21 +340,50 @@ class _Setup:
     ref_om: np.ndarray
     phase_of_tick: np.ndarray   # phase name index per tick; -1 warm-up
     first: int                  # first tick of the cycle
+    #: The idle time of a period beyond the simulated idle: drawn at the rate of the
+    #: simulated idle's last ticks, ``idle_rate_ticks`` of them.
+    idle_extra_s: float = 0.0
+    idle_rate_ticks: int = 0
 
 
 PHASE_NAMES = ("lift", "hold", "lower", "rest")
+#: The idle time of a period simulated tick by tick; beyond it the device is steady
+#: (the arm held at the start angle), so the rest is drawn at the rate of its last
+#: ``IDLE_RATE_S``.
+IDLE_SIM_S = 20.0
+IDLE_RATE_S = 5.0
 
 
 def _setup(task: Task, ts: float) -> _Setup:
+    idle_sim = min(task.idle_s, IDLE_SIM_S)
     steps = [Step("hold", WARMUP_S)] + [s.reference_step() for s in task.steps]
+    kinds = [-1] + [PHASE_NAMES.index(s.phase) for s in task.steps]
+    if idle_sim > 0:
+        steps.append(Step("hold", idle_sim))
+        kinds.append(PHASE_NAMES.index("rest"))
     th, om, idx = profile(task.start_rad, steps, ts)
     # the profile ends with one sample at the end angle; drop it so the cycle is
     # exactly its duration
     th, om, idx = th[:-1], om[:-1], idx[:-1]
-    kinds = np.array([-1] + [PHASE_NAMES.index(s.phase) for s in task.steps])
-    phase = kinds[np.clip(idx, 0, None)]
+    phase = np.array(kinds)[np.clip(idx, 0, None)]
     first = int(np.argmax(idx >= 1))
-    return _Setup(np.ascontiguousarray(th), np.ascontiguousarray(om), phase, first)
+    extra = task.idle_s - idle_sim
+    rate_ticks = min(int(round(IDLE_RATE_S / ts)), int(np.sum(idx == len(steps) - 1))) \
+        if extra > 0 else 0
+    return _Setup(np.ascontiguousarray(th), np.ascontiguousarray(om), phase, first,
+                  extra, rate_ticks)
+
+
+def _extended(t: EnergyTotals, tail: EnergyTotals, extra_s: float) -> EnergyTotals:
+    """``t`` plus ``extra_s`` more at the rate of ``tail``."""
+    k = extra_s / tail.duration_s
+    return EnergyTotals(
+        t.duration_s + extra_s, (t.air_NL[0] + k * tail.air_NL[0], t.air_NL[1] + k * tail.air_NL[1]),
+        (t.exergy_J[0] + k * tail.exergy_J[0], t.exergy_J[1] + k * tail.exergy_J[1]),
+        t.motor_electrical_J + k * tail.motor_electrical_J,
+        t.motor_mechanical_J + k * tail.motor_mechanical_J,
+        t.valves_electrical_J + k * tail.valves_electrical_J,
+        t.electronics_electrical_J + k * tail.electronics_electrical_J)
 
 
 def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResult:
@@ -386,9 +409,14 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
     cyc = slice(a, None)
     phases = {name: tot(setup.phase_of_tick == i) for i, name in enumerate(PHASE_NAMES)
               if np.any(setup.phase_of_tick == i)}
+    totals = tot(cyc)
+    if setup.idle_extra_s > 0 and setup.idle_rate_ticks > 0:
+        tail = tot(slice(len(air) - setup.idle_rate_ticks, None))
+        totals = _extended(totals, tail, setup.idle_extra_s)
+        phases["rest"] = _extended(phases["rest"], tail, setup.idle_extra_s)
     err = np.degrees(tr.theta_rad[a:] - setup.ref_th[a:])
     return CycleResult(
-        totals=tot(cyc), phases=phases,
+        totals=totals, phases=phases,
         tracking_rms_deg=float(np.sqrt(np.mean(err**2))),
         tracking_max_deg=float(np.max(np.abs(err))),
         highest_pressure_bar=float(np.max(tr.p_bar[a:])),
@@ -439,13 +467,18 @@ class ControllerPlan:
     task_h: float | None
     samples: int = 0
     percentiles: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: Each parameter sample's cycle with its minimum supply (for the sizing).
+    sample_cycles: list[tuple[CycleResult, float, str]] = field(default_factory=list,
+                                                                repr=False)
+    sizing: Any = None
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "energy_per_cycle": self.cycle.to_dict(),
                 "autonomy": self.autonomy.to_dict(),
                 "task": {"cycles": self.task_cycles, "battery_J": self.task_battery_J,
                          "air_NL": self.task_air_NL, "duration_h": self.task_h},
-                "samples": self.samples, "percentiles": self.percentiles}
+                "samples": self.samples, "percentiles": self.percentiles,
+                **({"sizing": self.sizing.to_dict()} if self.sizing is not None else {})}
 
 
 @dataclass
@@ -476,6 +509,7 @@ class PlanReport:
                 "uncertainty": self.uncertainty,
                 "inertia_kgm2": self.params.J_kgm2,
                 "warnings": self.warnings,
+                **({"sizing": first.sizing.to_dict()} if first.sizing is not None else {}),
                 **self.resolved.to_dict()}
 
 
@@ -503,7 +537,7 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
 def run_plan(task: Task, params: DeviceParams | None = None,
              device: DeviceSettings | None = None, controller: str = "suboptimal",
              samples: int = 200, progress: Callable[[int, int], None] | None = None,
-             seed: int = 0) -> PlanReport:
+             seed: int = 0, shift_h: float | None = None) -> PlanReport:
     """Simulate a planned task and project its operating time (module docstring).
 
     Parameters
@@ -515,6 +549,8 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     samples : parameter samples for the percentiles (used with ``[uncertainty]``).
     progress : called as ``progress(done, total)`` over the samples.
     seed : random seed of the samples.
+    shift_h : size the battery and the tanks to last this many hours at P10
+        (:mod:`exolog.analysis.sizing`); ``None``: no sizing.
     """
     names = ["suboptimal", "suboptimal-paper", "pdg"] if controller == "all" else [controller]
     for nm in names:
@@ -569,18 +605,18 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             ctrl_model = nominal_model(p)
 
             def one(q: ModelParams, nm: str = nm, settings: Any = settings,
-                    ctrl_model: Any = ctrl_model) -> dict[str, float]:
+                    ctrl_model: Any = ctrl_model) -> tuple[CycleResult, float, str]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
                 ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
                                                  task.min_supply_bar)
-                ms_q = min(ms_q, d.tank_start_pressure_bar - 1e-6)
-                return _metrics(cr, _project(d, task, cr, ms_q, src_q))
+                return cr, min(ms_q, d.tank_start_pressure_bar - 1e-6), src_q
 
             rows = []
             workers = max(1, min(os.cpu_count() or 1, 8))
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for row in pool.map(one, draws, chunksize=16):
-                    rows.append(row)
+                for out in pool.map(one, draws, chunksize=16):
+                    plan.sample_cycles.append(out)
+                    rows.append(_metrics(out[0], _project(d, task, *out)))
                     done += 1
                     if progress is not None and (done % 50 == 0 or done == total):
                         progress(done, total)
@@ -597,6 +633,13 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     if not stds and params is not None:
         warnings.append(f"{params.source or 'the parameters'}: no [uncertainty] table; no "
                         "interval (one run at the given parameters)")
+    if shift_h is not None:
+        from .sizing import size_for_shift
+
+        for run in runs:
+            run.sizing = size_for_shift(run, task, d, shift_h)
+            if run.sizing.note:
+                warnings.append(f"{task.path}: under {run.controller}: {run.sizing.note}")
     return PlanReport(task=task, resolved=resolved, runs=runs, uncertainty=stds,
                       warnings=warnings)
 
@@ -614,7 +657,8 @@ def format_plan(r: PlanReport) -> str:
     """The report ``exolog plan`` prints."""
     t = r.task
     reps = t.repetitions if t.repetitions is not None else "until empty"
-    lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}",
+    every = f", one every {t.period_s:g} s" if t.period_s is not None else ""
+    lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}{every}",
              "  " + " → ".join(s.text for s in t.steps),
              f"  model J = {r.params.J_kgm2:.4f} kg·m², ts = {r.params.sample_time_s * 1e3:g} ms"]
     lines.append("")
@@ -645,6 +689,12 @@ def format_plan(r: PlanReport) -> str:
                          f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
                          f"{run.task_air_NL:.2f} NL (start-up fill "
                          f"{run.cycle.startup_air_NL:.3f} NL included)")
+    for run in r.runs:
+        z = run.sizing
+        if z is not None and z.tank_count is not None and z.battery_capacity_Ah is not None:
+            lines.append(f"to last {z.shift_h:g} h at P10 under {run.controller}: "
+                         f"{z.battery_capacity_Ah:g} A·h battery, {z.tank_count} tank(s) "
+                         f"(operating {_h(z.operating_h_p10)} at P10)")
     for run in r.runs:
         if not run.percentiles:
             continue

@@ -1,0 +1,215 @@
+"""The task language (duration, period, ranges of times) and the sizing of `plan --shift-h`."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from exolog.analysis import plan as plan_mod
+from exolog.analysis.device import DeviceSettings, default_device_toml
+from exolog.analysis.plan import load_task, run_plan
+from exolog.analysis.sizing import BATTERY_STEP_AH
+from exolog.cli import main
+from exolog.dynamics.physics import DeviceParams, load_device_params
+from exolog.dynamics.scenarios import HARDWARE_TRUTH
+from exolog.errors import ConfigError
+
+from conftest import REPO
+
+#: A short cycle, cheap to simulate.
+LIGHT = 'load_kg = 3\ntheta0_deg = 15\ncycle = ["lift to 60 deg in 1 s", "lower to 20 deg in 1 s"]\n'
+
+
+@pytest.fixture(scope="module")
+def truth(tmp_path_factory):
+    """The simulated device's parameters, without and with an ``[uncertainty]`` table."""
+    folder = tmp_path_factory.mktemp("tasks")
+    exact = folder / "truth.toml"
+    exact.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml())
+    unc = folder / "unc.toml"
+    unc.write_text(exact.read_text() + "\n[uncertainty]\ninertia_kgm2 = 0.03\n"
+                   "muscle1_gain_N_per_bar = 20.0\npressure_time_constant_s = 0.004\n")
+    return load_device_params(exact), load_device_params(unc)
+
+
+def _task(tmp_path, extra: str = "", body: str = LIGHT):
+    f = tmp_path / "task.toml"
+    f.write_text(extra + "\n" + body)
+    return f
+
+
+# -- the language ----------------------------------------------------------------------
+@pytest.mark.parametrize("extra,reps,duration_s,period_s", [
+    ('duration = "2 h"', math.ceil(7200 / 2.0), 7200.0, None),
+    ('duration = "7 s"', 4, 7.0, None),                 # the cycle that starts at 6 s ends
+    ('duration = "90 min"\nperiod = "20 s"', 270, 5400.0, 20.0),
+    ('period = "1500 ms"\nrepetitions = 3', None, None, None),   # shorter than the cycle
+    ('period = "0.5 min"\nrepetitions = 3', 3, None, 30.0),
+    ('duration = "1 hour"\nperiod = "2 s"', 1800, 3600.0, 2.0),  # back to back
+])
+def test_duration_and_period(tmp_path, extra, reps, duration_s, period_s):
+    f = _task(tmp_path, extra)
+    if reps is None:
+        with pytest.raises(ConfigError, match="shorter than the cycle"):
+            load_task(f)
+        return
+    t = load_task(f)
+    assert (t.repetitions, t.duration_s, t.period_s) == (reps, duration_s, period_s)
+    assert t.idle_s == pytest.approx(0.0 if period_s is None else period_s - 2.0)
+    d = t.to_dict()
+    assert d["duration_s"] == duration_s and d["period_s"] == period_s
+
+
+def test_step_units_include_hours(tmp_path):
+    t = load_task(_task(tmp_path, body='load_kg = 1\ncycle = ["lift to 60 deg in 500 ms", '
+                        '"hold for 0.01 h", "lower to 20 deg in 0.02 min"]\n'))
+    assert [s.duration_s for s in t.steps] == pytest.approx([0.5, 36.0, 1.2])
+
+
+def test_a_step_of_1e20_s_is_a_task_file_error(tmp_path):
+    """It used to overflow an allocation inside the simulation (an internal error, exit 1)."""
+    f = _task(tmp_path, body='load_kg = 2\ncycle = ["lift to 70 deg in 1.5 s", '
+              '"hold for 1e20 s", "lower to 20 deg in 1.5 s"]\n')
+    res = subprocess.run([sys.executable, "-m", "exolog", "plan", str(f)], cwd=REPO,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 6, res.stderr
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in res.stderr
+    assert str(f) in err and "cycle[1]" in err and "1e20" in err and "1 h" in err
+
+
+@pytest.mark.parametrize("extra,body,needle", [
+    ('duration = "2"', LIGHT, "with its unit"),
+    ("duration = 7200", LIGHT, "with its unit"),
+    ('duration = "2 fortnights"', LIGHT, "with its unit"),
+    ('duration = "0 h"', LIGHT, "positive"),
+    ('duration = "1e20 s"', LIGHT, "outside the range of a duration"),
+    ('duration = "nan h"', LIGHT, "with its unit"),
+    ('period = "1e20 s"', LIGHT, "outside the range of a period"),
+    ('period = "-3 s"', LIGHT, "positive"),
+    ('period = "1 s"', LIGHT, "shorter than the cycle"),
+    ('duration = "2 h"\nrepetitions = 4', LIGHT, "not both"),
+    ("repetitions = 100000000", LIGHT, "until empty"),
+    ('duration = "999 h"\nperiod = "1 ms"', 'load_kg = 1\ncycle = ["rest for 1 ms"]\n',
+     "more than"),
+    ("", 'load_kg = 1\ncycle = ["rest for 59 min", "hold for 59 min"]\n', "range of a cycle"),
+    ("", 'load_kg = 1\ncycle = ["rest for 2 h"]\n', "range of a step"),
+    ("", 'load_kg = 1\ncycle = ["rest for 0.1 ms"]\n', "range of a step"),
+    ("battery_soc_start = 1.5", LIGHT, "battery_soc_start"),
+    ('battery_soc_start = "full"', LIGHT, "battery_soc_start"),
+])
+def test_bad_times_are_task_file_errors(runner, tmp_path, extra, body, needle):
+    f = _task(tmp_path, extra, body)
+    res = runner.invoke(main, ["plan", str(f)])
+    assert res.exit_code == 6, (res.exit_code, res.stderr)
+    assert isinstance(res.exception, SystemExit), res.exception
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1 and needle in err and str(f) in err
+
+
+def test_examples_with_duration_and_period_load():
+    t = load_task(REPO / "examples" / "tasks" / "shift_2kg_every_20s.toml")
+    assert t.period_s == 20.0 and t.duration_s == 8 * 3600.0
+    assert t.repetitions == 8 * 3600 // 20
+
+
+# -- a period's idle -----------------------------------------------------------------
+def test_period_adds_the_idle_and_its_extrapolation_matches_a_full_simulation(
+        tmp_path, truth, monkeypatch):
+    exact, _ = truth
+    back_to_back = run_plan(load_task(_task(tmp_path)), params=exact, samples=1).runs[0]
+    t = load_task(_task(tmp_path, 'period = "32 s"\nrepetitions = 5'))
+    extrapolated = run_plan(t, params=exact, samples=1).runs[0]
+    monkeypatch.setattr(plan_mod, "IDLE_SIM_S", 1000.0)   # simulate the whole idle
+    full = run_plan(t, params=exact, samples=1).runs[0]
+    a, b, c = (r.cycle.totals for r in (back_to_back, extrapolated, full))
+    assert (a.duration_s, b.duration_s, c.duration_s) == pytest.approx((2.0, 32.0, 32.0))
+    # 30 s idle, 10 s of it drawn at the rate of the simulated idle's end
+    assert b.battery_J == pytest.approx(c.battery_J, rel=0.01)
+    assert b.air_total_NL == pytest.approx(c.air_total_NL, rel=0.03)
+    # the board runs through the idle: 30 s more of its power, at least
+    d = DeviceSettings()
+    assert b.electronics_electrical_J == pytest.approx(a.electronics_electrical_J
+                                                       + 30.0 * d.board_power_W)
+    assert b.battery_J > a.battery_J + 30.0 * d.board_power_W - 1e-9
+    assert extrapolated.task_h == pytest.approx(5 * 32.0 / 3600.0)
+    assert set(extrapolated.cycle.phases) == {"lift", "lower", "rest"}
+
+
+# -- sizing --------------------------------------------------------------------------
+def _device_file(tmp_path, d: DeviceSettings):
+    f = tmp_path / f"device_{d.battery_capacity_Ah:g}_{d.tank_count}.toml"
+    f.write_text(default_device_toml(d))
+    return f
+
+
+def test_sizing_matches_the_closed_form_without_uncertainty(tmp_path, truth):
+    exact, _ = truth
+    r = run_plan(load_task(_task(tmp_path)), params=exact, samples=1, shift_h=3.0)
+    run, d = r.runs[0], DeviceSettings()
+    z = run.sizing
+    a = run.autonomy
+    # battery_h = V C f / P; air_h = n V_tank (p_start - p_min) / p_atm / rate
+    need_Ah = 3.0 * a.battery_W / (d.battery_voltage_V * d.battery_usable_fraction)
+    assert z.battery_capacity_Ah == pytest.approx(
+        math.ceil(need_Ah / BATTERY_STEP_AH - 1e-9) * BATTERY_STEP_AH)
+    per_tank_NL = a.air_usable_NL / d.tank_count
+    assert z.tank_count == math.ceil(3.0 * a.air_NL_per_h / per_tank_NL)
+    assert z.operating_h_p10 >= 3.0
+    assert r.to_dict()["sizing"]["battery_capacity_Ah"] == z.battery_capacity_Ah
+
+
+def test_sized_stores_last_the_shift_and_one_size_smaller_does_not(runner, tmp_path, truth):
+    """A second plan with the sizes: lasts at P10; a tank fewer or 0.1 A·h less: not."""
+    _, unc = truth
+    shift = 1.5
+    task = _task(tmp_path, 'repetitions = "until empty"')
+    res = runner.invoke(main, ["plan", str(task), "--params", unc.source, "--samples", "8",
+                               "--shift-h", str(shift), "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    z = json.loads(res.stdout)["sizing"]
+    cap, n = z["battery_capacity_Ah"], z["tank_count"]
+    assert z["percentile"] == 10 and n >= 2 and cap > BATTERY_STEP_AH
+
+    def p10(capacity: float, tanks: int) -> float:
+        f = _device_file(tmp_path, DeviceSettings(battery_capacity_Ah=capacity,
+                                                  tank_count=tanks))
+        out = runner.invoke(main, ["plan", str(task), "--params", unc.source, "--device",
+                                   str(f), "--samples", "8", "--json"])
+        assert out.exit_code == 0, (out.stderr, out.exception)
+        return json.loads(out.stdout)["percentiles"]["operating_h"]["p10"]
+
+    assert p10(cap, n) >= shift
+    assert p10(round(cap - BATTERY_STEP_AH, 10), n) < shift
+    assert p10(cap, n - 1) < shift
+
+
+def test_sizing_says_when_no_store_is_enough(tmp_path, truth):
+    exact, _ = truth
+    r = run_plan(load_task(_task(tmp_path)), params=exact, samples=1, shift_h=900.0)
+    z = r.runs[0].sizing
+    assert z.tank_count is None and z.battery_capacity_Ah is None and "100 tanks" in z.note
+    assert any("100 tanks" in w for w in r.warnings)
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "nan", "1e20"])
+def test_bad_shift_is_a_usage_error(runner, value):
+    res = runner.invoke(main, ["plan", str(REPO / "examples" / "tasks" / "lift_5kg.toml"),
+                               "--shift-h", value])
+    assert res.exit_code == 2 and "--shift-h" in res.stderr
+
+
+def test_schema_lists_every_task_key_and_the_time_units():
+    schema = json.loads((REPO / "schemas" / "exolog.Task.json").read_text())
+    assert set(schema["properties"]) == set(plan_mod.TASK_KEYS)
+    import re
+
+    step = re.compile(schema["properties"]["cycle"]["items"]["pattern"])
+    period = re.compile(schema["properties"]["period"]["pattern"])
+    for text in ("hold for 0.5 h", "lift to 70 deg in 1.5 s", "rest for 200 ms"):
+        assert step.match(text)
+    assert period.match("20 s") and period.match("2 h") and not period.match("20")
