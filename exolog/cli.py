@@ -583,13 +583,19 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
               help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@click.option("--follow", is_flag=True,
+              help="LOG is still being written: read it again as it grows until it is "
+                   "closed (or Ctrl-C); one updating line on a terminal, else a JSON "
+                   "document a line per update.")
+@click.option("--interval", "interval_s", type=Bounded(0.0, 3600.0, "s", lo_open=True),
+              default=2.0, show_default=True, help="With --follow: seconds between readings.")
 @MAPPING_OPTS
 @_handle_errors
 def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
              battery_Ah: float | None,
              tank_L: float | None, tanks: int | None, tank_bar: float | None,
-             min_supply_bar: str, as_json: bool, mapping: Path | None,
-             facts: tuple[str, ...]) -> None:
+             min_supply_bar: str, as_json: bool, follow: bool, interval_s: float,
+             mapping: Path | None, facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
     from .analysis.autonomy import device_with, format_autonomy, session_autonomy
     from .analysis.device import DeviceSettings
@@ -609,6 +615,9 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
     params = _load_params(params_file)
     device = device_with(_load_device(device_file) or DeviceSettings(), battery_Ah=battery_Ah,
                          tank_L=tank_L, tanks=tanks, tank_bar=tank_bar)
+    if follow:
+        _follow(log, params, device, min_supply, interval_s, mapping, facts)
+        return
     session = _open(log, mapping, facts)
     report = session_autonomy(session, params=params, device=device,
                               min_supply_bar=min_supply)
@@ -617,6 +626,50 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
         _emit_json(report.to_dict())
     else:
         click.echo(format_autonomy(report))
+
+
+def _follow(log: Path, params: Any, device: Any, min_supply: float | None, interval_s: float,
+            mapping: Path | None, facts: tuple[str, ...]) -> None:
+    """``autonomy --follow``: one updating line on a terminal, else JSON lines."""
+    from .analysis.follow import Update, follow
+    from .io import open_log
+    from .io.mapping import parse_facts
+
+    tty = sys.stdout.isatty()
+
+    def emit(u: Update) -> None:
+        if not tty:
+            click.echo(json.dumps(json_safe(u.to_dict()), ensure_ascii=False))
+            return
+        q = u.operating_h
+        sys.stdout.write(f"\r\033[K{u.log}: {u.duration_s:.0f} s logged; time left "
+                         f"{_hours(q['p50'])} (P10 {_hours(q['p10'])}, P90 "
+                         f"{_hours(q['p90'])}), limited by {u.limiting}"
+                         f"{'; closed' if u.closed else ''}")
+        sys.stdout.flush()
+
+    def waiting(reason: str) -> None:
+        if tty:
+            sys.stdout.write(f"\r\033[K{log}: waiting for data ({_one_line(reason, 80)})")
+            sys.stdout.flush()
+
+    facts_d = parse_facts(facts)
+    try:
+        last = follow(log, emit, params=params, device=device, min_supply_bar=min_supply,
+                      interval_s=interval_s, waiting=waiting,
+                      read=lambda p: open_log(p, mapping=mapping, facts=facts_d))
+    except KeyboardInterrupt:
+        last = None
+    if tty:
+        sys.stdout.write("\n")
+    if last is not None:
+        _warn(last.warnings)
+
+
+def _hours(x: float) -> str:
+    if not math.isfinite(x):
+        return "unlimited"
+    return f"{x:.2f} h" if x >= 0.1 else f"{x * 60:.1f} min"
 
 
 @main.command()
