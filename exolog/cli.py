@@ -35,7 +35,7 @@ from .fileio import check_output_folder, input_behind, json_safe, protect_inputs
 REPORT_FORMATS = ("html", "pdf", "json")
 #: Keyword arguments of the commands that name files the command reads.
 INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
-              "mapping")
+              "mapping", "from_log")
 
 
 def _progress() -> Callable[[int, int], None] | None:
@@ -683,17 +683,27 @@ def _hours(x: float) -> str:
               help="Parameter samples for the interval (with identified uncertainties).")
 @click.option("--shift-h", "shift_h", type=Bounded(0.0, 1000.0, "h", lo_open=True),
               help="Size the battery (A·h) and the tanks to last this many hours at P10.")
+@click.option("--from", "from_log", type=click.Path(dir_okay=False, path_type=Path),
+              help="Start the task where this session's log ended: its charge, pack, "
+                   "tank pressure and leak.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@MAPPING_OPTS
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
-         samples: int, shift_h: float | None, as_json: bool) -> None:
+         samples: int, shift_h: float | None, from_log: Path | None, as_json: bool,
+         mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
     params, device = _load_params(params_file), _load_device(device_file)
-    report = run_plan(load_task(task), params=params, device=device,
+    the_task = load_task(task)
+    if from_log is not None:
+        from .analysis.planstate import start_from_log
+
+        the_task = start_from_log(the_task, _open(from_log, mapping, facts), device, params)
+    report = run_plan(the_task, params=params, device=device,
                       controller=controller, samples=samples, progress=_progress(),
                       shift_h=shift_h)
     _warn(report.warnings)

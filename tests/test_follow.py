@@ -29,11 +29,16 @@ class Trickle:
     """A file that takes each write in pieces of ``piece`` bytes, flushed, ``pause_s`` apart.
 
     A reader in between sees the last chunk cut anywhere, as a logger's file is.
+    ``gates`` are ``(offset, event)``: past ``offset`` bytes the writing waits for
+    ``event`` (the reader has seen the file so far), so that a loaded machine still
+    sees the log at several lengths.
     """
 
-    def __init__(self, path: Path, piece: int, pause_s: float) -> None:
+    def __init__(self, path: Path, piece: int, pause_s: float,
+                 gates: list[tuple[int, threading.Event]] = ()) -> None:
         self.fh = open(path, "wb")
         self.piece, self.pause_s = piece, pause_s
+        self.gates = sorted(gates, key=lambda g: g[0])
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
@@ -44,6 +49,8 @@ class Trickle:
             if self.fh.tell() % self.piece == 0:   # a piece is whole: out, then a pause
                 self.fh.flush()
                 time.sleep(self.pause_s)
+                while self.gates and self.fh.tell() >= self.gates[0][0]:
+                    self.gates.pop(0)[1].wait(timeout=120)
         return len(data)
 
     def tell(self) -> int:
@@ -53,11 +60,12 @@ class Trickle:
         self.fh.close()
 
 
-def write_slowly(path: Path, sim, piece: int = 4096, pause_s: float = 0.008) -> None:
+def write_slowly(path: Path, sim, piece: int = 4096, pause_s: float = 0.008,
+                 gates: list[tuple[int, threading.Event]] = ()) -> None:
     """The simulated session as a v1 log, through the mcap writer, a piece at a time."""
     from mcap.writer import CompressionType, Writer
 
-    out = Trickle(path, piece, pause_s)
+    out = Trickle(path, piece, pause_s, gates)
     w = Writer(out, chunk_size=32 * 1024, compression=CompressionType.ZSTD)
     w.start(profile="", library=f"exolog {__version__}")
     chan = {}
@@ -77,23 +85,38 @@ def write_slowly(path: Path, sim, piece: int = 4096, pause_s: float = 0.008) -> 
     out.close()
 
 
+def _finished(tmp_path, sim) -> Path:
+    path = tmp_path / "done.mcap"
+    write_slowly(path, sim, piece=1 << 20, pause_s=0.0)
+    return path
+
+
 @pytest.fixture(scope="module")
 def sim():
     return simulate_scenario("lift", seed=5, duration_s=60.0)
 
 
 def test_follow_a_log_being_written_ends_at_the_finished_logs_time_left(tmp_path, sim):
+    size = _finished(tmp_path, sim).stat().st_size
     path = tmp_path / "live.mcap"
-    # about 5 s of writing: several readings, each cut somewhere
-    writer = threading.Thread(target=write_slowly, args=(path, sim, 4096, 0.03))
+    # the writing waits at a third and at two thirds until the follower has printed
+    # another update; in between it trickles, so each reading is cut somewhere
+    gates = [(size // 3, threading.Event()), (2 * size // 3, threading.Event())]
+    writer = threading.Thread(target=write_slowly, args=(path, sim, 4096, 0.005, gates))
     writer.start()
-    proc = subprocess.run([sys.executable, "-m", "exolog", "autonomy", str(path), "--follow",
-                           "--interval", "0.3"], cwd=REPO, capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.Popen([sys.executable, "-m", "exolog", "autonomy", str(path), "--follow",
+                             "--interval", "0.3"], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if len(lines) <= len(gates):
+            gates[len(lines) - 1][1].set()
+    proc.wait(timeout=300)
     writer.join()
-    assert proc.returncode == 0, proc.stderr
-    updates = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert len(updates) >= 3, proc.stdout
+    assert proc.returncode == 0, proc.stderr.read()
+    updates = [json.loads(line) for line in lines]
+    assert len(updates) >= 3, lines
     assert updates[-1]["closed"] and not any(u["closed"] for u in updates[:-1])
     durations = [u["duration_s"] for u in updates]
     assert durations == sorted(durations) and durations[0] < 0.8 * durations[-1]
@@ -139,12 +162,6 @@ def test_follow_refuses_a_file_that_is_not_mcap(tmp_path):
     f.write_bytes(b"just some text, no log at all\n")
     with pytest.raises(LogError, match="MCAP magic"):
         follow(f, lambda u: None, sleep=lambda s: None)
-
-
-def _finished(tmp_path, sim) -> Path:
-    path = tmp_path / "done.mcap"
-    write_slowly(path, sim, piece=1 << 20, pause_s=0.0)
-    return path
 
 
 @pytest.mark.slow

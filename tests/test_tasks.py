@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from exolog.analysis import plan as plan_mod
@@ -147,16 +148,31 @@ def _device_file(tmp_path, d: DeviceSettings):
     return f
 
 
+#: A pack with a closed form: no resistance, OCV 20 V empty to 30 V full, linear; the
+#: cut-off at 22 V is a state of charge of 0.2. At a power P it lasts
+#: ``Q ∫ OCV ds / P`` from the start charge s0 down to 0.2:
+#: ``Q (20 (s0 - 0.2) + 5 (s0² - 0.04)) / P`` hours.
+LINEAR_PACK = dict(battery_ocv_curve=((0.0, 20.0), (1.0, 30.0)), battery_cutoff_V=22.0,
+                   battery_internal_resistance_ohm=0.0, battery_polarisation_resistance_ohm=0.0)
+
+
+def _linear_pack_h(capacity_Ah: float, s0: float, power_W: float) -> float:
+    return capacity_Ah * (20.0 * (s0 - 0.2) + 5.0 * (s0 ** 2 - 0.04)) / power_W
+
+
 def test_sizing_matches_the_closed_form_without_uncertainty(tmp_path, truth):
     exact, _ = truth
-    r = run_plan(load_task(_task(tmp_path)), params=exact, samples=1, shift_h=3.0)
-    run, d = r.runs[0], DeviceSettings()
+    d = DeviceSettings(**LINEAR_PACK)
+    r = run_plan(load_task(_task(tmp_path)), params=exact, device=d, samples=1, shift_h=3.0)
+    run = r.runs[0]
     z = run.sizing
     a = run.autonomy
-    # battery_h = V C f / P; air_h = n V_tank (p_start - p_min) / p_atm / rate
-    need_Ah = 3.0 * a.battery_W / (d.battery_voltage_V * d.battery_usable_fraction)
+    assert a.battery_h == pytest.approx(_linear_pack_h(d.battery_capacity_Ah, 1.0,
+                                                       a.battery_W), rel=1e-6)
+    need_Ah = 3.0 / _linear_pack_h(1.0, 1.0, a.battery_W)
     assert z.battery_capacity_Ah == pytest.approx(
         math.ceil(need_Ah / BATTERY_STEP_AH - 1e-9) * BATTERY_STEP_AH)
+    # air_h = n V_tank (p_start - p_min) / p_atm / rate
     per_tank_NL = a.air_usable_NL / d.tank_count
     assert z.tank_count == math.ceil(3.0 * a.air_NL_per_h / per_tank_NL)
     assert z.operating_h_p10 >= 3.0
@@ -188,6 +204,46 @@ def test_sized_stores_last_the_shift_and_one_size_smaller_does_not(runner, tmp_p
     assert p10(cap, n - 1) < shift
 
 
+# -- the start state and the plan's battery ------------------------------------------
+def test_battery_soc_start_follows_the_curve(tmp_path, truth):
+    exact, _ = truth
+    d = DeviceSettings(**LINEAR_PACK)
+    full = run_plan(load_task(_task(tmp_path)), params=exact, device=d, samples=1).runs[0]
+    t = load_task(_task(tmp_path, "battery_soc_start = 0.6"))
+    part = run_plan(t, params=exact, device=d, samples=1)
+    a = part.runs[0].autonomy
+    assert a.battery_h == pytest.approx(_linear_pack_h(d.battery_capacity_Ah, 0.6,
+                                                       a.battery_W), rel=1e-6)
+    assert a.battery_h / full.autonomy.battery_h == pytest.approx(9.6 / 20.8, rel=1e-6)
+    start = part.to_dict()["start"]
+    assert start["state_of_charge"] == {"value": 0.6, "std": 0.0}
+    assert start["source"] == "task file" and start["battery_cutoff_V"] == 22.0
+    # below the cut-off already: nothing left
+    t0 = load_task(_task(tmp_path, "battery_soc_start = 0.1"))
+    assert run_plan(t0, params=exact, device=d, samples=1).runs[0].autonomy.battery_h == 0
+
+
+def test_plan_battery_is_the_circuit_stepped_to_its_cut_off(tmp_path, truth):
+    """The plan's time to the cut-off against the circuit stepped sample by sample."""
+    from exolog.analysis.battery import BatteryModel, discharge
+
+    exact, _ = truth
+    # a small pack, so that stepping it to the cut-off is short; R0 and the RC pair on
+    d = DeviceSettings(battery_capacity_Ah=0.02, battery_internal_resistance_ohm=0.3)
+    t = load_task(_task(tmp_path, "battery_soc_start = 0.5"))
+    r = run_plan(t, params=exact, device=d, samples=1)
+    run = r.runs[0]
+    from exolog.analysis.plan import _setup, simulate_cycle
+
+    cyc = simulate_cycle(r.params, "suboptimal", _setup(t, r.params.sample_time_s), d)
+    ts = r.params.sample_time_s
+    reps = int(math.ceil(1.5 * run.autonomy.battery_h * 3600.0 / cyc.totals.duration_s))
+    steps = discharge(BatteryModel.from_device(d), 0.5, ts, power_W=np.tile(cyc.duty_W, reps))
+    k = steps.first_below(d.battery_cutoff_V)
+    assert k is not None
+    assert run.autonomy.battery_h == pytest.approx(k * ts / 3600.0, rel=0.02)
+
+
 def test_sizing_says_when_no_store_is_enough(tmp_path, truth):
     exact, _ = truth
     r = run_plan(load_task(_task(tmp_path)), params=exact, samples=1, shift_h=900.0)
@@ -213,3 +269,66 @@ def test_schema_lists_every_task_key_and_the_time_units():
     for text in ("hold for 0.5 h", "lift to 70 deg in 1.5 s", "rest for 200 ms"):
         assert step.match(text)
     assert period.match("20 s") and period.match("2 h") and not period.match("20")
+
+
+@pytest.fixture(scope="module")
+def part_used_log(tmp_path_factory):
+    """A lift session whose pack is the device's circuit started at 60 %, its tank leaking.
+
+    The bus voltage is the circuit's terminal voltage stepped under the logged motor
+    current plus the board's and valves' draw: the truth of the end charge.
+    """
+    from exolog.analysis.battery import BatteryModel, discharge
+    from exolog.dynamics.scenarios import START_NS, simulate_scenario
+    from exolog.io.writer import Stream, write_log
+
+    d = DeviceSettings()
+    sim = simulate_scenario("lift", seed=11, duration_s=60.0, leak_NL_per_min=0.5)
+    streams = []
+    for s in sim.streams:
+        if s.topic == "/exo/power":
+            t = np.asarray(s.log_time_ns)
+            dt = float(np.median(np.diff(t))) / 1e9
+            amps = np.asarray(s.fields["motor_current_A"]) + (d.board_power_W + 3.0) / 25.0
+            steps = discharge(BatteryModel.from_device(d), 0.6, dt, current_A=amps)
+            s = Stream(s.topic, s.log_time_ns, {**s.fields, "bus_voltage_V": steps.terminal_V})
+            end_soc = float(steps.soc[-1] - amps[-1] * dt / 3600.0 / d.battery_capacity_Ah)
+        streams.append(s)
+    path = tmp_path_factory.mktemp("from") / "part_used.mcap"
+    write_log(path, sim.info, streams, start_ns=START_NS)
+    return path, end_soc
+
+
+def test_plan_from_a_log_starts_at_its_end_state(runner, tmp_path, truth, part_used_log):
+    from exolog.io import read_log
+
+    log, end_soc = part_used_log
+    exact, _ = truth
+    task = _task(tmp_path, "battery_soc_start = 0.9")
+    res = runner.invoke(main, ["plan", str(task), "--params", exact.source, "--from", str(log),
+                               "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    out = json.loads(res.stdout)
+    st = out["start"]
+    assert st["source"] == str(log)
+    assert st["state_of_charge"]["value"] == pytest.approx(end_soc, abs=0.05)
+    assert "battery_soc_start replaced" in res.stderr
+    tank = read_log(log).power_raw["tank_pressure_bar"]
+    assert st["tank_pressure_bar"] == pytest.approx(float(tank[np.isfinite(tank)][-1]), abs=0.05)
+    assert st["leak_NL_per_min"] == pytest.approx(0.5, rel=0.3)
+    # against the same task stated in its file: the same charge and tank, no leak
+    same = _task(tmp_path, f"battery_soc_start = {st['state_of_charge']['value']!r}\n"
+                 f"tank_start_bar = {st['tank_pressure_bar']!r}")
+    ref = run_plan(load_task(same), params=exact, samples=1).runs[0].autonomy
+    a = out["controllers"]["suboptimal"]["autonomy"]
+    assert a["air_usable_NL"] == pytest.approx(ref.air_usable_NL)
+    rate = ref.air_NL_per_h / 60.0                     # NL/min of the muscles
+    assert a["air_h"] == pytest.approx(ref.air_h * rate / (rate + st["leak_NL_per_min"]))
+    dev = DeviceSettings()
+    if (st["battery_internal_resistance_ohm"], st["battery_polarisation_resistance_ohm"],
+            st["battery_polarisation_time_constant_s"]) == (
+            dev.battery_internal_resistance_ohm, dev.battery_polarisation_resistance_ohm,
+            dev.battery_polarisation_time_constant_s):   # the log did not move the priors
+        assert a["battery_h"] == pytest.approx(ref.battery_h, rel=1e-6)
+    assert a["battery_h"] < 0.7 * run_plan(load_task(_task(tmp_path)), params=exact,
+                                           samples=1).runs[0].autonomy.battery_h

@@ -71,6 +71,7 @@ from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
 from .tasklang import UNITS_RE, check_time, parse_schedule, parse_soc, seconds
+from .planstate import StartState, battery_h_per_Ah, draw_socs, task_state
 
 WORKING_RANGE_DEG = (20.0, 90.0)
 #: The heaviest load a task may state (the device's rating is far below).
@@ -142,6 +143,14 @@ class Task:
     period_s: float | None = None
     #: The battery's state of charge at the start (``None``: full).
     battery_soc_start: float | None = None
+    #: Where the task starts when not where the file says (``plan --from LOG``).
+    start_state: StartState | None = None
+
+    def start(self) -> StartState:
+        """The device at the task's start: ``--from``'s state, else the file's."""
+        if self.start_state is not None:
+            return self.start_state
+        return task_state(self.battery_soc_start, self.tank_start_bar)
 
     def session_facts(self) -> ModelParams:
         """The planned session's facts on default physics: its load and ``theta0``."""
@@ -324,6 +333,11 @@ class CycleResult:
     highest_pressure_bar: float
     startup_air_NL: float
     motor_losses_J: float
+    #: The battery's power tick by tick over the cycle (the idle's rest at its rate),
+    #: the duty the pack's circuit runs; and what it gives, hours to the cut-off per
+    #: A·h from the task's start charge (:mod:`exolog.analysis.planstate`).
+    duty_W: np.ndarray | None = field(default=None, repr=False, compare=False)
+    battery_h_per_Ah: float | None = None
 
     def to_dict(self) -> dict:
         return {**self.totals.to_dict(),
@@ -410,10 +424,13 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
     phases = {name: tot(setup.phase_of_tick == i) for i, name in enumerate(PHASE_NAMES)
               if np.any(setup.phase_of_tick == i)}
     totals = tot(cyc)
+    duty = (mt.electrical_J[cyc] + valves[cyc]) / ts + d.board_power_W
     if setup.idle_extra_s > 0 and setup.idle_rate_ticks > 0:
         tail = tot(slice(len(air) - setup.idle_rate_ticks, None))
         totals = _extended(totals, tail, setup.idle_extra_s)
         phases["rest"] = _extended(phases["rest"], tail, setup.idle_extra_s)
+        duty = np.concatenate([duty, np.full(int(round(setup.idle_extra_s / ts)),
+                                             tail.battery_J / tail.duration_s)])
     err = np.degrees(tr.theta_rad[a:] - setup.ref_th[a:])
     return CycleResult(
         totals=totals, phases=phases,
@@ -421,7 +438,8 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
         tracking_max_deg=float(np.max(np.abs(err))),
         highest_pressure_bar=float(np.max(tr.p_bar[a:])),
         startup_air_NL=float(air[:a].sum()),
-        motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()))
+        motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()),
+        duty_W=np.ascontiguousarray(duty, dtype=np.float64))
 
 
 def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
@@ -490,6 +508,8 @@ class PlanReport:
     runs: list[ControllerPlan]
     uncertainty: dict[str, float]
     warnings: list[str]
+    start: StartState | None = None
+    device: DeviceSettings | None = None
 
     @property
     def params(self) -> ModelParams:
@@ -510,6 +530,8 @@ class PlanReport:
                 "inertia_kgm2": self.params.J_kgm2,
                 "warnings": self.warnings,
                 **({"sizing": first.sizing.to_dict()} if first.sizing is not None else {}),
+                **({"start": self.start.to_dict(self.device)} if self.start is not None
+                   else {}),
                 **self.resolved.to_dict()}
 
 
@@ -522,14 +544,33 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
 
+def _circuit_battery(a: Autonomy, d: DeviceSettings, c: CycleResult) -> None:
+    """``a`` with the battery of the pack's circuit: hours to the cut-off, not V·A·h."""
+    a.battery_h = d.battery_capacity_Ah * c.battery_h_per_Ah
+    a.battery_usable_J = a.battery_h * 3600.0 * a.battery_W
+    a.cycles_battery = a.battery_usable_J / c.totals.battery_J if c.totals.battery_J > 0 \
+        else math.inf
+    cands = {"battery": a.battery_h, **({"air": a.air_h} if a.air_h is not None else {})}
+    a.limiting = min(cands, key=lambda k: cands[k])
+    a.operating_h = cands[a.limiting]
+    if math.isinf(a.operating_h):
+        a.limiting = "none"
+    fit = min(a.cycles_battery, a.cycles_air if a.cycles_air is not None else math.inf)
+    a.cycles = None if math.isinf(fit) else int(math.floor(fit))
+
+
 def _project(d: DeviceSettings, task: Task, c: CycleResult,
              min_supply: float, src: str) -> Autonomy:
     cyc_s = c.totals.duration_s
-    a = autonomy(d, c.totals.battery_J / cyc_s, c.totals.air_total_NL / cyc_s,
-                 min_supply, src, (cyc_s, c.totals.battery_J, c.totals.air_total_NL))
+    # a tank that leaks (a state from a log) loses air through every cycle
+    cyc_NL = c.totals.air_total_NL + task.start().leak_NL_per_min * cyc_s / 60.0
+    a = autonomy(d, c.totals.battery_J / cyc_s, cyc_NL / cyc_s,
+                 min_supply, src, (cyc_s, c.totals.battery_J, cyc_NL))
+    if c.battery_h_per_Ah is not None:
+        _circuit_battery(a, d, c)
     # the start-up fill comes out of the tanks once, before the first cycle
-    if a.cycles_air is not None and math.isfinite(a.cycles_air) and c.totals.air_total_NL > 0:
-        a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / c.totals.air_total_NL
+    if a.cycles_air is not None and math.isfinite(a.cycles_air) and cyc_NL > 0:
+        a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / cyc_NL
         a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air)))
     return a
 
@@ -561,8 +602,10 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         raise UsageError(f"--samples must be a whole number from 1 to {MAX_SAMPLES}, "
                          f"got {samples}")
     d = device if device is not None else DeviceSettings()
-    if task.tank_start_bar is not None:
-        d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
+    st = task.start()
+    if st.tank_bar is not None:
+        d = d.replace(tank_start_pressure_bar=st.tank_bar)
+    pack = st.model(d)
     resolved = resolve_model(task.session_facts(), params, d, where=task.path)
     p = resolved.model
     stds = plan_uncertainty(params)
@@ -574,9 +617,11 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     done = 0
     rng = np.random.default_rng(seed)
     draws = sample_params(p, stds, n_s, rng) if n_s else []
+    socs = draw_socs(st, n_s, np.random.default_rng(seed + 1)).tolist()
     for nm in names:
         settings = task.controller_settings.get(nm)
         c = simulate_cycle(p, nm, setup, d, settings)
+        c.battery_h_per_Ah = battery_h_per_Ah(c.duty_W, p.sample_time_s, st.soc, pack)
         ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
         if ms >= d.tank_start_pressure_bar:
             raise ConfigError(f"the tank pressure ({d.tank_start_pressure_bar:g} bar) is below "
@@ -604,9 +649,11 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         if n_s:
             ctrl_model = nominal_model(p)
 
-            def one(q: ModelParams, nm: str = nm, settings: Any = settings,
+            def one(q: ModelParams, soc: float, nm: str = nm, settings: Any = settings,
                     ctrl_model: Any = ctrl_model) -> tuple[CycleResult, float, str]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
+                cr.battery_h_per_Ah = battery_h_per_Ah(cr.duty_W, q.sample_time_s, soc, pack)
+                cr.duty_W = None   # a sample keeps its answer, not its ticks
                 ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
                                                  task.min_supply_bar)
                 return cr, min(ms_q, d.tank_start_pressure_bar - 1e-6), src_q
@@ -614,7 +661,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             rows = []
             workers = max(1, min(os.cpu_count() or 1, 8))
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for out in pool.map(one, draws, chunksize=16):
+                for out in pool.map(one, draws, socs, chunksize=16):
                     plan.sample_cycles.append(out)
                     rows.append(_metrics(out[0], _project(d, task, *out)))
                     done += 1
@@ -640,8 +687,9 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             run.sizing = size_for_shift(run, task, d, shift_h)
             if run.sizing.note:
                 warnings.append(f"{task.path}: under {run.controller}: {run.sizing.note}")
+    warnings += list(st.notes)
     return PlanReport(task=task, resolved=resolved, runs=runs, uncertainty=stds,
-                      warnings=warnings)
+                      warnings=warnings, start=st, device=d)
 
 
 # -- text ----------------------------------------------------------------------------
