@@ -148,14 +148,14 @@ DEVICE: dict[str, Range] = {
     "r_air_J_per_kgK": Range(200.0, 400.0, "J/(kg·K)"),
 }
 
-#: Times and counts of a task file (:mod:`exolog.analysis.tasklang`). A step or a
-#: cycle is simulated tick by tick, so it is bounded by what a simulation can hold
-#: (an hour at 10 ms is 360,000 ticks); the idle time of a period and a task's
-#: duration are not simulated tick by tick and may be longer (a day, six weeks).
+#: Times and counts of a task file (:mod:`exolog.analysis.tasklang`). A step, a
+#: cycle and a period are run tick by tick (the closed loop, the battery's circuit),
+#: so each is bounded by what that can hold (an hour at 10 ms is 360,000 ticks); a
+#: task's duration is not, and may be longer (six weeks).
 TASK: dict[str, Range] = {
     "step_s": Range(1e-3, 3600.0, "s"),
     "cycle_s": Range(1e-3, 3600.0, "s"),
-    "period_s": Range(1e-3, 86400.0, "s"),
+    "period_s": Range(1e-3, 3600.0, "s"),
     "duration_s": Range(1e-3, 1000.0 * 3600.0, "s"),
     "repetitions": Range(1, 1e7),
     "battery_soc_start": Range(0.0, 1.0),

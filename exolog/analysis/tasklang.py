@@ -11,8 +11,8 @@ start angle in between (the arm at rest, the controller holding it, the board on
 
 A time is a number and a unit: ``ms``, ``s`` (``sec``, ``second(s)``), ``min``
 (``minute(s)``) or ``h`` (``hr``, ``hour(s)``). Every time has a range
-(``exolog.ranges.TASK``): a step from 1 ms to 1 h (the cycle is simulated tick by
-tick), a period up to a day, a duration up to 1000 h. A time outside its range is a
+(``exolog.ranges.TASK``): a step from 1 ms to 1 h, the cycle's steps together and a
+period up to 1 h (they are run tick by tick), a duration up to 1000 h. A time outside its range is a
 task-file error, never a result.
 """
 
