@@ -142,12 +142,22 @@ def autonomy(session: "SessionLog", params: "DeviceParams | None" = None,
 def plan(task: "Task", params: "DeviceParams | None" = None,
          device: "DeviceSettings | None" = None, samples: int = 200,
          controller: str | None = None, seed: int = 0,
-         progress: Callable[[int, int], None] | None = None) -> "PlanReport":
-    """Simulate a planned task and project its operating time, with percentiles."""
+         progress: Callable[[int, int], None] | None = None,
+         start_from: "SessionLog | None" = None, shift_h: float | None = None
+         ) -> "PlanReport":
+    """Simulate a planned task and project its operating time, with percentiles.
+
+    ``start_from``: a session whose end state the task starts from (its charge, pack,
+    tank and leak); ``shift_h``: size the battery and the tanks for a shift of hours.
+    """
     from .analysis.plan import run_plan
 
+    if start_from is not None:
+        from .analysis.planstate import start_from_log
+
+        task = start_from_log(task, start_from, device, params)
     return run_plan(task, params=params, device=device, controller=controller or "suboptimal",
-                    samples=samples, seed=seed, progress=progress)
+                    samples=samples, seed=seed, progress=progress, shift_h=shift_h)
 
 
 def report(sessions: "Sequence[SessionLog | str | Path]", out_dir: str | Path,

@@ -616,7 +616,7 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
     device = device_with(_load_device(device_file) or DeviceSettings(), battery_Ah=battery_Ah,
                          tank_L=tank_L, tanks=tanks, tank_bar=tank_bar)
     if follow:
-        _follow(log, params, device, min_supply, interval_s, mapping, facts)
+        _follow(log, params, device, min_supply, interval_s, mapping, facts, as_json)
         return
     session = _open(log, mapping, facts)
     report = session_autonomy(session, params=params, device=device,
@@ -629,13 +629,13 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
 
 
 def _follow(log: Path, params: Any, device: Any, min_supply: float | None, interval_s: float,
-            mapping: Path | None, facts: tuple[str, ...]) -> None:
-    """``autonomy --follow``: one updating line on a terminal, else JSON lines."""
+            mapping: Path | None, facts: tuple[str, ...], as_json: bool) -> None:
+    """``autonomy --follow``: one updating line on a terminal, else (or --json) JSON lines."""
     from .analysis.follow import Update, follow
     from .io import open_log
     from .io.mapping import parse_facts
 
-    tty = sys.stdout.isatty()
+    tty = sys.stdout.isatty() and not as_json
 
     def emit(u: Update) -> None:
         if not tty:

@@ -63,7 +63,7 @@ from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from ..errors import ConfigError, UsageError
-from ..ranges import MODEL as MODEL_RANGES
+from ..ranges import DEVICE as DEVICE_RANGES, MODEL as MODEL_RANGES
 from ..fileio import read_toml
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
@@ -277,6 +277,9 @@ def load_task(path: str | Path) -> Task:
         if ms < 0:
             raise ConfigError(f"min_supply_bar must be >= 0 or \"auto\", got {ms:g}", path)
     tank = _number(doc, "tank_start_bar", path)
+    if tank is not None and not DEVICE_RANGES["tank_start_pressure_bar"].holds(tank):
+        raise ConfigError(f"tank_start_bar = {tank:g} is outside its physical range "
+                          f"{DEVICE_RANGES['tank_start_pressure_bar']} (gauge)", path)
     if tank is not None and ms is not None and tank <= ms:
         raise ConfigError(f"tank_start_bar {tank:g} bar is below the minimum supply pressure "
                           f"min_supply_bar {ms:g} bar: no air is usable; raise tank_start_bar",
@@ -709,6 +712,12 @@ def format_plan(r: PlanReport) -> str:
     lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}{every}",
              "  " + " → ".join(s.text for s in t.steps),
              f"  model J = {r.params.J_kgm2:.4f} kg·m², ts = {r.params.sample_time_s * 1e3:g} ms"]
+    st = r.start
+    if st is not None and (st.source != "task file" or st.soc < 1.0 or st.tank_bar is not None):
+        tank = st.tank_bar if st.tank_bar is not None else r.device.tank_start_pressure_bar
+        lines.append(f"  start ({st.source}): charge {100 * st.soc:.0f}"
+                     f"{f' ± {100 * st.soc_std:.0f}' if st.soc_std else ''} %, tank "
+                     f"{tank:.2f} bar, leak {st.leak_NL_per_min:.2f} NL/min")
     lines.append("")
     head = (f"{'per cycle':<18} {'M1 NL':>8} {'M2 NL':>8} {'motor J':>9} {'valves J':>9} "
             f"{'board J':>8} {'batt. J':>9} {'RMS °':>7} {'max °':>7}")
