@@ -32,6 +32,7 @@ evaluations in milliseconds. The circuit is a few lines of numpy.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -173,16 +174,6 @@ class Discharge:
         return int(k[0]) if len(k) else None
 
 
-def _current_for_power(e_V: float, r0: float, p_W: float) -> tuple[float, bool]:
-    """The current drawing ``p_W`` from a source ``e_V`` behind ``r0`` (and if it can)."""
-    if r0 <= 0:
-        return p_W / e_V, True
-    disc = e_V * e_V - 4.0 * r0 * p_W
-    if disc < 0:  # more than the pack can deliver: the voltage collapses
-        return e_V / (2.0 * r0), False
-    return (e_V - math.sqrt(disc)) / (2.0 * r0), True
-
-
 def discharge(m: BatteryModel, soc0: float, dt_s: float, *,
               power_W: np.ndarray | None = None, current_A: np.ndarray | None = None,
               v1_V: float = 0.0) -> Discharge:
@@ -196,23 +187,37 @@ def discharge(m: BatteryModel, soc0: float, dt_s: float, *,
     if (power_W is None) == (current_A is None):
         raise ValueError("give the load as power_W or as current_A")
     load = np.asarray(power_W if power_W is not None else current_A, dtype=np.float64)
-    n = len(load)
-    soc = np.empty(n)
-    cur = np.empty(n)
-    vt = np.empty(n)
-    pol = np.empty(n)
     a = math.exp(-dt_s / m.tau1_s) if m.tau1_s > 0 else 0.0
     s, v1 = float(soc0), float(v1_V)
     per_Ah = dt_s / 3600.0 / m.capacity_Ah
     xs, ys = list(m.soc), list(m.ocv_V)
+    slopes = [(ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) for j in range(len(xs) - 1)]
+    last = len(xs) - 2
     by_power = power_W is not None
     r0, r1 = m.r0_ohm, m.r1_ohm
-    for k, x in enumerate(load.tolist()):
-        e = float(np.interp(s, xs, ys)) - v1
-        i = _current_for_power(e, r0, x)[0] if by_power else x
-        soc[k], cur[k], vt[k], pol[k] = s, i, e - r0 * i, v1
+    out_s, out_i, out_v, out_p = [], [], [], []
+    lo, hi = xs[0], xs[-1]
+    sqrt = math.sqrt
+    for x in load.tolist():  # the current depends on the voltage it drives: a recursion
+        c = lo if s < lo else (hi if s > hi else s)
+        j = bisect_right(xs, c) - 1
+        j = 0 if j < 0 else (last if j > last else j)
+        e = ys[j] + slopes[j] * (c - xs[j]) - v1
+        if not by_power:
+            i = x
+        elif r0 > 0:
+            disc = e * e - 4.0 * r0 * x
+            # more than the pack can deliver: the voltage collapses to half the source's
+            i = (e - sqrt(disc)) / (2.0 * r0) if disc >= 0 else e / (2.0 * r0)
+        else:
+            i = x / e
+        out_s.append(s)
+        out_i.append(i)
+        out_v.append(e - r0 * i)
+        out_p.append(v1)
         v1 = a * v1 + (1.0 - a) * r1 * i
         s -= i * per_Ah
+    soc, cur, vt, pol = (np.array(v, dtype=np.float64) for v in (out_s, out_i, out_v, out_p))
     return Discharge(soc, cur, vt, pol)
 
 
@@ -362,8 +367,10 @@ def time_to_cutoff(m: BatteryModel, soc0: np.ndarray | float, dt_s: float, *,
 #: Time constants the RC pair is searched over, s (those above a third of the session
 #: are left out: a polarisation that never settles is the OCV's drift).
 TAU_GRID_S = (2.0, 4.0, 8.0, 15.0, 30.0, 60.0, 120.0, 240.0)
-#: The current must vary this much (A, std of its fast part) for R0 to be read.
-MIN_CURRENT_STD_A = 0.05
+#: The current must vary this much (A, std of its sample-to-sample part) for R0 to be
+#: read at all; then the fit must give R0 to a quarter of its value.
+MIN_CURRENT_STD_A = 0.002
+R0_MAX_REL_STD = 0.25
 #: The window at each end of the session the state of charge is read over, s.
 SOC_WINDOW_S = 30.0
 #: How well the device file's capacity is known (fraction, one std): the counted
@@ -371,6 +378,11 @@ SOC_WINDOW_S = 30.0
 CAPACITY_STD_FRACTION = 0.05
 #: Above this std (of a state of charge, 0..1) a note says the curve is too flat.
 FLAT_STD = 0.06
+#: The RC pair's time constant is ranked on every this many samples (10 Hz: 0.4 s).
+SEARCH_STRIDE = 4
+#: The least identified resistance std, a fraction of its value: a fit's own std
+#: counts the noise, not what the circuit misses.
+FIT_STD_FLOOR = 0.02
 #: The prior's std, a fraction of its value, where the data do not tell.
 PRIOR_STD_FRACTION = 0.3
 
@@ -424,48 +436,116 @@ def _lowpass(x: np.ndarray, a: float) -> np.ndarray:
 
 def _inflation(resid: np.ndarray) -> float:
     """How much an LS std understates with correlated residuals: ``sqrt((1+r)/(1-r))``."""
-    if len(resid) < 3 or not np.any(resid):
+    ss = float(resid @ resid)
+    if len(resid) < 3 or ss <= 0:
         return 1.0
-    r = float(np.corrcoef(resid[:-1], resid[1:])[0, 1])
+    r = float(resid[:-1] @ resid[1:]) / ss   # lag-1 autocorrelation (the mean is ~0)
     r = min(max(r, 0.0), 0.998)
     return math.sqrt((1.0 + r) / (1.0 - r))
+
+
+class _Design:
+    """Least squares on fixed columns, for many right-hand sides.
+
+    By the normal equations of the scaled columns (a handful of columns, tens of
+    thousands of rows: the cheap way, and well conditioned once scaled); the
+    matrix is formed once (column-major: each product runs along a column), each
+    ``solve`` is one product.
+    """
+
+    def __init__(self, cols: list[np.ndarray]) -> None:
+        self.scale = np.array([max(float(np.max(np.abs(c))), 1e-12) for c in cols])
+        self.a = np.empty((len(cols[0]), len(cols)), order="F")
+        for j, c in enumerate(cols):
+            np.divide(c, self.scale[j], out=self.a[:, j])
+        self.inv = np.linalg.pinv(self.a.T @ self.a)
+
+    def rss(self, y: np.ndarray) -> float:
+        """The residual sum of squares alone: ``y'y - b' A'y``."""
+        aty = self.a.T @ y
+        return float(y @ y - aty @ (self.inv @ aty))
+
+    def coef(self, y: np.ndarray) -> np.ndarray:
+        """The coefficients alone."""
+        return (self.inv @ (self.a.T @ y)) / self.scale
+
+    def solve(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficients, their std (residual autocorrelation counted) and the residual."""
+        coef = self.inv @ (self.a.T @ y)
+        resid = y - self.a @ coef
+        s2 = float(resid @ resid) / max(len(y) - self.a.shape[1], 1)
+        std = np.sqrt(np.maximum(np.diag(self.inv) * s2, 0.0)) * _inflation(resid)
+        return coef / self.scale, std / self.scale, resid
 
 
 def least_squares(cols: list[np.ndarray], y: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares: coefficients, their std (residual autocorrelation counted), residual."""
-    a = np.column_stack(cols)
-    scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
-    coef, *_ = np.linalg.lstsq(a / scale, y, rcond=None)
-    resid = y - (a / scale) @ coef
-    dof = max(len(y) - a.shape[1], 1)
-    s2 = float(resid @ resid) / dof
-    cov = s2 * np.linalg.pinv((a / scale).T @ (a / scale))
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0)) * _inflation(resid)
-    return coef / scale, std / scale, resid
+    return _Design(cols).solve(y)
 
 
-def _fit_circuit(t: np.ndarray, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float
-                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The best RC time constant, and the fit with it: ``(tau, coef, std, resid, cols)``.
+class _Circuit:
+    """The pack's fit to a session: ``V - OCV(s0 - x) = c0 + c1 x - R0 I - R1 y - c2 a^k``.
 
-    ``V = c0 + c1 x + c2 x^2 + c3 x^3 - R0 I - R1 y - c4 a^k`` (``x`` the charge
-    drawn, a fraction of the capacity: the OCV's drift; ``y`` the current through the
-    RC pair's low-pass; ``a^k`` the polarisation the session started with). ``tau = 0``:
-    no RC pair (``V = c0 + ... - R0 I``).
+    ``x`` is the charge drawn (a fraction of the capacity), so ``OCV(s0 - x)`` is the
+    curve along the session; ``c0 + c1 x`` is what the start ``s0`` and the curve are
+    off by; ``y`` the current through the RC pair's low-pass; ``a^k`` the polarisation
+    the session started with. A time constant of 0: no RC pair.
     """
-    base = [np.ones_like(x), x, x * x, x ** 3, -i]
-    best = (0.0, *least_squares(base, v), base)
-    span = t[-1] - t[0]
-    for tau in TAU_GRID_S:
-        if tau > span / 3.0:
-            break
-        a = math.exp(-dt / tau)
-        cols = base + [-_lowpass(i, a), -a ** np.arange(len(i), dtype=np.float64)]
-        fit = least_squares(cols, v)
-        if float(fit[2] @ fit[2]) < float(best[3] @ best[3]):
-            best = (tau, *fit, cols)
-    return best
+
+    def __init__(self, v: np.ndarray, i: np.ndarray, x: np.ndarray, dt: float) -> None:
+        self.v, self.i, self.x, self.dt = v, i, x, dt
+        self.base = [np.ones_like(x), x, -i]
+        self._designs: dict[tuple[float, int], _Design] = {}
+
+    def design(self, tau: float, stride: int = 1) -> _Design:
+        key = (tau, stride)
+        if key not in self._designs:
+            cols = list(self.base)
+            if tau > 0:
+                a = math.exp(-self.dt / tau)
+                cols += [-_lowpass(self.i, a), -a ** np.arange(len(self.i), dtype=float)]
+            self._designs[key] = _Design([c[::stride] for c in cols])
+        return self._designs[key]
+
+    def search(self, shape: np.ndarray, span_s: float, stride: int) -> float:
+        """The time constant with the least residual (0: none), ranked on every
+        ``stride``-th sample: grid, then a golden section between its neighbours."""
+        y = (self.v - shape)[::stride]
+        taus = [tau for tau in TAU_GRID_S if tau <= span_s / 3.0]
+        rss = {tau: self.design(tau, stride).rss(y) for tau in [0.0] + taus}
+        best = min(rss, key=lambda k: rss[k])
+        if best == 0.0:
+            return 0.0
+        f = lambda lt: _probe_rss(self, math.exp(lt), stride, y)  # noqa: E731
+        lo, hi = math.log(best / 2.0), math.log(min(2.0 * best, span_s / 3.0))
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        a_, b_ = hi - g * (hi - lo), lo + g * (hi - lo)
+        fa, fb = f(a_), f(b_)
+        for _ in range(5):
+            if fa < fb:
+                hi, b_, fb = b_, a_, fa
+                a_ = hi - g * (hi - lo)
+                fa = f(a_)
+            else:
+                lo, a_, fa = a_, b_, fb
+                b_ = lo + g * (hi - lo)
+                fb = f(b_)
+        return math.exp(0.5 * (lo + hi))
+
+    def fit(self, tau: float, shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.design(tau).solve(self.v - shape)
+
+    def coef(self, tau: float, shape: np.ndarray) -> np.ndarray:
+        return self.design(tau).coef(self.v - shape)
+
+
+def _probe_rss(c: _Circuit, tau: float, stride: int, y: np.ndarray) -> float:
+    """The residual of a golden-section probe (its design is not kept)."""
+    cols = list(b[::stride] for b in c.base)
+    a = math.exp(-c.dt / tau)
+    cols += [-_lowpass(c.i, a)[::stride], -a ** np.arange(0, len(c.i), stride, dtype=float)]
+    return _Design(cols).rss(y)
 
 
 def _soc_window(m: BatteryModel, ocv: np.ndarray, x: np.ndarray, x_ref: float, sel: slice,
@@ -509,19 +589,48 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
     per = np.concatenate([[dt], np.clip(dts, 0.0, 10.0 * dt)])
     q_Ah = np.cumsum(i * per) / 3600.0
     x = q_Ah / prior.capacity_Ah
-    tau, coef, std, resid, _ = _fit_circuit(t, v, i, x, dt)
-    fast = i - np.convolve(i, np.ones(101) / 101, mode="same") if len(i) > 101 else i - i.mean()
-    r0 = Estimate(float(coef[4]), float(std[4]))
-    if float(np.std(fast)) < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < 0.5 * r0.value):
-        why = ("the current hardly varies" if float(np.std(fast)) < MIN_CURRENT_STD_A
+    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
+    # the start's charge, refined with the fit: the curve's offset c0 moves it
+    s0 = float(np.mean(prior.soc_at(v[:w] + prior.r0_ohm * i[:w]) + x[:w]))
+    span = float(t[-1] - t[0])
+
+    circuit = _Circuit(v, i, x, dt)
+
+    def settle(tau: float) -> tuple:
+        """The start's charge refined at a held time constant: the curve's offset moves it."""
+        nonlocal s0
+        for _ in range(8):
+            c0 = float(circuit.coef(tau, prior.ocv(s0 - x))[0])
+            s_new = float(prior.soc_at(prior.ocv(s0) + c0))
+            if abs(s_new - s0) < 1e-4:
+                break
+            s0 = s_new
+        return circuit.fit(tau, prior.ocv(s0 - x))
+
+    fast = float(np.std(np.diff(i))) / math.sqrt(2.0)   # the current's sample-to-sample part
+    tau = 0.0
+    coef, std, resid = settle(0.0)   # first without the RC pair: a fair start's charge
+    if fast >= MIN_CURRENT_STD_A:    # then the time constant searched, the charge again
+        tau = circuit.search(prior.ocv(s0 - x), span, SEARCH_STRIDE)
+        coef, std, resid = settle(tau)
+        if tau > 0:  # what the time constant's own doubt (x1.5 either way) does to them
+            shape = prior.ocv(s0 - x)
+            up = circuit.coef(min(1.5 * tau, span), shape)
+            down = circuit.coef(tau / 1.5, shape)
+            std = np.hypot(std, 0.5 * np.abs(up - down))
+        # a fit's std understates what it misses (the circuit is a model): at least 2 %
+        std[2:4] = np.maximum(std[2:4], FIT_STD_FLOOR * np.abs(coef[2:4]))
+    r0 = Estimate(float(coef[2]), float(std[2]))
+    if fast < MIN_CURRENT_STD_A or not (r0.value > 0 and r0.std < R0_MAX_REL_STD * r0.value):
+        why = ("the current hardly varies" if fast < MIN_CURRENT_STD_A
                else f"the fit gave {r0.value:.3g} ± {r0.std:.2g} ohm")
         notes.append(f"battery resistance: the device file's prior ({prior.r0_ohm:g} ohm): "
                      f"{why}")
         r0 = Estimate(prior.r0_ohm, PRIOR_STD_FRACTION * prior.r0_ohm, "prior")
-    shown = tau > 0 and coef[5] > 0 and coef[5] > 3.0 * std[5]
+    shown = tau > 0 and coef[3] > 0 and coef[3] > 3.0 * std[3]
     if shown:
-        r1, tau1 = Estimate(float(coef[5]), float(std[5])), tau
-        v1 = coef[5] * _lowpass(i, math.exp(-dt / tau)) + coef[6] * math.exp(-dt / tau) ** \
+        r1, tau1 = Estimate(float(coef[3]), float(std[3])), tau
+        v1 = coef[3] * _lowpass(i, math.exp(-dt / tau)) + coef[4] * math.exp(-dt / tau) ** \
             np.arange(len(i))
     else:
         r1 = Estimate(prior.r1_ohm, PRIOR_STD_FRACTION * prior.r1_ohm, "prior")
@@ -529,7 +638,6 @@ def identify_battery(t_s: np.ndarray, bus_V: np.ndarray, pack_A: np.ndarray,
         v1 = r1.value * _lowpass(i, math.exp(-dt / tau1))
     m = prior.replace(r0_ohm=r0.value, r1_ohm=r1.value, tau1_s=tau1)
     ocv = v + r0.value * i + v1
-    w = max(5, min(int(round(SOC_WINDOW_S / dt)), len(t) // 4))
     head, tail = slice(0, w), slice(len(t) - w, len(t))
     sag_std = lambda sl: math.hypot(float(np.mean(i[sl])) * r0.std,  # noqa: E731
                                     float(np.mean(v1[sl])) * r1.std / max(r1.value, 1e-9))

@@ -13,8 +13,8 @@ Time left (:func:`remaining_time`)
     first falls below the cut-off (:func:`exolog.analysis.battery.time_to_cutoff`);
     the air from the end pressure down to the minimum supply at the muscles' draw
     plus the leak. Both are drawn ``DRAWS`` times from the estimates' stds (state of
-    charge, R0, R1, end pressure, leak and the muscles' air, anti-correlated with the
-    leak: their sum is what the tank shows) and given as P10, P50 and P90; the
+    charge, R0, R1, the capacity's 5 %, end pressure, leak and the muscles' air,
+    anti-correlated with the leak: their sum is what the tank shows) and given as P10, P50 and P90; the
     operating time is the smaller of the two in each draw.
 """
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .battery import BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
+from .battery import CAPACITY_STD_FRACTION, BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
 from .device import DeviceSettings
 from .energy import EnergyReport
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
@@ -49,10 +49,11 @@ class PackSamples:
         return self.bus_V * self.pack_A
 
 
-def _cumulative_at(per_tick: np.ndarray, ts: float, t_s: np.ndarray) -> np.ndarray:
-    """The sum of a per-tick quantity up to each time in ``t_s`` (tick ``k`` ends at ``(k+1) ts``)."""
+def _cumulative_at(per_tick: np.ndarray, ts: float, *times: np.ndarray) -> list[np.ndarray]:
+    """The sum of a per-tick quantity up to each of ``times`` (tick ``k`` ends at ``(k+1) ts``)."""
     c = np.concatenate([[0.0], np.cumsum(per_tick)])
-    return np.interp(t_s, np.arange(len(c)) * ts, c)
+    grid = np.arange(len(c)) * ts
+    return [np.interp(t, grid, c) for t in times]
 
 
 def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
@@ -72,11 +73,11 @@ def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
         return None
     ts = log.sample_time_s
     if rep.ticks is not None:
-        # each sample is the mean over the period before it: so is the rest's power
-        per_tick = rep.ticks.valves_J + rep.ticks.electronics_J
+        # each sample is the mean over the period before it: so is the rest's power (the
+        # board's is constant)
         period = np.diff(t, prepend=t[0] - float(np.median(np.diff(t))))
-        other_W = (_cumulative_at(per_tick, ts, t) - _cumulative_at(per_tick, ts, t - period)
-                   ) / period
+        end, start = _cumulative_at(rep.ticks.valves_J, ts, t, t - period)
+        other_W = (end - start) / period + rep.device.board_power_W
     else:
         other_W = np.full(len(t), rep.device.board_power_W)
     return PackSamples(t, v, i + other_W / v)
@@ -124,8 +125,8 @@ def session_end_state(log: SessionLog, device: DeviceSettings, energy: EnergyRep
         t = np.asarray(pr["t_s"], dtype=np.float64)
         air = (energy.ticks.air_NL.sum(axis=1) if energy.ticks is not None
                else np.zeros(len(log.t_s)))
-        tank = tank_state(t, pr["tank_pressure_bar"], _cumulative_at(air, log.sample_time_s, t),
-                          device)
+        tank = tank_state(t, pr["tank_pressure_bar"],
+                          _cumulative_at(air, log.sample_time_s, t)[0], device)
         if tank is not None:
             notes += [f"{where}: {n}" for n in tank.notes]
     if tank is None:
@@ -228,8 +229,10 @@ def remaining_time(state: EndState, rep: EnergyReport, device: DeviceSettings,
         socs = _normal(rng, fit.soc_end, 0.0, 1.0)
         r0s = _normal(rng, fit.r0_ohm)
         r1s = _normal(rng, fit.r1_ohm)
-        bat = np.asarray(time_to_cutoff(fit.model, socs, dt, power_W=power, r0_ohm=r0s,
-                                        r1_ohm=r1s)) / 3600.0
+        # the device file's capacity is a nominal one: each draw's pack differs from it
+        caps = np.clip(rng.normal(1.0, CAPACITY_STD_FRACTION, DRAWS), 0.5, 1.5)
+        bat = caps * np.asarray(time_to_cutoff(fit.model, socs, dt, power_W=power,
+                                               r0_ohm=r0s, r1_ohm=r1s)) / 3600.0
         r0, src = fit.r0_ohm, "log"
     else:
         bat = np.full(DRAWS, full_battery_h)
