@@ -51,6 +51,8 @@ SCRIPTS = [
     pytest.param("bench_batch.py", ["--sessions", "4", "--devices", "2", "--duration", "12"],
                  "speed-up", marks=pytest.mark.slow),
     pytest.param("bench_coldstart.py", [], "largest extra CPU", marks=pytest.mark.slow),
+    pytest.param("bench_plan_state.py", ["--samples", "8", "--repeat", "1"], "pack circuit",
+                 marks=pytest.mark.slow),
 ]
 
 
