@@ -332,3 +332,28 @@ def test_plan_from_a_log_starts_at_its_end_state(runner, tmp_path, truth, part_u
         assert a["battery_h"] == pytest.approx(ref.battery_h, rel=1e-6)
     assert a["battery_h"] < 0.7 * run_plan(load_task(_task(tmp_path)), params=exact,
                                            samples=1).runs[0].autonomy.battery_h
+
+
+@pytest.mark.slow
+def test_plan_from_a_drained_session_matches_the_simulated_time_to_cut_off(tmp_path, truth):
+    """The drain scenario (motor-heavy, NMC pack from 60 %) simulated on to its cut-off:
+    the plan of the same cycle, started from the log, gives the time left."""
+    from exolog.dynamics.scenarios import HARDWARE_TRUTH, START_NS, simulate_scenario
+    from exolog.io import read_log
+    from exolog.io.writer import write_log
+    from exolog.analysis.planstate import start_from_log
+
+    exact, _ = truth
+    d = DeviceSettings()
+    sim = simulate_scenario("drain", seed=1, duration_s=60.0, device=d, battery_soc_start=0.6,
+                            to_cutoff=True)
+    log = tmp_path / "drain.mcap"
+    write_log(log, sim.info, sim.streams, start_ns=START_NS)
+    task = _task(tmp_path, body=(
+        f"load_kg = 5\ntheta0_deg = {math.degrees(HARDWARE_TRUTH.theta0_rad)!r}\n"
+        'cycle = ["move to 90 deg in 0.8 s", "hold for 0.3 s", "move to 20 deg in 0.8 s", '
+        '"hold for 0.3 s"]\n[controller.pdg]\nmotor_share = 1.0\n'))
+    t = start_from_log(load_task(task), read_log(log), d, exact)
+    assert t.start().soc == pytest.approx(sim.truth["state_of_charge_end"], abs=0.05)
+    a = run_plan(t, params=exact, device=d, controller="pdg", samples=1).runs[0].autonomy
+    assert a.battery_h == pytest.approx(sim.truth["time_to_cutoff_s"] / 3600.0, rel=0.10)
