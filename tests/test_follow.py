@@ -205,3 +205,11 @@ def test_ctrl_c_ends_the_follow(tmp_path, sim):
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert "Traceback" not in err and out == ""
+
+
+def test_follow_refuses_a_missing_file(runner, tmp_path):
+    from exolog.cli import main
+
+    res = runner.invoke(main, ["autonomy", str(tmp_path / "nope.mcap"), "--follow"])
+    assert res.exit_code == 3 and "no such file" in res.stderr
+    assert isinstance(res.exception, SystemExit)

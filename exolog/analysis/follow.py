@@ -8,8 +8,8 @@ session's duty so far (:func:`time_left`: the ``remaining`` block of ``autonomy`
 P10/P50/P90; the full-charge projection when the log cannot tell the state).
 
 The follow ends when the log is closed: its footer written (the file ends with the
-MCAP magic and the reader finds no cut). A file that is not MCAP at all is an error
-at once; any other reading error while the log is still open is a log caught
+MCAP magic and the reader finds no cut). A missing file, or one that is not MCAP at
+all, is an error at once; any other reading error while the log is still open is a log caught
 mid-write (no joint sample yet, a session too short to project) and is retried at
 the next growth.
 """
@@ -125,6 +125,9 @@ def follow(path: str | Path, emit: Callable[[Update], None], *,
     if not (math.isfinite(interval_s) and 0.0 < interval_s <= 3600.0):
         raise ValueError(f"interval_s must be in (0, 3600], got {interval_s!r}")
     path = Path(path)
+    if not path.is_file():   # a typo must not wait for ever
+        raise LogError("cannot open the log: no such file; check the path (the logger "
+                       "creates it when logging starts)", path)
     last_size: int | None = None
     while True:
         size = path.stat().st_size if path.exists() else None
