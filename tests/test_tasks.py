@@ -223,6 +223,26 @@ def test_battery_soc_start_follows_the_curve(tmp_path, truth):
     assert run_plan(t0, params=exact, device=d, samples=1).runs[0].autonomy.battery_h == 0
 
 
+def test_a_start_charge_with_a_std_gives_the_interval_it_implies(tmp_path, truth):
+    """On the linear pack, hours = Q (20 (s - 0.2) + 5 (s² - 0.04)) / P: a charge of
+    0.6 ± 0.05 spreads P10-P90 by about 2 · 1.2816 · 0.05 · Q (20 + 10 · 0.6) / P."""
+    import dataclasses
+
+    from exolog.analysis.planstate import StartState
+
+    exact, _ = truth
+    d = DeviceSettings(**LINEAR_PACK)
+    t = dataclasses.replace(load_task(_task(tmp_path)),
+                            start_state=StartState(soc=0.6, soc_std=0.05, source="test"))
+    r = run_plan(t, params=exact, device=d, samples=4000)
+    run = r.runs[0]
+    q = run.percentiles["battery_h"]
+    per_soc = d.battery_capacity_Ah * 26.0 / run.autonomy.battery_W
+    assert q["p90"] - q["p10"] == pytest.approx(2 * 1.2816 * 0.05 * per_soc, rel=0.05)
+    assert q["p50"] == pytest.approx(run.autonomy.battery_h, rel=0.01)
+    assert run.samples == 4000 and len(run.sample_cycles) == 4000
+
+
 def test_plan_battery_is_the_circuit_stepped_to_its_cut_off(tmp_path, truth):
     """The plan's time to the cut-off against the circuit stepped sample by sample."""
     from exolog.analysis.battery import BatteryModel, discharge
@@ -332,6 +352,11 @@ def test_plan_from_a_log_starts_at_its_end_state(runner, tmp_path, truth, part_u
         assert a["battery_h"] == pytest.approx(ref.battery_h, rel=1e-6)
     assert a["battery_h"] < 0.7 * run_plan(load_task(_task(tmp_path)), params=exact,
                                            samples=1).runs[0].autonomy.battery_h
+    # no [uncertainty]: the interval is the start state's (its charge's std, its R0's)
+    q = out["percentiles"]["battery_h"]
+    assert out["controllers"]["suboptimal"]["samples"] == 200
+    assert q["p10"] < a["battery_h"] < q["p90"]
+    assert "the interval is the start state's alone" in res.stderr
 
 
 @pytest.mark.slow

@@ -71,7 +71,7 @@ from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
 from .tasklang import UNITS_RE, check_time, parse_schedule, parse_soc, seconds
-from .planstate import StartState, battery_h_per_Ah, draw_socs, task_state
+from .planstate import StartState, battery_h_per_Ah, draw_starts, state_samples, task_state
 
 WORKING_RANGE_DEG = (20.0, 90.0)
 #: The heaviest load a task may state (the device's rating is far below).
@@ -543,6 +543,8 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
     return {"muscle1_air_NL": t.air_NL[0], "muscle2_air_NL": t.air_NL[1],
             "motor_electrical_J": t.motor_electrical_J, "battery_J": t.battery_J,
             "tracking_rms_deg": c.tracking_rms_deg,
+            "battery_h": a.battery_h,
+            "air_h": a.air_h if a.air_h is not None else math.inf,
             "operating_h": a.operating_h,
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
@@ -576,6 +578,15 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
         a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / cyc_NL
         a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air)))
     return a
+
+
+def _percentiles(plan: ControllerPlan, rows: list[dict[str, float]]) -> None:
+    """``plan``'s samples and the percentiles of each metric over ``rows``."""
+    plan.samples = len(rows)
+    for key in rows[0]:
+        vals = np.array([r[key] for r in rows], dtype=np.float64)
+        pct = np.percentile(vals, PERCENTILES)
+        plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
 
 
 def run_plan(task: Task, params: DeviceParams | None = None,
@@ -620,7 +631,10 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     done = 0
     rng = np.random.default_rng(seed)
     draws = sample_params(p, stds, n_s, rng) if n_s else []
-    socs = draw_socs(st, n_s, np.random.default_rng(seed + 1)).tolist()
+    # the start's own spread (a state read from a log) is drawn with the parameters,
+    # or alone on the nominal cycle when the parameters have none
+    starts = draw_starts(st, pack, n_s or (samples if st.uncertain else 0),
+                         np.random.default_rng(seed + 1))
     for nm in names:
         settings = task.controller_settings.get(nm)
         c = simulate_cycle(p, nm, setup, d, settings)
@@ -652,10 +666,11 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         if n_s:
             ctrl_model = nominal_model(p)
 
-            def one(q: ModelParams, soc: float, nm: str = nm, settings: Any = settings,
+            def one(q: ModelParams, start: Any, nm: str = nm, settings: Any = settings,
                     ctrl_model: Any = ctrl_model) -> tuple[CycleResult, float, str]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
-                cr.battery_h_per_Ah = battery_h_per_Ah(cr.duty_W, q.sample_time_s, soc, pack)
+                cr.battery_h_per_Ah = battery_h_per_Ah(cr.duty_W, q.sample_time_s, start.soc,
+                                                       start.model(pack))
                 cr.duty_W = None   # a sample keeps its answer, not its ticks
                 ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
                                                  task.min_supply_bar)
@@ -664,17 +679,18 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             rows = []
             workers = max(1, min(os.cpu_count() or 1, 8))
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for out in pool.map(one, draws, socs, chunksize=16):
+                for out in pool.map(one, draws, starts, chunksize=16):
                     plan.sample_cycles.append(out)
                     rows.append(_metrics(out[0], _project(d, task, *out)))
                     done += 1
                     if progress is not None and (done % 50 == 0 or done == total):
                         progress(done, total)
-            plan.samples = n_s
-            for key in rows[0]:
-                vals = np.array([r[key] for r in rows], dtype=np.float64)
-                pct = np.percentile(vals, PERCENTILES)
-                plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
+            _percentiles(plan, rows)
+        elif starts:
+            plan.sample_cycles = [(cs, ms, src) for cs in
+                                  state_samples(c, p.sample_time_s, starts, pack)]
+            _percentiles(plan, [_metrics(cs, _project(d, task, cs, ms, src))
+                                for cs, _, _ in plan.sample_cycles])
         runs.append(plan)
     if p.pressure_time_constant_s == 0.0:
         warnings.append("the model has no valve lag (pressure_time_constant_s = 0): every step "
@@ -682,7 +698,8 @@ def run_plan(task: Task, params: DeviceParams | None = None,
                         "a 30 ms lag on the lift task); pass --params with an identified lag")
     if not stds and params is not None:
         warnings.append(f"{params.source or 'the parameters'}: no [uncertainty] table; no "
-                        "interval (one run at the given parameters)")
+                        "interval (one run at the given parameters)"
+                        + ("; the interval is the start state's alone" if starts else ""))
     if shift_h is not None:
         from .sizing import size_for_shift
 

@@ -39,6 +39,9 @@ class StartState:
     soc: float = 1.0
     soc_std: float = 0.0
     battery: BatteryModel | None = None
+    #: The identified R0's and RC pair's std (0: the pack is taken as stated).
+    r0_std_ohm: float = 0.0
+    r1_std_ohm: float = 0.0
     tank_bar: float | None = None
     leak_NL_per_min: float = 0.0
     source: str = "task file"
@@ -50,6 +53,11 @@ class StartState:
             return BatteryModel.from_device(d)
         return self.battery.replace(capacity_Ah=float(d.battery_capacity_Ah))
 
+    @property
+    def uncertain(self) -> bool:
+        """Whether the state itself has a spread (a state read from a log)."""
+        return self.soc_std > 0 or self.r0_std_ohm > 0 or self.r1_std_ohm > 0
+
     def to_dict(self, d: DeviceSettings | None = None) -> dict:
         m = self.model(d) if d is not None else self.battery
         return {"source": self.source,
@@ -57,6 +65,7 @@ class StartState:
                 "tank_pressure_bar": self.tank_bar if self.tank_bar is not None or d is None
                 else d.tank_start_pressure_bar, "leak_NL_per_min": self.leak_NL_per_min,
                 "battery_internal_resistance_ohm": None if m is None else m.r0_ohm,
+                "battery_internal_resistance_std_ohm": self.r0_std_ohm,
                 "battery_polarisation_resistance_ohm": None if m is None else m.r1_ohm,
                 "battery_polarisation_time_constant_s": None if m is None else m.tau1_s,
                 "battery_cutoff_V": None if m is None else m.cutoff_V,
@@ -95,16 +104,50 @@ def state_from_log(log: SessionLog, device: DeviceSettings | None = None,
     return StartState(
         soc=min(max(float(soc), 0.0), 1.0), soc_std=max(float(std), 0.0),
         battery=None if fit is None else fit.model,
+        r0_std_ohm=0.0 if fit is None else max(float(fit.r0_ohm.std), 0.0),
+        r1_std_ohm=0.0 if fit is None else max(float(fit.r1_ohm.std), 0.0),
         tank_bar=None if tank is None else float(tank.end_bar.value),
         leak_NL_per_min=0.0 if tank is None else max(float(tank.leak_NL_per_min.value), 0.0),
         source=str(log.path), notes=tuple(end.notes))
 
 
-def draw_socs(st: StartState, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` draws of the start charge (normal, cut to 0..1): the samples' starts."""
-    if n == 0 or st.soc_std <= 0:
-        return np.full(n, st.soc)
-    return np.clip(rng.normal(st.soc, st.soc_std, n), 0.0, 1.0)
+@dataclass(frozen=True)
+class StartDraw:
+    """One draw of the start: the charge and the pack's resistances."""
+
+    soc: float
+    r0_ohm: float
+    r1_ohm: float
+
+    def model(self, m: BatteryModel) -> BatteryModel:
+        return m.replace(r0_ohm=self.r0_ohm, r1_ohm=self.r1_ohm)
+
+
+def draw_starts(st: StartState, m: BatteryModel, n: int, rng: np.random.Generator
+                ) -> list[StartDraw]:
+    """``n`` draws of the start (normal, the charge cut to 0..1, resistances at 0)."""
+    def normal(mean: float, std: float, lo: float, hi: float) -> np.ndarray:
+        if std <= 0:
+            return np.full(n, mean)
+        return np.clip(rng.normal(mean, std, n), lo, hi)
+
+    socs = normal(st.soc, st.soc_std, 0.0, 1.0)
+    r0s = normal(m.r0_ohm, st.r0_std_ohm, 0.0, np.inf)
+    r1s = normal(m.r1_ohm, st.r1_std_ohm, 0.0, np.inf)
+    return [StartDraw(float(a), float(b), float(c)) for a, b, c in zip(socs, r0s, r1s)]
+
+
+def state_samples(c, dt_s: float, draws: list[StartDraw], m: BatteryModel) -> list:
+    """Copies of cycle ``c`` (a :class:`~exolog.analysis.plan.CycleResult` with its
+    duty), one a draw of the start, each with its hours to the cut-off per A·h: the
+    samples of a plan whose only spread is its start state."""
+    import dataclasses
+
+    socs = np.array([x.soc for x in draws])
+    per = np.asarray(time_to_cutoff(m.replace(capacity_Ah=1.0), socs, dt_s, power_W=c.duty_W,
+                                    r0_ohm=np.array([x.r0_ohm for x in draws]),
+                                    r1_ohm=np.array([x.r1_ohm for x in draws]))) / 3600.0
+    return [dataclasses.replace(c, duty_W=None, battery_h_per_Ah=float(h)) for h in per]
 
 
 def start_from_log(task, log: SessionLog, device: DeviceSettings | None = None,
