@@ -772,8 +772,10 @@ def format_plan(r: PlanReport) -> str:
     for run in r.runs:
         if not run.percentiles:
             continue
-        lines += ["", f"{run.controller}: {run.samples} parameter samples "
-                      f"({', '.join(f'{k} ± {v:g}' for k, v in r.uncertainty.items())})",
+        drawn = (f"{run.samples} parameter samples "
+                 f"({', '.join(f'{k} ± {v:g}' for k, v in r.uncertainty.items())})"
+                 if r.uncertainty else f"{run.samples} draws of the start state")
+        lines += ["", f"{run.controller}: {drawn}",
                   f"{'':<22} {'p10':>10} {'p50':>10} {'p90':>10}"]
         for key, q in run.percentiles.items():
             lines.append(f"{key:<22} {q['p10']:10.4g} {q['p50']:10.4g} {q['p90']:10.4g}")
