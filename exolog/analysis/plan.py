@@ -22,7 +22,11 @@ string, a verb, a target and a duration.
 ========================================  =================================
 
 Angles in ``deg`` (or ``°``) or ``rad``, inside the working range 20°–90°;
-durations in ``s``, ``ms`` or ``min``, positive.
+durations in ``ms``, ``s``, ``min`` or ``h``, each within its range. The cycle may
+also repeat for a time (``duration = "2 h"``) and start once a period
+(``period = "20 s"``), the device idle in between: :mod:`exolog.analysis.tasklang`.
+The task starts full, or at ``battery_soc_start``, or where a session ended
+(:mod:`exolog.analysis.planstate`).
 
 Simulation
     The cycle is simulated once, after a 1 s rest at the start angle that fills
@@ -38,6 +42,10 @@ Simulation
 Energy
     The same formulas as ``exolog energy`` (muscle air from the true pressure
     rises, the motor from torque and speed, valves while driven, the board).
+Battery
+    The device's pack as a circuit (OCV curve, R0, RC pair, cut-off) under the
+    cycle's battery power, tick by tick, repeated, until the terminal voltage under
+    its peaks falls below the cut-off (:mod:`exolog.analysis.planstate`).
 Uncertainty
     A params file's ``[uncertainty]`` table gives standard deviations by identification
     names. Each sample draws the parameters independently (normal, cut at their
