@@ -382,3 +382,20 @@ def test_plan_from_a_drained_session_matches_the_simulated_time_to_cut_off(tmp_p
     assert t.start().soc == pytest.approx(sim.truth["state_of_charge_end"], abs=0.05)
     a = run_plan(t, params=exact, device=d, controller="pdg", samples=1).runs[0].autonomy
     assert a.battery_h == pytest.approx(sim.truth["time_to_cutoff_s"] / 3600.0, rel=0.10)
+
+
+def test_a_session_ending_with_its_tank_spent_leaves_no_air(tmp_path, truth):
+    import dataclasses
+
+    from exolog.analysis.planstate import StartState
+
+    exact, _ = truth
+    t = dataclasses.replace(load_task(_task(tmp_path)),
+                            start_state=StartState(tank_bar=0.3, source="spent.mcap"))
+    r = run_plan(t, params=exact, samples=1)
+    a = r.runs[0].autonomy
+    assert a.air_h == pytest.approx(0.0, abs=1e-6) and a.limiting == "air"
+    assert any("no air is left" in w for w in r.warnings)
+    # stated in a task file, the same tank is the file's mistake
+    with pytest.raises(ConfigError, match="minimum supply"):
+        run_plan(load_task(_task(tmp_path, "tank_start_bar = 0.3")), params=exact, samples=1)

@@ -648,6 +648,12 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         c = simulate_cycle(p, nm, setup, d, settings)
         c.battery_h_per_Ah = battery_h_per_Ah(c.duty_W, p.sample_time_s, st.soc, pack)
         ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
+        if ms >= d.tank_start_pressure_bar and task.start_state is not None:
+            # a session may well end with its tank spent: no air left, not an error
+            warnings.append(f"{st.source}: the tank ends at {d.tank_start_pressure_bar:.2f} "
+                            f"bar, not above the {ms:.2f} bar the task needs under {nm}: "
+                            "no air is left")
+            ms = d.tank_start_pressure_bar - 1e-6
         if ms >= d.tank_start_pressure_bar:
             raise ConfigError(f"the tank pressure ({d.tank_start_pressure_bar:g} bar) is below "
                               f"the minimum supply pressure ({ms:g} bar, {src}) that the task "
