@@ -685,8 +685,10 @@ def _follow(log: Path, params: Any, device: Any, min_supply: float | None, inter
         _warn(last.warnings)
 
 
-def _hours(x: float) -> str:
-    if not math.isfinite(x):
+def _hours(x: float | None) -> str:
+    if x is None or math.isnan(x):
+        return "unknown"
+    if math.isinf(x):
         return "unlimited"
     return f"{x:.2f} h" if x >= 0.1 else f"{x * 60:.1f} min"
 
