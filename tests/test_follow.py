@@ -93,7 +93,7 @@ def _finished(tmp_path, sim) -> Path:
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate_scenario("lift", seed=5, duration_s=60.0)
+    return simulate_scenario("lift", seed=5, duration_s=30.0)
 
 
 def test_follow_a_log_being_written_ends_at_the_finished_logs_time_left(tmp_path, sim):
