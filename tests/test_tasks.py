@@ -100,6 +100,8 @@ def test_a_step_of_1e20_s_is_a_task_file_error(tmp_path):
     ("", 'load_kg = 1\ncycle = ["rest for 59 min", "hold for 59 min"]\n', "range of a cycle"),
     ("", 'load_kg = 1\ncycle = ["rest for 2 h"]\n', "range of a step"),
     ("", 'load_kg = 1\ncycle = ["rest for 0.1 ms"]\n', "range of a step"),
+    ("", 'load_kg = 1\ncycle = ["lift to 60 deg in 5 ms", "lower to 20 deg in 1 s"]\n',
+     "shorter than the controller's sample time (10 ms)"),
     ("battery_soc_start = 1.5", LIGHT, "battery_soc_start"),
     ('battery_soc_start = "full"', LIGHT, "battery_soc_start"),
 ])

@@ -78,7 +78,8 @@ from ..dynamics.physics import DeviceParams
 from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
-from .tasklang import UNITS_RE, check_time, parse_schedule, parse_soc, seconds
+from .tasklang import (UNITS_RE, check_sample_time, check_time, parse_schedule, parse_soc,
+                       seconds)
 from .planstate import StartState, battery_h_per_Ah, draw_starts, state_samples, task_state
 
 WORKING_RANGE_DEG = (20.0, 90.0)
@@ -631,6 +632,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     resolved = resolve_model(task.session_facts(), params, d, where=task.path)
     p = resolved.model
     stds = plan_uncertainty(params)
+    check_sample_time(task.steps, p.sample_time_s, task.path)
     setup = _setup(task, p.sample_time_s)
     warnings: list[str] = list(resolved.warnings)
     runs = []

@@ -148,3 +148,12 @@ def parse_soc(doc: dict, path: str | Path) -> float | None:
         raise ConfigError(f"battery_soc_start must be the state of charge at the start, a "
                           f"number from 0 (empty) to 1 (full), got {v!r}", path)
     return float(v)
+
+
+def check_sample_time(steps: list, sample_time_s: float, path: str | Path) -> None:
+    """A step shorter than the controller's tick is no step it can run: an error."""
+    for i, st in enumerate(steps):
+        if st.duration_s < sample_time_s - 1e-12:
+            raise ConfigError(f"cycle[{i}] '{st.text}': {_span(st.duration_s)} is shorter "
+                              f"than the controller's sample time ({_span(sample_time_s)}); "
+                              "a step takes at least one tick", path)
