@@ -558,18 +558,29 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
 
+#: The limits :func:`autonomy` ranks besides the battery: (name, hours field, cycles
+#: field) of :class:`Autonomy`; a field it does not have is no limit.
+OTHER_LIMITS = (("air", "air_h", "cycles_air"),
+                ("motor heat", "motor_heat_h", "cycles_motor_heat"))
+
+
 def _circuit_battery(a: Autonomy, d: DeviceSettings, c: CycleResult) -> None:
     """``a`` with the battery of the pack's circuit: hours to the cut-off, not V·A·h."""
     a.battery_h = d.battery_capacity_Ah * c.battery_h_per_Ah
     a.battery_usable_J = a.battery_h * 3600.0 * a.battery_W
     a.cycles_battery = a.battery_usable_J / c.totals.battery_J if c.totals.battery_J > 0 \
         else math.inf
-    cands = {"battery": a.battery_h, **({"air": a.air_h} if a.air_h is not None else {})}
+    cands, fits = {"battery": a.battery_h}, [a.cycles_battery]
+    for name, hours, cycles in OTHER_LIMITS:
+        if getattr(a, hours, None) is not None:
+            cands[name] = getattr(a, hours)
+        if getattr(a, cycles, None) is not None:
+            fits.append(getattr(a, cycles))
     a.limiting = min(cands, key=lambda k: cands[k])
     a.operating_h = cands[a.limiting]
     if math.isinf(a.operating_h):
         a.limiting = "none"
-    fit = min(a.cycles_battery, a.cycles_air if a.cycles_air is not None else math.inf)
+    fit = min(fits)
     a.cycles = None if math.isinf(fit) else int(math.floor(fit))
 
 
