@@ -11,7 +11,9 @@ import numpy as np
 
 from ..._malloc import trim
 from ...errors import LogContentError, UsageError
+from ...ranges import MODEL as MODEL_RANGES
 from ...io import SessionLog
+from ...io.mapping import defaulted_facts
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
 from ..blas import one_blas_thread
@@ -20,12 +22,13 @@ from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log
-from .didim import (fit_didim, didim_score, make_segments, pressure_commands,
+from .didim import (DidimProblem, StartNotFinite, TooFewSegments, fit_didim, didim_score, make_segments, pressure_commands,
                     segment_length, segment_starts)
 from .idim import IdimData, fit_idim, idim_score
 from .names import (DIDIM_ONLY, IDX, LIMIT_NAMES, LINEAR_NAMES, LOWER, METHODS,
                     MIN_PRESSURE_BAR, MUSCLE_MODEL_CHOICES, MUSCLE_PARAMS, PARAM_NAMES,
-                    SCALE_PARAMS, SHAPE_FREE_DEFAULT, SHAPE_NAMES, TYPICAL, UPPER)
+                    SCALE_PARAMS, SHAPE_FREE_DEFAULT, SHAPE_NAMES, SHORT_RUN_REL_STD,
+                    SHORT_RUN_S, TYPICAL, UPPER)
 from .results import (IdentificationResult, LogInfo, MethodResult, ParameterEstimate)
 from .valve import ValveEstimate, estimate_valve
 
@@ -79,6 +82,8 @@ class _State:
     device: DeviceSettings | None = None
     #: Shape parameters the device file fixes: name -> why (held, never fitted).
     device_fixed: dict[str, str] = field(default_factory=dict)
+    #: Scale parameters freed by default (a gravity moment from a defaulted geometry).
+    free_scale: list[str] = field(default_factory=list)
 
 
 # -- options ----------------------------------------------------------------------------
@@ -232,6 +237,23 @@ def _estimate_valve(st: _State) -> None:
         st.values["valve_dead_time_s"] = st.dead_ticks * ts
 
 
+def _free_default_gravity(st: _State, sessions: list[SessionLog]) -> None:
+    """Fit the gravity moment when every session's geometry is exolog's default (a
+    mapping gave none, or no /exo/session) and a motor sets the scale: a pendulum's
+    3.7 N·m is not the paper's forearm's 0.35 N·m."""
+    if st.opts.free is not None or "gravity_moment_Nm" in st.opts.fixed \
+            or "motor_gain" in st.opts.fixed and st.opts.fixed["motor_gain"] == 0:
+        return
+    if not all(L.actuators.motor for L in st.logs):
+        return
+    if not all(s.info is None or "geometry" in defaulted_facts(s.warnings) for s in sessions):
+        return
+    st.free_scale.append("gravity_moment_Nm")
+    st.warnings.append("gravity_moment_Nm is fitted, not held: the session's geometry is "
+                       "exolog's default, not this device's (the motor gain sets the scale; "
+                       "give the geometry, or --fixed gravity_moment_Nm=..., to hold it)")
+
+
 def default_shape_free(fixed: dict[str, float]) -> tuple[str, ...]:
     """The McKibben shape parameters free by default, given the fixed ones.
 
@@ -254,7 +276,7 @@ def _free_names(st: _State) -> tuple[list[str], list[str]]:
     fixed = opts.fixed
     if opts.free is None:
         req = [n for n in LINEAR_NAMES + DIDIM_ONLY + default_shape_free(fixed)
-               if n not in fixed and n not in SCALE_PARAMS]
+               if n not in fixed and (n not in SCALE_PARAMS or n in st.free_scale)]
         if opts.method == "idim":
             req = [n for n in req if n not in DIDIM_ONLY]
         free_names = [n for n in req if n not in reasons]
@@ -337,9 +359,70 @@ def choose_model(fits: dict[str, ModelFit], requested: str) -> tuple[str, str]:
         return "mckibben", (f"McKibben: its information criterion is lower by {d_ic:.1f} "
                             f"(> {IC_MARGIN:g}) and its held-out torque fit is "
                             f"{d_fit:+.2f} points better")
-    return "linear", (f"linear: McKibben's information criterion is lower by only {d_ic:.1f} "
-                      f"(needs > {IC_MARGIN:g}) or its held-out fit is not better "
-                      f"({d_fit:+.2f} points); the simpler model is kept")
+    if d_ic > IC_MARGIN:
+        return "linear", (f"linear: McKibben's information criterion is lower by {d_ic:.1f} "
+                          f"(> {IC_MARGIN:g}) but its held-out torque fit is "
+                          f"{-d_fit:.2f} points worse; the simpler model is kept")
+    ic = (f"lower by only {d_ic:.1f}" if d_ic > 0 else f"higher by {-d_ic:.1f}")
+    return "linear", (f"linear: McKibben's information criterion is {ic} "
+                      f"(needs to be lower by > {IC_MARGIN:g}); the simpler model is kept")
+
+
+#: Below this an inertia is no joint's (the parameters files' range, exolog/ranges.py).
+INERTIA_MIN_KGM2 = MODEL_RANGES["inertia_kgm2"].lo
+
+
+def _scale_source(n: str, st: _State) -> str:
+    if n in st.opts.fixed:
+        return "given with --fixed"
+    if n == "motor_gain":
+        return "the default"
+    return "from the session's load and geometry"
+
+
+def _explain_unphysical(st: _State, data: IdimData, motion: list[str], model: str,
+                        r: MethodResult | None, path: str) -> str | None:
+    """A non-physical inertia (negative, or below any joint's): which fixed value the
+    data contradict, found by freeing each fixed scale value in turn.
+
+    The gravity moment is tried first (a session fact a mapping often lacks), then
+    the motor gain. A contradicted value that is only a default is returned, to be
+    freed (with a warning); one given with ``--fixed``, or no value that explains it,
+    is a :class:`LogContentError` quoting the estimate.
+    """
+    if r is None or "inertia_kgm2" not in r.free:
+        return None
+    J = r.values["inertia_kgm2"]
+    if math.isfinite(J) and J >= INERTIA_MIN_KGM2:
+        return None
+    said = f"inertia_kgm2 comes out {J:.4g} kg·m² (IDIM), which no joint has"
+    for n in ("gravity_moment_Nm", "motor_gain"):
+        if n in motion or not _sets_scale([m for m in SCALE_PARAMS if m != n], motion,
+                                          st.values, data):
+            continue
+        if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
+            continue
+        try:
+            t = fit_idim(data, motion + [n], st.values, model, score=False)
+        except (LogContentError, np.linalg.LinAlgError):
+            continue
+        Jt, est, sd = t.values["inertia_kgm2"], t.values[n], t.stds[n]
+        if not (math.isfinite(Jt) and Jt >= INERTIA_MIN_KGM2 and math.isfinite(est)):
+            continue
+        why = (f"{said}: the data contradict the fixed {n} = {st.values[n]:.5g} "
+               f"({_scale_source(n, st)}); freed, it comes out {est:.5g} ± {sd:.2g} "
+               f"and the inertia {Jt:.5g} kg·m²")
+        if n in st.opts.fixed:
+            raise LogContentError(why + f"; drop --fixed {n}, or check the value", path)
+        st.warnings.append(why + "; identified with it free (give the session's geometry "
+                           "and load, or --fixed the right value)" if n == "gravity_moment_Nm"
+                           else why + "; identified with it free (check the command's units)")
+        return n
+    raise LogContentError(
+        f"{said}, and freeing the gravity moment or the motor gain does not explain it: "
+        "the recorded torque does not explain the motion (check the signs and units of the "
+        "angle and the commands in the mapping, or a force that was not recorded moved the "
+        "joint)", path)
 
 
 def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodResult | None,
@@ -355,15 +438,53 @@ def _run_didim(st: _State, free_names: list[str], model: str, idim_res: MethodRe
                 lo_n = LOWER.get(n, 0.0)
                 start[n] = max(v, lo_n * 1.01 + 1e-9) if math.isfinite(lo_n) else v
     free = [n for n in free_names if model == "mckibben" or n not in SHAPE_NAMES]
-    res, prob, _ = fit_didim(st.logs, free, st.values, start, model, st.dead_ticks, progress)
+    try:
+        res, prob, _ = fit_didim(st.logs, free, st.values, start, model, st.dead_ticks,
+                                 progress)
+    except StartNotFinite as exc:
+        # IDIM's estimate makes a segment diverge: start from the prior values instead
+        # (the parameters file's, or exolog's defaults), checked the same way.
+        fallback = dict(st.values)
+        fallback["pressure_time_constant_s"] = start["pressure_time_constant_s"]
+        try:
+            res, prob, _ = fit_didim(st.logs, free, st.values, fallback, model,
+                                     st.dead_ticks, progress)
+        except StartNotFinite:
+            raise LogContentError(
+                f"DIDIM cannot start: {exc.args[0]}, and from the prior values too; "
+                "use --method idim, or check the fixed values against the data",
+                st.logs[0].path) from None
+        st.warnings.append(f"DIDIM started from the prior values: {exc.args[0]}")
     seg_len = prob.seg_len
     vsegs = [make_segments(L, seg_len, "validation", st.dead_ticks) for L in st.logs]
-    v_all, per, ends = didim_score(vsegs, res.values, seg_len, model)
+    v_all, per, _ = didim_score(vsegs, res.values, seg_len, model)
     res.fit_percent_validation = v_all
     res.per_log_fit_percent = per
-    res.whiteness = whiteness_test("didim segment end error", ends)
+    ends = projected_end_errors(vsegs, res, st.values, seg_len, model)
+    res.whiteness = whiteness_test("didim segment end error, start state projected out",
+                                   ends)
     res.residual_rho = lag1_autocorrelation(ends)
     return res
+
+
+def projected_end_errors(vsegs: list, res: MethodResult, values: dict[str, float],
+                         seg_len: int, model: str) -> np.ndarray:
+    """Each held-out segment's end error with its start angle and speed projected out,
+    as the fit does.
+
+    The plain end error carries the error of the start speed, which is a filtered
+    encoder difference: it varies slowly, so consecutive segments share it and the
+    end errors of a model that matches the plant exactly are correlated (the bundled
+    lift failed the whiteness test, p = 0.047, and passes it projected, p = 0.32).
+    Projected, what is left over a segment is what the model does not explain.
+    """
+    if sum(len(sg.starts) for sg in vsegs) == 0:
+        return np.zeros(0)
+    prob = DidimProblem(vsegs, list(res.free), values, seg_len, model)
+    x = np.array([res.values[n] for n in res.free], dtype=np.float64)
+    # Off [1, t] (no basis of simulated start responses): one simulation, not three,
+    # and over 0.4 s the start state's effect is nearly that line.
+    return np.concatenate([ra[:, -1] for ra, _ in prob.parts(x) if len(ra)])
 
 
 def identify_logs(sessions: list[SessionLog], free: list[str] | None = None,
@@ -434,6 +555,7 @@ def _identify(sessions: list[SessionLog], opts: Options, params: DeviceParams | 
                 device_fixed=device_fixed)
     _estimate_valve(st)
     lap("valve")
+    _free_default_gravity(st, sessions)
     req, free_names = _free_names(st)
     no_cmd = [L.path for L in logs if L.actuators.muscles and not L.actuators.muscle_commands]
     if need_cmd and no_cmd:
@@ -454,11 +576,32 @@ def _identify(sessions: list[SessionLog], opts: Options, params: DeviceParams | 
     fits = _fit_models(st, data, motion, models) if motion else {}
     model, why_model = choose_model(fits, opts.muscle_model) if fits else (models[0], "")
     idim_res = fits[model].result if model in fits else None
+    freed = _explain_unphysical(st, data, motion, model, idim_res, logs[0].path)
+    if freed:  # a default scale value the data contradict: freed, and fitted again
+        motion.append(freed)
+        free_names.append(freed)
+        fits = _fit_models(st, data, motion, models)
+        model, why_model = choose_model(fits, opts.muscle_model)
+        idim_res = fits[model].result
     lap("idim")
     if progress is not None:
         progress(3, 10)
-    didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
-        if need_cmd else None
+    try:
+        didim_res = _run_didim(st, free_names, model, idim_res, prior_tau, progress) \
+            if need_cmd else None
+    except TooFewSegments as exc:
+        if method == "didim" or idim_res is None:
+            raise
+        st.warnings.append(f"{exc.args[0].split(';')[0]} ({logs[0].path}): IDIM only")
+        didim_res = None
+    if didim_res is not None and "inertia_kgm2" in didim_res.free \
+            and not didim_res.values["inertia_kgm2"] >= INERTIA_MIN_KGM2:
+        why = (f"DIDIM's inertia_kgm2 comes out {didim_res.values['inertia_kgm2']:.4g} kg·m², "
+               "at its bound: the re-simulation does not follow these data")
+        if method == "didim" or idim_res is None:
+            raise LogContentError(why + "; try --method idim", logs[0].path)
+        st.warnings.append(why + "; IDIM's estimate is reported")
+        didim_res = None
     lap("didim")
     if progress is not None:
         progress(9, 10)
@@ -500,9 +643,11 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     widening = _widen(final, idim_res, didim_res)
     params = _parameters(st, final, model, widening, didim_res is not None)
     warnings = st.warnings
-    warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening)
+    warnings += _quality_warnings(final, idim_res, didim_res, whiteness, widening, logs[0].ts)
+    warnings += _short_run_warnings(final, logs)
+    confirm = _didim_confirm(st, final, model) if final.method == "didim" else None
     warnings += check_fixed(data, [n for n in final.free if n in LINEAR_NAMES + SHAPE_NAMES],
-                            values, opts.fixed, model)
+                            values, opts.fixed, model, confirm)
     corr = correlation(final.covariance) if len(final.free) else np.zeros((0, 0))
     correlations = {"names": list(final.free), "matrix": corr.round(4).tolist()}
     for i, a in enumerate(final.free):
@@ -533,7 +678,8 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
         base_params=st.bases[0], validate=opts.validate,
         filter=(f"zero-phase Butterworth low-pass, order 4 at "
                 f"{', '.join(f'{L.idim_cutoff_Hz:.2g}' for L in logs)} Hz (sosfiltfilt; "
-                "five times the motion's 90 % bandwidth, within 3-10 Hz), "
+                "five times the motion's 90 % bandwidth, within 3-10 Hz at 10 ms, "
+                "times (10 ms / ts)^(1/5) faster), "
                 "applied to every IDIM column; central differences"),
         muscle_model=model, muscle_model_reason=why_model,
         model_comparison={m: f.to_dict() for m, f in fits.items()},
@@ -600,8 +746,24 @@ def _parameters(st: _State, final: MethodResult, model: str,
     return params
 
 
+def _short_run_warnings(final: MethodResult, logs: list[PreparedLog]) -> list[str]:
+    """A short run is used; each parameter it leaves loosely determined is named."""
+    used_s = sum(float(L.usable.sum()) * L.ts for L in logs)
+    if used_s >= SHORT_RUN_S:
+        return []
+    loose = [f"{n} {final.values[n]:.4g} ± {final.stds[n]:.2g}" for n in final.free
+             if final.stds.get(n) is not None and abs(final.values[n]) > 0
+             and final.stds[n] > SHORT_RUN_REL_STD * abs(final.values[n])]
+    if not loose:
+        return []
+    return [f"only {used_s:.1f} s of usable samples: too short to pin down "
+            f"{', '.join(loose)} (std above {100 * SHORT_RUN_REL_STD:g} %); a longer run, or "
+            "one that excites them more, would"]
+
+
 def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
-                      didim_res: MethodResult | None, whiteness, widening) -> list[str]:
+                      didim_res: MethodResult | None, whiteness, widening,
+                      final_ts: float) -> list[str]:
     warnings = []
     if final.condition_number > 1e4:
         warnings.append(f"condition number {final.condition_number:.3g} is high: the excitation "
@@ -615,9 +777,16 @@ def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
                      else "outside its physical bounds (IDIM's least squares is unbounded)")
             warnings.append(f"{n} = {v:.4g} is {where} [{lo:g}, {hi:g}]: the data do not "
                             "pin it down")
+    ts = final_ts
     for n in final.free:
         sd = final.stds[n]
         v = final.values[n]
+        if n == "pressure_time_constant_s" and v < 0.1 * ts:
+            # exp(-ts/tau) is 0 to many digits: any lag this short fits alike
+            warnings.append(f"{n} comes out {v:.2g} s, under a tenth of the sample time "
+                            f"({ts:g} s): the pressures follow their commands within a tick, "
+                            "so no lag is measurable here")
+            continue
         if sd is not None and abs(v) > 0 and sd > 0.5 * abs(v) and \
                 n not in ("coulomb_friction_Nm", "torque_offset_Nm"):
             warnings.append(f"{n} is poorly determined: {v:.4g} ± {sd:.2g}")
@@ -643,16 +812,51 @@ def _quality_warnings(final: MethodResult, idim_res: MethodResult | None,
     return warnings
 
 
+def _sets_scale(names: list[str], motion: list[str], values: dict[str, float],
+                data: IdimData) -> bool:
+    """Whether the held ``names`` set the scale: each fixed, nonzero, and (the motor
+    gain) with a motor in some log to act through."""
+    for o in names:
+        if o in motion or values[o] == 0:
+            return False
+        if o == "motor_gain" and not any(L.actuators.motor for L in data.logs):
+            return False
+    return True
+
+
+def _didim_confirm(st: _State, final: MethodResult, model: str
+                   ) -> Callable[[str], tuple[float, float] | None]:
+    """DIDIM with one more parameter freed, from the reported estimate: a fixed value
+    IDIM finds contradicted is confirmed (or not) by the method reported, since IDIM's
+    measured-pressure regressors bias it where the muscles barely work (noise against
+    0.06 bar steps): on such a session it put the true motor gain 1 at 0.77 ± 0.02."""
+    def run(n: str) -> tuple[float, float] | None:
+        start = dict(st.values)
+        start.update(final.values)
+        try:
+            r, _, _ = fit_didim(st.logs, list(final.free) + [n], st.values, start, model,
+                                st.dead_ticks)
+        except (LogContentError, np.linalg.LinAlgError):
+            return None
+        return r.values[n], r.stds[n]
+    return run
+
+
 def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
-                fixed: dict[str, float], model: str) -> list[str]:
-    """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it."""
+                fixed: dict[str, float], model: str,
+                confirm: Callable[[str], tuple[float, float] | None] | None = None
+                ) -> list[str]:
+    """Free each fixed scale parameter in turn (IDIM): warn where the data contradict it.
+
+    ``confirm(name)`` (the reported method with ``name`` freed too: ``(estimate, std)``)
+    has the last word on a contradiction IDIM finds; its estimate is the one quoted.
+    """
     out = []
     for n in SCALE_PARAMS:
         if n in motion or n in MUSCLE_PARAMS:
             continue
-        others = [m for m in SCALE_PARAMS if m != n]
-        if any(o in motion or values[o] == 0 for o in others):
-            continue  # the other scale parameter is free or zero: freeing this one loses the scale
+        if not _sets_scale([m for m in SCALE_PARAMS if m != n], motion, values, data):
+            continue  # the other scale parameter is free, zero or absent: no scale left
         if n == "motor_gain" and not any(L.actuators.motor for L in data.logs):
             continue
         # The offset is held at its value: on a lift (sin(theta) from 0.3 to 0.9) a free
@@ -663,9 +867,25 @@ def check_fixed(data: IdimData, motion: list[str], values: dict[str, float],
         except (LogContentError, np.linalg.LinAlgError):
             continue
         est, sd, val = r.values[n], r.stds[n], values[n]
-        if abs(est - val) > max(4.0 * sd, 0.03 * abs(val)):
+        contradicted = abs(est - val) > max(4.0 * sd, 0.03 * abs(val))
+        if contradicted and "torque_offset_Nm" in motion:
+            # Held at its prior value, the offset pushes its own share into the freed
+            # value: a contradiction must also stand with the offset free (its std
+            # then carries the two's correlation).
+            try:
+                r2 = fit_idim(data, motion + [n], values, model, score=False)
+                contradicted = abs(r2.values[n] - val) > 2.0 * r2.stds[n]
+            except (LogContentError, np.linalg.LinAlgError):
+                pass
+        if contradicted and confirm is not None:
+            got = confirm(n)
+            if got is not None:
+                est, sd = got
+                contradicted = abs(est - val) > max(4.0 * sd, 0.03 * abs(val))
+        if contradicted:
             src = "given with --fixed" if n in fixed else (
                 "the default" if n == "motor_gain" else "from the session's load and geometry")
             out.append(f"the data contradict the fixed {n} = {val:.5g} ({src}): freed, it "
-                       f"comes out {est:.5g} ± {sd:.2g}; check the load or the value")
+                       f"comes out {est:.5g} ± {sd:.2g}; check the load or the value "
+                       f"(--fixed {n}={est:.4g})")
     return out

@@ -24,8 +24,9 @@ from ...dynamics.params import ModelParams
 from ...dynamics.plant import muscle_geometry
 from ..blas import in_threads
 from .names import (GATE_CUTOFF_HZ, IDIM_BANDWIDTH_FACTOR, IDIM_BLOCK_S, IDIM_CUTOFF_HZ,
-                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
-                    MIN_SPEED_RAD_S, MIN_VALID_S, SIGN_SMOOTH_RAD_S, SPLIT_THREADS,
+                    IDIM_CUTOFF_MIN_HZ, MIN_ACTIVE_S, MIN_DIRECTION_S, MIN_MOTION_RAD, MIN_PRESSURE_BAR,
+                    CUTOFF_REFERENCE_TS_S, MIN_SPEED_RAD_S, SIGN_SMOOTH_RAD_S,
+                    SIGN_SMOOTH_SPEED_FRACTION, SPLIT_THREADS,
                     edge_ticks)
 
 #: Columns of :attr:`PreparedLog.columns`: one per linear parameter, then each muscle's
@@ -236,7 +237,11 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
     the noise it lets through (errors in variables): with a fixed 10 Hz cut-off the
     slow 5 kg lifts came out 4 % light. The cut-off is set to five times the
     frequency below which 90 % of the speed's power lies (0.6 Hz on a lift, about
-    3 Hz on an excitation run), kept within 3–10 Hz.
+    3 Hz on an excitation run), kept within 3–10 Hz on 10 ms logs. A faster log
+    spreads the encoder's noise over a wider band, so the same noise in the
+    acceleration allows bounds higher by ``(10 ms / ts)^(1/5)`` (4.8–16 Hz at 1 kHz):
+    the EMPS axis at 1 kHz, whose accelerations change sharply, had its inertia 1.2 %
+    light at 3 Hz and 0.8 % at 4.8 Hz.
     """
     power = None
     grid = np.linspace(0.0, 0.5 / ts, 4096)
@@ -249,10 +254,26 @@ def idim_cutoff_Hz(theta: np.ndarray, runs: list[tuple[int, int]], ts: float) ->
         # Runs differ in length: add their power on one frequency grid.
         part = np.interp(grid, f, np.cumsum(spec))
         power = part if power is None else power + part
+    rate = max(1.0, CUTOFF_REFERENCE_TS_S / ts) ** 0.2  # faster logs: see names.py
     if power is None or power[-1] <= 0:
-        return IDIM_CUTOFF_HZ
+        return IDIM_CUTOFF_HZ * rate
     f90 = float(grid[np.searchsorted(power / power[-1], 0.9)])
-    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ, IDIM_CUTOFF_HZ))
+    return float(np.clip(IDIM_BANDWIDTH_FACTOR * f90, IDIM_CUTOFF_MIN_HZ * rate,
+                         IDIM_CUTOFF_HZ * rate))
+
+
+def sign_width(theta_gate: np.ndarray, runs: list[tuple[int, int]], ts: float) -> float:
+    """Width of IDIM's ``tanh`` sign of the speed: :data:`SIGN_SMOOTH_RAD_S`, or a
+    hundredth of the motion's RMS speed if that is smaller (a slow axis in m/s)."""
+    ss, n = 0.0, 0
+    for a, b in runs:
+        if b - a > 2:
+            v = np.diff(theta_gate[a:b]) / ts
+            ss += float(np.sum(v * v))
+            n += len(v)
+    rms = math.sqrt(ss / n) if n else 0.0
+    width = SIGN_SMOOTH_SPEED_FRACTION * rms
+    return SIGN_SMOOTH_RAD_S if not width > 0 else min(SIGN_SMOOTH_RAD_S, width)
 
 
 def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
@@ -264,19 +285,18 @@ def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
 def session_actuators(log: SessionLog, need_commands: bool) -> Actuators:
     """The actuators ``log`` recorded (see the module docstring).
 
-    Raises :class:`LogContentError` when the log has none, or when the command topic
-    that IDIM needs for the motor torque is missing altogether (a session without
-    ``/exo/command`` could still have had a motor).
+    A session without ``/exo/command`` has no motor (a muscles-only session, the
+    motor unpowered): the muscles' pressures and the motion identify the rest.
+    Raises :class:`LogContentError` when the log has no actuator at all.
     """
     path = str(log.path)
     absent: dict[str, str] = {}
-    if "/exo/command" in log.missing_topics:
-        log.require("u3_Nm", analysis=("DIDIM identification (the commands drive the "
-                                       "re-simulation)" if need_commands
-                                       else "IDIM identification (the motor torque)"))
     motor = log.has("u3_Nm")
     if not motor:
-        absent["motor"] = "no motor command (u3_Nm) in this session"
+        absent["motor"] = ("no /exo/command topic: no motor in this session (muscles only; "
+                           "if the motor was powered, its torque is missing from the model)"
+                           if "/exo/command" in log.missing_topics
+                           else "no motor command (u3_Nm) in this session")
     muscles = []
     for i in (1, 2):
         pn = f"p{i}_bar"
@@ -330,12 +350,14 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
         & np.isfinite(u2) & np.isfinite(u3)
     min_run = 2 * edge + int(1.0 / ts)
     valid_runs = [(a, b) for a, b in runs(ok) if b - a >= min_run]
-    valid_s = sum(b - a - 2 * edge for a, b in valid_runs) * ts
-    if valid_s < MIN_VALID_S:
+    # No fixed duration: a short run is used, and the parameters' std say what it
+    # supports (core._short_run_warnings). Only a run too short to filter is refused.
+    if not valid_runs:
+        longest = max((b - a for a, b in runs(ok)), default=0) * ts
         raise LogContentError(
-            f"only {max(valid_s, 0.0):.1f} s of usable samples (angle, pressures and commands "
-            f"all present, in runs of at least 1 s); identification needs at least "
-            f"{MIN_VALID_S:g} s: record a longer session", path)
+            f"no run of usable samples (angle, pressures and commands all present) of at "
+            f"least {min_run * ts:.1f} s (the longest is {longest:.1f} s): identification "
+            "drops the filter's edges at each end; record a longer session", path)
     span = float(np.nanmax(theta[ok]) - np.nanmin(theta[ok]))
     if span < MIN_MOTION_RAD:
         raise LogContentError(
@@ -351,8 +373,9 @@ def prepare_log(log: SessionLog, base: ModelParams, ref: ModelParams | None,
         gate_start, cross_frac = np.ones(n), np.full(n, -1.0)
     else:
         gate_start, cross_frac = gate_schedule(theta, theta_gate, p.theta0_rad)
+    width = sign_width(theta_gate, valid_runs, ts)
     for a, b in valid_runs:
-        _run_columns(p, sos, theta[a:b], theta_gate[a:b],
+        _run_columns(p, sos, width, theta[a:b], theta_gate[a:b],
                      gate_weights(gate_start[a:b], cross_frac[a:b]), p1[a:b], p2[a:b], u3[a:b],
                      cols[a:b], theta_f[a:b], act)
         usable[a + edge:b - edge] = True
@@ -426,7 +449,8 @@ def _filtered(sos: np.ndarray, j: int, x: np.ndarray) -> np.ndarray:
 Column = np.ndarray | Callable[[int, int], np.ndarray]
 
 
-def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray,
+def _run_columns(p: ModelParams, sos: np.ndarray, width: float, th: np.ndarray,
+                 tg: np.ndarray,
                  g1: np.ndarray, p1: np.ndarray, p2: np.ndarray, u3: np.ndarray,
                  out: np.ndarray, tf: np.ndarray, act: Actuators) -> None:
     """IDIM columns of one run of valid samples into ``out``, all through the same filter.
@@ -483,7 +507,7 @@ def _run_columns(p: ModelParams, sos: np.ndarray, th: np.ndarray, tg: np.ndarray
 
     make = {  # columns 2 and on; 0 and 1 are the filtered angle's derivatives
         # (the friction column's gradient is the whole run's: never made by blocks)
-        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / SIGN_SMOOTH_RAD_S),
+        COL_FC: lambda a, b: -np.tanh(np.gradient(tg, ts) / width),
         COL_K1: m1, COL_K2: m2, COL_KM: zoh,
         COL_G: lambda a, b: p.gravity_sign * np.sin(th[a:b]),
         COL_TAU0: lambda a, b: np.full(b - a, -1.0),
@@ -620,10 +644,12 @@ def excitation_reasons(logs: list[PreparedLog]) -> dict[str, str]:
                          + ("" if pulley else
                             f" while its gate was open (theta {'above' if k == 1 else 'below'} "
                             f"theta0)"))
-    if up < need or down < need:
+    need_dir = MIN_DIRECTION_S / ts
+    if up < need_dir or down < need_dir:
         out["coulomb_friction_Nm"] = (
             f"no steady motion in both directions (|omega| > {MIN_SPEED_RAD_S} rad/s for "
-            f"{up * ts:.1f} s flexing, {down * ts:.1f} s extending; need {MIN_ACTIVE_S:g} s each)")
+            f"{up * ts:.2f} s flexing, {down * ts:.2f} s extending; need "
+            f"{MIN_DIRECTION_S:g} s each)")
     return out
 
 
