@@ -36,16 +36,26 @@ Simulation
     1 ms (10 substeps); the controller runs on the nominal model (muscle gains
     ``k_nom``, the default friction, no valve lag: what the device's controller
     is configured with) and reads the device's encoder through its α-β observer,
-    as the simulator's device does. The cycle ends where it started, so one cycle
+    as the simulator's device does. The device's valves hold a muscle command
+    that moves by less than ``valve_deadband_bar`` (every law), and the ``suboptimal``
+    law prices its actuators from the device (:mod:`exolog.analysis.law`). The
+    cycle ends where it started, so one cycle
     stands for every repetition: a 10-cycle task is one cycle times ten, plus the
     start-up air.
 Energy
-    The same formulas as ``exolog energy`` (muscle air from the true pressure
-    rises, the motor from torque and speed, valves while driven, the board).
+    The same formulas as ``exolog energy`` (muscle air from the true pressures and
+    angle, the muscles' volume growing as they contract: :mod:`exolog.analysis.air`;
+    the motor from torque and speed, valves while driven, the board).
 Battery
     The device's pack as a circuit (OCV curve, R0, RC pair, cut-off) under the
     cycle's battery power, tick by tick, repeated, until the terminal voltage under
     its peaks falls below the cut-off (:mod:`exolog.analysis.planstate`).
+Motor heat and chatter
+    The motor's RMS output torque over its thermal time constant, the cycle repeated
+    from a cold start (:mod:`exolog.analysis.heat`): past the continuous rating the
+    motor's heat ends the shift, a third limit beside the battery and the air. Each
+    phase of the cycle is ``steady`` or ``chatter`` by the report's measure of the
+    commands (:mod:`exolog.analysis.chatter`).
 Uncertainty
     A params file's ``[uncertainty]`` table gives standard deviations by identification
     names. Each sample draws the parameters independently (normal, cut at their
@@ -66,10 +76,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .air import trajectory_air_ticks_NL
 from .autonomy import Autonomy, autonomy, resolve_min_supply
+from .chatter import phase_chatter
 from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
+from .heat import MotorHeat, motor_heat
 from ..errors import ConfigError, UsageError
 from ..ranges import DEVICE as DEVICE_RANGES, MODEL as MODEL_RANGES
 from ..fileio import read_toml
@@ -350,6 +363,15 @@ class CycleResult:
     #: A·h from the task's start charge (:mod:`exolog.analysis.planstate`).
     duty_W: np.ndarray | None = field(default=None, repr=False, compare=False)
     battery_h_per_Ah: float | None = None
+    #: The motor against its rating, the cycle repeated from cold.
+    motor_heat: MotorHeat | None = None
+    #: "steady" or "chatter" per phase (None: too short to judge).
+    chatter: dict[str, str | None] = field(default_factory=dict)
+
+    @property
+    def motor_rms_torque_Nm(self) -> float:
+        """The largest RMS output torque over the thermal time constant (repeated cycle)."""
+        return self.motor_heat.rms_torque_Nm if self.motor_heat else math.nan
 
     def to_dict(self) -> dict:
         return {**self.totals.to_dict(),
@@ -357,7 +379,8 @@ class CycleResult:
                 "tracking_rms_deg": self.tracking_rms_deg,
                 "tracking_max_deg": self.tracking_max_deg,
                 "highest_pressure_bar": self.highest_pressure_bar,
-                "startup_air_NL": self.startup_air_NL, "motor_losses_J": self.motor_losses_J}
+                "startup_air_NL": self.startup_air_NL, "motor_losses_J": self.motor_losses_J,
+                "motor_heat": self.motor_heat.to_dict() if self.motor_heat else None}
 
 
 @dataclass
@@ -417,7 +440,7 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
     p = tr.params
     ts = p.sample_time_s
     a = setup.first
-    air = np.asarray(normal_litres(air_mass_kg(tr.pressure_rise_bar, d), d))
+    air = trajectory_air_ticks_NL(tr, d)
     mt = motor_model_ticks(tr.motor_torque_Nm, tr.motor_work_J, ts, d)
     valves = d.valve_power_W * ts * (tr.u[:, :2] > 0.0).sum(axis=1)
     exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
@@ -451,17 +474,27 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
         highest_pressure_bar=float(np.max(tr.p_bar[a:])),
         startup_air_NL=float(air[:a].sum()),
         motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()),
-        duty_W=np.ascontiguousarray(duty, dtype=np.float64))
+        duty_W=np.ascontiguousarray(duty, dtype=np.float64),
+        motor_heat=motor_heat(tr.motor_torque_Nm[a:], ts, d),
+        chatter=phase_chatter(tr.u, setup.phase_of_tick, PHASE_NAMES, p))
 
 
 def simulate_cycle(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
                    settings: dict | None = None,
                    controller_model: ModelParams | None = None) -> CycleResult:
     """Simulate warm-up and one cycle of plant ``p`` under ``controller``."""
-    tr = closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
-                     substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
-                     controller_model=controller_model or nominal_model(p))
-    return cycle_energy(tr, setup, d)
+    return cycle_energy(simulate_trajectory(p, controller, setup, d, settings,
+                                            controller_model), setup, d)
+
+
+def simulate_trajectory(p: ModelParams, controller: str, setup: _Setup, d: DeviceSettings,
+                        settings: dict | None = None,
+                        controller_model: ModelParams | None = None) -> Trajectory:
+    """The closed loop of :func:`simulate_cycle`, warm-up included: the device's valves
+    (their dead band) and prices (the ``suboptimal`` law's weights) in the loop."""
+    return closed_loop(p, controller, setup.ref_th, setup.ref_om, settings=settings,
+                       substeps=PLANT_SUBSTEPS, sensors=PLAN_SENSORS,
+                       controller_model=controller_model or nominal_model(p), device=d)
 
 
 def sample_params(p: ModelParams, stds: dict[str, float], n: int,
@@ -505,6 +538,8 @@ class ControllerPlan:
     def to_dict(self) -> dict:
         return {"controller": self.controller, "energy_per_cycle": self.cycle.to_dict(),
                 "autonomy": self.autonomy.to_dict(),
+                "chatter": self.cycle.chatter,
+                "motor_rms_torque_Nm": self.cycle.motor_rms_torque_Nm,
                 "task": {"cycles": self.task_cycles, "battery_J": self.task_battery_J,
                          "air_NL": self.task_air_NL, "duration_h": self.task_h},
                 "samples": self.samples, "percentiles": self.percentiles,
@@ -536,6 +571,8 @@ class PlanReport:
                 "operating_h": first.autonomy.operating_h,
                 "limiting": first.autonomy.limiting,
                 "cycles": first.autonomy.cycles,
+                "chatter": first.cycle.chatter,
+                "motor_rms_torque_Nm": first.cycle.motor_rms_torque_Nm,
                 "percentiles": first.percentiles,
                 "controllers": {r.controller: r.to_dict() for r in self.runs},
                 "uncertainty": self.uncertainty,
@@ -554,6 +591,7 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
             "tracking_rms_deg": c.tracking_rms_deg,
             "battery_h": a.battery_h,
             "air_h": a.air_h if a.air_h is not None else math.inf,
+            "motor_rms_torque_Nm": c.motor_rms_torque_Nm,
             "operating_h": a.operating_h,
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
@@ -590,13 +628,15 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
     # a tank that leaks (a state from a log) loses air through every cycle
     cyc_NL = c.totals.air_total_NL + task.start().leak_NL_per_min * cyc_s / 60.0
     a = autonomy(d, c.totals.battery_J / cyc_s, cyc_NL / cyc_s,
-                 min_supply, src, (cyc_s, c.totals.battery_J, cyc_NL))
+                 min_supply, src, (cyc_s, c.totals.battery_J, cyc_NL),
+                 heat=c.motor_heat)
     if c.battery_h_per_Ah is not None:
         _circuit_battery(a, d, c)
     # the start-up fill comes out of the tanks once, before the first cycle
     if a.cycles_air is not None and math.isfinite(a.cycles_air) and cyc_NL > 0:
         a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / cyc_NL
-        a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air)))
+        heat = math.inf if a.cycles_motor_heat is None else a.cycles_motor_heat
+        a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air, heat)))
     return a
 
 
@@ -773,13 +813,13 @@ def format_plan(r: PlanReport) -> str:
                      f"{c.electronics_electrical_J:8.2f} {c.battery_J:9.2f} "
                      f"{run.cycle.tracking_rms_deg:7.2f} {run.cycle.tracking_max_deg:7.2f}")
     lines.append("")
-    head = (f"{'autonomy':<18} {'battery':>10} {'air':>10} {'operating':>10} {'limit':>8} "
-            f"{'cycles':>8}")
+    head = (f"{'autonomy':<18} {'battery':>10} {'air':>10} {'motor heat':>10} "
+            f"{'operating':>10} {'limit':>10} {'cycles':>8}")
     lines += [head, "-" * len(head)]
     for run in r.runs:
         a = run.autonomy
         lines.append(f"{run.controller:<18} {_h(a.battery_h):>10} {_h(a.air_h):>10} "
-                     f"{_h(a.operating_h):>10} {a.limiting:>8} "
+                     f"{_h(a.motor_heat_h):>10} {_h(a.operating_h):>10} {a.limiting:>10} "
                      f"{a.cycles if a.cycles is not None else '—':>8}")
     a0 = r.runs[0].autonomy
     lines.append(f"min supply {a0.min_supply_bar:.2f} bar ({a0.min_supply_source}); "
@@ -790,6 +830,19 @@ def format_plan(r: PlanReport) -> str:
                          f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
                          f"{run.task_air_NL:.2f} NL (start-up fill "
                          f"{run.cycle.startup_air_NL:.3f} NL included)")
+    lines.append("")
+    head = f"{'motor, chatter':<18} {'RMS N·m':>8}  " + " ".join(
+        f"{ph:>8}" for ph in PHASE_NAMES)
+    lines += [head, "-" * len(head)]
+    for run in r.runs:
+        c = run.cycle
+        lines.append(f"{run.controller:<18} {c.motor_rms_torque_Nm:8.2f}  " + " ".join(
+            f"{c.chatter.get(ph) or '—':>8}" for ph in PHASE_NAMES))
+    d = r.resolved.device
+    if d is not None:
+        lines.append(f"motor RMS: the largest over its {d.motor_thermal_time_constant_s:g} s "
+                     f"thermal time constant, the cycle repeated; rating "
+                     f"{d.motor_continuous_torque_Nm:g} N·m continuous")
     for run in r.runs:
         z = run.sizing
         if z is not None and z.tank_count is not None and z.battery_capacity_Ah is not None:

@@ -41,8 +41,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import JoystickParams, joystick_reference, nominal_model
-from ..analysis.device import DeviceSettings, air_mass_kg, motor_electrical_power_W, normal_litres
+from .controllers import (SUBOPTIMAL_ABSOLUTE, JoystickParams, joystick_reference,
+                          nominal_model)
+from ..analysis.air import trajectory_air_mass_kg
+from ..analysis.device import DeviceSettings, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, JointRecord, SessionInfo
 from ..io.writer import Stream, write_log
@@ -158,7 +160,7 @@ def _motor_excitation(p: ModelParams, rng: np.random.Generator, n: int) -> np.nd
 
 
 # A horizontal motor-driven axis at 1 kHz: no muscles, no gravity, an offset of 15 %
-# of the Coulomb friction (issue 10's real axis).
+# of the Coulomb friction (a real linear axis of that kind, docs/real-logs.md).
 AXIS_TRUTH = HARDWARE_TRUTH.replace(
     sample_time_s=0.001, load_kg=0.5, gravity_moment_Nm=0.0, muscle1_gain_N_per_bar=0.0,
     muscle2_gain_N_per_bar=0.0, pressure_time_constant_s=0.0, viscous_friction_Nms=0.05,
@@ -279,7 +281,7 @@ def _battery_and_tank(tr: Trajectory, d: DeviceSettings, valve_driven: np.ndarra
     p_valves = d.valve_power_W * valve_driven.sum(axis=1)
     pack = discharge(BatteryModel.from_device(d), soc_start, ts,
                      power_W=p_motor + p_valves + d.board_power_W)
-    mass = air_mass_kg(tr.pressure_rise_bar, d)
+    mass = trajectory_air_mass_kg(tr, d)   # the muscles' volume growth included
     leak_kg = leak_NL_per_min / 60.0 * ts / normal_litres(1.0, d)
     used = np.cumsum(mass.sum(axis=1) + leak_kg)
     tank_V = d.tank_count * d.tank_volume_L * 1e-3
@@ -429,11 +431,17 @@ def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log:
         jp.rest_angle_rad + om_ref / (jp.speed_per_torque_rad_s_per_Nm * jp.stiffness_Nm_per_rad))
     ctrl = controller or sc.controller
     settings = sc.settings if ctrl == sc.controller else {}
+    run_settings = settings
+    if ctrl == "suboptimal" and not settings:
+        # The simulated device's firmware runs exolog's law as it was before its weights
+        # followed the resources (the identification experiments, the bundled logs); its
+        # session records no settings, as then, which exolog reads as that law.
+        run_settings = dict(SUBOPTIMAL_ABSOLUTE)
     # The controller runs on the nominal model: it does not know the muscles' wear.
     nominal = nominal_model(p)
     n = len(th_ref)
     excitation = sc.excitation(p, rng, n) if sc.excitation else None
-    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=settings, substeps=PLANT_SUBSTEPS,
+    tr = closed_loop(p, ctrl, th_ref, om_ref, settings=run_settings, substeps=PLANT_SUBSTEPS,
                      sensors=sensors, seed=int(rng.integers(2**31)), controller_model=nominal,
                      input_excitation=excitation)
     ts = p.sample_time_s

@@ -227,6 +227,8 @@ MOMENT = _r(-1e4, 1e4)
 FRACTION = _r(0.0, 1.0, lo_open=True)
 
 WEIGHT = _r(0.0, math.inf)
+#: A weight that must be positive (an actuator with no cost has no finite command).
+POSITIVE_WEIGHT = _r(0.0, math.inf, lo_open=True)
 
 
 def _ctl(controller: str, setting: str, unit: str, default: Any, description: str,
@@ -315,8 +317,15 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("gravity_m_s2", "m/s²", 9.80665, DEVICE_PHYSICS, "acceleration of gravity",
               _r(0.0, 100.0, lo_open=True), symbol="g"),
     # -- device settings (a device file) -------------------------------------------------
-    Parameter("muscle_volume_L", "L", 0.25, DEVICE_SETTING, "inner volume of each muscle, L",
+    Parameter("muscle_volume_L", "L", 0.25, DEVICE_SETTING,
+              "inner volume of each muscle at rest (uncontracted), L",
               _r(0.0, 100.0, lo_open=True), ("device",), assumed=True, section="muscles"),
+    Parameter("muscle_volume_at_max_contraction_L", "L", None, DEVICE_SETTING,
+              'inner volume of each muscle at muscle_max_contraction, L, or "auto": 1.6 x '
+              "muscle_volume_L", _r(0.0, 100.0, lo_open=True), ("device",), assumed=True,
+              words={"auto": None}, none_means="auto",
+              details="at least muscle_volume_L (equal: a constant volume); in between the "
+                      "volume follows an ideal braid's shape (docs/energy.md)"),
     Parameter("tube_dead_volume_L", "L", 0.02, DEVICE_SETTING,
               "tube dead volume between valve and muscle, each, L", _r(0.0, 100.0),
               ("device",), assumed=True),
@@ -384,6 +393,12 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("motor_continuous_torque_Nm", "N·m", 9.0, DEVICE_SETTING,
               "rated continuous (RMS) output torque, N·m", _r(0.0, 1e4, lo_open=True),
               ("device",), assumed=True),
+    Parameter("motor_thermal_time_constant_s", "s", 600.0, DEVICE_SETTING,
+              "thermal time constant of the drive (RMS torque window), s", _r(1.0, 1e5),
+              ("device",), assumed=True,
+              details="the window of the output torque's RMS compared with "
+                      "motor_continuous_torque_Nm: seconds for a bare winding, hours for a "
+                      "large frame, minutes for an FHA-14C class actuator (docs/energy.md)"),
     Parameter("drive_efficiency", "1", 0.9, DEVICE_SETTING, "drive efficiency eta, 0..1",
               FRACTION, ("device",), assumed=True),
     Parameter("motor_regeneration", "", False, DEVICE_SETTING,
@@ -392,6 +407,9 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("valve_power_W", "W", 3.0, DEVICE_SETTING,
               "coil power of each valve while it is driven, W", _r(0.0, 1e4), ("device",),
               assumed=True, section="valves"),
+    Parameter("valve_deadband_bar", "bar", 0.02, DEVICE_SETTING,
+              "dead band of the valves: a muscle command that moves less than this "
+              "(pressure) is held, bar", _r(0.0, 1.0), ("device",), assumed=True),
     Parameter("board_power_W", "W", 5.0, DEVICE_SETTING,
               "controller board (myRIO-1900) constant draw, W", _r(0.0, 1e4), ("device",),
               assumed=True, section="electronics"),
@@ -457,13 +475,27 @@ PARAMETERS: tuple[Parameter, ...] = (
     _ctl("suboptimal-paper", "horizon_steps", "1", 0,
          "the horizon N of eq. (14); 0: the session's length", limits=_r(0, 1e7),
          value_type="integer"),
-    _ctl("suboptimal", "q_angle", "1", 10.0, "angle weight, per unit of (ts/J)²"),
-    _ctl("suboptimal", "q_velocity", "1", 15.0, "velocity weight, per unit of (ts/J)²"),
-    _ctl("suboptimal", "r_muscle1", "1", 0.1, "cost of muscle 1 per (N·m)² of joint torque"),
-    _ctl("suboptimal", "r_muscle2", "1", 0.1, "cost of muscle 2 per (N·m)² of joint torque"),
-    _ctl("suboptimal", "r_motor", "1", 1.0, "cost of the motor per (N·m)² of joint torque"),
-    _ctl("suboptimal", "position_gain_1_s", "1/s", 5.0,
+    _ctl("suboptimal", "q_angle", "1", 10.0,
+         "angle weight, per unit of (ts/J)² (and per second with resource weights)"),
+    _ctl("suboptimal", "q_velocity", "1", 15.0,
+         "velocity weight, per unit of (ts/J)² (and per second with resource weights: "
+         "q ts is about the share of a velocity error removed a tick)"),
+    _ctl("suboptimal", "r_muscle1", "1", 1.0,
+         "cost of muscle 1 per (N·m)² of joint torque (times its resource price)",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "r_muscle2", "1", 1.0,
+         "cost of muscle 2 per (N·m)² of joint torque (times its resource price)",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "r_motor", "1", 1.0, "cost of the motor per (N·m)² of joint torque",
+         limits=POSITIVE_WEIGHT),
+    _ctl("suboptimal", "position_gain_1_s", "1/s", 10.0,
          "lambda: the rate a position error becomes a velocity target"),
+    _ctl("suboptimal", "r_muscle_rise", "1", 0.0,
+         "cost of the rise of a muscle's command above its last, per (N·m)², like r_muscle*"),
+    _ctl("suboptimal", "weights", "", "resources",
+         "resources: muscle costs priced by what each store lasts, costs centred on the "
+         "feedforward; absolute: the r_* as they are (exolog's law before)",
+         value_type="string", choices=("resources", "absolute")),
     _ctl("pdg", "kp_Nm_per_rad", "N·m/rad", 60.0, "proportional gain Kp"),
     _ctl("pdg", "kd_Nms_per_rad", "N·m·s/rad", 8.0, "derivative gain Kd"),
     _ctl("pdg", "allocation", "", "split",

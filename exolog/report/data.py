@@ -27,6 +27,9 @@ import numpy as np
 
 from .. import __version__
 from .._malloc import trim
+from ..analysis.chatter import (CHATTER_MIN_S, CHATTER_SHARE, MIN_PAIRS, STILL_RAD_S,
+                                SIGNALS, command_chatter, full_scales)
+from ..analysis.chatter import still_mask as _still_mask
 from ..analysis.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
@@ -55,15 +58,6 @@ LABELS = {
     "air_NL_per_cycle": "air per cycle", "air_NL_per_min": "air per minute",
     "leak_NL_per_min": "leak (tank − muscles)",
 }
-#: A reference slower than this is "still" (rad/s): about 0.3°/s.
-STILL_RAD_S = 0.005
-#: Command chatter: a tick-to-tick RMS change of the command above this share of the
-#: actuator's full scale while the reference is still. The bundled lift's rest (u1
-#: 150–210 N, 0.7 %; u3 1.1 %) is over it, its hold (0.2 %) and a joystick session's
-#: rest (0.3–0.4 %) under it.
-CHATTER_SHARE = 0.005
-#: Shortest still stretch looked at for chatter, s.
-CHATTER_MIN_S = 0.5
 #: A planned task is done when the arm stays within this of the reference, degrees.
 TASK_TOLERANCE_DEG = 5.0
 #: A session longer than this shows a window of :data:`WINDOW_S` in the time plots, s.
@@ -377,6 +371,10 @@ class Autonomy:
     battery_W: float
     air_NL_per_min: float | None
     assumptions: dict[str, Any]
+    #: The motor's heat: hours from cold to its rating (inf: never), the largest RMS
+    #: torque over its thermal time constant (None: no motor command in the log).
+    motor_heat_h: float | None = None
+    motor_rms_torque_Nm: float | None = None
     #: The time left from the session's end (``autonomy --json``'s ``remaining``).
     remaining: dict[str, Any] | None = None
     available: bool = field(default=True, init=False)
@@ -387,6 +385,8 @@ class Autonomy:
                 "operating_min": 60.0 * self.operating_h, "battery_h": self.battery_h,
                 "air_h": self.air_h, "limiting": self.limiting, "cycles": self.cycles,
                 "battery_W": self.battery_W, "air_NL_per_min": self.air_NL_per_min,
+                "motor_heat_h": self.motor_heat_h,
+                "motor_rms_torque_Nm": self.motor_rms_torque_Nm,
                 "assumptions": self.assumptions}
 
 
@@ -457,6 +457,8 @@ class PlanRow:
     cycles: int | None
     percentiles: dict[str, dict[str, float]]
     rank: int | None = None
+    motor_rms_torque_Nm: float | None = None
+    chatter: dict[str, str | None] = field(default_factory=dict)
 
 
 @dataclass
@@ -469,11 +471,26 @@ class Plan:
     rows: list[PlanRow]
     uncertainty_source: str
     available: bool = field(default=True, init=False)
+    #: ``plan --optimize``'s search on the task (a small budget), or None.
+    optimized: dict[str, Any] | None = None
+    optimize: dict[str, Any] = field(default_factory=dict)
+    #: The law the session ran, its operating time on the task (p50) and the gain of the
+    #: optimized settings over it.
+    own_law: str = ""
+    own_law_settings: dict[str, Any] = field(default_factory=dict)
+    own_law_h: float | None = None
+    own_law_rms_deg: float | None = None
+    gain_over_own: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"available": True, "task": self.task, "tolerance_deg": self.tolerance_deg,
                 "samples": self.samples, "uncertainty_source": self.uncertainty_source,
-                "controllers": [asdict(r) for r in self.rows]}
+                "controllers": [asdict(r) for r in self.rows],
+                "optimized": self.optimized, "optimize": self.optimize,
+                "own_law": {"controller": self.own_law, "settings": self.own_law_settings,
+                            "operating_h_p50": self.own_law_h,
+                            "tracking_rms_deg": self.own_law_rms_deg,
+                            "gain_of_optimized": self.gain_over_own}}
 
 
 Section = Any  # one of the dataclasses above, or Unavailable
@@ -758,6 +775,7 @@ def _autonomy(ar: Any) -> Autonomy:
         operating_h=r.operating_h, battery_h=r.battery_h, air_h=r.air_h, limiting=r.limiting,
         cycles=r.cycles, battery_W=r.battery_W,
         air_NL_per_min=None if r.air_NL_per_h is None else r.air_NL_per_h / 60.0,
+        motor_heat_h=r.motor_heat_h, motor_rms_torque_Nm=r.motor_rms_torque_Nm,
         remaining=ar.remaining.to_dict() if getattr(ar, "remaining", None) else None,
         assumptions={
             "battery_capacity_Ah": d.battery_capacity_Ah, "battery_voltage_V": d.battery_voltage_V,
@@ -765,6 +783,8 @@ def _autonomy(ar: Any) -> Autonomy:
             "battery_usable_J": r.battery_usable_J,
             "tank_volume_L": d.tank_volume_L, "tank_count": d.tank_count,
             "tank_start_pressure_bar": d.tank_start_pressure_bar,
+            "motor_continuous_torque_Nm": d.motor_continuous_torque_Nm,
+            "motor_thermal_time_constant_s": d.motor_thermal_time_constant_s,
             "min_supply_bar": r.min_supply_bar,
             "min_supply_source": r.min_supply_source,
             "air_usable_NL": r.air_usable_NL, "motor_source": ar.motor_source,
@@ -782,13 +802,7 @@ def still_mask(log: SessionLog, min_s: float = CHATTER_MIN_S) -> np.ndarray:
         v = log.signals["ref_velocity_rad_s"]
     else:
         v = np.gradient(log.signals["ref_angle_rad"], ts)
-    still = np.abs(v) < STILL_RAD_S
-    out = np.zeros_like(still)
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], still.astype(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2]):
-        if (b - a) * ts >= min_s:
-            out[a:b] = True
-    return out
+    return _still_mask(v, ts, min_s)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -844,9 +858,8 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     if still.sum() < 10:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
     kind, names = _phase_kinds(len(still), ts, energy)
-    full = {"u1_N": ("muscle1", "N", p.muscle_force_max_N),
-            "u2_N": ("muscle2", "N", p.muscle_force_max_N),
-            "u3_Nm": ("motor", "N·m", p.motor_torque_max_Nm)}
+    scales = full_scales(p)
+    full = {sig: (act, unit, scales[sig]) for sig, (act, unit) in SIGNALS.items()}
     u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
                                p.motor_torque_max_Nm) * p.motor_gain)
     om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
@@ -855,27 +868,65 @@ def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy 
     for ph in ("hold", "rest", "still"):
         m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
         pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
-        if pair.sum() < 10:
+        if pair.sum() < MIN_PAIRS:
             continue
         for sig, (act, unit, span) in full.items():
-            du = steps[sig][pair]
-            du = du[np.isfinite(du)]
-            us = log.signals[sig][m]
-            us = us[np.isfinite(us)]
-            if len(du) == 0 or len(us) == 0:
+            c = command_chatter(log.signals[sig], m, span, steps=steps[sig])
+            if c is None:
                 continue
-            rms = float(np.sqrt(np.mean(du**2)))
-            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts),
-                                   float(np.percentile(us, 1)), float(np.percentile(us, 99)),
-                                   rms, rms / span, rms / span > CHATTER_SHARE))
+            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts), c.range_low,
+                                   c.range_high, c.tick_rms, c.share_of_range, c.chatter))
         costs.append(_chatter_cost(ph, m, u3, om, ts, d, air_ticks))
     if not rows:
         return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
     return Chatter(rows, costs)
 
 
+#: The report's search of the law's settings on its task: a small budget (about 100
+#: settings of one cycle each); ``plan --optimize`` searches wider.
+REPORT_POPSIZE, REPORT_MAXITER = 4, 4
+
+
+def _own_law(log: SessionLog) -> tuple[str, dict[str, Any]] | None:
+    """The law the session ran and its settings as exolog runs them, or None."""
+    from ..analysis.resolve import recorded_controller
+    from ..dynamics.controllers import CONTROLLERS
+
+    if log.info is None or log.info.controller not in CONTROLLERS:
+        return None
+    rc = recorded_controller(log.info.controller, log.info.controller_params,
+                             where=str(log.path))
+    return rc.name, dict(rc.settings)
+
+
+def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
+                   device: DeviceSettings | None, samples: int,
+                   own: tuple[str, dict[str, Any]] | None) -> None:
+    """The law's settings searched on the task, and their gain over the session's law."""
+    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
+    from ..analysis.plan import run_plan
+
+    # In this process (a report may run in a batch's worker thread: no fork there).
+    _, found = optimize_plan(task, params=params, device=device, samples=samples,
+                             popsize=REPORT_POPSIZE, maxiter=REPORT_MAXITER, report=rep,
+                             workers=1)
+    pl.optimized = found.to_dict()
+    pl.optimize = found.search_dict()
+    if own is None:
+        return
+    name, settings = own
+    run = run_plan(with_settings(task, settings, name), params=params, device=device,
+                   controller=name, samples=samples).runs[0]
+    pl.own_law, pl.own_law_settings = name, settings
+    pl.own_law_h = percentiles_h(run)["p50"]
+    pl.own_law_rms_deg = run.cycle.tracking_rms_deg
+    if pl.optimized is not None and pl.own_law_h > 0:
+        pl.gain_over_own = pl.optimized["operating_h"]["p50"] / pl.own_law_h
+
+
 def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None,
-          ident: Identification | None, samples: int) -> Plan:
+          ident: Identification | None, samples: int,
+          own: tuple[str, dict[str, Any]] | None = None) -> Plan:
     from ..analysis.plan import plan_uncertainty, run_plan
 
     tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
@@ -895,12 +946,15 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
         rows.append(PlanRow(run.controller, c.tracking_rms_deg, c.tracking_max_deg,
                             bool(c.tracking_max_deg <= tol), c.totals.battery_J,
                             c.totals.air_total_NL, a.operating_h, a.limiting, a.cycles,
-                            run.percentiles))
+                            run.percentiles, motor_rms_torque_Nm=c.motor_rms_torque_Nm,
+                            chatter=dict(c.chatter)))
     # Rank only the controllers that do the task: the longest operating time first.
     ok = sorted((r for r in rows if r.passes), key=lambda r: -r.operating_h)
     for i, r in enumerate(ok, start=1):
         r.rank = i
-    return Plan(task.name, tol, max((r.samples for r in rep.runs), default=0), rows, src)
+    pl = Plan(task.name, tol, max((r.samples for r in rep.runs), default=0), rows, src)
+    _optimize_plan(pl, rep, task, use, device, samples, own)
+    return pl
 
 
 def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
@@ -908,11 +962,19 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
     out = []
     ts = log.sample_time_s
     if log.has("u3_Nm"):
-        tau = np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        rms = float(np.sqrt(np.nanmean(tau**2))) if np.isfinite(tau).any() else 0.0
-        if rms > d.motor_continuous_torque_Nm:
-            out.append(f"{log.path}: motor RMS torque {rms:.1f} N·m exceeds the continuous "
-                       f"rating {d.motor_continuous_torque_Nm:g} N·m (the drive will overheat)")
+        from ..analysis.heat import motor_heat
+
+        tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
+                                     -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
+        h = motor_heat(tau, ts, d)
+        if h.exceeds:
+            when = (f"reaches it after {h.time_to_limit_s / 60:.1f} min"
+                    + ("" if h.time_to_limit_s <= log.t_s[-1] - log.t_s[0] + ts
+                       else " if the session repeats"))
+            out.append(f"{log.path}: motor RMS torque {h.rms_torque_Nm:.1f} N·m over its "
+                       f"{h.time_constant_s:g} s thermal time constant exceeds the continuous "
+                       f"rating {d.motor_continuous_torque_Nm:g} N·m: the drive overheats "
+                       f"(it {when})")
         sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
         if sat:
             out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
@@ -1030,9 +1092,10 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         "human": human, "identification": ident, "chatter": chatter}
     if task is not None:
         say(f"{name}: planned task")
+        own = _own_law(log)
         sections["plan"] = _guard(lambda: _plan(task, params, device,
                                                 ident if ident.available else None,
-                                                plan_samples))
+                                                plan_samples, own))
     if ident.available:
         warnings += [f"{path}: identification: {w}" for w in ident.result.warnings]
     warnings = list(dict.fromkeys(warnings))
