@@ -184,7 +184,7 @@ def test_sizing_matches_the_closed_form_without_uncertainty(tmp_path, truth):
 def test_sized_stores_last_the_shift_and_one_size_smaller_does_not(runner, tmp_path, truth):
     """A second plan with the sizes: lasts at P10; a tank fewer or 0.1 A·h less: not."""
     _, unc = truth
-    shift = 1.5
+    shift = 4.0
     task = _task(tmp_path, 'repetitions = "until empty"')
     res = runner.invoke(main, ["plan", str(task), "--params", unc.source, "--samples", "8",
                                "--shift-h", str(shift), "--json"])
