@@ -35,7 +35,7 @@ from .fileio import check_output_folder, input_behind, json_safe, protect_inputs
 REPORT_FORMATS = ("html", "pdf", "json")
 #: Keyword arguments of the commands that name files the command reads.
 INPUT_ARGS = ("log", "logs", "source", "task", "params_file", "device_file", "task_file",
-              "mapping")
+              "mapping", "from_log")
 
 
 def _progress(label: str = "reading") -> Callable[[int, int], None] | None:
@@ -613,13 +613,19 @@ def energy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--min-supply-bar", "min_supply_bar", default="auto", show_default=True,
               help="Lowest usable supply pressure (gauge, bar), or 'auto'.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
+@click.option("--follow", is_flag=True,
+              help="LOG is still being written: read it again as it grows until it is "
+                   "closed (or Ctrl-C); one updating line on a terminal, else a JSON "
+                   "document a line per update.")
+@click.option("--interval", "interval_s", type=Bounded(0.0, 3600.0, "s", lo_open=True),
+              default=2.0, show_default=True, help="With --follow: seconds between readings.")
 @MAPPING_OPTS
 @_handle_errors
 def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
              battery_Ah: float | None,
              tank_L: float | None, tanks: int | None, tank_bar: float | None,
-             min_supply_bar: str, as_json: bool, mapping: Path | None,
-             facts: tuple[str, ...]) -> None:
+             min_supply_bar: str, as_json: bool, follow: bool, interval_s: float,
+             mapping: Path | None, facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
     from .analysis.autonomy import device_with, format_autonomy, session_autonomy
     from .analysis.device import DeviceSettings
@@ -639,6 +645,9 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
     params = _load_params(params_file)
     device = device_with(_load_device(device_file) or DeviceSettings(), battery_Ah=battery_Ah,
                          tank_L=tank_L, tanks=tanks, tank_bar=tank_bar)
+    if follow:
+        _follow(log, params, device, min_supply, interval_s, mapping, facts, as_json)
+        return
     session = _open(log, mapping, facts)
     report = session_autonomy(session, params=params, device=device,
                               min_supply_bar=min_supply)
@@ -647,6 +656,52 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
         _emit_json(report.to_dict())
     else:
         click.echo(format_autonomy(report))
+
+
+def _follow(log: Path, params: Any, device: Any, min_supply: float | None, interval_s: float,
+            mapping: Path | None, facts: tuple[str, ...], as_json: bool) -> None:
+    """``autonomy --follow``: one updating line on a terminal, else (or --json) JSON lines."""
+    from .analysis.follow import Update, follow
+    from .io import open_log
+    from .io.mapping import parse_facts
+
+    tty = sys.stdout.isatty() and not as_json
+
+    def emit(u: Update) -> None:
+        if not tty:
+            click.echo(json.dumps(json_safe(u.to_dict()), ensure_ascii=False))
+            return
+        q = u.operating_h
+        sys.stdout.write(f"\r\033[K{u.log}: {u.duration_s:.0f} s logged; time left "
+                         f"{_hours(q['p50'])} (P10 {_hours(q['p10'])}, P90 "
+                         f"{_hours(q['p90'])}), limited by {u.limiting}"
+                         f"{'; closed' if u.closed else ''}")
+        sys.stdout.flush()
+
+    def waiting(reason: str) -> None:
+        if tty:
+            sys.stdout.write(f"\r\033[K{log}: waiting for data ({_one_line(reason, 80)})")
+            sys.stdout.flush()
+
+    facts_d = parse_facts(facts)
+    try:
+        last = follow(log, emit, params=params, device=device, min_supply_bar=min_supply,
+                      interval_s=interval_s, waiting=waiting,
+                      read=lambda p: open_log(p, mapping=mapping, facts=facts_d))
+    except KeyboardInterrupt:
+        last = None
+    if tty:
+        sys.stdout.write("\n")
+    if last is not None:
+        _warn(last.warnings)
+
+
+def _hours(x: float | None) -> str:
+    if x is None or math.isnan(x):
+        return "unknown"
+    if math.isinf(x):
+        return "unlimited"
+    return f"{x:.2f} h" if x >= 0.1 else f"{x * 60:.1f} min"
 
 
 @main.command()
@@ -658,6 +713,11 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--samples", type=int, default=200,
               show_default=True,
               help="Parameter samples for the interval (with identified uncertainties).")
+@click.option("--shift-h", "shift_h", type=Bounded(0.0, 1000.0, "h", lo_open=True),
+              help="Size the battery (A·h) and the tanks to last this many hours at P10.")
+@click.option("--from", "from_log", type=click.Path(dir_okay=False, path_type=Path),
+              help="Start the task where this session's log ended: its charge, pack, "
+                   "tank pressure and leak.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON document on stdout.")
 @click.option("--optimize", is_flag=True,
               help="Also search the suboptimal law's settings for the longest operating time "
@@ -665,9 +725,12 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
 @click.option("--max-error-deg", "max_error_deg", type=float, default=1.0, show_default=True,
               help="With --optimize: the largest tracking RMS error allowed, degrees (the "
                    "largest error: 3 times it).")
+@MAPPING_OPTS
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
-         samples: int, as_json: bool, optimize: bool, max_error_deg: float) -> None:
+         samples: int, shift_h: float | None, from_log: Path | None, as_json: bool,
+         optimize: bool, max_error_deg: float, mapping: Path | None,
+         facts: tuple[str, ...]) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
 
@@ -677,10 +740,15 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         raise click.BadParameter(f"must be an angle in (0, 90] degrees, got {max_error_deg}",
                                  param_hint="--max-error-deg")
     params, device = _load_params(params_file), _load_device(device_file)
+    the_task = load_task(task)
+    if from_log is not None:
+        from .analysis.planstate import start_from_log
+
+        the_task = start_from_log(the_task, _open(from_log, mapping, facts), device, params)
     if optimize:
         from .analysis.optimize import format_optimized, optimize_plan
 
-        report, found = optimize_plan(load_task(task), params=params, device=device,
+        report, found = optimize_plan(the_task, params=params, device=device,
                                       max_error_deg=max_error_deg, samples=samples,
                                       progress=_progress("searching"))
         _warn(report.warnings)
@@ -693,8 +761,9 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
             click.echo("")
         click.echo(format_optimized(found, air), err=as_json)
         return
-    report = run_plan(load_task(task), params=params, device=device,
-                      controller=controller, samples=samples, progress=_progress())
+    report = run_plan(the_task, params=params, device=device,
+                      controller=controller, samples=samples, progress=_progress(),
+                      shift_h=shift_h)
     _warn(report.warnings)
     if as_json:
         _emit_json(report.to_dict())

@@ -17,7 +17,7 @@ from .model import Range, first_outside, outside, ranges as _ranges
 from .model.table import ANGLE, ARM, LENGTH, MASS, SAMPLE_TIME
 
 __all__ = ["Range", "outside", "first_outside", "SESSION", "GEOMETRY", "MODEL", "DEVICE",
-           "LENGTH_M", "ARM_M", "MASS_KG", "ANGLE_RAD", "SAMPLE_TIME_S"]
+           "LENGTH_M", "ARM_M", "MASS_KG", "ANGLE_RAD", "SAMPLE_TIME_S", "TASK"]
 
 LENGTH_M = Range(LENGTH.lo, LENGTH.hi, "m", LENGTH.lo_open, LENGTH.hi_open)
 ARM_M = Range(ARM.lo, ARM.hi, "m", ARM.lo_open, ARM.hi_open)
@@ -35,3 +35,17 @@ GEOMETRY: dict[str, Range] = _ranges("geometry")
 MODEL: dict[str, Range] = _ranges("model")
 #: Settings of a device file (:class:`exolog.analysis.device.DeviceSettings`).
 DEVICE: dict[str, Range] = _ranges("device")
+
+#: Times and counts of a task file (:mod:`exolog.analysis.tasklang`), not rows of the
+#: parameter table (a task is no device's or model's parameter). A step, a cycle and a
+#: period are run tick by tick (the closed loop, the battery's circuit), so each is
+#: bounded by what that can hold (an hour at 10 ms is 360,000 ticks); a task's
+#: duration is not, and may be longer (six weeks).
+TASK: dict[str, Range] = {
+    "step_s": Range(1e-3, 3600.0, "s"),
+    "cycle_s": Range(1e-3, 3600.0, "s"),
+    "period_s": Range(1e-3, 3600.0, "s"),
+    "duration_s": Range(1e-3, 1000.0 * 3600.0, "s"),
+    "repetitions": Range(1, 1e7),
+    "battery_soc_start": Range(0.0, 1.0),
+}

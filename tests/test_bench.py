@@ -55,6 +55,8 @@ SCRIPTS = [
                  marks=pytest.mark.slow),
     pytest.param("bench_autonomy.py", ["--hours", str(SHORT_H), "--repeat", "1"],
                  "ratio now/before", marks=pytest.mark.slow),
+    pytest.param("bench_plan_state.py", ["--samples", "8", "--repeat", "1"], "pack circuit",
+                 marks=pytest.mark.slow),
 ]
 
 

@@ -22,7 +22,11 @@ string, a verb, a target and a duration.
 ========================================  =================================
 
 Angles in ``deg`` (or ``°``) or ``rad``, inside the working range 20°–90°;
-durations in ``s``, ``ms`` or ``min``, positive.
+durations in ``ms``, ``s``, ``min`` or ``h``, each within its range. The cycle may
+also repeat for a time (``duration = "2 h"``) and start once a period
+(``period = "20 s"``), the device idle in between: :mod:`exolog.analysis.tasklang`.
+The task starts full, or at ``battery_soc_start``, or where a session ended
+(:mod:`exolog.analysis.planstate`).
 
 Simulation
     The cycle is simulated once, after a 1 s rest at the start angle that fills
@@ -42,6 +46,10 @@ Energy
     The same formulas as ``exolog energy`` (muscle air from the true pressures and
     angle, the muscles' volume growing as they contract: :mod:`exolog.analysis.air`;
     the motor from torque and speed, valves while driven, the board).
+Battery
+    The device's pack as a circuit (OCV curve, R0, RC pair, cut-off) under the
+    cycle's battery power, tick by tick, repeated, until the terminal voltage under
+    its peaks falls below the cut-off (:mod:`exolog.analysis.planstate`).
 Motor heat and chatter
     The motor's RMS output torque over its thermal time constant, the cycle repeated
     from a cold start (:mod:`exolog.analysis.heat`): past the continuous rating the
@@ -76,13 +84,16 @@ from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from .heat import MotorHeat, motor_heat
 from ..errors import ConfigError, UsageError
-from ..ranges import MODEL as MODEL_RANGES
+from ..ranges import DEVICE as DEVICE_RANGES, MODEL as MODEL_RANGES
 from ..fileio import read_toml
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from .resolve import Resolved, resolve_model
 from ..dynamics.reference import Step, profile
 from ..dynamics.simulate import SensorModel, Trajectory, closed_loop
+from .tasklang import (UNITS_RE, check_sample_time, check_time, parse_schedule, parse_soc,
+                       seconds)
+from .planstate import StartState, battery_h_per_Ah, draw_starts, state_samples, task_state
 
 WORKING_RANGE_DEG = (20.0, 90.0)
 #: The heaviest load a task may state (the device's rating is far below).
@@ -104,11 +115,12 @@ UNCERTAIN = {
 #: Upper bounds of the draws where the model has one (beta < 1).
 UNCERTAIN_MAX = {"muscle_beta": 0.95}
 TASK_KEYS = ("name", "load_kg", "start_deg", "theta0_deg", "repetitions", "cycle",
-             "min_supply_bar", "tank_start_bar", "controller")
+             "min_supply_bar", "tank_start_bar", "controller", "duration", "period",
+             "battery_soc_start")
 PERCENTILES = (10, 50, 90)
 
 _NUM = r"([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+(?:[eE][-+]?\d+)?)"
-_DUR = _NUM + r"\s*(s|sec|secs|second|seconds|ms|min|mins|minute|minutes)"
+_DUR = _NUM + r"\s*" + UNITS_RE
 _ANG = _NUM + r"\s*(deg|degree|degrees|°|rad)"
 _MOVE_RE = re.compile(r"^(lift|lower|move)\s+to\s+" + _ANG + r"\s+(?:in|over)\s+" + _DUR + "$",
                       re.I)
@@ -148,6 +160,19 @@ class Task:
     controller_settings: dict[str, dict] = field(default_factory=dict)
     #: Where the muscles switch (eq. 2): a fact of the device's set-up for this task.
     theta0_rad: float = ModelParams().theta0_rad
+    #: ``duration = "2 h"`` (it set ``repetitions``) and ``period = "20 s"``.
+    duration_s: float | None = None
+    period_s: float | None = None
+    #: The battery's state of charge at the start (``None``: full).
+    battery_soc_start: float | None = None
+    #: Where the task starts when not where the file says (``plan --from LOG``).
+    start_state: StartState | None = None
+
+    def start(self) -> StartState:
+        """The device at the task's start: ``--from``'s state, else the file's."""
+        if self.start_state is not None:
+            return self.start_state
+        return task_state(self.battery_soc_start, self.tank_start_bar)
 
     def session_facts(self) -> ModelParams:
         """The planned session's facts on default physics: its load and ``theta0``."""
@@ -157,22 +182,20 @@ class Task:
     def cycle_s(self) -> float:
         return sum(s.duration_s for s in self.steps)
 
+    @property
+    def idle_s(self) -> float:
+        """The device's idle time after each cycle, up to the next period."""
+        return 0.0 if self.period_s is None else max(self.period_s - self.cycle_s, 0.0)
+
     def to_dict(self) -> dict:
         return {"path": self.path, "name": self.name, "load_kg": self.load_kg,
                 "start_deg": math.degrees(self.start_rad),
                 "theta0_deg": math.degrees(self.theta0_rad),
                 "cycle": [s.text for s in self.steps], "cycle_s": self.cycle_s,
                 "repetitions": self.repetitions if self.repetitions is not None
-                else "until empty"}
-
-
-def _seconds(value: float, unit: str) -> float:
-    u = unit.lower()
-    if u == "ms":
-        return value / 1e3
-    if u.startswith("min"):
-        return value * 60.0
-    return value
+                else "until empty", "duration_s": self.duration_s, "period_s": self.period_s,
+                "idle_s": self.idle_s, "battery_soc_start": self.battery_soc_start,
+                "tank_start_bar": self.tank_start_bar}
 
 
 def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskStep:
@@ -185,15 +208,13 @@ def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskSte
     if m:
         verb, a, aunit, t, tunit = m.groups()
         angle = float(a) if aunit.lower() == "rad" else math.radians(float(a))
-        duration = _seconds(float(t), tunit)
+        duration = seconds(float(t), tunit)
         deg = math.degrees(angle)
         lo, hi = WORKING_RANGE_DEG
         if not (lo - 1e-9 <= deg <= hi + 1e-9):
             raise ConfigError(f"{where} '{text}': {deg:g}° is outside the working range "
                               f"{lo:g}°–{hi:g}°; pick a target inside it", path)
-        if not duration > 0:
-            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
-                              f"{duration:g} s", path)
+        check_time(duration, "step_s", f"{where} '{text}'", path)
         verb = verb.lower()
         if verb == "move":
             verb = "lift" if angle > current_rad else "lower"
@@ -209,10 +230,8 @@ def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskSte
     m = _HOLD_RE.match(s)
     if m:
         verb, t, tunit = m.groups()
-        duration = _seconds(float(t), tunit)
-        if not duration > 0:
-            raise ConfigError(f"{where} '{text}': the duration must be positive, got "
-                              f"{duration:g} s", path)
+        duration = seconds(float(t), tunit)
+        check_time(duration, "step_s", f"{where} '{text}'", path)
         return TaskStep(s, verb.lower(), duration)
     if re.search(r"(^|\s)-\d", s) and re.match(r"^(lift|lower|move|hold|rest)\b", s, re.I):
         raise ConfigError(f"{where} '{text}': a duration or angle is negative; durations "
@@ -270,17 +289,8 @@ def load_task(path: str | Path) -> Task:
         raise ConfigError(f"the cycle ends at {math.degrees(current):g}° but starts at "
                           f"{start_deg:g}°; end it where it starts so that it can repeat",
                           path)
-    reps_raw = doc.get("repetitions", 1)
-    if isinstance(reps_raw, str):
-        if reps_raw.strip().lower().replace("_", " ") != "until empty":
-            raise ConfigError(f"repetitions must be a whole number or \"until empty\", got "
-                              f"{reps_raw!r}", path)
-        reps = None
-    elif isinstance(reps_raw, bool) or not isinstance(reps_raw, int) or reps_raw < 1:
-        raise ConfigError(f"repetitions must be a whole number >= 1 or \"until empty\", got "
-                          f"{reps_raw!r}", path)
-    else:
-        reps = int(reps_raw)
+    schedule = parse_schedule(doc, sum(st.duration_s for st in steps), path)
+    soc = parse_soc(doc, path)
     ms_raw = doc.get("min_supply_bar", "auto")
     if ms_raw == "auto":
         ms = None
@@ -289,6 +299,9 @@ def load_task(path: str | Path) -> Task:
         if ms < 0:
             raise ConfigError(f"min_supply_bar must be >= 0 or \"auto\", got {ms:g}", path)
     tank = _number(doc, "tank_start_bar", path)
+    if tank is not None and not DEVICE_RANGES["tank_start_pressure_bar"].holds(tank):
+        raise ConfigError(f"tank_start_bar = {tank:g} is outside its physical range "
+                          f"{DEVICE_RANGES['tank_start_pressure_bar']} (gauge)", path)
     if tank is not None and ms is not None and tank <= ms:
         raise ConfigError(f"tank_start_bar {tank:g} bar is below the minimum supply pressure "
                           f"min_supply_bar {ms:g} bar: no air is usable; raise tank_start_bar",
@@ -310,8 +323,10 @@ def load_task(path: str | Path) -> Task:
     name = doc.get("name", path.stem)
     return Task(path=str(path), name=str(name), load_kg=load, start_rad=math.radians(start_deg),
                 theta0_rad=math.radians(theta0_deg),
-                steps=steps, repetitions=reps, min_supply_bar=ms, tank_start_bar=tank,
-                controller_settings=settings)
+                steps=steps, repetitions=schedule.repetitions, min_supply_bar=ms,
+                tank_start_bar=tank, controller_settings=settings,
+                duration_s=schedule.duration_s, period_s=schedule.period_s,
+                battery_soc_start=soc)
 
 
 def plan_uncertainty(params: DeviceParams | None) -> dict[str, float]:
@@ -343,6 +358,11 @@ class CycleResult:
     highest_pressure_bar: float
     startup_air_NL: float
     motor_losses_J: float
+    #: The battery's power tick by tick over the cycle (the idle's rest at its rate),
+    #: the duty the pack's circuit runs; and what it gives, hours to the cut-off per
+    #: A·h from the task's start charge (:mod:`exolog.analysis.planstate`).
+    duty_W: np.ndarray | None = field(default=None, repr=False, compare=False)
+    battery_h_per_Ah: float | None = None
     #: The motor against its rating, the cycle repeated from cold.
     motor_heat: MotorHeat | None = None
     #: "steady" or "chatter" per phase (None: too short to judge).
@@ -369,21 +389,50 @@ class _Setup:
     ref_om: np.ndarray
     phase_of_tick: np.ndarray   # phase name index per tick; -1 warm-up
     first: int                  # first tick of the cycle
+    #: The idle time of a period beyond the simulated idle: drawn at the rate of the
+    #: simulated idle's last ticks, ``idle_rate_ticks`` of them.
+    idle_extra_s: float = 0.0
+    idle_rate_ticks: int = 0
 
 
 PHASE_NAMES = ("lift", "hold", "lower", "rest")
+#: The idle time of a period simulated tick by tick; beyond it the device is steady
+#: (the arm held at the start angle), so the rest is drawn at the rate of its last
+#: ``IDLE_RATE_S``.
+IDLE_SIM_S = 20.0
+IDLE_RATE_S = 5.0
 
 
 def _setup(task: Task, ts: float) -> _Setup:
+    idle_sim = min(task.idle_s, IDLE_SIM_S)
     steps = [Step("hold", WARMUP_S)] + [s.reference_step() for s in task.steps]
+    kinds = [-1] + [PHASE_NAMES.index(s.phase) for s in task.steps]
+    if idle_sim > 0:
+        steps.append(Step("hold", idle_sim))
+        kinds.append(PHASE_NAMES.index("rest"))
     th, om, idx = profile(task.start_rad, steps, ts)
     # the profile ends with one sample at the end angle; drop it so the cycle is
     # exactly its duration
     th, om, idx = th[:-1], om[:-1], idx[:-1]
-    kinds = np.array([-1] + [PHASE_NAMES.index(s.phase) for s in task.steps])
-    phase = kinds[np.clip(idx, 0, None)]
+    phase = np.array(kinds)[np.clip(idx, 0, None)]
     first = int(np.argmax(idx >= 1))
-    return _Setup(np.ascontiguousarray(th), np.ascontiguousarray(om), phase, first)
+    extra = task.idle_s - idle_sim
+    rate_ticks = min(int(round(IDLE_RATE_S / ts)), int(np.sum(idx == len(steps) - 1))) \
+        if extra > 0 else 0
+    return _Setup(np.ascontiguousarray(th), np.ascontiguousarray(om), phase, first,
+                  extra, rate_ticks)
+
+
+def _extended(t: EnergyTotals, tail: EnergyTotals, extra_s: float) -> EnergyTotals:
+    """``t`` plus ``extra_s`` more at the rate of ``tail``."""
+    k = extra_s / tail.duration_s
+    return EnergyTotals(
+        t.duration_s + extra_s, (t.air_NL[0] + k * tail.air_NL[0], t.air_NL[1] + k * tail.air_NL[1]),
+        (t.exergy_J[0] + k * tail.exergy_J[0], t.exergy_J[1] + k * tail.exergy_J[1]),
+        t.motor_electrical_J + k * tail.motor_electrical_J,
+        t.motor_mechanical_J + k * tail.motor_mechanical_J,
+        t.valves_electrical_J + k * tail.valves_electrical_J,
+        t.electronics_electrical_J + k * tail.electronics_electrical_J)
 
 
 def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResult:
@@ -409,14 +458,23 @@ def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResul
     cyc = slice(a, None)
     phases = {name: tot(setup.phase_of_tick == i) for i, name in enumerate(PHASE_NAMES)
               if np.any(setup.phase_of_tick == i)}
+    totals = tot(cyc)
+    duty = (mt.electrical_J[cyc] + valves[cyc]) / ts + d.board_power_W
+    if setup.idle_extra_s > 0 and setup.idle_rate_ticks > 0:
+        tail = tot(slice(len(air) - setup.idle_rate_ticks, None))
+        totals = _extended(totals, tail, setup.idle_extra_s)
+        phases["rest"] = _extended(phases["rest"], tail, setup.idle_extra_s)
+        duty = np.concatenate([duty, np.full(int(round(setup.idle_extra_s / ts)),
+                                             tail.battery_J / tail.duration_s)])
     err = np.degrees(tr.theta_rad[a:] - setup.ref_th[a:])
     return CycleResult(
-        totals=tot(cyc), phases=phases,
+        totals=totals, phases=phases,
         tracking_rms_deg=float(np.sqrt(np.mean(err**2))),
         tracking_max_deg=float(np.max(np.abs(err))),
         highest_pressure_bar=float(np.max(tr.p_bar[a:])),
         startup_air_NL=float(air[:a].sum()),
         motor_losses_J=float((mt.copper_J + mt.drive_J + mt.braking_J)[cyc].sum()),
+        duty_W=np.ascontiguousarray(duty, dtype=np.float64),
         motor_heat=motor_heat(tr.motor_torque_Nm[a:], ts, d),
         chatter=phase_chatter(tr.u, setup.phase_of_tick, PHASE_NAMES, p))
 
@@ -472,6 +530,10 @@ class ControllerPlan:
     task_h: float | None
     samples: int = 0
     percentiles: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: Each parameter sample's cycle with its minimum supply (for the sizing).
+    sample_cycles: list[tuple[CycleResult, float, str]] = field(default_factory=list,
+                                                                repr=False)
+    sizing: Any = None
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "energy_per_cycle": self.cycle.to_dict(),
@@ -480,7 +542,8 @@ class ControllerPlan:
                 "motor_rms_torque_Nm": self.cycle.motor_rms_torque_Nm,
                 "task": {"cycles": self.task_cycles, "battery_J": self.task_battery_J,
                          "air_NL": self.task_air_NL, "duration_h": self.task_h},
-                "samples": self.samples, "percentiles": self.percentiles}
+                "samples": self.samples, "percentiles": self.percentiles,
+                **({"sizing": self.sizing.to_dict()} if self.sizing is not None else {})}
 
 
 @dataclass
@@ -492,6 +555,8 @@ class PlanReport:
     runs: list[ControllerPlan]
     uncertainty: dict[str, float]
     warnings: list[str]
+    start: StartState | None = None
+    device: DeviceSettings | None = None
 
     @property
     def params(self) -> ModelParams:
@@ -513,6 +578,9 @@ class PlanReport:
                 "uncertainty": self.uncertainty,
                 "inertia_kgm2": self.params.J_kgm2,
                 "warnings": self.warnings,
+                **({"sizing": first.sizing.to_dict()} if first.sizing is not None else {}),
+                **({"start": self.start.to_dict(self.device)} if self.start is not None
+                   else {}),
                 **self.resolved.to_dict()}
 
 
@@ -521,29 +589,70 @@ def _metrics(c: CycleResult, a: Autonomy) -> dict[str, float]:
     return {"muscle1_air_NL": t.air_NL[0], "muscle2_air_NL": t.air_NL[1],
             "motor_electrical_J": t.motor_electrical_J, "battery_J": t.battery_J,
             "tracking_rms_deg": c.tracking_rms_deg,
+            "battery_h": a.battery_h,
+            "air_h": a.air_h if a.air_h is not None else math.inf,
             "motor_rms_torque_Nm": c.motor_rms_torque_Nm,
             "operating_h": a.operating_h,
             "cycles": float(a.cycles) if a.cycles is not None else math.inf}
 
 
+#: The limits :func:`autonomy` ranks besides the battery: (name, hours field, cycles
+#: field) of :class:`Autonomy`; a field it does not have is no limit.
+OTHER_LIMITS = (("air", "air_h", "cycles_air"),
+                ("motor heat", "motor_heat_h", "cycles_motor_heat"))
+
+
+def _circuit_battery(a: Autonomy, d: DeviceSettings, c: CycleResult) -> None:
+    """``a`` with the battery of the pack's circuit: hours to the cut-off, not V·A·h."""
+    a.battery_h = d.battery_capacity_Ah * c.battery_h_per_Ah
+    a.battery_usable_J = a.battery_h * 3600.0 * a.battery_W
+    a.cycles_battery = a.battery_usable_J / c.totals.battery_J if c.totals.battery_J > 0 \
+        else math.inf
+    cands, fits = {"battery": a.battery_h}, [a.cycles_battery]
+    for name, hours, cycles in OTHER_LIMITS:
+        if getattr(a, hours, None) is not None:
+            cands[name] = getattr(a, hours)
+        if getattr(a, cycles, None) is not None:
+            fits.append(getattr(a, cycles))
+    a.limiting = min(cands, key=lambda k: cands[k])
+    a.operating_h = cands[a.limiting]
+    if math.isinf(a.operating_h):
+        a.limiting = "none"
+    fit = min(fits)
+    a.cycles = None if math.isinf(fit) else int(math.floor(fit))
+
+
 def _project(d: DeviceSettings, task: Task, c: CycleResult,
              min_supply: float, src: str) -> Autonomy:
     cyc_s = c.totals.duration_s
-    a = autonomy(d, c.totals.battery_J / cyc_s, c.totals.air_total_NL / cyc_s,
-                 min_supply, src, (cyc_s, c.totals.battery_J, c.totals.air_total_NL),
+    # a tank that leaks (a state from a log) loses air through every cycle
+    cyc_NL = c.totals.air_total_NL + task.start().leak_NL_per_min * cyc_s / 60.0
+    a = autonomy(d, c.totals.battery_J / cyc_s, cyc_NL / cyc_s,
+                 min_supply, src, (cyc_s, c.totals.battery_J, cyc_NL),
                  heat=c.motor_heat)
+    if c.battery_h_per_Ah is not None:
+        _circuit_battery(a, d, c)
     # the start-up fill comes out of the tanks once, before the first cycle
-    if a.cycles_air is not None and math.isfinite(a.cycles_air) and c.totals.air_total_NL > 0:
-        a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / c.totals.air_total_NL
+    if a.cycles_air is not None and math.isfinite(a.cycles_air) and cyc_NL > 0:
+        a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / cyc_NL
         heat = math.inf if a.cycles_motor_heat is None else a.cycles_motor_heat
         a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air, heat)))
     return a
 
 
+def _percentiles(plan: ControllerPlan, rows: list[dict[str, float]]) -> None:
+    """``plan``'s samples and the percentiles of each metric over ``rows``."""
+    plan.samples = len(rows)
+    for key in rows[0]:
+        vals = np.array([r[key] for r in rows], dtype=np.float64)
+        pct = np.percentile(vals, PERCENTILES)
+        plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
+
+
 def run_plan(task: Task, params: DeviceParams | None = None,
              device: DeviceSettings | None = None, controller: str = "suboptimal",
              samples: int = 200, progress: Callable[[int, int], None] | None = None,
-             seed: int = 0) -> PlanReport:
+             seed: int = 0, shift_h: float | None = None) -> PlanReport:
     """Simulate a planned task and project its operating time (module docstring).
 
     Parameters
@@ -555,6 +664,8 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     samples : parameter samples for the percentiles (used with ``[uncertainty]``).
     progress : called as ``progress(done, total)`` over the samples.
     seed : random seed of the samples.
+    shift_h : size the battery and the tanks to last this many hours at P10
+        (:mod:`exolog.analysis.sizing`); ``None``: no sizing.
     """
     names = ["suboptimal", "suboptimal-paper", "pdg"] if controller == "all" else [controller]
     for nm in names:
@@ -565,11 +676,14 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         raise UsageError(f"--samples must be a whole number from 1 to {MAX_SAMPLES}, "
                          f"got {samples}")
     d = device if device is not None else DeviceSettings()
-    if task.tank_start_bar is not None:
-        d = d.replace(tank_start_pressure_bar=task.tank_start_bar)
+    st = task.start()
+    if st.tank_bar is not None:
+        d = d.replace(tank_start_pressure_bar=st.tank_bar)
+    pack = st.model(d)
     resolved = resolve_model(task.session_facts(), params, d, where=task.path)
     p = resolved.model
     stds = plan_uncertainty(params)
+    check_sample_time(task.steps, p.sample_time_s, task.path)
     setup = _setup(task, p.sample_time_s)
     warnings: list[str] = list(resolved.warnings)
     runs = []
@@ -578,10 +692,21 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     done = 0
     rng = np.random.default_rng(seed)
     draws = sample_params(p, stds, n_s, rng) if n_s else []
+    # the start's own spread (a state read from a log) is drawn with the parameters,
+    # or alone on the nominal cycle when the parameters have none
+    starts = draw_starts(st, pack, n_s or (samples if st.uncertain else 0),
+                         np.random.default_rng(seed + 1))
     for nm in names:
         settings = task.controller_settings.get(nm)
         c = simulate_cycle(p, nm, setup, d, settings)
+        c.battery_h_per_Ah = battery_h_per_Ah(c.duty_W, p.sample_time_s, st.soc, pack)
         ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
+        if ms >= d.tank_start_pressure_bar and task.start_state is not None:
+            # a session may well end with its tank spent: no air left, not an error
+            warnings.append(f"{st.source}: the tank ends at {d.tank_start_pressure_bar:.2f} "
+                            f"bar, not above the {ms:.2f} bar the task needs under {nm}: "
+                            "no air is left")
+            ms = d.tank_start_pressure_bar - 1e-6
         if ms >= d.tank_start_pressure_bar:
             raise ConfigError(f"the tank pressure ({d.tank_start_pressure_bar:g} bar) is below "
                               f"the minimum supply pressure ({ms:g} bar, {src}) that the task "
@@ -608,27 +733,31 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         if n_s:
             ctrl_model = nominal_model(p)
 
-            def one(q: ModelParams, nm: str = nm, settings: Any = settings,
-                    ctrl_model: Any = ctrl_model) -> dict[str, float]:
+            def one(q: ModelParams, start: Any, nm: str = nm, settings: Any = settings,
+                    ctrl_model: Any = ctrl_model) -> tuple[CycleResult, float, str]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
+                cr.battery_h_per_Ah = battery_h_per_Ah(cr.duty_W, q.sample_time_s, start.soc,
+                                                       start.model(pack))
+                cr.duty_W = None   # a sample keeps its answer, not its ticks
                 ms_q, src_q = resolve_min_supply(d, cr.highest_pressure_bar,
                                                  task.min_supply_bar)
-                ms_q = min(ms_q, d.tank_start_pressure_bar - 1e-6)
-                return _metrics(cr, _project(d, task, cr, ms_q, src_q))
+                return cr, min(ms_q, d.tank_start_pressure_bar - 1e-6), src_q
 
             rows = []
             workers = max(1, min(os.cpu_count() or 1, 8))
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for row in pool.map(one, draws, chunksize=16):
-                    rows.append(row)
+                for out in pool.map(one, draws, starts, chunksize=16):
+                    plan.sample_cycles.append(out)
+                    rows.append(_metrics(out[0], _project(d, task, *out)))
                     done += 1
                     if progress is not None and (done % 50 == 0 or done == total):
                         progress(done, total)
-            plan.samples = n_s
-            for key in rows[0]:
-                vals = np.array([r[key] for r in rows], dtype=np.float64)
-                pct = np.percentile(vals, PERCENTILES)
-                plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
+            _percentiles(plan, rows)
+        elif starts:
+            plan.sample_cycles = [(cs, ms, src) for cs in
+                                  state_samples(c, p.sample_time_s, starts, pack)]
+            _percentiles(plan, [_metrics(cs, _project(d, task, cs, ms, src))
+                                for cs, _, _ in plan.sample_cycles])
         runs.append(plan)
     if p.pressure_time_constant_s == 0.0:
         warnings.append("the model has no valve lag (pressure_time_constant_s = 0): every step "
@@ -636,9 +765,18 @@ def run_plan(task: Task, params: DeviceParams | None = None,
                         "a 30 ms lag on the lift task); pass --params with an identified lag")
     if not stds and params is not None:
         warnings.append(f"{params.source or 'the parameters'}: no [uncertainty] table; no "
-                        "interval (one run at the given parameters)")
+                        "interval (one run at the given parameters)"
+                        + ("; the interval is the start state's alone" if starts else ""))
+    if shift_h is not None:
+        from .sizing import size_for_shift
+
+        for run in runs:
+            run.sizing = size_for_shift(run, task, d, shift_h)
+            if run.sizing.note:
+                warnings.append(f"{task.path}: under {run.controller}: {run.sizing.note}")
+    warnings += list(st.notes)
     return PlanReport(task=task, resolved=resolved, runs=runs, uncertainty=stds,
-                      warnings=warnings)
+                      warnings=warnings, start=st, device=d)
 
 
 # -- text ----------------------------------------------------------------------------
@@ -654,9 +792,16 @@ def format_plan(r: PlanReport) -> str:
     """The report ``exolog plan`` prints."""
     t = r.task
     reps = t.repetitions if t.repetitions is not None else "until empty"
-    lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}",
+    every = f", one every {t.period_s:g} s" if t.period_s is not None else ""
+    lines = [f"{t.path}: {t.name}, {t.load_kg:g} kg, cycle {t.cycle_s:g} s × {reps}{every}",
              "  " + " → ".join(s.text for s in t.steps),
              f"  model J = {r.params.J_kgm2:.4f} kg·m², ts = {r.params.sample_time_s * 1e3:g} ms"]
+    st = r.start
+    if st is not None and (st.source != "task file" or st.soc < 1.0 or st.tank_bar is not None):
+        tank = st.tank_bar if st.tank_bar is not None else r.device.tank_start_pressure_bar
+        lines.append(f"  start ({st.source}): charge {100 * st.soc:.0f}"
+                     f"{f' ± {100 * st.soc_std:.0f}' if st.soc_std else ''} %, tank "
+                     f"{tank:.2f} bar, leak {st.leak_NL_per_min:.2f} NL/min")
     lines.append("")
     head = (f"{'per cycle':<18} {'M1 NL':>8} {'M2 NL':>8} {'motor J':>9} {'valves J':>9} "
             f"{'board J':>8} {'batt. J':>9} {'RMS °':>7} {'max °':>7}")
@@ -699,10 +844,18 @@ def format_plan(r: PlanReport) -> str:
                      f"thermal time constant, the cycle repeated; rating "
                      f"{d.motor_continuous_torque_Nm:g} N·m continuous")
     for run in r.runs:
+        z = run.sizing
+        if z is not None and z.tank_count is not None and z.battery_capacity_Ah is not None:
+            lines.append(f"to last {z.shift_h:g} h at P10 under {run.controller}: "
+                         f"{z.battery_capacity_Ah:g} A·h battery, {z.tank_count} tank(s) "
+                         f"(operating {_h(z.operating_h_p10)} at P10)")
+    for run in r.runs:
         if not run.percentiles:
             continue
-        lines += ["", f"{run.controller}: {run.samples} parameter samples "
-                      f"({', '.join(f'{k} ± {v:g}' for k, v in r.uncertainty.items())})",
+        drawn = (f"{run.samples} parameter samples "
+                 f"({', '.join(f'{k} ± {v:g}' for k, v in r.uncertainty.items())})"
+                 if r.uncertainty else f"{run.samples} draws of the start state")
+        lines += ["", f"{run.controller}: {drawn}",
                   f"{'':<22} {'p10':>10} {'p50':>10} {'p90':>10}"]
         for key, q in run.percentiles.items():
             lines.append(f"{key:<22} {q['p10']:10.4g} {q['p50']:10.4g} {q['p90']:10.4g}")
