@@ -34,11 +34,10 @@ from exolog.dynamics.scenarios import write_scenario
 from exolog.io.logs import decode_log
 
 HERE = Path(__file__).resolve().parent
-#: The device the samples were simulated on: the default one, but with muscles of a
-#: constant volume (their volume does not grow as they contract), as exolog's air
-#: model had it when they were made. Only the tank pressure and the true air depend
-#: on it; ``exolog energy``'s tank check finds it (a volume growth of 1.0).
-SAMPLE_DEVICE = DeviceSettings(muscle_volume_at_max_contraction_L=DeviceSettings().muscle_volume_L)
+#: The device the samples were simulated on: the default one (``exolog device``), whose
+#: muscles' volume grows as they contract, so that the tank's drop in the logs agrees
+#: with the air ``exolog energy`` counts on the default device.
+SAMPLE_DEVICE = DeviceSettings()
 
 #: file name -> (scenario, seed, duration in s or None for the scenario's own)
 SAMPLES = {

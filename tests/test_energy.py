@@ -22,7 +22,7 @@ SAMPLES = REPO / "sample_logs"
 TRUTH = json.loads((SAMPLES / "truth.json").read_text())
 #: The device the sample logs were simulated on (sample_logs/make_samples.py): muscles
 #: of a constant volume.
-SAMPLE_DEVICE = DeviceSettings(muscle_volume_at_max_contraction_L=0.25)
+SAMPLE_DEVICE = DeviceSettings()  # the samples' device (sample_logs/make_samples.py)
 
 
 @pytest.fixture(scope="module")
@@ -265,16 +265,16 @@ def test_equal_volumes_give_todays_constant_volume_air_exactly(lift45):
 
 
 def test_the_tank_check_finds_the_volume_growth(lift45):
-    # The fresh simulation's muscles grow 1.6x (the default device); the bundled
-    # samples' do not (a constant volume). The tank's drop tells them apart.
+    # The fresh simulation's muscles grow 1.6x (the default device), and so do the
+    # bundled samples'; one simulated at a constant volume is told apart by its tank.
     sim, log = lift45
     r = session_energy(log)
     assert r.tank.volume_part_NL > 0.1 * r.tank.muscles_NL
     assert r.tank.implied_contracted_volume_L == pytest.approx(0.40, rel=0.1)
     assert r.to_dict()["tank_check"]["implied_volume_growth"] == pytest.approx(1.6, rel=0.1)
     s = session_energy(read_log(SAMPLES / "lift_5kg.mcap"))
-    assert s.tank.implied_contracted_volume_L == pytest.approx(0.25, rel=0.1)
-    assert any("implies muscle_volume_at_max_contraction_L" in w for w in s.warnings)
+    assert s.tank.implied_contracted_volume_L == pytest.approx(0.40, rel=0.1)
+    assert not any("implies muscle_volume_at_max_contraction_L" in w for w in s.warnings)
 
 
 @pytest.mark.parametrize("growth", [1.0, 2.5])
@@ -297,5 +297,5 @@ def test_energy_json_has_the_motor_heat_and_the_implied_growth(runner):
     assert h["continuous_torque_Nm"] == 9.0 and h["thermal_time_constant_s"] == 600.0
     assert not h["exceeds"] and h["time_to_limit_h"] is None and 0 < h["rms_torque_Nm"] < 9
     tc = d["tank_check"]
-    assert tc["implied_volume_growth"] == pytest.approx(1.0, abs=0.05)  # simulated so
+    assert tc["implied_volume_growth"] == pytest.approx(1.6, abs=0.1)  # simulated so
     assert d["device"]["muscle_volume_at_max_contraction_L"] is None     # "auto"

@@ -670,14 +670,14 @@ REPO = Path(__file__).resolve().parent.parent
 #: sha256 over every aligned array of each bundled sample log, as read before the
 #: timing of real loggers was added (exolog 0.1's nearest-slot alignment): the myRIO's
 #: exact 10 ms logs must read bit for bit the same. Pinned again when the logs were
-#: regenerated for the battery's power topic, by the reader that still gave the old
-#: digests on the old logs. Reading is parsing and IEEE arithmetic: the same on
+#: regenerated (the battery's power topic; the muscles' volume growth), each time by
+#: the reader that still gave the old digests on the old logs. Reading is parsing and IEEE arithmetic: the same on
 #: every x86-64 machine.
 SAMPLE_DIGESTS = {
-    "excitation.mcap": "06e057ba8e4e1354f340847f8c016fe66eeb8f3480a5fffe4c215c53aa483cd2",
-    "fig3.mcap": "d32529ebe3f3feb6b65f51dc34286b9724e714c5e33bcda8f19577d98bc9b990",
-    "joystick_2kg.mcap": "b47b628333685e41dfaa09d5da1c76f4cbe3951f185d8bc289af56d6a6729f2c",
-    "lift_5kg.mcap": "271726aeac7f45a63c0f4901d524b99bea07905f0294b0c8d87e38829baee26f",
+    "excitation.mcap": "48f65bd522d5f8db770ef0fb43e4738447f2ad8f44b93044a7f79d5a8042abe4",
+    "fig3.mcap": "9cf9381936746a9b7551908afb670d2c503b2f950db81a30ff3e704a45d1b499",
+    "joystick_2kg.mcap": "74eb97f226e458b030f6fda276408be2076acd96ce42747d370e766b8fb38e2a",
+    "lift_5kg.mcap": "83318f9c14592abaf39d9585a01b2b5451bd813839d0b5ab51fc06ebccbba756",
 }
 
 
