@@ -314,3 +314,22 @@ def test_a_wrong_capacity_shows_as_voltage_and_counted_charge_disagreeing():
     assert not any("capacity" in n for n in right.notes)
     wrong = identify_battery(t, run.terminal_V, cur, truth.replace(capacity_Ah=1.0))
     assert any("the capacity or the OCV curve" in n for n in wrong.notes)
+
+
+# A motor-heavy duty of about 3.5 A at the bus: the drain scenario's motor carries the load
+# through a drive with a smaller torque constant and more winding resistance than the
+# default Harmonic Drive (which converts the same torque into a third of the current).
+HEAVY = {"motor_torque_constant_Nm_per_A": 1.0, "motor_winding_resistance_ohm": 0.45}
+
+
+@pytest.mark.parametrize("soc", [0.6, pytest.param(0.95, marks=pytest.mark.slow)])
+def test_time_left_under_a_motor_heavy_duty_of_3_5_A(tmp_path, soc):
+    d = DeviceSettings(battery_capacity_Ah=0.3, **HEAVY)
+    truth, rep = _drain(tmp_path, d, soc, duration_s=60.0)
+    log = read_log(tmp_path / f"drain_{soc}.mcap")
+    pr = log.power_raw
+    pack_A = np.asarray(pr["motor_current_A"]) + (
+        d.board_power_W + 2 * d.valve_power_W) / np.asarray(pr["bus_voltage_V"])
+    assert 3.0 <= float(np.nanmean(pack_A)) <= 4.0, np.nanmean(pack_A)
+    _check_battery(truth, rep)
+    assert rep.remaining.limiting == "battery"
