@@ -435,15 +435,17 @@ class SessionPage:
         rows = []
         for r in pl.rows:
             pc = r.percentiles.get("operating_h")
-            spread = (f"{duration_text(pc['p10'])} – {duration_text(pc['p90'])}"
-                      if pc else "–")
-            mid = duration_text(pc["p50"]) if pc else "–"
-            status = (f"rank {r.rank}" if r.passes
+            # hours to two decimals, unbroken: a 5-line "50 min – 1 h 11 min" is unreadable
+            spread = (f'<span style="white-space:nowrap">{pc["p10"]:.2f}–{pc["p90"]:.2f}'
+                      '&nbsp;h</span>') if pc else "–"
+            mid = _unbroken(duration_text(pc["p50"])) if pc else "–"
+            status = (f"{r.rank}" if r.passes
                       else f'<span class="fail">fails (&gt; {pl.tolerance_deg:g}°)</span>')
             ok = r.passes
             rows.append([esc(r.controller), f"{r.tracking_rms_deg:.2f}", f"{r.tracking_max_deg:.2f}",
                          sig(r.battery_J_per_cycle, 3), sig(r.air_NL_per_cycle, 3),
-                         duration_text(r.operating_h) if ok else "–", mid if ok else "–",
+                         _unbroken(duration_text(r.operating_h)) if ok else "–",
+                         mid if ok else "–",
                          spread if ok else "–", esc(r.limiting) if ok else "–",
                          str(r.cycles) if ok and r.cycles is not None else "–",
                          "–" if r.motor_rms_torque_Nm is None else f"{r.motor_rms_torque_Nm:.2f}",
@@ -451,7 +453,7 @@ class SessionPage:
                              or "steady"), status])
         out.append(table(["controller", "RMS error [°]", "largest [°]", "battery a cycle [J]",
                           "air a cycle [NL]", "operating time", "P50", "P10 – P90",
-                          "runs out", "cycles", "motor RMS [N·m]", "chatter", ""], rows,
+                          "runs out", "cycles", "motor RMS [N·m]", "chatter", "rank"], rows,
                          raw=True,
                          caption=f"{pl.task}: each controller on the task; percentiles over "
                          f"{pl.samples} parameter draws from {pl.uncertainty_source}. A "
@@ -673,3 +675,8 @@ def render_html(rep: Report) -> str:
 
 
 __all__ = ["render_html", "PHASES"]
+
+
+def _unbroken(text: str) -> str:
+    """``text`` with non-breaking spaces: a duration in a narrow column stays on one line."""
+    return text.replace(" ", "&nbsp;")
