@@ -173,13 +173,20 @@ def test_the_whiteness_caption_names_the_lags_the_test_used(lift_report):
     assert f"residuals, lags 1–{max(w['lags'] for w in ws)};" in page
 
 @pytest.mark.slow
-def test_the_page_names_its_own_log_once_and_stderr_still_names_it(lift_report):
+def test_the_page_names_its_own_log_once_and_stderr_still_names_it(tmp_path):
     """A warning on stderr and in the JSON starts with the log; the page drops that prefix."""
-    out, res = lift_report
+    # The bundled lift reads clean; a device file with tanks twice their real size makes
+    # the tank check warn about this log.
+    device = tmp_path / "device.toml"
+    device.write_text("tank_volume_L = 8.0\n")
+    out = tmp_path / "out"
+    res = _run_report(["sample_logs/lift_5kg.mcap", "-o", str(out), "--format", "html,json",
+                       "--device", str(device)])
+    assert res.returncode == 0, res.stderr
     doc = _json(out)["sessions"][0]
     log = doc["file"]
     warned = [w for w in doc["warnings"] if w.startswith(f"{log}: ")]
-    assert warned, doc["warnings"]  # the bundled lift warns about its residuals
+    assert warned, doc["warnings"]
     assert all(f"warning: {w}" in res.stderr for w in warned)
     page = (out / "report.html").read_text()
     items = page[page.index('<ul class="warnings">'):]
