@@ -645,7 +645,10 @@ def _percentiles(plan: ControllerPlan, rows: list[dict[str, float]]) -> None:
     plan.samples = len(rows)
     for key in rows[0]:
         vals = np.array([r[key] for r in rows], dtype=np.float64)
-        pct = np.percentile(vals, PERCENTILES)
+        # An unlimited metric (motor heat never reached: inf) would interpolate inf - inf
+        # into NaN; the nearest sample is its honest percentile.
+        finite = bool(np.isfinite(vals).all())
+        pct = np.percentile(vals, PERCENTILES, method="linear" if finite else "nearest")
         plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
 
 
