@@ -674,9 +674,9 @@ REPO = Path(__file__).resolve().parent.parent
 #: the reader that still gave the old digests on the old logs. Reading is parsing and IEEE arithmetic: the same on
 #: every x86-64 machine.
 SAMPLE_DIGESTS = {
-    "excitation.mcap": "48f65bd522d5f8db770ef0fb43e4738447f2ad8f44b93044a7f79d5a8042abe4",
+    "excitation.mcap": "77536fe50e6d696114425f121a86589e3e7942ff8146b26ead6cb70a2aebb572",
     "fig3.mcap": "9cf9381936746a9b7551908afb670d2c503b2f950db81a30ff3e704a45d1b499",
-    "joystick_2kg.mcap": "74eb97f226e458b030f6fda276408be2076acd96ce42747d370e766b8fb38e2a",
+    "joystick_2kg.mcap": "d18763cbe68d931e415ed1802c83ae5be7232cf1eb6bc2cd1a22d03fa3497a46",
     "lift_5kg.mcap": "83318f9c14592abaf39d9585a01b2b5451bd813839d0b5ab51fc06ebccbba756",
 }
 

@@ -29,9 +29,13 @@ Where the contraction comes from
     contraction (the joint's geometry, a lever or a pulley, and the device's rest
     length: :meth:`DeviceSettings.muscle_contraction`).
 A vented muscle
-    Below :data:`VENTED_BAR` (gauge) a muscle is open to the exhaust: a volume change
-    there draws from (or vents to) the atmosphere, not the tanks, and is not counted.
-    A pressure rise is always counted.
+    A muscle whose valve is commanded to (about) zero, :data:`VENTED_BAR` gauge or
+    less, is open to the exhaust: a volume change then draws from (or vents to) the
+    atmosphere, not the tanks, and is not counted. The command decides, where it is
+    known: it is exact in the log and in the simulation alike, where a pressure near
+    the threshold is not (on a session held at 0.05 bar a 0.01 bar filter error moved
+    the air by 15-30 %). Without commands the pressure decides. A pressure rise is
+    always counted.
 
 The traces given here are taken as noise-free (a simulation, or the energy
 estimator's filtered pressure and angle): the positive increments of a noisy trace
@@ -147,8 +151,10 @@ class _Ticks:
     """
 
     def __init__(self, p_bar: np.ndarray, dp_bar: np.ndarray, strain: np.ndarray,
-                 strain_end: float | None, d: DeviceSettings) -> None:
+                 strain_end: float | None, d: DeviceSettings,
+                 p_cmd_bar: np.ndarray | None = None) -> None:
         self.p = np.asarray(p_bar, dtype=np.float64)
+        self.p_cmd = None if p_cmd_bar is None else np.asarray(p_cmd_bar, dtype=np.float64)
         self.dp = np.asarray(dp_bar, dtype=np.float64)
         self.strain = np.asarray(strain, dtype=np.float64)
         self.strain_end = strain_end
@@ -165,7 +171,8 @@ class _Ticks:
             end = None if self.strain_end is None else float(
                 share * _shape(self.strain_end, growth, eps_max))
             q_next = _next(q, end)
-            pressurised = np.maximum(self.p, self.p + self.dp) > VENTED_BAR
+            pressurised = (np.maximum(self.p, self.p + self.dp) > VENTED_BAR
+                           if self.p_cmd is None else self.p_cmd > VENTED_BAR)
             self._b[a0] = q_next * self.dp + np.where(
                 pressurised, (self.p + d.p_atm_bar) * (q_next - q), 0.0)
         return self._b[a0]
@@ -185,18 +192,26 @@ def _growth(d: DeviceSettings) -> float:
     return d.muscle_volume_contracted_L / d.muscle_volume_L
 
 
+def commanded_pressure_bar(u_N: np.ndarray, p: ModelParams) -> np.ndarray:
+    """The valve's command, ``clip(u / k_nom, 0, p_supply)`` (a missing command: 0)."""
+    u = np.nan_to_num(np.asarray(u_N, dtype=np.float64))
+    return np.clip(u / p.muscle_nominal_gain_N_per_bar, 0.0, p.supply_pressure_bar)
+
+
 def _muscle_ticks(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,
-                  d: DeviceSettings, end: tuple[float, float] | None) -> _Ticks:
+                  d: DeviceSettings, end: tuple[float, float] | None,
+                  p_cmd_bar: np.ndarray | None = None) -> _Ticks:
     pb = np.asarray(p_bar, dtype=np.float64)
     dp = _next(pb, None if end is None else float(end[0])) - pb
     eps_end = None if end is None else float(
         muscle_strain(np.array([end[1]]), muscle, p, d)[0])
-    return _Ticks(pb, dp, muscle_strain(theta_rad, muscle, p, d), eps_end, d)
+    return _Ticks(pb, dp, muscle_strain(theta_rad, muscle, p, d), eps_end, d, p_cmd_bar)
 
 
 def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
                         p: ModelParams, d: DeviceSettings, *,
-                        end: tuple[float, float] | None = None) -> np.ndarray:
+                        end: tuple[float, float] | None = None,
+                        p_cmd_bar: np.ndarray | None = None) -> np.ndarray:
     """Normal litres one muscle draws at each tick from its pressure and the joint angle.
 
     Parameters
@@ -208,21 +223,24 @@ def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
     d : the device (volumes, contraction, air).
     end : ``(p_bar, theta_rad)`` after the last tick, when known; else the last
         tick draws nothing.
+    p_cmd_bar : the valve's commanded pressure at each tick, when known: it says
+        when the muscle is vented (module docstring); else the pressure does.
 
     Returns
     -------
     The increment from tick ``k`` to ``k+1`` booked at tick ``k`` (the command of
     tick ``k`` drew it).
     """
-    return _muscle_ticks(p_bar, theta_rad, muscle, p, d, end).air_NL(_growth(d))
+    return _muscle_ticks(p_bar, theta_rad, muscle, p, d, end, p_cmd_bar).air_NL(_growth(d))
 
 
 def muscle_air_by_growth(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
                          p: ModelParams, d: DeviceSettings, growths: list[float],
-                         reduce=np.sum) -> dict[float, float]:
+                         reduce=np.sum, p_cmd_bar: np.ndarray | None = None
+                         ) -> dict[float, float]:
     """``reduce`` of one muscle's air per tick (NL) at each volume growth ``V_max / V_rest``
     of ``growths`` (the device's other settings kept): one pass of the traces for all."""
-    t = _muscle_ticks(p_bar, theta_rad, muscle, p, d, None)
+    t = _muscle_ticks(p_bar, theta_rad, muscle, p, d, None, p_cmd_bar)
     return {g: float(reduce(t.air_NL(g))) for g in growths}
 
 
@@ -252,7 +270,8 @@ def trajectory_air_mass_kg(tr, d: DeviceSettings) -> np.ndarray:
         rise = np.asarray(tr.pressure_rise_bar[:, i], dtype=np.float64)
         dp = np.where(rise > 0.0, rise, np.minimum(_next(pb, None) - pb, 0.0))
         t = _Ticks(pb, dp, muscle_strain(tr.theta_rad, i + 1, p, d),
-                   float(muscle_strain(th_end, i + 1, p, d)[0]), d)
+                   float(muscle_strain(th_end, i + 1, p, d)[0]), d,
+                   commanded_pressure_bar(tr.u[:, i], p))
         out[:, i] = air_mass_kg(t.rise_bar(_growth(d)), d)
     return out
 

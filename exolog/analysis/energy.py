@@ -69,7 +69,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._native import F64, F64A, I64, native
-from .air import muscle_air_by_growth, muscle_air_ticks_NL
+from .air import commanded_pressure_bar, muscle_air_by_growth, muscle_air_ticks_NL
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .heat import MotorHeat, motor_heat
 from ..errors import LogContentError
@@ -739,11 +739,15 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
     total = windows.total if windows is not None else np.sum
     for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
         est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
-        air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv)
-        for g, nl in muscle_air_by_growth(est, theta, i + 1, p, d, growths, total).items():
+        cmd = commanded_pressure_bar(sig[us], p) if has_cmd else None
+        air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv, p_cmd_bar=cmd)
+        for g, nl in muscle_air_by_growth(est, theta, i + 1, p, d, growths, total,
+                                          p_cmd_bar=cmd).items():
             curve[g] += nl
         raw, _ = hold_gaps(np.asarray(sig[ps], dtype=np.float64))
-        filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv).sum())
+        filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv,
+                                                    p_cmd_bar=cmd).sum())
+        del cmd
         filters[i] = filt
         peaks.append(float(np.max(est)) if len(est) else 0.0)
         del est, raw  # log-long: gone before the next muscle's estimate
