@@ -96,6 +96,8 @@ def sim():
     return simulate_scenario("lift", seed=5, duration_s=30.0)
 
 
+# A writer thread and a follower process: a long end-to-end check.
+@pytest.mark.slow
 def test_follow_a_log_being_written_ends_at_the_finished_logs_time_left(tmp_path, sim):
     size = _finished(tmp_path, sim).stat().st_size
     path = tmp_path / "live.mcap"

@@ -89,6 +89,8 @@ def test_the_harness_reports_a_modified_input(corpus, tmp_path, monkeypatch):
     assert results[0].failure == "input_modified", results[0]
 
 
+# Waits out a time limit: a long check.
+@pytest.mark.slow
 def test_a_hang_is_killed_at_the_time_limit(corpus, tmp_path, monkeypatch):
     import time
 

@@ -72,6 +72,8 @@ def two_logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return _write(d / "short.mcap", 12_000), _write(d / "long.mcap", 48_000)
 
 
+# Two logs traced by tracemalloc: a long check.
+@pytest.mark.slow
 def test_reading_holds_the_series_not_a_second_copy(two_logs, monkeypatch) -> None:
     # Small blocks: the blockwise steps' fixed working set then does not hide the slope.
     monkeypatch.setattr(align, "_BLOCK", 2048)
