@@ -40,7 +40,6 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
@@ -49,24 +48,13 @@ sys.path.insert(0, str(ROOT))
 
 from exolog.analysis.energy import session_energy  # noqa: E402
 from exolog.io import read_log  # noqa: E402
-from exolog.dynamics.physics import DeviceParams, load_device_params  # noqa: E402
+from exolog.dynamics.physics import load_device_params  # noqa: E402
 from exolog.analysis.plan import load_task, run_plan  # noqa: E402
-from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402
+from common import PLAN_TASK, best, hardware_params_file  # noqa: E402
 from make_logs import long_log  # noqa: E402
 
-TASK = ROOT.parent / "examples" / "tasks" / "lift_5kg.toml"
+TASK = PLAN_TASK
 WARMUP_LOG = ROOT.parent / "sample_logs" / "lift_5kg.mcap"
-UNCERTAINTY = ("\n[uncertainty]\ninertia_kgm2 = 0.02\nmuscle1_gain_N_per_bar = 15.0\n"
-               "viscous_friction_Nms = 0.01\npressure_time_constant_s = 0.003\n")
-
-
-def best(fn, repeat: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), out
 
 
 def main() -> None:
@@ -77,8 +65,7 @@ def main() -> None:
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
-        params = Path(tmp) / "params.toml"
-        params.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml() + UNCERTAINTY)
+        params = hardware_params_file(Path(tmp))
         run_plan(load_task(TASK), params=load_device_params(params), samples=8)  # warm-up
         t_plan, rep = best(lambda: run_plan(load_task(TASK), params=load_device_params(params), samples=args.samples),
                            args.repeat)

@@ -25,29 +25,18 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT.parent))
+sys.path.insert(0, str(ROOT))
 
 from exolog.analysis import plan as plan_mod  # noqa: E402
 from exolog.analysis.plan import load_task, run_plan  # noqa: E402
-from exolog.dynamics.physics import DeviceParams, load_device_params  # noqa: E402
-from exolog.dynamics.scenarios import HARDWARE_TRUTH  # noqa: E402
+from common import PLAN_TASK, best, hardware_params_file  # noqa: E402
+from exolog.dynamics.physics import load_device_params  # noqa: E402
 
-TASK = ROOT.parent / "examples" / "tasks" / "lift_5kg.toml"
-UNCERTAINTY = ("\n[uncertainty]\ninertia_kgm2 = 0.02\nmuscle1_gain_N_per_bar = 15.0\n"
-               "viscous_friction_Nms = 0.01\npressure_time_constant_s = 0.003\n")
-
-
-def best(fn, repeat: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+TASK = PLAN_TASK
 
 
 def main() -> None:
@@ -56,8 +45,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        params = Path(tmp) / "params.toml"
-        params.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml() + UNCERTAINTY)
+        params = hardware_params_file(Path(tmp))
         prm = load_device_params(params)
         task = load_task(TASK)
         periodic = Path(tmp) / "periodic.toml"

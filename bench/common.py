@@ -147,6 +147,32 @@ class Runs:
         return f"; median of {self.n}, wall {w0:.2f}-{w1:.2f} {unit}, cpu {c0:.2f}-{c1:.2f} {unit}"
 
 
+#: The plan benchmarks' task, and the standard deviations they draw the parameters from.
+PLAN_TASK = REPO / "examples" / "tasks" / "lift_5kg.toml"
+PLAN_UNCERTAINTY = ("\n[uncertainty]\nforearm_inertia_kgm2 = 0.02\nmuscle1_gain_N_per_bar = 15.0\n"
+                    "viscous_friction_Nms = 0.01\npressure_time_constant_s = 0.003\n")
+
+
+def best(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
+    """The shortest of ``repeat`` in-process runs of ``fn`` (s), and the last result."""
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def hardware_params_file(folder: Path) -> Path:
+    """A parameters file of the simulator's hardware truth with :data:`PLAN_UNCERTAINTY`."""
+    from exolog.dynamics.physics import DeviceParams
+    from exolog.dynamics.scenarios import HARDWARE_TRUTH
+
+    path = Path(folder) / "params.toml"
+    path.write_text(DeviceParams.from_model(HARDWARE_TRUTH).to_toml() + PLAN_UNCERTAINTY)
+    return path
+
+
 def _span(xs: list[float]) -> tuple[float, float]:
     return min(xs), max(xs)
 
