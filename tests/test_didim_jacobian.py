@@ -28,10 +28,16 @@ def test_sensitivity_jacobian_matches_central_differences(sim_logs, model):
         muscle_precontraction=0.02, pressure_time_constant_s=0.03)
     L = prepare_log(session, base, None, 0.3, True)
     assert (L.cross_frac >= 0).sum() >= 3  # the split step is in the segments
+    free = [n for n in PV_INDEX if model == "mckibben" or not n.startswith("muscle_")]
+    assert_jacobian_is_central_differences(L, base, free, model)
+
+
+def assert_jacobian_is_central_differences(L, base, free: list[str], model: str) -> None:
+    """DIDIM's Jacobian over ``free`` at the prior of ``base`` against central differences
+    of its residual, on the training segments of the prepared log ``L``."""
     seg_len = segment_length(L.ts)
     sg = make_segments(L, seg_len, "train", dead_ticks=1)
     values = prior(base)
-    free = [n for n in PV_INDEX if model == "mckibben" or not n.startswith("muscle_")]
     prob = DidimProblem([sg], free, values, seg_len, model)
     x = np.array([values[n] for n in free])
     prob.set_basis(x)

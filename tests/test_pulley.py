@@ -111,10 +111,9 @@ def test_a_pulley_plant_runs_the_same_in_both_tiers():
 
 
 def test_didim_jacobian_of_a_pulley_matches_central_differences(tmp_path):
-    from exolog.analysis.identify.core import prior
     from exolog.analysis.identify.data import prepare_log
-    from exolog.analysis.identify.didim import DidimProblem, make_segments, segment_length
     from exolog.analysis.resim import session_model
+    from test_didim_jacobian import assert_jacobian_is_central_differences
 
     path = tmp_path / "p.mcap"
     sim = simulate_scenario("pulley", seed=5, duration_s=6.0)
@@ -126,23 +125,7 @@ def test_didim_jacobian_of_a_pulley_matches_central_differences(tmp_path):
     assert base.joint_geometry == "pulley"
     L = prepare_log(session, base, None, 0.3, True)
     assert (L.cross_frac < 0).all() and (L.gate_start == 1.0).all()  # nothing switches
-    seg_len = segment_length(L.ts)
-    sg = make_segments(L, seg_len, "train", dead_ticks=1)
-    values = prior(base)
-    free = list(PV_INDEX)
-    prob = DidimProblem([sg], free, values, seg_len, "mckibben")
-    x = np.array([values[n] for n in free])
-    prob.set_basis(x)
-    jac = prob.jacobian(x)
-    for i, name in enumerate(free):
-        h = 1e-6 * max(abs(x[i]), 1e-2)
-        xp, xm = x.copy(), x.copy()
-        xp[i] += h
-        xm[i] -= h
-        fd = (prob.residual(xp) - prob.residual(xm)) / (2 * h)
-        assert np.linalg.norm(fd) > 0, name
-        err = np.linalg.norm(jac[:, i] - fd) / np.linalg.norm(fd)
-        assert err < 1e-6, f"{name}: relative error {err:.2g}"
+    assert_jacobian_is_central_differences(L, base, list(PV_INDEX), "mckibben")
 
 
 # -- the McKibben contraction ------------------------------------------------------------
