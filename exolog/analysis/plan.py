@@ -79,6 +79,7 @@ import numpy as np
 from .air import trajectory_air_ticks_NL
 from .autonomy import Autonomy, autonomy, resolve_min_supply
 from .chatter import phase_chatter
+from .draws import percentiles
 from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
@@ -645,10 +646,7 @@ def _percentiles(plan: ControllerPlan, rows: list[dict[str, float]]) -> None:
     plan.samples = len(rows)
     for key in rows[0]:
         vals = np.array([r[key] for r in rows], dtype=np.float64)
-        # An unlimited metric (motor heat never reached: inf) would interpolate inf - inf
-        # into NaN; the nearest sample is its honest percentile.
-        finite = bool(np.isfinite(vals).all())
-        pct = np.percentile(vals, PERCENTILES, method="linear" if finite else "nearest")
+        pct = percentiles(vals, PERCENTILES)  # motor heat may never be reached: inf
         plan.percentiles[key] = {f"p{q}": float(v) for q, v in zip(PERCENTILES, pct)}
 
 

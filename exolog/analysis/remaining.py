@@ -27,6 +27,7 @@ import numpy as np
 
 from .battery import CAPACITY_STD_FRACTION, BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
 from .device import DeviceSettings
+from .draws import percentiles
 from .energy import EnergyReport
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
 from ..io import SessionLog
@@ -159,9 +160,7 @@ class Percentiles:
         """P10, P50, P90 of the draws (``inf`` where the draws are: nothing runs out)."""
         if not len(x):
             return cls(math.nan, math.nan, math.nan)
-        big = 1e300   # interpolating between infinities would give NaN
-        q = np.percentile(np.where(np.isinf(x), big, x), [10.0, 50.0, 90.0])
-        return cls(*(math.inf if v >= big / 2 else float(v) for v in q))
+        return cls(*(float(v) for v in percentiles(x, [10.0, 50.0, 90.0])))
 
     def to_dict(self) -> dict:
         return {"p10": self.p10, "p50": self.p50, "p90": self.p90}

@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import UsageError
 from ..ranges import DEVICE as DEVICE_RANGES
 from .device import DeviceSettings
+from .draws import percentiles
 
 if TYPE_CHECKING:
     from .plan import ControllerPlan, Task
@@ -77,7 +78,7 @@ def p10(run: "ControllerPlan", task: "Task", d: DeviceSettings, key: str) -> flo
     if not run.sample_cycles:
         return hours(run.cycle, run.autonomy.min_supply_bar, run.autonomy.min_supply_source)
     vals = np.array([hours(*s) for s in run.sample_cycles], dtype=np.float64)
-    return float(np.percentile(vals, PERCENTILES)[PERCENTILES.index(PERCENTILE)])
+    return float(percentiles(vals, PERCENTILES)[PERCENTILES.index(PERCENTILE)])
 
 
 def _smallest(lasts: Callable[[int], bool], lo: int, hi: int) -> int | None:
