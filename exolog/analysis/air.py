@@ -234,14 +234,17 @@ def muscle_air_ticks_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
     return _muscle_ticks(p_bar, theta_rad, muscle, p, d, end, p_cmd_bar).air_NL(_growth(d))
 
 
-def muscle_air_by_growth(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int,
-                         p: ModelParams, d: DeviceSettings, growths: list[float],
-                         reduce=np.sum, p_cmd_bar: np.ndarray | None = None
-                         ) -> dict[float, float]:
-    """``reduce`` of one muscle's air per tick (NL) at each volume growth ``V_max / V_rest``
-    of ``growths`` (the device's other settings kept): one pass of the traces for all."""
-    t = _muscle_ticks(p_bar, theta_rad, muscle, p, d, None, p_cmd_bar)
-    return {g: float(reduce(t.air_NL(g))) for g in growths}
+def muscle_ticks(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,
+                 d: DeviceSettings, *, p_cmd_bar: np.ndarray | None = None) -> _Ticks:
+    """One muscle's ticks, whose ``air_NL(growth)`` gives its air per tick (NL) at any
+    volume growth ``V_max / V_rest`` (the device's other settings kept): the traces
+    are read once for every growth (:func:`muscle_air_ticks_NL`'s arguments)."""
+    return _muscle_ticks(p_bar, theta_rad, muscle, p, d, None, p_cmd_bar)
+
+
+def volume_growth(d: DeviceSettings) -> float:
+    """The device's volume growth, ``V_max / V_rest``."""
+    return _growth(d)
 
 
 def muscle_air_NL(p_bar: np.ndarray, theta_rad: np.ndarray, muscle: int, p: ModelParams,

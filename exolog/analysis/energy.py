@@ -69,7 +69,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._native import F64, F64A, I64, native
-from .air import commanded_pressure_bar, muscle_air_by_growth, muscle_air_ticks_NL
+from .air import commanded_pressure_bar, muscle_air_ticks_NL, muscle_ticks, volume_growth
 from .device import DeviceSettings, air_mass_kg, normal_litres
 from .heat import MotorHeat, motor_heat
 from ..errors import LogContentError
@@ -740,10 +740,12 @@ def _muscle_air(log: SessionLog, p: ModelParams, d: DeviceSettings, has_cmd: boo
     for i, (ps, us) in enumerate((("p1_bar", "u1_N"), ("p2_bar", "u2_N"))):
         est, filt = pressure_estimate(sig[ps], sig[us] if has_cmd else None, p)
         cmd = commanded_pressure_bar(sig[us], p) if has_cmd else None
-        air[:, i] = muscle_air_ticks_NL(est, theta, i + 1, p, dv, p_cmd_bar=cmd)
-        for g, nl in muscle_air_by_growth(est, theta, i + 1, p, d, growths, total,
-                                          p_cmd_bar=cmd).items():
-            curve[g] += nl
+        ticks = muscle_ticks(est, theta, i + 1, p, dv, p_cmd_bar=cmd)   # dv is d with growths
+        own = volume_growth(dv)
+        air[:, i] = ticks.air_NL(own)
+        for g in growths:
+            curve[g] += float(total(air[:, i] if g == own else ticks.air_NL(g)))
+        del ticks
         raw, _ = hold_gaps(np.asarray(sig[ps], dtype=np.float64))
         filt.raw_air_NL = float(muscle_air_ticks_NL(raw, theta, i + 1, p, dv,
                                                     p_cmd_bar=cmd).sum())
