@@ -61,7 +61,7 @@ def _in_process(path: Path, n: int) -> tuple[tuple[float, float], tuple[float, f
     """Best (wall, CPU) seconds of today's stages and of the added ones, on the read log."""
     from exolog.analysis.autonomy import autonomy, resolve_min_supply
     from exolog.analysis.blas import one_blas_thread
-    from exolog.analysis.device import DeviceSettings
+    from exolog.dynamics.device import DeviceSettings
     from exolog.analysis.energy import session_energy
     from exolog.analysis.remaining import remaining_time, session_end_state
     from exolog.io import read_log

@@ -2,11 +2,13 @@
 
 The library's front is :mod:`exolog.api`, re-exported here: :func:`open_log`,
 :func:`identify`, :func:`resimulate`, :func:`energy`, :func:`autonomy`,
-:func:`plan`, :func:`report`, and the readers :func:`load_params`,
-:func:`load_device`, :func:`load_task`. The stages below it, in the order data flows:
-:mod:`exolog.io` (records → sessions), :mod:`exolog.dynamics` (the plant, the
-controllers, the simulator), :mod:`exolog.analysis` (resim, identify, energy,
-autonomy, plan), :mod:`exolog.report`.
+:func:`plan`, and the readers :func:`load_params`, :func:`load_device`,
+:func:`load_task`; :func:`report` comes from :mod:`exolog.report`. The layers, in
+the order data flows, are drawn in docs/ARCHITECTURE.md: :mod:`exolog.model` (the
+parameter table), :mod:`exolog.io` (records → sessions), :mod:`exolog.dynamics`
+(the plant, the controllers, the simulator), :mod:`exolog.analysis` (resim,
+identify, energy, autonomy, plan), :mod:`exolog.api`, :mod:`exolog.app` (batches
+and fleets), :mod:`exolog.report`, :mod:`exolog.cli`.
 
 Importing exolog is cheap: the names are resolved on first use, so a script that
 only reads logs never loads scipy, and nothing loads matplotlib until a report
@@ -18,10 +20,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from ._version import __version__
 from .errors import (ConfigError, DataQualityError, ExologError, LogContentError, LogError,
                      UsageError)
-
-__version__ = "0.1.0"
 
 _API = ("open_log", "load_params", "load_device", "load_task", "identify", "resimulate",
         "energy", "autonomy", "plan", "report")

@@ -10,8 +10,9 @@ The flow of a notebook::
     exolog.energy(s2, params=ident.params).to_dict()
     exolog.plan(exolog.load_task("examples/tasks/lift_5kg.toml"), params=ident.params)
 
-Only :func:`open_log`, :func:`load_params`, :func:`load_device`, :func:`load_task` and
-:func:`report` (which writes files) take paths. Every result has ``.to_dict()``,
+Only :func:`open_log`, :func:`load_params`, :func:`load_device` and :func:`load_task`
+take paths. The report, which writes files, is :func:`exolog.report.report` (also
+``exolog.report(...)``): it sits above this module. Every result has ``.to_dict()``,
 equal to the command line's ``--json``, and says which ``model`` and ``device`` it
 was computed with. Nothing here touches matplotlib's global state.
 """
@@ -23,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 if TYPE_CHECKING:  # the analyses import numpy/scipy; only the callers pay for them
     from .analysis.autonomy import AutonomyReport
-    from .analysis.device import DeviceSettings
+    from .dynamics.device import DeviceSettings
     from .analysis.energy import EnergyReport
     from .analysis.identify import IdentificationResult
     from .analysis.plan import PlanReport, Task
@@ -32,7 +33,7 @@ if TYPE_CHECKING:  # the analyses import numpy/scipy; only the callers pay for t
     from .io import SessionLog
 
 __all__ = ["open_log", "load_params", "load_device", "load_task", "identify", "resimulate",
-           "energy", "autonomy", "plan", "report"]
+           "energy", "autonomy", "plan"]
 
 
 def open_log(path: str | Path, mapping: str | Path | None = None,
@@ -61,7 +62,7 @@ def load_params(path: str | Path) -> "DeviceParams":
 
 def load_device(path: str | Path) -> "DeviceSettings":
     """A device file's settings (battery, tanks, motor, valves)."""
-    from .analysis.device import load_device as _load
+    from .dynamics.device import load_device as _load
 
     return _load(path)
 
@@ -159,13 +160,3 @@ def plan(task: "Task", params: "DeviceParams | None" = None,
     return run_plan(task, params=params, device=device, controller=controller or "suboptimal",
                     samples=samples, seed=seed, progress=progress, shift_h=shift_h)
 
-
-def report(sessions: "Sequence[SessionLog | str | Path]", out_dir: str | Path,
-           formats: Sequence[str] = ("html", "pdf", "json"),
-           params: "DeviceParams | None" = None, device: "DeviceSettings | None" = None,
-           task: "Task | None" = None) -> Any:
-    """Write the post-session report of ``sessions`` into ``out_dir``."""
-    from .report.render import build_report
-
-    return build_report(list(sessions), Path(out_dir), formats=tuple(formats), params=params,
-                        device=device, task=task)

@@ -347,7 +347,7 @@ def _load_device(path: Path | None) -> Any:
     """The settings of a device file, or None."""
     if path is None:
         return None
-    from .analysis.device import load_device
+    from .dynamics.device import load_device
 
     return load_device(path)
 
@@ -461,7 +461,7 @@ def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
              battery_soc: float, tank_bar: float | None, leak_NL_per_min: float,
              to_cutoff: bool, as_json: bool) -> None:
     """Simulate SCENARIO on a device with realistic sensors and write a v1 log."""
-    from .analysis.device import DeviceSettings
+    from .dynamics.device import DeviceSettings
     from .dynamics.scenarios import write_scenario
 
     sim = write_scenario(output, scenario, seed=seed, duration_s=duration_s,
@@ -490,7 +490,7 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
         if not math.isfinite(x):
             raise click.BadParameter(f"'{value}' in '{item}' is not a finite number",
                                      param_hint="--fixed")
-        from .ranges import MODEL
+        from .model.limits import MODEL
 
         rng = MODEL.get(name.strip())
         if rng is not None and not rng.holds(x):
@@ -567,7 +567,7 @@ PARAMS_OPT = click.option("--params", "params_file",
 @_handle_errors
 def device(file: Path | None, as_json: bool) -> None:
     """Print the default device file (TOML), a file to start from; or FILE's settings, checked."""
-    from .analysis.device import default_device_toml, load_device
+    from .dynamics.device import default_device_toml, load_device
 
     d = load_device(file)
     _warn(list(d.notes))
@@ -628,7 +628,7 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
              mapping: Path | None, facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
     from .analysis.autonomy import device_with, format_autonomy, session_autonomy
-    from .analysis.device import DeviceSettings
+    from .dynamics.device import DeviceSettings
 
     if min_supply_bar != "auto":
         if not _is_number(min_supply_bar):
@@ -773,7 +773,7 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
 
 def _air_model(report: object) -> str:
     """The air model a plan assumed, in words (the device's volume growth)."""
-    from .analysis.device import DeviceSettings
+    from .dynamics.device import DeviceSettings
 
     d = report.resolved.device or DeviceSettings()
     grow = d.muscle_volume_contracted_L / d.muscle_volume_L

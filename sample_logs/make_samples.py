@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from exolog.dynamics.scenarios import write_scenario
 from exolog.io.logs import decode_log
 

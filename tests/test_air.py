@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis.air import (BRAID_ANGLE_DEG, braid_angle_rad, muscle_air_NL,
+from exolog.dynamics.air import (BRAID_ANGLE_DEG, braid_angle_rad, muscle_air_NL,
                                  muscle_air_ticks_NL, muscle_strain, muscle_volume_L)
-from exolog.analysis.device import DeviceSettings, air_mass_kg, normal_litres
+from exolog.dynamics.device import DeviceSettings, air_mass_kg, normal_litres
 from exolog.dynamics.params import ModelParams
 from exolog.errors import ConfigError
 

@@ -9,7 +9,7 @@ import pytest
 
 from exolog.analysis.autonomy import autonomy, session_autonomy
 from exolog.cli import main
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from exolog.io import read_log
 
 from conftest import REPO

@@ -17,9 +17,9 @@ import pytest
 from click.testing import CliRunner
 
 from exolog.analysis.autonomy import session_autonomy
-from exolog.analysis.battery import (BatteryModel, chemistry_curve, discharge, identify_battery,
-                                     time_to_cutoff)
-from exolog.analysis.device import DeviceSettings, default_device_toml, load_device
+from exolog.dynamics.battery import BatteryModel, chemistry_curve, discharge, time_to_cutoff
+from exolog.analysis.battery import identify_battery
+from exolog.dynamics.device import DeviceSettings, default_device_toml, load_device
 from exolog.analysis.tank import tank_state
 from exolog.dynamics.scenarios import simulate_scenario
 from exolog.io import read_log

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis.device import DeviceSettings, load_device
+from exolog.dynamics.device import DeviceSettings, load_device
 from exolog.analysis.resolve import resolve_model
 from exolog.cli import main
 from exolog.dynamics.params import ModelParams

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from exolog.cli import main
-from exolog.analysis.device import FIELDS, DeviceSettings, default_device_toml, load_device
+from exolog.dynamics.device import FIELDS, DeviceSettings, default_device_toml, load_device
 from exolog.analysis.energy import find_phases, motor_model_ticks, session_energy
 from exolog.errors import ConfigError
 from exolog.io import read_log

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from exolog.analysis.heat import mean_square_torque, motor_heat
 
 TS = 0.01

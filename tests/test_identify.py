@@ -18,6 +18,7 @@ from exolog.cli import main
 from exolog.analysis.identify import PARAM_NAMES, identify_logs, write_params
 from exolog.io import read_log
 from exolog.io.writer import Stream, write_log
+from exolog.dynamics.params import session_params
 from exolog.dynamics.physics import load_device_params
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 
@@ -200,7 +201,7 @@ def test_output_round_trip(logs, exc_result, runner, tmp_path):
     doc = json.loads(res.stdout)
     assert set(doc["parameters"]) == set(PARAM_NAMES)
     log = read_log(logs["excitation"])
-    p = load_device_params(out).apply(log.info.model_params())
+    p = load_device_params(out).apply(session_params(log.info))
     v = doc["parameters"]
     assert math.isclose(p.J_kgm2, v["inertia_kgm2"]["value"], rel_tol=1e-9)
     assert math.isclose(p.muscle1_gain_N_per_bar, v["muscle1_gain_N_per_bar"]["value"])

@@ -231,7 +231,7 @@ def test_device_fixed_beta_is_held_and_recorded(wide, tmp_path, runner):
 
 def test_device_fixing_beta_and_c_frees_eps0(wide):
     """With beta and c both held, the gain and eps0 are what the quadratic leaves: both fitted."""
-    from exolog.analysis.device import DeviceSettings
+    from exolog.dynamics.device import DeviceSettings
 
     sim, _, path = wide
     r = identify_logs([read_log(path)], device=DeviceSettings(
@@ -246,7 +246,7 @@ def test_device_fixing_beta_and_c_frees_eps0(wide):
 
 def test_device_fixing_a_wrong_c_fits_worse(wide):
     """c held at twice the truth: the held-out fit drops and the model check fails."""
-    from exolog.analysis.device import DeviceSettings
+    from exolog.dynamics.device import DeviceSettings
 
     _, _, path = wide
     log = read_log(path)
@@ -276,7 +276,7 @@ def test_free_and_device_fixed_is_a_usage_error(wide, tmp_path, runner):
 
 def test_a_held_beta_is_written_as_given(wide):
     """A device's beta above the estimate's clip (0.99) reaches the parameters unchanged."""
-    from exolog.analysis.device import DeviceSettings
+    from exolog.dynamics.device import DeviceSettings
 
     _, _, path = wide
     r = identify_logs([read_log(path)], method="idim", device=DeviceSettings(

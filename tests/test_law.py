@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from exolog.analysis.device import DeviceSettings
-from exolog.analysis.law import REFERENCE_CYCLE_S, resource_prices
+from exolog.dynamics.device import DeviceSettings
+from exolog.dynamics.law import REFERENCE_CYCLE_S, resource_prices
 from exolog.analysis.optimize import evaluate
 from exolog.analysis.plan import _setup, load_task
 from exolog.analysis.resolve import resolve_model

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from click.testing import CliRunner
 
 from exolog.analysis.optimize import (SPACE, check_max_error, evaluate, format_optimized,

@@ -20,14 +20,14 @@ import jsonschema
 import pytest
 
 import exolog._native
-import exolog.ranges
-from exolog.analysis import device as device_mod
-from exolog.analysis.device import FIELDS, DeviceSettings, default_device_toml
+import exolog.model.limits
+from exolog.dynamics import device as device_mod
+from exolog.dynamics.device import FIELDS, DeviceSettings, default_device_toml
 from exolog.analysis.identify import names
 from exolog.analysis.resolve import resolve_model
 from exolog.dynamics import params as P
 from exolog.dynamics import physics
-from exolog.dynamics.params import ModelParams
+from exolog.dynamics.params import ModelParams, session_params
 from exolog.dynamics.physics import DeviceParams, load_device_params
 from exolog.errors import ConfigError
 from exolog.io.logformat import Geometry, SessionInfo
@@ -111,7 +111,7 @@ def device_drift(table: Table) -> list[str]:
 
 
 def geometry_drift(table: Table) -> list[str]:
-    """The log's session facts: Geometry, SessionInfo, the schema, model_params()."""
+    """The log's session facts: Geometry, SessionInfo, the schema, session_params()."""
     facts = {p.session_key: p for p in rows("session", table=table) if p.session_key}
     geo = {k.split(".", 1)[1]: p for k, p in facts.items() if k.startswith("geometry.")}
     top = {k: p for k, p in facts.items() if not k.startswith("geometry.")}
@@ -129,21 +129,21 @@ def geometry_drift(table: Table) -> list[str]:
     out += [f"SessionInfo.json lacks {k}" for k in top if k not in props]
     # Each log key lands on its row's ModelParams field: distinct values, read back.
     values = {k: 0.01 * (i + 2) for i, k in enumerate(sorted(geo))}
-    m = SessionInfo(geometry=Geometry(**{k: v for k, v in values.items()
-                                         if k in _field_defaults(Geometry)})).model_params()
+    m = session_params(SessionInfo(geometry=Geometry(**{k: v for k, v in values.items()
+                                         if k in _field_defaults(Geometry)})))
     out += [f"geometry.{k} does not become ModelParams.{p.name}" for k, p in geo.items()
             if k in values and not _same(getattr(m, p.name, None), values[k])]
     return out
 
 
 def ranges_drift(table: Table) -> list[str]:
-    """exolog.ranges' dicts, in their order (the first value outside is the one named)."""
+    """exolog.model.limits' dicts, in their order (the first value outside is the one named)."""
     out = []
     for attr, container in (("MODEL", "model"), ("DEVICE", "device"), ("SESSION", "session"),
                             ("GEOMETRY", "geometry")):
-        have, want = getattr(exolog.ranges, attr), ranges(container, table)
+        have, want = getattr(exolog.model.limits, attr), ranges(container, table)
         if list(have.items()) != list(want.items()):
-            out.append(f"exolog.ranges.{attr} is not the table's ranges({container!r})")
+            out.append(f"exolog.model.limits.{attr} is not the table's ranges({container!r})")
     return out
 
 
@@ -456,7 +456,7 @@ def test_an_old_model_name_is_read_as_the_new(tmp_path: Path,
 
 def test_an_old_device_key_is_read_as_the_new(tmp_path: Path, runner: Any,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
-    from exolog.analysis.device import load_device
+    from exolog.dynamics.device import load_device
     from exolog.cli import main
 
     # No device key has been renamed yet; the reader takes one the table would add.

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from exolog.cli import main
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE
 from exolog.analysis.energy import session_energy
 from exolog.errors import ConfigError
@@ -184,7 +184,7 @@ def test_each_controller_has_chatter_per_phase_and_its_motor_rms(runner):
 
 
 def test_the_motor_heat_ends_the_shift_when_the_rating_is_low():
-    from exolog.analysis.device import DeviceSettings
+    from exolog.dynamics.device import DeviceSettings
 
     d = DeviceSettings(motor_continuous_torque_Nm=1.0, motor_thermal_time_constant_s=60.0,
                        battery_capacity_Ah=50.0)
@@ -200,8 +200,8 @@ def test_the_motor_heat_ends_the_shift_when_the_rating_is_low():
 def test_equal_muscle_volumes_give_the_kernels_constant_volume_air():
     import numpy as np
 
-    from exolog.analysis.air import trajectory_air_ticks_NL
-    from exolog.analysis.device import DeviceSettings, air_mass_kg, normal_litres
+    from exolog.dynamics.air import trajectory_air_ticks_NL
+    from exolog.dynamics.device import DeviceSettings, air_mass_kg, normal_litres
     from exolog.analysis.plan import _setup
     from exolog.dynamics.controllers import nominal_model
     from exolog.dynamics.simulate import closed_loop

@@ -11,7 +11,7 @@ from exolog.analysis.identify.sensitivity import segments_tangent_kernel
 from exolog.analysis.plan import (
     PLAN_SENSORS, PLANT_SUBSTEPS, _Setup, cycle_energy, simulate_cycle,
 )
-from exolog.analysis.device import DeviceSettings
+from exolog.dynamics.device import DeviceSettings
 from exolog.analysis.resim import resimulate, session_model
 from exolog.dynamics import plant
 from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE, nominal_model

@@ -15,14 +15,14 @@ import math
 import numpy as np
 import pytest
 
-from exolog.analysis.device import DeviceSettings, contraction, load_device
+from exolog.dynamics.device import DeviceSettings, contraction, load_device
 from exolog.analysis.identify import identify_logs
 from exolog.analysis.identify.sensitivity import PV_INDEX
 from exolog.analysis.resolve import resolve_model
 from exolog.cli import main
 from exolog.dynamics import controllers, plant
 from exolog.dynamics import params as P
-from exolog.dynamics.params import ModelParams
+from exolog.dynamics.params import ModelParams, session_params
 from exolog.dynamics.physics import load_device_params
 from exolog.dynamics.scenarios import PULLEY_TRUTH, simulate_scenario
 from exolog.io import read_log
@@ -208,14 +208,14 @@ def test_the_log_records_a_pulley_and_a_lever_as_before():
     info = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035))
     back = SessionInfo.from_message(json.loads(json.dumps(info.to_message())))
     assert back == info
-    p = back.model_params()
+    p = session_params(back)
     assert p.joint_geometry == "pulley" and p.muscle_arms_m == (0.03, 0.035)
     bad = SessionInfo(joint=JointRecord("chain"))
     assert bad.out_of_range()[0] == "geometry.joint_geometry"
 
 
 def test_a_stated_device_geometry_wins_over_the_log_with_a_warning(tmp_path):
-    facts = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)).model_params()
+    facts = session_params(SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)))
     kept = resolve_model(facts, device=DeviceSettings())  # the device does not say
     assert kept.model.joint_geometry == "pulley" and not kept.warnings
     f = _pulley_device(tmp_path, 'joint_geometry = "lever"\n')
@@ -355,7 +355,7 @@ def test_mckibben_muscles_over_a_pulley_are_identified_with_c_from_the_radius():
 
 
 def test_radii_in_the_device_file_are_the_devices_and_a_lever_log_is_not_warned(tmp_path):
-    facts = SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)).model_params()
+    facts = session_params(SessionInfo(joint=JointRecord("pulley", R1_m=0.03, R2_m=0.035)))
     radii = load_device(_pulley_device(tmp_path, "pulley_radius_m = 0.04\n"))
     r = resolve_model(facts, device=radii, where="s.mcap")
     assert r.model.joint_geometry == "pulley" and r.model.muscle_arms_m == (0.04, 0.04)

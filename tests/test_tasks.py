@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from exolog.analysis import plan as plan_mod
-from exolog.analysis.device import DeviceSettings, default_device_toml
+from exolog.dynamics.device import DeviceSettings, default_device_toml
 from exolog.analysis.plan import load_task, run_plan
 from exolog.analysis.sizing import BATTERY_STEP_AH
 from exolog.cli import main
@@ -247,7 +247,7 @@ def test_a_start_charge_with_a_std_gives_the_interval_it_implies(tmp_path, truth
 
 def test_plan_battery_is_the_circuit_stepped_to_its_cut_off(tmp_path, truth):
     """The plan's time to the cut-off against the circuit stepped sample by sample."""
-    from exolog.analysis.battery import BatteryModel, discharge
+    from exolog.dynamics.battery import BatteryModel, discharge
 
     exact, _ = truth
     # a small pack, so that stepping it to the cut-off is short; R0 and the RC pair on
@@ -300,7 +300,7 @@ def part_used_log(tmp_path_factory):
     The bus voltage is the circuit's terminal voltage stepped under the logged motor
     current plus the board's and valves' draw: the truth of the end charge.
     """
-    from exolog.analysis.battery import BatteryModel, discharge
+    from exolog.dynamics.battery import BatteryModel, discharge
     from exolog.dynamics.scenarios import START_NS, simulate_scenario
     from exolog.io.writer import Stream, write_log
 

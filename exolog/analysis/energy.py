@@ -3,7 +3,7 @@
 Muscles (air)
     Air drawn from the supply is the sum of the positive increments of each
     muscle's air mass ``m = p_abs V(eps) / (R T)`` (isothermal, muscle plus tube
-    volume), the muscle's volume growing as it contracts (:mod:`exolog.analysis.air`):
+    volume), the muscle's volume growing as it contracts (:mod:`exolog.dynamics.air`):
     a pressure rise draws ``V dp``, a muscle that holds its pressure while it
     shortens draws ``p_abs dV``. The contraction comes from the joint angle, smoothed
     (zero-phase 2nd-order Butterworth, 5 Hz) and passed through a play of 1 mrad
@@ -69,8 +69,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._native import F64, F64A, I64, native
-from .air import commanded_pressure_bar, muscle_air_ticks_NL, muscle_ticks, volume_growth
-from .device import DeviceSettings, air_mass_kg, normal_litres
+from ..dynamics.air import commanded_pressure_bar, muscle_air_ticks_NL, muscle_ticks, volume_growth
+from ..dynamics.device import DeviceSettings, air_mass_kg, normal_litres
 from .heat import MotorHeat, motor_heat
 from ..errors import LogContentError
 from ..filters import (first_order_lag, first_order_lag_mse, lag_gain, lowpass_sos,

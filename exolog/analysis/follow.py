@@ -28,7 +28,7 @@ from ..errors import ExologError, LogError
 from ..io import SessionLog, read_log
 from ..io.opcode import MAGIC
 from .autonomy import AutonomyReport, session_autonomy
-from .device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 
 #: The default time between two readings, s.
 INTERVAL_S = 2.0

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..filters import first_order_lag, lag_gain
-from .device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 
 #: What ends a shift when the motor reaches its rating (the autonomy's ``limiting``).
 MOTOR_HEAT = "motor heat"

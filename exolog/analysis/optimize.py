@@ -32,7 +32,7 @@ from ..dynamics.controllers import controller_params
 from ..dynamics.params import ModelParams
 from ..errors import UsageError
 from .autonomy import resolve_min_supply
-from .device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 
 #: The settings searched: name, lower and upper bound (log10 space for all).
 SPACE = (("r_muscle1", 0.03, 30.0), ("r_muscle2", 0.03, 30.0), ("r_motor", 0.03, 30.0),

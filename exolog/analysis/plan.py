@@ -38,13 +38,13 @@ Simulation
     is configured with) and reads the device's encoder through its α-β observer,
     as the simulator's device does. The device's valves hold a muscle command
     that moves by less than ``valve_deadband_bar`` (every law), and the ``suboptimal``
-    law prices its actuators from the device (:mod:`exolog.analysis.law`). The
+    law prices its actuators from the device (:mod:`exolog.dynamics.law`). The
     cycle ends where it started, so one cycle
     stands for every repetition: a 10-cycle task is one cycle times ten, plus the
     start-up air.
 Energy
     The same formulas as ``exolog energy`` (muscle air from the true pressures and
-    angle, the muscles' volume growing as they contract: :mod:`exolog.analysis.air`;
+    angle, the muscles' volume growing as they contract: :mod:`exolog.dynamics.air`;
     the motor from torque and speed, valves while driven, the board).
 Battery
     The device's pack as a circuit (OCV curve, R0, RC pair, cut-off) under the
@@ -76,16 +76,16 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .air import trajectory_air_ticks_NL
+from ..dynamics.air import trajectory_air_ticks_NL
 from .autonomy import Autonomy, autonomy, resolve_min_supply
 from .chatter import phase_chatter
 from .draws import percentiles
 from ..dynamics.controllers import CONTROLLERS, controller_params, nominal_model
-from .device import DeviceSettings, air_mass_kg, normal_litres
+from ..dynamics.device import DeviceSettings, air_mass_kg, normal_litres
 from .energy import EnergyTotals, motor_model_ticks
 from .heat import MotorHeat, motor_heat
 from ..errors import ConfigError, UsageError
-from ..ranges import DEVICE as DEVICE_RANGES, MODEL as MODEL_RANGES
+from ..model.limits import DEVICE as DEVICE_RANGES, MODEL as MODEL_RANGES
 from ..fileio import read_toml
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams

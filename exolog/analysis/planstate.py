@@ -7,7 +7,7 @@ session's end, with its std, and the pack's circuit as the log shows it (R0 and
 the RC pair identified from ``/exo/power``), the tank's end pressure and the leak
 it shows (:func:`exolog.analysis.remaining.session_end_state`).
 
-The plan's battery is the circuit of :mod:`exolog.analysis.battery` (open-circuit
+The plan's battery is the circuit of :mod:`exolog.dynamics.battery` (open-circuit
 voltage curve, R0, RC pair, cut-off) run under the simulated cycle's power, tick by
 tick, repeated: the time from the start charge until the terminal voltage under
 the cycle's peaks first falls below the cut-off (:func:`battery_h_per_Ah`). That
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .battery import BatteryModel, time_to_cutoff
-from .device import DeviceSettings
+from ..dynamics.battery import BatteryModel, time_to_cutoff
+from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..io import SessionLog
 

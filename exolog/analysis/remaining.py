@@ -10,7 +10,7 @@ End state (:func:`session_end_state`)
 Time left (:func:`remaining_time`)
     At the session's duty: the battery power of its complete cycles, sample by
     sample, repeated. The battery until the terminal voltage under the duty's peaks
-    first falls below the cut-off (:func:`exolog.analysis.battery.time_to_cutoff`);
+    first falls below the cut-off (:func:`exolog.dynamics.battery.time_to_cutoff`);
     the air from the end pressure down to the minimum supply at the muscles' draw
     plus the leak. Both are drawn ``DRAWS`` times from the estimates' stds (state of
     charge, R0, R1, the capacity's 5 %, end pressure, leak and the muscles' air,
@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .battery import CAPACITY_STD_FRACTION, BatteryFit, BatteryModel, Estimate, identify_battery, time_to_cutoff
-from .device import DeviceSettings
+from .battery import CAPACITY_STD_FRACTION, BatteryFit, Estimate, identify_battery
+from ..dynamics.battery import BatteryModel, time_to_cutoff
+from ..dynamics.device import DeviceSettings
 from .draws import percentiles
 from .energy import EnergyReport
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state

@@ -33,12 +33,12 @@ from typing import Any
 import numpy as np
 
 from ..dynamics.controllers import CONTROLLERS, controller_params
-from ..dynamics.params import ModelParams
+from ..dynamics.params import ModelParams, session_params
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 from ..errors import LogContentError, UsageError
 from ..io import SessionLog
-from .device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 from .resolve import Resolved, recorded_controller, resolve_model
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
@@ -181,7 +181,7 @@ def hold_gaps(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarr
 def session_facts(log: SessionLog) -> ModelParams:
     """The session's facts (load, geometry, ``theta0``, sample time) on default physics."""
     base = ModelParams(sample_time_s=log.sample_time_s)
-    return log.info.model_params(base) if log.info is not None else base
+    return session_params(log.info, base) if log.info is not None else base
 
 
 def session_model(log: SessionLog, params: DeviceParams | None = None,

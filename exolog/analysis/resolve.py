@@ -30,7 +30,7 @@ from ..dynamics.controllers import (CONTROLLER_PARAMS, CONTROLLERS, SUBOPTIMAL_A
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..errors import ConfigError, UsageError
-from .device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 
 __all__ = ["Resolved", "resolve_model", "model_dict", "recorded_controller",
            "RecordedController"]

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from ..errors import UsageError
-from ..ranges import DEVICE as DEVICE_RANGES
-from .device import DeviceSettings
+from ..model.limits import DEVICE as DEVICE_RANGES
+from ..dynamics.device import DeviceSettings
 from .draws import percentiles
 
 if TYPE_CHECKING:

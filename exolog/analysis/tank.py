@@ -58,7 +58,7 @@ def tank_state(t_s: np.ndarray, tank_bar: np.ndarray, muscles_cum_NL: np.ndarray
     ----------
     t_s, tank_bar : the tank's pressure samples (gauge), NaN ones left out.
     muscles_cum_NL : the muscles' air drawn up to each of those samples, NL.
-    d : the device (:class:`~exolog.analysis.device.DeviceSettings`): tanks, ``p_atm``.
+    d : the device (:class:`~exolog.dynamics.device.DeviceSettings`): tanks, ``p_atm``.
 
     Returns ``None`` with fewer than 10 usable samples.
     """

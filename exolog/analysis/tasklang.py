@@ -11,7 +11,7 @@ start angle in between (the arm at rest, the controller holding it, the board on
 
 A time is a number and a unit: ``ms``, ``s`` (``sec``, ``second(s)``), ``min``
 (``minute(s)``) or ``h`` (``hr``, ``hour(s)``). Every time has a range
-(``exolog.ranges.TASK``): a step from 1 ms to 1 h, the cycle's steps together and a
+(``exolog.model.limits.TASK``): a step from 1 ms to 1 h, the cycle's steps together and a
 period up to 1 h (they are run tick by tick), a duration up to 1000 h. A time outside its range is a
 task-file error, never a result.
 """
@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..ranges import TASK as TASK_RANGES
+from ..model.limits import TASK as TASK_RANGES
 
 #: The units a time may carry (a regular expression group).
 UNITS_RE = (r"(ms|s|sec|secs|second|seconds|min|mins|minute|minutes|h|hr|hrs|hour|hours)")

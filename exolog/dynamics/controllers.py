@@ -88,7 +88,7 @@ class SuboptimalParams:
     * ``r_*`` are costs per (N·m)^2 of joint torque, a muscle's multiplied by its
       price in motor N·m from the device: what a N·m takes from the tanks against
       what it takes from the battery, capped where the motor reaches its continuous
-      rating (:func:`exolog.analysis.law.resource_prices`). ``r = 1`` everywhere
+      rating (:func:`exolog.dynamics.law.resource_prices`). ``r = 1`` everywhere
       spends each store as it lasts, so the law leans on the abundant one.
 
     ``weights = "absolute"``: exolog's law before (no feedforward, ``q`` per unit of
@@ -206,7 +206,7 @@ def controller_vector(name: str, cp: Any, p: ModelParams, muscle_price: float = 
     allocation, motor_share, deadband_N, rise1, rise2, feedforward]``. The ``suboptimal`` weights
     are turned into SI weights here, once, from ``ts``, ``J``, the lever arms and,
     with ``weights = "resources"``, ``muscle_price`` (a muscle N·m's price in motor
-    N·m, :func:`exolog.analysis.law.resource_prices`). ``deadband_N`` is the valves'
+    N·m, :func:`exolog.dynamics.law.resource_prices`). ``deadband_N`` is the valves'
     dead band on the muscle commands, for every law (0: none).
     """
     v = np.zeros(CV_LEN)

@@ -25,12 +25,16 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..ranges import MODEL as MODEL_RANGES, first_outside
+from ..model import BY_NAME
+from ..model.limits import MODEL as MODEL_RANGES, first_outside
+
+if TYPE_CHECKING:
+    from ..io.logformat import SessionInfo
 
 G_M_S2 = 9.80665
 
@@ -226,8 +230,9 @@ class ModelParams:
 
 #: Muscle force models, in the order of their code in the kernel vector.
 MUSCLE_MODELS = ("linear", "mckibben")
-#: Joint geometries, in the order of their code in the kernel vector (``pv[JOINT]``).
-JOINT_GEOMETRIES = ("lever", "pulley")
+#: Joint geometries, in the order of their code in the kernel vector (``pv[JOINT]``): the
+#: parameter table's choices, so a reader of logs (below this layer) checks the same list.
+JOINT_GEOMETRIES: tuple[str, ...] = tuple(BY_NAME["joint_geometry"].choices or ())
 #: The fields that describe the joint's geometry beyond the session's lever arms (the
 #: device file's, or the log's ``/exo/session`` record of a pulley).
 JOINT_FIELDS = ("joint_geometry", "muscle1_pulley_radius_m", "muscle2_pulley_radius_m")
@@ -240,6 +245,23 @@ JOINT_FIELDS = ("joint_geometry", "muscle1_pulley_radius_m", "muscle2_pulley_rad
 (TS, J, B, FC, TAU0, TAUG, L1, L2, THETA0, K1, K2, KNOM, PSUP, TAUP, DEAD, KM, TAUMAX,
  MUSCLE_MODEL, BETA, CPR, EPS0, JOINT, R1, R2) = range(24)
 N_PARAMS = 24
+
+def session_params(info: "SessionInfo", base: ModelParams | None = None) -> ModelParams:
+    """Model parameters with a session's load, geometry, ``theta0`` and sample time.
+
+    Parameters
+    ----------
+    info : the log's session facts (``/exo/session``).
+    base : the physics to put them on; the defaults if None.
+    """
+    g = info.geometry
+    return (base or ModelParams()).replace(
+        load_kg=info.load_kg, theta0_rad=info.theta0_rad, sample_time_s=info.sample_time_s,
+        muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
+        forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
+        **(info.joint.model_changes() if info.joint is not None else {}),
+    )
+
 
 #: Field names a parameters file may set in its ``[model]`` table.
 MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelParams))

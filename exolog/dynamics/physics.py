@@ -28,7 +28,7 @@ from typing import Any, Mapping
 
 from ..errors import ConfigError
 from ..model import alias_warning, file_aliases, uncertainty_keys
-from ..ranges import MODEL as MODEL_RANGES, first_outside
+from ..model.limits import MODEL as MODEL_RANGES, first_outside
 from ..fileio import read_toml
 from .params import JOINT_GEOMETRIES, MODEL_FIELDS, MUSCLE_MODELS, ModelParams
 

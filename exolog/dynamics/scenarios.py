@@ -43,8 +43,8 @@ import numpy as np
 
 from .controllers import (SUBOPTIMAL_ABSOLUTE, JoystickParams, joystick_reference,
                           nominal_model)
-from ..analysis.air import trajectory_air_mass_kg
-from ..analysis.device import DeviceSettings, motor_electrical_power_W, normal_litres
+from .air import trajectory_air_mass_kg
+from .device import DeviceSettings, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, JointRecord, SessionInfo
 from ..io.writer import Stream, write_log
@@ -264,14 +264,14 @@ def _battery_and_tank(tr: Trajectory, d: DeviceSettings, valve_driven: np.ndarra
                       tank_start_bar: float | None) -> PowerTruth:
     """The pack (OCV curve, R0 + RC pair) under the run's power, and the tank's pressure.
 
-    The pack is stepped tick by tick (:func:`exolog.analysis.battery.discharge`): the
+    The pack is stepped tick by tick (:func:`exolog.dynamics.battery.discharge`): the
     drive, the valves and the board draw a power, so the current grows as the
     voltage falls. The tank loses the muscles' air and ``leak_NL_per_min``. From the
     device's full tanks the operator swaps in full ones when the supply nears the
     regulator's setting; a run that starts from a stated ``tank_start_bar`` has no
     swaps and its tank just empties (to 0 gauge at most).
     """
-    from ..analysis.battery import BatteryModel, discharge
+    from .battery import BatteryModel, discharge
 
     p = tr.params
     ts = p.sample_time_s

@@ -38,7 +38,7 @@ from . import plant
 from .params import ModelParams
 
 if TYPE_CHECKING:
-    from ..analysis.device import DeviceSettings
+    from .device import DeviceSettings
 
 
 def _quantize(v: float, step: float) -> float:
@@ -169,8 +169,8 @@ def _open_loop_kernel(pv, inputs, n, pressure_given, x_start, every, substeps, g
 def law_terms(controller: str, cp: object, cmodel: ModelParams,
               device: "DeviceSettings | None") -> tuple[float, float]:
     """``(muscle_price, deadband_N)`` of :func:`controller_vector` for ``device``."""
-    from ..analysis.device import DeviceSettings
-    from ..analysis.law import resource_prices
+    from .device import DeviceSettings
+    from .law import resource_prices
 
     price = 1.0
     if controller == "suboptimal" and getattr(cp, "weights", "") == "resources":
@@ -269,7 +269,7 @@ def closed_loop(
         goes to the actuators (an identification experiment's excitation); the
         logged command includes it.
     device : the device's settings: the prices of the ``suboptimal`` law's weights
-        (:func:`exolog.analysis.law.resource_prices`, the default device's when None)
+        (:func:`exolog.dynamics.law.resource_prices`, the default device's when None)
         and the valves' dead band on the muscle commands (``valve_deadband_bar``;
         none without a device).
     """

@@ -198,7 +198,7 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     """
     from mcap.writer import CompressionType, Writer
 
-    from .. import __version__
+    from .._version import __version__
 
     output = Path(output)
     src = Path(log.path)

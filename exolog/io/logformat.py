@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import ConfigError, DataQualityError, ExologError, UsageError
-from ..dynamics.params import JOINT_GEOMETRIES, ModelParams
+from ..model import BY_NAME
 
 FORMAT_VERSION = 1
 
@@ -112,7 +112,7 @@ class JointRecord:
     R2_m: float | None = None
 
     def model_changes(self) -> dict[str, Any]:
-        """The joint it records, by :class:`ModelParams` names."""
+        """The joint it records, by the model parameters' names."""
         out: dict[str, Any] = {"joint_geometry": self.joint_geometry}
         if self.R1_m is not None:
             out["muscle1_pulley_radius_m"] = self.R1_m
@@ -190,9 +190,9 @@ class SessionInfo:
     def out_of_range(self) -> tuple[str, str] | None:
         """``(key, message)`` of the first fact outside its physical range, or None.
 
-        The key is a top-level field or ``geometry.NAME``; see :mod:`exolog.ranges`.
+        The key is a top-level field or ``geometry.NAME``; see :mod:`exolog.model.limits`.
         """
-        from ..ranges import GEOMETRY, SESSION, outside
+        from ..model.limits import GEOMETRY, SESSION, outside
 
         for key, rng in SESSION.items():
             msg = outside(key, getattr(self, key), rng)
@@ -205,14 +205,15 @@ class SessionInfo:
         return self._joint_out_of_range()
 
     def _joint_out_of_range(self) -> tuple[str, str] | None:
-        from ..ranges import MODEL, outside
+        from ..model.limits import MODEL, outside
 
         j = self.joint
         if j is None:
             return None
-        if j.joint_geometry not in JOINT_GEOMETRIES:
+        geometries = BY_NAME["joint_geometry"].choices or ()
+        if j.joint_geometry not in geometries:
             return ("geometry.joint_geometry", f"geometry.joint_geometry = {j.joint_geometry!r} "
-                    f"is no joint exolog models; it is one of {', '.join(JOINT_GEOMETRIES)}")
+                    f"is no joint exolog models; it is one of {', '.join(geometries)}")
         for key, name in (("R1_m", "muscle1_pulley_radius_m"), ("R2_m", "muscle2_pulley_radius_m")):
             value = getattr(j, key)
             msg = None if value is None else outside(f"geometry.{key}", value, MODEL[name])
@@ -223,16 +224,6 @@ class SessionInfo:
                     "pulleys' radii R1_m and R2_m (m)")
         return None
 
-    def model_params(self, base: ModelParams | None = None) -> ModelParams:
-        """Model parameters with this session's load, geometry, ``theta0`` and ``ts``."""
-        g = self.geometry
-        return (base or ModelParams()).replace(
-            load_kg=self.load_kg, theta0_rad=self.theta0_rad, sample_time_s=self.sample_time_s,
-            muscle1_arm_m=g.L1_m, muscle2_arm_m=g.L2_m, load_arm_m=g.Lm_m,
-            forearm_com_m=g.l_m, forearm_mass_kg=g.m_kg,
-            **(self.joint.model_changes() if self.joint is not None else {}),
-        )
-
 
 def check_session_facts(info: SessionInfo, path: Path | str,
                         facts: Mapping[str, Any] | None = None,
@@ -242,7 +233,7 @@ def check_session_facts(info: SessionInfo, path: Path | str,
 
     A fact given with ``--fact`` is a command-line error (exit 2), one from a
     mapping's ``[session]`` a mapping-file error (exit 6), one recorded in the log a
-    log-content error (exit 5). See :mod:`exolog.ranges`.
+    log-content error (exit 5). See :mod:`exolog.model.limits`.
     """
     bad = info.out_of_range()
     if bad is None:

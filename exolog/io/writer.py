@@ -16,7 +16,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import orjson
 
-from .. import __version__
+from .._version import __version__
 from ..errors import LogError, UsageError
 from ..fileio import atomic_write
 from .logformat import TOPICS, SessionInfo, schema_bytes

@@ -1,7 +1,7 @@
 """A physical range, ``lo <= x <= hi``, and the messages for values outside one.
 
 The ground floor of the parameter table (:mod:`exolog.model.table`); imports only
-the standard library. :mod:`exolog.ranges` re-exports these names.
+the standard library. :mod:`exolog.model.limits` gathers the ranges by container.
 """
 
 from __future__ import annotations

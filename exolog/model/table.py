@@ -10,12 +10,12 @@ built from these rows or checked against them (``tests/test_parameter_table.py``
   ``exolog/_native/params.h``);
 * :class:`exolog.dynamics.physics.DeviceParams`' ``SESSION_FACTS`` and ``PHYSICS``
   (the kinds), the parameters file's schema ``schemas/exolog.Params.json``;
-* :class:`exolog.analysis.device.DeviceSettings` (``"device" in containers``), its
+* :class:`exolog.dynamics.device.DeviceSettings` (``"device" in containers``), its
   file comments (``_DOC``, built from :func:`device_doc`) and the schema
   ``schemas/exolog.Device.json``;
 * the session's :class:`exolog.io.logformat.Geometry` and facts (``session_key``:
   the key in the log's ``/exo/session`` message, log format v1);
-* :mod:`exolog.ranges` (built from :func:`ranges`), identify's ``UNITS``,
+* :mod:`exolog.model.limits` (built from :func:`ranges`), identify's ``UNITS``,
   ``LOWER``, ``UPPER`` and ``TYPICAL`` (built from :func:`fit_table`);
 * the controllers' settings, ``CONTROLLER_PARAMS`` (rows with ``controller``).
 

@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .._malloc import trim
 from ..analysis.chatter import (CHATTER_MIN_S, CHATTER_SHARE, MIN_PAIRS, STILL_RAD_S,
                                 SIGNALS, command_chatter, full_scales)
 from ..analysis.chatter import still_mask as _still_mask
-from ..analysis.device import DeviceSettings, motor_electrical_power_W
+from ..dynamics.device import DeviceSettings, motor_electrical_power_W
 from ..analysis.resolve import Resolved
 from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
 from ..dynamics.params import ModelParams

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from .. import __version__
-from ..analysis.device import DeviceSettings
+from .._version import __version__
+from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError, UsageError
 from ..extras import require

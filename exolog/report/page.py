@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
-from .. import __version__
+from .._version import __version__
 from . import figures as F
 from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text,
                    on_page)

@@ -16,7 +16,7 @@ from pathlib import Path
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from ..analysis.device import DeviceSettings
+from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..errors import UsageError
 from ..io import SessionLog

@@ -45,7 +45,7 @@ import numpy as np
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io import SessionLog
-from ..device import DeviceSettings
+from ...dynamics.device import DeviceSettings
 
 #: Identified parameters that depend on the session's load, not only on the device:
 #: the trend uses ``forearm_inertia_kgm2`` instead; the gravity moment is fixed by the

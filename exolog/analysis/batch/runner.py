@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ... import __version__
+from ..._version import __version__
 from .cluster import TaskFailed, run_tasks
 from .inputs import LOG_SUFFIXES, default_workers, find_logs  # noqa: F401 - re-exported
 from ...dynamics.physics import DeviceParams
-from ..device import DeviceSettings
+from ...dynamics.device import DeviceSettings
 from .row import LOAD_DEPENDENT, hash_file, session_row
 from .trends import DEFAULT_LEVEL, device_trends
 

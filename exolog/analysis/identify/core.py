@@ -11,13 +11,13 @@ import numpy as np
 
 from ..._malloc import trim
 from ...errors import LogContentError, UsageError
-from ...ranges import MODEL as MODEL_RANGES
+from ...model.limits import MODEL as MODEL_RANGES
 from ...io import SessionLog
 from ...io.mapping import defaulted_facts
 from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
 from ..blas import one_blas_thread
-from ..device import GEOMETRY, DeviceSettings
+from ...dynamics.device import GEOMETRY, DeviceSettings
 from ..resim import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
@@ -368,7 +368,7 @@ def choose_model(fits: dict[str, ModelFit], requested: str) -> tuple[str, str]:
                       f"(needs to be lower by > {IC_MARGIN:g}); the simpler model is kept")
 
 
-#: Below this an inertia is no joint's (the parameters files' range, exolog/ranges.py).
+#: Below this an inertia is no joint's (the parameters files' range, exolog/model/limits.py).
 INERTIA_MIN_KGM2 = MODEL_RANGES["inertia_kgm2"].lo
 
 

@@ -10,9 +10,9 @@ import numpy as np
 
 from ...dynamics.params import ModelParams
 from ...errors import LogContentError
-from ...ranges import MODEL as MODEL_RANGES
+from ...model.limits import MODEL as MODEL_RANGES
 from ...dynamics.physics import DeviceParams
-from ..device import DeviceSettings
+from ...dynamics.device import DeviceSettings
 from ..resolve import model_dict
 
 # -- results ---------------------------------------------------------------------------

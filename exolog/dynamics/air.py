@@ -49,7 +49,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..dynamics.params import ModelParams
+from .params import ModelParams
 from .device import DeviceSettings, air_mass_kg, normal_litres
 
 #: Braid angle at rest of the muscles' braided part (an ideal braid: 20-25 deg), deg.

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from ..dynamics.params import ModelParams
+from .params import ModelParams
 from .device import DeviceSettings
 
 #: The duty the prices assume: one fill of a muscle per this many seconds of carrying.

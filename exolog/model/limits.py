@@ -7,14 +7,14 @@ the impossible, not the unusual. Each reader turns a value outside its range int
 its own error, naming the file, the key and the range: a parameters, device, task
 or mapping file exit 6, a log's session facts exit 5, ``--fact`` exit 2.
 
-Every range is stated once, in a row of the parameter table (:mod:`exolog.model`);
-this module keeps the names the readers import.
+Every range is stated once, in a row of the parameter table (:mod:`exolog.model.table`);
+this module gathers them by the container that reads them.
 """
 
 from __future__ import annotations
 
-from .model import Range, first_outside, outside, ranges as _ranges
-from .model.table import ANGLE, ARM, LENGTH, MASS, SAMPLE_TIME
+from .range import Range, first_outside, outside
+from .table import ANGLE, ARM, LENGTH, MASS, SAMPLE_TIME, ranges as _ranges
 
 __all__ = ["Range", "outside", "first_outside", "SESSION", "GEOMETRY", "MODEL", "DEVICE",
            "LENGTH_M", "ARM_M", "MASS_KG", "ANGLE_RAD", "SAMPLE_TIME_S", "TASK"]
@@ -33,7 +33,7 @@ SESSION: dict[str, Range] = _ranges("session")
 GEOMETRY: dict[str, Range] = _ranges("geometry")
 #: Fields of :class:`exolog.dynamics.params.ModelParams` (a parameters file's ``[model]``).
 MODEL: dict[str, Range] = _ranges("model")
-#: Settings of a device file (:class:`exolog.analysis.device.DeviceSettings`).
+#: Settings of a device file (:class:`exolog.dynamics.device.DeviceSettings`).
 DEVICE: dict[str, Range] = _ranges("device")
 
 #: Times and counts of a task file (:mod:`exolog.analysis.tasklang`), not rows of the

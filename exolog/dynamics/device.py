@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics.params import JOINT_GEOMETRIES
+from .params import JOINT_GEOMETRIES
 from ..errors import ConfigError
 from ..model import alias_warning, device_doc, file_aliases
-from ..ranges import DEVICE as DEVICE_RANGES, first_outside, outside
+from ..model.limits import DEVICE as DEVICE_RANGES, first_outside, outside
 from ..fileio import read_toml
 
 #: Normal conditions for normal litres (NL): 1.01325 bar, 20 °C.
