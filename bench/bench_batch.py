@@ -54,7 +54,7 @@ def child(folder: str, workers: int, local: str) -> None:
     timings = dict(o.timings)
     timings["imports_s_in_batch"] = timings.pop("imports_s", 0.0)
     if workers > 1:
-        from exolog.analysis.batch.cluster import local_start_method
+        from exolog.app.batch.cluster import local_start_method
 
         timings["start_method"] = local_start_method()
     print(json.dumps({"imports_s": imports, "analysed": o.analysed, "failed": o.failed,
@@ -165,7 +165,7 @@ def main() -> None:
                    duration_s=a.duration)
     hours = _session_hours(folder)
     # the files read once (the page cache) and bytecode compiled, outside the timing
-    subprocess.run([sys.executable, "-c", "import sys; from exolog.analysis.batch.row "
+    subprocess.run([sys.executable, "-c", "import sys; from exolog.app.batch.row "
                     "import session_row; session_row(sys.argv[1])",
                     str(next(folder.rglob("*.mcap")))], check=True, env=_env())
     best: dict[str, dict] = {}

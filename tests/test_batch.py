@@ -17,11 +17,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from exolog.analysis.batch.row import session_row
-from exolog.analysis.batch.trends import device_trends, holm, trend
+from exolog.app.batch.row import session_row
+from exolog.analysis.trends import device_trends, holm, trend
 from exolog.dynamics.scenarios import SCENARIOS, FleetDevice, write_fleet, write_scenario
 from exolog.errors import LogError, UsageError
-from exolog.report.fleet import FleetOutcome, build_fleet
+from exolog.app.fleet import FleetOutcome
+from exolog.report.fleet import build_fleet
 
 REPO = Path(__file__).resolve().parent.parent
 GAIN_LOSS_PER_DAY = 0.012          # muscle 1 loses 12 % of its gain over 10 days
@@ -257,7 +258,7 @@ def test_all_failed_exits_with_the_failure_and_keeps_the_rows(tmp_path: Path) ->
 
 def test_row_never_raises_and_names_internal_errors(fleet: tuple[Path, list[dict]],
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    import exolog.analysis.batch.row as row_mod
+    import exolog.app.batch.row as row_mod
 
     def boom(*a, **k):
         raise ZeroDivisionError("x")
@@ -296,7 +297,7 @@ def test_second_run_analyses_only_new_sessions(sim_logs: dict[str, Path],
 
 def test_an_interrupted_batch_leaves_the_table(fleet: tuple[Path, list[dict]], tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    import exolog.analysis.batch.runner as runner_mod
+    import exolog.app.batch.runner as runner_mod
 
     out = tmp_path / "out"
     build_fleet([fleet[1][0]["file"]], out, workers=1)
@@ -370,7 +371,7 @@ def test_multiprocessing_scheduler_gives_the_same_table(sim_logs: dict[str, Path
 
 def test_process_pool_reports_a_dead_worker_as_lost(tmp_path: Path) -> None:
     """A worker that dies breaks the pool: its inputs come back as TaskFailed, not a hang."""
-    from exolog.analysis.batch.cluster import Cluster, TaskFailed, run_tasks
+    from exolog.app.batch.cluster import Cluster, TaskFailed, run_tasks
 
     seen: list[tuple[int, int]] = []
     with Cluster(2, None, "processes") as cluster:
@@ -442,7 +443,7 @@ def test_scheduler_and_worker_processes_give_the_same_table(
 @pytest.mark.slow
 def test_unreachable_scheduler_is_one_line(tmp_path: Path, fleet: tuple[Path, list[dict]],
                                            runner, monkeypatch: pytest.MonkeyPatch) -> None:
-    import exolog.analysis.batch.cluster as cluster
+    import exolog.app.batch.cluster as cluster
     from exolog.cli import main
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
@@ -453,7 +454,7 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path, fleet: tuple[Path, li
 
 
 def test_unknown_local_back_end_is_a_usage_error(tmp_path: Path, runner) -> None:
-    from exolog.analysis.batch.cluster import Cluster
+    from exolog.app.batch.cluster import Cluster
     from exolog.cli import main
 
     with pytest.raises(UsageError, match="processes, distributed"):
@@ -466,7 +467,7 @@ def test_unknown_local_back_end_is_a_usage_error(tmp_path: Path, runner) -> None
 
 def test_trends_do_not_mix_muscle_force_models() -> None:
     """A linear gain (an average over angles) never enters a McKibben gain's trend."""
-    from exolog.analysis.batch.runner import fleet_summary, make_settings
+    from exolog.app.batch.runner import fleet_summary, make_settings
 
     times = _times([0, 2, 4, 6, 8])
     rows = [{"device_id": "d", "start_time_utc": t, "muscle_model": "mckibben",
@@ -503,7 +504,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> Non
 
 def test_tasks_take_a_few_sessions_and_fewer_at_the_end() -> None:
     """Batch sizes cover every input once, at most PER_TASK, down to 1 at the end."""
-    from exolog.analysis.batch.cluster import PER_TASK, batch_sizes, call_each
+    from exolog.app.batch.cluster import PER_TASK, batch_sizes, call_each
 
     for total, threads in [(200, 2), (7, 2), (1, 4), (1000, 8), (0, 2)]:
         sizes = list(batch_sizes(total, threads))

@@ -255,7 +255,7 @@ def test_a_log_without_power_gets_the_full_charge_projection(tmp_path, runner):
 
 # -- the fleet: rows and the resistance trend ----------------------------------------------
 def test_batch_row_has_the_charge_and_the_identified_resistance(tmp_path):
-    from exolog.analysis.batch.row import battery_columns
+    from exolog.app.batch.row import battery_columns
 
     d = DeviceSettings(battery_internal_resistance_ohm=0.2,
                        battery_polarisation_resistance_ohm=0.08,
@@ -281,7 +281,7 @@ def test_batch_row_has_the_charge_and_the_identified_resistance(tmp_path):
 def test_fleet_summary_trends_the_resistance():
     import datetime as dt
 
-    from exolog.analysis.batch.runner import fleet_summary, trend_quantities
+    from exolog.app.batch.runner import fleet_summary, trend_quantities
 
     t0 = dt.datetime(2026, 1, 5, 9, tzinfo=dt.timezone.utc)
     rows = [{"device_id": "exo-a", "start_time_utc": t0 + dt.timedelta(days=k),

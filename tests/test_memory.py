@@ -21,7 +21,7 @@ import pytest
 
 from exolog.dynamics.scenarios import START_NS
 from exolog.io import SessionLog, align, read_log
-from exolog.io.align import ValidMasks
+from exolog.io.session import ValidMasks
 from exolog.io.logformat import TOPICS, SessionInfo
 from exolog.io.writer import Stream, write_log
 

@@ -9,13 +9,15 @@ data flows:
   v1's JSON), :mod:`~exolog.io.ros2` (ROS 2 CDR and ROS-style JSON),
   :mod:`~exolog.io.tdms`, :mod:`~exolog.io.text` (CSV, LVM) read files, the last
   three through a :mod:`~exolog.io.mapping`;
-* :mod:`~exolog.io.align` — the grid, alignment and data quality;
+* :mod:`~exolog.io.align` — the grid, alignment and data quality, into a
+  :class:`~exolog.io.session.SessionLog` (:mod:`~exolog.io.session`);
 * :mod:`~exolog.io.logs` — :func:`open_log`, :func:`decode_log`, ``info``;
 * :mod:`~exolog.io.writer`, :mod:`~exolog.io.convert` — v1 logs, CSV/Parquet and
   re-simulations out.
 """
 
-from .align import SessionLog, TopicQuality, session_from_topics
+from .align import session_from_topics
+from .session import SessionLog, TopicQuality
 from .decoded import DecodedLog
 from .logs import decode_log, describe_log, describe_session, format_info, open_log
 from .v1 import read_log

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import LogError, UsageError
 from ..extras import require
 from ..fileio import atomic_write
-from .align import SessionLog
+from .session import SessionLog
 from .logformat import SIGNAL_NAMES, TOPICS, schema_bytes
 from .logs import decode_log
 from .mapping import ChannelMapping

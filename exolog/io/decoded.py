@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .align import SessionLog, session_from_topics
+from .align import session_from_topics
+from .session import SessionLog
 from .logformat import TOPICS, SessionInfo
 from .mapping import ChannelMapping
 

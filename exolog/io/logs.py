@@ -16,7 +16,8 @@ from typing import Any, Callable
 import orjson
 
 from ..errors import LogContentError, UsageError
-from .align import SessionLog, truncation_message
+from .align import truncation_message
+from .session import SessionLog
 from .decoded import DecodedLog
 from .logformat import check_session_facts, iso_utc
 from .mapping import V1, ChannelMapping, load_mapping, session_info
@@ -111,7 +112,7 @@ def decode_log(path: str | Path, mapping: ChannelMapping | str | Path | None = N
 def open_log(path: str | Path, mapping: ChannelMapping | str | Path | None = None,
              facts: dict[str, Any] | None = None, *, strict: bool = False,
              progress: Callable[[int, int], None] | None = None) -> SessionLog:
-    """Read any supported log into a :class:`~exolog.io.align.SessionLog`.
+    """Read any supported log into a :class:`~exolog.io.session.SessionLog`.
 
     Parameters
     ----------
@@ -142,7 +143,7 @@ def describe_log(path: str | Path, strict: bool = False, mapping: str | Path | N
 
     Keys: ``file``, ``size_bytes``, ``start_time_utc``, ``start_ns``, ``duration_s``,
     ``sample_time_s``, ``samples``, ``session`` (all fields, or None), ``topics``
-    (per topic: :meth:`~exolog.io.align.TopicQuality.to_dict`), ``truncated``,
+    (per topic: :meth:`~exolog.io.session.TopicQuality.to_dict`), ``truncated``,
     ``bytes_lost``, ``missing_topics``, ``ruled_out``, ``unknown_topics``, ``warnings``.
     """
     return describe_session(open_log(path, mapping=mapping, facts=facts, strict=strict))

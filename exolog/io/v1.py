@@ -32,10 +32,10 @@ import orjson
 
 from .._native import F64A, I64, I64A, U8A, native
 from ..errors import ConfigError, LogContentError, LogError
-from .align import (Problems, SessionLog, TopicSamples, align_topics,
-                    truncation_message)
+from .align import Problems, TopicSamples, align_topics, truncation_message
 from .decoder import DecodedGroup, FieldSpec, decoder_for
 from .logformat import TOPICS, SessionInfo, check_session_facts, iso_utc
+from .session import SessionLog
 from .reader import Channel, MessageGroup, RecordWalker, Schema, WalkResult
 
 __all__ = ["MAX_JSON_DEPTH", "V1JsonDecoder", "V1JsonDecoders", "V1Topics", "read_log",

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from ..dynamics.device import DeviceSettings
     from ..analysis.plan import Task
     from ..dynamics.physics import DeviceParams
-    from ..io.align import SessionLog
+    from ..io.session import SessionLog
 
 __all__ = ["report"]
 

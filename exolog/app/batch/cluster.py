@@ -13,7 +13,7 @@ What a batch pays for its cluster, and how it keeps that small:
 * **start**: on Linux the local workers are forked from this process once it has
   imported the analyses (:func:`local_start_method`, :func:`prepare_local_workers`);
   elsewhere every worker imports them once, when the cluster starts
-  (:class:`~exolog.analysis.batch.worker.BatchWorker`), all workers at once;
+  (:class:`~exolog.app.batch.worker.BatchWorker`), all workers at once;
 * **per task**: a task takes a few inputs (:data:`PER_TASK`, fewer towards the end so
   that no worker waits long for the last one), and the settings every input shares
   go to the workers once (``Client.scatter``), not with every task; each session
@@ -34,12 +34,12 @@ come back as :class:`TaskFailed`).
 from __future__ import annotations
 
 import logging
-import sys
 import threading
 import time
 from typing import Any, Callable, Iterator, Sequence
 
 from ...errors import UsageError
+from .local import call_each, local_start_method, process_stats
 
 #: The local back ends of ``workers > 1``: Dask's multiprocessing scheduler and a
 #: ``distributed.LocalCluster``.
@@ -53,7 +53,7 @@ DEFAULT_LOCAL = "processes"
 def local_backend(local: str | None) -> str:
     """``local`` checked to be one of :data:`LOCAL_BACKENDS`; none given:
     :data:`DEFAULT_LOCAL`. The one check of ``--local``, for the command line and
-    :func:`exolog.report.fleet.build_fleet` alike."""
+    :func:`exolog.app.fleet.run_fleet` alike."""
     local = local or DEFAULT_LOCAL
     if local not in LOCAL_BACKENDS:
         raise UsageError(f"--local {local}: not a local back end; give one of "
@@ -90,29 +90,13 @@ LOCAL_CONFIG = {
 }
 
 
-def local_start_method() -> str:
-    """How the batch's local cluster starts its workers: ``fork`` on Linux, else ``spawn``.
-
-    A forked worker starts with what this process has imported (distributed, exolog's
-    analyses: :func:`prepare_local_workers`) and shares its pages until it writes
-    them: it is ready in a tenth of a second instead of importing everything again
-    (a second or two of CPU a worker, while the driver imports the same). ``spawn``,
-    Dask's default, is kept where forking a process with threads is unsafe (macOS's
-    system libraries) or impossible (Windows).
-    """
-    import multiprocessing
-
-    forks = sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
-    return "fork" if forks else "spawn"
-
-
 def prepare_local_workers(local: str = DEFAULT_LOCAL) -> None:
     """Import what a session's analysis needs, here, before a local cluster forks.
 
     Call it in the thread that goes on while the cluster starts, before starting it:
     that thread must not be importing while the cluster forks (a module lock held at
     the fork stays held in the child). Nothing to do for spawned workers, which
-    import for themselves (:class:`~exolog.analysis.batch.worker.BatchWorker`).
+    import for themselves (:class:`~exolog.app.batch.worker.BatchWorker`).
     """
     if local_start_method() == "fork":
         from .row import warm_up
@@ -131,7 +115,7 @@ class Cluster:
     """A Dask client and the local cluster it may own, with what starting them cost.
 
     ``client`` is ``None`` when the batch runs in this process, a
-    :class:`~exolog.analysis.batch.processes.ProcessPool` on ``local="processes"``,
+    :class:`~exolog.app.batch.processes.ProcessPool` on ``local="processes"``,
     else a ``distributed`` client. Use as a context manager;
     :meth:`close_in_background` lets the caller go on while it closes.
     """
@@ -194,7 +178,7 @@ class Cluster:
 
     @property
     def pool(self) -> Any:
-        """The :class:`~exolog.analysis.batch.processes.ProcessPool`, if that is the back end."""
+        """The :class:`~exolog.app.batch.processes.ProcessPool`, if that is the back end."""
         from .processes import ProcessPool
 
         return self.client if isinstance(self.client, ProcessPool) else None
@@ -252,14 +236,6 @@ class Cluster:
         self.close()
 
 
-def process_stats() -> dict[str, float]:
-    """This process's CPU seconds (user + system) and peak resident memory, MB."""
-    import resource
-
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return {"cpu_s": r.ru_utime + r.ru_stime, "peak_rss_MB": r.ru_maxrss / 1024.0}
-
-
 def _threads(client: Any) -> int:
     """Worker threads of ``client`` (a pool's processes, a cluster's threads)."""
     from .processes import ProcessPool
@@ -293,11 +269,6 @@ def batch_sizes(total: int, threads: int, most: int = PER_TASK) -> Iterator[int]
         n = max(1, min(most, left // (2 * max(1, threads))))
         yield n
         left -= n
-
-
-def call_each(func: Callable[..., Any], items: list[tuple], *shared: Any) -> list[Any]:
-    """``[func(*item, *shared) for item in items]``: one task's work, on a worker."""
-    return [func(*item, *shared) for item in items]
 
 
 def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],

@@ -4,8 +4,9 @@
 * :mod:`.cluster`: running those as Dask tasks (in process, local cluster, or a
   scheduler's);
 * :mod:`.table`: the ``sessions.parquet`` table;
-* :mod:`.runner`: finding the logs, the incremental run, the fleet summary;
-* :mod:`.trends`: weighted least-squares trends with Holm's correction.
+* :mod:`.runner`: finding the logs, the incremental run, the fleet summary (its
+  trends are :mod:`exolog.analysis.trends`);
+* :mod:`.local`, :mod:`.processes`, :mod:`.worker`: the local workers.
 
-:func:`exolog.report.fleet.build_fleet` writes the outputs of ``exolog batch``.
+:func:`exolog.app.fleet.run_fleet` runs ``exolog batch`` and writes its outputs.
 """

@@ -4,19 +4,19 @@ The scheduler is a loop in the driver's thread and a pool of worker processes: n
 scheduler server, nannies, heartbeats or comms to start, run and close, which a
 ``distributed.LocalCluster`` pays for before the first session and after the last
 (about 3 s on 2 cores, the run's serial part). The tasks are the same as on a
-cluster: a few inputs a task (:func:`~exolog.analysis.batch.cluster.batch_sizes`),
+cluster: a few inputs a task (:func:`~exolog.app.batch.cluster.batch_sizes`),
 at most one task a worker in flight (Dask's ``chunksize=1``), so a worker holds one
 session at a time and the graph only a few inputs a task.
 
 On Linux the workers are forked from the driver once it has imported the analyses
-(:func:`~exolog.analysis.batch.cluster.prepare_local_workers`), at once when the
+(:func:`~exolog.app.batch.cluster.prepare_local_workers`), at once when the
 pool starts; elsewhere they are spawned and import them once each. A worker ends
 without Python's interpreter teardown (``multiprocessing`` ends a worker with
 ``os._exit``).
 
 A worker that dies breaks the pool (``concurrent.futures`` reports it rather than
 waiting for ever): the inputs whose results had not come back yet come back as
-:class:`~exolog.analysis.batch.cluster.TaskFailed`, not reusable by the next run.
+:class:`~exolog.app.batch.cluster.TaskFailed`, not reusable by the next run.
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Iterator, Sequence
+
+from .local import call_each, local_start_method, process_stats
 
 
 def _warm_up_spawned() -> None:
@@ -38,8 +40,6 @@ def _warm_up_spawned() -> None:
 def _call_batch(func: Callable[..., Any], items: list[tuple],
                 *shared: Any) -> tuple[int, dict[str, float], list[Any]]:
     """One task on a worker: its pid, its process figures so far, and its results."""
-    from .cluster import call_each, process_stats
-
     results = call_each(func, items, *shared)
     return os.getpid(), process_stats(), results
 
@@ -49,8 +49,6 @@ class ProcessPool:
 
     def __init__(self, workers: int) -> None:
         import multiprocessing
-
-        from .cluster import local_start_method
 
         method = local_start_method()
         self.workers = workers
@@ -113,7 +111,7 @@ def run_on_pool(pool: ProcessPool, func: Callable[..., Any], args: Sequence[tupl
                 sizes: Iterator[int], shared: tuple,
                 progress: Callable[[int, int], None] | None,
                 lost: Callable[[], Any]) -> Iterator[tuple[tuple, Any]]:
-    """:func:`~exolog.analysis.batch.cluster.run_tasks` on a :class:`ProcessPool`."""
+    """:func:`~exolog.app.batch.cluster.run_tasks` on a :class:`ProcessPool`."""
     total = len(args)
     tasks: list[list[tuple]] = []
     todo = list(args)

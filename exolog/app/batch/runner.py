@@ -3,9 +3,9 @@
 :func:`find_logs` expands files, folders (every ``*.mcap`` below) and globs;
 :func:`analyse` hashes every log (as Dask tasks too: reading 100,000 files is work),
 keeps the rows of the existing table whose ``sha256`` and settings are unchanged,
-and runs :func:`~exolog.analysis.batch.row.session_row` for the rest;
+and runs :func:`~exolog.app.batch.row.session_row` for the rest;
 :func:`fleet_summary` fits each device's trends
-(:mod:`exolog.analysis.batch.trends`). :func:`exolog.report.fleet.build_fleet`
+(:mod:`exolog.analysis.trends`). :func:`exolog.app.fleet.run_fleet`
 ties them together and writes the outputs.
 """
 
@@ -25,7 +25,7 @@ from .inputs import LOG_SUFFIXES, default_workers, find_logs  # noqa: F401 - re-
 from ...dynamics.physics import DeviceParams
 from ...dynamics.device import DeviceSettings
 from .row import LOAD_DEPENDENT, hash_file, session_row
-from .trends import DEFAULT_LEVEL, device_trends
+from ...analysis.trends import DEFAULT_LEVEL, device_trends
 
 #: Files a hashing task reads (fewer, larger tasks: a hash is quick).
 HASH_BATCH = 64
@@ -173,7 +173,7 @@ def trend_quantities(columns: list[str]) -> list[str]:
     """The quantities with a trend: identified load-independent parameters, and the rest.
 
     Every column ``X`` with ``X_std`` and ``X_identifiable`` is an identified parameter;
-    those in :data:`~exolog.analysis.batch.row.LOAD_DEPENDENT` are left out
+    those in :data:`~exolog.app.batch.row.LOAD_DEPENDENT` are left out
     (``forearm_inertia_kgm2`` stands for the inertia).
     """
     cols = set(columns)

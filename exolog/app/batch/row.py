@@ -95,8 +95,8 @@ def warm_up() -> float:
     from scipy import optimize  # noqa: F401
 
     from ... import api  # noqa: F401 - the analyses behind session_row
-    from .. import autonomy, energy, resim  # noqa: F401
-    from ..identify import core  # noqa: F401
+    from ...analysis import autonomy, energy, resim  # noqa: F401
+    from ...analysis.identify import core  # noqa: F401
 
     return time.process_time() - start
 
@@ -313,7 +313,7 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
         parameters, energy and autonomy columns, ``warnings`` (a list of lines),
         ``error`` and ``error_class`` (``None`` when every stage ran).
     """
-    from ..blas import one_thread
+    from ...analysis.blas import one_thread
 
     row: dict[str, Any] = {"file": str(path), "sha256": sha256}
     warnings: list[str] = []
@@ -338,8 +338,8 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
 
 def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
-    from ... import api
-    from ..resim import session_model
+    from ... import api  # noqa: F401 - the analyses behind session_row
+    from ...analysis.resim import session_model
 
     log = api.open_log(path)
     warnings.extend(log.warnings)
@@ -382,7 +382,7 @@ def _stage(log: SessionLog, name: str, errors: list[dict[str, str]], warnings: l
 
 def _identify(log: SessionLog, params: DeviceParams | None,
               device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
-    from ... import api
+    from ... import api  # noqa: F401 - the analyses behind session_row
 
     # a force model the parameters state holds for every session (gains comparable
     # across sessions); without one, identify picks per session and the row says which
@@ -394,7 +394,7 @@ def _identify(log: SessionLog, params: DeviceParams | None,
 
 def _energy(log: SessionLog, params: DeviceParams | None,
             device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
-    from ... import api
+    from ... import api  # noqa: F401 - the analyses behind session_row
 
     en = api.energy(log, params=params, device=device)
     try:
