@@ -772,7 +772,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
         from .sizing import size_for_shift
 
         for run in runs:
-            run.sizing = size_for_shift(run, task, d, shift_h)
+            run.sizing = size_for_shift(run, task, d, shift_h, _project)
             if run.sizing.note:
                 warnings.append(f"{task.path}: under {run.controller}: {run.sizing.note}")
     warnings += list(st.notes)

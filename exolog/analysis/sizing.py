@@ -2,9 +2,9 @@
 
 The plan simulates the task's cycle once per parameter sample; neither the battery's
 capacity nor the number of tanks changes what a cycle draws, only how long the
-stores last. So the sizing projects the same samples onto other stores, exactly as
-the plan does (:func:`exolog.analysis.plan._project`), and reads the same
-percentile:
+stores last. So the sizing projects the same samples onto other stores with the
+plan's own projection (which :func:`exolog.analysis.plan.run_plan` passes in), and
+reads the same percentile:
 
 1. the tanks: the fewest of the device's tanks (its volume, its start pressure)
    whose air lasts the shift at P10 (the 10th percentile over the samples);
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -64,21 +64,25 @@ class Sizing:
                 "note": self.note}
 
 
-def p10(run: "ControllerPlan", task: "Task", d: DeviceSettings, key: str) -> float:
+#: The plan's projection of one cycle onto a device's stores: ``project(device, task,
+#: cycle, min_supply_bar, min_supply_source)`` -> its autonomy (hours of each store).
+Projection = Callable[[DeviceSettings, "Task", Any, float, str], Any]
+
+
+def p10(run: "ControllerPlan", task: "Task", d: DeviceSettings, key: str,
+        project: Projection) -> float:
     """The plan's P10 of ``key`` (``operating_h``, ``battery_h``, ``air_h``) on device ``d``.
 
-    The same projection and the same percentile as :func:`~exolog.analysis.plan.run_plan`.
+    ``project`` is the plan's own projection, so the percentile is the plan's.
     """
-    from .plan import PERCENTILES, _project
-
     def hours(c: object, ms: float, src: str) -> float:
-        v = getattr(_project(d, task, c, ms, src), key)
+        v = getattr(project(d, task, c, ms, src), key)
         return math.inf if v is None else v
 
     if not run.sample_cycles:
         return hours(run.cycle, run.autonomy.min_supply_bar, run.autonomy.min_supply_source)
     vals = np.array([hours(*s) for s in run.sample_cycles], dtype=np.float64)
-    return float(percentiles(vals, PERCENTILES)[PERCENTILES.index(PERCENTILE)])
+    return float(percentiles(vals, (PERCENTILE,))[0])
 
 
 def _smallest(lasts: Callable[[int], bool], lo: int, hi: int) -> int | None:
@@ -95,7 +99,7 @@ def _smallest(lasts: Callable[[int], bool], lo: int, hi: int) -> int | None:
 
 
 def size_for_shift(run: "ControllerPlan", task: "Task", d: DeviceSettings,
-                   shift_h: float) -> Sizing:
+                   shift_h: float, project: Projection) -> Sizing:
     """The fewest tanks, then the smallest battery, that last ``shift_h`` at P10.
 
     Parameters
@@ -104,12 +108,16 @@ def size_for_shift(run: "ControllerPlan", task: "Task", d: DeviceSettings,
     task : the planned task.
     d : the device the plan ran with (its tank volume and start pressure, its battery).
     shift_h : the shift, hours.
+    project : the plan's projection of a cycle onto a device (:data:`Projection`).
     """
     if not (math.isfinite(shift_h) and 0 < shift_h <= MAX_SHIFT_H):
         raise UsageError(f"--shift-h must be a number of hours above 0 and up to "
                          f"{MAX_SHIFT_H:g}, got {shift_h:g}")
+    def hours(dev: DeviceSettings, key: str) -> float:
+        return p10(run, task, dev, key, project)
+
     tanks = DEVICE_RANGES["tank_count"]
-    n = _smallest(lambda k: p10(run, task, d.replace(tank_count=k), "air_h") >= shift_h,
+    n = _smallest(lambda k: hours(d.replace(tank_count=k), "air_h") >= shift_h,
                   int(tanks.lo), int(tanks.hi))
     if n is None:
         return Sizing(shift_h, None, None, None, None, None,
@@ -121,12 +129,11 @@ def size_for_shift(run: "ControllerPlan", task: "Task", d: DeviceSettings,
     def sized(k: int) -> DeviceSettings:
         return d.replace(tank_count=n, battery_capacity_Ah=round(k * BATTERY_STEP_AH, 10))
 
-    k = _smallest(lambda k: p10(run, task, sized(k), "operating_h") >= shift_h, 1, top)
+    k = _smallest(lambda k: hours(sized(k), "operating_h") >= shift_h, 1, top)
     if k is None:
-        return Sizing(shift_h, None, n, None, None, p10(run, task, sized(top), "air_h"),
+        return Sizing(shift_h, None, n, None, None, hours(sized(top), "air_h"),
                       f"even a {top * BATTERY_STEP_AH:g} A·h battery does not last "
                       f"{shift_h:g} h")
     best = sized(k)
     return Sizing(shift_h, best.battery_capacity_Ah, n,
-                  p10(run, task, best, "operating_h"), p10(run, task, best, "battery_h"),
-                  p10(run, task, best, "air_h"))
+                  hours(best, "operating_h"), hours(best, "battery_h"), hours(best, "air_h"))
