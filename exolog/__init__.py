@@ -36,7 +36,7 @@ def __getattr__(name: str) -> Any:
         # the report package is callable: exolog.report(sessions, out_dir)
         return importlib.import_module(".report", __name__)
     if name in _API:
-        from . import api
+        from . import api  # lazy: exolog.api, on first use
 
         return getattr(api, name)
     raise AttributeError(f"module 'exolog' has no attribute {name!r}")

@@ -47,7 +47,7 @@ def open_log(path: str | Path, mapping: str | Path | None = None,
     facts : session facts the log lacks, e.g. ``{"load_kg": 2.0}``.
     strict : raise :class:`~exolog.errors.DataQualityError` on data-quality problems.
     """
-    from .io import open_log as _open
+    from .io import open_log as _open  # lazy: on first call
 
     return _open(Path(path), mapping=None if mapping is None else Path(mapping),
                  facts=dict(facts or {}), strict=strict)
@@ -55,21 +55,21 @@ def open_log(path: str | Path, mapping: str | Path | None = None,
 
 def load_params(path: str | Path) -> "DeviceParams":
     """A parameters file's device physics (for example from ``exolog identify -o``)."""
-    from .dynamics.physics import load_device_params
+    from .dynamics.physics import load_device_params  # lazy: on first call
 
     return load_device_params(path)
 
 
 def load_device(path: str | Path) -> "DeviceSettings":
     """A device file's settings (battery, tanks, motor, valves)."""
-    from .dynamics.device import load_device as _load
+    from .dynamics.device import load_device as _load  # lazy: on first call
 
     return _load(path)
 
 
 def load_task(path: str | Path) -> "Task":
     """A planned task (TOML: load, cycle of moves, repetitions)."""
-    from .analysis.plan import load_task as _load
+    from .analysis.plan import load_task as _load  # lazy: on first call
 
     return _load(path)
 
@@ -100,7 +100,7 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
     IdentificationResult
         ``.params`` is a :class:`~exolog.dynamics.physics.DeviceParams` to pass on.
     """
-    from .analysis.identify import identify_logs
+    from .analysis.identify import identify_logs  # lazy: on first call
 
     if not isinstance(sessions, (list, tuple)):
         sessions = [sessions]
@@ -116,7 +116,7 @@ def resimulate(session: "SessionLog", params: "DeviceParams | None" = None,
     """Re-simulate a session open loop and closed loop through the model.
 
     ``keep="angles"`` keeps only each run's simulated angle (less memory)."""
-    from .analysis.resim import resimulate as _resim
+    from .analysis.resim import resimulate as _resim  # lazy: on first call
 
     return _resim(session, params=params, device=device, controller=controller,
                   segment_s=segment_s, keep=keep)
@@ -125,7 +125,7 @@ def resimulate(session: "SessionLog", params: "DeviceParams | None" = None,
 def energy(session: "SessionLog", params: "DeviceParams | None" = None,
            device: "DeviceSettings | None" = None) -> "EnergyReport":
     """Energy of each actuator over a session: air, exergy, electrical energy."""
-    from .analysis.energy import session_energy
+    from .analysis.energy import session_energy  # lazy: on first call
 
     return session_energy(session, params=params, device=device)
 
@@ -134,7 +134,7 @@ def autonomy(session: "SessionLog", params: "DeviceParams | None" = None,
              device: "DeviceSettings | None" = None, min_supply_bar: float | None = None,
              energy: "EnergyReport | None" = None) -> "AutonomyReport":
     """How long the battery and the air last at the session's consumption."""
-    from .analysis.autonomy import session_autonomy
+    from .analysis.autonomy import session_autonomy  # lazy: on first call
 
     return session_autonomy(session, params=params, device=device,
                             min_supply_bar=min_supply_bar, energy=energy)
@@ -151,10 +151,10 @@ def plan(task: "Task", params: "DeviceParams | None" = None,
     ``start_from``: a session whose end state the task starts from (its charge, pack,
     tank and leak); ``shift_h``: size the battery and the tanks for a shift of hours.
     """
-    from .analysis.plan import run_plan
+    from .analysis.plan import run_plan  # lazy: on first call
 
     if start_from is not None:
-        from .analysis.planstate import start_from_log
+        from .analysis.planstate import start_from_log  # lazy: on first call
 
         task = start_from_log(task, start_from, device, params)
     return run_plan(task, params=params, device=device, controller=controller or "suboptimal",

@@ -325,8 +325,8 @@ def MAPPING_OPTS(func: Callable[..., Any]) -> Callable[..., Any]:  # noqa: N802 
 
 def _open(log: Path, mapping: Path | None, facts: tuple[str, ...], strict: bool = False) -> Any:
     """Read LOG through its mapping (v1 without one), warnings on stderr."""
-    from .io.mapping import parse_facts
-    from .io import open_log
+    from .io.mapping import parse_facts  # lazy: per command
+    from .io import open_log  # lazy: per command
 
     session = open_log(log, mapping=mapping, facts=parse_facts(facts), strict=strict,
                        progress=_progress())
@@ -338,7 +338,7 @@ def _load_params(path: Path | None) -> Any:
     """The device physics of a parameters file, or None."""
     if path is None:
         return None
-    from .dynamics.physics import load_device_params
+    from .dynamics.physics import load_device_params  # lazy: only with --params
 
     return load_device_params(path)
 
@@ -347,7 +347,7 @@ def _load_device(path: Path | None) -> Any:
     """The settings of a device file, or None."""
     if path is None:
         return None
-    from .dynamics.device import load_device
+    from .dynamics.device import load_device  # lazy: only with --device
 
     return load_device(path)
 
@@ -361,8 +361,8 @@ def _load_device(path: Path | None) -> Any:
 def info(log: Path, as_json: bool, strict: bool, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Topics, rates, gaps, bad samples and session facts of LOG."""
-    from .io import describe_log, format_info
-    from .io.mapping import parse_facts
+    from .io import describe_log, format_info  # lazy: per command
+    from .io.mapping import parse_facts  # lazy: per command
 
     d = describe_log(log, strict=strict, mapping=mapping, facts=parse_facts(facts))
     _warn(d.get("warnings", []))
@@ -398,7 +398,7 @@ def resim(log: Path, controller: str, params_file: Path | None, device_file: Pat
           segment_s: float, settings_file: Path | None, as_json: bool, strict: bool,
           output: Path | None, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Re-simulate LOG open loop (recorded inputs) and closed loop (recorded reference)."""
-    from .analysis.resim import format_resim, read_settings, resimulate
+    from .analysis.resim import format_resim, read_settings, resimulate  # lazy: per command
 
     _outputs(output)
     params, device = _load_params(params_file), _load_device(device_file)
@@ -413,8 +413,8 @@ def resim(log: Path, controller: str, params_file: Path | None, device_file: Pat
                         segment_s=segment_s, settings=settings)
     _warn(result.warnings)
     if output is not None:
-        from .io.convert import write_resim_mcap
-        from .io.mapping import parse_facts
+        from .io.convert import write_resim_mcap  # lazy: only with -o
+        from .io.mapping import parse_facts  # lazy: per command
 
         written = write_resim_mcap(output, session, result, mapping=mapping,
                                    facts=parse_facts(facts))
@@ -461,8 +461,8 @@ def simulate(scenario: str, output: Path, seed: int, duration_s: float | None,
              battery_soc: float, tank_bar: float | None, leak_NL_per_min: float,
              to_cutoff: bool, as_json: bool) -> None:
     """Simulate SCENARIO on a device with realistic sensors and write a v1 log."""
-    from .dynamics.device import DeviceSettings
-    from .dynamics.scenarios import write_scenario
+    from .dynamics.device import DeviceSettings  # lazy: per command
+    from .dynamics.scenarios import write_scenario  # lazy: per command
 
     sim = write_scenario(output, scenario, seed=seed, duration_s=duration_s,
                          controller=controller, compression=compression,
@@ -490,7 +490,7 @@ def _parse_fixed(values: tuple[str, ...]) -> dict[str, float]:
         if not math.isfinite(x):
             raise click.BadParameter(f"'{value}' in '{item}' is not a finite number",
                                      param_hint="--fixed")
-        from .model.limits import MODEL
+        from .model.limits import MODEL  # lazy: only with --fixed
 
         rng = MODEL.get(name.strip())
         if rng is not None and not rng.holds(x):
@@ -530,8 +530,9 @@ def identify(logs: tuple[Path, ...], free: str | None, fixed: tuple[str, ...], m
              muscle_model: str, output: Path | None,
              as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Identify inertia, friction, offset, muscle gains and force model from one or more LOGS."""
-    from .analysis.identify import format_identification, identify_logs, write_params
-    from .analysis.identify.data import SIGNALS_READ
+    from .analysis.identify import (  # lazy: per command
+        format_identification, identify_logs, write_params)
+    from .analysis.identify.data import SIGNALS_READ  # lazy: per command
 
     _outputs(output)
     if free is not None and not free.replace(",", "").strip():
@@ -567,7 +568,7 @@ PARAMS_OPT = click.option("--params", "params_file",
 @_handle_errors
 def device(file: Path | None, as_json: bool) -> None:
     """Print the default device file (TOML), a file to start from; or FILE's settings, checked."""
-    from .dynamics.device import default_device_toml, load_device
+    from .dynamics.device import default_device_toml, load_device  # lazy: per command
 
     d = load_device(file)
     _warn(list(d.notes))
@@ -587,7 +588,7 @@ def device(file: Path | None, as_json: bool) -> None:
 def energy(log: Path, device_file: Path | None, params_file: Path | None,
            as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
-    from .analysis.energy import format_energy, session_energy
+    from .analysis.energy import format_energy, session_energy  # lazy: per command
 
     params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts)
@@ -627,8 +628,9 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
              min_supply_bar: str, as_json: bool, follow: bool, interval_s: float,
              mapping: Path | None, facts: tuple[str, ...]) -> None:
     """How long the battery and the air last at LOG's measured consumption."""
-    from .analysis.autonomy import device_with, format_autonomy, session_autonomy
-    from .dynamics.device import DeviceSettings
+    from .analysis.autonomy import (  # lazy: per command
+        device_with, format_autonomy, session_autonomy)
+    from .dynamics.device import DeviceSettings  # lazy: per command
 
     if min_supply_bar != "auto":
         if not _is_number(min_supply_bar):
@@ -661,9 +663,9 @@ def autonomy(log: Path, device_file: Path | None, params_file: Path | None,
 def _follow(log: Path, params: Any, device: Any, min_supply: float | None, interval_s: float,
             mapping: Path | None, facts: tuple[str, ...], as_json: bool) -> None:
     """``autonomy --follow``: one updating line on a terminal, else (or --json) JSON lines."""
-    from .analysis.follow import Update, follow
-    from .io import open_log
-    from .io.mapping import parse_facts
+    from .analysis.follow import Update, follow  # lazy: only with --follow
+    from .io import open_log  # lazy: per command
+    from .io.mapping import parse_facts  # lazy: per command
 
     tty = sys.stdout.isatty() and not as_json
 
@@ -732,7 +734,7 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
          optimize: bool, max_error_deg: float, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
-    from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan
+    from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan  # lazy: per command
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
@@ -742,11 +744,11 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
     params, device = _load_params(params_file), _load_device(device_file)
     the_task = load_task(task)
     if from_log is not None:
-        from .analysis.planstate import start_from_log
+        from .analysis.planstate import start_from_log  # lazy: only with --from
 
         the_task = start_from_log(the_task, _open(from_log, mapping, facts), device, params)
     if optimize:
-        from .analysis.optimize import format_optimized, optimize_plan
+        from .analysis.optimize import format_optimized, optimize_plan  # lazy: only with --optimize
 
         report, found = optimize_plan(the_task, params=params, device=device,
                                       max_error_deg=max_error_deg, samples=samples,
@@ -773,7 +775,7 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
 
 def _air_model(report: object) -> str:
     """The air model a plan assumed, in words (the device's volume growth)."""
-    from .dynamics.device import DeviceSettings
+    from .dynamics.device import DeviceSettings  # lazy: per command
 
     d = report.resolved.device or DeviceSettings()
     grow = d.muscle_volume_contracted_L / d.muscle_volume_L
@@ -800,8 +802,8 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
            device_file: Path | None, task_file: Path | None, mapping: Path | None,
            facts: tuple[str, ...]) -> None:
     """The post-session report of LOGS: HTML, PDF and JSON in one directory."""
-    from .io.mapping import parse_facts
-    from .report.render import build_report
+    from .io.mapping import parse_facts  # lazy: per command
+    from .report.render import build_report  # lazy: per command
 
     fmts = tuple(dict.fromkeys(f.strip() for f in formats.split(",") if f.strip()))
     if not fmts or any(f not in REPORT_FORMATS for f in fmts):
@@ -812,7 +814,7 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
     params, device = _load_params(params_file), _load_device(device_file)
     task = None
     if task_file is not None:
-        from .analysis.plan import load_task
+        from .analysis.plan import load_task  # lazy: only with --task
 
         task = load_task(task_file)
     outcome = build_report(list(logs), out_dir, formats=fmts,
@@ -837,8 +839,8 @@ def report(logs: tuple[Path, ...], out_dir: Path, formats: str, params_file: Pat
 def convert(source: Path, output: Path, compression: str, mapping: Path | None,
             facts: tuple[str, ...]) -> None:
     """Convert SOURCE (ROS 2 bag, TDMS, CSV, LVM, v1) to a v1 log."""
-    from .io.convert import convert_log
-    from .io.mapping import parse_facts
+    from .io.convert import convert_log  # lazy: per command
+    from .io.mapping import parse_facts  # lazy: per command
 
     _outputs(output)
     res = convert_log(source, output, mapping=mapping, facts=parse_facts(facts),
@@ -859,7 +861,7 @@ def convert(source: Path, output: Path, compression: str, mapping: Path | None,
 def export(log: Path, to: str, output: Path | None, mapping: Path | None,
            facts: tuple[str, ...]) -> None:
     """Write LOG's aligned series (10 ms grid, NaN at gaps) as CSV or Parquet."""
-    from .io.convert import export_log
+    from .io.convert import export_log  # lazy: per command
 
     if output is None:
         output = _export_name(log, to)
@@ -902,7 +904,7 @@ def batch(inputs: tuple[str, ...], out_dir: Path, workers: int | None, scheduler
           local: str, params_file: Path | None, device_file: Path | None, force: bool, level: float,
           as_json: bool) -> None:
     """Analyse many session logs (files, folders, globs) into a fleet table and trends."""
-    from .report.fleet import build_fleet
+    from .report.fleet import build_fleet  # lazy: per command
 
     outcome = build_fleet(list(inputs), out_dir, workers=workers, scheduler=scheduler,
                           params=_load_params(params_file), device=_load_device(device_file),

@@ -75,7 +75,7 @@ def _candidates() -> list[Path]:
     found = sorted(_HERE.glob("_lib.*.so")) + sorted(_HERE.glob("_lib.*.pyd"))
     if found:
         return found
-    from importlib import metadata  # 13 ms of email.* parsing: only for an installed copy
+    from importlib import metadata  # lazy: importlib.metadata, installed copies only
 
     return [Path(str(f.locate())) for dist in metadata.distributions(name="exolog")
             for f in dist.files or []

@@ -41,8 +41,8 @@ def _controller() -> Any:
     loaded first, so the controller sees both.
     """
     import numpy  # noqa: F401
-    import scipy.linalg  # noqa: F401
-    from threadpoolctl import ThreadpoolController
+    import scipy.linalg  # noqa: F401  # lazy: scipy.linalg, BLAS limits only
+    from threadpoolctl import ThreadpoolController  # lazy: threadpoolctl, BLAS limits only
 
     return ThreadpoolController()
 

@@ -143,7 +143,7 @@ def run_fleet(inputs: list[str], out_dir: Path, page: FleetPage, workers: int | 
     n = workers or default_workers()
     if scheduler is None:
         n = min(n, len(logs))
-    from .batch.runner import make_settings
+    from .batch.runner import make_settings  # lazy: timed as the imports lap
     from .batch.table import read_table, records
 
     clock.lap("imports")
@@ -203,7 +203,7 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
     in this process or on ``scheduler``); ``old`` the rows of the existing table.
     """
     from .batch.cluster import Cluster
-    from .batch.runner import analyse, fleet_summary, hash_logs
+    from .batch.runner import analyse, fleet_summary, hash_logs  # lazy: timed as the imports lap
     from .batch.table import frame, records, write_table
 
     table_path = outputs[0]
@@ -280,8 +280,8 @@ def _prefetch_page_modules(page: FleetPage) -> threading.Thread:
     """
     def load() -> None:
         page.prepare()  # already done if the workers were forked
-        import pandas  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
+        import pandas  # noqa: F401  # lazy: pandas, prefetched
+        import pyarrow.parquet  # noqa: F401  # lazy: pyarrow (fleet extra), prefetched
 
     thread = threading.Thread(target=load, name="exolog-batch-prefetch", daemon=True)
     thread.start()

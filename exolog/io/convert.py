@@ -122,7 +122,7 @@ def _decoded_streams(dec: Any, source: Path) -> tuple[list[Stream], list[str]]:
 
 def export_frame(log: SessionLog) -> Any:
     """The aligned series as a pandas DataFrame: ``t_s``, ``log_time_ns``, the signals."""
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, export only
 
     ts_ns = log.sample_time_s * 1e9
     cols: dict[str, Any] = {
@@ -196,7 +196,7 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     written as its v1 conversion. ``result`` is a
     :class:`~exolog.analysis.resim.ResimResult` of ``log``.
     """
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType, Writer  # lazy: mcap's writer, not export
 
     from .._version import __version__
 
@@ -288,9 +288,9 @@ def _copy_records(src: Path, w: Any) -> Any:
     """
     import struct
 
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.exceptions import McapError  # lazy: mcap's reader, MCAP sources only
+    from mcap.records import Channel, Message, Schema  # lazy: mcap's reader, MCAP sources only
+    from mcap.stream_reader import StreamReader  # lazy: mcap's reader, MCAP sources only
 
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}

@@ -268,7 +268,7 @@ def times_ns(tv: np.ndarray, m: "ChannelMapping", problems: list[tuple[str, str]
     if np.issubdtype(tv.dtype, np.datetime64):
         return _in_range(tv.astype("datetime64[ns]").astype(np.int64), name, path)
     if m.time_unit == "datetime" or tv.dtype == object:
-        import pandas as pd
+        import pandas as pd  # lazy: pandas, datetime columns only
 
         try:
             ts = pd.to_datetime(pd.Series(tv), utc=True)

@@ -447,7 +447,7 @@ class _Chunks:
                                 f"chunk header says {usize} (corrupt file)")
             return zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
         if comp == "lz4":
-            import lz4.frame
+            import lz4.frame  # lazy: lz4, LZ4 chunks only
 
             dec = lz4.frame.LZ4FrameDecompressor()
             out = dec.decompress(data, max_length=usize)
@@ -478,7 +478,7 @@ class _Chunks:
                     break
             return bytes(out[:usize])
         if comp == "lz4":
-            import lz4.frame
+            import lz4.frame  # lazy: lz4, LZ4 chunks only
 
             return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize)
         return b""

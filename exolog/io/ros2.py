@@ -148,7 +148,7 @@ def _leaf(msg: Any, parts: list[str | int], joint: str | None, path: str) -> Any
 def _public_decoder(schema_name: str, schema_text: str) -> Callable[[bytes], Any]:
     """mcap-ros2-support's public decoder of one ROS 2 message definition."""
     decoder_module = require("mcap_ros2.decoder", "ros2", "reading ROS 2 bags")
-    from mcap.records import Schema as McapSchema
+    from mcap.records import Schema as McapSchema  # lazy: mcap.records, public decoder only
 
     schema = McapSchema(id=1, name=schema_name, encoding="ros2msg",
                         data=schema_text.encode("utf-8"))

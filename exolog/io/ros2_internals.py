@@ -42,8 +42,9 @@ def package_version() -> str:
 def layout_internals() -> tuple[LayoutInternals | None, str]:
     """The internals, or ``None`` and why they cannot be had."""
     try:
-        from mcap_ros2._cdr import CdrReader
-        from mcap_ros2._dynamic import TimeDefinition, _for_each_msgdef, _read_complex_type
+        from mcap_ros2._cdr import CdrReader  # lazy: ros2 extra
+        from mcap_ros2._dynamic import (  # lazy: ros2 extra
+            TimeDefinition, _for_each_msgdef, _read_complex_type)
     except ImportError as exc:
         return None, f"mcap-ros2-support {package_version()} lacks {exc.name or exc}"
     for name in ("_unpack", "_align", "sequence_length"):  # what the tracer overrides

@@ -78,7 +78,7 @@ def _lvm_header(path: Path) -> tuple[int, dict[str, str]]:
 def _table(path: Path, m: ChannelMapping, problems: list[tuple[str, str]]
            ) -> tuple[Any, dict[str, str], str, int | None, int]:
     """The table as strings, its unit row, decimal mark, start time and header lines."""
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, CSV and LVM only
 
     skip, sep, decimal, start = m.skip_rows, m.delimiter, m.decimal, m.start_time_ns
     if m.format == "lvm":
@@ -113,7 +113,7 @@ def _table(path: Path, m: ChannelMapping, problems: list[tuple[str, str]]
 
 
 def _numbers(df: Any, col: str, decimal: str) -> np.ndarray:
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, CSV and LVM only
 
     s = df[col].fillna("").str.strip()
     if decimal != ".":

@@ -95,7 +95,7 @@ def write_log(
     Messages of all streams are interleaved in ``log_time`` order; the session
     message comes first, at ``start_ns``. ``source`` names the input in errors.
     """
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType, Writer  # lazy: mcap's writer, writing only
 
     path = Path(path)
     streams = list(streams)

@@ -40,7 +40,7 @@ def report(sessions: "Sequence[SessionLog | str | Path]", out_dir: str | Path,
     task : a planned task whose front and settings the report adds.
     """
     # matplotlib is loaded here, on first use: importing exolog.report stays cheap
-    from .render import build_report
+    from .render import build_report  # lazy: the report's analyses, on first use
 
     return build_report(list(sessions), Path(out_dir), formats=tuple(formats), params=params,
                         device=device, task=task)

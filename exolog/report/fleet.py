@@ -39,8 +39,8 @@ svg{max-width:100%;height:auto}"""
 
 def _import_figure_modules() -> None:
     """matplotlib's figure and SVG back end (imported before forked workers start)."""
-    import matplotlib.backends.backend_svg  # noqa: F401
-    import matplotlib.figure  # noqa: F401
+    import matplotlib.backends.backend_svg  # noqa: F401  # lazy: matplotlib, prefetched
+    import matplotlib.figure  # noqa: F401  # lazy: matplotlib, prefetched
 
 
 class _Page:
@@ -143,7 +143,7 @@ def _device_table(d: dict[str, Any]) -> list[str]:
 
 
 def _svg(fig: Any) -> str:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib, prefetched
 
     from .style import RC
 
@@ -169,7 +169,7 @@ X_MARGIN = 0.05
 def _date_ticks(times: list[dt.datetime]) -> list[float]:
     """A few whole days spread over ``times`` (matplotlib date numbers)."""
     import numpy as np
-    from matplotlib.dates import date2num
+    from matplotlib.dates import date2num  # lazy: matplotlib, prefetched
 
     lo, hi = date2num(min(times)), date2num(max(times))
     return [float(x) for x in np.unique(np.round(np.linspace(lo, hi, DATE_TICKS)))]
@@ -177,9 +177,9 @@ def _date_ticks(times: list[dt.datetime]) -> list[float]:
 
 def _trend_figure(dev: str, d: dict[str, Any], rows: list[dict[str, Any]]) -> str | None:
     """Each quantity's estimates with error bars over the dates, and the fitted line."""
-    from matplotlib.dates import DateFormatter, date2num
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import NullLocator
+    from matplotlib.dates import DateFormatter, date2num  # lazy: matplotlib, prefetched
+    from matplotlib.figure import Figure  # lazy: matplotlib, prefetched
+    from matplotlib.ticker import NullLocator  # lazy: matplotlib, prefetched
 
     qs = [q for q, tr in d["trends"].items() if tr["n"] >= 2]
     if not qs:

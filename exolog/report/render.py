@@ -60,13 +60,13 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     blobs: dict[str, bytes] = {}
     page = ""
     if "html" in formats or "pdf" in formats:
-        from .page import render_html
+        from .page import render_html  # lazy: the page and matplotlib, not json
 
         page = render_html(rep)
     if "html" in formats:
         blobs["html"] = page.encode("utf-8")
     if "pdf" in formats:
-        from .pdf import PdfUnavailable, print_pdf
+        from .pdf import PdfUnavailable, print_pdf  # lazy: the PDF printer, pdf only
 
         try:
             with tempfile.TemporaryDirectory(prefix="exolog-page-") as d:

@@ -55,7 +55,7 @@ def whiteness_test(name: str, r: np.ndarray, max_lags: int = 10) -> Whiteness | 
         return None
     rho = np.array([float(r[:-l] @ r[l:]) / c0 for l in range(1, m + 1)])
     Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, m + 1))))
-    from scipy.special import chdtrc  # chi2.sf itself; scipy.stats takes 0.4 s to import
+    from scipy.special import chdtrc  # lazy: scipy.special (not stats), this test only
 
     pval = float(chdtrc(m, Q))
     # White only when the test cannot reject it at the 5 % level.

@@ -561,7 +561,7 @@ def fit_didim(logs: list[PreparedLog], free: list[str], values: dict[str, float]
         evals[0] += len(x)
         return prob.jacobian(x)
 
-    from scipy import optimize  # 0.5 s to import: only where a fit runs
+    from scipy import optimize  # lazy: scipy.optimize, fits only
 
     sol = optimize.least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
                                  x_scale="jac", xtol=1e-8, ftol=1e-8, gtol=1e-8,

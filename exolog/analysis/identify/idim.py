@@ -206,7 +206,7 @@ def _fit_shape(data: IdimData, vals: dict[str, float], lin: list[str], shape: li
     cands = mesh.reshape(-1, len(shape))
     costs = [cost(c) for c in cands]
     x0 = cands[int(np.argmin(costs))]
-    from scipy import optimize  # 0.5 s to import: only where a fit runs
+    from scipy import optimize  # lazy: scipy.optimize, fits only
 
     sol = optimize.minimize(cost, x0, method="L-BFGS-B", bounds=list(zip(lo, hi)),
                             options={"ftol": 1e-13, "gtol": 1e-10, "maxiter": 200})

@@ -163,7 +163,7 @@ def _refine_tau(parts: list[tuple], ts: float, d: int, tau0: float) -> tuple[flo
 
     lo, hi = math.log(1e-4), math.log(1.0)
     guess = math.log(min(max(tau0, 2e-4), 0.9)) if tau0 > 0 else math.log(ts)
-    from scipy import optimize  # imported by the fit that needs it (0.5 s)
+    from scipy import optimize  # lazy: scipy.optimize, fits only
 
     res = optimize.minimize_scalar(cost, bounds=(max(lo, guess - 2.0), min(hi, guess + 2.0)),
                                    method="bounded", options={"xatol": 1e-4})

@@ -99,12 +99,12 @@ def prepare_local_workers(local: str = DEFAULT_LOCAL) -> None:
     import for themselves (:class:`~exolog.app.batch.worker.BatchWorker`).
     """
     if local_start_method() == "fork":
-        from .row import warm_up
+        from .row import warm_up  # lazy: the analyses, before a fork
 
         warm_up()
         if local == "processes":
             # the workers run dask.local's task code (a tenth of a second to import)
-            import dask.multiprocessing  # noqa: F401
+            import dask.multiprocessing  # noqa: F401  # lazy: dask (fleet extra)
 
 
 class TaskFailed(Exception):
@@ -131,18 +131,18 @@ class Cluster:
         if scheduler is None and workers <= 1:
             return
         if scheduler is None and local == "processes":
-            from .processes import ProcessPool
+            from .processes import ProcessPool  # lazy: multiprocessing, a pool only
 
             t = time.perf_counter()
             self.client = ProcessPool(workers)
             self.start_s = time.perf_counter() - t
             return
         try:
-            from distributed import Client, LocalCluster
+            from distributed import Client, LocalCluster  # lazy: distributed (fleet extra)
         except ImportError:  # pragma: no cover - a dependency
             raise UsageError("exolog batch needs dask and distributed: pip install "
                              "'dask>=2024.1' 'distributed>=2024.1'") from None
-        from .worker import BatchWorker
+        from .worker import BatchWorker  # lazy: distributed (fleet extra)
 
         t = time.perf_counter()
         if scheduler is not None:
@@ -154,7 +154,7 @@ class Cluster:
                                  f"within {CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}); "
                                  "start one (`dask scheduler`) or check the address") from None
         else:
-            import dask
+            import dask  # lazy: dask (fleet extra)
 
             with dask.config.set({**LOCAL_CONFIG, "distributed.worker.multiprocessing-method":
                                   local_start_method()}):
@@ -179,7 +179,7 @@ class Cluster:
     @property
     def pool(self) -> Any:
         """The :class:`~exolog.app.batch.processes.ProcessPool`, if that is the back end."""
-        from .processes import ProcessPool
+        from .processes import ProcessPool  # lazy: multiprocessing, a pool only
 
         return self.client if isinstance(self.client, ProcessPool) else None
 
@@ -238,7 +238,7 @@ class Cluster:
 
 def _threads(client: Any) -> int:
     """Worker threads of ``client`` (a pool's processes, a cluster's threads)."""
-    from .processes import ProcessPool
+    from .processes import ProcessPool  # lazy: multiprocessing, a pool only
 
     if isinstance(client, ProcessPool):
         return client.workers
@@ -292,15 +292,15 @@ def run_tasks(client: Any, func: Callable[..., Any], args: Sequence[tuple],
             if progress is not None:
                 progress(done, total)
         return
-    from .processes import ProcessPool, run_on_pool
+    from .processes import ProcessPool, run_on_pool  # lazy: multiprocessing, a pool only
 
     if isinstance(client, ProcessPool):
         yield from run_on_pool(client, func, args, batch_sizes(total, client.workers, most),
                                shared, progress, lambda: TaskFailed(
                                    "the worker process analysing it died"))
         return
-    from distributed import as_completed
-    from distributed.scheduler import KilledWorker
+    from distributed import as_completed  # lazy: distributed (fleet extra)
+    from distributed.scheduler import KilledWorker  # lazy: distributed (fleet extra)
 
     if any(s is not None for s in shared):
         shared = tuple(client.scatter(list(shared), broadcast=True, hash=False))

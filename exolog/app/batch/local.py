@@ -21,7 +21,7 @@ def local_start_method() -> str:
     Dask's default, is kept where forking a process with threads is unsafe (macOS's
     system libraries) or impossible (Windows).
     """
-    import multiprocessing
+    import multiprocessing  # lazy: multiprocessing, batch only
 
     forks = sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
     return "fork" if forks else "spawn"
@@ -29,7 +29,7 @@ def local_start_method() -> str:
 
 def process_stats() -> dict[str, float]:
     """This process's CPU seconds (user + system) and peak resident memory, MB."""
-    import resource
+    import resource  # lazy: resource, Unix only
 
     r = resource.getrusage(resource.RUSAGE_SELF)
     return {"cpu_s": r.ru_utime + r.ru_stime, "peak_rss_MB": r.ru_maxrss / 1024.0}

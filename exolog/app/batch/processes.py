@@ -77,7 +77,7 @@ class ProcessPool:
         ``on_result`` is called (in this thread) with each task's results as it
         comes back. A task that did not come back (a worker died) gives ``None``.
         """
-        import dask.multiprocessing
+        import dask.multiprocessing  # lazy: dask (fleet extra)
 
         done: dict[str, list[Any]] = {}
 

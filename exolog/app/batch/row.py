@@ -90,13 +90,13 @@ def warm_up() -> float:
     import time
 
     start = time.process_time()
-    import scipy.linalg  # noqa: F401
-    import scipy.special  # noqa: F401
-    from scipy import optimize  # noqa: F401
+    import scipy.linalg  # noqa: F401  # lazy: timed by warm_up
+    import scipy.special  # noqa: F401  # lazy: timed by warm_up
+    from scipy import optimize  # noqa: F401  # lazy: timed by warm_up
 
     from ... import api  # noqa: F401 - the analyses behind session_row
-    from ...analysis import autonomy, energy, resim  # noqa: F401
-    from ...analysis.identify import core  # noqa: F401
+    from ...analysis import autonomy, energy, resim  # noqa: F401  # lazy: timed by warm_up
+    from ...analysis.identify import core  # noqa: F401  # lazy: timed by warm_up
 
     return time.process_time() - start
 

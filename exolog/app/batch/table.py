@@ -27,7 +27,7 @@ SORT_KEYS = ("device_id", "start_time_utc", "file")
 
 def read_table(path: Path) -> Any:
     """The table at ``path`` as a pandas DataFrame, or ``None`` if there is none."""
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, prefetched
 
     if not path.exists():
         return None
@@ -60,7 +60,7 @@ def _key(row: dict[str, Any]) -> tuple:
 
 def frame(rows: list[dict[str, Any]]) -> Any:
     """The table of ``rows``: sorted, leading columns first."""
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, prefetched
 
     rows = sorted(rows, key=_key)
     names: dict[str, None] = dict.fromkeys(LEADING)
@@ -89,7 +89,7 @@ def _typed(name: str, col: Any) -> Any:
     ``boolean``), so a table read back and merged with new rows has the schema of
     one written at once.
     """
-    import pandas as pd
+    import pandas as pd  # lazy: pandas, prefetched
 
     if name == "start_time_utc":
         return pd.to_datetime(col, utc=True)
