@@ -12,9 +12,11 @@ with ``warning:`` on stderr; ``--json`` output goes to stdout.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import functools
+import gc
 import json
 import logging
 import math
@@ -218,9 +220,6 @@ def skip_exit_collection() -> None:
     a process that ends with the command (the ``exolog`` program); registering it
     twice does nothing more.
     """
-    import atexit
-    import gc
-
     atexit.unregister(gc.freeze)
     atexit.register(gc.freeze)
 

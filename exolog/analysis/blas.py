@@ -26,6 +26,8 @@ from contextlib import contextmanager
 from functools import lru_cache
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
+import numpy  # noqa: F401 - its BLAS loaded before the controller looks
+
 from .._native import KERNEL_THREADS, kernel_threads
 
 __all__ = ["one_blas_thread", "one_thread", "kernel_threads", "in_threads"]
@@ -40,7 +42,6 @@ def _controller() -> Any:
     numpy's and scipy's BLAS (the libraries the analyses and the kernels call) are
     loaded first, so the controller sees both.
     """
-    import numpy  # noqa: F401
     import scipy.linalg  # noqa: F401  # lazy: scipy.linalg, BLAS limits only
     from threadpoolctl import ThreadpoolController  # lazy: threadpoolctl, BLAS limits only
 

@@ -20,19 +20,24 @@ parameter samples, so its operating time is the plan's own (p10, p50, p90).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import multiprocessing
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+from scipy.optimize import differential_evolution
 
 from ..dynamics.controllers import controller_params
 from ..dynamics.params import ModelParams
 from ..errors import UsageError
 from .autonomy import resolve_min_supply
 from ..dynamics.device import DeviceSettings
+from .plan import _project, _setup, cycle_energy, run_plan, simulate_trajectory
+from .resolve import resolve_model
 
 #: The settings searched: name, lower and upper bound (log10 space for all).
 SPACE = (("r_muscle1", 0.03, 30.0), ("r_muscle2", 0.03, 30.0), ("r_motor", 0.03, 30.0),
@@ -78,8 +83,6 @@ def evaluate(task: Any, p: ModelParams, d: DeviceSettings, settings: dict,
              max_error_deg: float, setup: Any = None, controller: str = "suboptimal"
              ) -> Evaluation:
     """Simulate the task's cycle under ``settings`` and check the constraints."""
-    from .plan import _project, _setup, cycle_energy, simulate_trajectory
-
     setup = setup if setup is not None else _setup(task, p.sample_time_s)
     tr = simulate_trajectory(p, controller, setup, d, settings)
     c = cycle_energy(tr, setup, d)
@@ -229,13 +232,6 @@ def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
     compiled, but the energy, heat and chatter measures after it are numpy on short
     arrays and hold the GIL most of the time, so threads would share one core.
     """
-    from concurrent.futures import ProcessPoolExecutor
-    import multiprocessing
-
-    from scipy.optimize import differential_evolution
-
-    from .plan import _setup
-
     setup = _setup(task, p.sample_time_s)
     base = dict(task.controller_settings.get("suboptimal", {}))
     one = _Candidate(task, p, d, base, max_error_deg, setup)
@@ -287,9 +283,6 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
     ``report``: the task's plan of every controller when already made (same
     parameters, device and samples).
     """
-    from .plan import run_plan
-    from .resolve import resolve_model
-
     e = check_max_error(max_error_deg)
     d = device if device is not None else DeviceSettings()
     if task.tank_start_bar is not None:
@@ -326,8 +319,6 @@ def optimize_plan(task: Any, params: Any = None, device: DeviceSettings | None =
 
 def with_settings(task: Any, settings: dict[str, Any], controller: str = "suboptimal") -> Any:
     """``task`` with ``settings`` over its ``[controller.NAME]`` table."""
-    import dataclasses
-
     table = {**task.controller_settings.get(controller, {}), **settings}
     return dataclasses.replace(task, controller_settings={**task.controller_settings,
                                                           controller: table})

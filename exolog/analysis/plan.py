@@ -769,7 +769,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
                         "interval (one run at the given parameters)"
                         + ("; the interval is the start state's alone" if starts else ""))
     if shift_h is not None:
-        from .sizing import size_for_shift
+        from .sizing import size_for_shift  # lazy: the sizing, only with a shift
 
         for run in runs:
             run.sizing = size_for_shift(run, task, d, shift_h, _project)

@@ -17,6 +17,7 @@ voltages do not depend on it), so a plan keeps it per A·h and the sizing scales
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,8 @@ from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..io import SessionLog
+from .energy import session_energy
+from .remaining import session_end_state
 
 
 @dataclass(frozen=True)
@@ -93,9 +96,6 @@ def state_from_log(log: SessionLog, device: DeviceSettings | None = None,
     Whatever the log cannot tell (no ``/exo/power``, no tank pressure) stays the
     device file's (full, its start pressure, no leak), said in a note.
     """
-    from .energy import session_energy
-    from .remaining import session_end_state
-
     d = device if device is not None else DeviceSettings()
     rep = session_energy(log, params=params, device=d)
     end = session_end_state(log, d, rep)
@@ -141,8 +141,6 @@ def state_samples(c, dt_s: float, draws: list[StartDraw], m: BatteryModel) -> li
     """Copies of cycle ``c`` (a :class:`~exolog.analysis.plan.CycleResult` with its
     duty), one a draw of the start, each with its hours to the cut-off per A·h: the
     samples of a plan whose only spread is its start state."""
-    import dataclasses
-
     socs = np.array([x.soc for x in draws])
     per = np.asarray(time_to_cutoff(m.replace(capacity_Ah=1.0), socs, dt_s, power_W=c.duty_W,
                                     r0_ohm=np.array([x.r0_ohm for x in draws]),
@@ -157,8 +155,6 @@ def start_from_log(task, log: SessionLog, device: DeviceSettings | None = None,
     The log's state replaces what the task file states (``battery_soc_start``,
     ``tank_start_bar``); a note says so when the file stated them.
     """
-    import dataclasses
-
     st = state_from_log(log, device, params)
     stated = [k for k, v in (("battery_soc_start", task.battery_soc_start),
                              ("tank_start_bar", task.tank_start_bar)) if v is not None]

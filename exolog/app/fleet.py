@@ -22,6 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
+from .. import errors
+from .batch.cluster import (Cluster, local_backend, local_start_method, prepare_local_workers,
+                            process_stats)
+from .batch.inputs import default_workers, find_logs
+from .batch.table import TABLE_NAME, frame, read_table, records, write_table
 from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError, UsageError
@@ -74,8 +79,6 @@ class FleetOutcome:
 
 def _fail_all(rows: list[dict[str, Any]]) -> ExologError:
     """The error to exit with when no session at all could be analysed."""
-    from .. import errors
-
     failed = [r for r in rows if r.get("error")]
     first = failed[0] if failed else {}
     cls = getattr(errors, str(first.get("error_class")), None)
@@ -124,11 +127,6 @@ def run_fleet(inputs: list[str], out_dir: Path, page: FleetPage, workers: int | 
     clock = _Clock()
     for module in ("dask", "distributed", "pyarrow"):  # before any log is analysed
         require(module, "fleet", "exolog batch")
-    from .batch.cluster import (Cluster, local_backend, local_start_method,
-                                     prepare_local_workers, process_stats)
-    from .batch.inputs import default_workers, find_logs
-    from .batch.table import TABLE_NAME
-
     if not 0.0 < level < 1.0:
         raise UsageError(f"--level must be in (0, 1), got {level:g}")
     if workers is not None and workers < 1:
@@ -144,7 +142,6 @@ def run_fleet(inputs: list[str], out_dir: Path, page: FleetPage, workers: int | 
     if scheduler is None:
         n = min(n, len(logs))
     from .batch.runner import make_settings  # lazy: timed as the imports lap
-    from .batch.table import read_table, records
 
     clock.lap("imports")
     settings = make_settings(params, device, device_source)
@@ -202,9 +199,7 @@ def _run_batch(logs: list[Path], outputs: list[Path], starting: Any, n: int,
     ``starting`` is the future of a local cluster being started (else the work runs
     in this process or on ``scheduler``); ``old`` the rows of the existing table.
     """
-    from .batch.cluster import Cluster
     from .batch.runner import analyse, fleet_summary, hash_logs  # lazy: timed as the imports lap
-    from .batch.table import frame, records, write_table
 
     table_path = outputs[0]
     hashes = None

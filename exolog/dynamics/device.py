@@ -217,7 +217,7 @@ class DeviceSettings:
 
     def _check_battery(self) -> None:
         """The pack's chemistry, cells, OCV curve and cut-off: each possible, and together."""
-        from .battery import CHEMISTRIES, curve_problem
+        from .battery import CHEMISTRIES, curve_problem  # lazy: battery, not for identify
 
         if self.battery_chemistry not in CHEMISTRIES:
             raise ConfigError(f"battery_chemistry must be one of {', '.join(CHEMISTRIES)}, "
@@ -244,7 +244,7 @@ class DeviceSettings:
     @property
     def ocv_curve(self) -> tuple[tuple[float, float], ...]:
         """The pack's OCV curve: the stated one, else the chemistry's times the cells."""
-        from .battery import chemistry_curve
+        from .battery import chemistry_curve  # lazy: battery, not for identify
 
         return self.battery_ocv_curve or chemistry_curve(self.battery_chemistry,
                                                          self.battery_cells_series)
@@ -437,7 +437,7 @@ def _check_key(key: str, path: Path) -> None:
 
 def _battery_value(key: str, value: Any, path: Path) -> Any:
     """A battery chemistry, cell count or OCV curve as the file states it, typed."""
-    from .battery import CHEMISTRIES, curve_problem
+    from .battery import CHEMISTRIES, curve_problem  # lazy: battery, not for identify
 
     if key == "battery_chemistry":
         if value not in CHEMISTRIES:

@@ -34,6 +34,7 @@ Scenarios
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -44,6 +45,7 @@ import numpy as np
 from .controllers import (SUBOPTIMAL_ABSOLUTE, JoystickParams, joystick_reference,
                           nominal_model)
 from .air import trajectory_air_mass_kg
+from .battery import BatteryModel, discharge
 from .device import DeviceSettings, motor_electrical_power_W, normal_litres
 from ..errors import UsageError
 from ..io.logformat import Geometry, JointRecord, SessionInfo
@@ -271,8 +273,6 @@ def _battery_and_tank(tr: Trajectory, d: DeviceSettings, valve_driven: np.ndarra
     regulator's setting; a run that starts from a stated ``tank_start_bar`` has no
     swaps and its tank just empties (to 0 gauge at most).
     """
-    from .battery import BatteryModel, discharge
-
     p = tr.params
     ts = p.sample_time_s
     tau = tr.motor_torque_Nm
@@ -566,8 +566,6 @@ def write_fleet(out_dir: str | Path, devices: list[FleetDevice], sessions_per_de
     ``out_dir/DEVICE/DEVICE_YYYY-MM-DDTHHMM.mcap``. Returns each session's truth
     (``file``, ``day``, ``device_id``, ``muscle1_gain_N_per_bar``, ``leak_NL_per_min``).
     """
-    import datetime as dt
-
     if sessions_per_device < 1 or not days >= 0:
         raise UsageError("a fleet needs at least one session a device and days >= 0")
     out = Path(out_dir)

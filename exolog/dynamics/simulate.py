@@ -26,19 +26,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._native import F64, F64A, I64, native
 from .controllers import CONTROLLER_ID, controller_params, controller_step, controller_vector
+from .device import DeviceSettings
 from ..errors import UsageError
 from . import params as P
 from . import plant
 from .params import ModelParams
-
-if TYPE_CHECKING:
-    from .device import DeviceSettings
 
 
 def _quantize(v: float, step: float) -> float:
@@ -169,8 +166,7 @@ def _open_loop_kernel(pv, inputs, n, pressure_given, x_start, every, substeps, g
 def law_terms(controller: str, cp: object, cmodel: ModelParams,
               device: "DeviceSettings | None") -> tuple[float, float]:
     """``(muscle_price, deadband_N)`` of :func:`controller_vector` for ``device``."""
-    from .device import DeviceSettings
-    from .law import resource_prices
+    from .law import resource_prices  # lazy: the law's prices, not for identify
 
     price = 1.0
     if controller == "suboptimal" and getattr(cp, "weights", "") == "resources":

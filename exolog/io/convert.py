@@ -15,12 +15,15 @@ Every output is written whole or not at all (temporary file, then rename).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import struct
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import orjson
 
+from .._version import __version__
 from ..errors import LogError, UsageError
 from ..extras import require
 from ..fileio import atomic_write
@@ -92,8 +95,6 @@ def convert_log(source: str | Path, output: str | Path,
     assert dec.info is not None  # decode_log fills it from the log, mapping or defaults
     info = dec.info
     if not info.notes:
-        from dataclasses import replace
-
         info = replace(info, notes=f"converted by exolog from {source.name}")
     write_log(output, info, streams, start_ns=start, compression=compression, source=source)
     return ConvertResult(source, output, {s.topic: len(s.log_time_ns) for s in streams},
@@ -158,8 +159,6 @@ def export_log(log: SessionLog, output: str | Path, to: str = "csv") -> ExportRe
 
 def _resim_rows(log: SessionLog, tr: Any, offset: int) -> tuple[np.ndarray, list[bytes]]:
     """Stamps and JSON rows of one trajectory (starting at grid slot ``offset``)."""
-    import orjson
-
     n = len(tr.theta_rad)
     slots = np.arange(offset, offset + n)
     ts = log.sample_time_s
@@ -197,8 +196,6 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     :class:`~exolog.analysis.resim.ResimResult` of ``log``.
     """
     from mcap.writer import CompressionType, Writer  # lazy: mcap's writer, not export
-
-    from .._version import __version__
 
     output = Path(output)
     src = Path(log.path)
@@ -257,8 +254,6 @@ def _converted_records(src: Path, w: Any, mapping: ChannelMapping | str | Path |
                        facts: dict[str, Any] | None) -> Any:
     """Yield ``(log_time, channel id, data, publish_time, sequence)`` of ``src``'s v1
     conversion, registering its channels in ``w`` (the session message is written first)."""
-    import orjson
-
     dec = decode_log(src, mapping, facts)
     ch: dict[str, int] = {}
     for topic in ["/exo/session", *[t for t, (_times, cols) in dec.topics.items() if cols]]:
@@ -286,8 +281,6 @@ def _copy_records(src: Path, w: Any) -> Any:
     Registers the source's schemas and channels in ``w`` as they appear; stops
     quietly at a truncation (what was readable is copied).
     """
-    import struct
-
     from mcap.exceptions import McapError  # lazy: mcap's reader, MCAP sources only
     from mcap.records import Channel, Message, Schema  # lazy: mcap's reader, MCAP sources only
     from mcap.stream_reader import StreamReader  # lazy: mcap's reader, MCAP sources only

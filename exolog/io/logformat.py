@@ -18,6 +18,7 @@ from typing import Any, Mapping
 
 from ..errors import ConfigError, DataQualityError, ExologError, UsageError
 from ..model import BY_NAME
+from ..model.limits import GEOMETRY, MODEL, SESSION, outside
 
 FORMAT_VERSION = 1
 
@@ -192,8 +193,6 @@ class SessionInfo:
 
         The key is a top-level field or ``geometry.NAME``; see :mod:`exolog.model.limits`.
         """
-        from ..model.limits import GEOMETRY, SESSION, outside
-
         for key, rng in SESSION.items():
             msg = outside(key, getattr(self, key), rng)
             if msg:
@@ -205,8 +204,6 @@ class SessionInfo:
         return self._joint_out_of_range()
 
     def _joint_out_of_range(self) -> tuple[str, str] | None:
-        from ..model.limits import MODEL, outside
-
         j = self.joint
         if j is None:
             return None

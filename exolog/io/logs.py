@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import orjson
 
 from ..errors import LogContentError, UsageError
@@ -55,8 +56,6 @@ def _decode_v1(path: Path, progress: Callable[[int, int], None] | None) -> Decod
 
 
 def _ts_from_stamps(joint: tuple[Any, dict] | None) -> float | None:
-    import numpy as np
-
     if joint is None or len(joint[0]) < 2:
         return None
     d = np.diff(np.sort(joint[0]))

@@ -34,6 +34,8 @@ Log format v1 itself is the built-in mapping :data:`V1`.
 from __future__ import annotations
 
 import math
+import os
+import stat
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -225,9 +227,6 @@ def _unknown(where: str, keys: Any, allowed: set[str], path: Path) -> None:
 
 def _check_size(path: Path) -> None:
     """Refuse what is not a small regular file before parsing it."""
-    import os
-    import stat
-
     try:
         st = os.stat(path)
     except OSError:

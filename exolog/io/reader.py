@@ -435,7 +435,7 @@ class _Chunks:
         if comp == "":
             return data
         if comp == "zstd":
-            import zstandard
+            import zstandard  # lazy: zstandard, zstd chunks only
 
             try:
                 fcs = zstandard.frame_content_size(data)
@@ -464,7 +464,7 @@ class _Chunks:
         if comp == "":
             return data[:usize]
         if comp == "zstd":
-            import zstandard
+            import zstandard  # lazy: zstandard, zstd chunks only
 
             dobj = zstandard.ZstdDecompressor().decompressobj()
             out = bytearray()

@@ -16,10 +16,14 @@ import math
 import re
 from typing import Any, Callable
 
+import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
-from .data import LABELS
-from .tables import sig
+from .data import LABELS, duration_text
+from .tables import sig, value_std
 from .style import COLOURS, COLUMN_IN, PAGE_IN, PHASE_FILL, RC
 
 MAX_POINTS = 1200  # 600 min/max pairs: more than one a point across a 7 in figure
@@ -71,8 +75,6 @@ def figure(label: str) -> Callable[[Callable[..., Any]], Callable[..., str]]:
     def wrap(draw: Callable[..., Any]) -> Callable[..., str]:
         @functools.wraps(draw)
         def run(*args: Any, **kw: Any) -> str:
-            import matplotlib
-
             with matplotlib.rc_context(RC):
                 fig = draw(*args, **kw)
                 return _svg(fig, label)
@@ -81,8 +83,6 @@ def figure(label: str) -> Callable[[Callable[..., Any]], Callable[..., str]]:
 
 
 def _new(width: float, height: float, rows: int = 1, cols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(width, height), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False, **kw)
     return fig, axes
@@ -97,8 +97,6 @@ def _shade(ax: Any, phases: list[Any], t0: float, t1: float) -> None:
 
 
 def _phase_legend(fig: Any, phases: list[Any]) -> None:
-    from matplotlib.patches import Patch
-
     kinds = [k for k in ("lift", "hold", "lower") if any(p.phase == k for p in phases)]
     if not kinds:
         return
@@ -353,8 +351,6 @@ def depletion(au: Any, session_s: float) -> Any:
 
 
 def _dur(h: float) -> str:
-    from .data import duration_text
-
     return duration_text(h)
 
 
@@ -382,8 +378,6 @@ def estimates(ident: Any) -> Any:
 
 
 def _locator() -> Any:
-    from matplotlib.ticker import MaxNLocator
-
     return MaxNLocator(4)
 
 
@@ -514,8 +508,6 @@ def across(ac: Any) -> Any:
 
 
 def _num(v: float, sd: float) -> str:
-    from .tables import value_std
-
     a, b = value_std(v, sd, signed=True)
     return f"{a} ± {b}"
 

@@ -18,8 +18,12 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._version import __version__
+from ..app.batch.cluster import TaskFailed, run_tasks
 from ..app.fleet import FleetOutcome, run_fleet
+from .style import RC
 
 TITLE = "exolog fleet"
 UNITS = {
@@ -145,8 +149,6 @@ def _device_table(d: dict[str, Any]) -> list[str]:
 def _svg(fig: Any) -> str:
     import matplotlib  # lazy: matplotlib, prefetched
 
-    from .style import RC
-
     buf = io.StringIO()
     # no date in the picture and the report's fixed salt of the SVG ids: the same
     # fleet gives the same page, whichever process drew it; text stays text (as in
@@ -168,7 +170,6 @@ X_MARGIN = 0.05
 
 def _date_ticks(times: list[dt.datetime]) -> list[float]:
     """A few whole days spread over ``times`` (matplotlib date numbers)."""
-    import numpy as np
     from matplotlib.dates import date2num  # lazy: matplotlib, prefetched
 
     lo, hi = date2num(min(times)), date2num(max(times))
@@ -241,8 +242,6 @@ def trend_figures(summary: dict[str, Any], rows: list[dict[str, Any]],
     With a Dask ``client`` the figures are tasks, one a device, each given only its
     device's rows. A figure whose worker was lost is drawn here.
     """
-    from ..app.batch.cluster import TaskFailed, run_tasks
-
     by_device: dict[str, list[dict[str, Any]]] = {dev: [] for dev in summary["devices"]}
     for r in rows:
         if r.get("device_id") in by_device:

@@ -9,7 +9,10 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
+import numpy as np
+
 from .._version import __version__
+from ..analysis.identify import UNITS
 from . import figures as F
 from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text,
                    on_page)
@@ -329,8 +332,6 @@ class SessionPage:
 
         if len(cyc) <= 24:
             return table(head, [row(c) for c in cyc], caption="Each task cycle.")
-        import numpy as np
-
         done = [c for c in cyc if c["complete"]] or cyc
         stat = []
         for lab, fn in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
@@ -576,8 +577,6 @@ def _across(ac: AcrossSessions, fig: Figures) -> str:
                          "pressure_time_constant_s")
              if any(n in r["parameters"] for r in rows)]
     if names:
-        from ..analysis.identify import UNITS
-
         units = {**UNITS, "forearm_inertia_kgm2": "kg·m²"}
         prow = []
         for r in rows:

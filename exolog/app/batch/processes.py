@@ -22,6 +22,7 @@ waiting for ever): the inputs whose results had not come back yet come back as
 from __future__ import annotations
 
 import gc
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -32,7 +33,7 @@ from .local import call_each, local_start_method, process_stats
 
 def _warm_up_spawned() -> None:
     """Pool initializer of spawned workers: import the analyses once, at start."""
-    from .row import warm_up
+    from .row import warm_up  # lazy: the analyses, timed by warm_up
 
     warm_up()
 
@@ -48,8 +49,6 @@ class ProcessPool:
     """``workers`` local processes that Dask's multiprocessing scheduler runs tasks on."""
 
     def __init__(self, workers: int) -> None:
-        import multiprocessing
-
         method = local_start_method()
         self.workers = workers
         self.forked = method == "fork"

@@ -36,12 +36,15 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import math
+import time
 import traceback
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ... import api
+from ...analysis.blas import one_thread
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io import SessionLog
@@ -87,14 +90,11 @@ def warm_up() -> float:
     does not pay the import. The analyses import scipy's optimisers where a fit runs
     (half a second that commands without a fit do not pay): a session always fits.
     """
-    import time
-
     start = time.process_time()
     import scipy.linalg  # noqa: F401  # lazy: timed by warm_up
     import scipy.special  # noqa: F401  # lazy: timed by warm_up
     from scipy import optimize  # noqa: F401  # lazy: timed by warm_up
 
-    from ... import api  # noqa: F401 - the analyses behind session_row
     from ...analysis import autonomy, energy, resim  # noqa: F401  # lazy: timed by warm_up
     from ...analysis.identify import core  # noqa: F401  # lazy: timed by warm_up
 
@@ -313,8 +313,6 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
         parameters, energy and autonomy columns, ``warnings`` (a list of lines),
         ``error`` and ``error_class`` (``None`` when every stage ran).
     """
-    from ...analysis.blas import one_thread
-
     row: dict[str, Any] = {"file": str(path), "sha256": sha256}
     warnings: list[str] = []
     try:
@@ -338,8 +336,7 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
 
 def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
-    from ... import api  # noqa: F401 - the analyses behind session_row
-    from ...analysis.resim import session_model
+    from ...analysis.resim import session_model  # lazy: the analyses, timed by warm_up
 
     log = api.open_log(path)
     warnings.extend(log.warnings)
@@ -382,8 +379,6 @@ def _stage(log: SessionLog, name: str, errors: list[dict[str, str]], warnings: l
 
 def _identify(log: SessionLog, params: DeviceParams | None,
               device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
-    from ... import api  # noqa: F401 - the analyses behind session_row
-
     # a force model the parameters state holds for every session (gains comparable
     # across sessions); without one, identify picks per session and the row says which
     stated = params.values.get("muscle_model") if params is not None else None
@@ -394,8 +389,6 @@ def _identify(log: SessionLog, params: DeviceParams | None,
 
 def _energy(log: SessionLog, params: DeviceParams | None,
             device: DeviceSettings | None) -> tuple[dict[str, Any], list[str]]:
-    from ... import api  # noqa: F401 - the analyses behind session_row
-
     en = api.energy(log, params=params, device=device)
     try:
         aut = api.autonomy(log, params=params, device=device, energy=en)
