@@ -194,7 +194,7 @@ def _folder_error(path: Path, folder: Path, exc: OSError) -> UsageError | Output
                        "nothing was written")
 
 
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
     """Call ``write(fh)`` on a temporary file beside ``path``, then rename it to ``path``.
 
     On any error the temporary file is removed and ``path`` is left as it was; a
@@ -283,7 +283,7 @@ def output_folder(folder: str | Path) -> Iterator[Path]:
 
 
 @functools.lru_cache(maxsize=1)
-def _np_scalar_types() -> tuple[type, ...]:
+def _np_scalar_types() -> tuple[type[Any], ...]:
     """numpy's scalar types, imported on first use: the command line imports this
     module before it sets how numpy starts
     (:func:`exolog.cli.process_environment_defaults`)."""

@@ -73,6 +73,7 @@ def profile(start_rad: float, steps: list[Step], ts: float,
             omega[sel] = 0.0
             continue
         tau = (tk[sel] - t0) / s.duration_s
+        assert s.angle_rad is not None  # a move has a target (Step.__post_init__)
         delta = s.angle_rad - current
         theta[sel] = current + delta * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
         omega[sel] = delta * (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / s.duration_s

@@ -36,13 +36,16 @@ import zlib
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol, cast
 
 import numpy as np
 
 from .._native import I64, I64A, U8A, U64A, kernel_threads, native
 from ..errors import LogError
 from .opcode import KNOWN_OPCODES, MAGIC, PRIVATE_OPCODE_START, Opcode
+
+if TYPE_CHECKING:
+    from typing_extensions import Buffer
 
 __all__ = ["MAX_CHUNK_BYTES", "MAX_CHUNK_RATIO", "Schema", "Channel", "MessageGroup",
            "ChannelSink", "WalkResult", "RecordWalker", "open_regular", "scan_messages",
@@ -114,7 +117,9 @@ class MessageGroup:
     def joined(self) -> Any:
         """Their bytes as one JSON array ``[m1,m2,...]`` (bytes-like)."""
         if self._joined is None:
-            self._joined = memoryview(join_messages(self.src, self.offs, self.lens))
+            # numpy's stubs give ndarray the buffer protocol on Python >= 3.12 only.
+            self._joined = memoryview(cast("Buffer", join_messages(self.src, self.offs,
+                                                                   self.lens)))
         return self._joined
 
     def message(self, i: int) -> bytes:
@@ -204,13 +209,14 @@ def _scan(a: np.ndarray, size: int, pos: int, n: int, cids: np.ndarray, lts: np.
     """
     rec = _REC.unpack_from
     body = _MSG_BODY.unpack_from
+    buf = cast("Buffer", a)  # numpy's stubs: ndarray is a Buffer on Python >= 3.12 only
     c, t, o, ln_ = [], [], [], []
     status = _ST_END
     while pos < size:
         if size - pos < 9:
             status = _ST_STOP
             break
-        op, ln = rec(a, pos)
+        op, ln = rec(buf, pos)
         if ln > size - pos - 9:
             status = _ST_STOP
             break
@@ -220,7 +226,7 @@ def _scan(a: np.ndarray, size: int, pos: int, n: int, cids: np.ndarray, lts: np.
         if ln < _MSG_HEAD - 9:
             status = _ST_STOP
             break
-        cid, _seq, lt = body(a, pos + 9)
+        cid, _seq, lt = body(buf, pos + 9)
         nxt = pos + 9 + ln
         c.append(cid)
         t.append(lt)

@@ -30,7 +30,7 @@ import math
 import re
 import struct
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Literal, Sequence
 
 import numpy as np
 import orjson
@@ -216,7 +216,7 @@ class CdrDecoder:
             regions, end = self._trace(data)
             offsets = [o for o, _, _ in regions]
             little = data[1] & 1 == 1
-            order = "little" if little else "big"
+            order: Literal["little", "big"] = "little" if little else "big"
             leaves = []
             for o, size, fmt in regions:
                 if fmt[-1] in "Ii":
@@ -306,10 +306,10 @@ class CdrDecoder:
             todo = np.flatnonzero(~done)
             if not len(todo) or len(self.templates) >= _MAX_TEMPLATES:
                 break
-            tpl = self.template(group.message(int(todo[0])))
-            if tpl is None:
+            new = self.template(group.message(int(todo[0])))
+            if new is None:
                 break  # that layout is read message by message
-            self.templates.append(tpl)
+            self.templates.append(new)
         # Check the layout reading against the full decoder on this group's ends.
         fast_idx = np.flatnonzero(done)
         for i in sorted({int(fast_idx[0]), int(fast_idx[-1])}) if len(fast_idx) else ():
@@ -545,11 +545,11 @@ def _decode_topic(path: Path, m: ChannelMapping, topic: str,
                                     "'mcap-ros2-support>=0.5,<0.7' for the fast path"))
     for _k, _c, g in pieces:
         got = dec.decode(g)
-        for s in specs:
-            out[s][start:start + len(g)] = got.values[s]
+        for fs in specs:
+            out[fs][start:start + len(g)] = got.values[fs]
         missing.extend((start + i, miss) for i, miss in got.missing)
-        for s, c in got.empty.items():
-            empty[s] = empty.get(s, 0) + c
+        for fs, c in got.empty.items():
+            empty[fs] = empty.get(fs, 0) + c
         _refuse_non_numeric(m, sigs, topic, got)
         start += len(g)
     _report_missing(path, m, sigs, topic, pieces, missing, n, problems)

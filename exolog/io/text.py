@@ -161,6 +161,7 @@ def read_text(path: Path, m: ChannelMapping) -> DecodedLog:
         if src.column not in cols:
             raise LogContentError(f"{m.name}: signals.{sig}: column {src.column!r} is not in "
                                   f"the file; it has: {', '.join(cols)}; fix the mapping", path)
+        assert src.column is not None  # one of the file's columns (checked above)
         unit = units.get(src.column) if src.unit is None else None
         cell = df[src.column]
         # An empty cell is "no sample" (a slower signal's row), unlike a NaN token.

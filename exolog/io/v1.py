@@ -25,7 +25,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence, cast
 
 import numpy as np
 import orjson
@@ -37,6 +37,9 @@ from .align import (Problems, SessionLog, TopicSamples, align_topics,
 from .decoder import DecodedGroup, FieldSpec, decoder_for
 from .logformat import TOPICS, SessionInfo, check_session_facts, iso_utc
 from .reader import Channel, MessageGroup, RecordWalker, Schema, WalkResult
+
+if TYPE_CHECKING:
+    from typing_extensions import Buffer
 
 __all__ = ["MAX_JSON_DEPTH", "V1JsonDecoder", "V1JsonDecoders", "V1Topics", "read_log",
            "read_v1_topics"]
@@ -78,12 +81,14 @@ def _keys(src: np.ndarray, pos: int, end: int, kpos: np.ndarray, klen: np.ndarra
     digit (:func:`_values` checks it is a JSON number). Returns how many keys (at
     most ``cap``, written to ``kpos``/``klen``), 0 if the message is not of that form.
     """
-    o = _OPEN.match(src, pos, end)
+    # numpy's stubs give ndarray the buffer protocol on Python 3.12 and later only.
+    buf = cast("Buffer", src)
+    o = _OPEN.match(buf, pos, end)
     if o is None:
         return 0
     nk, pos = 0, o.end()
     while True:
-        kv = _FIRST_KEY.match(src, pos, end)
+        kv = _FIRST_KEY.match(buf, pos, end)
         if kv is None or nk >= cap:
             return 0
         kpos[nk], klen[nk] = kv.start(1), kv.end(1) - kv.start(1)
@@ -124,7 +129,7 @@ def _tokens(src: np.ndarray, offs: np.ndarray, lens: np.ndarray, keys: list[byte
         found = [pattern.match(m) for m in parts]
         if not all(found):
             return None
-        rows = [m.groups() for m in found]
+        rows: list[Any] = [m.groups() for m in found if m is not None]  # all are (checked above)
     else:
         s = bytes([sep])
         body = s + s.join(parts)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -661,7 +661,7 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
     for i, L in enumerate(logs):
         fp = {}
         if "idim" in estimates:
-            fp["idim_torque_validation"] = idim_res.per_log_fit_percent[i]
+            fp["idim_torque_validation"] = estimates["idim"].per_log_fit_percent[i]
         if didim_res is not None:
             fp["didim_angle_validation"] = didim_res.per_log_fit_percent[i]
         infos.append(LogInfo(
@@ -690,15 +690,16 @@ def _report(st: _State, sessions, req, free_names, fits, model, why_model,
 
 
 def _widen(final: MethodResult, idim: MethodResult | None, didim: MethodResult | None
-           ) -> dict[str, dict[str, object]]:
+           ) -> dict[str, dict[str, Any]]:
     """Apply :func:`checks.widen_std` to the reported stds (in place); what changed."""
-    out: dict[str, dict[str, object]] = {}
+    out: dict[str, dict[str, Any]] = {}
     white = final.whiteness
     rho = final.residual_rho if white is not None and not white.white else None
     other_res = didim if final.method.startswith("idim") else idim
     for n in final.free:
         other = None
         if idim is not None and didim is not None and n in idim.free and n in didim.free:
+            assert other_res is not None  # one of the two, both not None here
             other = (final.values[n], other_res.values[n], other_res.stds[n])
         sd, why = widen_std(final.stds[n], rho, other)
         if why:
@@ -708,7 +709,7 @@ def _widen(final: MethodResult, idim: MethodResult | None, didim: MethodResult |
 
 
 def _parameters(st: _State, final: MethodResult, model: str,
-                widening: dict[str, dict[str, object]], didim_ran: bool
+                widening: dict[str, dict[str, Any]], didim_ran: bool
                 ) -> dict[str, ParameterEstimate]:
     opts, values, reasons = st.opts, st.values, st.reasons
     fixed = opts.fixed

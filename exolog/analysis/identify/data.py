@@ -222,7 +222,7 @@ def gate_schedule(theta: np.ndarray, theta_gate: np.ndarray, theta0: float
     for k, tc in zip(ks, tcs):
         kk = int(math.floor(tc))
         old = gate_start[k]
-        for j in range(max(k - 1, 0), min(k + 3, n)):
+        for j in range(max(int(k) - 1, 0), min(int(k) + 3, n)):
             gate_start[j] = old if j <= tc else 1.0 - old
         if 0 <= kk < n:
             frac[kk] = tc - kk
@@ -276,9 +276,9 @@ def sign_width(theta_gate: np.ndarray, runs: list[tuple[int, int]], ts: float) -
     return SIGN_SMOOTH_RAD_S if not width > 0 else min(SIGN_SMOOTH_RAD_S, width)
 
 
-def _signal(log: SessionLog, name: str, n: int) -> np.ndarray | None:
-    if not log.has(name):
-        return None
+def _signal(log: SessionLog, name: str, n: int) -> np.ndarray:
+    """Signal ``name``, which the actuators found (:func:`session_actuators`) say
+    the log has."""
     return np.asarray(log.signals[name], dtype=np.float64)
 
 
@@ -407,6 +407,7 @@ def _filter_angle(theta: np.ndarray, valid_runs: list[tuple[int, int]], ts: floa
             theta_gate[a:b] = sosfiltfilt(sos_g, theta[a:b])
 
     found, _ = in_threads([idim, gate], SPLIT_THREADS)
+    assert found is not None  # idim's result: gate returns None
     return found
 
 

@@ -441,6 +441,7 @@ class DidimProblem:
             ns = len(sg.starts)
             if ns == 0:
                 continue
+            assert sim.dth is not None and sim.dp is not None  # tangents=True above
             da = sim.dth[:, self.j]
             if Q is None:
                 da = self.P.T @ da

@@ -40,8 +40,8 @@ def coefficients(vals: dict[str, float], model: str, dJ: float = 0.0, dG: float 
                  ) -> np.ndarray:
     """The coefficient vector ``w`` of the regressor columns for one log."""
     w = np.zeros(N_COLUMNS)
-    for n, c in _LINEAR_COL.items():
-        w[c] = vals[n]
+    for n, col in _LINEAR_COL.items():
+        w[col] = vals[n]
     w[COL_J] += dJ
     w[COL_G] += dG
     k1, k2 = vals["muscle1_gain_N_per_bar"], vals["muscle2_gain_N_per_bar"]
@@ -190,7 +190,7 @@ def _fit_shape(data: IdimData, vals: dict[str, float], lin: list[str], shape: li
     """Shape parameters by variable projection: a grid, then L-BFGS-B from its best."""
     lo = np.array([LOWER[n] for n in shape])
     hi = np.array([UPPER[n] for n in shape])
-    scale = None
+    scale: float  # set below, before the first call of cost
 
     def cost(x: np.ndarray) -> float:
         v = dict(vals)

@@ -31,8 +31,8 @@ def format_identification(result: IdentificationResult) -> str:
         names = list(dict.fromkeys(n for m in r.estimates.values() for n in m.free))
         for n in names:
             cells = []
-            for m in r.estimates.values():
-                cells.append(f"{m.values[n]:12.6g} ± {m.stds[n]:<7.2g}" if n in m.free
+            for est in r.estimates.values():
+                cells.append(f"{est.values[n]:12.6g} ± {est.stds[n]:<7.2g}" if n in est.free
                              else f"{'':>22}")
             lines.append(f"{n:<26} " + " ".join(f"{c:>22}" for c in cells))
     if len(r.model_comparison) > 1:

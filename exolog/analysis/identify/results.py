@@ -125,7 +125,7 @@ class IdentificationResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
-        est = {}
+        est: dict[str, dict[str, Any]] = {}
         for m, r in self.estimates.items():
             est[m] = {n: {"value": r.values[n], "std": r.stds.get(n),
                           "naive_std": r.naive_stds.get(n)} for n in r.free}

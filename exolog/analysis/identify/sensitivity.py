@@ -326,7 +326,7 @@ def _input(a: np.ndarray, dtype: type, shape: tuple[int, ...] | None, name: str
            ) -> np.ndarray:
     """``a`` as a C-contiguous array of ``dtype`` (copied only if it is not one), of
     ``shape`` if given."""
-    out = np.ascontiguousarray(a, dtype=dtype)
+    out: np.ndarray = np.ascontiguousarray(a, dtype=dtype)
     if shape is not None and out.shape != shape:
         raise ValueError(f"{name} has shape {out.shape}, the kernel needs {shape}")
     return out
