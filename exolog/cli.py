@@ -23,13 +23,16 @@ import sys
 import traceback
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import click
 
 from .analysis.batch.cluster import DEFAULT_LOCAL, LOCAL_BACKENDS
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
+
+if TYPE_CHECKING:
+    from .analysis.plan import PlanReport
 
 #: What ``report --format`` writes.
 REPORT_FORMATS = ("html", "pdf", "json")
@@ -103,7 +106,7 @@ def _inputs(kwargs: dict[str, Any]) -> list[Path]:
     return out
 
 
-def _one_line(text: str, limit: int = 300) -> str:
+def _one_line(text: object, limit: int = 300) -> str:
     text = " ".join(str(text).split())
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
@@ -771,7 +774,7 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
         click.echo(format_plan(report))
 
 
-def _air_model(report: object) -> str:
+def _air_model(report: PlanReport) -> str:
     """The air model a plan assumed, in words (the device's volume growth)."""
     from .analysis.device import DeviceSettings
 

@@ -289,6 +289,7 @@ def format_remaining(r: Remaining) -> list[str]:
     if r.battery_source == "log" and r.state_of_charge_end is not None:
         s0, s1, r0 = r.state_of_charge_start, r.state_of_charge_end, \
             r.battery_internal_resistance_ohm
+        assert s0 is not None  # the battery fit gives the start and end charges together
         lines.append(f"  battery  {_range(r.battery_h)} to the cut-off; charge "
                      f"{100 * s0.value:.0f} ± {100 * s0.std:.0f} % at the start, "
                      f"{100 * s1.value:.0f} ± {100 * s1.std:.0f} % now; R0 {r0.value:.3f} ± "

@@ -72,7 +72,9 @@ def time_left(report: AutonomyReport) -> tuple[dict, dict | None, dict | None, s
     def flat(x: float | None) -> dict | None:
         return None if x is None else {"p10": x, "p50": x, "p90": x}
 
-    return flat(a.operating_h), flat(a.battery_h), flat(a.air_h), a.limiting, "full charge"
+    op = flat(a.operating_h)
+    assert op is not None  # the operating time is always a number
+    return op, flat(a.battery_h), flat(a.air_h), a.limiting, "full charge"
 
 
 def ends_with_footer(path: Path) -> bool:

@@ -58,7 +58,7 @@ class Evaluation:
     tracking_rms_deg: float
     tracking_max_deg: float
     motor_rms_torque_Nm: float
-    chatter: dict[str, str]
+    chatter: dict[str, str | None]
     motor_saturated: bool
     air_NL_per_cycle: float
     feasible: bool = False
@@ -173,7 +173,7 @@ FRONT_SPAN = 5.0
 
 
 def pareto_front(evals: list[Evaluation], max_error_deg: float = math.inf
-                 ) -> list[dict[str, float]]:
+                 ) -> list[dict[str, Any]]:
     """The longest operating time against the tracking error: the settings that meet
     every constraint but the error's, none of them beaten on both, up to
     :data:`FRONT_SPAN` times ``max_error_deg``."""
@@ -265,8 +265,14 @@ def search(task: Any, p: ModelParams, d: DeviceSettings, max_error_deg: float,
                                         mp_context=multiprocessing.get_context("fork"))
     else:
         pool = ThreadPoolExecutor(max_workers=n)
+
+    def objective(x: np.ndarray) -> float:  # a def: mypy infers no lambda for scipy's stub
+        return _score(one(_rounded(x)))
+
     with pool:
-        differential_evolution(lambda x: _score(one(_rounded(x))), bounds, x0=x0,
+        # scipy takes (min, max) pairs; scipy-stubs list only Bounds or two arrays.
+        differential_evolution(objective, bounds,  # type: ignore[arg-type]
+                               x0=x0,
                                popsize=popsize, maxiter=maxiter, seed=seed, polish=False,
                                tol=1e-3, updating="deferred", workers=generation(pool),
                                init="sobol")

@@ -72,7 +72,7 @@ import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, overload
 
 import numpy as np
 
@@ -241,6 +241,12 @@ def parse_step(text: str, current_rad: float, where: str, path: Path) -> TaskSte
                       f"{', '.join(STEP_FORMS)}", path)
 
 
+@overload
+def _number(doc: dict, key: str, path: Path, default: float) -> float: ...
+@overload
+def _number(doc: dict, key: str, path: Path, default: None = None) -> float | None: ...
+
+
 def _number(doc: dict, key: str, path: Path, default: float | None = None) -> float | None:
     if key not in doc:
         return default
@@ -297,6 +303,7 @@ def load_task(path: str | Path) -> Task:
         ms = None
     else:
         ms = _number(doc, "min_supply_bar", path)
+        assert ms is not None  # the key is there (it is not "auto")
         if ms < 0:
             raise ConfigError(f"min_supply_bar must be >= 0 or \"auto\", got {ms:g}", path)
     tank = _number(doc, "tank_start_bar", path)
@@ -439,6 +446,7 @@ def _extended(t: EnergyTotals, tail: EnergyTotals, extra_s: float) -> EnergyTota
 def cycle_energy(tr: Trajectory, setup: _Setup, d: DeviceSettings) -> CycleResult:
     """Energy over the cycle part of a simulated run (the warm-up left out)."""
     p = tr.params
+    assert p is not None  # closed_loop records the plant it simulated
     ts = p.sample_time_s
     a = setup.first
     air = trajectory_air_ticks_NL(tr, d)
@@ -505,6 +513,7 @@ def sample_params(p: ModelParams, stds: dict[str, float], n: int,
     draws = {}
     for name, std in stds.items():
         mean = base.get(name, getattr(p, name, None))
+        assert mean is not None  # every uncertain name is a model parameter
         # Cut at the physical range too: a wide std must not draw an impossible device,
         # and an inertia under a tenth of the nominal one makes a stiff arm the
         # simulation cannot follow (it diverges; a std that wide says "unidentified").
@@ -605,6 +614,7 @@ OTHER_LIMITS = (("air", "air_h", "cycles_air"),
 
 def _circuit_battery(a: Autonomy, d: DeviceSettings, c: CycleResult) -> None:
     """``a`` with the battery of the pack's circuit: hours to the cut-off, not V·A·h."""
+    assert c.battery_h_per_Ah is not None  # the caller checks
     a.battery_h = d.battery_capacity_Ah * c.battery_h_per_Ah
     a.battery_usable_J = a.battery_h * 3600.0 * a.battery_W
     a.cycles_battery = a.battery_usable_J / c.totals.battery_J if c.totals.battery_J > 0 \
@@ -637,6 +647,7 @@ def _project(d: DeviceSettings, task: Task, c: CycleResult,
     if a.cycles_air is not None and math.isfinite(a.cycles_air) and cyc_NL > 0:
         a.cycles_air = max(a.air_usable_NL - c.startup_air_NL, 0.0) / cyc_NL
         heat = math.inf if a.cycles_motor_heat is None else a.cycles_motor_heat
+        assert a.cycles_battery is not None  # autonomy() sets it with the cycle
         a.cycles = int(math.floor(min(a.cycles_battery, a.cycles_air, heat)))
     return a
 
@@ -700,6 +711,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
     for nm in names:
         settings = task.controller_settings.get(nm)
         c = simulate_cycle(p, nm, setup, d, settings)
+        assert c.duty_W is not None  # a simulated cycle keeps its ticks
         c.battery_h_per_Ah = battery_h_per_Ah(c.duty_W, p.sample_time_s, st.soc, pack)
         ms, src = resolve_min_supply(d, c.highest_pressure_bar, task.min_supply_bar)
         if ms >= d.tank_start_pressure_bar and task.start_state is not None:
@@ -737,6 +749,7 @@ def run_plan(task: Task, params: DeviceParams | None = None,
             def one(q: ModelParams, start: Any, nm: str = nm, settings: Any = settings,
                     ctrl_model: Any = ctrl_model) -> tuple[CycleResult, float, str]:
                 cr = simulate_cycle(q, nm, setup, d, settings, controller_model=ctrl_model)
+                assert cr.duty_W is not None  # a simulated cycle keeps its ticks
                 cr.battery_h_per_Ah = battery_h_per_Ah(cr.duty_W, q.sample_time_s, start.soc,
                                                        start.model(pack))
                 cr.duty_W = None   # a sample keeps its answer, not its ticks
@@ -799,6 +812,7 @@ def format_plan(r: PlanReport) -> str:
              f"  model J = {r.params.J_kgm2:.4f} kg·m², ts = {r.params.sample_time_s * 1e3:g} ms"]
     st = r.start
     if st is not None and (st.source != "task file" or st.soc < 1.0 or st.tank_bar is not None):
+        assert r.device is not None  # run_plan sets it
         tank = st.tank_bar if st.tank_bar is not None else r.device.tank_start_pressure_bar
         lines.append(f"  start ({st.source}): charge {100 * st.soc:.0f}"
                      f"{f' ± {100 * st.soc_std:.0f}' if st.soc_std else ''} %, tank "
@@ -827,6 +841,7 @@ def format_plan(r: PlanReport) -> str:
                  f"usable air {a0.air_usable_NL:.1f} NL, battery {a0.battery_usable_J / 3600:.1f} Wh")
     for run in r.runs:
         if run.task_cycles is not None:
+            assert run.task_battery_J is not None  # set with the task's cycles
             lines.append(f"task under {run.controller}: {run.task_cycles} cycles, "
                          f"{run.task_h:.2f} h, {run.task_battery_J / 3600:.2f} Wh, "
                          f"{run.task_air_NL:.2f} NL (start-up fill "
@@ -836,9 +851,9 @@ def format_plan(r: PlanReport) -> str:
         f"{ph:>8}" for ph in PHASE_NAMES)
     lines += [head, "-" * len(head)]
     for run in r.runs:
-        c = run.cycle
-        lines.append(f"{run.controller:<18} {c.motor_rms_torque_Nm:8.2f}  " + " ".join(
-            f"{c.chatter.get(ph) or '—':>8}" for ph in PHASE_NAMES))
+        cr = run.cycle
+        lines.append(f"{run.controller:<18} {cr.motor_rms_torque_Nm:8.2f}  " + " ".join(
+            f"{cr.chatter.get(ph) or '—':>8}" for ph in PHASE_NAMES))
     d = r.resolved.device
     if d is not None:
         lines.append(f"motor RMS: the largest over its {d.motor_thermal_time_constant_s:g} s "

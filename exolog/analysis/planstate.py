@@ -18,6 +18,7 @@ voltages do not depend on it), so a plan keeps it per A·h and the sizing scales
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -76,6 +77,14 @@ def task_state(soc_start: float | None, tank_start_bar: float | None) -> StartSt
     """The start a task file states (full and the device's tank where it states none)."""
     return StartState(soc=1.0 if soc_start is None else float(soc_start),
                       tank_bar=tank_start_bar)
+
+
+@overload
+def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: float,
+                     m: BatteryModel) -> float: ...
+@overload
+def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: np.ndarray,
+                     m: BatteryModel) -> float | np.ndarray: ...
 
 
 def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: float | np.ndarray,

@@ -32,7 +32,7 @@ from .device import DeviceSettings
 from .draws import percentiles
 
 if TYPE_CHECKING:
-    from .plan import ControllerPlan, Task
+    from .plan import ControllerPlan, CycleResult, Task
 
 #: Battery capacities are searched in steps of this (a pack's capacities come in
 #: steps of a cell's; a tenth of an A·h is finer than any).
@@ -71,7 +71,7 @@ def p10(run: "ControllerPlan", task: "Task", d: DeviceSettings, key: str) -> flo
     """
     from .plan import PERCENTILES, _project
 
-    def hours(c: object, ms: float, src: str) -> float:
+    def hours(c: CycleResult, ms: float, src: str) -> float:
         v = getattr(_project(d, task, c, ms, src), key)
         return math.inf if v is None else v
 

@@ -10,6 +10,7 @@ with no page (``--format json``) imports none of the drawing modules.
 from __future__ import annotations
 
 import json
+import operator
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,7 +84,8 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     files: dict[str, Path] = {}
     with output_folder(out_dir):
         for fmt, blob in blobs.items():
-            files[fmt] = atomic_write(out_dir / f"report.{fmt}", lambda fh, b=blob: fh.write(b))
+            files[fmt] = atomic_write(out_dir / f"report.{fmt}",
+                                      operator.methodcaller("write", blob))
     return ReportOutcome(files, summary, rep.warnings + notes, rep)
 
 

@@ -12,6 +12,11 @@ Nothing in this module imports matplotlib: the style is a dictionary handed to
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
+
 COLUMN_IN = 3.5
 PAGE_IN = 7.0
 FONT_PT = 8.0
@@ -35,7 +40,7 @@ COLOURS = {
 #: Light fills of the phases, behind the curves.
 PHASE_FILL = {"lift": "#FCE8B2", "hold": "#E4E4E4", "lower": "#D4ECD9", "rest": "#FFFFFF"}
 
-RC = {
+RC: dict[RcKeyType, Any] = {
     "font.family": "sans-serif",
     "font.sans-serif": ["DejaVu Sans", "Liberation Sans", "Arial"],
     "font.size": FONT_PT,
