@@ -127,7 +127,7 @@ class SessionPage:
         return self.head("session", "Session and data quality") + _kv(rows)
 
     def tracking(self) -> str:
-        t = self.r.sections.get("tracking")
+        t = self.r.sections["tracking"]
         out = [self.head("tracking", "Tracking")]
         if not t.available:
             return out[0] + _na(t.reason)
@@ -172,7 +172,7 @@ class SessionPage:
         return "".join(out)
 
     def control(self) -> str:
-        c = self.r.sections.get("control")
+        c = self.r.sections["control"]
         out = [self.head("control", "Commands and pressures")]
         if not c.available:
             return out[0] + _na(c.reason)
@@ -193,7 +193,7 @@ class SessionPage:
         return "".join(out) + _kv(rows)
 
     def human(self) -> str:
-        h = self.r.sections.get("human")
+        h = self.r.sections["human"]
         out = [self.head("human", "The user's torque and the joint's")]
         if not h.available:
             return out[0] + _na(h.reason)
@@ -207,7 +207,7 @@ class SessionPage:
         return "".join(out)
 
     def identification(self) -> str:
-        d = self.r.sections.get("identification")
+        d = self.r.sections["identification"]
         out = [self.head("identification", "Identified parameters")]
         if not d.available:
             return out[0] + _na(d.reason)
@@ -267,7 +267,7 @@ class SessionPage:
         return "".join(out)
 
     def energy(self) -> str:
-        e = self.r.sections.get("energy")
+        e = self.r.sections["energy"]
         out = [self.head("energy", "Energy and air")]
         if not e.available:
             return out[0] + _na(e.reason)
@@ -346,7 +346,7 @@ class SessionPage:
                 + table(head, [row(c) for c in cyc[:5] + cyc[-5:]]))
 
     def autonomy(self) -> str:
-        a = self.r.sections.get("autonomy")
+        a = self.r.sections["autonomy"]
         out = [self.head("autonomy", "Autonomy")]
         if not a.available:
             return out[0] + _na(a.reason)
