@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import LogError, UsageError
 from ..extras import require
 from ..fileio import atomic_write
-from .align import SessionLog
+from .session import SessionLog
 from .logformat import SIGNAL_NAMES, TOPICS, schema_bytes
 from .logs import decode_log
 from .mapping import ChannelMapping
@@ -198,7 +198,7 @@ def write_resim_mcap(output: str | Path, log: SessionLog, result: Any,
     """
     from mcap.writer import CompressionType, Writer
 
-    from .. import __version__
+    from .._version import __version__
 
     output = Path(output)
     src = Path(log.path)
