@@ -102,9 +102,8 @@ def identify(sessions: "SessionLog | Sequence[SessionLog]", free: Iterable[str] 
     """
     from .analysis.identify import identify_logs
 
-    if not isinstance(sessions, (list, tuple)):
-        sessions = [sessions]
-    return identify_logs(list(sessions), free=None if free is None else list(free),
+    logs = list(sessions) if isinstance(sessions, Sequence) else [sessions]
+    return identify_logs(logs, free=None if free is None else list(free),
                          fixed=dict(fixed or {}), method=method, validate=validate,
                          params=params, device=device, progress=progress,
                          muscle_model=muscle_model)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -47,8 +48,8 @@ class Estimate:
     std: float
     source: str = "identified"
 
-    def to_dict(self, with_source: bool = False) -> dict:
-        out = {"value": self.value, "std": self.std}
+    def to_dict(self, with_source: bool = False) -> dict[str, Any]:
+        out: dict[str, Any] = {"value": self.value, "std": self.std}
         if with_source:
             out["source"] = self.source
         return out

@@ -175,7 +175,7 @@ def run_fleet(inputs: list[str], out_dir: Path, page: FleetPage, workers: int | 
             raise
     clock.lap("close_wait")
     clock.laps.pop("analyse", None)  # its parts are "hash" and "sessions"
-    timings = {f"{k}_s": v for k, v in clock.laps.items()}
+    timings: dict[str, Any] = {f"{k}_s": v for k, v in clock.laps.items()}
     timings["driver_cpu_s"] = clock.cpu
     timings.update(total_s=time.perf_counter() - t0, driver=process_stats(),
                    workers=worker_stats)

@@ -59,8 +59,9 @@ BRAID_ANGLE_DEG = 22.5
 VENTED_BAR = 0.05
 
 
-def _braid(eps: np.ndarray | float, cos_a0: float) -> np.ndarray | float:
-    """``sin² α cos α`` of an ideal braid at contraction ``eps`` (unnormalised volume)."""
+def _braid(eps: np.ndarray | float, cos_a0: float) -> np.ndarray:
+    """``sin² α cos α`` of an ideal braid at contraction ``eps`` (unnormalised volume; an
+    array, 0-d for a number)."""
     x = (1.0 - np.asarray(eps, dtype=np.float64)) * cos_a0
     return (1.0 - x * x) * x
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import Sequence, overload
 
 import numpy as np
 
@@ -141,11 +141,21 @@ class BatteryModel:
     def full_V(self) -> float:
         return self.ocv_V[-1]
 
-    def ocv(self, soc: np.ndarray | float) -> np.ndarray:
+    @overload
+    def ocv(self, soc: float) -> float: ...
+    @overload
+    def ocv(self, soc: np.ndarray) -> np.ndarray: ...
+
+    def ocv(self, soc: np.ndarray | float) -> np.ndarray | float:
         """Open-circuit voltage at ``soc`` (clipped to the curve's ends), V."""
         return np.interp(soc, self.soc, self.ocv_V)
 
-    def soc_at(self, ocv_V: np.ndarray | float) -> np.ndarray:
+    @overload
+    def soc_at(self, ocv_V: float) -> float: ...
+    @overload
+    def soc_at(self, ocv_V: np.ndarray) -> np.ndarray: ...
+
+    def soc_at(self, ocv_V: np.ndarray | float) -> np.ndarray | float:
         """The state of charge whose open-circuit voltage is ``ocv_V`` (clipped to 0..1)."""
         return np.interp(ocv_V, self.ocv_V, self.soc)
 

@@ -604,7 +604,7 @@ def motor_electrical_power_W(torque_Nm: np.ndarray, omega_rad_s: np.ndarray,
     return np.maximum(shaft / d.drive_efficiency, 0.0)
 
 
-def air_mass_kg(pressure_rise_bar: np.ndarray, d: DeviceSettings) -> np.ndarray:
+def air_mass_kg(pressure_rise_bar: np.ndarray | float, d: DeviceSettings) -> np.ndarray:
     """Air mass drawn for positive pressure increments (bar) of one muscle, isothermal."""
     return np.asarray(pressure_rise_bar) * 1e5 * d.muscle_air_volume_m3 / (
         d.r_air_J_per_kgK * d.air_temperature_K)

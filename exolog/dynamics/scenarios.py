@@ -274,6 +274,7 @@ def _battery_and_tank(tr: Trajectory, d: DeviceSettings, valve_driven: np.ndarra
     from .battery import BatteryModel, discharge
 
     p = tr.params
+    assert p is not None  # the closed loop records its parameters
     ts = p.sample_time_s
     tau = tr.motor_torque_Nm
     omega_mean = tr.motor_work_J / np.where(np.abs(tau) > 0, tau, np.inf) / ts
@@ -306,6 +307,7 @@ def _power_topic(tr: Trajectory, d: DeviceSettings, log_ns: np.ndarray, pt: Powe
     averages), with a little noise; the tank pressure is sampled.
     """
     p = tr.params
+    assert p is not None  # the closed loop records its parameters
     ts = p.sample_time_s
     n = len(log_ns)
     every = max(1, int(round(0.1 / ts)))
@@ -410,6 +412,7 @@ def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
         if not to_cutoff or tr["time_to_cutoff_s"] is not None or after_log_s > 48 * 3600.0:
             return sim
         # long enough to empty the pack at the rate the run drew it (the cut-off comes first)
+        assert n_log is not None  # set whenever the run goes on after the log
         used = tr["state_of_charge_start"] - tr["soc_after_run"]
         run_s = n_log * p.sample_time_s + after_log_s
         after_log_s = max(2.0 * after_log_s, 1.1 * run_s * tr["state_of_charge_start"]
@@ -476,6 +479,9 @@ def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log:
     ms = device.min_supply_bar if device.min_supply_bar is not None else \
         est_high + device.valve_margin_bar
     energy_truth.update(_after_log(pt, n, ts, device, ms))
+    # the closed loop ran with sensors: it records what they measured
+    assert tr.theta_meas_rad is not None and tr.omega_meas_rad_s is not None
+    assert tr.p_meas_bar is not None
     streams = [
         Stream("/exo/joint", log_ns, {"angle_rad": tr.theta_meas_rad,
                                       "velocity_rad_s": np.round(tr.omega_meas_rad_s, 6)}),
@@ -499,7 +505,7 @@ def _simulate(sc: Scenario, p: ModelParams, seed: int, dur: float | None, n_log:
 
 def _head(tr: Trajectory, n: int) -> Trajectory:
     """The first ``n`` ticks of a run."""
-    cut = {}
+    cut: dict[str, Any] = {}
     for f in ("t_s", "theta_rad", "omega_rad_s", "p_bar", "u", "motor_work_J",
               "pressure_rise_bar", "theta_meas_rad", "omega_meas_rad_s", "p_meas_bar"):
         v = getattr(tr, f)

@@ -700,6 +700,55 @@ def truncation_message(res: Any, salvaged: int = 0) -> str | None:
             "logging?); recovered {end_s} s" + note + ", the rest is lost")
 
 
+def _align_topic(topic: str, acc: TopicSamples,
+                 assembled: tuple[np.ndarray, dict[str, np.ndarray], int, int] | None,
+                 timed: TopicQuality | None, grid: _Grid, scratch: _Scratch,
+                 wrap_angle: bool | None, probs: Problems
+                 ) -> tuple[TopicQuality, dict[str, np.ndarray], dict[str, np.ndarray] | None,
+                            np.ndarray | None, int]:
+    """One topic on the grid: ``(quality, signals by field, power_raw, joint stamps, bytes)``.
+
+    ``power_raw`` is the ``/exo/power`` samples on their own base (else None), the stamps
+    the ``/exo/joint`` stamp kept in each slot (else None), and ``bytes`` what the
+    topic's decoded pieces held (freed when this returns). ``assembled``: the topic's
+    samples already joined (the joint's, for the grid), else they are joined here;
+    ``timed``: its timing already measured.
+    """
+    times, cols, ooo, back = assembled if assembled is not None else acc.assemble()
+    q = TopicQuality(topic, count=len(times),
+                     fields=sorted(acc.seen, key=TOPICS[topic].fields.index))
+    q.out_of_order = ooo
+    if ooo:
+        probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
+                                  f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
+    if timed is not None:
+        q.rate_hz, q.interval_s = timed.rate_hz, timed.interval_s
+    else:
+        _timing(times, q, scratch)
+    rel_s = _RelTimes(times, grid.t0)
+    q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
+    q.duration_s = q.last_s - q.first_s
+    for f in TOPICS[topic].required_fields:
+        if f not in acc.seen:
+            probs.add("field", f"{topic}: field {f} is absent from every message; "
+                               f"{SIGNAL_NAMES[topic][f]} is not available")
+    _unwrap_angle(topic, cols, rel_s, wrap_angle, probs)
+    _check_values(topic, cols, rel_s, q, probs, acc)
+    out: dict[str, np.ndarray] = {}
+    power_raw = stamps = None
+    if topic == "/exo/power":
+        power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out, scratch)
+    else:
+        slots = _on_slots(times, grid, q.interval_s.get("median"), scratch)
+        is_joint = topic == "/exo/joint"
+        if slots is not None:
+            stamps = _put_on_slots(topic, times, cols, slots, grid, q, probs, out, is_joint)
+        else:
+            _resample(topic, times, cols, grid, q, probs, out)
+            stamps = np.full(grid.n, -1, np.int64) if is_joint else None
+    return q, out, power_raw, stamps, q.count * 8 * (1 + len(cols))
+
+
 def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo | None,
                  probs: Problems, *, strict: bool, session_count: int,
                  truncation: str | None, bytes_lost: int, size_bytes: int,
@@ -729,46 +778,18 @@ def align_topics(path: Path, samples: dict[str, TopicSamples], info: SessionInfo
         acc = samples.get(topic)
         if acc is None:
             continue
-        times = cols = None  # the last topic's columns go before this one's are joined
-        times, cols, ooo, back = assembled.pop(topic, None) or acc.assemble()
-        q = topics[topic] = TopicQuality(topic, count=len(times), fields=sorted(
-            acc.seen, key=TOPICS[topic].fields.index))
-        q.out_of_order = ooo
-        if ooo:
-            probs.add("out_of_order", f"{topic}: log_time goes backwards {ooo} times, first "
-                                      f"at {(back - grid.t0) / 1e9:.2f} s; sorted by time")
-        if topic in timed:
-            q.rate_hz, q.interval_s = timed[topic].rate_hz, timed[topic].interval_s
-        else:
-            _timing(times, q, scratch)
-        rel_s = _RelTimes(times, grid.t0)
-        q.first_s, q.last_s = float(rel_s[0]), float(rel_s[-1])
-        q.duration_s = q.last_s - q.first_s
-        for f in TOPICS[topic].required_fields:
-            if f not in acc.seen:
-                probs.add("field", f"{topic}: field {f} is absent from every message; "
-                                   f"{SIGNAL_NAMES[topic][f]} is not available")
-        _unwrap_angle(topic, cols, rel_s, wrap_angle, probs)
-        _check_values(topic, cols, rel_s, q, probs, acc)
-        out: dict[str, np.ndarray] = {}
-        if topic == "/exo/power":
-            power_raw = _put_power(topic, times, cols, rel_s, grid, q, probs, out, scratch)
-        else:
-            slots = _on_slots(times, grid, q.interval_s.get("median"), scratch)
-            is_joint = topic == "/exo/joint"
-            if slots is not None:
-                stamps = _put_on_slots(topic, times, cols, slots, grid, q, probs, out,
-                                       is_joint)
-            else:
-                _resample(topic, times, cols, grid, q, probs, out)
-                stamps = np.full(grid.n, -1, np.int64) if is_joint else None
-            del slots
-            if is_joint:
-                joint_stamp_ns = stamps
+        # a function per topic: its decoded pieces are freed when it returns
+        q, out, raw, stamps, held = _align_topic(
+            topic, acc, assembled.pop(topic, None), timed.get(topic), grid, scratch,
+            wrap_angle, probs)
+        topics[topic] = q
         for f, v in out.items():
             signals[SIGNAL_NAMES[topic][f]] = v
-        held = q.count * 8 * (1 + len(cols))  # the topic's decoded pieces, freed by now
-        times = cols = out = rel_s = None
+        if topic == "/exo/power":
+            power_raw = raw
+        elif topic == "/exo/joint":
+            joint_stamp_ns = stamps
+        del out
         if held >= _TRIM_BYTES:
             trim()  # give their pages back
     missing, ruled_out = _ruled_out(topics, probs)

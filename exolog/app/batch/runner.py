@@ -231,7 +231,7 @@ def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
                     [_finite(r.get(f"{q}_std")) for r in rs])
                 for q in quantities}
         failed = sum(1 for r in by_device[dev] if r.get("error"))
-        models = sorted({r.get("muscle_model") for r in rs if isinstance(r.get("muscle_model"), str)})
+        models = sorted({m for r in rs if isinstance(m := r.get("muscle_model"), str)})
         devices[dev] = {
             "sessions": len(by_device[dev]), "analysed": len(by_device[dev]) - failed,
             "failed": failed, "muscle_models": models, "muscle_model_of_trends": model,
