@@ -7,7 +7,7 @@ session's end, with its std, and the pack's circuit as the log shows it (R0 and
 the RC pair identified from ``/exo/power``), the tank's end pressure and the leak
 it shows (:func:`exolog.analysis.remaining.session_end_state`).
 
-The plan's battery is the circuit of :mod:`exolog.analysis.battery` (open-circuit
+The plan's battery is the circuit of :mod:`exolog.dynamics.battery` (open-circuit
 voltage curve, R0, RC pair, cut-off) run under the simulated cycle's power, tick by
 tick, repeated: the time from the start charge until the terminal voltage under
 the cycle's peaks first falls below the cut-off (:func:`battery_h_per_Ah`). That
@@ -18,11 +18,12 @@ voltages do not depend on it), so a plan keeps it per A·h and the sizing scales
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
-from .battery import BatteryModel, time_to_cutoff
-from .device import DeviceSettings
+from ..dynamics.battery import BatteryModel, time_to_cutoff
+from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..io import SessionLog
 
@@ -76,6 +77,14 @@ def task_state(soc_start: float | None, tank_start_bar: float | None) -> StartSt
     """The start a task file states (full and the device's tank where it states none)."""
     return StartState(soc=1.0 if soc_start is None else float(soc_start),
                       tank_bar=tank_start_bar)
+
+
+@overload
+def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: float,
+                     m: BatteryModel) -> float: ...
+@overload
+def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: np.ndarray,
+                     m: BatteryModel) -> float | np.ndarray: ...
 
 
 def battery_h_per_Ah(duty_W: np.ndarray, dt_s: float, soc0: float | np.ndarray,
