@@ -287,7 +287,7 @@ def _np_scalar_types() -> tuple[type[Any], ...]:
     """numpy's scalar types, imported on first use: the command line imports this
     module before it sets how numpy starts
     (:func:`exolog.cli.process_environment_defaults`)."""
-    import numpy as np  # lazy: numpy, set up by the CLI first
+    import numpy as np  # lazy: numpy starts after the CLI sets it up
 
     return (np.floating, np.integer, np.bool_)
 
