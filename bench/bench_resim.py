@@ -39,7 +39,7 @@ BASELINE = r"""
 import sys, time
 import numpy as np
 from exolog.io import read_log
-from exolog.analysis.resim import session_model
+from exolog.analysis.session import session_model
 from exolog.dynamics.simulate import closed_loop
 log = read_log(sys.argv[1])
 n = int(float(sys.argv[2]) / log.sample_time_s)
@@ -68,7 +68,8 @@ def main() -> None:
     cli, base = runs["cli"], runs["base"]
 
     from exolog.io import read_log
-    from exolog.analysis.resim import resimulate, session_model
+    from exolog.analysis.resim import resimulate
+    from exolog.analysis.session import session_model
     from exolog.dynamics.simulate import closed_loop
 
     resimulate(read_log(SAMPLE))  # imports, first calls

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 if TYPE_CHECKING:  # the analyses import numpy/scipy; only the callers pay for them
     from .analysis.autonomy import AutonomyReport
     from .dynamics.device import DeviceSettings
-    from .analysis.energy import EnergyReport
+    from .analysis.energy.session import EnergyReport
     from .analysis.identify import IdentificationResult
     from .analysis.plan import PlanReport, Task
     from .analysis.resim import ResimResult
@@ -125,7 +125,7 @@ def resimulate(session: "SessionLog", params: "DeviceParams | None" = None,
 def energy(session: "SessionLog", params: "DeviceParams | None" = None,
            device: "DeviceSettings | None" = None) -> "EnergyReport":
     """Energy of each actuator over a session: air, exergy, electrical energy."""
-    from .analysis.energy import session_energy
+    from .analysis.energy.session import session_energy
 
     return session_energy(session, params=params, device=device)
 

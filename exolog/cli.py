@@ -587,7 +587,8 @@ def device(file: Path | None, as_json: bool) -> None:
 def energy(log: Path, device_file: Path | None, params_file: Path | None,
            as_json: bool, mapping: Path | None, facts: tuple[str, ...]) -> None:
     """Energy of each actuator over LOG: air, exergy, electrical energy, by phase and cycle."""
-    from .analysis.energy import format_energy, session_energy
+    from .analysis.energy.session import session_energy
+    from .analysis.energy.text import format_energy
 
     params, device = _load_params(params_file), _load_device(device_file)
     session = _open(log, mapping, facts)

@@ -16,7 +16,7 @@ from exolog.analysis.identify.core import prior
 from exolog.analysis.identify.data import prepare_log
 from exolog.analysis.identify.didim import DidimProblem, make_segments, segment_length
 from exolog.analysis.identify.sensitivity import PV_INDEX
-from exolog.analysis.resim import session_model
+from exolog.analysis.session import session_model
 from exolog.io import read_log
 
 

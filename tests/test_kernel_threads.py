@@ -16,7 +16,7 @@ import pytest
 from exolog.analysis.blas import in_threads, kernel_threads, one_thread
 from exolog.analysis.identify import data
 from exolog.analysis.identify.data import COL_B, COL_J, COL_M2_XX, prepare_log
-from exolog.analysis.resim import session_model
+from exolog.analysis.session import session_model
 from exolog.io import read_log
 
 

@@ -12,7 +12,8 @@ from exolog.analysis.plan import (
     PLAN_SENSORS, PLANT_SUBSTEPS, _Setup, cycle_energy, simulate_cycle,
 )
 from exolog.dynamics.device import DeviceSettings
-from exolog.analysis.resim import resimulate, session_model
+from exolog.analysis.resim import resimulate
+from exolog.analysis.session import session_model
 from exolog.dynamics import plant
 from exolog.dynamics.controllers import SUBOPTIMAL_ABSOLUTE, nominal_model
 from exolog.dynamics.params import ModelParams

@@ -112,7 +112,7 @@ def test_a_pulley_plant_runs_the_same_in_both_tiers():
 
 def test_didim_jacobian_of_a_pulley_matches_central_differences(tmp_path):
     from exolog.analysis.identify.data import prepare_log
-    from exolog.analysis.resim import session_model
+    from exolog.analysis.session import session_model
     from test_didim_jacobian import assert_jacobian_is_central_differences
 
     path = tmp_path / "p.mcap"

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from exolog import _native
-from exolog.analysis import energy
+from exolog.analysis.energy import air as energy_air
 from exolog.dynamics import controllers, plant, simulate
 from exolog.dynamics.params import ModelParams
 from exolog.analysis.identify import didim, idim
@@ -354,14 +354,14 @@ def test_filter_and_lag_tiers_agree() -> None:
 def test_play_tiers_agree() -> None:
     x = signal(800, 1)
     x[700:] = [np.inf, -np.inf, np.nan, 0.0, -0.0, 1e-310, -1e-310] * 14 + [5.0, 5.0]
-    k = energy._play_kernel
+    k = energy_air._play_kernel
     for w in (0.0, 0.05, 2.0, 1e-310, np.inf, np.nan):
         for n in (800, 699, 1, 0):  # whole, cut, one sample, empty
             ys = [np.full(800, 7.0), np.full(800, 7.0)]
             k.python(x, n, w, ys[0])
             compiled(k)(x, n, w, ys[1])
             same(*ys)
-    same(energy._play(x[:0], 0.1), np.zeros(0))
+    same(energy_air._play(x[:0], 0.1), np.zeros(0))
 
 
 def test_gram_tiers_agree() -> None:

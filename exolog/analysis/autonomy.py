@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from ..dynamics.physics import DeviceParams
 from .blas import one_blas_thread
 from ..dynamics.device import DeviceSettings
-from .energy import EnergyReport, session_energy
+from .energy.session import EnergyReport, session_energy
 from .heat import MOTOR_HEAT, MotorHeat
 from .remaining import EndState, Percentiles, Remaining, remaining_time, session_end_state
 from ..errors import ConfigError, LogContentError, UsageError

@@ -93,7 +93,7 @@ def state_from_log(log: SessionLog, device: DeviceSettings | None = None,
     Whatever the log cannot tell (no ``/exo/power``, no tank pressure) stays the
     device file's (full, its start pressure, no leak), said in a note.
     """
-    from .energy import session_energy
+    from .energy.session import session_energy
     from .remaining import session_end_state
 
     d = device if device is not None else DeviceSettings()

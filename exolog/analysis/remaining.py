@@ -29,7 +29,7 @@ from .battery import CAPACITY_STD_FRACTION, BatteryFit, Estimate, identify_batte
 from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from .draws import percentiles
-from .energy import EnergyReport
+from .energy.session import EnergyReport
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
 from ..io import SessionLog
 
@@ -116,7 +116,7 @@ def session_end_state(log: SessionLog, device: DeviceSettings | None = None,
     """
     device = device if device is not None else DeviceSettings()
     if energy is None:
-        from .energy import session_energy
+        from .energy.session import session_energy
 
         energy = session_energy(log, params=params, device=device)
     notes: list[str] = []

@@ -33,13 +33,14 @@ from typing import Any
 import numpy as np
 
 from ..dynamics.controllers import CONTROLLERS, controller_params
-from ..dynamics.params import ModelParams, session_params
+from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
 from ..errors import LogContentError, UsageError
 from ..io import SessionLog
 from ..dynamics.device import DeviceSettings
-from .resolve import Resolved, recorded_controller, resolve_model
+from .resolve import Resolved, recorded_controller
+from .session import hold_gaps, session_model
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
 #: What each run keeps of its trajectory: everything, or the simulated angle only.
@@ -156,38 +157,6 @@ def control_effort(u: np.ndarray, ts: float, mask: np.ndarray | None = None) -> 
     """The paper's measure ``ts Σ u' R u`` with ``R = I`` (Fig. 5)."""
     uu = u if mask is None else u[mask]
     return float(ts * np.sum(uu**2))
-
-
-def hold_gaps(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """``x`` with each NaN held at the last finite value before it, and where.
-
-    Before the first finite value, the first finite value is used; an all-NaN
-    series becomes ``default``. This is what an actuator does with no new command;
-    callers leave the held ticks out of their scores.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    bad = ~np.isfinite(x)
-    if not bad.any():
-        return x, bad
-    if bad.all():
-        return np.full_like(x, default), bad
-    idx = np.where(~bad, np.arange(len(x)), 0)
-    np.maximum.accumulate(idx, out=idx)
-    first = int(np.argmax(~bad))
-    idx[:first] = first
-    return x[idx], bad
-
-
-def session_facts(log: SessionLog) -> ModelParams:
-    """The session's facts (load, geometry, ``theta0``, sample time) on default physics."""
-    base = ModelParams(sample_time_s=log.sample_time_s)
-    return session_params(log.info, base) if log.info is not None else base
-
-
-def session_model(log: SessionLog, params: DeviceParams | None = None,
-                  device: DeviceSettings | None = None) -> Resolved:
-    """The model of ``log``: its facts, then the device's physics (see :mod:`.resolve`)."""
-    return resolve_model(session_facts(log), params, device, where=str(log.path))
 
 
 def _velocity(log: SessionLog) -> np.ndarray:

@@ -1111,7 +1111,7 @@ def _energy_autonomy(log: SessionLog, params: DeviceParams | None,
     muscle (NL) the chatter's cost reads; the rest of the energy's per-tick arrays die
     on return (at 8 h six of 23 MB)."""
     from ..analysis.autonomy import session_autonomy
-    from ..analysis.energy import session_energy
+    from ..analysis.energy.session import session_energy
 
     try:
         en_rep = session_energy(log, params=params, device=device)

@@ -18,7 +18,7 @@ from ...dynamics.params import MUSCLE_MODELS, ModelParams
 from ...dynamics.physics import DeviceParams
 from ..blas import one_blas_thread
 from ...dynamics.device import GEOMETRY, DeviceSettings
-from ..resim import session_model
+from ..session import session_model
 from .checks import (correlation, lag1_autocorrelation, pick_method, whiteness_test,
                      widen_std)
 from .data import PreparedLog, command_limits_warnings, excitation_reasons, prepare_log

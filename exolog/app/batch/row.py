@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from ...analysis.session import session_model
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io import SessionLog
@@ -339,7 +340,6 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
 def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
     from ... import api  # noqa: F401 - the analyses behind session_row
-    from ...analysis.resim import session_model
 
     log = api.open_log(path)
     warnings.extend(log.warnings)
