@@ -197,19 +197,20 @@ def motor_energy(log: SessionLog, p: ModelParams, d: DeviceSettings, warnings: l
     if meas is None:
         ruled_out["measured motor energy"] = ("the log has no /exo/power bus voltage and "
                                               "motor current")
-    measured_J = coverage = None
+    measured_J: float | None = None
+    coverage: float | None = None
     if meas is not None:
         m_ticks, coverage = meas
         measured_J = float(np.nansum(m_ticks))
         if (1.0 - coverage) * n * ts > 0.25:  # more than the edges' partial periods
             warnings.append(f"{where}: /exo/power covers {100 * coverage:.1f} % of the "
                             "session; the measured motor energy leaves the rest out")
-    if meas is not None and coverage > 0.5:
+    if meas is not None and meas[1] > 0.5:
         m_ticks = meas[0]
         source = "measured"
         if modelled is not None:
             motor_ticks = np.where(np.isfinite(m_ticks), m_ticks, modelled.electrical_J)
-            if (1.0 - coverage) * n * ts > 0.25:
+            if (1.0 - meas[1]) * n * ts > 0.25:
                 source = "measured, modelled in its gaps"
         else:
             motor_ticks = np.nan_to_num(m_ticks)

@@ -68,7 +68,7 @@ def find_phases(theta_rad: np.ndarray, ts: float) -> list[Segment]:
             merged.append(r)
     lo, hi = float(np.percentile(th, 2)), float(np.percentile(th, 98))
     rest_band = max(math.radians(5.0), 0.2 * (hi - lo))
-    segs = []
+    segs: list[Segment] = []
     for s, a, b in merged:
         if s > 0:
             kind = "lift"

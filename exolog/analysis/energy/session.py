@@ -108,7 +108,7 @@ class TickEnergy:
     electronics_J: np.ndarray
     exergy_J_per_NL: float
 
-    def totals(self, sl: slice = slice(None), ts: float = 0.01) -> EnergyTotals:
+    def totals(self, sl: slice | np.ndarray = slice(None), ts: float = 0.01) -> EnergyTotals:
         a = self.air_NL[sl]
         n = len(a)
         air = (float(a[:, 0].sum()), float(a[:, 1].sum()))
@@ -311,8 +311,9 @@ def session_energy(log: SessionLog, params: DeviceParams | None = None,
         air, filters, highest, curve = _muscle_air(log, p, d, has_cmd, warnings, windows)
     else:
         ruled_out["air consumption"] = "the log has no /exo/muscles (muscle pressures)"
-    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(1.0, d)) / float(
-        normal_litres(air_mass_kg(1.0, d), d))
+    one_bar = np.asarray(1.0)
+    exergy_per_NL = d.exergy_J_per_kg * float(air_mass_kg(one_bar, d)) / float(
+        normal_litres(air_mass_kg(one_bar, d), d))
     motor_ticks, mech, motor = motor_energy(log, p, d, warnings, ruled_out)
     valves = _valves(log, d, has_p, warnings, ruled_out)
     heat = session_motor_heat(log, p, d)

@@ -128,7 +128,7 @@ def tank_windows(log: SessionLog) -> TankWindows | None:
     jumps = np.flatnonzero(rise > TANK_SWAP_BAR / max(lag, 1))
     # group consecutive rising samples into one swap
     swaps: list[tuple[int, int]] = []
-    for j in jumps:
+    for j in jumps.tolist():
         if swaps and j <= swaps[-1][1] + 1:
             swaps[-1] = (swaps[-1][0], j)
         else:

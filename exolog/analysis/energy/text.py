@@ -45,8 +45,9 @@ def format_energy(r: EnergyReport) -> str:
                  f"{m.drive_loss_J:.2f}, braking {m.braking_loss_J:.2f})")
     for i, f in enumerate(r.air_filters):
         if f.method == "command model":
+            tau_s = f.time_constant_s if f.time_constant_s is not None else math.nan
             lines.append(f"muscle {i + 1} air: command-model filter, valve lag "
-                         f"{1e3 * f.time_constant_s:.1f} ms + {f.dead_time_ticks} ticks, "
+                         f"{1e3 * tau_s:.1f} ms + {f.dead_time_ticks} ticks, "
                          f"residual {f.residual_rms_bar:.4f} bar RMS (raw trace: "
                          f"{_f(f.raw_air_NL, '.2f')} NL)")
         elif f.method != "none":
