@@ -27,20 +27,28 @@ import numpy as np
 
 from .._version import __version__
 from .._malloc import trim
-from ..analysis.chatter import (CHATTER_MIN_S, CHATTER_SHARE, MIN_PAIRS, STILL_RAD_S,
-                                SIGNALS, command_chatter, full_scales)
-from ..analysis.chatter import still_mask as _still_mask
-from ..dynamics.device import DeviceSettings, motor_electrical_power_W
-from ..analysis.resolve import Resolved
-from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
+from ..analysis.autonomy import session_autonomy
+from ..analysis.chatter import SessionChatter, session_chatter
+from ..analysis.chatter import CHATTER_SHARE  # noqa: F401 - the page reads it from here
+from ..analysis.energy.session import session_energy
+from ..analysis.heat import motor_heat
+from ..analysis.identify import UNITS, identify_logs
+from ..analysis.identify.data import SIGNALS_READ
+from ..analysis.identify.names import DIDIM_ONLY
+from ..analysis.resim import resimulate
+from ..analysis.resolve import Resolved, recorded_controller
+from ..analysis.session import session_model
+from ..dynamics.device import DeviceSettings
+from ..dynamics.controllers import CONTROLLERS, JoystickParams, joystick_torque_Nm
 from ..dynamics.params import ModelParams
 from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
-from ..io import SessionLog, read_log
+from ..io import SessionLog, open_log, read_log
 from ..io.logformat import SIGNAL_NAMES
 
 if TYPE_CHECKING:  # the planner is imported only when a task is planned
+    from ..analysis.energy.phases import Segment
     from ..analysis.plan import Task
 
 PHASES = ("lift", "hold", "lower", "rest")
@@ -391,55 +399,13 @@ class Autonomy:
 
 
 @dataclass
-class ChatterRow:
-    """Command oscillation of one actuator in one phase kind while the reference is still."""
+class Chatter(SessionChatter):
+    """Command chatter at hold and rest, and what it costs (:func:`session_chatter`)."""
 
-    phase: str
-    actuator: str
-    signal: str
-    unit: str
-    still_s: float
-    range_low: float
-    range_high: float
-    tick_rms: float
-    share_of_range: float
-    chatter: bool
-
-
-@dataclass
-class ChatterCost:
-    """Air and motor energy drawn while the reference is still, in one phase kind."""
-
-    phase: str
-    still_s: float
-    air_NL: float
-    air_NL_per_min: float
-    air_share_percent: float
-    motor_extra_J: float
-    motor_extra_W: float
-
-
-@dataclass
-class Chatter:
-    """Command chatter at hold and rest, and what it costs."""
-
-    rows: list[ChatterRow]
-    costs: list[ChatterCost]
     available: bool = field(default=True, init=False)
 
-    @property
-    def detected(self) -> bool:
-        return any(r.chatter for r in self.rows)
-
-    def flagged_phases(self) -> list[str]:
-        return list(dict.fromkeys(r.phase for r in self.rows if r.chatter))
-
     def to_dict(self) -> dict[str, Any]:
-        return {"available": True, "detected": self.detected,
-                "phases": self.flagged_phases(),
-                "actuators": [asdict(r) for r in self.rows],
-                "cost": {c.phase: asdict(c) for c in self.costs},
-                "threshold": {"still_rad_s": STILL_RAD_S, "share_of_range": CHATTER_SHARE}}
+        return {"available": True, **super().to_dict()}
 
 
 @dataclass
@@ -714,8 +680,6 @@ def _nominal_values(p: ModelParams) -> dict[str, float]:
 
 
 def _identification(res: Any, p: ModelParams) -> Identification:
-    from ..analysis.identify.names import DIDIM_ONLY, UNITS
-
     nominal = _nominal_values(p)
     rows = []
     for name, est in res.parameters.items():
@@ -795,91 +759,11 @@ def _autonomy(ar: Any) -> Autonomy:
             else ar.tank_air_NL_per_h / 60.0})
 
 
-def still_mask(log: SessionLog, min_s: float = CHATTER_MIN_S) -> np.ndarray:
-    """Ticks where the reference is still, in stretches of at least ``min_s``."""
-    ts = log.sample_time_s
-    if log.has("ref_velocity_rad_s"):
-        v = log.signals["ref_velocity_rad_s"]
-    else:
-        v = np.gradient(log.signals["ref_angle_rad"], ts)
-    return _still_mask(v, ts, min_s)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
-def _phase_kinds(n: int, ts: float, energy: Energy | None) -> tuple[np.ndarray, list[str]]:
-    """The phase kind of each tick, as an index into the names returned (``still``
-    where the phases are not known); one byte a tick, not an object pointer (8 h: 2.9
-    MB, where an array of strings was 200 MB while it was filled)."""
-    names = ["still"]
-    kind = np.zeros(n, dtype=np.int8)
-    if energy is not None:
-        for p in energy.phase_spans:
-            if p.phase not in names:
-                names.append(p.phase)
-            kind[int(round(p.start_s / ts)):int(round(p.stop_s / ts))] = names.index(p.phase)
-    return kind, names
-
-
-def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts: float,
-                  d: DeviceSettings, air_ticks: np.ndarray | None) -> ChatterCost:
-    """What the ticks ``m`` drew: air (a steady command draws none) and the motor's power
-    beyond its mean torque held steady, stretch by stretch."""
-    still_s = float(m.sum() * ts)
-    air = total = math.nan
-    if air_ticks is not None:
-        a = air_ticks.sum(axis=1)
-        k = min(len(a), len(m))
-        air = float(a[:k][m[:k]].sum())
-        total = float(a.sum())
-    extra = 0.0
-    for a0, b0 in _runs(m):
-        seg = u3[a0:b0]
-        extra += float((motor_electrical_power_W(seg, om[a0:b0], d).sum()
-                        - motor_electrical_power_W(np.full_like(seg, seg.mean()),
-                                                   np.zeros_like(seg), d).sum()) * ts)
-    return ChatterCost(phase, still_s, air, 60.0 * air / still_s if still_s else math.nan,
-                       100.0 * air / total if total else math.nan, extra,
-                       extra / still_s if still_s else math.nan)
-
-
-def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy | None,
-             air_ticks: np.ndarray | None) -> Section:
-    """Command chatter at hold and rest; ``air_ticks`` is the energy's air per tick and
-    muscle (NL), None without it."""
-    if any(not log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")) or not (
-            log.has("ref_velocity_rad_s") or log.has("ref_angle_rad")):
-        return Unavailable("needs /exo/command and /exo/reference")
-    ts = log.sample_time_s
-    still = still_mask(log)
-    if still.sum() < 10:
-        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
-    kind, names = _phase_kinds(len(still), ts, energy)
-    scales = full_scales(p)
-    full = {sig: (act, unit, scales[sig]) for sig, (act, unit) in SIGNALS.items()}
-    u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
-                               p.motor_torque_max_Nm) * p.motor_gain)
-    om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
-    steps = {sig: np.diff(log.signals[sig]) for sig in full}  # once, not once a phase
-    rows, costs = [], []
-    for ph in ("hold", "rest", "still"):
-        m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
-        pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
-        if pair.sum() < MIN_PAIRS:
-            continue
-        for sig, (act, unit, span) in full.items():
-            c = command_chatter(log.signals[sig], m, span, steps=steps[sig])
-            if c is None:
-                continue
-            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts), c.range_low,
-                                   c.range_high, c.tick_rms, c.share_of_range, c.chatter))
-        costs.append(_chatter_cost(ph, m, u3, om, ts, d, air_ticks))
-    if not rows:
-        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
-    return Chatter(rows, costs)
+def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings,
+             segments: list[Segment] | None, air_ticks: np.ndarray | None) -> Section:
+    """The chatter section: the session's command chatter (:mod:`exolog.analysis.chatter`)."""
+    c = session_chatter(log, p, d, segments, air_ticks)
+    return Unavailable(c.ruled_out) if c.ruled_out is not None else Chatter(c.rows, c.costs)
 
 
 #: The report's search of the law's settings on its task: a small budget (about 100
@@ -889,9 +773,6 @@ REPORT_POPSIZE, REPORT_MAXITER = 4, 4
 
 def _own_law(log: SessionLog) -> tuple[str, dict[str, Any]] | None:
     """The law the session ran and its settings as exolog runs them, or None."""
-    from ..analysis.resolve import recorded_controller
-    from ..dynamics.controllers import CONTROLLERS
-
     if log.info is None or log.info.controller not in CONTROLLERS:
         return None
     rc = recorded_controller(log.info.controller, log.info.controller_params,
@@ -903,6 +784,7 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
                    device: DeviceSettings | None, samples: int,
                    own: tuple[str, dict[str, Any]] | None) -> None:
     """The law's settings searched on the task, and their gain over the session's law."""
+    # lazy, as the planner: only with a task (test_imports checks the report without one)
     from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
     from ..analysis.plan import run_plan
 
@@ -927,7 +809,7 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
 def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None,
           ident: Identification | None, samples: int,
           own: tuple[str, dict[str, Any]] | None = None) -> Plan:
-    from ..analysis.plan import plan_uncertainty, run_plan
+    from ..analysis.plan import plan_uncertainty, run_plan  # lazy: only with a task
 
     tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
     src = "none (no uncertainty given)"
@@ -962,8 +844,6 @@ def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list
     out = []
     ts = log.sample_time_s
     if log.has("u3_Nm"):
-        from ..analysis.heat import motor_heat
-
         tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
                                      -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
         h = motor_heat(tau, ts, d)
@@ -1017,8 +897,6 @@ def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
     if mapping is None and not facts:
         log = read_log(path, progress=progress)
     else:
-        from ..io import open_log
-
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     # Without the writers' joint stamps (23 MB for 8 h) and the signals no section reads.
     return log.keeping([s for s in log.signals if s not in UNREAD_SIGNALS])
@@ -1038,10 +916,6 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     of the log let go: at 8 h each signal is 23 MB, and identification's own arrays
     are the report's largest.
     """
-    from ..analysis.identify import identify_logs
-    from ..analysis.identify.data import SIGNALS_READ
-    from ..analysis.resim import resimulate, session_model
-
     say = stage or (lambda _msg: None)
     name = Path(path.path if isinstance(path, SessionLog) else path).name
     say(f"{name}: reading")
@@ -1063,7 +937,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         nominal, tracking = None, Unavailable(exc.message)
     trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
     say(f"{name}: energy and autonomy")
-    energy, autonomy, more, air_ticks = _energy_autonomy(log, params, device)
+    energy, autonomy, more, air_ticks, segments = _energy_autonomy(log, params, device)
     warnings += more
     shown = Shown.of(log.t_s, energy.phase_spans if energy.available else [])
     if nominal is not None:
@@ -1071,8 +945,8 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         del nominal  # its angles are in the section, over the shown ticks
     control = _control(log, p, energy.highest_pressure_bar if energy.available else None, shown)
     human = _human(log, p, shown)
-    chatter = _chatter(log, p, d, energy if energy.available else None, air_ticks)
-    del air_ticks
+    chatter = _chatter(log, p, d, segments, air_ticks)
+    del air_ticks, segments
     warnings += _limits_warnings(log, p, d)
     trim()
     say(f"{name}: identifying")
@@ -1106,20 +980,18 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
 
 def _energy_autonomy(log: SessionLog, params: DeviceParams | None,
                      device: DeviceSettings | None
-                     ) -> tuple[Section, Section, list[str], np.ndarray | None]:
+                     ) -> tuple[Section, Section, list[str], np.ndarray | None,
+                                list[Segment] | None]:
     """The energy and autonomy sections, autonomy's warnings, and the air per tick and
-    muscle (NL) the chatter's cost reads; the rest of the energy's per-tick arrays die
-    on return (at 8 h six of 23 MB)."""
-    from ..analysis.autonomy import session_autonomy
-    from ..analysis.energy.session import session_energy
-
+    muscle (NL) and the phases the chatter reads; the rest of the energy's per-tick
+    arrays die on return (at 8 h six of 23 MB)."""
     try:
         en_rep = session_energy(log, params=params, device=device)
         auton = session_autonomy(log, params=params, device=device, energy=en_rep)
     except ExologError as exc:
-        return Unavailable(exc.message), Unavailable(exc.message), [], None
+        return Unavailable(exc.message), Unavailable(exc.message), [], None, None
     air = en_rep.ticks.air_NL if en_rep.ticks is not None else None
-    return _energy(en_rep), _autonomy(auton), list(auton.warnings), air
+    return _energy(en_rep), _autonomy(auton), list(auton.warnings), air, en_rep.segments
 
 
 def _guard_value(fn: Callable[[], Any]) -> Any:
@@ -1324,8 +1196,6 @@ def fit_trend(days: np.ndarray, y: np.ndarray, std: np.ndarray | None = None
 def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[SessionReport]]:
     """The sessions in time order, and a trend for each quantity of :data:`DEVICE_PARAMS`
     and the air per cycle, per minute and the leak."""
-    from ..analysis.identify import UNITS
-
     ordered = sorted(reports, key=lambda r: (r.facts.start_time_utc, r.facts.name))
     rows = [_session_row(r) for r in ordered]
     t0 = datetime.fromisoformat(rows[0]["start_time_utc"]) if rows else None
