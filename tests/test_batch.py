@@ -120,6 +120,23 @@ def test_weighted_slope_and_std_match_the_closed_form() -> None:
     assert tr["p_value"] == pytest.approx(2 * stats.t.sf(abs(b / sb), len(days) - 2), rel=1e-9)
 
 
+def test_estimates_without_a_std_are_left_out_or_unweight_the_fit() -> None:
+    days = [0.0, 2.0, 3.0, 5.0, 8.0]
+    y = [1.0, 0.9, 1.2, 0.7, 0.6]
+    # four of five with a std: weighted over those four, the fifth left out
+    tr = trend(_times(days), y, [0.1, 0.2, math.nan, 0.1, 0.3])
+    same = trend(_times(days[:2] + days[3:]), y[:2] + y[3:], [0.1, 0.2, 0.1, 0.3])
+    assert tr["weighted"] and tr["n"] == 4 and tr["without_std"] == 1
+    assert tr["slope_per_day"] == same["slope_per_day"] and tr["std"] == same["std"]
+    # two of five: too few to weigh, so all five unweighted, the scatter the scale
+    tr = trend(_times(days), y, [0.1, math.nan, math.nan, 0.0, 0.3])
+    b, a = np.polyfit(days, y, 1)
+    res = np.asarray(y) - (a + b * np.asarray(days))
+    sb = math.sqrt((res ** 2).sum() / 3 / ((np.asarray(days) - np.mean(days)) ** 2).sum())
+    assert not tr["weighted"] and tr["n"] == 5 and tr["without_std"] == 0
+    assert (tr["slope_per_day"], tr["std"]) == pytest.approx((b, sb), rel=1e-10)
+
+
 def test_scatter_beyond_the_stds_widens_the_slope_std() -> None:
     rng = np.random.default_rng(5)
     days = list(np.linspace(0.0, 20.0, 15))

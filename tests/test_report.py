@@ -8,6 +8,7 @@ order their file names do not follow.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import html
 import json
 import math
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -25,7 +27,8 @@ import pytest
 from exolog.cli import main
 from exolog.dynamics.scenarios import START_NS, simulate_scenario
 from exolog.io.writer import write_log
-from exolog.report.data import fit_trend
+from exolog.analysis.trends import trend
+from exolog.report.data import across_sessions
 from exolog.report.figures import envelope
 from exolog.report.tables import value_std
 
@@ -111,6 +114,16 @@ def test_a_std_keeps_two_significant_digits_and_the_value_matches(value, std, sh
     assert value_std(value, std) == shown
 
 
+def _at(days) -> list[datetime.datetime]:
+    t0 = datetime.datetime(2026, 1, 5, 9, tzinfo=datetime.timezone.utc)
+    return [t0 + datetime.timedelta(days=float(d)) for d in days]
+
+
+def _fit(days, y, sd=None) -> tuple[float, float | None, float | None]:
+    tr = trend(_at(days), list(y), list(sd if sd is not None else np.full(len(days), np.nan)))
+    return tr["slope_per_day"], tr["std"], tr["p_value"]
+
+
 def test_the_trend_fit_finds_a_known_slope_and_its_uncertainty():
     rng = np.random.default_rng(0)
     days = np.array([0.0, 2.0, 5.0, 7.0, 11.0, 14.0])
@@ -118,15 +131,70 @@ def test_the_trend_fit_finds_a_known_slope_and_its_uncertainty():
     slopes = []
     for _ in range(300):
         y = 1.0 + 0.02 * days + rng.normal(0.0, 0.05, len(days))
-        slopes.append(fit_trend(days, y, sd)[0])
+        slopes.append(_fit(days, y, sd)[0])
     # Weighted least squares with known stds: slope std = sd / sqrt(sum((x - mean)^2)).
     expect = 0.05 / math.sqrt(np.sum((days - days.mean()) ** 2))
     assert np.mean(slopes) == pytest.approx(0.02, abs=3 * expect / math.sqrt(300))
-    slope, slope_sd, p = fit_trend(days, 1.0 + 0.02 * days + rng.normal(0, 0.05, 6), sd)
+    slope, slope_sd, p = _fit(days, 1.0 + 0.02 * days + rng.normal(0, 0.05, 6), sd)
     assert slope_sd == pytest.approx(expect, rel=0.5) and slope_sd >= expect * 0.999
-    flat, _, p_flat = fit_trend(days, np.array([1.0, 1.02, 0.98, 1.01, 0.99, 1.0]), sd)
+    flat, _, p_flat = _fit(days, np.array([1.0, 1.02, 0.98, 1.01, 0.99, 1.0]), sd)
     assert p_flat > 0.05 and p < 0.05
-    assert fit_trend(days[:2], days[:2], None) is None  # two points: no trend
+    assert _fit(days[:2], days[:2])[1:] == (None, None)  # two points: a slope, no test
+
+
+def _fake_report(name: str, day: float, gain: float, gain_std: float | None,
+                 air_per_min: float) -> SimpleNamespace:
+    """What the comparison across sessions reads of one session's report."""
+    start = (datetime.datetime(2026, 1, 5, 9, tzinfo=datetime.timezone.utc)
+             + datetime.timedelta(days=day)).isoformat()
+    par = SimpleNamespace(name="muscle1_gain_N_per_bar", status="estimated", value=gain,
+                          std=gain_std)
+    return SimpleNamespace(
+        facts=SimpleNamespace(name=name, path=name, start_time_utc=start, load_kg=2.0,
+                              duration_s=60.0),
+        model=SimpleNamespace(load_arm_m=0.3),
+        sections={"identification": SimpleNamespace(available=True, parameters=[par]),
+                  "energy": SimpleNamespace(available=True, complete_cycles=lambda: [],
+                                            air_NL_per_min=air_per_min, tank_check=None)})
+
+
+def test_the_report_trends_as_the_fleet_does():
+    """The report's comparison across sessions is the fleet's fit and test: weighted by
+    the identified stds (an estimate without one left out), the air unweighted, Holm's
+    correction over the quantities."""
+    rng = np.random.default_rng(3)
+    days = np.array([0.0, 1.0, 3.0, 4.0, 8.0, 9.0])
+    sd = np.array([0.1, 0.4, 0.2, np.nan, 0.1, 1.5])
+    gain = 450.0 - 0.5 * days + rng.normal(0.0, np.nan_to_num(sd, nan=0.3))
+    air = 2.0 + rng.normal(0.0, 0.1, len(days))
+    reports = [_fake_report(f"s{i}", d, g, None if np.isnan(s) else s, a)
+               for i, (d, g, s, a) in enumerate(zip(days, gain, sd, air))]
+    across, ordered = across_sessions(reports[::-1])
+    assert [r.facts.name for r in ordered] == [f"s{i}" for i in range(6)]
+    got = {t.quantity: t for t in across.trends}
+    assert set(got) == {"muscle1_gain_N_per_bar", "air_NL_per_min"}
+    g, a = got["muscle1_gain_N_per_bar"], got["air_NL_per_min"]
+    # Weighted least squares in closed form over the five sessions with a std.
+    k = np.isfinite(sd)
+    x, y, w = days[k], gain[k], 1.0 / sd[k] ** 2
+    xb = (w * x).sum() / w.sum()
+    b = (w * (x - xb) * y).sum() / (w * (x - xb) ** 2).sum()
+    chi2 = (w * (y - (w * y).sum() / w.sum() - b * (x - xb)) ** 2).sum()
+    sb = math.sqrt(max(1.0, chi2 / 3) / (w * (x - xb) ** 2).sum())
+    assert (g.slope_per_day, g.slope_std_per_day) == pytest.approx((b, sb), rel=1e-9)
+    assert g.sessions == 5 and g.weighted and g.slope_per_day < 0
+    # The air has no stds: ordinary least squares, its std from the scatter alone.
+    ba = np.polyfit(days, air, 1)[0]
+    resid = air - np.polyval(np.polyfit(days, air, 1), days)
+    sa = math.sqrt((resid ** 2).sum() / 4 / ((days - days.mean()) ** 2).sum())
+    assert (a.slope_per_day, a.slope_std_per_day) == pytest.approx((ba, sa), rel=1e-9)
+    assert a.sessions == 6 and not a.weighted
+    # Holm over the two quantities: the smaller p doubled (at most 1), the larger kept.
+    lo, hi = sorted((g, a), key=lambda t: t.p_value)
+    assert lo.p_value_adjusted == pytest.approx(min(1.0, 2 * lo.p_value))
+    assert hi.p_value_adjusted == pytest.approx(max(lo.p_value_adjusted, hi.p_value))
+    for t in (g, a):
+        assert t.significant == (t.p_value_adjusted < 0.05)
 
 
 @pytest.mark.slow
@@ -285,7 +353,8 @@ def test_across_sessions_is_in_time_order_with_trends(three_report, three_logs):
     trends = {t["quantity"]: t for t in doc["across_sessions"]["trends"]}
     assert {"muscle1_gain_N_per_bar", "air_NL_per_min"} <= set(trends)
     for t in trends.values():
-        assert t["significant"] == (t["p_value"] < 0.05) and t["slope_std_per_day"] >= 0
+        assert t["significant"] == (t["p_value_adjusted"] < 0.05) and t["slope_std_per_day"] >= 0
+        assert t["p_value_adjusted"] >= t["p_value"]
     page = (out / "report.html").read_text()
     across = page[page.index('id="across"'):]
     for r in rows:

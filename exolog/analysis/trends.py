@@ -1,20 +1,33 @@
-"""Per-device trends over calendar time: wear, leaks, drift.
+"""Trends over calendar time: wear, leaks, drift. The one trend fit of exolog.
 
-For each device and each quantity (the load-independent device parameters, air per
-cycle, the leak indicator, the pack's identified resistance: a pack ages as it grows)
-:func:`trend` fits ``y = a + b t`` over the sessions'
-start times ``t`` (days since the device's first session) by weighted least squares,
-each estimate weighted by ``1 / std²``.
+The fleet (:mod:`exolog.app.batch.runner`, per device: the load-independent device
+parameters, air per cycle, the leak indicator, the pack's identified resistance: a
+pack ages as it grows) and the report's comparison of several sessions
+(:mod:`exolog.report.data`) both fit with :func:`trend` and test with
+:func:`device_trends`. :func:`trend` fits ``y = a + b t`` over the sessions' start
+times ``t`` (days since the first session).
 
+* Weights. Each estimate is weighted by ``1 / std²`` (weighted least squares): the
+  sessions' stds differ a great deal (the muscle gain of three simulated lifts,
+  identified on each, has stds of 0.07, 0.11 and 2.1 N/bar), and an unweighted line
+  gives the session that hardly determined the parameter the same say as the one
+  that pinned it down. An estimate without a std (NaN, or not above 0) cannot be
+  weighted against those with one: when at least :data:`MIN_SESSIONS` estimates have
+  a std, the fit is weighted over those and the rest are left out (``without_std``
+  counts them); with fewer (none at all, as for the report's air per cycle), unless
+  every estimate has one, the fit is unweighted over every estimate and the scatter
+  alone sets the slope's std.
 * The slope's std is the weighted least-squares one scaled by the Birge ratio
   ``sqrt(chi² / (n - 2))`` when that exceeds 1: when the sessions scatter more than
   their stds say (the identification's stds cover noise, not a session's model error),
-  the scatter sets the uncertainty. Without a std for every estimate the fit is
-  unweighted and the scatter alone sets it.
+  the scatter sets the uncertainty. It is never scaled down: stds that are too large
+  for the scatter stay (a ratio below 1 over a handful of sessions is chance as often
+  as not).
 * The p-value is two-sided, from Student's t with ``n - 2`` degrees of freedom.
 * ``significant``: the p-value adjusted by Holm's step-down method over the
-  quantities tested for that device (family-wise error at most ``level``) is below
-  ``level`` (default 0.05).
+  quantities tested for that device (the fleet) or over the report's sessions
+  (family-wise error at most ``level``) is below ``level`` (default 0.05): nine
+  quantities tested at 5 % each would flag one by chance on a third of the devices.
 * ``since``: where the change started, from a one-break fit ``y = a + b max(0, t - t_c)``
   with ``t_c`` at one of the session times (the first: a change over the whole span).
 
@@ -34,6 +47,11 @@ from scipy import special
 MIN_SESSIONS = 3
 DAY_S = 86400.0
 DEFAULT_LEVEL = 0.05
+#: How the fit and its test are made, as ``fleet.json`` says it.
+FIT = ("least squares over calendar time, weighted 1/std² over the estimates with a std "
+       "(unweighted over all when fewer than 3 have one and not all do); the slope's std "
+       "scaled by the Birge ratio when the sessions scatter more than their stds; "
+       "two-sided Student t with n - 2 degrees of freedom")
 
 
 def _wls(t: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -76,15 +94,18 @@ def trend(times: list[dt.datetime], values: list[float], stds: list[float]) -> d
     Returns
     -------
     dict or None
-        ``slope_per_day``, ``std``, ``p_value``, ``n``, ``first`` and ``last``
-        (``{"time_utc", "value", "std"}``), ``since`` (UTC time), ``weighted``;
-        ``None`` without two finite estimates. ``significant`` is added by
-        :func:`device_trends`.
+        ``slope_per_day``, ``std``, ``p_value``, ``n`` (the estimates fitted),
+        ``without_std`` (estimates left out of a weighted fit for want of a std),
+        ``first`` and ``last`` (``{"time_utc", "value", "std"}``), ``since`` (UTC
+        time), ``weighted``; ``None`` without two finite estimates. ``significant`` is
+        added by :func:`device_trends`. The weighting: the module docstring.
     """
     v = np.asarray(values, dtype=np.float64)
     s = np.asarray(stds, dtype=np.float64)
     ok = np.isfinite(v)
-    idx = np.flatnonzero(ok)
+    has_std = ok & np.isfinite(s) & (s > 0)
+    weighted = bool(has_std[ok].all()) or int(has_std.sum()) >= MIN_SESSIONS
+    idx = np.flatnonzero(has_std if weighted else ok)
     if len(idx) < 2:
         return None
     order = sorted(idx, key=lambda i: times[i])
@@ -93,11 +114,10 @@ def trend(times: list[dt.datetime], values: list[float], stds: list[float]) -> d
     t = np.array([(x - t0).total_seconds() / DAY_S for x in tt])
     y = v[order]
     sd = s[order]
-    weighted = bool(np.all(np.isfinite(sd) & (sd > 0)))
     w = 1.0 / sd ** 2 if weighted else np.ones_like(y)
     n = len(y)
     out: dict[str, Any] = {
-        "n": n, "weighted": weighted,
+        "n": n, "weighted": weighted, "without_std": int(ok.sum()) - n,
         "first": {"time_utc": _iso(tt[0]), "value": float(y[0]),
                   "std": float(sd[0]) if math.isfinite(sd[0]) else None},
         "last": {"time_utc": _iso(tt[-1]), "value": float(y[-1]),

@@ -38,6 +38,7 @@ from ..analysis.identify.names import DIDIM_ONLY
 from ..analysis.resim import resimulate
 from ..analysis.resolve import Resolved, recorded_controller
 from ..analysis.session import session_model
+from ..analysis.trends import DAY_S, device_trends
 from ..dynamics.device import DeviceSettings
 from ..dynamics.controllers import CONTROLLERS, JoystickParams, joystick_torque_Nm
 from ..dynamics.params import ModelParams
@@ -1103,11 +1104,20 @@ def summarise(r: SessionReport) -> list[SummaryLine]:
 #: Parameters that do not depend on the load: what wear changes.
 DEVICE_PARAMS = ("forearm_inertia_kgm2", "viscous_friction_Nms", "coulomb_friction_Nm",
                  "muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "pressure_time_constant_s")
+#: The air's quantities trended across sessions, and their units.
+AIR_TRENDS = (("air_NL_per_cycle", "NL"), ("air_NL_per_min", "NL/min"),
+              ("leak_NL_per_min", "NL/min"))
+#: Significance level of the trends (Holm-adjusted over the quantities).
+TREND_LEVEL = 0.05
 
 
 @dataclass
 class Trend:
-    """A straight line through one quantity over the days."""
+    """A straight line through one quantity over the days (:mod:`exolog.analysis.trends`).
+
+    ``significant``: the p-value Holm-adjusted over the quantities tested
+    (``p_value_adjusted``) is below 5 %, as in the fleet's trends.
+    """
 
     quantity: str
     unit: str
@@ -1116,6 +1126,8 @@ class Trend:
     p_value: float
     significant: bool
     sessions: int
+    p_value_adjusted: float
+    weighted: bool
 
 
 @dataclass
@@ -1162,64 +1174,31 @@ def _session_row(r: SessionReport) -> dict[str, Any]:
     return row
 
 
-def fit_trend(days: np.ndarray, y: np.ndarray, std: np.ndarray | None = None
-              ) -> tuple[float, float, float] | None:
-    """Slope, its std and the two-sided p of slope = 0, of a line through ``(days, y)``.
-
-    With stds the fit is weighted by them, and its covariance scaled up by the
-    scatter when the points spread more than their stds say (never down).
-    """
-    from scipy import stats
-
-    ok = np.isfinite(days) & np.isfinite(y)
-    if std is not None:
-        ok &= np.isfinite(std) & (std > 0)
-    x, yy = days[ok], y[ok]
-    n = len(x)
-    if n < 3 or np.ptp(x) <= 0:
-        return None
-    w = 1.0 / std[ok] ** 2 if std is not None else np.ones(n)
-    A = np.column_stack([x - x.mean(), np.ones(n)])
-    cov = np.linalg.inv(A.T @ (A * w[:, None]))
-    beta = cov @ (A.T @ (w * yy))
-    res = yy - A @ beta
-    chi2 = float(np.sum(w * res**2)) / (n - 2)
-    scale = max(chi2, 1.0) if std is not None else chi2
-    sd = float(math.sqrt(cov[0, 0] * scale))
-    if sd == 0:
-        return float(beta[0]), 0.0, 0.0 if beta[0] != 0 else 1.0
-    tval = float(beta[0]) / sd
-    p = float(2.0 * stats.t.sf(abs(tval), n - 2))
-    return float(beta[0]), sd, p
-
-
 def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[SessionReport]]:
     """The sessions in time order, and a trend for each quantity of :data:`DEVICE_PARAMS`
-    and the air per cycle, per minute and the leak."""
+    and the air per cycle, per minute and the leak: the fleet's trend fit and test
+    (:func:`exolog.analysis.trends.device_trends`), the parameters weighted by their
+    identified stds, the air (which has none) unweighted."""
     ordered = sorted(reports, key=lambda r: (r.facts.start_time_utc, r.facts.name))
     rows = [_session_row(r) for r in ordered]
-    t0 = datetime.fromisoformat(rows[0]["start_time_utc"]) if rows else None
-    for row in rows:
-        row["days"] = (datetime.fromisoformat(row["start_time_utc"]) - t0).total_seconds() / 86400
-    days = np.array([row["days"] for row in rows], dtype=float)
-    trends = []
+    times = [datetime.fromisoformat(row["start_time_utc"]) for row in rows]
+    for row, t in zip(rows, times):
+        row["days"] = (t - times[0]).total_seconds() / DAY_S
     units = {**UNITS, "forearm_inertia_kgm2": "kg·m²"}
+    nan = math.nan
+    columns: dict[str, tuple[list[float], list[float]]] = {}
     for n in DEVICE_PARAMS:
-        y = np.array([row["parameters"].get(n, {}).get("value", np.nan) for row in rows],
-                     dtype=float)
-        sd = np.array([row["parameters"].get(n, {}).get("std") or np.nan for row in rows],
-                      dtype=float)
-        fit = fit_trend(days, y, sd)
-        if fit is not None:
-            trends.append(Trend(n, units.get(n, ""), *fit, fit[2] < 0.05,
-                                int(np.isfinite(y).sum())))
-    for k, unit in (("air_NL_per_cycle", "NL"), ("air_NL_per_min", "NL/min"),
-                    ("leak_NL_per_min", "NL/min")):
-        y = np.array([row.get(k) if row.get(k) is not None else np.nan for row in rows],
-                     dtype=float)
-        fit = fit_trend(days, y)
-        if fit is not None:
-            trends.append(Trend(k, unit, *fit, fit[2] < 0.05, int(np.isfinite(y).sum())))
+        est = [row["parameters"].get(n, {}) for row in rows]
+        columns[n] = ([e.get("value", nan) for e in est],
+                      [e.get("std") if e.get("std") is not None else nan for e in est])
+    for k, _ in AIR_TRENDS:
+        columns[k] = ([row.get(k) if row.get(k) is not None else nan for row in rows],
+                      [nan] * len(rows))
+    units.update(AIR_TRENDS)
+    trends = [Trend(k, units.get(k, ""), tr["slope_per_day"], tr["std"], tr["p_value"],
+                    tr["significant"], tr["n"], tr["p_value_adjusted"], tr["weighted"])
+              for k, tr in device_trends(times, columns, TREND_LEVEL).items()
+              if tr.get("p_value") is not None]
     return AcrossSessions(rows, trends), ordered
 
 

@@ -25,7 +25,7 @@ from .inputs import LOG_SUFFIXES, default_workers, find_logs  # noqa: F401 - re-
 from ...dynamics.physics import DeviceParams
 from ...dynamics.device import DeviceSettings
 from .row import LOAD_DEPENDENT, hash_file, session_row
-from ...analysis.trends import DEFAULT_LEVEL, device_trends
+from ...analysis.trends import DEFAULT_LEVEL, FIT, device_trends
 
 #: Files a hashing task reads (fewer, larger tasks: a hash is quick).
 HASH_BATCH = 64
@@ -247,9 +247,7 @@ def fleet_summary(rows: list[dict[str, Any]], settings: Settings,
         "significance": {
             "level": level, "correction": "holm",
             "family": "the quantities tested for one device",
-            "fit": ("weighted least squares over calendar time, weights 1/std²; the slope's "
-                    "std scaled by the Birge ratio when the sessions scatter more than "
-                    "their stds; two-sided Student t with n - 2 degrees of freedom"),
+            "fit": FIT,
         },
         "quantities": quantities,
         "sessions": {"total": len(rows), "failed": sum(1 for r in rows if r.get("error")),
