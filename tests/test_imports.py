@@ -20,6 +20,9 @@ from conftest import REPO
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 LOG = str(REPO / "sample_logs" / "lift_5kg.mcap")
+#: Every bundled log: a command's imports may depend on what a log holds (commands or
+#: not, a reference or not, one session or several).
+LOGS = sorted(str(p) for p in (REPO / "sample_logs").glob("*.mcap"))
 HEAVY = ["scipy.signal", "scipy.stats", "matplotlib"]
 
 _CHILD = r"""
@@ -47,6 +50,34 @@ def _loaded(argv: list[str], **env: str) -> set[str]:
 
 def _present(loaded: set[str], names: list[str]) -> list[str]:
     return [n for n in names if n in loaded]
+
+
+@pytest.mark.parametrize("log", LOGS, ids=lambda p: Path(p).stem)
+@pytest.mark.parametrize("command", ["info", "resim", "identify", "energy", "autonomy",
+                                     "report"])
+def test_no_command_loads_scipy_stats_signal_or_matplotlib_on_a_bundled_log(
+        command: str, log: str, tmp_path: Path) -> None:
+    argv = ([command, log, "--json"] if command != "report" else
+            [command, log, "-o", str(tmp_path), "--format", "json"])
+    loaded = _loaded(argv)
+    assert "exolog.cli" in loaded  # the child really ran the command
+    assert _present(loaded, HEAVY) == []
+
+
+def test_a_report_of_several_sessions_loads_no_scipy_stats(tmp_path: Path) -> None:
+    # Several sessions add the comparison across them, whose trend test is Student's t:
+    # from scipy.special, not scipy.stats.
+    loaded = _loaded(["report", *LOGS, "-o", str(tmp_path), "--format", "json"])
+    doc = json.loads((tmp_path / "report.json").read_text())
+    assert doc["across_sessions"] is not None  # the comparison ran
+    assert "exolog.analysis.trends" in loaded
+    assert _present(loaded, HEAVY) == []
+
+
+def test_plan_loads_no_scipy_stats_signal_or_matplotlib() -> None:
+    loaded = _loaded(["plan", str(REPO / "examples" / "tasks" / "lift_5kg.toml"), "--json"])
+    assert "exolog.analysis.plan" in loaded
+    assert _present(loaded, HEAVY) == []
 
 
 def test_info_loads_no_scipy_and_no_matplotlib() -> None:
@@ -78,6 +109,6 @@ def test_report_as_json_draws_nothing(tmp_path: Path) -> None:
 
 def test_batch_loads_no_scipy_stats(tmp_path: Path) -> None:
     out = tmp_path / "fleet"
-    loaded = _loaded(["batch", LOG, "-o", str(out), "--workers", "1"])
+    loaded = _loaded(["batch", *LOGS, "-o", str(out), "--workers", "1"])
     assert (out / "fleet.html").is_file() and "scipy.optimize" in loaded
     assert _present(loaded, ["scipy.signal", "scipy.stats"]) == []
