@@ -36,9 +36,11 @@ from ..dynamics.controllers import CONTROLLERS, controller_params
 from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
-from ..errors import LogContentError, UsageError
+from ..errors import ConfigError, LogContentError, UsageError
+from ..fileio import read_toml
 from ..io import SessionLog
 from ..dynamics.device import DeviceSettings
+from .chatter import CHATTER, SIGNALS, STEADY, command_chatter, full_scales, still_mask
 from .resolve import Resolved, recorded_controller
 from .session import hold_gaps, session_model
 
@@ -297,8 +299,6 @@ def still_chatter(u: np.ndarray, ref_om: np.ndarray, p: ModelParams) -> str | No
     acts for the move that follows (one step of the reference's acceleration, not an
     oscillation).
     """
-    from .chatter import CHATTER, STEADY, SIGNALS, command_chatter, full_scales, still_mask
-
     still = still_mask(np.nan_to_num(ref_om), p.sample_time_s)
     still[:-1] &= still[1:]
     scales = full_scales(p)
@@ -418,9 +418,6 @@ def format_resim(r: ResimResult) -> str:
 def read_settings(path: str | Path, controller: str) -> dict[str, Any]:
     """A law's settings from a TOML file: its ``[controller.NAME]`` table (as in a task
     file, or ``plan --optimize``'s table pasted) or a flat table of settings."""
-    from ..errors import ConfigError
-    from ..fileio import read_toml
-
     path = Path(path)
     doc = read_toml(path, "settings")
     table = doc.get("controller", {}).get(controller) if isinstance(

@@ -785,9 +785,8 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
                    device: DeviceSettings | None, samples: int,
                    own: tuple[str, dict[str, Any]] | None) -> None:
     """The law's settings searched on the task, and their gain over the session's law."""
-    # lazy, as the planner: only with a task (test_imports checks the report without one)
-    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
-    from ..analysis.plan import run_plan
+    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings  # lazy: a task only
+    from ..analysis.plan import run_plan  # lazy: only with a task
 
     # In this process (a report may run in a batch's worker thread: no fork there).
     _, found = optimize_plan(task, params=params, device=device, samples=samples,
