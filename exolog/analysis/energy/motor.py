@@ -179,7 +179,7 @@ def _modelled_motor(log: SessionLog, p: ModelParams, d: DeviceSettings) -> Motor
 
 
 def motor_energy(log: SessionLog, p: ModelParams, d: DeviceSettings, warnings: list[str],
-           ruled_out: dict[str, str]) -> tuple[np.ndarray, np.ndarray, MotorEnergy]:
+                 ruled_out: dict[str, str]) -> tuple[np.ndarray, np.ndarray, MotorEnergy]:
     """The motor's electrical and mechanical energy per tick (J), and its totals.
 
     Its temporaries (the torque, the model's loss terms, the measured ticks) die

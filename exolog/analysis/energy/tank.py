@@ -176,9 +176,10 @@ def tank_check(log: SessionLog, d: DeviceSettings, air_NL: np.ndarray,
                      contracted_volume_L=d.muscle_volume_contracted_L, growth_curve=curve)
 
 
-def session_tank_check(log: SessionLog, d: DeviceSettings, air: np.ndarray, windows: TankWindows | None,
-          curve: list[tuple[float, float]], has_p: bool, warnings: list[str],
-          ruled_out: dict[str, str]) -> TankCheck | None:
+def session_tank_check(log: SessionLog, d: DeviceSettings, air: np.ndarray,
+                       windows: TankWindows | None, curve: list[tuple[float, float]],
+                       has_p: bool, warnings: list[str],
+                       ruled_out: dict[str, str]) -> TankCheck | None:
     """The tank's pressure drop against the muscles' air, where /exo/power has it."""
     if log.power_raw is None:
         ruled_out["tank check"] = "the log has no /exo/power"
