@@ -21,7 +21,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from types import SimpleNamespace
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -154,6 +154,12 @@ class Shown:
     @property
     def whole(self) -> bool:
         return self.start == 0 and self.stop >= self.session_ticks
+
+    @overload
+    def cut(self, x: np.ndarray) -> np.ndarray: ...
+
+    @overload
+    def cut(self, x: None) -> None: ...
 
     def cut(self, x: np.ndarray | None) -> np.ndarray | None:
         """The shown ticks of a session-long series, as a copy (a view would hold it all)."""
@@ -535,7 +541,7 @@ def _score_dict(run: Any) -> dict[str, float] | None:
 
 def _session_facts(log: SessionLog) -> SessionFacts:
     info = log.info
-    q = {
+    q: dict[str, Any] = {
         "gap_slots": int(sum(t.gap_slots for t in log.topics.values())),
         "nan_samples": int(sum(sum(t.nan.values()) for t in log.topics.values())),
         "saturated_samples": int(sum(sum(t.saturated.values()) for t in log.topics.values())),
@@ -929,6 +935,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     p = resolved.model
     d = device if device is not None else DeviceSettings()
     say(f"{name}: re-simulating")
+    tracking: Section
     try:
         # Cut down to its scores and angles at once: a whole 8 h run is 0.6 GB.
         nominal = _scores_only(resimulate(log, params=params, device=device, keep="angles"))
@@ -1191,7 +1198,7 @@ def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[
         columns[n] = ([e.get("value", nan) for e in est],
                       [e.get("std") if e.get("std") is not None else nan for e in est])
     for k, _ in AIR_TRENDS:
-        columns[k] = ([row.get(k) if row.get(k) is not None else nan for row in rows],
+        columns[k] = ([float(row[k]) if row.get(k) is not None else nan for row in rows],
                       [nan] * len(rows))
     units.update(AIR_TRENDS)
     trends = [Trend(k, units.get(k, ""), tr["slope_per_day"], tr["std"], tr["p_value"],
