@@ -114,13 +114,13 @@ def test_a_std_keeps_two_significant_digits_and_the_value_matches(value, std, sh
     assert value_std(value, std) == shown
 
 
-def _at(days) -> list[datetime.datetime]:
+def _dates(days) -> list[datetime.datetime]:
     t0 = datetime.datetime(2026, 1, 5, 9, tzinfo=datetime.timezone.utc)
     return [t0 + datetime.timedelta(days=float(d)) for d in days]
 
 
 def _fit(days, y, sd=None) -> tuple[float, float | None, float | None]:
-    tr = trend(_at(days), list(y), list(sd if sd is not None else np.full(len(days), np.nan)))
+    tr = trend(_dates(days), list(y), list(sd if sd is not None else np.full(len(days), np.nan)))
     return tr["slope_per_day"], tr["std"], tr["p_value"]
 
 
