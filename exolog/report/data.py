@@ -31,10 +31,10 @@ from ..analysis.autonomy import session_autonomy
 from ..analysis.chatter import SessionChatter, session_chatter
 from ..analysis.chatter import CHATTER_SHARE  # noqa: F401 - the page reads it from here
 from ..analysis.energy.session import session_energy
-from ..analysis.heat import motor_heat
 from ..analysis.identify import UNITS, identify_logs
 from ..analysis.identify.data import SIGNALS_READ
 from ..analysis.identify.names import DIDIM_ONLY
+from ..analysis.ratings import rating_warnings
 from ..analysis.resim import resimulate
 from ..analysis.resolve import Resolved, recorded_controller
 from ..analysis.session import session_model
@@ -845,44 +845,6 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
     return pl
 
 
-def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
-    """Where the session passed a datasheet limit of the device file."""
-    out = []
-    ts = log.sample_time_s
-    if log.has("u3_Nm"):
-        tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
-                                     -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        h = motor_heat(tau, ts, d)
-        if h.exceeds:
-            when = (f"reaches it after {h.time_to_limit_s / 60:.1f} min"
-                    + ("" if h.time_to_limit_s <= log.t_s[-1] - log.t_s[0] + ts
-                       else " if the session repeats"))
-            out.append(f"{log.path}: motor RMS torque {h.rms_torque_Nm:.1f} N·m over its "
-                       f"{h.time_constant_s:g} s thermal time constant exceeds the continuous "
-                       f"rating {d.motor_continuous_torque_Nm:g} N·m: the drive overheats "
-                       f"(it {when})")
-        sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
-        if sat:
-            out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
-                       f"for {sat * ts:.2f} s")
-    for name in ("p1_bar", "p2_bar"):
-        if log.has(name):
-            over = int(np.count_nonzero(log.signals[name] > d.muscle_max_pressure_bar))
-            if over:
-                out.append(f"{log.path}: {name} above the muscle's {d.muscle_max_pressure_bar:g} "
-                           f"bar rating for {over * ts:.2f} s")
-    if log.has("angle_rad"):
-        for i, arm in enumerate(p.muscle_arms_m, start=1):
-            c = d.muscle_contraction(log.signals["angle_rad"], arm, i, p.joint_geometry)
-            over = int(np.count_nonzero(c > d.muscle_max_contraction))
-            if over:
-                out.append(f"{log.path}: muscle {i} contracted beyond "
-                           f"{100 * d.muscle_max_contraction:g} % of its "
-                           f"{d.muscle_rest_length_m:g} m rest length (up to "
-                           f"{100 * float(np.nanmax(c)):.0f} %) for {over * ts:.2f} s")
-    return out
-
-
 def _guard(fn: Callable[[], Section]) -> Section:
     """Run one analysis; its error becomes the section's reason."""
     try:
@@ -954,7 +916,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     human = _human(log, p, shown)
     chatter = _chatter(log, p, d, segments, air_ticks)
     del air_ticks, segments
-    warnings += _limits_warnings(log, p, d)
+    warnings += rating_warnings(log, p, d)
     trim()
     say(f"{name}: identifying")
     # Identification and the open loop at its parameters (which starts from the measured
