@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -131,6 +131,12 @@ def angles_only(tr: Trajectory) -> Trajectory:
     The report's tracking section reads only the angle; at 8 h the rest of one run
     is 230-320 MB, held while the next run computes.
     """
+    @overload
+    def none(a: np.ndarray) -> np.ndarray: ...
+
+    @overload
+    def none(a: None) -> None: ...
+
     def none(a: np.ndarray | None) -> np.ndarray | None:
         return None if a is None else np.empty((0, *a.shape[1:]))
 
@@ -375,7 +381,7 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         ref = _reference(log, warnings)
         if ref is None:
             ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
-        if "closed-loop resim" not in ruled_out:
+        if ref is not None and "closed-loop resim" not in ruled_out:
             cl = _run_closed_loop(log, p, name, run_settings, ref, omega, warnings, device)
             cl.trajectory = cut(cl.trajectory)
     return ResimResult(
