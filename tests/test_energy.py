@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 
@@ -10,6 +11,7 @@ import pytest
 
 from exolog.cli import main
 from exolog.dynamics.device import FIELDS, DeviceSettings, default_device_toml, load_device
+import exolog.analysis.energy as energy
 from exolog.analysis.energy import find_phases, motor_model_ticks, session_energy
 from exolog.errors import ConfigError
 from exolog.io import read_log
@@ -299,3 +301,30 @@ def test_energy_json_has_the_motor_heat_and_the_implied_growth(runner):
     tc = d["tank_check"]
     assert tc["implied_volume_growth"] == pytest.approx(1.6, abs=0.1)  # simulated so
     assert d["device"]["muscle_volume_at_max_contraction_L"] is None     # "auto"
+
+
+# Every public name the single energy module had, with the module that now holds it.
+FORMER_NAMES = {
+    "air": ["AirFilter", "pressure_estimate", "air_per_tick_NL", "angle_estimate",
+            "CORRECTION_CUTOFF_HZ", "FALLBACK_CUTOFF_HZ", "FALLBACK_BAND_BAR",
+            "ANGLE_CUTOFF_HZ", "ANGLE_PLAY_RAD"],
+    "motor": ["MotorEnergy", "MotorTicks", "motor_model_ticks", "measured_motor_ticks",
+              "SPEED_CUTOFF_HZ"],
+    "phases": ["Segment", "find_phases", "find_cycles", "PHASES", "PHASE_SMOOTH_S",
+               "PHASE_SPEED_RAD_S", "PHASE_MIN_MOVE_RAD", "PHASE_MIN_S"],
+    "tank": ["TankCheck", "TankWindows", "tank_windows", "tank_check", "TANK_SWAP_BAR",
+             "GROWTH_CURVE"],
+    "session": ["EnergyTotals", "PhaseEnergy", "CycleEnergy", "TickEnergy", "EnergyReport",
+                "session_energy"],
+    "text": ["format_energy"],
+}
+
+
+@pytest.mark.parametrize("module", sorted(FORMER_NAMES))
+def test_the_energy_package_keeps_every_former_name(module):
+    home = importlib.import_module(f"exolog.analysis.energy.{module}")
+    for name in FORMER_NAMES[module]:
+        assert name in home.__all__ and name in energy.__all__, name
+        assert getattr(energy, name) is getattr(home, name), name
+    # one home each: no name is defined twice in the package
+    assert len(energy.__all__) == len(set(energy.__all__))
