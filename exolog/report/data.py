@@ -1,10 +1,12 @@
 """The report's content: every analysis of one or more sessions gathered into typed results.
 
-:func:`analyse_session` runs each analysis on one log — data quality,
-re-simulation at nominal and at identified parameters, the human's torque, the
-identification, energy, autonomy, command chatter and a planned task — and keeps
-each result as a typed section. :func:`across_sessions` puts several sessions in
-time order and fits a trend to each quantity that shows wear or a leak.
+:func:`analyse_session` runs each analysis of :mod:`exolog.analysis` on one log —
+data quality, re-simulation at nominal and at identified parameters, the human's
+torque, the identification, energy, autonomy, command chatter
+(:mod:`~exolog.analysis.chatter`), the device's ratings and a planned task — and
+keeps each result as a typed section. :func:`across_sessions` puts several sessions
+in time order and fits the fleet's trend (:mod:`exolog.analysis.trends`) to each
+quantity that shows wear or a leak.
 :class:`Report` holds all of it; ``Report.to_dict()`` is ``report.json``.
 
 A section an analysis cannot fill is an :class:`Unavailable` that says why. The
