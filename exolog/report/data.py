@@ -29,6 +29,7 @@ import numpy as np
 
 from .._version import __version__
 from .._malloc import trim
+from ..analysis.assist import ASSIST_SIGNALS, assist_torques
 from ..analysis.autonomy import session_autonomy
 from ..analysis.chatter import SessionChatter, session_chatter
 from ..analysis.chatter import CHATTER_SHARE  # noqa: F401 - the page reads it from here
@@ -42,9 +43,8 @@ from ..analysis.resolve import Resolved, recorded_controller
 from ..analysis.session import session_model
 from ..analysis.trends import DAY_S, device_trends
 from ..dynamics.device import DeviceSettings
-from ..dynamics.controllers import CONTROLLERS, JoystickParams, joystick_torque_Nm
+from ..dynamics.controllers import CONTROLLERS
 from ..dynamics.params import ModelParams
-from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
 from ..io import SessionLog, open_log, read_log
@@ -659,24 +659,16 @@ def _control(log: SessionLog, p: ModelParams, highest_bar: float | None,
 
 
 def _human(log: SessionLog, p: ModelParams, shown: Shown) -> Section:
-    need = ("joystick_rad", "angle_rad", "p1_bar", "p2_bar", "u3_Nm")
-    missing = [s for s in need if not log.has(s)]
+    """The human section: the user's and the device's torques (:mod:`exolog.analysis.assist`)."""
+    missing = [s for s in ASSIST_SIGNALS if not log.has(s)]
     if missing:
         return Unavailable(f"the log lacks {', '.join(missing)}")
-    human = joystick_torque_Nm(log.signals["joystick_rad"], JoystickParams())
-    theta = log.signals["angle_rad"]
-    # The muscles' force through the model's force law (linear or McKibben).
-    f1, f2 = muscle_forces_N(theta, log.signals["p1_bar"], log.signals["p2_bar"], p)
-    joint = joint_torque_Nm(theta, f1, f2,
-                            p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
-                                                   p.motor_torque_max_Nm), p)
-    del f1, f2
+    human, joint = assist_torques(log, p)
     h = _finite_max(np.abs(human))
     j = _finite_max(np.abs(joint))
     if h is None or j is None:
         return Unavailable("no valid joystick or joint samples")
-    return Human(h, j, j / h if h > 0 else math.nan, shown, shown.cut(np.asarray(human)),
-                 shown.cut(np.asarray(joint)))
+    return Human(h, j, j / h if h > 0 else math.nan, shown, shown.cut(human), shown.cut(joint))
 
 
 def _nominal_values(p: ModelParams) -> dict[str, float]:
