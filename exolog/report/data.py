@@ -23,7 +23,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from types import SimpleNamespace
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, overload
+from typing import TYPE_CHECKING, Any, Sequence, overload
 
 import numpy as np
 
@@ -1188,7 +1188,7 @@ class Report:
                 "files": self.files}
 
 
-def build(logs: list[Path | SessionLog], params: DeviceParams | None = None,
+def build(logs: Sequence[str | Path | SessionLog], params: DeviceParams | None = None,
           device: DeviceSettings | None = None, task: Task | None = None,
           progress: Callable[[int, int], None] | None = None, mapping: Path | None = None,
           facts: dict[str, Any] | None = None, stage: Callable[[str], None] | None = None

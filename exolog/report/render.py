@@ -15,7 +15,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
@@ -89,7 +89,7 @@ def write_report(rep: Report, out_dir: Path, formats: tuple[str, ...] = FORMATS)
     return ReportOutcome(files, summary, rep.warnings + notes, rep)
 
 
-def build_report(logs: list[Path | SessionLog], out_dir: Path, formats: tuple[str, ...] = FORMATS,
+def build_report(logs: Sequence[str | Path | SessionLog], out_dir: Path, formats: tuple[str, ...] = FORMATS,
                  params: DeviceParams | None = None, device: DeviceSettings | None = None,
                  task: Task | None = None,
                  progress: Callable[[int, int], None] | None = None,
