@@ -21,10 +21,6 @@ from conftest import REPO
 
 PACKAGE = REPO / "exolog"
 
-# Being split into smaller modules by a parallel change: their imports inside
-# functions are sorted out when it lands, and then this set goes.
-PENDING = {"exolog/analysis/energy.py", "exolog/analysis/resim.py", "exolog/report/data.py"}
-
 REASON = re.compile(r"#\s*lazy:\s*\S")
 
 
@@ -81,21 +77,12 @@ def test_every_function_level_import_says_why() -> None:
     problems = []
     for path in _modules():
         rel = path.relative_to(REPO).as_posix()
-        if rel in PENDING:
-            continue
         source = path.read_text(encoding="utf-8")
         lines = source.splitlines()
         problems += [f"{rel}:{n}: {lines[n - 1].strip()}" for n in unexplained(source)]
     assert not problems, (
         "imports inside functions without a '# lazy: WHY' comment (move each to the top "
         "of its module, or say on its line why it is loaded late):\n" + "\n".join(problems))
-
-
-def test_the_pending_files_still_need_their_exemption() -> None:
-    # once a pending file is split or sorted out, its entry goes (the set only shrinks)
-    done = [rel for rel in sorted(PENDING)
-            if not (REPO / rel).is_file() or not unexplained((REPO / rel).read_text("utf-8"))]
-    assert not done, f"remove from PENDING: {done}"
 
 
 def test_the_walk_sees_the_package() -> None:

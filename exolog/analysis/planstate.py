@@ -27,7 +27,7 @@ from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from ..dynamics.physics import DeviceParams
 from ..io import SessionLog
-from .energy import session_energy
+from .energy.session import session_energy
 from .remaining import session_end_state
 
 

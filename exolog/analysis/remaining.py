@@ -29,7 +29,7 @@ from .battery import CAPACITY_STD_FRACTION, BatteryFit, Estimate, identify_batte
 from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from .draws import percentiles
-from .energy import EnergyReport, session_energy
+from .energy.session import EnergyReport, session_energy
 from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
 from ..io import SessionLog
 

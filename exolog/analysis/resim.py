@@ -28,18 +28,21 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from ..dynamics.controllers import CONTROLLERS, controller_params
-from ..dynamics.params import ModelParams, session_params
+from ..dynamics.params import ModelParams
 from ..dynamics.physics import DeviceParams
 from ..dynamics.simulate import Trajectory, closed_loop, open_loop_segments
-from ..errors import LogContentError, UsageError
+from ..errors import ConfigError, LogContentError, UsageError
+from ..fileio import read_toml
 from ..io import SessionLog
 from ..dynamics.device import DeviceSettings
-from .resolve import Resolved, recorded_controller, resolve_model
+from .chatter import CHATTER, SIGNALS, STEADY, command_chatter, full_scales, still_mask
+from .resolve import Resolved, recorded_controller
+from .session import hold_gaps, session_model
 
 RESIM_CONTROLLERS = ("recorded", *CONTROLLERS)
 #: What each run keeps of its trajectory: everything, or the simulated angle only.
@@ -128,6 +131,12 @@ def angles_only(tr: Trajectory) -> Trajectory:
     The report's tracking section reads only the angle; at 8 h the rest of one run
     is 230-320 MB, held while the next run computes.
     """
+    @overload
+    def none(a: np.ndarray) -> np.ndarray: ...
+
+    @overload
+    def none(a: None) -> None: ...
+
     def none(a: np.ndarray | None) -> np.ndarray | None:
         return None if a is None else np.empty((0, *a.shape[1:]))
 
@@ -156,38 +165,6 @@ def control_effort(u: np.ndarray, ts: float, mask: np.ndarray | None = None) -> 
     """The paper's measure ``ts Σ u' R u`` with ``R = I`` (Fig. 5)."""
     uu = u if mask is None else u[mask]
     return float(ts * np.sum(uu**2))
-
-
-def hold_gaps(x: np.ndarray, default: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """``x`` with each NaN held at the last finite value before it, and where.
-
-    Before the first finite value, the first finite value is used; an all-NaN
-    series becomes ``default``. This is what an actuator does with no new command;
-    callers leave the held ticks out of their scores.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    bad = ~np.isfinite(x)
-    if not bad.any():
-        return x, bad
-    if bad.all():
-        return np.full_like(x, default), bad
-    idx = np.where(~bad, np.arange(len(x)), 0)
-    np.maximum.accumulate(idx, out=idx)
-    first = int(np.argmax(~bad))
-    idx[:first] = first
-    return x[idx], bad
-
-
-def session_facts(log: SessionLog) -> ModelParams:
-    """The session's facts (load, geometry, ``theta0``, sample time) on default physics."""
-    base = ModelParams(sample_time_s=log.sample_time_s)
-    return session_params(log.info, base) if log.info is not None else base
-
-
-def session_model(log: SessionLog, params: DeviceParams | None = None,
-                  device: DeviceSettings | None = None) -> Resolved:
-    """The model of ``log``: its facts, then the device's physics (see :mod:`.resolve`)."""
-    return resolve_model(session_facts(log), params, device, where=str(log.path))
 
 
 def _velocity(log: SessionLog) -> np.ndarray:
@@ -328,8 +305,6 @@ def still_chatter(u: np.ndarray, ref_om: np.ndarray, p: ModelParams) -> str | No
     acts for the move that follows (one step of the reference's acceleration, not an
     oscillation).
     """
-    from .chatter import CHATTER, STEADY, SIGNALS, command_chatter, full_scales, still_mask
-
     still = still_mask(np.nan_to_num(ref_om), p.sample_time_s)
     still[:-1] &= still[1:]
     scales = full_scales(p)
@@ -406,7 +381,7 @@ def resimulate(log: SessionLog, params: DeviceParams | None = None,
         ref = _reference(log, warnings)
         if ref is None:
             ruled_out.setdefault("closed-loop resim", "the log has no /exo/reference angle")
-        if "closed-loop resim" not in ruled_out:
+        if ref is not None and "closed-loop resim" not in ruled_out:
             cl = _run_closed_loop(log, p, name, run_settings, ref, omega, warnings, device)
             cl.trajectory = cut(cl.trajectory)
     return ResimResult(
@@ -449,9 +424,6 @@ def format_resim(r: ResimResult) -> str:
 def read_settings(path: str | Path, controller: str) -> dict[str, Any]:
     """A law's settings from a TOML file: its ``[controller.NAME]`` table (as in a task
     file, or ``plan --optimize``'s table pasted) or a flat table of settings."""
-    from ..errors import ConfigError
-    from ..fileio import read_toml
-
     path = Path(path)
     doc = read_toml(path, "settings")
     table = doc.get("controller", {}).get(controller) if isinstance(

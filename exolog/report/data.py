@@ -1,10 +1,12 @@
 """The report's content: every analysis of one or more sessions gathered into typed results.
 
-:func:`analyse_session` runs each analysis on one log — data quality,
-re-simulation at nominal and at identified parameters, the human's torque, the
-identification, energy, autonomy, command chatter and a planned task — and keeps
-each result as a typed section. :func:`across_sessions` puts several sessions in
-time order and fits a trend to each quantity that shows wear or a leak.
+:func:`analyse_session` runs each analysis of :mod:`exolog.analysis` on one log —
+data quality, re-simulation at nominal and at identified parameters, the human's
+torque, the identification, energy, autonomy, command chatter
+(:mod:`~exolog.analysis.chatter`), the device's ratings and a planned task — and
+keeps each result as a typed section. :func:`across_sessions` puts several sessions
+in time order and fits the fleet's trend (:mod:`exolog.analysis.trends`) to each
+quantity that shows wear or a leak.
 :class:`Report` holds all of it; ``Report.to_dict()`` is ``report.json``.
 
 A section an analysis cannot fill is an :class:`Unavailable` that says why. The
@@ -21,26 +23,35 @@ from datetime import datetime, timezone
 from pathlib import Path
 from types import SimpleNamespace
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence, overload
 
 import numpy as np
 
 from .._version import __version__
 from .._malloc import trim
-from ..analysis.chatter import (CHATTER_MIN_S, CHATTER_SHARE, MIN_PAIRS, STILL_RAD_S,
-                                SIGNALS, command_chatter, full_scales)
-from ..analysis.chatter import still_mask as _still_mask
-from ..dynamics.device import DeviceSettings, motor_electrical_power_W
-from ..analysis.resolve import Resolved
-from ..dynamics.controllers import JoystickParams, joystick_torque_Nm
+from ..analysis.assist import ASSIST_SIGNALS, assist_torques
+from ..analysis.autonomy import session_autonomy
+from ..analysis.chatter import SessionChatter, session_chatter
+from ..analysis.chatter import CHATTER_SHARE  # noqa: F401 - the page reads it from here
+from ..analysis.energy.session import session_energy
+from ..analysis.identify import UNITS, identify_logs
+from ..analysis.identify.data import SIGNALS_READ
+from ..analysis.identify.names import DIDIM_ONLY
+from ..analysis.ratings import rating_warnings
+from ..analysis.resim import resimulate
+from ..analysis.resolve import Resolved, recorded_controller
+from ..analysis.session import session_model
+from ..analysis.trends import DAY_S, device_trends
+from ..dynamics.device import DeviceSettings
+from ..dynamics.controllers import CONTROLLERS
 from ..dynamics.params import ModelParams
-from ..dynamics.plant import joint_torque_Nm, muscle_forces_N
 from ..dynamics.physics import DeviceParams
 from ..errors import ExologError
-from ..io import SessionLog, read_log
+from ..io import SessionLog, open_log, read_log
 from ..io.logformat import SIGNAL_NAMES
 
 if TYPE_CHECKING:  # the planner is imported only when a task is planned
+    from ..analysis.energy.phases import Segment
     from ..analysis.plan import Task
 
 PHASES = ("lift", "hold", "lower", "rest")
@@ -145,6 +156,12 @@ class Shown:
     @property
     def whole(self) -> bool:
         return self.start == 0 and self.stop >= self.session_ticks
+
+    @overload
+    def cut(self, x: np.ndarray) -> np.ndarray: ...
+
+    @overload
+    def cut(self, x: None) -> None: ...
 
     def cut(self, x: np.ndarray | None) -> np.ndarray | None:
         """The shown ticks of a session-long series, as a copy (a view would hold it all)."""
@@ -391,55 +408,13 @@ class Autonomy:
 
 
 @dataclass
-class ChatterRow:
-    """Command oscillation of one actuator in one phase kind while the reference is still."""
+class Chatter(SessionChatter):
+    """Command chatter at hold and rest, and what it costs (:func:`session_chatter`)."""
 
-    phase: str
-    actuator: str
-    signal: str
-    unit: str
-    still_s: float
-    range_low: float
-    range_high: float
-    tick_rms: float
-    share_of_range: float
-    chatter: bool
-
-
-@dataclass
-class ChatterCost:
-    """Air and motor energy drawn while the reference is still, in one phase kind."""
-
-    phase: str
-    still_s: float
-    air_NL: float
-    air_NL_per_min: float
-    air_share_percent: float
-    motor_extra_J: float
-    motor_extra_W: float
-
-
-@dataclass
-class Chatter:
-    """Command chatter at hold and rest, and what it costs."""
-
-    rows: list[ChatterRow]
-    costs: list[ChatterCost]
     available: bool = field(default=True, init=False)
 
-    @property
-    def detected(self) -> bool:
-        return any(r.chatter for r in self.rows)
-
-    def flagged_phases(self) -> list[str]:
-        return list(dict.fromkeys(r.phase for r in self.rows if r.chatter))
-
     def to_dict(self) -> dict[str, Any]:
-        return {"available": True, "detected": self.detected,
-                "phases": self.flagged_phases(),
-                "actuators": [asdict(r) for r in self.rows],
-                "cost": {c.phase: asdict(c) for c in self.costs},
-                "threshold": {"still_rad_s": STILL_RAD_S, "share_of_range": CHATTER_SHARE}}
+        return {"available": True, **super().to_dict()}
 
 
 @dataclass
@@ -568,7 +543,7 @@ def _score_dict(run: Any) -> dict[str, float] | None:
 
 def _session_facts(log: SessionLog) -> SessionFacts:
     info = log.info
-    q = {
+    q: dict[str, Any] = {
         "gap_slots": int(sum(t.gap_slots for t in log.topics.values())),
         "nan_samples": int(sum(sum(t.nan.values()) for t in log.topics.values())),
         "saturated_samples": int(sum(sum(t.saturated.values()) for t in log.topics.values())),
@@ -684,24 +659,16 @@ def _control(log: SessionLog, p: ModelParams, highest_bar: float | None,
 
 
 def _human(log: SessionLog, p: ModelParams, shown: Shown) -> Section:
-    need = ("joystick_rad", "angle_rad", "p1_bar", "p2_bar", "u3_Nm")
-    missing = [s for s in need if not log.has(s)]
+    """The human section: the user's and the device's torques (:mod:`exolog.analysis.assist`)."""
+    missing = [s for s in ASSIST_SIGNALS if not log.has(s)]
     if missing:
         return Unavailable(f"the log lacks {', '.join(missing)}")
-    human = joystick_torque_Nm(log.signals["joystick_rad"], JoystickParams())
-    theta = log.signals["angle_rad"]
-    # The muscles' force through the model's force law (linear or McKibben).
-    f1, f2 = muscle_forces_N(theta, log.signals["p1_bar"], log.signals["p2_bar"], p)
-    joint = joint_torque_Nm(theta, f1, f2,
-                            p.motor_gain * np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
-                                                   p.motor_torque_max_Nm), p)
-    del f1, f2
+    human, joint = assist_torques(log, p)
     h = _finite_max(np.abs(human))
     j = _finite_max(np.abs(joint))
     if h is None or j is None:
         return Unavailable("no valid joystick or joint samples")
-    return Human(h, j, j / h if h > 0 else math.nan, shown, shown.cut(np.asarray(human)),
-                 shown.cut(np.asarray(joint)))
+    return Human(h, j, j / h if h > 0 else math.nan, shown, shown.cut(human), shown.cut(joint))
 
 
 def _nominal_values(p: ModelParams) -> dict[str, float]:
@@ -714,8 +681,6 @@ def _nominal_values(p: ModelParams) -> dict[str, float]:
 
 
 def _identification(res: Any, p: ModelParams) -> Identification:
-    from ..analysis.identify.names import DIDIM_ONLY, UNITS
-
     nominal = _nominal_values(p)
     rows = []
     for name, est in res.parameters.items():
@@ -795,91 +760,11 @@ def _autonomy(ar: Any) -> Autonomy:
             else ar.tank_air_NL_per_h / 60.0})
 
 
-def still_mask(log: SessionLog, min_s: float = CHATTER_MIN_S) -> np.ndarray:
-    """Ticks where the reference is still, in stretches of at least ``min_s``."""
-    ts = log.sample_time_s
-    if log.has("ref_velocity_rad_s"):
-        v = log.signals["ref_velocity_rad_s"]
-    else:
-        v = np.gradient(log.signals["ref_angle_rad"], ts)
-    return _still_mask(v, ts, min_s)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
-def _phase_kinds(n: int, ts: float, energy: Energy | None) -> tuple[np.ndarray, list[str]]:
-    """The phase kind of each tick, as an index into the names returned (``still``
-    where the phases are not known); one byte a tick, not an object pointer (8 h: 2.9
-    MB, where an array of strings was 200 MB while it was filled)."""
-    names = ["still"]
-    kind = np.zeros(n, dtype=np.int8)
-    if energy is not None:
-        for p in energy.phase_spans:
-            if p.phase not in names:
-                names.append(p.phase)
-            kind[int(round(p.start_s / ts)):int(round(p.stop_s / ts))] = names.index(p.phase)
-    return kind, names
-
-
-def _chatter_cost(phase: str, m: np.ndarray, u3: np.ndarray, om: np.ndarray, ts: float,
-                  d: DeviceSettings, air_ticks: np.ndarray | None) -> ChatterCost:
-    """What the ticks ``m`` drew: air (a steady command draws none) and the motor's power
-    beyond its mean torque held steady, stretch by stretch."""
-    still_s = float(m.sum() * ts)
-    air = total = math.nan
-    if air_ticks is not None:
-        a = air_ticks.sum(axis=1)
-        k = min(len(a), len(m))
-        air = float(a[:k][m[:k]].sum())
-        total = float(a.sum())
-    extra = 0.0
-    for a0, b0 in _runs(m):
-        seg = u3[a0:b0]
-        extra += float((motor_electrical_power_W(seg, om[a0:b0], d).sum()
-                        - motor_electrical_power_W(np.full_like(seg, seg.mean()),
-                                                   np.zeros_like(seg), d).sum()) * ts)
-    return ChatterCost(phase, still_s, air, 60.0 * air / still_s if still_s else math.nan,
-                       100.0 * air / total if total else math.nan, extra,
-                       extra / still_s if still_s else math.nan)
-
-
-def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings, energy: Energy | None,
-             air_ticks: np.ndarray | None) -> Section:
-    """Command chatter at hold and rest; ``air_ticks`` is the energy's air per tick and
-    muscle (NL), None without it."""
-    if any(not log.has(s) for s in ("u1_N", "u2_N", "u3_Nm")) or not (
-            log.has("ref_velocity_rad_s") or log.has("ref_angle_rad")):
-        return Unavailable("needs /exo/command and /exo/reference")
-    ts = log.sample_time_s
-    still = still_mask(log)
-    if still.sum() < 10:
-        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
-    kind, names = _phase_kinds(len(still), ts, energy)
-    scales = full_scales(p)
-    full = {sig: (act, unit, scales[sig]) for sig, (act, unit) in SIGNALS.items()}
-    u3 = np.nan_to_num(np.clip(log.signals["u3_Nm"], -p.motor_torque_max_Nm,
-                               p.motor_torque_max_Nm) * p.motor_gain)
-    om = np.nan_to_num(log.signals.get("velocity_rad_s", np.zeros(len(u3))))
-    steps = {sig: np.diff(log.signals[sig]) for sig in full}  # once, not once a phase
-    rows, costs = [], []
-    for ph in ("hold", "rest", "still"):
-        m = still & (kind == names.index(ph)) if ph in names else np.zeros_like(still)
-        pair = m[1:] & m[:-1]   # a tick-to-tick change counts where both ticks are still
-        if pair.sum() < MIN_PAIRS:
-            continue
-        for sig, (act, unit, span) in full.items():
-            c = command_chatter(log.signals[sig], m, span, steps=steps[sig])
-            if c is None:
-                continue
-            rows.append(ChatterRow(ph, act, sig, unit, float(m.sum() * ts), c.range_low,
-                                   c.range_high, c.tick_rms, c.share_of_range, c.chatter))
-        costs.append(_chatter_cost(ph, m, u3, om, ts, d, air_ticks))
-    if not rows:
-        return Unavailable("the reference is never still for 0.5 s (no hold or rest)")
-    return Chatter(rows, costs)
+def _chatter(log: SessionLog, p: ModelParams, d: DeviceSettings,
+             segments: list[Segment] | None, air_ticks: np.ndarray | None) -> Section:
+    """The chatter section: the session's command chatter (:mod:`exolog.analysis.chatter`)."""
+    c = session_chatter(log, p, d, segments, air_ticks)
+    return Unavailable(c.ruled_out) if c.ruled_out is not None else Chatter(c.rows, c.costs)
 
 
 #: The report's search of the law's settings on its task: a small budget (about 100
@@ -889,9 +774,6 @@ REPORT_POPSIZE, REPORT_MAXITER = 4, 4
 
 def _own_law(log: SessionLog) -> tuple[str, dict[str, Any]] | None:
     """The law the session ran and its settings as exolog runs them, or None."""
-    from ..analysis.resolve import recorded_controller
-    from ..dynamics.controllers import CONTROLLERS
-
     if log.info is None or log.info.controller not in CONTROLLERS:
         return None
     rc = recorded_controller(log.info.controller, log.info.controller_params,
@@ -903,8 +785,8 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
                    device: DeviceSettings | None, samples: int,
                    own: tuple[str, dict[str, Any]] | None) -> None:
     """The law's settings searched on the task, and their gain over the session's law."""
-    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings
-    from ..analysis.plan import run_plan
+    from ..analysis.optimize import optimize_plan, percentiles_h, with_settings  # lazy: a task only
+    from ..analysis.plan import run_plan  # lazy: only with a task
 
     # In this process (a report may run in a batch's worker thread: no fork there).
     _, found = optimize_plan(task, params=params, device=device, samples=samples,
@@ -927,7 +809,7 @@ def _optimize_plan(pl: Plan, rep: Any, task: Task, params: DeviceParams | None,
 def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None,
           ident: Identification | None, samples: int,
           own: tuple[str, dict[str, Any]] | None = None) -> Plan:
-    from ..analysis.plan import plan_uncertainty, run_plan
+    from ..analysis.plan import plan_uncertainty, run_plan  # lazy: only with a task
 
     tol = float(getattr(task, "tolerance_deg", None) or TASK_TOLERANCE_DEG)
     src = "none (no uncertainty given)"
@@ -957,46 +839,6 @@ def _plan(task: Task, params: DeviceParams | None, device: DeviceSettings | None
     return pl
 
 
-def _limits_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[str]:
-    """Where the session passed a datasheet limit of the device file."""
-    out = []
-    ts = log.sample_time_s
-    if log.has("u3_Nm"):
-        from ..analysis.heat import motor_heat
-
-        tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
-                                     -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        h = motor_heat(tau, ts, d)
-        if h.exceeds:
-            when = (f"reaches it after {h.time_to_limit_s / 60:.1f} min"
-                    + ("" if h.time_to_limit_s <= log.t_s[-1] - log.t_s[0] + ts
-                       else " if the session repeats"))
-            out.append(f"{log.path}: motor RMS torque {h.rms_torque_Nm:.1f} N·m over its "
-                       f"{h.time_constant_s:g} s thermal time constant exceeds the continuous "
-                       f"rating {d.motor_continuous_torque_Nm:g} N·m: the drive overheats "
-                       f"(it {when})")
-        sat = int(np.count_nonzero(np.abs(log.signals["u3_Nm"]) >= p.motor_torque_max_Nm))
-        if sat:
-            out.append(f"{log.path}: motor command at its {p.motor_torque_max_Nm:g} N·m limit "
-                       f"for {sat * ts:.2f} s")
-    for name in ("p1_bar", "p2_bar"):
-        if log.has(name):
-            over = int(np.count_nonzero(log.signals[name] > d.muscle_max_pressure_bar))
-            if over:
-                out.append(f"{log.path}: {name} above the muscle's {d.muscle_max_pressure_bar:g} "
-                           f"bar rating for {over * ts:.2f} s")
-    if log.has("angle_rad"):
-        for i, arm in enumerate(p.muscle_arms_m, start=1):
-            c = d.muscle_contraction(log.signals["angle_rad"], arm, i, p.joint_geometry)
-            over = int(np.count_nonzero(c > d.muscle_max_contraction))
-            if over:
-                out.append(f"{log.path}: muscle {i} contracted beyond "
-                           f"{100 * d.muscle_max_contraction:g} % of its "
-                           f"{d.muscle_rest_length_m:g} m rest length (up to "
-                           f"{100 * float(np.nanmax(c)):.0f} %) for {over * ts:.2f} s")
-    return out
-
-
 def _guard(fn: Callable[[], Section]) -> Section:
     """Run one analysis; its error becomes the section's reason."""
     try:
@@ -1017,8 +859,6 @@ def _read(path: Path | SessionLog, progress: Callable[[int, int], None] | None,
     if mapping is None and not facts:
         log = read_log(path, progress=progress)
     else:
-        from ..io import open_log
-
         log = open_log(path, mapping=mapping, facts=facts, progress=progress)
     # Without the writers' joint stamps (23 MB for 8 h) and the signals no section reads.
     return log.keeping([s for s in log.signals if s not in UNREAD_SIGNALS])
@@ -1038,10 +878,6 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     of the log let go: at 8 h each signal is 23 MB, and identification's own arrays
     are the report's largest.
     """
-    from ..analysis.identify import identify_logs
-    from ..analysis.identify.data import SIGNALS_READ
-    from ..analysis.resim import resimulate, session_model
-
     say = stage or (lambda _msg: None)
     name = Path(path.path if isinstance(path, SessionLog) else path).name
     say(f"{name}: reading")
@@ -1055,6 +891,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
     p = resolved.model
     d = device if device is not None else DeviceSettings()
     say(f"{name}: re-simulating")
+    tracking: Section
     try:
         # Cut down to its scores and angles at once: a whole 8 h run is 0.6 GB.
         nominal = _scores_only(resimulate(log, params=params, device=device, keep="angles"))
@@ -1063,7 +900,7 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         nominal, tracking = None, Unavailable(exc.message)
     trim()  # each analysis's temporaries are freed: give the heap's pages back (_malloc)
     say(f"{name}: energy and autonomy")
-    energy, autonomy, more, air_ticks = _energy_autonomy(log, params, device)
+    energy, autonomy, more, air_ticks, segments = _energy_autonomy(log, params, device)
     warnings += more
     shown = Shown.of(log.t_s, energy.phase_spans if energy.available else [])
     if nominal is not None:
@@ -1071,9 +908,9 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
         del nominal  # its angles are in the section, over the shown ticks
     control = _control(log, p, energy.highest_pressure_bar if energy.available else None, shown)
     human = _human(log, p, shown)
-    chatter = _chatter(log, p, d, energy if energy.available else None, air_ticks)
-    del air_ticks
-    warnings += _limits_warnings(log, p, d)
+    chatter = _chatter(log, p, d, segments, air_ticks)
+    del air_ticks, segments
+    warnings += rating_warnings(log, p, d)
     trim()
     say(f"{name}: identifying")
     # Identification and the open loop at its parameters (which starts from the measured
@@ -1106,20 +943,18 @@ def analyse_session(path: Path | SessionLog, params: DeviceParams | None = None,
 
 def _energy_autonomy(log: SessionLog, params: DeviceParams | None,
                      device: DeviceSettings | None
-                     ) -> tuple[Section, Section, list[str], np.ndarray | None]:
+                     ) -> tuple[Section, Section, list[str], np.ndarray | None,
+                                list[Segment] | None]:
     """The energy and autonomy sections, autonomy's warnings, and the air per tick and
-    muscle (NL) the chatter's cost reads; the rest of the energy's per-tick arrays die
-    on return (at 8 h six of 23 MB)."""
-    from ..analysis.autonomy import session_autonomy
-    from ..analysis.energy import session_energy
-
+    muscle (NL) and the phases the chatter reads; the rest of the energy's per-tick
+    arrays die on return (at 8 h six of 23 MB)."""
     try:
         en_rep = session_energy(log, params=params, device=device)
         auton = session_autonomy(log, params=params, device=device, energy=en_rep)
     except ExologError as exc:
-        return Unavailable(exc.message), Unavailable(exc.message), [], None
+        return Unavailable(exc.message), Unavailable(exc.message), [], None, None
     air = en_rep.ticks.air_NL if en_rep.ticks is not None else None
-    return _energy(en_rep), _autonomy(auton), list(auton.warnings), air
+    return _energy(en_rep), _autonomy(auton), list(auton.warnings), air, en_rep.segments
 
 
 def _guard_value(fn: Callable[[], Any]) -> Any:
@@ -1231,11 +1066,20 @@ def summarise(r: SessionReport) -> list[SummaryLine]:
 #: Parameters that do not depend on the load: what wear changes.
 DEVICE_PARAMS = ("forearm_inertia_kgm2", "viscous_friction_Nms", "coulomb_friction_Nm",
                  "muscle1_gain_N_per_bar", "muscle2_gain_N_per_bar", "pressure_time_constant_s")
+#: The air's quantities trended across sessions, and their units.
+AIR_TRENDS = (("air_NL_per_cycle", "NL"), ("air_NL_per_min", "NL/min"),
+              ("leak_NL_per_min", "NL/min"))
+#: Significance level of the trends (Holm-adjusted over the quantities).
+TREND_LEVEL = 0.05
 
 
 @dataclass
 class Trend:
-    """A straight line through one quantity over the days."""
+    """A straight line through one quantity over the days (:mod:`exolog.analysis.trends`).
+
+    ``significant``: the p-value Holm-adjusted over the quantities tested
+    (``p_value_adjusted``) is below 5 %, as in the fleet's trends.
+    """
 
     quantity: str
     unit: str
@@ -1244,6 +1088,8 @@ class Trend:
     p_value: float
     significant: bool
     sessions: int
+    p_value_adjusted: float
+    weighted: bool
 
 
 @dataclass
@@ -1290,66 +1136,31 @@ def _session_row(r: SessionReport) -> dict[str, Any]:
     return row
 
 
-def fit_trend(days: np.ndarray, y: np.ndarray, std: np.ndarray | None = None
-              ) -> tuple[float, float, float] | None:
-    """Slope, its std and the two-sided p of slope = 0, of a line through ``(days, y)``.
-
-    With stds the fit is weighted by them, and its covariance scaled up by the
-    scatter when the points spread more than their stds say (never down).
-    """
-    from scipy import stats
-
-    ok = np.isfinite(days) & np.isfinite(y)
-    if std is not None:
-        ok &= np.isfinite(std) & (std > 0)
-    x, yy = days[ok], y[ok]
-    n = len(x)
-    if n < 3 or np.ptp(x) <= 0:
-        return None
-    w = 1.0 / std[ok] ** 2 if std is not None else np.ones(n)
-    A = np.column_stack([x - x.mean(), np.ones(n)])
-    cov = np.linalg.inv(A.T @ (A * w[:, None]))
-    beta = cov @ (A.T @ (w * yy))
-    res = yy - A @ beta
-    chi2 = float(np.sum(w * res**2)) / (n - 2)
-    scale = max(chi2, 1.0) if std is not None else chi2
-    sd = float(math.sqrt(cov[0, 0] * scale))
-    if sd == 0:
-        return float(beta[0]), 0.0, 0.0 if beta[0] != 0 else 1.0
-    tval = float(beta[0]) / sd
-    p = float(2.0 * stats.t.sf(abs(tval), n - 2))
-    return float(beta[0]), sd, p
-
-
 def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[SessionReport]]:
     """The sessions in time order, and a trend for each quantity of :data:`DEVICE_PARAMS`
-    and the air per cycle, per minute and the leak."""
-    from ..analysis.identify import UNITS
-
+    and the air per cycle, per minute and the leak: the fleet's trend fit and test
+    (:func:`exolog.analysis.trends.device_trends`), the parameters weighted by their
+    identified stds, the air (which has none) unweighted."""
     ordered = sorted(reports, key=lambda r: (r.facts.start_time_utc, r.facts.name))
     rows = [_session_row(r) for r in ordered]
-    t0 = datetime.fromisoformat(rows[0]["start_time_utc"]) if rows else None
-    for row in rows:
-        row["days"] = (datetime.fromisoformat(row["start_time_utc"]) - t0).total_seconds() / 86400
-    days = np.array([row["days"] for row in rows], dtype=float)
-    trends = []
+    times = [datetime.fromisoformat(row["start_time_utc"]) for row in rows]
+    for row, t in zip(rows, times):
+        row["days"] = (t - times[0]).total_seconds() / DAY_S
     units = {**UNITS, "forearm_inertia_kgm2": "kg·m²"}
+    nan = math.nan
+    columns: dict[str, tuple[list[float], list[float]]] = {}
     for n in DEVICE_PARAMS:
-        y = np.array([row["parameters"].get(n, {}).get("value", np.nan) for row in rows],
-                     dtype=float)
-        sd = np.array([row["parameters"].get(n, {}).get("std") or np.nan for row in rows],
-                      dtype=float)
-        fit = fit_trend(days, y, sd)
-        if fit is not None:
-            trends.append(Trend(n, units.get(n, ""), *fit, fit[2] < 0.05,
-                                int(np.isfinite(y).sum())))
-    for k, unit in (("air_NL_per_cycle", "NL"), ("air_NL_per_min", "NL/min"),
-                    ("leak_NL_per_min", "NL/min")):
-        y = np.array([row.get(k) if row.get(k) is not None else np.nan for row in rows],
-                     dtype=float)
-        fit = fit_trend(days, y)
-        if fit is not None:
-            trends.append(Trend(k, unit, *fit, fit[2] < 0.05, int(np.isfinite(y).sum())))
+        est = [row["parameters"].get(n, {}) for row in rows]
+        columns[n] = ([e.get("value", nan) for e in est],
+                      [e.get("std") if e.get("std") is not None else nan for e in est])
+    for k, _ in AIR_TRENDS:
+        columns[k] = ([float(row[k]) if row.get(k) is not None else nan for row in rows],
+                      [nan] * len(rows))
+    units.update(AIR_TRENDS)
+    trends = [Trend(k, units.get(k, ""), tr["slope_per_day"], tr["std"], tr["p_value"],
+                    tr["significant"], tr["n"], tr["p_value_adjusted"], tr["weighted"])
+              for k, tr in device_trends(times, columns, TREND_LEVEL).items()
+              if tr.get("p_value") is not None]
     return AcrossSessions(rows, trends), ordered
 
 
@@ -1377,7 +1188,7 @@ class Report:
                 "files": self.files}
 
 
-def build(logs: list[Path | SessionLog], params: DeviceParams | None = None,
+def build(logs: Sequence[str | Path | SessionLog], params: DeviceParams | None = None,
           device: DeviceSettings | None = None, task: Task | None = None,
           progress: Callable[[int, int], None] | None = None, mapping: Path | None = None,
           facts: dict[str, Any] | None = None, stage: Callable[[str], None] | None = None

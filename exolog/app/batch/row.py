@@ -45,6 +45,7 @@ import numpy as np
 
 from ... import api
 from ...analysis.blas import one_thread
+from ...analysis.session import session_model
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io import SessionLog
@@ -336,8 +337,6 @@ def session_row(path: str, sha256: str | None = None, params: DeviceParams | Non
 
 def _analyse(path: Path, params: DeviceParams | None, device: DeviceSettings | None,
              warnings: list[str]) -> dict[str, Any]:
-    from ...analysis.resim import session_model  # lazy: the analyses, timed by warm_up
-
     log = api.open_log(path)
     warnings.extend(log.warnings)
     resolved = session_model(log, params, device)
