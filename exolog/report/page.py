@@ -599,11 +599,13 @@ def _across(ac: AcrossSessions, fig: Figures) -> str:
             a, b = value_std(t.slope_per_day, t.slope_std_per_day, signed=True)
             trows.append([esc(F.LABELS.get(t.quantity, t.quantity)), f"{a} ± {b}",
                           esc(t.unit + "/day"), f"{t.p_value:.2g}",
+                          f"{t.p_value_adjusted:.2g}",
                           '<span class="flag">significant</span>' if t.significant
                           else "not significant", str(t.sessions)])
-        out.append(table(["quantity", "slope", "unit", "p", "at 5 %", "sessions"], trows,
-                         raw=True, caption="A straight line through each quantity over the "
-                         "days (weighted by the stds where there are stds)."))
+        out.append(table(["quantity", "slope", "unit", "p", "p (Holm)", "at 5 %", "sessions"],
+                         trows, raw=True, caption="A straight line through each quantity over "
+                         "the days (weighted by the stds where there are stds); the verdict "
+                         "is on p adjusted by Holm's method over the quantities tested."))
     if len(rows) >= 2:
         out.append(fig(F.across(ac), "Each quantity per session (error bars ± 1 std), in time "
                        "order, with its trend line (solid: significant at 5 %; dashed: not)."))
