@@ -129,8 +129,7 @@ def pressure_estimate(p_meas_bar: np.ndarray, u_N: np.ndarray | None, p: ModelPa
 
         # The same valve estimate as identification's (one estimate, used everywhere):
         # the dead time in whole ticks by equation error, then the lag by output error.
-        # lazy: all of identification (0.16 s), which a log without /exo/command skips
-        from ..identify.valve import estimate_valve
+        from ..identify.valve import estimate_valve  # lazy: identification, 0.16 s; no command, no call
 
         v = estimate_valve([(np.where(ok, pm, np.nan), pc)], ts)
         tau, delay = (v.time_constant_s, v.dead_time_ticks) if v is not None else (0.0, 0)
