@@ -2,7 +2,8 @@
 
 The device file's ratings (:class:`exolog.dynamics.device.DeviceSettings`) against
 what the session did: the motor's RMS torque over its thermal time constant
-(:mod:`.heat`, the session repeated from cold) against the continuous rating, the
+(:func:`exolog.analysis.energy.motor.session_motor_heat`, the same as the energy's,
+the session repeated from cold) against the continuous rating, the
 motor command at its limit, each muscle's pressure above its rating and its
 contraction beyond its largest. Each finding is one warning; a session within its
 ratings gives none.
@@ -15,7 +16,7 @@ import numpy as np
 from ..dynamics.device import DeviceSettings
 from ..dynamics.params import ModelParams
 from ..io import SessionLog
-from .heat import motor_heat
+from .energy.motor import session_motor_heat
 
 __all__ = ["rating_warnings"]
 
@@ -24,10 +25,8 @@ def rating_warnings(log: SessionLog, p: ModelParams, d: DeviceSettings) -> list[
     """Where the session passed a datasheet limit of the device file, one warning each."""
     out = []
     ts = log.sample_time_s
-    if log.has("u3_Nm"):
-        tau = p.motor_gain * np.clip(np.nan_to_num(log.signals["u3_Nm"]),
-                                     -p.motor_torque_max_Nm, p.motor_torque_max_Nm)
-        h = motor_heat(tau, ts, d)
+    h = session_motor_heat(log, p, d)  # the energy's own: a gap holds the last command
+    if h is not None:
         if h.exceeds:
             when = (f"reaches it after {h.time_to_limit_s / 60:.1f} min"
                     + ("" if h.time_to_limit_s <= log.t_s[-1] - log.t_s[0] + ts
