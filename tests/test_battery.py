@@ -20,7 +20,8 @@ from exolog.analysis.autonomy import session_autonomy
 from exolog.dynamics.battery import BatteryModel, chemistry_curve, discharge, time_to_cutoff
 from exolog.analysis.battery import identify_battery
 from exolog.dynamics.device import DeviceSettings, default_device_toml, load_device
-from exolog.analysis.tank import tank_state
+from exolog.analysis.energy.session import session_energy
+from exolog.analysis.tank import AIR_ESTIMATE_REL_STD, session_tank_state, tank_state
 from exolog.dynamics.scenarios import simulate_scenario
 from exolog.io import read_log
 from exolog.io.writer import write_log
@@ -160,6 +161,83 @@ def test_leak_from_a_tank_that_drops_more_than_the_muscles_draw():
     st = tank_state(t, p, muscles, d)
     assert st.leak_NL_per_min.value == pytest.approx(0.5, abs=0.05)
     assert st.end_bar.value == pytest.approx(6.5 - (3.5 * 300 / 60) / nv, abs=0.005)
+
+
+def _swapped_tank(d: DeviceSettings, leak: float, noise_bar: float, seed: int = 0):
+    """A tank drawn at 3 NL/min plus ``leak`` and swapped for a full one at 3.5 bar."""
+    t = np.arange(0.0, 600.0, 0.1)
+    nv = d.tank_count * d.tank_volume_L / d.p_atm_bar
+    muscles = 3.0 / 60.0 * t
+    drop = (muscles + leak / 60.0 * t) / nv
+    p = 10.0 - np.mod(drop, 6.5)          # swapped at 3.5 bar
+    p += np.random.default_rng(seed).normal(0, noise_bar, len(t))
+    return t, p, muscles, 10.0 - np.mod(drop[-1], 6.5)
+
+
+def test_the_leak_is_read_over_every_tank_a_session_swaps_in():
+    d = DeviceSettings(tank_volume_L=0.5, tank_count=1)
+    t, p, muscles, end = _swapped_tank(d, 0.4, 0.0)
+    st = tank_state(t, p, muscles, d)
+    assert st is not None and any("swapped" in n for n in st.notes)
+    # noise-free: the line is exact over the stretches, the swaps' rises take no part
+    assert st.leak_NL_per_min.value == pytest.approx(0.4, abs=1e-9)
+    assert st.end_bar.value == pytest.approx(end, abs=1e-6)
+    assert st.muscles_NL_per_min == pytest.approx(3.0, rel=1e-9)
+    # the muscles' air model's share of the std, and the samples' (none here)
+    assert st.leak_NL_per_min.std == pytest.approx(AIR_ESTIMATE_REL_STD * 3.0, rel=1e-6)
+    # with the sensor's noise, every stretch read gives a sharper leak than the last alone
+    t, p, muscles, _ = _swapped_tank(d, 0.4, 0.01, seed=1)
+    st = tank_state(t, p, muscles, d)
+    last = t >= t[np.flatnonzero(np.diff(p) > 1.0)[-1] + 1]
+    alone = tank_state(t[last], p[last], muscles[last], d)
+    assert alone is not None and len(alone.notes) == 0
+    assert st.leak_samples_std_NL_per_min < 0.6 * alone.leak_samples_std_NL_per_min
+    assert abs(st.leak_NL_per_min.value - 0.4) < 4 * st.leak_samples_std_NL_per_min
+
+
+def test_the_leak_is_one_estimate_for_the_time_left_the_fleet_and_the_report(tmp_path):
+    from exolog.app.batch.row import energy_columns
+    from exolog.report.data import _autonomy
+
+    sim = simulate_scenario("lift", seed=4, duration_s=25.0, leak_NL_per_min=0.8)
+    path = tmp_path / "leak.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns)
+    log = read_log(path)
+    aut = session_autonomy(log)
+    leak = aut.remaining.leak_NL_per_min
+    row = energy_columns(aut.energy, aut, log)
+    assert (row["leak_NL_per_min"], row["leak_NL_per_min_std"]) == (leak.value, leak.std)
+    assert _autonomy(aut).leak_NL_per_min == leak.value
+    assert abs(leak.value - 0.8) < 3 * leak.std
+
+
+def _leak_z(tmp_path: Path, seed: int, duration_s: float, d: DeviceSettings) -> tuple[float, int]:
+    sim = simulate_scenario("lift", seed=seed, duration_s=duration_s, device=d,
+                            leak_NL_per_min=0.5)
+    path = tmp_path / f"leak_{seed}_{duration_s:g}.mcap"
+    write_log(path, sim.info, sim.streams, start_ns=sim.start_ns)
+    log = read_log(path)
+    en = session_energy(log, device=d)
+    st = session_tank_state(log, en.ticks.air_NL.sum(axis=1), d)
+    assert st is not None
+    path.unlink()
+    return (st.leak_NL_per_min.value - 0.5) / st.leak_NL_per_min.std, sim.truth["tank_swaps"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("duration_s, tank_L, seeds", [(34.0, 4.0, 30), (120.0, 0.5, 15)],
+                         ids=["one tank", "four swaps"])
+def test_leak_std_covers_the_truth_with_and_without_swaps(tmp_path, duration_s, tank_L, seeds):
+    d = DeviceSettings(tank_volume_L=tank_L, tank_count=2 if tank_L == 4.0 else 1)
+    zs, swaps = zip(*(_leak_z(tmp_path, s, duration_s, d) for s in range(seeds)))
+    assert min(swaps) == max(swaps) == (0 if tank_L == 4.0 else 4)
+    z = np.asarray(zs)
+    # 3 std hold 99.7 % of normal errors; and a std inflated to be safe would pass
+    # that, so the errors' RMS in units of std must not be far below 1 either.
+    assert np.mean(np.abs(z) <= 3) >= 0.99, sorted(np.round(np.abs(z), 2))
+    assert 0.5 <= float(np.sqrt(np.mean(z ** 2))) <= 1.6, z
+    # unbiased: the mean error is within what the seeds' scatter allows
+    assert abs(float(np.mean(z))) < 3 / math.sqrt(seeds), z
 
 
 # -- against the simulator's truth ------------------------------------------------------------

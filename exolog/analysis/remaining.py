@@ -30,7 +30,7 @@ from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from .draws import percentiles
 from .energy.session import EnergyReport, session_energy
-from .tank import MUSCLE_AIR_STD_FRACTION, TankState, air_hours, tank_state
+from .tank import AIR_ESTIMATE_REL_STD, TankState, air_hours, session_tank_state
 from ..io import SessionLog
 
 #: Draws of the time left's interval (fixed seed: the same log gives the same answer).
@@ -131,16 +131,11 @@ def session_end_state(log: SessionLog, device: DeviceSettings | None = None,
             notes.append(f"{where}: too few /exo/power samples to read the battery")
         else:
             notes += [f"{where}: {n}" for n in fit.notes]
-    tank = None
-    pr = log.power_raw
-    if pr is not None and "tank_pressure_bar" in pr:
-        t = np.asarray(pr["t_s"], dtype=np.float64)
-        air = (energy.ticks.air_NL.sum(axis=1) if energy.ticks is not None
-               else np.zeros(len(log.t_s)))
-        tank = tank_state(t, pr["tank_pressure_bar"],
-                          _cumulative_at(air, log.sample_time_s, t)[0], device)
-        if tank is not None:
-            notes += [f"{where}: {n}" for n in tank.notes]
+    air = (energy.ticks.air_NL.sum(axis=1) if energy.ticks is not None
+           else np.zeros(len(log.t_s)))
+    tank = session_tank_state(log, air, device)
+    if tank is not None:
+        notes += [f"{where}: {n}" for n in tank.notes]
     if tank is None:
         notes.append(f"{where}: no tank pressure in /exo/power: the air left is counted from "
                      f"the device file's {device.tank_start_pressure_bar:g} bar, without a leak")
@@ -257,9 +252,11 @@ def remaining_time(state: EndState, rep: EnergyReport, device: DeviceSettings,
     if tank is not None:
         end_bar, leak = tank.end_bar, tank.leak_NL_per_min
         muscles = tank.muscles_NL_per_min
-        err = rng.normal(0.0, MUSCLE_AIR_STD_FRACTION * muscles, DRAWS)
-        slope_std = math.sqrt(max(leak.std ** 2 - (MUSCLE_AIR_STD_FRACTION * muscles) ** 2, 0.0))
-        leaks = np.maximum(leak.value - err + rng.normal(0.0, slope_std, DRAWS), 0.0)
+        # the air model's error moves air between the muscles and the leak; the
+        # tank's samples alone bound their sum
+        err = rng.normal(0.0, AIR_ESTIMATE_REL_STD * muscles, DRAWS)
+        leaks = np.maximum(leak.value - err + rng.normal(0.0, tank.leak_samples_std_NL_per_min,
+                                                         DRAWS), 0.0)
         draw = np.maximum(muscles + err, 0.0) + leaks
         ends = rng.normal(end_bar.value, end_bar.std, DRAWS)
     else:

@@ -394,6 +394,9 @@ class Autonomy:
     motor_rms_torque_Nm: float | None = None
     #: The time left from the session's end (``autonomy --json``'s ``remaining``).
     remaining: dict[str, Any] | None = None
+    #: The leak the time left reads from the tank (NL/min; None without a tank
+    #: pressure): the column across sessions (not in the JSON: ``remaining`` has it).
+    leak_NL_per_min: float | None = field(default=None, repr=False)
     available: bool = field(default=True, init=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -734,6 +737,13 @@ def _energy(rep: Any) -> Energy:
         phase_spans=[Phase(s.phase, s.start * ts, s.stop * ts) for s in rep.segments])
 
 
+def _tank_leak(ar: Any) -> float | None:
+    """The leak of the autonomy's end state (:func:`exolog.analysis.tank.leak_estimate`)."""
+    state = getattr(ar, "end_state", None)
+    tank = state.tank if state is not None else None
+    return tank.leak_NL_per_min.value if tank is not None else None
+
+
 def _autonomy(ar: Any) -> Autonomy:
     r, d = ar.result, ar.device
     return Autonomy(
@@ -742,6 +752,7 @@ def _autonomy(ar: Any) -> Autonomy:
         air_NL_per_min=None if r.air_NL_per_h is None else r.air_NL_per_h / 60.0,
         motor_heat_h=r.motor_heat_h, motor_rms_torque_Nm=r.motor_rms_torque_Nm,
         remaining=ar.remaining.to_dict() if getattr(ar, "remaining", None) else None,
+        leak_NL_per_min=_tank_leak(ar),
         assumptions={
             "battery_capacity_Ah": d.battery_capacity_Ah, "battery_voltage_V": d.battery_voltage_V,
             "battery_usable_fraction": d.battery_usable_fraction,
@@ -1130,9 +1141,9 @@ def _session_row(r: SessionReport) -> dict[str, Any]:
         row["cycles"] = len(cyc)
         row["air_NL_per_cycle"] = (sum(c["air_NL"] for c in cyc) / len(cyc)) if cyc else None
         row["air_NL_per_min"] = e.air_NL_per_min
-        tc = e.tank_check
-        row["leak_NL_per_min"] = (60.0 * (tc["tank_NL"] - tc["muscles_NL"]) / f.duration_s
-                                  if tc and f.duration_s else None)
+        # the time left's leak (every tank stretch, the muscles' air taken out)
+        a = s.get("autonomy")
+        row["leak_NL_per_min"] = a.leak_NL_per_min if isinstance(a, Autonomy) else None
     return row
 
 

@@ -19,16 +19,10 @@ Columns (besides the facts of the session)
     (:func:`battery_columns`: a pack ages as its resistance grows).
 
 Leak indicator
-    ``leak_NL_per_min``: the tank's drop minus the muscles' air, per minute. The
-    air drawn from the tank up to each tank sample, ``n V_tank (p_0 - p) / p_atm``,
-    minus the muscles' cumulative air estimate at that time, is a straight line in
-    time whose slope is the leak (one intercept for each stretch between tank
-    swaps, so a swap does not count). Its std is a delete-one-block jackknife over
-    :data:`LEAK_BLOCKS` contiguous blocks, because the residuals (the air model's
-    error accumulates) are correlated in time; in quadrature with it,
-    :data:`AIR_ESTIMATE_REL_STD` of the muscles' air rate, because the leak is what
-    is left of the tank's drop after the air estimate, whose error (a bias of a
-    percent or so within one session) the jackknife cannot see.
+    ``leak_NL_per_min`` and its std: the tank's drop minus the muscles' air, per
+    minute, as the time left reads it (:func:`exolog.analysis.tank.leak_estimate`:
+    one line over every stretch between tank swaps, its std a block jackknife in
+    quadrature with the muscles' air model's uncertainty).
 """
 
 from __future__ import annotations
@@ -46,6 +40,7 @@ import numpy as np
 from ... import api
 from ...analysis.blas import one_thread
 from ...analysis.session import session_model
+from ...analysis.tank import session_tank_state
 from ...dynamics.physics import DeviceParams
 from ...errors import ExologError
 from ...io import SessionLog
@@ -55,14 +50,6 @@ from ...dynamics.device import DeviceSettings
 #: the trend uses ``forearm_inertia_kgm2`` instead; the gravity moment is fixed by the
 #: load and geometry (it sets the scale, docs/model.md).
 LOAD_DEPENDENT = ("inertia_kgm2", "gravity_moment_Nm")
-#: Jackknife blocks of the leak's std.
-LEAK_BLOCKS = 10
-#: Relative error of one session's muscle-air estimate (exolog.analysis.energy): its
-#: scatter against the simulator's truth over seeds is 1.3 % on 45 s lifts and 0.5 %
-#: on joystick sessions (tests/test_batch.py checks the leak's coverage with it).
-AIR_ESTIMATE_REL_STD = 0.015
-#: A tank pressure rise larger than this between two samples starts a new stretch.
-TANK_STEP_BAR = 0.05
 HASH_CHUNK = 1 << 20
 
 
@@ -184,49 +171,17 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
 
 
-def leak_rate(log: SessionLog, air_NL_per_tick: np.ndarray, tank_count: int,
-              tank_volume_L: float, p_atm_bar: float) -> tuple[float, float] | None:
+def leak_rate(log: SessionLog, air_NL_per_tick: np.ndarray, d: DeviceSettings
+              ) -> tuple[float, float] | None:
     """Leak upstream of the muscles, NL/min, and its std (see the module docstring).
 
     ``air_NL_per_tick`` is the muscles' air each tick (both muscles). ``None`` when
     the log has no tank pressure (or too few samples of it).
     """
-    pr = log.power_raw
-    if pr is None or "tank_pressure_bar" not in pr:
+    tank = session_tank_state(log, air_NL_per_tick, d)
+    if tank is None:
         return None
-    t = np.asarray(pr["t_s"], dtype=np.float64)
-    p = np.asarray(pr["tank_pressure_bar"], dtype=np.float64)
-    ok = np.isfinite(p) & np.isfinite(t)
-    t, p = t[ok], p[ok]
-    if len(p) < 2 * LEAK_BLOCKS:
-        return None
-    ts = log.sample_time_s
-    cum = np.concatenate([[0.0], np.cumsum(np.nan_to_num(air_NL_per_tick))])
-    idx = np.clip(np.round(t / ts).astype(np.int64), 0, len(cum) - 1)
-    drawn = tank_count * tank_volume_L * (p[0] - p) / p_atm_bar
-    y = drawn - cum[idx]
-    stretch = np.concatenate([[0], np.cumsum(np.diff(p) > TANK_STEP_BAR)])
-    X = np.column_stack([t / 60.0] + [(stretch == s).astype(np.float64)
-                                      for s in np.unique(stretch)])
-
-    def slope(rows: np.ndarray) -> float:
-        coef, *_ = np.linalg.lstsq(X[rows], y[rows], rcond=None)
-        return float(coef[0])
-
-    every = np.ones(len(y), dtype=bool)
-    leak = slope(every)
-    blocks = np.array_split(np.arange(len(y)), LEAK_BLOCKS)
-    jack = []
-    for b in blocks:
-        keep = every.copy()
-        keep[b] = False
-        jack.append(slope(keep))
-    jk = np.asarray(jack)
-    k = len(jk)
-    jack_var = (k - 1) / k * float(((jk - jk.mean()) ** 2).sum())
-    air_rate = float(cum[idx[-1]] - cum[idx[0]]) / max((t[-1] - t[0]) / 60.0, 1e-9)
-    std = math.sqrt(jack_var + (AIR_ESTIMATE_REL_STD * air_rate) ** 2)
-    return leak, std
+    return tank.leak_NL_per_min.value, tank.leak_NL_per_min.std
 
 
 def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[str, Any]:
@@ -250,9 +205,7 @@ def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[s
     row["tank_NL"] = float(tank.tank_NL) if tank is not None else math.nan
     leak = None
     if has_air and energy.ticks is not None:
-        d = energy.device
-        leak = leak_rate(log, energy.ticks.air_NL.sum(axis=1), d.tank_count, d.tank_volume_L,
-                         d.p_atm_bar)
+        leak = leak_rate(log, energy.ticks.air_NL.sum(axis=1), energy.device)
     row["leak_NL_per_min"], row["leak_NL_per_min_std"] = leak if leak else (math.nan, math.nan)
     if autonomy is not None:
         a = autonomy.result
