@@ -168,9 +168,11 @@ def tank_state(t_s: np.ndarray, tank_bar: np.ndarray, muscles_cum_NL: np.ndarray
     t, p, a = _usable(t_s, tank_bar, muscles_cum_NL)
     notes: list[str] = []
     last = stretch_labels(p) == est.stretches - 1
-    if est.stretches > 1:
-        notes.append(f"tank: swapped {est.stretches - 1} time(s); the leak is read over "
-                     "every tank, the pressure from the last")
+    rises = np.diff(p) > TANK_STEP_BAR
+    swaps = int(np.sum(rises[1:] & ~rises[:-1]) + rises[:1].sum())   # a run of rises is one
+    if swaps:
+        notes.append(f"tank: swapped {swaps} time(s); the leak is read over every tank, "
+                     "the pressure from the last")
     if last.sum() < 10:
         return None
     t, p, a = t[last], p[last], a[last]
