@@ -54,7 +54,7 @@ def child(folder: str, workers: int, local: str) -> None:
     timings = dict(o.timings)
     timings["imports_s_in_batch"] = timings.pop("imports_s", 0.0)
     if workers > 1:
-        from exolog.app.batch.cluster import local_start_method
+        from exolog.app.batch.local import local_start_method
 
         timings["start_method"] = local_start_method()
     print(json.dumps({"imports_s": imports, "analysed": o.analysed, "failed": o.failed,

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import click
 
-from .app.batch.cluster import DEFAULT_LOCAL, LOCAL_BACKENDS
+from .app.batch.local import DEFAULT_LOCAL, LOCAL_BACKENDS
 from .errors import ExologError, OutputError
 from .fileio import check_output_folder, input_behind, json_safe, protect_inputs, refuse_inputs
 

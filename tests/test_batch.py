@@ -521,7 +521,8 @@ def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> Non
 
 def test_tasks_take_a_few_sessions_and_fewer_at_the_end() -> None:
     """Batch sizes cover every input once, at most PER_TASK, down to 1 at the end."""
-    from exolog.app.batch.cluster import PER_TASK, batch_sizes, call_each
+    from exolog.app.batch.cluster import PER_TASK, batch_sizes
+    from exolog.app.batch.local import call_each
 
     for total, threads in [(200, 2), (7, 2), (1, 4), (1000, 8), (0, 2)]:
         sizes = list(batch_sizes(total, threads))

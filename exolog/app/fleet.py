@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from .. import errors
-from .batch.cluster import (Cluster, local_backend, local_start_method, prepare_local_workers,
-                            process_stats)
+from .batch.cluster import Cluster, prepare_local_workers
+from .batch.local import local_backend, local_start_method, process_stats
 from .batch.inputs import default_workers, find_logs
 from .batch.table import TABLE_NAME, frame, read_table, records, write_table
 from ..dynamics.device import DeviceSettings
@@ -113,7 +113,7 @@ def run_fleet(inputs: list[str], out_dir: Path, page: FleetPage, workers: int | 
     local : how more than one local worker runs (without ``scheduler``):
         ``"processes"`` (Dask's multiprocessing scheduler) or ``"distributed"`` (a
         ``distributed.LocalCluster``); default
-        :data:`~exolog.app.batch.cluster.DEFAULT_LOCAL`.
+        :data:`~exolog.app.batch.local.DEFAULT_LOCAL`.
 
     Raises
     ------

@@ -39,27 +39,7 @@ import time
 from typing import Any, Callable, Iterator, Sequence
 
 from ...errors import UsageError
-from .local import call_each, local_start_method, process_stats
-
-#: The local back ends of ``workers > 1``: Dask's multiprocessing scheduler and a
-#: ``distributed.LocalCluster``.
-LOCAL_BACKENDS = ("processes", "distributed")
-#: The default local back end. On 200 one-minute sessions on 2 cores
-#: (``bench/bench_batch.py``) the multiprocessing scheduler's run took less wall
-#: time than the LocalCluster's: it has no servers to start, heartbeat and close.
-DEFAULT_LOCAL = "processes"
-
-
-def local_backend(local: str | None) -> str:
-    """``local`` checked to be one of :data:`LOCAL_BACKENDS`; none given:
-    :data:`DEFAULT_LOCAL`. The one check of ``--local``, for the command line and
-    :func:`exolog.app.fleet.run_fleet` alike."""
-    local = local or DEFAULT_LOCAL
-    if local not in LOCAL_BACKENDS:
-        raise UsageError(f"--local {local}: not a local back end; give one of "
-                         f"{', '.join(LOCAL_BACKENDS)}")
-    return local
-
+from .local import DEFAULT_LOCAL, call_each, local_backend, local_start_method, process_stats
 
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
