@@ -727,21 +727,26 @@ def _hours(x: float | None) -> str:
 @click.option("--optimize", is_flag=True,
               help="Also search the suboptimal law's settings for the longest operating time "
                    "(all controllers are planned).")
-@click.option("--max-error-deg", "max_error_deg", type=float, default=1.0, show_default=True,
+@click.option("--max-error-deg", "max_error_deg", type=float, default=None,
               help="With --optimize: the largest tracking RMS error allowed, degrees (the "
-                   "largest error: 3 times it).")
+                   "largest error: 3 times it).  [default: 1.0]")
 @MAPPING_OPTS
 @_handle_errors
 def plan(task: Path, params_file: Path | None, device_file: Path | None, controller: str,
          samples: int, shift_h: float | None, from_log: Path | None, as_json: bool,
-         optimize: bool, max_error_deg: float, mapping: Path | None,
+         optimize: bool, max_error_deg: float | None, mapping: Path | None,
          facts: tuple[str, ...]) -> None:
     """Simulate a planned TASK (TOML) and project the operating time."""
     from .analysis.plan import MAX_SAMPLES, format_plan, load_task, run_plan  # lazy: per command
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise click.BadParameter(f"must be from 1 to {MAX_SAMPLES}", param_hint="--samples")
-    if not (math.isfinite(max_error_deg) and 0.0 < max_error_deg <= 90.0):
+    if max_error_deg is not None and not optimize:
+        # a bound nothing would apply: the plan without a search has no constraint
+        raise click.UsageError("--max-error-deg is the bound of --optimize's search; give "
+                               "--optimize with it, or leave it out")
+    if max_error_deg is not None and not (math.isfinite(max_error_deg)
+                                          and 0.0 < max_error_deg <= 90.0):
         raise click.BadParameter(f"must be an angle in (0, 90] degrees, got {max_error_deg}",
                                  param_hint="--max-error-deg")
     params, device = _load_params(params_file), _load_device(device_file)
@@ -751,10 +756,12 @@ def plan(task: Path, params_file: Path | None, device_file: Path | None, control
 
         the_task = start_from_log(the_task, _open(from_log, mapping, facts), device, params)
     if optimize:
-        from .analysis.optimize import format_optimized, optimize_plan  # lazy: only with --optimize
+        from .analysis.optimize import (  # lazy: only with --optimize (scipy.optimize)
+            DEFAULT_MAX_ERROR_DEG, format_optimized, optimize_plan)
 
+        bound = DEFAULT_MAX_ERROR_DEG if max_error_deg is None else max_error_deg
         report, found = optimize_plan(the_task, params=params, device=device,
-                                      max_error_deg=max_error_deg, samples=samples,
+                                      max_error_deg=bound, samples=samples,
                                       progress=_progress("searching"))
         _warn(report.warnings)
         air = _air_model(report)

@@ -50,6 +50,13 @@ def test_max_error_must_be_a_positive_angle():
             check_max_error(float(bad))
 
 
+def test_a_bound_without_the_search_is_refused():
+    # a plan without --optimize applies no bound: taking one silently would mislead
+    res = CliRunner().invoke(main, ["plan", str(LIFT), "--max-error-deg", "3"])
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit), res.output
+    assert "--max-error-deg" in res.output and "--optimize" in res.output
+
+
 def test_a_small_search_finds_settings_that_replan_to_its_time(short_task):
     task = load_task(short_task)
     report, o = optimize_plan(task, max_error_deg=1.0, samples=1, popsize=2, maxiter=2)

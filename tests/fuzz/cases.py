@@ -374,6 +374,16 @@ def cli_case(rng: random.Random, corpus: Corpus, case: Case) -> None:
         [rng.choice(["nosuch", "INFO", "", "--version", "-h"])],
         ["resim", "log.mcap", "--controller", rng.choice(["nope", "", "PDG"])],
         ["plan", "task.toml", "--controller", "all", "--samples", "2"],
+        # the time left, the shift and the law's settings
+        ["plan", "task.toml", "--samples", "2", "--shift-h", num],
+        ["plan", "task.toml", "--samples", "2", "--from",
+         rng.choice(["log.mcap", "run.csv", "task.toml", "nope.mcap", "."])],
+        ["plan", "task.toml", "--max-error-deg", num],  # without --optimize
+        ["autonomy", "log.mcap", "--follow", "--interval", num],
+        ["simulate", "drain", "-o", "sim.mcap", "--duration", "1",
+         rng.choice(["--battery-soc", "--tank-bar", "--leak"]), num],
+        ["resim", "log.mcap", "--controller", "suboptimal", "--settings",
+         rng.choice(["task.toml", "params.toml", "nope.toml", "log.mcap", "."])],
     ]
     case.runs = [rng.choice(pool)]
     case.note = " ".join(case.runs[0])
