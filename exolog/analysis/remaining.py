@@ -30,7 +30,8 @@ from ..dynamics.battery import BatteryModel, time_to_cutoff
 from ..dynamics.device import DeviceSettings
 from .draws import percentiles
 from .energy.session import EnergyReport, session_energy
-from .tank import AIR_ESTIMATE_REL_STD, TankState, air_hours, session_tank_state
+from .tank import (AIR_ESTIMATE_REL_STD, TankState, air_hours, cumulative_at,
+                   session_tank_state)
 from ..io import SessionLog
 
 #: Draws of the time left's interval (fixed seed: the same log gives the same answer).
@@ -49,13 +50,6 @@ class PackSamples:
     @property
     def power_W(self) -> np.ndarray:
         return self.bus_V * self.pack_A
-
-
-def _cumulative_at(per_tick: np.ndarray, ts: float, *times: np.ndarray) -> list[np.ndarray]:
-    """The sum of a per-tick quantity up to each of ``times`` (tick ``k`` ends at ``(k+1) ts``)."""
-    c = np.concatenate([[0.0], np.cumsum(per_tick)])
-    grid = np.arange(len(c)) * ts
-    return [np.interp(t, grid, c) for t in times]
 
 
 def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
@@ -82,7 +76,7 @@ def pack_samples(log: SessionLog, rep: EnergyReport) -> PackSamples | None:
         # each sample is the mean over the period before it: so is the rest's power (the
         # board's is constant)
         period = np.diff(t, prepend=t[0] - float(np.median(np.diff(t))))
-        end, start = _cumulative_at(rep.ticks.valves_J, ts, t, t - period)
+        end, start = (cumulative_at(rep.ticks.valves_J, ts, x) for x in (t, t - period))
         other_W = (end - start) / period + rep.device.board_power_W
     else:
         other_W = np.full(len(t), rep.device.board_power_W)
