@@ -21,7 +21,8 @@ from exolog.dynamics.battery import BatteryModel, chemistry_curve, discharge, ti
 from exolog.analysis.battery import identify_battery
 from exolog.dynamics.device import DeviceSettings, default_device_toml, load_device
 from exolog.analysis.energy.session import session_energy
-from exolog.analysis.tank import AIR_ESTIMATE_REL_STD, session_tank_state, tank_state
+from exolog.analysis.tank import (AIR_ESTIMATE_REL_STD, LEAK_SIGNIFICANCE, leak_text,
+                                  session_tank_state, tank_state)
 from exolog.dynamics.scenarios import simulate_scenario
 from exolog.io import read_log
 from exolog.io.writer import write_log
@@ -411,3 +412,12 @@ def test_time_left_under_a_motor_heavy_duty_of_3_5_A(tmp_path, soc):
     assert 3.0 <= float(np.nanmean(pack_A)) <= 4.0, np.nanmean(pack_A)
     _check_battery(truth, rep)
     assert rep.remaining.limiting == "battery"
+
+
+def test_a_leak_within_two_stds_of_zero_reads_as_none_seen():
+    # an unbiased estimate of no leak is as often below zero as above: it reads as none
+    assert leak_text(-0.03, 0.05) == "no leak seen (-0.03 ± 0.05 NL/min)"
+    assert leak_text(0.09, 0.05).startswith("no leak seen")
+    assert leak_text(0.56, 0.27) == "leak 0.56 ± 0.27 NL/min"
+    assert leak_text(LEAK_SIGNIFICANCE * 0.05 + 1e-6, 0.05).startswith("leak ")
+    assert leak_text(-0.5, 0.05).startswith("leak -0.50")  # a rise the muscles do not explain

@@ -36,6 +36,7 @@ from .blas import one_blas_thread
 from ..dynamics.device import DeviceSettings
 from .energy.session import EnergyReport, session_energy
 from .heat import MOTOR_HEAT, MotorHeat
+from .tank import leak_text
 from .remaining import EndState, Percentiles, Remaining, remaining_time, session_end_state
 from ..errors import ConfigError, LogContentError, UsageError
 from ..io import SessionLog
@@ -299,8 +300,8 @@ def format_remaining(r: Remaining) -> list[str]:
                      "/exo/power)")
     if r.air_h is not None:
         lines.append(f"  air      {_range(r.air_h)} from {r.tank_pressure_bar:.2f} to "
-                     f"{r.min_supply_bar:.2f} bar; leak {r.leak_NL_per_min.value:.2f} ± "
-                     f"{r.leak_NL_per_min.std:.2f} NL/min")
+                     f"{r.min_supply_bar:.2f} bar; "
+                     + leak_text(r.leak_NL_per_min.value, r.leak_NL_per_min.std))
     return lines
 
 

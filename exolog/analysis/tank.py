@@ -58,6 +58,16 @@ LEAK_SIGNIFICANCE = 2.0
 MIN_RATE_NL_PER_MIN = 0.05
 
 
+def leak_text(value_NL_per_min: float, std_NL_per_min: float) -> str:
+    """The leak as a reader takes it: "leak 0.56 ± 0.27 NL/min", or, when the estimate is
+    within :data:`LEAK_SIGNIFICANCE` stds of zero (it may then be slightly negative, as an
+    unbiased estimate is), "no leak seen (-0.03 ± 0.05 NL/min)"."""
+    shown = f"{value_NL_per_min:.2f} ± {std_NL_per_min:.2f} NL/min"
+    if abs(value_NL_per_min) <= LEAK_SIGNIFICANCE * std_NL_per_min:
+        return f"no leak seen ({shown})"
+    return f"leak {shown}"
+
+
 @dataclass
 class Leak:
     """The leak upstream of the muscles (NL/min) and what it was read from."""

@@ -13,6 +13,7 @@ import numpy as np
 
 from .._version import __version__
 from ..analysis.identify import UNITS
+from ..analysis.tank import leak_text
 from . import figures as F
 from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text,
                    on_page)
@@ -540,8 +541,8 @@ def _time_left(rem: dict[str, Any]) -> str:
               f"{r0['std']:.3f} Ω ({esc(r0['source'])})") if soc.get("end") else
              "a full pack: the log has no bus voltage"],
             ["air", span(rem.get("air_h")),
-             f"tank {rem['tank_pressure_bar']:.2f} bar, leak {leak['value']:.2f} ± "
-             f"{leak['std']:.2f} NL/min"]]
+             f"tank {rem['tank_pressure_bar']:.2f} bar, "
+             + esc(leak_text(leak["value"], leak["std"]))]]
     return table(["", "time", "from"], rows, raw=True,
                  caption="From the session's end, at its duty (its complete cycles repeated).")
 
