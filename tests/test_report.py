@@ -143,7 +143,7 @@ def test_the_trend_fit_finds_a_known_slope_and_its_uncertainty():
 
 
 def _fake_report(name: str, day: float, gain: float, gain_std: float | None,
-                 air_per_min: float) -> SimpleNamespace:
+                 air_per_min: float, device: str = "exo-1") -> SimpleNamespace:
     """What the comparison across sessions reads of one session's report."""
     start = (datetime.datetime(2026, 1, 5, 9, tzinfo=datetime.timezone.utc)
              + datetime.timedelta(days=day)).isoformat()
@@ -151,7 +151,7 @@ def _fake_report(name: str, day: float, gain: float, gain_std: float | None,
                           std=gain_std)
     return SimpleNamespace(
         facts=SimpleNamespace(name=name, path=name, start_time_utc=start, load_kg=2.0,
-                              duration_s=60.0),
+                              duration_s=60.0, device_id=device),
         model=SimpleNamespace(load_arm_m=0.3),
         sections={"identification": SimpleNamespace(available=True, parameters=[par]),
                   "energy": SimpleNamespace(available=True, complete_cycles=lambda: [],
@@ -195,6 +195,37 @@ def test_the_report_trends_as_the_fleet_does():
     assert hi.p_value_adjusted == pytest.approx(max(lo.p_value_adjusted, hi.p_value))
     for t in (g, a):
         assert t.significant == (t.p_value_adjusted < 0.05)
+
+
+def test_a_trend_goes_through_one_device_only():
+    """Two devices' sessions interleaved in time: each gets its own line (and Holm over
+    its own quantities), and no line mixes them, as the fleet's trends do."""
+    days = np.arange(8.0)
+    # device A loses gain, device B holds a gain 30 N/bar lower: mixed, B's offset and
+    # the interleaving would make a line of neither
+    gain = np.where(days % 2 == 0, 460.0 - 1.0 * days, 430.0 + 0.0 * days)
+    dev = ["A" if d % 2 == 0 else "B" for d in days]
+    jitter = np.array([0.05, -0.04, 0.02, 0.03, -0.05, 0.01, 0.04, -0.02])
+    reports = [_fake_report(f"s{i}", d, g + j, 0.1, 2.0 + j, device=v)
+               for i, (d, g, j, v) in enumerate(zip(days, gain, jitter, dev))]
+    across, _ = across_sessions(reports)
+    by = {(t.device, t.quantity): t for t in across.trends}
+    assert set(by) == {("A", "muscle1_gain_N_per_bar"), ("B", "muscle1_gain_N_per_bar"),
+                       ("A", "air_NL_per_min"), ("B", "air_NL_per_min")}
+    for d in ("A", "B"):
+        mine = np.array([v == d for v in dev])
+        x, y = days[mine], gain[mine] + jitter[mine]
+        t = by[(d, "muscle1_gain_N_per_bar")]
+        assert t.sessions == 4
+        # equal stds: the weighted line is the ordinary one through this device's points
+        assert t.slope_per_day == pytest.approx(np.polyfit(x, y, 1)[0], rel=1e-9)
+        # Holm over this device's two quantities
+        a = by[(d, "air_NL_per_min")]
+        lo, hi = sorted((t, a), key=lambda q: q.p_value)
+        assert lo.p_value_adjusted == pytest.approx(min(1.0, 2 * lo.p_value))
+    assert by[("A", "muscle1_gain_N_per_bar")].slope_per_day == pytest.approx(-1.0, abs=0.05)
+    assert abs(by[("B", "muscle1_gain_N_per_bar")].slope_per_day) < 0.05
+    assert [r["device_id"] for r in across.sessions] == dev  # the table keeps each session
 
 
 @pytest.mark.slow

@@ -1088,8 +1088,9 @@ TREND_LEVEL = 0.05
 class Trend:
     """A straight line through one quantity over the days (:mod:`exolog.analysis.trends`).
 
-    ``significant``: the p-value Holm-adjusted over the quantities tested
-    (``p_value_adjusted``) is below 5 %, as in the fleet's trends.
+    ``significant``: the p-value Holm-adjusted over the quantities tested on that
+    device (``p_value_adjusted``) is below 5 %, as in the fleet's trends. ``device``:
+    the device whose sessions the line goes through (a trend never mixes devices).
     """
 
     quantity: str
@@ -1101,6 +1102,7 @@ class Trend:
     sessions: int
     p_value_adjusted: float
     weighted: bool
+    device: str | None = None
 
 
 @dataclass
@@ -1116,8 +1118,9 @@ class AcrossSessions:
 
 def _session_row(r: SessionReport) -> dict[str, Any]:
     f = r.facts
-    row: dict[str, Any] = {"name": f.name, "file": f.path, "start_time_utc": f.start_time_utc,
-                           "load_kg": f.load_kg, "duration_s": f.duration_s}
+    row: dict[str, Any] = {"name": f.name, "file": f.path, "device_id": f.device_id,
+                           "start_time_utc": f.start_time_utc, "load_kg": f.load_kg,
+                           "duration_s": f.duration_s}
     s = r.sections
     t = s.get("tracking")
     row["tracking_rmse_deg"] = t.tracking_rmse_deg if t is not None and t.available else None
@@ -1149,15 +1152,27 @@ def _session_row(r: SessionReport) -> dict[str, Any]:
 
 def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[SessionReport]]:
     """The sessions in time order, and a trend for each quantity of :data:`DEVICE_PARAMS`
-    and the air per cycle, per minute and the leak: the fleet's trend fit and test
-    (:func:`exolog.analysis.trends.device_trends`), the parameters weighted by their
-    identified stds, the air (which has none) unweighted."""
+    and the air per cycle, per minute and the leak, for each device: the fleet's trend
+    fit and test (:func:`exolog.analysis.trends.device_trends`, Holm over each device's
+    quantities), the parameters weighted by their identified stds, the air (which has
+    none) unweighted. A trend goes through one device's sessions only: two devices'
+    wear is no line."""
     ordered = sorted(reports, key=lambda r: (r.facts.start_time_utc, r.facts.name))
     rows = [_session_row(r) for r in ordered]
     times = [datetime.fromisoformat(row["start_time_utc"]) for row in rows]
     for row, t in zip(rows, times):
         row["days"] = (t - times[0]).total_seconds() / DAY_S
-    units = {**UNITS, "forearm_inertia_kgm2": "kg·m²"}
+    trends: list[Trend] = []
+    for dev in dict.fromkeys(row["device_id"] for row in rows):  # first-seen order
+        mine = [i for i, row in enumerate(rows) if row["device_id"] == dev]
+        trends += _device_trends([rows[i] for i in mine], [times[i] for i in mine], dev)
+    return AcrossSessions(rows, trends), ordered
+
+
+def _device_trends(rows: list[dict[str, Any]], times: list[datetime],
+                   device: str | None) -> list[Trend]:
+    """The trends of one device's session rows (see :func:`across_sessions`)."""
+    units = {**UNITS, "forearm_inertia_kgm2": "kg·m²", **dict(AIR_TRENDS)}
     nan = math.nan
     columns: dict[str, tuple[list[float], list[float]]] = {}
     for n in DEVICE_PARAMS:
@@ -1167,12 +1182,10 @@ def across_sessions(reports: list[SessionReport]) -> tuple[AcrossSessions, list[
     for k, _ in AIR_TRENDS:
         columns[k] = ([float(row[k]) if row.get(k) is not None else nan for row in rows],
                       [nan] * len(rows))
-    units.update(AIR_TRENDS)
-    trends = [Trend(k, units.get(k, ""), tr["slope_per_day"], tr["std"], tr["p_value"],
-                    tr["significant"], tr["n"], tr["p_value_adjusted"], tr["weighted"])
-              for k, tr in device_trends(times, columns, TREND_LEVEL).items()
-              if tr.get("p_value") is not None]
-    return AcrossSessions(rows, trends), ordered
+    return [Trend(k, units.get(k, ""), tr["slope_per_day"], tr["std"], tr["p_value"],
+                  tr["significant"], tr["n"], tr["p_value_adjusted"], tr["weighted"], device)
+            for k, tr in device_trends(times, columns, TREND_LEVEL).items()
+            if tr.get("p_value") is not None]
 
 
 @dataclass

@@ -451,20 +451,57 @@ def plan(pl: Any) -> Any:
 
 
 def _date_ticks(ax: Any, rows: list[dict[str, Any]]) -> None:
+    """Each session's name and date under its point while they fit (a few sessions, well
+    apart); otherwise dates alone, no two closer than an eighth of the span."""
     days = [r["days"] for r in rows]
-    ax.set_xticks(days, [f"{r['name']}\n{r['start_time_utc'][:10]}" for r in rows])
     span = (max(days) - min(days)) or 1.0
+    gaps = np.diff(sorted(days))
+    if len(rows) <= 4 and (len(gaps) == 0 or gaps.min() >= 0.3 * span):
+        ticks = days
+        labels = [f"{r['name']}\n{r['start_time_utc'][:10]}" for r in rows]
+    else:
+        ticks, labels = [], []
+        for d, r in sorted(zip(days, rows), key=lambda dr: dr[0]):
+            if not ticks or d - ticks[-1] >= span / 8:
+                ticks.append(d)
+                labels.append(r["start_time_utc"][:10])
+    ax.set_xticks(ticks, labels)
     ax.set_xlim(min(days) - 0.08 * span, max(days) + 0.08 * span)
+
+
+#: The marker of each device's sessions in the comparison across sessions.
+DEVICE_MARKERS = ("o", "s", "D", "^", "v", "P")
+
+
+def _device_series(x: Any, days: np.ndarray, y: np.ndarray, sd: np.ndarray | None,
+                   colour: str, marker: str, tr: Any, label: str | None) -> None:
+    """One device's estimates of a quantity over the days, and its trend line if any."""
+    if sd is not None:
+        x.errorbar(days, y, yerr=sd, fmt=marker, ms=3.5, color=colour, capsize=2.5, lw=1.0,
+                   label=label)
+    else:
+        x.plot(days, y, marker, ms=3.5, color=colour, label=label)
+    ok = np.isfinite(y)
+    if tr is None or not ok.any():
+        return
+    xm = days[ok].mean()
+    ym = np.average(y[ok], weights=None if sd is None else 1 / sd[ok] ** 2)
+    xx = np.array([days.min(), days.max()])
+    x.plot(xx, ym + tr.slope_per_day * (xx - xm), color=COLOURS["trend"], lw=0.9,
+           ls="-" if tr.significant else (0, (3, 2)))
 
 
 @figure("Across sessions: device parameters and air use, in time order, with trends")
 def across(ac: Any) -> Any:
+    """Each quantity per session over the days, with each device's trend line (one
+    marker a device when the sessions are of more than one)."""
     rows = ac.sessions
-    keys = [t.quantity for t in ac.trends]
+    keys = list(dict.fromkeys(t.quantity for t in ac.trends))
     if not keys:
         keys = [k for k in ("air_NL_per_cycle", "air_NL_per_min")
                 if any(r.get(k) is not None for r in rows)]
-    trend = {t.quantity: t for t in ac.trends}
+    devices = list(dict.fromkeys(r.get("device_id") for r in rows))
+    trend = {(t.quantity, t.device): t for t in ac.trends}
     ncol = 2
     nrow = max(1, math.ceil(len(keys) / ncol))
     fig, ax = _new(PAGE_IN, 1.95 * nrow + 0.2, nrow, ncol, sharex=True)
@@ -478,25 +515,23 @@ def across(ac: Any) -> Any:
             y = np.array([r["parameters"].get(k, {}).get("value", np.nan) for r in rows], float)
             sd = np.array([r["parameters"].get(k, {}).get("std") or np.nan for r in rows], float)
         colour = COLOURS["air"] if "NL" in k else COLOURS["measured"]
-        if sd is not None:
-            x.errorbar(days, y, yerr=sd, fmt="o", ms=3.5, color=colour, capsize=2.5, lw=1.0)
-        else:
-            x.plot(days, y, "o", ms=3.5, color=colour)
-        tr = trend.get(k)
-        unit = tr.unit if tr else ("NL" if k.endswith("cycle") else "NL/min")
+        for j, dev in enumerate(devices):
+            mine = np.array([r.get("device_id") == dev for r in rows])
+            _device_series(x, days[mine], y[mine], None if sd is None else sd[mine], colour,
+                           DEVICE_MARKERS[j % len(DEVICE_MARKERS)], trend.get((k, dev)),
+                           str(dev) if len(devices) > 1 and i == 0 else None)
+        tr = trend.get((k, devices[0])) if len(devices) == 1 else None
+        unit = next((t.unit for (q, _), t in trend.items() if q == k),
+                    "NL" if k.endswith("cycle") else "NL/min")
         if tr is not None:
-            ok = np.isfinite(y)
-            xm = days[ok].mean()
-            ym = np.average(y[ok], weights=None if sd is None else 1 / sd[ok] ** 2)
-            xx = np.array([days.min(), days.max()])
-            x.plot(xx, ym + tr.slope_per_day * (xx - xm), color=COLOURS["trend"], lw=0.9,
-                   ls="-" if tr.significant else (0, (3, 2)))
             x.set_title(f"{LABELS.get(k, k)}\n{_num(tr.slope_per_day, tr.slope_std_per_day)} "
                         f"{unit}/day, p = {sig(tr.p_value, 2)}"
                         + (" (significant)" if tr.significant else ""), loc="left")
-        else:
+        else:  # several devices: each one's slope is in the table
             x.set_title(LABELS.get(k, k), loc="left")
         x.set_ylabel(f"[{unit}]")
+    if len(devices) > 1 and keys:
+        ax[0, 0].legend(loc="best", fontsize=7, frameon=False)
     for j in range(len(keys), nrow * ncol):
         ax[j // ncol, j % ncol].set_visible(False)
     for j in range(ncol):

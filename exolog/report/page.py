@@ -594,21 +594,29 @@ def _across(ac: AcrossSessions, fig: Figures) -> str:
                                         for n in names], prow, raw=True,
                          caption="Device parameters identified on each session, ± 1 std."))
     if ac.trends:
+        many = len({t.device for t in ac.trends}) > 1
         trows = []
         for t in ac.trends:
             a, b = value_std(t.slope_per_day, t.slope_std_per_day, signed=True)
-            trows.append([esc(F.LABELS.get(t.quantity, t.quantity)), f"{a} ± {b}",
-                          esc(t.unit + "/day"), f"{t.p_value:.2g}",
-                          f"{t.p_value_adjusted:.2g}",
-                          '<span class="flag">significant</span>' if t.significant
-                          else "not significant", str(t.sessions)])
-        out.append(table(["quantity", "slope", "unit", "p", "p (Holm)", "at 5 %", "sessions"],
+            trows.append(([esc(str(t.device))] if many else [])
+                         + [esc(F.LABELS.get(t.quantity, t.quantity)), f"{a} ± {b}",
+                            esc(t.unit + "/day"), f"{t.p_value:.2g}",
+                            f"{t.p_value_adjusted:.2g}",
+                            '<span class="flag">significant</span>' if t.significant
+                            else "not significant", str(t.sessions)])
+        out.append(table((["device"] if many else [])
+                         + ["quantity", "slope", "unit", "p", "p (Holm)", "at 5 %", "sessions"],
                          trows, raw=True, caption="A straight line through each quantity over "
-                         "the days (weighted by the stds where there are stds); the verdict "
-                         "is on p adjusted by Holm's method over the quantities tested."))
+                         "the days"
+                         + (", one for each device's sessions" if many else "")
+                         + " (weighted by the stds where there are stds); the verdict is on p "
+                         "adjusted by Holm's method over the quantities tested."))
     if len(rows) >= 2:
+        several = len({r.get("device_id") for r in rows}) > 1
         out.append(fig(F.across(ac), "Each quantity per session (error bars ± 1 std), in time "
-                       "order, with its trend line (solid: significant at 5 %; dashed: not)."))
+                       "order, with its trend line (solid: significant at 5 %; dashed: not)"
+                       + ("; one marker and one line for each device" if several else "")
+                       + "."))
     out.append("</section>")
     return "".join(out)
 
