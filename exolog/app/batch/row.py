@@ -171,14 +171,18 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
 
 
-def leak_rate(log: SessionLog, air_NL_per_tick: np.ndarray, d: DeviceSettings
-              ) -> tuple[float, float] | None:
+def leak_rate(log: SessionLog, energy: Any, autonomy: Any | None) -> tuple[float, float] | None:
     """Leak upstream of the muscles, NL/min, and its std (see the module docstring).
 
-    ``air_NL_per_tick`` is the muscles' air each tick (both muscles). ``None`` when
-    the log has no tank pressure (or too few samples of it).
+    The autonomy's end state holds it where autonomy ran (the same estimate, from the
+    same energy); otherwise it is read here. ``None`` when the log has no tank pressure
+    (or too few samples of it).
     """
-    tank = session_tank_state(log, air_NL_per_tick, d)
+    state = getattr(autonomy, "end_state", None)
+    if state is not None:
+        tank = state.tank
+    else:
+        tank = session_tank_state(log, energy.ticks.air_NL.sum(axis=1), energy.device)
     if tank is None:
         return None
     return tank.leak_NL_per_min.value, tank.leak_NL_per_min.std
@@ -205,7 +209,7 @@ def energy_columns(energy: Any, autonomy: Any | None, log: SessionLog) -> dict[s
     row["tank_NL"] = float(tank.tank_NL) if tank is not None else math.nan
     leak = None
     if has_air and energy.ticks is not None:
-        leak = leak_rate(log, energy.ticks.air_NL.sum(axis=1), energy.device)
+        leak = leak_rate(log, energy, autonomy)
     row["leak_NL_per_min"], row["leak_NL_per_min_std"] = leak if leak else (math.nan, math.nan)
     if autonomy is not None:
         a = autonomy.result
