@@ -9,7 +9,6 @@ TDMS, CSV or LVM) and aligns the result. :func:`describe_log` is what
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any, Callable
 
@@ -18,7 +17,7 @@ import orjson
 
 from ..errors import LogContentError, UsageError
 from .align import truncation_message
-from .session import SessionLog
+from .session import SessionLog, finite_or_none
 from .decoded import DecodedLog
 from .logformat import check_session_facts, iso_utc
 from .mapping import V1, ChannelMapping, load_mapping, session_info
@@ -148,14 +147,6 @@ def describe_log(path: str | Path, strict: bool = False, mapping: str | Path | N
     return describe_session(open_log(path, mapping=mapping, facts=facts, strict=strict))
 
 
-def _num(x: float | None) -> float | None:
-    """A float for JSON: NaN/inf become None."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def describe_session(log: SessionLog) -> dict[str, Any]:
     """The :func:`describe_log` dict of a session already read."""
     session = None
@@ -169,8 +160,8 @@ def describe_session(log: SessionLog) -> dict[str, Any]:
         "size_bytes": log.size_bytes,
         "start_time_utc": iso_utc(log.start_ns),
         "start_ns": log.start_ns,
-        "duration_s": _num(log.duration_s),
-        "sample_time_s": _num(log.sample_time_s),
+        "duration_s": finite_or_none(log.duration_s),
+        "sample_time_s": finite_or_none(log.sample_time_s),
         "samples": len(log.t_s),
         "session": session,
         "topics": {t: q.to_dict() for t, q in log.topics.items()},

@@ -60,15 +60,15 @@ class TopicQuality:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (no NaN) copy."""
         return {
-            "count": self.count, "rate_hz": _num(self.rate_hz), "first_s": _num(self.first_s),
-            "last_s": _num(self.last_s), "duration_s": _num(self.duration_s),
+            "count": self.count, "rate_hz": finite_or_none(self.rate_hz), "first_s": finite_or_none(self.first_s),
+            "last_s": finite_or_none(self.last_s), "duration_s": finite_or_none(self.duration_s),
             "gaps": {"slots": self.gap_slots, "runs": self.gap_runs,
-                     "longest_s": _num(self.longest_gap_s)},
+                     "longest_s": finite_or_none(self.longest_gap_s)},
             "duplicates": self.duplicates, "out_of_order": self.out_of_order,
             "outside_grid": self.outside_grid,
-            "max_jitter_ms": None if self.max_jitter_s is None else _num(self.max_jitter_s * 1e3),
+            "max_jitter_ms": None if self.max_jitter_s is None else finite_or_none(self.max_jitter_s * 1e3),
             "resampled": self.resampled,
-            "interval_ms": {k: _num(v * 1e3) for k, v in self.interval_s.items()},
+            "interval_ms": {k: finite_or_none(v * 1e3) for k, v in self.interval_s.items()},
             "fields": list(self.fields), "nan": dict(self.nan),
             "out_of_range": dict(self.out_of_range), "saturated": dict(self.saturated),
         }
@@ -165,7 +165,7 @@ def _field_of(topic: str, signal: str) -> str:
     return next(f for f, s in SIGNAL_NAMES[topic].items() if s == signal)
 
 
-def _num(x: float | None) -> float | None:
+def finite_or_none(x: float | None) -> float | None:
     """A float for JSON: NaN/inf become None."""
     if x is None:
         return None

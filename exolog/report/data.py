@@ -32,7 +32,6 @@ from .._malloc import trim
 from ..analysis.assist import ASSIST_SIGNALS, assist_torques
 from ..analysis.autonomy import session_autonomy
 from ..analysis.chatter import SessionChatter, session_chatter
-from ..analysis.chatter import CHATTER_SHARE  # noqa: F401 - the page reads it from here
 from ..analysis.energy.session import session_energy
 from ..analysis.identify import UNITS, identify_logs
 from ..analysis.identify.data import SIGNALS_READ

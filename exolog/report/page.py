@@ -12,11 +12,11 @@ from typing import Any, Callable
 import numpy as np
 
 from .._version import __version__
+from ..analysis.chatter import CHATTER_SHARE
 from ..analysis.identify import UNITS
 from ..analysis.tank import leak_text
 from . import figures as F
-from .data import (CHATTER_SHARE, PHASES, AcrossSessions, Report, SessionReport, duration_text,
-                   on_page)
+from .data import PHASES, AcrossSessions, Report, SessionReport, duration_text, on_page
 from .tables import esc, num, sig, table, value_std
 
 CSS = """
